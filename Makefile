@@ -1,0 +1,81 @@
+# rdja workspace: set-up, build, tests, demo and benchmarks.
+# Every target keeps DDS on loopback unless the caller says otherwise.
+SHELL := /bin/bash
+.SHELLFLAGS := -eu -o pipefail -c
+.DEFAULT_GOAL := help
+
+VENV    := .venv
+PY      := $(VENV)/bin/python
+PKGS    := rdja_msgs_py rdja_description rdja_control rdja_drivers
+SRC     := $(shell find src -type f -not -path '*/__pycache__/*' -not -name '*.pyc' 2>/dev/null)
+SETUPS  := $(foreach p,$(PKGS),src/$(p)/setup.py src/$(p)/setup.cfg src/$(p)/package.xml)
+
+export ROS_AUTOMATIC_DISCOVERY_RANGE ?= LOCALHOST
+export RMW_IMPLEMENTATION ?= rmw_fastrtps_cpp
+export PYTHONUNBUFFERED := 1
+
+# Activate the venv and the colcon overlay (ament index, PYTHONPATH) for a recipe line.
+RUN := source $(VENV)/bin/activate && source install/setup.bash &&
+
+.PHONY: help setup build test unit system lint demo demo-full demo-arm bench clean distclean
+
+help:
+	@echo "make setup   - .venv on Python 3.12, pinned dependencies, colcon build into install/ (idempotent)"
+	@echo "make test    - set up if needed, then lint (ruff, mypy) and the whole test suite"
+	@echo "make demo    - set up if needed, then the simulated RDJ-DA joint, sweep, bag and validation report in out/demo/"
+	@echo "make bench   - benchmarks (not part of make test)"
+
+$(VENV)/.installed: requirements.txt constraints.txt $(SETUPS)
+	@py312=$$(scripts/find-python312) || exit 1; \
+	if [ ! -x $(PY) ] || ! $(PY) -c 'import sys; sys.exit(sys.version_info[:2] != (3, 12))'; then \
+	  rm -rf $(VENV); echo "creating $(VENV) with $$py312"; \
+	  $$py312 -m venv $(VENV) || { echo "error: could not create $(VENV) with $$py312 (Ubuntu: sudo apt install python3.12-venv)" >&2; exit 1; }; \
+	fi
+	@$(PY) -m pip install --quiet --upgrade-strategy only-if-needed -r requirements.txt -c constraints.txt \
+	  || { echo "error: installing the pinned dependencies failed (see above). Check network access to PyPI, then run 'make setup' again." >&2; exit 1; }
+	@$(PY) -m pip install --quiet --no-deps --no-build-isolation $(foreach p,$(PKGS),-e src/$(p)) \
+	  || { echo "error: installing the rdja packages into $(VENV) failed (see above)." >&2; exit 1; }
+	@touch $@
+
+install/.built: $(VENV)/.installed $(SRC)
+	@source $(VENV)/bin/activate && colcon --log-base build/log build --base-paths src --build-base build --install-base install \
+	  --event-handlers console_cohesion- console_stderr- summary+ status- \
+	  || { echo "error: colcon build failed (logs in build/log)." >&2; exit 1; }
+	@touch $@
+
+setup: install/.built
+
+build: install/.built
+
+lint: install/.built
+	@$(RUN) ruff check src tests benchmarks
+	@$(RUN) mypy
+
+unit: install/.built
+	@$(RUN) python -m pytest src/*/test
+
+system: install/.built
+	@$(RUN) python -m pytest tests
+
+test: install/.built
+	@$(RUN) ruff check src tests benchmarks
+	@$(RUN) mypy
+	@$(RUN) python -m pytest src/*/test tests
+
+demo: install/.built
+	@$(RUN) python -m rdja_control.tools.demo --out out/demo
+
+demo-full: install/.built
+	@$(RUN) python -m rdja_control.tools.demo --out out/demo --full
+
+demo-arm: install/.built
+	@$(RUN) python -m rdja_control.tools.demo --out out/demo --mechanism arm
+
+bench: install/.built
+	@$(RUN) python benchmarks/run.py
+
+clean:
+	rm -rf build install log out .pytest_cache .mypy_cache .ruff_cache
+
+distclean: clean
+	rm -rf $(VENV)

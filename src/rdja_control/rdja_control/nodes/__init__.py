@@ -1,0 +1,1 @@
+"""rclpy nodes: thin adapters between messages and the model library."""

@@ -1,0 +1,1 @@
+"""The RDJ-DA of Nagai et al. as a ROS-free library (numpy only)."""

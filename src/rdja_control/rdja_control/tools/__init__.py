@@ -1,0 +1,1 @@
+"""Command-line tools: design, arm analysis, validation, the stack launcher and the demo."""

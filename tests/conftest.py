@@ -1,0 +1,47 @@
+"""Fixtures of the system tests: each test's ROS graph on a domain of its own, DDS on loopback."""
+
+from __future__ import annotations
+
+import os
+from collections.abc import Iterator
+from pathlib import Path
+
+import pytest
+
+os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
+os.environ.setdefault("RMW_IMPLEMENTATION", "rmw_fastrtps_cpp")
+
+from rdja_testing import Graph, Probe, domain_lease  # noqa: E402
+
+
+@pytest.fixture
+def ros_domain() -> Iterator[int]:
+    """A ROS_DOMAIN_ID no other test graph on this machine holds."""
+    with domain_lease() as domain:
+        yield domain
+
+
+@pytest.fixture
+def graph(ros_domain: int, tmp_path: Path, request: pytest.FixtureRequest) -> Iterator[Graph]:
+    """Node processes started by the test; stopped with SIGINT at the end, logs printed on failure."""
+    g = Graph(ros_domain, tmp_path)
+    yield g
+    g.stop()
+    rep = getattr(request.node, "rep_call", None)
+    if rep is not None and rep.failed:
+        print(g.dump_logs())
+
+
+@pytest.fixture
+def probe(ros_domain: int) -> Iterator[Probe]:
+    """A test-side rclpy node on the graph's domain."""
+    p = Probe(ros_domain)
+    yield p
+    p.close()
+
+
+@pytest.hookimpl(wrapper=True, tryfirst=True)
+def pytest_runtest_makereport(item: pytest.Item, call: pytest.CallInfo[None]):  # type: ignore[no-untyped-def]
+    rep = yield
+    setattr(item, f"rep_{rep.when}", rep)
+    return rep
