@@ -38,7 +38,7 @@ $(VENV)/.installed: requirements.txt constraints.txt $(SETUPS)
 	@touch $@
 
 install/.built: $(VENV)/.installed $(SRC)
-	@source $(VENV)/bin/activate && colcon --log-base build/log build --base-paths src --build-base build --install-base install \
+	@source $(VENV)/bin/activate && colcon --log-base build/log build --symlink-install --base-paths src --build-base build --install-base install \
 	  --event-handlers console_cohesion- console_stderr- summary+ status- \
 	  || { echo "error: colcon build failed (logs in build/log)." >&2; exit 1; }
 	@touch $@
