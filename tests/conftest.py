@@ -11,7 +11,7 @@ import pytest
 os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
 os.environ.setdefault("RMW_IMPLEMENTATION", "rmw_fastrtps_cpp")
 
-from rdja_testing import Graph, Probe, domain_lease  # noqa: E402
+from rdja_testing import Graph, Probe, domain_lease
 
 
 @pytest.fixture

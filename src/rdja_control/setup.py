@@ -18,7 +18,11 @@ setup(
     zip_safe=False,
     maintainer='rdja maintainers',
     maintainer_email='maintainers@rdja-robotics.org',
-    description='The RDJ-DA and 1m2b models as a ROS-free library; the spring-deflection estimator, impedance controller and 1m2b arm controller nodes; the design, arm-analysis, validation and stack tools.',
+    description=(
+        'The RDJ-DA and 1m2b models as a ROS-free library; the spring-deflection estimator, '
+        'impedance controller and 1m2b arm controller nodes; the design, arm-analysis, validation '
+        'and stack tools.'
+    ),
     license='Apache-2.0',
     entry_points={
         'console_scripts': [

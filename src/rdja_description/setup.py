@@ -19,7 +19,10 @@ setup(
     zip_safe=False,
     maintainer='rdja maintainers',
     maintainer_email='maintainers@rdja-robotics.org',
-    description='URDF models of the RDJ-DA joint bench and the two-link 1m2b arm, the nagai2011 and salvucci2013 parameter sets, and their loaders (Pinocchio).',
+    description=(
+        'URDF models of the RDJ-DA joint bench and the two-link 1m2b arm, the nagai2011 and '
+        'salvucci2013 parameter sets, and their loaders (Pinocchio).'
+    ),
     license='Apache-2.0',
     entry_points={
         'console_scripts': [

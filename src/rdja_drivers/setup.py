@@ -18,7 +18,10 @@ setup(
     zip_safe=False,
     maintainer='rdja maintainers',
     maintainer_email='maintainers@rdja-robotics.org',
-    description='The CiA 402 CAN motor driver node over python-can, the simulated drives and plant physics it can host, and bag record/play.',
+    description=(
+        'The CiA 402 CAN motor driver node over python-can, the simulated drives and plant physics '
+        'it can host, and bag record/play.'
+    ),
     license='Apache-2.0',
     entry_points={
         'console_scripts': [

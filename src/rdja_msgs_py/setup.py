@@ -1,4 +1,3 @@
-from glob import glob
 
 from setuptools import find_packages, setup
 
@@ -16,7 +15,10 @@ setup(
     zip_safe=False,
     maintainer='rdja maintainers',
     maintainer_email='maintainers@rdja-robotics.org',
-    description='The rdja topic contract in code: topic and joint names, QoS profiles, message/array conversions and the rosbags typestore.',
+    description=(
+        'The rdja topic contract in code: topic and joint names, QoS profiles, message/array '
+        'conversions and the rosbags typestore.'
+    ),
     license='Apache-2.0',
     entry_points={
         'console_scripts': [

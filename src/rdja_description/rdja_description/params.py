@@ -166,7 +166,7 @@ class MotorModel:
         """Gear stages needed for reductions N (elementwise; N = 1 is a direct drive, no stage)."""
         n = np.asarray(N, dtype=float)
         if not np.all(np.isfinite(n) & (n >= 1.0)):
-            raise ValueError(f"gear ratio N must be finite and >= 1, got {N}")
+            raise ValueError(f"gear ratio N must be finite and >= 1, got {N!r}")
         raw = np.ceil(np.log(n) / math.log(self.stage_ratio_max) - 1e-9)
         return np.where(n > 1.0, np.maximum(raw, 1.0), 0.0).astype(np.int64)
 
@@ -253,7 +253,7 @@ class RdjaParams:
         return self.M_A02 + float(self.motor2.reflected_inertia(self.N2))
 
     def with_design(self, *, alpha: float | None = None, N1: float | None = None,
-                    N2: float | None = None, springs: SpringPack | None | Literal["keep"] = "keep"
+                    N2: float | None = None, springs: SpringPack | Literal["keep"] | None = "keep"
                     ) -> RdjaParams:
         """A copy with another design (alpha, N1, N2) or spring pack; the bench bodies stay."""
         new = replace(

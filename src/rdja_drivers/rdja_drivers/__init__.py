@@ -1,1 +1,3 @@
-"""The CiA 402 CAN motor driver node over python-can, the simulated drives and plant physics it can host, and bag record/play."""
+"""The CiA 402 CAN motor driver node over python-can, the simulated drives and plant physics it can
+host, and bag record/play.
+"""

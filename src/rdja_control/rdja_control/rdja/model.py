@@ -10,6 +10,7 @@ from dataclasses import dataclass
 
 import numpy as np
 import numpy.typing as npt
+
 from rdja_description.params import RdjaParams
 
 __all__ = ["RdjaModel", "actuator_inertia", "output_inertia"]
