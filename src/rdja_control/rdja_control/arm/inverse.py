@@ -1,0 +1,66 @@
+"""Motor set-points for a desired equilibrium and stiffness level (the arm controller's inverse problem).
+
+At the equilibrium theta the joint torque is zero with each antagonistic spring at the co-contraction
+force f_cc and the SEA relaxed (f_alpha = 0). The elongations are then fixed, dl = (0, dl_cc, dl_cc) for
+1m2b and dl = dl_cc for every 4m spring, with dl_cc the rising-branch elongation at f_cc; the motors
+follow from dl = r_m m + D theta (:mod:`rdja_control.arm.torque`): m = (dl − D theta) / r_m.
+
+Equilibrium and stiffness level are set independently: theta moves the motors together, f_cc pulls
+both springs of each pair equally and leaves the equilibrium where it is ([1m2b] section V).
+"""
+
+from __future__ import annotations
+
+from typing import Literal
+
+import numpy as np
+import numpy.typing as npt
+
+from rdja_control.arm.inputs import co_contraction, vector
+from rdja_control.arm.kinematics import DEFAULT_SINGULARITY_MARGIN, inverse_kinematics
+from rdja_control.arm.springs import quadratic_elongation
+from rdja_control.arm.torque import spring_jacobian_1m2b, spring_jacobian_4m
+from rdja_description.params import ArmParams
+
+__all__ = ["equilibrium_setpoints", "motor_angles_1m2b", "motor_angles_4m"]
+
+Vec = npt.NDArray[np.float64]
+
+
+def _cc_elongation(p: ArmParams, f_cc: float) -> float:
+    """dl_cc, m: the elongation of a quadratic spring at the co-contraction force (validated)."""
+    return float(quadratic_elongation(p, co_contraction(p, f_cc)))
+
+
+def motor_angles_1m2b(p: ArmParams, theta: npt.ArrayLike, f_cc: float) -> Vec:
+    """Motor angles (alpha1, phi12, epsilon12), rad, with zero joint torque at theta and f_cc in the pair.
+
+    ValueError for a non-finite theta or f_cc outside [f_cc_min, f_cc_max].
+    """
+    th = vector(theta, 2, "theta")
+    dl_cc = _cc_elongation(p, f_cc)
+    dl = np.array([0.0, dl_cc, dl_cc])
+    return (dl - spring_jacobian_1m2b(p) @ th) / p.r_m
+
+
+def motor_angles_4m(p: ArmParams, theta: npt.ArrayLike, f_cc: float) -> Vec:
+    """Motor angles (phi1, epsilon1, phi2, epsilon2), rad, with zero joint torque at theta, f_cc in each pair.
+
+    ValueError for a non-finite theta or f_cc outside [f_cc_min, f_cc_max].
+    """
+    th = vector(theta, 2, "theta")
+    dl = np.full(4, _cc_elongation(p, f_cc))
+    return (dl - spring_jacobian_4m(p) @ th) / p.r_m
+
+
+def equilibrium_setpoints(p: ArmParams, xy: npt.ArrayLike, f_cc: float,
+                          elbow: Literal["positive", "negative"] = "positive",
+                          margin: float = DEFAULT_SINGULARITY_MARGIN) -> tuple[Vec, Vec]:
+    """(theta (2,), motors (3,)) of the 1m2b arm: equilibrium at the end-effector point xy (m), f_cc (N).
+
+    Raises :class:`~rdja_control.arm.kinematics.UnreachableError` for an unreachable or near-singular
+    target and ValueError for f_cc outside [f_cc_min, f_cc_max]; nothing is computed then.
+    """
+    co_contraction(p, f_cc)
+    theta = inverse_kinematics(p, xy, elbow=elbow, margin=margin)
+    return theta, motor_angles_1m2b(p, theta, f_cc)
