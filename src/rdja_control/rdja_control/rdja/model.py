@@ -13,7 +13,7 @@ import numpy.typing as npt
 
 from rdja_description.params import RdjaParams
 
-__all__ = ["RdjaModel", "actuator_inertia", "output_inertia"]
+__all__ = ["RdjaModel", "actuator_inertia", "normalized_inertia", "output_inertia"]
 
 Vec = npt.NDArray[np.float64]
 
@@ -26,6 +26,16 @@ def actuator_inertia(M_A1: float, M_A2: float, J: Vec, J_I: Vec, M_J0: float, M_
 def output_inertia(M_A: Vec, J: Vec) -> float:
     """M = (J M_A⁻¹ Jᵀ)⁻¹, kg m^2 (eq. 15)."""
     return float(1.0 / (J @ np.linalg.solve(M_A, J)))
+
+
+def normalized_inertia(alpha: npt.ArrayLike, beta: npt.ArrayLike, gamma: npt.ArrayLike,
+                       rho: npt.ArrayLike) -> Vec:
+    """M̄ = M / M_J0 = 1 + rho gamma / (beta² ((1 - alpha)² gamma + alpha²)) with M_I0 neglected (eq. 7).
+
+    gamma = M_A2 / M_A1 (eq. 6), rho = M_A1 / M_J0; elementwise over arrays (Fig. 3 uses beta = rho = 1).
+    """
+    a, b, g, r = (np.asarray(x, dtype=float) for x in (alpha, beta, gamma, rho))
+    return np.asarray(1.0 + r * g / (b * b * ((1.0 - a) ** 2 * g + a * a)))
 
 
 @dataclass(frozen=True)
