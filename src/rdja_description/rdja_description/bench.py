@@ -91,6 +91,10 @@ def read_rdja_bench(urdf: Path) -> BenchInfo:
     for name in (*ACTUATOR_JOINTS, OUTPUT_JOINT, PULLEY_I_JOINT):
         if name not in inertias:
             raise ValueError(f"no joint named {name!r}")
+        if not np.isfinite(inertias[name]) or inertias[name] < 0.0:
+            raise ValueError(f"joint {name!r}: inertia about its axis must be finite and >= 0, got {inertias[name]}")
+    if inertias[OUTPUT_JOINT] <= 0.0:
+        raise ValueError(f"joint {OUTPUT_JOINT!r}: the output link inertia M_J0 must be > 0")
     root = ET.parse(urdf).getroot()
     reductions: dict[str, float] = {}
     ratios: dict[str, float] = {}
