@@ -1,0 +1,327 @@
+"""``rdja-bag record``: topics of a running graph into a rosbag2 bag, with the controller parameters.
+
+The recorder is an rclpy node (``rdja_bag_recorder`` in the joint's namespace, so relative topic names
+resolve as the joint's nodes resolve them). It subscribes with raw subscriptions, so the bag holds the
+CDR bytes exactly as the publishers' rclpy serialised them, each stamped with its receive time
+(the middleware's, or the node clock's with ``--use-sim-time``). Topics are subscribed when they appear
+(checked every 0.1 s), with the QoS their publishers offer (reliable unless a publisher is best
+effort, transient local if all publishers are), and the offered profiles go into the bag.
+
+Every parameter of the ``--params-from`` nodes is read with rclpy's AsyncParameterClient: before
+recording starts for nodes named on the command line (one that does not answer is an error), just
+after it started for the default ``impedance_controller`` (skipped with a warning when it does not
+run). Their changes on ``/parameter_events`` during the recording are kept too. Both
+go into the bag's metadata (see :mod:`rdja_control.validation.bagdata`). Recording stops on SIGINT or
+SIGTERM or after ``--duration`` seconds; the messages already received are written and the bag is
+always closed, so it stays readable.
+"""
+
+from __future__ import annotations
+
+import array
+import math
+import signal
+import sys
+import time
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from datetime import datetime
+from functools import partial
+from pathlib import Path
+from typing import Any
+
+import rclpy
+from diagnostic_msgs.msg import DiagnosticArray
+from rcl_interfaces.msg import ParameterEvent
+from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.node import Node
+from rclpy.parameter import Parameter, parameter_value_to_python
+from rclpy.parameter_client import AsyncParameterClient
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy, qos_profile_parameter_events
+from rclpy.signals import SignalHandlerOptions
+
+from rdja_control.validation.bagdata import BagError, ParameterChange, encode_parameters
+from rdja_drivers.bag_io import BagWriter, message_class
+from rdja_msgs_py.conversions import diagnostic_array, diagnostic_status
+from rdja_msgs_py.names import DIAGNOSTICS, RDJA
+from rdja_msgs_py.qos import DIAGNOSTICS as DIAGNOSTICS_QOS
+
+__all__ = ["DEFAULT_PARAMS_FROM", "DEFAULT_TOPICS", "BagRecorder", "RecordOptions", "record"]
+
+#: Topics recorded when none are named: every topic of the RDJ-DA joint (relative names).
+DEFAULT_TOPICS: tuple[str, ...] = tuple(
+    getattr(RDJA, f) for f in ("actuator_states", "actuator_commands", "joint_states", "external_wrench",
+                               "reference", "sim_external_wrench", "sim_ground_truth"))
+#: The node whose parameters are recorded when none is named (skipped with a warning if not running).
+DEFAULT_PARAMS_FROM = "impedance_controller"
+_IGNORED = ("/rosout", "/parameter_events")
+_DEPTH = 1000  # subscription history: a busy recorder catches up instead of dropping
+
+
+@dataclass(frozen=True)
+class RecordOptions:
+    """What ``rdja-bag record`` records (see the command's help)."""
+
+    output: Path
+    topics: tuple[str, ...] = ()
+    all_topics: bool = False
+    namespace: str = "/"
+    params_from: tuple[str, ...] = ()
+    params_explicit: bool = False
+    params_timeout: float = 10.0
+    duration: float | None = None
+    use_sim_time: bool = False
+
+
+@dataclass
+class _Recorded:
+    """Parameters read at the start and their changes."""
+
+    nodes: dict[str, dict[str, Any]] = field(default_factory=dict)
+    changes: list[ParameterChange] = field(default_factory=list)
+
+
+def _jsonable(value: Any) -> Any:
+    if isinstance(value, array.array | tuple | list):
+        return [_jsonable(v) for v in value]
+    if isinstance(value, bytes):
+        return list(value)
+    if isinstance(value, float) and not math.isfinite(value):
+        return repr(value)
+    return value
+
+
+def _qualified(namespace: str, node: str) -> str:
+    if node.startswith("/"):
+        return node
+    ns = "/" + namespace.strip("/")
+    return f"{ns.rstrip('/')}/{node}"
+
+
+def _subscription_qos(offered: Sequence[Any]) -> QoSProfile:
+    best_effort = any(p.reliability == ReliabilityPolicy.BEST_EFFORT for p in offered)
+    latched = bool(offered) and all(p.durability == DurabilityPolicy.TRANSIENT_LOCAL for p in offered)
+    return QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=_DEPTH,
+                      reliability=ReliabilityPolicy.BEST_EFFORT if best_effort else ReliabilityPolicy.RELIABLE,
+                      durability=DurabilityPolicy.TRANSIENT_LOCAL if latched else DurabilityPolicy.VOLATILE)
+
+
+class _StopError(Exception):
+    """SIGINT or SIGTERM arrived while waiting for a node."""
+
+
+class BagRecorder(Node):
+    """Subscribes to the wanted topics as they appear and writes their raw messages to a bag."""
+
+    def __init__(self, options: RecordOptions) -> None:
+        super().__init__("rdja_bag_recorder", namespace="/" + options.namespace.strip("/"),
+                         parameter_overrides=[Parameter("use_sim_time", value=options.use_sim_time)])
+        self.options = options
+        self.wanted = {self.resolve_topic_name(t) for t in options.topics}
+        self.writer: BagWriter | None = None
+        self.recorded = _Recorded()
+        self._connections: dict[str, Any] = {}
+        self._skipped: set[str] = set()
+        self._watched: set[str] = set()
+        self._events: Any = None
+        self.counts: dict[str, int] = {}
+        self.stopping = False  # set by SIGINT / SIGTERM
+        self._diagnostics: Any = None
+
+    # ----------------------------------------------------------------------------------- parameters
+    def _call(self, executor: SingleThreadedExecutor, request: Any, deadline: float) -> Any:
+        """The result of a service call, sent again every 0.5 s until ``deadline`` (a request sent while
+        the service's endpoints are still matching can be lost)."""
+        while True:
+            future = request()
+            retry = time.monotonic() + 0.5
+            while not future.done() and time.monotonic() < min(retry, deadline) and not self.stopping:
+                executor.spin_once(timeout_sec=0.05)
+            if future.done():
+                return future.result()
+            future.cancel()
+            if self.stopping:
+                raise _StopError
+            if time.monotonic() >= deadline:
+                raise TimeoutError
+
+    def read_parameters(self, executor: SingleThreadedExecutor, nodes: Sequence[str], required: bool,
+                        until: float | None = None) -> None:
+        """Every parameter of ``nodes``, spinning ``executor`` meanwhile (so a recording goes on). A node
+        that does not answer within ``params_timeout`` (or by ``until``, monotonic s) is an error if
+        ``required``, else a warning."""
+        timeout = self.options.params_timeout
+        for name in nodes:
+            fqn = _qualified(self.get_namespace(), name)
+            self._watched.add(fqn)  # changes announced from now on are kept
+            if self._events is None:
+                self._events = self.create_subscription(ParameterEvent, "/parameter_events",
+                                                        self._on_parameter_event, qos_profile_parameter_events)
+            client = AsyncParameterClient(self, fqn)
+            deadline = time.monotonic() + timeout
+            if until is not None:
+                deadline = min(deadline, until)
+            try:
+                while not client.services_are_ready():
+                    if self.stopping:
+                        raise _StopError
+                    if time.monotonic() >= deadline:
+                        raise TimeoutError
+                    executor.spin_once(timeout_sec=0.05)
+                names = list(self._call(executor, client.list_parameters, deadline).result.names)
+                values = self._call(executor, partial(client.get_parameters, names), deadline).values
+            except TimeoutError:
+                self._watched.discard(fqn)
+                if required:
+                    raise BagError(f"node {fqn} did not answer its parameter services within {timeout:g} s") from None
+                print(f"rdja-bag: {fqn} is not running: its parameters are not recorded", file=sys.stderr)
+                continue
+            self.recorded.nodes[fqn] = {n: _jsonable(parameter_value_to_python(v))
+                                        for n, v in zip(names, values, strict=True)}
+            print(f"rdja-bag: recorded the {len(names)} parameters of {fqn}", file=sys.stderr)
+
+    def _on_parameter_event(self, event: ParameterEvent) -> None:
+        if event.node not in self._watched:
+            return
+        t = self.get_clock().now().nanoseconds
+        for p in list(event.new_parameters) + list(event.changed_parameters):
+            self.recorded.changes.append(
+                ParameterChange(t, event.node, p.name, _jsonable(parameter_value_to_python(p.value))))
+
+    # ------------------------------------------------------------------------------------- topics
+    def start(self, writer: BagWriter) -> None:
+        """Begin recording into ``writer``: discover topics now and every 0.1 s; report on /diagnostics."""
+        self.writer = writer
+        self._discover()
+        self.create_timer(0.1, self._discover)
+        self._diagnostics = self.create_publisher(DiagnosticArray, DIAGNOSTICS, DIAGNOSTICS_QOS)
+        self.create_timer(1.0, self._publish_diagnostics)
+
+    def _publish_diagnostics(self) -> None:
+        if self.writer is None:
+            return
+        missing = self.missing()
+        level = "warn" if missing else "ok"
+        message = f"recording {self.writer.count} messages on {len(self._connections)} topics" + (
+            f"; not yet published: {', '.join(missing)}" if missing else "")
+        status = diagnostic_status(self.get_fully_qualified_name(), str(self.writer.path), level, message,
+                                   {"bag": self.writer.path, "messages": self.writer.count, **self.counts})
+        self._diagnostics.publish(diagnostic_array(self.get_clock().now().to_msg(), [status]))
+
+    def _discover(self) -> None:
+        if self.writer is None:
+            return
+        for name, types in self.get_topic_names_and_types():
+            if name in self._connections or name in self._skipped:
+                continue
+            if not (name in self.wanted or (self.options.all_topics and name not in _IGNORED)):
+                continue
+            if len(types) != 1:
+                print(f"rdja-bag: {name} has several types ({', '.join(types)}): not recorded", file=sys.stderr)
+                self._skipped.add(name)
+                continue
+            offered = [info.qos_profile for info in self.get_publishers_info_by_topic(name)]
+            if not offered:
+                continue  # only subscribers so far: wait for a publisher to learn the offered QoS
+            try:
+                cls = message_class(types[0])
+                conn = self.writer.add_topic(name, types[0], offered)
+            except BagError as exc:
+                print(f"rdja-bag: {name} not recorded: {exc}", file=sys.stderr)
+                self._skipped.add(name)
+                continue
+            self._connections[name] = conn
+            self.counts[name] = 0
+            self.create_subscription(cls, name, partial(self._on_message, name, conn), _subscription_qos(offered),
+                                     raw=True)
+            print(f"rdja-bag: recording {name} ({types[0]})", file=sys.stderr)
+
+    def _on_message(self, topic: str, conn: Any, data: bytes, info: dict[str, Any]) -> None:
+        if self.writer is None:
+            return
+        t = 0 if self.options.use_sim_time else int(info.get("received_timestamp") or 0)
+        if t <= 0:
+            t = self.get_clock().now().nanoseconds
+        self.writer.write(conn, t, data)
+        self.counts[topic] += 1
+
+    def missing(self) -> list[str]:
+        """Named topics never seen."""
+        return sorted(self.wanted - set(self._connections) - self._skipped)
+
+
+def default_output() -> Path:
+    """``rosbag2_YYYY_MM_DD-HH_MM_SS`` in the working directory, as rosbag2 names its bags."""
+    return Path(datetime.now().strftime("rosbag2_%Y_%m_%d-%H_%M_%S"))
+
+
+def _drain(executor: SingleThreadedExecutor, writer: BagWriter, limit: float = 1.0) -> None:
+    """Write what the middleware has already received: spin until a pass brings nothing new."""
+    deadline = time.monotonic() + limit
+    while time.monotonic() < deadline:
+        before = writer.count
+        for _ in range(50):
+            executor.spin_once(timeout_sec=0.01)
+        if writer.count == before:
+            return
+
+
+def record(options: RecordOptions, ros_args: Sequence[str] = ()) -> int:
+    """Record until SIGINT, SIGTERM or ``options.duration``; 0 on success.
+
+    The signals only set a flag (rclpy's own handlers are off), so no message is cut in half: the loop
+    stops, the messages already received are written, and the bag is closed."""
+    if options.duration is not None and not (math.isfinite(options.duration) and options.duration > 0.0):
+        raise BagError(f"--duration must be finite and > 0 s, got {options.duration}")
+    if not (math.isfinite(options.params_timeout) and options.params_timeout > 0.0):
+        raise BagError(f"--params-timeout must be finite and > 0 s, got {options.params_timeout}")
+    if options.output.exists():
+        raise BagError(f"{options.output} exists already; rosbag2 bags are never overwritten")
+
+    rclpy.init(args=["rdja-bag", *ros_args], signal_handler_options=SignalHandlerOptions.NO)
+    node: BagRecorder | None = None
+    writer: BagWriter | None = None
+    executor: SingleThreadedExecutor | None = None
+
+    def on_signal(signum: int, frame: Any) -> None:
+        if node is not None:
+            node.stopping = True
+
+    previous = {sig: signal.signal(sig, on_signal) for sig in (signal.SIGINT, signal.SIGTERM)}
+    try:
+        node = BagRecorder(options)
+        executor = SingleThreadedExecutor()
+        executor.add_node(node)
+        if options.params_explicit:  # named nodes must answer before anything is recorded
+            node.read_parameters(executor, options.params_from, required=True)
+        writer = BagWriter(options.output)
+        writer.open()
+        print(f"rdja-bag: recording to {options.output} (Ctrl-C to stop)", file=sys.stderr)
+        node.start(writer)
+        deadline = None if options.duration is None else time.monotonic() + options.duration
+        if not options.params_explicit:  # the default controller, if it runs: read while recording
+            node.read_parameters(executor, options.params_from, required=False, until=deadline)
+        while rclpy.ok() and not node.stopping:
+            if deadline is not None and time.monotonic() >= deadline:
+                break
+            executor.spin_once(timeout_sec=0.05)
+    except (_StopError, ExternalShutdownException):
+        pass
+    finally:
+        for sig, handler in previous.items():
+            signal.signal(sig, handler)
+        if writer is not None and node is not None and executor is not None:
+            node.stopping = False
+            _drain(executor, writer)
+            writer.set_custom_data(encode_parameters(
+                node.recorded.nodes, node.recorded.changes,
+                recorded_by="rdja-bag record " + ("--all" if options.all_topics else " ".join(options.topics))))
+            writer.close()
+            counts = ", ".join(f"{t}: {n}" for t, n in sorted(node.counts.items())) or "no topics"
+            print(f"rdja-bag: wrote {options.output}: {writer.count} messages ({counts})", file=sys.stderr)
+            for t in node.missing():
+                print(f"rdja-bag: {t} was never published: not in the bag", file=sys.stderr)
+        if node is not None:
+            node.destroy_node()
+        rclpy.try_shutdown()
+    return 0
