@@ -1,0 +1,76 @@
+# Hardware file of the 1m2b two-link arm (Salvucci and Koseki): three CiA 402 drives in cyclic
+# synchronous position on one 1 Mbit/s CAN bus, plus two joint encoders read through the drives'
+# additional position input (0x60E4). The motor torque limit (10 N m) comes from the parameter set; the
+# paper's motors turn the pulleys r_m directly (the motor angles alpha1, phi12, epsilon12 are pulley
+# angles), so the gear ratio is 1. SI units; values the paper does not give are marked "assumption".
+name: salvucci2013
+mechanism: arm
+parameter_set: salvucci2013
+mode: csp                    # 0x6060 = 8: the arm controller commands motor angles
+
+rpdo_timeout: 0.25           # s, RPDO deadline monitoring (see nagai2011.yaml)
+
+motor:                       # assumption: the paper gives only the 10 N m torque limit
+  speed_max: 20.0            # rad/s at the pulley (2 m/s of cable on r_m = 0.1 m)
+  power_max: 200.0           # W (10 N m at 20 rad/s)
+
+# PDO mapping, sized for a 1 ms SYNC on 1 Mbit/s (worst-case bit stuffing, 11-bit ids):
+#   SYNC 55 + 3 x RPDO1 (4 bytes) 95 + 3 x TPDO1 (8 bytes) 135 = 745 bit per cycle, plus the event-driven
+#   TPDO2 of mono and flexor (4 bytes, 95 bit) every 10 ms: 764 bit/ms = 76.4 % of the bus.
+# mono's and flexor's TPDO1 carry the motor position and the joint encoder (8 bytes); their statusword
+# and torque go in TPDO2, sent on a change of the statusword and every 10 ms. The extensor has no joint
+# encoder, so its TPDO1 holds position, torque and statusword.
+drives:
+  mono:
+    node_id: 1
+    counts_per_rev: 65536    # assumption: 16-bit absolute encoder on the motor
+    rated_torque: 5.0        # N m, 0x6076 (assumption: half the limit, 0x6072 = 2000 thousandths)
+    direction: 1
+    zero_offset: 0
+    rpdo1: [target_position]
+    tpdo1: [position_actual, additional_position]
+    tpdo2: [statusword, torque_actual]
+    tpdo2_event_timer: 0.01  # s
+  flexor:
+    node_id: 2
+    counts_per_rev: 65536
+    rated_torque: 5.0
+    direction: 1
+    zero_offset: 0
+    rpdo1: [target_position]
+    tpdo1: [position_actual, additional_position]
+    tpdo2: [statusword, torque_actual]
+    tpdo2_event_timer: 0.01
+  extensor:
+    node_id: 3
+    counts_per_rev: 65536
+    rated_torque: 5.0
+    direction: 1
+    zero_offset: 0
+    rpdo1: [target_position]
+    tpdo1: [position_actual, torque_actual, statusword]
+
+joint_encoders:              # assumption: 19-bit absolute encoders on the joints
+  joint1:
+    drive: mono
+    counts_per_rev: 524288
+    direction: 1
+    zero_offset: 0
+  joint2:
+    drive: flexor
+    counts_per_rev: 524288
+    direction: 1
+    zero_offset: 0
+
+sim:
+  # Assumptions (the paper gives no motor dynamics): a geared motor of 2e-3 kg m^2 at the pulley and the
+  # drives' position loop at about 50 Hz (kp = J w^2, kd = 2 zeta J w with zeta = 0.7, integral corner
+  # 10 rad/s); light viscous friction in motors and joints.
+  motor_inertia: 2.0e-3      # kg m^2
+  motor_damping: 1.0e-3      # N m s/rad
+  kp: 200.0                  # N m/rad
+  ki: 2000.0                 # N m/(rad s)
+  kd: 0.9                    # N m s/rad
+  joint_damping: 0.5         # N m s/rad
+  theta0: [0.0, 1.5707963267948966]   # rad: upper arm along x, elbow at 90 deg
+  f_cc0: 5.0                 # N: the initial motor angles hold the minimum co-contraction at theta0

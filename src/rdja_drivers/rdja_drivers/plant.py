@@ -1,0 +1,318 @@
+"""Plant physics behind the simulated drives: the RDJ-DA joint and the 1m2b two-link arm.
+
+Both plants are driven at the motor shafts (what a drive sees): ``step(h, tau_m)`` applies motor torques
+tau_m (N m) for ``h`` seconds (at most :data:`MAX_SUBSTEP` = 0.1 ms), ``motor_angles()`` /
+``motor_velocities()`` (or both as Python lists, ``shaft_state()``, on the 10 kHz path) are the shaft
+angles (rad) and speeds (rad/s) the drives' encoders read. A shaft turns ``direction * N`` times the
+actuator it drives.
+
+* :class:`RdjaPlant`: eq. 40-41 (M_A, J, the springs K_r about pulley A2, the external torque tau_E at the
+  output through Jᵀ), stepped exactly over each 0.1 ms by the zero-order-hold discretisation of
+  :func:`rdja_control.rdja.dynamics.state_space` (the same equations as
+  :func:`~rdja_control.rdja.dynamics.actuator_acceleration`, which a test checks it against; exact for
+  inputs held over the step and a few µs per step), with motor torques saturated at tau_m_max (eq. 46)
+  and the hard stop at the spring stroke (eq. 44) as inputs held over the step: beyond
+  |q_A2| = stroke a stiff, lightly damped contact (``sim.stop_stiffness``, ``sim.stop_damping`` of the
+  hardware file) pushes back, so the energy the stop takes is its damping's, not a clamp's.
+  Ground truth (names actuator1, actuator2, output, spring): positions q_A1, q_A2, q = J q_A, the spring
+  deflection q_A2e (the spring zero is q_A2 = 0); velocities alike; efforts the applied motor torques on
+  the actuator side (N tau_m), the external torque tau_E at the output, and the torque the spring pack
+  puts on pulley A2 (-K_r q_A2e plus the hard-stop contact).
+* :class:`ArmPlant`: the two links through Pinocchio (``ArmModel.forward_dynamics``) under the spring
+  joint torques of [1m2b] eq. 19, Jᵀ F of the external end-effector force and viscous joint friction;
+  each motor J_m m'' = tau_m - r_m f - b_m m' (the springs' pull on the motors). The spring forces f
+  give both the joint torques T = -Dᵀ f (``joint_torque_1m2b``) and the motor loads r_m f
+  (``motor_loads_1m2b``), with D of ``spring_jacobian_1m2b`` (see :class:`ArmPlant` for how f is
+  evaluated; a test checks both against those functions); a motor whose
+  drive is off is held by its brake (``held``). The paper gives no motor dynamics: inertia, friction and
+  the drives' servo gains are assumptions of the hardware file.
+  Ground truth (names joint1, joint2, mono, flexor, extensor): theta and the motor angles alpha1, phi12,
+  epsilon12; velocities; efforts the spring joint torques T (N m) and the applied motor torques (N m).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from typing import Protocol
+
+import numpy as np
+import numpy.typing as npt
+
+from rdja_control.arm.inverse import motor_angles_1m2b
+from rdja_control.arm.kinematics import jacobian
+from rdja_control.arm.torque import (
+    joint_torque_1m2b,
+    spring_forces_1m2b,
+    spring_jacobian_1m2b,
+    spring_rates_1m2b,
+)
+from rdja_control.rdja.dynamics import discretize, state_space
+from rdja_control.rdja.model import RdjaModel
+from rdja_description.arm import ArmModel
+from rdja_description.params import ArmParams, RdjaParams, _read_yaml, config_path, urdf_path
+from rdja_drivers.hardware import ArmSimSpec, HardwareSpec, RdjaSimSpec
+from rdja_msgs_py.names import ARM_ACTUATORS, ARM_JOINTS, RDJA_ACTUATORS
+
+__all__ = ["MAX_SUBSTEP", "ArmPlant", "Plant", "RdjaPlant", "make_plant"]
+
+Vec = npt.NDArray[np.float64]
+
+#: Longest integration step, s.
+MAX_SUBSTEP = 1e-4
+
+
+class Plant(Protocol):
+    """What the simulated drives need of a plant."""
+
+    t: float
+    ground_truth_names: tuple[str, ...]
+
+    def motor_angles(self) -> Vec: ...
+    def motor_velocities(self) -> Vec: ...
+    def at_rest(self) -> bool: ...
+    def shaft_state(self) -> tuple[list[float], list[float]]: ...
+    def joint_angles(self) -> Vec: ...
+    def set_external(self, force: Vec, torque: Vec) -> None: ...
+    def step(self, h: float, tau_m: Sequence[float], held: Sequence[bool] | None = None) -> None: ...
+    def ground_truth(self) -> tuple[Vec, Vec, Vec]: ...
+
+
+def _directions(directions: Sequence[int], n: int) -> Vec:
+    d = np.asarray(directions, dtype=float)
+    if d.shape != (n,) or not np.all(np.abs(d) == 1.0):
+        raise ValueError(f"directions must be {n} values of +1 or -1, got {list(directions)}")
+    return d
+
+
+class RdjaPlant:
+    """The RDJ-DA joint (eq. 40-41) with the spring hard stop and motor saturation."""
+
+    ground_truth_names = (*RDJA_ACTUATORS, "output", "spring")
+
+    def __init__(self, model: RdjaModel, directions: Sequence[int], sim: RdjaSimSpec) -> None:
+        self.model = model
+        self.N = np.asarray(model.N, dtype=float)
+        self.dir = _directions(directions, 2)
+        self.gear = self.dir * self.N            # shaft angle per actuator angle
+        self.tau_m_max = np.asarray(model.tau_m_max, dtype=float)
+        self.stop_stiffness = sim.stop_stiffness
+        self.stop_damping = sim.stop_damping
+        self.x = np.zeros(4)                     # [q_A1, q_A2e, q_A1', q_A2'] (the spring zero is q_A2 = 0)
+        self.t = 0.0
+        self.tau_Am = np.zeros(2)                # applied actuator-side motor torques, N m
+        self.tau_E = 0.0                         # external torque at the output, N m
+        self._A, self._B = state_space(model)
+        self._zoh: dict[float, Vec] = {}
+        self._g1, self._g2 = (float(g) for g in self.gear)
+        self._m1, self._m2 = (float(m) for m in self.tau_m_max)
+
+    @property
+    def q(self) -> Vec:
+        """q_A, rad."""
+        return self.x[:2]
+
+    @property
+    def v(self) -> Vec:
+        """q_A', rad/s."""
+        return self.x[2:]
+
+    def motor_angles(self) -> Vec:
+        return self.gear * self.x[:2]
+
+    def motor_velocities(self) -> Vec:
+        return self.gear * self.x[2:]
+
+    def at_rest(self) -> bool:
+        """Whether, without motor torque, the joint stays as it is (still, spring relaxed, no external torque)."""
+        return self.tau_E == 0.0 and bool(np.all(np.abs(self.x[1:]) < 1e-12))
+
+    def shaft_state(self) -> tuple[list[float], list[float]]:
+        q1, q2, v1, v2 = self.x.tolist()
+        return [self._g1 * q1, self._g2 * q2], [self._g1 * v1, self._g2 * v2]
+
+    def _discrete(self, h: float) -> Vec:
+        """[Phi Gamma] of the ZOH step h (4 x 7), cached."""
+        zoh = self._zoh.get(h)
+        if zoh is None:
+            if len(self._zoh) > 64:
+                self._zoh.clear()
+            Phi, Gamma = discretize(self._A, self._B, h)
+            zoh = self._zoh[h] = np.hstack([Phi, Gamma])
+        return zoh
+
+    def joint_angles(self) -> Vec:
+        return np.empty(0)
+
+    def set_external(self, force: Vec, torque: Vec) -> None:
+        """External wrench on the output link: its torque about z is tau_E, N m."""
+        tau = float(torque[2])
+        if not math.isfinite(tau):
+            raise ValueError(f"external torque must be finite, got {tau}")
+        self.tau_E = tau
+
+    def stop_torque(self) -> float:
+        """Torque of the hard stop on pulley A2, N m (zero inside the stroke; it only ever pushes back)."""
+        stroke = self.model.stroke
+        q2, v2 = float(self.x[1]), float(self.x[3])
+        if q2 > stroke:
+            return min(0.0, -self.stop_stiffness * (q2 - stroke) - self.stop_damping * v2)
+        if q2 < -stroke:
+            return max(0.0, -self.stop_stiffness * (q2 + stroke) - self.stop_damping * v2)
+        return 0.0
+
+    def step(self, h: float, tau_m: Sequence[float], held: Sequence[bool] | None = None) -> None:
+        """Advance ``h`` s (<= MAX_SUBSTEP) under motor-shaft torques tau_m, N m (no brakes: ``held`` unused)."""
+        if not 0.0 < h <= MAX_SUBSTEP * (1.0 + 1e-9):
+            raise ValueError(f"step must be in (0, {MAX_SUBSTEP}] s, got {h}")
+        t1 = self._g1 * min(max(float(tau_m[0]), -self._m1), self._m1)
+        t2 = self._g2 * min(max(float(tau_m[1]), -self._m2), self._m2)
+        self.tau_Am = np.array([t1, t2])
+        x = self.x
+        z = np.array([x[0], x[1], x[2], x[3], t1, t2 + self.stop_torque(), self.tau_E])
+        self.x = self._discrete(h) @ z
+        self.t += h
+
+    def ground_truth(self) -> tuple[Vec, Vec, Vec]:
+        """(position, velocity, effort) in the order of ``ground_truth_names``."""
+        m = self.model
+        x = self.x
+        q_out = float(m.J @ x[:2])
+        v_out = float(m.J @ x[2:])
+        spring = float(m.spring_torque(float(x[1]))) + self.stop_torque()
+        return (np.array([x[0], x[1], q_out, x[1]]),
+                np.array([x[2], x[3], v_out, x[3]]),
+                np.array([self.tau_Am[0], self.tau_Am[1], self.tau_E, spring]))
+
+
+class ArmPlant:
+    """The 1m2b two-link arm: Pinocchio link dynamics, [1m2b] eq. 19 springs, three servo-driven motors.
+
+    State z = (theta1, theta2, alpha1, phi12, epsilon12) with velocities z'. The springs act on z through
+    their elongations dl = Dz z (Dz = [D | r_m I], eq. 13-15) as the generalised forces -Dzᵀ f: the joint
+    torques T = -Dᵀ f of eq. 19 and the reactions -r_m f on the motors. The forces f come from
+    :func:`~rdja_control.arm.torque.spring_forces_1m2b` at an anchor state every ``ANCHOR_STEPS`` steps
+    (0.5 ms) and from its second-order expansion in between, f = f0 + k0 d + c d² with d = dl - dl0,
+    k0 = :func:`~rdja_control.arm.torque.spring_rates_1m2b` at the anchor and c half the derivative of
+    the rates (taken once from the rates themselves). The springs of eq. 16-18 are at most quadratic, so
+    the expansion is exact (a unit test compares it with the full model at every step); it only keeps
+    the 0.1 ms steps affordable in real time.
+    """
+
+    ground_truth_names = (*ARM_JOINTS, *ARM_ACTUATORS)
+    #: Steps between evaluations of the full spring model.
+    ANCHOR_STEPS = 5
+
+    def __init__(self, p: ArmParams, arm: ArmModel, directions: Sequence[int], sim: ArmSimSpec) -> None:
+        self.p = p
+        self.arm = arm
+        self.dir = _directions(directions, 3)
+        self.tau_max = p.tau_motor_max
+        self.J_m = sim.motor_inertia
+        self.b_m = sim.motor_damping
+        self.b_j = sim.joint_damping
+        theta0 = np.array(sim.theta0, dtype=float)
+        self.z = np.concatenate([theta0, np.asarray(motor_angles_1m2b(p, theta0, sim.f_cc0), dtype=float)])
+        self.zd = np.zeros(5)
+        self.t = 0.0
+        self.tau_motor = np.zeros(3)             # applied motor torques in the paper's motor directions
+        self.force = np.zeros(2)                 # external end-effector force (x, y), N
+        self.Dz = np.hstack([spring_jacobian_1m2b(p), p.r_m * np.eye(3)])   # d(dl)/dz
+        self.T = np.asarray(joint_torque_1m2b(p, theta0, self.z[2:]), dtype=float)
+        self._damping = np.array([sim.joint_damping] * 2 + [sim.motor_damping] * 3)
+        self._inv_J_m = 1.0 / sim.motor_inertia
+        self._anchor_left = 0
+        self._z0 = self.z.copy()
+        self._f0 = np.zeros(3)
+        self._k0 = np.zeros(3)
+        # c = (1/2) dk/d(dl): the rates at elongations eps longer (every motor turned by eps / r_m).
+        eps = 1e-4
+        k_lo = np.asarray(spring_rates_1m2b(p, theta0, self.z[2:]), dtype=float)
+        k_hi = np.asarray(spring_rates_1m2b(p, theta0, self.z[2:] + eps / p.r_m), dtype=float)
+        self._c = (k_hi - k_lo) / (2.0 * eps)
+
+    @property
+    def theta(self) -> Vec:
+        return self.z[:2]
+
+    @property
+    def m(self) -> Vec:
+        return self.z[2:]
+
+    def motor_angles(self) -> Vec:
+        return self.dir * self.z[2:]
+
+    def motor_velocities(self) -> Vec:
+        return self.dir * self.zd[2:]
+
+    def shaft_state(self) -> tuple[list[float], list[float]]:
+        return (self.dir * self.z[2:]).tolist(), (self.dir * self.zd[2:]).tolist()
+
+    def at_rest(self) -> bool:
+        """Whether, with the motors braked, the arm stays as it is (still, springs balanced, no force)."""
+        return (not self.force.any() and bool(np.all(np.abs(self.zd) < 1e-12))
+                and bool(np.all(np.abs(self.T) < 1e-9)))
+
+    def joint_angles(self) -> Vec:
+        return self.z[:2].copy()
+
+    def set_external(self, force: Vec, torque: Vec) -> None:
+        """External force (x, y) at the end effector, N (base frame)."""
+        f = np.asarray(force, dtype=float)[:2]
+        if not np.all(np.isfinite(f)):
+            raise ValueError(f"external force must be finite, got {f.tolist()}")
+        self.force = f.copy()
+
+    def spring_forces(self) -> Vec:
+        """Spring forces (f_alpha, f_phi12, f_eps12) at the current state, N (expanded about the anchor)."""
+        if self._anchor_left <= 0:
+            z = self.z
+            self._f0 = np.asarray(spring_forces_1m2b(self.p, z[:2], z[2:]), dtype=float)
+            self._k0 = np.asarray(spring_rates_1m2b(self.p, z[:2], z[2:]), dtype=float)
+            self._z0 = z.copy()
+            self._anchor_left = self.ANCHOR_STEPS
+            return self._f0
+        d = self.Dz @ (self.z - self._z0)
+        return self._f0 + d * (self._k0 + self._c * d)
+
+    def step(self, h: float, tau_m: Sequence[float], held: Sequence[bool] | None = None) -> None:
+        """Advance ``h`` s (<= MAX_SUBSTEP) under motor-shaft torques tau_m, N m; ``held`` motors are braked."""
+        if not 0.0 < h <= MAX_SUBSTEP * (1.0 + 1e-9):
+            raise ValueError(f"step must be in (0, {MAX_SUBSTEP}] s, got {h}")
+        lim = self.tau_max
+        tau = self.dir * np.array([min(max(float(x), -lim), lim) for x in tau_m])
+        f = self.spring_forces()
+        self._anchor_left -= 1
+        zd = self.zd
+        Q = self.Dz.T @ f                    # the springs act with -Q: joint torques T (eq. 19), loads r_m f
+        self.T = -Q[:2]
+        Q += self._damping * zd              # with viscous friction on joints and motors
+        joint = -Q[:2]
+        if self.force[0] != 0.0 or self.force[1] != 0.0:
+            joint = joint + jacobian(self.p, self.z[:2]).T @ self.force
+        acc = np.empty(5)
+        acc[:2] = self.arm.forward_dynamics(self.z[:2], zd[:2], joint)
+        acc[2:] = (tau - Q[2:]) * self._inv_J_m
+        zd += acc * h
+        if held is not None and any(held):
+            brake = np.asarray(held, dtype=bool)
+            zd[2:][brake] = 0.0               # holding brake: the motor stands, the brake takes the spring load
+            tau = np.where(brake, 0.0, tau)
+        self.tau_motor = tau
+        self.z += zd * h
+        self.t += h
+
+    def ground_truth(self) -> tuple[Vec, Vec, Vec]:
+        """(position, velocity, effort) in the order of ``ground_truth_names``."""
+        return self.z.copy(), self.zd.copy(), np.concatenate([self.T, self.tau_motor])
+
+
+def make_plant(hw: HardwareSpec) -> RdjaPlant | ArmPlant:
+    """The plant a hardware file describes, at rest (the arm at ``sim.theta0`` with ``sim.f_cc0``)."""
+    directions = [d.direction for d in hw.drives]
+    if hw.mechanism == "rdja":
+        assert isinstance(hw.params, RdjaParams) and isinstance(hw.sim, RdjaSimSpec)
+        return RdjaPlant(RdjaModel.from_params(hw.params), directions, hw.sim)
+    assert isinstance(hw.params, ArmParams) and isinstance(hw.sim, ArmSimSpec)
+    urdf = urdf_path(str(_read_yaml(config_path(hw.parameter_set))["urdf"]))
+    return ArmPlant(hw.params, ArmModel(urdf), directions, hw.sim)

@@ -1,0 +1,289 @@
+"""The simulated hardware: CiA 402 drive emulators and the plant on a python-can ``virtual`` bus.
+
+:class:`SimulatedHardware` opens its own ``virtual`` Bus on the master's channel (python-can's virtual
+buses connect within one process, so it runs in the driver's process) and serves it from a thread of its
+own: every frame the master sends is answered by the :class:`~rdja_drivers.drive_sim.SimDrive` it is
+addressed to, exactly as drives on a wire would.
+
+Time. In wall-clock mode (the default) the plant follows the frames' timestamps: before a frame is
+handled, the plant is integrated up to the moment it was sent, in steps of at most 0.1 ms, so a SYNC
+samples the state at the SYNC and the set-points latched on it act from then on (zero-order hold).
+Plant steps are a fixed 0.1 ms (the remainder carries over), so the plant's time trails the frames'
+by less than a step; while every drive is off and the plant is at rest, time passes without steps.
+Without frames the plant is brought up to the present every 2 ms, so it keeps
+moving when the master falls silent; the drives' RPDO deadline monitoring runs on the same clock. If
+the simulation thread itself was not scheduled for more than ``STALL`` s (a loaded host), the plant
+still integrates that time (at most ``MAX_CATCH_UP`` s; a longer gap is skipped and counted), but the
+drives' timers move on by it: a stall of the simulation is not a dead master. In lockstep mode
+each SYNC advances the plant by exactly one SYNC period and nothing else moves time: the simulation runs
+as fast as the master cycles, and its time is (number of SYNCs) x period from the start.
+
+The arm's motors have holding brakes, engaged whenever their drive's power stage is off (the
+antagonistic springs are pre-tensioned and would otherwise unwind a free motor).
+
+Ground truth is handed to ``on_ground_truth(stamp, names, position, velocity, effort)`` after every
+SYNC (and every 2 ms while there is none), from the simulation thread; the names and fields are those
+of :mod:`rdja_drivers.plant`.
+"""
+
+from __future__ import annotations
+
+import math
+import queue
+import threading
+import time
+from collections.abc import Callable, Sequence
+
+import can
+import numpy as np
+import numpy.typing as npt
+
+from rdja_drivers.drive_sim import SimDrive
+from rdja_drivers.hardware import ArmSimSpec, HardwareSpec
+from rdja_drivers.pdo import SYNC_COB_ID
+from rdja_drivers.plant import MAX_SUBSTEP, ArmPlant, RdjaPlant, make_plant
+
+__all__ = ["GroundTruthCallback", "SimulatedHardware"]
+
+Vec = npt.NDArray[np.float64]
+GroundTruthCallback = Callable[[float, Sequence[str], Vec, Vec, Vec], None]
+
+#: Longest stretch integrated in one go after a stall, s; a longer gap is skipped (and counted).
+MAX_CATCH_UP = 0.25
+
+
+class SimulatedHardware:
+    """Drive emulators and plant physics serving a python-can virtual bus from their own thread."""
+
+    #: Longest wait for a frame before the plant is brought up to the present, s.
+    IDLE_TICK = 0.002
+    #: A gap in the simulation thread's own schedule longer than this is not held against the master, s.
+    STALL = 0.02
+
+    def __init__(self, hw: HardwareSpec, channel: str, sync_period: float, *, lockstep: bool = False,
+                 on_ground_truth: GroundTruthCallback | None = None,
+                 on_error: Callable[[str], None] | None = None) -> None:
+        if not (math.isfinite(sync_period) and sync_period > 0.0):
+            raise ValueError(f"sync_period must be finite and > 0, got {sync_period}")
+        self.hw = hw
+        self.channel = channel
+        self.sync_period = sync_period
+        self.lockstep = lockstep
+        self.on_ground_truth = on_ground_truth
+        self.on_error = on_error
+        self.plant: RdjaPlant | ArmPlant = make_plant(hw)
+        encoders = {e.drive: e for e in hw.joint_encoders}
+        servo = hw.sim if isinstance(hw.sim, ArmSimSpec) else None
+        self.drives = [SimDrive(d, sync_period, encoders.get(d.name), servo) for d in hw.drives]
+        self._by_id = {d.id: d for d in self.drives}
+        joints = list(hw.joint_names)
+        self._joint_of = [joints.index(encoders[d.name].name) if d.name in encoders else -1 for d in hw.drives]
+        self._requests: queue.SimpleQueue[tuple[str, object, object]] = queue.SimpleQueue()
+        self._stop = threading.Event()
+        self._thread: threading.Thread | None = None
+        self._bus: can.BusABC | None = None
+        self._t0 = 0.0
+        self._last_poll = -math.inf
+        self._last_truth = -math.inf
+        self.syncs = 0
+        self.frames_in = 0
+        self.frames_out = 0
+        self.skipped = 0.0          # s of plant time skipped after stalls longer than MAX_CATCH_UP
+        self.stalls = 0             # stalls of the simulation thread longer than STALL
+        self._tick = max(self.IDLE_TICK, sync_period)
+        self._carry = 0.0
+        self._held = [False] * len(self.drives)
+        self.error: str | None = None
+
+    # ---------------------------------------------------------------------------------- control
+
+    def start(self) -> None:
+        """Open the bus and start serving it."""
+        if self._thread is not None:
+            return
+        self._bus = can.Bus(interface="virtual", channel=self.channel, receive_own_messages=False)
+        self._t0 = time.time()
+        self._stop.clear()
+        self._thread = threading.Thread(target=self._run, name="sim-drives", daemon=True)
+        self._thread.start()
+
+    def stop(self) -> None:
+        """Stop the thread and close the bus."""
+        self._stop.set()
+        if self._thread is not None:
+            self._thread.join(timeout=2.0)
+            self._thread = None
+        if self._bus is not None:
+            self._bus.shutdown()
+            self._bus = None
+
+    @property
+    def running(self) -> bool:
+        return self._thread is not None and self._thread.is_alive()
+
+    def set_external(self, force: npt.ArrayLike, torque: npt.ArrayLike) -> None:
+        """External wrench on the plant (RDJ-DA: torque z at the output; arm: force x, y at the end effector)."""
+        f = np.asarray(force, dtype=float).reshape(3)
+        tq = np.asarray(torque, dtype=float).reshape(3)
+        if not (np.all(np.isfinite(f)) and np.all(np.isfinite(tq))):
+            raise ValueError(f"external wrench must be finite, got force {f.tolist()} torque {tq.tolist()}")
+        self._requests.put(("wrench", f, tq))
+
+    def inject_fault(self, drive: str, code: int = 0x2310) -> None:
+        """Make drive ``drive`` fault (EMCY ``code`` on the bus, statusword Fault) as its own monitoring would."""
+        self.hw.drive(drive)
+        if not 0x1000 <= code <= 0xFFFF:
+            raise ValueError(f"an EMCY error code is 0x1000..0xFFFF, got 0x{code:X}")
+        self._requests.put(("fault", drive, code))
+
+    def now(self) -> float:
+        """The plant's time as a stamp, s (wall clock: epoch seconds; lockstep: from the start)."""
+        if self.lockstep:
+            return self.syncs * self.sync_period
+        return self._t0 + self.plant.t
+
+    # ------------------------------------------------------------------------------------ thread
+
+    def _run(self) -> None:
+        bus = self._bus
+        assert bus is not None
+        last_run = time.time()
+        try:
+            while not self._stop.is_set():
+                self._serve_requests()
+                msg = bus.recv(timeout=self._tick if not self.lockstep else 0.05)
+                if not self.lockstep:
+                    now = time.time()
+                    if now - last_run > self.STALL:
+                        self._stalled(now - last_run - self._tick)
+                    last_run = now
+                if msg is None:
+                    if not self.lockstep:
+                        self._advance_to(now)
+                        if now - self._last_poll >= self.IDLE_TICK:
+                            self._poll(now)
+                        if now - self._last_truth >= self.IDLE_TICK:
+                            self._publish_truth()
+                    continue
+                if msg.is_error_frame or msg.is_remote_frame:
+                    continue
+                self.frames_in += 1
+                if self.lockstep:
+                    if msg.arbitration_id == SYNC_COB_ID:
+                        self._advance_by(self.sync_period)
+                        self.syncs += 1
+                    t = self.now()
+                else:
+                    t = float(msg.timestamp)
+                    self._advance_to(t)
+                    if msg.arbitration_id == SYNC_COB_ID:
+                        self.syncs += 1
+                self._handle(msg.arbitration_id, bytes(msg.data), t)
+        except Exception as exc:   # the simulation must not die silently: report, then stop the drives
+            self.error = f"simulation stopped: {type(exc).__name__}: {exc}"
+            for d in self.drives:
+                self._send(d.inject_fault(0x6000, self.now()))
+            if self.on_error is not None:
+                self.on_error(self.error)
+
+    def _stalled(self, gap: float) -> None:
+        """The thread was not scheduled for ``gap`` s: the drives' timers move on by it."""
+        if gap <= 0.0:
+            return
+        self.stalls += 1
+        for d in self.drives:
+            d.shift_timers(gap)
+
+    def _serve_requests(self) -> None:
+        while True:
+            try:
+                kind, a, b = self._requests.get_nowait()
+            except queue.Empty:
+                return
+            if kind == "wrench":
+                assert isinstance(a, np.ndarray) and isinstance(b, np.ndarray)
+                self.plant.set_external(a, b)
+            elif kind == "fault":
+                drive = next(d for d in self.drives if d.spec.name == a)
+                assert isinstance(b, int)
+                self._send(drive.inject_fault(b, self.now()))
+
+    def _handle(self, can_id: int, data: bytes, t: float) -> None:
+        if can_id == SYNC_COB_ID:
+            theta, omega = self.plant.shaft_state()
+            joints = self.plant.joint_angles()
+            out = []
+            for i, d in enumerate(self.drives):
+                j = self._joint_of[i]
+                out += d.sync(t, theta[i], omega[i], float(joints[j]) if j >= 0 else 0.0)
+            self._send(out)
+            self._poll(t)
+            self._publish_truth()
+            return
+        if can_id == 0x000:
+            for d in self.drives:
+                self._send(d.receive(can_id, data, t))
+            return
+        drive = self._by_id.get(can_id & 0x7F)
+        if drive is not None:
+            self._send(drive.receive(can_id, data, t))
+        # The timers run on SYNC and when the bus is idle, never between the frames of one cycle: the
+        # RPDOs queued behind this frame were sent before it was handled.
+
+    def _poll(self, t: float) -> None:
+        self._last_poll = t
+        for d in self.drives:
+            self._send(d.poll(t))
+
+    def _send(self, frames: list[tuple[int, bytes]]) -> None:
+        bus = self._bus
+        if bus is None:
+            return
+        for cob, data in frames:
+            try:
+                bus.send(can.Message(arbitration_id=cob, data=data, is_extended_id=False))
+                self.frames_out += 1
+            except can.CanError:
+                return
+
+    def _publish_truth(self) -> None:
+        if self.on_ground_truth is None:
+            return
+        stamp = self.now()
+        self._last_truth = time.time()
+        pos, vel, eff = self.plant.ground_truth()
+        self.on_ground_truth(stamp, self.plant.ground_truth_names, pos, vel, eff)
+
+    # ----------------------------------------------------------------------------------- physics
+
+    def _advance_to(self, t_wall: float) -> None:
+        dt = t_wall - (self._t0 + self.plant.t + self._carry)
+        if dt <= 0.0:
+            return
+        if dt > MAX_CATCH_UP:
+            skip = dt - MAX_CATCH_UP
+            self._t0 += skip
+            self.skipped += skip
+            dt = MAX_CATCH_UP
+        self._advance_by(dt)
+
+    def _advance_by(self, dt: float) -> None:
+        h = MAX_SUBSTEP
+        total = dt + self._carry
+        n = math.floor(total / h + 1e-6)
+        self._carry = max(0.0, total - n * h)
+        plant = self.plant
+        drives = self.drives
+        held = self._held
+        for i, d in enumerate(drives):
+            held[i] = not d.powered
+        if n and all(held) and plant.at_rest():
+            plant.t += n * h                    # nothing can move: no torque, nothing out of balance
+            return
+        pairs = list(enumerate(drives))
+        tau = [0.0] * len(drives)
+        for _ in range(n):
+            theta, omega = plant.shaft_state()
+            for i, d in pairs:
+                tau[i] = d.motor_torque(theta[i], omega[i], h)
+            plant.step(h, tau, held)

@@ -1,0 +1,112 @@
+"""The CiA 402 master against the simulated drives in one process (python-can virtual bus), without ROS:
+bring-up checks, bus loss and re-initialisation, command checks, lockstep time."""
+
+from __future__ import annotations
+
+import itertools
+import time
+from collections.abc import Iterator
+from pathlib import Path
+
+import numpy as np
+import pytest
+import yaml
+
+from rdja_drivers.cia402 import DriveState
+from rdja_drivers.hardware import hardware_path, load_hardware
+from rdja_drivers.master import BusConfig, Cia402Master, MasterError, Sample
+from rdja_drivers.sim import SimulatedHardware
+
+_channels = itertools.count()
+
+
+@pytest.fixture
+def channel() -> str:
+    return f"test-master-{next(_channels)}"
+
+
+@pytest.fixture
+def sim(channel: str) -> Iterator[SimulatedHardware]:
+    s = SimulatedHardware(load_hardware("nagai2011"), channel, 0.001)
+    s.start()
+    yield s
+    s.stop()
+
+
+def wait(pred, timeout: float, what: str) -> None:  # type: ignore[no-untyped-def]
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        if pred():
+            return
+        time.sleep(0.01)
+    raise AssertionError(f"timed out waiting for {what}")
+
+
+def test_bus_loss_is_counted_and_recovered_without_a_restart(sim: SimulatedHardware, channel: str) -> None:
+    events: list[tuple[str, str]] = []
+    m = Cia402Master(load_hardware("nagai2011"), BusConfig("virtual", channel), on_event=lambda *e: events.append(e))
+    try:
+        m.configure()
+        m.enable()
+        bus = m._bus
+        assert bus is not None
+        bus.shutdown()                              # the interface goes away under the running cycle
+        wait(lambda: m.bus_state == "recovering", 5.0, "the loss to be noticed")
+        assert m.wait_recovered(10.0), events
+        st = m.status()
+        assert st.send_failures + st.receive_errors >= 1 and st.reinitialisations == 1
+        assert st.cycle_running and all(d.state == "operation enabled" for d in st.drives)
+        assert any("re-initialising" in text for _, text in events)
+        n = m.cycles
+        wait(lambda: m.cycles > n + 50, 5.0, "cycles after the recovery")
+    finally:
+        m.shutdown()
+    assert all(d.state is DriveState.SWITCH_ON_DISABLED for d in sim.drives)
+
+
+def test_commands_are_checked(sim: SimulatedHardware, channel: str) -> None:
+    m = Cia402Master(load_hardware("nagai2011"), BusConfig("virtual", channel))
+    for bad, why in (([1.0], "2 values"), ([1.0, 2.0, 3.0], "2 values"), ([np.nan, 0.0], "finite"),
+                     ([np.inf, 0.0], "finite")):
+        with pytest.raises(ValueError, match=why):
+            m.set_command(bad)
+    assert m.commands == 0 and m._command is None
+
+
+def test_a_drive_with_another_rated_torque_is_refused(sim: SimulatedHardware, channel: str, tmp_path: Path) -> None:
+    data = yaml.safe_load(hardware_path("nagai2011").read_text())
+    data["drives"]["actuator2"]["rated_torque"] = 0.3
+    path = tmp_path / "other.yaml"
+    path.write_text(yaml.safe_dump(data, sort_keys=False))
+    m = Cia402Master(load_hardware(str(path)), BusConfig("virtual", channel))
+    with pytest.raises(MasterError, match=r"actuator2 \(node 2\) has rated torque 0x6076 = 346 mN m"):
+        m.configure()
+    assert m.bus_state == "down" and not m.cycle_running
+
+
+def test_missing_drives_are_named(channel: str) -> None:
+    m = Cia402Master(load_hardware("nagai2011"), BusConfig("virtual", channel))
+    m.SDO_TIMEOUT, m.SDO_RETRIES = 0.05, 1
+    with pytest.raises(MasterError, match=r"actuator1 \(node 1\) does not answer SDO .*node id"):
+        m.configure()
+
+
+def test_lockstep_time_is_sync_periods(channel: str) -> None:
+    hw = load_hardware("nagai2011")
+    sim = SimulatedHardware(hw, channel, 0.001, lockstep=True)
+    sim.start()
+    samples: list[Sample] = []
+    m = Cia402Master(hw, BusConfig("virtual", channel), lockstep=True, lockstep_wait=0.001,
+                     on_sample=samples.append)
+    try:
+        m.configure()
+        m.enable()
+        wait(lambda: len(samples) > 200, 10.0, "lockstep samples")
+        m.set_command([0.5, 0.0])
+        wait(lambda: len(samples) > 400, 10.0, "more lockstep samples")
+    finally:
+        m.shutdown()
+        sim.stop()
+    stamps = np.array([s.stamp for s in samples])
+    assert np.allclose(np.diff(stamps), 1e-3, atol=1e-12)          # every SYNC, exactly one period apart
+    assert abs(sim.now() - m.now) < 1e-12                           # the plant's clock is the master's

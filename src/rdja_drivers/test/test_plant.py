@@ -1,0 +1,156 @@
+"""Plant physics: the RDJ-DA joint against eq. 40-41 (actuator_acceleration), hard stop, saturation; the arm
+against [1m2b] eq. 19 and Pinocchio."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from rdja_control.arm.kinematics import jacobian
+from rdja_control.arm.torque import joint_torque_1m2b, motor_loads_1m2b, spring_forces_1m2b
+from rdja_control.rdja.dynamics import actuator_acceleration
+from rdja_drivers.hardware import load_hardware
+from rdja_drivers.plant import MAX_SUBSTEP, ArmPlant, RdjaPlant, make_plant
+
+H = MAX_SUBSTEP
+
+
+def rdja() -> RdjaPlant:
+    p = make_plant(load_hardware("nagai2011"))
+    assert isinstance(p, RdjaPlant)
+    return p
+
+
+def arm() -> ArmPlant:
+    p = make_plant(load_hardware("salvucci2013"))
+    assert isinstance(p, ArmPlant)
+    return p
+
+
+def rk4(model, x: np.ndarray, tau_Am: np.ndarray, tau_E: float, dt: float, n: int) -> np.ndarray:
+    """Reference: eq. 40-41 through actuator_acceleration, RK4 with n steps."""
+    def f(x: np.ndarray) -> np.ndarray:
+        return np.concatenate([x[2:], actuator_acceleration(model, float(x[1]), tau_Am, tau_E)])
+    h = dt / n
+    for _ in range(n):
+        k1 = f(x)
+        k2 = f(x + 0.5 * h * k1)
+        k3 = f(x + 0.5 * h * k2)
+        k4 = f(x + h * k3)
+        x = x + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+    return x
+
+
+def test_rdja_steps_solve_eq_40_41() -> None:
+    p = rdja()
+    m = p.model
+    p.x = np.array([0.1, 0.02, 1.0, -2.0])
+    p.set_external(np.zeros(3), np.array([0.0, 0.0, 3.0]))
+    tau_m = np.array([0.2, -0.1])                                  # motor shaft, N m
+    for _ in range(200):                                           # 20 ms through the spring's swing
+        p.step(H, tau_m)
+    ref = rk4(m, np.array([0.1, 0.02, 1.0, -2.0]), m.N * tau_m, 3.0, 0.02, 2000)
+    assert np.allclose(p.x, ref, rtol=1e-8, atol=1e-10)
+    assert p.t == pytest.approx(0.02)
+
+
+def test_rdja_acceleration_is_M_A_inverse_tau() -> None:
+    p = rdja()
+    a = 300.0
+    tau_A = p.model.M_A @ np.array([a, 0.0])                       # the spring stays at rest
+    for _ in range(100):
+        p.step(H, tau_A / p.N)
+    assert p.v[0] == pytest.approx(a * 0.01, rel=1e-9)
+    assert p.q[0] == pytest.approx(0.5 * a * 0.01**2, rel=1e-9)
+    assert abs(p.v[1]) < 1e-9
+
+
+def test_rdja_motor_torque_saturates_at_tau_m_max() -> None:
+    a, b = rdja(), rdja()
+    a.step(H, np.array([5.0, -5.0]))
+    b.step(H, a.tau_m_max * np.array([1.0, -1.0]))
+    assert np.allclose(a.x, b.x) and np.allclose(a.tau_Am, a.N * a.tau_m_max * np.array([1.0, -1.0]))
+
+
+def test_rdja_hard_stop_pushes_back_without_eating_the_energy() -> None:
+    p = rdja()
+    m = p.model
+    M2 = 1.0 / np.linalg.inv(m.M_A)[1, 1]                          # actuator 2's inertia with actuator 1 free
+    v0 = 1.2 * m.stroke * np.sqrt(m.K_r / M2)                      # free swing: 1.2 x the stroke
+    v_hit = np.sqrt(v0**2 - m.K_r / M2 * m.stroke**2)              # speed at the stop
+    p.x = np.array([0.0, 0.0, 0.0, v0])
+
+    def energy() -> float:
+        return float(0.5 * p.v @ m.M_A @ p.v + 0.5 * m.K_r * p.q[1] ** 2)
+
+    e0 = energy()
+    peak = 0.0
+    while p.v[1] >= 0.0:                                           # out to the stop and back
+        p.step(H, np.zeros(2))
+        peak = max(peak, float(p.q[1]))
+    while p.q[1] > m.stroke:
+        p.step(H, np.zeros(2))
+    # A stiff contact: the penetration of an undamped K_stop spring hit at v_hit, v_hit sqrt(M2 / K_stop).
+    assert m.stroke < peak < m.stroke + 1.2 * v_hit * np.sqrt(M2 / p.stop_stiffness)
+    assert 0.5 * e0 < energy() < e0                                # damped contact, not a clamp
+
+
+def test_rdja_ground_truth_fields() -> None:
+    p = rdja()
+    p.x = np.array([0.3, 0.05, 2.0, -1.0])
+    p.step(H, np.array([0.1, 0.05]))
+    pos, vel, eff = p.ground_truth()
+    m = p.model
+    assert pos[2] == pytest.approx(m.J @ pos[:2]) and vel[2] == pytest.approx(m.J @ vel[:2])
+    assert pos[3] == pos[1] and eff[3] == pytest.approx(-m.K_r * pos[1])
+    assert eff[:2] == pytest.approx(m.N * np.array([0.1, 0.05]))
+
+
+def test_arm_starts_at_rest_and_brakes_hold() -> None:
+    p = arm()
+    hw = load_hardware("salvucci2013")
+    assert np.allclose(p.theta, hw.sim.theta0)  # type: ignore[union-attr]
+    assert np.allclose(p.T, 0.0, atol=1e-9)                        # the initial motor angles balance the springs
+    m0 = p.m.copy()
+    for _ in range(500):
+        p.step(H, np.zeros(3), [True, True, True])
+    assert np.allclose(p.m, m0) and np.allclose(p.theta, hw.sim.theta0, atol=1e-9)  # type: ignore[union-attr]
+    assert np.allclose(p.tau_motor, 0.0)
+
+
+def test_arm_springs_match_eq_19_and_the_motor_loads() -> None:
+    p = arm()
+    rng = np.random.default_rng(3)
+    worst = 0.0
+    for _ in range(400):                                           # motors driven hard: fast elongations
+        p.step(H, rng.normal(0.0, 1.0, 3))
+        f_full = spring_forces_1m2b(p.p, p.theta, p.m)
+        left = p._anchor_left
+        worst = max(worst, float(np.max(np.abs(p.spring_forces() - f_full))))
+        p._anchor_left = left
+    assert np.max(np.abs(p.zd[2:])) > 5.0                          # rad/s: the test did move the motors
+    assert worst < 1e-9                                            # the expansion between anchors is exact (N)
+    # At an anchor the forces are the full model's: T of eq. 19 and the motor loads r_m f.
+    p._anchor_left = 0
+    f = p.spring_forces()
+    assert np.allclose(-p.Dz.T[:2] @ f, joint_torque_1m2b(p.p, p.theta, p.m))
+    assert np.allclose(p.Dz.T[2:] @ f, motor_loads_1m2b(p.p, p.theta, p.m))
+
+
+def test_arm_external_force_through_the_jacobian() -> None:
+    a, b = arm(), arm()
+    F = np.array([3.0, -2.0])
+    a.set_external(np.array([*F, 0.0]), np.zeros(3))
+    held = [True, True, True]
+    a.step(H, np.zeros(3), held)
+    b.step(H, np.zeros(3), held)
+    expected = a.arm.forward_dynamics(b.theta, np.zeros(2), jacobian(a.p, b.theta).T @ F)
+    assert np.allclose((a.zd[:2] - b.zd[:2]) / H, expected, rtol=1e-6)
+    with pytest.raises(ValueError, match="finite"):
+        a.set_external(np.array([np.nan, 0.0, 0.0]), np.zeros(3))
+
+
+def test_steps_longer_than_a_tenth_of_a_millisecond_are_refused() -> None:
+    for p in (rdja(), arm()):
+        with pytest.raises(ValueError, match=r"\(0, 0.0001\]"):
+            p.step(2e-4, np.zeros(len(p.motor_angles())))

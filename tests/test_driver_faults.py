@@ -1,0 +1,197 @@
+"""can_motor_driver when things go wrong, with real frames: stale commands, a drive's fault (EMCY), a dead
+master, halt and recover; the test reads the CAN log and /diagnostics itself."""
+
+from __future__ import annotations
+
+import struct
+import threading
+import time
+from pathlib import Path
+from typing import Any
+
+import pytest
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
+from rdja_testing import Graph, Probe
+from sensor_msgs.msg import JointState
+from std_srvs.srv import Trigger
+
+from rdja_drivers.canlog import LoggedFrame, read_frames
+from rdja_msgs_py.conversions import joint_state
+from rdja_msgs_py.names import DIAGNOSTICS, RDJA, RDJA_ACTUATORS
+
+pytestmark = pytest.mark.system
+
+NODE = "/can_motor_driver"
+RPDO_TIMEOUT = 0.25            # s, rpdo_timeout of the nagai2011 hardware file
+
+
+def status(diag: Any, name: str) -> DiagnosticStatus | None:
+    for msg in reversed(diag.messages):
+        for s in msg.status:
+            if s.name == f"can_motor_driver: {name}":
+                return s
+    return None
+
+
+def value(s: DiagnosticStatus | None, key: str) -> str:
+    assert s is not None
+    return next(kv.value for kv in s.values if kv.key == key)
+
+
+def start(graph: Graph, probe: Probe, log: Path, **params: object) -> Any:
+    graph.start("rdja_drivers", "can_motor_driver", params={"simulate": True, "can_log": str(log), **params})
+    diag = probe.subscribe(DiagnosticArray, DIAGNOSTICS)
+    probe.wait_for(lambda: probe.node.count_subscribers(RDJA.actuator_commands) > 0, 30.0, "the driver", graph)
+    probe.wait_for(lambda: status(diag, "drive actuator2") is not None
+                   and status(diag, "drive actuator2").message == "operation enabled", 20.0, "enabled drives", graph)
+    time.sleep(0.3)
+    return diag
+
+
+def target_torques(frames: list[LoggedFrame], node: int) -> list[tuple[float, int]]:
+    return [(f.t, struct.unpack("<h", f.data)[0]) for f in frames if f.can_id == 0x200 + node]
+
+
+def call(probe: Probe, service: str) -> Any:
+    return probe.call(Trigger, f"{NODE}/{service}", Trigger.Request(), timeout=15.0)
+
+
+def test_stale_commands_stop_the_torque_within_two_cycles(graph: Graph, probe: Probe, tmp_path: Path) -> None:
+    log = tmp_path / "bus.log"
+    diag = start(graph, probe, log, command_timeout=0.05)
+    pub = probe.publisher(JointState, RDJA.actuator_commands)
+    # Every command a different torque (in 0x6071 units of 0.346 mN m x 60, alternating in sign so that the
+    # joint barely moves and no speed or power limit changes what is sent), so the log shows when the last
+    # one reached the bus.
+    unit = 0.346e-3 * 60
+    for k in range(40):
+        pub.publish(joint_state(probe.now(), RDJA_ACTUATORS, effort=((-1) ** k * unit * (k + 1), 0.0)))
+        t_published = time.time()
+        time.sleep(0.004)
+    time.sleep(0.3)
+    t_after = time.monotonic()
+
+    def timed_out() -> bool:
+        for msg in diag.since(t_after):
+            for st in msg.status:
+                if st.name == "can_motor_driver: commands" and st.level == DiagnosticStatus.WARN:
+                    return "command timeout" in st.message and int(value(st, "timeouts")) >= 1
+        return False
+
+    probe.wait_for(timed_out, 10.0, "the command timeout in /diagnostics", graph)
+    graph.stop()
+    frames = read_frames(log)
+    sent = target_torques(frames, 1)
+    nonzero = [(t, v) for t, v in sent if v != 0]
+    assert nonzero
+    last_value = nonzero[-1][1]
+    t_first = next(t for t, v in sent if v == last_value)        # the last command's first RPDO1
+    t_zero = next(t for t, v in sent if t > t_first and v == 0)  # the first zero after it
+    syncs_late = [f.t for f in frames if f.can_id == 0x080 and t_first + 0.05 < f.t < t_zero]
+    print(f"last command on the bus at {t_first:.4f}, zero torque {1e3 * (t_zero - t_first):.1f} ms later "
+          f"({len(syncs_late)} SYNCs after the 50 ms timeout)")
+    # Not before the timeout after the last command was published (received no earlier, one cycle of slack);
+    # within command_timeout plus two cycles after it reached the bus (received no later).
+    assert t_zero - t_published >= 0.05 - 0.0015
+    assert len(syncs_late) <= 2
+    assert all(v == 0 for t, v in sent if t_zero <= t)
+
+
+def test_drive_fault_stops_the_others_and_recover_brings_them_back(graph: Graph, probe: Probe,
+                                                                    tmp_path: Path) -> None:
+    log = tmp_path / "bus.log"
+    diag = start(graph, probe, log, command_timeout=5.0)
+    pub = probe.publisher(JointState, RDJA.actuator_commands)
+    pub.publish(joint_state(probe.now(), RDJA_ACTUATORS, effort=(0.1, 0.0)))
+    time.sleep(0.2)
+    r = call(probe, "sim/actuator2/inject_fault")
+    assert r.success, r.message
+    t_fault = time.time()
+    probe.wait_for(lambda: status(diag, "safety") is not None
+                   and status(diag, "safety").level == DiagnosticStatus.ERROR, 10.0,
+                   "the fault stop in /diagnostics", graph)
+    assert "0x2310" in status(diag, "safety").message
+    probe.wait_for(lambda: status(diag, "drive actuator1").message == "quick stop active"
+                   and status(diag, "drive actuator2").message == "fault", 10.0, "the others stopped", graph)
+    assert "0x2310" in value(status(diag, "drive actuator2"), "last_emcy")
+    # Commands are ignored while the fault stop holds.
+    pub.publish(joint_state(probe.now(), RDJA_ACTUATORS, effort=(0.3, 0.0)))
+    time.sleep(0.2)
+    t_recover = time.time()
+    r = call(probe, "recover")
+    assert r.success, r.message
+    probe.wait_for(lambda: status(diag, "safety").level == DiagnosticStatus.OK
+                   and status(diag, "drive actuator1").message == "operation enabled"
+                   and status(diag, "drive actuator2").message == "operation enabled", 10.0,
+                   "both drives enabled again", graph)
+    # Halt quick-stops every drive until the next recover.
+    assert call(probe, "halt").success
+    probe.wait_for(lambda: all(status(diag, f"drive {a}").message == "quick stop active" for a in RDJA_ACTUATORS),
+                   10.0, "halted drives", graph)
+    assert call(probe, "recover").success
+    graph.stop()
+    frames = read_frames(log)
+    emcy = [f for f in frames if f.can_id == 0x082 and struct.unpack_from("<H", f.data)[0] == 0x2310]
+    assert len(emcy) == 1 and emcy[0].t >= t_fault - 1.0
+    t_emcy = emcy[0].t
+    cw1 = [(t, struct.unpack("<H", f)[0]) for t, f in ((f.t, f.data) for f in frames if f.can_id == 0x301)]
+    cw2 = [(t, struct.unpack("<H", f)[0]) for t, f in ((f.t, f.data) for f in frames if f.can_id == 0x302)]
+    # actuator1 got a quick stop (0x02) after the EMCY, then enable operation (0x0F) on recover.
+    after1 = [cw for t, cw in cw1 if t > t_emcy]
+    assert after1[:2] == [0x02, 0x0F], after1
+    t_stop = next(t for t, cw in cw1 if t > t_emcy and cw == 0x02)
+    print(f"quick stop of actuator1 {1e3 * (t_stop - t_emcy):.1f} ms after the EMCY of actuator2")
+    # actuator2: powered off at most (never reset before recover), then fault reset 0x80, 0x06, 0x07, 0x0F.
+    after2 = [cw for t, cw in cw2 if t > t_emcy]
+    k = after2.index(0x80)
+    assert set(after2[:k]) <= {0x06} and all(t > t_recover for t, cw in cw2 if cw == 0x80), after2
+    assert after2[k:k + 4] == [0x80, 0x06, 0x07, 0x0F], after2
+    # While stopped, zero torque was sent to both (the 0.3 N m command changed nothing).
+    stopped = [v for t, v in target_torques(frames, 1) if t_stop + 0.0015 < t < t_recover]
+    assert stopped and set(stopped) == {0}
+
+
+def test_dead_master_lets_the_drives_stop_by_themselves(graph: Graph, probe: Probe, tmp_path: Path) -> None:
+    log = tmp_path / "bus.log"
+    diag = start(graph, probe, log, command_timeout=10.0)
+    truth = probe.subscribe(JointState, RDJA.sim_ground_truth)
+    pub = probe.publisher(JointState, RDJA.actuator_commands)
+    tau = (0.2, 0.1)
+    stop = threading.Event()
+
+    def keep_commanding() -> None:
+        while not stop.is_set():
+            pub.publish(joint_state(probe.now(), RDJA_ACTUATORS, effort=tau))
+            time.sleep(0.01)
+
+    th = threading.Thread(target=keep_commanding, daemon=True)
+    th.start()
+    try:
+        probe.wait_for(lambda: len(truth) > 0 and abs(truth.last().effort[0] - tau[0]) < 0.02, 10.0,
+                       "the torque on the plant", graph)
+        r = call(probe, "sim/kill_master")
+        assert r.success, r.message
+        t_kill = time.time()
+        probe.wait_for(lambda: truth.last().effort[0] == 0.0 and truth.last().effort[1] == 0.0, 5.0,
+                       "the drives to stop by themselves", graph)
+        t_stop = next(t for t in (m.header.stamp.sec + 1e-9 * m.header.stamp.nanosec for m in truth.messages
+                                  if m.effort[0] == 0.0) if t > t_kill)
+        print(f"drives stopped {1e3 * (t_stop - t_kill):.0f} ms after the master died (RPDO timeout 250 ms)")
+        assert t_stop - t_kill > 0.5 * RPDO_TIMEOUT         # their own deadline monitoring, not a command
+        probe.wait_for(lambda: status(diag, "bus").level == DiagnosticStatus.ERROR, 5.0,
+                       "the dead cycle in /diagnostics", graph)
+        # ~/init brings the bus up again: the drives' RPDO-timeout faults are reset and they are enabled.
+        t_init = time.time()
+        r = call(probe, "init")
+        assert r.success, r.message
+        probe.wait_for(lambda: abs(truth.last().effort[0] - tau[0]) < 0.02, 10.0, "the torque back on", graph)
+    finally:
+        stop.set()
+        th.join(1.0)
+    graph.stop()
+    frames = read_frames(log)
+    dead = [f for f in frames if t_kill + 0.002 < f.t < t_init]
+    assert not [f for f in dead if f.can_id in (0x080, 0x201, 0x202)], "the killed master kept sending"
+    for n in (1, 2):
+        codes = [struct.unpack_from("<H", f.data)[0] for f in dead if f.can_id == 0x080 + n]
+        assert 0x8250 in codes, f"no RPDO-timeout EMCY from node {n}"

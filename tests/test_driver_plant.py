@@ -1,0 +1,223 @@
+"""can_motor_driver with simulate:=true as a process: commands reach the simulated plant through real
+CAN frames and the physics answers as eq. 40-41 and the arm's servo-driven motors say; lockstep time."""
+
+from __future__ import annotations
+
+import threading
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+from geometry_msgs.msg import WrenchStamped
+from rdja_testing import Graph, Probe
+from rosgraph_msgs.msg import Clock
+from sensor_msgs.msg import JointState
+
+from rdja_control.arm.inverse import motor_angles_1m2b
+from rdja_control.rdja.dynamics import discretize, state_space
+from rdja_control.rdja.model import RdjaModel
+from rdja_description.params import load_arm, load_rdja
+from rdja_drivers.canlog import log_bus_load, read_frames
+from rdja_msgs_py.conversions import joint_state, read_joint_state, stamp_to_seconds, wrench_stamped
+from rdja_msgs_py.names import ARM, ARM_ACTUATORS, ARM_JOINTS, CLOCK, OUTPUT_FRAME, RDJA, RDJA_ACTUATORS
+from rdja_msgs_py.qos import COMMAND_INPUT
+
+pytestmark = pytest.mark.system
+
+MODEL = RdjaModel.from_params(load_rdja("nagai2011"))
+TRUTH_NAMES = ["actuator1", "actuator2", "output", "spring"]
+
+
+def start_driver(graph: Graph, probe: Probe, topic: str, **params: object) -> None:
+    graph.start("rdja_drivers", "can_motor_driver", params={"simulate": True, **params})
+    probe.wait_for(lambda: probe.node.count_subscribers(topic) > 0, 30.0, f"the driver on {topic}", graph)
+    time.sleep(0.5)   # let the reliable writer match
+
+
+class Repeater:
+    """Publishes the latest message every ``period`` s from a thread (a controller at 200 Hz)."""
+
+    def __init__(self, pub: object, period: float = 0.005) -> None:
+        self.pub = pub
+        self.period = period
+        self.msg: JointState | None = None
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=self._run, daemon=True)
+        self._thread.start()
+
+    def _run(self) -> None:
+        while not self._stop.is_set():
+            if self.msg is not None:
+                self.pub.publish(self.msg)  # type: ignore[attr-defined]
+            time.sleep(self.period)
+
+    def stop(self) -> None:
+        self.msg = None
+        self._stop.set()
+        self._thread.join(1.0)
+
+    def __enter__(self) -> Repeater:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.stop()
+
+
+def test_torque_command_accelerates_the_joint_by_M_A_inverse(graph: Graph, probe: Probe) -> None:
+    truth = probe.subscribe(JointState, RDJA.sim_ground_truth)
+    start_driver(graph, probe, RDJA.actuator_commands)
+    probe.wait_for(lambda: len(truth) > 200, 20.0, "ground truth", graph)
+    assert list(truth.last().name) == TRUTH_NAMES
+    # Torques that accelerate actuator 1 at a and leave actuator 2 (the spring) at rest: tau = M_A [a, 0].
+    a = 300.0                                             # rad/s^2
+    tau = MODEL.M_A @ np.array([a, 0.0])                   # N m, actuator side
+    pub = probe.publisher(JointState, RDJA.actuator_commands)
+    t0 = time.monotonic()
+    with Repeater(pub, 0.002) as rep:
+        rep.msg = joint_state(probe.now(), RDJA_ACTUATORS, effort=tau.tolist())
+        time.sleep(0.06)             # the torque acts 60 ms + command_timeout (0.1 s): the 50 W limit comes late
+    probe.wait_for(lambda: len(truth.since(t0 + 0.3)) > 10, 10.0, "ground truth after the push", graph)
+    samples = [read_joint_state(m, TRUTH_NAMES, require=("position", "velocity", "effort"))
+               for m in truth.since(t0 - 0.2)]
+    # Samples while the commanded torque acts: within half a 0x6071 unit (0.346 mN m x N), not yet cut by
+    # the power limit (|tau_A q_A'| <= 50 W, eq. 47) the driver applies as the speed grows.
+    unit = np.array([60.0, 24.0]) * 0.346e-3
+    applied = [s for s in samples if s.effort is not None and np.all(np.abs(s.effort[:2] - tau) <= 0.51 * unit)]
+    assert len(applied) >= 10, f"{len(applied)} samples with the commanded torque applied"
+    t = np.array([s.stamp for s in applied])
+    v = np.array([s.velocity for s in applied if s.velocity is not None])
+    keep = (t > t[0] + 0.003) & (t < t[-1] - 0.003)
+    acc1 = np.polyfit(t[keep], v[keep, 0], 1)[0]
+    acc2 = np.polyfit(t[keep], v[keep, 1], 1)[0]
+    print(f"q_A1'' = {acc1:.2f} rad/s^2 (expected {a}), q_A2'' = {acc2:.3f} rad/s^2")
+    assert acc1 == pytest.approx(a, rel=0.02)
+    assert abs(acc2) < 0.02 * a
+    # The output follows q = J q_A (eq. 2) and the spring torque is -K_r q_A2 (eq. 39).
+    s = applied[-1]
+    assert s.position is not None and s.effort is not None
+    assert s.position[2] == pytest.approx(float(MODEL.J @ s.position[:2]), abs=1e-12)
+    assert s.effort[3] == pytest.approx(-MODEL.K_r * s.position[1], abs=1e-9)
+
+
+def test_external_torque_on_the_output_moves_the_joint_as_eq_40_41(graph: Graph, probe: Probe) -> None:
+    truth = probe.subscribe(JointState, RDJA.sim_ground_truth)
+    start_driver(graph, probe, RDJA.sim_external_wrench)
+    probe.wait_for(lambda: len(truth) > 200, 20.0, "ground truth", graph)
+    pub = probe.publisher(WrenchStamped, RDJA.sim_external_wrench, COMMAND_INPUT)
+    tau_E = 2.0                                            # N m about the output joint
+    pub.publish(wrench_stamped(probe.now(), OUTPUT_FRAME, torque=(0.0, 0.0, tau_E)))
+    probe.wait_for(lambda: truth.last().effort[2] == tau_E, 10.0, "the external torque on the plant", graph)
+    t0 = time.monotonic()
+    probe.wait_for(lambda: len(truth.since(t0)) > 60, 10.0, "ground truth under the torque", graph)
+    samples = [read_joint_state(m, TRUTH_NAMES, require=("position", "velocity", "effort"))
+               for m in truth.messages]
+    pushed = [s for s in samples if s.effort is not None and s.effort[2] == tau_E]
+    # The drives hold zero torque (no commands): from the first pushed sample on, the plant is the linear
+    # eq. 40-41 under u = [0, 0, tau_E]; propagate it exactly and compare 50 ms later.
+    A, B = state_space(MODEL)
+    first = pushed[0]
+    assert first.position is not None and first.velocity is not None
+    x0 = np.array([first.position[0], first.position[1], first.velocity[0], first.velocity[1]])
+    checked = 0
+    for s in pushed[1:]:
+        dt = s.stamp - first.stamp
+        if not 0.02 < dt < 0.06:
+            continue
+        Phi, Gamma = discretize(A, B, dt)
+        x = Phi @ x0 + Gamma @ np.array([0.0, 0.0, tau_E])
+        assert s.velocity is not None and s.position is not None
+        scale = np.abs(x[2:]).max()
+        assert np.allclose(s.velocity[:2], x[2:], atol=0.02 * scale), (dt, s.velocity, x[2:])
+        checked += 1
+    assert checked >= 5
+    pub.publish(wrench_stamped(probe.now(), OUTPUT_FRAME))
+
+
+def test_arm_motors_follow_position_setpoints(graph: Graph, probe: Probe, tmp_path: Path) -> None:
+    log = tmp_path / "arm.log"
+    states = probe.subscribe(JointState, ARM.actuator_states)
+    joints = probe.subscribe(JointState, ARM.joint_states)
+    truth = probe.subscribe(JointState, ARM.sim_ground_truth)
+    start_driver(graph, probe, ARM.actuator_commands, hardware="salvucci2013", can_log=str(log))
+    probe.wait_for(lambda: len(states) > 100 and len(joints) > 100, 20.0, "arm states", graph)
+    p = load_arm("salvucci2013")
+    theta0 = np.array([0.0, np.pi / 2])                   # sim.theta0 of the hardware file
+    j0 = read_joint_state(joints.last(), ARM_JOINTS).position
+    assert j0 is not None and np.allclose(j0, theta0, atol=1e-4)
+    # A new equilibrium 0.1 rad away at 20 N of co-contraction: the motors must go to its set-points.
+    theta1 = theta0 + np.array([0.1, -0.1])
+    target = motor_angles_1m2b(p, theta1, 20.0)
+    pub = probe.publisher(JointState, ARM.actuator_commands)
+    with Repeater(pub, 0.005) as rep:
+        rep.msg = joint_state(probe.now(), ARM_ACTUATORS, position=target.tolist())
+        time.sleep(1.0)
+        t1 = time.monotonic()
+        time.sleep(0.6)
+        m = read_joint_state(states.last(), ARM_ACTUATORS, require=("position", "velocity", "effort"))
+        th = read_joint_state(joints.last(), ARM_JOINTS).position
+    late = np.array([read_joint_state(x, ARM_ACTUATORS).position for x in states.since(t1)])
+    assert m.position is not None and m.effort is not None and len(late) >= 20
+    mean_err = np.abs(late.mean(axis=0) - target)
+    print(f"motor angles {m.position} for set-points {target} (mean error {mean_err}); torques {m.effort} N m")
+    # The servo (kp = 200 N m/rad, integral action) follows the set-points; while the arm rings the spring
+    # loads move the motors by a few mrad (a load change of ~1.6 N m / kp), around the set-point.
+    assert np.all(mean_err < 2e-3)
+    assert np.all(np.abs(late - target) < 2e-2)
+    assert np.all(np.abs(m.effort) <= p.tau_motor_max + 1e-9)
+    # The arm moved towards the new equilibrium (it rings slowly: the joints are lightly damped).
+    assert th is not None and np.dot(th - theta0, theta1 - theta0) > 0.0
+    # The joint encoders read the true joint angles (19-bit encoders, sampled on SYNC): compare each joint
+    # sample with the ground truth of the same SYNC.
+    gt = truth.messages
+    gt_t = np.array([stamp_to_seconds(x.header.stamp) for x in gt])
+    pairs = []
+    for js in joints.messages[-500:]:
+        t = stamp_to_seconds(js.header.stamp)
+        i = int(np.argmin(np.abs(gt_t - t)))
+        if abs(gt_t[i] - t) < 2e-4:          # the plant's time trails the SYNC by less than one 0.1 ms step
+            pairs.append((js, gt[i]))
+    assert len(pairs) >= 20
+    err = np.array([np.max(np.abs(np.array(a.position) - np.array(b.position[:2]))) for a, b in pairs])
+    print(f"joint encoder against ground truth over {len(pairs)} SYNCs: median error {np.median(err):.2e} rad, "
+          f"max {err.max():.2e} rad")
+    assert np.median(err) < 5e-5                  # a count is 1.2e-5 rad; the plant trails the SYNC < 0.1 ms
+    assert np.quantile(err, 0.95) < 5e-4
+    assert next(p for p in graph.processes if p.name == "can_motor_driver").interrupt() == 0
+    frames = read_frames(log)
+    sy = [f.t for f in frames if f.can_id == 0x080]
+    load = log_bus_load(frames, 1_000_000, sy[len(sy) // 4], sy[-10])
+    print(f"arm bus load {load}")
+    assert load.load <= 0.80
+
+
+def test_lockstep_runs_on_sync_periods_and_publishes_clock(graph: Graph, probe: Probe) -> None:
+    clock = probe.subscribe(Clock, CLOCK)
+    truth = probe.subscribe(JointState, RDJA.sim_ground_truth)
+    pub = probe.publisher(JointState, RDJA.actuator_commands)
+    stamps: list[float] = []
+
+    def answer(msg: JointState) -> None:       # a controller that answers every state at once
+        stamps.append(stamp_to_seconds(msg.header.stamp))
+        pub.publish(joint_state(msg.header.stamp, RDJA_ACTUATORS, effort=(0.0, 0.0)))
+
+    probe.node.create_subscription(JointState, RDJA.actuator_states, answer, 5)
+    start_driver(graph, probe, RDJA.actuator_commands, lockstep=True, lockstep_wait=0.05)
+    probe.wait_for(lambda: len(stamps) > 300, 30.0, "lockstep states", graph)
+    w0, n0 = time.monotonic(), len(stamps)
+    time.sleep(2.0)
+    wall = time.monotonic() - w0
+    st = np.array(stamps[5:])
+    steps = np.round(np.diff(st) / 1e-3)
+    # Stamps are SYNC periods of simulated time: k x 1 ms exactly, in order.
+    assert np.allclose(st / 1e-3, np.round(st / 1e-3), atol=1e-6)
+    assert np.all(steps >= 1)
+    assert np.mean(steps == 1) > 0.95
+    sim_rate = (len(stamps) - n0) * 1e-3 / wall
+    print(f"lockstep: {sim_rate:.2f} s of simulated time per s with a controller answering each state")
+    # /clock carries the same time, and the ground truth is stamped with it.
+    ck = np.array([stamp_to_seconds(c.clock) for c in clock.messages])
+    assert ck.size > 300 and np.all(np.diff(ck) > 0)
+    assert abs(ck[-1] - st[-1]) < 0.05
+    gt = np.array([stamp_to_seconds(m.header.stamp) for m in truth.messages])
+    assert np.allclose(gt / 1e-3, np.round(gt / 1e-3), atol=1e-6)
