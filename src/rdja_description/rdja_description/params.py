@@ -7,15 +7,15 @@ naming the file and the field, before anything uses it.
 from __future__ import annotations
 
 import math
-from collections.abc import Mapping
 from dataclasses import dataclass, field, replace
 from importlib import resources
 from pathlib import Path
-from typing import Any, Literal
+from typing import Literal
 
 import numpy as np
 import numpy.typing as npt
-import yaml
+
+from rdja_description.config_reader import ParameterError, YamlReader, config_names, find_config, read_yaml
 
 __all__ = [
     "ArmParams",
@@ -32,21 +32,9 @@ __all__ = [
 ]
 
 
-class ParameterError(ValueError):
-    """A parameter file or value that cannot describe a physical system."""
-
-
 def config_path(name: str) -> Path:
     """Path of a parameter-set YAML: a preset name (``nagai2011``) or a file path."""
-    p = Path(name)
-    if p.suffix in (".yaml", ".yml") or p.exists():
-        if not p.is_file():
-            raise ParameterError(f"{name}: no such parameter file")
-        return p
-    candidate = Path(str(resources.files("rdja_description") / "config" / f"{name}.yaml"))
-    if not candidate.is_file():
-        raise ParameterError(f"unknown parameter set {name!r}; presets: {', '.join(preset_names())}")
-    return candidate
+    return find_config("rdja_description", name, "parameter set")
 
 
 def urdf_path(name: str) -> Path:
@@ -59,86 +47,7 @@ def urdf_path(name: str) -> Path:
 
 def preset_names() -> list[str]:
     """Names of the parameter sets shipped with rdja_description."""
-    folder = Path(str(resources.files("rdja_description") / "config"))
-    return sorted(p.stem for p in folder.glob("*.yaml"))
-
-
-class _Reader:
-    """Typed access to nested YAML keys, with errors that name the file and the field."""
-
-    def __init__(self, data: Mapping[str, Any], source: str) -> None:
-        self.data = data
-        self.source = source
-
-    def fail(self, key: str, why: str) -> ParameterError:
-        return ParameterError(f"{self.source}: {key}: {why}")
-
-    def raw(self, key: str) -> Any:
-        node: Any = self.data
-        for part in key.split("."):
-            if not isinstance(node, Mapping) or part not in node:
-                raise self.fail(key, "missing")
-            node = node[part]
-        return node
-
-    def has(self, key: str) -> bool:
-        try:
-            self.raw(key)
-        except ParameterError:
-            return False
-        return True
-
-    def number(self, key: str, *, low: float | None = None, strict: bool = False,
-               high: float | None = None) -> float:
-        value = self.raw(key)
-        if isinstance(value, str):  # YAML 1.1 reads "1.92e5" (no dot or exponent sign) as a string
-            try:
-                value = float(value)
-            except ValueError:
-                raise self.fail(key, f"must be a number, got {value!r}") from None
-        if isinstance(value, bool) or not isinstance(value, int | float):
-            raise self.fail(key, f"must be a number, got {value!r}")
-        x = float(value)
-        if not math.isfinite(x):
-            raise self.fail(key, f"must be finite, got {value!r}")
-        if low is not None and (x <= low if strict else x < low):
-            raise self.fail(key, f"must be {'>' if strict else '>='} {low:g}, got {x:g}")
-        if high is not None and x > high:
-            raise self.fail(key, f"must be <= {high:g}, got {x:g}")
-        return x
-
-    def positive(self, key: str) -> float:
-        return self.number(key, low=0.0, strict=True)
-
-    def integer(self, key: str, *, low: int = 0) -> int:
-        value = self.raw(key)
-        if isinstance(value, bool) or not isinstance(value, int) or value < low:
-            raise self.fail(key, f"must be an integer >= {low}, got {value!r}")
-        return int(value)
-
-    def text(self, key: str, choices: tuple[str, ...] | None = None) -> str:
-        value = self.raw(key)
-        if not isinstance(value, str) or not value:
-            raise self.fail(key, f"must be a non-empty string, got {value!r}")
-        if choices is not None and value not in choices:
-            raise self.fail(key, f"must be one of {', '.join(choices)}, got {value!r}")
-        return value
-
-    def numbers(self, key: str) -> dict[str, float]:
-        node = self.raw(key)
-        if not isinstance(node, Mapping):
-            raise self.fail(key, "must be a mapping of numbers")
-        return {str(k): self.number(f"{key}.{k}") for k in node}
-
-
-def _read_yaml(path: Path) -> dict[str, Any]:
-    try:
-        data = yaml.safe_load(path.read_text())
-    except (OSError, yaml.YAMLError) as exc:
-        raise ParameterError(f"{path}: cannot read: {exc}") from exc
-    if not isinstance(data, dict):
-        raise ParameterError(f"{path}: must hold a mapping, got {type(data).__name__}")
-    return data
+    return config_names("rdja_description")
 
 
 def _check_physical(obj: object, source: str) -> None:
@@ -212,7 +121,8 @@ class RdjaParams:
     """One RDJ-DA joint: bench bodies (URDF), design (alpha, N1, N2), motors, springs and targets."""
 
     name: str
-    source: str
+    source: str             # the parameter-set YAML
+    urdf: Path              # the bench URDF it was loaded with
     alpha: float            # eq. 3-4
     beta: float             # eq. 3-4
     N1: float               # reduction ratio of motor 1
@@ -285,7 +195,7 @@ class RdjaParams:
             raise ParameterError(f"{self.source}: Kd_min {self.Kd_min} > Kd_max {self.Kd_max}")
 
 
-def _motor(r: _Reader, key: str) -> MotorModel:
+def _motor(r: YamlReader, key: str) -> MotorModel:
     return MotorModel(
         tau_max=r.positive(f"{key}.tau_max"),
         speed_max=r.positive(f"{key}.speed_max"),
@@ -301,7 +211,7 @@ def load_rdja(name: str = "nagai2011") -> RdjaParams:
     from rdja_description.bench import read_rdja_bench
 
     path = config_path(name)
-    r = _Reader(_read_yaml(path), str(path))
+    r = YamlReader(read_yaml(path), str(path))
     if r.text("mechanism") != "rdja":
         raise r.fail("mechanism", f"expected 'rdja', got {r.raw('mechanism')!r}")
     urdf = urdf_path(r.text("urdf"))
@@ -322,7 +232,7 @@ def load_rdja(name: str = "nagai2011") -> RdjaParams:
     if sweep.i_last < sweep.i_first:
         raise r.fail("sweep.i_last", f"must be >= i_first ({sweep.i_first}), got {sweep.i_last}")
     params = RdjaParams(
-        name=r.text("name"), source=str(path),
+        name=r.text("name"), source=str(path), urdf=urdf,
         alpha=r.number("design.alpha"), beta=r.positive("design.beta"),
         N1=r.number("design.N1", low=1.0), N2=r.number("design.N2", low=1.0),
         pulley_ratio_sum=bench.r1 + bench.r2,
@@ -350,7 +260,8 @@ class ArmParams:
     """The two-link arm of [1m2b]: geometry, springs, motors and co-contraction bounds (Table I)."""
 
     name: str
-    source: str
+    source: str          # the parameter-set YAML
+    urdf: Path           # the arm URDF it was loaded with
     L1: float            # m
     L2: float            # m
     r_m: float           # m, motor pulleys
@@ -400,7 +311,7 @@ def load_arm(name: str = "salvucci2013") -> ArmParams:
     from rdja_description.arm import read_arm
 
     path = config_path(name)
-    r = _Reader(_read_yaml(path), str(path))
+    r = YamlReader(read_yaml(path), str(path))
     if r.text("mechanism") != "arm_1m2b":
         raise r.fail("mechanism", f"expected 'arm_1m2b', got {r.raw('mechanism')!r}")
     urdf = urdf_path(r.text("urdf"))
@@ -410,7 +321,7 @@ def load_arm(name: str = "salvucci2013") -> ArmParams:
         raise ParameterError(f"{path}: urdf: {urdf}: {exc}") from exc
     arrangement = r.text("springs.sea_arrangement", ("pair", "resultant"))
     params = ArmParams(
-        name=r.text("name"), source=str(path),
+        name=r.text("name"), source=str(path), urdf=urdf,
         L1=r.positive("links.L1"), L2=r.positive("links.L2"),
         r_m=r.positive("pulleys.r_m"), r1=r.positive("pulleys.r1"), r2=r.positive("pulleys.r2"),
         r12=r.positive("pulleys.r12"),

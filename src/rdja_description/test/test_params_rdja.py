@@ -118,7 +118,7 @@ def test_a_negative_inertia_in_the_urdf_is_refused(tmp_path: Path) -> None:
     urdf = tmp_path / "bench.urdf"
     urdf.write_text(text.replace(body, body.replace('izz="1.0e-2"', 'izz="-1.0e-2"')))
     path = _write(tmp_path, lambda d: None, urdf=str(urdf))
-    with pytest.raises(ParameterError, match=r"params\.yaml: M_J0: must be > 0, got -0\.01"):
+    with pytest.raises(ParameterError, match=r"params\.yaml: urdf: .*bench\.urdf: joint .output.: inertia"):
         load_rdja(str(path))
 
 
@@ -131,7 +131,7 @@ def test_unreadable_files_are_refused(tmp_path: Path) -> None:
     listed.write_text("- 1\n- 2\n")
     with pytest.raises(ParameterError, match="must hold a mapping"):
         load_rdja(str(listed))
-    with pytest.raises(ParameterError, match="no such parameter file"):
+    with pytest.raises(ParameterError, match="no such parameter set file"):
         load_rdja(str(tmp_path / "absent.yaml"))
     with pytest.raises(ParameterError, match=r"unknown parameter set 'nagai2099'; presets: .*nagai2011"):
         load_rdja("nagai2099")

@@ -26,19 +26,11 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from importlib import resources
 from pathlib import Path
 from typing import Literal
 
-from rdja_description.params import (
-    ArmParams,
-    ParameterError,
-    RdjaParams,
-    _read_yaml,
-    _Reader,
-    load_arm,
-    load_rdja,
-)
+from rdja_description.config_reader import ParameterError, YamlReader, config_names, find_config, read_yaml
+from rdja_description.params import ArmParams, RdjaParams, load_arm, load_rdja
 from rdja_drivers.pdo import OBJECTS, PDO_MAX_BYTES, OdObject
 from rdja_msgs_py.names import ARM_ACTUATORS, ARM_JOINTS, RDJA_ACTUATORS, Mechanism
 
@@ -226,66 +218,53 @@ class HardwareSpec:
 
 def hardware_names() -> list[str]:
     """Names of the hardware files shipped with rdja_drivers."""
-    folder = Path(str(resources.files("rdja_drivers") / "config"))
-    return sorted(p.stem for p in folder.glob("*.yaml"))
+    return config_names("rdja_drivers")
 
 
 def hardware_path(name: str) -> Path:
     """Path of a hardware file: a preset name (``nagai2011``) or a YAML path."""
-    p = Path(name)
-    if p.suffix in (".yaml", ".yml") or p.exists():
-        if not p.is_file():
-            raise HardwareError(f"{name}: no such hardware file")
-        return p
-    candidate = Path(str(resources.files("rdja_drivers") / "config" / f"{name}.yaml"))
-    if not candidate.is_file():
-        raise HardwareError(f"unknown hardware {name!r}; presets: {', '.join(hardware_names())}")
-    return candidate
+    return find_config("rdja_drivers", name, "hardware", HardwareError)
 
 
-def _fail(r: _Reader, key: str, why: str) -> HardwareError:
-    return HardwareError(f"{r.source}: {key}: {why}")
-
-
-def _objects(r: _Reader, key: str, allowed: tuple[str, ...], required: bool) -> tuple[OdObject, ...]:
+def _objects(r: YamlReader, key: str, allowed: tuple[str, ...], required: bool) -> tuple[OdObject, ...]:
     if not r.has(key) or r.raw(key) is None:
         if required:
-            raise _fail(r, key, "missing")
+            raise r.fail(key, "missing")
         return ()
     raw = r.raw(key)
     if not isinstance(raw, list) or not all(isinstance(x, str) for x in raw):
-        raise _fail(r, key, f"must be a list of object names, got {raw!r}")
+        raise r.fail(key, f"must be a list of object names, got {raw!r}")
     if len(set(raw)) != len(raw):
-        raise _fail(r, key, f"maps an object twice: {raw}")
+        raise r.fail(key, f"maps an object twice: {raw}")
     for x in raw:
         if x not in allowed:
-            raise _fail(r, key, f"{x!r} cannot be mapped here; choose from {', '.join(allowed)}")
+            raise r.fail(key, f"{x!r} cannot be mapped here; choose from {', '.join(allowed)}")
     objs = tuple(OBJECTS[x] for x in raw)
     size = sum(o.size for o in objs)
     if size > PDO_MAX_BYTES:
-        raise _fail(r, key, f"maps {size} bytes; a CAN frame holds {PDO_MAX_BYTES}")
+        raise r.fail(key, f"maps {size} bytes; a CAN frame holds {PDO_MAX_BYTES}")
     if required and not objs:
-        raise _fail(r, key, "maps nothing")
+        raise r.fail(key, "maps nothing")
     return objs
 
 
-def _int(r: _Reader, key: str, low: int, high: int) -> int:
+def _int(r: YamlReader, key: str, low: int, high: int) -> int:
     value = r.raw(key)
     if isinstance(value, bool) or not isinstance(value, int) or not low <= value <= high:
-        raise _fail(r, key, f"must be an integer in [{low}, {high}], got {value!r}")
+        raise r.fail(key, f"must be an integer in [{low}, {high}], got {value!r}")
     return int(value)
 
 
-def _direction(r: _Reader, key: str) -> int:
+def _direction(r: YamlReader, key: str) -> int:
     if not r.has(key):
         return 1
     value = r.raw(key)
     if value not in (1, -1) or isinstance(value, bool):
-        raise _fail(r, key, f"must be 1 or -1, got {value!r}")
+        raise r.fail(key, f"must be 1 or -1, got {value!r}")
     return int(value)
 
 
-def _offset(r: _Reader, key: str) -> int:
+def _offset(r: YamlReader, key: str) -> int:
     return _int(r, key, -(2**31), 2**31 - 1) if r.has(key) else 0
 
 
@@ -303,7 +282,7 @@ def load_hardware(name: str = "nagai2011") -> HardwareSpec:
 
 
 def _load(path: Path) -> HardwareSpec:
-    r = _Reader(_read_yaml(path), str(path))
+    r = YamlReader(read_yaml(path, HardwareError), str(path), HardwareError)
     mechanism = r.text("mechanism", ("rdja", "arm"))
     parameter_set = r.text("parameter_set")
     try:
@@ -314,24 +293,24 @@ def _load(path: Path) -> HardwareSpec:
     rpdo_timeout = r.number("rpdo_timeout", low=0.002, high=65.535)
     expected = RDJA_ACTUATORS if mechanism == "rdja" else ARM_ACTUATORS
     if mechanism == "rdja" and mode != "cst":
-        raise _fail(r, "mode", "the RDJ-DA impedance controller commands torques: must be 'cst'")
+        raise r.fail("mode", "the RDJ-DA impedance controller commands torques: must be 'cst'")
     if mechanism == "arm" and mode != "csp":
-        raise _fail(r, "mode", "the arm controller commands motor angles: must be 'csp'")
+        raise r.fail("mode", "the arm controller commands motor angles: must be 'csp'")
     drives_raw = r.raw("drives")
     if not isinstance(drives_raw, dict) or list(drives_raw) != list(expected):
         got = list(drives_raw) if isinstance(drives_raw, dict) else drives_raw
-        raise _fail(r, "drives", f"must name exactly {', '.join(expected)} in this order, got {got!r}")
+        raise r.fail("drives", f"must name exactly {', '.join(expected)} in this order, got {got!r}")
 
     encoders: list[JointEncoderSpec] = []
     if mechanism == "arm":
         enc_raw = r.raw("joint_encoders")
         if not isinstance(enc_raw, dict) or list(enc_raw) != list(ARM_JOINTS):
-            raise _fail(r, "joint_encoders", f"must name exactly {', '.join(ARM_JOINTS)}, got {enc_raw!r}")
+            raise r.fail("joint_encoders", f"must name exactly {', '.join(ARM_JOINTS)}, got {enc_raw!r}")
         for j in ARM_JOINTS:
             k = f"joint_encoders.{j}"
             drive = r.text(f"{k}.drive", expected)
             if any(e.drive == drive for e in encoders):
-                raise _fail(r, f"{k}.drive", f"{drive} already reads another joint encoder on 0x60E4")
+                raise r.fail(f"{k}.drive", f"{drive} already reads another joint encoder on 0x60E4")
             encoders.append(JointEncoderSpec(
                 name=j, drive=drive, counts_per_rev=_int(r, f"{k}.counts_per_rev", 4, 2**30),
                 direction=_direction(r, f"{k}.direction"), zero_offset=_offset(r, f"{k}.zero_offset")))
@@ -342,7 +321,7 @@ def _load(path: Path) -> HardwareSpec:
         k = f"drives.{dname}"
         node_id = _int(r, f"{k}.node_id", 1, 127)
         if node_id in node_ids:
-            raise _fail(r, f"{k}.node_id", f"{node_id} is used by another drive")
+            raise r.fail(f"{k}.node_id", f"{node_id} is used by another drive")
         node_ids.add(node_id)
         if isinstance(params, RdjaParams):
             motor = params.motor1 if i == 0 else params.motor2
@@ -357,29 +336,29 @@ def _load(path: Path) -> HardwareSpec:
             stroke = None
         rated = r.positive(f"{k}.rated_torque")
         if rated > tau_max * (1.0 + 1e-9):
-            raise _fail(r, f"{k}.rated_torque", f"{rated:g} N m is above the motor's torque limit {tau_max:g} N m "
+            raise r.fail(f"{k}.rated_torque", f"{rated:g} N m is above the motor's torque limit {tau_max:g} N m "
                         f"(parameter set {parameter_set})")
         if tau_max / rated * 1000.0 > 32767:
-            raise _fail(r, f"{k}.rated_torque", f"{rated:g} N m is too small: the limit {tau_max:g} N m would not "
+            raise r.fail(f"{k}.rated_torque", f"{rated:g} N m is too small: the limit {tau_max:g} N m would not "
                         "fit 0x6071 (int16 thousandths)")
         rpdo1 = _objects(r, f"{k}.rpdo1", RPDO_OBJECTS, required=True)
         tpdo1 = _objects(r, f"{k}.tpdo1", TPDO_OBJECTS, required=True)
         tpdo2 = _objects(r, f"{k}.tpdo2", TPDO_OBJECTS, required=False)
         target = "target_torque" if mode == "cst" else "target_position"
         if [o.name for o in rpdo1] != [target]:
-            raise _fail(r, f"{k}.rpdo1", f"mode {mode} needs exactly [{target}] (the controlword goes in the "
+            raise r.fail(f"{k}.rpdo1", f"mode {mode} needs exactly [{target}] (the controlword goes in the "
                         "event-driven RPDO2)")
         names1 = [o.name for o in tpdo1]
         names2 = [o.name for o in tpdo2]
         if "position_actual" not in names1:
-            raise _fail(r, f"{k}.tpdo1", "must carry position_actual (sampled on every SYNC)")
+            raise r.fail(f"{k}.tpdo1", "must carry position_actual (sampled on every SYNC)")
         if "statusword" not in names1 + names2:
-            raise _fail(r, k, "the statusword must be in tpdo1 or tpdo2")
+            raise r.fail(k, "the statusword must be in tpdo1 or tpdo2")
         if set(names1) & set(names2):
-            raise _fail(r, f"{k}.tpdo2", f"maps {sorted(set(names1) & set(names2))} already in tpdo1")
+            raise r.fail(f"{k}.tpdo2", f"maps {sorted(set(names1) & set(names2))} already in tpdo1")
         has_encoder = any(e.drive == dname for e in encoders)
         if ("additional_position" in names1) != has_encoder:
-            raise _fail(r, f"{k}.tpdo1", "additional_position is mapped exactly on the drives that read a joint "
+            raise r.fail(f"{k}.tpdo1", "additional_position is mapped exactly on the drives that read a joint "
                         "encoder")
         timer = r.number(f"{k}.tpdo2_event_timer", low=0.0, high=65.535) if r.has(f"{k}.tpdo2_event_timer") else 0.0
         drives.append(DriveSpec(
@@ -398,7 +377,7 @@ def _load(path: Path) -> HardwareSpec:
         numeric = isinstance(theta0, list) and all(
             isinstance(x, int | float) and not isinstance(x, bool) and math.isfinite(x) for x in theta0)
         if not numeric or len(theta0) != 2:
-            raise _fail(r, "sim.theta0", f"must be two finite joint angles in rad, got {theta0!r}")
+            raise r.fail("sim.theta0", f"must be two finite joint angles in rad, got {theta0!r}")
         assert isinstance(params, ArmParams)
         f_cc0 = r.number("sim.f_cc0", low=params.f_cc_min, high=params.f_cc_max)
         sim = ArmSimSpec(

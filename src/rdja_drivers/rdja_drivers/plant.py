@@ -50,7 +50,7 @@ from rdja_control.arm.torque import (
 from rdja_control.rdja.dynamics import discretize, state_space
 from rdja_control.rdja.model import RdjaModel
 from rdja_description.arm import ArmModel
-from rdja_description.params import ArmParams, RdjaParams, _read_yaml, config_path, urdf_path
+from rdja_description.params import ArmParams, RdjaParams
 from rdja_drivers.hardware import ArmSimSpec, HardwareSpec, RdjaSimSpec
 from rdja_msgs_py.names import ARM_ACTUATORS, ARM_JOINTS, RDJA_ACTUATORS
 
@@ -314,5 +314,4 @@ def make_plant(hw: HardwareSpec) -> RdjaPlant | ArmPlant:
         assert isinstance(hw.params, RdjaParams) and isinstance(hw.sim, RdjaSimSpec)
         return RdjaPlant(RdjaModel.from_params(hw.params), directions, hw.sim)
     assert isinstance(hw.params, ArmParams) and isinstance(hw.sim, ArmSimSpec)
-    urdf = urdf_path(str(_read_yaml(config_path(hw.parameter_set))["urdf"]))
-    return ArmPlant(hw.params, ArmModel(urdf), directions, hw.sim)
+    return ArmPlant(hw.params, ArmModel(hw.params.urdf), directions, hw.sim)
