@@ -1,0 +1,282 @@
+"""arm_1m2b_controller: equilibrium and stiffness level of the 1m2b arm as motor position set-points.
+
+``arm/equilibrium`` (PointStamped, base frame, x and y in m) is turned into joint angles (inverse
+kinematics, elbow ``elbow``) and then into the motor angles alpha1, phi12, epsilon12 (rad) that make that
+pose the arm's equilibrium with both bi-articular springs at the co-contraction force ``co_contraction``
+(N, live, [5, 100] in Table I) and the SEA relaxed (:func:`rdja_control.arm.inverse.equilibrium_setpoints`).
+Equilibrium and stiffness level are independent ([1m2b] section V): a co-contraction change moves the
+flexor and extensor motors only, the equilibrium pose stays.
+
+The set-points go out on ``arm/actuator_commands`` (mono, flexor, extensor: position), one per sample of
+``arm/actuator_states`` (the drives' SYNC rate) and stamped with it, so the arm is commanded at the rate
+the drives run at and a replayed stream gives the same set-points. They move towards their targets at no
+more than ``max_motor_speed`` rad/s of message time: the three motors move together on the straight line
+between the old and the new motor angles, which at a fixed co-contraction passes through equilibria only.
+Samples that are not later than the last one are dropped (counted in the diagnostics).
+
+An unreachable or near-singular target is refused with a warning and the last valid one is kept. Until
+the first equilibrium arrives the controller holds the pose measured on ``arm/joint_states`` when it
+started (and sends nothing before it has one); the set-points start from the motor angles measured on
+``arm/actuator_states``, so the first one does not jump.
+
+The diagnostics give the predicted joint and Cartesian stiffness at the target (eq. 22-28), its condition
+number (eq. 30) and |FSmin| at the current co-contraction (Appendix A).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from typing import Any, Literal
+
+import numpy as np
+import numpy.typing as npt
+from geometry_msgs.msg import PointStamped
+from rcl_interfaces.msg import SetParametersResult
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+from sensor_msgs.msg import JointState
+
+from rdja_control.arm.force import fsmin
+from rdja_control.arm.inverse import equilibrium_setpoints, motor_angles_1m2b
+from rdja_control.arm.kinematics import UnreachableError, forward_kinematics, jacobian
+from rdja_control.arm.stiffness import cartesian_stiffness, condition_number
+from rdja_control.arm.torque import joint_stiffness_1m2b
+from rdja_control.nodes.support import (
+    DiagnosticsPublisher,
+    JointStateOut,
+    StartupError,
+    descriptor,
+    float_reason,
+    format_vector,
+    refuse,
+    run_node,
+)
+from rdja_description.params import load_arm
+from rdja_msgs_py import qos
+from rdja_msgs_py.conversions import MessageError, diagnostic_status, read_joint_state, read_point
+from rdja_msgs_py.names import ARM, ARM_ACTUATORS, ARM_JOINTS, BASE_FRAME
+
+__all__ = ["NODE_NAME", "ArmController", "main", "rate_limited"]
+
+NODE_NAME = "arm_1m2b_controller"
+
+Vec = npt.NDArray[np.float64]
+
+
+def rate_limited(current: Vec, target: Vec, max_step: float) -> Vec:
+    """``current`` moved towards ``target`` by at most ``max_step`` in every component, all together.
+
+    The step is the full difference scaled down so that its largest component is ``max_step``: the
+    components arrive together and the path is the straight line between the two vectors.
+    """
+    delta = target - current
+    largest = float(np.max(np.abs(delta))) if delta.size else 0.0
+    if largest <= max_step:
+        return target.copy()
+    return current + delta * (max_step / largest)
+
+
+class ArmController(Node):
+    """Motor set-points of the 1m2b arm for a desired end-effector equilibrium and co-contraction."""
+
+    def __init__(self, **kwargs: Any) -> None:
+        super().__init__(NODE_NAME, **kwargs)
+        d = self.declare_parameter
+        self.parameter_set: str = d("parameter_set", "salvucci2013", descriptor(
+            "Parameter set of the arm (a preset name of rdja_description or a YAML path).", read_only=True)).value
+        self.p = p = load_arm(self.parameter_set)
+        self.f_cc = float(d("co_contraction", p.f_cc_min, descriptor(
+            "Co-contraction force of the bi-articular pair, N: the end-effector stiffness level.",
+            low=p.f_cc_min, high=p.f_cc_max)).value)
+        elbow = d("elbow", "positive", descriptor(
+            "Elbow branch of the inverse kinematics: 'positive' (theta2 > 0) or 'negative'.", read_only=True,
+            constraints="positive | negative")).value
+        if elbow not in ("positive", "negative"):
+            raise StartupError(f"elbow must be 'positive' or 'negative', got {elbow!r}")
+        self.elbow: Literal["positive", "negative"] = "positive" if elbow == "positive" else "negative"
+        self.max_speed = float(d("max_motor_speed", 2.0, descriptor(
+            "Largest set-point speed of any motor, rad/s.", low=0.01, high=100.0)).value)
+        diag_period = float(d("diagnostic_period", 1.0, descriptor(
+            "Seconds between /diagnostics messages.", low=0.05, high=60.0, read_only=True)).value)
+        try:
+            motor_angles_1m2b(p, (0.0, math.pi / 2), self.f_cc)
+        except ValueError as exc:
+            raise StartupError(f"co_contraction: {exc}") from exc
+        self.max_interval = float(d("max_interval", 0.01, descriptor(
+            "Longest sample interval (s) a set-point step is rate-limited over; a longer gap moves no further.",
+            low=1e-4, high=1.0)).value)
+        self.last_t: float | None = None
+        self.theta_target: Vec | None = None     # equilibrium joint angles
+        self.xy_target: Vec | None = None
+        self.setpoint: Vec | None = None          # motor angles sent last
+        self._target: Vec | None = None
+        self._target_key: tuple[float, float, float] | None = None
+        self.measured_motors: Vec | None = None
+        self.source = "waiting for arm/joint_states"
+        self.refused = 0
+        self.last_refusal = ""
+        self.recent_refusal = False
+        self.dropped = 0
+
+        self.pub = JointStateOut(self, ARM.actuator_commands, ARM_ACTUATORS)
+        self.create_subscription(PointStamped, ARM.equilibrium, self._on_equilibrium, qos.COMMAND_INPUT)
+        # Needed once, for the pose to hold until an equilibrium arrives; dropped after that.
+        self._joints_sub: Any = self.create_subscription(JointState, ARM.joint_states, self._on_joint_states,
+                                                         qos.CONTROL)
+        self.create_subscription(JointState, ARM.actuator_states, self._on_actuator_states, qos.CONTROL)
+        self.diagnostics = DiagnosticsPublisher(self)
+        self.add_on_set_parameters_callback(self._check_parameters)
+        self.add_post_set_parameters_callback(self._apply_parameters)
+        self.create_timer(diag_period, self._publish_diagnostics)
+        self.get_logger().info(f"{p.name}: co-contraction {self.f_cc:g} N, set-points at most "
+                               f"{self.max_speed:g} rad/s per motor, one per arm/actuator_states sample")
+
+    # ---------------------------------------------------------------------------------- parameters
+
+    def _check_parameters(self, params: Sequence[Parameter]) -> SetParametersResult:
+        for prm in params:
+            if prm.name == "co_contraction":
+                why = float_reason("co_contraction", prm.value, low=self.p.f_cc_min, high=self.p.f_cc_max, unit="N")
+                if why:
+                    return refuse(why)
+                try:
+                    motor_angles_1m2b(self.p, (0.0, math.pi / 2), float(prm.value))
+                except ValueError as exc:
+                    return refuse(str(exc))
+            elif prm.name == "max_motor_speed":
+                why = float_reason("max_motor_speed", prm.value, low=0.0, low_open=True, unit="rad/s")
+                if why:
+                    return refuse(why)
+        return SetParametersResult(successful=True)
+
+    def _apply_parameters(self, params: Sequence[Parameter]) -> None:
+        for prm in params:
+            if prm.name == "co_contraction":
+                self.f_cc = float(prm.value)
+                self.get_logger().info(f"co-contraction {self.f_cc:g} N")
+            elif prm.name == "max_motor_speed":
+                self.max_speed = float(prm.value)
+            elif prm.name == "max_interval":
+                self.max_interval = float(prm.value)
+
+    # ---------------------------------------------------------------------------------- inputs
+
+    def _on_equilibrium(self, msg: PointStamped) -> None:
+        try:
+            xyz = read_point(msg, BASE_FRAME)
+            theta, _ = equilibrium_setpoints(self.p, xyz[:2], self.f_cc, elbow=self.elbow)
+        except (MessageError, UnreachableError, ValueError) as exc:
+            self.refused += 1
+            self.recent_refusal = True
+            self.last_refusal = f"equilibrium refused, keeping the last valid one: {exc}"
+            self.get_logger().warning(self.last_refusal)
+            return
+        self.theta_target = theta
+        self.xy_target = xyz[:2].copy()
+        self.source = "arm/equilibrium"
+        self.get_logger().info(f"equilibrium ({xyz[0]:.4f}, {xyz[1]:.4f}) m: theta = "
+                               f"({math.degrees(theta[0]):.2f}, {math.degrees(theta[1]):.2f}) deg")
+
+    def _on_joint_states(self, msg: JointState) -> None:
+        if self.theta_target is not None:
+            self._stop_listening_to_joints()
+            return
+        try:
+            s = read_joint_state(msg, ARM_JOINTS, require=("position",))
+        except MessageError as exc:
+            self.dropped += 1
+            self.get_logger().warning(f"dropped arm/joint_states: {exc}", throttle_duration_sec=2.0)
+            return
+        assert s.position is not None
+        self.theta_target = s.position.copy()
+        self._stop_listening_to_joints()
+        self.xy_target = forward_kinematics(self.p, self.theta_target)
+        self.source = "holding the pose measured at start-up"
+        self.get_logger().info(f"holding the measured pose theta = ({math.degrees(s.position[0]):.2f}, "
+                               f"{math.degrees(s.position[1]):.2f}) deg until an equilibrium arrives")
+
+    def _stop_listening_to_joints(self) -> None:
+        if self._joints_sub is not None:
+            self.destroy_subscription(self._joints_sub)
+            self._joints_sub = None
+
+    def _on_actuator_states(self, msg: JointState) -> None:
+        """One set-point step per drive sample: towards the target, rate limited over the sample interval."""
+        try:
+            s = read_joint_state(msg, ARM_ACTUATORS, require=("position",))
+        except MessageError as exc:
+            self.dropped += 1
+            self.get_logger().warning(f"dropped arm/actuator_states: {exc}", throttle_duration_sec=2.0)
+            return
+        if self.last_t is not None and s.stamp <= self.last_t:
+            self.dropped += 1
+            self.get_logger().warning(f"dropped arm/actuator_states: stamp {s.stamp:.6f} s is not later than "
+                                      f"the last sample's {self.last_t:.6f} s", throttle_duration_sec=2.0)
+            return
+        assert s.position is not None
+        dt = 0.0 if self.last_t is None else min(s.stamp - self.last_t, self.max_interval)
+        self.last_t = s.stamp
+        if self.setpoint is None:
+            self.measured_motors = s.position.copy()
+        target = self.target_motors()
+        if target is None:
+            return
+        if self.setpoint is None:
+            self.setpoint = self.measured_motors if self.measured_motors is not None else target
+        self.setpoint = rate_limited(self.setpoint, target, self.max_speed * dt)
+        self.pub.publish(msg.header.stamp, position=self.setpoint.tolist())
+
+    # ---------------------------------------------------------------------------------- output
+
+    def target_motors(self) -> Vec | None:
+        """Motor angles (alpha1, phi12, epsilon12) of the current target, rad (cached per target)."""
+        if self.theta_target is None:
+            return None
+        key = (float(self.theta_target[0]), float(self.theta_target[1]), self.f_cc)
+        if self._target_key != key:
+            self._target = motor_angles_1m2b(self.p, self.theta_target, self.f_cc)
+            self._target_key = key
+        return self._target
+
+    def _publish_diagnostics(self) -> None:
+        p = self.p
+        values: dict[str, object] = {"co_contraction_N": self.f_cc, "target_source": self.source,
+                                     "refused_targets": self.refused, "dropped_inputs": self.dropped,
+                                     "max_motor_speed_rad_s": self.max_speed}
+        level, message = "ok", "holding the equilibrium"
+        target = self.target_motors()
+        if self.theta_target is None or target is None or self.xy_target is None:
+            level, message = "stale", "waiting for arm/joint_states to hold the current pose"
+        else:
+            th = self.theta_target
+            values["equilibrium_xy_m"] = format_vector(self.xy_target)
+            values["theta_target_rad"] = format_vector(th)
+            values["motor_targets_rad"] = format_vector(target)
+            if self.setpoint is not None:
+                values["motor_setpoints_rad"] = format_vector(self.setpoint)
+                if float(np.max(np.abs(self.setpoint - target))) > 1e-9:
+                    message = "moving to the equilibrium"
+            Kj = joint_stiffness_1m2b(p, th, target)
+            values["joint_stiffness_Nm_rad"] = format_vector(Kj.ravel())
+            try:
+                K = cartesian_stiffness(Kj, jacobian(p, th))
+                values["cartesian_stiffness_N_m"] = format_vector(K.ravel())
+                values["stiffness_condition_number"] = condition_number(K)
+                values["fsmin_N"] = fsmin(p, th, "1m2b", self.f_cc)[0]
+            except ValueError as exc:
+                level, message = "warn", f"at a singular pose: {exc}"
+        if self.recent_refusal:
+            level, message = "warn", self.last_refusal
+            self.recent_refusal = False
+        self.diagnostics.publish([diagnostic_status(
+            f"{self.get_name()}: 1m2b", self.parameter_set, level, message, values)])
+
+
+def main(args: Sequence[str] | None = None) -> int:
+    """``ros2 run rdja_control arm_1m2b_controller``."""
+    return run_node(ArmController, NODE_NAME, args)
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,420 @@
+"""impedance_controller: the RDJ-DA impedance law with springs (eq. 42) as a node.
+
+It steps once per sample of the estimator: the pair ``rdja/joint_states`` + ``rdja/external_wrench`` with
+equal stamps (DDS may deliver the two topics in either order). From q1, q, q1', q', tau_A2k and tau_E it
+computes tau_Am = M_A J~⁻¹ M~d⁻¹ ([tau_E, tau_E] - D~d [q1', q'] - K~d [q1 - q_d, q - q_d]) - tau_Ak - Jᵀ tau_E
+and publishes it on ``rdja/actuator_commands`` (actuator1, actuator2: effort tau_Ami, N m, actuator side)
+stamped with the sample's stamp. The set-point comes from ``rdja/reference`` (name ``output``: position
+q_d, optional velocity q_d'); until one arrives the joint holds the output angle of the first sample
+(q_d = q then), so starting the controller never moves the joint.
+
+* Delay compensation (``delay_compensation``, default on): the drives apply a command one SYNC after the
+  sample it was computed from, so eq. 42 is applied to the state predicted ``lead_cycles`` periods ahead
+  under the command in flight (the last one published; :class:`rdja_control.rdja.prediction.StatePredictor`).
+* Live gains: ``Kd`` in [Kd_min, Kd_max] of the parameter set and below K2 (K1d = 1/(1/Kd - 1/K2) > 0,
+  eq. 50), ``zeta`` and ``zeta1`` in (0, 2]. A change moves the gains along a smoothstep over ``ramp_time``
+  s of message time (:mod:`rdja_control.nodes.ramp`), so the commanded torque never steps. M_d = M and
+  M1d = M~1 (eq. 29-30) unless ``M_d`` / ``M1d`` are given at start-up.
+* ``alpha`` is read-only and must equal the parameter set's alpha: a different value at start-up is a
+  controller for another mechanism, and the node refuses to start.
+* Every command passes :func:`rdja_control.nodes.limits.limit_command` (spring stroke, motor speed, torque
+  and power limits); what was limited is counted in the diagnostics.
+* No complete sample for ``input_timeout`` s of the node clock (wall time; the simulation's /clock with
+  ``use_sim_time:=true``, so a lockstep simulation waiting for the graph is not a timeout): one zero
+  command, an error on /diagnostics, and nothing more until samples return (the driver stops the drives on
+  its own command timeout).
+
+The computation depends only on the messages (stamps, values) and the parameters, never on the wall
+clock, so a replayed stream gives the same commands bit for bit.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from collections.abc import Sequence
+from typing import Any
+
+import numpy as np
+import numpy.typing as npt
+from builtin_interfaces.msg import Time
+from geometry_msgs.msg import WrenchStamped
+from rcl_interfaces.msg import SetParametersResult
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+from sensor_msgs.msg import JointState
+
+from rdja_control.nodes.limits import limit_command
+from rdja_control.nodes.ramp import SMOOTHSTEP_MAX_SLOPE, GainRamp, GainTargets
+from rdja_control.nodes.support import (
+    DiagnosticsPublisher,
+    JointStateOut,
+    StartupError,
+    StepTimes,
+    descriptor,
+    float_reason,
+    refuse,
+    run_node,
+)
+from rdja_control.rdja.impedance import ImpedanceGains, ImpedanceLaw
+from rdja_control.rdja.model import RdjaModel
+from rdja_control.rdja.prediction import StatePredictor
+from rdja_description.params import load_rdja
+from rdja_msgs_py import qos
+from rdja_msgs_py.conversions import (
+    JointArrays,
+    MessageError,
+    diagnostic_status,
+    read_joint_state,
+    read_wrench,
+)
+from rdja_msgs_py.names import OUTPUT_FRAME, RDJA, RDJA_ACTUATORS, RDJA_JOINTS
+
+__all__ = ["NODE_NAME", "ZETA_MAX", "ImpedanceController", "main"]
+
+NODE_NAME = "impedance_controller"
+#: Largest damping ratio accepted: at 1 kHz with a 1.5-cycle lead, zeta = 3 at Kd = 500 N m/rad is unstable.
+ZETA_MAX = 2.0
+_GAIN_NAMES = ("Kd", "zeta", "zeta1")
+
+Vec = npt.NDArray[np.float64]
+
+
+def _stamp_ns(stamp: Time) -> int:
+    return int(stamp.sec) * 1_000_000_000 + int(stamp.nanosec)
+
+
+class ImpedanceController(Node):
+    """eq. 42 stepping on the estimator's samples, with bumpless live gains and every limit enforced."""
+
+    def __init__(self, **kwargs: Any) -> None:
+        super().__init__(NODE_NAME, **kwargs)
+        d = self.declare_parameter
+        self.parameter_set: str = d("parameter_set", "nagai2011", descriptor(
+            "Parameter set of the joint (a preset name of rdja_description or a YAML path).",
+            read_only=True)).value
+        params = load_rdja(self.parameter_set)
+        self.model = m = RdjaModel.from_params(params)
+        alpha = d("alpha", m.alpha, descriptor(
+            f"Velocity ratio alpha of the mechanism (eq. 3-4); must equal the hardware's ({m.alpha:.6g}).",
+            read_only=True)).value
+        if not (isinstance(alpha, float) and math.isclose(alpha, m.alpha, rel_tol=1e-4, abs_tol=1e-9)):
+            raise StartupError(
+                f"alpha = {alpha!r} does not match the hardware: parameter set {self.parameter_set!r} has "
+                f"alpha = {m.alpha:.6g} (r2 / (r1 + r2) of its pulleys). This controller would drive another "
+                "mechanism; start it with the parameter set of the joint it drives.")
+        Kd = d("Kd", params.Kd_min, descriptor(
+            f"Desired output stiffness, N m/rad: [Kd_min, Kd_max] of {params.name} and below K2 = {m.K2:.5g} "
+            "(eq. 50).", low=params.Kd_min, high=params.Kd_max)).value
+        zeta = d("zeta", params.zeta, descriptor(
+            "Desired output damping ratio zeta = D_d / (2 sqrt(M_d Kd)).", low=0.0, high=ZETA_MAX)).value
+        zeta1 = d("zeta1", params.zeta1, descriptor(
+            "Actuator-1 damping ratio zeta1 = D1d / (2 sqrt(M1d K1d)).", low=0.0, high=ZETA_MAX)).value
+        M_d = float(d("M_d", 0.0, descriptor(
+            "Desired output inertia, kg m^2; 0: the joint's own M (eq. 15, 30).", low=0.0, high=10.0,
+            read_only=True)).value)
+        M1d = float(d("M1d", 0.0, descriptor(
+            "Desired actuator-1 inertia, kg m^2; 0: M~1 (eq. 29-30).", low=0.0, high=10.0,
+            read_only=True)).value)
+        self.M_d = M_d if M_d > 0.0 else None
+        self.M1d = M1d if M1d > 0.0 else None
+        self.ramp_time = float(d("ramp_time", 0.25, descriptor(
+            "Seconds of message time over which a live gain change takes effect (smoothstep).",
+            low=0.01, high=10.0)).value)
+        self.input_timeout = float(d("input_timeout", 0.1, descriptor(
+            "Seconds without a complete sample before the command is zeroed.", low=0.002, high=10.0)).value)
+        self.delay_compensation = bool(d("delay_compensation", True, descriptor(
+            "Apply eq. 42 to the state predicted lead_cycles periods ahead under the command in flight."
+        )).value)
+        period = float(d("period", 1e-3, descriptor(
+            "SYNC period of the drives, s.", low=1e-4, high=0.1, read_only=True)).value)
+        lead = float(d("lead_cycles", 1.5, descriptor(
+            "Prediction horizon in SYNC periods (1.5: sample at k, command acts over k+1..k+2).",
+            low=0.0, high=5.0, read_only=True)).value)
+        diag_period = float(d("diagnostic_period", 1.0, descriptor(
+            "Seconds between /diagnostics messages.", low=0.05, high=60.0, read_only=True)).value)
+
+        targets = GainTargets(Kd=float(Kd), zeta=float(zeta), zeta1=float(zeta1))
+        try:
+            gains = self._gains(targets)
+        except ValueError as exc:
+            raise StartupError(str(exc)) from exc
+        self.law = ImpedanceLaw(m, gains, springs=m.K_r > 0.0)
+        self.period = period
+        self.predictor = StatePredictor(m, period, lead)
+        self.targets = targets          # what the user asked for
+        self.current = targets          # where the gains are now
+        self.ramp: GainRamp | None = None
+
+        self.pending: dict[int, list[Any]] = {}   # stamp ns -> [JointArrays | None, tau_E | None, Time]
+        self.last_ns: int | None = None
+        self.inflight = np.zeros(2)
+        self.q_d, self.q_d_dot = 0.0, 0.0
+        self.reference: str = "none yet: will hold the first sample's output angle"
+        self.last_arrival: float | None = None     # node-clock time of the last complete sample, s
+        self.timed_out = False
+        self.timeouts = 0
+        self.steps = 0
+        self.limited: dict[str, int] = {"stroke": 0, "speed": 0, "torque/power": 0}
+        self.recent_limited = 0
+        self.dropped = {"malformed": 0, "stale": 0}
+        self.recent_drops = 0
+        self.last_drop = ""
+        self.step_times = StepTimes()
+
+        self.pub = JointStateOut(self, RDJA.actuator_commands, RDJA_ACTUATORS)
+        self.create_subscription(JointState, RDJA.joint_states, self._on_joint_states, qos.CONTROL)
+        self.create_subscription(WrenchStamped, RDJA.external_wrench, self._on_wrench, qos.CONTROL)
+        self.create_subscription(JointState, RDJA.reference, self._on_reference, qos.COMMAND_INPUT)
+        self.diagnostics = DiagnosticsPublisher(self)
+        self.add_on_set_parameters_callback(self._check_parameters)
+        self.add_post_set_parameters_callback(self._apply_parameters)
+        self.timeout_timer = self.create_timer(min(0.02, self.input_timeout / 4.0), self._check_timeout)
+        self.create_timer(diag_period, self._publish_diagnostics)
+        self.get_logger().info(
+            f"{params.name}: Kd = {gains.Kd:g} N m/rad (K1d = {gains.K1d:.4g}), zeta = {gains.zeta:g}, "
+            f"zeta1 = {gains.zeta1:g}, M_d = {gains.M_d:.4g} kg m^2, delay compensation "
+            f"{'on' if self.delay_compensation else 'off'}")
+
+    # ---------------------------------------------------------------------------------- gains
+
+    def _gains(self, t: GainTargets) -> ImpedanceGains:
+        return ImpedanceGains.from_targets(self.model, t.Kd, t.zeta, t.zeta1, M_d=self.M_d, M1d=self.M1d)
+
+    def _check_parameters(self, params: Sequence[Parameter]) -> SetParametersResult:
+        new = {p.name: p.value for p in params}
+        m = self.model
+        for name in _GAIN_NAMES:
+            if name in new:
+                why = float_reason(name, new[name], low=0.0, low_open=True,
+                                   high=ZETA_MAX if name != "Kd" else None)
+                if why:
+                    return refuse(why)
+        if "Kd" in new and float(new["Kd"]) >= m.K2:
+            return refuse(f"Kd = {float(new['Kd']):g} N m/rad must stay below the springs' K2 = {m.K2:.5g} "
+                          "N m/rad: K1d = 1/(1/Kd - 1/K2) would not be positive (eq. 50)")
+        if any(n in new for n in _GAIN_NAMES):
+            t = GainTargets(Kd=float(new.get("Kd", self.targets.Kd)), zeta=float(new.get("zeta", self.targets.zeta)),
+                            zeta1=float(new.get("zeta1", self.targets.zeta1)))
+            try:
+                self._gains(t)
+            except ValueError as exc:
+                return refuse(str(exc))
+        for name, unit in (("ramp_time", "s"), ("input_timeout", "s")):
+            if name in new:
+                why = float_reason(name, new[name], low=0.0, low_open=True, unit=unit)
+                if why:
+                    return refuse(why)
+        return SetParametersResult(successful=True)
+
+    def _apply_parameters(self, params: Sequence[Parameter]) -> None:
+        new = {p.name: p.value for p in params}
+        if "ramp_time" in new:
+            self.ramp_time = float(new["ramp_time"])
+        if "input_timeout" in new:
+            self.input_timeout = float(new["input_timeout"])
+        if "delay_compensation" in new:
+            self.delay_compensation = bool(new["delay_compensation"])
+        if any(n in new for n in _GAIN_NAMES):
+            self.targets = GainTargets(Kd=float(new.get("Kd", self.targets.Kd)),
+                                       zeta=float(new.get("zeta", self.targets.zeta)),
+                                       zeta1=float(new.get("zeta1", self.targets.zeta1)))
+            # From where the gains are now (mid-ramp included) to the new targets, anchored at the next sample.
+            self.ramp = GainRamp(start=self.current, end=self.targets, duration=self.ramp_time)
+            self.get_logger().info(
+                f"gains ramp to Kd = {self.targets.Kd:g}, zeta = {self.targets.zeta:g}, "
+                f"zeta1 = {self.targets.zeta1:g} over {self.ramp_time:g} s")
+
+    def _advance_ramp(self, t: float) -> None:
+        if self.ramp is None:
+            return
+        self.ramp = self.ramp.anchored(t)
+        self.current = self.ramp.value(t)
+        self.law.set_gains(self._gains(self.current))
+        if self.ramp.done(t):
+            self.current = self.ramp.end
+            self.ramp = None
+
+    # ---------------------------------------------------------------------------------- input
+
+    def _drop(self, kind: str, topic: str, reason: str) -> None:
+        self.dropped[kind] += 1
+        self.recent_drops += 1
+        self.last_drop = f"{topic}: {reason}"
+        self.get_logger().warning(f"dropped {kind} sample on {topic}: {reason}", throttle_duration_sec=2.0)
+
+    def _slot(self, stamp: Time, topic: str) -> list[Any] | None:
+        ns = _stamp_ns(stamp)
+        if self.last_ns is not None and ns <= self.last_ns:
+            self._drop("stale", topic, f"stamp {ns * 1e-9:.6f} s is not later than the last step's "
+                       f"{self.last_ns * 1e-9:.6f} s")
+            return None
+        slot = self.pending.get(ns)
+        if slot is None:
+            if len(self.pending) >= 8:  # a partner that never came: forget the oldest halves
+                for old in sorted(self.pending)[:4]:
+                    del self.pending[old]
+            slot = self.pending[ns] = [None, None, stamp]
+        return slot
+
+    def _on_joint_states(self, msg: JointState) -> None:
+        t0 = time.perf_counter()
+        self._on_joint_states_timed(msg)
+        self.step_times.add(time.perf_counter() - t0)
+
+    def _on_joint_states_timed(self, msg: JointState) -> None:
+        try:
+            s = read_joint_state(msg, RDJA_JOINTS, require=("position", "velocity", "effort"))
+        except MessageError as exc:
+            self._drop("malformed", RDJA.joint_states, str(exc))
+            return
+        slot = self._slot(msg.header.stamp, RDJA.joint_states)
+        if slot is None:
+            return
+        slot[0] = s
+        if slot[1] is not None:
+            self._step(slot)
+
+    def _on_wrench(self, msg: WrenchStamped) -> None:
+        t0 = time.perf_counter()
+        self._on_wrench_timed(msg)
+        self.step_times.add(time.perf_counter() - t0)
+
+    def _on_wrench_timed(self, msg: WrenchStamped) -> None:
+        try:
+            _, _, torque = read_wrench(msg, OUTPUT_FRAME)
+        except MessageError as exc:
+            self._drop("malformed", RDJA.external_wrench, str(exc))
+            return
+        slot = self._slot(msg.header.stamp, RDJA.external_wrench)
+        if slot is None:
+            return
+        slot[1] = float(torque[2])
+        if slot[0] is not None:
+            self._step(slot)
+
+    def _on_reference(self, msg: JointState) -> None:
+        try:
+            r = read_joint_state(msg, ("output",), require=("position",))
+        except MessageError as exc:
+            self._drop("malformed", RDJA.reference, str(exc))
+            return
+        assert r.position is not None
+        self.q_d = float(r.position[0])
+        self.q_d_dot = float(r.velocity[0]) if r.velocity is not None else 0.0
+        self.reference = "rdja/reference"
+        self.get_logger().info(f"reference q_d = {self.q_d:.6g} rad, q_d' = {self.q_d_dot:.6g} rad/s")
+
+    # ---------------------------------------------------------------------------------- control step
+
+    def _step(self, slot: list[Any]) -> None:
+        s: JointArrays = slot[0]
+        tau_E: float = slot[1]
+        stamp: Time = slot[2]
+        ns = _stamp_ns(stamp)
+        for old in [k for k in self.pending if k <= ns]:
+            del self.pending[old]
+        assert s.position is not None and s.velocity is not None and s.effort is not None
+        m = self.model
+        q, q1, q2 = (float(x) for x in s.position[:3])
+        v, v1, v2 = (float(x) for x in s.velocity[:3])
+        tau_A2k = float(s.effort[3])
+        if abs(q - (q1 + q2)) > 1e-9 + 1e-6 * abs(q) or abs(v - (v1 + v2)) > 1e-9 + 1e-6 * abs(v):
+            self._drop("malformed", RDJA.joint_states, f"output {q:.6g} rad, {v:.6g} rad/s is not q1 + q2 "
+                       f"= {q1 + q2:.6g} rad, {v1 + v2:.6g} rad/s (eq. 18)")
+            return
+        t = ns * 1e-9
+        if self.last_ns is None and self.reference.startswith("none"):
+            self.q_d, self.q_d_dot = q, 0.0
+            self.reference = f"holding the start-up output angle {q:.6g} rad"
+            self.get_logger().info(f"no reference yet: holding the output at q_d = {q:.6g} rad")
+        self.last_ns = ns
+        self._advance_ramp(t)
+        J1, J2 = m.J1, m.J2
+        try:
+            if self.delay_compensation:
+                q1, q, v1, v, tau_A2k = self.predictor.predict_joint(q1, q, v1, v, tau_A2k, self.inflight, tau_E)
+            raw = self.law.torque(q1, q, v1, v, tau_A2k, tau_E, self.q_d, self.q_d_dot)
+            q_A_dot = np.array((v1 / J1, (v - v1) / J2))
+            q_A2e = -tau_A2k / m.K_r if m.K_r > 0.0 else (q - q1) / J2
+            cmd = limit_command(m, raw, q_A_dot, q_A2e)
+        except ValueError as exc:  # an overflow from values that are finite but absurd
+            self._drop("malformed", RDJA.joint_states, f"no command from this sample: {exc}")
+            return
+        for what in cmd.hit:
+            self.limited[what] += 1
+        if cmd.hit:
+            self.recent_limited += 1
+        self.inflight = cmd.tau_Am
+        self.pub.publish(stamp, effort=(float(cmd.tau_Am[0]), float(cmd.tau_Am[1])))
+        self.steps += 1
+        self.last_arrival = self._now()
+        if self.timed_out:
+            self.timed_out = False
+            self.get_logger().info("samples are back: controlling again", throttle_duration_sec=2.0)
+
+    # ---------------------------------------------------------------------------------- timeout
+
+    def _now(self) -> float:
+        """The node clock, s: wall time, or the simulation's /clock with use_sim_time:=true."""
+        return self.get_clock().now().nanoseconds * 1e-9
+
+    def _check_timeout(self) -> None:
+        if self.last_arrival is None or self.timed_out:
+            return
+        age = self._now() - self.last_arrival
+        if age <= self.input_timeout:
+            return
+        self.timed_out = True
+        self.inflight = np.zeros(2)
+        self.pub.publish(self.get_clock().now().to_msg(), effort=(0.0, 0.0))
+        self.timeouts += 1
+        self.get_logger().error(f"no complete estimator sample for {age:.3f} s (input_timeout "
+                                f"{self.input_timeout:g} s): commanded zero torque (timeout {self.timeouts})",
+                                throttle_duration_sec=2.0)
+        self._publish_diagnostics()
+
+    # ---------------------------------------------------------------------------------- diagnostics
+
+    def _publish_diagnostics(self) -> None:
+        g = self.law.gains
+        values: dict[str, object] = {
+            "Kd_Nm_rad": g.Kd, "K1d_Nm_rad": g.K1d, "zeta": g.zeta, "zeta1": g.zeta1, "M_d_kgm2": g.M_d,
+            "D_d_Nms_rad": g.D_d, "D1d_Nms_rad": g.D1d, "wn_rad_s": g.wn, "wn1_rad_s": g.wn1,
+            "target_Kd_Nm_rad": self.targets.Kd, "target_zeta": self.targets.zeta,
+            "target_zeta1": self.targets.zeta1,
+            "ramping": self.ramp is not None, "ramp_time_s": self.ramp_time,
+            "max_torque_step_fraction": SMOOTHSTEP_MAX_SLOPE * self.period / self.ramp_time,
+            "q_d_rad": self.q_d, "q_d_source": self.reference, "steps": self.steps,
+            "tau_Am1_Nm": float(self.inflight[0]), "tau_Am2_Nm": float(self.inflight[1]),
+            "limited_stroke": self.limited["stroke"], "limited_speed": self.limited["speed"],
+            "limited_torque_power": self.limited["torque/power"],
+            "dropped_malformed": self.dropped["malformed"], "dropped_stale": self.dropped["stale"],
+            "delay_compensation": self.delay_compensation, "input_timeouts": self.timeouts,
+            **self.step_times.summary(),
+        }
+        age = None if self.last_arrival is None else self._now() - self.last_arrival
+        values["input_age_s"] = "never" if age is None else age
+        if self.timed_out:
+            level, message = "error", f"no estimator samples for {age:.2f} s: zero torque commanded"
+        elif age is None:
+            level, message = "stale", "waiting for rdja/joint_states and rdja/external_wrench"
+        elif self.recent_limited:
+            level, message = "warn", f"{self.recent_limited} commands limited (stroke, speed, torque or power)"
+        elif self.recent_drops:
+            level, message = "warn", f"{self.recent_drops} samples dropped: {self.last_drop}"
+        else:
+            level, message = "ok", "controlling" + (" (gains ramping)" if self.ramp is not None else "")
+        self.recent_limited = 0
+        self.recent_drops = 0
+        self.diagnostics.publish([diagnostic_status(
+            f"{self.get_name()}: impedance", self.parameter_set, level, message, values)])
+
+
+def main(args: Sequence[str] | None = None) -> int:
+    """``ros2 run rdja_control impedance_controller``."""
+    return run_node(ImpedanceController, NODE_NAME, args)
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,107 @@
+"""rdja-stack without running nodes: the graphs, command lines, parameter files and option checks."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+
+from rdja_control.tools.stack import (
+    NodeSpec,
+    Stack,
+    StackError,
+    _parse_param,
+    executable,
+    graph_for,
+    read_params_file,
+)
+
+
+def test_graphs_of_both_mechanisms() -> None:
+    rdja = graph_for("rdja", sim=True)
+    assert [s.name for s in rdja] == ["can_motor_driver", "spring_deflection_estimator", "impedance_controller"]
+    assert rdja[0].params == {"simulate": True}
+    assert graph_for("rdja", sim=False)[0].params == {}
+    arm = graph_for("arm", sim=True)
+    assert [s.name for s in arm] == ["can_motor_driver", "spring_deflection_estimator", "arm_1m2b_controller"]
+    assert arm[1].params == {"mechanism": "arm"}
+    assert arm[0].params == {"simulate": True, "hardware": "salvucci2013"}
+    lock = graph_for("rdja", sim=True, lockstep=True)
+    assert lock[0].params == {"simulate": True, "lockstep": True}
+    assert all(s.params.get("use_sim_time") is True for s in lock[1:])
+    with pytest.raises(StackError, match="mechanism"):
+        graph_for("crane", sim=True)
+    with pytest.raises(StackError, match="--sim"):
+        graph_for("rdja", sim=False, lockstep=True)
+
+
+def test_executables_come_from_the_ament_index() -> None:
+    path = executable("rdja_control", "impedance_controller")
+    assert path.parts[-3:] == ("lib", "rdja_control", "impedance_controller")
+    with pytest.raises(StackError, match="no executable"):
+        executable("rdja_control", "no_such_node")
+    with pytest.raises(StackError, match="ament index"):
+        executable("no_such_package", "x")
+
+
+def test_command_line_has_the_params_file_then_the_overrides(tmp_path: Path) -> None:
+    f = tmp_path / "p.yaml"
+    f.write_text("impedance_controller:\n  ros__parameters:\n    Kd: 200.0\n")
+    stack = Stack("rdja", sim=True, params_file=f,
+                  params={"impedance_controller": {"zeta": 0.5, "delay_compensation": False}})
+    by_name = {s.name: s for s in stack.specs}
+    cmd = stack.command(by_name["impedance_controller"])
+    assert cmd[1:4] == ["--ros-args", "-r", "__node:=impedance_controller"]
+    i = cmd.index("--params-file")
+    assert Path(cmd[i + 1]) == f.resolve()
+    assert cmd[-4:] == ["-p", "zeta:=0.5", "-p", "delay_compensation:=false"]
+    assert "simulate:=true" in stack.command(by_name["can_motor_driver"])
+
+
+def test_environment_keeps_dds_on_loopback(monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch.delenv("ROS_AUTOMATIC_DISCOVERY_RANGE", raising=False)
+    env = Stack("rdja", domain_id=17).environment()
+    assert env["ROS_AUTOMATIC_DISCOVERY_RANGE"] == "LOCALHOST"
+    assert env["ROS_DOMAIN_ID"] == "17"
+    monkeypatch.setenv("ROS_AUTOMATIC_DISCOVERY_RANGE", "SUBNET")
+    assert Stack("rdja").environment()["ROS_AUTOMATIC_DISCOVERY_RANGE"] == "SUBNET"
+
+
+def test_bad_options_are_refused_before_anything_starts(tmp_path: Path) -> None:
+    with pytest.raises(StackError, match="not in the graph"):
+        Stack("rdja", params={"arm_1m2b_controller": {"co_contraction": 20.0}})
+    with pytest.raises(StackError, match="domain"):
+        Stack("rdja", domain_id=999)
+    bad = tmp_path / "bad.yaml"
+    bad.write_text("impedance_controller: [1, 2]\n")
+    with pytest.raises(StackError, match="ros__parameters"):
+        read_params_file(bad)
+    bad.write_text("a: {b: [\n")
+    with pytest.raises(StackError, match="not valid YAML"):
+        Stack("rdja", params_file=bad)
+    with pytest.raises(StackError, match="cannot read"):
+        read_params_file(tmp_path / "missing.yaml")
+    stack = Stack("rdja", nodes=[NodeSpec("x", "rdja_control", "no_such_node")])
+    with pytest.raises(StackError, match="no executable"):
+        stack.start()
+    assert stack.children == []
+
+
+def test_parameter_option_syntax() -> None:
+    assert _parse_param("impedance_controller:Kd:=200.0") == ("impedance_controller", "Kd", 200.0)
+    assert _parse_param("can_motor_driver:simulate:=true") == ("can_motor_driver", "simulate", True)
+    assert _parse_param("spring_deflection_estimator:torque_sensor_topic:=/ft") == (
+        "spring_deflection_estimator", "torque_sensor_topic", "/ft")
+    with pytest.raises(Exception, match="NODE:NAME:=VALUE"):
+        _parse_param("Kd=200")
+
+
+def test_example_parameter_files_are_valid() -> None:
+    folder = Path(__file__).resolve().parents[1] / "rdja_control" / "config"
+    files = sorted(folder.glob("stack_*.yaml"))
+    assert {f.name for f in files} >= {"stack_rdja.yaml", "stack_arm.yaml"}
+    for f in files:
+        data = read_params_file(f)
+        mech = "arm" if "arm" in f.name else "rdja"
+        nodes = {s.name for s in graph_for(mech, sim=True)}
+        assert set(data) <= nodes | {"/**"}, f"{f.name} names nodes outside the {mech} graph"

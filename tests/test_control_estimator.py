@@ -1,0 +1,183 @@
+"""spring_deflection_estimator as a process, fed actuator samples by the test: kinematics, springs,
+observer, malformed and stale input, spring-zero calibration, the torque-sensor source."""
+
+from __future__ import annotations
+
+import math
+import time
+from typing import Any
+
+import pytest
+from diagnostic_msgs.msg import DiagnosticArray
+from geometry_msgs.msg import WrenchStamped
+from rdja_testing import Graph, Probe, Recorder
+from sensor_msgs.msg import JointState
+from std_srvs.srv import Trigger
+
+from rdja_control.rdja.model import RdjaModel
+from rdja_description.params import load_rdja
+from rdja_msgs_py.conversions import joint_state, read_joint_state, seconds_to_stamp, stamp_to_seconds, wrench_stamped
+from rdja_msgs_py.names import DIAGNOSTICS, OUTPUT_FRAME, RDJA, RDJA_ACTUATORS, RDJA_JOINTS
+
+pytestmark = pytest.mark.system
+
+MODEL = RdjaModel.from_params(load_rdja("nagai2011"))
+
+
+def held_sample(t: float, q_A2: float, tau_E: float, zero: float = 0.0, q_A1: float = 0.1) -> JointState:
+    """Actuators at rest holding the external torque tau_E with the spring deflected q_A2 - zero (eq. 40-41)."""
+    m = MODEL
+    tau_Am1 = -m.J1 * tau_E
+    tau_Am2 = m.K_r * (q_A2 - zero) - m.J2 * tau_E
+    return joint_state(seconds_to_stamp(t), RDJA_ACTUATORS, position=(q_A1, q_A2), velocity=(0.0, 0.0),
+                       effort=(tau_Am1, tau_Am2))
+
+
+def feed(probe: Probe, pub: Any, msgs: list[JointState], out: Recorder | None = None, gap: float = 0.0015) -> None:
+    """Publish ``msgs``; with ``out``, each one after the estimate of the one before arrived (so a busy
+    machine drops nothing from the keep-last queues), else ``gap`` s apart."""
+    for msg in msgs:
+        n = len(out) if out is not None else 0
+        pub.publish(msg)
+        if out is None:
+            time.sleep(gap)
+            continue
+        deadline = time.monotonic() + 2.0
+        while len(out) <= n and time.monotonic() < deadline:
+            time.sleep(0.0005)
+
+
+def connected(probe: Probe, graph: Graph, topic: str) -> None:
+    probe.wait_for(lambda: probe.node.count_subscribers(topic) > 0, 20.0, f"a subscriber on {topic}", graph)
+    time.sleep(0.5)   # the reliable writer matches the reader a little after discovery
+
+
+def last_status(diag, name: str):
+    for msg in reversed(diag.messages):
+        for s in msg.status:
+            if s.name.startswith(name):
+                return s
+    return None
+
+
+def test_estimates_kinematics_springs_and_external_torque(graph: Graph, probe: Probe) -> None:
+    graph.start("rdja_control", "spring_deflection_estimator")
+    js = probe.subscribe(JointState, RDJA.joint_states)
+    wr = probe.subscribe(WrenchStamped, RDJA.external_wrench)
+    pub = probe.publisher(JointState, RDJA.actuator_states)
+    connected(probe, graph, RDJA.actuator_states)
+    tau_E, q_A2 = 3.0, 0.02
+    feed(probe, pub, [held_sample(50.0 + k * 1e-3, q_A2, tau_E) for k in range(300)], out=js)
+    probe.wait_for(lambda: len(js) >= 295 and len(wr) >= 295, 10.0, "estimates of 300 samples", graph)
+    last = js.last()
+    s = read_joint_state(last, RDJA_JOINTS, require=("position", "velocity", "effort"))
+    assert s.position is not None and s.effort is not None and s.velocity is not None
+    q1, q2 = MODEL.J1 * 0.1, MODEL.J2 * q_A2                       # eq. 17
+    assert s.position.tolist() == pytest.approx([q1 + q2, q1, q2, q_A2], abs=1e-12)
+    assert s.effort[3] == pytest.approx(-MODEL.K_r * q_A2)          # tau_A2k = -K_r q_A2e (eq. 39)
+    assert s.velocity.tolist() == pytest.approx([0.0, 0.0, 0.0, 0.0], abs=1e-9)
+    # Observer (200 rad/s): after 0.3 s = 60 time constants the held torque is the external one.
+    assert s.effort[0] == pytest.approx(tau_E, rel=1e-3)
+    w = wr.last()
+    assert w.header.frame_id == OUTPUT_FRAME and w.wrench.torque.z == pytest.approx(tau_E, rel=1e-3)
+    # Both outputs of a sample carry its stamp.
+    stamps_js = {stamp_to_seconds(m.header.stamp) for m in js.messages}
+    stamps_wr = {stamp_to_seconds(m.header.stamp) for m in wr.messages}
+    assert stamps_js == stamps_wr
+    assert max(stamps_js) == pytest.approx(50.0 + 299e-3)
+
+
+def test_malformed_and_stale_samples_are_dropped_and_reported(graph: Graph, probe: Probe) -> None:
+    graph.start("rdja_control", "spring_deflection_estimator", params={"diagnostic_period": 0.2})
+    js = probe.subscribe(JointState, RDJA.joint_states)
+    diag = probe.subscribe(DiagnosticArray, DIAGNOSTICS)
+    pub = probe.publisher(JointState, RDJA.actuator_states)
+    connected(probe, graph, RDJA.actuator_states)
+    good = [held_sample(10.0 + k * 1e-3, 0.0, 0.0) for k in range(5)]
+    nan = held_sample(10.010, 0.0, 0.0)
+    nan.position = [float("nan"), 0.0]
+    wrong_names = joint_state(seconds_to_stamp(10.011), ("motor1", "motor2"), position=(0, 0), velocity=(0, 0),
+                              effort=(0, 0))
+    short = joint_state(seconds_to_stamp(10.012), ("actuator1",), position=(0,), velocity=(0,), effort=(0,))
+    no_effort = joint_state(seconds_to_stamp(10.013), RDJA_ACTUATORS, position=(0, 0), velocity=(0, 0))
+    stale = held_sample(10.002, 0.0, 0.0)   # older than the last accepted sample
+    feed(probe, pub, [*good, nan, wrong_names, short, no_effort, stale, held_sample(10.020, 0.0, 0.0)])
+
+    def reported() -> bool:
+        st = last_status(diag, "spring_deflection_estimator")
+        if st is None:
+            return False
+        v = {kv.key: kv.value for kv in st.values}
+        return v.get("dropped_malformed") == "4" and v.get("dropped_stale") == "1"
+
+    probe.wait_for(reported, 10.0, "4 malformed and 1 stale sample in the diagnostics", graph)
+    stamps = [round(stamp_to_seconds(m.header.stamp), 6) for m in js.messages]
+    assert stamps == [10.0, 10.001, 10.002, 10.003, 10.004, 10.02]   # only the good ones, in order
+    for m in js.messages:
+        s = read_joint_state(m, RDJA_JOINTS)
+        assert s.position is not None and all(math.isfinite(x) for x in s.position)
+
+
+def test_spring_zero_calibration_at_rest(graph: Graph, probe: Probe) -> None:
+    graph.start("rdja_control", "spring_deflection_estimator", params={"calibration_window": 0.2})
+    js = probe.subscribe(JointState, RDJA.joint_states)
+    pub = probe.publisher(JointState, RDJA.actuator_states)
+    connected(probe, graph, RDJA.actuator_states)
+    node = "/spring_deflection_estimator/calibrate_spring_zero"
+    early = probe.call(Trigger, node, Trigger.Request())
+    assert not early.success and "need" in early.message
+    zero = 0.0123
+    # Held at rest under 2 N m with the motors holding: the static balance finds the zero anyway.
+    feed(probe, pub, [held_sample(20.0 + k * 1e-3, zero + 0.015, 2.0, zero=zero) for k in range(250)], out=js)
+    probe.wait_for(lambda: len(js) >= 240, 10.0, "250 samples", graph)
+    result = probe.call(Trigger, node, Trigger.Request())
+    assert result.success, result.message
+    assert probe.get_parameters("spring_deflection_estimator", ["spring_zero"])["spring_zero"] == pytest.approx(
+        zero, abs=1e-9)
+    js.clear()
+    feed(probe, pub, [held_sample(20.3 + k * 1e-3, zero + 0.015, 2.0, zero=zero) for k in range(5)], out=js)
+    probe.wait_for(lambda: len(js) >= 4, 10.0, "samples after the calibration", graph)
+    s = read_joint_state(js.last(), RDJA_JOINTS, require=("position", "effort"))
+    assert s.position is not None and s.effort is not None
+    assert s.position[3] == pytest.approx(0.015, abs=1e-9)       # deflection from the calibrated zero
+    assert s.effort[3] == pytest.approx(-MODEL.K_r * 0.015, rel=1e-6)
+    # Moving: refused, the zero stays.
+    moving = [held_sample(21.0 + k * 1e-3, 0.0, 0.0) for k in range(250)]
+    for k, msg in enumerate(moving):
+        msg.velocity = [0.5 * math.sin(0.05 * k), 0.0]
+    feed(probe, pub, moving, out=js)
+    time.sleep(0.2)
+    refused = probe.call(Trigger, node, Trigger.Request())
+    assert not refused.success and "not at rest" in refused.message
+    assert probe.get_parameters("spring_deflection_estimator", ["spring_zero"])["spring_zero"] == pytest.approx(
+        zero, abs=1e-9)
+    bad = probe.set_parameters("spring_deflection_estimator", {"spring_zero": 1.0})[0]
+    assert not bad.successful and bad.reason     # beyond the stroke 0.331 rad
+
+
+def test_torque_sensor_replaces_the_observer(graph: Graph, probe: Probe) -> None:
+    graph.start("rdja_control", "spring_deflection_estimator",
+                params={"torque_sensor_topic": "rdja/torque_sensor", "diagnostic_period": 0.2})
+    wr = probe.subscribe(WrenchStamped, RDJA.external_wrench)
+    js = probe.subscribe(JointState, RDJA.joint_states)
+    diag = probe.subscribe(DiagnosticArray, DIAGNOSTICS)
+    pub = probe.publisher(JointState, RDJA.actuator_states)
+    sensor = probe.publisher(WrenchStamped, "rdja/torque_sensor")
+    connected(probe, graph, RDJA.actuator_states)
+    connected(probe, graph, "rdja/torque_sensor")
+    # No sensor reading: no external torque, hence no sample out, and the diagnostics say why.
+    feed(probe, pub, [held_sample(30.0 + k * 1e-3, 0.0, 0.0) for k in range(3)])
+
+    def stale_reported() -> bool:
+        st = last_status(diag, "spring_deflection_estimator")
+        return st is not None and "torque sensor" in st.message
+    probe.wait_for(stale_reported, 10.0, "the missing torque sensor in the diagnostics", graph)
+    assert len(wr) == 0 and len(js) == 0
+    for k in range(5):
+        t = 30.01 + k * 1e-3
+        sensor.publish(wrench_stamped(seconds_to_stamp(t), OUTPUT_FRAME, torque=(0.0, 0.0, -4.25)))
+        time.sleep(0.002)
+        pub.publish(held_sample(t, 0.0, 0.0))
+        time.sleep(0.002)
+    probe.wait_for(lambda: len(wr) >= 5, 10.0, "external torque from the sensor", graph)
+    assert all(m.wrench.torque.z == -4.25 for m in wr.messages)
