@@ -2,8 +2,9 @@
 
 * :func:`domain_lease` hands out a ``ROS_DOMAIN_ID`` no other test graph on this machine holds
   (lock files, so parallel test runs do not hear each other).
-* :class:`Graph` starts executables found through the ament index as separate processes, as
-  ``ros2 run`` would, and stops them with SIGINT (then SIGKILL), keeping their logs.
+* :class:`Graph` starts executables found through the ament index (the stack launcher's
+  :func:`~rdja_control.tools.stack.executable`) as separate processes, as ``ros2 run`` would, and stops
+  them with SIGINT (then SIGKILL), keeping their logs.
 * :class:`Probe` is an rclpy node in the test process, in its own context on the same domain: it
   records topics, publishes, and sets parameters through ``/<node>/set_parameters``.
 """
@@ -22,6 +23,8 @@ from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
+
+from rdja_control.tools.stack import executable, param_text
 
 LOCK_DIR = Path(os.environ.get("RDJA_DOMAIN_LOCKS", "/tmp/rdja-domain-locks"))
 DOMAIN_RANGE = range(120, 200)  # 120..199 (Linux allows up to 232; 0 is the default everyone uses)
@@ -83,16 +86,6 @@ def ros_env(domain: int, extra: dict[str, str] | None = None) -> dict[str, str]:
     return env
 
 
-def executable(package: str, name: str) -> Path:
-    """``install/<pkg>/lib/<pkg>/<name>`` found through the ament index, as ``ros2 run`` finds it."""
-    from ament_index_python.packages import get_package_prefix
-
-    path = Path(get_package_prefix(package)) / "lib" / package / name
-    if not os.access(path, os.X_OK):
-        raise FileNotFoundError(f"{package} has no executable {name!r} at {path}")
-    return path
-
-
 def ros_args(params: dict[str, Any] | None = None, remaps: dict[str, str] | None = None,
              params_file: Path | None = None, node_name: str | None = None,
              namespace: str | None = None) -> list[str]:
@@ -107,18 +100,8 @@ def ros_args(params: dict[str, Any] | None = None, remaps: dict[str, str] | None
     if params_file is not None:
         out += ["--params-file", str(params_file)]
     for k, v in (params or {}).items():
-        out += ["-p", f"{k}:={_param_text(v)}"]
+        out += ["-p", f"{k}:={param_text(v)}"]
     return out
-
-
-def _param_text(v: Any) -> str:
-    if isinstance(v, bool):
-        return "true" if v else "false"
-    if isinstance(v, float):
-        return repr(v)
-    if isinstance(v, list | tuple):
-        return "[" + ",".join(_param_text(x) for x in v) + "]"
-    return str(v)
 
 
 @dataclass

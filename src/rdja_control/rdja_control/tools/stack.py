@@ -47,6 +47,7 @@ __all__ = [
     "executable",
     "graph_for",
     "main",
+    "param_text",
     "read_params_file",
 ]
 
@@ -111,7 +112,7 @@ def executable(package: str, name: str) -> Path:
 
     try:
         prefix = Path(get_package_prefix(package))
-    except PackageNotFoundError:
+    except (PackageNotFoundError, OSError):  # OSError: AMENT_PREFIX_PATH unset
         raise StackError(f"package {package!r} is not in the ament index (AMENT_PREFIX_PATH); build the "
                          "workspace with 'make build' and 'source install/setup.bash'") from None
     path = prefix / "lib" / package / name
@@ -137,13 +138,14 @@ def read_params_file(path: Path) -> dict[str, Any]:
     return data
 
 
-def _param_text(value: Any) -> str:
+def param_text(value: Any) -> str:
+    """A parameter value as the text of ``--ros-args -p name:=value`` (YAML syntax)."""
     if isinstance(value, bool):
         return "true" if value else "false"
     if isinstance(value, float):
         return repr(value)
     if isinstance(value, list | tuple):
-        return "[" + ",".join(_param_text(v) for v in value) + "]"
+        return "[" + ",".join(param_text(v) for v in value) + "]"
     return str(value)
 
 
@@ -252,7 +254,7 @@ class Stack:
             cmd += ["--params-file", str(self.params_file)]
         merged = {**spec.params, **self.params.get(spec.name, {})}
         for k, v in merged.items():
-            cmd += ["-p", f"{k}:={_param_text(v)}"]
+            cmd += ["-p", f"{k}:={param_text(v)}"]
         return cmd
 
     def start(self) -> Stack:
