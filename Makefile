@@ -14,8 +14,9 @@ export ROS_AUTOMATIC_DISCOVERY_RANGE ?= LOCALHOST
 export RMW_IMPLEMENTATION ?= rmw_fastrtps_cpp
 export PYTHONUNBUFFERED := 1
 
-# Activate the venv and the colcon overlay (ament index, PYTHONPATH) for a recipe line.
-RUN := source $(VENV)/bin/activate && source install/setup.bash &&
+# Activate the venv and the colcon overlay (ament index, PYTHONPATH) for a recipe line (colcon's setup.bash
+# reads unset variables such as COLCON_TRACE, so -u is off while it is sourced).
+RUN := set +u && source $(VENV)/bin/activate && source install/setup.bash && set -u &&
 
 .PHONY: help setup build test unit system lint demo demo-full demo-arm bench clean distclean
 

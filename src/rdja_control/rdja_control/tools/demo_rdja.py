@@ -1,0 +1,238 @@
+"""The RDJ-DA part of ``make demo``: the whole simulated graph, the eq. 43 sweep, a bag and its validation.
+
+1. Design: ``rdja-design``'s analysis of the parameter set at the demo's Kd (inertias, natural frequencies,
+   the eq. 43 requirements against eq. 44-47) and its figures under ``<out>/design``; the ideal closed
+   loop's peaks over the frequencies the demo drives, to compare with what the simulation records.
+2. The graph (:class:`rdja_control.tools.stack.Stack`): ``can_motor_driver`` with simulated CiA 402 drives
+   and plant on python-can's virtual bus, ``spring_deflection_estimator``, ``impedance_controller``, as
+   separate processes on the demo's ROS domain. By default the driver runs in lockstep (``lockstep:=true``:
+   the plant advances one 1 ms SYNC per command, so every sample gets its command whatever the host's
+   load, and the simulated time stamps every message); ``realtime`` runs it against the wall clock.
+3. Kd (if asked) through ``/impedance_controller/set_parameters``, then ``rdja-bag record`` (a process of
+   its own, the controller's parameters in the bag), the sweep on ``rdja/sim/external_wrench``
+   (:class:`~rdja_control.tools.demo_graph.TorqueSweep`), SIGINT to the recorder and the graph.
+4. :func:`rdja_control.validation.report.validate_bag` on the bag, its plots and a time-series plot.
+"""
+
+from __future__ import annotations
+
+import math
+import shutil
+import signal
+import sys
+import time
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, TextIO
+
+from sensor_msgs.msg import JointState
+
+from rdja_control.rdja.design import evaluate_design
+from rdja_control.rdja.sweep import run_sweep
+from rdja_control.tools.demo_graph import BagRecording, DemoError, DemoNode, TorqueSweep, demo_environment, stamp_ns
+from rdja_control.tools.demo_report import (
+    design_text,
+    excitation_check,
+    rdja_document,
+    read_sweep,
+    validation_text,
+    write_sweep_plot,
+)
+from rdja_control.tools.demo_sweep import plan_sweep
+from rdja_control.tools.stack import Stack, StackError
+from rdja_control.validation.report import ValidationError, ValidationOptions, validate_bag
+from rdja_description.params import load_rdja
+from rdja_msgs_py.names import DIAGNOSTICS, RDJA
+
+__all__ = ["BAG_TOPICS", "RdjaDemoOptions", "run_rdja_demo"]
+
+#: What the demo records (relative to the root namespace), besides /diagnostics.
+BAG_TOPICS = (RDJA.joint_states, RDJA.external_wrench, RDJA.sim_external_wrench, RDJA.sim_ground_truth,
+              RDJA.actuator_states, RDJA.actuator_commands)
+CONTROLLER = "impedance_controller"
+#: Controller input timeout in lockstep, s: a host stall is no lost sample there (the plant waits).
+LOCKSTEP_INPUT_TIMEOUT = 2.0
+
+
+@dataclass(frozen=True)
+class RdjaDemoOptions:
+    """What the RDJ-DA demo runs (see ``python -m rdja_control.tools.demo --help``)."""
+
+    out: Path
+    domain_id: int
+    subset: str = "default"
+    Kd: float | None = None
+    parameter_set: str = "nagai2011"
+    lockstep: bool = True
+    design: bool = True
+    echo: bool = False
+    min_dwell: float = 1.0
+
+
+def _say(stream: TextIO, text: str = "") -> None:
+    print(text, file=stream, flush=True)
+
+
+def _fresh(path: Path) -> Path:
+    """``path`` emptied: a previous demo run's output there is replaced."""
+    if path.is_dir():
+        shutil.rmtree(path)
+    elif path.exists():
+        path.unlink()
+    return path
+
+
+def run_rdja_demo(opts: RdjaDemoOptions, stream: TextIO = sys.stdout) -> dict[str, Any]:
+    """Run the RDJ-DA demo (module docstring); returns the report written to ``<out>/report.json``."""
+    params = load_rdja(opts.parameter_set)
+    Kd = params.Kd_min if opts.Kd is None else float(opts.Kd)
+    if not (math.isfinite(Kd) and params.Kd_min <= Kd <= params.Kd_max):
+        raise DemoError(f"--kd {Kd:g} N m/rad is outside [Kd_min, Kd_max] = [{params.Kd_min:g}, {params.Kd_max:g}] "
+                        f"of {params.name}")
+    plan = plan_sweep(params, opts.subset, min_dwell=opts.min_dwell)
+    out = opts.out
+    out.mkdir(parents=True, exist_ok=True)
+
+    # 1. design
+    design = evaluate_design(params, Kd=Kd)
+    predicted = run_sweep(design.model, design.gains, plan.w, plan.a)
+    design_plots: list[str] = []
+    if opts.design:
+        from rdja_control.rdja.design import design_params
+        from rdja_control.tools.design_plots import write_figures
+
+        bare = evaluate_design(design_params(params, springs="none"), Kd=Kd)
+        design_plots = [str(p) for p in write_figures(_fresh(out / "design"), design, bare)]
+    _say(stream, design_text(design, predicted, plan))
+
+    # 2. the graph
+    bag = _fresh(out / "bag")
+    logs = _fresh(out / "logs")
+    plots_dir = _fresh(out / "plots")
+    controller: dict[str, Any] = {}
+    if opts.lockstep:
+        controller["input_timeout"] = LOCKSTEP_INPUT_TIMEOUT
+    stack = Stack("rdja", sim=True, domain_id=opts.domain_id, log_dir=logs,
+                  params={"can_motor_driver": {"lockstep": opts.lockstep},
+                          CONTROLLER: {"parameter_set": params.name, **controller}},
+                  echo=stream if opts.echo else None)
+    env = demo_environment(opts.domain_id)
+    mode = "lockstep (simulated time)" if opts.lockstep else "wall-clock time"
+    _say(stream, f"graph    can_motor_driver (simulated drives, {mode}), spring_deflection_estimator, "
+                 f"impedance_controller on ROS_DOMAIN_ID {opts.domain_id}; logs in {logs}")
+    wall0 = time.monotonic()
+    try:
+        stack.start()
+    except StackError as exc:
+        raise DemoError(str(exc)) from None
+    recording: BagRecording | None = None
+    demo: DemoNode | None = None
+    limited: dict[str, str] | None = None
+    try:
+        demo = DemoNode(opts.domain_id)
+        demo.watch(JointState, RDJA.joint_states)
+        demo.watch(JointState, RDJA.actuator_commands)
+        demo.wait_for(lambda: demo is not None and demo.latest(RDJA.actuator_commands)[1] >= 200, 90.0,
+                      "the closed loop (200 commands on /rdja/actuator_commands)", stack)
+        _say(stream, f"running  the joint is under control after {time.monotonic() - wall0:.1f} s")
+        if opts.Kd is not None:
+            _set_kd(demo, stack, Kd, stream)
+        demo.unwatch(RDJA.joint_states)
+        demo.unwatch(RDJA.actuator_commands)
+        # 3. the recording and the sweep
+        sweep = TorqueSweep(demo, plan, stamp_with="sample" if opts.lockstep else "now")
+        recording = BagRecording(bag, [*BAG_TOPICS, DIAGNOSTICS], env, params_from=(CONTROLLER,))
+        recording.wait_ready(["/" + t for t in BAG_TOPICS], timeout=60.0)
+        _say(stream, f"record   rdja-bag record -o {bag} {' '.join(BAG_TOPICS)} {DIAGNOSTICS} "
+                     f"--params-from {CONTROLLER}")
+        sweep_wall = _drive(sweep, demo, stack, recording, stream, realtime=not opts.lockstep)
+        time.sleep(0.2)
+        limited = demo.diagnostics(f"{CONTROLLER}: impedance")
+        rc = recording.stop()
+        if rc != 0:
+            raise DemoError(f"rdja-bag record exited with code {rc}:\n{recording.output_text()}")
+        _say(stream, "record   " + next((ln[len("rdja-bag: "):] for ln in recording.output_text().splitlines()
+                                         if ln.startswith("rdja-bag: wrote")), f"wrote {bag}"))
+    finally:
+        if recording is not None and recording.popen.poll() is None:
+            recording.stop()
+        if demo is not None:
+            demo.close()
+        codes = stack.stop()
+    clean = (0, -signal.SIGINT, -signal.SIGTERM, 128 + signal.SIGINT, 128 + signal.SIGTERM)
+    unclean = {n: c for n, c in codes.items() if c not in clean}
+    if unclean:
+        _say(stream, "warning  nodes that did not exit cleanly: " + ", ".join(f"{n} ({c})" for n, c in unclean.items()))
+
+    # 4. validation
+    try:
+        report = validate_bag(bag, ValidationOptions())
+    except ValidationError as exc:
+        hint = ("; in --realtime the joint ran on the wall clock and this host did not keep its 1 kHz loop "
+                "(see the sweep's sample rate above): run without --realtime") if not opts.lockstep else ""
+        raise DemoError(f"{exc}{hint}") from None
+    from rdja_control.tools.validate_plots import write_plots
+
+    plots = [str(p) for p in write_plots(report, plots_dir)]
+    record = read_sweep(bag, report)
+    plots.append(str(write_sweep_plot(record, report, design, plots_dir / "sweep.png")))
+    excitation = excitation_check(record) if opts.lockstep else None
+    _say(stream, validation_text(report, predicted, plan, limited, excitation))
+    return rdja_document(report, plan, design, predicted, mode="lockstep" if opts.lockstep else "wall-clock",
+                         domain_id=opts.domain_id, bag=bag, logs=logs, plots=plots, design_plots=design_plots,
+                         sweep_wall=sweep_wall, controller=limited,
+                         kd_source="--kd, set through the parameter service" if opts.Kd is not None
+                         else f"the controller's default (Kd_min of {params.name})", excitation=excitation,
+                         overrides=controller)
+
+
+def _set_kd(demo: DemoNode, stack: Stack, Kd: float, stream: TextIO) -> None:
+    """Kd through the parameter service; wait until the ramp is over (0.6 s of the joint's time)."""
+    result = demo.set_parameters(CONTROLLER, {"Kd": Kd})[0]
+    if not result.successful:
+        raise DemoError(f"{CONTROLLER} refused Kd = {Kd:g}: {result.reason}")
+    msg, _ = demo.latest(RDJA.joint_states)
+    t_set = stamp_ns(msg.header.stamp)
+
+    def ramped() -> bool:
+        m, _ = demo.latest(RDJA.joint_states)
+        return stamp_ns(m.header.stamp) - t_set > 600_000_000
+
+    demo.wait_for(ramped, 60.0, "0.6 s of samples after the Kd change", stack)
+    _say(stream, f"param    /{CONTROLLER} Kd := {Kd:g} N m/rad (set through the parameter service)")
+
+
+def _drive(sweep: TorqueSweep, demo: DemoNode, stack: Stack, recording: BagRecording, stream: TextIO,
+           realtime: bool = False) -> float:
+    """Run the sweep to its end, reporting progress every 5 s; the wall-clock seconds it took."""
+    plan = sweep.plan
+    sweep.start()
+    demo.wait_for(sweep.started.is_set, 30.0, "the first joint sample of the sweep", stack)
+    t_wall = time.monotonic()
+    next_report = t_wall + 5.0
+    while not sweep.finished.wait(0.2):
+        died = stack.dead()
+        if died is not None:
+            raise DemoError(f"during the sweep: {died}")
+        if recording.popen.poll() is not None:
+            raise DemoError(f"rdja-bag record exited during the sweep:\n{recording.output_text()}")
+        now = time.monotonic()
+        if now >= next_report:
+            done = max(0.0, sweep.progress())
+            k = next((i for i, d in enumerate(plan.dwells) if d.t_end > done), len(plan.dwells) - 1)
+            rate = done / (now - t_wall) if now > t_wall else 0.0
+            left = (plan.duration - done) / rate if rate > 0.0 else math.inf
+            _say(stream, f"sweep    {done:6.1f} / {plan.duration:.1f} s of excitation, dwell {k + 1}/"
+                         f"{len(plan.dwells)} (w = {plan.w[k]:.4g} rad/s, {plan.a[k]:.3g} N m), {rate:.2f}x real "
+                         f"time, about {max(0.0, left):.0f} s to go")
+            next_report = now + 5.0
+    elapsed = time.monotonic() - t_wall
+    _say(stream, f"sweep    done: {len(plan.dwells)} dwells, {plan.duration:.1f} s of excitation in {elapsed:.1f} s "
+                 f"({sweep.samples} torque samples, peak {sweep.peak:.3g} N m)")
+    rate = sweep.samples / elapsed if elapsed > 0.0 else 0.0
+    if realtime and rate < 900.0:
+        _say(stream, f"warning  the joint sampled at {rate:.0f} Hz of wall-clock time, not 1 kHz: this host does not "
+                     "keep the real-time loop (the commands come late or not at all); lockstep, the default, does")
+    return elapsed
+
+

@@ -1,0 +1,63 @@
+"""The demo's sweep plans: the eq. 43 frequencies and amplitudes of each subset, dwells of whole periods
+that the validation's dwell detector finds again, and a torque signal that is continuous."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from rdja_control.tools.demo_sweep import MEASURE_PERIODS, SETTLE_PERIODS, SUBSETS, plan_sweep
+from rdja_control.validation.frf import detect_dwells
+from rdja_description.params import load_rdja
+
+PARAMS = load_rdja("nagai2011")
+
+
+def test_default_subset_is_every_third_frequency_from_2_4_to_256_rad_s() -> None:
+    plan = plan_sweep(PARAMS, "default")
+    assert plan.indices == (19, 22, 25, 28, 31, 34, 37, 40, 43, 46)
+    np.testing.assert_allclose(plan.w, [2.0 ** (-(14 - i) / 4) for i in plan.indices])
+    assert plan.w[0] == pytest.approx(2.0 ** 1.25) and plan.w[-1] == 256.0
+    np.testing.assert_allclose(plan.a, 50.0 / plan.w)          # eq. 43: 50 / w above 1 rad/s
+    assert plan.duration == pytest.approx(29.4, abs=0.1)       # what the help and the README say
+
+
+def test_full_subset_is_all_53_with_50_n_m_up_to_1_rad_s() -> None:
+    plan = plan_sweep(PARAMS, "full")
+    assert len(plan.dwells) == 53
+    assert plan.w[0] == pytest.approx(0.105, abs=1e-3) and plan.w[-1] == pytest.approx(861.0, abs=1.0)
+    np.testing.assert_array_equal(plan.a[plan.w <= 1.0], 50.0)
+    assert plan.duration == pytest.approx(1519.0, abs=1.0)      # 25 min
+    assert plan_sweep(PARAMS, "quick").duration == pytest.approx(6.63, abs=0.01)
+
+
+def test_dwells_are_whole_periods_of_at_least_one_second() -> None:
+    plan = plan_sweep(PARAMS, "default")
+    for d, w in zip(plan.dwells, plan.w, strict=True):
+        periods = (d.t_end - d.t_start) * w / (2.0 * math.pi)
+        assert periods == pytest.approx(round(periods), abs=1e-9)
+        assert round(periods) >= SETTLE_PERIODS + MEASURE_PERIODS
+        assert d.t_end - d.t_start >= 1.0 - 1e-9
+    assert all(a.t_end == b.t_start for a, b in zip(plan.dwells, plan.dwells[1:], strict=False))
+
+
+def test_torque_is_continuous_zero_outside_and_found_again_as_dwells() -> None:
+    plan = plan_sweep(PARAMS, "quick")
+    t = np.arange(-0.1, plan.duration + 0.1, 1e-3)
+    u = np.array([plan.torque(x) for x in t])
+    assert u[0] == 0.0 and u[-1] == 0.0
+    assert np.max(np.abs(np.diff(u))) < 0.1       # no jump at a dwell boundary (each starts and ends at 0)
+    assert np.max(np.abs(u)) == pytest.approx(plan.a.max(), rel=1e-3)
+    found = detect_dwells(t, u)
+    assert len(found) == len(plan.dwells)
+    np.testing.assert_allclose([d.w for d in found], plan.w, rtol=2e-3)
+
+
+def test_bad_requests_are_refused() -> None:
+    with pytest.raises(ValueError, match="unknown sweep subset 'fast'"):
+        plan_sweep(PARAMS, "fast")
+    with pytest.raises(ValueError, match="min_dwell"):
+        plan_sweep(PARAMS, "default", min_dwell=math.nan)
+    assert set(SUBSETS) == {"default", "quick", "full"}

@@ -1,0 +1,116 @@
+"""Replay regression of impedance_controller against the recorded session in tests/data/.
+
+tests/data/impedance_regression holds 2.2 s of the simulated nagai2011 joint's closed loop at 1 kHz (a
+rosbag2 bag written by ``rdja-bag record``: the estimator's ``rdja/joint_states`` and ``rdja/external_wrench``,
+the controller's ``rdja/actuator_commands`` and parameters) with two external-torque steps on the simulated
+link, a reference step to 0.05 rad and a live Kd change from 50 to 150 N m/rad, the last two placed at the
+samples they acted from (``session.yaml``). The estimator's output, replayed sample by sample into a fresh
+``impedance_controller`` process started with the recorded parameters, must give the recorded commands
+within 1e-9 N m at every sample: any change of the control law (eq. 42, the delay compensation, the limits,
+the gain ramp) fails this test. When the law changes on purpose, re-record the session with
+``python -m rdja_control.tools.record_regression`` (see its help) and commit tests/data/impedance_regression.
+"""
+
+from __future__ import annotations
+
+import shutil
+from dataclasses import replace
+from pathlib import Path
+
+import pytest
+import yaml
+from rdja_testing import Graph
+
+from rdja_control.tools.regression import Feeder, compare, controller_parameters, load_session
+from rdja_control.validation.bagdata import BagError
+
+SESSION = Path(__file__).parent / "data" / "impedance_regression"
+
+
+@pytest.mark.system
+def test_the_recorded_session_replays_to_the_recorded_commands(graph: Graph, ros_domain: int) -> None:
+    session = load_session(SESSION)
+    assert len(session.samples) > 2000
+    assert [e.kind for e in session.events] == ["reference", "parameter"]
+    assert session.tolerance == 1e-9
+    params = controller_parameters(session)
+    assert params["Kd"] == 50.0 and params["alpha"] == pytest.approx(2.0 / 3.0)
+    graph.start("rdja_control", "impedance_controller", params=params)
+    with Feeder(ros_domain) as feeder:
+        feeder.wait_connected(alive=graph.check_alive)
+        replayed = feeder.replay(session, alive=graph.check_alive)
+    result = compare(session, replayed)
+    assert result.compared == len(session.samples)
+    assert result.ok, result.describe(session)
+    # the commands are not trivially equal: the session moves the motors
+    efforts = [abs(e) for c in session.commands.values() for e in c]
+    assert max(efforts) > 1.0
+
+
+@pytest.mark.system
+def test_a_slightly_different_law_does_not_replay(graph: Graph, ros_domain: int) -> None:
+    """The same replay with zeta1 off by one part in 1e6 (a change no plot would show) fails the check."""
+    full = load_session(SESSION)
+    session = replace(full, samples=full.samples[:300], events=())
+    params = controller_parameters(session)
+    params["zeta1"] = params["zeta1"] * (1.0 + 1e-6)
+    graph.start("rdja_control", "impedance_controller", params=params)
+    with Feeder(ros_domain) as feeder:
+        feeder.wait_connected(alive=graph.check_alive)
+        replayed = feeder.replay(session, alive=graph.check_alive)
+    result = compare(session, replayed)
+    assert result.compared == 300
+    assert not result.ok
+    assert result.first_mismatch is not None and result.first_mismatch < 300
+    assert result.max_difference > session.tolerance
+
+
+def _copy(tmp_path: Path) -> Path:
+    out = tmp_path / "session"
+    shutil.copytree(SESSION, out)
+    return out
+
+
+def _edit(session_dir: Path, **changes: object) -> None:
+    path = session_dir / "session.yaml"
+    doc = yaml.safe_load(path.read_text())
+    doc.update(changes)
+    path.write_text(yaml.safe_dump(doc))
+
+
+def test_session_file_must_agree_with_the_bag(tmp_path: Path) -> None:
+    """No graph needed: a session whose events are not what the bag recorded, or that names no sample or
+    bag, is refused with the reason."""
+    s = _copy(tmp_path)
+    session = load_session(s)
+    ref, kd = session.events
+    _edit(s, events=[{**ref.to_dict(), "position": 0.06}, kd.to_dict()])
+    with pytest.raises(BagError, match=r"reference events \[\(0.06, 0.0\)\] are not the bag's"):
+        load_session(s)
+    _edit(s, events=[ref.to_dict(), {**kd.to_dict(), "value": 200.0}])
+    with pytest.raises(BagError, match=r"parameter events .* are not the changes the bag recorded"):
+        load_session(s)
+    _edit(s, events=[{**ref.to_dict(), "stamp_ns": ref.stamp_ns + 1}, kd.to_dict()])
+    with pytest.raises(BagError, match="is at no replayed sample"):
+        load_session(s)
+    _edit(s, events=[{"kind": "torque", "stamp_ns": 1}])
+    with pytest.raises(BagError, match="unknown kind 'torque'"):
+        load_session(s)
+    _edit(s, bag="nowhere", events=[])
+    with pytest.raises(BagError, match="no such bag"):
+        load_session(s)
+
+
+def test_comparison_pairs_by_stamp_and_reports_the_first_difference() -> None:
+    session = load_session(SESSION)
+    exact = dict(session.commands)
+    assert compare(session, exact).ok
+    k = 1000
+    stamp = session.samples[k].stamp_ns
+    off = dict(exact)
+    off[stamp] = (exact[stamp][0] + 2e-9, exact[stamp][1])
+    result = compare(session, off)
+    assert not result.ok and result.first_mismatch == k
+    assert result.max_difference == pytest.approx(2e-9, rel=1e-3)
+    del off[stamp]
+    assert compare(session, off).missing == (stamp,)
