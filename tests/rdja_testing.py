@@ -27,6 +27,19 @@ from typing import Any
 from rdja_control.tools.stack import executable, param_text
 
 LOCK_DIR = Path(os.environ.get("RDJA_DOMAIN_LOCKS", "/tmp/rdja-domain-locks"))
+
+
+def _record_qos() -> Any:
+    """The QoS of recorded topics: the 1 kHz streams' (rdja_msgs_py.qos.CONTROL) with a 2 s deep queue."""
+    from rclpy.qos import QoSProfile
+
+    from rdja_msgs_py.qos import CONTROL
+
+    return QoSProfile(history=CONTROL.history, depth=2000, reliability=CONTROL.reliability,
+                      durability=CONTROL.durability)
+
+
+RECORD_QOS = _record_qos()
 DOMAIN_RANGE = range(120, 200)  # 120..199 (Linux allows up to 232; 0 is the default everyone uses)
 
 
@@ -219,11 +232,15 @@ class Probe:
         from rclpy.context import Context
         from rclpy.executors import SingleThreadedExecutor
 
+        from rdja_control.nodes.hotpath import HotPath
+
         self.context = Context()
         rclpy.init(context=self.context, domain_id=domain)
         self.node = rclpy.create_node(name, context=self.context)
         self.executor = SingleThreadedExecutor(context=self.context)
         self.executor.add_node(self.node)
+        # Recorded topics are taken by a lean loop of their own, so the probe keeps up with 1 kHz streams.
+        self._records = HotPath(self.node, "probe-records")
         self._stop = False
         self._thread = threading.Thread(target=self._spin, daemon=True)
         self._thread.start()
@@ -239,10 +256,11 @@ class Probe:
                 raise
 
     def subscribe(self, msg_type: Any, topic: str, qos: Any = None) -> Recorder:
-        from rdja_msgs_py.qos import CONTROL
-
+        """Record a topic (default QoS: that of the 1 kHz streams, with a queue deep enough to lose nothing)."""
         rec = Recorder()
-        self.node.create_subscription(msg_type, topic, rec, qos or CONTROL)
+        self._records.stop()                 # (messages that come meanwhile wait in the queues)
+        self._records.subscribe(msg_type, topic, rec, qos or RECORD_QOS)
+        self._records.start()
         return rec
 
     def publisher(self, msg_type: Any, topic: str, qos: Any = None) -> Any:
@@ -310,6 +328,7 @@ class Probe:
 
     def close(self) -> None:
         self._stop = True
+        self._records.stop()
         self._thread.join(timeout=2.0)
         with contextlib.suppress(Exception):
             self.executor.shutdown()

@@ -13,11 +13,11 @@ from rdja_control.validation.cdr import (
     WRENCH_STAMPED,
     CdrError,
     _decode_lean,
-    _joint_state_layout,
     decode_joint_states,
     decode_wrenches,
     deserialize,
 )
+from rdja_msgs_py.cdr import joint_state_layout
 from rdja_msgs_py.conversions import joint_state, seconds_to_stamp, wrench_stamped
 from rdja_msgs_py.typestore import jazzy_typestore
 
@@ -41,7 +41,7 @@ def test_lean_decode_equals_rclpy_and_rosbags() -> None:
     store = jazzy_typestore()
     msgs = _mixed_joint_states()
     datas = [serialize_message(m) for m in msgs]
-    groups, rest = _decode_lean(datas, _joint_state_layout)
+    groups, rest = _decode_lean(datas, joint_state_layout)
     assert rest == [] and len(groups) >= 4  # every layout of the mix decoded by the numpy path
     block = decode_joint_states(datas, NAMES, store)
     for i, (m, data) in enumerate(zip(msgs, datas, strict=True)):

@@ -30,6 +30,7 @@ from __future__ import annotations
 
 import math
 import struct
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from enum import Enum
 
@@ -70,6 +71,9 @@ Frame = tuple[int, bytes]
 DEVICE_TYPE = 0x00020192
 _SUPPORTED_MODES = (1 << 7) | (1 << 9)          # 0x6502: csp, cst
 _TWO_PI = 2.0 * math.pi
+_CST = MODES["cst"]
+_CSP = MODES["csp"]
+_MODE_CODES = frozenset(MODES.values())
 
 _READ_ONLY = {"device_type", "error_register", "error_code", "statusword", "modes_of_operation_display",
               "position_actual", "velocity_actual", "torque_actual", "additional_position", "supported_modes",
@@ -106,6 +110,8 @@ class _Pdo:
     timed_out: bool = False
     last_tx: float = -math.inf        # TPDO: time of the last frame
     last_status: int | None = None
+    names: tuple[str, ...] = ()       # of the compiled layout
+    getters: tuple[Callable[[], int], ...] = ()   # TPDO: the mapped values, in frame order
 
     @property
     def valid(self) -> bool:
@@ -122,6 +128,11 @@ class SimDrive:
         self.encoder = encoder
         self.servo = servo
         self.sync_period = sync_period
+        self._sdo_rx = sdo_rx_cob_id(self.id)
+        self._sw_state: DriveState | None = None
+        self._sw_mode: int | None = None
+        self._sw = 0
+        self._values = self._value_getters()
         self._reset_communication()
         self._reset_application()
         self.nmt = NmtState.PRE_OPERATIONAL
@@ -136,6 +147,7 @@ class SimDrive:
         self.heartbeat_ms = 0
         self._last_heartbeat = -math.inf
         self.cycle_period_us = round(self.sync_period * 1e6)
+        self._pdo_changed()
 
     def _reset_application(self) -> None:
         self.state = DriveState.SWITCH_ON_DISABLED
@@ -161,12 +173,27 @@ class SimDrive:
 
     @property
     def statusword(self) -> int:
-        return statusword_of(self.state, following=self.mode in MODES.values(), warning=False)
+        state, mode = self.state, self.mode
+        if state is not self._sw_state or mode != self._sw_mode:    # it changes with these two only
+            self._sw = statusword_of(state, following=mode in _MODE_CODES, warning=False)
+            self._sw_state, self._sw_mode = state, mode
+        return self._sw
 
     @property
     def powered(self) -> bool:
         """Whether the motor produces torque (operation enabled or quick stop active)."""
-        return self.state in (DriveState.OPERATION_ENABLED, DriveState.QUICK_STOP_ACTIVE)
+        state = self.state
+        return state is DriveState.OPERATION_ENABLED or state is DriveState.QUICK_STOP_ACTIVE
+
+    def _pdo_changed(self) -> None:
+        """Recompute what the frame paths use of the PDO parameters (after any change of them)."""
+        self._rpdo_by_cob: dict[int, _Pdo] = {}
+        for pdo in self.rpdo:
+            if pdo.valid:
+                self._rpdo_by_cob.setdefault(pdo.cob_id & 0x7FF, pdo)    # the first with that COB-ID
+        self._sync_tpdos = [p for p in self.tpdo if p.valid and p.layout is not None and 1 <= p.transmission <= 240]
+        self._event_tpdos = [p for p in self.tpdo if p.valid and p.layout is not None and p.transmission >= 254]
+        self._monitored = [p for p in self.rpdo if p.valid and p.event_timer]
 
     # --------------------------------------------------------------------------------- frames in
 
@@ -176,14 +203,14 @@ class SimDrive:
             return self._nmt(data, t)
         if can_id == SYNC_COB_ID:
             return []  # SYNC is handled by :meth:`sync` with the plant's sample
-        if can_id == sdo_rx_cob_id(self.id):
+        if can_id == self._sdo_rx:
             if self.nmt in (NmtState.PRE_OPERATIONAL, NmtState.OPERATIONAL):
                 return self._sdo(data, t)
             return []
         if self.nmt is NmtState.OPERATIONAL:
-            for pdo in self.rpdo:
-                if pdo.valid and can_id == (pdo.cob_id & 0x7FF):
-                    return self._rpdo(pdo, data, t)
+            pdo = self._rpdo_by_cob.get(can_id)
+            if pdo is not None:
+                return self._rpdo(pdo, data, t)
         return []
 
     def _nmt(self, data: bytes, t: float) -> list[Frame]:
@@ -229,7 +256,7 @@ class SimDrive:
         pdo.timed_out = False
         synchronous = pdo.transmission <= 240
         out: list[Frame] = []
-        for name, value in zip(layout.names, values, strict=True):
+        for name, value in zip(pdo.names, values, strict=True):
             if name == "controlword":
                 out += self._controlword(value, t)
             elif synchronous:
@@ -328,50 +355,42 @@ class SimDrive:
             raise _SdoAbortError(SDO_ABORT["no_object"])
         return obj
 
-    def _value(self, name: str) -> int:
+    def _value_getters(self) -> dict[str, Callable[[], int]]:
+        """For each object of the dictionary, the function giving its value now (SDO reads, TPDOs)."""
         s = self.spec
-        if name == "device_type":
-            return DEVICE_TYPE
-        if name == "error_register":
-            return self.error_register
-        if name == "cycle_period":
-            return self.cycle_period_us
-        if name == "error_code":
-            return self.error_code
-        if name == "controlword":
-            return self.controlword
-        if name == "statusword":
-            return self.statusword
-        if name == "quick_stop_option":
-            return self.quick_stop_option
-        if name in ("modes_of_operation", "modes_of_operation_display"):
-            return self.mode
-        if name == "position_actual":
-            return self._counts(self.theta)
-        if name == "velocity_actual":
-            return round(self.omega / _TWO_PI * s.counts_per_rev)
-        if name == "target_torque":
-            return self.target_torque
-        if name == "max_torque":
-            return self.max_torque
-        if name == "rated_torque":
-            return round(s.rated_torque * 1000.0)      # mN m
-        if name == "torque_actual":
-            return self._permille(self.torque)
-        if name == "target_position":
-            return self.target_position
-        if name == "max_motor_speed":
-            return self.max_motor_speed
-        if name == "additional_position":
-            return self._joint_counts()
-        if name == "supported_modes":
-            return _SUPPORTED_MODES
-        raise _SdoAbortError(SDO_ABORT["no_object"])
+        return {
+            "device_type": lambda: DEVICE_TYPE,
+            "error_register": lambda: self.error_register,
+            "cycle_period": lambda: self.cycle_period_us,
+            "error_code": lambda: self.error_code,
+            "controlword": lambda: self.controlword,
+            "statusword": lambda: self.statusword,
+            "quick_stop_option": lambda: self.quick_stop_option,
+            "modes_of_operation": lambda: self.mode,
+            "modes_of_operation_display": lambda: self.mode,
+            "position_actual": lambda: self._counts(self.theta),
+            "velocity_actual": lambda: round(self.omega / _TWO_PI * s.counts_per_rev),
+            "target_torque": lambda: self.target_torque,
+            "max_torque": lambda: self.max_torque,
+            "rated_torque": lambda: round(s.rated_torque * 1000.0),      # mN m
+            "torque_actual": lambda: self._permille(self.torque),
+            "target_position": lambda: self.target_position,
+            "max_motor_speed": lambda: self.max_motor_speed,
+            "additional_position": self._joint_counts,
+            "supported_modes": lambda: _SUPPORTED_MODES,
+        }
+
+    def _value(self, name: str) -> int:
+        getter = self._values.get(name)
+        if getter is None:
+            raise _SdoAbortError(SDO_ABORT["no_object"])
+        return getter()
 
     def _write(self, index: int, sub: int, data: bytes, t: float) -> list[Frame]:
         found = self._comm_pdo(index)
         if found is not None:
             self._write_pdo(found[0], found[1], index, sub, data)
+            self._pdo_changed()
             return []
         if index == 0x1017 and sub == 0:
             self.heartbeat_ms = _int_of(data, 2, False)
@@ -412,7 +431,9 @@ class SimDrive:
                 if not cob & 0x80000000:
                     if pdo.valid and (cob & 0x7FF) != (pdo.cob_id & 0x7FF):
                         raise _SdoAbortError(SDO_ABORT["incompatible"])   # change the COB-ID only while invalid
-                    pdo.layout = self._compile(pdo, is_rpdo)
+                    pdo.layout = layout = self._compile(pdo, is_rpdo)
+                    pdo.names = layout.names
+                    pdo.getters = () if is_rpdo else tuple(self._values[n] for n in layout.names)
                     pdo.sync_counter = 0
                     pdo.last_rx = None
                     pdo.timed_out = False
@@ -479,22 +500,22 @@ class SimDrive:
         for name, value in self._pending.items():
             self._apply_target(name, value)
         self._pending.clear()
-        if self.mode == MODES["csp"]:
+        if self.mode == _CSP:
             ref = (self.target_position - self.spec.zero_offset) * _TWO_PI / self.spec.counts_per_rev
             period = self.cycle_period_us * 1e-6
             self._ref_velocity = 0.0 if self._ref_prev is None else (ref - self._ref_prev) / period
             self._ref_prev = ref
             self._ref = ref
         out: list[Frame] = []
-        for pdo in self.tpdo:
-            if not pdo.valid or pdo.layout is None or not 1 <= pdo.transmission <= 240:
-                continue
+        for pdo in self._sync_tpdos:
             pdo.sync_counter += 1
             if pdo.sync_counter >= pdo.transmission:
                 pdo.sync_counter = 0
-                out.append((pdo.cob_id & 0x7FF, self._tpdo_data(pdo.layout)))
+                out.append((pdo.cob_id & 0x7FF, self._tpdo_data(pdo)))
                 pdo.last_tx = t
-        return out + self._events(t)
+        if self._event_tpdos:
+            out += self._events(t)
+        return out
 
     def poll(self, t: float) -> list[Frame]:
         """Timers: RPDO deadline monitoring, event timers of event-driven TPDOs, heartbeat."""
@@ -504,12 +525,13 @@ class SimDrive:
             out.append((0x700 + self.id, bytes([self.nmt.value])))
         if self.nmt is not NmtState.OPERATIONAL:
             return out
-        for pdo in self.rpdo:
-            if (pdo.valid and pdo.event_timer and pdo.last_rx is not None and not pdo.timed_out
-                    and t - pdo.last_rx > pdo.event_timer * 1e-3):
+        for pdo in self._monitored:
+            if pdo.last_rx is not None and not pdo.timed_out and t - pdo.last_rx > pdo.event_timer * 1e-3:
                 pdo.timed_out = True
                 out += self._fault(0x8250, _ERR_REG_COMMUNICATION, t)
-        return out + self._events(t)
+        if self._event_tpdos:
+            out += self._events(t)
+        return out
 
     def shift_timers(self, gap: float) -> None:
         """Move every timer on by ``gap`` s (the simulation skipped that much time)."""
@@ -525,19 +547,18 @@ class SimDrive:
             return []
         out: list[Frame] = []
         status = self.statusword
-        for pdo in self.tpdo:
-            if not pdo.valid or pdo.layout is None or pdo.transmission < 254:
-                continue
-            changed = "statusword" in pdo.layout.names and status != pdo.last_status
+        for pdo in self._event_tpdos:
+            changed = status != pdo.last_status and "statusword" in pdo.names
             due = pdo.event_timer > 0 and t - pdo.last_tx >= pdo.event_timer * 1e-3
             if (changed or due) and t - pdo.last_tx >= pdo.inhibit * 1e-4:
-                out.append((pdo.cob_id & 0x7FF, self._tpdo_data(pdo.layout)))
+                out.append((pdo.cob_id & 0x7FF, self._tpdo_data(pdo)))
                 pdo.last_tx = t
                 pdo.last_status = status
         return out
 
-    def _tpdo_data(self, layout: PdoLayout) -> bytes:
-        return layout.pack(*(self._value(n) for n in layout.names))
+    def _tpdo_data(self, pdo: _Pdo) -> bytes:
+        assert pdo.layout is not None
+        return pdo.layout.pack(*[get() for get in pdo.getters])
 
     def _counts(self, theta: float) -> int:
         s = self.spec
@@ -580,17 +601,18 @@ class SimDrive:
     def motor_torque(self, theta: float, omega: float, h: float) -> float:
         """Shaft torque for the next ``h`` s, N m, given the shaft angle and speed now."""
         s = self.spec
-        if self.state is DriveState.OPERATION_ENABLED:
-            if self.mode == MODES["cst"]:
+        state = self.state
+        if state is DriveState.OPERATION_ENABLED:
+            if self.mode == _CST:
                 tau = self.target_torque * 1e-3 * s.rated_torque
-            elif self.mode == MODES["csp"]:
+            elif self.mode == _CSP:
                 if self._ref_prev is None:          # no set-point latched since enabling: hold here
                     self._ref = self._ref_prev = theta
                     self._ref_velocity = 0.0
                 tau = self._servo(self._ref, self._ref_velocity, theta, omega, h)
             else:
                 tau = 0.0
-        elif self.state is DriveState.QUICK_STOP_ACTIVE and self.mode == MODES["csp"]:
+        elif state is DriveState.QUICK_STOP_ACTIVE and self.mode == _CSP:
             tau = self._servo(self._hold, 0.0, theta, omega, h)
         else:
             tau = 0.0

@@ -51,7 +51,6 @@ import sys
 import threading
 import time
 from array import array
-from collections import deque
 from collections.abc import Sequence
 from typing import Any
 
@@ -69,7 +68,8 @@ from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 from std_srvs.srv import Trigger
 
-from rdja_control.nodes.support import StartupError, descriptor, float_reason, refuse
+from rdja_control.nodes.hotpath import HotPath
+from rdja_control.nodes.support import StartupError, descriptor, float_reason, raise_hot_path_error, refuse
 from rdja_description.params import ParameterError
 from rdja_drivers.hardware import HardwareSpec, load_hardware
 from rdja_drivers.master import BusConfig, Cia402Master, MasterError, MasterStatus, Sample
@@ -79,7 +79,7 @@ from rdja_msgs_py.conversions import (
     MessageError,
     diagnostic_array,
     diagnostic_status,
-    read_joint_state,
+    read_joint_state_cdr,
     read_wrench,
 )
 from rdja_msgs_py.names import BASE_FRAME, CLOCK, DIAGNOSTICS, OUTPUT_FRAME, topics_for
@@ -111,33 +111,6 @@ class _JointStateOut:
         if self.effort and effort is not None:
             m.effort = array("d", effort.tolist())
         self.pub.publish(m)
-
-
-class _Outbox:
-    """Samples on their way from the CAN cycle and the simulation to the thread that publishes them.
-
-    A reliable DDS writer can block on a slow reader for up to its max_blocking_time (100 ms); the CAN cycle
-    and the plant must not wait for that. Each queue keeps the newest ``depth`` items, so a reader that
-    falls further behind loses the oldest (counted), as KEEP_LAST would.
-    """
-
-    def __init__(self, depth: int = 100) -> None:
-        self.states: deque[Sample] = deque(maxlen=depth)
-        self.truth: deque[tuple[float, Sequence[str], Vec, Vec, Vec]] = deque(maxlen=depth)
-        self.wake = threading.Event()
-        self.dropped = 0
-
-    def put_state(self, s: Sample) -> None:
-        if len(self.states) == self.states.maxlen:
-            self.dropped += 1
-        self.states.append(s)
-        self.wake.set()
-
-    def put_truth(self, item: tuple[float, Sequence[str], Vec, Vec, Vec]) -> None:
-        if len(self.truth) == self.truth.maxlen:
-            self.dropped += 1
-        self.truth.append(item)
-        self.wake.set()
 
 
 class CanMotorDriver(LifecycleNode):
@@ -196,7 +169,9 @@ class CanMotorDriver(LifecycleNode):
         self._clock_pub = self.create_publisher(Clock, CLOCK, 10) if self.lockstep else None
         self._clock_msg = Clock()
         self._diag = self.create_publisher(DiagnosticArray, DIAGNOSTICS, qos.DIAGNOSTICS)
-        self.create_subscription(JointState, topics.actuator_commands, self._on_command, qos.CONTROL)
+        # The commands are served by a hot path of their own (the executor keeps the ~20 services).
+        self.hot_path = HotPath(self, "commands")
+        self.hot_path.subscribe(JointState, topics.actuator_commands, self._on_command, qos.CONTROL, raw=True)
         self.create_service(Trigger, "~/init", self._srv_init)
         self.create_service(Trigger, "~/halt", self._srv_halt)
         self.create_service(Trigger, "~/recover", self._srv_recover)
@@ -226,13 +201,15 @@ class CanMotorDriver(LifecycleNode):
         self._diag_stop = threading.Event()
         self._diag_thread = threading.Thread(target=self._diagnostics_loop, name="diagnostics", daemon=True)
         self._diag_thread.start()
-        self._outbox = _Outbox()
-        self._pub_thread = threading.Thread(target=self._publish_loop, name="publisher", daemon=True)
-        self._pub_thread.start()
         self.get_logger().info(
             f"hardware {self.hw.name} ({self.hw.mechanism}, {len(self.hw.drives)} drives, {self.hw.mode}) on "
             f"{self.interface}:{self.channel}" + (" with simulated drives" if self.simulate else "")
             + (" in lockstep" if self.lockstep else ""))
+        self.hot_path.start()
+
+    def destroy_node(self) -> None:
+        self.hot_path.stop()
+        super().destroy_node()
 
     # --------------------------------------------------------------------------------- parameters
 
@@ -360,10 +337,8 @@ class CanMotorDriver(LifecycleNode):
         self._close_hardware()
         self._diag_stop.set()
         self._diag_wake.set()
-        self._outbox.wake.set()
-        for t in (self._diag_thread, self._pub_thread):
-            if t is not threading.current_thread():
-                t.join(timeout=2.0)
+        if self._diag_thread is not threading.current_thread():
+            self._diag_thread.join(timeout=2.0)
         self._lifecycle = "finalized"
 
     # ----------------------------------------------------------------------------------- data in
@@ -376,10 +351,10 @@ class CanMotorDriver(LifecycleNode):
             self._last_refusal_log = now
             self.get_logger().warning(f"refused {what} (nothing sent; {self._refused} refused so far): {why}")
 
-    def _on_command(self, msg: JointState) -> None:
+    def _on_command(self, data: bytes) -> None:
         master = self._master
         try:
-            arrays = read_joint_state(msg, self.hw.actuator_names,
+            arrays = read_joint_state_cdr(data, self.hw.actuator_names,
                                       require=("position",) if self.csp else ("effort",))
             values = arrays.position if self.csp else arrays.effort
             assert values is not None
@@ -406,40 +381,37 @@ class CanMotorDriver(LifecycleNode):
     # ---------------------------------------------------------------------------------- data out
 
     def _on_sample(self, s: Sample) -> None:
-        if self._publishing and (self._active or self._clock_pub is not None):
-            self._outbox.put_state(s)
+        """From the CAN cycle: /clock (lockstep), then the states of the SYNC.
+
+        Published from the cycle's own thread: rclpy holds the GIL while it publishes, so a thread of its
+        own would not keep a slow DDS writer from holding up the cycle, only add a hand-off per sample.
+        """
+        if not self._publishing:
+            return
+        try:
+            if self._clock_pub is not None:
+                ns = round(s.stamp * 1e9)
+                self._clock_msg.clock.sec = ns // 1_000_000_000
+                self._clock_msg.clock.nanosec = ns % 1_000_000_000
+                self._clock_pub.publish(self._clock_msg)
+            if self._active:
+                self._states.publish(s.stamp, s.position, s.velocity, s.effort)
+                if self._joints is not None:
+                    self._joints.publish(s.stamp, s.joint_position, s.joint_velocity, None)
+        except Exception:   # the context is shutting down
+            self._publishing = False
 
     def _on_truth(self, stamp: float, names: Sequence[str], position: Vec, velocity: Vec, effort: Vec) -> None:
-        if self._truth is not None and self._publishing:
-            self._outbox.put_truth((stamp, names, position, velocity, effort))
-
-    def _publish_loop(self) -> None:
-        """The publishing thread: states (and /clock), joint states and ground truth, in order."""
-        box = self._outbox
-        while not self._diag_stop.is_set():
-            box.wake.wait(0.1)
-            box.wake.clear()
-            try:
-                while box.states:
-                    s = box.states.popleft()
-                    if self._clock_pub is not None:
-                        ns = round(s.stamp * 1e9)
-                        self._clock_msg.clock.sec = ns // 1_000_000_000
-                        self._clock_msg.clock.nanosec = ns % 1_000_000_000
-                        self._clock_pub.publish(self._clock_msg)
-                    if self._active:
-                        self._states.publish(s.stamp, s.position, s.velocity, s.effort)
-                        if self._joints is not None:
-                            self._joints.publish(s.stamp, s.joint_position, s.joint_velocity, None)
-                out = self._truth
-                while box.truth and out is not None:
-                    stamp, names, position, velocity, effort = box.truth.popleft()
-                    if not out.msg.name:
-                        out.msg.name = list(names)
-                    out.publish(stamp, position, velocity, effort)
-            except Exception:   # the context is shutting down
-                self._publishing = False
-                return
+        """From the simulation's thread: its ground truth."""
+        out = self._truth
+        if out is None or not self._publishing:
+            return
+        try:
+            if not out.msg.name:
+                out.msg.name = list(names)
+            out.publish(stamp, position, velocity, effort)
+        except Exception:   # the context is shutting down
+            self._publishing = False
 
     def _on_event(self, level: str, text: str) -> None:
         log = self.get_logger()
@@ -624,8 +596,7 @@ class CanMotorDriver(LifecycleNode):
                                  f"SYNC every {T * 1e3:g} ms" + ("" if st.cycle_running else " (stopped)"), {
             "sync_period": T, "lockstep": self.lockstep, "cycles": st.cycles, "missed_cycles": st.missed_cycles,
             "late_tpdo": st.late_tpdo, "period_p50_ms": 1e3 * st.period_p50, "period_p99_ms": 1e3 * st.period_p99,
-            "period_max_ms": 1e3 * st.period_max, "cpu_percent": 100.0 * self._cpu,
-            "samples_dropped": self._outbox.dropped, "cycle_nice": st.cycle_nice})
+            "period_max_ms": 1e3 * st.period_max, "cpu_percent": 100.0 * self._cpu, "cycle_nice": st.cycle_nice})
 
     def _command_status(self, st: MasterStatus, hw_id: str) -> DiagnosticStatus:
         stop = "holding position" if self.csp else "zero torque"
@@ -684,6 +655,7 @@ def main(args: list[str] | None = None) -> int:
         executor.shutdown(timeout_sec=0.5)
         node.destroy_node()
         rclpy.try_shutdown()
+    raise_hot_path_error(node)
     return 0
 
 

@@ -78,11 +78,13 @@ from canopen.sdo import SdoAbortedError, SdoCommunicationError
 from rdja_drivers.busload import frame_bits
 from rdja_drivers.cia402 import (
     CW_DISABLE_VOLTAGE,
+    CW_ENABLE_OPERATION,
     CW_FAULT_RESET,
     DriveState,
     controlword_towards,
     decode_statusword,
 )
+from rdja_drivers.frame import Frame
 from rdja_drivers.hardware import DriveSpec, HardwareSpec, JointEncoderSpec
 from rdja_drivers.limits import limit_setpoint, limit_torque
 from rdja_drivers.pdo import (
@@ -363,15 +365,19 @@ class Cia402Master:
         self._bus: can.BusABC | None = None
         self._network: canopen.Network | None = None
         self._notifier: can.Notifier | None = None
+        self._notifier_lock = threading.Lock()
         self._logger: can.Listener | None = None
+        self._dispatch = _Dispatch(self)
+        self._listeners: list[can.Listener] = [self._dispatch]
         self._fast: dict[int, Callable[[bytearray, float], None]] = {}
         self._drives: list[_Drive] = []
         self._cycle_thread: threading.Thread | None = None
         self._cycle_stop = threading.Event()
-        self._tpdo_event = threading.Event()
+        self._tpdo_complete = False    # every drive's TPDO1 of the latest SYNC has come
         self._command_event = threading.Event()
         self._recovery_thread: threading.Thread | None = None
         self._closing = threading.Event()
+        self._sync_msg = Frame(arbitration_id=SYNC_COB_ID, data=b"", is_extended_id=False)
         self._command: tuple[Vec, float] | None = None
         self._sync_index = 0           # SYNCs sent (never reset: the lockstep clock)
         self._fresh_state = "none"
@@ -472,10 +478,24 @@ class Cia402Master:
                 bus.shutdown()
                 self._bus = None
                 raise MasterError(f"can_log: cannot write {cfg.can_log!r}: {exc}") from exc
-        listeners: list[can.Listener] = [_Dispatch(self)]
+        self._listeners = [self._dispatch]
         if self._logger is not None:
-            listeners.append(_LogForward(self._logger))
-        self._notifier = can.Notifier(bus, listeners, timeout=0.05)
+            self._listeners.append(_LogForward(self._logger))
+        self._start_notifier()
+
+    def _start_notifier(self) -> None:
+        """Receive on a python-can Notifier thread (SDO, NMT, EMCY, the log) while no cycle runs."""
+        with self._notifier_lock:
+            if self._bus is not None and self._notifier is None:
+                self._notifier = can.Notifier(self._bus, self._listeners, timeout=0.05)
+
+    def _stop_notifier(self) -> None:
+        """Stop the Notifier thread (the cycle receives itself while it runs)."""
+        with self._notifier_lock:
+            notifier, self._notifier = self._notifier, None
+        if notifier is not None:
+            with contextlib.suppress(Exception):
+                notifier.stop(timeout=1.0)
 
     def _drive_runtime(self, spec: DriveSpec, node: canopen.RemoteNode) -> _Drive:
         rpdo1 = PdoLayout(spec.rpdo1)
@@ -488,9 +508,8 @@ class Cia402Master:
         encoder = next((e for e in self.hw.joint_encoders if e.drive == spec.name), None)
         return _Drive(
             spec=spec, node=node, rpdo1=rpdo1, tpdo1=tpdo1, tpdo2=tpdo2,
-            msg_rpdo1=can.Message(arbitration_id=rpdo_cob_id(1, spec.node_id), data=bytes(rpdo1.size),
-                                  is_extended_id=False),
-            msg_rpdo2=can.Message(arbitration_id=rpdo_cob_id(2, spec.node_id), data=bytes(2), is_extended_id=False),
+            msg_rpdo1=Frame(arbitration_id=rpdo_cob_id(1, spec.node_id), data=bytes(rpdo1.size), is_extended_id=False),
+            msg_rpdo2=Frame(arbitration_id=rpdo_cob_id(2, spec.node_id), data=bytes(2), is_extended_id=False),
             encoder=encoder, i_position=tpdo1.names.index("position_actual"),
             i_status1=at(tpdo1, "statusword"), i_status2=at(tpdo2, "statusword"),
             i_torque1=at(tpdo1, "torque_actual"), i_torque2=at(tpdo2, "torque_actual"),
@@ -686,6 +705,7 @@ class Cia402Master:
         self._cycle_failed = False
         self._fail_streak = 0
         self._t_last_sync = None
+        self._stop_notifier()              # the cycle thread receives from now on
         self._cycle_thread = threading.Thread(target=self._loop, name="cia402-cycle", daemon=True)
         self._cycle_thread.start()
 
@@ -698,15 +718,22 @@ class Cia402Master:
         self._cycle_thread = None
 
     def _loop(self) -> None:
+        try:
+            self._run_cycles()
+        finally:
+            if self.bus_state != "recovering":     # a recovery closes the bus anyway
+                self._start_notifier()     # frames keep coming: the last ones, a killed master's drives
+
+    def _run_cycles(self) -> None:
         _set_timer_slack(1000)
         self.cycle_nice = _raise_priority(self.CYCLE_NICE)
         T = self.sync_period
         deadline = time.perf_counter()
         while not self._cycle_stop.is_set():
             if not self.lockstep:
-                delay = deadline - time.perf_counter()
-                if delay > 0.0:
-                    time.sleep(delay)
+                self._receive_until(deadline)      # late TPDOs, EMCY, heartbeats; else asleep until the deadline
+                if self._cycle_failed:
+                    return
                 late = time.perf_counter() - deadline
                 if late > T:
                     skipped = int(late // T)
@@ -735,6 +762,26 @@ class Cia402Master:
     def _commands_allowed(self) -> bool:
         return (self._want_enabled and not self.fault and not self.halted
                 and all(d.state is DriveState.OPERATION_ENABLED for d in self._drives))
+
+    def _receive_until(self, deadline: float, complete: bool = False) -> bool:
+        """Receive and dispatch frames until ``deadline`` (perf_counter s) or, with ``complete``, until every
+        drive's TPDO1 of the latest SYNC has come; whether they had."""
+        bus = self._bus
+        listeners = self._listeners
+        while not (complete and self._tpdo_complete):
+            remaining = deadline - time.perf_counter()
+            if remaining <= 0.0 or bus is None:
+                return complete and self._tpdo_complete
+            try:
+                msg = bus.recv(remaining)
+            except (can.CanError, OSError, ValueError) as exc:
+                self.receive_errors += 1
+                self._bus_error(f"receive failed: {exc}")
+                return False
+            if msg is not None:
+                for listener in listeners:
+                    listener.on_message_received(msg)
+        return True
 
     def _send(self, msg: can.Message) -> bool:
         bus = self._bus
@@ -772,6 +819,10 @@ class Cia402Master:
         apply = allowed and fresh
         # 1. controlwords that change (event-driven RPDO2)
         for d in drives:
+            if (d.state is DriveState.OPERATION_ENABLED and d.target is DriveState.OPERATION_ENABLED
+                    and d.last_cw == CW_ENABLE_OPERATION):
+                d.cw_age += 1                 # enabled and told so: what the general case below does
+                continue
             cw = None if d.state is None else controlword_towards(d.state, d.target)
             if cw is None or (d.last_cw is None and self._reached(d)):
                 continue                      # nothing to ask (a drive already where it should be)
@@ -811,12 +862,12 @@ class Cia402Master:
                 self.limited += 1
             self._send(d.msg_rpdo1)
         # 3. SYNC
-        self._tpdo_event.clear()
+        self._tpdo_complete = False
         self._sync_index += 1
         k = self._sync_index % self.SYNC_RING
         self._sync_perf[k] = time.perf_counter()
         self._sync_stamp[k] = self.now
-        if not self._send(can.Message(arbitration_id=SYNC_COB_ID, data=b"", is_extended_id=False)):
+        if not self._send(self._sync_msg):
             self._sync_index -= 1
         t_sync = time.perf_counter()
         if self._t_last_sync is not None:
@@ -830,9 +881,10 @@ class Cia402Master:
                 return
         else:
             self._fail_streak = 0
-        # 4. this SYNC's TPDO1s
-        wait = 0.1 if self.lockstep else max(0.0, t_sync + 0.8 * T - time.perf_counter())
-        if not self._tpdo_event.wait(wait):
+        # 4. this SYNC's TPDO1s, received here (no hand-off from another thread)
+        if not self._receive_until(t_sync + (0.1 if self.lockstep else 0.8 * T), complete=True):
+            if self._cycle_failed:
+                return
             self.late_tpdo += 1
         self._decode()
 
@@ -964,7 +1016,7 @@ class Cia402Master:
             d.data1 = bytes(data)
             d.data1_index = j
             if j == current and all(x.data1_index >= current for x in self._drives):
-                self._tpdo_event.set()
+                self._tpdo_complete = True
         return handle
 
     def _tpdo2_handler(self, d: _Drive) -> Callable[[bytearray, float], None]:
@@ -1016,8 +1068,9 @@ class Cia402Master:
         self._cycle_failed = True
         self._cycle_stop.set()
         self._emit("error", f"bus lost ({why}); re-initialising")
-        self._recovery_thread = threading.Thread(target=self._recover_bus, name="cia402-recovery", daemon=True)
-        self._recovery_thread.start()
+        thread = threading.Thread(target=self._recover_bus, name="cia402-recovery", daemon=True)
+        thread.start()
+        self._recovery_thread = thread
 
     def _recover_bus(self) -> None:
         enable = self._want_enabled
@@ -1066,9 +1119,16 @@ class Cia402Master:
 
     def wait_recovered(self, timeout: float) -> bool:
         """Wait for a running recovery to finish; whether the bus is up."""
-        t = self._recovery_thread
-        if t is not None:
-            t.join(timeout)
+        deadline = time.monotonic() + timeout
+        while self.bus_state == "recovering":
+            remaining = deadline - time.monotonic()
+            if remaining <= 0.0:
+                break
+            t = self._recovery_thread
+            if t is not None and t.is_alive():
+                t.join(min(remaining, 0.05))
+            else:
+                time.sleep(min(remaining, 0.01))   # the recovery thread is being started
         return self.bus_state == "up"
 
     def kill(self) -> None:
@@ -1113,11 +1173,7 @@ class Cia402Master:
             self.bus_state = "down"
 
     def _disconnect(self) -> None:
-        notifier = self._notifier
-        if notifier is not None:
-            with contextlib.suppress(Exception):
-                notifier.stop(timeout=1.0)
-            self._notifier = None
+        self._stop_notifier()
         if self._network is not None:
             for node_id in list(self._network.nodes):
                 with contextlib.suppress(Exception):
@@ -1127,7 +1183,7 @@ class Cia402Master:
             with contextlib.suppress(Exception):
                 self._bus.shutdown()
             self._bus = None
-        if self.bus_state != "killed":
+        if self.bus_state not in ("killed", "recovering"):   # a recovery stays one until it succeeds
             self.bus_state = "down"
 
     # ---------------------------------------------------------------------------------- status

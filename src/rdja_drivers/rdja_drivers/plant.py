@@ -98,47 +98,67 @@ class RdjaPlant:
         self.tau_m_max = np.asarray(model.tau_m_max, dtype=float)
         self.stop_stiffness = sim.stop_stiffness
         self.stop_damping = sim.stop_damping
-        self.x = np.zeros(4)                     # [q_A1, q_A2e, q_A1', q_A2'] (the spring zero is q_A2 = 0)
         self.t = 0.0
-        self.tau_Am = np.zeros(2)                # applied actuator-side motor torques, N m
         self.tau_E = 0.0                         # external torque at the output, N m
         self._A, self._B = state_space(model)
-        self._zoh: dict[float, Vec] = {}
+        self._zoh: dict[float, tuple[tuple[float, ...], ...]] = {}
         self._g1, self._g2 = (float(g) for g in self.gear)
         self._m1, self._m2 = (float(m) for m in self.tau_m_max)
+        self._stroke = float(model.stroke)
+        # The state and the applied torques as Python floats: at 10 kHz, scalar arithmetic beats small arrays.
+        self._s = [0.0, 0.0, 0.0, 0.0]          # [q_A1, q_A2e, q_A1', q_A2'] (the spring zero is q_A2 = 0)
+        self._tau = (0.0, 0.0)                   # applied actuator-side motor torques, N m
+
+    @property
+    def x(self) -> Vec:
+        """State [q_A1, q_A2e, q_A1', q_A2'] (rad, rad/s; a copy: assign to set it)."""
+        return np.array(self._s)
+
+    @x.setter
+    def x(self, value: npt.ArrayLike) -> None:
+        v = np.asarray(value, dtype=float).reshape(4)
+        if not np.all(np.isfinite(v)):
+            raise ValueError(f"the state must be finite, got {v.tolist()}")
+        self._s = v.tolist()
+
+    @property
+    def tau_Am(self) -> Vec:
+        """Applied actuator-side motor torques (N tau_m after saturation), N m."""
+        return np.array(self._tau)
 
     @property
     def q(self) -> Vec:
         """q_A, rad."""
-        return self.x[:2]
+        return np.array(self._s[:2])
 
     @property
     def v(self) -> Vec:
         """q_A', rad/s."""
-        return self.x[2:]
+        return np.array(self._s[2:])
 
     def motor_angles(self) -> Vec:
-        return self.gear * self.x[:2]
+        return self.gear * self.q
 
     def motor_velocities(self) -> Vec:
-        return self.gear * self.x[2:]
+        return self.gear * self.v
 
     def at_rest(self) -> bool:
         """Whether, without motor torque, the joint stays as it is (still, spring relaxed, no external torque)."""
-        return self.tau_E == 0.0 and bool(np.all(np.abs(self.x[1:]) < 1e-12))
+        _, q2, v1, v2 = self._s
+        return self.tau_E == 0.0 and abs(q2) < 1e-12 and abs(v1) < 1e-12 and abs(v2) < 1e-12
 
     def shaft_state(self) -> tuple[list[float], list[float]]:
-        q1, q2, v1, v2 = self.x.tolist()
+        q1, q2, v1, v2 = self._s
         return [self._g1 * q1, self._g2 * q2], [self._g1 * v1, self._g2 * v2]
 
-    def _discrete(self, h: float) -> Vec:
-        """[Phi Gamma] of the ZOH step h (4 x 7), cached."""
+    def _discrete(self, h: float) -> tuple[tuple[float, ...], ...]:
+        """The rows of [Phi Gamma] of the ZOH step h (4 rows of 7), cached."""
         zoh = self._zoh.get(h)
         if zoh is None:
             if len(self._zoh) > 64:
                 self._zoh.clear()
             Phi, Gamma = discretize(self._A, self._B, h)
-            zoh = self._zoh[h] = np.hstack([Phi, Gamma])
+            zoh = self._zoh[h] = tuple(tuple(row) for row in np.hstack([Phi, Gamma]).tolist())
         return zoh
 
     def joint_angles(self) -> Vec:
@@ -153,8 +173,10 @@ class RdjaPlant:
 
     def stop_torque(self) -> float:
         """Torque of the hard stop on pulley A2, N m (zero inside the stroke; it only ever pushes back)."""
-        stroke = self.model.stroke
-        q2, v2 = float(self.x[1]), float(self.x[3])
+        return self._stop(self._s[1], self._s[3])
+
+    def _stop(self, q2: float, v2: float) -> float:
+        stroke = self._stroke
         if q2 > stroke:
             return min(0.0, -self.stop_stiffness * (q2 - stroke) - self.stop_damping * v2)
         if q2 < -stroke:
@@ -162,27 +184,35 @@ class RdjaPlant:
         return 0.0
 
     def step(self, h: float, tau_m: Sequence[float], held: Sequence[bool] | None = None) -> None:
-        """Advance ``h`` s (<= MAX_SUBSTEP) under motor-shaft torques tau_m, N m (no brakes: ``held`` unused)."""
+        """Advance ``h`` s (<= MAX_SUBSTEP) under motor-shaft torques tau_m, N m (no brakes: ``held`` unused).
+
+        x <- Phi x + Gamma [tau_Am1, tau_Am2 + stop torque, tau_E], the ZOH step of eq. 40-41, in scalars.
+        """
         if not 0.0 < h <= MAX_SUBSTEP * (1.0 + 1e-9):
             raise ValueError(f"step must be in (0, {MAX_SUBSTEP}] s, got {h}")
-        t1 = self._g1 * min(max(float(tau_m[0]), -self._m1), self._m1)
-        t2 = self._g2 * min(max(float(tau_m[1]), -self._m2), self._m2)
-        self.tau_Am = np.array([t1, t2])
-        x = self.x
-        z = np.array([x[0], x[1], x[2], x[3], t1, t2 + self.stop_torque(), self.tau_E])
-        self.x = self._discrete(h) @ z
+        m1, m2 = self._m1, self._m2
+        t1 = self._g1 * min(max(float(tau_m[0]), -m1), m1)
+        t2 = self._g2 * min(max(float(tau_m[1]), -m2), m2)
+        self._tau = (t1, t2)
+        q1, q2, v1, v2 = self._s
+        u2 = t2 + self._stop(q2, v2)
+        u3 = self.tau_E
+        a, b, c, d = self._discrete(h)
+        self._s = [a[0] * q1 + a[1] * q2 + a[2] * v1 + a[3] * v2 + a[4] * t1 + a[5] * u2 + a[6] * u3,
+                   b[0] * q1 + b[1] * q2 + b[2] * v1 + b[3] * v2 + b[4] * t1 + b[5] * u2 + b[6] * u3,
+                   c[0] * q1 + c[1] * q2 + c[2] * v1 + c[3] * v2 + c[4] * t1 + c[5] * u2 + c[6] * u3,
+                   d[0] * q1 + d[1] * q2 + d[2] * v1 + d[3] * v2 + d[4] * t1 + d[5] * u2 + d[6] * u3]
         self.t += h
 
     def ground_truth(self) -> tuple[Vec, Vec, Vec]:
         """(position, velocity, effort) in the order of ``ground_truth_names``."""
         m = self.model
-        x = self.x
-        q_out = float(m.J @ x[:2])
-        v_out = float(m.J @ x[2:])
-        spring = float(m.spring_torque(float(x[1]))) + self.stop_torque()
-        return (np.array([x[0], x[1], q_out, x[1]]),
-                np.array([x[2], x[3], v_out, x[3]]),
-                np.array([self.tau_Am[0], self.tau_Am[1], self.tau_E, spring]))
+        q1, q2, v1, v2 = self._s
+        J1, J2 = m.J1, m.J2
+        spring = float(m.spring_torque(q2)) + self._stop(q2, v2)
+        return (np.array([q1, q2, J1 * q1 + J2 * q2, q2]),
+                np.array([v1, v2, J1 * v1 + J2 * v2, v2]),
+                np.array([self._tau[0], self._tau[1], self.tau_E, spring]))
 
 
 class ArmPlant:

@@ -39,6 +39,7 @@ import numpy as np
 import numpy.typing as npt
 
 from rdja_drivers.drive_sim import SimDrive
+from rdja_drivers.frame import Frame
 from rdja_drivers.hardware import ArmSimSpec, HardwareSpec
 from rdja_drivers.pdo import SYNC_COB_ID
 from rdja_drivers.plant import MAX_SUBSTEP, ArmPlant, RdjaPlant, make_plant
@@ -92,7 +93,6 @@ class SimulatedHardware:
         self.stalls = 0             # stalls of the simulation thread longer than STALL
         self._tick = max(self.IDLE_TICK, sync_period)
         self._carry = 0.0
-        self._held = [False] * len(self.drives)
         self.error: str | None = None
 
     # ---------------------------------------------------------------------------------- control
@@ -241,7 +241,7 @@ class SimulatedHardware:
             return
         for cob, data in frames:
             try:
-                bus.send(can.Message(arbitration_id=cob, data=data, is_extended_id=False))
+                bus.send(Frame(arbitration_id=cob, data=data, is_extended_id=False))
                 self.frames_out += 1
             except can.CanError:
                 return
@@ -272,18 +272,21 @@ class SimulatedHardware:
         total = dt + self._carry
         n = math.floor(total / h + 1e-6)
         self._carry = max(0.0, total - n * h)
+        if n <= 0:
+            return
         plant = self.plant
-        drives = self.drives
-        held = self._held
-        for i, d in enumerate(drives):
-            held[i] = not d.powered
-        if n and all(held) and plant.at_rest():
+        held = [not d.powered for d in self.drives]
+        if all(held) and plant.at_rest():
             plant.t += n * h                    # nothing can move: no torque, nothing out of balance
             return
-        pairs = list(enumerate(drives))
-        tau = [0.0] * len(drives)
+        step, shaft_state = plant.step, plant.shaft_state
+        torque = [d.motor_torque for d in self.drives]
+        if len(torque) == 2:                    # the RDJ-DA: 10 substeps a SYNC, unrolled
+            torque1, torque2 = torque
+            for _ in range(n):
+                (theta1, theta2), (omega1, omega2) = shaft_state()
+                step(h, (torque1(theta1, omega1, h), torque2(theta2, omega2, h)), held)
+            return
         for _ in range(n):
-            theta, omega = plant.shaft_state()
-            for i, d in pairs:
-                tau[i] = d.motor_torque(theta[i], omega[i], h)
-            plant.step(h, tau, held)
+            theta, omega = shaft_state()
+            step(h, [f(theta[i], omega[i], h) for i, f in enumerate(torque)], held)

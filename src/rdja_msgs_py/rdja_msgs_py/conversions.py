@@ -3,13 +3,22 @@
 A message that cannot be trusted (wrong or duplicate names, wrong lengths, NaN or infinite values, a
 wrong frame) raises :class:`MessageError` with a sentence that says what is wrong; nothing downstream
 sees it.
+
+The 1 kHz subscriptions take their messages serialized (rclpy ``raw=True``): building the message
+objects costs more than the rest of a sample's work. :func:`read_joint_state_cdr` and
+:func:`read_wrench_cdr` read the fields straight from the little-endian CDR that rclpy and Fast DDS
+write (their places from :mod:`rdja_msgs_py.cdr`, parsed once per layout), with the checks and results
+of :func:`read_joint_state` and :func:`read_wrench`; any other encoding (big-endian, XCDR2) and any
+malformed bytes go to rclpy's deserialiser, so the result never depends on the path.
 """
 
 from __future__ import annotations
 
 import math
+import struct
 from collections.abc import Sequence
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 import numpy.typing as npt
@@ -17,6 +26,8 @@ from builtin_interfaces.msg import Time
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import PointStamped, WrenchStamped
 from sensor_msgs.msg import JointState
+
+from rdja_msgs_py.cdr import JOINT_FIELDS, CdrError, LayoutCache, joint_state_layout, wrench_layout
 
 __all__ = [
     "JointArrays",
@@ -26,16 +37,17 @@ __all__ = [
     "joint_state",
     "point_stamped",
     "read_joint_state",
+    "read_joint_state_cdr",
     "read_point",
     "read_wrench",
+    "read_wrench_cdr",
     "seconds_to_stamp",
+    "stamp_from_ns",
     "stamp_to_seconds",
     "wrench_stamped",
 ]
 
 Vec = npt.NDArray[np.float64]
-
-_FIELDS = ("position", "velocity", "effort")
 
 
 class MessageError(ValueError):
@@ -50,6 +62,7 @@ class JointArrays:
     position: Vec | None
     velocity: Vec | None
     effort: Vec | None
+    stamp_ns: int = 0     # the stamp exactly, ns (sec * 1e9 + nanosec)
 
 
 def stamp_to_seconds(stamp: Time) -> float:
@@ -65,6 +78,12 @@ def seconds_to_stamp(t: float) -> Time:
     return Time(sec=ns // 1_000_000_000, nanosec=ns % 1_000_000_000)
 
 
+def stamp_from_ns(ns: int) -> Time:
+    """A stamp of ``ns`` nanoseconds as a ``builtin_interfaces/Time``."""
+    sec, nanosec = divmod(int(ns), 1_000_000_000)
+    return Time(sec=sec, nanosec=nanosec)
+
+
 def _finite(values: Vec, what: str) -> Vec:
     if not np.all(np.isfinite(values)):
         raise MessageError(f"{what} holds a NaN or infinite value: {values.tolist()}")
@@ -78,7 +97,14 @@ def read_joint_state(msg: JointState, names: Sequence[str],
     The message must name exactly ``names`` (any order, no duplicates). Each field is either empty or
     as long as the names, and finite; the fields in ``require`` must be present.
     """
-    got = list(msg.name)
+    stamp = msg.header.stamp
+    return _joint_arrays(list(msg.name), names, (msg.position, msg.velocity, msg.effort), require,
+                         int(stamp.sec), int(stamp.nanosec))
+
+
+def _joint_arrays(got: list[str], names: Sequence[str], fields: tuple[Sequence[float], ...],
+                  require: Sequence[str], sec: int, nanosec: int) -> JointArrays:
+    """The checks of :func:`read_joint_state` on the names and fields of a JointState, and its arrays."""
     expected = list(names)
     if got == expected:
         order: list[int] | None = None
@@ -86,23 +112,54 @@ def read_joint_state(msg: JointState, names: Sequence[str],
         if len(got) != len(expected) or set(got) != set(expected) or len(set(got)) != len(got):
             raise MessageError(f"joint names {got} do not match the expected {expected}")
         order = [got.index(n) for n in expected]
-    out: dict[str, Vec | None] = {}
+    out: list[Vec | None] = []
     n = len(expected)
-    for field in _FIELDS:
-        raw = getattr(msg, field)
+    isfinite = math.isfinite
+    for field, raw in zip(JOINT_FIELDS, fields, strict=True):
         if len(raw) == 0:
             if field in require:
                 raise MessageError(f"{field} is empty; it is required with names {expected}")
-            out[field] = None
+            out.append(None)
             continue
         if len(raw) != n:
             raise MessageError(f"{field} has {len(raw)} values for {n} names {got}")
         arr = np.array(raw, dtype=float)
         if order is not None:
             arr = arr[order]
-        out[field] = _finite(arr, field)
-    return JointArrays(stamp=stamp_to_seconds(msg.header.stamp), position=out["position"],
-                       velocity=out["velocity"], effort=out["effort"])
+        if not all(map(isfinite, raw)):
+            raise MessageError(f"{field} holds a NaN or infinite value: {arr.tolist()}")
+        out.append(arr)
+    return JointArrays(stamp=float(sec) + 1e-9 * float(nanosec), position=out[0], velocity=out[1], effort=out[2],
+                       stamp_ns=sec * 1_000_000_000 + nanosec)
+
+
+# ------------------------------------------------------------------------------------- serialized (CDR)
+
+_STAMP = struct.Struct("<iI")
+_JOINT_LAYOUTS = LayoutCache(joint_state_layout)
+_WRENCH_LAYOUTS = LayoutCache(wrench_layout)
+
+
+def _deserialize(data: bytes, msg_type: Any) -> Any:
+    from rclpy.serialization import deserialize_message
+
+    try:
+        return deserialize_message(data, msg_type)
+    except Exception as exc:
+        raise MessageError(f"not a serialized {msg_type.__name__} ({len(data)} bytes): {exc}") from None
+
+
+def read_joint_state_cdr(data: bytes, names: Sequence[str],
+                         require: Sequence[str] = ("position",)) -> JointArrays:
+    """:func:`read_joint_state` of a serialized JointState (rclpy ``raw=True``): the same checks and arrays."""
+    try:
+        layout = _JOINT_LAYOUTS.layout(data)
+    except CdrError:
+        return read_joint_state(_deserialize(data, JointState), names, require)
+    sec, nanosec = _STAMP.unpack_from(data, 4)
+    fields = tuple(struct.unpack_from(f"<{n}d", data, offset) if n else ()
+                   for offset, n in (layout.arrays[f] for f in JOINT_FIELDS))
+    return _joint_arrays(list(layout.strings[1:]), names, fields, require, sec, nanosec)
 
 
 def joint_state(stamp: Time, names: Sequence[str], position: Sequence[float] | Vec | None = None,
@@ -126,12 +183,39 @@ def joint_state(stamp: Time, names: Sequence[str], position: Sequence[float] | V
 
 def read_wrench(msg: WrenchStamped, frame_id: str | None = None) -> tuple[float, Vec, Vec]:
     """(stamp, force, torque) of a WrenchStamped, checked finite and, if given, in ``frame_id``."""
-    if frame_id is not None and msg.header.frame_id not in ("", frame_id):
-        raise MessageError(f"wrench is in frame {msg.header.frame_id!r}, expected {frame_id!r}")
     f, t = msg.wrench.force, msg.wrench.torque
-    force = _finite(np.array([f.x, f.y, f.z], dtype=float), "wrench force")
-    torque = _finite(np.array([t.x, t.y, t.z], dtype=float), "wrench torque")
+    force, torque = _wrench_arrays(msg.header.frame_id, (f.x, f.y, f.z, t.x, t.y, t.z), frame_id)
     return stamp_to_seconds(msg.header.stamp), force, torque
+
+
+def _wrench_arrays(frame: str, values: Sequence[float], frame_id: str | None) -> tuple[Vec, Vec]:
+    """The checks of :func:`read_wrench` on a frame id and (force x, y, z, torque x, y, z); the two vectors."""
+    if frame_id is not None and frame not in ("", frame_id):
+        raise MessageError(f"wrench is in frame {frame!r}, expected {frame_id!r}")
+    force = np.array(values[:3], dtype=float)
+    torque = np.array(values[3:], dtype=float)
+    if not all(map(math.isfinite, values[:3])):
+        raise MessageError(f"wrench force holds a NaN or infinite value: {force.tolist()}")
+    if not all(map(math.isfinite, values[3:])):
+        raise MessageError(f"wrench torque holds a NaN or infinite value: {torque.tolist()}")
+    return force, torque
+
+
+def read_wrench_cdr(data: bytes, frame_id: str | None = None) -> tuple[int, Vec, Vec]:
+    """(stamp in ns, force, torque) of a serialized WrenchStamped, with the checks of :func:`read_wrench`."""
+    try:
+        layout = _WRENCH_LAYOUTS.layout(data)
+    except CdrError:
+        msg = _deserialize(data, WrenchStamped)
+        f, t = msg.wrench.force, msg.wrench.torque
+        frame, values = msg.header.frame_id, (f.x, f.y, f.z, t.x, t.y, t.z)
+        sec, nanosec = int(msg.header.stamp.sec), int(msg.header.stamp.nanosec)
+    else:
+        frame = layout.strings[0]
+        sec, nanosec = _STAMP.unpack_from(data, 4)
+        values = struct.unpack_from("<6d", data, layout.arrays["force"][0])
+    force, torque = _wrench_arrays(frame, values, frame_id)
+    return sec * 1_000_000_000 + nanosec, force, torque
 
 
 def wrench_stamped(stamp: Time, frame_id: str, force: Sequence[float] = (0.0, 0.0, 0.0),

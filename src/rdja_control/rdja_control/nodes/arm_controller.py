@@ -42,6 +42,7 @@ from rdja_control.arm.inverse import equilibrium_setpoints, motor_angles_1m2b
 from rdja_control.arm.kinematics import UnreachableError, forward_kinematics, jacobian
 from rdja_control.arm.stiffness import cartesian_stiffness, condition_number
 from rdja_control.arm.torque import joint_stiffness_1m2b
+from rdja_control.nodes.hotpath import HotPath
 from rdja_control.nodes.support import (
     DiagnosticsPublisher,
     JointStateOut,
@@ -54,7 +55,13 @@ from rdja_control.nodes.support import (
 )
 from rdja_description.params import load_arm
 from rdja_msgs_py import qos
-from rdja_msgs_py.conversions import MessageError, diagnostic_status, read_joint_state, read_point
+from rdja_msgs_py.conversions import (
+    MessageError,
+    diagnostic_status,
+    read_joint_state,
+    read_joint_state_cdr,
+    read_point,
+)
 from rdja_msgs_py.names import ARM, ARM_ACTUATORS, ARM_JOINTS, BASE_FRAME
 
 __all__ = ["NODE_NAME", "ArmController", "main", "rate_limited"]
@@ -120,17 +127,24 @@ class ArmController(Node):
         self.dropped = 0
 
         self.pub = JointStateOut(self, ARM.actuator_commands, ARM_ACTUATORS)
-        self.create_subscription(PointStamped, ARM.equilibrium, self._on_equilibrium, qos.COMMAND_INPUT)
+        # The drive samples are served by the hot path's thread; everything else by the executor, holding its lock.
+        self.hot_path = hot = HotPath(self, "samples")
+        self.create_subscription(PointStamped, ARM.equilibrium, hot.locked(self._on_equilibrium), qos.COMMAND_INPUT)
         # Needed once, for the pose to hold until an equilibrium arrives; dropped after that.
-        self._joints_sub: Any = self.create_subscription(JointState, ARM.joint_states, self._on_joint_states,
-                                                         qos.CONTROL)
-        self.create_subscription(JointState, ARM.actuator_states, self._on_actuator_states, qos.CONTROL)
+        self._joints_sub: Any = self.create_subscription(JointState, ARM.joint_states,
+                                                         hot.locked(self._on_joint_states), qos.CONTROL)
+        hot.subscribe(JointState, ARM.actuator_states, self._on_actuator_states, qos.CONTROL, raw=True)
         self.diagnostics = DiagnosticsPublisher(self)
-        self.add_on_set_parameters_callback(self._check_parameters)
-        self.add_post_set_parameters_callback(self._apply_parameters)
-        self.create_timer(diag_period, self._publish_diagnostics)
+        self.add_on_set_parameters_callback(hot.locked(self._check_parameters))
+        self.add_post_set_parameters_callback(hot.locked(self._apply_parameters))
+        self.create_timer(diag_period, hot.locked(self._publish_diagnostics))
         self.get_logger().info(f"{p.name}: co-contraction {self.f_cc:g} N, set-points at most "
                                f"{self.max_speed:g} rad/s per motor, one per arm/actuator_states sample")
+        hot.start()
+
+    def destroy_node(self) -> None:
+        self.hot_path.stop()
+        super().destroy_node()
 
     # ---------------------------------------------------------------------------------- parameters
 
@@ -201,10 +215,10 @@ class ArmController(Node):
             self.destroy_subscription(self._joints_sub)
             self._joints_sub = None
 
-    def _on_actuator_states(self, msg: JointState) -> None:
+    def _on_actuator_states(self, data: bytes) -> None:
         """One set-point step per drive sample: towards the target, rate limited over the sample interval."""
         try:
-            s = read_joint_state(msg, ARM_ACTUATORS, require=("position",))
+            s = read_joint_state_cdr(data, ARM_ACTUATORS, require=("position",))
         except MessageError as exc:
             self.dropped += 1
             self.get_logger().warning(f"dropped arm/actuator_states: {exc}", throttle_duration_sec=2.0)
@@ -225,7 +239,7 @@ class ArmController(Node):
         if self.setpoint is None:
             self.setpoint = self.measured_motors if self.measured_motors is not None else target
         self.setpoint = rate_limited(self.setpoint, target, self.max_speed * dt)
-        self.pub.publish(msg.header.stamp, position=self.setpoint.tolist())
+        self.pub.publish(s.stamp_ns, position=self.setpoint.tolist())
 
     # ---------------------------------------------------------------------------------- output
 

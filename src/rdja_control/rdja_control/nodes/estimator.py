@@ -43,7 +43,6 @@ from typing import Any
 
 import numpy as np
 import numpy.typing as npt
-from builtin_interfaces.msg import Time
 from geometry_msgs.msg import WrenchStamped
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.node import Node
@@ -60,6 +59,7 @@ from rdja_control.arm.torque import (
     joint_torque_1m2b,
     spring_forces_1m2b,
 )
+from rdja_control.nodes.hotpath import HotPath
 from rdja_control.nodes.support import (
     DiagnosticsPublisher,
     JointStateOut,
@@ -86,8 +86,9 @@ from rdja_msgs_py import qos
 from rdja_msgs_py.conversions import (
     MessageError,
     diagnostic_status,
-    read_joint_state,
-    read_wrench,
+    read_joint_state_cdr,
+    read_wrench_cdr,
+    stamp_from_ns,
     wrench_stamped,
 )
 from rdja_msgs_py.names import (
@@ -158,15 +159,22 @@ class SpringDeflectionEstimator(Node):
         self.counters = _Counters()
         self.step_times = StepTimes()
         self.diagnostics = DiagnosticsPublisher(self)
+        # The samples are served by the hot path's thread; everything else by the executor, holding its lock.
+        self.hot_path = hot = HotPath(self, "samples")
         self._part: _RdjaPart | _ArmPart
         if mech == "rdja":
             self._part = _RdjaPart(self)
         else:
             self._part = _ArmPart(self)
-        self.add_on_set_parameters_callback(self._check_parameters)
-        self.add_post_set_parameters_callback(self._apply_parameters)
-        self.create_timer(float(self.get_parameter("diagnostic_period").value), self._publish_diagnostics)
+        self.add_on_set_parameters_callback(hot.locked(self._check_parameters))
+        self.add_post_set_parameters_callback(hot.locked(self._apply_parameters))
+        self.create_timer(float(self.get_parameter("diagnostic_period").value), hot.locked(self._publish_diagnostics))
         self.get_logger().info(f"estimating the {mech} mechanism of parameter set {self.parameter_set!r}")
+        hot.start()
+
+    def destroy_node(self) -> None:
+        self.hot_path.stop()
+        super().destroy_node()
 
     # ---------------------------------------------------------------------------------- parameters
 
@@ -277,10 +285,10 @@ class _RdjaPart:
         topics = RDJA
         self.pub_wrench = TorqueOut(node, topics.external_wrench, OUTPUT_FRAME)
         self.pub_joints = JointStateOut(node, topics.joint_states, RDJA_JOINTS)
-        node.create_subscription(JointState, topics.actuator_states, self.on_actuator_states, qos.CONTROL)
+        node.hot_path.subscribe(JointState, topics.actuator_states, self.on_actuator_states, qos.CONTROL, raw=True)
         if self.sensor_topic:
-            node.create_subscription(WrenchStamped, self.sensor_topic, self.on_sensor, qos.CONTROL)
-        node.create_service(Trigger, "~/calibrate_spring_zero", self.on_calibrate)
+            node.hot_path.subscribe(WrenchStamped, self.sensor_topic, self.on_sensor, qos.CONTROL, raw=True)
+        node.create_service(Trigger, "~/calibrate_spring_zero", node.hot_path.locked(self.on_calibrate))
 
     # ------------------------------------------------------------------------------ parameters
 
@@ -315,24 +323,24 @@ class _RdjaPart:
 
     # ------------------------------------------------------------------------------ samples
 
-    def on_sensor(self, msg: WrenchStamped) -> None:
+    def on_sensor(self, data: bytes) -> None:
         try:
-            t, _, torque = read_wrench(msg, OUTPUT_FRAME)
+            ns, _, torque = read_wrench_cdr(data, OUTPUT_FRAME)
         except MessageError as exc:
             self.node.drop("malformed", self.sensor_topic, str(exc))
             return
-        self.sensor = (t, float(torque[2]))
+        self.sensor = (ns * 1e-9, float(torque[2]))
 
-    def on_actuator_states(self, msg: JointState) -> None:
+    def on_actuator_states(self, data: bytes) -> None:
         t0 = time.perf_counter()
-        self._estimate(msg)
+        self._estimate(data)
         self.node.step_times.add(time.perf_counter() - t0)
 
-    def _estimate(self, msg: JointState) -> None:
+    def _estimate(self, data: bytes) -> None:
         node = self.node
         topic = RDJA.actuator_states
         try:
-            s = read_joint_state(msg, RDJA_ACTUATORS, require=("position", "velocity", "effort"))
+            s = read_joint_state_cdr(data, RDJA_ACTUATORS, require=("position", "velocity", "effort"))
         except MessageError as exc:
             node.drop("malformed", topic, str(exc))
             return
@@ -388,7 +396,7 @@ class _RdjaPart:
         v = self.vel_state.v
         q1, q2 = J1 * float(q_A[0]), J2 * float(q_A[1])
         v1, v2 = J1 * float(v[0]), J2 * float(v[1])
-        stamp = msg.header.stamp
+        stamp = s.stamp_ns
         self.pub_wrench.publish(stamp, tau_E)
         self.pub_joints.publish(
             stamp,
@@ -461,7 +469,7 @@ class _Reading:
     """One arm message: its stamp in s and as a message, and its positions in the topic's name order."""
 
     t: float
-    stamp: Time
+    stamp_ns: int
     values: Vec
 
 
@@ -482,8 +490,8 @@ class _ArmPart:
         self.computed: dict[str, object] = {}
         self.problem = ""
         self.pub = node.create_publisher(WrenchStamped, ARM.end_effector_wrench, qos.CONTROL)
-        node.create_subscription(JointState, ARM.actuator_states, self.on_actuators, qos.CONTROL)
-        node.create_subscription(JointState, ARM.joint_states, self.on_joints, qos.CONTROL)
+        node.hot_path.subscribe(JointState, ARM.actuator_states, self.on_actuators, qos.CONTROL, raw=True)
+        node.hot_path.subscribe(JointState, ARM.joint_states, self.on_joints, qos.CONTROL, raw=True)
 
     def check(self, p: Parameter) -> str | None:
         if p.name == "pair_tolerance":
@@ -494,9 +502,9 @@ class _ArmPart:
         if p.name == "pair_tolerance":
             self.pair_tolerance = float(p.value)
 
-    def _read(self, msg: JointState, names: Sequence[str], topic: str) -> _Reading | None:
+    def _read(self, data: bytes, names: Sequence[str], topic: str) -> _Reading | None:
         try:
-            s = read_joint_state(msg, names, require=("position",))
+            s = read_joint_state_cdr(data, names, require=("position",))
         except MessageError as exc:
             self.node.drop("malformed", topic, str(exc))
             return None
@@ -505,15 +513,15 @@ class _ArmPart:
                            f"{self.last_t:.6f} s")
             return None
         assert s.position is not None
-        return _Reading(s.stamp, msg.header.stamp, s.position)
+        return _Reading(s.stamp, s.stamp_ns, s.position)
 
-    def on_actuators(self, msg: JointState) -> None:
-        got = self._read(msg, ARM_ACTUATORS, ARM.actuator_states)
+    def on_actuators(self, data: bytes) -> None:
+        got = self._read(data, ARM_ACTUATORS, ARM.actuator_states)
         if got is not None:
             self._pair(got, self.motors, self.joints, motors_first=True)
 
-    def on_joints(self, msg: JointState) -> None:
-        got = self._read(msg, ARM_JOINTS, ARM.joint_states)
+    def on_joints(self, data: bytes) -> None:
+        got = self._read(data, ARM_JOINTS, ARM.joint_states)
         if got is not None:
             self._pair(got, self.joints, self.motors, motors_first=False)
 
@@ -540,7 +548,8 @@ class _ArmPart:
             return
         self.last_t = reading.t
         self.theta, self.m = theta, m
-        self.pub.publish(wrench_stamped(reading.stamp, BASE_FRAME, force=(float(F[0]), float(F[1]), 0.0)))
+        self.pub.publish(wrench_stamped(stamp_from_ns(reading.stamp_ns), BASE_FRAME,
+                                        force=(float(F[0]), float(F[1]), 0.0)))
         self.node.counters.accepted += 1
         self.node.counters.last_arrival = time.monotonic()
 

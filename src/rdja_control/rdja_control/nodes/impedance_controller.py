@@ -37,13 +37,13 @@ from typing import Any
 
 import numpy as np
 import numpy.typing as npt
-from builtin_interfaces.msg import Time
 from geometry_msgs.msg import WrenchStamped
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from sensor_msgs.msg import JointState
 
+from rdja_control.nodes.hotpath import HotPath
 from rdja_control.nodes.limits import limit_command
 from rdja_control.nodes.ramp import SMOOTHSTEP_MAX_SLOPE, GainRamp, GainTargets
 from rdja_control.nodes.support import (
@@ -66,7 +66,8 @@ from rdja_msgs_py.conversions import (
     MessageError,
     diagnostic_status,
     read_joint_state,
-    read_wrench,
+    read_joint_state_cdr,
+    read_wrench_cdr,
 )
 from rdja_msgs_py.names import OUTPUT_FRAME, RDJA, RDJA_ACTUATORS, RDJA_JOINTS
 
@@ -78,10 +79,6 @@ ZETA_MAX = 2.0
 _GAIN_NAMES = ("Kd", "zeta", "zeta1")
 
 Vec = npt.NDArray[np.float64]
-
-
-def _stamp_ns(stamp: Time) -> int:
-    return int(stamp.sec) * 1_000_000_000 + int(stamp.nanosec)
 
 
 class ImpedanceController(Node):
@@ -146,7 +143,7 @@ class ImpedanceController(Node):
         self.current = targets          # where the gains are now
         self.ramp: GainRamp | None = None
 
-        self.pending: dict[int, list[Any]] = {}   # stamp ns -> [JointArrays | None, tau_E | None, Time]
+        self.pending: dict[int, list[Any]] = {}   # stamp ns -> [JointArrays | None, tau_E | None, stamp ns]
         self.last_ns: int | None = None
         self.inflight = np.zeros(2)
         self.q_d, self.q_d_dot = 0.0, 0.0
@@ -163,18 +160,25 @@ class ImpedanceController(Node):
         self.step_times = StepTimes()
 
         self.pub = JointStateOut(self, RDJA.actuator_commands, RDJA_ACTUATORS)
-        self.create_subscription(JointState, RDJA.joint_states, self._on_joint_states, qos.CONTROL)
-        self.create_subscription(WrenchStamped, RDJA.external_wrench, self._on_wrench, qos.CONTROL)
-        self.create_subscription(JointState, RDJA.reference, self._on_reference, qos.COMMAND_INPUT)
+        # The sample pair is served by the hot path's thread; everything else by the executor, holding its lock.
+        self.hot_path = hot = HotPath(self, "samples")
+        hot.subscribe(JointState, RDJA.joint_states, self._on_joint_states, qos.CONTROL, raw=True)
+        hot.subscribe(WrenchStamped, RDJA.external_wrench, self._on_wrench, qos.CONTROL, raw=True)
+        self.create_subscription(JointState, RDJA.reference, hot.locked(self._on_reference), qos.COMMAND_INPUT)
         self.diagnostics = DiagnosticsPublisher(self)
-        self.add_on_set_parameters_callback(self._check_parameters)
-        self.add_post_set_parameters_callback(self._apply_parameters)
-        self.timeout_timer = self.create_timer(min(0.02, self.input_timeout / 4.0), self._check_timeout)
-        self.create_timer(diag_period, self._publish_diagnostics)
+        self.add_on_set_parameters_callback(hot.locked(self._check_parameters))
+        self.add_post_set_parameters_callback(hot.locked(self._apply_parameters))
+        self.timeout_timer = self.create_timer(min(0.02, self.input_timeout / 4.0), hot.locked(self._check_timeout))
+        self.create_timer(diag_period, hot.locked(self._publish_diagnostics))
         self.get_logger().info(
             f"{params.name}: Kd = {gains.Kd:g} N m/rad (K1d = {gains.K1d:.4g}), zeta = {gains.zeta:g}, "
             f"zeta1 = {gains.zeta1:g}, M_d = {gains.M_d:.4g} kg m^2, delay compensation "
             f"{'on' if self.delay_compensation else 'off'}")
+        hot.start()
+
+    def destroy_node(self) -> None:
+        self.hot_path.stop()
+        super().destroy_node()
 
     # ---------------------------------------------------------------------------------- gains
 
@@ -243,8 +247,7 @@ class ImpedanceController(Node):
         self.last_drop = f"{topic}: {reason}"
         self.get_logger().warning(f"dropped {kind} sample on {topic}: {reason}", throttle_duration_sec=2.0)
 
-    def _slot(self, stamp: Time, topic: str) -> list[Any] | None:
-        ns = _stamp_ns(stamp)
+    def _slot(self, ns: int, topic: str) -> list[Any] | None:
         if self.last_ns is not None and ns <= self.last_ns:
             self._drop("stale", topic, f"stamp {ns * 1e-9:.6f} s is not later than the last step's "
                        f"{self.last_ns * 1e-9:.6f} s")
@@ -254,39 +257,39 @@ class ImpedanceController(Node):
             if len(self.pending) >= 8:  # a partner that never came: forget the oldest halves
                 for old in sorted(self.pending)[:4]:
                     del self.pending[old]
-            slot = self.pending[ns] = [None, None, stamp]
+            slot = self.pending[ns] = [None, None, ns]
         return slot
 
-    def _on_joint_states(self, msg: JointState) -> None:
+    def _on_joint_states(self, data: bytes) -> None:
         t0 = time.perf_counter()
-        self._on_joint_states_timed(msg)
+        self._on_joint_states_timed(data)
         self.step_times.add(time.perf_counter() - t0)
 
-    def _on_joint_states_timed(self, msg: JointState) -> None:
+    def _on_joint_states_timed(self, data: bytes) -> None:
         try:
-            s = read_joint_state(msg, RDJA_JOINTS, require=("position", "velocity", "effort"))
+            s = read_joint_state_cdr(data, RDJA_JOINTS, require=("position", "velocity", "effort"))
         except MessageError as exc:
             self._drop("malformed", RDJA.joint_states, str(exc))
             return
-        slot = self._slot(msg.header.stamp, RDJA.joint_states)
+        slot = self._slot(s.stamp_ns, RDJA.joint_states)
         if slot is None:
             return
         slot[0] = s
         if slot[1] is not None:
             self._step(slot)
 
-    def _on_wrench(self, msg: WrenchStamped) -> None:
+    def _on_wrench(self, data: bytes) -> None:
         t0 = time.perf_counter()
-        self._on_wrench_timed(msg)
+        self._on_wrench_timed(data)
         self.step_times.add(time.perf_counter() - t0)
 
-    def _on_wrench_timed(self, msg: WrenchStamped) -> None:
+    def _on_wrench_timed(self, data: bytes) -> None:
         try:
-            _, _, torque = read_wrench(msg, OUTPUT_FRAME)
+            ns, _, torque = read_wrench_cdr(data, OUTPUT_FRAME)
         except MessageError as exc:
             self._drop("malformed", RDJA.external_wrench, str(exc))
             return
-        slot = self._slot(msg.header.stamp, RDJA.external_wrench)
+        slot = self._slot(ns, RDJA.external_wrench)
         if slot is None:
             return
         slot[1] = float(torque[2])
@@ -310,8 +313,7 @@ class ImpedanceController(Node):
     def _step(self, slot: list[Any]) -> None:
         s: JointArrays = slot[0]
         tau_E: float = slot[1]
-        stamp: Time = slot[2]
-        ns = _stamp_ns(stamp)
+        ns: int = slot[2]
         for old in [k for k in self.pending if k <= ns]:
             del self.pending[old]
         assert s.position is not None and s.velocity is not None and s.effort is not None
@@ -346,7 +348,7 @@ class ImpedanceController(Node):
         if cmd.hit:
             self.recent_limited += 1
         self.inflight = cmd.tau_Am
-        self.pub.publish(stamp, effort=(float(cmd.tau_Am[0]), float(cmd.tau_Am[1])))
+        self.pub.publish(ns, effort=(float(cmd.tau_Am[0]), float(cmd.tau_Am[1])))
         self.steps += 1
         self.last_arrival = self._now()
         if self.timed_out:

@@ -26,6 +26,7 @@ from rclpy.node import Node
 from rclpy.parameter import Parameter
 from sensor_msgs.msg import JointState
 
+from rdja_control.nodes.hotpath import HotPath
 from rdja_description.params import ParameterError
 from rdja_msgs_py import qos
 from rdja_msgs_py.conversions import diagnostic_array
@@ -40,8 +41,10 @@ __all__ = [
     "descriptor",
     "float_reason",
     "format_vector",
+    "raise_hot_path_error",
     "refuse",
     "run_node",
+    "set_stamp",
 ]
 
 
@@ -110,6 +113,16 @@ class StepTimes:
                 "step_max_us": float(x[-1])}
 
 
+def set_stamp(header: Any, stamp: Time | int) -> None:
+    """Set a message header's stamp to a Time, or to ``stamp`` ns (without building a Time)."""
+    if isinstance(stamp, int):
+        sec, nanosec = divmod(stamp, 1_000_000_000)
+        header.stamp.sec = sec
+        header.stamp.nanosec = nanosec
+    else:
+        header.stamp = stamp
+
+
 class JointStateOut:
     """A JointState publisher on the CONTROL QoS that reuses one message (the 1 kHz path allocates little)."""
 
@@ -119,11 +132,11 @@ class JointStateOut:
         self.msg.name = list(names)
         self.n = len(names)
 
-    def publish(self, stamp: Time, position: Sequence[float] | None = None,
+    def publish(self, stamp: Time | int, position: Sequence[float] | None = None,
                 velocity: Sequence[float] | None = None, effort: Sequence[float] | None = None) -> None:
-        """Publish the fields given (each as long as the names; floats), stamped ``stamp``."""
+        """Publish the fields given (each as long as the names; floats), stamped ``stamp`` (a Time, or ns)."""
         m = self.msg
-        m.header.stamp = stamp
+        set_stamp(m.header, stamp)
         for name, values in (("position", position), ("velocity", velocity), ("effort", effort)):
             if values is not None:
                 if len(values) != self.n:
@@ -140,8 +153,9 @@ class TorqueOut:
         self.msg = WrenchStamped()
         self.msg.header.frame_id = frame_id
 
-    def publish(self, stamp: Time, torque_z: float) -> None:
-        self.msg.header.stamp = stamp
+    def publish(self, stamp: Time | int, torque_z: float) -> None:
+        """Publish torque z, N m, stamped ``stamp`` (a Time, or ns)."""
+        set_stamp(self.msg.header, stamp)
         self.msg.wrench.torque.z = float(torque_z)
         self.pub.publish(self.msg)
 
@@ -178,7 +192,18 @@ def run_node(factory: Callable[[], Node], name: str, args: Sequence[str] | None 
         rclpy.spin(node)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
+    except RuntimeError:
+        if rclpy.ok():            # not a wait or take that raced the shutdown of the context (SIGINT)
+            raise
     finally:
         node.destroy_node()
         rclpy.try_shutdown()
+    raise_hot_path_error(node)
     return 0
+
+
+def raise_hot_path_error(node: Node) -> None:
+    """Re-raise what stopped a node's hot path (:mod:`rdja_control.nodes.hotpath`), if anything did."""
+    hot = getattr(node, "hot_path", None)
+    if isinstance(hot, HotPath) and hot.error is not None:
+        raise hot.error

@@ -5,24 +5,28 @@ would take most of the time of a long bag. The validation needs only the stamps 
 and the messages of one topic share their layout (frame id, joint names, array lengths): a block of
 equally long messages is then one 2-D byte array and every field a strided numpy view of it.
 
-Messages are grouped by length; the first message of a group not yet decoded is parsed here
-(little-endian CDR, as rclpy serialises on every supported platform) and becomes the reference of a
-layout. A message is decoded with that layout only if all its structural bytes (encapsulation header,
-string lengths and characters, sequence lengths) equal the reference's; the padding bytes are skipped
-(rclpy leaves them uninitialised). A few layouts per length are tried. Every other message
-(another layout, big-endian CDR) is decoded by rosbags' generated CDR deserialiser, the reference (see
-:func:`deserialize`), so the result is always what rosbags gives. Malformed bytes raise :class:`CdrError`.
+Messages are grouped by length; the first message of a group not yet decoded is parsed by
+:mod:`rdja_msgs_py.cdr` (little-endian CDR, as rclpy serialises on every supported platform) and
+becomes the reference of a layout. A message is decoded with that layout only if all its structural
+bytes (encapsulation header, string lengths and characters, sequence lengths) equal the reference's;
+the padding bytes are skipped (rclpy leaves them uninitialised). A few layouts per length are tried.
+Every other message (another layout, big-endian CDR) is decoded by rosbags' generated CDR deserialiser,
+the reference (see :func:`deserialize`), so the result is always what rosbags gives. Malformed bytes
+raise :class:`CdrError`.
 """
 
 from __future__ import annotations
 
-import struct
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
 import numpy as np
 import numpy.typing as npt
 from rosbags.typesys.store import Typestore
+
+from rdja_msgs_py.cdr import JOINT_FIELDS as _JOINT_FIELDS
+from rdja_msgs_py.cdr import LE_HEADER as _LE_HEADER
+from rdja_msgs_py.cdr import CdrError, Layout, joint_state_layout, wrench_layout
 
 __all__ = [
     "JOINT_STATE",
@@ -40,12 +44,6 @@ IVec = npt.NDArray[np.int64]
 
 JOINT_STATE = "sensor_msgs/msg/JointState"
 WRENCH_STAMPED = "geometry_msgs/msg/WrenchStamped"
-_JOINT_FIELDS = ("position", "velocity", "effort")
-_LE_HEADER = b"\x00\x01"
-
-
-class CdrError(ValueError):
-    """Bytes that are not a valid CDR message of the expected type, or fields the caller cannot use."""
 
 
 @dataclass(frozen=True)
@@ -67,92 +65,6 @@ class WrenchBlock:
     frame_ids: tuple[str, ...]  # the distinct frame ids seen
     force: Vec          # (n, 3) N
     torque: Vec         # (n, 3) N m
-
-
-@dataclass(frozen=True)
-class _Layout:
-    """Where the fields of one message lie: byte spans that must match, float64 arrays (offset, count)."""
-
-    size: int
-    fixed: tuple[tuple[int, int], ...]
-    arrays: dict[str, tuple[int, int]]
-    strings: tuple[str, ...]  # frame_id, then the joint names of a JointState
-
-
-class _Cursor:
-    """Reads little-endian CDR after the 4-byte encapsulation header; alignment counts from byte 4."""
-
-    def __init__(self, data: bytes) -> None:
-        self.data = data
-        self.pos = 4
-        self.fixed: list[tuple[int, int]] = [(0, 4)]
-
-    def align(self, n: int) -> None:
-        self.pos = 4 + (self.pos - 4 + n - 1) // n * n
-
-    def _need(self, n: int) -> None:
-        if self.pos + n > len(self.data):
-            raise CdrError(f"message ends after {len(self.data)} bytes, inside a field at byte {self.pos}")
-
-    def u32(self, structural: bool = True) -> int:
-        self.align(4)
-        self._need(4)
-        (value,) = struct.unpack_from("<I", self.data, self.pos)
-        if structural:
-            self.fixed.append((self.pos, self.pos + 4))
-        self.pos += 4
-        return int(value)
-
-    def string(self) -> str:
-        n = self.u32()
-        if n == 0:
-            raise CdrError("string of length 0 (CDR strings carry their terminating NUL)")
-        self._need(n)
-        raw = self.data[self.pos:self.pos + n]
-        if raw[-1] != 0:
-            raise CdrError("string without its terminating NUL")
-        self.fixed[-1] = (self.fixed[-1][0], self.pos + n)
-        self.pos += n
-        try:
-            return raw[:-1].decode()
-        except UnicodeDecodeError as exc:
-            raise CdrError(f"string is not UTF-8: {exc}") from None
-
-    def doubles(self, count: int) -> tuple[int, int]:
-        if count:
-            self.align(8)
-        self._need(8 * count)
-        offset = self.pos
-        self.pos += 8 * count
-        return offset, count
-
-    def stamp(self) -> None:
-        self._need(8)
-        self.pos += 8
-
-
-def _header(c: _Cursor) -> str:
-    c.stamp()
-    return c.string()
-
-
-def _joint_state_layout(data: bytes) -> _Layout:
-    c = _Cursor(data)
-    frame = _header(c)
-    names = tuple(c.string() for _ in range(c.u32()))
-    arrays = {}
-    for field in _JOINT_FIELDS:
-        arrays[field] = c.doubles(c.u32())
-    return _Layout(size=len(data), fixed=tuple(c.fixed), arrays=arrays, strings=(frame, *names))
-
-
-def _wrench_layout(data: bytes) -> _Layout:
-    c = _Cursor(data)
-    frame = _header(c)
-    force = c.doubles(3)
-    torque = c.doubles(3)
-    return _Layout(size=len(data), fixed=tuple(c.fixed), arrays={"force": force, "torque": torque},
-                   strings=(frame,))
 
 
 def _stamps(buf: bytes, n: int, size: int) -> IVec:
@@ -177,7 +89,7 @@ class _Rows:
     arrays: dict[str, Vec]
 
 
-def _decode_lean(datas: Sequence[bytes], layout_of: Callable[[bytes], _Layout], max_layouts: int = 8,
+def _decode_lean(datas: Sequence[bytes], layout_of: Callable[[bytes], Layout], max_layouts: int = 8,
                  ) -> tuple[list[_Rows], list[int]]:
     """Groups of equally laid out messages decoded with numpy, and the indices left to the reference.
 
@@ -261,7 +173,7 @@ def decode_joint_states(datas: Sequence[bytes], names: Sequence[str], typestore:
     want = tuple(names)
     k = len(want)
     n = len(datas)
-    groups, rest = _decode_lean(datas, _joint_state_layout)
+    groups, rest = _decode_lean(datas, joint_state_layout)
     for i in rest:
         msg = deserialize(typestore, datas[i], JOINT_STATE)
         arrays = {f: np.asarray(getattr(msg, f), dtype=np.float64).reshape(1, -1) for f in _JOINT_FIELDS}
@@ -298,7 +210,7 @@ def decode_joint_states(datas: Sequence[bytes], names: Sequence[str], typestore:
 def decode_wrenches(datas: Sequence[bytes], typestore: Typestore) -> WrenchBlock:
     """WrenchStamped messages (CDR bytes) as arrays."""
     n = len(datas)
-    groups, rest = _decode_lean(datas, _wrench_layout)
+    groups, rest = _decode_lean(datas, wrench_layout)
     for i in rest:
         msg = deserialize(typestore, datas[i], WRENCH_STAMPED)
         w = msg.wrench  # type: ignore[attr-defined]

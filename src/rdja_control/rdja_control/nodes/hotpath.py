@@ -1,0 +1,176 @@
+"""The 1 kHz subscriptions of a node, served by a lean wait loop in a thread of their own.
+
+rclpy's executors rebuild their wait set over every entity of a node on every spin (the parameter and
+lifecycle services, timers, guard conditions, event handlers): about 0.1-0.2 ms of Python per message,
+more than the work a sample needs. :class:`HotPath` keeps the per-sample subscriptions out of the node's
+executor and waits on them alone:
+
+* :meth:`HotPath.subscribe` creates the subscription on the node itself, so topic resolution, remapping
+  (``-r``, node-specific ones too), namespaces and QoS overrides apply to it exactly as to any other of
+  the node's subscriptions; it belongs to a callback group the executor never runs;
+* one thread waits on those subscriptions (and a guard condition that stops it) with one wait set
+  built once, takes every message that is ready and calls its callback;
+* every callback of the hot path runs holding :attr:`HotPath.lock`; the node's other callbacks (parameter
+  callbacks, timers, services, low-rate subscriptions, all still run by the node's executor in its own
+  thread) wrap themselves with :meth:`HotPath.locked`, so a node's state is only ever touched by one
+  callback at a time, as with a single-threaded executor;
+* a callback that raises stops the loop, logs the traceback and shuts the node's context down, so the
+  node's ``spin`` ends and ``main()`` re-raises it (:attr:`HotPath.error`): a node never goes deaf quietly.
+
+The loop is the one rclpy's own ``wait_for_message`` uses (``WaitSet`` and ``take_message`` of the rclpy
+implementation module, which rclpy 7.1 exposes no other way), kept alive across messages.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import threading
+import traceback
+from collections.abc import Callable
+from functools import wraps
+from typing import Any, ParamSpec, TypeVar
+
+from rclpy.callback_groups import CallbackGroup
+from rclpy.guard_condition import GuardCondition
+from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
+from rclpy.node import Node
+from rclpy.qos import QoSProfile
+from rclpy.subscription import Subscription
+
+__all__ = ["HotPath", "HotPathGroup"]
+
+P = ParamSpec("P")
+R = TypeVar("R")
+
+
+class HotPathGroup(CallbackGroup):
+    """The callback group of hot-path subscriptions: a node's executor never waits on or runs them."""
+
+    def can_execute(self, entity: Any) -> bool:
+        return False
+
+    def beginning_execution(self, entity: Any) -> bool:
+        return False
+
+    def ending_execution(self, entity: Any) -> None:
+        pass
+
+
+class HotPath:
+    """A node's per-sample subscriptions and the thread that serves them (see the module)."""
+
+    #: Longest wait without a message before the loop checks the context, s (stop wakes it at once).
+    POLL = 0.5
+
+    def __init__(self, node: Node, name: str = "hot-path") -> None:
+        self.node = node
+        self.name = name
+        self.group = HotPathGroup()
+        self.lock = threading.RLock()
+        self.error: BaseException | None = None
+        self.taken = 0
+        self._subs: list[Subscription] = []
+        self._stop = threading.Event()
+        self._guard: GuardCondition | None = None
+        self._thread: threading.Thread | None = None
+
+    # ---------------------------------------------------------------------------------- set-up
+
+    def subscribe(self, msg_type: Any, topic: str, callback: Callable[[Any], None],
+                  qos_profile: QoSProfile, *, raw: bool = False) -> Subscription:
+        """A subscription of the node served by this hot path (while it is stopped: before :meth:`start`, or
+        between :meth:`stop` and :meth:`start`); ``raw``: the callback gets the serialized message (bytes)."""
+        if self._thread is not None:
+            raise RuntimeError("subscribe while the hot path is stopped")
+        sub = self.node.create_subscription(msg_type, topic, callback, qos_profile, callback_group=self.group,
+                                            raw=raw)
+        self._subs.append(sub)
+        return sub
+
+    def locked(self, fn: Callable[P, R]) -> Callable[P, R]:
+        """``fn`` run holding :attr:`lock` (for the node's callbacks outside the hot path)."""
+        @wraps(fn)
+        def run(*args: P.args, **kwargs: P.kwargs) -> R:
+            with self.lock:
+                return fn(*args, **kwargs)
+        return run
+
+    # ---------------------------------------------------------------------------------- thread
+
+    @property
+    def running(self) -> bool:
+        return self._thread is not None and self._thread.is_alive()
+
+    def start(self) -> None:
+        """Start serving the subscriptions (idempotent; messages that came meanwhile wait in their queues)."""
+        if self._thread is not None or not self._subs:
+            return
+        self._stop.clear()
+        self._guard = GuardCondition(None, None, context=self.node.context)
+        self._thread = threading.Thread(target=self._run, args=(self._guard,), name=self.name, daemon=True)
+        self._thread.start()
+
+    def stop(self, timeout: float = 2.0) -> None:
+        """Stop the thread (before the node is destroyed); idempotent."""
+        self._stop.set()
+        thread, guard = self._thread, self._guard
+        if thread is None or guard is None:
+            return
+        with contextlib.suppress(Exception):
+            guard.trigger()
+        if thread is not threading.current_thread():
+            thread.join(timeout)
+        self._thread = self._guard = None
+        with contextlib.suppress(Exception):
+            guard.destroy()
+
+    def _run(self, stop_guard: GuardCondition) -> None:
+        context = self.node.context
+        try:
+            with contextlib.ExitStack() as held:
+                # Hold the handles while the loop runs (a destroy waits until they are released).
+                context_handle = context.handle
+                if context_handle is None:          # not initialised, or already shut down
+                    return
+                held.enter_context(context_handle)
+                subs = []
+                for sub in self._subs:
+                    held.enter_context(sub.handle)
+                    subs.append((sub.handle, sub.msg_type, sub.raw, sub.callback))
+                guard = stop_guard.handle
+                held.enter_context(guard)
+                wait_set = _rclpy.WaitSet(len(subs), 1, 0, 0, 0, 0, context_handle)
+                poll_ns = int(self.POLL * 1e9)
+                lock = self.lock
+                stop = self._stop
+                while not stop.is_set():
+                    wait_set.clear_entities()
+                    for handle, _, _, _ in subs:
+                        wait_set.add_subscription(handle)
+                    wait_set.add_guard_condition(guard)
+                    wait_set.wait(poll_ns)
+                    if stop.is_set() or not context.ok():
+                        return
+                    busy = True
+                    while busy:             # every ready message, one per subscription in turn
+                        busy = False
+                        for handle, msg_type, raw, callback in subs:
+                            taken = handle.take_message(msg_type, raw)
+                            if taken is None:
+                                continue
+                            busy = True
+                            self.taken += 1
+                            with lock:
+                                callback(taken[0])
+        except Exception as exc:
+            if self._stop.is_set() or not context.ok():
+                return                      # the node is going away under the loop
+            self._fail(exc)
+
+    def _fail(self, exc: BaseException) -> None:
+        self.error = exc
+        text = "".join(traceback.format_exception(exc))
+        with contextlib.suppress(Exception):
+            self.node.get_logger().fatal(f"{self.name}: a callback raised; shutting the node down:\n{text}")
+        with contextlib.suppress(Exception):
+            self.node.context.try_shutdown()
