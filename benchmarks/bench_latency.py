@@ -13,6 +13,10 @@ same executor, so its own delay cancels). A cycle is missed when the command has
 the next state does (it would miss the next SYNC), or never arrives. The two chains run alternately in
 rounds, so slow phases of a shared machine hit both alike.
 
+The driver's own view (stack only, from its diagnostics): SYNCs sent and missed, and how many of the
+SYNCs that applied a command applied the answer to the sample of the SYNC before (on time) rather than
+an older one: what the loop delay really is, without the probe in the path.
+
 Target (issue): p99 of the stack at most 1.3 x the bare chain's, at most 1 % missed cycles.
 """
 
@@ -167,6 +171,10 @@ class Round:
     missed: int
     cpu: float = 0.0        # CPU of the chain's processes during the recording, % of one core
     probe_cpu: float = 0.0  # CPU of this process (the probe) meanwhile, % of one core
+    on_time: int = 0        # the driver's view (stack only): SYNCs that applied the answer to the sample before
+    late: int = 0           # ... SYNCs that applied an older command
+    sync_cycles: int = 0    # ... SYNCs sent, and cycles missed (deadline passed), over the recording
+    sync_missed: int = 0
 
 
 def cpu_seconds(pids: list[int]) -> float:
@@ -209,11 +217,14 @@ class Probe:
 
     def __init__(self, domain: int, states: str, commands: str) -> None:
         import rclpy
+        from diagnostic_msgs.msg import DiagnosticArray
         from rclpy.context import Context
         from rclpy.executors import SingleThreadedExecutor
         from sensor_msgs.msg import JointState
 
+        from rdja_control.nodes.hotpath import HotPath
         from rdja_msgs_py import qos
+        from rdja_msgs_py.names import DIAGNOSTICS
 
         self.context = Context()
         rclpy.init(context=self.context, domain_id=domain)
@@ -222,10 +233,14 @@ class Probe:
         self.recording = False
         self.states: list[tuple[int, float]] = []
         self.commands: dict[int, float] = {}
-        # Raw subscriptions: the stamp is read from the serialized message, so the probe spends a few
-        # microseconds per message and its own delay stays small beside the chains'.
-        self.node.create_subscription(JointState, states, self._on_state, qos.CONTROL, raw=True)
-        self.node.create_subscription(JointState, commands, self._on_command, qos.CONTROL, raw=True)
+        self.driver: dict[str, dict[str, str]] = {}   # the driver's newest diagnostics, by status name
+        # Raw subscriptions on a hot path of their own (as the nodes take their samples): the stamp is read
+        # from the serialized message, so the probe's own delay stays small beside the chains'.
+        self.hot = HotPath(self.node, "latency-probe")
+        self.hot.subscribe(JointState, states, self._on_state, qos.CONTROL, raw=True)
+        self.hot.subscribe(JointState, commands, self._on_command, qos.CONTROL, raw=True)
+        self.node.create_subscription(DiagnosticArray, DIAGNOSTICS, self._on_diagnostics, qos.DIAGNOSTICS)
+        self.hot.start()
         self.executor = SingleThreadedExecutor(context=self.context)
         self.executor.add_node(self.node)
         self._stop = False
@@ -248,6 +263,20 @@ class Probe:
             with self.lock:
                 self.states.append((self._key(data), t))
 
+    def _on_diagnostics(self, msg: object) -> None:
+        for status in msg.status:  # type: ignore[attr-defined]
+            if status.name.startswith("can_motor_driver: "):
+                with self.lock:
+                    self.driver[status.name] = {kv.key: kv.value for kv in status.values}
+
+    def _driver_counts(self) -> tuple[int, int, int, int]:
+        """(on time, late, cycles, missed) of the driver's newest diagnostics; zeros without a driver."""
+        with self.lock:
+            commands = self.driver.get("can_motor_driver: commands", {})
+            cycle = self.driver.get("can_motor_driver: cycle", {})
+        return (int(commands.get("on_time", 0)), int(commands.get("late", 0)),
+                int(cycle.get("cycles", 0)), int(cycle.get("missed_cycles", 0)))
+
     def _on_command(self, data: bytes) -> None:
         t = time.perf_counter()
         if self.recording:
@@ -258,10 +287,13 @@ class Probe:
         with self.lock:
             self.states.clear()
             self.commands.clear()
+        before = self._driver_counts()
         self.recording = True
         time.sleep(seconds)
         self.recording = False
         time.sleep(0.05)
+        after = self._driver_counts()
+        on_time, late, sync_cycles, sync_missed = (b - a for a, b in zip(before, after, strict=True))
         with self.lock:
             states = list(self.states)
             commands = dict(self.commands)
@@ -274,7 +306,8 @@ class Probe:
                 missed += 1
             if t_cmd is not None:
                 latencies.append(t_cmd - t_state)
-        return Round(latencies=latencies, cycles=max(0, len(states) - 1), missed=missed)
+        return Round(latencies=latencies, cycles=max(0, len(states) - 1), missed=missed, on_time=on_time,
+                     late=late, sync_cycles=sync_cycles, sync_missed=sync_missed)
 
     def wait_for_traffic(self, timeout: float) -> None:
         self.recording = True
@@ -291,6 +324,7 @@ class Probe:
 
     def close(self) -> None:
         self._stop = True
+        self.hot.stop()
         self.thread.join(2.0)
         self.executor.shutdown()
         self.node.destroy_node()
@@ -336,6 +370,9 @@ def main() -> int:
                       f"{fig.p99 * 1e3:.3f} ms, missed {fig.missed * 100:.2f} %, CPU of its processes "
                       f"{rec.cpu:.0f} % of a core, probe {rec.probe_cpu:.0f} % (load average {os.getloadavg()[0]:.2f})",
                       flush=True)
+                if rec.on_time + rec.late:
+                    print(f"        driver's view: {rec.sync_cycles} SYNCs, {rec.sync_missed} cycles missed, "
+                          f"{rec.on_time / (rec.on_time + rec.late):.1%} of the commands applied on time", flush=True)
     bare, stack = Figures.of(results["bare"]), Figures.of(results["stack"])
     print(f"\nsensor-to-command latency at 1 kHz, {args.rounds} rounds of {args.seconds:g} s per chain")
     print(f"{'chain':<28} {'samples':>7} {'p50 ms':>8} {'p99 ms':>8} {'max ms':>8} {'missed %':>8}")
@@ -346,7 +383,16 @@ def main() -> int:
     ok_missed = stack.missed <= TARGET_MISSED
     print(f"p99 ratio stack / bare: {ratio:.2f} (target <= {TARGET_P99_RATIO}) {'OK' if ok_ratio else 'MISSED'}")
     print(f"missed cycles: {stack.missed * 100:.2f} % (target <= {TARGET_MISSED * 100:g} %) "
-          f"{'OK' if ok_missed else 'MISSED'}")
+          f"{'OK' if ok_missed else 'MISSED'} (the bare chain: {bare.missed * 100:.2f} %)")
+    on_time = sum(r.on_time for r in results["stack"])
+    late = sum(r.late for r in results["stack"])
+    cycles = sum(r.sync_cycles for r in results["stack"])
+    missed = sum(r.sync_missed for r in results["stack"])
+    seconds = args.rounds * args.seconds
+    if on_time + late:
+        print(f"driver's view: {cycles / seconds:.0f} SYNCs/s, {missed / seconds:.0f} missed cycles/s; "
+              f"{on_time / (on_time + late):.1%} of the SYNCs with a command applied the answer to the sample "
+              f"of the SYNC before ({late} older)")
     return 0
 
 

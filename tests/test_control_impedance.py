@@ -140,8 +140,13 @@ def step_response(t: np.ndarray, t0: float, q0: float, qf: float, wn: float, zet
 
 def test_step_response_frequency_and_damping(graph: Graph, probe: Probe) -> None:
     """A 0.04 Kd N m load step (small enough for no motor to saturate), fitted with the step response of
-    M q'' + D q' + Kd q = tau: its natural frequency and damping ratio, and the overshoot."""
+    M q'' + D q' + Kd q = tau: its natural frequency and damping ratio, and the overshoot. Every SYNC applies
+    the controller's answer to the sample of the SYNC before (the one-cycle delay the fit assumes)."""
+    diag = probe.subscribe(DiagnosticArray, DIAGNOSTICS)
     truth, load = start_loop(graph, probe)
+    diag.clear()                    # counted from here: the loop runs (not its start, before commands came)
+    probe.wait_for(lambda: _has_driver_commands(diag), 10.0, "the driver's diagnostics", graph)
+    start = driver_commands(diag)
     results = []
     for Kd in (50.0, 200.0, 500.0):
         if Kd != 50.0:
@@ -168,9 +173,27 @@ def test_step_response_frequency_and_damping(graph: Graph, probe: Probe) -> None
         assert wn == pytest.approx(wn_model, rel=0.05), f"Kd = {Kd}: wn {wn:.1f} rad/s, model {wn_model:.1f}"
         assert zeta == pytest.approx(0.7, abs=0.07), f"Kd = {Kd}: fitted zeta {zeta:.3f}"
         assert overshoot == pytest.approx(ideal_overshoot(0.7), abs=0.015), f"Kd = {Kd}: overshoot {overshoot:.3%}"
+    commands = driver_commands(diag)
+    on_time = int(commands["on_time"]) - int(start["on_time"])
+    late = int(commands["late"]) - int(start["late"])
+    print(f"driver: {on_time} commands on time, {late} late")
+    assert on_time > 1000 and late <= 0.001 * on_time, f"{on_time} commands on time, {late} late"
     for Kd, wn, wn_model, zeta, overshoot in results:
         print(f"Kd = {Kd:g}: wn = {wn:.2f} rad/s (sqrt(Kd/M) = {wn_model:.2f}), zeta = {zeta:.3f}, "
               f"overshoot = {overshoot:.2%} (zeta 0.7: {ideal_overshoot(0.7):.2%})")
+
+
+def _has_driver_commands(diag: Recorder) -> bool:
+    return any(st.name == "can_motor_driver: commands" for m in diag.messages for st in m.status)
+
+
+def driver_commands(diag: Recorder) -> dict[str, str]:
+    """The values of the driver's newest "commands" diagnostic."""
+    for msg in reversed(diag.messages):
+        for status in msg.status:
+            if status.name == "can_motor_driver: commands":
+                return {kv.key: kv.value for kv in status.values}
+    raise AssertionError("no commands diagnostic from can_motor_driver")
 
 
 def switch_step(tau: float) -> np.ndarray:

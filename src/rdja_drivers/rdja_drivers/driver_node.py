@@ -364,7 +364,7 @@ class CanMotorDriver(LifecycleNode):
         if master is None or not self._active:
             return
         try:
-            master.set_command(values)
+            master.set_command(values, arrays.stamp_ns)
         except ValueError as exc:
             self._refuse(f"command on {self.topics.actuator_commands}", str(exc))
 
@@ -609,7 +609,8 @@ class CanMotorDriver(LifecycleNode):
         else:
             level, msg = "ok", f"no command yet: {stop}"
         return diagnostic_status(f"{NODE_NAME}: commands", hw_id, level, msg, {
-            "state": st.command_state, "commands": st.commands, "refused": self._refused,
+            "state": st.command_state, "commands": st.commands, "on_time": st.commands_on_time,
+            "late": st.commands_late, "refused": self._refused,
             "last_refused": self._last_refusal or "none", "timeouts": st.command_timeouts,
             "command_timeout": self.command_timeout, "limited": st.limited})
 

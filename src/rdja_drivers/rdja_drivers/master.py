@@ -179,6 +179,8 @@ class MasterStatus:
     reinitialisations: int
     malformed_frames: int
     commands: int
+    commands_on_time: int         # SYNCs that applied the answer to the sample of the SYNC before
+    commands_late: int            # SYNCs that applied an older command (the answer had not come yet)
     command_timeouts: int
     command_state: str            # none, fresh, stale
     limited: int
@@ -378,7 +380,8 @@ class Cia402Master:
         self._recovery_thread: threading.Thread | None = None
         self._closing = threading.Event()
         self._sync_msg = Frame(arbitration_id=SYNC_COB_ID, data=b"", is_extended_id=False)
-        self._command: tuple[Vec, float] | None = None
+        self._command: tuple[Vec, float, int | None] | None = None   # values, arrival (s), sample stamp ns
+        self._published_ns: int | None = None                      # stamp of the last sample published
         self._sync_index = 0           # SYNCs sent (never reset: the lockstep clock)
         self._fresh_state = "none"
         self._published = 0
@@ -404,6 +407,8 @@ class Cia402Master:
         self.reinitialisations = 0
         self.malformed = 0
         self.commands = 0
+        self.commands_on_time = 0
+        self.commands_late = 0
         self.command_timeouts = 0
         self.limited = 0
         self._fail_streak = 0
@@ -682,14 +687,17 @@ class Cia402Master:
 
     # ----------------------------------------------------------------------------------- commands
 
-    def set_command(self, values: npt.ArrayLike) -> None:
-        """The latest command: actuator-side torques, N m (CST), or actuator-side positions, rad (CSP)."""
+    def set_command(self, values: npt.ArrayLike, stamp_ns: int | None = None) -> None:
+        """The latest command: actuator-side torques, N m (CST), or actuator-side positions, rad (CSP).
+
+        ``stamp_ns``: the stamp of the sample it answers (a controller copies it), counted on time when it
+        is the sample published last at the SYNC that applies it (:attr:`commands_on_time`)."""
         v = np.array(values, dtype=float).reshape(-1)
         if v.shape != (self.n,):
             raise ValueError(f"a command has {self.n} values, got {v.shape[0]}")
         if not np.all(np.isfinite(v)):
             raise ValueError(f"a command must be finite, got {v.tolist()}")
-        self._command = (v, self.now)
+        self._command = (v, self.now, stamp_ns)
         self.commands += 1
         self._command_event.set()
 
@@ -839,6 +847,11 @@ class Cia402Master:
                 d.cw_age += 1
         # 2. set-points (RPDO1)
         values = cmd[0] if (apply and cmd is not None) else None
+        if values is not None and cmd is not None and cmd[2] is not None:
+            if cmd[2] == self._published_ns:
+                self.commands_on_time += 1
+            else:
+                self.commands_late += 1
         for i, d in enumerate(drives):
             s = d.spec
             if self.csp:
@@ -972,6 +985,7 @@ class Cia402Master:
             effort=np.array([r[3] for r in rows]),
             joint_position=np.array([r[4] for r in enc_rows]), joint_velocity=np.array([r[5] for r in enc_rows]),
             fresh=tuple(r[0] == index for r in rows))
+        self._published_ns = round(sample.stamp * 1e9)     # as the states' header.stamp carries it
         try:
             cb(sample)
         except Exception as exc:
@@ -1209,6 +1223,7 @@ class Cia402Master:
             tx_bits=self.tx_bits, rx_bits=self.rx_bits, send_failures=self.send_failures,
             receive_errors=self.receive_errors, bus_off=self.bus_off,
             reinitialisations=self.reinitialisations, malformed_frames=self.malformed, commands=self.commands,
+            commands_on_time=self.commands_on_time, commands_late=self.commands_late,
             command_timeouts=self.command_timeouts, command_state=self._fresh_state, limited=self.limited,
             fault=self.fault, halted=self.halted, enabled=self._want_enabled, drives=drives,
             last_error=self.last_error)
