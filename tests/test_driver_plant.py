@@ -9,6 +9,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from geometry_msgs.msg import WrenchStamped
 from rdja_testing import Graph, Probe
 from rosgraph_msgs.msg import Clock
@@ -20,7 +21,7 @@ from rdja_control.rdja.model import RdjaModel
 from rdja_description.params import load_arm, load_rdja
 from rdja_drivers.canlog import log_bus_load, read_frames
 from rdja_msgs_py.conversions import joint_state, read_joint_state, stamp_to_seconds, wrench_stamped
-from rdja_msgs_py.names import ARM, ARM_ACTUATORS, ARM_JOINTS, CLOCK, OUTPUT_FRAME, RDJA, RDJA_ACTUATORS
+from rdja_msgs_py.names import ARM, ARM_ACTUATORS, ARM_JOINTS, CLOCK, DIAGNOSTICS, OUTPUT_FRAME, RDJA, RDJA_ACTUATORS
 from rdja_msgs_py.qos import COMMAND_INPUT
 
 pytestmark = pytest.mark.system
@@ -221,3 +222,60 @@ def test_lockstep_runs_on_sync_periods_and_publishes_clock(graph: Graph, probe: 
     assert abs(ck[-1] - st[-1]) < 0.05
     gt = np.array([stamp_to_seconds(m.header.stamp) for m in truth.messages])
     assert np.allclose(gt / 1e-3, np.round(gt / 1e-3), atol=1e-6)
+
+
+def test_commands_are_counted_on_time_or_late_by_the_sample_they_answer(graph: Graph, probe: Probe) -> None:
+    """A controller one SYNC behind (it answers the sample before the newest): every applied command is
+    late and the driver warns; answering the newest sample, every one is on time and the warning goes."""
+    diag = probe.subscribe(DiagnosticArray, DIAGNOSTICS)
+    pub = probe.publisher(JointState, RDJA.actuator_commands)
+    stamps: list[object] = []
+    lag = [1]
+
+    def answer(msg: JointState) -> None:
+        stamps.append(msg.header.stamp)
+        if len(stamps) > lag[0]:
+            pub.publish(joint_state(stamps[-1 - lag[0]], RDJA_ACTUATORS, effort=(0.0, 0.0)))
+
+    probe.node.create_subscription(JointState, RDJA.actuator_states, answer, 5)
+    start_driver(graph, probe, RDJA.actuator_commands, lockstep=True, lockstep_wait=0.5, diagnostic_period=0.1)
+
+    def commands_status(after: float) -> DiagnosticStatus | None:
+        found = None
+        for msg in diag.since(after):
+            for st in msg.status:
+                if st.name == "can_motor_driver: commands":
+                    found = st
+        return found
+
+    def counts(st: DiagnosticStatus) -> tuple[int, int]:
+        values = {kv.key: kv.value for kv in st.values}
+        return int(values["on_time"]), int(values["late"])
+
+    t0 = time.monotonic()
+    probe.wait_for(lambda: (st := commands_status(t0)) is not None and counts(st)[1] > 300, 30.0,
+                   "late commands counted", graph)
+    st = commands_status(t0)
+    assert st is not None
+    on_time, late = counts(st)
+    assert on_time <= 0.01 * late, f"{on_time} on time, {late} late"
+    assert st.level == DiagnosticStatus.WARN and "on time" in st.message, st.message
+
+    lag[0] = 0
+    time.sleep(0.3)
+    t1 = time.monotonic()
+    probe.wait_for(lambda: commands_status(t1) is not None, 10.0, "diagnostics after the switch", graph)
+    st1 = commands_status(t1)
+    assert st1 is not None
+    on_time1, late1 = counts(st1)
+    probe.wait_for(lambda: (s := commands_status(t1)) is not None and counts(s)[0] - on_time1 > 300, 30.0,
+                   "on-time commands counted", graph)
+    t2 = time.monotonic()
+    probe.wait_for(lambda: (s := commands_status(t2)) is not None and s.level == DiagnosticStatus.OK, 10.0,
+                   "the warning to go", graph)
+    st = commands_status(t2)
+    assert st is not None
+    on_time2, late2 = counts(st)
+    assert late2 - late1 <= 0.02 * (on_time2 - on_time1), f"{on_time2 - on_time1} on time, {late2 - late1} late"
+    print(f"one SYNC behind: {on_time} on time, {late} late; answering the newest: {on_time2 - on_time1} on time, "
+          f"{late2 - late1} late")

@@ -195,6 +195,8 @@ class CanMotorDriver(LifecycleNode):
         self._diag_last = (time.monotonic(), time.process_time(), 0, 0)
         self._load = 0.0
         self._cpu = 0.0
+        self._on_time_seen = (0, 0)     # (on time, late) at the last diagnostics
+        self._on_time = math.nan        # fraction of the commands applied on time since then
         # /diagnostics from a thread of its own: every diagnostic_period, and at once on an event (a fault,
         # a timeout), without holding up the CAN cycle or the receive path that reported it.
         self._diag_wake = threading.Event()
@@ -598,10 +600,22 @@ class CanMotorDriver(LifecycleNode):
             "late_tpdo": st.late_tpdo, "period_p50_ms": 1e3 * st.period_p50, "period_p99_ms": 1e3 * st.period_p99,
             "period_max_ms": 1e3 * st.period_max, "cpu_percent": 100.0 * self._cpu, "cycle_nice": st.cycle_nice})
 
+    #: Below this fraction of commands applied on time the loop delay is one SYNC longer than a controller
+    #: assumes by default (impedance_controller lead_cycles 1.5): warn.
+    ON_TIME_WARN = 0.9
+
     def _command_status(self, st: MasterStatus, hw_id: str) -> DiagnosticStatus:
         stop = "holding position" if self.csp else "zero torque"
+        on0, late0 = self._on_time_seen
+        on, late = st.commands_on_time - on0, st.commands_late - late0
+        self._on_time_seen = (st.commands_on_time, st.commands_late)
+        self._on_time = on / (on + late) if on + late else math.nan
         if not st.enabled:
             level, msg = "ok", "drives not enabled"
+        elif st.command_state == "fresh" and self._on_time < self.ON_TIME_WARN:
+            level, msg = "warn", (f"commands fresh but {self._on_time:.0%} on time: the others answer older "
+                                  "samples, so the loop delay is longer than one SYNC (a host too slow for this "
+                                  "period; or make the controller's lead_cycles one SYNC longer)")
         elif st.command_state == "fresh":
             level, msg = "ok", "commands fresh"
         elif st.command_state == "stale":
@@ -610,7 +624,8 @@ class CanMotorDriver(LifecycleNode):
             level, msg = "ok", f"no command yet: {stop}"
         return diagnostic_status(f"{NODE_NAME}: commands", hw_id, level, msg, {
             "state": st.command_state, "commands": st.commands, "on_time": st.commands_on_time,
-            "late": st.commands_late, "refused": self._refused,
+            "late": st.commands_late,
+            "on_time_percent": 100.0 * self._on_time, "refused": self._refused,
             "last_refused": self._last_refusal or "none", "timeouts": st.command_timeouts,
             "command_timeout": self.command_timeout, "limited": st.limited})
 

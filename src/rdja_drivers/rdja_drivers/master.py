@@ -65,6 +65,7 @@ import os
 import struct
 import threading
 import time
+from collections import deque
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import TypeVar
@@ -382,6 +383,7 @@ class Cia402Master:
         self._sync_msg = Frame(arbitration_id=SYNC_COB_ID, data=b"", is_extended_id=False)
         self._command: tuple[Vec, float, int | None] | None = None   # values, arrival (s), sample stamp ns
         self._published_ns: int | None = None                      # stamp of the last sample published
+        self._published_before: deque[int] = deque(maxlen=32)     # ... and of those before it
         self._sync_index = 0           # SYNCs sent (never reset: the lockstep clock)
         self._fresh_state = "none"
         self._published = 0
@@ -690,8 +692,9 @@ class Cia402Master:
     def set_command(self, values: npt.ArrayLike, stamp_ns: int | None = None) -> None:
         """The latest command: actuator-side torques, N m (CST), or actuator-side positions, rad (CSP).
 
-        ``stamp_ns``: the stamp of the sample it answers (a controller copies it), counted on time when it
-        is the sample published last at the SYNC that applies it (:attr:`commands_on_time`)."""
+        ``stamp_ns``: the stamp of the sample it answers (a controller copies it): counted on time when it
+        is the sample published last at the SYNC that applies it (:attr:`commands_on_time`), late when it
+        is an earlier one (:attr:`commands_late`); a command stamped otherwise answers no sample."""
         v = np.array(values, dtype=float).reshape(-1)
         if v.shape != (self.n,):
             raise ValueError(f"a command has {self.n} values, got {v.shape[0]}")
@@ -850,7 +853,7 @@ class Cia402Master:
         if values is not None and cmd is not None and cmd[2] is not None:
             if cmd[2] == self._published_ns:
                 self.commands_on_time += 1
-            else:
+            elif cmd[2] in self._published_before:    # (a command stamped otherwise answers no sample)
                 self.commands_late += 1
         for i, d in enumerate(drives):
             s = d.spec
@@ -985,6 +988,8 @@ class Cia402Master:
             effort=np.array([r[3] for r in rows]),
             joint_position=np.array([r[4] for r in enc_rows]), joint_velocity=np.array([r[5] for r in enc_rows]),
             fresh=tuple(r[0] == index for r in rows))
+        if self._published_ns is not None:
+            self._published_before.append(self._published_ns)
         self._published_ns = round(sample.stamp * 1e9)     # as the states' header.stamp carries it
         try:
             cb(sample)

@@ -260,6 +260,15 @@ class ArmPlant:
         k_lo = np.asarray(spring_rates_1m2b(p, theta0, self.z[2:]), dtype=float)
         k_hi = np.asarray(spring_rates_1m2b(p, theta0, self.z[2:] + eps / p.r_m), dtype=float)
         self._c = (k_hi - k_lo) / (2.0 * eps)
+        # The 10 kHz step in Python floats (small numpy arrays cost more than their arithmetic):
+        # the rows of D (3 x 2), r_m, the expansion's anchor and coefficients, the damping.
+        self._D = [tuple(row) for row in spring_jacobian_1m2b(p).tolist()]
+        self._r_m = float(p.r_m)
+        self._anchor = (self._z0.tolist(), self._f0.tolist(), self._k0.tolist())
+        self._cl = self._c.tolist()
+        self._b = (float(sim.joint_damping), float(sim.motor_damping))
+        self._dirl = [float(x) for x in self.dir]
+        self._pin = arm._pin
 
     @property
     def theta(self) -> Vec:
@@ -295,41 +304,60 @@ class ArmPlant:
 
     def spring_forces(self) -> Vec:
         """Spring forces (f_alpha, f_phi12, f_eps12) at the current state, N (expanded about the anchor)."""
+        return np.array(self._spring_forces(self.z.tolist()))
+
+    def _spring_forces(self, z: list[float]) -> list[float]:
+        """:meth:`spring_forces` at ``z`` = [theta1, theta2, alpha1, phi12, epsilon12], in floats."""
         if self._anchor_left <= 0:
-            z = self.z
-            self._f0 = np.asarray(spring_forces_1m2b(self.p, z[:2], z[2:]), dtype=float)
-            self._k0 = np.asarray(spring_rates_1m2b(self.p, z[:2], z[2:]), dtype=float)
-            self._z0 = z.copy()
+            arr = np.array(z)
+            self._f0 = np.asarray(spring_forces_1m2b(self.p, arr[:2], arr[2:]), dtype=float)
+            self._k0 = np.asarray(spring_rates_1m2b(self.p, arr[:2], arr[2:]), dtype=float)
+            self._z0 = arr
+            self._anchor = (z, self._f0.tolist(), self._k0.tolist())
             self._anchor_left = self.ANCHOR_STEPS
-            return self._f0
-        d = self.Dz @ (self.z - self._z0)
-        return self._f0 + d * (self._k0 + self._c * d)
+            return self._anchor[1]
+        z0, f0, k0 = self._anchor
+        d1, d2 = z[0] - z0[0], z[1] - z0[1]
+        r = self._r_m
+        out = []
+        for i, (a, b) in enumerate(self._D):   # d = D (theta - theta0) + r_m (m - m0): elongation change
+            d = a * d1 + b * d2 + r * (z[2 + i] - z0[2 + i])
+            out.append(f0[i] + d * (k0[i] + self._cl[i] * d))
+        return out
 
     def step(self, h: float, tau_m: Sequence[float], held: Sequence[bool] | None = None) -> None:
-        """Advance ``h`` s (<= MAX_SUBSTEP) under motor-shaft torques tau_m, N m; ``held`` motors are braked."""
+        """Advance ``h`` s (<= MAX_SUBSTEP) under motor-shaft torques tau_m, N m; ``held`` motors are braked.
+
+        Semi-implicit Euler on the joints (ABA through Pinocchio) and the motors: the springs act on the
+        joints with T = −Dᵀ f (eq. 19) and load the motors with r_m f; viscous friction on both."""
         if not 0.0 < h <= MAX_SUBSTEP * (1.0 + 1e-9):
             raise ValueError(f"step must be in (0, {MAX_SUBSTEP}] s, got {h}")
         lim = self.tau_max
-        tau = self.dir * np.array([min(max(float(x), -lim), lim) for x in tau_m])
-        f = self.spring_forces()
+        tau = [dr * min(max(float(x), -lim), lim) for dr, x in zip(self._dirl, tau_m, strict=True)]
+        z = self.z.tolist()
+        zd = self.zd.tolist()
+        f = self._spring_forces(z)
         self._anchor_left -= 1
-        zd = self.zd
-        Q = self.Dz.T @ f                    # the springs act with -Q: joint torques T (eq. 19), loads r_m f
-        self.T = -Q[:2]
-        Q += self._damping * zd              # with viscous friction on joints and motors
-        joint = -Q[:2]
+        (a1, b1), (a2, b2), (a3, b3) = self._D
+        T1 = -(a1 * f[0] + a2 * f[1] + a3 * f[2])       # -Q[:2], Q = Dzᵀ f
+        T2 = -(b1 * f[0] + b2 * f[1] + b3 * f[2])
+        self.T = np.array([T1, T2])
+        bj, bm = self._b
+        joint = np.array([T1 - bj * zd[0], T2 - bj * zd[1]])
         if self.force[0] != 0.0 or self.force[1] != 0.0:
-            joint = joint + jacobian(self.p, self.z[:2]).T @ self.force
-        acc = np.empty(5)
-        acc[:2] = self.arm.forward_dynamics(self.z[:2], zd[:2], joint)
-        acc[2:] = (tau - Q[2:]) * self._inv_J_m
-        zd += acc * h
+            joint += jacobian(self.p, z[:2]).T @ self.force
+        qdd = self._pin.aba(self.arm.model, self.arm.data, self.z[:2], self.zd[:2], joint)
+        r, inv_J = self._r_m, self._inv_J_m
+        zd = [zd[0] + float(qdd[0]) * h, zd[1] + float(qdd[1]) * h,
+              *(w + (t - r * fi - bm * w) * inv_J * h for w, t, fi in zip(zd[2:], tau, f, strict=True))]
         if held is not None and any(held):
-            brake = np.asarray(held, dtype=bool)
-            zd[2:][brake] = 0.0               # holding brake: the motor stands, the brake takes the spring load
-            tau = np.where(brake, 0.0, tau)
-        self.tau_motor = tau
-        self.z += zd * h
+            for i, brake in enumerate(held):
+                if brake:
+                    zd[2 + i] = 0.0           # holding brake: the motor stands, the brake takes the spring load
+                    tau[i] = 0.0
+        self.tau_motor = np.array(tau)
+        self.zd[:] = zd
+        self.z[:] = [q + w * h for q, w in zip(z, zd, strict=True)]
         self.t += h
 
     def ground_truth(self) -> tuple[Vec, Vec, Vec]:

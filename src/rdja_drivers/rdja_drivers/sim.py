@@ -23,7 +23,9 @@ antagonistic springs are pre-tensioned and would otherwise unwind a free motor).
 
 Ground truth is handed to ``on_ground_truth(stamp, names, position, velocity, effort)`` after every
 SYNC (and every 2 ms while there is none), from the simulation thread; the names and fields are those
-of :mod:`rdja_drivers.plant`.
+of :mod:`rdja_drivers.plant`. What a SYNC sets off besides the TPDOs (the drives' timers, the ground
+truth) waits until the bus has been quiet for ``AFTER_SYNC`` s or the next frame comes, whichever is
+first, with the plant still at the SYNC: the master's cycle, which shares the GIL, takes the TPDOs first.
 """
 
 from __future__ import annotations
@@ -60,6 +62,9 @@ class SimulatedHardware:
     IDLE_TICK = 0.002
     #: A gap in the simulation thread's own schedule longer than this is not held against the master, s.
     STALL = 0.02
+    #: After answering a SYNC, the drives' timers and the ground truth wait this long for the bus to go
+    #: quiet, s: the master takes the TPDOs and publishes the states first (they share the GIL).
+    AFTER_SYNC = 2.5e-4
 
     def __init__(self, hw: HardwareSpec, channel: str, sync_period: float, *, lockstep: bool = False,
                  on_ground_truth: GroundTruthCallback | None = None,
@@ -86,6 +91,7 @@ class SimulatedHardware:
         self._t0 = 0.0
         self._last_poll = -math.inf
         self._last_truth = -math.inf
+        self._after_sync: float | None = None   # the time of a SYNC answered whose timers and truth are due
         self.syncs = 0
         self.frames_in = 0
         self.frames_out = 0
@@ -151,7 +157,13 @@ class SimulatedHardware:
         try:
             while not self._stop.is_set():
                 self._serve_requests()
-                msg = bus.recv(timeout=self._tick if not self.lockstep else 0.05)
+                if self._after_sync is not None:
+                    msg = bus.recv(timeout=self.AFTER_SYNC)
+                    t_sync, self._after_sync = self._after_sync, None
+                    self._poll(t_sync)          # the plant is still at the SYNC: nothing has advanced it
+                    self._publish_truth()
+                else:
+                    msg = bus.recv(timeout=self._tick if not self.lockstep else 0.05)
                 if not self.lockstep:
                     now = time.time()
                     if now - last_run > self.STALL:
@@ -217,8 +229,7 @@ class SimulatedHardware:
                 j = self._joint_of[i]
                 out += d.sync(t, theta[i], omega[i], float(joints[j]) if j >= 0 else 0.0)
             self._send(out)
-            self._poll(t)
-            self._publish_truth()
+            self._after_sync = t                # timers and truth once the master has the TPDOs
             return
         if can_id == 0x000:
             for d in self.drives:
