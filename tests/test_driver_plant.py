@@ -20,9 +20,15 @@ from rdja_control.rdja.dynamics import discretize, state_space
 from rdja_control.rdja.model import RdjaModel
 from rdja_description.params import load_arm, load_rdja
 from rdja_drivers.canlog import log_bus_load, read_frames
-from rdja_msgs_py.conversions import joint_state, read_joint_state, stamp_to_seconds, wrench_stamped
+from rdja_msgs_py.conversions import (
+    joint_state,
+    read_joint_state,
+    seconds_to_stamp,
+    stamp_to_seconds,
+    wrench_stamped,
+)
 from rdja_msgs_py.names import ARM, ARM_ACTUATORS, ARM_JOINTS, CLOCK, DIAGNOSTICS, OUTPUT_FRAME, RDJA, RDJA_ACTUATORS
-from rdja_msgs_py.qos import COMMAND_INPUT
+from rdja_msgs_py.qos import COMMAND_INPUT, SCHEDULED_INPUT
 
 pytestmark = pytest.mark.system
 
@@ -279,3 +285,41 @@ def test_commands_are_counted_on_time_or_late_by_the_sample_they_answer(graph: G
     assert late2 - late1 <= 0.02 * (on_time2 - on_time1), f"{on_time2 - on_time1} on time, {late2 - late1} late"
     print(f"one SYNC behind: {on_time} on time, {late} late; answering the newest: {on_time2 - on_time1} on time, "
           f"{late2 - late1} late")
+
+
+def test_lockstep_applies_a_wrench_stamped_ahead_from_its_stamp(graph: Graph, probe: Probe) -> None:
+    """In lockstep, a wrench stamped ahead of the simulated time is a schedule: the plant applies it from
+    the SYNC period starting at its stamp, exactly, whenever the message came; a wall-clock stamp acts on
+    arrival."""
+    truth = probe.subscribe(JointState, RDJA.sim_ground_truth)
+    pub = probe.publisher(JointState, RDJA.actuator_commands)
+
+    def answer(msg: JointState) -> None:       # a controller that answers every state at once
+        pub.publish(joint_state(msg.header.stamp, RDJA_ACTUATORS, effort=(0.0, 0.0)))
+
+    probe.node.create_subscription(JointState, RDJA.actuator_states, answer, 5)
+    start_driver(graph, probe, RDJA.actuator_commands, lockstep=True, lockstep_wait=0.05)
+    load = probe.publisher(WrenchStamped, RDJA.sim_external_wrench, SCHEDULED_INPUT)   # a queue: both arrive
+    probe.wait_for(lambda: len(truth) > 100 and probe.node.count_subscribers(RDJA.sim_external_wrench) > 0,
+                   30.0, "the simulated plant", graph)
+
+    def applied() -> dict[int, float]:        # ms of simulated time -> external torque applied up to then
+        return {round(stamp_to_seconds(m.header.stamp) * 1e3): m.effort[TRUTH_NAMES.index("output")]
+                for m in truth.messages}
+
+    k_now = max(applied())
+    k_on, k_off = k_now + 300, k_now + 320    # 0.3 s and 0.32 s ahead: sent at once, both wait
+    load.publish(wrench_stamped(seconds_to_stamp(k_on * 1e-3), OUTPUT_FRAME, torque=(0.0, 0.0, 0.05)))
+    load.publish(wrench_stamped(seconds_to_stamp(k_off * 1e-3), OUTPUT_FRAME, torque=(0.0, 0.0, 0.0)))
+    probe.wait_for(lambda: max(applied()) > k_off + 20, 30.0, "the simulation past both stamps", graph)
+    tau = applied()
+    window = range(k_on - 20, k_off + 20)
+    assert all(k in tau for k in window), "ground truth samples missing"
+    on = [k for k in window if tau[k] != 0.0]
+    # The torque stamped t acts over the period from t: the sample at t + 1 ms is the first to carry it.
+    assert on == list(range(k_on + 1, k_off + 1)), f"applied over {on[0]}..{on[-1]} ms, scheduled {k_on}..{k_off}"
+    assert all(tau[k] == 0.05 for k in on)
+    # A stamp of the wall clock (not the simulation's) acts on arrival.
+    load.publish(wrench_stamped(probe.now(), OUTPUT_FRAME, torque=(0.0, 0.0, 0.02)))
+    probe.wait_for(lambda: truth.last().effort[TRUTH_NAMES.index("output")] == 0.02, 10.0,
+                   "the wall-clock-stamped wrench applied", graph)

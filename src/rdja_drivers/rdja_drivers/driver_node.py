@@ -176,7 +176,8 @@ class CanMotorDriver(LifecycleNode):
         self.create_service(Trigger, "~/halt", self._srv_halt)
         self.create_service(Trigger, "~/recover", self._srv_recover)
         if self.simulate:
-            self.create_subscription(WrenchStamped, topics.sim_external_wrench, self._on_wrench, qos.COMMAND_INPUT)
+            self.create_subscription(WrenchStamped, topics.sim_external_wrench, self._on_wrench,
+                                     qos.SCHEDULED_INPUT)
             self._truth = _JointStateOut(self, topics.sim_ground_truth, (), effort=True)
             for drive in self.hw.actuator_names:
                 self.create_service(Trigger, f"~/sim/{drive}/inject_fault", self._fault_service(drive))
@@ -373,12 +374,12 @@ class CanMotorDriver(LifecycleNode):
     def _on_wrench(self, msg: WrenchStamped) -> None:
         frame = OUTPUT_FRAME if self.hw.mechanism == "rdja" else BASE_FRAME
         try:
-            _, force, torque = read_wrench(msg, frame)
+            stamp, force, torque = read_wrench(msg, frame)
         except MessageError as exc:
             self._refuse(f"wrench on {self.topics.sim_external_wrench}", str(exc))
             return
         if self._sim is not None:
-            self._sim.set_external(force, torque)
+            self._sim.set_external(force, torque, stamp)
 
     # ---------------------------------------------------------------------------------- data out
 

@@ -16,7 +16,9 @@ the simulation thread itself was not scheduled for more than ``STALL`` s (a load
 still integrates that time (at most ``MAX_CATCH_UP`` s; a longer gap is skipped and counted), but the
 drives' timers move on by it: a stall of the simulation is not a dead master. In lockstep mode
 each SYNC advances the plant by exactly one SYNC period and nothing else moves time: the simulation runs
-as fast as the master cycles, and its time is (number of SYNCs) x period from the start.
+as fast as the master cycles, and its time is (number of SYNCs) x period from the start; there an
+external wrench stamped ahead of the simulation's time (at most ``SCHEDULE_HORIZON``) acts from its stamp
+exactly, so a test or a demo can schedule an excitation however late its messages go out.
 
 The arm's motors have holding brakes, engaged whenever their drive's power stage is off (the
 antagonistic springs are pre-tensioned and would otherwise unwind a free motor).
@@ -30,6 +32,7 @@ first, with the plant still at the SYNC: the master's cycle, which shares the GI
 
 from __future__ import annotations
 
+import bisect
 import math
 import queue
 import threading
@@ -65,6 +68,9 @@ class SimulatedHardware:
     #: After answering a SYNC, the drives' timers and the ground truth wait this long for the bus to go
     #: quiet, s: the master takes the TPDOs and publishes the states first (they share the GIL).
     AFTER_SYNC = 2.5e-4
+    #: Lockstep: an external wrench stamped at most this far ahead of the simulation's time acts from its
+    #: stamp on (a schedule); any other stamp (the past, or another clock) acts from its arrival, s.
+    SCHEDULE_HORIZON = 1.0
 
     def __init__(self, hw: HardwareSpec, channel: str, sync_period: float, *, lockstep: bool = False,
                  on_ground_truth: GroundTruthCallback | None = None,
@@ -92,6 +98,7 @@ class SimulatedHardware:
         self._last_poll = -math.inf
         self._last_truth = -math.inf
         self._after_sync: float | None = None   # the time of a SYNC answered whose timers and truth are due
+        self._scheduled: list[tuple[float, Vec, Vec]] = []   # lockstep: (stamp s, force, torque), by stamp
         self.syncs = 0
         self.frames_in = 0
         self.frames_out = 0
@@ -127,13 +134,19 @@ class SimulatedHardware:
     def running(self) -> bool:
         return self._thread is not None and self._thread.is_alive()
 
-    def set_external(self, force: npt.ArrayLike, torque: npt.ArrayLike) -> None:
-        """External wrench on the plant (RDJ-DA: torque z at the output; arm: force x, y at the end effector)."""
+    def set_external(self, force: npt.ArrayLike, torque: npt.ArrayLike, stamp: float | None = None) -> None:
+        """External wrench on the plant (RDJ-DA: torque z at the output; arm: force x, y at the end effector).
+
+        In lockstep a ``stamp`` (s, the simulation's time) up to ``SCHEDULE_HORIZON`` ahead schedules it: it
+        acts from the first SYNC period starting at or after the stamp, exactly, however late the message
+        was sent. Otherwise it acts from its arrival."""
         f = np.asarray(force, dtype=float).reshape(3)
         tq = np.asarray(torque, dtype=float).reshape(3)
         if not (np.all(np.isfinite(f)) and np.all(np.isfinite(tq))):
             raise ValueError(f"external wrench must be finite, got force {f.tolist()} torque {tq.tolist()}")
-        self._requests.put(("wrench", f, tq))
+        if stamp is not None and not math.isfinite(stamp):
+            raise ValueError(f"external wrench stamp must be finite, got {stamp}")
+        self._requests.put(("wrench", (f, tq), stamp))
 
     def inject_fault(self, drive: str, code: int = 0x2310) -> None:
         """Make drive ``drive`` fault (EMCY ``code`` on the bus, statusword Fault) as its own monitoring would."""
@@ -182,6 +195,7 @@ class SimulatedHardware:
                 self.frames_in += 1
                 if self.lockstep:
                     if msg.arbitration_id == SYNC_COB_ID:
+                        self._apply_scheduled()
                         self._advance_by(self.sync_period)
                         self.syncs += 1
                     t = self.now()
@@ -213,12 +227,30 @@ class SimulatedHardware:
             except queue.Empty:
                 return
             if kind == "wrench":
-                assert isinstance(a, np.ndarray) and isinstance(b, np.ndarray)
-                self.plant.set_external(a, b)
+                assert isinstance(a, tuple)
+                force, torque = a
+                now = self.now()
+                if (self.lockstep and isinstance(b, float)
+                        and now + self._STAMP_TOLERANCE < b <= now + self.SCHEDULE_HORIZON):
+                    bisect.insort(self._scheduled, (b, force, torque), key=lambda item: item[0])
+                else:
+                    self.plant.set_external(force, torque)
             elif kind == "fault":
                 drive = next(d for d in self.drives if d.spec.name == a)
                 assert isinstance(b, int)
                 self._send(drive.inject_fault(b, self.now()))
+
+    #: Stamps are ns from a float time: a stamp this close to the simulation's time is that time, s.
+    _STAMP_TOLERANCE = 1e-7
+
+    def _apply_scheduled(self) -> None:
+        """Lockstep, before a SYNC period starts: the newest scheduled wrench due by now acts from here on."""
+        due = self.now() + self._STAMP_TOLERANCE
+        latest = None
+        while self._scheduled and self._scheduled[0][0] <= due:
+            latest = self._scheduled.pop(0)
+        if latest is not None:
+            self.plant.set_external(latest[1], latest[2])
 
     def _handle(self, can_id: int, data: bytes, t: float) -> None:
         if can_id == SYNC_COB_ID:

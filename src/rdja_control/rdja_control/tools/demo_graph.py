@@ -4,8 +4,10 @@
   the newest message of the topics it watches, sets parameters through ``/<node>/set_parameters`` and
   keeps the newest /diagnostics status of every node.
 * :class:`TorqueSweep`: publishes the planned external torque on ``rdja/sim/external_wrench`` once per
-  sample of ``rdja/actuator_states``, so the excitation follows the joint's own clock (the simulated time
-  in lockstep, where the torque computed for sample k acts on the plant from k to k+1, a zero-order hold).
+  sample of ``rdja/actuator_states``, so the excitation follows the joint's own clock. In lockstep, on
+  sample k it publishes the torque of the period from k+1 to k+2 stamped t_(k+1): the simulated plant
+  applies a wrench stamped ahead from that SYNC exactly (a schedule), so the excitation is exact even when
+  this process answers late within the period; a zero-order hold.
 * :class:`BagRecording`: ``rdja-bag record`` as a separate process, stopped with SIGINT.
 """
 
@@ -35,11 +37,12 @@ from rclpy.parameter_client import AsyncParameterClient
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import JointState
 
+from rdja_control.nodes.hotpath import HotPath
 from rdja_control.tools.demo_sweep import SweepPlan
 from rdja_control.tools.stack import Stack
 from rdja_msgs_py import qos
-from rdja_msgs_py.conversions import seconds_to_stamp, wrench_stamped
-from rdja_msgs_py.names import DIAGNOSTICS, OUTPUT_FRAME, RDJA
+from rdja_msgs_py.conversions import MessageError, read_joint_state_cdr, seconds_to_stamp, wrench_stamped
+from rdja_msgs_py.names import DIAGNOSTICS, OUTPUT_FRAME, RDJA, RDJA_ACTUATORS
 
 __all__ = ["SWEEP_QOS", "BagRecording", "DemoError", "DemoNode", "TorqueSweep", "demo_environment", "stamp_ns"]
 
@@ -93,6 +96,8 @@ class DemoNode:
         self._diag_lock = threading.Lock()
         self._clients: dict[str, AsyncParameterClient] = {}
         self.node.create_subscription(DiagnosticArray, DIAGNOSTICS, self._on_diagnostics, qos.DIAGNOSTICS)
+        # The 1 kHz samples the sweep answers: a lean wait loop of their own, as the nodes take theirs.
+        self.hot_path = HotPath(self.node, "rdja-demo-samples")
         self._stop = threading.Event()
         self._thread = threading.Thread(target=self._spin, name="rdja-demo-spin", daemon=True)
         self._thread.start()
@@ -175,7 +180,15 @@ class DemoNode:
             time.sleep(0.005)
         return list(future.result().results)
 
+    def subscribe_samples(self, msg_type: Any, topic: str, callback: Callable[[bytes], None],
+                          profile: QoSProfile) -> None:
+        """Call ``callback`` with every message of ``topic``, serialized, from the hot path's thread."""
+        self.hot_path.stop()                # (messages that come meanwhile wait in the queues)
+        self.hot_path.subscribe(msg_type, topic, callback, profile, raw=True)
+        self.hot_path.start()
+
     def close(self) -> None:
+        self.hot_path.stop()
         self._stop.set()
         self._thread.join(timeout=2.0)
         with contextlib.suppress(Exception):
@@ -192,21 +205,27 @@ class DemoNode:
 
 
 class TorqueSweep:
-    """Applies a :class:`SweepPlan` through ``rdja/sim/external_wrench``, one message per joint sample.
+    """Applies a :class:`SweepPlan` through ``rdja/sim/external_wrench``, paced by the joint's samples.
 
-    ``stamp_with``: ``"sample"`` stamps each torque with the sample it answers (lockstep: that is when it
-    starts to act), ``"now"`` with the node clock at publishing (wall-clock simulation: the torque acts
-    from when it arrives)."""
+    ``stamp_with``: ``"sample"`` (lockstep): on the sample at t_k, the torque of every period of ``period``
+    s not yet sent up to t_k + ``ahead``, each stamped with the start of its period (when the plant starts
+    to apply it), so a stall of this process shorter than ``ahead`` loses nothing; ``"now"`` (wall-clock
+    simulation): one torque per sample, stamped with the node clock at publishing (it acts from when it
+    arrives)."""
 
     def __init__(self, demo: DemoNode, plan: SweepPlan, stamp_with: str = "sample", lead: float = 0.2,
-                 tail: float = 0.3) -> None:
+                 tail: float = 0.3, ahead: float = 0.0, period: float = 1e-3) -> None:
         """``lead``: seconds of zero torque before the first dwell, ``tail`` after the last (the joint
-        settles; the last torque published, zero, stays applied: the topic is latched)."""
+        settles; the last torque published, zero, stays applied: the topic is latched); ``ahead``: how far
+        ahead of the sample torques are planned and stamped, s; ``period``: the SYNC period, s."""
         if stamp_with not in ("sample", "now"):
             raise ValueError(f"stamp_with must be 'sample' or 'now', got {stamp_with!r}")
         self.demo = demo
         self.plan = plan
         self.stamp_with = stamp_with
+        self.ahead = ahead
+        self.period = period
+        self._next: int | None = None      # "sample": the index (stamp / period) of the next period to send
         self.lead = lead
         self.tail = tail
         self.t0: float | None = None       # s in the stamps' time base: the start of the first dwell
@@ -221,32 +240,45 @@ class TorqueSweep:
         # which may lag the joint by many samples, gets every one of them.
         self.pub = demo.node.create_publisher(WrenchStamped, RDJA.sim_external_wrench, SWEEP_QOS)
         self._clock = demo.node.get_clock()
-        self.sub = demo.node.create_subscription(JointState, RDJA.actuator_states, self._on_sample, qos.CONTROL)
+        demo.subscribe_samples(JointState, RDJA.actuator_states, self._on_sample, qos.CONTROL)
 
     def start(self) -> None:
         """Begin with the next sample: the first dwell starts ``lead`` s after it."""
         with self._lock:
             self._armed = True
 
-    def _on_sample(self, msg: JointState) -> None:
+    def _on_sample(self, data: bytes) -> None:
         with self._lock:
             if not self._armed or self.finished.is_set():
                 return
-            if self.stamp_with == "sample":
-                t = stamp_ns(msg.header.stamp) * 1e-9
-            else:
-                t = self._clock.now().nanoseconds * 1e-9
-            if self.t0 is None:
-                self.t0 = t + self.lead
-                self.started.set()
-            rel = t - self.t0
-            u = self.plan.torque(rel)
-            self.pub.publish(wrench_stamped(seconds_to_stamp(t), OUTPUT_FRAME, torque=(0.0, 0.0, u)))
-            self.samples += 1
-            self.t_last = rel
-            self.peak = max(self.peak, abs(u))
-            if rel >= self.plan.duration + self.tail:
-                self.finished.set()
+            if self.stamp_with == "now":
+                self._send(self._clock.now().nanoseconds * 1e-9)
+                return
+            try:
+                t = read_joint_state_cdr(data, RDJA_ACTUATORS).stamp_ns * 1e-9
+            except MessageError:
+                return                      # (the driver's samples are never malformed; nothing to answer)
+            last = round((t + self.ahead) / self.period)
+            first = last if self._next is None else self._next
+            for j in range(first, last + 1):
+                if self.finished.is_set():
+                    return
+                self._send(j * self.period)
+            self._next = max(first, last + 1)
+
+    def _send(self, t: float) -> None:
+        """Publish the planned torque of time ``t`` (s, the stamps' time base), stamped ``t``."""
+        if self.t0 is None:
+            self.t0 = t + self.lead
+            self.started.set()
+        rel = t - self.t0
+        u = self.plan.torque(rel)
+        self.pub.publish(wrench_stamped(seconds_to_stamp(t), OUTPUT_FRAME, torque=(0.0, 0.0, u)))
+        self.samples += 1
+        self.t_last = rel
+        self.peak = max(self.peak, abs(u))
+        if rel >= self.plan.duration + self.tail:
+            self.finished.set()
 
     def progress(self) -> float:
         """Seconds of the sweep done so far (negative during the lead)."""

@@ -140,7 +140,9 @@ def run_rdja_demo(opts: RdjaDemoOptions, stream: TextIO = sys.stdout) -> dict[st
         demo.unwatch(RDJA.joint_states)
         demo.unwatch(RDJA.actuator_commands)
         # 3. the recording and the sweep
-        sweep = TorqueSweep(demo, plan, stamp_with="sample" if opts.lockstep else "now")
+        # Lockstep: torques planned 10 SYNCs (of the driver's default 1 ms) ahead, scheduled by their stamps.
+        sweep = TorqueSweep(demo, plan, stamp_with="sample" if opts.lockstep else "now",
+                            ahead=10e-3 if opts.lockstep else 0.0, period=1e-3)
         recording = BagRecording(bag, [*BAG_TOPICS, DIAGNOSTICS], env, params_from=(CONTROLLER,))
         recording.wait_ready(["/" + t for t in BAG_TOPICS], timeout=60.0)
         _say(stream, f"record   rdja-bag record -o {bag} {' '.join(BAG_TOPICS)} {DIAGNOSTICS} "
