@@ -609,6 +609,8 @@ class CanMotorDriver(LifecycleNode):
         stop = "holding position" if self.csp else "zero torque"
         on0, late0 = self._on_time_seen
         on, late = st.commands_on_time - on0, st.commands_late - late0
+        if on < 0 or late < 0:              # a new master (configured again) counts from zero
+            on, late = st.commands_on_time, st.commands_late
         self._on_time_seen = (st.commands_on_time, st.commands_late)
         self._on_time = on / (on + late) if on + late else math.nan
         if not st.enabled:

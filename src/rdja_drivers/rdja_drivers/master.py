@@ -338,6 +338,8 @@ class Cia402Master:
     PERIOD_WINDOW = 4096
     #: SYNC times kept to pair late TPDOs with the SYNC they sampled.
     SYNC_RING = 4096
+    #: Samples remembered to tell a late command (one answering an older sample) from one stamped otherwise.
+    PUBLISHED_MEMORY = 1000
     #: Scheduling priority (nice) the cycle thread asks for: it sleeps most of each period, and a late wake
     #: on a loaded host is a late SYNC. Without the permission it keeps the process's priority.
     CYCLE_NICE = -10
@@ -383,7 +385,8 @@ class Cia402Master:
         self._sync_msg = Frame(arbitration_id=SYNC_COB_ID, data=b"", is_extended_id=False)
         self._command: tuple[Vec, float, int | None] | None = None   # values, arrival (s), sample stamp ns
         self._published_ns: int | None = None                      # stamp of the last sample published
-        self._published_before: deque[int] = deque(maxlen=32)     # ... and of those before it
+        self._published_before: deque[int] = deque()               # ... and of the PUBLISHED_MEMORY before it
+        self._published_set: set[int] = set()
         self._sync_index = 0           # SYNCs sent (never reset: the lockstep clock)
         self._fresh_state = "none"
         self._published = 0
@@ -633,6 +636,7 @@ class Cia402Master:
             self._require_cycle()
             self.fault = ""
             self.halted = False
+            self._command = None            # nothing from before: a controller's next command is the first
             self._want_enabled = True
             for d in self._drives:
                 d.target = DriveState.OPERATION_ENABLED
@@ -649,6 +653,7 @@ class Cia402Master:
         """Power the drives off: shutdown (0x06) to ready to switch on; commands are no longer applied."""
         with self._lock:
             self._want_enabled = False
+            self._command = None
             if not self.cycle_running:
                 return
             for d in self._drives:
@@ -727,13 +732,19 @@ class Cia402Master:
         if t is not None and t is not threading.current_thread():
             t.join(timeout=2.0)
         self._cycle_thread = None
+        self._resume_notifier(t)
+
+    def _resume_notifier(self, cycle: threading.Thread | None) -> None:
+        """Receive on a Notifier again once the cycle thread has ended (frames keep coming: EMCY, the log)."""
+        if (cycle is None or not cycle.is_alive()) and self.bus_state != "recovering":
+            self._start_notifier()     # (shutting down too: it logs the NMT stop that follows)
 
     def _loop(self) -> None:
         try:
             self._run_cycles()
-        finally:
-            if self.bus_state != "recovering":     # a recovery closes the bus anyway
-                self._start_notifier()     # frames keep coming: the last ones, a killed master's drives
+        except Exception as exc:       # keep the drives safe: report, stop the cycle, re-initialise
+            self._emit("error", f"cycle failed: {type(exc).__name__}: {exc}")
+            self._bus_error(f"cycle failed: {exc}")
 
     def _run_cycles(self) -> None:
         _set_timer_slack(1000)
@@ -790,8 +801,13 @@ class Cia402Master:
                 self._bus_error(f"receive failed: {exc}")
                 return False
             if msg is not None:
-                for listener in listeners:
-                    listener.on_message_received(msg)
+                try:
+                    for listener in listeners:
+                        listener.on_message_received(msg)
+                except Exception as exc:   # as the Notifier's on_error: a receive path that fails is a lost bus
+                    self.receive_errors += 1
+                    self._bus_error(f"handling a received frame failed: {type(exc).__name__}: {exc}")
+                    return False
         return True
 
     def _send(self, msg: can.Message) -> bool:
@@ -853,7 +869,7 @@ class Cia402Master:
         if values is not None and cmd is not None and cmd[2] is not None:
             if cmd[2] == self._published_ns:
                 self.commands_on_time += 1
-            elif cmd[2] in self._published_before:    # (a command stamped otherwise answers no sample)
+            elif cmd[2] in self._published_set:       # (a command stamped otherwise answers no sample)
                 self.commands_late += 1
         for i, d in enumerate(drives):
             s = d.spec
@@ -989,7 +1005,11 @@ class Cia402Master:
             joint_position=np.array([r[4] for r in enc_rows]), joint_velocity=np.array([r[5] for r in enc_rows]),
             fresh=tuple(r[0] == index for r in rows))
         if self._published_ns is not None:
-            self._published_before.append(self._published_ns)
+            before, seen = self._published_before, self._published_set
+            before.append(self._published_ns)
+            seen.add(self._published_ns)
+            if len(before) > self.PUBLISHED_MEMORY:
+                seen.discard(before.popleft())
         self._published_ns = round(sample.stamp * 1e9)     # as the states' header.stamp carries it
         try:
             cb(sample)
@@ -1092,11 +1112,11 @@ class Cia402Master:
         self._recovery_thread = thread
 
     def _recover_bus(self) -> None:
-        enable = self._want_enabled
         while not self._closing.is_set():
             with self._lock:
-                if self._closing.is_set():
-                    return
+                if self._closing.is_set() or self.bus_state != "recovering":
+                    return                 # closed, or brought up meanwhile (~/init)
+                enable = self._want_enabled    # as wanted now (a deactivation during the backoff counts)
                 self._stop_cycle()
                 self._disconnect()
                 try:
@@ -1159,6 +1179,7 @@ class Cia402Master:
         t = self._cycle_thread
         if t is not None:
             t.join(timeout=2.0)
+        self._resume_notifier(t)
 
     # ---------------------------------------------------------------------------------- closing
 

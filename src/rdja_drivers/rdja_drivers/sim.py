@@ -139,7 +139,7 @@ class SimulatedHardware:
 
         In lockstep a ``stamp`` (s, the simulation's time) up to ``SCHEDULE_HORIZON`` ahead schedules it: it
         acts from the first SYNC period starting at or after the stamp, exactly, however late the message
-        was sent. Otherwise it acts from its arrival."""
+        was sent. Otherwise it acts from its arrival and replaces what was scheduled."""
         f = np.asarray(force, dtype=float).reshape(3)
         tq = np.asarray(torque, dtype=float).reshape(3)
         if not (np.all(np.isfinite(f)) and np.all(np.isfinite(tq))):
@@ -234,6 +234,7 @@ class SimulatedHardware:
                         and now + self._STAMP_TOLERANCE < b <= now + self.SCHEDULE_HORIZON):
                     bisect.insort(self._scheduled, (b, force, torque), key=lambda item: item[0])
                 else:
+                    self._scheduled.clear()     # a wrench that acts on arrival replaces any schedule
                     self.plant.set_external(force, torque)
             elif kind == "fault":
                 drive = next(d for d in self.drives if d.spec.name == a)

@@ -110,3 +110,49 @@ def test_lockstep_time_is_sync_periods(channel: str) -> None:
     stamps = np.array([s.stamp for s in samples])
     assert np.allclose(np.diff(stamps), 1e-3, atol=1e-12)          # every SYNC, exactly one period apart
     assert abs(sim.now() - m.now) < 1e-12                           # the plant's clock is the master's
+
+
+def test_enable_after_disable_does_not_apply_the_command_from_before(sim: SimulatedHardware, channel: str) -> None:
+    """A command set before a disable (a deactivation) is forgotten: enabled again, the drives get zero
+    torque until a controller commands anew, however soon that is (well within command_timeout)."""
+    m = Cia402Master(load_hardware("nagai2011"), BusConfig("virtual", channel), command_timeout=5.0)
+    try:
+        m.configure()
+        m.enable()
+        m.set_command([0.5, 0.2])
+        wait(lambda: abs(sim.drives[0].motor_torque(0.0, 0.0, 1e-4)) > 0.0, 5.0, "the torque applied")
+        m.disable()
+        m.enable()
+        time.sleep(0.1)
+        assert m.status().command_state == "none"
+        assert sim.drives[0].target_torque == 0 and sim.drives[1].target_torque == 0
+    finally:
+        m.shutdown()
+
+
+def test_a_failing_receive_path_is_a_lost_bus(sim: SimulatedHardware, channel: str) -> None:
+    """A listener of the receive path that raises (a CAN log on a full disk) stops the cycle and starts a
+    re-initialisation, as a failing interface does: the cycle never dies silently with the drives on."""
+    events: list[tuple[str, str]] = []
+    m = Cia402Master(load_hardware("nagai2011"), BusConfig("virtual", channel), on_event=lambda *e: events.append(e))
+
+    class Failing:
+        armed = True
+
+        def on_message_received(self, msg: object) -> None:
+            if Failing.armed:
+                Failing.armed = False
+                raise OSError(28, "No space left on device")
+
+    try:
+        m.configure()
+        m.enable()
+        m._listeners.append(Failing())  # type: ignore[arg-type]
+        assert m.wait_recovered(10.0) or m.bus_state == "up", events
+        wait(lambda: m.reinitialisations >= 1 and m.bus_state == "up", 10.0, "the re-initialisation")
+        assert any("handling a received frame failed" in text for _, text in events), events
+        assert m.status().receive_errors >= 1
+        n = m.cycles
+        wait(lambda: m.cycles > n + 50, 5.0, "cycles after the recovery")
+    finally:
+        m.shutdown()

@@ -27,7 +27,7 @@ from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import PointStamped, WrenchStamped
 from sensor_msgs.msg import JointState
 
-from rdja_msgs_py.cdr import JOINT_FIELDS, CdrError, LayoutCache, joint_state_layout, wrench_layout
+from rdja_msgs_py.cdr import JOINT_FIELDS, LE_HEADER, CdrError, LayoutCache, joint_state_layout, wrench_layout
 
 __all__ = [
     "JointArrays",
@@ -102,9 +102,15 @@ def read_joint_state(msg: JointState, names: Sequence[str],
                          int(stamp.sec), int(stamp.nanosec))
 
 
+def _check_stamp(sec: int, nanosec: int) -> None:
+    if not 0 <= nanosec < 1_000_000_000:
+        raise MessageError(f"stamp nanosec {nanosec} is outside [0, 1e9) (sec {sec})")
+
+
 def _joint_arrays(got: list[str], names: Sequence[str], fields: tuple[Sequence[float], ...],
                   require: Sequence[str], sec: int, nanosec: int) -> JointArrays:
     """The checks of :func:`read_joint_state` on the names and fields of a JointState, and its arrays."""
+    _check_stamp(sec, nanosec)
     expected = list(names)
     if got == expected:
         order: list[int] | None = None
@@ -140,9 +146,13 @@ _JOINT_LAYOUTS = LayoutCache(joint_state_layout)
 _WRENCH_LAYOUTS = LayoutCache(wrench_layout)
 
 
-def _deserialize(data: bytes, msg_type: Any) -> Any:
+def _deserialize(data: bytes, msg_type: Any, why: CdrError) -> Any:
+    """rclpy's deserialiser for the encodings :mod:`rdja_msgs_py.cdr` does not read; little-endian CDR
+    that it could not read is malformed (``why``), not handed on (rclpy would print for every message)."""
     from rclpy.serialization import deserialize_message
 
+    if data[:2] == LE_HEADER:
+        raise MessageError(f"not a serialized {msg_type.__name__} ({len(data)} bytes): {why}")
     try:
         return deserialize_message(data, msg_type)
     except Exception as exc:
@@ -154,8 +164,8 @@ def read_joint_state_cdr(data: bytes, names: Sequence[str],
     """:func:`read_joint_state` of a serialized JointState (rclpy ``raw=True``): the same checks and arrays."""
     try:
         layout = _JOINT_LAYOUTS.layout(data)
-    except CdrError:
-        return read_joint_state(_deserialize(data, JointState), names, require)
+    except CdrError as exc:
+        return read_joint_state(_deserialize(data, JointState, exc), names, require)
     sec, nanosec = _STAMP.unpack_from(data, 4)
     fields = tuple(struct.unpack_from(f"<{n}d", data, offset) if n else ()
                    for offset, n in (layout.arrays[f] for f in JOINT_FIELDS))
@@ -184,6 +194,7 @@ def joint_state(stamp: Time, names: Sequence[str], position: Sequence[float] | V
 def read_wrench(msg: WrenchStamped, frame_id: str | None = None) -> tuple[float, Vec, Vec]:
     """(stamp, force, torque) of a WrenchStamped, checked finite and, if given, in ``frame_id``."""
     f, t = msg.wrench.force, msg.wrench.torque
+    _check_stamp(int(msg.header.stamp.sec), int(msg.header.stamp.nanosec))
     force, torque = _wrench_arrays(msg.header.frame_id, (f.x, f.y, f.z, t.x, t.y, t.z), frame_id)
     return stamp_to_seconds(msg.header.stamp), force, torque
 
@@ -205,8 +216,8 @@ def read_wrench_cdr(data: bytes, frame_id: str | None = None) -> tuple[int, Vec,
     """(stamp in ns, force, torque) of a serialized WrenchStamped, with the checks of :func:`read_wrench`."""
     try:
         layout = _WRENCH_LAYOUTS.layout(data)
-    except CdrError:
-        msg = _deserialize(data, WrenchStamped)
+    except CdrError as exc:
+        msg = _deserialize(data, WrenchStamped, exc)
         f, t = msg.wrench.force, msg.wrench.torque
         frame, values = msg.header.frame_id, (f.x, f.y, f.z, t.x, t.y, t.z)
         sec, nanosec = int(msg.header.stamp.sec), int(msg.header.stamp.nanosec)
@@ -214,6 +225,7 @@ def read_wrench_cdr(data: bytes, frame_id: str | None = None) -> tuple[int, Vec,
         frame = layout.strings[0]
         sec, nanosec = _STAMP.unpack_from(data, 4)
         values = struct.unpack_from("<6d", data, layout.arrays["force"][0])
+    _check_stamp(sec, nanosec)
     force, torque = _wrench_arrays(frame, values, frame_id)
     return sec * 1_000_000_000 + nanosec, force, torque
 

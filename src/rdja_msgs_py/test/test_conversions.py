@@ -156,3 +156,17 @@ def test_wrench_checks_frame_and_finiteness() -> None:
 def test_stamp_from_ns_round_trips() -> None:
     s = stamp_from_ns(1_234_567_890_123)
     assert (s.sec, s.nanosec) == (1234, 567_890_123)
+
+
+def test_a_stamp_with_nanosec_beyond_a_second_is_refused() -> None:
+    msg = _js(position=[0.0] * 4)
+    msg.header.stamp.nanosec = 1_500_000_000              # (1 s, 1.5e9 ns) would equal (2 s, 0.5e9 ns)
+    for read in (lambda: read_joint_state(msg, NAMES), lambda: read_joint_state_cdr(serialize_message(msg), NAMES)):
+        with pytest.raises(MessageError, match="nanosec"):
+            read()
+    w = wrench_stamped(seconds_to_stamp(1.0), "output")
+    w.header.stamp.nanosec = 1_000_000_000
+    with pytest.raises(MessageError, match="nanosec"):
+        read_wrench_cdr(serialize_message(w))
+    with pytest.raises(MessageError, match="nanosec"):
+        read_wrench(w)

@@ -44,7 +44,11 @@ R = TypeVar("R")
 
 
 class HotPathGroup(CallbackGroup):
-    """The callback group of hot-path subscriptions: a node's executor never waits on or runs them."""
+    """The callback group of hot-path subscriptions: a node's executor never waits on or runs them.
+
+    Their QoS event handlers are in the same group and are not run either: letting the executor wait on
+    them too (for the incompatible-QoS warning) made it wake with every event of a 1 kHz stream and slowed
+    the lockstep loop tenfold. Check a silent hot-path topic with ``ros2 topic info -v``."""
 
     def can_execute(self, entity: Any) -> bool:
         return False
@@ -70,7 +74,7 @@ class HotPath:
         self.error: BaseException | None = None
         self.taken = 0
         self._subs: list[Subscription] = []
-        self._stop = threading.Event()
+        self._stop = threading.Event()      # of the running thread (each start makes its own)
         self._guard: GuardCondition | None = None
         self._thread: threading.Thread | None = None
 
@@ -81,7 +85,7 @@ class HotPath:
         """A subscription of the node served by this hot path (while it is stopped: before :meth:`start`, or
         between :meth:`stop` and :meth:`start`); ``raw``: the callback gets the serialized message (bytes)."""
         if self._thread is not None:
-            raise RuntimeError("subscribe while the hot path is stopped")
+            raise RuntimeError("subscribe only while the hot path is stopped")
         sub = self.node.create_subscription(msg_type, topic, callback, qos_profile, callback_group=self.group,
                                             raw=raw)
         self._subs.append(sub)
@@ -105,9 +109,10 @@ class HotPath:
         """Start serving the subscriptions (idempotent; messages that came meanwhile wait in their queues)."""
         if self._thread is not None or not self._subs:
             return
-        self._stop.clear()
+        self._stop = threading.Event()
         self._guard = GuardCondition(None, None, context=self.node.context)
-        self._thread = threading.Thread(target=self._run, args=(self._guard,), name=self.name, daemon=True)
+        self._thread = threading.Thread(target=self._run, args=(self._guard, self._stop), name=self.name,
+                                        daemon=True)
         self._thread.start()
 
     def stop(self, timeout: float = 2.0) -> None:
@@ -120,11 +125,16 @@ class HotPath:
             guard.trigger()
         if thread is not threading.current_thread():
             thread.join(timeout)
+        if thread.is_alive() and thread is not threading.current_thread():
+            # Still in a callback: it ends at the next message or wake-up (its own stop event is set);
+            # the guard condition stays until then, and a new start runs a thread of its own meanwhile.
+            self._thread = self._guard = None
+            return
         self._thread = self._guard = None
         with contextlib.suppress(Exception):
             guard.destroy()
 
-    def _run(self, stop_guard: GuardCondition) -> None:
+    def _run(self, stop_guard: GuardCondition, stop: threading.Event) -> None:
         context = self.node.context
         try:
             with contextlib.ExitStack() as held:
@@ -142,7 +152,6 @@ class HotPath:
                 wait_set = _rclpy.WaitSet(len(subs), 1, 0, 0, 0, 0, context_handle)
                 poll_ns = int(self.POLL * 1e9)
                 lock = self.lock
-                stop = self._stop
                 while not stop.is_set():
                     wait_set.clear_entities()
                     for handle, _, _, _ in subs:
@@ -152,7 +161,7 @@ class HotPath:
                     if stop.is_set() or not context.ok():
                         return
                     busy = True
-                    while busy:             # every ready message, one per subscription in turn
+                    while busy and not stop.is_set():   # every ready message, one per subscription in turn
                         busy = False
                         for handle, msg_type, raw, callback in subs:
                             taken = handle.take_message(msg_type, raw)
@@ -163,7 +172,7 @@ class HotPath:
                             with lock:
                                 callback(taken[0])
         except Exception as exc:
-            if self._stop.is_set() or not context.ok():
+            if stop.is_set() or not context.ok():
                 return                      # the node is going away under the loop
             self._fail(exc)
 
