@@ -24,7 +24,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from rdja_control.tools.stack import executable, param_text
+from rdja_control.tools.stack import executable, param_text, with_parent_death_signal
 
 LOCK_DIR = Path(os.environ.get("RDJA_DOMAIN_LOCKS", "/tmp/rdja-domain-locks"))
 
@@ -168,7 +168,8 @@ class Graph:
         """Start any command in this graph's environment (its output goes to a log file)."""
         log = self.log_dir / f"{label}-{len(self.processes)}.log"
         with open(log, "wb") as fh:
-            popen = subprocess.Popen(list(cmd), stdout=fh, stderr=subprocess.STDOUT,
+            # SIGTERM should the test process die: no node outlives a killed test run.
+            popen = subprocess.Popen(with_parent_death_signal(list(cmd)), stdout=fh, stderr=subprocess.STDOUT,
                                      env=ros_env(self.domain, env), start_new_session=True)
         proc = NodeProcess(label, popen, log)
         self.processes.append(proc)

@@ -39,7 +39,7 @@ from sensor_msgs.msg import JointState
 
 from rdja_control.nodes.hotpath import HotPath
 from rdja_control.tools.demo_sweep import SweepPlan
-from rdja_control.tools.stack import Stack
+from rdja_control.tools.stack import Stack, with_parent_death_signal
 from rdja_msgs_py import qos
 from rdja_msgs_py.conversions import MessageError, read_joint_state_cdr, seconds_to_stamp, wrench_stamped
 from rdja_msgs_py.names import DIAGNOSTICS, OUTPUT_FRAME, RDJA, RDJA_ACTUATORS
@@ -300,7 +300,9 @@ class BagRecording:
         self.cmd = cmd
         self.lines: list[str] = []
         self._lock = threading.Lock()
-        self.popen = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, env=dict(env),
+        # SIGINT should the demo die (even killed): the recorder closes its bag and never outlives it.
+        self.popen = subprocess.Popen(with_parent_death_signal(cmd, "INT"), stdout=subprocess.DEVNULL,
+                                      stderr=subprocess.PIPE, env=dict(env),
                                       start_new_session=True, bufsize=0)
         self._thread = threading.Thread(target=self._pump, name="rdja-demo-bag", daemon=True)
         self._thread.start()

@@ -49,6 +49,7 @@ __all__ = [
     "main",
     "param_text",
     "read_params_file",
+    "with_parent_death_signal",
 ]
 
 MECHANISMS = ("rdja", "arm")
@@ -149,12 +150,13 @@ def param_text(value: Any) -> str:
     return str(value)
 
 
-def _with_parent_death_signal(cmd: list[str]) -> list[str]:
-    """``cmd`` run so that it gets SIGTERM should the stack process die (util-linux setpriv, where present)."""
+def with_parent_death_signal(cmd: list[str], signal: str = "TERM") -> list[str]:
+    """``cmd`` run so that it gets SIG``signal`` should this process die, even killed (util-linux setpriv,
+    where present): no node or recorder outlives the process that started it."""
     setpriv = shutil.which("setpriv")
     if setpriv is None or not sys.platform.startswith("linux"):
         return cmd
-    return [setpriv, "--pdeathsig", "TERM", "--", *cmd]
+    return [setpriv, "--pdeathsig", signal, "--", *cmd]
 
 
 class _Child:
@@ -168,7 +170,7 @@ class _Child:
         self.log_path = log_dir / f"{spec.name}.log" if log_dir is not None else None
         self._echo = echo
         self._lock = threading.Lock()
-        self.popen = subprocess.Popen(_with_parent_death_signal(cmd), stdout=subprocess.PIPE,
+        self.popen = subprocess.Popen(with_parent_death_signal(cmd), stdout=subprocess.PIPE,
                                       stderr=subprocess.STDOUT, env=env, start_new_session=True, bufsize=0)
         self._thread = threading.Thread(target=self._pump, name=f"stack-{spec.name}", daemon=True)
         self._thread.start()
