@@ -259,7 +259,6 @@ class Probe:
     def subscribe(self, msg_type: Any, topic: str, qos: Any = None) -> Recorder:
         """Record a topic (default QoS: that of the 1 kHz streams, with a queue deep enough to lose nothing)."""
         rec = Recorder()
-        self._records.stop()                 # (messages that come meanwhile wait in the queues)
         self._records.subscribe(msg_type, topic, rec, qos or RECORD_QOS)
         self._records.start()
         return rec

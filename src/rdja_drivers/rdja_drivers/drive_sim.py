@@ -61,6 +61,7 @@ from rdja_drivers.pdo import (
     sdo_upload_response,
     tpdo_cob_id,
     unpack_mapping_entry,
+    wrap_int32,
 )
 
 __all__ = ["DEVICE_TYPE", "NmtState", "SimDrive"]
@@ -563,13 +564,12 @@ class SimDrive:
     def _counts(self, theta: float) -> int:
         s = self.spec
         c = s.zero_offset + math.floor(theta / _TWO_PI * s.counts_per_rev)
-        return ((c + 2**31) % 2**32) - 2**31      # the int32 of 0x6064 wraps
+        return wrap_int32(c)
 
     def _joint_counts(self) -> int:
         if self.encoder is None:
             return 0
-        c = self.encoder.to_counts(self.joint_theta)
-        return ((c + 2**31) % 2**32) - 2**31
+        return wrap_int32(self.encoder.to_counts(self.joint_theta))
 
     def _permille(self, torque: float) -> int:
         v = round(torque / self.spec.rated_torque * 1000.0)

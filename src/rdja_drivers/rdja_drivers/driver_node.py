@@ -50,7 +50,6 @@ import math
 import sys
 import threading
 import time
-from array import array
 from collections.abc import Sequence
 from typing import Any
 
@@ -69,10 +68,18 @@ from sensor_msgs.msg import JointState
 from std_srvs.srv import Trigger
 
 from rdja_control.nodes.hotpath import HotPath
-from rdja_control.nodes.support import StartupError, descriptor, float_reason, raise_hot_path_error, refuse
+from rdja_control.nodes.support import (
+    JointStateOut,
+    StartupError,
+    descriptor,
+    float_reason,
+    raise_hot_path_error,
+    refuse,
+)
 from rdja_description.params import ParameterError
 from rdja_drivers.hardware import HardwareSpec, load_hardware
 from rdja_drivers.master import BusConfig, Cia402Master, MasterError, MasterStatus, Sample
+from rdja_drivers.plant import ground_truth_names
 from rdja_drivers.sim import SimulatedHardware
 from rdja_msgs_py import qos
 from rdja_msgs_py.conversions import (
@@ -90,27 +97,6 @@ NODE_NAME = "can_motor_driver"
 LOG_SUFFIXES = (".asc", ".blf", ".csv", ".db", ".log", ".mf4", ".trc", ".txt")
 
 Vec = npt.NDArray[np.float64]
-
-
-class _JointStateOut:
-    """A JointState publisher that reuses one message (the 1 kHz path allocates little)."""
-
-    def __init__(self, node: LifecycleNode, topic: str, names: Sequence[str], effort: bool) -> None:
-        self.pub = node.create_publisher(JointState, topic, qos.CONTROL)
-        self.msg = JointState()
-        self.msg.name = list(names)
-        self.effort = effort
-
-    def publish(self, stamp: float, position: Vec, velocity: Vec, effort: Vec | None) -> None:
-        m = self.msg
-        ns = round(stamp * 1e9)
-        m.header.stamp.sec = ns // 1_000_000_000
-        m.header.stamp.nanosec = ns % 1_000_000_000
-        m.position = array("d", position.tolist())
-        m.velocity = array("d", velocity.tolist())
-        if self.effort and effort is not None:
-            m.effort = array("d", effort.tolist())
-        self.pub.publish(m)
 
 
 class CanMotorDriver(LifecycleNode):
@@ -162,10 +148,10 @@ class CanMotorDriver(LifecycleNode):
         topics = topics_for(self.hw.mechanism)
         self.topics = topics
         self.csp = self.hw.mode == "csp"
-        self._states = _JointStateOut(self, topics.actuator_states, self.hw.actuator_names, effort=True)
-        self._joints = (_JointStateOut(self, topics.joint_states, self.hw.joint_names, effort=False)
+        self._states = JointStateOut(self, topics.actuator_states, self.hw.actuator_names)
+        self._joints = (JointStateOut(self, topics.joint_states, self.hw.joint_names)
                         if self.hw.joint_encoders else None)
-        self._truth: _JointStateOut | None = None
+        self._truth: JointStateOut | None = None
         self._clock_pub = self.create_publisher(Clock, CLOCK, 10) if self.lockstep else None
         self._clock_msg = Clock()
         self._diag = self.create_publisher(DiagnosticArray, DIAGNOSTICS, qos.DIAGNOSTICS)
@@ -178,7 +164,7 @@ class CanMotorDriver(LifecycleNode):
         if self.simulate:
             self.create_subscription(WrenchStamped, topics.sim_external_wrench, self._on_wrench,
                                      qos.SCHEDULED_INPUT)
-            self._truth = _JointStateOut(self, topics.sim_ground_truth, (), effort=True)
+            self._truth = JointStateOut(self, topics.sim_ground_truth, ground_truth_names(self.hw))
             for drive in self.hw.actuator_names:
                 self.create_service(Trigger, f"~/sim/{drive}/inject_fault", self._fault_service(drive))
             self.create_service(Trigger, "~/sim/kill_master", self._srv_kill)
@@ -392,15 +378,15 @@ class CanMotorDriver(LifecycleNode):
         if not self._publishing:
             return
         try:
+            ns = round(s.stamp * 1e9)
             if self._clock_pub is not None:
-                ns = round(s.stamp * 1e9)
                 self._clock_msg.clock.sec = ns // 1_000_000_000
                 self._clock_msg.clock.nanosec = ns % 1_000_000_000
                 self._clock_pub.publish(self._clock_msg)
             if self._active:
-                self._states.publish(s.stamp, s.position, s.velocity, s.effort)
+                self._states.publish(ns, s.position.tolist(), s.velocity.tolist(), s.effort.tolist())
                 if self._joints is not None:
-                    self._joints.publish(s.stamp, s.joint_position, s.joint_velocity, None)
+                    self._joints.publish(ns, s.joint_position.tolist(), s.joint_velocity.tolist())
         except Exception:   # the context is shutting down
             self._publishing = False
 
@@ -410,9 +396,7 @@ class CanMotorDriver(LifecycleNode):
         if out is None or not self._publishing:
             return
         try:
-            if not out.msg.name:
-                out.msg.name = list(names)
-            out.publish(stamp, position, velocity, effort)
+            out.publish(round(stamp * 1e9), position.tolist(), velocity.tolist(), effort.tolist())
         except Exception:   # the context is shutting down
             self._publishing = False
 

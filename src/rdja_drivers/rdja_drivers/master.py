@@ -102,6 +102,7 @@ from rdja_drivers.pdo import (
     mapping_entry,
     rpdo_cob_id,
     tpdo_cob_id,
+    wrap_int32,
 )
 
 __all__ = ["BusConfig", "Cia402Master", "DriveStatus", "MasterError", "MasterStatus", "Sample"]
@@ -884,7 +885,7 @@ class Cia402Master:
                     target = d.hold
                 sent, cut = limit_setpoint(s, target, d.sent, T)
                 d.sent = sent
-                d.rpdo1.pack_into(d.msg_rpdo1.data, _clamp_i32(s.to_counts(sent)))
+                d.rpdo1.pack_into(d.msg_rpdo1.data, wrap_int32(s.to_counts(sent)))
             else:
                 tau = float(values[i]) if values is not None else 0.0
                 sent, cut = limit_torque(s, tau, d.velocity, d.position)
@@ -960,7 +961,7 @@ class Cia402Master:
             if d.raw is None:
                 d.counts = raw
             else:
-                d.counts += ((raw - d.raw + 2**31) % 2**32) - 2**31
+                d.counts += wrap_int32(raw - d.raw)
             d.raw = raw
             pos = s.to_position(d.counts)
             d.velocity = (pos - d.position) / dt if dt > 0.0 else 0.0
@@ -975,7 +976,7 @@ class Cia402Master:
                 if d.jraw is None:
                     d.jcounts = jraw
                 else:
-                    d.jcounts += ((jraw - d.jraw + 2**31) % 2**32) - 2**31
+                    d.jcounts += wrap_int32(jraw - d.jraw)
                 d.jraw = jraw
                 jpos = enc.to_angle(d.jcounts)
                 d.jvelocity = (jpos - d.jposition) / dt if dt > 0.0 else 0.0
@@ -1254,6 +1255,3 @@ class Cia402Master:
             fault=self.fault, halted=self.halted, enabled=self._want_enabled, drives=drives,
             last_error=self.last_error)
 
-
-def _clamp_i32(v: int) -> int:
-    return ((v + 2**31) % 2**32) - 2**31

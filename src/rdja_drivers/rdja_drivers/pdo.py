@@ -44,6 +44,7 @@ __all__ = [
     "sdo_upload_response",
     "tpdo_cob_id",
     "unpack_mapping_entry",
+    "wrap_int32",
 ]
 
 PDO_MAX_BYTES = 8
@@ -172,6 +173,12 @@ class PdoLayout:
         if len(data) != self._struct.size:
             raise FrameError(f"PDO of {list(self.names)} has {len(data)} bytes, expected {self._struct.size}")
         return self._struct.unpack(data)
+
+
+def wrap_int32(v: int) -> int:
+    """``v`` wrapped to a signed 32-bit value, as an int32 object (0x6064, 0x607A, 0x20A0) rolls over; also
+    the signed difference of two such readings across a roll-over."""
+    return ((v + 2**31) % 2**32) - 2**31
 
 
 def rpdo_cob_id(n: int, node_id: int) -> int:

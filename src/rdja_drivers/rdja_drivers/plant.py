@@ -365,6 +365,11 @@ class ArmPlant:
         return self.z.copy(), self.zd.copy(), np.concatenate([self.T, self.tau_motor])
 
 
+def ground_truth_names(hw: HardwareSpec) -> tuple[str, ...]:
+    """The names of the ground truth of the plant ``hw`` describes, in :meth:`ground_truth` order."""
+    return RdjaPlant.ground_truth_names if hw.mechanism == "rdja" else ArmPlant.ground_truth_names
+
+
 def make_plant(hw: HardwareSpec) -> RdjaPlant | ArmPlant:
     """The plant a hardware file describes, at rest (the arm at ``sim.theta0`` with ``sim.f_cc0``)."""
     directions = [d.direction for d in hw.drives]

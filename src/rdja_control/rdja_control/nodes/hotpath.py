@@ -82,13 +82,17 @@ class HotPath:
 
     def subscribe(self, msg_type: Any, topic: str, callback: Callable[[Any], None],
                   qos_profile: QoSProfile, *, raw: bool = False) -> Subscription:
-        """A subscription of the node served by this hot path (while it is stopped: before :meth:`start`, or
-        between :meth:`stop` and :meth:`start`); ``raw``: the callback gets the serialized message (bytes)."""
-        if self._thread is not None:
-            raise RuntimeError("subscribe only while the hot path is stopped")
+        """A subscription of the node served by this hot path; ``raw``: the callback gets the serialized
+        message (bytes). A running hot path is stopped and started again around it (the wait set is built
+        once per start; messages that come meanwhile wait in their queues)."""
+        running = self._thread is not None
+        if running:
+            self.stop()
         sub = self.node.create_subscription(msg_type, topic, callback, qos_profile, callback_group=self.group,
                                             raw=raw)
         self._subs.append(sub)
+        if running:
+            self.start()
         return sub
 
     def locked(self, fn: Callable[P, R]) -> Callable[P, R]:

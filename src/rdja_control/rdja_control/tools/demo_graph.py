@@ -180,13 +180,6 @@ class DemoNode:
             time.sleep(0.005)
         return list(future.result().results)
 
-    def subscribe_samples(self, msg_type: Any, topic: str, callback: Callable[[bytes], None],
-                          profile: QoSProfile) -> None:
-        """Call ``callback`` with every message of ``topic``, serialized, from the hot path's thread."""
-        self.hot_path.stop()                # (messages that come meanwhile wait in the queues)
-        self.hot_path.subscribe(msg_type, topic, callback, profile, raw=True)
-        self.hot_path.start()
-
     def close(self) -> None:
         self.hot_path.stop()
         self._stop.set()
@@ -240,7 +233,8 @@ class TorqueSweep:
         # which may lag the joint by many samples, gets every one of them.
         self.pub = demo.node.create_publisher(WrenchStamped, RDJA.sim_external_wrench, SWEEP_QOS)
         self._clock = demo.node.get_clock()
-        demo.subscribe_samples(JointState, RDJA.actuator_states, self._on_sample, qos.CONTROL)
+        demo.hot_path.subscribe(JointState, RDJA.actuator_states, self._on_sample, qos.CONTROL, raw=True)
+        demo.hot_path.start()
 
     def start(self) -> None:
         """Begin with the next sample: the first dwell starts ``lead`` s after it."""
