@@ -118,6 +118,12 @@ class MasterError(RuntimeError):
     """The bus or a drive could not be brought to the requested state; the message says which and why."""
 
 
+def _extended(counts: int, last_raw: int | None, raw: int) -> int:
+    """Counts of an int32 position reading extended past its roll-over: ``counts`` moved by the signed
+    change from ``last_raw`` to ``raw`` (``raw`` itself for the first reading)."""
+    return raw if last_raw is None else counts + wrap_int32(raw - last_raw)
+
+
 @dataclass(frozen=True)
 class BusConfig:
     """Which python-can bus to open."""
@@ -958,10 +964,7 @@ class Cia402Master:
                 dt = float(self._sync_perf[j % ring] - self._sync_perf[prev % ring])
             d.decoded_index = j
             raw = v[d.i_position]
-            if d.raw is None:
-                d.counts = raw
-            else:
-                d.counts += wrap_int32(raw - d.raw)
+            d.counts = _extended(d.counts, d.raw, raw)
             d.raw = raw
             pos = s.to_position(d.counts)
             d.velocity = (pos - d.position) / dt if dt > 0.0 else 0.0
@@ -973,10 +976,7 @@ class Cia402Master:
             enc = d.encoder
             if enc is not None and d.i_additional is not None:
                 jraw = v[d.i_additional]
-                if d.jraw is None:
-                    d.jcounts = jraw
-                else:
-                    d.jcounts += wrap_int32(jraw - d.jraw)
+                d.jcounts = _extended(d.jcounts, d.jraw, jraw)
                 d.jraw = jraw
                 jpos = enc.to_angle(d.jcounts)
                 d.jvelocity = (jpos - d.jposition) / dt if dt > 0.0 else 0.0
