@@ -108,8 +108,10 @@ def test_torque_command_accelerates_the_joint_by_M_A_inverse(graph: Graph, probe
 
 
 def test_external_torque_on_the_output_moves_the_joint_as_eq_40_41(graph: Graph, probe: Probe) -> None:
+    # Lockstep (with no controller the SYNCs run freely): simulated time, so a stall of the host cannot
+    # leave the 20-60 ms window below without ground truth.
     truth = probe.subscribe(JointState, RDJA.sim_ground_truth)
-    start_driver(graph, probe, RDJA.sim_external_wrench)
+    start_driver(graph, probe, RDJA.sim_external_wrench, lockstep=True)
     probe.wait_for(lambda: len(truth) > 200, 20.0, "ground truth", graph)
     pub = probe.publisher(WrenchStamped, RDJA.sim_external_wrench, COMMAND_INPUT)
     tau_E = 2.0                                            # N m about the output joint
