@@ -51,6 +51,7 @@ build: install/.built
 lint: install/.built
 	@$(RUN) ruff check src tests benchmarks
 	@$(RUN) mypy
+	@$(RUN) lint-imports --no-cache
 
 unit: install/.built
 	@$(RUN) python -m pytest src/*/test
@@ -61,6 +62,7 @@ system: install/.built
 test: install/.built
 	@$(RUN) ruff check src tests benchmarks
 	@$(RUN) mypy
+	@$(RUN) lint-imports --no-cache
 	@$(RUN) python -m pytest src/*/test tests
 
 demo: install/.built

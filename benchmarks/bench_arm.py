@@ -13,9 +13,9 @@ import numpy as np
 
 from rdja_control.arm.analysis import compare_isotropy, sweep_theta2
 from rdja_control.arm.force import fsmin
-from rdja_control.arm.inverse import equilibrium_setpoints
-from rdja_control.arm.kinematics import end_effector_force
-from rdja_control.arm.torque import joint_stiffness_1m2b, joint_torque_1m2b
+from rdja_description.arm.inverse import equilibrium_setpoints
+from rdja_description.arm.kinematics import end_effector_force
+from rdja_description.arm.torque import joint_stiffness_1m2b, joint_torque_1m2b
 from rdja_description.params import load_arm
 
 

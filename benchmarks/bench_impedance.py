@@ -21,9 +21,9 @@ from rdja_control.rdja.impedance import (
     motor_torque,
     saturate_motor_torque,
 )
-from rdja_control.rdja.model import RdjaModel
 from rdja_control.rdja.prediction import StatePredictor
 from rdja_description.params import load_rdja
+from rdja_description.rdja.model import RdjaModel
 
 TARGET_TORQUE_US = 20.0
 REPEATS = 20000

@@ -222,8 +222,8 @@ class Probe:
         from rclpy.executors import SingleThreadedExecutor
         from sensor_msgs.msg import JointState
 
-        from rdja_control.nodes.hotpath import HotPath
         from rdja_msgs_py import qos
+        from rdja_msgs_py.hotpath import HotPath
         from rdja_msgs_py.names import DIAGNOSTICS
 
         self.context = Context()

@@ -21,11 +21,11 @@ import numpy as np
 from rclpy.serialization import serialize_message
 from rosbags.highlevel import AnyReader
 
-from rdja_control.validation.bagdata import encode_parameters
 from rdja_control.validation.excitation import stepped_sine
 from rdja_control.validation.identify import SecondOrder
 from rdja_control.validation.report import ValidationOptions, validate_bag
-from rdja_drivers.bag_io import BagWriter
+from rdja_msgs_py.bags.parameters import encode_parameters
+from rdja_msgs_py.bags.writing import BagWriter
 from rdja_msgs_py.conversions import joint_state, seconds_to_stamp, wrench_stamped
 from rdja_msgs_py.names import OUTPUT_FRAME, RDJA, RDJA_JOINTS
 from rdja_msgs_py.qos import COMMAND_INPUT, CONTROL

@@ -233,7 +233,7 @@ class Probe:
         from rclpy.context import Context
         from rclpy.executors import SingleThreadedExecutor
 
-        from rdja_control.nodes.hotpath import HotPath
+        from rdja_msgs_py.hotpath import HotPath
 
         self.context = Context()
         rclpy.init(context=self.context, domain_id=domain)

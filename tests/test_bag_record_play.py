@@ -23,7 +23,7 @@ from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 
 from rdja_control.validation.cdr import JOINT_STATE, deserialize
-from rdja_drivers.bag_io import BagWriter
+from rdja_msgs_py.bags.writing import BagWriter
 from rdja_msgs_py.conversions import joint_state, wrench_stamped
 from rdja_msgs_py.names import RDJA_JOINTS
 from rdja_msgs_py.qos import COMMAND_INPUT, DIAGNOSTICS

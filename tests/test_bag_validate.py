@@ -18,13 +18,13 @@ import pytest
 from builtin_interfaces.msg import Time
 from rclpy.serialization import serialize_message
 
-from rdja_control.rdja.model import RdjaModel
 from rdja_control.tools.validate_cli import main as validate_main
-from rdja_control.validation.bagdata import encode_parameters
 from rdja_control.validation.excitation import stepped_sine
 from rdja_control.validation.identify import SecondOrder
 from rdja_description.params import load_rdja
-from rdja_drivers.bag_io import BagWriter
+from rdja_description.rdja.model import RdjaModel
+from rdja_msgs_py.bags.parameters import encode_parameters
+from rdja_msgs_py.bags.writing import BagWriter
 from rdja_msgs_py.conversions import joint_state, wrench_stamped
 from rdja_msgs_py.names import OUTPUT_FRAME, RDJA, RDJA_ACTUATORS, RDJA_JOINTS
 from rdja_msgs_py.qos import COMMAND_INPUT, CONTROL

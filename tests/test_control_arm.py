@@ -21,10 +21,10 @@ from rdja_testing import Graph, Probe, Recorder
 from scipy.optimize import curve_fit
 from sensor_msgs.msg import JointState
 
-from rdja_control.arm.inverse import equilibrium_setpoints
-from rdja_control.arm.kinematics import forward_kinematics, jacobian
-from rdja_control.arm.stiffness import cartesian_stiffness
-from rdja_control.arm.torque import joint_stiffness_1m2b
+from rdja_description.arm.inverse import equilibrium_setpoints
+from rdja_description.arm.kinematics import forward_kinematics, jacobian
+from rdja_description.arm.stiffness import cartesian_stiffness
+from rdja_description.arm.torque import joint_stiffness_1m2b
 from rdja_description.params import load_arm
 from rdja_msgs_py import qos
 from rdja_msgs_py.conversions import point_stamped, stamp_to_seconds, wrench_stamped

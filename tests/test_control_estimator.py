@@ -14,8 +14,8 @@ from rdja_testing import Graph, Probe, Recorder
 from sensor_msgs.msg import JointState
 from std_srvs.srv import Trigger
 
-from rdja_control.rdja.model import RdjaModel
 from rdja_description.params import load_rdja
+from rdja_description.rdja.model import RdjaModel
 from rdja_msgs_py.conversions import joint_state, read_joint_state, seconds_to_stamp, stamp_to_seconds, wrench_stamped
 from rdja_msgs_py.names import DIAGNOSTICS, OUTPUT_FRAME, RDJA, RDJA_ACTUATORS, RDJA_JOINTS
 

@@ -20,8 +20,8 @@ from sensor_msgs.msg import JointState
 
 from rdja_control.rdja.closed_loop import ideal_overshoot
 from rdja_control.rdja.impedance import ImpedanceGains, ImpedanceLaw
-from rdja_control.rdja.model import RdjaModel
 from rdja_description.params import load_rdja
+from rdja_description.rdja.model import RdjaModel
 from rdja_msgs_py import qos
 from rdja_msgs_py.conversions import joint_state, read_joint_state, stamp_to_seconds, wrench_stamped
 from rdja_msgs_py.names import DIAGNOSTICS, OUTPUT_FRAME, RDJA, RDJA_ACTUATORS, RDJA_JOINTS

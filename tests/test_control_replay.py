@@ -22,8 +22,8 @@ from rdja_testing import domain_lease
 from sensor_msgs.msg import JointState
 
 from rdja_control.nodes.impedance_controller import ImpedanceController
-from rdja_control.rdja.model import RdjaModel
 from rdja_description.params import load_rdja
+from rdja_description.rdja.model import RdjaModel
 from rdja_msgs_py import qos
 from rdja_msgs_py.conversions import joint_state, read_joint_state, seconds_to_stamp, wrench_stamped
 from rdja_msgs_py.names import OUTPUT_FRAME, RDJA, RDJA_ACTUATORS, RDJA_JOINTS

@@ -15,10 +15,10 @@ from rdja_testing import Graph, Probe
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 
-from rdja_control.arm.inverse import motor_angles_1m2b
-from rdja_control.rdja.dynamics import discretize, state_space
-from rdja_control.rdja.model import RdjaModel
+from rdja_description.arm.inverse import motor_angles_1m2b
 from rdja_description.params import load_arm, load_rdja
+from rdja_description.rdja.dynamics import discretize, state_space
+from rdja_description.rdja.model import RdjaModel
 from rdja_drivers.canlog import log_bus_load, read_frames
 from rdja_msgs_py.conversions import (
     joint_state,

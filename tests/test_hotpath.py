@@ -1,4 +1,4 @@
-"""The nodes' hot path (rdja_control.nodes.hotpath): a lean wait loop over the 1 kHz subscriptions.
+"""The nodes' hot path (rdja_msgs_py.hotpath): a lean wait loop over the 1 kHz subscriptions.
 
 Real rclpy nodes on a domain of their own: names, namespaces and remapping apply to hot-path
 subscriptions as to any other; their callbacks run on the hot path's thread only, never at the same
@@ -19,8 +19,8 @@ from rclpy.qos import QoSProfile, ReliabilityPolicy
 from rclpy.serialization import deserialize_message
 from sensor_msgs.msg import JointState
 
-from rdja_control.nodes.hotpath import HotPath
 from rdja_msgs_py.conversions import read_joint_state_cdr, seconds_to_stamp
+from rdja_msgs_py.hotpath import HotPath
 
 # Deep enough that a burst loses nothing (the nodes' CONTROL profile keeps the newest 5 only).
 DEEP = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE)

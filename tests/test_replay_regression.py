@@ -22,7 +22,7 @@ import yaml
 from rdja_testing import Graph
 
 from rdja_control.tools.regression import Feeder, compare, controller_parameters, load_session
-from rdja_control.validation.bagdata import BagError
+from rdja_msgs_py.bags.reading import BagError
 
 SESSION = Path(__file__).parent / "data" / "impedance_regression"
 

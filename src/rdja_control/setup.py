@@ -34,6 +34,7 @@ setup(
             'rdja-design = rdja_control.tools.design_cli:main',
             'rdja-arm = rdja_control.tools.arm_cli:main',
             'rdja-validate = rdja_control.tools.validate_cli:main',
+            'rdja-bag = rdja_control.tools.bag_cli:main',
         ],
     },
 )

@@ -3,22 +3,23 @@
 <package format="3">
   <name>rdja_drivers</name>
   <version>0.1.0</version>
-  <description>The CiA 402 CAN motor driver node over python-can, the simulated drives and plant physics it can host, and bag record/play.</description>
+  <description>The CiA 402 CAN motor driver node over python-can, and the drive emulators and plant simulation it can host.</description>
   <maintainer email="maintainers@rdja-robotics.org">rdja maintainers</maintainer>
   <license>Apache-2.0</license>
 
   <exec_depend>rclpy</exec_depend>
   <exec_depend>rdja_msgs_py</exec_depend>
   <exec_depend>rdja_description</exec_depend>
-  <exec_depend>rdja_control</exec_depend>
   <exec_depend>sensor_msgs</exec_depend>
   <exec_depend>geometry_msgs</exec_depend>
   <exec_depend>diagnostic_msgs</exec_depend>
   <exec_depend>lifecycle_msgs</exec_depend>
   <exec_depend>std_srvs</exec_depend>
+  <exec_depend>rcl_interfaces</exec_depend>
   <exec_depend>rosgraph_msgs</exec_depend>
   <exec_depend>python3-numpy</exec_depend>
   <exec_depend>python3-can</exec_depend>
+  <exec_depend>python3-canopen</exec_depend>
   <exec_depend>python3-yaml</exec_depend>
 
   <test_depend>python3-pytest</test_depend>

@@ -20,13 +20,12 @@ setup(
     maintainer_email='maintainers@rdja-robotics.org',
     description=(
         'The CiA 402 CAN motor driver node over python-can, the simulated drives and plant physics '
-        'it can host, and bag record/play.'
+        'it can host.'
     ),
     license='Apache-2.0',
     entry_points={
         'console_scripts': [
             'can_motor_driver = rdja_drivers.driver_node:main',
-            'rdja-bag = rdja_drivers.bag_cli:main',
         ],
     },
 )

@@ -16,8 +16,8 @@ from rdja_control.arm.analysis import (
     paper_checks,
     sweep_theta2,
 )
-from rdja_control.arm.springs import quadratic_elongation, quadratic_stiffness
-from rdja_control.arm.stiffness import cartesian_stiffness, condition_number
+from rdja_description.arm.springs import quadratic_elongation, quadratic_stiffness
+from rdja_description.arm.stiffness import cartesian_stiffness, condition_number
 from rdja_description.params import ArmParams, load_arm
 
 Arrangement = Literal["pair", "resultant"]

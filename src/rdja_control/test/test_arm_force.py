@@ -10,8 +10,8 @@ import pytest
 from scipy.optimize import linprog
 
 from rdja_control.arm.force import actuator_torque_limits, fsmin, max_force_along, max_force_polygon, torque_map
-from rdja_control.arm.inputs import Structure
-from rdja_control.arm.kinematics import jacobian
+from rdja_description.arm.inputs import Structure
+from rdja_description.arm.kinematics import jacobian
 from rdja_description.params import ArmParams, load_arm
 
 

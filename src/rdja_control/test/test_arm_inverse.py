@@ -8,9 +8,9 @@ import numpy as np
 import pytest
 
 from rdja_control.arm.analysis import equilibrium_stiffness
-from rdja_control.arm.inverse import equilibrium_setpoints, motor_angles_1m2b, motor_angles_4m
-from rdja_control.arm.kinematics import UnreachableError, forward_kinematics
-from rdja_control.arm.torque import (
+from rdja_description.arm.inverse import equilibrium_setpoints, motor_angles_1m2b, motor_angles_4m
+from rdja_description.arm.kinematics import UnreachableError, forward_kinematics
+from rdja_description.arm.torque import (
     joint_stiffness_1m2b,
     joint_torque_1m2b,
     joint_torque_4m,

@@ -8,14 +8,14 @@ from typing import Literal
 import numpy as np
 import pytest
 
-from rdja_control.arm.kinematics import (
+from rdja_description.arm.kinematics import (
     UnreachableError,
     end_effector_force,
     forward_kinematics,
     inverse_kinematics,
     jacobian,
 )
-from rdja_description.arm import ArmModel
+from rdja_description.arm.urdf import ArmModel
 from rdja_description.params import ArmParams, load_arm, urdf_path
 
 Elbow = Literal["positive", "negative"]

@@ -11,15 +11,15 @@ import numpy as np
 import numpy.typing as npt
 import pytest
 
-from rdja_control.arm.inverse import motor_angles_1m2b, motor_angles_4m
-from rdja_control.arm.springs import (
+from rdja_description.arm.inverse import motor_angles_1m2b, motor_angles_4m
+from rdja_description.arm.springs import (
     quadratic_elongation,
     quadratic_force,
     quadratic_least_force,
     quadratic_stiffness,
     sea_force,
 )
-from rdja_control.arm.torque import (
+from rdja_description.arm.torque import (
     elongations_1m2b,
     elongations_4m,
     joint_stiffness_1m2b,

@@ -8,8 +8,8 @@ import pytest
 from rdja_control.nodes.arm_controller import rate_limited
 from rdja_control.nodes.limits import limit_command
 from rdja_control.nodes.ramp import SMOOTHSTEP_MAX_SLOPE, GainRamp, GainTargets, smoothstep
-from rdja_control.rdja.model import RdjaModel
 from rdja_description.params import load_rdja
+from rdja_description.rdja.model import RdjaModel
 
 
 @pytest.fixture(scope="module")

@@ -7,8 +7,6 @@ import math
 import numpy as np
 import pytest
 
-from rdja_control.rdja.dynamics import actuator_acceleration, discretize, state_space
-from rdja_control.rdja.model import RdjaModel
 from rdja_control.rdja.observer import (
     MomentumObserver,
     ObserverSample,
@@ -16,6 +14,8 @@ from rdja_control.rdja.observer import (
     static_spring_zero,
 )
 from rdja_description.params import load_rdja
+from rdja_description.rdja.dynamics import actuator_acceleration, discretize, state_space
+from rdja_description.rdja.model import RdjaModel
 
 H = 1e-3  # s, the SYNC period
 

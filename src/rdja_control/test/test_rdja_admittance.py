@@ -8,9 +8,9 @@ import pytest
 from rdja_control.rdja.admittance import admittances, second_order_admittance
 from rdja_control.rdja.closed_loop import continuous_closed_loop
 from rdja_control.rdja.impedance import ImpedanceGains, ImpedanceLaw
-from rdja_control.rdja.model import RdjaModel
 from rdja_control.rdja.sweep import sweep_excitation
 from rdja_description.params import load_rdja
+from rdja_description.rdja.model import RdjaModel
 
 PARAMS = load_rdja()
 MODEL = RdjaModel.from_params(PARAMS)

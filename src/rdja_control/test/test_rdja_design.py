@@ -16,9 +16,9 @@ from rdja_control.rdja.design import (
     evaluate_design,
     search_designs,
 )
-from rdja_control.rdja.model import RdjaModel
 from rdja_control.rdja.sweep import PEAK_KEYS
 from rdja_description.params import ParameterError, load_rdja
+from rdja_description.rdja.model import RdjaModel
 
 PARAMS = load_rdja()
 # a coarse grid through the paper's design (alpha = 2/3, N1 = 60, N2 = 24)

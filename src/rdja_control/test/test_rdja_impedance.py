@@ -7,7 +7,6 @@ import math
 import numpy as np
 import pytest
 
-from rdja_control.rdja.dynamics import actuator_acceleration
 from rdja_control.rdja.impedance import (
     ImpedanceGains,
     ImpedanceLaw,
@@ -16,8 +15,9 @@ from rdja_control.rdja.impedance import (
     motor_torque,
     saturate_motor_torque,
 )
-from rdja_control.rdja.model import RdjaModel
 from rdja_description.params import load_rdja
+from rdja_description.rdja.dynamics import actuator_acceleration
+from rdja_description.rdja.model import RdjaModel
 
 PARAMS = load_rdja()
 MODEL = RdjaModel.from_params(PARAMS)

@@ -6,9 +6,9 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from rdja_control.rdja.model import RdjaModel, normalized_inertia, output_inertia
 from rdja_description.bench import bench_actuator_inertia
 from rdja_description.params import ParameterError, load_rdja, urdf_path
+from rdja_description.rdja.model import RdjaModel, normalized_inertia, output_inertia
 
 PARAMS = load_rdja()
 MODEL = RdjaModel.from_params(PARAMS)

@@ -8,9 +8,9 @@ import math
 import pytest
 
 from rdja_control.rdja.design import evaluate_design
-from rdja_control.rdja.model import RdjaModel
 from rdja_control.rdja.paper_check import paper_check
 from rdja_description.params import load_rdja
+from rdja_description.rdja.model import RdjaModel
 
 PARAMS = load_rdja()
 MODEL = RdjaModel.from_params(PARAMS)

@@ -7,11 +7,11 @@ import numpy as np
 import pytest
 
 from rdja_control.rdja.closed_loop import ideal_overshoot, simulate, step_response
-from rdja_control.rdja.dynamics import actuator_acceleration
 from rdja_control.rdja.impedance import ImpedanceGains, ImpedanceLaw
-from rdja_control.rdja.model import RdjaModel
 from rdja_control.rdja.prediction import StatePredictor
 from rdja_description.params import load_rdja
+from rdja_description.rdja.dynamics import actuator_acceleration
+from rdja_description.rdja.model import RdjaModel
 
 PARAMS = load_rdja()
 MODEL = RdjaModel.from_params(PARAMS)

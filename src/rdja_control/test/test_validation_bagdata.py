@@ -11,14 +11,9 @@ from builtin_interfaces.msg import Time
 from rclpy.serialization import serialize_message
 from rosbags.rosbag2 import StoragePlugin, Writer
 
-from rdja_control.validation.bagdata import (
-    BagError,
-    ParameterChange,
-    decode_parameters,
-    encode_parameters,
-    open_bag,
-    read_series,
-)
+from rdja_control.validation.bagdata import read_series
+from rdja_msgs_py.bags.parameters import ParameterChange, decode_parameters, encode_parameters
+from rdja_msgs_py.bags.reading import BagError, open_bag
 from rdja_msgs_py.conversions import joint_state, wrench_stamped
 from rdja_msgs_py.names import RDJA_ACTUATORS, RDJA_JOINTS
 from rdja_msgs_py.typestore import MSG_TYPES, jazzy_typestore

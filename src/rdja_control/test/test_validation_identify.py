@@ -7,11 +7,11 @@ import math
 import numpy as np
 import pytest
 
-from rdja_control.rdja.model import RdjaModel
 from rdja_control.validation.excitation import stepped_sine
 from rdja_control.validation.frf import FrfError, detect_dwells, estimate_frf, sine_phasor
 from rdja_control.validation.identify import IdentificationError, Sampling, SecondOrder, fit_second_order
 from rdja_description.params import load_rdja
+from rdja_description.rdja.model import RdjaModel
 
 H = 1e-3
 # The RDJ-DA of nagai2011 at Kd_min with zeta = 0.7: M = 1.21e-2 kg m^2 (eq. 15-16), wn = 64.4 rad/s.

@@ -5,9 +5,9 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from rdja_control.rdja.model import RdjaModel
 from rdja_control.validation.limits import check_limits
 from rdja_description.params import load_rdja
+from rdja_description.rdja.model import RdjaModel
 
 
 @pytest.fixture(scope="module")

@@ -308,7 +308,7 @@ class ArmParams:
 
 def load_arm(name: str = "salvucci2013") -> ArmParams:
     """Load a two-link arm parameter set (a preset name or a YAML path) with its URDF."""
-    from rdja_description.arm import read_arm
+    from rdja_description.arm.urdf import read_arm
 
     path = config_path(name)
     r = YamlReader(read_yaml(path), str(path))

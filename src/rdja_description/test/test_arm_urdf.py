@@ -13,7 +13,7 @@ import numpy as np
 import pytest
 import yaml
 
-from rdja_description.arm import ArmModel
+from rdja_description.arm.urdf import ArmModel
 from rdja_description.params import ArmParams, ParameterError, config_path, load_arm, urdf_path
 
 POSES = [(0.0, 0.0), (0.0, math.radians(30)), (0.0, math.radians(150)), (0.7, -1.1), (-2.4, 2.9), (1.0, 1.0)]

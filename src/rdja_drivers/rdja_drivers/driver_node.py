@@ -20,7 +20,7 @@ Topics (relative names, mechanism from the hardware file; :mod:`rdja_msgs_py.nam
 * with ``simulate:=true``: subscribes ``<mech>/sim/external_wrench`` (WrenchStamped, QoS COMMAND_INPUT;
   RDJ-DA torque.z at the output joint in frame ``output``, arm force x, y at the end effector in frame
   ``base_link``) and publishes ``<mech>/sim/ground_truth`` (names and fields in
-  :mod:`rdja_drivers.plant`);
+  :mod:`rdja_drivers.sim.plant`);
 * ``/diagnostics``: bus (state, frames, measured worst-case load, send failures, bus-off,
   re-initialisations), cycle (period p50/p99/max, missed cycles, CPU), commands, safety (fault stop),
   one status per drive (CiA 402 state, statusword, last EMCY), and the simulation;
@@ -67,20 +67,11 @@ from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 from std_srvs.srv import Trigger
 
-from rdja_control.nodes.hotpath import HotPath
-from rdja_control.nodes.support import (
-    JointStateOut,
-    StartupError,
-    descriptor,
-    float_reason,
-    raise_hot_path_error,
-    refuse,
-)
 from rdja_description.params import ParameterError
 from rdja_drivers.hardware import HardwareSpec, load_hardware
 from rdja_drivers.master import BusConfig, Cia402Master, MasterError, MasterStatus, Sample
-from rdja_drivers.plant import ground_truth_names
-from rdja_drivers.sim import SimulatedHardware
+from rdja_drivers.sim.plant import ground_truth_names
+from rdja_drivers.sim.simulated_hardware import SimulatedHardware
 from rdja_msgs_py import qos
 from rdja_msgs_py.conversions import (
     MessageError,
@@ -89,7 +80,10 @@ from rdja_msgs_py.conversions import (
     read_joint_state_cdr,
     read_wrench,
 )
+from rdja_msgs_py.hotpath import HotPath
 from rdja_msgs_py.names import BASE_FRAME, CLOCK, DIAGNOSTICS, OUTPUT_FRAME, topics_for
+from rdja_msgs_py.node_support import StartupError, descriptor, float_reason, raise_hot_path_error, refuse
+from rdja_msgs_py.publishing import JointStateOut
 
 __all__ = ["NODE_NAME", "CanMotorDriver", "main"]
 

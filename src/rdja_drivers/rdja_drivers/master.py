@@ -49,8 +49,8 @@ Lockstep (``lockstep=True``): no deadlines; after publishing a sample the cycle 
 only while commands are coming (the last one younger than ``command_timeout`` of simulated time): with
 no controller it simulates as fast as it can, with one it keeps step with it, and a controller that
 stalls costs a cycle per ``lockstep_wait``, not a run of cycles without commands. Time is
-(SYNCs sent) × ``sync_period``, the clock of :class:`~rdja_drivers.sim.SimulatedHardware` in lockstep;
-stamps and the command timeout use it.
+(SYNCs sent) × ``sync_period``, the clock of
+:class:`~rdja_drivers.sim.simulated_hardware.SimulatedHardware` in lockstep; stamps and the command timeout use it.
 
 With ``can_log`` every frame on the bus (both directions) goes to python-can's ``Logger`` (format by
 extension: .asc, .blf, .log, .csv ...).

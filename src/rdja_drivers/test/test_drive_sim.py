@@ -9,9 +9,9 @@ import struct
 import pytest
 
 from rdja_drivers.cia402 import DriveState, decode_statusword
-from rdja_drivers.drive_sim import DEVICE_TYPE, NmtState, SimDrive
 from rdja_drivers.hardware import ArmSimSpec, load_hardware
 from rdja_drivers.pdo import OBJECTS, SDO_ABORT, mapping_entry
+from rdja_drivers.sim.drive import DEVICE_TYPE, NmtState, SimDrive
 
 RDJA = load_hardware("nagai2011")
 ARM = load_hardware("salvucci2013")

@@ -15,7 +15,7 @@ import yaml
 from rdja_drivers.cia402 import DriveState
 from rdja_drivers.hardware import hardware_path, load_hardware
 from rdja_drivers.master import BusConfig, Cia402Master, MasterError, Sample
-from rdja_drivers.sim import SimulatedHardware
+from rdja_drivers.sim.simulated_hardware import SimulatedHardware
 
 _channels = itertools.count()
 

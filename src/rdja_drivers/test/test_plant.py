@@ -6,11 +6,11 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from rdja_control.arm.kinematics import jacobian
-from rdja_control.arm.torque import joint_torque_1m2b, motor_loads_1m2b, spring_forces_1m2b
-from rdja_control.rdja.dynamics import actuator_acceleration
+from rdja_description.arm.kinematics import jacobian
+from rdja_description.arm.torque import joint_torque_1m2b, motor_loads_1m2b, spring_forces_1m2b
+from rdja_description.rdja.dynamics import actuator_acceleration
 from rdja_drivers.hardware import load_hardware
-from rdja_drivers.plant import MAX_SUBSTEP, ArmPlant, RdjaPlant, make_plant
+from rdja_drivers.sim.plant import MAX_SUBSTEP, ArmPlant, RdjaPlant, make_plant
 
 H = MAX_SUBSTEP
 

@@ -5,7 +5,8 @@
 * ``COMMAND_INPUT``: user set-points (``reference``, ``equilibrium``, ``sim/external_wrench``):
   transient-local, so a node that starts late still gets the last value.
 * ``SCHEDULED_INPUT``: how the simulated plant reads ``sim/external_wrench``: as ``COMMAND_INPUT``, with a
-  queue, so wrenches stamped ahead (a schedule, see ``rdja_drivers.sim``) sent in a burst all arrive; a
+  queue, so wrenches stamped ahead (a schedule, see ``rdja_drivers.sim.simulated_hardware``) sent in a
+  burst all arrive; a
   publisher of such a schedule needs a history as deep (``COMMAND_INPUT`` keeps only the newest).
 * ``DIAGNOSTICS``: as diagnostic_updater publishes.
 """

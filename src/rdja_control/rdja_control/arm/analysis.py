@@ -17,13 +17,13 @@ import numpy as np
 import numpy.typing as npt
 from scipy.optimize import brentq
 
-from rdja_control.arm import inputs
 from rdja_control.arm.force import actuator_torque_limits, fsmin
-from rdja_control.arm.inputs import Structure, vector
-from rdja_control.arm.inverse import motor_angles_1m2b, motor_angles_4m
-from rdja_control.arm.kinematics import jacobian
-from rdja_control.arm.stiffness import cartesian_stiffness, condition_number
-from rdja_control.arm.torque import (
+from rdja_description.arm import inputs
+from rdja_description.arm.inputs import Structure, vector
+from rdja_description.arm.inverse import motor_angles_1m2b, motor_angles_4m
+from rdja_description.arm.kinematics import jacobian
+from rdja_description.arm.stiffness import cartesian_stiffness, condition_number
+from rdja_description.arm.torque import (
     joint_stiffness_1m2b,
     joint_stiffness_4m,
     joint_torque_1m2b,

@@ -20,9 +20,9 @@ from __future__ import annotations
 import numpy as np
 import numpy.typing as npt
 
-from rdja_control.arm import inputs
-from rdja_control.arm.inputs import Structure, co_contraction, vector
-from rdja_control.arm.kinematics import jacobian
+from rdja_description.arm import inputs
+from rdja_description.arm.inputs import Structure, co_contraction, vector
+from rdja_description.arm.kinematics import jacobian
 from rdja_description.params import ArmParams
 
 __all__ = [

@@ -3,7 +3,7 @@
 ``arm/equilibrium`` (PointStamped, base frame, x and y in m) is turned into joint angles (inverse
 kinematics, elbow ``elbow``) and then into the motor angles alpha1, phi12, epsilon12 (rad) that make that
 pose the arm's equilibrium with both bi-articular springs at the co-contraction force ``co_contraction``
-(N, live, [5, 100] in Table I) and the SEA relaxed (:func:`rdja_control.arm.inverse.equilibrium_setpoints`).
+(N, live, [5, 100] in Table I) and the SEA relaxed (:func:`rdja_description.arm.inverse.equilibrium_setpoints`).
 Equilibrium and stiffness level are independent ([1m2b] section V): a co-contraction change moves the
 flexor and extensor motors only, the equilibrium pose stays.
 
@@ -38,21 +38,10 @@ from rclpy.parameter import Parameter
 from sensor_msgs.msg import JointState
 
 from rdja_control.arm.force import fsmin
-from rdja_control.arm.inverse import equilibrium_setpoints, motor_angles_1m2b
-from rdja_control.arm.kinematics import UnreachableError, forward_kinematics, jacobian
-from rdja_control.arm.stiffness import cartesian_stiffness, condition_number
-from rdja_control.arm.torque import joint_stiffness_1m2b
-from rdja_control.nodes.hotpath import HotPath
-from rdja_control.nodes.support import (
-    DiagnosticsPublisher,
-    JointStateOut,
-    StartupError,
-    descriptor,
-    float_reason,
-    format_vector,
-    refuse,
-    run_node,
-)
+from rdja_description.arm.inverse import equilibrium_setpoints, motor_angles_1m2b
+from rdja_description.arm.kinematics import UnreachableError, forward_kinematics, jacobian
+from rdja_description.arm.stiffness import cartesian_stiffness, condition_number
+from rdja_description.arm.torque import joint_stiffness_1m2b
 from rdja_description.params import load_arm
 from rdja_msgs_py import qos
 from rdja_msgs_py.conversions import (
@@ -62,7 +51,10 @@ from rdja_msgs_py.conversions import (
     read_joint_state_cdr,
     read_point,
 )
+from rdja_msgs_py.hotpath import HotPath
 from rdja_msgs_py.names import ARM, ARM_ACTUATORS, ARM_JOINTS, BASE_FRAME
+from rdja_msgs_py.node_support import StartupError, descriptor, float_reason, refuse, run_node
+from rdja_msgs_py.publishing import DiagnosticsPublisher, JointStateOut, format_vector
 
 __all__ = ["NODE_NAME", "ArmController", "main", "rate_limited"]
 

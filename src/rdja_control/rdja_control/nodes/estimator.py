@@ -50,29 +50,6 @@ from rclpy.parameter import Parameter
 from sensor_msgs.msg import JointState
 from std_srvs.srv import Trigger
 
-from rdja_control.arm.kinematics import end_effector_force, jacobian
-from rdja_control.arm.springs import quadratic_least_force
-from rdja_control.arm.stiffness import cartesian_stiffness, condition_number
-from rdja_control.arm.torque import (
-    elongations_1m2b,
-    joint_stiffness_1m2b,
-    joint_torque_1m2b,
-    spring_forces_1m2b,
-)
-from rdja_control.nodes.hotpath import HotPath
-from rdja_control.nodes.support import (
-    DiagnosticsPublisher,
-    JointStateOut,
-    StartupError,
-    StepTimes,
-    TorqueOut,
-    descriptor,
-    float_reason,
-    format_vector,
-    refuse,
-    run_node,
-)
-from rdja_control.rdja.model import RdjaModel
 from rdja_control.rdja.observer import (
     MomentumObserver,
     ObserverSample,
@@ -81,7 +58,17 @@ from rdja_control.rdja.observer import (
     VelocityState,
     static_spring_zero,
 )
+from rdja_description.arm.kinematics import end_effector_force, jacobian
+from rdja_description.arm.springs import quadratic_least_force
+from rdja_description.arm.stiffness import cartesian_stiffness, condition_number
+from rdja_description.arm.torque import (
+    elongations_1m2b,
+    joint_stiffness_1m2b,
+    joint_torque_1m2b,
+    spring_forces_1m2b,
+)
 from rdja_description.params import load_arm, load_rdja
+from rdja_description.rdja.model import RdjaModel
 from rdja_msgs_py import qos
 from rdja_msgs_py.conversions import (
     MessageError,
@@ -91,6 +78,7 @@ from rdja_msgs_py.conversions import (
     stamp_from_ns,
     wrench_stamped,
 )
+from rdja_msgs_py.hotpath import HotPath
 from rdja_msgs_py.names import (
     ARM,
     ARM_ACTUATORS,
@@ -101,6 +89,8 @@ from rdja_msgs_py.names import (
     RDJA_ACTUATORS,
     RDJA_JOINTS,
 )
+from rdja_msgs_py.node_support import StartupError, descriptor, float_reason, refuse, run_node
+from rdja_msgs_py.publishing import DiagnosticsPublisher, JointStateOut, StepTimes, TorqueOut, format_vector
 
 __all__ = ["NODE_NAME", "SpringDeflectionEstimator", "main"]
 

@@ -43,23 +43,12 @@ from rclpy.node import Node
 from rclpy.parameter import Parameter
 from sensor_msgs.msg import JointState
 
-from rdja_control.nodes.hotpath import HotPath
 from rdja_control.nodes.limits import limit_command
 from rdja_control.nodes.ramp import SMOOTHSTEP_MAX_SLOPE, GainRamp, GainTargets
-from rdja_control.nodes.support import (
-    DiagnosticsPublisher,
-    JointStateOut,
-    StartupError,
-    StepTimes,
-    descriptor,
-    float_reason,
-    refuse,
-    run_node,
-)
 from rdja_control.rdja.impedance import ImpedanceGains, ImpedanceLaw
-from rdja_control.rdja.model import RdjaModel
 from rdja_control.rdja.prediction import StatePredictor
 from rdja_description.params import load_rdja
+from rdja_description.rdja.model import RdjaModel
 from rdja_msgs_py import qos
 from rdja_msgs_py.conversions import (
     JointArrays,
@@ -69,7 +58,10 @@ from rdja_msgs_py.conversions import (
     read_joint_state_cdr,
     read_wrench_cdr,
 )
+from rdja_msgs_py.hotpath import HotPath
 from rdja_msgs_py.names import OUTPUT_FRAME, RDJA, RDJA_ACTUATORS, RDJA_JOINTS
+from rdja_msgs_py.node_support import StartupError, descriptor, float_reason, refuse, run_node
+from rdja_msgs_py.publishing import DiagnosticsPublisher, JointStateOut, StepTimes
 
 __all__ = ["NODE_NAME", "ZETA_MAX", "ImpedanceController", "main"]
 

@@ -19,7 +19,7 @@ import numpy as np
 import numpy.typing as npt
 
 from rdja_control.rdja.impedance import actuator_torque, motor_torque, saturate_motor_torque
-from rdja_control.rdja.model import RdjaModel
+from rdja_description.rdja.model import RdjaModel
 
 __all__ = ["LimitedCommand", "limit_command"]
 

@@ -3,7 +3,7 @@
 The controller samples the state at each SYNC (period T), computes tau_Am, and the drives apply it
 ``delay_cycles`` SYNCs later, held for one period (CiA 402 cyclic synchronous torque: one cycle transport,
 zero-order hold). The plant is advanced in sub-steps of at most ``substep`` seconds with the exact ZOH
-solution of its linear equation (:func:`~rdja_control.rdja.dynamics.discretize`), so the trajectory between
+solution of its linear equation (:func:`~rdja_description.rdja.dynamics.discretize`), so the trajectory between
 samples, and its peak, is the continuous one. Optionally the controller predicts the state ahead
 (:class:`~rdja_control.rdja.prediction.StatePredictor`) and clips the motor torques to their limits.
 """
@@ -18,7 +18,6 @@ from dataclasses import dataclass
 import numpy as np
 import numpy.typing as npt
 
-from rdja_control.rdja.dynamics import discretize, state_space
 from rdja_control.rdja.impedance import (
     ImpedanceGains,
     ImpedanceLaw,
@@ -26,8 +25,9 @@ from rdja_control.rdja.impedance import (
     motor_torque,
     saturate_motor_torque,
 )
-from rdja_control.rdja.model import RdjaModel
 from rdja_control.rdja.prediction import StatePredictor
+from rdja_description.rdja.dynamics import discretize, state_space
+from rdja_description.rdja.model import RdjaModel
 
 __all__ = [
     "LoopResponse",

@@ -26,7 +26,6 @@ import numpy.typing as npt
 
 from rdja_control.rdja.admittance import second_order_admittance
 from rdja_control.rdja.impedance import ImpedanceGains
-from rdja_control.rdja.model import RdjaModel
 from rdja_control.rdja.sweep import (
     PEAK_KEYS,
     SweepLimits,
@@ -37,6 +36,7 @@ from rdja_control.rdja.sweep import (
     sweep_peaks,
 )
 from rdja_description.params import RdjaParams, SpringPack
+from rdja_description.rdja.model import RdjaModel
 
 __all__ = [
     "DesignEvaluation",

@@ -22,7 +22,7 @@ from dataclasses import dataclass, fields
 import numpy as np
 import numpy.typing as npt
 
-from rdja_control.rdja.model import RdjaModel
+from rdja_description.rdja.model import RdjaModel
 
 __all__ = [
     "ImpedanceGains",

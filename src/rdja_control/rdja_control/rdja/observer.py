@@ -45,7 +45,7 @@ from dataclasses import dataclass, field
 import numpy as np
 import numpy.typing as npt
 
-from rdja_control.rdja.model import RdjaModel
+from rdja_description.rdja.model import RdjaModel
 
 __all__ = [
     "MomentumObserver",
@@ -180,7 +180,7 @@ class VelocityFilter:
 
     def acceleration(self, q_A2e: float, tau_Am: Vec, tau_E: float) -> Vec:
         """q_A'' = M_A⁻¹ (tau_Am + tau_Ak + Jᵀ tau_E) under the held motor torques, rad/s^2 (eq. 40-41;
-        :func:`~rdja_control.rdja.dynamics.actuator_acceleration` with M_A⁻¹ computed once)."""
+        :func:`~rdja_description.rdja.dynamics.actuator_acceleration` with M_A⁻¹ computed once)."""
         tau = np.array((float(tau_Am[0]), float(tau_Am[1]) - self.model.K_r * q_A2e)) + self.model.J * tau_E
         return np.asarray(self._M_A_inv @ tau)
 

@@ -18,8 +18,8 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-from rdja_control.rdja.model import RdjaModel
 from rdja_description.params import RdjaParams
+from rdja_description.rdja.model import RdjaModel
 
 __all__ = ["PaperRow", "paper_check"]
 

@@ -5,8 +5,8 @@ from SYNC k+1 to k+2, held constant (zero-order hold); during [k, k+1] the comma
 earlier is in flight. Applying eq. 42 to the sampled state therefore acts on a state that is on average
 1.5 cycles old, which adds phase lag: at 1 kHz and zeta = 0.7 the output step overshoot grows from 4.6 % to
 8.5 % at Kd = 50 N m/rad. Predicting the state ``lead_cycles`` periods ahead with the exact ZOH solution of
-eq. 40-41 (:func:`~rdja_control.rdja.dynamics.discretize` of
-:func:`~rdja_control.rdja.dynamics.state_space`) under the in-flight command, and applying eq. 42 to the
+eq. 40-41 (:func:`~rdja_description.rdja.dynamics.discretize` of
+:func:`~rdja_description.rdja.dynamics.state_space`) under the in-flight command, and applying eq. 42 to the
 predicted state, restores the designed response (:mod:`rdja_control.rdja.closed_loop` measures it).
 """
 
@@ -17,8 +17,8 @@ import math
 import numpy as np
 import numpy.typing as npt
 
-from rdja_control.rdja.dynamics import discretize, state_space
-from rdja_control.rdja.model import RdjaModel
+from rdja_description.rdja.dynamics import discretize, state_space
+from rdja_description.rdja.model import RdjaModel
 
 __all__ = ["StatePredictor"]
 
@@ -36,7 +36,7 @@ class StatePredictor:
     """The actuator state ``lead_cycles * period`` seconds ahead under a held command (eq. 40-41, exact ZOH).
 
     x = [q_A1, q_A2e, q_A1', q_A2'] and u = [tau_Am1, tau_Am2, tau_E] as in
-    :func:`~rdja_control.rdja.dynamics.state_space`; tau_E is taken as constant over the horizon.
+    :func:`~rdja_description.rdja.dynamics.state_space`; tau_E is taken as constant over the horizon.
     """
 
     def __init__(self, model: RdjaModel, period: float, lead_cycles: float = 1.5) -> None:

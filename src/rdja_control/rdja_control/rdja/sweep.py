@@ -27,8 +27,8 @@ import numpy.typing as npt
 
 from rdja_control.rdja.admittance import second_order_admittance
 from rdja_control.rdja.impedance import ImpedanceGains
-from rdja_control.rdja.model import RdjaModel
 from rdja_description.params import SweepSpec
+from rdja_description.rdja.model import RdjaModel
 
 __all__ = [
     "PEAK_KEYS",

@@ -14,8 +14,8 @@ from matplotlib.figure import Figure
 
 from rdja_control.arm.analysis import ArmSweep, compare_isotropy, equilibrium_stiffness
 from rdja_control.arm.force import fsmin, max_force_polygon
-from rdja_control.arm.inputs import STRUCTURES
-from rdja_control.arm.kinematics import forward_kinematics
+from rdja_description.arm.inputs import STRUCTURES
+from rdja_description.arm.kinematics import forward_kinematics
 from rdja_description.params import ArmParams
 
 __all__ = ["PAPER_POSES_DEG", "plot_condition_numbers", "plot_fsmin", "plot_max_force", "plot_stiffness",

@@ -106,8 +106,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     args = _parser().parse_args(argv)
     from rdja_control.tools.demo_graph import DemoError
     from rdja_control.tools.stack import StackError
-    from rdja_control.validation.bagdata import BagError
     from rdja_description.params import ParameterError
+    from rdja_msgs_py.bags.reading import BagError
 
     try:
         return _run(args)

@@ -39,10 +39,10 @@ from sensor_msgs.msg import JointState
 from std_srvs.srv import Trigger
 
 from rdja_control.arm.analysis import equilibrium_stiffness, paper_checks, sweep_theta2
-from rdja_control.arm.kinematics import forward_kinematics, inverse_kinematics
-from rdja_control.arm.stiffness import condition_number
 from rdja_control.tools.demo_graph import DemoError, DemoNode
 from rdja_control.tools.stack import Stack, StackError
+from rdja_description.arm.kinematics import forward_kinematics, inverse_kinematics
+from rdja_description.arm.stiffness import condition_number
 from rdja_description.params import ArmParams, load_arm
 from rdja_msgs_py import qos
 from rdja_msgs_py.conversions import MessageError, point_stamped, read_joint_state, wrench_stamped

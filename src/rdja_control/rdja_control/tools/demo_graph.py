@@ -37,11 +37,11 @@ from rclpy.parameter_client import AsyncParameterClient
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import JointState
 
-from rdja_control.nodes.hotpath import HotPath
 from rdja_control.tools.demo_sweep import SweepPlan
 from rdja_control.tools.stack import Stack, with_parent_death_signal
 from rdja_msgs_py import qos
 from rdja_msgs_py.conversions import MessageError, read_joint_state_cdr, seconds_to_stamp, wrench_stamped
+from rdja_msgs_py.hotpath import HotPath
 from rdja_msgs_py.names import DIAGNOSTICS, OUTPUT_FRAME, RDJA, RDJA_ACTUATORS
 
 __all__ = ["SWEEP_QOS", "BagRecording", "DemoError", "DemoNode", "TorqueSweep", "demo_environment", "stamp_ns"]
@@ -288,7 +288,7 @@ class BagRecording:
                  params_from: Sequence[str] = ()) -> None:
         self.output = output
         self.topics = tuple(topics)
-        cmd = [sys.executable, "-m", "rdja_drivers.bag_cli", "record", "-o", str(output), *self.topics]
+        cmd = [sys.executable, "-m", "rdja_control.tools.bag_cli", "record", "-o", str(output), *self.topics]
         for node in params_from:
             cmd += ["--params-from", node]
         self.cmd = cmd

@@ -17,8 +17,8 @@ import numpy as np
 
 from rdja_control.rdja.admittance import admittances
 from rdja_control.rdja.design import DesignEvaluation, DesignSearch
-from rdja_control.rdja.model import normalized_inertia
 from rdja_control.rdja.sweep import SweepResult
+from rdja_description.rdja.model import normalized_inertia
 
 __all__ = ["write_figures"]
 

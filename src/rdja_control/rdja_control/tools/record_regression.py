@@ -49,8 +49,8 @@ from rdja_control.tools.regression import (
     write_session_file,
 )
 from rdja_control.tools.stack import NodeSpec, Stack, StackError
-from rdja_control.validation.bagdata import BagError
 from rdja_msgs_py import qos
+from rdja_msgs_py.bags.reading import BagError
 from rdja_msgs_py.conversions import joint_state, seconds_to_stamp, wrench_stamped
 from rdja_msgs_py.names import OUTPUT_FRAME, RDJA
 

@@ -40,8 +40,9 @@ from rclpy.serialization import deserialize_message
 from sensor_msgs.msg import JointState
 
 from rdja_control.tools.demo_graph import DemoError, DemoNode, stamp_ns
-from rdja_control.validation.bagdata import BagError, custom_data, decode_parameters, open_bag, raw_messages
 from rdja_msgs_py import qos
+from rdja_msgs_py.bags.parameters import decode_parameters
+from rdja_msgs_py.bags.reading import BagError, custom_data, open_bag, raw_messages
 from rdja_msgs_py.conversions import joint_state, seconds_to_stamp
 from rdja_msgs_py.names import RDJA, RDJA_ACTUATORS
 

@@ -17,10 +17,11 @@ from contextlib import contextmanager
 from pathlib import Path
 from typing import Any
 
-from rdja_control.validation.bagdata import BagError, Progress
+from rdja_control.validation.bagdata import Progress
 from rdja_control.validation.frf import METHODS
 from rdja_control.validation.report import INPUTS, ValidationError, ValidationOptions, validate_bag
 from rdja_description.params import ParameterError
+from rdja_msgs_py.bags.reading import BagError
 
 __all__ = ["main"]
 

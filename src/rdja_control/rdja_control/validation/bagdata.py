@@ -5,34 +5,19 @@ message bytes of the topics asked for are decoded block-wise by :mod:`.cdr`; tim
 ``header.stamp`` when every message read has one, otherwise the bag's receive times, and are given in
 seconds from the earliest of them.
 
-Recorded parameters (written by ``rdja-bag record``) live in the ``custom_data`` mapping of the bag's
-``metadata.yaml`` (rosbag2 metadata version >= 6; ``ros2 bag info`` and every rosbag2 reader ignore keys
-they do not know), each value a JSON text:
-
-* ``rdja.parameters``: ``{"/impedance_controller": {"Kd": 50.0, "zeta": 0.7, ...}, ...}``: every
-  parameter of each node read at the start of the recording (fully qualified node names);
-* ``rdja.parameter_changes``: ``[[t_ns, node, name, value], ...]``: the changes the nodes announced on
-  ``/parameter_events`` while recording (receive time, ns);
-* ``rdja.recorded_by``: the tool and the topics it was asked for.
-
-Every problem with a bag (missing, truncated, unknown or wrong message types, unreadable bytes) raises
-:class:`BagError` with one sentence that names the bag and what is wrong.
+Opening bags and the recorded parameters are :mod:`rdja_msgs_py.bags`.
 """
 
 from __future__ import annotations
 
-import json
 import math
-from collections.abc import Iterator, Mapping, Sequence
-from contextlib import contextmanager
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Protocol
+from typing import Protocol
 
 import numpy as np
 import numpy.typing as npt
-from rosbags.interfaces import Connection
-from rosbags.rosbag2 import Reader
 from rosbags.typesys.store import Typestore
 
 from rdja_control.validation.cdr import (
@@ -44,38 +29,15 @@ from rdja_control.validation.cdr import (
     decode_joint_states,
     decode_wrenches,
 )
+from rdja_msgs_py.bags.parameters import RecordedParameters, decode_parameters
+from rdja_msgs_py.bags.reading import BagError, custom_data, open_bag, raw_messages
 
-__all__ = [
-    "CHANGES_KEY",
-    "PARAMETERS_KEY",
-    "RECORDER_KEY",
-    "BagError",
-    "BagSeries",
-    "JointSeries",
-    "ParameterChange",
-    "Progress",
-    "RecordedParameters",
-    "WrenchSeries",
-    "custom_data",
-    "decode_parameters",
-    "encode_parameters",
-    "open_bag",
-    "raw_messages",
-    "read_series",
-]
+__all__ = ["BagSeries", "JointSeries", "Progress", "WrenchSeries", "read_series"]
 
 Vec = npt.NDArray[np.float64]
 
-PARAMETERS_KEY = "rdja.parameters"
-CHANGES_KEY = "rdja.parameter_changes"
-RECORDER_KEY = "rdja.recorded_by"
-
 #: Messages of one topic decoded together (bounds the memory held as bytes).
 BLOCK = 65536
-
-
-class BagError(Exception):
-    """A bag that cannot be read as asked; the message is one sentence for the user."""
 
 
 class Progress(Protocol):
@@ -89,108 +51,7 @@ class Progress(Protocol):
 # ------------------------------------------------------------------------------------------ parameters
 
 
-@dataclass(frozen=True)
-class ParameterChange:
-    """A parameter a node changed while the bag was recorded."""
-
-    t_ns: int      # receive time of the parameter event, ns
-    node: str      # fully qualified node name
-    name: str
-    value: Any
-
-
-@dataclass(frozen=True)
-class RecordedParameters:
-    """Parameters of the nodes read when the recording started, and their changes during it."""
-
-    nodes: dict[str, dict[str, Any]] = field(default_factory=dict)
-    changes: tuple[ParameterChange, ...] = ()
-
-    def find(self, name: str, node: str | None = None) -> tuple[str, Any] | None:
-        """(node, value) of a parameter: of ``node`` (its fully qualified or base name) if given, else of
-        the first recorded node that has it; None if none has."""
-        for fqn in sorted(self.nodes):
-            if node is not None and node not in (fqn, fqn.rsplit("/", 1)[-1]):
-                continue
-            if name in self.nodes[fqn]:
-                return fqn, self.nodes[fqn][name]
-        return None
-
-    def changed(self, node: str, name: str) -> list[ParameterChange]:
-        """The recorded changes of one parameter of one node (fully qualified)."""
-        return [c for c in self.changes if c.node == node and c.name == name]
-
-
-def encode_parameters(nodes: Mapping[str, Mapping[str, Any]], changes: Sequence[ParameterChange] = (),
-                      recorded_by: str | None = None) -> dict[str, str]:
-    """The ``custom_data`` entries of recorded parameters (see the module docstring)."""
-    out = {PARAMETERS_KEY: json.dumps({str(k): dict(v) for k, v in nodes.items()}, sort_keys=True),
-           CHANGES_KEY: json.dumps([[c.t_ns, c.node, c.name, c.value] for c in changes])}
-    if recorded_by is not None:
-        out[RECORDER_KEY] = recorded_by
-    return out
-
-
-def decode_parameters(custom: Mapping[str, str] | None, source: str = "bag") -> RecordedParameters:
-    """The parameters in a bag's ``custom_data`` (empty when it records none)."""
-    if not custom or PARAMETERS_KEY not in custom:
-        return RecordedParameters()
-    try:
-        nodes = json.loads(custom[PARAMETERS_KEY])
-        raw_changes = json.loads(custom.get(CHANGES_KEY, "[]"))
-        if not isinstance(nodes, dict) or not all(isinstance(v, dict) for v in nodes.values()):
-            raise ValueError("expected a mapping of node names to parameter mappings")
-        changes = tuple(ParameterChange(int(t), str(n), str(k), v) for t, n, k, v in raw_changes)
-    except (ValueError, TypeError) as exc:
-        raise BagError(f"{source}: the recorded parameters in metadata.yaml are malformed: {exc}") from None
-    return RecordedParameters(nodes={str(k): dict(v) for k, v in nodes.items()}, changes=changes)
-
-
 # --------------------------------------------------------------------------------------------- reading
-
-
-def _describe(exc: BaseException) -> str:
-    text = str(exc).strip().rstrip(".")
-    return text or type(exc).__name__
-
-
-@contextmanager
-def open_bag(path: str | Path) -> Iterator[Reader]:
-    """An open rosbags Reader of a bag directory or a bare ``.mcap``/``.db3`` file."""
-    p = Path(path)
-    if not p.exists():
-        raise BagError(f"{p}: no such bag")
-    if p.is_dir() and not (p / "metadata.yaml").is_file():
-        raise BagError(f"{p}: not a rosbag2 bag (no metadata.yaml)")
-    try:
-        reader = Reader(p)
-        reader.open()
-    except Exception as exc:  # rosbags raises ReaderError, OSError, KeyError ... on bad bags
-        raise BagError(f"{p}: cannot open the bag: {_describe(exc)}") from None
-    try:
-        yield reader
-    finally:
-        reader.close()
-
-
-def raw_messages(reader: Reader, connections: Sequence[Connection], source: str,
-                 start: int | None = None, stop: int | None = None) -> Iterator[tuple[Connection, int, bytes]]:
-    """(connection, receive time ns, CDR bytes) in time order, read errors as :class:`BagError`."""
-    if not connections:
-        return
-    try:
-        yield from reader.messages(connections, start=start, stop=stop)
-    except BagError:
-        raise
-    except Exception as exc:  # truncated or corrupt storage
-        raise BagError(f"{source}: the bag is damaged: {_describe(exc)}") from None
-
-
-def custom_data(reader: Reader) -> dict[str, str]:
-    """The ``custom_data`` of an open bag's metadata (empty for a bare storage file)."""
-    metadata = getattr(reader.storage, "metadata", None)
-    custom = getattr(metadata, "custom", None)
-    return dict(custom) if isinstance(custom, Mapping) else {}
 
 
 @dataclass(frozen=True)

@@ -29,7 +29,7 @@ import numpy.typing as npt
 from scipy import signal
 
 from rdja_control.rdja.admittance import second_order_admittance
-from rdja_control.rdja.dynamics import discretize
+from rdja_description.rdja.dynamics import discretize
 
 __all__ = ["IdentificationError", "Sampling", "SecondOrder", "SecondOrderFit", "fit_second_order"]
 

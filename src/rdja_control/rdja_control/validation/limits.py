@@ -20,8 +20,8 @@ from dataclasses import dataclass
 import numpy as np
 import numpy.typing as npt
 
-from rdja_control.rdja.model import RdjaModel
 from rdja_control.rdja.sweep import PEAK_KEYS, SweepLimits
+from rdja_description.rdja.model import RdjaModel
 
 __all__ = ["UNITS", "LimitCheck", "check_limits"]
 

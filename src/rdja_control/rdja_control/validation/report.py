@@ -28,8 +28,7 @@ from typing import Any
 import numpy as np
 import numpy.typing as npt
 
-from rdja_control.rdja.model import RdjaModel
-from rdja_control.validation.bagdata import BagSeries, JointSeries, Progress, WrenchSeries, open_bag, read_series
+from rdja_control.validation.bagdata import BagSeries, JointSeries, Progress, WrenchSeries, read_series
 from rdja_control.validation.frf import METHODS, Frf, FrfError, estimate_frf
 from rdja_control.validation.identify import (
     IdentificationError,
@@ -40,6 +39,8 @@ from rdja_control.validation.identify import (
 )
 from rdja_control.validation.limits import LimitCheck, check_limits
 from rdja_description.params import ParameterError, load_rdja
+from rdja_description.rdja.model import RdjaModel
+from rdja_msgs_py.bags.reading import open_bag
 from rdja_msgs_py.names import OUTPUT_FRAME, RDJA, RDJA_ACTUATORS, RDJA_JOINTS
 from rdja_msgs_py.typestore import jazzy_typestore
 

@@ -14,11 +14,13 @@ from rosbags.interfaces import MessageDefinitionFormat, QosHistory
 from rosbags.rosbag2 import Reader, StoragePlugin, Writer
 from sensor_msgs.msg import JointState
 
-from rdja_control.validation.bagdata import BagError, encode_parameters
+from rdja_control.tools.bag_cli import main
+from rdja_control.tools.bag_play import PlayOptions, parse_remap, plan_play
 from rdja_control.validation.cdr import JOINT_STATE, deserialize
-from rdja_drivers.bag_cli import main
-from rdja_drivers.bag_io import BagWriter, qos_from_rclpy, qos_to_rclpy, summarize
-from rdja_drivers.bag_play import PlayOptions, parse_remap, plan_play
+from rdja_msgs_py.bags.parameters import encode_parameters
+from rdja_msgs_py.bags.reading import BagError
+from rdja_msgs_py.bags.summary import summarize
+from rdja_msgs_py.bags.writing import BagWriter, qos_from_rclpy, qos_to_rclpy
 from rdja_msgs_py.conversions import joint_state, wrench_stamped
 from rdja_msgs_py.names import RDJA_ACTUATORS, RDJA_JOINTS
 from rdja_msgs_py.qos import COMMAND_INPUT, CONTROL

@@ -3,7 +3,7 @@
 At the equilibrium theta the joint torque is zero with each antagonistic spring at the co-contraction
 force f_cc and the SEA relaxed (f_alpha = 0). The elongations are then fixed, dl = (0, dl_cc, dl_cc) for
 1m2b and dl = dl_cc for every 4m spring, with dl_cc the rising-branch elongation at f_cc; the motors
-follow from dl = r_m m + D theta (:mod:`rdja_control.arm.torque`): m = (dl − D theta) / r_m.
+follow from dl = r_m m + D theta (:mod:`rdja_description.arm.torque`): m = (dl − D theta) / r_m.
 
 Equilibrium and stiffness level are set independently: theta moves the motors together, f_cc pulls
 both springs of each pair equally and leaves the equilibrium where it is ([1m2b] section V).
@@ -16,10 +16,10 @@ from typing import Literal
 import numpy as np
 import numpy.typing as npt
 
-from rdja_control.arm.inputs import co_contraction, vector
-from rdja_control.arm.kinematics import DEFAULT_SINGULARITY_MARGIN, inverse_kinematics
-from rdja_control.arm.springs import quadratic_elongation
-from rdja_control.arm.torque import spring_jacobian_1m2b, spring_jacobian_4m
+from rdja_description.arm.inputs import co_contraction, vector
+from rdja_description.arm.kinematics import DEFAULT_SINGULARITY_MARGIN, inverse_kinematics
+from rdja_description.arm.springs import quadratic_elongation
+from rdja_description.arm.torque import spring_jacobian_1m2b, spring_jacobian_4m
 from rdja_description.params import ArmParams
 
 __all__ = ["equilibrium_setpoints", "motor_angles_1m2b", "motor_angles_4m"]
@@ -58,7 +58,7 @@ def equilibrium_setpoints(p: ArmParams, xy: npt.ArrayLike, f_cc: float,
                           margin: float = DEFAULT_SINGULARITY_MARGIN) -> tuple[Vec, Vec]:
     """(theta (2,), motors (3,)) of the 1m2b arm: equilibrium at the end-effector point xy (m), f_cc (N).
 
-    Raises :class:`~rdja_control.arm.kinematics.UnreachableError` for an unreachable or near-singular
+    Raises :class:`~rdja_description.arm.kinematics.UnreachableError` for an unreachable or near-singular
     target and ValueError for f_cc outside [f_cc_min, f_cc_max]; nothing is computed then.
     """
     co_contraction(p, f_cc)

@@ -8,8 +8,8 @@ actuator it drives.
 
 * :class:`RdjaPlant`: eq. 40-41 (M_A, J, the springs K_r about pulley A2, the external torque tau_E at the
   output through Jᵀ), stepped exactly over each 0.1 ms by the zero-order-hold discretisation of
-  :func:`rdja_control.rdja.dynamics.state_space` (the same equations as
-  :func:`~rdja_control.rdja.dynamics.actuator_acceleration`, which a test checks it against; exact for
+  :func:`rdja_description.rdja.dynamics.state_space` (the same equations as
+  :func:`~rdja_description.rdja.dynamics.actuator_acceleration`, which a test checks it against; exact for
   inputs held over the step and a few µs per step), with motor torques saturated at tau_m_max (eq. 46)
   and the hard stop at the spring stroke (eq. 44) as inputs held over the step: beyond
   |q_A2| = stroke a stiff, lightly damped contact (``sim.stop_stiffness``, ``sim.stop_damping`` of the
@@ -39,18 +39,18 @@ from typing import Protocol
 import numpy as np
 import numpy.typing as npt
 
-from rdja_control.arm.inverse import motor_angles_1m2b
-from rdja_control.arm.kinematics import jacobian
-from rdja_control.arm.torque import (
+from rdja_description.arm.inverse import motor_angles_1m2b
+from rdja_description.arm.kinematics import jacobian
+from rdja_description.arm.torque import (
     joint_torque_1m2b,
     spring_forces_1m2b,
     spring_jacobian_1m2b,
     spring_rates_1m2b,
 )
-from rdja_control.rdja.dynamics import discretize, state_space
-from rdja_control.rdja.model import RdjaModel
-from rdja_description.arm import ArmModel
+from rdja_description.arm.urdf import ArmModel
 from rdja_description.params import ArmParams, RdjaParams
+from rdja_description.rdja.dynamics import discretize, state_space
+from rdja_description.rdja.model import RdjaModel
 from rdja_drivers.hardware import ArmSimSpec, HardwareSpec, RdjaSimSpec
 from rdja_msgs_py.names import ARM_ACTUATORS, ARM_JOINTS, RDJA_ACTUATORS
 
@@ -221,9 +221,9 @@ class ArmPlant:
     State z = (theta1, theta2, alpha1, phi12, epsilon12) with velocities z'. The springs act on z through
     their elongations dl = Dz z (Dz = [D | r_m I], eq. 13-15) as the generalised forces -Dzᵀ f: the joint
     torques T = -Dᵀ f of eq. 19 and the reactions -r_m f on the motors. The forces f come from
-    :func:`~rdja_control.arm.torque.spring_forces_1m2b` at an anchor state every ``ANCHOR_STEPS`` steps
+    :func:`~rdja_description.arm.torque.spring_forces_1m2b` at an anchor state every ``ANCHOR_STEPS`` steps
     (0.5 ms) and from its second-order expansion in between, f = f0 + k0 d + c d² with d = dl - dl0,
-    k0 = :func:`~rdja_control.arm.torque.spring_rates_1m2b` at the anchor and c half the derivative of
+    k0 = :func:`~rdja_description.arm.torque.spring_rates_1m2b` at the anchor and c half the derivative of
     the rates (taken once from the rates themselves). The springs of eq. 16-18 are at most quadratic, so
     the expansion is exact (a unit test compares it with the full model at every step); it only keeps
     the 0.1 ms steps affordable in real time.

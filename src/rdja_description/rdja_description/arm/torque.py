@@ -8,7 +8,7 @@ on joint 2). Springs in the same order: (alpha, phi12, epsilon12).
 joint, springs in the same order.
 
 Every spring elongation is affine, dl = r_m m + D theta, with D = d(dl)/d(theta) the spring Jacobian
-(−Jt of eq. 11, 26). From it, with forces f and rates k = df/d(dl) of :mod:`rdja_control.arm.springs`:
+(−Jt of eq. 11, 26). From it, with forces f and rates k = df/d(dl) of :mod:`rdja_description.arm.springs`:
 
 * joint torque T = −Dᵀ f, N m (the torque the springs apply to the joints; eq. 9 corrected, eq. 19),
 * joint stiffness Kj = −∂T/∂theta = Dᵀ diag(k) D, N m/rad (eq. 10; eq. 22-27 corrected: the entries of
@@ -26,8 +26,8 @@ from __future__ import annotations
 import numpy as np
 import numpy.typing as npt
 
-from rdja_control.arm.inputs import vector
-from rdja_control.arm.springs import quadratic_force, quadratic_stiffness, sea_force, sea_stiffness
+from rdja_description.arm.inputs import vector
+from rdja_description.arm.springs import quadratic_force, quadratic_stiffness, sea_force, sea_stiffness
 from rdja_description.params import ArmParams
 
 __all__ = [

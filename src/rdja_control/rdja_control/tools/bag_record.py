@@ -40,8 +40,9 @@ from rclpy.parameter_client import AsyncParameterClient
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy, qos_profile_parameter_events
 from rclpy.signals import SignalHandlerOptions
 
-from rdja_control.validation.bagdata import BagError, ParameterChange, encode_parameters
-from rdja_drivers.bag_io import BagWriter, message_class
+from rdja_msgs_py.bags.parameters import ParameterChange, encode_parameters
+from rdja_msgs_py.bags.reading import BagError
+from rdja_msgs_py.bags.writing import BagWriter, message_class
 from rdja_msgs_py.conversions import diagnostic_array, diagnostic_status
 from rdja_msgs_py.names import DIAGNOSTICS, RDJA
 from rdja_msgs_py.qos import DIAGNOSTICS as DIAGNOSTICS_QOS

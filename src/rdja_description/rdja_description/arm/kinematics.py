@@ -12,7 +12,7 @@ from typing import Literal
 import numpy as np
 import numpy.typing as npt
 
-from rdja_control.arm.inputs import finite, vector
+from rdja_description.arm.inputs import finite, vector
 from rdja_description.params import ArmParams
 
 __all__ = [

@@ -5,7 +5,7 @@ in write order), so a replay is deterministic. Message k is published ``(t_k - t
 seconds after the replay started, where ``t_start`` is the bag's first time plus ``--start-offset``;
 with ``--loop`` the replay starts over when it ends. The raw CDR bytes are published unchanged
 (rclpy's ``publish`` of bytes), with the QoS the recording's publishers offered
-(:func:`rdja_drivers.bag_io.qos_to_rclpy`). ``--clock HZ`` also publishes the bag time on ``/clock``
+(:func:`rdja_msgs_py.bags.writing.qos_to_rclpy`). ``--clock HZ`` also publishes the bag time on ``/clock``
 (rosgraph_msgs/Clock, best effort like rclcpp's ClockQoS), so nodes with ``use_sim_time`` follow the
 replay; it runs at ``rate`` times bag speed like the messages.
 
@@ -35,8 +35,8 @@ from rclpy.validate_full_topic_name import validate_full_topic_name
 from rosbags.interfaces import Connection, ConnectionExtRosbag2
 from rosgraph_msgs.msg import Clock
 
-from rdja_control.validation.bagdata import BagError, open_bag, raw_messages
-from rdja_drivers.bag_io import message_class, qos_to_rclpy
+from rdja_msgs_py.bags.reading import BagError, open_bag, raw_messages
+from rdja_msgs_py.bags.writing import message_class, qos_to_rclpy
 from rdja_msgs_py.conversions import diagnostic_array, diagnostic_status
 from rdja_msgs_py.names import CLOCK, DIAGNOSTICS
 from rdja_msgs_py.qos import DIAGNOSTICS as DIAGNOSTICS_QOS

@@ -12,7 +12,7 @@ import numpy as np
 import numpy.typing as npt
 from scipy.linalg import expm
 
-from rdja_control.rdja.model import RdjaModel
+from rdja_description.rdja.model import RdjaModel
 
 __all__ = ["actuator_acceleration", "discretize", "state_space"]
 

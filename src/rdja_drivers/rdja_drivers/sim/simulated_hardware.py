@@ -2,7 +2,7 @@
 
 :class:`SimulatedHardware` opens its own ``virtual`` Bus on the master's channel (python-can's virtual
 buses connect within one process, so it runs in the driver's process) and serves it from a thread of its
-own: every frame the master sends is answered by the :class:`~rdja_drivers.drive_sim.SimDrive` it is
+own: every frame the master sends is answered by the :class:`~rdja_drivers.sim.drive.SimDrive` it is
 addressed to, exactly as drives on a wire would.
 
 Time. In wall-clock mode (the default) the plant follows the frames' timestamps: before a frame is
@@ -25,7 +25,7 @@ antagonistic springs are pre-tensioned and would otherwise unwind a free motor).
 
 Ground truth is handed to ``on_ground_truth(stamp, names, position, velocity, effort)`` after every
 SYNC (and every 2 ms while there is none), from the simulation thread; the names and fields are those
-of :mod:`rdja_drivers.plant`. What a SYNC sets off besides the TPDOs (the drives' timers, the ground
+of :mod:`rdja_drivers.sim.plant`. What a SYNC sets off besides the TPDOs (the drives' timers, the ground
 truth) waits until the bus has been quiet for ``AFTER_SYNC`` s or the next frame comes, whichever is
 first, with the plant still at the SYNC: the master's cycle, which shares the GIL, takes the TPDOs first.
 """
@@ -43,11 +43,11 @@ import can
 import numpy as np
 import numpy.typing as npt
 
-from rdja_drivers.drive_sim import SimDrive
 from rdja_drivers.frame import Frame
 from rdja_drivers.hardware import ArmSimSpec, HardwareSpec
 from rdja_drivers.pdo import SYNC_COB_ID
-from rdja_drivers.plant import MAX_SUBSTEP, ArmPlant, RdjaPlant, make_plant
+from rdja_drivers.sim.drive import SimDrive
+from rdja_drivers.sim.plant import MAX_SUBSTEP, ArmPlant, RdjaPlant, make_plant
 
 __all__ = ["GroundTruthCallback", "SimulatedHardware"]
 

@@ -17,7 +17,7 @@ import sys
 from collections.abc import Sequence
 from pathlib import Path
 
-from rdja_control.validation.bagdata import BagError
+from rdja_msgs_py.bags.reading import BagError
 
 __all__ = ["main"]
 
@@ -31,8 +31,8 @@ def _split_ros_args(argv: Sequence[str]) -> tuple[list[str], list[str]]:
 
 
 def _parser() -> argparse.ArgumentParser:
-    from rdja_drivers.bag_play import DEFAULT_CLOCK_HZ
-    from rdja_drivers.bag_record import DEFAULT_PARAMS_FROM, DEFAULT_TOPICS
+    from rdja_control.tools.bag_play import DEFAULT_CLOCK_HZ
+    from rdja_control.tools.bag_record import DEFAULT_PARAMS_FROM, DEFAULT_TOPICS
 
     parser = argparse.ArgumentParser(
         prog="rdja-bag", description="Record, play and inspect rosbag2 bags (MCAP) of rdja topics.")
@@ -84,7 +84,7 @@ def _parser() -> argparse.ArgumentParser:
 
 
 def _record(args: argparse.Namespace, ros_args: list[str]) -> int:
-    from rdja_drivers.bag_record import DEFAULT_PARAMS_FROM, DEFAULT_TOPICS, RecordOptions, default_output, record
+    from rdja_control.tools.bag_record import DEFAULT_PARAMS_FROM, DEFAULT_TOPICS, RecordOptions, default_output, record
 
     if args.all and args.topics:
         raise BagError("give topics or --all, not both")
@@ -103,7 +103,7 @@ def _record(args: argparse.Namespace, ros_args: list[str]) -> int:
 
 
 def _play(args: argparse.Namespace, ros_args: list[str]) -> int:
-    from rdja_drivers.bag_play import PlayOptions, parse_remap, play
+    from rdja_control.tools.bag_play import PlayOptions, parse_remap, play
 
     remaps = dict(parse_remap(r) for r in args.remap)
     options = PlayOptions(rate=args.rate, topics=tuple(args.topics), remaps=remaps, loop=args.loop,
@@ -113,7 +113,7 @@ def _play(args: argparse.Namespace, ros_args: list[str]) -> int:
 
 
 def _info(args: argparse.Namespace) -> int:
-    from rdja_drivers.bag_io import summarize
+    from rdja_msgs_py.bags.summary import summarize
 
     summary = summarize(args.bag)
     print(json.dumps(summary.to_dict(), indent=2) if args.json else summary.text())
