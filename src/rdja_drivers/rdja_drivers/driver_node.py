@@ -82,7 +82,15 @@ from rdja_msgs_py.conversions import (
 )
 from rdja_msgs_py.hotpath import HotPath
 from rdja_msgs_py.names import BASE_FRAME, CLOCK, DIAGNOSTICS, OUTPUT_FRAME, topics_for
-from rdja_msgs_py.node_support import StartupError, descriptor, float_reason, raise_hot_path_error, refuse
+from rdja_msgs_py.node_support import (
+    StartupError,
+    check_node_parameters,
+    descriptor,
+    float_reason,
+    init_or_reason,
+    raise_hot_path_error,
+    refuse,
+)
 from rdja_msgs_py.publishing import JointStateOut
 
 __all__ = ["NODE_NAME", "CanMotorDriver", "main"]
@@ -625,9 +633,13 @@ class CanMotorDriver(LifecycleNode):
 def main(args: list[str] | None = None) -> int:
     """Entry point of ``ros2 run rdja_drivers can_motor_driver``."""
     sys.setswitchinterval(2e-4)       # let the cycle thread in within 0.2 ms of its deadline
-    rclpy.init(args=args)
+    why = init_or_reason(args)
+    if why:
+        print(f"[{NODE_NAME}] cannot start: {why}", file=sys.stderr, flush=True)
+        return 2
     try:
         node = CanMotorDriver()
+        check_node_parameters(node, args)
     except (StartupError, ParameterError, InvalidParameterValueException, InvalidParameterTypeException,
             ValueError) as exc:
         print(f"[{NODE_NAME}] cannot start: {exc}", file=sys.stderr, flush=True)

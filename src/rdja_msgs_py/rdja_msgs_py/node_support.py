@@ -2,7 +2,9 @@
 
 A node that cannot start (a parameter out of range, a parameter set that does not load, ``alpha`` that
 does not match the hardware) raises :class:`StartupError` (or a ``ValueError``); :func:`run_node` prints
-its message on stderr and exits with status 2, so ``ros2 run`` and ``rdja-stack`` show why.
+its message on stderr and exits with status 2, so ``ros2 run`` and ``rdja-stack`` show why. So does a
+parameter name the node does not have (``Kdd: 100``) and a ``--params-file`` that is not valid YAML
+(:mod:`rdja_msgs_py.parameter_names`): one line, no traceback.
 """
 
 from __future__ import annotations
@@ -20,8 +22,10 @@ from rclpy.node import Node
 from rclpy.parameter import Parameter
 
 from rdja_msgs_py.hotpath import HotPath
+from rdja_msgs_py.parameter_names import check_parameter_names, params_file_error, params_files
 
-__all__ = ["StartupError", "descriptor", "float_reason", "raise_hot_path_error", "refuse", "run_node", "values_of"]
+__all__ = ["StartupError", "check_node_parameters", "descriptor", "float_reason", "init_or_reason",
+           "raise_hot_path_error", "refuse", "run_node", "values_of"]
 
 
 class StartupError(RuntimeError):
@@ -64,11 +68,38 @@ def values_of(params: Sequence[Parameter]) -> dict[str, Any]:
     return {p.name: p.value for p in params}
 
 
+def init_or_reason(args: Sequence[str] | None) -> str | None:
+    """``rclpy.init(args)``, or why it cannot start (a parameter file that does not read as YAML, an rcl error)."""
+    argv = list(args) if args is not None else sys.argv
+    for path in params_files(argv):
+        why = params_file_error(path)
+        if why:
+            return why
+    try:
+        rclpy.init(args=list(args) if args is not None else None)
+    except RuntimeError as exc:   # rclpy's RCLError
+        return str(exc).splitlines()[0] if str(exc) else type(exc).__name__
+    return None
+
+
+def check_node_parameters(node: Node, args: Sequence[str] | None) -> None:
+    """Raise :class:`StartupError` if ``node`` was given a parameter it does not declare."""
+    check_parameter_names(node, list(args) if args is not None else sys.argv, StartupError)
+
+
 def run_node(factory: Callable[[], Node], name: str, args: Sequence[str] | None = None) -> int:
     """``main()`` of a node: init, build, spin until SIGINT or shutdown, clean up; the exit status."""
-    rclpy.init(args=list(args) if args is not None else None)
+    why = init_or_reason(args)
+    if why:
+        print(f"[{name}] cannot start: {why}", file=sys.stderr, flush=True)
+        return 2
     try:
         node = factory()
+        try:
+            check_node_parameters(node, args)
+        except StartupError:
+            node.destroy_node()
+            raise
     except InvalidParameterTypeException as exc:
         print(f"[{name}] cannot start: {exc} (write floating-point values with a decimal point, "
               "e.g. Kd:=200.0)", file=sys.stderr, flush=True)
