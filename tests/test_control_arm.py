@@ -189,6 +189,13 @@ def test_equilibrium_and_stiffness_are_set_independently(graph: Graph, probe: Pr
     def refused() -> bool:
         return any(s.name.startswith(CONTROLLER) and "refused" in s.message for m in diag.messages for s in m.status)
     probe.wait_for(refused, 5.0, "the unreachable target refused in the diagnostics", graph)
+    # Within the README's theta2 margin (1 deg) of the stretched-out singularity: theta2 = 0.36 deg.
+    target.publish(point_stamped(probe.now(), BASE_FRAME, (1.99999, 0.0, 0.0)))
+
+    def near_singular_refused() -> bool:
+        return any(s.name.startswith(CONTROLLER) and "refused" in s.message and "singularity margin 1 deg" in s.message
+                   for m in diag.messages for s in m.status)
+    probe.wait_for(near_singular_refused, 5.0, "the near-singular target refused in the diagnostics", graph)
     x_kept = end_effector(truth, 0.3)
     assert np.linalg.norm(x_kept - START) < 2e-3, f"the refused target moved the arm to {x_kept}"
 

@@ -105,3 +105,19 @@ def test_bad_poses_are_refused(p: ArmParams) -> None:
         equilibrium_setpoints(p, (2.5, 0.0), 10.0)
     with pytest.raises(ValueError, match="xy"):
         equilibrium_setpoints(p, (math.nan, 0.0), 10.0)
+
+
+def test_the_controllers_singularity_margin_refuses_theta2_below_1_deg() -> None:
+    """The README's theta2 in [1, 179] deg: (1.99999, 0) m is theta2 = 0.36 deg (refused), (1.9999, 0) m
+    1.15 deg (accepted) for L1 = L2 = 1 m; the refusal names the angle and the margin."""
+    from rdja_control.nodes.arm_controller import SINGULARITY_MARGIN
+
+    p = load_arm("salvucci2013")
+    assert (p.L1, p.L2) == (1.0, 1.0)
+    with pytest.raises(UnreachableError, match=r"0\.3624 deg.*margin 1 deg"):
+        equilibrium_setpoints(p, (1.99999, 0.0), 5.0, margin=SINGULARITY_MARGIN)
+    theta, _ = equilibrium_setpoints(p, (1.9999, 0.0), 5.0, margin=SINGULARITY_MARGIN)
+    assert math.degrees(theta[1]) == pytest.approx(2 * math.degrees(math.acos(1.9999 / 2)), rel=1e-9)
+    assert 1.0 < math.degrees(theta[1]) < 1.2
+    with pytest.raises(UnreachableError, match="of 180 deg"):     # folded back: the other singularity
+        equilibrium_setpoints(p, (0.01, 0.0), 5.0, margin=SINGULARITY_MARGIN)

@@ -14,7 +14,10 @@ more than ``max_motor_speed`` rad/s of message time: the three motors move toget
 between the old and the new motor angles, which at a fixed co-contraction passes through equilibria only.
 Samples that are not later than the last one are dropped (counted in the diagnostics).
 
-An unreachable or near-singular target is refused with a warning and the last valid one is kept. Until
+An unreachable or near-singular target is refused with a warning (and a WARN on /diagnostics) and the last
+valid one is kept: near-singular is |theta2| within ``singularity_margin`` (default 1 deg, the README's
+theta2 in [1, 179] deg) of 0 or 180 deg, where the Cartesian stiffness and the end-effector force are
+undefined or ill-conditioned. Until
 the first equilibrium arrives the controller holds the pose measured on ``arm/joint_states`` when it
 started (and sends nothing before it has one); the set-points start from the motor angles measured on
 ``arm/actuator_states``, so the first one does not jump.
@@ -56,9 +59,11 @@ from rdja_msgs_py.names import ARM, ARM_ACTUATORS, ARM_JOINTS, BASE_FRAME
 from rdja_msgs_py.node_support import StartupError, descriptor, float_reason, refuse, run_node
 from rdja_msgs_py.publishing import DiagnosticsPublisher, JointStateOut, format_vector
 
-__all__ = ["NODE_NAME", "ArmController", "main", "rate_limited"]
+__all__ = ["NODE_NAME", "SINGULARITY_MARGIN", "ArmController", "main", "rate_limited"]
 
 NODE_NAME = "arm_1m2b_controller"
+#: Default closest approach of theta2 to a singularity (0 or 180 deg), rad: theta2 in [1, 179] deg.
+SINGULARITY_MARGIN = math.radians(1.0)
 
 Vec = npt.NDArray[np.float64]
 
@@ -96,6 +101,9 @@ class ArmController(Node):
         self.elbow: Literal["positive", "negative"] = "positive" if elbow == "positive" else "negative"
         self.max_speed = float(d("max_motor_speed", 2.0, descriptor(
             "Largest set-point speed of any motor, rad/s.", low=0.01, high=100.0)).value)
+        self.margin = float(d("singularity_margin", SINGULARITY_MARGIN, descriptor(
+            "Closest |theta2| to a singularity (0 or pi) of an accepted equilibrium, rad (default 1 deg).",
+            low=1e-3, high=math.pi / 4)).value)
         diag_period = float(d("diagnostic_period", 1.0, descriptor(
             "Seconds between /diagnostics messages.", low=0.05, high=60.0, read_only=True)).value)
         try:
@@ -154,6 +162,11 @@ class ArmController(Node):
                 why = float_reason("max_motor_speed", prm.value, low=0.0, low_open=True, unit="rad/s")
                 if why:
                     return refuse(why)
+            elif prm.name == "singularity_margin":
+                why = float_reason("singularity_margin", prm.value, low=0.0, low_open=True, high=math.pi / 4,
+                                   unit="rad")
+                if why:
+                    return refuse(why)
         return SetParametersResult(successful=True)
 
     def _apply_parameters(self, params: Sequence[Parameter]) -> None:
@@ -165,13 +178,15 @@ class ArmController(Node):
                 self.max_speed = float(prm.value)
             elif prm.name == "max_interval":
                 self.max_interval = float(prm.value)
+            elif prm.name == "singularity_margin":
+                self.margin = float(prm.value)
 
     # ---------------------------------------------------------------------------------- inputs
 
     def _on_equilibrium(self, msg: PointStamped) -> None:
         try:
             xyz = read_point(msg, BASE_FRAME)
-            theta, _ = equilibrium_setpoints(self.p, xyz[:2], self.f_cc, elbow=self.elbow)
+            theta, _ = equilibrium_setpoints(self.p, xyz[:2], self.f_cc, elbow=self.elbow, margin=self.margin)
         except (MessageError, UnreachableError, ValueError) as exc:
             self.refused += 1
             self.recent_refusal = True
