@@ -10,7 +10,7 @@ from rdja_description.arm.kinematics import jacobian
 from rdja_description.arm.torque import joint_torque_1m2b, motor_loads_1m2b, spring_forces_1m2b
 from rdja_description.rdja.dynamics import actuator_acceleration
 from rdja_drivers.hardware import load_hardware
-from rdja_drivers.sim.plant import MAX_SUBSTEP, ArmPlant, RdjaPlant, make_plant
+from rdja_drivers.sim.plant import ARM_SPEED_BOUND, MAX_SUBSTEP, ArmPlant, RdjaPlant, SimulationFault, make_plant
 
 H = MAX_SUBSTEP
 
@@ -118,19 +118,32 @@ def test_arm_starts_at_rest_and_brakes_hold() -> None:
     assert np.allclose(p.tau_motor, 0.0)
 
 
+def slack_rule(p: ArmPlant, f: np.ndarray) -> np.ndarray:
+    """eq. 16-18 with a quadratic spring below its rising branch at its least force (the plant's law)."""
+    dl = p.Dz @ p.z
+    out = f.copy()
+    slack = np.r_[False, dl[1:] < -p.p.k1 / (2.0 * p.p.k2)]
+    out[slack] = p.p.k0 - p.p.k1**2 / (4.0 * p.p.k2)
+    return out
+
+
 def test_arm_springs_match_eq_19_and_the_motor_loads() -> None:
     p = arm()
     rng = np.random.default_rng(3)
     worst = 0.0
     for _ in range(400):                                           # motors driven hard: fast elongations
         p.step(H, rng.normal(0.0, 1.0, 3))
-        f_full = spring_forces_1m2b(p.p, p.theta, p.m)
+        f_full = slack_rule(p, spring_forces_1m2b(p.p, p.theta, p.m))
         left = p._anchor_left
         worst = max(worst, float(np.max(np.abs(p.spring_forces() - f_full))))
         p._anchor_left = left
     assert np.max(np.abs(p.zd[2:])) > 5.0                          # rad/s: the test did move the motors
     assert worst < 1e-9                                            # the expansion between anchors is exact (N)
     # At an anchor the forces are the full model's: T of eq. 19 and the motor loads r_m f.
+    p = arm()
+    for _ in range(40):
+        p.step(H, np.array([0.5, -0.5, 0.5]))
+    assert np.all((p.Dz @ p.z)[1:] > -p.p.k1 / (2.0 * p.p.k2))     # on the rising branch: eq. 17-18 as they are
     p._anchor_left = 0
     f = p.spring_forces()
     assert np.allclose(-p.Dz.T[:2] @ f, joint_torque_1m2b(p.p, p.theta, p.m))
@@ -154,3 +167,50 @@ def test_steps_longer_than_a_tenth_of_a_millisecond_are_refused() -> None:
     for p in (rdja(), arm()):
         with pytest.raises(ValueError, match=r"\(0, 0.0001\]"):
             p.step(2e-4, np.zeros(len(p.motor_angles())))
+
+
+def test_arm_slack_springs_hold_their_least_force_and_the_free_arm_stays_finite() -> None:
+    """Unpowered, unbraked motors: the springs' pull (r_m f = 0.5 N m at 5 N) spins them until the bi-articular
+    springs go slack. On the parabola's falling branch the pull would then grow as dl² (a negative rate):
+    the arm ran to NaN within 3 s. Below the rising branch the force is the least force k0 - k1²/(4 k2)."""
+    p = arm()
+    least = p.p.k0 - p.p.k1**2 / (4.0 * p.p.k2)                  # 1.9 N (Table I)
+    assert least == pytest.approx(1.9)
+    for _ in range(30000):                                         # 3 s
+        p.step(H, np.zeros(3))
+    assert np.all(np.isfinite(p.z)) and np.all(np.isfinite(p.zd))
+    dl = p.Dz @ p.z                                                 # elongations (eq. 13-15)
+    slack = dl[1:] < -p.p.k1 / (2.0 * p.p.k2)
+    assert slack.any(), f"elongations {dl} m: the test meant to make a spring slack"
+    p._anchor_left = 0
+    assert np.allclose(p.spring_forces()[1:][slack], least)
+    assert np.max(np.abs(p.zd)) < 0.5 * 10.0 / 1e-3                 # motors below tau / b_m of the springs' pull
+
+
+def test_arm_stays_finite_under_saturated_servo_jumps() -> None:
+    """Set-point jumps of 0.3 rad every 0.2 s through the drives' servo (kp 200, ki 2000, kd 0.9, 10 N m):
+    a bounded input. With the falling branch the arm diverged within 0.05 s."""
+    p = arm()
+    g = load_hardware("salvucci2013").sim
+    rng = np.random.default_rng(0)
+    integral, sp = np.zeros(3), p.motor_angles()
+    for k in range(10000):                                         # 1 s
+        if k % 2000 == 0:
+            sp = p.motor_angles() + rng.uniform(-0.3, 0.3, 3)
+        e = sp - p.motor_angles()
+        tau = np.clip(g.kp * e + g.ki * integral - g.kd * p.motor_velocities(), -10.0, 10.0)  # type: ignore[union-attr]
+        integral += e * H
+        p.step(H, tau)
+    assert np.all(np.isfinite(p.z)) and np.max(np.abs(p.zd)) < 100.0, f"z {p.z}, z' {p.zd}"
+
+
+def test_a_diverging_arm_state_raises_a_simulation_fault_and_keeps_the_state() -> None:
+    p = arm()
+    p.zd[:] = [0.0, 0.5 * ARM_SPEED_BOUND, 0.0, 0.0, 0.0]
+    p.set_external(np.array([1e12, 0.0, 0.0]), np.zeros(3))      # absurd, but finite: it would blow up
+    z, zd, t = p.z.copy(), p.zd.copy(), p.t
+    with pytest.raises(SimulationFault, match="diverged"):
+        for _ in range(10):
+            p.step(H, np.zeros(3))
+    assert np.all(np.isfinite(p.z)) and np.all(np.isfinite(p.zd))
+    assert p.t >= t and (p.t > t or (np.array_equal(p.z, z) and np.array_equal(p.zd, zd)))

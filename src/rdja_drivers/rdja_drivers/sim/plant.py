@@ -28,6 +28,11 @@ actuator it drives.
   the drives' servo gains are assumptions of the hardware file.
   Ground truth (names joint1, joint2, mono, flexor, extensor): theta and the motor angles alpha1, phi12,
   epsilon12; velocities; efforts the spring joint torques T (N m) and the applied motor torques (N m).
+  A quadratic spring of eq. 17-18 is meant on its rising branch (dl >= -k1 / (2 k2)); below it the plant
+  holds the least force (:meth:`ArmPlant.spring_forces`), as a spring that goes slack cannot pull harder
+  the slacker it gets. The parabola's falling branch would: a negative rate, a pull growing as dl², and
+  the arm ran away to theta2 = 1e19 rad near the stretched-out pose. A state that still leaves the finite
+  bounds (:data:`ARM_SPEED_BOUND`) raises :class:`SimulationFault` with the step restored, never a NaN.
 """
 
 from __future__ import annotations
@@ -42,6 +47,7 @@ import numpy.typing as npt
 from rdja_description.arm.inverse import motor_angles_1m2b
 from rdja_description.arm.kinematics import jacobian
 from rdja_description.arm.torque import (
+    elongations_1m2b,
     joint_torque_1m2b,
     spring_forces_1m2b,
     spring_jacobian_1m2b,
@@ -54,12 +60,19 @@ from rdja_description.rdja.model import RdjaModel
 from rdja_drivers.hardware import ArmSimSpec, HardwareSpec, RdjaSimSpec
 from rdja_msgs_py.names import ARM_ACTUATORS, ARM_JOINTS, RDJA_ACTUATORS
 
-__all__ = ["MAX_SUBSTEP", "ArmPlant", "Plant", "RdjaPlant", "make_plant"]
+__all__ = ["ARM_SPEED_BOUND", "MAX_SUBSTEP", "ArmPlant", "Plant", "RdjaPlant", "SimulationFault", "make_plant"]
 
 Vec = npt.NDArray[np.float64]
 
 #: Longest integration step, s.
 MAX_SUBSTEP = 1e-4
+#: Largest |velocity| of any arm coordinate (rad/s) the simulation accepts: far beyond anything the motors
+#: (20 rad/s) and springs can give a bounded input; a state beyond it is a fault of the simulation.
+ARM_SPEED_BOUND = 1e4
+
+
+class SimulationFault(RuntimeError):
+    """The plant simulation cannot continue (its state would leave the finite bounds); the message says where."""
 
 
 class Plant(Protocol):
@@ -266,6 +279,10 @@ class ArmPlant:
         self._r_m = float(p.r_m)
         self._anchor = (self._z0.tolist(), self._f0.tolist(), self._k0.tolist())
         self._cl = self._c.tolist()
+        # The quadratic springs below their rising branch hold the least force (see the module).
+        self._dl_min = -p.k1 / (2.0 * p.k2)
+        self._f_min = p.k0 - p.k1 * p.k1 / (4.0 * p.k2)
+        self._dl0 = [0.0, 0.0, 0.0]
         self._b = (float(sim.joint_damping), float(sim.motor_damping))
         self._dirl = [float(x) for x in self.dir]
         self._pin = arm._pin
@@ -303,7 +320,10 @@ class ArmPlant:
         self.force = f.copy()
 
     def spring_forces(self) -> Vec:
-        """Spring forces (f_alpha, f_phi12, f_eps12) at the current state, N (expanded about the anchor)."""
+        """Spring forces (f_alpha, f_phi12, f_eps12) at the current state, N (expanded about the anchor).
+
+        eq. 16-18, except that a quadratic spring below its rising branch (dl < -k1 / (2 k2)) holds its
+        least force k0 - k1² / (4 k2) (rate 0: the force stays continuous and never grows with slack)."""
         return np.array(self._spring_forces(self.z.tolist()))
 
     def _spring_forces(self, z: list[float]) -> list[float]:
@@ -312,17 +332,25 @@ class ArmPlant:
             arr = np.array(z)
             self._f0 = np.asarray(spring_forces_1m2b(self.p, arr[:2], arr[2:]), dtype=float)
             self._k0 = np.asarray(spring_rates_1m2b(self.p, arr[:2], arr[2:]), dtype=float)
+            self._dl0 = np.asarray(elongations_1m2b(self.p, arr[:2], arr[2:]), dtype=float).tolist()
             self._z0 = arr
             self._anchor = (z, self._f0.tolist(), self._k0.tolist())
             self._anchor_left = self.ANCHOR_STEPS
-            return self._anchor[1]
+            f = list(self._anchor[1])
+            for i in (1, 2):
+                if self._dl0[i] < self._dl_min:
+                    f[i] = self._f_min
+            return f
         z0, f0, k0 = self._anchor
         d1, d2 = z[0] - z0[0], z[1] - z0[1]
         r = self._r_m
         out = []
         for i, (a, b) in enumerate(self._D):   # d = D (theta - theta0) + r_m (m - m0): elongation change
             d = a * d1 + b * d2 + r * (z[2 + i] - z0[2 + i])
-            out.append(f0[i] + d * (k0[i] + self._cl[i] * d))
+            if i and self._dl0[i] + d < self._dl_min:
+                out.append(self._f_min)         # slack: the least force (the expansion is exact otherwise)
+            else:
+                out.append(f0[i] + d * (k0[i] + self._cl[i] * d))
         return out
 
     def step(self, h: float, tau_m: Sequence[float], held: Sequence[bool] | None = None) -> None:
@@ -355,6 +383,12 @@ class ArmPlant:
                 if brake:
                     zd[2 + i] = 0.0           # holding brake: the motor stands, the brake takes the spring load
                     tau[i] = 0.0
+        bound = ARM_SPEED_BOUND
+        if not all(-bound < w < bound for w in zd):   # also false for NaN: the state stays as it was
+            raise SimulationFault(
+                f"arm simulation diverged at t = {self.t:.4f} s: velocities {[float(f'{w:.4g}') for w in zd]} "
+                f"rad/s beyond {bound:g} rad/s at theta = {[round(q, 4) for q in z[:2]]} rad, motors "
+                f"{[round(q, 4) for q in z[2:]]} rad; the state is kept from before this step")
         self.tau_motor = np.array(tau)
         self.zd[:] = zd
         self.z[:] = [q + w * h for q, w in zip(z, zd, strict=True)]
