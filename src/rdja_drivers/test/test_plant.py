@@ -10,7 +10,7 @@ from rdja_description.arm.kinematics import jacobian
 from rdja_description.arm.torque import joint_torque_1m2b, motor_loads_1m2b, spring_forces_1m2b
 from rdja_description.rdja.dynamics import actuator_acceleration
 from rdja_drivers.hardware import load_hardware
-from rdja_drivers.sim.plant import ARM_SPEED_BOUND, MAX_SUBSTEP, ArmPlant, RdjaPlant, SimulationFault, make_plant
+from rdja_drivers.sim.plant import ARM_SPEED_BOUND, MAX_SUBSTEP, ArmPlant, RdjaPlant, SimulationError, make_plant
 
 H = MAX_SUBSTEP
 
@@ -209,7 +209,7 @@ def test_a_diverging_arm_state_raises_a_simulation_fault_and_keeps_the_state() -
     p.zd[:] = [0.0, 0.5 * ARM_SPEED_BOUND, 0.0, 0.0, 0.0]
     p.set_external(np.array([1e12, 0.0, 0.0]), np.zeros(3))      # absurd, but finite: it would blow up
     z, zd, t = p.z.copy(), p.zd.copy(), p.t
-    with pytest.raises(SimulationFault, match="diverged"):
+    with pytest.raises(SimulationError, match="diverged"):
         for _ in range(10):
             p.step(H, np.zeros(3))
     assert np.all(np.isfinite(p.z)) and np.all(np.isfinite(p.zd))

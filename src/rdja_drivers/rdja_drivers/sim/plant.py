@@ -32,7 +32,7 @@ actuator it drives.
   holds the least force (:meth:`ArmPlant.spring_forces`), as a spring that goes slack cannot pull harder
   the slacker it gets. The parabola's falling branch would: a negative rate, a pull growing as dl², and
   the arm ran away to theta2 = 1e19 rad near the stretched-out pose. A state that still leaves the finite
-  bounds (:data:`ARM_SPEED_BOUND`) raises :class:`SimulationFault` with the step restored, never a NaN.
+  bounds (:data:`ARM_SPEED_BOUND`) raises :class:`SimulationError` with the step restored, never a NaN.
 """
 
 from __future__ import annotations
@@ -60,7 +60,7 @@ from rdja_description.rdja.model import RdjaModel
 from rdja_drivers.hardware import ArmSimSpec, HardwareSpec, RdjaSimSpec
 from rdja_msgs_py.names import ARM_ACTUATORS, ARM_JOINTS, RDJA_ACTUATORS
 
-__all__ = ["ARM_SPEED_BOUND", "MAX_SUBSTEP", "ArmPlant", "Plant", "RdjaPlant", "SimulationFault", "make_plant"]
+__all__ = ["ARM_SPEED_BOUND", "MAX_SUBSTEP", "ArmPlant", "Plant", "RdjaPlant", "SimulationError", "make_plant"]
 
 Vec = npt.NDArray[np.float64]
 
@@ -71,7 +71,7 @@ MAX_SUBSTEP = 1e-4
 ARM_SPEED_BOUND = 1e4
 
 
-class SimulationFault(RuntimeError):
+class SimulationError(RuntimeError):
     """The plant simulation cannot continue (its state would leave the finite bounds); the message says where."""
 
 
@@ -385,7 +385,7 @@ class ArmPlant:
                     tau[i] = 0.0
         bound = ARM_SPEED_BOUND
         if not all(-bound < w < bound for w in zd):   # also false for NaN: the state stays as it was
-            raise SimulationFault(
+            raise SimulationError(
                 f"arm simulation diverged at t = {self.t:.4f} s: velocities {[float(f'{w:.4g}') for w in zd]} "
                 f"rad/s beyond {bound:g} rad/s at theta = {[round(q, 4) for q in z[:2]]} rad, motors "
                 f"{[round(q, 4) for q in z[2:]]} rad; the state is kept from before this step")
