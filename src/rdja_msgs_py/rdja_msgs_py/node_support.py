@@ -24,8 +24,11 @@ from rclpy.parameter import Parameter
 from rdja_msgs_py.hotpath import HotPath
 from rdja_msgs_py.parameter_names import check_parameter_names, params_file_error, params_files
 
-__all__ = ["StartupError", "check_node_parameters", "descriptor", "float_reason", "init_or_reason",
-           "raise_hot_path_error", "refuse", "run_node", "values_of"]
+__all__ = ["STAMP_MAX_NS", "StartupError", "check_node_parameters", "descriptor", "float_reason", "init_or_reason",
+           "raise_hot_path_error", "refuse", "run_node", "stamp_reason", "values_of"]
+
+#: First stamp that is absurd, ns: 2^31 - 1 s (2038-01-19), where a 32-bit seconds counter saturates or wraps.
+STAMP_MAX_NS = (2**31 - 1) * 1_000_000_000
 
 
 class StartupError(RuntimeError):
@@ -55,6 +58,20 @@ def float_reason(name: str, value: Any, *, low: float | None = None, high: float
         return f"{name} = {x:g}{u} must be {'>' if low_open else '>='} {low:g}{u}"
     if high is not None and x > high:
         return f"{name} = {x:g}{u} must be <= {high:g}{u}"
+    return None
+
+
+def stamp_reason(stamp_ns: int) -> str | None:
+    """Why a command's or set-point's stamp (ns) is absurd (None when it is not).
+
+    Zero is an unset header (1970-01-01); 2^31 - 1 s and beyond is a saturated or wrapped 32-bit clock.
+    Simulated time starts near zero, so any other stamp may be right; staleness against the stream is the
+    reader's check (later than the last one accepted).
+    """
+    if stamp_ns == 0:
+        return "stamp 0 s (an unset header, 1970-01-01)"
+    if stamp_ns < 0 or stamp_ns >= STAMP_MAX_NS:
+        return f"stamp {stamp_ns * 1e-9:.9g} s is outside (0, 2^31 - 1) s (a wrapped or saturated clock)"
     return None
 
 

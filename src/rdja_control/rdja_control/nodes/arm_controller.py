@@ -56,7 +56,7 @@ from rdja_msgs_py.conversions import (
 )
 from rdja_msgs_py.hotpath import HotPath
 from rdja_msgs_py.names import ARM, ARM_ACTUATORS, ARM_JOINTS, BASE_FRAME
-from rdja_msgs_py.node_support import StartupError, descriptor, float_reason, refuse, run_node
+from rdja_msgs_py.node_support import StartupError, descriptor, float_reason, refuse, run_node, stamp_reason
 from rdja_msgs_py.publishing import DiagnosticsPublisher, JointStateOut, format_vector
 
 __all__ = ["NODE_NAME", "SINGULARITY_MARGIN", "ArmController", "main", "rate_limited"]
@@ -125,6 +125,7 @@ class ArmController(Node):
         self.last_refusal = ""
         self.recent_refusal = False
         self.dropped = 0
+        self.last_equilibrium_ns = -1
 
         self.pub = JointStateOut(self, ARM.actuator_commands, ARM_ACTUATORS)
         # The drive samples are served by the hot path's thread; everything else by the executor, holding its lock.
@@ -185,6 +186,11 @@ class ArmController(Node):
 
     def _on_equilibrium(self, msg: PointStamped) -> None:
         try:
+            ns = msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
+            why = stamp_reason(ns) or (None if ns >= self.last_equilibrium_ns else f"stamp {ns * 1e-9:.6f} s is "
+                                       f"older than the last equilibrium's {self.last_equilibrium_ns * 1e-9:.6f} s")
+            if why:
+                raise MessageError(why)
             xyz = read_point(msg, BASE_FRAME)
             theta, _ = equilibrium_setpoints(self.p, xyz[:2], self.f_cc, elbow=self.elbow, margin=self.margin)
         except (MessageError, UnreachableError, ValueError) as exc:
@@ -194,6 +200,7 @@ class ArmController(Node):
             self.get_logger().warning(self.last_refusal)
             return
         self.theta_target = theta
+        self.last_equilibrium_ns = ns
         self.xy_target = xyz[:2].copy()
         self.source = "arm/equilibrium"
         self.get_logger().info(f"equilibrium ({xyz[0]:.4f}, {xyz[1]:.4f}) m: theta = "
@@ -230,10 +237,12 @@ class ArmController(Node):
             self.dropped += 1
             self.get_logger().warning(f"dropped arm/actuator_states: {exc}", throttle_duration_sec=2.0)
             return
-        if self.last_t is not None and s.stamp <= self.last_t:
+        why = stamp_reason(s.stamp_ns) or (None if self.last_t is None or s.stamp > self.last_t else
+                                           f"stamp {s.stamp:.6f} s is not later than the last sample's "
+                                           f"{self.last_t:.6f} s")
+        if why:
             self.dropped += 1
-            self.get_logger().warning(f"dropped arm/actuator_states: stamp {s.stamp:.6f} s is not later than "
-                                      f"the last sample's {self.last_t:.6f} s", throttle_duration_sec=2.0)
+            self.get_logger().warning(f"dropped arm/actuator_states: {why}", throttle_duration_sec=2.0)
             return
         assert s.position is not None
         dt = 0.0 if self.last_t is None else min(s.stamp - self.last_t, self.max_interval)

@@ -12,6 +12,8 @@ actuator2: q_Ai rad, q_Ai' rad/s, tau_Ami N m on the actuator side)
   :mod:`rdja_control.rdja.observer` (bandwidth ``observer_bandwidth`` rad/s, default 2000 rad/s, ten times the
   highest natural frequency of the output), or from the WrenchStamped
   topic ``torque_sensor_topic`` (torque.z) when that is set.
+* an impossible state (:mod:`rdja_control.rdja.plausibility`, ``tau_E_margin``, ``mismatch_margin``) is
+  dropped, not published, so the controller never steps on it; an ERROR names the figure and the bound.
 
 It publishes ``rdja/external_wrench`` (torque.z = tau_E, frame ``output``) and then ``rdja/joint_states``
 of the same sample, both stamped with the actuator_states stamp. joint_states names output, q1, q2,
@@ -29,7 +31,7 @@ end-effector force F = J⁻ᵀ T on ``arm/end_effector_wrench`` (the force the s
 effector, frame ``base_link``); joint and Cartesian stiffness (eq. 22-28) in the diagnostics.
 
 Malformed samples (NaN, wrong names or lengths) and stale ones (a stamp not later than the last one
-accepted) are dropped, counted, logged and reported on /diagnostics.
+accepted, or absurd: 0 or 2^31 s) are dropped, counted, logged and reported on /diagnostics.
 """
 
 from __future__ import annotations
@@ -58,6 +60,7 @@ from rdja_control.rdja.observer import (
     VelocityState,
     static_spring_zero,
 )
+from rdja_control.rdja.plausibility import DEFAULT_MISMATCH_MARGIN, DEFAULT_TAU_E_MARGIN, EstimateBounds
 from rdja_description.arm.kinematics import end_effector_force, jacobian
 from rdja_description.arm.springs import quadratic_least_force
 from rdja_description.arm.stiffness import cartesian_stiffness, condition_number
@@ -89,7 +92,7 @@ from rdja_msgs_py.names import (
     RDJA_ACTUATORS,
     RDJA_JOINTS,
 )
-from rdja_msgs_py.node_support import StartupError, descriptor, float_reason, refuse, run_node
+from rdja_msgs_py.node_support import StartupError, descriptor, float_reason, refuse, run_node, stamp_reason
 from rdja_msgs_py.publishing import DiagnosticsPublisher, JointStateOut, StepTimes, TorqueOut, format_vector
 
 __all__ = ["NODE_NAME", "SpringDeflectionEstimator", "main"]
@@ -107,22 +110,23 @@ class _Counters:
         self.accepted = 0
         self.malformed = 0
         self.stale = 0
+        self.implausible = 0
         self.restarts = 0
         self.recent_drops = 0
         self.last_reason = ""
         self.last_arrival: float | None = None   # time.monotonic() of the last accepted sample
 
     def drop(self, kind: str, reason: str) -> None:
-        if kind == "stale":
-            self.stale += 1
-        else:
-            self.malformed += 1
+        self.stale += kind == "stale"
+        self.implausible += kind == "implausible"
+        self.malformed += kind not in ("stale", "implausible")
         self.recent_drops += 1
         self.last_reason = reason
 
     def values(self) -> dict[str, object]:
         return {"accepted": self.accepted, "dropped_malformed": self.malformed, "dropped_stale": self.stale,
-                "restarts": self.restarts, "last_drop": self.last_reason or "none"}
+                "dropped_implausible": self.implausible, "restarts": self.restarts,
+                "last_drop": self.last_reason or "none"}
 
 
 class SpringDeflectionEstimator(Node):
@@ -193,7 +197,8 @@ class SpringDeflectionEstimator(Node):
         """Count, log and report a sample that is not used."""
         text = f"dropped {kind} sample on {topic}: {reason}"
         self.counters.drop(kind, text)
-        self.get_logger().warning(text, throttle_duration_sec=2.0)
+        log = self.get_logger().error if kind == "implausible" else self.get_logger().warning
+        log(text, throttle_duration_sec=2.0)
 
     # ---------------------------------------------------------------------------------- diagnostics
 
@@ -247,19 +252,22 @@ class _RdjaPart:
             raise StartupError(f"velocity_source must be 'difference' or 'instant', got {source!r}")
         self.delay_fraction = 0.5 if source == "difference" else 0.0
         self.max_gap = float(d("max_gap", 0.05, descriptor(
-            "A gap between samples longer than this (s) restarts the observer and the filter.",
-            low=1e-4, high=10.0)).value)
+            "A gap between samples longer than this (s) restarts the observer and filter.", low=1e-4, high=10.0)).value)
         self.calibration_window = float(d("calibration_window", 0.5, descriptor(
             "Seconds of samples at rest that ~/calibrate_spring_zero averages.", low=0.01, high=10.0)).value)
         self.rest_velocity = float(d("rest_velocity", 0.02, descriptor(
-            "Largest |q_A'| (rad/s) during the calibration window that still counts as rest.",
-            low=1e-6, high=10.0)).value)
-        self.sensor_topic = str(d("torque_sensor_topic", "", descriptor(
-            "WrenchStamped topic of an output torque sensor (torque.z = tau_E); empty: use the observer.",
-            read_only=True)).value)
+            "Largest |q_A'| (rad/s) in the calibration window that still counts as rest.", low=1e-6, high=10.0)).value)
+        self.sensor_topic = str(d("torque_sensor_topic", "", descriptor("WrenchStamped topic of an output "
+            "torque sensor (torque.z = tau_E); empty: use the observer.", read_only=True)).value)
         self.sensor_timeout = float(d("sensor_timeout", 0.01, descriptor(
-            "Oldest torque-sensor reading (s before the actuator sample) that is still used.",
-            low=1e-4, high=10.0)).value)
+            "Oldest torque-sensor reading (s before the actuator sample) still used.", low=1e-4, high=10.0)).value)
+        self.margins = {"tau_E_margin": float(d("tau_E_margin", DEFAULT_TAU_E_MARGIN, descriptor(
+            "Samples with |tau_E| beyond this times what the motors balance through the gearing are dropped.",
+            low=1.0, high=100.0)).value), "mismatch_margin": float(d("mismatch_margin", DEFAULT_MISMATCH_MARGIN,
+            descriptor("Samples with an observer mismatch beyond this times min(tau_A,max) are dropped.",
+                       low=0.01, high=100.0)).value)}
+        self.bounds = EstimateBounds.from_model(m, **self.margins)
+        self.implausible = ""          # the last impossible state since the diagnostics, if any
         self.observer = MomentumObserver(m, bandwidth)
         self.filter = VelocityFilter(m, cutoff)
         self.obs_state: ObserverState | None = None
@@ -284,7 +292,7 @@ class _RdjaPart:
 
     def check(self, p: Parameter) -> str | None:
         if p.name in ("spring_zero", "observer_bandwidth", "velocity_cutoff", "max_gap",
-                      "calibration_window", "rest_velocity", "sensor_timeout"):
+                      "calibration_window", "rest_velocity", "sensor_timeout", "tau_E_margin", "mismatch_margin"):
             return float_reason(p.name, p.value)  # the ranges are checked by the descriptors
         return None
 
@@ -305,6 +313,9 @@ class _RdjaPart:
             self.rest_velocity = float(p.value)
         elif p.name == "sensor_timeout":
             self.sensor_timeout = float(p.value)
+        elif p.name in self.margins:
+            self.margins[p.name] = float(p.value)
+            self.bounds = EstimateBounds.from_model(self.model, **self.margins)
 
     def restart(self) -> None:
         """Forget the observer and filter states: the next sample starts them afresh."""
@@ -335,9 +346,10 @@ class _RdjaPart:
             node.drop("malformed", topic, str(exc))
             return
         t = s.stamp
-        if self.last_t is not None and t <= self.last_t:
-            node.drop("stale", topic, f"stamp {t:.6f} s is not later than the last sample's {self.last_t:.6f} s")
-            return
+        why = stamp_reason(s.stamp_ns) or (None if self.last_t is None or t > self.last_t else
+                                           f"stamp {t:.6f} s is not later than the last sample's {self.last_t:.6f} s")
+        if why:
+            return node.drop("stale", topic, why)
         assert s.position is not None and s.velocity is not None and s.effort is not None
         m = self.model
         q_A, q_A_dot, tau_Am = s.position, s.velocity, s.effort
@@ -382,6 +394,11 @@ class _RdjaPart:
         while self.window and self.window[0][0] < t - self.calibration_window:
             self.window.popleft()
 
+        why = self.bounds.reason(tau_E, 0.0 if self.sensor_topic else self.mismatch)
+        if why:
+            self.implausible = why
+            node.drop("implausible", topic, f"stamp {t:.6f} s: {why}")
+            return
         J1, J2 = m.J1, m.J2
         v = self.vel_state.v
         q1, q2 = J1 * float(q_A[0]), J2 * float(q_A[1])
@@ -443,9 +460,12 @@ class _RdjaPart:
             "observer_bandwidth_rad_s": self.observer.bandwidth, "observer_mismatch_Nm": self.mismatch,
             "velocity_cutoff_Hz": self.filter.cutoff,
             "tau_E_source": self.sensor_topic or "momentum observer",
-        }
+            "tau_E_bound_Nm": self.bounds.tau_E_max, "observer_mismatch_bound_Nm": self.bounds.mismatch_max}
         peak = self.peak_q_A2e
         self.peak_q_A2e = abs(self.last_q_A2e)
+        if self.implausible:
+            message, self.implausible = f"impossible state, samples dropped: {self.implausible}", ""
+            return "error", message, values
         if math.isfinite(m.stroke) and peak > m.stroke:
             return "error", f"spring deflection {peak:.4f} rad beyond the stroke {m.stroke:.4f} rad", values
         return "ok", "", values
@@ -498,9 +518,11 @@ class _ArmPart:
         except MessageError as exc:
             self.node.drop("malformed", topic, str(exc))
             return None
-        if self.last_t is not None and s.stamp <= self.last_t:
-            self.node.drop("stale", topic, f"stamp {s.stamp:.6f} s is not later than the last sample's "
-                           f"{self.last_t:.6f} s")
+        why = stamp_reason(s.stamp_ns) or (None if self.last_t is None or s.stamp > self.last_t else
+                                           f"stamp {s.stamp:.6f} s is not later than the last sample's "
+                                           f"{self.last_t:.6f} s")
+        if why:
+            self.node.drop("stale", topic, why)
             return None
         assert s.position is not None
         return _Reading(s.stamp, s.stamp_ns, s.position)

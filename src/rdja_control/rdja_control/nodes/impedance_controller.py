@@ -24,6 +24,16 @@ q_d, optional velocity q_d'); until one arrives the joint holds the output angle
   command, an error on /diagnostics, and nothing more until samples return (the driver stops the drives on
   its own command timeout).
 
+* Saturation bound (:mod:`rdja_control.rdja.command_guard`): a command limited without a break for longer
+  than ``saturation_timeout`` s of message time gives one zero command, an ERROR with the figures, and
+  nothing more until ``~/resume`` (std_srvs/Trigger): the driver's command timeout then stops and holds.
+* Bumpless resume: after the input timeout, a stamp gap longer than ``input_timeout``, or ``~/resume``, the
+  next sample re-initialises the controller from the current output angle (q_d = q, q_d' = 0, no command
+  in flight, gain ramps finished), so it never lurches towards a reference from before the stop (a
+  reference published during the stop is kept). A saturation stop ends there too.
+* Samples and references with absurd stamps (0, 2^31 s: :func:`rdja_msgs_py.node_support.stamp_reason`),
+  and references older than the last one, are refused with a log line.
+
 The computation depends only on the messages (stamps, values) and the parameters, never on the wall
 clock, so a replayed stream gives the same commands bit for bit.
 """
@@ -42,9 +52,11 @@ from rcl_interfaces.msg import SetParametersResult
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from sensor_msgs.msg import JointState
+from std_srvs.srv import Trigger
 
 from rdja_control.nodes.limits import limit_command
 from rdja_control.nodes.ramp import SMOOTHSTEP_MAX_SLOPE, GainRamp, GainTargets
+from rdja_control.rdja.command_guard import DEFAULT_SATURATION_TIMEOUT, SaturationWatch, resume_reason
 from rdja_control.rdja.impedance import ImpedanceGains, ImpedanceLaw
 from rdja_control.rdja.prediction import StatePredictor
 from rdja_description.params import load_rdja
@@ -60,8 +72,8 @@ from rdja_msgs_py.conversions import (
 )
 from rdja_msgs_py.hotpath import HotPath
 from rdja_msgs_py.names import OUTPUT_FRAME, RDJA, RDJA_ACTUATORS, RDJA_JOINTS
-from rdja_msgs_py.node_support import StartupError, descriptor, float_reason, refuse, run_node
-from rdja_msgs_py.publishing import DiagnosticsPublisher, JointStateOut, StepTimes
+from rdja_msgs_py.node_support import StartupError, descriptor, float_reason, refuse, run_node, stamp_reason
+from rdja_msgs_py.publishing import DiagnosticsPublisher, JointStateOut, StepTimes, format_vector
 
 __all__ = ["NODE_NAME", "ZETA_MAX", "ImpedanceController", "main"]
 
@@ -112,6 +124,9 @@ class ImpedanceController(Node):
             low=0.01, high=10.0)).value)
         self.input_timeout = float(d("input_timeout", 0.1, descriptor(
             "Seconds without a complete sample before the command is zeroed.", low=0.002, high=10.0)).value)
+        self.saturation = SaturationWatch(float(d("saturation_timeout", DEFAULT_SATURATION_TIMEOUT, descriptor(
+            "Longest unbroken time (s, message time) the command may stay limited before the controller "
+            "commands zero and stops until ~/resume.", low=0.01, high=10.0)).value))
         self.delay_compensation = bool(d("delay_compensation", True, descriptor(
             "Apply eq. 42 to the state predicted lead_cycles periods ahead under the command in flight."
         )).value)
@@ -143,6 +158,11 @@ class ImpedanceController(Node):
         self.last_arrival: float | None = None     # node-clock time of the last complete sample, s
         self.timed_out = False
         self.timeouts = 0
+        self.stopped = ""              # why the controller stopped commanding (saturation), empty if it did not
+        self.resume_request = ""       # ~/resume: re-initialise at the next sample
+        self.resumes = 0
+        self.last_reference_ns = -1
+        self.new_reference = False     # a reference arrived since the last step: kept by a resume
         self.steps = 0
         self.limited: dict[str, int] = {"stroke": 0, "speed": 0, "torque/power": 0}
         self.recent_limited = 0
@@ -157,6 +177,7 @@ class ImpedanceController(Node):
         hot.subscribe(JointState, RDJA.joint_states, self._on_joint_states, qos.CONTROL, raw=True)
         hot.subscribe(WrenchStamped, RDJA.external_wrench, self._on_wrench, qos.CONTROL, raw=True)
         self.create_subscription(JointState, RDJA.reference, hot.locked(self._on_reference), qos.COMMAND_INPUT)
+        self.create_service(Trigger, "~/resume", hot.locked(self._on_resume))
         self.diagnostics = DiagnosticsPublisher(self)
         self.add_on_set_parameters_callback(hot.locked(self._check_parameters))
         self.add_post_set_parameters_callback(hot.locked(self._apply_parameters))
@@ -196,7 +217,7 @@ class ImpedanceController(Node):
                 self._gains(t)
             except ValueError as exc:
                 return refuse(str(exc))
-        for name, unit in (("ramp_time", "s"), ("input_timeout", "s")):
+        for name, unit in (("ramp_time", "s"), ("input_timeout", "s"), ("saturation_timeout", "s")):
             if name in new:
                 why = float_reason(name, new[name], low=0.0, low_open=True, unit=unit)
                 if why:
@@ -209,6 +230,8 @@ class ImpedanceController(Node):
             self.ramp_time = float(new["ramp_time"])
         if "input_timeout" in new:
             self.input_timeout = float(new["input_timeout"])
+        if "saturation_timeout" in new:
+            self.saturation.limit = float(new["saturation_timeout"])
         if "delay_compensation" in new:
             self.delay_compensation = bool(new["delay_compensation"])
         if any(n in new for n in _GAIN_NAMES):
@@ -240,6 +263,10 @@ class ImpedanceController(Node):
         self.get_logger().warning(f"dropped {kind} sample on {topic}: {reason}", throttle_duration_sec=2.0)
 
     def _slot(self, ns: int, topic: str) -> list[Any] | None:
+        why = stamp_reason(ns)
+        if why:
+            self._drop("stale", topic, why)
+            return None
         if self.last_ns is not None and ns <= self.last_ns:
             self._drop("stale", topic, f"stamp {ns * 1e-9:.6f} s is not later than the last step's "
                        f"{self.last_ns * 1e-9:.6f} s")
@@ -294,6 +321,15 @@ class ImpedanceController(Node):
         except MessageError as exc:
             self._drop("malformed", RDJA.reference, str(exc))
             return
+        ns = msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
+        why = stamp_reason(ns)
+        if why is None and ns < self.last_reference_ns:
+            why = f"stamp {ns * 1e-9:.6f} s is older than the last reference's {self.last_reference_ns * 1e-9:.6f} s"
+        if why:
+            self._drop("stale", RDJA.reference, f"reference refused, keeping q_d = {self.q_d:.6g} rad: {why}")
+            return
+        self.last_reference_ns = ns
+        self.new_reference = True
         assert r.position is not None
         self.q_d = float(r.position[0])
         self.q_d_dot = float(r.velocity[0]) if r.velocity is not None else 0.0
@@ -322,7 +358,15 @@ class ImpedanceController(Node):
             self.q_d, self.q_d_dot = q, 0.0
             self.reference = f"holding the start-up output angle {q:.6g} rad"
             self.get_logger().info(f"no reference yet: holding the output at q_d = {q:.6g} rad")
+        why = resume_reason(None if self.last_ns is None else self.last_ns * 1e-9, t, self.input_timeout,
+                            self.timed_out, self.resume_request)
         self.last_ns = ns
+        self.last_arrival = self._now()
+        if why:
+            self._resume(q, why)
+        self.new_reference = False
+        if self.stopped:
+            return
         self._advance_ramp(t)
         J1, J2 = m.J1, m.J2
         try:
@@ -339,13 +383,47 @@ class ImpedanceController(Node):
             self.limited[what] += 1
         if cmd.hit:
             self.recent_limited += 1
+        if self.saturation.exceeded(t, bool(cmd.hit)):
+            self._stop_saturated(ns, t, raw, cmd.tau_Am, cmd.hit)
+            return
         self.inflight = cmd.tau_Am
         self.pub.publish(ns, effort=(float(cmd.tau_Am[0]), float(cmd.tau_Am[1])))
         self.steps += 1
-        self.last_arrival = self._now()
-        if self.timed_out:
-            self.timed_out = False
-            self.get_logger().info("samples are back: controlling again", throttle_duration_sec=2.0)
+
+    def _resume(self, q: float, why: str) -> None:
+        """Re-initialise from the output angle q (rad): reference, command in flight, gain ramp, saturation.
+
+        A reference that arrived during the stop is the user's set-point for the resumed control and stays."""
+        if not self.new_reference:
+            self.q_d, self.q_d_dot = q, 0.0
+            self.reference = f"resumed at the output angle {q:.6g} rad after {why}"
+        self.inflight = np.zeros(2)
+        self.pending.clear()
+        if self.ramp is not None:
+            self.current, self.ramp = self.ramp.end, None
+            self.law.set_gains(self._gains(self.current))
+        self.saturation.reset()
+        self.timed_out, self.stopped, self.resume_request = False, "", ""
+        self.resumes += 1
+        self.get_logger().info(f"controlling again after {why}: q_d = {self.q_d:.6g} rad ({self.reference})")
+
+    def _stop_saturated(self, ns: int, t: float, raw: Vec, tau_Am: Vec, hit: tuple[str, ...]) -> None:
+        self.inflight = np.zeros(2)
+        self.pub.publish(ns, effort=(0.0, 0.0))
+        self.stopped = (f"command limited ({', '.join(hit)}) for {t - (self.saturation.since or t):.3f} s without a "
+                        f"break (saturation_timeout {self.saturation.limit:g} s): law {format_vector(raw)} N m, "
+                        f"limited to {format_vector(tau_Am)} N m, limits {format_vector(self.model.tau_A_max)} N m; "
+                        "zero torque commanded, stopped until ~/resume")
+        self.get_logger().error(self.stopped)
+        self._publish_diagnostics()
+
+    def _on_resume(self, request: Trigger.Request, response: Trigger.Response) -> Trigger.Response:
+        del request
+        self.resume_request = "~/resume" + (f" (stopped: {self.stopped})" if self.stopped else "")
+        response.success = True
+        response.message = ("will re-initialise from the output angle of the next sample"
+                            + (" and command again" if self.stopped else ""))
+        return response
 
     # ---------------------------------------------------------------------------------- timeout
 
@@ -389,7 +467,11 @@ class ImpedanceController(Node):
         }
         age = None if self.last_arrival is None else self._now() - self.last_arrival
         values["input_age_s"] = "never" if age is None else age
-        if self.timed_out:
+        values["stopped"] = self.stopped or "no"
+        values["resumes"] = self.resumes
+        if self.stopped:
+            level, message = "error", self.stopped
+        elif self.timed_out:
             level, message = "error", f"no estimator samples for {age:.2f} s: zero torque commanded"
         elif age is None:
             level, message = "stale", "waiting for rdja/joint_states and rdja/external_wrench"
