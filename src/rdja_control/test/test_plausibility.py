@@ -19,7 +19,7 @@ MODEL = RdjaModel.from_params(load_rdja("nagai2011"))
 def test_holding_torque_is_motor_1_through_its_gearing() -> None:
     # tau_A1,max = N1 tau_m,max = 60 x 0.692 = 41.52 N m, J1 = 1 - alpha = 1/3: 124.56 N m at the output.
     # Motor 2 and the springs: (24 x 0.692 + K_r stroke) / J2 = (16.608 + 444 x 0.3309) / (2/3) = 245 N m.
-    assert MODEL.J1 == pytest.approx(1.0 / 3.0) and MODEL.J2 == pytest.approx(2.0 / 3.0)
+    np.testing.assert_allclose([MODEL.J1, MODEL.J2], [1.0 / 3.0, 2.0 / 3.0])
     assert holding_torque(MODEL) == pytest.approx(41.52 * 3.0)
     spring_side = (24 * 0.692 + MODEL.K_r * MODEL.stroke) / MODEL.J2
     assert spring_side == pytest.approx(245.2, abs=0.1) and spring_side > holding_torque(MODEL)

@@ -29,8 +29,9 @@ q_d, optional velocity q_d'); until one arrives the joint holds the output angle
   nothing more until ``~/resume`` (std_srvs/Trigger): the driver's command timeout then stops and holds.
 * Bumpless resume: after the input timeout, a stamp gap longer than ``input_timeout``, or ``~/resume``, the
   next sample re-initialises the controller from the current output angle (q_d = q, q_d' = 0, no command
-  in flight, gain ramps finished), so it never lurches towards a reference from before the stop (a
-  reference published during the stop is kept). A saturation stop ends there too.
+  in flight, gain ramps finished), so it never lurches towards a reference from before the stop. The
+  reference stays if one was published during the stop, or if the output moved no more than
+  ``resume_tolerance`` rad during a gap or timeout. A saturation stop ends there too.
 * Samples and references with absurd stamps (0, 2^31 s: :func:`rdja_msgs_py.node_support.stamp_reason`),
   and references older than the last one, are refused with a log line.
 
@@ -127,6 +128,9 @@ class ImpedanceController(Node):
         self.saturation = SaturationWatch(float(d("saturation_timeout", DEFAULT_SATURATION_TIMEOUT, descriptor(
             "Longest unbroken time (s, message time) the command may stay limited before the controller "
             "commands zero and stops until ~/resume.", low=0.01, high=10.0)).value))
+        self.resume_tolerance = float(d("resume_tolerance", 0.01, descriptor(
+            "After an input gap or timeout the reference is kept if the output is within this (rad) of where "
+            "the last sample had it; otherwise it is re-initialised there.", low=0.0, high=1.0)).value)
         self.delay_compensation = bool(d("delay_compensation", True, descriptor(
             "Apply eq. 42 to the state predicted lead_cycles periods ahead under the command in flight."
         )).value)
@@ -162,6 +166,7 @@ class ImpedanceController(Node):
         self.resume_request = ""       # ~/resume: re-initialise at the next sample
         self.resumes = 0
         self.last_reference_ns = -1
+        self.last_q: float | None = None   # output angle of the last sample stepped on, rad
         self.new_reference = False     # a reference arrived since the last step: kept by a resume
         self.steps = 0
         self.limited: dict[str, int] = {"stroke": 0, "speed": 0, "torque/power": 0}
@@ -217,6 +222,10 @@ class ImpedanceController(Node):
                 self._gains(t)
             except ValueError as exc:
                 return refuse(str(exc))
+        if "resume_tolerance" in new:
+            why = float_reason("resume_tolerance", new["resume_tolerance"], low=0.0, unit="rad")
+            if why:
+                return refuse(why)
         for name, unit in (("ramp_time", "s"), ("input_timeout", "s"), ("saturation_timeout", "s")):
             if name in new:
                 why = float_reason(name, new[name], low=0.0, low_open=True, unit=unit)
@@ -230,6 +239,8 @@ class ImpedanceController(Node):
             self.ramp_time = float(new["ramp_time"])
         if "input_timeout" in new:
             self.input_timeout = float(new["input_timeout"])
+        if "resume_tolerance" in new:
+            self.resume_tolerance = float(new["resume_tolerance"])
         if "saturation_timeout" in new:
             self.saturation.limit = float(new["saturation_timeout"])
         if "delay_compensation" in new:
@@ -365,6 +376,7 @@ class ImpedanceController(Node):
         if why:
             self._resume(q, why)
         self.new_reference = False
+        self.last_q = q
         if self.stopped:
             return
         self._advance_ramp(t)
@@ -393,8 +405,12 @@ class ImpedanceController(Node):
     def _resume(self, q: float, why: str) -> None:
         """Re-initialise from the output angle q (rad): reference, command in flight, gain ramp, saturation.
 
-        A reference that arrived during the stop is the user's set-point for the resumed control and stays."""
-        if not self.new_reference:
+        The reference stays if one arrived during the stop (the user's set-point for the resumed control), or
+        after a gap or timeout with the output still within ``resume_tolerance`` of where it was (a host stall:
+        re-initialising would shift the equilibrium by the load's deflection)."""
+        still = (not self.stopped and not self.resume_request and self.last_q is not None
+                 and abs(q - self.last_q) <= self.resume_tolerance)
+        if not (self.new_reference or still):
             self.q_d, self.q_d_dot = q, 0.0
             self.reference = f"resumed at the output angle {q:.6g} rad after {why}"
         self.inflight = np.zeros(2)
