@@ -57,8 +57,8 @@ def test_bus_loss_is_counted_and_recovered_without_a_restart(sim: SimulatedHardw
         assert st.send_failures + st.receive_errors >= 1 and st.reinitialisations == 1
         assert st.cycle_running and all(d.state == "operation enabled" for d in st.drives)
         assert any("re-initialising" in text for _, text in events)
-        n = m.cycles
-        wait(lambda: m.cycles > n + 50, 5.0, "cycles after the recovery")
+        n = m.counters.cycles
+        wait(lambda: m.counters.cycles > n + 50, 5.0, "cycles after the recovery")
     finally:
         m.shutdown()
     assert all(d.state is DriveState.SWITCH_ON_DISABLED for d in sim.drives)
@@ -70,7 +70,7 @@ def test_commands_are_checked(sim: SimulatedHardware, channel: str) -> None:
                      ([np.inf, 0.0], "finite")):
         with pytest.raises(ValueError, match=why):
             m.set_command(bad)
-    assert m.commands == 0 and m._command is None
+    assert m.counters.commands == 0 and m._command is None
 
 
 def test_a_drive_with_another_rated_torque_is_refused(sim: SimulatedHardware, channel: str, tmp_path: Path) -> None:
@@ -149,10 +149,10 @@ def test_a_failing_receive_path_is_a_lost_bus(sim: SimulatedHardware, channel: s
         m.enable()
         m._listeners.append(Failing())  # type: ignore[arg-type]
         assert m.wait_recovered(10.0) or m.bus_state == "up", events
-        wait(lambda: m.reinitialisations >= 1 and m.bus_state == "up", 10.0, "the re-initialisation")
+        wait(lambda: m.counters.reinitialisations >= 1 and m.bus_state == "up", 10.0, "the re-initialisation")
         assert any("handling a received frame failed" in text for _, text in events), events
         assert m.status().receive_errors >= 1
-        n = m.cycles
-        wait(lambda: m.cycles > n + 50, 5.0, "cycles after the recovery")
+        n = m.counters.cycles
+        wait(lambda: m.counters.cycles > n + 50, 5.0, "cycles after the recovery")
     finally:
         m.shutdown()

@@ -1,0 +1,105 @@
+"""Commands: the latest one, its freshness, the limits, and its packing into the RPDO1s of a SYNC.
+
+A command older than ``command_timeout`` is replaced by zero torque (CST) or by holding the position where
+the motor was (CSP), reported through ``on_event``; none is applied unless every drive is operation
+enabled, no fault stop is latched and no halt is on. Every torque sent is cut to the drive's torque, power
+and speed limits and to the spring stroke (:mod:`rdja_drivers.limits`); every position set-point moves at
+most at the motor's speed limit.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import numpy.typing as npt
+
+from rdja_drivers.cia402 import DriveState
+from rdja_drivers.limits import limit_setpoint, limit_torque
+from rdja_drivers.master.bringup import BringUp
+from rdja_drivers.master.runtime import DriveRuntime
+from rdja_drivers.master.sample import Vec
+from rdja_drivers.pdo import wrap_int32
+
+__all__ = ["Commands"]
+
+
+class Commands(BringUp):
+    """The command path from ``set_command`` to the RPDO1 frames."""
+
+    def set_command(self, values: npt.ArrayLike, stamp_ns: int | None = None) -> None:
+        """The latest command: actuator-side torques, N m (CST), or actuator-side positions, rad (CSP).
+
+        ``stamp_ns``: the stamp of the sample it answers (a controller copies it): counted on time when it
+        is the sample published last at the SYNC that applies it (``counters.commands_on_time``), late when
+        it is an earlier one (``counters.commands_late``); a command stamped otherwise answers no sample."""
+        v = np.array(values, dtype=float).reshape(-1)
+        if v.shape != (self.n,):
+            raise ValueError(f"a command has {self.n} values, got {v.shape[0]}")
+        if not np.all(np.isfinite(v)):
+            raise ValueError(f"a command must be finite, got {v.tolist()}")
+        self._command = (v, self.now, stamp_ns)
+        self.counters.commands += 1
+        self._command_event.set()
+
+    def _commands_allowed(self) -> bool:
+        return (self._want_enabled and not self.fault and not self.halted
+                and all(d.state is DriveState.OPERATION_ENABLED for d in self._drives))
+
+    def _controller_present(self) -> bool:
+        """Lockstep: whether commands are coming (the last one is younger than command_timeout)."""
+        cmd = self._command
+        return cmd is not None and self.now - cmd[1] <= self.command_timeout
+
+    def _command_to_apply(self) -> Vec | None:
+        """The command values this SYNC applies, or None (zero torque, or hold): the latest command if it is
+        fresh and commands are allowed. Reports a timeout or a resumption, counts on-time and late answers."""
+        now = self.now
+        cmd = self._command
+        fresh = cmd is not None and now - cmd[1] <= self.command_timeout
+        allowed = self._commands_allowed()
+        state = "none" if cmd is None else ("fresh" if fresh else "stale")
+        if state == "stale" and self._fresh_state == "fresh":
+            self.counters.command_timeouts += 1
+            self._emit("warn", f"no command for {self.command_timeout:g} s: "
+                       + ("holding position" if self.csp else "zero torque"))
+        elif state == "fresh" and self._fresh_state == "stale":
+            self._emit("info", "commands resumed")
+        self._fresh_state = state
+        if not (allowed and fresh) or cmd is None:
+            return None
+        if cmd[2] is not None:
+            if cmd[2] == self._published_ns:
+                self.counters.commands_on_time += 1
+            elif cmd[2] in self._published_set:       # (a command stamped otherwise answers no sample)
+                self.counters.commands_late += 1
+        return cmd[0]
+
+    def _send_setpoints(self, values: Vec | None) -> None:
+        """One RPDO1 per drive: ``values`` (or zero torque / hold for None) cut to the limits and packed."""
+        for i, d in enumerate(self._drives):
+            cut = self._pack_setpoint(d, None if values is None else float(values[i]))
+            if cut and values is not None:
+                self.counters.limited += 1
+            self._send(d.msg_rpdo1)
+
+    def _pack_setpoint(self, d: DriveRuntime, value: float | None) -> bool:
+        """Pack a drive's set-point (``value``, or zero torque / hold for None) into its RPDO1 after the
+        limits; whether a limit cut it."""
+        s = d.spec
+        if self.csp:
+            if d.state is not DriveState.OPERATION_ENABLED or not d.sampled:
+                d.sent = d.hold = d.position          # follow the motor while it is not driven
+                target = d.position
+            elif value is not None:
+                target = value
+                d.hold = d.position
+            else:
+                target = d.hold
+            sent, cut = limit_setpoint(s, target, d.sent, self.sync_period)
+            d.sent = sent
+            d.rpdo1.pack_into(d.msg_rpdo1.data, wrap_int32(s.to_counts(sent)))
+        else:
+            tau = value if value is not None else 0.0
+            sent, cut = limit_torque(s, tau, d.velocity, d.position)
+            d.sent = sent
+            d.rpdo1.pack_into(d.msg_rpdo1.data, s.to_permille(sent))
+        return cut

@@ -1,0 +1,65 @@
+"""The fault stop: a drive that faults, sends an EMCY or stops answering stops the others.
+
+An EMCY or a drive entering Fault latches a fault stop: the other drives get quick stop (zero torque, or
+hold position), the faulted one is powered off (never reset here), and commands are ignored until
+``recover`` (fault reset, re-enable). A drive with no TPDO1 for ``rpdo_timeout`` (and at least
+``DRIVE_LOST_CYCLES`` SYNCs) does the same (:mod:`rdja_drivers.master.decoding` counts it).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+
+from rdja_drivers.cia402 import DriveState, decode_statusword
+from rdja_drivers.master.runtime import DriveRuntime
+from rdja_drivers.master.state import MasterState
+from rdja_drivers.pdo import FrameError, decode_emcy
+
+__all__ = ["FaultStop"]
+
+
+class FaultStop(MasterState):
+    """Statusword and EMCY handling, and the fault stop they latch."""
+
+    def _status(self, d: DriveRuntime, sw: int) -> None:
+        """A drive's statusword: its state; entering Fault latches a fault stop."""
+        state = decode_statusword(sw)
+        before = d.state
+        d.statusword = sw
+        d.state = state
+        if state is DriveState.FAULT and before not in (None, DriveState.FAULT, DriveState.FAULT_REACTION_ACTIVE):
+            why = f": {d.emcy}" if d.emcy is not None else ""
+            self._fault_stop(f"drive {d.spec.name} (node {d.spec.node_id}) faulted{why}", source=d)
+
+    def _fault_stop(self, why: str, source: DriveRuntime | None = None) -> None:
+        """Latch a fault stop: quick stop for the other drives, the faulted one powered off (never reset here);
+        commands are ignored until recover."""
+        first = not self.fault
+        if first:
+            self.fault = why
+        for d in self._drives:
+            if d.target is not DriveState.OPERATION_ENABLED:
+                continue
+            if d is source or d.state is DriveState.FAULT:
+                d.target = DriveState.READY_TO_SWITCH_ON     # power off; only recover resets the fault
+            else:
+                d.target = DriveState.QUICK_STOP_ACTIVE
+        if first:
+            self._emit("error", f"fault stop: {why}")
+
+    def _emcy_handler(self, d: DriveRuntime) -> Callable[[bytearray, float], None]:
+        def handle(data: bytearray, timestamp: float) -> None:
+            try:
+                rec = decode_emcy(data)
+            except FrameError as exc:
+                self.counters.malformed_frames += 1
+                self.last_error = f"{d.spec.name}: {exc}"
+                return
+            if rec.code == 0:
+                self._emit("info", f"drive {d.spec.name}: {rec}")
+                return
+            d.emcy = rec
+            d.emcy_count += 1
+            self._fault_stop(f"drive {d.spec.name} (node {d.spec.node_id}) sent {rec}", source=d)
+            self._emit("error", f"drive {d.spec.name} (node {d.spec.node_id}): {rec}")
+        return handle

@@ -1,0 +1,118 @@
+"""What the master counts and shows: the counters, a drive's and the master's status snapshot."""
+
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass
+
+import numpy as np
+import numpy.typing as npt
+
+from rdja_drivers.master.runtime import DriveRuntime
+
+__all__ = ["DriveStatus", "MasterCounters", "MasterStatus", "drive_status", "period_percentiles"]
+
+
+@dataclass
+class MasterCounters:
+    """The master's running counts since it was made (never reset; the diagnostics take differences)."""
+
+    cycles: int = 0
+    missed_cycles: int = 0
+    late_tpdo: int = 0
+    cycle_nice: int = 0           # scheduling priority of the cycle thread (not a count)
+    tx_frames: int = 0
+    rx_frames: int = 0
+    tx_bits: int = 0
+    rx_bits: int = 0
+    send_failures: int = 0
+    receive_errors: int = 0
+    bus_off: int = 0
+    reinitialisations: int = 0
+    malformed_frames: int = 0
+    commands: int = 0
+    commands_on_time: int = 0     # SYNCs that applied the answer to the sample of the SYNC before
+    commands_late: int = 0        # SYNCs that applied an older command (the answer had not come yet)
+    command_timeouts: int = 0
+    limited: int = 0
+
+
+@dataclass(frozen=True)
+class DriveStatus:
+    """What the diagnostics show of one drive."""
+
+    name: str
+    node_id: int
+    state: str
+    statusword: int
+    target: str
+    emcy: str
+    emcy_count: int
+    missing_tpdo: int
+    position: float
+    velocity: float
+    effort: float
+
+
+@dataclass(frozen=True)
+class MasterStatus:
+    """A snapshot of the master for diagnostics: the counters of :class:`MasterCounters` and these."""
+
+    bus_state: str                # down, up, recovering, killed
+    cycle_running: bool
+    period_p50: float             # s, over the last PERIOD_WINDOW cycles
+    period_p99: float
+    period_max: float
+    command_state: str            # none, fresh, stale
+    fault: str                    # empty: no fault stop latched
+    halted: bool
+    enabled: bool
+    drives: tuple[DriveStatus, ...]
+    last_error: str
+    cycles: int
+    missed_cycles: int
+    late_tpdo: int
+    cycle_nice: int
+    tx_frames: int
+    rx_frames: int
+    tx_bits: int
+    rx_bits: int
+    send_failures: int
+    receive_errors: int
+    bus_off: int
+    reinitialisations: int
+    malformed_frames: int
+    commands: int
+    commands_on_time: int
+    commands_late: int
+    command_timeouts: int
+    limited: int
+
+    @classmethod
+    def of(cls, counters: MasterCounters, *, bus_state: str, cycle_running: bool,
+           periods: tuple[float, float, float], command_state: str, fault: str, halted: bool, enabled: bool,
+           drives: tuple[DriveStatus, ...], last_error: str) -> MasterStatus:
+        """The snapshot of ``counters`` with the master's state; ``periods`` = (p50, p99, max), s."""
+        p50, p99, pmax = periods
+        return cls(bus_state=bus_state, cycle_running=cycle_running, period_p50=p50, period_p99=p99,
+                   period_max=pmax, command_state=command_state, fault=fault, halted=halted, enabled=enabled,
+                   drives=drives, last_error=last_error, **asdict(counters))
+
+
+def drive_status(d: DriveRuntime) -> DriveStatus:
+    """The diagnostics' view of one drive."""
+    return DriveStatus(name=d.spec.name, node_id=d.spec.node_id, state=str(d.state or "silent"),
+                       statusword=d.statusword, target=str(d.target), emcy=str(d.emcy or ""),
+                       emcy_count=d.emcy_count, missing_tpdo=d.missing_total, position=d.position,
+                       velocity=d.velocity, effort=d.effort)
+
+
+def period_percentiles(periods: npt.NDArray[np.float64], cycles: int) -> tuple[float, float, float]:
+    """p50, p99 and max of the SYNC periods, s, from the ring ``periods`` after ``cycles`` cycles (zeros
+    before the first)."""
+    window = len(periods)
+    k = min(cycles, window)
+    if not k:
+        return 0.0, 0.0, 0.0
+    kept = periods[:k] if cycles <= window else periods
+    p50, p99, pmax = (float(x) for x in np.percentile(kept, [50.0, 99.0, 100.0]))
+    return p50, p99, pmax
