@@ -1,5 +1,5 @@
 """The CAN frames this package sends: :class:`Frame`, a ``can.Message`` that python-can's virtual bus copies
-cheaply.
+cheaply; :class:`FrameError`, what every decoder raises with a sentence for a malformed frame.
 
 python-can's ``virtual`` interface deep-copies every frame once per receiver; ``can.Message.__deepcopy__``
 copies its fields through ``copy.deepcopy`` (about 5 µs a frame, a few thousand frames a second here).
@@ -13,7 +13,11 @@ from typing import Any
 
 import can
 
-__all__ = ["Frame"]
+__all__ = ["Frame", "FrameError"]
+
+
+class FrameError(ValueError):
+    """A CAN frame that does not decode as the protocol it claims."""
 
 
 class Frame(can.Message):

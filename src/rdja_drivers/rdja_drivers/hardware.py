@@ -31,7 +31,8 @@ from typing import Literal
 
 from rdja_description.config_reader import ParameterError, YamlReader, config_names, find_config, read_yaml
 from rdja_description.params import ArmParams, RdjaParams, load_arm, load_rdja
-from rdja_drivers.pdo import OBJECTS, PDO_MAX_BYTES, OdObject
+from rdja_drivers.object_dictionary import OBJECTS, OdObject
+from rdja_drivers.pdo import PDO_MAX_BYTES
 from rdja_msgs_py.names import ARM_ACTUATORS, ARM_JOINTS, RDJA_ACTUATORS, Mechanism
 
 __all__ = [

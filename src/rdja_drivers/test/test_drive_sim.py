@@ -10,7 +10,9 @@ import pytest
 
 from rdja_drivers.cia402 import DriveState, decode_statusword
 from rdja_drivers.hardware import ArmSimSpec, load_hardware
-from rdja_drivers.pdo import OBJECTS, SDO_ABORT, mapping_entry
+from rdja_drivers.object_dictionary import OBJECTS
+from rdja_drivers.pdo import mapping_entry
+from rdja_drivers.sdo import SDO_ABORT
 from rdja_drivers.sim.drive import DEVICE_TYPE, NmtState, SimDrive
 
 RDJA = load_hardware("nagai2011")

@@ -10,22 +10,13 @@ import pytest
 
 from rdja_drivers.busload import bus_load, frame_bits
 from rdja_drivers.canlog import log_bus_load, read_frames
+from rdja_drivers.emcy import decode_emcy, encode_emcy
+from rdja_drivers.frame import FrameError
 from rdja_drivers.hardware import load_hardware
-from rdja_drivers.pdo import (
-    OBJECTS,
-    FrameError,
-    PdoLayout,
-    decode_emcy,
-    decode_nmt,
-    decode_sdo_request,
-    encode_emcy,
-    mapping_entry,
-    rpdo_cob_id,
-    sdo_abort,
-    sdo_upload_response,
-    tpdo_cob_id,
-    unpack_mapping_entry,
-)
+from rdja_drivers.nmt import decode_nmt
+from rdja_drivers.object_dictionary import OBJECTS
+from rdja_drivers.pdo import PdoLayout, mapping_entry, rpdo_cob_id, tpdo_cob_id, unpack_mapping_entry
+from rdja_drivers.sdo import decode_sdo_request, sdo_abort, sdo_upload_response
 
 
 def test_worst_case_frame_lengths() -> None:

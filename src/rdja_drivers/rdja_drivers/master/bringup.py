@@ -31,15 +31,9 @@ from rdja_drivers.cia402 import DriveState
 from rdja_drivers.master.bus import MasterError
 from rdja_drivers.master.link import BusLink
 from rdja_drivers.master.runtime import DriveRuntime
-from rdja_drivers.pdo import (
-    NMT_ENTER_PREOPERATIONAL,
-    NMT_START,
-    OBJECTS,
-    PdoLayout,
-    mapping_entry,
-    rpdo_cob_id,
-    tpdo_cob_id,
-)
+from rdja_drivers.nmt import NMT_ENTER_PREOPERATIONAL, NMT_START
+from rdja_drivers.object_dictionary import OBJECTS
+from rdja_drivers.pdo import PdoLayout, mapping_entry, rpdo_cob_id, tpdo_cob_id
 
 __all__ = ["BringUp"]
 

@@ -10,7 +10,7 @@ from rdja_drivers.cia402 import DriveState
 from rdja_drivers.master.bus import MasterError
 from rdja_drivers.master.recovery import Recovery
 from rdja_drivers.master.status import MasterStatus, drive_status, period_percentiles
-from rdja_drivers.pdo import NMT_STOP
+from rdja_drivers.nmt import NMT_STOP
 
 __all__ = ["Cia402Master"]
 

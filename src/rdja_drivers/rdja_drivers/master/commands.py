@@ -17,7 +17,7 @@ from rdja_drivers.limits import limit_setpoint, limit_torque
 from rdja_drivers.master.bringup import BringUp
 from rdja_drivers.master.runtime import DriveRuntime
 from rdja_drivers.master.sample import Vec
-from rdja_drivers.pdo import wrap_int32
+from rdja_drivers.object_dictionary import wrap_int32
 
 __all__ = ["Commands"]
 

@@ -15,10 +15,10 @@ from collections.abc import Callable
 
 import numpy as np
 
+from rdja_drivers.frame import FrameError
 from rdja_drivers.master.faults import FaultStop
 from rdja_drivers.master.runtime import DriveRuntime, extended
 from rdja_drivers.master.sample import Sample
-from rdja_drivers.pdo import FrameError
 
 __all__ = ["Decoding"]
 

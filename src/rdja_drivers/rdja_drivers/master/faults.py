@@ -11,9 +11,10 @@ from __future__ import annotations
 from collections.abc import Callable
 
 from rdja_drivers.cia402 import DriveState, decode_statusword
+from rdja_drivers.emcy import decode_emcy
+from rdja_drivers.frame import FrameError
 from rdja_drivers.master.runtime import DriveRuntime
 from rdja_drivers.master.state import MasterState
-from rdja_drivers.pdo import FrameError, decode_emcy
 
 __all__ = ["FaultStop"]
 

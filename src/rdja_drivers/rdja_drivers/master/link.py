@@ -16,10 +16,11 @@ import can
 import canopen
 
 from rdja_drivers.busload import frame_bits
+from rdja_drivers.emcy import emcy_cob_id
 from rdja_drivers.master.bus import CAN_ERR_BUSOFF, LogForward, MasterError, open_bus
 from rdja_drivers.master.decoding import Decoding
 from rdja_drivers.master.runtime import drive_runtime
-from rdja_drivers.pdo import emcy_cob_id, tpdo_cob_id
+from rdja_drivers.pdo import tpdo_cob_id
 
 if TYPE_CHECKING:
     from rdja_drivers.master.state import MasterState

@@ -8,9 +8,11 @@ import can
 import canopen
 
 from rdja_drivers.cia402 import DriveState
+from rdja_drivers.emcy import EmcyRecord
 from rdja_drivers.frame import Frame
 from rdja_drivers.hardware import DriveSpec, HardwareSpec, JointEncoderSpec
-from rdja_drivers.pdo import EmcyRecord, PdoLayout, rpdo_cob_id, wrap_int32
+from rdja_drivers.object_dictionary import wrap_int32
+from rdja_drivers.pdo import PdoLayout, rpdo_cob_id
 
 __all__ = ["HISTORY", "DriveRuntime", "drive_runtime", "extended"]
 

@@ -35,33 +35,27 @@ from dataclasses import dataclass, field
 from enum import Enum
 
 from rdja_drivers.cia402 import DriveState, device_transition, statusword_of
+from rdja_drivers.emcy import emcy_cob_id, encode_emcy
+from rdja_drivers.frame import FrameError
 from rdja_drivers.hardware import MODES, ArmSimSpec, DriveSpec, JointEncoderSpec
-from rdja_drivers.pdo import (
+from rdja_drivers.nmt import (
     NMT_ENTER_PREOPERATIONAL,
     NMT_RESET_COMMUNICATION,
     NMT_RESET_NODE,
     NMT_START,
     NMT_STOP,
-    OBJECTS,
-    SDO_ABORT,
-    SYNC_COB_ID,
-    FrameError,
-    OdObject,
-    PdoLayout,
     decode_nmt,
+)
+from rdja_drivers.object_dictionary import OBJECTS, OdObject, object_at, wrap_int32
+from rdja_drivers.pdo import SYNC_COB_ID, PdoLayout, rpdo_cob_id, tpdo_cob_id, unpack_mapping_entry
+from rdja_drivers.sdo import (
+    SDO_ABORT,
     decode_sdo_request,
-    emcy_cob_id,
-    encode_emcy,
-    object_at,
-    rpdo_cob_id,
     sdo_abort,
     sdo_download_response,
     sdo_rx_cob_id,
     sdo_tx_cob_id,
     sdo_upload_response,
-    tpdo_cob_id,
-    unpack_mapping_entry,
-    wrap_int32,
 )
 
 __all__ = ["DEVICE_TYPE", "NmtState", "SimDrive"]
