@@ -3,10 +3,9 @@
 It implements what the master uses and refuses the rest the way a drive does (SDO aborts, EMCY):
 
 * NMT (start, stop, enter pre-operational, reset node / communication with a boot-up frame);
-* an expedited SDO server over the objects of :data:`rdja_drivers.pdo.OBJECTS`, the PDO communication
-  (0x1400-0x1403, 0x1800-0x1803) and mapping (0x1600-0x1603, 0x1A00-0x1A03) parameters, with the CiA 301
-  rules (a mapping changes only while its PDO is invalid, at most 8 bytes, mappable objects only) and the
-  producer heartbeat time 0x1017;
+* an expedited SDO server over its object dictionary and PDO parameters
+  (:class:`~rdja_drivers.sim.od_server.ObjectDictionaryServer`, its base: the CiA 301 rules, the heartbeat
+  time 0x1017); this module supplies the objects' values and what writing one does;
 * the CiA 402 state machine (:func:`rdja_drivers.cia402.device_transition`) driven by the controlword;
 * cyclic synchronous torque (mode 10: the target torque 0x6071, thousandths of rated torque 0x6076,
   capped by 0x6072) and cyclic synchronous position (mode 8: a PID position loop with velocity
@@ -29,9 +28,7 @@ Frames come in through :meth:`SimDrive.receive` and go out as (COB-ID, data) pai
 from __future__ import annotations
 
 import math
-import struct
 from collections.abc import Callable
-from dataclasses import dataclass, field
 from enum import Enum
 
 from rdja_drivers.cia402 import DriveState, device_transition, statusword_of
@@ -46,21 +43,12 @@ from rdja_drivers.nmt import (
     NMT_STOP,
     decode_nmt,
 )
-from rdja_drivers.object_dictionary import OBJECTS, OdObject, object_at, wrap_int32
-from rdja_drivers.pdo import SYNC_COB_ID, PdoLayout, rpdo_cob_id, tpdo_cob_id, unpack_mapping_entry
-from rdja_drivers.sdo import (
-    SDO_ABORT,
-    decode_sdo_request,
-    sdo_abort,
-    sdo_download_response,
-    sdo_rx_cob_id,
-    sdo_tx_cob_id,
-    sdo_upload_response,
-)
+from rdja_drivers.object_dictionary import OdObject, wrap_int32
+from rdja_drivers.pdo import SYNC_COB_ID, rpdo_cob_id, tpdo_cob_id
+from rdja_drivers.sdo import SDO_ABORT, sdo_rx_cob_id
+from rdja_drivers.sim.od_server import CanFrame, ObjectDictionaryServer, PdoParameters, SdoAbortError
 
 __all__ = ["DEVICE_TYPE", "NmtState", "SimDrive"]
-
-Frame = tuple[int, bytes]
 
 #: 0x1000: CiA 402 device profile, servo drive.
 DEVICE_TYPE = 0x00020192
@@ -70,12 +58,6 @@ _CST = MODES["cst"]
 _CSP = MODES["csp"]
 _MODE_CODES = frozenset(MODES.values())
 
-_READ_ONLY = {"device_type", "error_register", "error_code", "statusword", "modes_of_operation_display",
-              "position_actual", "velocity_actual", "torque_actual", "additional_position", "supported_modes",
-              "rated_torque"}
-_RPDO_MAPPABLE = {"controlword", "target_torque", "target_position"}
-_TPDO_MAPPABLE = {"statusword", "position_actual", "velocity_actual", "torque_actual", "additional_position",
-                  "error_code", "modes_of_operation_display"}
 _ERR_REG_GENERIC = 0x01
 _ERR_REG_CURRENT = 0x02
 _ERR_REG_COMMUNICATION = 0x10
@@ -88,32 +70,7 @@ class NmtState(Enum):
     PRE_OPERATIONAL = 0x7F
 
 
-@dataclass
-class _Pdo:
-    """Communication and mapping parameters of one PDO, and its compiled layout when valid."""
-
-    default_cob: int
-    cob_id: int
-    transmission: int = 255
-    inhibit: int = 0          # 100 µs
-    event_timer: int = 0      # ms
-    entries: list[int] = field(default_factory=lambda: [0] * 8)
-    count: int = 0
-    layout: PdoLayout | None = None
-    sync_counter: int = 0
-    last_rx: float | None = None      # RPDO: time of the last frame
-    timed_out: bool = False
-    last_tx: float = -math.inf        # TPDO: time of the last frame
-    last_status: int | None = None
-    names: tuple[str, ...] = ()       # of the compiled layout
-    getters: tuple[Callable[[], int], ...] = ()   # TPDO: the mapped values, in frame order
-
-    @property
-    def valid(self) -> bool:
-        return not self.cob_id & 0x80000000
-
-
-class SimDrive:
+class SimDrive(ObjectDictionaryServer):
     """One emulated CiA 402 drive (motor shaft side) on node ``spec.node_id``."""
 
     def __init__(self, spec: DriveSpec, sync_period: float, encoder: JointEncoderSpec | None = None,
@@ -135,9 +92,9 @@ class SimDrive:
     # ----------------------------------------------------------------------------------- set-up
 
     def _reset_communication(self) -> None:
-        self.rpdo = [_Pdo(rpdo_cob_id(n, self.id), rpdo_cob_id(n, self.id) | (0x80000000 if n > 1 else 0))
+        self.rpdo = [PdoParameters(rpdo_cob_id(n, self.id), rpdo_cob_id(n, self.id) | (0x80000000 if n > 1 else 0))
                      for n in range(1, 5)]
-        self.tpdo = [_Pdo(tpdo_cob_id(n, self.id), tpdo_cob_id(n, self.id) | (0x80000000 if n > 1 else 0))
+        self.tpdo = [PdoParameters(tpdo_cob_id(n, self.id), tpdo_cob_id(n, self.id) | (0x80000000 if n > 1 else 0))
                      for n in range(1, 5)]
         self.heartbeat_ms = 0
         self._last_heartbeat = -math.inf
@@ -182,7 +139,7 @@ class SimDrive:
 
     def _pdo_changed(self) -> None:
         """Recompute what the frame paths use of the PDO parameters (after any change of them)."""
-        self._rpdo_by_cob: dict[int, _Pdo] = {}
+        self._rpdo_by_cob: dict[int, PdoParameters] = {}
         for pdo in self.rpdo:
             if pdo.valid:
                 self._rpdo_by_cob.setdefault(pdo.cob_id & 0x7FF, pdo)    # the first with that COB-ID
@@ -192,7 +149,7 @@ class SimDrive:
 
     # --------------------------------------------------------------------------------- frames in
 
-    def receive(self, can_id: int, data: bytes, t: float) -> list[Frame]:
+    def receive(self, can_id: int, data: bytes, t: float) -> list[CanFrame]:
         """Handle one frame addressed to this drive or to all; the frames it answers with."""
         if can_id == 0x000:
             return self._nmt(data, t)
@@ -208,7 +165,7 @@ class SimDrive:
                 return self._rpdo(pdo, data, t)
         return []
 
-    def _nmt(self, data: bytes, t: float) -> list[Frame]:
+    def _nmt(self, data: bytes, t: float) -> list[CanFrame]:
         try:
             cmd, node = decode_nmt(data)
         except FrameError:
@@ -239,7 +196,7 @@ class SimDrive:
                 pdo.timed_out = False
         return []
 
-    def _rpdo(self, pdo: _Pdo, data: bytes, t: float) -> list[Frame]:
+    def _rpdo(self, pdo: PdoParameters, data: bytes, t: float) -> list[CanFrame]:
         layout = pdo.layout
         if layout is None:
             return []
@@ -250,7 +207,7 @@ class SimDrive:
         pdo.last_rx = t
         pdo.timed_out = False
         synchronous = pdo.transmission <= 240
-        out: list[Frame] = []
+        out: list[CanFrame] = []
         for name, value in zip(pdo.names, values, strict=True):
             if name == "controlword":
                 out += self._controlword(value, t)
@@ -266,7 +223,7 @@ class SimDrive:
         elif name == "target_position":
             self.target_position = value
 
-    def _controlword(self, cw: int, t: float) -> list[Frame]:
+    def _controlword(self, cw: int, t: float) -> list[CanFrame]:
         before = self.state
         self.state = device_transition(self.state, cw, self.controlword)
         self.controlword = cw
@@ -287,68 +244,33 @@ class SimDrive:
             self.torque = 0.0
         return out + self._events(t)
 
-    # --------------------------------------------------------------------------------------- SDO
+    # ------------------------------------------------------------------------- object values
 
-    def _sdo(self, data: bytes, t: float) -> list[Frame]:
-        tx = sdo_tx_cob_id(self.id)
-        try:
-            req = decode_sdo_request(data)
-        except FrameError:
-            index = data[1] | (data[2] << 8) if len(data) >= 3 else 0
-            sub = data[3] if len(data) >= 4 else 0
-            return [(tx, sdo_abort(index, sub, SDO_ABORT["command"]))]
-        if req.kind == "abort":
-            return []
-        if req.kind == "segmented":
-            return [(tx, sdo_abort(req.index, req.subindex, SDO_ABORT["command"]))]
-        try:
-            if req.kind == "upload":
-                return [(tx, sdo_upload_response(req.index, req.subindex, self._read(req.index, req.subindex)))]
-            events = self._write(req.index, req.subindex, req.data, t)
-            return [(tx, sdo_download_response(req.index, req.subindex)), *events]
-        except _SdoAbortError as exc:
-            return [(tx, sdo_abort(req.index, req.subindex, exc.code))]
-
-    def _comm_pdo(self, index: int) -> tuple[_Pdo, str] | None:
-        if 0x1400 <= index <= 0x1403:
-            return self.rpdo[index - 0x1400], "comm"
-        if 0x1600 <= index <= 0x1603:
-            return self.rpdo[index - 0x1600], "map"
-        if 0x1800 <= index <= 0x1803:
-            return self.tpdo[index - 0x1800], "comm"
-        if 0x1A00 <= index <= 0x1A03:
-            return self.tpdo[index - 0x1A00], "map"
-        return None
-
-    def _read(self, index: int, sub: int) -> bytes:
-        found = self._comm_pdo(index)
-        if found is not None:
-            pdo, kind = found
-            if kind == "comm":
-                values = {0: (5, "B"), 1: (pdo.cob_id, "I"), 2: (pdo.transmission, "B"), 3: (pdo.inhibit, "H"),
-                          5: (pdo.event_timer, "H")}
-                if sub not in values:
-                    raise _SdoAbortError(SDO_ABORT["no_subindex"])
-                v, f = values[sub]
-                return struct.pack("<" + f, v)
-            if sub == 0:
-                return struct.pack("<B", pdo.count)
-            if 1 <= sub <= 8:
-                return struct.pack("<I", pdo.entries[sub - 1])
-            raise _SdoAbortError(SDO_ABORT["no_subindex"])
-        if index == 0x1017 and sub == 0:
-            return struct.pack("<H", self.heartbeat_ms)
-        obj = self._object(index, sub)
-        return obj.pack(self._value(obj.name))
-
-    def _object(self, index: int, sub: int) -> OdObject:
-        obj = object_at(index, sub)
-        if obj is None:
-            known = any(o.index == index for o in OBJECTS.values())
-            raise _SdoAbortError(SDO_ABORT["no_subindex"] if known else SDO_ABORT["no_object"])
-        if obj.name == "additional_position" and self.encoder is None:
-            raise _SdoAbortError(SDO_ABORT["no_object"])
-        return obj
+    def _write_object(self, obj: OdObject, value: int, t: float) -> list[CanFrame]:
+        """A write of a writable object by SDO: checks its range, applies it; the frames it sends."""
+        if obj.name == "modes_of_operation":
+            if value not in MODES.values():
+                raise SdoAbortError(SDO_ABORT["range"])
+            self.mode = value
+        elif obj.name == "controlword":
+            return self._controlword(value, t)
+        elif obj.name == "cycle_period":
+            if value <= 0:
+                raise SdoAbortError(SDO_ABORT["range"])
+            self.cycle_period_us = value
+        elif obj.name == "quick_stop_option":
+            self.quick_stop_option = value
+        elif obj.name == "max_torque":
+            if value > self.spec.max_torque_permille:
+                raise SdoAbortError(SDO_ABORT["range"])
+            self.max_torque = value
+        elif obj.name == "max_motor_speed":
+            if value > self.spec.max_motor_speed_rpm:
+                raise SdoAbortError(SDO_ABORT["range"])
+            self.max_motor_speed = value
+        elif obj.name in ("target_torque", "target_position"):
+            self._apply_target(obj.name, value)
+        return []
 
     def _value_getters(self) -> dict[str, Callable[[], int]]:
         """For each object of the dictionary, the function giving its value now (SDO reads, TPDOs)."""
@@ -375,119 +297,14 @@ class SimDrive:
             "supported_modes": lambda: _SUPPORTED_MODES,
         }
 
-    def _value(self, name: str) -> int:
-        getter = self._values.get(name)
-        if getter is None:
-            raise _SdoAbortError(SDO_ABORT["no_object"])
-        return getter()
 
-    def _write(self, index: int, sub: int, data: bytes, t: float) -> list[Frame]:
-        found = self._comm_pdo(index)
-        if found is not None:
-            self._write_pdo(found[0], found[1], index, sub, data)
-            self._pdo_changed()
-            return []
-        if index == 0x1017 and sub == 0:
-            self.heartbeat_ms = _int_of(data, 2, False)
-            return []
-        obj = self._object(index, sub)
-        if obj.name in _READ_ONLY:
-            raise _SdoAbortError(SDO_ABORT["read_only"])
-        value = _int_of(data, obj.size, obj.signed)
-        if obj.name == "modes_of_operation":
-            if value not in MODES.values():
-                raise _SdoAbortError(SDO_ABORT["range"])
-            self.mode = value
-        elif obj.name == "controlword":
-            return self._controlword(value, t)
-        elif obj.name == "cycle_period":
-            if value <= 0:
-                raise _SdoAbortError(SDO_ABORT["range"])
-            self.cycle_period_us = value
-        elif obj.name == "quick_stop_option":
-            self.quick_stop_option = value
-        elif obj.name == "max_torque":
-            if value > self.spec.max_torque_permille:
-                raise _SdoAbortError(SDO_ABORT["range"])
-            self.max_torque = value
-        elif obj.name == "max_motor_speed":
-            if value > self.spec.max_motor_speed_rpm:
-                raise _SdoAbortError(SDO_ABORT["range"])
-            self.max_motor_speed = value
-        elif obj.name in ("target_torque", "target_position"):
-            self._apply_target(obj.name, value)
-        return []
 
-    def _write_pdo(self, pdo: _Pdo, kind: str, index: int, sub: int, data: bytes) -> None:
-        is_rpdo = pdo in self.rpdo
-        if kind == "comm":
-            if sub == 1:
-                cob = _int_of(data, 4, False)
-                if not cob & 0x80000000:
-                    if pdo.valid and (cob & 0x7FF) != (pdo.cob_id & 0x7FF):
-                        raise _SdoAbortError(SDO_ABORT["incompatible"])   # change the COB-ID only while invalid
-                    pdo.layout = layout = self._compile(pdo, is_rpdo)
-                    pdo.names = layout.names
-                    pdo.getters = () if is_rpdo else tuple(self._values[n] for n in layout.names)
-                    pdo.sync_counter = 0
-                    pdo.last_rx = None
-                    pdo.timed_out = False
-                    pdo.last_status = None
-                else:
-                    pdo.layout = None
-                pdo.cob_id = cob
-            elif sub == 2:
-                transmission = _int_of(data, 1, False)
-                if 241 <= transmission <= 251:
-                    raise _SdoAbortError(SDO_ABORT["range"])
-                pdo.transmission = transmission
-            elif sub == 3:
-                if pdo.valid:
-                    raise _SdoAbortError(SDO_ABORT["incompatible"])
-                pdo.inhibit = _int_of(data, 2, False)
-            elif sub == 5:
-                pdo.event_timer = _int_of(data, 2, False)
-            else:
-                raise _SdoAbortError(SDO_ABORT["no_subindex"])
-            return
-        if pdo.valid:
-            raise _SdoAbortError(SDO_ABORT["incompatible"])              # map only while the PDO is invalid
-        if sub == 0:
-            count = _int_of(data, 1, False)
-            if count > 8:
-                raise _SdoAbortError(SDO_ABORT["range"])
-            if count and count != pdo.count:
-                if pdo.count != 0:
-                    raise _SdoAbortError(SDO_ABORT["incompatible"])      # sub 0 must be cleared before remapping
-                objs = [self._mappable(e, is_rpdo) for e in pdo.entries[:count]]
-                if sum(o.size for o in objs) > 8:
-                    raise _SdoAbortError(SDO_ABORT["pdo_length"])
-            pdo.count = count
-        elif 1 <= sub <= 8:
-            if pdo.count != 0:
-                raise _SdoAbortError(SDO_ABORT["incompatible"])
-            entry = _int_of(data, 4, False)
-            self._mappable(entry, is_rpdo)
-            pdo.entries[sub - 1] = entry
-        else:
-            raise _SdoAbortError(SDO_ABORT["no_subindex"])
 
-    def _mappable(self, entry: int, is_rpdo: bool) -> OdObject:
-        index, sub, bits = unpack_mapping_entry(entry)
-        obj = object_at(index, sub)
-        allowed = _RPDO_MAPPABLE if is_rpdo else _TPDO_MAPPABLE
-        if obj is None or obj.name not in allowed or bits != obj.bits:
-            raise _SdoAbortError(SDO_ABORT["not_mappable"])
-        if obj.name == "additional_position" and self.encoder is None:
-            raise _SdoAbortError(SDO_ABORT["not_mappable"])
-        return obj
 
-    def _compile(self, pdo: _Pdo, is_rpdo: bool) -> PdoLayout:
-        return PdoLayout(tuple(self._mappable(e, is_rpdo) for e in pdo.entries[:pdo.count]))
 
     # ------------------------------------------------------------------------------- SYNC, time
 
-    def sync(self, t: float, theta: float, omega: float, joint_theta: float = 0.0) -> list[Frame]:
+    def sync(self, t: float, theta: float, omega: float, joint_theta: float = 0.0) -> list[CanFrame]:
         """SYNC at time t with the shaft sampled at (theta, omega): latch set-points, sample, send TPDOs."""
         self.theta, self.omega, self.joint_theta = theta, omega, joint_theta
         if self.nmt is not NmtState.OPERATIONAL:
@@ -501,7 +318,7 @@ class SimDrive:
             self._ref_velocity = 0.0 if self._ref_prev is None else (ref - self._ref_prev) / period
             self._ref_prev = ref
             self._ref = ref
-        out: list[Frame] = []
+        out: list[CanFrame] = []
         for pdo in self._sync_tpdos:
             pdo.sync_counter += 1
             if pdo.sync_counter >= pdo.transmission:
@@ -512,9 +329,9 @@ class SimDrive:
             out += self._events(t)
         return out
 
-    def poll(self, t: float) -> list[Frame]:
+    def poll(self, t: float) -> list[CanFrame]:
         """Timers: RPDO deadline monitoring, event timers of event-driven TPDOs, heartbeat."""
-        out: list[Frame] = []
+        out: list[CanFrame] = []
         if self.heartbeat_ms and t - self._last_heartbeat >= self.heartbeat_ms * 1e-3:
             self._last_heartbeat = t
             out.append((0x700 + self.id, bytes([self.nmt.value])))
@@ -537,10 +354,10 @@ class SimDrive:
             pdo.last_tx += gap
         self._last_heartbeat += gap
 
-    def _events(self, t: float) -> list[Frame]:
+    def _events(self, t: float) -> list[CanFrame]:
         if self.nmt is not NmtState.OPERATIONAL:
             return []
-        out: list[Frame] = []
+        out: list[CanFrame] = []
         status = self.statusword
         for pdo in self._event_tpdos:
             changed = status != pdo.last_status and "statusword" in pdo.names
@@ -551,7 +368,7 @@ class SimDrive:
                 pdo.last_status = status
         return out
 
-    def _tpdo_data(self, pdo: _Pdo) -> bytes:
+    def _tpdo_data(self, pdo: PdoParameters) -> bytes:
         assert pdo.layout is not None
         return pdo.layout.pack(*[get() for get in pdo.getters])
 
@@ -571,12 +388,12 @@ class SimDrive:
 
     # ------------------------------------------------------------------------------------ faults
 
-    def _emcy(self, code: int, register: int) -> list[Frame]:
+    def _emcy(self, code: int, register: int) -> list[CanFrame]:
         if self.nmt is NmtState.STOPPED:
             return []
         return [(emcy_cob_id(self.id), encode_emcy(code, register | _ERR_REG_GENERIC))]
 
-    def _fault(self, code: int, register: int, t: float) -> list[Frame]:
+    def _fault(self, code: int, register: int, t: float) -> list[CanFrame]:
         """Fault reaction (torque off at once) into Fault, with its EMCY."""
         self.error_code = code
         self.error_register = register | _ERR_REG_GENERIC
@@ -585,7 +402,7 @@ class SimDrive:
         self._integral = 0.0
         return self._emcy(code, register) + self._events(t)
 
-    def inject_fault(self, code: int, t: float) -> list[Frame]:
+    def inject_fault(self, code: int, t: float) -> list[CanFrame]:
         """Raise a fault as the drive's own monitoring would (e.g. 0x2310 over-current)."""
         register = _ERR_REG_CURRENT if code & 0xF000 == 0x2000 else 0
         return self._fault(code, register, t)
@@ -630,15 +447,3 @@ class SimDrive:
         if abs(tau) < cap or tau * e < 0.0:        # integrate only while not saturated (anti-windup)
             self._integral += e * h
         return tau
-
-
-class _SdoAbortError(Exception):
-    def __init__(self, code: int) -> None:
-        super().__init__(f"SDO abort 0x{code:08X}")
-        self.code = code
-
-
-def _int_of(data: bytes, size: int, signed: bool) -> int:
-    if len(data) != size:
-        raise _SdoAbortError(SDO_ABORT["length"])
-    return int.from_bytes(data, "little", signed=signed)
