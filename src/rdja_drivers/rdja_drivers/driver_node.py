@@ -48,7 +48,6 @@ from __future__ import annotations
 
 import math
 import sys
-import threading
 import time
 from collections.abc import Sequence
 from typing import Any
@@ -56,9 +55,8 @@ from typing import Any
 import numpy as np
 import numpy.typing as npt
 import rclpy
-from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from geometry_msgs.msg import WrenchStamped
-from rcl_interfaces.msg import IntegerRange, ParameterDescriptor, SetParametersResult
+from rcl_interfaces.msg import SetParametersResult
 from rclpy.exceptions import InvalidParameterTypeException, InvalidParameterValueException
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.lifecycle import LifecycleNode, LifecycleState, TransitionCallbackReturn
@@ -69,26 +67,24 @@ from std_srvs.srv import Trigger
 
 from rdja_description.params import ParameterError
 from rdja_drivers.hardware import HardwareSpec, load_hardware
-from rdja_drivers.master import BusConfig, Cia402Master, MasterError, MasterStatus, Sample
+from rdja_drivers.master import BusConfig, Cia402Master, MasterError, Sample
+from rdja_drivers.node.diagnostics import DriverDiagnostics
+from rdja_drivers.node.parameters import NODE_NAME, declare_parameters, timeout_reason
 from rdja_drivers.sim.plant import ground_truth_names
 from rdja_drivers.sim.simulated_hardware import SimulatedHardware
 from rdja_msgs_py import qos
 from rdja_msgs_py.conversions import (
     MessageError,
-    diagnostic_array,
-    diagnostic_status,
     read_joint_state_cdr,
     read_wrench,
 )
 from rdja_msgs_py.hotpath import HotPath
-from rdja_msgs_py.names import BASE_FRAME, CLOCK, DIAGNOSTICS, OUTPUT_FRAME, topics_for
-from rdja_msgs_py.node_support import StartupError, descriptor, float_reason, raise_hot_path_error, refuse
+from rdja_msgs_py.names import BASE_FRAME, CLOCK, OUTPUT_FRAME, topics_for
+from rdja_msgs_py.node_support import StartupError, raise_hot_path_error, refuse
 from rdja_msgs_py.publishing import JointStateOut
 
 __all__ = ["NODE_NAME", "CanMotorDriver", "main"]
 
-NODE_NAME = "can_motor_driver"
-LOG_SUFFIXES = (".asc", ".blf", ".csv", ".db", ".log", ".mf4", ".trc", ".txt")
 
 Vec = npt.NDArray[np.float64]
 
@@ -98,42 +94,10 @@ class CanMotorDriver(LifecycleNode):
 
     def __init__(self) -> None:
         super().__init__(NODE_NAME)
-        d = self.declare_parameter
-        self.hardware_name = str(d("hardware", "nagai2011", descriptor(
-            "Hardware file: a preset of rdja_drivers (nagai2011: RDJ-DA, 2 drives, CST; salvucci2013: 1m2b arm, "
-            "3 drives, CSP) or a YAML path.", read_only=True)).value)
-        self.interface = str(d("can_interface", "virtual", descriptor(
-            "python-can interface: socketcan on hardware, virtual in simulation.", read_only=True)).value)
-        self.channel = str(d("can_channel", "can0", descriptor(
-            "python-can channel (e.g. can0).", read_only=True)).value)
-        self.bitrate = int(d("bitrate", 1_000_000, ParameterDescriptor(
-            description="CAN bitrate, bit/s (the bus load is reported against it).", read_only=True,
-            integer_range=[IntegerRange(from_value=10_000, to_value=1_000_000, step=0)])).value)
-        self.simulate = bool(d("simulate", False, descriptor(
-            "Host the simulated CiA 402 drives and plant in this process (on the virtual bus).",
-            read_only=True)).value)
-        self.sync_period = float(d("sync_period", 0.001, descriptor(
-            "SYNC period, s.", low=0.0005, high=0.1, read_only=True)).value)
-        self.command_timeout = float(d("command_timeout", 0.1, descriptor(
-            "Seconds without a fresh command before the drives get zero torque (CST) or hold position (CSP).",
-            low=0.002, high=10.0)).value)
-        self.can_log = str(d("can_log", "", descriptor(
-            "File to log every CAN frame to (python-can Logger, format by extension: .asc, .blf, .log, ...); "
-            "empty: none.", read_only=True)).value)
-        self.autostart = bool(d("autostart", True, descriptor(
-            "Configure and activate at start.", read_only=True)).value)
-        self.lockstep = bool(d("lockstep", False, descriptor(
-            "Simulation only: advance the plant one SYNC period per cycle as fast as the graph answers, and "
-            "publish /clock.", read_only=True)).value)
-        self.lockstep_wait = float(d("lockstep_wait", 0.1, descriptor(
-            "Lockstep: wall-clock seconds to wait for the next command after each state (while commands come).",
-            low=0.001, high=10.0,
-            read_only=True)).value)
-        self.diagnostic_period = float(d("diagnostic_period", 0.5, descriptor(
-            "Seconds between /diagnostics messages.", low=0.05, high=60.0, read_only=True)).value)
-        self._check_startup()
+        self.p = declare_parameters(self)
+        self.command_timeout = self.p.command_timeout
         try:
-            self.hw: HardwareSpec = load_hardware(self.hardware_name)
+            self.hw: HardwareSpec = load_hardware(self.p.hardware_name)
         except ParameterError as exc:
             raise StartupError(f"hardware: {exc}") from exc
         self.add_on_set_parameters_callback(self._check_parameters)
@@ -146,16 +110,15 @@ class CanMotorDriver(LifecycleNode):
         self._joints = (JointStateOut(self, topics.joint_states, self.hw.joint_names)
                         if self.hw.joint_encoders else None)
         self._truth: JointStateOut | None = None
-        self._clock_pub = self.create_publisher(Clock, CLOCK, 10) if self.lockstep else None
+        self._clock_pub = self.create_publisher(Clock, CLOCK, 10) if self.p.lockstep else None
         self._clock_msg = Clock()
-        self._diag = self.create_publisher(DiagnosticArray, DIAGNOSTICS, qos.DIAGNOSTICS)
         # The commands are served by a hot path of their own (the executor keeps the ~20 services).
         self.hot_path = HotPath(self, "commands")
         self.hot_path.subscribe(JointState, topics.actuator_commands, self._on_command, qos.CONTROL, raw=True)
         self.create_service(Trigger, "~/init", self._srv_init)
         self.create_service(Trigger, "~/halt", self._srv_halt)
         self.create_service(Trigger, "~/recover", self._srv_recover)
-        if self.simulate:
+        if self.p.simulate:
             self.create_subscription(WrenchStamped, topics.sim_external_wrench, self._on_wrench,
                                      qos.SCHEDULED_INPUT)
             self._truth = JointStateOut(self, topics.sim_ground_truth, ground_truth_names(self.hw))
@@ -163,31 +126,20 @@ class CanMotorDriver(LifecycleNode):
                 self.create_service(Trigger, f"~/sim/{drive}/inject_fault", self._fault_service(drive))
             self.create_service(Trigger, "~/sim/kill_master", self._srv_kill)
 
-        self._master: Cia402Master | None = None
-        self._sim: SimulatedHardware | None = None
-        self._lifecycle = "unconfigured"
+        self.master: Cia402Master | None = None
+        self.sim: SimulatedHardware | None = None
+        self.lifecycle = "unconfigured"
         self._active = False
-        self._publishing = True
+        self.publishing = True
         self._released = False
-        self._refused = 0
-        self._last_refusal = ""
+        self.refused = 0
+        self.last_refusal = ""
         self._last_refusal_log = -math.inf
-        self._diag_lock = threading.Lock()
-        self._diag_last = (time.monotonic(), time.process_time(), 0, 0)
-        self._load = 0.0
-        self._cpu = 0.0
-        self._on_time_seen = (0, 0)     # (on time, late) at the last diagnostics
-        self._on_time = math.nan        # fraction of the commands applied on time since then
-        # /diagnostics from a thread of its own: every diagnostic_period, and at once on an event (a fault,
-        # a timeout), without holding up the CAN cycle or the receive path that reported it.
-        self._diag_wake = threading.Event()
-        self._diag_stop = threading.Event()
-        self._diag_thread = threading.Thread(target=self._diagnostics_loop, name="diagnostics", daemon=True)
-        self._diag_thread.start()
+        self.diagnostics = DriverDiagnostics(self)
         self.get_logger().info(
             f"hardware {self.hw.name} ({self.hw.mechanism}, {len(self.hw.drives)} drives, {self.hw.mode}) on "
-            f"{self.interface}:{self.channel}" + (" with simulated drives" if self.simulate else "")
-            + (" in lockstep" if self.lockstep else ""))
+            f"{self.p.interface}:{self.p.channel}" + (" with simulated drives" if self.p.simulate else "")
+            + (" in lockstep" if self.p.lockstep else ""))
         self.hot_path.start()
 
     def destroy_node(self) -> None:
@@ -196,32 +148,10 @@ class CanMotorDriver(LifecycleNode):
 
     # --------------------------------------------------------------------------------- parameters
 
-    def _check_startup(self) -> None:
-        if self.simulate and self.interface != "virtual":
-            raise StartupError(f"simulate:=true hosts the drives on python-can's virtual bus; can_interface must "
-                               f"be 'virtual', got {self.interface!r}")
-        if self.lockstep and not self.simulate:
-            raise StartupError("lockstep:=true advances the simulated plant: it needs simulate:=true")
-        if self.can_log and not self.can_log.lower().endswith(LOG_SUFFIXES):
-            raise StartupError(f"can_log: {self.can_log!r} has no log format python-can writes "
-                               f"({', '.join(LOG_SUFFIXES)})")
-        why = self._timeout_reason(self.command_timeout)
-        if why:
-            raise StartupError(why)
-
-    def _timeout_reason(self, value: Any) -> str | None:
-        why = float_reason("command_timeout", value, low=0.002, high=10.0, unit="s")
-        if why:
-            return why
-        if float(value) < 2.0 * self.sync_period:
-            return (f"command_timeout = {float(value):g} s must be at least two SYNC periods "
-                    f"({2.0 * self.sync_period:g} s)")
-        return None
-
     def _check_parameters(self, params: Sequence[Parameter]) -> SetParametersResult:
         for p in params:
             if p.name == "command_timeout":
-                why = self._timeout_reason(p.value)
+                why = timeout_reason(p.value, self.p.sync_period)
                 if why:
                     return refuse(why)
         return SetParametersResult(successful=True)
@@ -230,57 +160,58 @@ class CanMotorDriver(LifecycleNode):
         for p in params:
             if p.name == "command_timeout":
                 self.command_timeout = float(p.value)
-                if self._master is not None:
-                    self._master.command_timeout = self.command_timeout
+                if self.master is not None:
+                    self.master.command_timeout = self.command_timeout
                 self.get_logger().info(f"command_timeout = {self.command_timeout:g} s")
 
     # ---------------------------------------------------------------------------------- lifecycle
 
     def on_configure(self, state: LifecycleState) -> TransitionCallbackReturn:
         try:
-            if self.simulate:
-                self._sim = SimulatedHardware(self.hw, self.channel, self.sync_period, lockstep=self.lockstep,
+            if self.p.simulate:
+                self.sim = SimulatedHardware(self.hw, self.p.channel, self.p.sync_period, lockstep=self.p.lockstep,
                                               on_ground_truth=self._on_truth, on_error=self._on_sim_error)
-                self._sim.start()
-            self._master = Cia402Master(
-                self.hw, BusConfig(self.interface, self.channel, self.bitrate, self.can_log), self.sync_period,
-                command_timeout=self.command_timeout, lockstep=self.lockstep, lockstep_wait=self.lockstep_wait,
+                self.sim.start()
+            self.master = Cia402Master(
+                self.hw, BusConfig(self.p.interface, self.p.channel, self.p.bitrate, self.p.can_log),
+                self.p.sync_period,
+                command_timeout=self.command_timeout, lockstep=self.p.lockstep, lockstep_wait=self.p.lockstep_wait,
                 on_sample=self._on_sample, on_event=self._on_event)
-            self._master.configure()
+            self.master.configure()
         except (MasterError, ValueError, OSError) as exc:
             self.get_logger().error(f"configure failed: {exc}")
             self._close_hardware()
             return TransitionCallbackReturn.FAILURE
-        self._lifecycle = "inactive"
+        self.lifecycle = "inactive"
         self.get_logger().info(f"bus up: {len(self.hw.drives)} drives configured, SYNC every "
-                               f"{self.sync_period * 1e3:g} ms")
+                               f"{self.p.sync_period * 1e3:g} ms")
         return TransitionCallbackReturn.SUCCESS
 
     def on_activate(self, state: LifecycleState) -> TransitionCallbackReturn:
-        assert self._master is not None
+        assert self.master is not None
         try:
-            self._master.enable()
+            self.master.enable()
         except MasterError as exc:
             self.get_logger().error(f"activate failed: {exc}")
             return TransitionCallbackReturn.FAILURE
         self._active = True
-        self._lifecycle = "active"
+        self.lifecycle = "active"
         self.get_logger().info("drives in operation enabled")
         return super().on_activate(state)
 
     def on_deactivate(self, state: LifecycleState) -> TransitionCallbackReturn:
         self._active = False
-        self._lifecycle = "inactive"
-        if self._master is not None:
+        self.lifecycle = "inactive"
+        if self.master is not None:
             try:
-                self._master.disable()
+                self.master.disable()
             except MasterError as exc:
                 self.get_logger().warning(f"deactivate: {exc}")
         return super().on_deactivate(state)
 
     def on_cleanup(self, state: LifecycleState) -> TransitionCallbackReturn:
         self._close_hardware()
-        self._lifecycle = "unconfigured"
+        self.lifecycle = "unconfigured"
         return TransitionCallbackReturn.SUCCESS
 
     def on_shutdown(self, state: LifecycleState) -> TransitionCallbackReturn:
@@ -289,28 +220,28 @@ class CanMotorDriver(LifecycleNode):
 
     def on_error(self, state: LifecycleState) -> TransitionCallbackReturn:
         self._close_hardware()
-        self._lifecycle = "unconfigured"
+        self.lifecycle = "unconfigured"
         return TransitionCallbackReturn.SUCCESS
 
     def start(self) -> bool:
         """Configure and activate (autostart and ``~/init``); whether the drives are enabled."""
-        if self._lifecycle == "unconfigured" and self.trigger_configure() != TransitionCallbackReturn.SUCCESS:
+        if self.lifecycle == "unconfigured" and self.trigger_configure() != TransitionCallbackReturn.SUCCESS:
             return False
-        if self._lifecycle == "inactive" and self.trigger_activate() != TransitionCallbackReturn.SUCCESS:
+        if self.lifecycle == "inactive" and self.trigger_activate() != TransitionCallbackReturn.SUCCESS:
             return False
-        return self._lifecycle == "active"
+        return self.lifecycle == "active"
 
     def _close_hardware(self) -> None:
         self._active = False
-        if self._master is not None:
+        if self.master is not None:
             try:
-                self._master.shutdown()
+                self.master.shutdown()
             except Exception as exc:
                 self.get_logger().error(f"closing the bus: {exc}")
-            self._master = None
-        if self._sim is not None:
-            self._sim.stop()
-            self._sim = None
+            self.master = None
+        if self.sim is not None:
+            self.sim.stop()
+            self.sim = None
 
     def release(self) -> None:
         """Disable the drives, NMT stop, close the bus and stop the simulation (idempotent)."""
@@ -318,24 +249,21 @@ class CanMotorDriver(LifecycleNode):
             return
         self._released = True
         self._close_hardware()
-        self._diag_stop.set()
-        self._diag_wake.set()
-        if self._diag_thread is not threading.current_thread():
-            self._diag_thread.join(timeout=2.0)
-        self._lifecycle = "finalized"
+        self.diagnostics.stop()
+        self.lifecycle = "finalized"
 
     # ----------------------------------------------------------------------------------- data in
 
     def _refuse(self, what: str, why: str) -> None:
-        self._refused += 1
-        self._last_refusal = f"{what}: {why}"
+        self.refused += 1
+        self.last_refusal = f"{what}: {why}"
         now = time.monotonic()
         if now - self._last_refusal_log >= 1.0:
             self._last_refusal_log = now
-            self.get_logger().warning(f"refused {what} (nothing sent; {self._refused} refused so far): {why}")
+            self.get_logger().warning(f"refused {what} (nothing sent; {self.refused} refused so far): {why}")
 
     def _on_command(self, data: bytes) -> None:
-        master = self._master
+        master = self.master
         try:
             arrays = read_joint_state_cdr(data, self.hw.actuator_names,
                                       require=("position",) if self.csp else ("effort",))
@@ -358,8 +286,8 @@ class CanMotorDriver(LifecycleNode):
         except MessageError as exc:
             self._refuse(f"wrench on {self.topics.sim_external_wrench}", str(exc))
             return
-        if self._sim is not None:
-            self._sim.set_external(force, torque, stamp)
+        if self.sim is not None:
+            self.sim.set_external(force, torque, stamp)
 
     # ---------------------------------------------------------------------------------- data out
 
@@ -369,7 +297,7 @@ class CanMotorDriver(LifecycleNode):
         Published from the cycle's own thread: rclpy holds the GIL while it publishes, so a thread of its
         own would not keep a slow DDS writer from holding up the cycle, only add a hand-off per sample.
         """
-        if not self._publishing:
+        if not self.publishing:
             return
         try:
             ns = round(s.stamp * 1e9)
@@ -382,23 +310,23 @@ class CanMotorDriver(LifecycleNode):
                 if self._joints is not None:
                     self._joints.publish(ns, s.joint_position.tolist(), s.joint_velocity.tolist())
         except Exception:   # the context is shutting down
-            self._publishing = False
+            self.publishing = False
 
     def _on_truth(self, stamp: float, names: Sequence[str], position: Vec, velocity: Vec, effort: Vec) -> None:
         """From the simulation's thread: its ground truth."""
         out = self._truth
-        if out is None or not self._publishing:
+        if out is None or not self.publishing:
             return
         try:
             out.publish(round(stamp * 1e9), position.tolist(), velocity.tolist(), effort.tolist())
         except Exception:   # the context is shutting down
-            self._publishing = False
+            self.publishing = False
 
     def _on_event(self, level: str, text: str) -> None:
         log = self.get_logger()
         {"error": log.error, "warn": log.warning}.get(level, log.info)(text)
         if level in ("error", "warn"):
-            self._diag_wake.set()
+            self.diagnostics.wake()
 
     def _on_sim_error(self, text: str) -> None:
         self.get_logger().error(text)
@@ -406,13 +334,13 @@ class CanMotorDriver(LifecycleNode):
     # ---------------------------------------------------------------------------------- services
 
     def _srv_init(self, request: Trigger.Request, response: Trigger.Response) -> Trigger.Response:
-        master = self._master
+        master = self.master
         try:
-            if self._lifecycle in ("unconfigured", "inactive"):
+            if self.lifecycle in ("unconfigured", "inactive"):
                 response.success = self.start()
                 response.message = ("drives in operation enabled" if response.success
                                     else "bring-up failed: see the log and /diagnostics")
-            elif self._lifecycle == "active" and master is not None:
+            elif self.lifecycle == "active" and master is not None:
                 if master.bus_state == "up" and master.cycle_running:
                     response.success = True
                     response.message = "already running"
@@ -422,18 +350,18 @@ class CanMotorDriver(LifecycleNode):
                     response.message = "bus re-initialised, drives in operation enabled"
             else:
                 response.success = False
-                response.message = f"the node is {self._lifecycle}"
+                response.message = f"the node is {self.lifecycle}"
         except MasterError as exc:
             response.success = False
             response.message = str(exc)
-        self._diag_wake.set()
+        self.diagnostics.wake()
         return response
 
     def _srv_halt(self, request: Trigger.Request, response: Trigger.Response) -> Trigger.Response:
-        master = self._master
-        if master is None or self._lifecycle != "active":
+        master = self.master
+        if master is None or self.lifecycle != "active":
             response.success = False
-            response.message = f"the node is {self._lifecycle}: nothing to halt"
+            response.message = f"the node is {self.lifecycle}: nothing to halt"
             return response
         try:
             master.halt()
@@ -442,14 +370,14 @@ class CanMotorDriver(LifecycleNode):
         except MasterError as exc:
             response.success = False
             response.message = str(exc)
-        self._diag_wake.set()
+        self.diagnostics.wake()
         return response
 
     def _srv_recover(self, request: Trigger.Request, response: Trigger.Response) -> Trigger.Response:
-        master = self._master
-        if master is None or self._lifecycle != "active":
+        master = self.master
+        if master is None or self.lifecycle != "active":
             response.success = False
-            response.message = f"the node is {self._lifecycle}: use ~/init"
+            response.message = f"the node is {self.lifecycle}: use ~/init"
             return response
         try:
             if master.bus_state != "up" or not master.cycle_running:
@@ -462,7 +390,7 @@ class CanMotorDriver(LifecycleNode):
         except MasterError as exc:
             response.success = False
             response.message = str(exc)
-        self._diag_wake.set()
+        self.diagnostics.wake()
         return response
 
     def _fault_service(self, drive: str) -> Any:
@@ -471,155 +399,27 @@ class CanMotorDriver(LifecycleNode):
         return serve
 
     def _srv_fault(self, drive: str, response: Trigger.Response) -> Trigger.Response:
-        if self._sim is None or not self._sim.running:
+        if self.sim is None or not self.sim.running:
             response.success = False
             response.message = "the simulation is not running"
             return response
-        self._sim.inject_fault(drive)
+        self.sim.inject_fault(drive)
         response.success = True
         response.message = f"simulated drive {drive} faulted (EMCY 0x2310)"
         self.get_logger().warning(f"debug: {response.message}")
         return response
 
     def _srv_kill(self, request: Trigger.Request, response: Trigger.Response) -> Trigger.Response:
-        if self._master is None or not self._master.cycle_running:
+        if self.master is None or not self.master.cycle_running:
             response.success = False
             response.message = "no cycle is running"
             return response
-        self._master.kill()
+        self.master.kill()
         response.success = True
         response.message = "master cycle stopped without a frame more; ~/init re-initialises"
         self.get_logger().warning(f"debug: {response.message}")
-        self._diag_wake.set()
+        self.diagnostics.wake()
         return response
-
-    # ------------------------------------------------------------------------------- diagnostics
-
-    def _diagnostics_loop(self) -> None:
-        while not self._diag_stop.is_set():
-            self._diag_wake.wait(self.diagnostic_period)
-            self._diag_wake.clear()
-            if self._diag_stop.is_set():
-                return
-            self._publish_diagnostics()
-
-    def _publish_diagnostics(self) -> None:
-        if not self._publishing:
-            return
-        with self._diag_lock:
-            try:
-                statuses = self._statuses()
-                stamp = self._master.now if (self._master is not None and self.lockstep) else time.time()
-                ns = round(stamp * 1e9)
-                msg = diagnostic_array(self.get_clock().now().to_msg(), statuses)
-                msg.header.stamp.sec = ns // 1_000_000_000
-                msg.header.stamp.nanosec = ns % 1_000_000_000
-                self._diag.publish(msg)
-            except Exception:
-                self._publishing = False
-
-    def _statuses(self) -> list[DiagnosticStatus]:
-        hw_id = self.hw.name
-        master = self._master
-        name = f"{NODE_NAME}: "
-        if master is None:
-            return [diagnostic_status(name + "bus", hw_id, "warn" if self._lifecycle != "finalized" else "stale",
-                                      f"bus down ({self._lifecycle})",
-                                      {"interface": self.interface, "channel": self.channel,
-                                       "lifecycle": self._lifecycle})]
-        st = master.status()
-        now, cpu = time.monotonic(), time.process_time()
-        t0, c0, bits0, _ = self._diag_last
-        bits = st.tx_bits + st.rx_bits
-        if now - t0 > 0.05:
-            self._load = (bits - bits0) / (now - t0) / self.bitrate
-            self._cpu = (cpu - c0) / (now - t0)
-            self._diag_last = (now, cpu, bits, 0)
-        out = [self._bus_status(st, hw_id), self._cycle_status(st, hw_id), self._command_status(st, hw_id),
-               self._safety_status(st, hw_id)]
-        for d in st.drives:
-            level = "error" if d.state in ("fault", "fault reaction active") else (
-                "ok" if d.state == d.target or not st.enabled else "warn")
-            out.append(diagnostic_status(
-                name + f"drive {d.name}", hw_id, level, d.state,
-                {"node_id": d.node_id, "state": d.state, "statusword": f"0x{d.statusword:04X}", "target": d.target,
-                 "last_emcy": d.emcy or "none", "emcy_count": d.emcy_count, "missing_tpdo": d.missing_tpdo,
-                 "position": d.position, "velocity": d.velocity, "effort": d.effort}))
-        sim = self._sim
-        if sim is not None:
-            out.append(diagnostic_status(
-                name + "simulation", hw_id, "error" if sim.error else "ok",
-                sim.error or ("lockstep" if self.lockstep else "wall clock"),
-                {"running": sim.running, "time": sim.now(), "syncs": sim.syncs, "frames_in": sim.frames_in,
-                 "frames_out": sim.frames_out, "stalls_skipped": sim.stalls, "time_skipped": sim.skipped}))
-        return out
-
-    def _bus_status(self, st: MasterStatus, hw_id: str) -> DiagnosticStatus:
-        level = "ok" if st.bus_state == "up" and st.cycle_running else "error"
-        msg = {"up": "bus up", "recovering": "bus lost: re-initialising", "killed": "master cycle killed (debug)",
-               "down": "bus down"}.get(st.bus_state, st.bus_state)
-        if level == "ok" and st.send_failures:
-            msg += f" ({st.send_failures} send failures)"
-        return diagnostic_status(f"{NODE_NAME}: bus", hw_id, level, msg, {
-            "interface": self.interface, "channel": self.channel, "bitrate": self.bitrate, "bus_state": st.bus_state,
-            "tx_frames": st.tx_frames, "rx_frames": st.rx_frames, "bus_load": self._load,
-            "bus_load_percent": 100.0 * self._load, "send_failures": st.send_failures,
-            "receive_errors": st.receive_errors, "bus_off": st.bus_off,
-            "reinitialisations": st.reinitialisations, "malformed_frames": st.malformed_frames,
-            "last_error": st.last_error or "none", "can_log": self.can_log or "none"})
-
-    def _cycle_status(self, st: MasterStatus, hw_id: str) -> DiagnosticStatus:
-        T = self.sync_period
-        level = "ok" if st.cycle_running else "error"
-        if level == "ok" and st.cycles and st.period_p99 > T + 0.2e-3:
-            level = "warn"
-        return diagnostic_status(f"{NODE_NAME}: cycle", hw_id, level,
-                                 f"SYNC every {T * 1e3:g} ms" + ("" if st.cycle_running else " (stopped)"), {
-            "sync_period": T, "lockstep": self.lockstep, "cycles": st.cycles, "missed_cycles": st.missed_cycles,
-            "late_tpdo": st.late_tpdo, "period_p50_ms": 1e3 * st.period_p50, "period_p99_ms": 1e3 * st.period_p99,
-            "period_max_ms": 1e3 * st.period_max, "cpu_percent": 100.0 * self._cpu, "cycle_nice": st.cycle_nice})
-
-    #: Below this fraction of commands applied on time the loop delay is one SYNC longer than a controller
-    #: assumes by default (impedance_controller lead_cycles 1.5): warn.
-    ON_TIME_WARN = 0.9
-
-    def _command_status(self, st: MasterStatus, hw_id: str) -> DiagnosticStatus:
-        stop = "holding position" if self.csp else "zero torque"
-        on0, late0 = self._on_time_seen
-        on, late = st.commands_on_time - on0, st.commands_late - late0
-        if on < 0 or late < 0:              # a new master (configured again) counts from zero
-            on, late = st.commands_on_time, st.commands_late
-        self._on_time_seen = (st.commands_on_time, st.commands_late)
-        self._on_time = on / (on + late) if on + late else math.nan
-        if not st.enabled:
-            level, msg = "ok", "drives not enabled"
-        elif st.command_state == "fresh" and self._on_time < self.ON_TIME_WARN:
-            level, msg = "warn", (f"commands fresh but {self._on_time:.0%} on time: the others answer older "
-                                  "samples, so the loop delay is longer than one SYNC (a host too slow for this "
-                                  "period; or make the controller's lead_cycles one SYNC longer)")
-        elif st.command_state == "fresh":
-            level, msg = "ok", "commands fresh"
-        elif st.command_state == "stale":
-            level, msg = "warn", f"command timeout: {stop}"
-        else:
-            level, msg = "ok", f"no command yet: {stop}"
-        return diagnostic_status(f"{NODE_NAME}: commands", hw_id, level, msg, {
-            "state": st.command_state, "commands": st.commands, "on_time": st.commands_on_time,
-            "late": st.commands_late,
-            "on_time_percent": 100.0 * self._on_time, "refused": self._refused,
-            "last_refused": self._last_refusal or "none", "timeouts": st.command_timeouts,
-            "command_timeout": self.command_timeout, "limited": st.limited})
-
-    def _safety_status(self, st: MasterStatus, hw_id: str) -> DiagnosticStatus:
-        if st.fault:
-            level, msg = "error", f"fault stop: {st.fault}"
-        elif st.halted:
-            level, msg = "warn", "halted (quick stop)"
-        else:
-            level, msg = "ok", "no fault"
-        return diagnostic_status(f"{NODE_NAME}: safety", hw_id, level, msg,
-                                 {"fault": st.fault or "none", "halted": st.halted, "enabled": st.enabled,
-                                  "lifecycle": self._lifecycle})
 
 
 def main(args: list[str] | None = None) -> int:
@@ -639,7 +439,7 @@ def main(args: list[str] | None = None) -> int:
     executor = SingleThreadedExecutor()
     executor.add_node(node)
     try:
-        if node.autostart and not node.start():
+        if node.p.autostart and not node.start():
             node.get_logger().error("autostart failed: the node stays up; call ~/init to retry")
         executor.spin()
     except (KeyboardInterrupt, ExternalShutdownException):

@@ -1,0 +1,188 @@
+"""/diagnostics of ``can_motor_driver``: bus, cycle, commands, safety, one status per drive, the simulation.
+
+Published from a thread of its own: every ``diagnostic_period``, and at once on an event (a fault, a
+timeout, a service call: :meth:`DriverDiagnostics.wake`), without holding up the CAN cycle or the receive
+path that reported it.
+"""
+
+from __future__ import annotations
+
+import math
+import threading
+import time
+from typing import TYPE_CHECKING
+
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
+
+from rdja_drivers.master import MasterStatus
+from rdja_drivers.node.parameters import NODE_NAME
+from rdja_msgs_py import qos
+from rdja_msgs_py.conversions import diagnostic_array, diagnostic_status
+from rdja_msgs_py.names import DIAGNOSTICS
+
+if TYPE_CHECKING:
+    from rdja_drivers.driver_node import CanMotorDriver
+
+__all__ = ["DriverDiagnostics"]
+
+
+class DriverDiagnostics:
+    """The diagnostics of one driver node and the thread that publishes them."""
+
+    #: Below this fraction of commands applied on time the loop delay is one SYNC longer than a controller
+    #: assumes by default (impedance_controller lead_cycles 1.5): warn.
+    ON_TIME_WARN = 0.9
+
+    def __init__(self, node: CanMotorDriver) -> None:
+        self.node = node
+        self.name = NODE_NAME
+        self._pub = node.create_publisher(DiagnosticArray, DIAGNOSTICS, qos.DIAGNOSTICS)
+        self._lock = threading.Lock()
+        self._last = (time.monotonic(), time.process_time(), 0, 0)
+        self._load = 0.0
+        self._cpu = 0.0
+        self._on_time_seen = (0, 0)     # (on time, late) at the last diagnostics
+        self._on_time = math.nan        # fraction of the commands applied on time since then
+        self._wake = threading.Event()
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=self._loop, name="diagnostics", daemon=True)
+        self._thread.start()
+
+    def wake(self) -> None:
+        """Publish now (an event worth showing at once)."""
+        self._wake.set()
+
+    def stop(self) -> None:
+        """End the publishing thread."""
+        self._stop.set()
+        self._wake.set()
+        if self._thread is not threading.current_thread():
+            self._thread.join(timeout=2.0)
+
+    def _loop(self) -> None:
+        while not self._stop.is_set():
+            self._wake.wait(self.node.p.diagnostic_period)
+            self._wake.clear()
+            if self._stop.is_set():
+                return
+            self.publish()
+
+    def publish(self) -> None:
+        node = self.node
+        if not node.publishing:
+            return
+        with self._lock:
+            try:
+                statuses = self.statuses()
+                master = node.master
+                stamp = master.now if (master is not None and node.p.lockstep) else time.time()
+                ns = round(stamp * 1e9)
+                msg = diagnostic_array(node.get_clock().now().to_msg(), statuses)
+                msg.header.stamp.sec = ns // 1_000_000_000
+                msg.header.stamp.nanosec = ns % 1_000_000_000
+                self._pub.publish(msg)
+            except Exception:
+                node.publishing = False
+
+    def statuses(self) -> list[DiagnosticStatus]:
+        node = self.node
+        hw_id = node.hw.name
+        master = node.master
+        name = f"{self.name}: "
+        if master is None:
+            return [diagnostic_status(name + "bus", hw_id, "warn" if node.lifecycle != "finalized" else "stale",
+                                      f"bus down ({node.lifecycle})",
+                                      {"interface": node.p.interface, "channel": node.p.channel,
+                                       "lifecycle": node.lifecycle})]
+        st = master.status()
+        now, cpu = time.monotonic(), time.process_time()
+        t0, c0, bits0, _ = self._last
+        bits = st.tx_bits + st.rx_bits
+        if now - t0 > 0.05:
+            self._load = (bits - bits0) / (now - t0) / node.p.bitrate
+            self._cpu = (cpu - c0) / (now - t0)
+            self._last = (now, cpu, bits, 0)
+        out = [self._bus_status(st, hw_id), self._cycle_status(st, hw_id), self._command_status(st, hw_id),
+               self._safety_status(st, hw_id)]
+        for d in st.drives:
+            level = "error" if d.state in ("fault", "fault reaction active") else (
+                "ok" if d.state == d.target or not st.enabled else "warn")
+            out.append(diagnostic_status(
+                name + f"drive {d.name}", hw_id, level, d.state,
+                {"node_id": d.node_id, "state": d.state, "statusword": f"0x{d.statusword:04X}", "target": d.target,
+                 "last_emcy": d.emcy or "none", "emcy_count": d.emcy_count, "missing_tpdo": d.missing_tpdo,
+                 "position": d.position, "velocity": d.velocity, "effort": d.effort}))
+        sim = node.sim
+        if sim is not None:
+            out.append(diagnostic_status(
+                name + "simulation", hw_id, "error" if sim.error else "ok",
+                sim.error or ("lockstep" if node.p.lockstep else "wall clock"),
+                {"running": sim.running, "time": sim.now(), "syncs": sim.syncs, "frames_in": sim.frames_in,
+                 "frames_out": sim.frames_out, "stalls_skipped": sim.stalls, "time_skipped": sim.skipped}))
+        return out
+
+    def _bus_status(self, st: MasterStatus, hw_id: str) -> DiagnosticStatus:
+        p = self.node.p
+        level = "ok" if st.bus_state == "up" and st.cycle_running else "error"
+        msg = {"up": "bus up", "recovering": "bus lost: re-initialising", "killed": "master cycle killed (debug)",
+               "down": "bus down"}.get(st.bus_state, st.bus_state)
+        if level == "ok" and st.send_failures:
+            msg += f" ({st.send_failures} send failures)"
+        return diagnostic_status(f"{self.name}: bus", hw_id, level, msg, {
+            "interface": p.interface, "channel": p.channel, "bitrate": p.bitrate, "bus_state": st.bus_state,
+            "tx_frames": st.tx_frames, "rx_frames": st.rx_frames, "bus_load": self._load,
+            "bus_load_percent": 100.0 * self._load, "send_failures": st.send_failures,
+            "receive_errors": st.receive_errors, "bus_off": st.bus_off,
+            "reinitialisations": st.reinitialisations, "malformed_frames": st.malformed_frames,
+            "last_error": st.last_error or "none", "can_log": p.can_log or "none"})
+
+    def _cycle_status(self, st: MasterStatus, hw_id: str) -> DiagnosticStatus:
+        T = self.node.p.sync_period
+        level = "ok" if st.cycle_running else "error"
+        if level == "ok" and st.cycles and st.period_p99 > T + 0.2e-3:
+            level = "warn"
+        return diagnostic_status(f"{self.name}: cycle", hw_id, level,
+                                 f"SYNC every {T * 1e3:g} ms" + ("" if st.cycle_running else " (stopped)"), {
+            "sync_period": T, "lockstep": self.node.p.lockstep, "cycles": st.cycles,
+            "missed_cycles": st.missed_cycles,
+            "late_tpdo": st.late_tpdo, "period_p50_ms": 1e3 * st.period_p50, "period_p99_ms": 1e3 * st.period_p99,
+            "period_max_ms": 1e3 * st.period_max, "cpu_percent": 100.0 * self._cpu, "cycle_nice": st.cycle_nice})
+
+    def _command_status(self, st: MasterStatus, hw_id: str) -> DiagnosticStatus:
+        node = self.node
+        stop = "holding position" if node.csp else "zero torque"
+        on0, late0 = self._on_time_seen
+        on, late = st.commands_on_time - on0, st.commands_late - late0
+        if on < 0 or late < 0:              # a new master (configured again) counts from zero
+            on, late = st.commands_on_time, st.commands_late
+        self._on_time_seen = (st.commands_on_time, st.commands_late)
+        self._on_time = on / (on + late) if on + late else math.nan
+        if not st.enabled:
+            level, msg = "ok", "drives not enabled"
+        elif st.command_state == "fresh" and self._on_time < self.ON_TIME_WARN:
+            level, msg = "warn", (f"commands fresh but {self._on_time:.0%} on time: the others answer older "
+                                  "samples, so the loop delay is longer than one SYNC (a host too slow for this "
+                                  "period; or make the controller's lead_cycles one SYNC longer)")
+        elif st.command_state == "fresh":
+            level, msg = "ok", "commands fresh"
+        elif st.command_state == "stale":
+            level, msg = "warn", f"command timeout: {stop}"
+        else:
+            level, msg = "ok", f"no command yet: {stop}"
+        return diagnostic_status(f"{self.name}: commands", hw_id, level, msg, {
+            "state": st.command_state, "commands": st.commands, "on_time": st.commands_on_time,
+            "late": st.commands_late,
+            "on_time_percent": 100.0 * self._on_time, "refused": node.refused,
+            "last_refused": node.last_refusal or "none", "timeouts": st.command_timeouts,
+            "command_timeout": node.command_timeout, "limited": st.limited})
+
+    def _safety_status(self, st: MasterStatus, hw_id: str) -> DiagnosticStatus:
+        if st.fault:
+            level, msg = "error", f"fault stop: {st.fault}"
+        elif st.halted:
+            level, msg = "warn", "halted (quick stop)"
+        else:
+            level, msg = "ok", "no fault"
+        return diagnostic_status(f"{self.name}: safety", hw_id, level, msg,
+                                 {"fault": st.fault or "none", "halted": st.halted, "enabled": st.enabled,
+                                  "lifecycle": self.node.lifecycle})

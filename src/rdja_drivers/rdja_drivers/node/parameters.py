@@ -1,0 +1,102 @@
+"""The parameters of ``can_motor_driver``: their descriptors (ranges, read-only) and their validation."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any
+
+from rcl_interfaces.msg import IntegerRange, ParameterDescriptor
+from rclpy.node import Node
+
+from rdja_msgs_py.node_support import StartupError, descriptor, float_reason
+
+__all__ = ["LOG_SUFFIXES", "NODE_NAME", "DriverParameters", "declare_parameters", "timeout_reason"]
+
+#: The node's name.
+NODE_NAME = "can_motor_driver"
+
+#: Log formats python-can's Logger writes, by file extension.
+LOG_SUFFIXES = (".asc", ".blf", ".csv", ".db", ".log", ".mf4", ".trc", ".txt")
+
+
+@dataclass(frozen=True)
+class DriverParameters:
+    """The read-only parameters, as declared at start (``command_timeout`` is the start value)."""
+
+    hardware_name: str
+    interface: str
+    channel: str
+    bitrate: int                  # bit/s
+    simulate: bool
+    sync_period: float            # s
+    command_timeout: float        # s
+    can_log: str
+    autostart: bool
+    lockstep: bool
+    lockstep_wait: float          # s, wall clock
+    diagnostic_period: float      # s
+
+
+def declare_parameters(node: Node) -> DriverParameters:
+    """Declare the node's parameters; StartupError if their combination cannot run."""
+    d = node.declare_parameter
+    p = DriverParameters(
+        hardware_name=str(d("hardware", "nagai2011", descriptor(
+            "Hardware file: a preset of rdja_drivers (nagai2011: RDJ-DA, 2 drives, CST; salvucci2013: 1m2b arm, "
+            "3 drives, CSP) or a YAML path.", read_only=True)).value),
+        interface=str(d("can_interface", "virtual", descriptor(
+            "python-can interface: socketcan on hardware, virtual in simulation.", read_only=True)).value),
+        channel=str(d("can_channel", "can0", descriptor(
+            "python-can channel (e.g. can0).", read_only=True)).value),
+        bitrate=int(d("bitrate", 1_000_000, ParameterDescriptor(
+            description="CAN bitrate, bit/s (the bus load is reported against it).", read_only=True,
+            integer_range=[IntegerRange(from_value=10_000, to_value=1_000_000, step=0)])).value),
+        simulate=bool(d("simulate", False, descriptor(
+            "Host the simulated CiA 402 drives and plant in this process (on the virtual bus).",
+            read_only=True)).value),
+        sync_period=float(d("sync_period", 0.001, descriptor(
+            "SYNC period, s.", low=0.0005, high=0.1, read_only=True)).value),
+        command_timeout=float(d("command_timeout", 0.1, descriptor(
+            "Seconds without a fresh command before the drives get zero torque (CST) or hold position (CSP).",
+            low=0.002, high=10.0)).value),
+        can_log=str(d("can_log", "", descriptor(
+            "File to log every CAN frame to (python-can Logger, format by extension: .asc, .blf, .log, ...); "
+            "empty: none.", read_only=True)).value),
+        autostart=bool(d("autostart", True, descriptor(
+            "Configure and activate at start.", read_only=True)).value),
+        lockstep=bool(d("lockstep", False, descriptor(
+            "Simulation only: advance the plant one SYNC period per cycle as fast as the graph answers, and "
+            "publish /clock.", read_only=True)).value),
+        lockstep_wait=float(d("lockstep_wait", 0.1, descriptor(
+            "Lockstep: wall-clock seconds to wait for the next command after each state (while commands come).",
+            low=0.001, high=10.0,
+            read_only=True)).value),
+        diagnostic_period=float(d("diagnostic_period", 0.5, descriptor(
+            "Seconds between /diagnostics messages.", low=0.05, high=60.0, read_only=True)).value))
+    _check_startup(p)
+    return p
+
+
+def _check_startup(p: DriverParameters) -> None:
+    if p.simulate and p.interface != "virtual":
+        raise StartupError(f"simulate:=true hosts the drives on python-can's virtual bus; can_interface must "
+                           f"be 'virtual', got {p.interface!r}")
+    if p.lockstep and not p.simulate:
+        raise StartupError("lockstep:=true advances the simulated plant: it needs simulate:=true")
+    if p.can_log and not p.can_log.lower().endswith(LOG_SUFFIXES):
+        raise StartupError(f"can_log: {p.can_log!r} has no log format python-can writes "
+                           f"({', '.join(LOG_SUFFIXES)})")
+    why = timeout_reason(p.command_timeout, p.sync_period)
+    if why:
+        raise StartupError(why)
+
+
+def timeout_reason(value: Any, sync_period: float) -> str | None:
+    """Why ``value`` cannot be the command_timeout with SYNC every ``sync_period`` s (None: it can)."""
+    why = float_reason("command_timeout", value, low=0.002, high=10.0, unit="s")
+    if why:
+        return why
+    if float(value) < 2.0 * sync_period:
+        return (f"command_timeout = {float(value):g} s must be at least two SYNC periods "
+                f"({2.0 * sync_period:g} s)")
+    return None
