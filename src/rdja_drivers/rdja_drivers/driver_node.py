@@ -5,7 +5,8 @@ It loads a hardware file (``hardware``, default ``nagai2011``; :mod:`rdja_driver
 ``sync_period``) and activates (drives to operation enabled), so ``ros2 run`` alone gives a running
 joint. Lifecycle transitions: configure = bring-up, activate = enable the drives and apply commands,
 deactivate = power the drives off (shutdown 0x06), cleanup = stop the cycle and close the bus,
-shutdown = disable (0x06, 0x00), NMT stop, close. See :mod:`rdja_drivers.master` for the cycle.
+shutdown = disable (0x06, 0x00), NMT stop, close. See :mod:`rdja_drivers.master` for the cycle. Its parts
+are in :mod:`rdja_drivers.node`: parameters (descriptors, validation), diagnostics, services, simulation.
 
 Topics (relative names, mechanism from the hardware file; :mod:`rdja_msgs_py.names`):
 
@@ -50,12 +51,10 @@ import math
 import sys
 import time
 from collections.abc import Sequence
-from typing import Any
 
 import numpy as np
 import numpy.typing as npt
 import rclpy
-from geometry_msgs.msg import WrenchStamped
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.exceptions import InvalidParameterTypeException, InvalidParameterValueException
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
@@ -63,23 +62,22 @@ from rclpy.lifecycle import LifecycleNode, LifecycleState, TransitionCallbackRet
 from rclpy.parameter import Parameter
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
-from std_srvs.srv import Trigger
 
 from rdja_description.params import ParameterError
 from rdja_drivers.hardware import HardwareSpec, load_hardware
 from rdja_drivers.master import BusConfig, Cia402Master, MasterError, Sample
 from rdja_drivers.node.diagnostics import DriverDiagnostics
 from rdja_drivers.node.parameters import NODE_NAME, declare_parameters, timeout_reason
-from rdja_drivers.sim.plant import ground_truth_names
+from rdja_drivers.node.services import DriverServices
+from rdja_drivers.node.simulation import SimulationHost
 from rdja_drivers.sim.simulated_hardware import SimulatedHardware
 from rdja_msgs_py import qos
 from rdja_msgs_py.conversions import (
     MessageError,
     read_joint_state_cdr,
-    read_wrench,
 )
 from rdja_msgs_py.hotpath import HotPath
-from rdja_msgs_py.names import BASE_FRAME, CLOCK, OUTPUT_FRAME, topics_for
+from rdja_msgs_py.names import CLOCK, topics_for
 from rdja_msgs_py.node_support import StartupError, raise_hot_path_error, refuse
 from rdja_msgs_py.publishing import JointStateOut
 
@@ -109,25 +107,12 @@ class CanMotorDriver(LifecycleNode):
         self._states = JointStateOut(self, topics.actuator_states, self.hw.actuator_names)
         self._joints = (JointStateOut(self, topics.joint_states, self.hw.joint_names)
                         if self.hw.joint_encoders else None)
-        self._truth: JointStateOut | None = None
         self._clock_pub = self.create_publisher(Clock, CLOCK, 10) if self.p.lockstep else None
         self._clock_msg = Clock()
         # The commands are served by a hot path of their own (the executor keeps the ~20 services).
         self.hot_path = HotPath(self, "commands")
         self.hot_path.subscribe(JointState, topics.actuator_commands, self._on_command, qos.CONTROL, raw=True)
-        self.create_service(Trigger, "~/init", self._srv_init)
-        self.create_service(Trigger, "~/halt", self._srv_halt)
-        self.create_service(Trigger, "~/recover", self._srv_recover)
-        if self.p.simulate:
-            self.create_subscription(WrenchStamped, topics.sim_external_wrench, self._on_wrench,
-                                     qos.SCHEDULED_INPUT)
-            self._truth = JointStateOut(self, topics.sim_ground_truth, ground_truth_names(self.hw))
-            for drive in self.hw.actuator_names:
-                self.create_service(Trigger, f"~/sim/{drive}/inject_fault", self._fault_service(drive))
-            self.create_service(Trigger, "~/sim/kill_master", self._srv_kill)
-
         self.master: Cia402Master | None = None
-        self.sim: SimulatedHardware | None = None
         self.lifecycle = "unconfigured"
         self._active = False
         self.publishing = True
@@ -135,12 +120,19 @@ class CanMotorDriver(LifecycleNode):
         self.refused = 0
         self.last_refusal = ""
         self._last_refusal_log = -math.inf
+        self.trigger_services = DriverServices(self)
+        self.simulation = SimulationHost(self) if self.p.simulate else None
         self.diagnostics = DriverDiagnostics(self)
         self.get_logger().info(
             f"hardware {self.hw.name} ({self.hw.mechanism}, {len(self.hw.drives)} drives, {self.hw.mode}) on "
             f"{self.p.interface}:{self.p.channel}" + (" with simulated drives" if self.p.simulate else "")
             + (" in lockstep" if self.p.lockstep else ""))
         self.hot_path.start()
+
+    @property
+    def sim(self) -> SimulatedHardware | None:
+        """The simulated hardware while it runs (simulate:=true, configured)."""
+        return self.simulation.sim if self.simulation is not None else None
 
     def destroy_node(self) -> None:
         self.hot_path.stop()
@@ -168,10 +160,8 @@ class CanMotorDriver(LifecycleNode):
 
     def on_configure(self, state: LifecycleState) -> TransitionCallbackReturn:
         try:
-            if self.p.simulate:
-                self.sim = SimulatedHardware(self.hw, self.p.channel, self.p.sync_period, lockstep=self.p.lockstep,
-                                              on_ground_truth=self._on_truth, on_error=self._on_sim_error)
-                self.sim.start()
+            if self.simulation is not None:
+                self.simulation.start()
             self.master = Cia402Master(
                 self.hw, BusConfig(self.p.interface, self.p.channel, self.p.bitrate, self.p.can_log),
                 self.p.sync_period,
@@ -239,9 +229,8 @@ class CanMotorDriver(LifecycleNode):
             except Exception as exc:
                 self.get_logger().error(f"closing the bus: {exc}")
             self.master = None
-        if self.sim is not None:
-            self.sim.stop()
-            self.sim = None
+        if self.simulation is not None:
+            self.simulation.stop()
 
     def release(self) -> None:
         """Disable the drives, NMT stop, close the bus and stop the simulation (idempotent)."""
@@ -279,16 +268,6 @@ class CanMotorDriver(LifecycleNode):
         except ValueError as exc:
             self._refuse(f"command on {self.topics.actuator_commands}", str(exc))
 
-    def _on_wrench(self, msg: WrenchStamped) -> None:
-        frame = OUTPUT_FRAME if self.hw.mechanism == "rdja" else BASE_FRAME
-        try:
-            stamp, force, torque = read_wrench(msg, frame)
-        except MessageError as exc:
-            self._refuse(f"wrench on {self.topics.sim_external_wrench}", str(exc))
-            return
-        if self.sim is not None:
-            self.sim.set_external(force, torque, stamp)
-
     # ---------------------------------------------------------------------------------- data out
 
     def _on_sample(self, s: Sample) -> None:
@@ -312,114 +291,13 @@ class CanMotorDriver(LifecycleNode):
         except Exception:   # the context is shutting down
             self.publishing = False
 
-    def _on_truth(self, stamp: float, names: Sequence[str], position: Vec, velocity: Vec, effort: Vec) -> None:
-        """From the simulation's thread: its ground truth."""
-        out = self._truth
-        if out is None or not self.publishing:
-            return
-        try:
-            out.publish(round(stamp * 1e9), position.tolist(), velocity.tolist(), effort.tolist())
-        except Exception:   # the context is shutting down
-            self.publishing = False
-
     def _on_event(self, level: str, text: str) -> None:
         log = self.get_logger()
         {"error": log.error, "warn": log.warning}.get(level, log.info)(text)
         if level in ("error", "warn"):
             self.diagnostics.wake()
 
-    def _on_sim_error(self, text: str) -> None:
-        self.get_logger().error(text)
 
-    # ---------------------------------------------------------------------------------- services
-
-    def _srv_init(self, request: Trigger.Request, response: Trigger.Response) -> Trigger.Response:
-        master = self.master
-        try:
-            if self.lifecycle in ("unconfigured", "inactive"):
-                response.success = self.start()
-                response.message = ("drives in operation enabled" if response.success
-                                    else "bring-up failed: see the log and /diagnostics")
-            elif self.lifecycle == "active" and master is not None:
-                if master.bus_state == "up" and master.cycle_running:
-                    response.success = True
-                    response.message = "already running"
-                else:
-                    master.reinitialise()
-                    response.success = True
-                    response.message = "bus re-initialised, drives in operation enabled"
-            else:
-                response.success = False
-                response.message = f"the node is {self.lifecycle}"
-        except MasterError as exc:
-            response.success = False
-            response.message = str(exc)
-        self.diagnostics.wake()
-        return response
-
-    def _srv_halt(self, request: Trigger.Request, response: Trigger.Response) -> Trigger.Response:
-        master = self.master
-        if master is None or self.lifecycle != "active":
-            response.success = False
-            response.message = f"the node is {self.lifecycle}: nothing to halt"
-            return response
-        try:
-            master.halt()
-            response.success = True
-            response.message = "drives quick-stopped; ~/recover re-enables them"
-        except MasterError as exc:
-            response.success = False
-            response.message = str(exc)
-        self.diagnostics.wake()
-        return response
-
-    def _srv_recover(self, request: Trigger.Request, response: Trigger.Response) -> Trigger.Response:
-        master = self.master
-        if master is None or self.lifecycle != "active":
-            response.success = False
-            response.message = f"the node is {self.lifecycle}: use ~/init"
-            return response
-        try:
-            if master.bus_state != "up" or not master.cycle_running:
-                master.reinitialise()
-            else:
-                master.recover()
-            response.success = True
-            response.message = "drives in operation enabled"
-            self.get_logger().info("recovered: drives in operation enabled")
-        except MasterError as exc:
-            response.success = False
-            response.message = str(exc)
-        self.diagnostics.wake()
-        return response
-
-    def _fault_service(self, drive: str) -> Any:
-        def serve(request: Trigger.Request, response: Trigger.Response) -> Trigger.Response:
-            return self._srv_fault(drive, response)
-        return serve
-
-    def _srv_fault(self, drive: str, response: Trigger.Response) -> Trigger.Response:
-        if self.sim is None or not self.sim.running:
-            response.success = False
-            response.message = "the simulation is not running"
-            return response
-        self.sim.inject_fault(drive)
-        response.success = True
-        response.message = f"simulated drive {drive} faulted (EMCY 0x2310)"
-        self.get_logger().warning(f"debug: {response.message}")
-        return response
-
-    def _srv_kill(self, request: Trigger.Request, response: Trigger.Response) -> Trigger.Response:
-        if self.master is None or not self.master.cycle_running:
-            response.success = False
-            response.message = "no cycle is running"
-            return response
-        self.master.kill()
-        response.success = True
-        response.message = "master cycle stopped without a frame more; ~/init re-initialises"
-        self.get_logger().warning(f"debug: {response.message}")
-        self.diagnostics.wake()
-        return response
 
 
 def main(args: list[str] | None = None) -> int:

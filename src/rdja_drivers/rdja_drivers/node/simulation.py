@@ -1,0 +1,113 @@
+"""The simulation ``can_motor_driver`` hosts with ``simulate:=true``: the simulated drives and plant on the
+virtual bus (:class:`~rdja_drivers.sim.simulated_hardware.SimulatedHardware`), their topics and debug services.
+
+It subscribes ``<mech>/sim/external_wrench`` and publishes ``<mech>/sim/ground_truth``;
+``~/sim/<drive>/inject_fault`` makes that simulated drive fault (EMCY 0x2310), ``~/sim/kill_master`` stops
+the master's cycle abruptly, sending nothing more.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+import numpy.typing as npt
+from geometry_msgs.msg import WrenchStamped
+from std_srvs.srv import Trigger
+
+from rdja_drivers.sim.plant import ground_truth_names
+from rdja_drivers.sim.simulated_hardware import SimulatedHardware
+from rdja_msgs_py import qos
+from rdja_msgs_py.conversions import MessageError, read_wrench
+from rdja_msgs_py.names import BASE_FRAME, OUTPUT_FRAME
+from rdja_msgs_py.publishing import JointStateOut
+
+if TYPE_CHECKING:
+    from rdja_drivers.driver_node import CanMotorDriver
+
+__all__ = ["SimulationHost"]
+
+Vec = npt.NDArray[np.float64]
+
+
+class SimulationHost:
+    """The simulated hardware of one driver node (made at configure, stopped at cleanup)."""
+
+    def __init__(self, node: CanMotorDriver) -> None:
+        self.node = node
+        self.sim: SimulatedHardware | None = None
+        topics = node.topics
+        node.create_subscription(WrenchStamped, topics.sim_external_wrench, self._on_wrench, qos.SCHEDULED_INPUT)
+        self._truth = JointStateOut(node, topics.sim_ground_truth, ground_truth_names(node.hw))
+        for drive in node.hw.actuator_names:
+            node.create_service(Trigger, f"~/sim/{drive}/inject_fault", self._fault_service(drive))
+        node.create_service(Trigger, "~/sim/kill_master", self._srv_kill)
+
+    def start(self) -> None:
+        """Start the simulated drives and plant on the node's channel."""
+        p = self.node.p
+        self.sim = SimulatedHardware(self.node.hw, p.channel, p.sync_period, lockstep=p.lockstep,
+                                     on_ground_truth=self._on_truth, on_error=self._on_sim_error)
+        self.sim.start()
+
+    def stop(self) -> None:
+        if self.sim is not None:
+            self.sim.stop()
+            self.sim = None
+
+    def _on_wrench(self, msg: WrenchStamped) -> None:
+        node = self.node
+        frame = OUTPUT_FRAME if node.hw.mechanism == "rdja" else BASE_FRAME
+        try:
+            stamp, force, torque = read_wrench(msg, frame)
+        except MessageError as exc:
+            node._refuse(f"wrench on {node.topics.sim_external_wrench}", str(exc))
+            return
+        if self.sim is not None:
+            self.sim.set_external(force, torque, stamp)
+
+    def _on_truth(self, stamp: float, names: Sequence[str], position: Vec, velocity: Vec, effort: Vec) -> None:
+        """From the simulation's thread: its ground truth."""
+        node = self.node
+        out = self._truth
+        if out is None or not node.publishing:
+            return
+        try:
+            out.publish(round(stamp * 1e9), position.tolist(), velocity.tolist(), effort.tolist())
+        except Exception:   # the context is shutting down
+            node.publishing = False
+
+    def _on_sim_error(self, text: str) -> None:
+        node = self.node
+        node.get_logger().error(text)
+
+    def _fault_service(self, drive: str) -> Any:
+        def serve(request: Trigger.Request, response: Trigger.Response) -> Trigger.Response:
+            return self._srv_fault(drive, response)
+        return serve
+
+    def _srv_fault(self, drive: str, response: Trigger.Response) -> Trigger.Response:
+        node = self.node
+        if self.sim is None or not self.sim.running:
+            response.success = False
+            response.message = "the simulation is not running"
+            return response
+        self.sim.inject_fault(drive)
+        response.success = True
+        response.message = f"simulated drive {drive} faulted (EMCY 0x2310)"
+        node.get_logger().warning(f"debug: {response.message}")
+        return response
+
+    def _srv_kill(self, request: Trigger.Request, response: Trigger.Response) -> Trigger.Response:
+        node = self.node
+        if node.master is None or not node.master.cycle_running:
+            response.success = False
+            response.message = "no cycle is running"
+            return response
+        node.master.kill()
+        response.success = True
+        response.message = "master cycle stopped without a frame more; ~/init re-initialises"
+        node.get_logger().warning(f"debug: {response.message}")
+        node.diagnostics.wake()
+        return response
