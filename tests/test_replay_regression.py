@@ -7,8 +7,10 @@ link, a reference step to 0.05 rad and a live Kd change from 50 to 150 N m/rad, 
 samples they acted from (``session.yaml``). The estimator's output, replayed sample by sample into a fresh
 ``impedance_controller`` process started with the recorded parameters, must give the recorded commands
 within 1e-9 N m at every sample: any change of the control law (eq. 42, the delay compensation, the limits,
-the gain ramp) fails this test. When the law changes on purpose, re-record the session with
-``python -m rdja_control.tools.record_regression`` (see its help) and commit tests/data/impedance_regression.
+the gain ramp) fails this test. The same session replays in-process through the controller's step
+object (:mod:`rdja_control.tools.replay_steps`, no DDS) to the recorded commands bit for bit. When the law
+changes on purpose, re-record the session with ``python -m rdja_control.tools.record_regression`` (see its
+help) and commit tests/data/impedance_regression.
 """
 
 from __future__ import annotations
@@ -22,9 +24,36 @@ import yaml
 from rdja_testing import Graph
 
 from rdja_control.tools.regression import Feeder, compare, controller_parameters, load_session
+from rdja_control.tools.replay_steps import replay_steps, step_from_parameters
 from rdja_msgs_py.bags.reading import BagError
 
 SESSION = Path(__file__).parent / "data" / "impedance_regression"
+
+
+def test_the_recorded_session_replays_bit_for_bit_through_the_step_in_process() -> None:
+    """No DDS: the recorded samples parsed as the node parses them, stepped through a fresh ImpedanceStep
+    with the events at their samples, give exactly the recorded commands (not merely within 1e-9 N m)."""
+    session = load_session(SESSION)
+    replayed = replay_steps(session)
+    result = compare(session, replayed)
+    assert result.compared == len(session.samples) == 2217
+    assert result.ok, result.describe(session)
+    assert result.max_difference == 0.0
+    assert all(replayed[s.stamp_ns] == session.commands[s.stamp_ns] for s in session.samples)
+
+
+def test_the_in_process_replay_sees_the_events_and_a_changed_gain() -> None:
+    """Without its events the replay departs from the recording at the reference's sample; with zeta1 off by
+    one part in 1e6 it departs at once: the in-process check is as sharp as the DDS one."""
+    session = load_session(SESSION)
+    result = compare(session, replay_steps(replace(session, events=())))
+    assert result.first_mismatch == session.index_of(session.events[0].stamp_ns)
+    params = dict(session.parameters)
+    params["zeta1"] = params["zeta1"] * (1.0 + 1e-6)
+    short = replace(session, samples=session.samples[:300], events=())
+    off = compare(short, replay_steps(short, step_from_parameters(params)))
+    assert off.compared == 300 and off.first_mismatch is not None and off.first_mismatch < 300
+    assert off.max_difference > session.tolerance
 
 
 @pytest.mark.system

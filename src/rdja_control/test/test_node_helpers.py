@@ -5,9 +5,9 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from rdja_control.nodes.arm_controller import rate_limited
-from rdja_control.nodes.limits import limit_command
-from rdja_control.nodes.ramp import SMOOTHSTEP_MAX_SLOPE, GainRamp, GainTargets, smoothstep
+from rdja_control.arm.setpoint_step import rate_limited
+from rdja_control.rdja.command_limits import limit_command
+from rdja_control.rdja.ramp import SMOOTHSTEP_MAX_SLOPE, GainRamp, GainTargets, smoothstep
 from rdja_description.params import load_rdja
 from rdja_description.rdja.model import RdjaModel
 

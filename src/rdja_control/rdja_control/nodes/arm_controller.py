@@ -19,6 +19,9 @@ the first equilibrium arrives the controller holds the pose measured on ``arm/jo
 started (and sends nothing before it has one); the set-points start from the motor angles measured on
 ``arm/actuator_states``, so the first one does not jump.
 
+The node is parse -> step -> publish around :class:`rdja_control.arm.setpoint_step.ArmSetpointStep`
+(targets are immutable and swapped in one assignment, so a change never holds a lock across a cycle).
+
 The diagnostics give the predicted joint and Cartesian stiffness at the target (eq. 22-28), its condition
 number (eq. 30) and |FSmin| at the current co-contraction (Appendix A).
 """
@@ -38,8 +41,9 @@ from rclpy.parameter import Parameter
 from sensor_msgs.msg import JointState
 
 from rdja_control.arm.force import fsmin
-from rdja_description.arm.inverse import equilibrium_setpoints, motor_angles_1m2b
-from rdja_description.arm.kinematics import UnreachableError, forward_kinematics, jacobian
+from rdja_control.arm.setpoint_step import ArmSetpointStep, MotorSample
+from rdja_control.step import Drop
+from rdja_description.arm.kinematics import UnreachableError, jacobian
 from rdja_description.arm.stiffness import cartesian_stiffness, condition_number
 from rdja_description.arm.torque import joint_stiffness_1m2b
 from rdja_description.params import load_arm
@@ -56,24 +60,11 @@ from rdja_msgs_py.names import ARM, ARM_ACTUATORS, ARM_JOINTS, BASE_FRAME
 from rdja_msgs_py.node_support import StartupError, descriptor, float_reason, refuse, run_node
 from rdja_msgs_py.publishing import DiagnosticsPublisher, JointStateOut, format_vector
 
-__all__ = ["NODE_NAME", "ArmController", "main", "rate_limited"]
+__all__ = ["NODE_NAME", "ArmController", "main"]
 
 NODE_NAME = "arm_1m2b_controller"
 
 Vec = npt.NDArray[np.float64]
-
-
-def rate_limited(current: Vec, target: Vec, max_step: float) -> Vec:
-    """``current`` moved towards ``target`` by at most ``max_step`` in every component, all together.
-
-    The step is the full difference scaled down so that its largest component is ``max_step``: the
-    components arrive together and the path is the straight line between the two vectors.
-    """
-    delta = target - current
-    largest = float(np.max(np.abs(delta))) if delta.size else 0.0
-    if largest <= max_step:
-        return target.copy()
-    return current + delta * (max_step / largest)
 
 
 class ArmController(Node):
@@ -85,7 +76,7 @@ class ArmController(Node):
         self.parameter_set: str = d("parameter_set", "salvucci2013", descriptor(
             "Parameter set of the arm (a preset name of rdja_description or a YAML path).", read_only=True)).value
         self.p = p = load_arm(self.parameter_set)
-        self.f_cc = float(d("co_contraction", p.f_cc_min, descriptor(
+        f_cc = float(d("co_contraction", p.f_cc_min, descriptor(
             "Co-contraction force of the bi-articular pair, N: the end-effector stiffness level.",
             low=p.f_cc_min, high=p.f_cc_max)).value)
         elbow = d("elbow", "positive", descriptor(
@@ -93,26 +84,18 @@ class ArmController(Node):
             constraints="positive | negative")).value
         if elbow not in ("positive", "negative"):
             raise StartupError(f"elbow must be 'positive' or 'negative', got {elbow!r}")
-        self.elbow: Literal["positive", "negative"] = "positive" if elbow == "positive" else "negative"
-        self.max_speed = float(d("max_motor_speed", 2.0, descriptor(
+        branch: Literal["positive", "negative"] = "positive" if elbow == "positive" else "negative"
+        max_speed = float(d("max_motor_speed", 2.0, descriptor(
             "Largest set-point speed of any motor, rad/s.", low=0.01, high=100.0)).value)
         diag_period = float(d("diagnostic_period", 1.0, descriptor(
             "Seconds between /diagnostics messages.", low=0.05, high=60.0, read_only=True)).value)
-        try:
-            motor_angles_1m2b(p, (0.0, math.pi / 2), self.f_cc)
-        except ValueError as exc:
-            raise StartupError(f"co_contraction: {exc}") from exc
-        self.max_interval = float(d("max_interval", 0.01, descriptor(
+        max_interval = float(d("max_interval", 0.01, descriptor(
             "Longest sample interval (s) a set-point step is rate-limited over; a longer gap moves no further.",
             low=1e-4, high=1.0)).value)
-        self.last_t: float | None = None
-        self.theta_target: Vec | None = None     # equilibrium joint angles
-        self.xy_target: Vec | None = None
-        self.setpoint: Vec | None = None          # motor angles sent last
-        self._target: Vec | None = None
-        self._target_key: tuple[float, float, float] | None = None
-        self.measured_motors: Vec | None = None
-        self.source = "waiting for arm/joint_states"
+        try:
+            self.step = ArmSetpointStep(p, f_cc, elbow=branch, max_speed=max_speed, max_interval=max_interval)
+        except ValueError as exc:
+            raise StartupError(f"co_contraction: {exc}") from exc
         self.refused = 0
         self.last_refusal = ""
         self.recent_refusal = False
@@ -130,8 +113,8 @@ class ArmController(Node):
         self.add_on_set_parameters_callback(hot.locked(self._check_parameters))
         self.add_post_set_parameters_callback(hot.locked(self._apply_parameters))
         self.create_timer(diag_period, hot.locked(self._publish_diagnostics))
-        self.get_logger().info(f"{p.name}: co-contraction {self.f_cc:g} N, set-points at most "
-                               f"{self.max_speed:g} rad/s per motor, one per arm/actuator_states sample")
+        self.get_logger().info(f"{p.name}: co-contraction {f_cc:g} N, set-points at most "
+                               f"{max_speed:g} rad/s per motor, one per arm/actuator_states sample")
         hot.start()
 
     def destroy_node(self) -> None:
@@ -147,7 +130,7 @@ class ArmController(Node):
                 if why:
                     return refuse(why)
                 try:
-                    motor_angles_1m2b(self.p, (0.0, math.pi / 2), float(prm.value))
+                    self.step.check_co_contraction(float(prm.value))
                 except ValueError as exc:
                     return refuse(str(exc))
             elif prm.name == "max_motor_speed":
@@ -159,33 +142,31 @@ class ArmController(Node):
     def _apply_parameters(self, params: Sequence[Parameter]) -> None:
         for prm in params:
             if prm.name == "co_contraction":
-                self.f_cc = float(prm.value)
-                self.get_logger().info(f"co-contraction {self.f_cc:g} N")
+                self.step.set_co_contraction(float(prm.value))
+                self.get_logger().info(f"co-contraction {self.step.f_cc:g} N")
             elif prm.name == "max_motor_speed":
-                self.max_speed = float(prm.value)
+                self.step.max_speed = float(prm.value)
             elif prm.name == "max_interval":
-                self.max_interval = float(prm.value)
+                self.step.max_interval = float(prm.value)
 
     # ---------------------------------------------------------------------------------- inputs
 
     def _on_equilibrium(self, msg: PointStamped) -> None:
         try:
             xyz = read_point(msg, BASE_FRAME)
-            theta, _ = equilibrium_setpoints(self.p, xyz[:2], self.f_cc, elbow=self.elbow)
+            target = self.step.set_equilibrium(xyz[:2])
         except (MessageError, UnreachableError, ValueError) as exc:
             self.refused += 1
             self.recent_refusal = True
             self.last_refusal = f"equilibrium refused, keeping the last valid one: {exc}"
             self.get_logger().warning(self.last_refusal)
             return
-        self.theta_target = theta
-        self.xy_target = xyz[:2].copy()
-        self.source = "arm/equilibrium"
+        theta = target.theta
         self.get_logger().info(f"equilibrium ({xyz[0]:.4f}, {xyz[1]:.4f}) m: theta = "
                                f"({math.degrees(theta[0]):.2f}, {math.degrees(theta[1]):.2f}) deg")
 
     def _on_joint_states(self, msg: JointState) -> None:
-        if self.theta_target is not None:
+        if self.step.target is not None:
             self._stop_listening_to_joints()
             return
         try:
@@ -195,10 +176,8 @@ class ArmController(Node):
             self.get_logger().warning(f"dropped arm/joint_states: {exc}", throttle_duration_sec=2.0)
             return
         assert s.position is not None
-        self.theta_target = s.position.copy()
+        self.step.hold_pose(s.position)
         self._stop_listening_to_joints()
-        self.xy_target = forward_kinematics(self.p, self.theta_target)
-        self.source = "holding the pose measured at start-up"
         self.get_logger().info(f"holding the measured pose theta = ({math.degrees(s.position[0]):.2f}, "
                                f"{math.degrees(s.position[1]):.2f}) deg until an equilibrium arrives")
 
@@ -215,53 +194,37 @@ class ArmController(Node):
             self.dropped += 1
             self.get_logger().warning(f"dropped arm/actuator_states: {exc}", throttle_duration_sec=2.0)
             return
-        if self.last_t is not None and s.stamp <= self.last_t:
-            self.dropped += 1
-            self.get_logger().warning(f"dropped arm/actuator_states: stamp {s.stamp:.6f} s is not later than "
-                                      f"the last sample's {self.last_t:.6f} s", throttle_duration_sec=2.0)
-            return
         assert s.position is not None
-        dt = 0.0 if self.last_t is None else min(s.stamp - self.last_t, self.max_interval)
-        self.last_t = s.stamp
-        if self.setpoint is None:
-            self.measured_motors = s.position.copy()
-        target = self.target_motors()
-        if target is None:
+        out = self.step.step(MotorSample(s.stamp, s.stamp_ns, s.position))
+        if isinstance(out, Drop):
+            self.dropped += 1
+            self.get_logger().warning(f"dropped arm/actuator_states: {out.reason}", throttle_duration_sec=2.0)
             return
-        if self.setpoint is None:
-            self.setpoint = self.measured_motors if self.measured_motors is not None else target
-        self.setpoint = rate_limited(self.setpoint, target, self.max_speed * dt)
-        self.pub.publish(s.stamp_ns, position=self.setpoint.tolist())
+        if out is not None:
+            self.pub.publish(out.stamp_ns, position=out.position.tolist())
 
     # ---------------------------------------------------------------------------------- output
 
-    def target_motors(self) -> Vec | None:
-        """Motor angles (alpha1, phi12, epsilon12) of the current target, rad (cached per target)."""
-        if self.theta_target is None:
-            return None
-        key = (float(self.theta_target[0]), float(self.theta_target[1]), self.f_cc)
-        if self._target_key != key:
-            self._target = motor_angles_1m2b(self.p, self.theta_target, self.f_cc)
-            self._target_key = key
-        return self._target
-
     def _publish_diagnostics(self) -> None:
         p = self.p
-        values: dict[str, object] = {"co_contraction_N": self.f_cc, "target_source": self.source,
+        st = self.step
+        values: dict[str, object] = {"co_contraction_N": st.f_cc,
+                                     "target_source": "waiting for arm/joint_states" if st.target is None
+                                     else st.target.source,
                                      "refused_targets": self.refused, "dropped_inputs": self.dropped,
-                                     "max_motor_speed_rad_s": self.max_speed}
+                                     "max_motor_speed_rad_s": st.max_speed}
         level, message = "ok", "holding the equilibrium"
-        target = self.target_motors()
-        if self.theta_target is None or target is None or self.xy_target is None:
+        target = st.target_motors()
+        if st.target is None or target is None:
             level, message = "stale", "waiting for arm/joint_states to hold the current pose"
         else:
-            th = self.theta_target
-            values["equilibrium_xy_m"] = format_vector(self.xy_target)
+            th = st.target.theta
+            values["equilibrium_xy_m"] = format_vector(st.target.xy)
             values["theta_target_rad"] = format_vector(th)
             values["motor_targets_rad"] = format_vector(target)
-            if self.setpoint is not None:
-                values["motor_setpoints_rad"] = format_vector(self.setpoint)
-                if float(np.max(np.abs(self.setpoint - target))) > 1e-9:
+            if st.setpoint is not None:
+                values["motor_setpoints_rad"] = format_vector(st.setpoint)
+                if float(np.max(np.abs(st.setpoint - target))) > 1e-9:
                     message = "moving to the equilibrium"
             Kj = joint_stiffness_1m2b(p, th, target)
             values["joint_stiffness_Nm_rad"] = format_vector(Kj.ravel())
@@ -269,7 +232,7 @@ class ArmController(Node):
                 K = cartesian_stiffness(Kj, jacobian(p, th))
                 values["cartesian_stiffness_N_m"] = format_vector(K.ravel())
                 values["stiffness_condition_number"] = condition_number(K)
-                values["fsmin_N"] = fsmin(p, th, "1m2b", self.f_cc)[0]
+                values["fsmin_N"] = fsmin(p, th, "1m2b", st.f_cc)[0]
             except ValueError as exc:
                 level, message = "warn", f"at a singular pose: {exc}"
         if self.recent_refusal:

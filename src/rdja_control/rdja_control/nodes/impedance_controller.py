@@ -13,19 +13,21 @@ q_d, optional velocity q_d'); until one arrives the joint holds the output angle
   under the command in flight (the last one published; :class:`rdja_control.rdja.prediction.StatePredictor`).
 * Live gains: ``Kd`` in [Kd_min, Kd_max] of the parameter set and below K2 (K1d = 1/(1/Kd - 1/K2) > 0,
   eq. 50), ``zeta`` and ``zeta1`` in (0, 2]. A change moves the gains along a smoothstep over ``ramp_time``
-  s of message time (:mod:`rdja_control.nodes.ramp`), so the commanded torque never steps. M_d = M and
+  s of message time (:mod:`rdja_control.rdja.ramp`), so the commanded torque never steps. M_d = M and
   M1d = M~1 (eq. 29-30) unless ``M_d`` / ``M1d`` are given at start-up.
 * ``alpha`` is read-only and must equal the parameter set's alpha: a different value at start-up is a
   controller for another mechanism, and the node refuses to start.
-* Every command passes :func:`rdja_control.nodes.limits.limit_command` (spring stroke, motor speed, torque
-  and power limits); what was limited is counted in the diagnostics.
+* Every command passes :func:`rdja_control.rdja.command_limits.limit_command` (spring stroke, motor speed,
+  torque and power limits); what was limited is counted in the diagnostics.
 * No complete sample for ``input_timeout`` s of the node clock (wall time; the simulation's /clock with
   ``use_sim_time:=true``, so a lockstep simulation waiting for the graph is not a timeout): one zero
   command, an error on /diagnostics, and nothing more until samples return (the driver stops the drives on
   its own command timeout).
 
-The computation depends only on the messages (stamps, values) and the parameters, never on the wall
-clock, so a replayed stream gives the same commands bit for bit.
+The node is parse -> step -> publish: it pairs the two topics by stamp and hands each pair to
+:class:`rdja_control.rdja.controller_step.ImpedanceStep`, which depends only on the messages (stamps,
+values) and the parameters, never on the wall clock, so a replayed stream gives the same commands bit for
+bit. A gain change is an immutable retarget the step takes up at its next sample.
 """
 
 from __future__ import annotations
@@ -35,18 +37,17 @@ import time
 from collections.abc import Sequence
 from typing import Any
 
-import numpy as np
-import numpy.typing as npt
 from geometry_msgs.msg import WrenchStamped
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from sensor_msgs.msg import JointState
 
-from rdja_control.nodes.limits import limit_command
-from rdja_control.nodes.ramp import SMOOTHSTEP_MAX_SLOPE, GainRamp, GainTargets
-from rdja_control.rdja.impedance import ImpedanceGains, ImpedanceLaw
+from rdja_control.rdja.controller_step import ImpedanceStep, Reference
+from rdja_control.rdja.estimator_step import JointEstimate
 from rdja_control.rdja.prediction import StatePredictor
+from rdja_control.rdja.ramp import SMOOTHSTEP_MAX_SLOPE, GainTargets
+from rdja_control.step import Drop
 from rdja_description.params import load_rdja
 from rdja_description.rdja.model import RdjaModel
 from rdja_msgs_py import qos
@@ -63,14 +64,22 @@ from rdja_msgs_py.names import OUTPUT_FRAME, RDJA, RDJA_ACTUATORS, RDJA_JOINTS
 from rdja_msgs_py.node_support import StartupError, descriptor, float_reason, refuse, run_node
 from rdja_msgs_py.publishing import DiagnosticsPublisher, JointStateOut, StepTimes
 
-__all__ = ["NODE_NAME", "ZETA_MAX", "ImpedanceController", "main"]
+__all__ = ["NODE_NAME", "ZETA_MAX", "ImpedanceController", "joint_estimate", "main"]
 
 NODE_NAME = "impedance_controller"
 #: Largest damping ratio accepted: at 1 kHz with a 1.5-cycle lead, zeta = 3 at Kd = 500 N m/rad is unstable.
 ZETA_MAX = 2.0
 _GAIN_NAMES = ("Kd", "zeta", "zeta1")
 
-Vec = npt.NDArray[np.float64]
+
+def joint_estimate(s: JointArrays, tau_E: float, stamp_ns: int) -> JointEstimate:
+    """The controller's input from the estimator's ``rdja/joint_states`` (names output, q1, q2, spring) and
+    the ``rdja/external_wrench`` torque tau_E (N m) of the same stamp."""
+    assert s.position is not None and s.velocity is not None and s.effort is not None
+    p, v, f = s.position, s.velocity, s.effort
+    return JointEstimate(stamp_ns=stamp_ns, q=float(p[0]), q1=float(p[1]), q2=float(p[2]), q_A2e=float(p[3]),
+                         q_dot=float(v[0]), q1_dot=float(v[1]), q2_dot=float(v[2]), q_A2_dot=float(v[3]),
+                         tau_E=float(tau_E), tau_1=float(f[1]), tau_2=float(f[2]), tau_A2k=float(f[3]))
 
 
 class ImpedanceController(Node):
@@ -105,14 +114,12 @@ class ImpedanceController(Node):
         M1d = float(d("M1d", 0.0, descriptor(
             "Desired actuator-1 inertia, kg m^2; 0: M~1 (eq. 29-30).", low=0.0, high=10.0,
             read_only=True)).value)
-        self.M_d = M_d if M_d > 0.0 else None
-        self.M1d = M1d if M1d > 0.0 else None
-        self.ramp_time = float(d("ramp_time", 0.25, descriptor(
+        ramp_time = float(d("ramp_time", 0.25, descriptor(
             "Seconds of message time over which a live gain change takes effect (smoothstep).",
             low=0.01, high=10.0)).value)
         self.input_timeout = float(d("input_timeout", 0.1, descriptor(
             "Seconds without a complete sample before the command is zeroed.", low=0.002, high=10.0)).value)
-        self.delay_compensation = bool(d("delay_compensation", True, descriptor(
+        delay_compensation = bool(d("delay_compensation", True, descriptor(
             "Apply eq. 42 to the state predicted lead_cycles periods ahead under the command in flight."
         )).value)
         period = float(d("period", 1e-3, descriptor(
@@ -125,21 +132,16 @@ class ImpedanceController(Node):
 
         targets = GainTargets(Kd=float(Kd), zeta=float(zeta), zeta1=float(zeta1))
         try:
-            gains = self._gains(targets)
+            self.step = ImpedanceStep(m, targets, predictor=StatePredictor(m, period, lead),
+                                      M_d=M_d if M_d > 0.0 else None, M1d=M1d if M1d > 0.0 else None,
+                                      ramp_time=ramp_time)
         except ValueError as exc:
             raise StartupError(str(exc)) from exc
-        self.law = ImpedanceLaw(m, gains, springs=m.K_r > 0.0)
+        self.step.delay_compensation = delay_compensation
+        gains = self.step.law.gains
         self.period = period
-        self.predictor = StatePredictor(m, period, lead)
-        self.targets = targets          # what the user asked for
-        self.current = targets          # where the gains are now
-        self.ramp: GainRamp | None = None
 
         self.pending: dict[int, list[Any]] = {}   # stamp ns -> [JointArrays | None, tau_E | None, stamp ns]
-        self.last_ns: int | None = None
-        self.inflight = np.zeros(2)
-        self.q_d, self.q_d_dot = 0.0, 0.0
-        self.reference: str = "none yet: will hold the first sample's output angle"
         self.last_arrival: float | None = None     # node-clock time of the last complete sample, s
         self.timed_out = False
         self.timeouts = 0
@@ -165,7 +167,7 @@ class ImpedanceController(Node):
         self.get_logger().info(
             f"{params.name}: Kd = {gains.Kd:g} N m/rad (K1d = {gains.K1d:.4g}), zeta = {gains.zeta:g}, "
             f"zeta1 = {gains.zeta1:g}, M_d = {gains.M_d:.4g} kg m^2, delay compensation "
-            f"{'on' if self.delay_compensation else 'off'}")
+            f"{'on' if delay_compensation else 'off'}")
         hot.start()
 
     def destroy_node(self) -> None:
@@ -173,9 +175,6 @@ class ImpedanceController(Node):
         super().destroy_node()
 
     # ---------------------------------------------------------------------------------- gains
-
-    def _gains(self, t: GainTargets) -> ImpedanceGains:
-        return ImpedanceGains.from_targets(self.model, t.Kd, t.zeta, t.zeta1, M_d=self.M_d, M1d=self.M1d)
 
     def _check_parameters(self, params: Sequence[Parameter]) -> SetParametersResult:
         new = {p.name: p.value for p in params}
@@ -190,10 +189,8 @@ class ImpedanceController(Node):
             return refuse(f"Kd = {float(new['Kd']):g} N m/rad must stay below the springs' K2 = {m.K2:.5g} "
                           "N m/rad: K1d = 1/(1/Kd - 1/K2) would not be positive (eq. 50)")
         if any(n in new for n in _GAIN_NAMES):
-            t = GainTargets(Kd=float(new.get("Kd", self.targets.Kd)), zeta=float(new.get("zeta", self.targets.zeta)),
-                            zeta1=float(new.get("zeta1", self.targets.zeta1)))
             try:
-                self._gains(t)
+                self.step.gains_for(self._targets(new))
             except ValueError as exc:
                 return refuse(str(exc))
         for name, unit in (("ramp_time", "s"), ("input_timeout", "s")):
@@ -203,33 +200,25 @@ class ImpedanceController(Node):
                     return refuse(why)
         return SetParametersResult(successful=True)
 
+    def _targets(self, new: dict[str, Any]) -> GainTargets:
+        t = self.step.targets
+        return GainTargets(Kd=float(new.get("Kd", t.Kd)), zeta=float(new.get("zeta", t.zeta)),
+                           zeta1=float(new.get("zeta1", t.zeta1)))
+
     def _apply_parameters(self, params: Sequence[Parameter]) -> None:
         new = {p.name: p.value for p in params}
+        st = self.step
         if "ramp_time" in new:
-            self.ramp_time = float(new["ramp_time"])
+            st.ramp_time = float(new["ramp_time"])
         if "input_timeout" in new:
             self.input_timeout = float(new["input_timeout"])
         if "delay_compensation" in new:
-            self.delay_compensation = bool(new["delay_compensation"])
+            st.delay_compensation = bool(new["delay_compensation"])
         if any(n in new for n in _GAIN_NAMES):
-            self.targets = GainTargets(Kd=float(new.get("Kd", self.targets.Kd)),
-                                       zeta=float(new.get("zeta", self.targets.zeta)),
-                                       zeta1=float(new.get("zeta1", self.targets.zeta1)))
-            # From where the gains are now (mid-ramp included) to the new targets, anchored at the next sample.
-            self.ramp = GainRamp(start=self.current, end=self.targets, duration=self.ramp_time)
+            t = self._targets(new)
+            st.retarget(t)   # an immutable target the step takes up at its next sample
             self.get_logger().info(
-                f"gains ramp to Kd = {self.targets.Kd:g}, zeta = {self.targets.zeta:g}, "
-                f"zeta1 = {self.targets.zeta1:g} over {self.ramp_time:g} s")
-
-    def _advance_ramp(self, t: float) -> None:
-        if self.ramp is None:
-            return
-        self.ramp = self.ramp.anchored(t)
-        self.current = self.ramp.value(t)
-        self.law.set_gains(self._gains(self.current))
-        if self.ramp.done(t):
-            self.current = self.ramp.end
-            self.ramp = None
+                f"gains ramp to Kd = {t.Kd:g}, zeta = {t.zeta:g}, zeta1 = {t.zeta1:g} over {st.ramp_time:g} s")
 
     # ---------------------------------------------------------------------------------- input
 
@@ -240,9 +229,10 @@ class ImpedanceController(Node):
         self.get_logger().warning(f"dropped {kind} sample on {topic}: {reason}", throttle_duration_sec=2.0)
 
     def _slot(self, ns: int, topic: str) -> list[Any] | None:
-        if self.last_ns is not None and ns <= self.last_ns:
+        last = self.step.last_ns
+        if last is not None and ns <= last:
             self._drop("stale", topic, f"stamp {ns * 1e-9:.6f} s is not later than the last step's "
-                       f"{self.last_ns * 1e-9:.6f} s")
+                       f"{last * 1e-9:.6f} s")
             return None
         slot = self.pending.get(ns)
         if slot is None:
@@ -295,51 +285,30 @@ class ImpedanceController(Node):
             self._drop("malformed", RDJA.reference, str(exc))
             return
         assert r.position is not None
-        self.q_d = float(r.position[0])
-        self.q_d_dot = float(r.velocity[0]) if r.velocity is not None else 0.0
-        self.reference = "rdja/reference"
-        self.get_logger().info(f"reference q_d = {self.q_d:.6g} rad, q_d' = {self.q_d_dot:.6g} rad/s")
+        ref = Reference(float(r.position[0]), float(r.velocity[0]) if r.velocity is not None else 0.0, RDJA.reference)
+        self.step.set_reference(ref)
+        self.get_logger().info(f"reference q_d = {ref.q_d:.6g} rad, q_d' = {ref.q_d_dot:.6g} rad/s")
 
     # ---------------------------------------------------------------------------------- control step
 
     def _step(self, slot: list[Any]) -> None:
         s: JointArrays = slot[0]
-        tau_E: float = slot[1]
         ns: int = slot[2]
         for old in [k for k in self.pending if k <= ns]:
             del self.pending[old]
         assert s.position is not None and s.velocity is not None and s.effort is not None
-        m = self.model
-        q, q1, q2 = (float(x) for x in s.position[:3])
-        v, v1, v2 = (float(x) for x in s.velocity[:3])
-        tau_A2k = float(s.effort[3])
-        if abs(q - (q1 + q2)) > 1e-9 + 1e-6 * abs(q) or abs(v - (v1 + v2)) > 1e-9 + 1e-6 * abs(v):
-            self._drop("malformed", RDJA.joint_states, f"output {q:.6g} rad, {v:.6g} rad/s is not q1 + q2 "
-                       f"= {q1 + q2:.6g} rad, {v1 + v2:.6g} rad/s (eq. 18)")
+        estimate = joint_estimate(s, float(slot[1]), ns)
+        held = self.step.hold
+        cmd = self.step.step(estimate)
+        if isinstance(cmd, Drop):
+            self._drop(cmd.kind, RDJA.joint_states, cmd.reason)
             return
-        t = ns * 1e-9
-        if self.last_ns is None and self.reference.startswith("none"):
-            self.q_d, self.q_d_dot = q, 0.0
-            self.reference = f"holding the start-up output angle {q:.6g} rad"
-            self.get_logger().info(f"no reference yet: holding the output at q_d = {q:.6g} rad")
-        self.last_ns = ns
-        self._advance_ramp(t)
-        J1, J2 = m.J1, m.J2
-        try:
-            if self.delay_compensation:
-                q1, q, v1, v, tau_A2k = self.predictor.predict_joint(q1, q, v1, v, tau_A2k, self.inflight, tau_E)
-            raw = self.law.torque(q1, q, v1, v, tau_A2k, tau_E, self.q_d, self.q_d_dot)
-            q_A_dot = np.array((v1 / J1, (v - v1) / J2))
-            q_A2e = -tau_A2k / m.K_r if m.K_r > 0.0 else (q - q1) / J2
-            cmd = limit_command(m, raw, q_A_dot, q_A2e)
-        except ValueError as exc:  # an overflow from values that are finite but absurd
-            self._drop("malformed", RDJA.joint_states, f"no command from this sample: {exc}")
-            return
+        if self.step.hold is not held and self.step.hold is not None:
+            self.get_logger().info(f"no reference yet: holding the output at q_d = {self.step.hold.q_d:.6g} rad")
         for what in cmd.hit:
             self.limited[what] += 1
         if cmd.hit:
             self.recent_limited += 1
-        self.inflight = cmd.tau_Am
         self.pub.publish(ns, effort=(float(cmd.tau_Am[0]), float(cmd.tau_Am[1])))
         self.steps += 1
         self.last_arrival = self._now()
@@ -360,7 +329,7 @@ class ImpedanceController(Node):
         if age <= self.input_timeout:
             return
         self.timed_out = True
-        self.inflight = np.zeros(2)
+        self.step.zero_command()
         self.pub.publish(self.get_clock().now().to_msg(), effort=(0.0, 0.0))
         self.timeouts += 1
         self.get_logger().error(f"no complete estimator sample for {age:.3f} s (input_timeout "
@@ -371,20 +340,22 @@ class ImpedanceController(Node):
     # ---------------------------------------------------------------------------------- diagnostics
 
     def _publish_diagnostics(self) -> None:
-        g = self.law.gains
+        st = self.step
+        g, targets, ref = st.law.gains, st.targets, st.reference
         values: dict[str, object] = {
             "Kd_Nm_rad": g.Kd, "K1d_Nm_rad": g.K1d, "zeta": g.zeta, "zeta1": g.zeta1, "M_d_kgm2": g.M_d,
             "D_d_Nms_rad": g.D_d, "D1d_Nms_rad": g.D1d, "wn_rad_s": g.wn, "wn1_rad_s": g.wn1,
-            "target_Kd_Nm_rad": self.targets.Kd, "target_zeta": self.targets.zeta,
-            "target_zeta1": self.targets.zeta1,
-            "ramping": self.ramp is not None, "ramp_time_s": self.ramp_time,
-            "max_torque_step_fraction": SMOOTHSTEP_MAX_SLOPE * self.period / self.ramp_time,
-            "q_d_rad": self.q_d, "q_d_source": self.reference, "steps": self.steps,
-            "tau_Am1_Nm": float(self.inflight[0]), "tau_Am2_Nm": float(self.inflight[1]),
+            "target_Kd_Nm_rad": targets.Kd, "target_zeta": targets.zeta, "target_zeta1": targets.zeta1,
+            "ramping": st.ramping, "ramp_time_s": st.ramp_time,
+            "max_torque_step_fraction": SMOOTHSTEP_MAX_SLOPE * self.period / st.ramp_time,
+            "q_d_rad": 0.0 if ref is None else ref.q_d,
+            "q_d_source": "none yet: will hold the first sample's output angle" if ref is None else ref.source,
+            "steps": self.steps,
+            "tau_Am1_Nm": float(st.inflight[0]), "tau_Am2_Nm": float(st.inflight[1]),
             "limited_stroke": self.limited["stroke"], "limited_speed": self.limited["speed"],
             "limited_torque_power": self.limited["torque/power"],
             "dropped_malformed": self.dropped["malformed"], "dropped_stale": self.dropped["stale"],
-            "delay_compensation": self.delay_compensation, "input_timeouts": self.timeouts,
+            "delay_compensation": st.delay_compensation, "input_timeouts": self.timeouts,
             **self.step_times.summary(),
         }
         age = None if self.last_arrival is None else self._now() - self.last_arrival
@@ -398,7 +369,7 @@ class ImpedanceController(Node):
         elif self.recent_drops:
             level, message = "warn", f"{self.recent_drops} samples dropped: {self.last_drop}"
         else:
-            level, message = "ok", "controlling" + (" (gains ramping)" if self.ramp is not None else "")
+            level, message = "ok", "controlling" + (" (gains ramping)" if st.ramping else "")
         self.recent_limited = 0
         self.recent_drops = 0
         self.diagnostics.publish([diagnostic_status(

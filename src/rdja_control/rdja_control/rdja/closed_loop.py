@@ -4,8 +4,10 @@ The controller samples the state at each SYNC (period T), computes tau_Am, and t
 ``delay_cycles`` SYNCs later, held for one period (CiA 402 cyclic synchronous torque: one cycle transport,
 zero-order hold). The plant is advanced in sub-steps of at most ``substep`` seconds with the exact ZOH
 solution of its linear equation (:func:`~rdja_description.rdja.dynamics.discretize`), so the trajectory between
-samples, and its peak, is the continuous one. Optionally the controller predicts the state ahead
-(:class:`~rdja_control.rdja.prediction.StatePredictor`) and clips the motor torques to their limits.
+samples, and its peak, is the continuous one. The controller is the same per-sample step the
+``impedance_controller`` node runs (:class:`~rdja_control.rdja.controller_step.ImpedanceStep`): optionally it
+predicts the state ahead (:class:`~rdja_control.rdja.prediction.StatePredictor`) and limits the command
+(``saturate``: stroke, speed, torque and power, :func:`~rdja_control.rdja.command_limits.limit_command`).
 """
 
 from __future__ import annotations
@@ -18,13 +20,9 @@ from dataclasses import dataclass
 import numpy as np
 import numpy.typing as npt
 
-from rdja_control.rdja.impedance import (
-    ImpedanceGains,
-    ImpedanceLaw,
-    actuator_torque,
-    motor_torque,
-    saturate_motor_torque,
-)
+from rdja_control.rdja.controller_step import Command, ImpedanceStep, Reference
+from rdja_control.rdja.estimator_step import JointEstimate
+from rdja_control.rdja.impedance import ImpedanceGains, ImpedanceLaw
 from rdja_control.rdja.prediction import StatePredictor
 from rdja_description.rdja.dynamics import discretize, state_space
 from rdja_description.rdja.model import RdjaModel
@@ -77,7 +75,7 @@ class LoopResponse:
     q_A2e: Vec      # (n,) spring deflection, rad
     t_sync: Vec     # (k,) s, SYNC times
     tau_Am: Vec     # (k, 2) commands computed at each SYNC, N m actuator side (after any clipping)
-    clipped: bool   # whether a motor torque was clipped to its limit (eq. 46-47)
+    clipped: bool   # whether a limit cut a command (eq. 44-47)
 
 
 @dataclass(frozen=True)
@@ -111,6 +109,7 @@ def simulate(model: RdjaModel, law: ImpedanceLaw, tau_E: float | Callable[[float
     ``tau_E`` is the external torque at the output, N m: a constant or a function of time held over each
     sub-step. The controller sees tau_E and the state exactly as sampled at each SYNC; a predictor is given
     the command the drives hold during the coming cycle (the one computed ``delay_cycles`` SYNCs earlier).
+    ``saturate`` passes every command through the limits of eq. 44-47, as the node does.
     """
     for name, value in (("duration", duration), ("period", period), ("substep", substep)):
         if not (math.isfinite(value) and value > 0.0):
@@ -136,19 +135,21 @@ def simulate(model: RdjaModel, law: ImpedanceLaw, tau_E: float | Callable[[float
     ts, qs, q1s, q2es = [], [], [], []
     t_sync, commands = [], []
     clipped = False
+    step = ImpedanceStep.for_law(law, predictor, limits=saturate)
+    step.set_reference(Reference(q_d, 0.0, "simulation"))
     for k in range(n_cycles):
         t_k = k * period
         tE = float(torque_of(t_k))
-        q1, q = J1 * x[0], J1 * x[0] + J2 * x[1]
-        q1_dot, q_dot = J1 * x[2], J1 * x[2] + J2 * x[3]
-        tau_A2k = -K_r * x[1]
-        if predictor is not None:
-            q1, q, q1_dot, q_dot, tau_A2k = predictor.predict_joint(q1, q, q1_dot, q_dot, tau_A2k, in_flight[0], tE)
-        u = law.torque(q1, q, q1_dot, q_dot, tau_A2k, tE, q_d)
-        if saturate:
-            tau_m, hit = saturate_motor_torque(model, motor_torque(model, u), model.N * x[2:4])
-            u = actuator_torque(model, tau_m)
-            clipped = clipped or hit
+        q1, q2 = float(J1 * x[0]), float(J2 * x[1])
+        q1_dot, q2_dot = float(J1 * x[2]), float(J2 * x[3])
+        sample = JointEstimate(stamp_ns=round(t_k * 1e9), q=q1 + q2, q1=q1, q2=q2, q_A2e=float(x[1]),
+                               q_dot=q1_dot + q2_dot, q1_dot=q1_dot, q2_dot=q2_dot, q_A2_dot=float(x[3]), tau_E=tE,
+                               tau_1=0.0, tau_2=0.0, tau_A2k=float(-K_r * x[1]))
+        out = step.step(sample, inflight=in_flight[0] if in_flight else None)
+        if not isinstance(out, Command):
+            raise ValueError(f"the controller dropped the sample at t = {t_k:g} s: {out.reason}")
+        u = out.tau_Am
+        clipped = clipped or bool(out.hit)
         t_sync.append(t_k)
         commands.append(u)
         if delay_cycles:

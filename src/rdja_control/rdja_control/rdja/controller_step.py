@@ -1,0 +1,191 @@
+"""The impedance-controller step: a joint estimate -> the limited motor command of eq. 42 (or a Drop).
+
+Per sample (:class:`~rdja_control.rdja.estimator_step.JointEstimate`: q1, q, q1', q', tau_A2k, tau_E and the
+stamp) the step
+
+1. drops a stale stamp (not later than the last step's) or a sample whose output is not q1 + q2 (eq. 18);
+2. on the very first sample without a reference, holds the output angle it sees (q_d = q), so starting
+   the controller never moves the joint;
+3. takes up a pending gain retarget and moves the gains along the bumpless smoothstep ramp
+   (:mod:`rdja_control.rdja.ramp`, message time: the ramp is anchored at the first sample after it);
+4. predicts the state ``lead_cycles`` periods ahead under the command in flight (delay compensation,
+   :class:`~rdja_control.rdja.prediction.StatePredictor`), applies eq. 42
+   (:class:`~rdja_control.rdja.impedance.ImpedanceLaw`) and passes the result through every limit
+   (:func:`~rdja_control.rdja.command_limits.limit_command`: stroke, speed, torque, power).
+
+Settings that change while samples flow are immutable and swapped in one assignment: :meth:`retarget`
+stores a new :class:`Retarget` (the gain targets and the ramp time) that the next sample turns into a ramp
+from wherever the gains are then; :meth:`set_reference` stores a new :class:`Reference`. A parameter change
+on another thread therefore never needs a lock held across a cycle. The step reads no clock: a replayed
+stream gives the same commands bit for bit (``tests/data/impedance_regression``).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import numpy.typing as npt
+
+from rdja_control.rdja.command_limits import LimitedCommand, limit_command
+from rdja_control.rdja.estimator_step import JointEstimate
+from rdja_control.rdja.impedance import ImpedanceGains, ImpedanceLaw
+from rdja_control.rdja.prediction import StatePredictor
+from rdja_control.rdja.ramp import GainRamp, GainTargets
+from rdja_control.step import Drop
+from rdja_description.rdja.model import RdjaModel
+
+__all__ = ["Command", "ImpedanceStep", "Reference", "Retarget"]
+
+Vec = npt.NDArray[np.float64]
+
+
+@dataclass(frozen=True)
+class Reference:
+    """The set-point: output angle q_d (rad), rate q_d' (rad/s), and where it came from."""
+
+    q_d: float
+    q_d_dot: float = 0.0
+    source: str = "rdja/reference"
+
+
+@dataclass(frozen=True)
+class Retarget:
+    """A live gain change: ramp to ``targets`` over ``ramp_time`` s of message time."""
+
+    targets: GainTargets
+    ramp_time: float
+
+
+@dataclass(frozen=True)
+class Command:
+    """The command of one sample: tau_Am (2,) N m on the actuator side, and the limits it met."""
+
+    stamp_ns: int
+    tau_Am: Vec
+    hit: tuple[str, ...]
+
+
+class ImpedanceStep:
+    """eq. 42 per sample with delay compensation, bumpless live gains and every limit (see the module).
+
+    ``predictor`` None: no delay compensation. ``limits`` False leaves the law's torque unlimited (a design
+    study's closed loop only; nothing that drives a motor does that).
+    """
+
+    def __init__(self, model: RdjaModel, targets: GainTargets, *, predictor: StatePredictor | None = None,
+                 M_d: float | None = None, M1d: float | None = None, ramp_time: float = 0.25,
+                 limits: bool = True, law: ImpedanceLaw | None = None) -> None:
+        self.model = model
+        self.M_d, self.M1d = M_d, M1d
+        self.law = law if law is not None else ImpedanceLaw(model, self.gains_for(targets), springs=model.K_r > 0.0)
+        self.predictor = predictor
+        self.delay_compensation = predictor is not None
+        self.limits = bool(limits)
+        self.ramp_time = float(ramp_time)
+        self.targets = targets          # what was asked for last
+        self.current = targets          # where the gains are now
+        self.ramp: GainRamp | None = None
+        self._request: Retarget | None = None
+        self._taken: Retarget | None = None
+        self._reference: Reference | None = None
+        self.hold: Reference | None = None   # the start-up output angle, until a reference comes
+        self.inflight = np.zeros(2)
+        self.last_ns: int | None = None
+        self.steps = 0
+
+    @classmethod
+    def for_law(cls, law: ImpedanceLaw, predictor: StatePredictor | None = None, limits: bool = True) -> ImpedanceStep:
+        """A step around a given law (its gains are the targets)."""
+        g = law.gains
+        return cls(law.model, GainTargets(Kd=g.Kd, zeta=g.zeta, zeta1=g.zeta1), predictor=predictor,
+                   M_d=g.M_d, M1d=g.M1d, limits=limits, law=law)
+
+    # ------------------------------------------------------------------------------ settings
+
+    def gains_for(self, t: GainTargets) -> ImpedanceGains:
+        """The gains of targets t (eq. 29-30, 50); raises ValueError when they are not admissible."""
+        return ImpedanceGains.from_targets(self.model, t.Kd, t.zeta, t.zeta1, M_d=self.M_d, M1d=self.M1d)
+
+    def retarget(self, targets: GainTargets, ramp_time: float | None = None) -> None:
+        """Ramp the gains to ``targets`` from the next sample on (checked here: ValueError, nothing changes)."""
+        self.gains_for(targets)
+        request = Retarget(targets, self.ramp_time if ramp_time is None else float(ramp_time))
+        GainRamp(start=targets, end=targets, duration=request.ramp_time)   # checks the duration
+        self.targets = targets
+        self._request = request
+
+    def set_reference(self, reference: Reference) -> None:
+        self._reference = reference
+
+    @property
+    def reference(self) -> Reference | None:
+        """The set-point in force: the last one given, else the held start-up angle (None before both)."""
+        return self._reference if self._reference is not None else self.hold
+
+    @property
+    def ramping(self) -> bool:
+        return self.ramp is not None or (self._request is not None and self._request is not self._taken)
+
+    def zero_command(self) -> None:
+        """The drives were sent zero torque (input timeout): that is the command in flight now."""
+        self.inflight = np.zeros(2)
+
+    # ------------------------------------------------------------------------------ the step
+
+    def _advance_ramp(self, t: float) -> None:
+        request = self._request
+        if request is not None and request is not self._taken:
+            self._taken = request
+            # from where the gains are now (mid-ramp included) to the new targets, anchored at this sample
+            self.ramp = GainRamp(start=self.current, end=request.targets, duration=request.ramp_time)
+        if self.ramp is None:
+            return
+        self.ramp = self.ramp.anchored(t)
+        self.current = self.ramp.value(t)
+        self.law.set_gains(self.gains_for(self.current))
+        if self.ramp.done(t):
+            self.current = self.ramp.end
+            self.ramp = None
+
+    def step(self, e: JointEstimate, inflight: Vec | None = None) -> Command | Drop:
+        """The limited command for one estimate, or why it is dropped.
+
+        ``inflight``: the command the drives hold while this one travels (default: the last one returned,
+        the bus's one-SYNC transport delay).
+        """
+        ns = e.stamp_ns
+        if self.last_ns is not None and ns <= self.last_ns:
+            return Drop("stale", f"stamp {ns * 1e-9:.6f} s is not later than the last step's "
+                        f"{self.last_ns * 1e-9:.6f} s")
+        m = self.model
+        q, q1, q2 = e.q, e.q1, e.q2
+        v, v1, v2 = e.q_dot, e.q1_dot, e.q2_dot
+        tau_A2k, tau_E = e.tau_A2k, e.tau_E
+        if abs(q - (q1 + q2)) > 1e-9 + 1e-6 * abs(q) or abs(v - (v1 + v2)) > 1e-9 + 1e-6 * abs(v):
+            return Drop("malformed", f"output {q:.6g} rad, {v:.6g} rad/s is not q1 + q2 = {q1 + q2:.6g} rad, "
+                        f"{v1 + v2:.6g} rad/s (eq. 18)")
+        t = ns * 1e-9
+        if self.last_ns is None and self._reference is None:
+            self.hold = Reference(q, 0.0, f"holding the start-up output angle {q:.6g} rad")
+        self.last_ns = ns
+        self._advance_ramp(t)
+        ref = self.reference
+        assert ref is not None
+        J1, J2 = m.J1, m.J2
+        try:
+            if self.delay_compensation and self.predictor is not None:
+                q1, q, v1, v, tau_A2k = self.predictor.predict_joint(
+                    q1, q, v1, v, tau_A2k, self.inflight if inflight is None else inflight, tau_E)
+            raw = self.law.torque(q1, q, v1, v, tau_A2k, tau_E, ref.q_d, ref.q_d_dot)
+            if self.limits:
+                q_A_dot = np.array((v1 / J1, (v - v1) / J2))
+                q_A2e = -tau_A2k / m.K_r if m.K_r > 0.0 else (q - q1) / J2
+                cmd = limit_command(m, raw, q_A_dot, q_A2e)
+            else:
+                cmd = LimitedCommand(tau_Am=raw, hit=())
+        except ValueError as exc:  # an overflow from values that are finite but absurd
+            return Drop("malformed", f"no command from this sample: {exc}")
+        self.inflight = cmd.tau_Am
+        self.steps += 1
+        return Command(ns, cmd.tau_Am, cmd.hit)

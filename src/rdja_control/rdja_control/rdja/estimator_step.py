@@ -1,0 +1,200 @@
+"""The RDJ-DA estimator step: one actuator sample -> the joint estimate (or a :class:`~rdja_control.step.Drop`).
+
+From the drives' sample (stamp, q_A rad, q_A' rad/s, tau_Am N m on the actuator side):
+
+* q1 = J1 q_A1, q2 = J2 q_A2, q = q1 + q2 (eq. 17-18), their rates at the sample time from the model-based
+  velocity filter (:class:`~rdja_control.rdja.observer.VelocityFilter`; a ``delay_fraction`` of the sample
+  interval, 0.5 for a position difference over the SYNC interval, is moved to the sample time with the
+  model's acceleration);
+* the spring deflection q_A2e = q_A2 - spring_zero and torque tau_A2k = -K_r q_A2e (eq. 39);
+* the external torque tau_E from the generalised-momentum observer
+  (:class:`~rdja_control.rdja.observer.MomentumObserver`), or from a torque sensor's reading
+  (:meth:`RdjaEstimatorStep.sensor_reading`) when ``use_sensor``.
+
+A gap longer than ``max_gap`` restarts the observer and the filter. Dropped: a wrong size or a non-finite
+value (malformed, nothing changes), a stamp not later than the last one (stale, nothing changes), and with
+a sensor a reading older than ``sensor_timeout`` (stale, source ``"sensor"``: the observer has stepped).
+"""
+
+from __future__ import annotations
+
+import math
+from collections import deque
+from dataclasses import dataclass
+
+import numpy as np
+import numpy.typing as npt
+
+from rdja_control.rdja.observer import (
+    MomentumObserver,
+    ObserverSample,
+    ObserverState,
+    VelocityFilter,
+    VelocityState,
+)
+from rdja_control.step import Drop
+from rdja_description.rdja.model import RdjaModel
+
+__all__ = ["ActuatorSample", "JointEstimate", "RdjaEstimatorStep"]
+
+Vec = npt.NDArray[np.float64]
+
+
+@dataclass(frozen=True)
+class ActuatorSample:
+    """One sample of the two drives: stamp (s and exactly in ns), q_A (2,) rad, q_A' (2,) rad/s, tau_Am (2,) N m."""
+
+    t: float
+    stamp_ns: int
+    q_A: Vec
+    q_A_dot: Vec
+    tau_Am: Vec
+
+
+@dataclass(frozen=True)
+class JointEstimate:
+    """The joint state of one sample (eq. 17-19, 39): angles rad, rates rad/s, torques N m.
+
+    ``tau_1``, ``tau_2``: each actuator's torque seen at the output joint (tau_Am1 / J1, (tau_Am2 + tau_A2k) / J2).
+    """
+
+    stamp_ns: int
+    q: float
+    q1: float
+    q2: float
+    q_A2e: float
+    q_dot: float
+    q1_dot: float
+    q2_dot: float
+    q_A2_dot: float
+    tau_E: float
+    tau_1: float
+    tau_2: float
+    tau_A2k: float
+
+
+def _bad_pair(name: str, v: Vec) -> str | None:
+    if v.shape != (2,):
+        return f"{name} must hold 2 values, got shape {v.shape}"
+    if not (math.isfinite(float(v[0])) and math.isfinite(float(v[1]))):
+        return f"{name} must be finite, got {v.tolist()}"
+    return None
+
+
+class RdjaEstimatorStep:
+    """The per-sample estimation of one RDJ-DA joint (see the module)."""
+
+    def __init__(self, model: RdjaModel, *, bandwidth: float = 2000.0, cutoff: float = 250.0,
+                 delay_fraction: float = 0.5, max_gap: float = 0.05, spring_zero: float = 0.0,
+                 calibration_window: float = 0.5, use_sensor: bool = False, sensor_timeout: float = 0.01) -> None:
+        self.model = model
+        self.spring_zero = float(spring_zero)
+        self.delay_fraction = float(delay_fraction)
+        self.max_gap = float(max_gap)
+        self.calibration_window = float(calibration_window)
+        self.use_sensor = bool(use_sensor)
+        self.sensor_timeout = float(sensor_timeout)
+        self.observer = MomentumObserver(model, bandwidth)
+        self.filter = VelocityFilter(model, cutoff)
+        self.obs_state: ObserverState | None = None
+        self.vel_state: VelocityState | None = None
+        self.last_q_A2e_sample = 0.0   # spring deflection of the previous sample (trapezoid in the model)
+        self.last_t: float | None = None
+        #: (t, q_A2, q_A1', q_A2', tau_Am1, tau_Am2) of the last ``calibration_window`` s of accepted samples
+        self.window: deque[tuple[float, float, float, float, float, float]] = deque()
+        self.sensor: tuple[float, float] | None = None   # (stamp s, tau_E N m)
+        self.last_q_A2e = 0.0
+        self.last_tau_E = 0.0
+        self.peak_q_A2e = 0.0
+        self.mismatch = 0.0
+        self.restarts = 0
+
+    # ------------------------------------------------------------------------------ settings
+
+    def set_spring_zero(self, zero: float) -> None:
+        self.spring_zero = float(zero)
+        self.restart()
+
+    def set_bandwidth(self, bandwidth: float) -> None:
+        self.observer = MomentumObserver(self.model, float(bandwidth))
+
+    def set_cutoff(self, cutoff: float) -> None:
+        self.filter = VelocityFilter(self.model, float(cutoff))
+        self.vel_state = None
+
+    def restart(self) -> None:
+        """Forget the observer and filter states: the next sample starts them afresh."""
+        self.obs_state = None
+        self.vel_state = None
+
+    def sensor_reading(self, t: float, tau_E: float) -> None:
+        """The torque sensor's latest reading: stamp s, tau_E N m at the output."""
+        self.sensor = (float(t), float(tau_E))
+
+    # ------------------------------------------------------------------------------ the step
+
+    def step(self, s: ActuatorSample) -> JointEstimate | Drop:
+        """The joint estimate of one actuator sample, or why it is dropped."""
+        for name, v in (("q_A", s.q_A), ("q_A_dot", s.q_A_dot), ("tau_Am", s.tau_Am)):
+            why = _bad_pair(name, v)
+            if why:
+                return Drop("malformed", why)
+        t = s.t
+        if not math.isfinite(t):
+            return Drop("malformed", f"stamp must be finite, got {t}")
+        if self.last_t is not None and t <= self.last_t:
+            return Drop("stale", f"stamp {t:.6f} s is not later than the last sample's {self.last_t:.6f} s")
+        m = self.model
+        q_A, q_A_dot, tau_Am = s.q_A, s.q_A_dot, s.tau_Am
+        q_A2e = float(q_A[1]) - self.spring_zero
+        tau_A2k = -m.K_r * q_A2e
+        gap = self.last_t is not None and t - self.last_t > self.max_gap
+        if gap:
+            self.restarts += 1
+            self.restart()
+        fresh = self.obs_state is None or self.vel_state is None or self.last_t is None
+        h = 0.0 if fresh or self.last_t is None else t - self.last_t
+        # The acceleration over the last interval (eq. 40-41): held motor torques, the spring at the interval's
+        # middle, the external torque as last estimated. It moves the measured velocity to the sample time.
+        a = self.filter.acceleration(0.5 * (q_A2e + self.last_q_A2e_sample) if not fresh else q_A2e, tau_Am,
+                                     self.last_tau_E if not gap else 0.0)
+        delay = self.delay_fraction * h
+        v_now = q_A_dot + delay * a
+        sample = ObserverSample(t=t, q_A2e=q_A2e, q_A_dot=v_now, tau_Am=tau_Am)
+        if self.obs_state is None:
+            self.obs_state = self.observer.start(sample, self.last_tau_E if not gap else 0.0)
+        else:
+            self.obs_state = self.observer.step(self.obs_state, sample)
+        self.vel_state = (self.filter.start(t, q_A_dot, a, delay) if self.vel_state is None
+                          else self.filter.step(self.vel_state, t, q_A_dot, a, delay))
+        self.last_q_A2e_sample = q_A2e
+        tau_E = self.obs_state.tau_E
+        if self.use_sensor:
+            if self.sensor is None or abs(t - self.sensor[0]) > self.sensor_timeout:
+                age = "no reading yet" if self.sensor is None else f"reading {t - self.sensor[0]:.4f} s old"
+                self.last_t = t
+                return Drop("stale", f"torque sensor: {age} (sensor_timeout {self.sensor_timeout:g} s); "
+                            f"no external torque for stamp {t:.6f} s", source="sensor")
+            tau_E = self.sensor[1]
+        self.last_t = t
+        self.last_tau_E = tau_E
+        self.last_q_A2e = q_A2e
+        self.peak_q_A2e = max(self.peak_q_A2e, abs(q_A2e))
+        self.mismatch = self.obs_state.mismatch
+        self.window.append((t, float(q_A[1]), float(q_A_dot[0]), float(q_A_dot[1]),
+                            float(tau_Am[0]), float(tau_Am[1])))
+        while self.window and self.window[0][0] < t - self.calibration_window:
+            self.window.popleft()
+        J1, J2 = m.J1, m.J2
+        v = self.vel_state.v
+        q1, q2 = J1 * float(q_A[0]), J2 * float(q_A[1])
+        v1, v2 = J1 * float(v[0]), J2 * float(v[1])
+        return JointEstimate(stamp_ns=s.stamp_ns, q=q1 + q2, q1=q1, q2=q2, q_A2e=q_A2e, q_dot=v1 + v2,
+                             q1_dot=v1, q2_dot=v2, q_A2_dot=float(v[1]), tau_E=tau_E,
+                             tau_1=float(tau_Am[0]) / J1, tau_2=(float(tau_Am[1]) + tau_A2k) / J2, tau_A2k=tau_A2k)
+
+    def take_peak(self) -> float:
+        """The largest |q_A2e| since the last call, rad (restarted from the last sample's)."""
+        peak = self.peak_q_A2e
+        self.peak_q_A2e = abs(self.last_q_A2e)
+        return peak
