@@ -44,13 +44,27 @@ def test_peaks_sources_and_violations(model: RdjaModel) -> None:
     assert by["speed_m2"].peak == pytest.approx(24 * 200.0) and not by["speed_m2"].ok
     assert by["speed_m2"].t_peak == pytest.approx(0.25, abs=1e-3)
     # power: the command in force at each state sample (the one 0.6 ms older), times the velocity
+    # (motoring only: a braking torque is bounded by the torque limit alone, rdja_description.rdja.limits)
     held = np.vstack([np.zeros(2), tau_Am[:-1]])
-    expected = np.abs(held * qd_A)[1:].max(axis=0)
+    expected = np.maximum(held * qd_A, 0.0)[1:].max(axis=0)
     assert by["power_1"].peak == pytest.approx(expected[0])
     assert by["power_2"].peak == pytest.approx(expected[1])
     assert by["power_2"].peak > 50.0 and not by["power_2"].ok
     assert by["q_a2"].peak == pytest.approx(0.2, rel=1e-4) and by["q_a2"].ok
     assert "eq. 39" in by["q_a2"].source
+
+
+def test_braking_power_is_not_held_against_the_power_limit(model: RdjaModel) -> None:
+    """Braking at 0.5 N m of motor torque and 3000 rad/s absorbs 1500 W: within eq. 46, and eq. 47 bounds
+    the motoring power only, here 0.5 x 100 = 50 W at the limit."""
+    t = np.arange(4) * 1e-3
+    qd_A = np.column_stack([np.array([50.0, 50.0, -100.0 / 60.0, 0.0]), np.zeros(4)])   # rad/s, actuator 1
+    tau_A = np.column_stack([-0.5 * 60.0 * np.ones(4), np.zeros(4)])                    # N m, actuator side
+    checks, _ = check_limits(model, t_state=t, qd_A=qd_A, tau_A=tau_A)
+    by = {c.key: c for c in checks}
+    assert by["power_1"].peak == pytest.approx(50.0) and by["power_1"].ok
+    assert by["power_1"].t_peak == pytest.approx(2e-3)
+    assert by["tau_m1"].ok and "motoring" in by["power_1"].source
 
 
 def test_missing_data_is_said_not_checked(model: RdjaModel) -> None:

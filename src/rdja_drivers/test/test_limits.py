@@ -20,9 +20,16 @@ def test_torque_limit_is_N_tau_max() -> None:
 
 def test_power_limit_caps_torque_at_speed() -> None:
     tau, cut = limit_torque(A1, 5.0, 20.0, 0.0)                  # 5 N m at 20 rad/s would be 100 W
-    assert cut and tau == pytest.approx(50.0 / 20.0)            # eq. 47: |tau q'| <= 50 W
-    tau, cut = limit_torque(A1, -5.0, 20.0, 0.0)                 # braking is bounded alike
-    assert cut and tau == pytest.approx(-2.5)
+    assert cut and tau == pytest.approx(50.0 / 20.0)            # eq. 47: tau q' <= 50 W while motoring
+    assert limit_torque(A1, -5.0, -20.0, 0.0) == (pytest.approx(-2.5), True)   # motoring backwards alike
+    # braking (tau q' < 0) is bounded by the torque limit only (rdja_description.rdja.limits)
+    assert limit_torque(A1, -5.0, 20.0, 0.0) == (-5.0, False)
+    assert limit_torque(A1, -100.0, 20.0, 0.0) == (pytest.approx(-41.52), True)
+
+
+def test_a_non_finite_command_or_sample_sends_zero_torque() -> None:
+    for args in ((float("nan"), 0.0, 0.0), (1.0, float("inf"), 0.0), (1.0, 0.0, float("nan"))):
+        assert limit_torque(A2, *args) == (0.0, True)
 
 
 def test_speed_limit_allows_braking_only() -> None:

@@ -1,11 +1,13 @@
 """The last check before a command leaves the impedance controller: every motor and spring limit.
 
-Applied to the actuator-side command tau_Am (N m) of eq. 42, in this order:
+Applied to the actuator-side command tau_Am (N m) of eq. 42 per actuator, on the motor side of its gear
+(tau_m = tau_Am / N, q_m' = N q_A'), by the one implementation of eq. 44-47,
+:func:`rdja_description.rdja.limits.limit_torque` (whose module states the braking rule):
 
 1. spring stroke (eq. 44): with the spring deflection beyond ``stroke_margin`` of its stroke, motor 2 may
    only pull back towards the spring zero, never push further out;
 2. motor speed (eq. 45): a motor at or above its speed limit gets no torque that would speed it up further;
-3. motor torque and power (eq. 46-47): :func:`rdja_control.rdja.impedance.saturate_motor_torque`.
+3. motor torque and power (eq. 46-47): clipped to the torque limit, and while motoring to P_max / |q_m'|.
 
 Pure functions of their inputs (no ROS), so the node's behaviour at the limits is testable on its own.
 """
@@ -18,12 +20,14 @@ from dataclasses import dataclass
 import numpy as np
 import numpy.typing as npt
 
-from rdja_control.rdja.impedance import actuator_torque, motor_torque, saturate_motor_torque
+from rdja_description.rdja.limits import POWER, SPEED, STROKE, limit_torque
 from rdja_description.rdja.model import RdjaModel
 
 __all__ = ["LimitedCommand", "limit_command"]
 
 Vec = npt.NDArray[np.float64]
+
+_ORDER = (STROKE, SPEED, POWER)
 
 
 @dataclass(frozen=True)
@@ -48,15 +52,15 @@ def limit_command(model: RdjaModel, tau_Am: npt.ArrayLike, q_A_dot: npt.ArrayLik
     if not (np.all(np.isfinite(u)) and np.all(np.isfinite(v)) and math.isfinite(q_A2e)):
         raise ValueError(f"command limits need finite inputs: tau_Am={u.tolist()}, q_A_dot={v.tolist()}, "
                          f"q_A2e={q_A2e}")
-    hit: list[str] = []
-    if math.isfinite(model.stroke) and abs(q_A2e) >= stroke_margin * model.stroke and u[1] * q_A2e > 0.0:
-        u[1] = 0.0
-        hit.append("stroke")
-    fast = (np.abs(v) >= model.speed_A_max) & (u * v > 0.0)
-    if np.any(fast):
-        u[fast] = 0.0
-        hit.append("speed")
-    tau_m, clipped = saturate_motor_torque(model, motor_torque(model, u), model.N * v)
-    if clipped:
-        hit.append("torque/power")
-    return LimitedCommand(tau_Am=actuator_torque(model, tau_m), hit=tuple(hit))
+    N, tau_max, speed_max, power_max = model.N, model.tau_m_max, model.speed_m_max, model.power_max
+    stroke = stroke_margin * model.stroke if math.isfinite(model.stroke) else math.inf
+    out = [0.0, 0.0]
+    hits: set[str] = set()
+    for i in range(2):
+        n = float(N[i])
+        tau_m, hit = limit_torque(float(u[i]) / n, n * float(v[i]), tau_max=float(tau_max[i]),
+                                  power_max=float(power_max[i]), speed_max=float(speed_max[i]),
+                                  deflection=q_A2e if i == 1 else 0.0, stroke=stroke if i == 1 else math.inf)
+        out[i] = tau_m * n
+        hits.update(hit)
+    return LimitedCommand(tau_Am=np.array(out), hit=tuple(h for h in _ORDER if h in hits))

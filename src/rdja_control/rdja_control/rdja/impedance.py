@@ -10,8 +10,9 @@ M_d q'' + D_d q' + Kd qe = tau_E: the output admittance Y = 1/(M_d s² + D_d s +
 actuator 1's Y1 = 1/(M1d s² + D1d s + K1d) and actuator 2's Y2 = Y - Y1 (eq. 51), which at low frequency is
 the spring compliance 1/K2 when K1d follows eq. 50.
 
-The motor side (eq. 34-35): tau_m = tau_Am / N, with the limits |tau_m| <= tau_m_max (eq. 46) and
-|tau_m q_m'| <= P_max (eq. 47) enforced by :func:`saturate_motor_torque`.
+The motor side (eq. 34-35): tau_m = tau_Am / N, with the limits |tau_m| <= tau_m_max (eq. 46) and, while
+motoring, tau_m q_m' <= P_max (eq. 47) enforced by :func:`saturate_motor_torque` through the one rule of
+:mod:`rdja_description.rdja.limits`.
 """
 
 from __future__ import annotations
@@ -22,6 +23,7 @@ from dataclasses import dataclass, fields
 import numpy as np
 import numpy.typing as npt
 
+from rdja_description.rdja.limits import torque_power_clip
 from rdja_description.rdja.model import RdjaModel
 
 __all__ = [
@@ -201,10 +203,9 @@ def saturate_motor_torque(model: RdjaModel, tau_m: npt.ArrayLike,
     """Clip motor torques (2,) to +-tau_m_max (eq. 46); given the motor speeds (rad/s, motor side) also cap the
     power a motor delivers, tau_m speed_m <= P_max (eq. 47). Returns (clipped tau_m, whether any was clipped).
 
-    A braking torque (tau_m speed_m < 0) is limited by the torque limit only: capping it by P_max / |speed_m|
-    would let a load the motor can no longer brake speed the joint up without bound (a higher speed allows
-    less torque), whereas braking always takes energy out of the joint. Raises ValueError on a non-finite or
-    wrongly shaped input: nothing here lets a NaN reach a drive.
+    A braking torque (tau_m speed_m < 0) is limited by the torque limit only (the rule and its reasons:
+    :mod:`rdja_description.rdja.limits`). Raises ValueError on a non-finite or wrongly shaped input: nothing
+    here lets a NaN reach a drive.
     """
     t = np.asarray(tau_m, dtype=float)
     if t.shape != (2,):
@@ -219,17 +220,9 @@ def saturate_motor_torque(model: RdjaModel, tau_m: npt.ArrayLike,
             raise ValueError(f"speed_m must be 2 finite values, got {w.tolist()}")
         w1, w2 = float(w[0]), float(w[1])
         P1, P2 = (float(x) for x in model.power_max)
-        c1 = _clip_motoring(t1, lim1, w1, P1)
-        c2 = _clip_motoring(t2, lim2, w2, P2)
+        c1 = torque_power_clip(t1, w1, lim1, P1)
+        c2 = torque_power_clip(t2, w2, lim2, P2)
     else:
         c1 = min(max(t1, -lim1), lim1)
         c2 = min(max(t2, -lim2), lim2)
     return np.array((c1, c2)), (c1 != t1 or c2 != t2)
-
-
-def _clip_motoring(tau: float, tau_max: float, speed: float, P_max: float) -> float:
-    """Clip to +-tau_max, and a motoring torque (tau speed > 0) further to P_max / |speed|."""
-    c = min(max(tau, -tau_max), tau_max)
-    if c * speed > P_max:
-        c = P_max / speed
-    return c

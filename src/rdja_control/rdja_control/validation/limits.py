@@ -5,7 +5,9 @@ tau_Ami; ``joint_states``: the spring torque tau_A2k):
 
 * motor torque  |tau_Ami| / N_i <= tau_mimax      (eq. 46; the commanded tau_Ami, else the measured effort)
 * motor speed   N_i |q_Ai'|     <= qdot_mimax     (eq. 45)
-* motor power   |tau_Ami q_Ai'| <= P_mimax        (eq. 47; the command in force at each state sample)
+* motor power   tau_Ami q_Ai'   <= P_mimax        (eq. 47 while motoring; the command in force at each state
+                                                   sample; braking is bounded by the torque limit alone, the
+                                                   rule of :mod:`rdja_description.rdja.limits`)
 * spring stroke |q_A2e|         <= L_s / (2 R_k)  (eq. 44; q_A2e = -tau_A2k / K_r by eq. 39, else q_A2)
 
 The names and limits are those of :mod:`rdja_control.rdja.sweep` (``PEAK_KEYS``, ``SweepLimits``), so
@@ -21,6 +23,7 @@ import numpy as np
 import numpy.typing as npt
 
 from rdja_control.rdja.sweep import PEAK_KEYS, SweepLimits
+from rdja_description.rdja.limits import motoring_power
 from rdja_description.rdja.model import RdjaModel
 
 __all__ = ["UNITS", "LimitCheck", "check_limits"]
@@ -111,10 +114,11 @@ def check_limits(model: RdjaModel, t_state: Vec | None = None, q_A: Vec | None =
                 tau_at = torque[np.maximum(idx, 0)]
             if np.any(sel):
                 for i in range(2):
-                    peak, tp = _peak(t_state[sel], tau_at[sel, i] * qd_A[sel, i])
+                    motoring = np.vectorize(motoring_power, otypes=[float])(tau_at[sel, i], qd_A[sel, i])
+                    peak, tp = _peak(t_state[sel], motoring)
                     key = f"power_{i + 1}"
                     checks[key] = LimitCheck(key, peak, limit(key), tp,
-                                             f"{torque_src} x actuator_states velocity")
+                                             f"{torque_src} x actuator_states velocity, motoring")
             else:
                 notes.append("motor power not checked: no command precedes the actuator states")
     else:
