@@ -156,7 +156,7 @@ def test_the_node_answers_what_arrives_as_the_step_does(context: Context) -> Non
                 changed_at = e.stamp_ns
             js, w = _messages(e)
             for msg, pub in ((js, pub_js), (w, pub_w)) if k % 2 == 0 else ((w, pub_w), (js, pub_js)):
-                pub.publish(msg)  # type: ignore[attr-defined]
+                pub.publish(msg)
             deadline = time.monotonic() + 5.0   # lockstep; a lost answer is skipped, not failed
             while e.stamp_ns not in commands and time.monotonic() < deadline:
                 executor.spin_once(timeout_sec=0.01)
