@@ -3,13 +3,17 @@
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
+from typing import Any
 
 import numpy as np
+import numpy.typing as npt
 import pytest
 
 from rdja_control.rdja.observer import (
     MomentumObserver,
     ObserverSample,
+    ObserverState,
     VelocityFilter,
     static_spring_zero,
 )
@@ -18,6 +22,7 @@ from rdja_description.rdja.dynamics import actuator_acceleration, discretize, st
 from rdja_description.rdja.model import RdjaModel
 
 H = 1e-3  # s, the SYNC period
+Vec = npt.NDArray[np.float64]
 
 
 @pytest.fixture(scope="module")
@@ -25,7 +30,8 @@ def model() -> RdjaModel:
     return RdjaModel.from_params(load_rdja("nagai2011"))
 
 
-def run_plant(model: RdjaModel, tau_E, tau_Am, n: int, times=None, substeps: int = 10, held: bool = True):
+def run_plant(model: RdjaModel, tau_E: Callable[[float], float], tau_Am: Callable[[float, Vec], Any], n: int,
+              times: Vec | None = None, substeps: int = 10, held: bool = True) -> list[ObserverSample]:
     """Exact ZOH plant from rest, sub-stepped; one ObserverSample per sample time.
 
     ``tau_Am(t, x)``: the motor torques for the state x = [q_A1, q_A2e, q_A1', q_A2']. ``held``: the torque
@@ -36,10 +42,10 @@ def run_plant(model: RdjaModel, tau_E, tau_Am, n: int, times=None, substeps: int
     A, B = state_space(model)
     x = np.zeros(4)
     t_prev = 0.0
-    times = np.arange(1, n + 1) * H if times is None else times
+    sample_times: Vec = np.arange(1, n + 1, dtype=np.float64) * H if times is None else times
     u_prev = np.asarray(tau_Am(0.0, x), dtype=float)
     samples = [ObserverSample(t=0.0, q_A2e=0.0, q_A_dot=np.zeros(2), tau_Am=u_prev)]
-    for t in times:
+    for t in sample_times:
         h = (t - t_prev) / substeps
         Phi, Gamma = discretize(A, B, h)
         for j in range(substeps):
@@ -59,7 +65,7 @@ def servo(t: float, x: np.ndarray) -> np.ndarray:
             + np.array((0.3 * math.sin(20 * t), -0.2 * math.cos(13 * t))))
 
 
-def estimates(observer: MomentumObserver, samples):
+def estimates(observer: MomentumObserver, samples: list[ObserverSample]) -> tuple[Vec, ObserverState]:
     state = observer.start(samples[0])
     out = [state.tau_E]
     for s in samples[1:]:

@@ -4,6 +4,7 @@ sweep, and the search on a coarse grid that holds the paper's design."""
 from __future__ import annotations
 
 import math
+from typing import Any
 
 import numpy as np
 import pytest
@@ -101,7 +102,7 @@ def test_a_design_with_singular_J_tilde_is_refused(alpha: float) -> None:
     ({"N1": 0.0}, "N1: gear ratio must be >= 1"),
     ({"N2": float("inf")}, "N2 must be finite"),
 ])
-def test_invalid_design_values_are_refused(kwargs: dict[str, float], match: str) -> None:
+def test_invalid_design_values_are_refused(kwargs: dict[str, Any], match: str) -> None:
     with pytest.raises(ValueError, match=match):
         design_params(PARAMS, **kwargs)
 

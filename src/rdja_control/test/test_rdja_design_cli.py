@@ -7,6 +7,7 @@ import shutil
 import subprocess
 import sys
 from pathlib import Path
+from typing import Any
 
 import pytest
 import yaml
@@ -25,7 +26,7 @@ def _run(*args: str, timeout: float = 120.0) -> subprocess.CompletedProcess[str]
     return subprocess.run([exe, *args], capture_output=True, text=True, timeout=timeout, check=False)
 
 
-def _json(*args: str) -> dict:  # type: ignore[type-arg]
+def _json(*args: str) -> dict[str, Any]:
     res = _run("--json", *args)
     assert res.returncode == 0, res.stderr
     return json.loads(res.stdout)  # stdout holds the JSON only

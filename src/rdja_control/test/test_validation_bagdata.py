@@ -54,9 +54,11 @@ def test_series_on_the_header_time_axis(tmp_path: Path) -> None:
     assert s.t0_ns == T0_S * 1_000_000_000
     js = s.joints["/rdja/joint_states"]
     np.testing.assert_allclose(js.t, np.arange(50) * 1e-3, atol=1e-9)
-    np.testing.assert_allclose(js.column("position", "output"), np.arange(50) * 1e-3)
+    out = js.column("position", "output")
+    assert out is not None
+    np.testing.assert_allclose(out, np.arange(50) * 1e-3)
     cmd = s.joints["/rdja/actuator_commands"]
-    assert cmd.position is None and cmd.velocity is None
+    assert cmd.position is None and cmd.velocity is None and cmd.effort is not None
     np.testing.assert_array_equal(cmd.effort[:, 0], np.arange(50))          # actuator1, sent second
     np.testing.assert_array_equal(cmd.effort[:, 1], 2.0 * np.arange(50))
     assert "/rdja/actuator_states" not in s.joints                            # not in the bag: absent

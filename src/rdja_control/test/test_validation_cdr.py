@@ -74,11 +74,11 @@ def test_big_endian_messages_take_the_reference_path() -> None:
     Wrench = store.types[WRENCH_STAMPED]
     Header, Time = store.types["std_msgs/msg/Header"], store.types["builtin_interfaces/msg/Time"]
     Vector3 = store.types["geometry_msgs/msg/Vector3"]
-    big = store.serialize_cdr(
+    big = bytes(store.serialize_cdr(
         Wrench(header=Header(stamp=Time(sec=3, nanosec=5), frame_id="output"),
                wrench=store.types["geometry_msgs/msg/Wrench"](force=Vector3(x=1.0, y=2.0, z=3.0),
                                                               torque=Vector3(x=4.0, y=5.0, z=6.0))),
-        WRENCH_STAMPED, little_endian=False)
+        WRENCH_STAMPED, little_endian=False))
     little = serialize_message(wrench_stamped(seconds_to_stamp(4.0), "output", (0.0, 0.0, 1.0), (0.0, 0.0, -2.5)))
     block = decode_wrenches([little, big, little], store)
     np.testing.assert_array_equal(block.stamp_ns, [4_000_000_000, 3_000_000_005, 4_000_000_000])

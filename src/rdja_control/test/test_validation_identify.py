@@ -89,7 +89,7 @@ def test_stepped_sine_fit_within_a_fraction_of_a_percent_and_the_delay_matters()
 def test_h1_identifies_under_broadband_input() -> None:
     u = 5.0 * np.random.default_rng(1).normal(size=40_000)
     q, _ = TRUE.simulate(u, H)
-    t = np.arange(len(u)) * H
+    t = np.arange(len(u), dtype=np.float64) * H
     frf = estimate_frf(t, u, t, q)
     assert frf.method == "h1"
     assert np.all(frf.coherence > 0.8)
@@ -119,7 +119,7 @@ def test_sampling_factor_and_bad_series() -> None:
     assert np.angle(f) == pytest.approx(-0.1)
     with pytest.raises(ValueError, match="hold"):
         Sampling(hold=float("nan"), delay=0.0)
-    t = np.arange(100) * H
+    t = np.arange(100, dtype=np.float64) * H
     with pytest.raises(FrfError, match="NaN"):
         estimate_frf(t, np.full(100, np.nan), t, np.zeros(100))
     with pytest.raises(FrfError, match="no stepped-sine dwell"):

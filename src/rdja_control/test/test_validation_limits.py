@@ -57,7 +57,7 @@ def test_peaks_sources_and_violations(model: RdjaModel) -> None:
 def test_braking_power_is_not_held_against_the_power_limit(model: RdjaModel) -> None:
     """Braking at 0.5 N m of motor torque and 3000 rad/s absorbs 1500 W: within eq. 46, and eq. 47 bounds
     the motoring power only, here 0.5 x 100 = 50 W at the limit."""
-    t = np.arange(4) * 1e-3
+    t = np.arange(4, dtype=np.float64) * 1e-3
     qd_A = np.column_stack([np.array([50.0, 50.0, -100.0 / 60.0, 0.0]), np.zeros(4)])   # rad/s, actuator 1
     tau_A = np.column_stack([-0.5 * 60.0 * np.ones(4), np.zeros(4)])                    # N m, actuator side
     checks, _ = check_limits(model, t_state=t, qd_A=qd_A, tau_A=tau_A)
@@ -71,7 +71,7 @@ def test_missing_data_is_said_not_checked(model: RdjaModel) -> None:
     checks, notes = check_limits(model)
     assert checks == []
     assert len(notes) == 3 and all("not checked" in n for n in notes)
-    t = np.arange(10) * 1e-3
+    t = np.arange(10, dtype=np.float64) * 1e-3
     checks, notes = check_limits(model, t_state=t, q_A=np.full((10, 2), -0.4), tau_A=np.full((10, 2), 1.0))
     by = {c.key: c for c in checks}
     assert by["q_a2"].peak == pytest.approx(0.4) and not by["q_a2"].ok  # beyond the 0.331 rad stroke
