@@ -127,7 +127,8 @@ def test_the_arm_estimate_pairs_motor_and_joint_readings() -> None:
     assert step.step(ArmReading(1e-3, 1_000_000, m, motors=True)) is None   # waits for its partner
     out = step.step(ArmReading(1.1e-3, 1_100_000, theta, motors=False))
     assert isinstance(out, ArmEstimate) and out.stamp_ns == 1_100_000
-    np.testing.assert_allclose(out.F, end_effector_force(ARM, theta, joint_torque_1m2b(ARM, theta, m)))
+    np.testing.assert_array_equal(out.T, joint_torque_1m2b(ARM, theta, m))
+    np.testing.assert_allclose(out.F, end_effector_force(ARM, theta, out.T))
     stale = step.step(ArmReading(1e-3, 1_000_000, m, motors=True))
     assert isinstance(stale, Drop) and stale.kind == "stale"
     bad = step.step(ArmReading(2e-3, 2_000_000, np.zeros(2), motors=True))

@@ -40,11 +40,13 @@ class ArmReading:
 
 @dataclass(frozen=True)
 class ArmEstimate:
-    """The end-effector force F (2,) N in the base frame at a sample, with the angles it came from (rad)."""
+    """One sample's joint torques T (2,) N m of the springs and end-effector force F (2,) N (base frame), with
+    the joint and motor angles (rad) they came from."""
 
     stamp_ns: int
     theta: Vec
     m: Vec
+    T: Vec
     F: Vec
 
 
@@ -84,10 +86,11 @@ class ArmEstimatorStep:
     def _compute(self, reading: ArmReading, theta: Vec, m: Vec) -> ArmEstimate | Drop:
         p = self.p
         try:
-            F = end_effector_force(p, theta, joint_torque_1m2b(p, theta, m))
+            T = joint_torque_1m2b(p, theta, m)
+            F = end_effector_force(p, theta, T)
         except ValueError as exc:
             return Drop("malformed", f"no end-effector force at theta = {np.round(theta, 4).tolist()} rad: {exc}",
                         source="joints")
         self.last_t = reading.t
         self.theta, self.m = theta, m
-        return ArmEstimate(stamp_ns=reading.stamp_ns, theta=theta, m=m, F=F)
+        return ArmEstimate(stamp_ns=reading.stamp_ns, theta=theta, m=m, T=T, F=F)
