@@ -110,7 +110,7 @@ def test_bad_poses_are_refused(p: ArmParams) -> None:
 def test_the_controllers_singularity_margin_refuses_theta2_below_1_deg() -> None:
     """The README's theta2 in [1, 179] deg: (1.99999, 0) m is theta2 = 0.36 deg (refused), (1.9999, 0) m
     1.15 deg (accepted) for L1 = L2 = 1 m; the refusal names the angle and the margin."""
-    from rdja_control.nodes.arm_controller import SINGULARITY_MARGIN
+    from rdja_control.arm.setpoint_step import SINGULARITY_MARGIN, ArmSetpointStep
 
     p = load_arm("salvucci2013")
     assert (p.L1, p.L2) == (1.0, 1.0)
@@ -121,3 +121,8 @@ def test_the_controllers_singularity_margin_refuses_theta2_below_1_deg() -> None
     assert 1.0 < math.degrees(theta[1]) < 1.2
     with pytest.raises(UnreachableError, match="of 180 deg"):     # folded back: the other singularity
         equilibrium_setpoints(p, (0.01, 0.0), 5.0, margin=SINGULARITY_MARGIN)
+    step = ArmSetpointStep(p, 5.0)                                 # the controller's step keeps its target
+    kept = step.set_equilibrium((1.9999, 0.0))
+    with pytest.raises(UnreachableError, match="margin 1 deg"):
+        step.set_equilibrium((1.99999, 0.0))
+    assert step.target is kept
