@@ -19,7 +19,8 @@ from rdja_description.arm.inverse import motor_angles_1m2b
 from rdja_description.params import load_arm, load_rdja
 from rdja_description.rdja.dynamics import discretize, state_space
 from rdja_description.rdja.model import RdjaModel
-from rdja_drivers.canlog import log_bus_load, read_frames
+from rdja_drivers.busload import bus_load
+from rdja_drivers.canlog import read_frames
 from rdja_msgs_py.conversions import (
     joint_state,
     read_joint_state,
@@ -144,31 +145,47 @@ def test_external_torque_on_the_output_moves_the_joint_as_eq_40_41(graph: Graph,
 
 
 def test_arm_motors_follow_position_setpoints(graph: Graph, probe: Probe, tmp_path: Path) -> None:
+    """Lockstep, the test answering every state with the set-points (a controller at the SYNC rate): the
+    arm's plant steps at 10 kHz in Python, which a loaded host cannot always keep up with in wall-clock
+    time (the simulation then falls behind the bus and the set-points act seconds late)."""
     log = tmp_path / "arm.log"
     states = probe.subscribe(JointState, ARM.actuator_states)
     joints = probe.subscribe(JointState, ARM.joint_states)
     truth = probe.subscribe(JointState, ARM.sim_ground_truth)
-    start_driver(graph, probe, ARM.actuator_commands, hardware="salvucci2013", can_log=str(log))
-    probe.wait_for(lambda: len(states) > 100 and len(joints) > 100, 20.0, "arm states", graph)
+    pub = probe.publisher(JointState, ARM.actuator_commands)
     p = load_arm("salvucci2013")
     theta0 = np.array([0.0, np.pi / 2])                   # sim.theta0 of the hardware file
-    j0 = read_joint_state(joints.last(), ARM_JOINTS).position
-    assert j0 is not None and np.allclose(j0, theta0, atol=1e-4)
     # A new equilibrium 0.1 rad away at 20 N of co-contraction: the motors must go to its set-points.
     theta1 = theta0 + np.array([0.1, -0.1])
     target = motor_angles_1m2b(p, theta1, 20.0)
-    pub = probe.publisher(JointState, ARM.actuator_commands)
-    with Repeater(pub, 0.005) as rep:
-        rep.msg = joint_state(probe.now(), ARM_ACTUATORS, position=target.tolist())
-        time.sleep(1.0)
-        t1 = time.monotonic()
-        time.sleep(0.6)
-        m = read_joint_state(states.last(), ARM_ACTUATORS, require=("position", "velocity", "effort"))
-        th = read_joint_state(joints.last(), ARM_JOINTS).position
-    late = np.array([read_joint_state(x, ARM_ACTUATORS).position for x in states.since(t1)])
-    assert m.position is not None and m.effort is not None and len(late) >= 20
+    commanding: list[float] = []                          # stamps (simulated s) of the states answered
+
+    def answer(msg: JointState) -> None:
+        if commanding:
+            commanding.append(stamp_to_seconds(msg.header.stamp))
+            pub.publish(joint_state(msg.header.stamp, ARM_ACTUATORS, position=target.tolist()))
+
+    probe.node.create_subscription(JointState, ARM.actuator_states, answer, 5)
+    start_driver(graph, probe, ARM.actuator_commands, hardware="salvucci2013", can_log=str(log), lockstep=True,
+                 lockstep_wait=0.5)
+    probe.wait_for(lambda: len(states) > 100 and len(joints) > 100, 20.0, "arm states", graph)
+    j0 = read_joint_state(joints.last(), ARM_JOINTS).position
+    assert j0 is not None and np.allclose(j0, theta0, atol=1e-4), f"joints {j0} at the start, expected {theta0}"
+    commanding.append(stamp_to_seconds(states.last().header.stamp))
+    t_cmd = commanding[0]
+
+    def sim_time() -> float:
+        return stamp_to_seconds(states.last().header.stamp)
+
+    probe.wait_for(lambda: sim_time() > t_cmd + 1.6, 60.0, "1.6 s of simulated time under the set-points", graph)
+    late_msgs = [x for x in states.messages if t_cmd + 1.0 <= stamp_to_seconds(x.header.stamp) <= t_cmd + 1.6]
+    late = np.array([read_joint_state(x, ARM_ACTUATORS).position for x in late_msgs])
+    m = read_joint_state(late_msgs[-1], ARM_ACTUATORS, require=("position", "velocity", "effort"))
+    th = read_joint_state(joints.last(), ARM_JOINTS).position
+    assert m.position is not None and m.effort is not None and len(late) >= 500, f"{len(late)} states"
     mean_err = np.abs(late.mean(axis=0) - target)
-    print(f"motor angles {m.position} for set-points {target} (mean error {mean_err}); torques {m.effort} N m")
+    print(f"motor angles {m.position} for set-points {target} (mean error {mean_err}); torques {m.effort} N m; "
+          f"{len(commanding)} states answered")
     # The servo (kp = 200 N m/rad, integral action) follows the set-points; while the arm rings the spring
     # loads move the motors by a few mrad (a load change of ~1.6 N m / kp), around the set-point.
     assert np.all(mean_err < 2e-3)
@@ -186,18 +203,22 @@ def test_arm_motors_follow_position_setpoints(graph: Graph, probe: Probe, tmp_pa
         i = int(np.argmin(np.abs(gt_t - t)))
         if abs(gt_t[i] - t) < 2e-4:          # the plant's time trails the SYNC by less than one 0.1 ms step
             pairs.append((js, gt[i]))
-    assert len(pairs) >= 20
+    assert len(pairs) >= 20, f"{len(pairs)} joint samples paired with ground truth"
     err = np.array([np.max(np.abs(np.array(a.position) - np.array(b.position[:2]))) for a, b in pairs])
     print(f"joint encoder against ground truth over {len(pairs)} SYNCs: median error {np.median(err):.2e} rad, "
           f"max {err.max():.2e} rad")
     assert np.median(err) < 5e-5                  # a count is 1.2e-5 rad; the plant trails the SYNC < 0.1 ms
     assert np.quantile(err, 0.95) < 5e-4
     assert next(p for p in graph.processes if p.name == "can_motor_driver").interrupt() == 0
+    # The bus load of the cycles at their 1 ms period (lockstep cycles come at the pace of the answers, so
+    # the frames' wall-clock times do not tell it): the bits between two SYNCs k periods apart over k ms.
     frames = read_frames(log)
     sy = [f.t for f in frames if f.can_id == 0x080]
-    load = log_bus_load(frames, 1_000_000, sy[len(sy) // 4], sy[-10])
-    print(f"arm bus load {load}")
-    assert load.load <= 0.80
+    k0, k1 = len(sy) // 4, len(sy) - 10
+    sel = [(f.t, len(f.data), f.extended) for f in frames if sy[k0] <= f.t < sy[k1]]
+    load = bus_load(sel, 1_000_000, duration=(k1 - k0) * 1e-3)
+    print(f"arm bus load {load} ({k1 - k0} SYNC periods)")
+    assert 0.70 <= load.load <= 0.80              # 764 bit per 1 ms cycle by the hardware file's PDO sizing
 
 
 def test_lockstep_runs_on_sync_periods_and_publishes_clock(graph: Graph, probe: Probe) -> None:
