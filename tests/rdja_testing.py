@@ -7,6 +7,10 @@
   them with SIGINT (then SIGKILL), keeping their logs.
 * :class:`Probe` is an rclpy node in the test process, in its own context on the same domain: it
   records topics, publishes, and sets parameters through ``/<node>/set_parameters``.
+* Waiting (the README's "Writing tests"): :meth:`Probe.wait_for` waits on a condition and, when it times
+  out, fails with what it saw (``show``) and the last lines of every node's log; :meth:`Probe.wait_matched`
+  waits until a publisher's reliable writer has matched its readers (instead of sleeping after
+  discovery); :func:`sim_time` and :func:`wait_sim` wait on the simulated time of a lockstep graph.
 """
 
 from __future__ import annotations
@@ -189,6 +193,15 @@ class Graph:
         return "\n".join(f"===== {p.name} (rc={p.popen.poll()}) =====\n{p.output()[-tail:]}"
                          for p in self.processes)
 
+    def last_lines(self, lines: int = 15) -> str:
+        """The last ``lines`` lines of every process's log (what a failure message should show)."""
+        out = []
+        for p in self.processes:
+            tail = p.output().splitlines()[-lines:]
+            out.append(f"----- {p.name} (pid {p.popen.pid}, rc={p.popen.poll()}), last {len(tail)} lines of "
+                       f"{p.log} -----\n" + "\n".join(tail))
+        return "\n".join(out)
+
 
 class Recorder:
     """Messages received on one topic with their arrival times (time.monotonic)."""
@@ -272,17 +285,19 @@ class Probe:
         return self.node.get_clock().now().to_msg()
 
     def wait_for(self, predicate: Callable[[], bool], timeout: float, what: str,
-                 graph: Graph | None = None) -> None:
-        """Wait until ``predicate()`` holds; fail after ``timeout`` s (with the graph's logs)."""
-        deadline = time.monotonic() + timeout
-        while time.monotonic() < deadline:
-            if predicate():
-                return
-            if graph is not None:
-                graph.check_alive()
-            time.sleep(0.02)
-        logs = graph.dump_logs() if graph is not None else ""
-        raise AssertionError(f"timed out after {timeout} s waiting for {what}\n{logs}")
+                 graph: Graph | None = None, show: Callable[[], object] | None = None) -> None:
+        """Wait until ``predicate()`` holds; fail after ``timeout`` s with what ``show()`` returns (the
+        figures the condition looks at) and the last lines of the graph's logs. ``timeout`` is a bound
+        for a stalled host, not an expected duration: make it generous."""
+        wait_until(predicate, timeout, what, graph, show)
+
+    def wait_matched(self, publisher: Any, timeout: float = 20.0, graph: Graph | None = None,
+                     subscribers: int = 1) -> None:
+        """Wait until ``publisher`` has matched ``subscribers`` readers: from then on a reliable publisher
+        delivers every message (discovery alone, ``count_subscribers``, comes before the match)."""
+        wait_until(lambda: publisher.get_subscription_count() >= subscribers, timeout,
+                   f"{subscribers} subscriber(s) matched on {publisher.topic_name}", graph,
+                   lambda: f"{publisher.get_subscription_count()} matched")
 
     def _client(self, node_name: str) -> Any:
         from rclpy.parameter_client import AsyncParameterClient
@@ -335,6 +350,47 @@ class Probe:
             self.node.destroy_node()
         with contextlib.suppress(Exception):
             self.context.try_shutdown()
+
+
+def wait_until(predicate: Callable[[], bool], timeout: float, what: str, graph: Graph | None = None,
+               show: Callable[[], object] | None = None, poll: float = 0.01) -> None:
+    """Poll ``predicate()`` until it holds; after ``timeout`` s fail with ``what``, ``show()`` and the last
+    lines of the graph's logs (a process of the graph that died fails at once, with its output)."""
+    t0 = time.monotonic()
+    deadline = t0 + timeout
+    while True:
+        if predicate():
+            return
+        if graph is not None:
+            graph.check_alive()
+        if time.monotonic() >= deadline:
+            break
+        time.sleep(poll)
+    seen = ""
+    if show is not None:
+        try:
+            seen = f"; saw: {show()}"
+        except Exception as exc:  # what it saw cannot be shown: say so, the timeout is the failure
+            seen = f"; (showing what it saw failed: {type(exc).__name__}: {exc})"
+    logs = f"\n{graph.last_lines()}" if graph is not None else ""
+    raise AssertionError(f"timed out after {time.monotonic() - t0:.1f} s waiting for {what}{seen}{logs}")
+
+
+def sim_time(rec: Recorder) -> float:
+    """The stamp of the newest message ``rec`` holds, s (in lockstep: the simulated time)."""
+    from rdja_msgs_py.conversions import stamp_to_seconds
+
+    return stamp_to_seconds(rec.last().header.stamp)
+
+
+def wait_sim(rec: Recorder, seconds: float, graph: Graph | None = None, what: str = "") -> float:
+    """Wait until the stamps on ``rec`` (a lockstep stream) have advanced ``seconds``; the simulated time
+    then. Fails after a wall-clock bound of 30 s + 20 s per simulated second (real-time factor >= 0.05)."""
+    t_end = sim_time(rec) + seconds
+    wait_until(lambda: sim_time(rec) >= t_end, 30.0 + 20.0 * seconds,
+               what or f"{seconds:g} s of simulated time", graph, lambda: f"simulated time {sim_time(rec):.4f} s, "
+               f"waiting for {t_end:.4f} s")
+    return sim_time(rec)
 
 
 def python_tool(module: str, *args: str) -> list[str]:

@@ -17,7 +17,7 @@ import numpy as np
 import pytest
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import PointStamped, WrenchStamped
-from rdja_testing import Graph, Probe, Recorder
+from rdja_testing import Graph, Probe, Recorder, sim_time, wait_sim
 from scipy.optimize import curve_fit
 from sensor_msgs.msg import JointState
 
@@ -37,20 +37,6 @@ CONTROLLER = "arm_1m2b_controller"
 START = np.array([1.0, 1.0])     # the simulated arm starts at theta = (0, 90 deg), at rest
 F_SOFT = 0.5                     # N, the probing force along x at 5 N co-contraction (22 mm)
 F_STIFF = 2.0                    # N, the same at 60 N (21 mm)
-
-
-def sim_time(truth: Recorder) -> float:
-    return stamp_to_seconds(truth.last().header.stamp)
-
-
-def wait_sim(truth: Recorder, seconds: float) -> float:
-    """Sleep until the simulation has advanced ``seconds``; the simulated time then."""
-    t_end = sim_time(truth) + seconds
-    deadline = time.monotonic() + 30.0 + 20.0 * seconds
-    while sim_time(truth) < t_end:
-        assert time.monotonic() < deadline, f"the simulation did not advance {seconds} s"
-        time.sleep(0.01)
-    return sim_time(truth)
 
 
 def end_effector(truth: Recorder, seconds: float) -> np.ndarray:

@@ -14,7 +14,7 @@ import numpy as np
 import pytest
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from geometry_msgs.msg import WrenchStamped
-from rdja_testing import Graph, Probe, Recorder
+from rdja_testing import Graph, Probe, Recorder, sim_time, wait_sim
 from scipy.optimize import curve_fit
 from sensor_msgs.msg import JointState
 
@@ -49,20 +49,8 @@ def start_loop(graph: Graph, probe: Probe, **controller: object) -> tuple[Record
     load = probe.publisher(WrenchStamped, RDJA.sim_external_wrench, qos.COMMAND_INPUT)
     probe.wait_for(lambda: probe.node.count_subscribers(RDJA.sim_external_wrench) > 0, 20.0,
                    "the simulated plant listening for loads", graph)
-    wait_sim(truth, 0.1, graph, probe)
+    wait_sim(truth, 0.1, graph)
     return truth, load
-
-
-def sim_time(truth: Recorder) -> float:
-    """The stamp of the newest ground truth, s."""
-    return stamp_to_seconds(truth.last().header.stamp)
-
-
-def wait_sim(truth: Recorder, dt: float, graph: Graph, probe: Probe) -> float:
-    """Wait until the simulation has advanced ``dt`` s; returns the simulated time then."""
-    t_end = sim_time(truth) + dt
-    probe.wait_for(lambda: sim_time(truth) >= t_end, 30.0 + 20.0 * dt, f"{dt} s of simulated time", graph)
-    return sim_time(truth)
 
 
 def apply_load(probe: Probe, load: object, tau: float) -> None:
@@ -94,8 +82,8 @@ def output_angle(truth: Recorder, t_from: float, t_to: float = math.inf) -> tupl
 
 def settled_angle(truth: Recorder, graph: Graph, probe: Probe, settle: float = 0.2, window: float = 0.1) -> float:
     """Mean output angle over ``window`` s of simulated time after ``settle`` s."""
-    t0 = wait_sim(truth, settle, graph, probe)
-    t1 = wait_sim(truth, window, graph, probe)
+    t0 = wait_sim(truth, settle, graph)
+    t1 = wait_sim(truth, window, graph)
     _, q = output_angle(truth, t0, t1)
     assert len(q) > 0.3 * window / 1e-3, f"only {len(q)} ground-truth samples in {window} s"
     return float(np.mean(q))
@@ -109,7 +97,7 @@ def test_static_stiffness_live_Kd_and_refused_values(graph: Graph, probe: Probe)
         if Kd != 50.0:
             result = probe.set_parameters(CONTROLLER, {"Kd": Kd})[0]
             assert result.successful, result.reason
-            wait_sim(truth, 0.26, graph, probe)      # the gains ramp over ramp_time = 0.25 s
+            wait_sim(truth, 0.26, graph)      # the gains ramp over ramp_time = 0.25 s
         tau = DEFLECTION * Kd
         ramp_load(probe, load, truth, tau_prev, tau, 0.1)
         tau_prev = tau
@@ -151,14 +139,14 @@ def test_step_response_frequency_and_damping(graph: Graph, probe: Probe) -> None
     for Kd in (50.0, 200.0, 500.0):
         if Kd != 50.0:
             assert probe.set_parameters(CONTROLLER, {"Kd": Kd})[0].successful
-            wait_sim(truth, 0.3, graph, probe)
+            wait_sim(truth, 0.3, graph)
         tau = 0.04 * Kd
         t_start = sim_time(truth)
         apply_load(probe, load, tau)
-        t_end = wait_sim(truth, 0.4, graph, probe)
+        t_end = wait_sim(truth, 0.4, graph)
         t, q = output_angle(truth, t_start, t_end)
         ramp_load(probe, load, truth, tau, 0.0, 0.1)
-        wait_sim(truth, 0.2, graph, probe)
+        wait_sim(truth, 0.2, graph)
         wn_model = math.sqrt(Kd / MODEL.M)
         q_before = float(q[0])
         moved = np.nonzero(np.abs(q - q_before) > 0.01 * tau / Kd)[0]
@@ -216,10 +204,10 @@ def test_live_Kd_change_is_bumpless(graph: Graph, probe: Probe) -> None:
     commands = probe.subscribe(JointState, RDJA.actuator_commands)
     tau = 2.5
     ramp_load(probe, load, truth, 0.0, tau, 0.1)
-    t_quiet = wait_sim(truth, 0.3, graph, probe)
-    t_change = wait_sim(truth, 0.2, graph, probe)
+    t_quiet = wait_sim(truth, 0.3, graph)
+    t_change = wait_sim(truth, 0.2, graph)
     assert probe.set_parameters(CONTROLLER, {"Kd": 500.0})[0].successful
-    t_end = wait_sim(truth, 0.5, graph, probe)
+    t_end = wait_sim(truth, 0.5, graph)
     msgs = [m for m in commands.messages if t_quiet <= stamp_to_seconds(m.header.stamp) <= t_end]
     stamps = np.array([stamp_to_seconds(m.header.stamp) for m in msgs])
     effort = np.array([read_joint_state(m, RDJA_ACTUATORS, require=("effort",)).effort for m in msgs])

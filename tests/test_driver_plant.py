@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from geometry_msgs.msg import WrenchStamped
-from rdja_testing import Graph, Probe
+from rdja_testing import Graph, Probe, sim_time, wait_sim
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 
@@ -37,58 +37,41 @@ MODEL = RdjaModel.from_params(load_rdja("nagai2011"))
 TRUTH_NAMES = ["actuator1", "actuator2", "output", "spring"]
 
 
-def start_driver(graph: Graph, probe: Probe, topic: str, **params: object) -> None:
+def start_driver(graph: Graph, probe: Probe, pub: object, **params: object) -> None:
+    """The simulated driver, started once ``pub`` (the test's publisher to it) has matched it."""
     graph.start("rdja_drivers", "can_motor_driver", params={"simulate": True, **params})
-    probe.wait_for(lambda: probe.node.count_subscribers(topic) > 0, 30.0, f"the driver on {topic}", graph)
-    time.sleep(0.5)   # let the reliable writer match
-
-
-class Repeater:
-    """Publishes the latest message every ``period`` s from a thread (a controller at 200 Hz)."""
-
-    def __init__(self, pub: object, period: float = 0.005) -> None:
-        self.pub = pub
-        self.period = period
-        self.msg: JointState | None = None
-        self._stop = threading.Event()
-        self._thread = threading.Thread(target=self._run, daemon=True)
-        self._thread.start()
-
-    def _run(self) -> None:
-        while not self._stop.is_set():
-            if self.msg is not None:
-                self.pub.publish(self.msg)  # type: ignore[attr-defined]
-            time.sleep(self.period)
-
-    def stop(self) -> None:
-        self.msg = None
-        self._stop.set()
-        self._thread.join(1.0)
-
-    def __enter__(self) -> Repeater:
-        return self
-
-    def __exit__(self, *exc: object) -> None:
-        self.stop()
+    probe.wait_matched(pub, 30.0, graph)
 
 
 def test_torque_command_accelerates_the_joint_by_M_A_inverse(graph: Graph, probe: Probe) -> None:
+    """Lockstep, the test answering every state (a controller at the SYNC rate): the torque for 60 ms of
+    simulated time, then zero."""
     truth = probe.subscribe(JointState, RDJA.sim_ground_truth)
-    start_driver(graph, probe, RDJA.actuator_commands)
-    probe.wait_for(lambda: len(truth) > 200, 20.0, "ground truth", graph)
-    assert list(truth.last().name) == TRUTH_NAMES
+    pub = probe.publisher(JointState, RDJA.actuator_commands)
     # Torques that accelerate actuator 1 at a and leave actuator 2 (the spring) at rest: tau = M_A [a, 0].
     a = 300.0                                             # rad/s^2
     tau = MODEL.M_A @ np.array([a, 0.0])                   # N m, actuator side
-    pub = probe.publisher(JointState, RDJA.actuator_commands)
-    t0 = time.monotonic()
-    with Repeater(pub, 0.002) as rep:
-        rep.msg = joint_state(probe.now(), RDJA_ACTUATORS, effort=tau.tolist())
-        time.sleep(0.06)             # the torque acts 60 ms + command_timeout (0.1 s): the 50 W limit comes late
-    probe.wait_for(lambda: len(truth.since(t0 + 0.3)) > 10, 10.0, "ground truth after the push", graph)
+    go = threading.Event()
+    t_on: list[float] = []                                # simulated s of the first state answered
+
+    def answer(msg: JointState) -> None:
+        if go.is_set():
+            t = stamp_to_seconds(msg.header.stamp)
+            if not t_on:
+                t_on.append(t)
+            effort = tau.tolist() if t < t_on[0] + 0.06 else [0.0, 0.0]
+            pub.publish(joint_state(msg.header.stamp, RDJA_ACTUATORS, effort=effort))
+
+    probe.node.create_subscription(JointState, RDJA.actuator_states, answer, 5)
+    start_driver(graph, probe, pub, lockstep=True, lockstep_wait=0.5)
+    probe.wait_for(lambda: len(truth) > 200, 20.0, "ground truth", graph)
+    assert list(truth.last().name) == TRUTH_NAMES
+    go.set()
+    probe.wait_for(lambda: bool(t_on), 10.0, "the first state answered", graph)
+    wait_sim(truth, 0.3, graph)
     samples = [read_joint_state(m, TRUTH_NAMES, require=("position", "velocity", "effort"))
-               for m in truth.since(t0 - 0.2)]
-    # Samples while the commanded torque acts: within half a 0x6071 unit (0.346 mN m x N), not yet cut by
+               for m in truth.messages if stamp_to_seconds(m.header.stamp) >= t_on[0] - 0.2]
+    # Samples while the commanded torque acts: within half a 0x6071 unit (0.346 mN m x N), unless cut by
     # the power limit (|tau_A q_A'| <= 50 W, eq. 47) the driver applies as the speed grows.
     unit = np.array([60.0, 24.0]) * 0.346e-3
     applied = [s for s in samples if s.effort is not None and np.all(np.abs(s.effort[:2] - tau) <= 0.51 * unit)]
@@ -98,7 +81,7 @@ def test_torque_command_accelerates_the_joint_by_M_A_inverse(graph: Graph, probe
     keep = (t > t[0] + 0.003) & (t < t[-1] - 0.003)
     acc1 = np.polyfit(t[keep], v[keep, 0], 1)[0]
     acc2 = np.polyfit(t[keep], v[keep, 1], 1)[0]
-    print(f"q_A1'' = {acc1:.2f} rad/s^2 (expected {a}), q_A2'' = {acc2:.3f} rad/s^2")
+    print(f"q_A1'' = {acc1:.2f} rad/s^2 (expected {a}), q_A2'' = {acc2:.3f} rad/s^2 over {len(applied)} samples")
     assert acc1 == pytest.approx(a, rel=0.02)
     assert abs(acc2) < 0.02 * a
     # The output follows q = J q_A (eq. 2) and the spring torque is -K_r q_A2 (eq. 39).
@@ -112,9 +95,9 @@ def test_external_torque_on_the_output_moves_the_joint_as_eq_40_41(graph: Graph,
     # Lockstep (with no controller the SYNCs run freely): simulated time, so a stall of the host cannot
     # leave the 20-60 ms window below without ground truth.
     truth = probe.subscribe(JointState, RDJA.sim_ground_truth)
-    start_driver(graph, probe, RDJA.sim_external_wrench, lockstep=True)
-    probe.wait_for(lambda: len(truth) > 200, 20.0, "ground truth", graph)
     pub = probe.publisher(WrenchStamped, RDJA.sim_external_wrench, COMMAND_INPUT)
+    start_driver(graph, probe, pub, lockstep=True)
+    probe.wait_for(lambda: len(truth) > 200, 20.0, "ground truth", graph)
     tau_E = 2.0                                            # N m about the output joint
     pub.publish(wrench_stamped(probe.now(), OUTPUT_FRAME, torque=(0.0, 0.0, tau_E)))
     probe.wait_for(lambda: truth.last().effort[2] == tau_E, 10.0, "the external torque on the plant", graph)
@@ -166,18 +149,13 @@ def test_arm_motors_follow_position_setpoints(graph: Graph, probe: Probe, tmp_pa
             pub.publish(joint_state(msg.header.stamp, ARM_ACTUATORS, position=target.tolist()))
 
     probe.node.create_subscription(JointState, ARM.actuator_states, answer, 5)
-    start_driver(graph, probe, ARM.actuator_commands, hardware="salvucci2013", can_log=str(log), lockstep=True,
-                 lockstep_wait=0.5)
+    start_driver(graph, probe, pub, hardware="salvucci2013", can_log=str(log), lockstep=True, lockstep_wait=0.5)
     probe.wait_for(lambda: len(states) > 100 and len(joints) > 100, 20.0, "arm states", graph)
     j0 = read_joint_state(joints.last(), ARM_JOINTS).position
     assert j0 is not None and np.allclose(j0, theta0, atol=1e-4), f"joints {j0} at the start, expected {theta0}"
-    commanding.append(stamp_to_seconds(states.last().header.stamp))
+    commanding.append(sim_time(states))
     t_cmd = commanding[0]
-
-    def sim_time() -> float:
-        return stamp_to_seconds(states.last().header.stamp)
-
-    probe.wait_for(lambda: sim_time() > t_cmd + 1.6, 60.0, "1.6 s of simulated time under the set-points", graph)
+    wait_sim(states, 1.6, graph, "1.6 s of simulated time under the set-points")
     late_msgs = [x for x in states.messages if t_cmd + 1.0 <= stamp_to_seconds(x.header.stamp) <= t_cmd + 1.6]
     late = np.array([read_joint_state(x, ARM_ACTUATORS).position for x in late_msgs])
     m = read_joint_state(late_msgs[-1], ARM_ACTUATORS, require=("position", "velocity", "effort"))
@@ -232,10 +210,11 @@ def test_lockstep_runs_on_sync_periods_and_publishes_clock(graph: Graph, probe: 
         pub.publish(joint_state(msg.header.stamp, RDJA_ACTUATORS, effort=(0.0, 0.0)))
 
     probe.node.create_subscription(JointState, RDJA.actuator_states, answer, 5)
-    start_driver(graph, probe, RDJA.actuator_commands, lockstep=True, lockstep_wait=0.05)
+    start_driver(graph, probe, pub, lockstep=True, lockstep_wait=0.05)
     probe.wait_for(lambda: len(stamps) > 300, 30.0, "lockstep states", graph)
     w0, n0 = time.monotonic(), len(stamps)
-    time.sleep(2.0)
+    probe.wait_for(lambda: len(stamps) >= n0 + 1000, 60.0, "1000 more lockstep states", graph,
+                   lambda: f"{len(stamps) - n0} states")
     wall = time.monotonic() - w0
     st = np.array(stamps[5:])
     steps = np.round(np.diff(st) / 1e-3)
@@ -267,7 +246,7 @@ def test_commands_are_counted_on_time_or_late_by_the_sample_they_answer(graph: G
             pub.publish(joint_state(stamps[-1 - lag[0]], RDJA_ACTUATORS, effort=(0.0, 0.0)))
 
     probe.node.create_subscription(JointState, RDJA.actuator_states, answer, 5)
-    start_driver(graph, probe, RDJA.actuator_commands, lockstep=True, lockstep_wait=0.5, diagnostic_period=0.1)
+    start_driver(graph, probe, pub, lockstep=True, lockstep_wait=0.5, diagnostic_period=0.1)
 
     def commands_status(after: float) -> DiagnosticStatus | None:
         found = None
@@ -291,7 +270,11 @@ def test_commands_are_counted_on_time_or_late_by_the_sample_they_answer(graph: G
     assert st.level == DiagnosticStatus.WARN and "on time" in st.message, st.message
 
     lag[0] = 0
-    time.sleep(0.3)
+    # The switch has reached the driver once it counts commands on time again (the late answers in
+    # flight were published before, so they are counted before).
+    t_switch = time.monotonic()
+    probe.wait_for(lambda: (s := commands_status(t_switch)) is not None and counts(s)[0] > on_time, 10.0,
+                   "commands counted on time after the switch", graph, lambda: commands_status(t_switch))
     t1 = time.monotonic()
     probe.wait_for(lambda: commands_status(t1) is not None, 10.0, "diagnostics after the switch", graph)
     st1 = commands_status(t1)
@@ -321,10 +304,10 @@ def test_lockstep_applies_a_wrench_stamped_ahead_from_its_stamp(graph: Graph, pr
         pub.publish(joint_state(msg.header.stamp, RDJA_ACTUATORS, effort=(0.0, 0.0)))
 
     probe.node.create_subscription(JointState, RDJA.actuator_states, answer, 5)
-    start_driver(graph, probe, RDJA.actuator_commands, lockstep=True, lockstep_wait=0.05)
+    start_driver(graph, probe, pub, lockstep=True, lockstep_wait=0.05)
     load = probe.publisher(WrenchStamped, RDJA.sim_external_wrench, SCHEDULED_INPUT)   # a queue: both arrive
-    probe.wait_for(lambda: len(truth) > 100 and probe.node.count_subscribers(RDJA.sim_external_wrench) > 0,
-                   30.0, "the simulated plant", graph)
+    probe.wait_matched(load, 30.0, graph)
+    probe.wait_for(lambda: len(truth) > 100, 30.0, "the simulated plant", graph)
 
     def applied() -> dict[int, float]:        # ms of simulated time -> external torque applied up to then
         return {round(stamp_to_seconds(m.header.stamp) * 1e3): m.effort[TRUTH_NAMES.index("output")]
