@@ -18,11 +18,12 @@ export PYTHONUNBUFFERED := 1
 # reads unset variables such as COLCON_TRACE, so -u is off while it is sourced).
 RUN := set +u && source $(VENV)/bin/activate && source install/setup.bash && set -u &&
 
-.PHONY: help setup build test unit system lint demo demo-full demo-arm bench clean distclean
+.PHONY: help setup build test test-stress unit system lint demo demo-full demo-arm bench clean distclean
 
 help:
 	@echo "make setup   - .venv on Python 3.12, pinned dependencies, colcon build into install/ (idempotent)"
 	@echo "make test    - set up if needed, then lint (ruff, mypy) and the whole test suite"
+	@echo "make test-stress - make test 3 times, each in a fresh clone of HEAD, with one core hogged (STRESS_RUNS=n)"
 	@echo "make demo    - set up if needed, then the simulated RDJ-DA joint, sweep, bag and validation report in out/demo/"
 	@echo "make bench   - benchmarks (not part of make test)"
 
@@ -64,6 +65,10 @@ test: install/.built
 	@$(RUN) mypy
 	@$(RUN) lint-imports --no-cache
 	@$(RUN) python -m pytest src/*/test tests
+
+# Not on install/.built: each run sets up its own fresh clone of HEAD (scripts/test-stress says how).
+test-stress:
+	@scripts/test-stress
 
 demo: install/.built
 	@$(RUN) python -m rdja_control.tools.demo --out out/demo

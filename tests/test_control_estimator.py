@@ -33,23 +33,21 @@ def held_sample(t: float, q_A2: float, tau_E: float, zero: float = 0.0, q_A1: fl
                        effort=(tau_Am1, tau_Am2))
 
 
-def feed(probe: Probe, pub: Any, msgs: list[JointState], out: Recorder | None = None, gap: float = 0.0015) -> None:
+def feed(probe: Probe, pub: Any, msgs: list[JointState], out: Recorder | None = None) -> None:
     """Publish ``msgs``; with ``out``, each one after the estimate of the one before arrived (so a busy
-    machine drops nothing from the keep-last queues), else ``gap`` s apart."""
+    machine drops nothing from the keep-last queues); without, at most 4 (the CONTROL queues keep 5)."""
+    assert out is not None or len(msgs) <= 4, "more samples without estimates than a CONTROL queue holds"
     for msg in msgs:
         n = len(out) if out is not None else 0
         pub.publish(msg)
-        if out is None:
-            time.sleep(gap)
-            continue
-        deadline = time.monotonic() + 2.0
-        while len(out) <= n and time.monotonic() < deadline:
-            time.sleep(0.0005)
+        if out is not None:
+            deadline = time.monotonic() + 2.0
+            while len(out) <= n and time.monotonic() < deadline:
+                time.sleep(0.0005)
 
 
-def connected(probe: Probe, graph: Graph, topic: str) -> None:
-    probe.wait_for(lambda: probe.node.count_subscribers(topic) > 0, 20.0, f"a subscriber on {topic}", graph)
-    time.sleep(0.5)   # the reliable writer matches the reader a little after discovery
+def connected(probe: Probe, graph: Graph, pub: Any) -> None:
+    probe.wait_matched(pub, 20.0, graph)
 
 
 def last_status(diag, name: str):
@@ -65,7 +63,7 @@ def test_estimates_kinematics_springs_and_external_torque(graph: Graph, probe: P
     js = probe.subscribe(JointState, RDJA.joint_states)
     wr = probe.subscribe(WrenchStamped, RDJA.external_wrench)
     pub = probe.publisher(JointState, RDJA.actuator_states)
-    connected(probe, graph, RDJA.actuator_states)
+    connected(probe, graph, pub)
     tau_E, q_A2 = 3.0, 0.02
     feed(probe, pub, [held_sample(50.0 + k * 1e-3, q_A2, tau_E) for k in range(300)], out=js)
     probe.wait_for(lambda: len(js) >= 295 and len(wr) >= 295, 10.0, "estimates of 300 samples", graph)
@@ -92,7 +90,7 @@ def test_malformed_and_stale_samples_are_dropped_and_reported(graph: Graph, prob
     js = probe.subscribe(JointState, RDJA.joint_states)
     diag = probe.subscribe(DiagnosticArray, DIAGNOSTICS)
     pub = probe.publisher(JointState, RDJA.actuator_states)
-    connected(probe, graph, RDJA.actuator_states)
+    connected(probe, graph, pub)
     good = [held_sample(10.0 + k * 1e-3, 0.0, 0.0) for k in range(5)]
     nan = held_sample(10.010, 0.0, 0.0)
     nan.position = [float("nan"), 0.0]
@@ -101,16 +99,20 @@ def test_malformed_and_stale_samples_are_dropped_and_reported(graph: Graph, prob
     short = joint_state(seconds_to_stamp(10.012), ("actuator1",), position=(0,), velocity=(0,), effort=(0,))
     no_effort = joint_state(seconds_to_stamp(10.013), RDJA_ACTUATORS, position=(0, 0), velocity=(0, 0))
     stale = held_sample(10.002, 0.0, 0.0)   # older than the last accepted sample
-    feed(probe, pub, [*good, nan, wrong_names, short, no_effort, stale, held_sample(10.020, 0.0, 0.0)])
+    # Never more samples in flight than a keep-last queue of 5 holds, whatever the estimator's stalls.
+    feed(probe, pub, good, out=js)
 
-    def reported() -> bool:
+    def dropped() -> dict[str, str]:
         st = last_status(diag, "spring_deflection_estimator")
-        if st is None:
-            return False
-        v = {kv.key: kv.value for kv in st.values}
-        return v.get("dropped_malformed") == "4" and v.get("dropped_stale") == "1"
+        v = {kv.key: kv.value for kv in st.values} if st is not None else {}
+        return {k: v.get(f"dropped_{k}", "") for k in ("malformed", "stale")}
 
-    probe.wait_for(reported, 10.0, "4 malformed and 1 stale sample in the diagnostics", graph)
+    feed(probe, pub, [nan, wrong_names, short, no_effort])
+    probe.wait_for(lambda: dropped()["malformed"] == "4", 10.0, "4 malformed samples in the diagnostics", graph,
+                   dropped)
+    feed(probe, pub, [stale, held_sample(10.020, 0.0, 0.0)])
+    probe.wait_for(lambda: dropped() == {"malformed": "4", "stale": "1"} and len(js) >= 6, 10.0,
+                   "4 malformed and 1 stale sample in the diagnostics, 6 estimates", graph, dropped)
     stamps = [round(stamp_to_seconds(m.header.stamp), 6) for m in js.messages]
     assert stamps == [10.0, 10.001, 10.002, 10.003, 10.004, 10.02]   # only the good ones, in order
     for m in js.messages:
@@ -122,7 +124,7 @@ def test_spring_zero_calibration_at_rest(graph: Graph, probe: Probe) -> None:
     graph.start("rdja_control", "spring_deflection_estimator", params={"calibration_window": 0.2})
     js = probe.subscribe(JointState, RDJA.joint_states)
     pub = probe.publisher(JointState, RDJA.actuator_states)
-    connected(probe, graph, RDJA.actuator_states)
+    connected(probe, graph, pub)
     node = "/spring_deflection_estimator/calibrate_spring_zero"
     early = probe.call(Trigger, node, Trigger.Request())
     assert not early.success and "need" in early.message
@@ -146,7 +148,8 @@ def test_spring_zero_calibration_at_rest(graph: Graph, probe: Probe) -> None:
     for k, msg in enumerate(moving):
         msg.velocity = [0.5 * math.sin(0.05 * k), 0.0]
     feed(probe, pub, moving, out=js)
-    time.sleep(0.2)
+    probe.wait_for(lambda: stamp_to_seconds(js.last().header.stamp) >= 21.249 - 1e-9, 10.0,
+                   "the estimate of the last moving sample", graph)
     refused = probe.call(Trigger, node, Trigger.Request())
     assert not refused.success and "not at rest" in refused.message
     assert probe.get_parameters("spring_deflection_estimator", ["spring_zero"])["spring_zero"] == pytest.approx(
@@ -163,8 +166,8 @@ def test_torque_sensor_replaces_the_observer(graph: Graph, probe: Probe) -> None
     diag = probe.subscribe(DiagnosticArray, DIAGNOSTICS)
     pub = probe.publisher(JointState, RDJA.actuator_states)
     sensor = probe.publisher(WrenchStamped, "rdja/torque_sensor")
-    connected(probe, graph, RDJA.actuator_states)
-    connected(probe, graph, "rdja/torque_sensor")
+    connected(probe, graph, pub)
+    connected(probe, graph, sensor)
     # No sensor reading: no external torque, hence no sample out, and the diagnostics say why.
     feed(probe, pub, [held_sample(30.0 + k * 1e-3, 0.0, 0.0) for k in range(3)])
 
@@ -173,11 +176,12 @@ def test_torque_sensor_replaces_the_observer(graph: Graph, probe: Probe) -> None
         return st is not None and "torque sensor" in st.message
     probe.wait_for(stale_reported, 10.0, "the missing torque sensor in the diagnostics", graph)
     assert len(wr) == 0 and len(js) == 0
-    for k in range(5):
+    # A reading, then the sample of its stamp, each pair after the estimate of the one before. The two
+    # topics have no order between them: a stalled estimator may take the first sample before its
+    # reading (and drop it, no reading yet); from the second on, the reading before is 1 ms old.
+    for k in range(6):
         t = 30.01 + k * 1e-3
         sensor.publish(wrench_stamped(seconds_to_stamp(t), OUTPUT_FRAME, torque=(0.0, 0.0, -4.25)))
-        time.sleep(0.002)
-        pub.publish(held_sample(t, 0.0, 0.0))
-        time.sleep(0.002)
-    probe.wait_for(lambda: len(wr) >= 5, 10.0, "external torque from the sensor", graph)
+        feed(probe, pub, [held_sample(t, 0.0, 0.0)], out=wr if k else None)
+    probe.wait_for(lambda: len(wr) >= 5, 10.0, "external torque from the sensor", graph, lambda: len(wr))
     assert all(m.wrench.torque.z == -4.25 for m in wr.messages)

@@ -38,14 +38,33 @@ def value(s: DiagnosticStatus | None, key: str) -> str:
     return next(kv.value for kv in s.values if kv.key == key)
 
 
-def start(graph: Graph, probe: Probe, log: Path, **params: object) -> Any:
+def start(graph: Graph, probe: Probe, log: Path, **params: object) -> tuple[Any, Any]:
+    """The simulated driver with its drives enabled: (its /diagnostics recorder, a command publisher
+    matched to it)."""
+    pub = probe.publisher(JointState, RDJA.actuator_commands)
     graph.start("rdja_drivers", "can_motor_driver", params={"simulate": True, "can_log": str(log), **params})
     diag = probe.subscribe(DiagnosticArray, DIAGNOSTICS)
-    probe.wait_for(lambda: probe.node.count_subscribers(RDJA.actuator_commands) > 0, 30.0, "the driver", graph)
+    states = probe.subscribe(JointState, RDJA.actuator_states)
+    probe.wait_matched(pub, 30.0, graph)
     probe.wait_for(lambda: status(diag, "drive actuator2") is not None
                    and status(diag, "drive actuator2").message == "operation enabled", 20.0, "enabled drives", graph)
-    time.sleep(0.3)
-    return diag
+    # The cycle in its steady state (start-up work done): 300 states since the drives were enabled.
+    n = len(states)
+    probe.wait_for(lambda: len(states) >= n + 300, 30.0, "300 states of the running cycle", graph,
+                   lambda: len(states) - n)
+    return diag, pub
+
+
+def collapsed(words: list[int]) -> list[int]:
+    """Controlwords without repeats: the master sends a controlword again while the drive has not yet
+    confirmed it (a loaded host), which changes nothing in the sequence."""
+    return [w for i, w in enumerate(words) if i == 0 or w != words[i - 1]]
+
+
+def commands_received(diag: Any) -> int:
+    """Commands the driver has taken, by its latest diagnostics (0 before any)."""
+    st = status(diag, "commands")
+    return int(value(st, "commands")) if st is not None else 0
 
 
 def target_torques(frames: list[LoggedFrame], node: int) -> list[tuple[float, int]]:
@@ -58,8 +77,7 @@ def call(probe: Probe, service: str) -> Any:
 
 def test_stale_commands_stop_the_torque_within_two_cycles(graph: Graph, probe: Probe, tmp_path: Path) -> None:
     log = tmp_path / "bus.log"
-    diag = start(graph, probe, log, command_timeout=0.05)
-    pub = probe.publisher(JointState, RDJA.actuator_commands)
+    diag, pub = start(graph, probe, log, command_timeout=0.05)
     # Every command a different torque (in 0x6071 units of 0.346 mN m x 60, alternating in sign so that the
     # joint barely moves and no speed or power limit changes what is sent), so the log shows when the last
     # one reached the bus.
@@ -68,7 +86,6 @@ def test_stale_commands_stop_the_torque_within_two_cycles(graph: Graph, probe: P
         pub.publish(joint_state(probe.now(), RDJA_ACTUATORS, effort=((-1) ** k * unit * (k + 1), 0.0)))
         t_published = time.time()
         time.sleep(0.004)
-    time.sleep(0.3)
     t_after = time.monotonic()
 
     def timed_out() -> bool:
@@ -100,10 +117,9 @@ def test_stale_commands_stop_the_torque_within_two_cycles(graph: Graph, probe: P
 def test_drive_fault_stops_the_others_and_recover_brings_them_back(graph: Graph, probe: Probe,
                                                                     tmp_path: Path) -> None:
     log = tmp_path / "bus.log"
-    diag = start(graph, probe, log, command_timeout=5.0)
-    pub = probe.publisher(JointState, RDJA.actuator_commands)
+    diag, pub = start(graph, probe, log, command_timeout=5.0)
     pub.publish(joint_state(probe.now(), RDJA_ACTUATORS, effort=(0.1, 0.0)))
-    time.sleep(0.2)
+    probe.wait_for(lambda: commands_received(diag) >= 1, 10.0, "the command taken", graph)
     r = call(probe, "sim/actuator2/inject_fault")
     assert r.success, r.message
     t_fault = time.time()
@@ -114,9 +130,13 @@ def test_drive_fault_stops_the_others_and_recover_brings_them_back(graph: Graph,
     probe.wait_for(lambda: status(diag, "drive actuator1").message == "quick stop active"
                    and status(diag, "drive actuator2").message == "fault", 10.0, "the others stopped", graph)
     assert "0x2310" in value(status(diag, "drive actuator2"), "last_emcy")
-    # Commands are ignored while the fault stop holds.
+    # Commands are ignored while the fault stop holds (taken, and then cycles with it: the drive states).
+    n = commands_received(diag)
     pub.publish(joint_state(probe.now(), RDJA_ACTUATORS, effort=(0.3, 0.0)))
-    time.sleep(0.2)
+    probe.wait_for(lambda: commands_received(diag) > n, 10.0, "the command during the fault stop taken", graph)
+    t_taken = time.monotonic()
+    probe.wait_for(lambda: any(st.name == "can_motor_driver: drive actuator1" for m in diag.since(t_taken)
+                               for st in m.status), 10.0, "diagnostics after the command", graph)
     t_recover = time.time()
     r = call(probe, "recover")
     assert r.success, r.message
@@ -138,14 +158,17 @@ def test_drive_fault_stops_the_others_and_recover_brings_them_back(graph: Graph,
     cw2 = [(t, struct.unpack("<H", f)[0]) for t, f in ((f.t, f.data) for f in frames if f.can_id == 0x302)]
     # actuator1 got a quick stop (0x02) after the EMCY, then enable operation (0x0F) on recover.
     after1 = [cw for t, cw in cw1 if t > t_emcy]
-    assert after1[:2] == [0x02, 0x0F], after1
+    assert collapsed(after1)[:2] == [0x02, 0x0F], after1
     t_stop = next(t for t, cw in cw1 if t > t_emcy and cw == 0x02)
     print(f"quick stop of actuator1 {1e3 * (t_stop - t_emcy):.1f} ms after the EMCY of actuator2")
     # actuator2: powered off at most (never reset before recover), then fault reset 0x80, 0x06, 0x07, 0x0F.
     after2 = [cw for t, cw in cw2 if t > t_emcy]
     k = after2.index(0x80)
     assert set(after2[:k]) <= {0x06} and all(t > t_recover for t, cw in cw2 if cw == 0x80), after2
-    assert after2[k:k + 4] == [0x80, 0x06, 0x07, 0x0F], after2
+    # (a fault reset repeated acts on a rising edge of bit 7: the master drops it, 0x00, in between)
+    reset = collapsed(after2[k:])
+    j = reset.index(0x0F)
+    assert reset[j - 2:j + 1] == [0x06, 0x07, 0x0F] and set(reset[:j - 2]) <= {0x80, 0x00}, after2
     # While stopped, zero torque was sent to both (the 0.3 N m command changed nothing).
     stopped = [v for t, v in target_torques(frames, 1) if t_stop + 0.0015 < t < t_recover]
     assert stopped and set(stopped) == {0}
@@ -153,9 +176,8 @@ def test_drive_fault_stops_the_others_and_recover_brings_them_back(graph: Graph,
 
 def test_dead_master_lets_the_drives_stop_by_themselves(graph: Graph, probe: Probe, tmp_path: Path) -> None:
     log = tmp_path / "bus.log"
-    diag = start(graph, probe, log, command_timeout=10.0)
+    diag, pub = start(graph, probe, log, command_timeout=10.0)
     truth = probe.subscribe(JointState, RDJA.sim_ground_truth)
-    pub = probe.publisher(JointState, RDJA.actuator_commands)
     tau = (0.2, 0.1)
     stop = threading.Event()
 
@@ -169,15 +191,17 @@ def test_dead_master_lets_the_drives_stop_by_themselves(graph: Graph, probe: Pro
     try:
         probe.wait_for(lambda: len(truth) > 0 and abs(truth.last().effort[0] - tau[0]) < 0.02, 10.0,
                        "the torque on the plant", graph)
+        t_call = time.time()                  # the master dies after this ...
         r = call(probe, "sim/kill_master")
         assert r.success, r.message
-        t_kill = time.time()
+        t_kill = time.time()                  # ... and before this (however long the call took)
         probe.wait_for(lambda: truth.last().effort[0] == 0.0 and truth.last().effort[1] == 0.0, 5.0,
                        "the drives to stop by themselves", graph)
         t_stop = next(t for t in (m.header.stamp.sec + 1e-9 * m.header.stamp.nanosec for m in truth.messages
                                   if m.effort[0] == 0.0) if t > t_kill)
-        print(f"drives stopped {1e3 * (t_stop - t_kill):.0f} ms after the master died (RPDO timeout 250 ms)")
-        assert t_stop - t_kill > 0.5 * RPDO_TIMEOUT         # their own deadline monitoring, not a command
+        print(f"drives stopped {1e3 * (t_stop - t_call):.0f} ms after the kill was asked for, "
+              f"{1e3 * (t_stop - t_kill):.0f} ms after it was confirmed (RPDO timeout 250 ms)")
+        assert t_stop - t_call > 0.5 * RPDO_TIMEOUT         # their own deadline monitoring, not a command
         probe.wait_for(lambda: status(diag, "bus").level == DiagnosticStatus.ERROR, 5.0,
                        "the dead cycle in /diagnostics", graph)
         # ~/init brings the bus up again: the drives' RPDO-timeout faults are reset and they are enabled.
