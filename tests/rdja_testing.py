@@ -393,6 +393,12 @@ def wait_sim(rec: Recorder, seconds: float, graph: Graph | None = None, what: st
     return sim_time(rec)
 
 
+def without_repeats(values: Sequence[Any]) -> list[Any]:
+    """``values`` with consecutive repeats dropped: a CiA 402 master sends a controlword again while the
+    drive has not confirmed it (a loaded host), which does not change the sequence a test checks."""
+    return [v for i, v in enumerate(values) if i == 0 or v != values[i - 1]]
+
+
 def python_tool(module: str, *args: str) -> list[str]:
     """A command line running ``python -m module args`` with this interpreter."""
     return [sys.executable, "-m", module, *args]

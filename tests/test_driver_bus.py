@@ -11,7 +11,7 @@ from pathlib import Path
 
 import pytest
 from diagnostic_msgs.msg import DiagnosticArray
-from rdja_testing import Graph, Probe
+from rdja_testing import Graph, Probe, without_repeats
 from sensor_msgs.msg import JointState
 from std_srvs.srv import Trigger
 
@@ -76,17 +76,21 @@ def test_bring_up_cycle_and_sigint_seen_on_the_bus(graph: Graph, probe: Probe, t
                 and f.data[0] == 0x23 and f.data[1:3] == bytes([0x00, 0x1A]) and f.data[3] >= 1]
         assert tmap == [(1, 0x60410010), (2, 0x60640020), (3, 0x60770010)]
 
-    # The CiA 402 state machine: shutdown, switch on, enable operation; on SIGINT shutdown, disable voltage.
+    # The CiA 402 state machine: shutdown, switch on, enable operation; on SIGINT shutdown, disable voltage
+    # (the master repeats a controlword a drive has not confirmed yet: the same sequence).
     for n in NODES:
-        cws = [cw for _, cw in controlwords(frames, n)]
+        cws = without_repeats([cw for _, cw in controlwords(frames, n)])
         assert cws[:3] == [0x06, 0x07, 0x0F], cws
         assert cws[-2:] == [0x06, 0x00], cws
-    t_enabled = max(controlwords(frames, n)[2][0] for n in NODES)
-    t_disable = min(controlwords(frames, n)[-2][0] for n in NODES)
+    # Enabled: from the first TPDO1 of every drive saying operation enabled, to the shutdown controlword.
+    t_enabled = max(next(f.t for f in frames if f.can_id == 0x180 + n and struct.unpack_from("<H", f.data)[0] & 0x6F
+                         == 0x27) for n in NODES)
+    t_disable = min(next(t for t, cw in reversed(controlwords(frames, n)) if cw == 0x0F) for n in NODES)
+    t_disable = min(t for n in NODES for t, cw in controlwords(frames, n) if cw == 0x06 and t > t_disable)
 
     # Steady cycle: per SYNC one RPDO1 to every drive, sent before the SYNC, and one TPDO1 from every drive
     # answering it (on a loaded host an answer may come after the next SYNC, never twice nor skipped).
-    sy = [t for t in syncs(frames) if t_enabled + 0.05 < t < t_disable - 0.01]
+    sy = [t for t in syncs(frames) if t_enabled < t < t_disable]
     assert len(sy) > 1000
     steady = [f for f in frames if sy[0] <= f.t <= sy[-1]]
     exact = 0
@@ -128,9 +132,10 @@ def test_bring_up_cycle_and_sigint_seen_on_the_bus(graph: Graph, probe: Probe, t
 
 def test_malformed_commands_change_nothing_on_the_bus(graph: Graph, probe: Probe, tmp_path: Path) -> None:
     log = tmp_path / "bus.log"
+    pub = probe.publisher(JointState, RDJA.actuator_commands)
     node = graph.start("rdja_drivers", "can_motor_driver", params={"simulate": True, "can_log": str(log)})
     diag = probe.subscribe(DiagnosticArray, DIAGNOSTICS)
-    wait_states(probe, graph, RDJA.actuator_states, 100)
+    states = wait_states(probe, graph, RDJA.actuator_states, 100)
     # Parameters: a live command_timeout, refused values leave it untouched and say why.
     assert probe.set_parameters("/can_motor_driver", {"command_timeout": 3.0})[0].successful
     for bad in (-1.0, math.nan, 0.0005):
@@ -140,14 +145,17 @@ def test_malformed_commands_change_nothing_on_the_bus(graph: Graph, probe: Probe
     assert not r.successful
     assert probe.get_parameters("/can_motor_driver", ["command_timeout"])["command_timeout"] == 3.0
 
-    pub = probe.publisher(JointState, RDJA.actuator_commands)
-    probe.wait_for(lambda: probe.node.count_subscribers(RDJA.actuator_commands) > 0, 20.0, "the driver", graph)
-    time.sleep(0.5)
-    tau = (0.2, 0.05)                              # N m, actuator side
-    for _ in range(20):
-        pub.publish(joint_state(probe.now(), RDJA_ACTUATORS, effort=tau))
-        time.sleep(0.01)
-    time.sleep(0.1)
+    # The good command stays fresh all through (10 s); it accelerates actuator 1 at 5.5 rad/s^2 only, so no
+    # speed limit (67.5 rad/s) changes what is sent within the 8 s the bad commands may take.
+    assert probe.set_parameters("/can_motor_driver", {"command_timeout": 10.0})[0].successful
+    probe.wait_matched(pub, 20.0, graph)
+    tau = (0.05, 0.05)                             # N m, actuator side: 2 and 6 units of 0x6071
+    pub.publish(joint_state(probe.now(), RDJA_ACTUATORS, effort=tau))
+
+    def applied() -> bool:                         # the drives report the torque (0x6077) of the command
+        effort = states.last().effort
+        return abs(effort[0] - tau[0]) < 0.01 and abs(effort[1] - tau[1]) < 0.01
+    probe.wait_for(applied, 10.0, "the command's torque in the actuator states", graph, lambda: states.last().effort)
     t_a = time.time()
     bad_msgs = [
         joint_state(probe.now(), ("actuator1", "actuatorX"), effort=(5.0, 5.0)),          # wrong name
@@ -160,10 +168,14 @@ def test_malformed_commands_change_nothing_on_the_bus(graph: Graph, probe: Probe
     odd = joint_state(probe.now(), RDJA_ACTUATORS, effort=(5.0, 5.0))
     odd.effort = [5.0, 5.0, 5.0]                                                            # wrong length
     bad_msgs.append(odd)
-    for _ in range(10):
-        for m in bad_msgs:
-            pub.publish(m)
-            time.sleep(0.004)
+    # Bad commands, 4 ms apart, over at least 150 cycles (however slowly a loaded host runs them).
+    n_a = len(states)
+    sent_bad = 0
+    while sent_bad < 10 * len(bad_msgs) or len(states) < n_a + 150:
+        pub.publish(bad_msgs[sent_bad % len(bad_msgs)])
+        sent_bad += 1
+        time.sleep(0.004)
+        assert time.time() - t_a < 8.0, f"only {len(states) - n_a} cycles in 8 s ({sent_bad} bad commands sent)"
     t_b = time.time()
     probe.wait_for(lambda: any(s.name.endswith("commands") and any(
         kv.key == "refused" and int(kv.value) >= 10 for kv in s.values) for msg in diag.messages[-5:]

@@ -11,7 +11,7 @@ from typing import Any
 
 import pytest
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
-from rdja_testing import Graph, Probe
+from rdja_testing import Graph, Probe, without_repeats
 from sensor_msgs.msg import JointState
 from std_srvs.srv import Trigger
 
@@ -53,12 +53,6 @@ def start(graph: Graph, probe: Probe, log: Path, **params: object) -> tuple[Any,
     probe.wait_for(lambda: len(states) >= n + 300, 30.0, "300 states of the running cycle", graph,
                    lambda: len(states) - n)
     return diag, pub
-
-
-def collapsed(words: list[int]) -> list[int]:
-    """Controlwords without repeats: the master sends a controlword again while the drive has not yet
-    confirmed it (a loaded host), which changes nothing in the sequence."""
-    return [w for i, w in enumerate(words) if i == 0 or w != words[i - 1]]
 
 
 def commands_received(diag: Any) -> int:
@@ -158,7 +152,7 @@ def test_drive_fault_stops_the_others_and_recover_brings_them_back(graph: Graph,
     cw2 = [(t, struct.unpack("<H", f)[0]) for t, f in ((f.t, f.data) for f in frames if f.can_id == 0x302)]
     # actuator1 got a quick stop (0x02) after the EMCY, then enable operation (0x0F) on recover.
     after1 = [cw for t, cw in cw1 if t > t_emcy]
-    assert collapsed(after1)[:2] == [0x02, 0x0F], after1
+    assert without_repeats(after1)[:2] == [0x02, 0x0F], after1
     t_stop = next(t for t, cw in cw1 if t > t_emcy and cw == 0x02)
     print(f"quick stop of actuator1 {1e3 * (t_stop - t_emcy):.1f} ms after the EMCY of actuator2")
     # actuator2: powered off at most (never reset before recover), then fault reset 0x80, 0x06, 0x07, 0x0F.
@@ -166,7 +160,7 @@ def test_drive_fault_stops_the_others_and_recover_brings_them_back(graph: Graph,
     k = after2.index(0x80)
     assert set(after2[:k]) <= {0x06} and all(t > t_recover for t, cw in cw2 if cw == 0x80), after2
     # (a fault reset repeated acts on a rising edge of bit 7: the master drops it, 0x00, in between)
-    reset = collapsed(after2[k:])
+    reset = without_repeats(after2[k:])
     j = reset.index(0x0F)
     assert reset[j - 2:j + 1] == [0x06, 0x07, 0x0F] and set(reset[:j - 2]) <= {0x80, 0x00}, after2
     # While stopped, zero torque was sent to both (the 0.3 N m command changed nothing).
