@@ -232,7 +232,7 @@ def test_start_hold_reference_stale_input_and_alpha(graph: Graph, probe: Probe) 
     """The controller fed by the test: it holds the angle it starts at until a reference comes, then pulls
     towards it; when the samples stop, one zero command and an error diagnostic. A wrong alpha: no start."""
     wrong = graph.start("rdja_control", CONTROLLER, params={"alpha": 0.5}, name="impedance_controller")
-    probe.wait_for(lambda: not wrong.alive(), 20.0, "the controller with a wrong alpha to exit")
+    probe.wait_for(lambda: not wrong.alive(), 60.0, "the controller with a wrong alpha to exit")
     assert wrong.popen.returncode == 2
     assert "does not match the hardware" in wrong.output()
     graph.processes.remove(wrong)
@@ -242,42 +242,53 @@ def test_start_hold_reference_stale_input_and_alpha(graph: Graph, probe: Probe) 
     diag = probe.subscribe(DiagnosticArray, DIAGNOSTICS)
     pub_js = probe.publisher(JointState, RDJA.joint_states)
     pub_w = probe.publisher(WrenchStamped, RDJA.external_wrench)
-    probe.wait_for(lambda: probe.node.count_subscribers(RDJA.joint_states) > 0, 20.0, "the controller", graph)
-    time.sleep(0.5)
+    probe.wait_matched(pub_js, 20.0, graph)
+    probe.wait_matched(pub_w, 20.0, graph)
     q = 0.01
 
     def feed(n: int) -> None:
+        """n complete samples, each after the command for the one before (none lost from a keep-last queue)."""
         for _ in range(n):
+            k = len(commands)
             stamp = probe.now()
             pub_w.publish(wrench_stamped(stamp, OUTPUT_FRAME))
             pub_js.publish(joint_state(stamp, RDJA_JOINTS, position=(q, q, 0.0, 0.0), velocity=(0.0,) * 4,
                                        effort=(0.0,) * 4))
-            time.sleep(0.002)
+            deadline = time.monotonic() + 2.0
+            while len(commands) <= k and time.monotonic() < deadline:
+                time.sleep(0.0005)
 
     # No reference yet: it holds the angle it found (zero torque at rest there) ...
     feed(20)
-    probe.wait_for(lambda: len(commands) >= 10, 5.0, "commands for the first samples", graph)
+    probe.wait_for(lambda: len(commands) >= 10, 30.0, "commands for the first samples", graph, lambda: len(commands))
     holding = [read_joint_state(m, RDJA_ACTUATORS, require=("effort",)).effort for m in commands.messages]
     assert np.max(np.abs(holding)) < 1e-9
     # ... until a reference q_d = 0 arrives: then it pulls the joint back.
     ref = probe.publisher(JointState, RDJA.reference, qos.COMMAND_INPUT)
     ref.publish(joint_state(probe.now(), ("output",), position=(0.0,)))
-    probe.wait_for(lambda: probe.node.count_subscribers(RDJA.reference) > 0, 10.0, "the reference", graph)
-    time.sleep(0.3)
-    commands.clear()
-    feed(30)
+    probe.wait_matched(ref, 10.0, graph)
 
     def efforts() -> list[list[float]]:
         return [read_joint_state(m, RDJA_ACTUATORS, require=("effort",)).effort.tolist() for m in commands.messages]
-    probe.wait_for(lambda: len(commands) > 10 and efforts()[-1] == [0.0, 0.0], 5.0,
+
+    # The reference has reached the controller once a sample gets a pulling command.
+    deadline = time.monotonic() + 10.0
+    while not any(e[0] < -0.1 for e in efforts()):
+        assert time.monotonic() < deadline, f"no pulling command after the reference: {efforts()[-3:]}"
+        feed(1)
+    commands.clear()
+    feed(30)
+    probe.wait_for(lambda: len(commands) > 10 and efforts()[-1] == [0.0, 0.0], 30.0,
                    "commands, then the zero command once the samples stopped", graph)
     pulling = [e for e in efforts() if e != [0.0, 0.0]]
     assert len(pulling) > 10 and all(e[0] < -0.1 for e in pulling)   # pulling the joint back to q_d = 0
     n = len(commands)
-    time.sleep(0.5)
-    assert len(commands) == n                         # and nothing after that
+    t_n = time.monotonic()                            # and nothing after that, through two diagnostics
+    probe.wait_for(lambda: sum(s.name.startswith(CONTROLLER) for m in diag.since(t_n) for s in m.status) >= 2, 30.0,
+                   "two diagnostics of the controller after its zero command", graph)
+    assert len(commands) == n, efforts()[n - 1:]
 
     def error_reported() -> bool:
         return any(s.name.startswith(CONTROLLER) and s.level == DiagnosticStatus.ERROR and "zero torque" in s.message
                    for m in diag.messages for s in m.status)
-    probe.wait_for(error_reported, 5.0, "an error diagnostic for the stale input", graph)
+    probe.wait_for(error_reported, 30.0, "an error diagnostic for the stale input", graph)

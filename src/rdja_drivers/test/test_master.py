@@ -123,7 +123,8 @@ def test_enable_after_disable_does_not_apply_the_command_from_before(sim: Simula
         wait(lambda: abs(sim.drives[0].motor_torque(0.0, 0.0, 1e-4)) > 0.0, 5.0, "the torque applied")
         m.disable()
         m.enable()
-        time.sleep(0.1)
+        n = sim.syncs
+        wait(lambda: sim.syncs > n + 50, 10.0, "50 SYNCs after the enable")
         assert m.status().command_state == "none"
         assert sim.drives[0].target_torque == 0 and sim.drives[1].target_torque == 0
     finally:
