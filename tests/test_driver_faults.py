@@ -110,8 +110,11 @@ def test_stale_commands_stop_the_torque_within_two_cycles(graph: Graph, probe: P
 
 def test_drive_fault_stops_the_others_and_recover_brings_them_back(graph: Graph, probe: Probe,
                                                                     tmp_path: Path) -> None:
+    """Lockstep (with no controller answering, the SYNCs run at most lockstep_wait apart): the fault stop and
+    the recovery are logic, and the wall-clock simulation can fall behind the bus on a loaded host for
+    longer than the master gives a recovery (2 s)."""
     log = tmp_path / "bus.log"
-    diag, pub = start(graph, probe, log, command_timeout=5.0)
+    diag, pub = start(graph, probe, log, command_timeout=5.0, lockstep=True, lockstep_wait=0.001)
     pub.publish(joint_state(probe.now(), RDJA_ACTUATORS, effort=(0.1, 0.0)))
     probe.wait_for(lambda: commands_received(diag) >= 1, 10.0, "the command taken", graph)
     r = call(probe, "sim/actuator2/inject_fault")
