@@ -189,21 +189,21 @@ def test_torque_sensor_replaces_the_observer(graph: Graph, probe: Probe) -> None
 
 def test_an_impossible_external_torque_is_dropped_and_reported(graph: Graph, probe: Probe) -> None:
     """Held at rest under 100 N m (inside the 124.6 N m motor 1 balances through N1 = 60 and J1 = 1/3): published.
-    Then samples that report 300 N m, beyond tau_E_margin (2) x 124.6 = 249.1 N m: none is published, they are
-    counted (those a busy host did not lose from the keep-last queue), and the diagnostics are an ERROR that
-    names the figure and the bound."""
+    Then samples that report 300 N m, beyond tau_E_margin (2) x 124.6 = 249.1 N m (the observer passes the
+    bound within one sample at 2000 rad/s): none beyond it is published, they are counted, and the
+    diagnostics are an ERROR that names the figure and the bound."""
     graph.start("rdja_control", "spring_deflection_estimator", params={"diagnostic_period": 0.2})
     wr = probe.subscribe(WrenchStamped, RDJA.external_wrench)
     diag = probe.subscribe(DiagnosticArray, DIAGNOSTICS)
     pub = probe.publisher(JointState, RDJA.actuator_states)
-    connected(probe, graph, RDJA.actuator_states)
+    connected(probe, graph, pub)
     feed(probe, pub, [held_sample(30.0 + k * 1e-3, 0.0, 100.0) for k in range(30)], out=wr)
     probe.wait_for(lambda: len(wr) >= 30, 10.0, "30 plausible estimates", graph)
-    feed(probe, pub, [held_sample(30.03 + k * 1e-3, 0.0, 300.0) for k in range(30)], gap=0.005)
+    feed(probe, pub, [held_sample(30.03 + k * 1e-3, 0.0, 300.0) for k in range(4)])   # fits the keep-last queue
 
     def reported() -> bool:
         st = last_status(diag, "spring_deflection_estimator")
-        counted = st is not None and int({kv.key: kv.value for kv in st.values}.get("dropped_implausible", "0")) >= 10
+        counted = st is not None and int({kv.key: kv.value for kv in st.values}.get("dropped_implausible", "0")) >= 3
         error = any(s.name.startswith("spring_deflection_estimator") and s.level == DiagnosticStatus.ERROR
                     and "tau_E = " in s.message and "249.1 N m" in s.message for m in diag.messages for s in m.status)
         return counted and error
