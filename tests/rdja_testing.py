@@ -268,6 +268,12 @@ class Probe:
 
         return self.node.create_publisher(msg_type, topic, qos or CONTROL)
 
+    def wait_matched(self, pub: Any, timeout: float = 20.0, graph: Graph | None = None, count: int = 1) -> None:
+        """Wait until ``pub`` has matched ``count`` subscriptions (the nodes' set-point subscriptions are
+        volatile: a message sent before they matched never reaches them)."""
+        self.wait_for(lambda: pub.get_subscription_count() >= count, timeout,
+                      f"{count} subscription(s) of {pub.topic_name}", graph)
+
     def now(self) -> Any:
         return self.node.get_clock().now().to_msg()
 

@@ -127,7 +127,8 @@ def test_equilibrium_and_stiffness_are_set_independently(graph: Graph, probe: Pr
                    "the arm graph running", graph)
     force = probe.publisher(WrenchStamped, ARM.sim_external_wrench, qos.COMMAND_INPUT)
     target = probe.publisher(PointStamped, ARM.equilibrium, qos.COMMAND_INPUT)
-    probe.wait_for(lambda: probe.node.count_subscribers(ARM.sim_external_wrench) > 0, 20.0, "the plant", graph)
+    probe.wait_matched(force, 20.0, graph)
+    probe.wait_matched(target, 20.0, graph)
 
     # Held where it started, until an equilibrium arrives.
     x0 = end_effector(truth, 0.3)

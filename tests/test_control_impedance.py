@@ -47,8 +47,7 @@ def start_loop(graph: Graph, probe: Probe, **controller: object) -> tuple[Record
     commands = probe.subscribe(JointState, RDJA.actuator_commands)
     probe.wait_for(lambda: len(commands) > 200 and len(truth) > 200, 40.0, "the closed loop running", graph)
     load = probe.publisher(WrenchStamped, RDJA.sim_external_wrench, qos.COMMAND_INPUT)
-    probe.wait_for(lambda: probe.node.count_subscribers(RDJA.sim_external_wrench) > 0, 20.0,
-                   "the simulated plant listening for loads", graph)
+    probe.wait_matched(load, 20.0, graph)
     wait_sim(truth, 0.1, graph, probe)
     return truth, load
 
@@ -273,8 +272,8 @@ def test_start_hold_reference_stale_input_and_alpha(graph: Graph, probe: Probe) 
     assert np.max(np.abs(holding)) < 1e-9
     # ... until a reference q_d = 0 arrives: then it pulls the joint back.
     ref = probe.publisher(JointState, RDJA.reference, qos.COMMAND_INPUT)
+    probe.wait_matched(ref, 10.0, graph)
     ref.publish(joint_state(probe.now(), ("output",), position=(0.0,)))
-    probe.wait_for(lambda: probe.node.count_subscribers(RDJA.reference) > 0, 10.0, "the reference", graph)
     time.sleep(0.3)
     commands.clear()
     feed(30)

@@ -114,6 +114,7 @@ def test_external_torque_on_the_output_moves_the_joint_as_eq_40_41(graph: Graph,
     start_driver(graph, probe, RDJA.sim_external_wrench, lockstep=True)
     probe.wait_for(lambda: len(truth) > 200, 20.0, "ground truth", graph)
     pub = probe.publisher(WrenchStamped, RDJA.sim_external_wrench, COMMAND_INPUT)
+    probe.wait_matched(pub, 20.0, graph)
     tau_E = 2.0                                            # N m about the output joint
     pub.publish(wrench_stamped(probe.now(), OUTPUT_FRAME, torque=(0.0, 0.0, tau_E)))
     probe.wait_for(lambda: truth.last().effort[2] == tau_E, 10.0, "the external torque on the plant", graph)
@@ -302,8 +303,7 @@ def test_lockstep_applies_a_wrench_stamped_ahead_from_its_stamp(graph: Graph, pr
     probe.node.create_subscription(JointState, RDJA.actuator_states, answer, 5)
     start_driver(graph, probe, RDJA.actuator_commands, lockstep=True, lockstep_wait=0.05)
     load = probe.publisher(WrenchStamped, RDJA.sim_external_wrench, SCHEDULED_INPUT)   # a queue: both arrive
-    probe.wait_for(lambda: len(truth) > 100 and probe.node.count_subscribers(RDJA.sim_external_wrench) > 0,
-                   30.0, "the simulated plant", graph)
+    probe.wait_for(lambda: len(truth) > 100 and load.get_subscription_count() > 0, 30.0, "the simulated plant", graph)
 
     def applied() -> dict[int, float]:        # ms of simulated time -> external torque applied up to then
         return {round(stamp_to_seconds(m.header.stamp) * 1e3): m.effort[TRUTH_NAMES.index("output")]

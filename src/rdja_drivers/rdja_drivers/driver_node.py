@@ -17,7 +17,7 @@ Topics (relative names, mechanism from the hardware file; :mod:`rdja_msgs_py.nam
 * subscribes ``rdja/actuator_commands`` (effort tau_Ami, N m actuator side) or ``arm/actuator_commands``
   (position: motor angle set-points, rad). A command with wrong names or lengths, a missing field or a
   NaN is refused with a log line and changes nothing on the bus;
-* with ``simulate:=true``: subscribes ``<mech>/sim/external_wrench`` (WrenchStamped, QoS COMMAND_INPUT;
+* with ``simulate:=true``: subscribes ``<mech>/sim/external_wrench`` (WrenchStamped, QoS SCHEDULED_INPUT;
   RDJ-DA torque.z at the output joint in frame ``output``, arm force x, y at the end effector in frame
   ``base_link``) and publishes ``<mech>/sim/ground_truth`` (names and fields in
   :mod:`rdja_drivers.sim.plant`);
@@ -82,7 +82,14 @@ from rdja_msgs_py.conversions import (
 )
 from rdja_msgs_py.hotpath import HotPath
 from rdja_msgs_py.names import BASE_FRAME, CLOCK, DIAGNOSTICS, OUTPUT_FRAME, topics_for
-from rdja_msgs_py.node_support import StartupError, descriptor, float_reason, raise_hot_path_error, refuse
+from rdja_msgs_py.node_support import (
+    StartupError,
+    accept_whole_numbers,
+    descriptor,
+    float_reason,
+    raise_hot_path_error,
+    refuse,
+)
 from rdja_msgs_py.publishing import JointStateOut
 
 __all__ = ["NODE_NAME", "CanMotorDriver", "main"]
@@ -98,6 +105,7 @@ class CanMotorDriver(LifecycleNode):
 
     def __init__(self) -> None:
         super().__init__(NODE_NAME)
+        accept_whole_numbers(self)
         d = self.declare_parameter
         self.hardware_name = str(d("hardware", "nagai2011", descriptor(
             "Hardware file: a preset of rdja_drivers (nagai2011: RDJ-DA, 2 drives, CST; salvucci2013: 1m2b arm, "

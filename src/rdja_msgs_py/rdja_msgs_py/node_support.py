@@ -3,6 +3,10 @@
 A node that cannot start (a parameter out of range, a parameter set that does not load, ``alpha`` that
 does not match the hardware) raises :class:`StartupError` (or a ``ValueError``); :func:`run_node` prints
 its message on stderr and exits with status 2, so ``ros2 run`` and ``rdja-stack`` show why.
+
+:func:`accept_whole_numbers` (one call right after ``Node.__init__``) lets every floating-point parameter
+of a node take a whole number too (``ros2 param set /impedance_controller Kd 200``, ``-p Kd:=200``,
+``Kd: 200`` in a params file): stored as a float, the declared range and the node's checks still applied.
 """
 
 from __future__ import annotations
@@ -13,7 +17,7 @@ from collections.abc import Callable, Sequence
 from typing import Any
 
 import rclpy
-from rcl_interfaces.msg import FloatingPointRange, ParameterDescriptor, SetParametersResult
+from rcl_interfaces.msg import FloatingPointRange, ParameterDescriptor, ParameterType, SetParametersResult
 from rclpy.exceptions import InvalidParameterTypeException, InvalidParameterValueException
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
@@ -21,7 +25,8 @@ from rclpy.parameter import Parameter
 
 from rdja_msgs_py.hotpath import HotPath
 
-__all__ = ["StartupError", "descriptor", "float_reason", "raise_hot_path_error", "refuse", "run_node", "values_of"]
+__all__ = ["StartupError", "accept_whole_numbers", "descriptor", "float_reason", "raise_hot_path_error", "refuse",
+           "run_node", "values_of"]
 
 
 class StartupError(RuntimeError):
@@ -54,6 +59,51 @@ def float_reason(name: str, value: Any, *, low: float | None = None, high: float
     return None
 
 
+def _as_double(param: Parameter) -> Parameter:
+    """An INTEGER parameter as the DOUBLE of the same value (anything else as it is)."""
+    if param.type_ == Parameter.Type.INTEGER:
+        return Parameter(param.name, Parameter.Type.DOUBLE, float(param.value))
+    return param
+
+
+def _declares_double(entry: tuple[Any, ...]) -> bool:
+    """Whether a ``declare_parameters`` entry (name, default, descriptor) declares a DOUBLE parameter."""
+    if len(entry) < 2:
+        return False
+    default = entry[1]
+    if isinstance(default, Parameter.Type):
+        return default == Parameter.Type.DOUBLE
+    return isinstance(default, float) and not (len(entry) > 2 and entry[2].dynamic_typing)
+
+
+def accept_whole_numbers(node: Node) -> None:
+    """Let every DOUBLE parameter of ``node`` also take an integer value, stored as a float.
+
+    Values set at run time are rewritten by a pre-set callback (rclpy runs it before the type and range
+    checks); start-up overrides (``-p``, params files) are rewritten as each parameter is declared."""
+    declare = node.declare_parameters
+
+    def declare_parameters(namespace: str, parameters: Any, ignore_override: bool = False) -> Any:
+        overrides = node._parameter_overrides
+        for entry in parameters:
+            name = f"{namespace}.{entry[0]}" if namespace else entry[0]
+            if name in overrides and _declares_double(entry):
+                overrides[name] = _as_double(overrides[name])
+        return declare(namespace, parameters, ignore_override)
+
+    def whole_to_float(params: list[Parameter]) -> list[Parameter]:
+        out = []
+        for p in params:
+            if (p.type_ == Parameter.Type.INTEGER and node.has_parameter(p.name)
+                    and node.describe_parameter(p.name).type == ParameterType.PARAMETER_DOUBLE):
+                p = _as_double(p)
+            out.append(p)
+        return out
+
+    node.declare_parameters = declare_parameters  # type: ignore[method-assign]
+    node.add_pre_set_parameters_callback(whole_to_float)
+
+
 def refuse(reason: str) -> SetParametersResult:
     """An unsuccessful SetParametersResult that says why."""
     return SetParametersResult(successful=False, reason=reason)
@@ -70,8 +120,7 @@ def run_node(factory: Callable[[], Node], name: str, args: Sequence[str] | None 
     try:
         node = factory()
     except InvalidParameterTypeException as exc:
-        print(f"[{name}] cannot start: {exc} (write floating-point values with a decimal point, "
-              "e.g. Kd:=200.0)", file=sys.stderr, flush=True)
+        print(f"[{name}] cannot start: {exc}", file=sys.stderr, flush=True)
         rclpy.try_shutdown()
         return 2
     except (StartupError, InvalidParameterValueException, ValueError) as exc:

@@ -52,8 +52,9 @@ from rdja_msgs_py.conversions import (
     read_point,
 )
 from rdja_msgs_py.hotpath import HotPath
+from rdja_msgs_py.inputs import subscribe_input
 from rdja_msgs_py.names import ARM, ARM_ACTUATORS, ARM_JOINTS, BASE_FRAME
-from rdja_msgs_py.node_support import StartupError, descriptor, float_reason, refuse, run_node
+from rdja_msgs_py.node_support import StartupError, accept_whole_numbers, descriptor, float_reason, refuse, run_node
 from rdja_msgs_py.publishing import DiagnosticsPublisher, JointStateOut, format_vector
 
 __all__ = ["NODE_NAME", "ArmController", "main", "rate_limited"]
@@ -81,6 +82,7 @@ class ArmController(Node):
 
     def __init__(self, **kwargs: Any) -> None:
         super().__init__(NODE_NAME, **kwargs)
+        accept_whole_numbers(self)
         d = self.declare_parameter
         self.parameter_set: str = d("parameter_set", "salvucci2013", descriptor(
             "Parameter set of the arm (a preset name of rdja_description or a YAML path).", read_only=True)).value
@@ -121,7 +123,7 @@ class ArmController(Node):
         self.pub = JointStateOut(self, ARM.actuator_commands, ARM_ACTUATORS)
         # The drive samples are served by the hot path's thread; everything else by the executor, holding its lock.
         self.hot_path = hot = HotPath(self, "samples")
-        self.create_subscription(PointStamped, ARM.equilibrium, hot.locked(self._on_equilibrium), qos.COMMAND_INPUT)
+        subscribe_input(self, PointStamped, ARM.equilibrium, hot.locked(self._on_equilibrium), best_effort=True)
         # Needed once, for the pose to hold until an equilibrium arrives; dropped after that.
         self._joints_sub: Any = self.create_subscription(JointState, ARM.joint_states,
                                                          hot.locked(self._on_joint_states), qos.CONTROL)

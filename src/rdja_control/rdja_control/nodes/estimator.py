@@ -89,7 +89,7 @@ from rdja_msgs_py.names import (
     RDJA_ACTUATORS,
     RDJA_JOINTS,
 )
-from rdja_msgs_py.node_support import StartupError, descriptor, float_reason, refuse, run_node
+from rdja_msgs_py.node_support import StartupError, accept_whole_numbers, descriptor, float_reason, refuse, run_node
 from rdja_msgs_py.publishing import DiagnosticsPublisher, JointStateOut, StepTimes, TorqueOut, format_vector
 
 __all__ = ["NODE_NAME", "SpringDeflectionEstimator", "main"]
@@ -130,6 +130,7 @@ class SpringDeflectionEstimator(Node):
 
     def __init__(self, **kwargs: Any) -> None:
         super().__init__(NODE_NAME, **kwargs)
+        accept_whole_numbers(self)
         mech = self.declare_parameter(
             "mechanism", "rdja",
             descriptor("Mechanism to estimate: 'rdja' (RDJ-DA joint) or 'arm' (1m2b two-link arm).",

@@ -59,8 +59,9 @@ from rdja_msgs_py.conversions import (
     read_wrench_cdr,
 )
 from rdja_msgs_py.hotpath import HotPath
+from rdja_msgs_py.inputs import subscribe_input
 from rdja_msgs_py.names import OUTPUT_FRAME, RDJA, RDJA_ACTUATORS, RDJA_JOINTS
-from rdja_msgs_py.node_support import StartupError, descriptor, float_reason, refuse, run_node
+from rdja_msgs_py.node_support import StartupError, accept_whole_numbers, descriptor, float_reason, refuse, run_node
 from rdja_msgs_py.publishing import DiagnosticsPublisher, JointStateOut, StepTimes
 
 __all__ = ["NODE_NAME", "ZETA_MAX", "ImpedanceController", "main"]
@@ -78,6 +79,7 @@ class ImpedanceController(Node):
 
     def __init__(self, **kwargs: Any) -> None:
         super().__init__(NODE_NAME, **kwargs)
+        accept_whole_numbers(self)
         d = self.declare_parameter
         self.parameter_set: str = d("parameter_set", "nagai2011", descriptor(
             "Parameter set of the joint (a preset name of rdja_description or a YAML path).",
@@ -156,7 +158,7 @@ class ImpedanceController(Node):
         self.hot_path = hot = HotPath(self, "samples")
         hot.subscribe(JointState, RDJA.joint_states, self._on_joint_states, qos.CONTROL, raw=True)
         hot.subscribe(WrenchStamped, RDJA.external_wrench, self._on_wrench, qos.CONTROL, raw=True)
-        self.create_subscription(JointState, RDJA.reference, hot.locked(self._on_reference), qos.COMMAND_INPUT)
+        subscribe_input(self, JointState, RDJA.reference, hot.locked(self._on_reference), best_effort=True)
         self.diagnostics = DiagnosticsPublisher(self)
         self.add_on_set_parameters_callback(hot.locked(self._check_parameters))
         self.add_post_set_parameters_callback(hot.locked(self._apply_parameters))

@@ -321,6 +321,8 @@ def run_arm_demo(opts: ArmDemoOptions, stream: TextIO = sys.stdout) -> dict[str,
         demo = DemoNode(opts.domain_id)
         arm = _Arm(demo, stack, p, opts, stream)
         demo.wait_for(lambda: arm.ee.count() >= 200, 90.0, "the arm (200 samples on /arm/joint_states)", stack)
+        demo.wait_for(lambda: arm.eq_pub.get_subscription_count() > 0 and arm.f_pub.get_subscription_count() > 0,
+                      30.0, "the controller and the plant listening for set-points", stack)
         arm.sleep(1.0)
         start = arm.ee.window(0.5).mean(axis=0)
         _say(stream, f"start    end effector at ({start[0]:.4f}, {start[1]:.4f}) m")

@@ -208,6 +208,9 @@ def _drive(sweep: TorqueSweep, demo: DemoNode, stack: Stack, recording: BagRecor
            realtime: bool = False) -> float:
     """Run the sweep to its end, reporting progress every 5 s; the wall-clock seconds it took."""
     plan = sweep.plan
+    # The plant's subscription is volatile: nothing sent before it matched would reach it.
+    demo.wait_for(lambda: sweep.pub.get_subscription_count() >= 2, 30.0,
+                  "the simulated plant and the recorder on sim/external_wrench", stack)
     sweep.start()
     demo.wait_for(sweep.started.is_set, 30.0, "the first joint sample of the sweep", stack)
     t_wall = time.monotonic()

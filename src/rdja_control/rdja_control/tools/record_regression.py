@@ -105,6 +105,9 @@ def _record(bag: Path, domain_id: int, logs: Path, say: Any) -> list[Event]:
         controller.start()
         demo.wait_for(lambda: demo is not None and demo.latest(RDJA.actuator_commands)[1] >= 1, 90.0,
                       "the controller's first command", base)
+        # The nodes' set-point subscriptions are volatile: wait for them (and the recorder's) to match.
+        demo.wait_for(lambda: ref.get_subscription_count() >= 2 and torque.get_subscription_count() >= 2, 30.0,
+                      "the controller, the plant and the recorder on the set-point topics", base)
         first, _ = demo.latest(RDJA.actuator_commands)
         t0 = stamp_ns(first.header.stamp) * 1e-9
         for step in SCRIPT:
