@@ -158,7 +158,6 @@ def _error_line(capsys: pytest.CaptureFixture[str], argv: list[str], match: str)
 def test_bad_bags_and_options_end_with_one_line_and_exit_2(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     bag = write_joint_bag(tmp_path / "plain", _sweep(4))
     _error_line(capsys, [str(tmp_path / "missing")], "no such bag")
-    _error_line(capsys, [str(bag)], "give the desired stiffness with --kd")
     _error_line(capsys, [str(bag), "--kd", "-5"], "Kd must be finite and > 0")
     _error_line(capsys, [str(bag), "--kd", "50", "--namespace", "/left"], "no topic /left/rdja/joint_states")
     _error_line(capsys, [str(bag), "--kd", "50", "--parameter-set", "nosuchset"], "unknown parameter set")

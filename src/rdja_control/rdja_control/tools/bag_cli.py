@@ -55,6 +55,8 @@ def _parser() -> argparse.ArgumentParser:
                      help=f"record the parameters of this node (repeatable; default {DEFAULT_PARAMS_FROM} if "
                           "it runs); a named node that does not answer is an error")
     rec.add_argument("--no-params", action="store_true", help="record no parameters")
+    rec.add_argument("--no-parameter-events", action="store_true",
+                     help="do not record the /parameter_events topic (recorded by default, also with --all)")
     rec.add_argument("--params-timeout", type=float, default=10.0, metavar="S",
                      help="seconds to wait for a node's parameter services (default 10)")
     rec.add_argument("-d", "--duration", type=float, metavar="S", help="stop after S seconds")
@@ -98,7 +100,7 @@ def _record(args: argparse.Namespace, ros_args: list[str]) -> int:
     options = RecordOptions(output=args.output or default_output(), topics=topics, all_topics=args.all,
                             namespace=args.namespace, params_from=params, params_explicit=bool(args.params_from),
                             params_timeout=args.params_timeout, duration=args.duration,
-                            use_sim_time=args.use_sim_time)
+                            use_sim_time=args.use_sim_time, parameter_events=not args.no_parameter_events)
     return record(options, ros_args)
 
 

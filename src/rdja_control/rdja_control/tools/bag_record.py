@@ -11,7 +11,9 @@ Every parameter of the ``--params-from`` nodes is read with rclpy's AsyncParamet
 recording starts for nodes named on the command line (one that does not answer is an error), just
 after it started for the default ``impedance_controller`` (skipped with a warning when it does not
 run). Their changes on ``/parameter_events`` during the recording are kept too. Both
-go into the bag's metadata (see :mod:`rdja_control.validation.bagdata`). Recording stops on SIGINT or
+go into the bag's metadata (see :mod:`rdja_msgs_py.bags.parameters`). ``/parameter_events`` itself
+(rcl_interfaces/msg/ParameterEvent, ROS's own record of live parameter changes, which ``ros2 bag`` and
+other tools read) is recorded as a topic too unless ``parameter_events`` is off. Recording stops on SIGINT or
 SIGTERM or after ``--duration`` seconds; the messages already received are written and the bag is
 always closed, so it stays readable.
 """
@@ -40,6 +42,7 @@ from rclpy.parameter_client import AsyncParameterClient
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy, qos_profile_parameter_events
 from rclpy.signals import SignalHandlerOptions
 
+from rdja_msgs_py.bags.events import PARAMETER_EVENTS
 from rdja_msgs_py.bags.parameters import ParameterChange, encode_parameters
 from rdja_msgs_py.bags.reading import BagError
 from rdja_msgs_py.bags.writing import BagWriter, message_class
@@ -55,7 +58,7 @@ DEFAULT_TOPICS: tuple[str, ...] = tuple(
                                "reference", "sim_external_wrench", "sim_ground_truth"))
 #: The node whose parameters are recorded when none is named (skipped with a warning if not running).
 DEFAULT_PARAMS_FROM = "impedance_controller"
-_IGNORED = ("/rosout", "/parameter_events")
+_IGNORED = ("/rosout", PARAMETER_EVENTS)
 _DEPTH = 1000  # subscription history: a busy recorder catches up instead of dropping
 
 
@@ -72,6 +75,7 @@ class RecordOptions:
     params_timeout: float = 10.0
     duration: float | None = None
     use_sim_time: bool = False
+    parameter_events: bool = True     # record /parameter_events as a topic
 
 
 @dataclass
@@ -119,6 +123,8 @@ class BagRecorder(Node):
                          parameter_overrides=[Parameter("use_sim_time", value=options.use_sim_time)])
         self.options = options
         self.wanted = {self.resolve_topic_name(t) for t in options.topics}
+        if options.parameter_events:
+            self.wanted.add(PARAMETER_EVENTS)
         self.writer: BagWriter | None = None
         self.recorded = _Recorded()
         self._connections: dict[str, Any] = {}
@@ -156,7 +162,7 @@ class BagRecorder(Node):
             fqn = _qualified(self.get_namespace(), name)
             self._watched.add(fqn)  # changes announced from now on are kept
             if self._events is None:
-                self._events = self.create_subscription(ParameterEvent, "/parameter_events",
+                self._events = self.create_subscription(ParameterEvent, PARAMETER_EVENTS,
                                                         self._on_parameter_event, qos_profile_parameter_events)
             client = AsyncParameterClient(self, fqn)
             deadline = time.monotonic() + timeout

@@ -70,6 +70,8 @@ def validation_text(report: ValidationReport, predicted: SweepResult, plan: Swee
                     controller: dict[str, str] | None, excitation: Excitation | None) -> str:
     """The tables of the validation: |Y| per frequency, the identified values, the limits."""
     d, f, e = report.desired, report.fit, report.errors
+    if d is None:      # the demo's bag records the controller's parameters
+        raise ValueError(f"{report.bag}: no desired values recorded")
     lines = ["", f"admittance q/tau_E of {report.output_topic} from {report.input_topic} ({report.input_kind} "
                  f"torque), against eq. 1 with Kd = {d.Kd:g}, zeta = {d.zeta:g}, M_d = M = {d.M:.4g}:",
              f"{'w rad/s':>10s}{'|Y| rad/(N m)':>15s}{'|Y_d|':>12s}{'error':>9s}{'phase deg':>11s}"

@@ -1,8 +1,10 @@
 """``rdja-validate BAG``: identify the output admittance of a recorded RDJ-DA joint and check its limits.
 
 Prints a table (or ``--json``), writes ``bode.png`` and ``limits.png`` with ``--plots DIR``. Exit code
-0 when the validation passes, 1 when it fails (identified values beyond ``--tolerance`` of the desired
-ones, or a limit exceeded), 2 when the bag or the options do not allow it (one line on stderr).
+0 when the validation passes or the bag gives no desired values (identification only: one line says
+so, ``"passed": null``), 1 when it fails (identified values beyond ``--tolerance`` of the desired ones,
+or a limit exceeded), 2 when the bag or the options do not allow it (one line on stderr). BAG is a
+rosbag2 directory or a bare ``.mcap`` of any writer (``rdja-bag record``, ``ros2 bag record``, others).
 :mod:`rdja_control.validation.report` describes what is read and compared.
 """
 
@@ -20,6 +22,7 @@ from typing import Any
 from rdja_control.validation.bagdata import Progress
 from rdja_control.validation.frf import METHODS
 from rdja_control.validation.report import INPUTS, ValidationError, ValidationOptions, validate_bag
+from rdja_control.validation.report_text import IDENTIFICATION_ONLY
 from rdja_description.params import ParameterError
 from rdja_msgs_py.bags.reading import BagError
 
@@ -33,17 +36,22 @@ def _parser() -> argparse.ArgumentParser:
         prog=PROG,
         description="Identify the output admittance q/tau_E (Kd, zeta, M, eq. 1) of an RDJ-DA joint from a bag, "
                     "compare it with the desired one and check the recorded motor torques, speeds, powers and "
-                    "spring stroke against eq. 44-47. Exit 0: passed, 1: failed, 2: unusable bag or options.")
-    p.add_argument("bag", type=Path, help="rosbag2 bag directory (or .mcap file)")
+                    "spring stroke against eq. 44-47. Desired values: the bag's custom_data, else a recorded "
+                    "/parameter_events, else --kd/--zeta/--md (given options override recorded values); the "
+                    "record is cut where they change. Exit 0: passed or identification only (no desired "
+                    "values), 1: failed, 2: unusable bag or options.")
+    p.add_argument("bag", type=Path, help="rosbag2 bag directory or bare .mcap file, of any writer")
     p.add_argument("--json", action="store_true", help="print the report as JSON")
     p.add_argument("--plots", type=Path, metavar="DIR", help="write bode.png and limits.png into DIR")
     p.add_argument("--namespace", help="namespace of the joint's nodes (default: the one in the bag)")
     p.add_argument("--parameter-set", help="parameter set of the joint (default: recorded, else nagai2011)")
     p.add_argument("--node", default="impedance_controller",
                    help="controller whose recorded parameters are the desired values (default impedance_controller)")
-    p.add_argument("--kd", type=float, metavar="N_M_PER_RAD", help="desired stiffness Kd (default: recorded)")
+    p.add_argument("--kd", type=float, metavar="N_M_PER_RAD",
+                   help="desired stiffness Kd (default: recorded; none: identification only)")
     p.add_argument("--zeta", type=float, help="desired damping ratio (default: recorded, else the parameter set's)")
-    p.add_argument("--m", type=float, metavar="KG_M2", help="desired inertia M_d (default: recorded, else M, eq. 15)")
+    p.add_argument("--md", "--m", dest="m", type=float, metavar="KG_M2",
+                   help="desired inertia M_d (default: recorded, else M, eq. 15)")
     p.add_argument("--method", choices=METHODS, default="auto",
                    help="sine: stepped sine; h1: H1 with coherence; auto: stepped sine if the input dwells")
     p.add_argument("--input", choices=INPUTS, default="auto",
@@ -95,11 +103,13 @@ def _run(args: argparse.Namespace) -> int:
         if plots:
             doc["plots"] = plots
         print(json.dumps(_json_safe(doc), indent=2))
+        if report.passed is None:
+            print(f"{PROG}: {IDENTIFICATION_ONLY}: no desired values in the bag or the options", file=sys.stderr)
     else:
         print(report.table())
         for p in plots:
             print(f"plot     {p}")
-    return 0 if report.passed else 1
+    return 0 if report.passed is None or report.passed else 1
 
 
 def _plots(report: Any, directory: Path) -> list[Path]:

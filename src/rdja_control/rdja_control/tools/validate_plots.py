@@ -31,13 +31,14 @@ def plot_bode(report: ValidationReport, path: Path) -> Path:
     w = np.array([p["w"] for p in points])
     lo, hi = w.min() / 2.0, w.max() * 2.0
     grid = np.geomspace(lo, hi, 400)
-    desired = report.desired.model.response(grid)
+    desired = report.reference.response(grid)
     fitted = report.fit.model.response(grid)
     fig = Figure(figsize=(7.5, 6.5), layout="constrained")
     ax_m, ax_p = fig.subplots(2, 1, sharex=True)
     d, f = report.desired, report.fit
     ax_m.loglog(grid, np.abs(desired), "--", color="tab:gray",
-                label=f"desired: Kd = {d.Kd:.4g}, zeta = {d.zeta:.3g}, M = {d.M:.3g}")
+                label=f"desired: Kd = {d.Kd:.4g}, zeta = {d.zeta:.3g}, M = {d.M:.3g}" if d is not None
+                else "identification only (no desired values)")
     ax_m.loglog(grid, np.abs(fitted), "-", color="tab:blue",
                 label=f"fitted: Kd = {f.Kd:.4g}, zeta = {f.zeta:.3g}, M = {f.M:.3g}")
     ax_m.loglog(w, [p["mag"] for p in points], "o", color="tab:red", ms=5, label="measured")

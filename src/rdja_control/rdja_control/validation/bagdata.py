@@ -1,4 +1,5 @@
-"""Time series of the rdja topics read from a rosbag2 bag, and the parameters recorded with it.
+"""Time series of the rdja topics read from a rosbag2 bag, and the parameters recorded with it (the
+bag's custom_data and a recorded ``/parameter_events``).
 
 Bags are read with rosbags (MCAP or SQLite 3 storage, a bag directory or a bare ``.mcap`` file). The
 message bytes of the topics asked for are decoded block-wise by :mod:`.cdr`; times are the messages'
@@ -29,7 +30,8 @@ from rdja_control.validation.cdr import (
     decode_joint_states,
     decode_wrenches,
 )
-from rdja_msgs_py.bags.parameters import RecordedParameters, decode_parameters
+from rdja_msgs_py.bags.events import read_parameter_events
+from rdja_msgs_py.bags.parameters import ParameterChange, RecordedParameters, decode_parameters
 from rdja_msgs_py.bags.reading import BagError, custom_data, open_bag, raw_messages
 
 __all__ = ["BagSeries", "JointSeries", "Progress", "WrenchSeries", "read_series"]
@@ -64,6 +66,7 @@ class JointSeries:
     position: Vec | None
     velocity: Vec | None
     effort: Vec | None
+    recv_ns: npt.NDArray[np.int64] | None = None    # the bag's receive times, ns, in the order of t
 
     def column(self, field_name: str, name: str) -> Vec | None:
         """One joint's values of a field, or None when the field is absent."""
@@ -96,6 +99,7 @@ class BagSeries:
     message_count: int       # messages in the bag
     read_count: int          # messages decoded here
     duration: float          # s between the bag's first and last message (receive time)
+    events: tuple[ParameterChange, ...] = ()   # parameters declared or changed on a recorded /parameter_events
 
 
 @dataclass
@@ -151,6 +155,7 @@ def read_series(path: str | Path, typestore: Typestore, joints: Mapping[str, Seq
     with open_bag(path) as reader:
         topics = {c.topic: c.msgtype for c in reader.connections}
         parameters = decode_parameters(custom_data(reader), source)
+        events = read_parameter_events(reader, source)
         message_count = int(reader.message_count)
         duration = max(0, int(reader.duration) - 1) * 1e-9 if message_count else 0.0
         selected = []
@@ -208,7 +213,8 @@ def read_series(path: str | Path, typestore: Typestore, joints: Mapping[str, Seq
                     arrays[f] = np.concatenate(parts)[order]
             _check_finite(topic, t_sorted, arrays, source)
             joint_out[topic] = JointSeries(topic=topic, t=t_sorted, names=p.names, position=arrays["position"],
-                                           velocity=arrays["velocity"], effort=arrays["effort"])
+                                           velocity=arrays["velocity"], effort=arrays["effort"],
+                                           recv_ns=recvs[topic][order])
         else:
             wb = [b for b in p.blocks if isinstance(b, WrenchBlock)]
             force = np.concatenate([b.force for b in wb])[order]
@@ -219,4 +225,4 @@ def read_series(path: str | Path, typestore: Typestore, joints: Mapping[str, Seq
     return BagSeries(path=Path(path), t0_ns=t0, time_base="header.stamp" if use_stamps else "receive time",
                      joints=joint_out, wrenches=wrench_out, parameters=parameters, topics=topics,
                      message_count=message_count, read_count=count,
-                     duration=duration if math.isfinite(duration) else 0.0)
+                     duration=duration if math.isfinite(duration) else 0.0, events=events)

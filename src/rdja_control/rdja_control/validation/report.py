@@ -10,17 +10,19 @@
 It estimates q / tau_E (:mod:`.frf`), removes the sampling of the data (:class:`.identify.Sampling`:
 with the applied torque, a zero-order hold of its sample period and half that as delay; with the
 estimated torque, neither), fits M, D, Kd (:func:`.identify.fit_second_order`) and compares them with
-the desired admittance of eq. 1. The desired values are, in this order of precedence: the options
-(``--kd`` ...), the parameters of the controller node recorded in the bag, the joint's parameter set
-(zeta from it, M_d = M of eq. 15). Kd has no default: a bag without recorded parameters needs it given.
+the desired admittance of eq. 1. Where the desired values come from, and how the record is cut where
+they change, is :mod:`.desired`. A bag of any writer is read (a rosbag2 directory or a bare ``.mcap``).
 
 The validation passes when Kd, zeta and M are each within ``tolerance`` (relative) of the desired
-values and every limit that the data allow to check holds.
+values in every part of the record that has them, and every limit that the data allow to check holds.
+With no desired values anywhere it is identification only: the report says so and ``passed`` is None.
 """
 
 from __future__ import annotations
 
+import dataclasses
 import math
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -29,6 +31,7 @@ import numpy as np
 import numpy.typing as npt
 
 from rdja_control.validation.bagdata import BagSeries, JointSeries, Progress, WrenchSeries, read_series
+from rdja_control.validation.desired import Desired, DesiredSpan, DesiredValues, desired_spans
 from rdja_control.validation.frf import METHODS, Frf, FrfError, estimate_frf
 from rdja_control.validation.identify import (
     IdentificationError,
@@ -100,28 +103,6 @@ class ValidationOptions:
             raise ValidationError(f"tolerance must be finite and > 0, got {self.tolerance}")
 
 
-@dataclass(frozen=True)
-class Desired:
-    """The desired admittance of eq. 1 and where each value came from."""
-
-    Kd: float
-    zeta: float
-    M: float
-    sources: dict[str, str]
-
-    @property
-    def model(self) -> SecondOrder:
-        return SecondOrder.from_targets(self.Kd, self.zeta, self.M)
-
-    @property
-    def D(self) -> float:
-        return self.model.D
-
-    @property
-    def wn(self) -> float:
-        return self.model.wn
-
-
 def joint_topics(namespace: str) -> dict[str, str]:
     """The absolute topic names of one RDJ-DA joint whose nodes live in ``namespace``."""
     ns = "/" + namespace.strip("/")
@@ -144,7 +125,7 @@ def _find_namespace(topics: dict[str, str], source: str) -> str:
 
 @dataclass(frozen=True)
 class ValidationReport:
-    """The result of :func:`validate_bag`."""
+    """The result of :func:`validate_bag`: one part of the record, and every part in ``segments``."""
 
     bag: str
     namespace: str
@@ -161,36 +142,50 @@ class ValidationReport:
     sampling: Sampling
     settle: float
     fit: SecondOrderFit
-    desired: Desired
+    desired: Desired | None         # None: identification only
     limits: tuple[LimitCheck, ...]
     limit_notes: tuple[str, ...]
     tolerance: float
     warnings: tuple[str, ...] = field(default=())
+    span: tuple[float, float] = (-math.inf, math.inf)    # s of the series' time base
+    segments: tuple[ValidationReport, ...] = ()          # the parts cut where the desired values change
 
     @property
     def errors(self) -> dict[str, float]:
-        """Relative deviations (identified - desired) / desired of Kd, zeta, M."""
+        """Relative deviations (identified - desired) / desired of Kd, zeta, M (empty: none desired)."""
         d = self.desired
+        if d is None:
+            return {}
         return {"Kd": (self.fit.Kd - d.Kd) / d.Kd,
                 "zeta": (self.fit.zeta - d.zeta) / d.zeta if d.zeta > 0.0 else math.inf,
                 "M": (self.fit.M - d.M) / d.M}
 
     @property
-    def identification_ok(self) -> bool:
-        return all(abs(e) <= self.tolerance for e in self.errors.values())
+    def identification_ok(self) -> bool | None:
+        """Kd, zeta, M within the tolerance in every part with desired values; None: none has any."""
+        parts = self.segments or (self,)
+        checked = [all(abs(e) <= p.tolerance for e in p.errors.values()) for p in parts if p.desired is not None]
+        return all(checked) if checked else None
 
     @property
     def limits_ok(self) -> bool:
         return all(c.ok for c in self.limits)
 
     @property
-    def passed(self) -> bool:
-        return self.identification_ok and self.limits_ok
+    def passed(self) -> bool | None:
+        """True/False against the desired values and the limits; None when the bag gives no desired values."""
+        ok = self.identification_ok
+        return None if ok is None else ok and self.limits_ok
+
+    @property
+    def reference(self) -> SecondOrder:
+        """The model the measured points are shown against: the desired one, else the identified one."""
+        return self.desired.model if self.desired is not None else self.fit.model
 
     def frf_points(self) -> list[dict[str, float]]:
         """The measured points (sampling removed) with the desired and fitted models; phases in degrees."""
         w = self.frf.w
-        model = self.desired.model.response(w)
+        model = self.reference.response(w)
         fitted = self.fit.model.response(w)
         phase_model = np.degrees(np.angle(model))
         # the measured phase on the branch of the model's (continuous in w, 0 .. -180 deg)
@@ -201,14 +196,26 @@ class ValidationReport:
                  "mag_fit": float(abs(fitted[i])), "phase_fit": float(phase_fit[i]),
                  "coherence": float(self.frf.coherence[i])} for i in range(len(w))]
 
+    def _desired_dict(self) -> dict[str, Any] | None:
+        d = self.desired
+        return None if d is None else {"Kd": d.Kd, "zeta": d.zeta, "M": d.M, "wn": d.wn, "D": d.D,
+                                       "sources": d.sources}
+
+    def segment_dict(self) -> dict[str, Any]:
+        """One part of the record in ``--json``'s ``segments``."""
+        ok = self.identification_ok
+        return {"t_start": self.span[0], "t_end": self.span[1], "Kd": self.fit.Kd, "zeta": self.fit.zeta,
+                "M": self.fit.M, "wn": self.fit.wn, "D": self.fit.D, "desired": self._desired_dict(),
+                "errors": self.errors, "passed": ok, "frequencies": len(self.frf.w)}
+
     def to_dict(self) -> dict[str, Any]:
         """The ``rdja-validate --json`` document."""
-        d = self.desired
         return {
             "bag": self.bag,
             "Kd": self.fit.Kd, "zeta": self.fit.zeta, "M": self.fit.M, "wn": self.fit.wn, "D": self.fit.D,
             "frf": self.frf_points(),
-            "desired": {"Kd": d.Kd, "zeta": d.zeta, "M": d.M, "wn": d.wn, "D": d.D, "sources": d.sources},
+            "model": "desired" if self.desired is not None else "identified",
+            "desired": self._desired_dict(),
             "errors": self.errors,
             "uncertainty": {"Kd": self.fit.rel_std["K"], "M": self.fit.rel_std["M"], "D": self.fit.rel_std["D"]},
             "fit_residual": self.fit.residual,
@@ -224,6 +231,8 @@ class ValidationReport:
             "limit_notes": list(self.limit_notes),
             "checks": {"identification": self.identification_ok, "limits": self.limits_ok},
             "passed": self.passed,
+            "identification_only": self.passed is None,
+            "segments": [p.segment_dict() for p in self.segments],
             "warnings": list(self.warnings),
             "messages": self.message_count, "messages_read": self.read_count, "duration": self.duration,
             "units": {"w": "rad/s", "mag": "rad/(N m)", "phase": "deg", "Kd": "N m/rad", "M": "kg m^2",
@@ -231,86 +240,23 @@ class ValidationReport:
         }
 
     def table(self) -> str:
-        """The human-readable report."""
-        d = self.desired
-        f = self.fit
-        e = self.errors
-        w = self.frf.w
-        method = "stepped sine" if self.frf.method == "stepped_sine" else "H1 (Welch)"
-        lines = [
-            f"bag      {self.bag}: {self.message_count} messages, {self.duration:.3f} s (times: {self.time_base})",
-            f"input    {self.input_topic} torque.z ({self.input_kind} tau_E)",
-            f"output   {self.output_topic} '{RDJA_JOINTS[0]}' position",
-            f"method   {method}: {len(w)} frequencies, {w.min():.4g} .. {w.max():.4g} rad/s; hold "
-            f"{self.sampling.hold * 1e3:.3g} ms, delay {self.sampling.delay * 1e3:.3g} ms, settle {self.settle:.3g} s",
-            "",
-            f"{'':15s}{'identified':>13s}{'desired':>13s}{'error':>10s}   desired from",
-            f"{'Kd    N m/rad':15s}{f.Kd:13.5g}{d.Kd:13.5g}{e['Kd'] * 100:+9.2f}%   {d.sources['Kd']}",
-            f"{'zeta':15s}{f.zeta:13.5g}{d.zeta:13.5g}{e['zeta'] * 100:+9.2f}%   {d.sources['zeta']}",
-            f"{'M     kg m^2':15s}{f.M:13.5g}{d.M:13.5g}{e['M'] * 100:+9.2f}%   {d.sources['M']}",
-            f"{'D     N m s/rad':15s}{f.D:13.5g}{d.D:13.5g}",
-            f"{'wn    rad/s':15s}{f.wn:13.5g}{d.wn:13.5g}",
-            "",
-            f"{'w rad/s':>10s}{'|Y| rad/(N m)':>15s}{'phase deg':>11s}{'|Y_d|':>12s}{'phase_d':>9s}{'quality':>9s}",
-        ]
-        for p in self.frf_points():
-            lines.append(f"{p['w']:10.4g}{p['mag']:15.5g}{p['phase']:11.2f}{p['mag_model']:12.5g}"
-                         f"{p['phase_model']:9.2f}{p['coherence']:9.3f}")
-        lines.append("")
-        if self.limits:
-            lines.append(f"{'limit (eq. 44-47)':20s}{'peak':>11s}{'limit':>11s}{'use':>8s}")
-            for c in self.limits:
-                lim = "-" if c.limit is None else f"{c.limit:.4g}"
-                use = "-" if c.utilization is None else f"{c.utilization * 100:.0f}%"
-                lines.append(f"{c.key + ' ' + c.unit:20s}{c.peak:11.4g}{lim:>11s}{use:>8s}  "
-                             f"{'ok' if c.ok else 'EXCEEDED'}")
-        lines.extend(f"note     {n}" for n in self.limit_notes)
-        lines.extend(f"warning  {w_}" for w_ in self.warnings)
-        verdict = "PASSED" if self.passed else "FAILED"
-        why = []
-        if not self.identification_ok:
-            why.append(f"identified values beyond {self.tolerance * 100:.3g} % of the desired")
-        if not self.limits_ok:
-            why.append("limits exceeded: " + ", ".join(c.key for c in self.limits if not c.ok))
-        lines.append("")
-        lines.append(f"{verdict}" + (f": {'; '.join(why)}" if why else
-                                     f" (Kd, zeta, M within {self.tolerance * 100:.3g} %; limits held)"))
-        return "\n".join(lines)
+        """The human-readable report (:mod:`.report_text`)."""
+        from rdja_control.validation.report_text import report_table
+
+        return report_table(self)
 
 
-def _desired(options: ValidationOptions, series: BagSeries, model: RdjaModel, warnings: list[str]) -> Desired:
-    rec = series.parameters
-    sources: dict[str, str] = {}
-    values: dict[str, float] = {}
-    for key, param, option in (("Kd", "Kd", options.Kd), ("zeta", "zeta", options.zeta), ("M", "M_d", options.M)):
-        if option is not None:
-            values[key], sources[key] = float(option), f"--{key.lower()}"
-            continue
-        found = rec.find(param, options.node)
-        if found is not None and isinstance(found[1], int | float) and not isinstance(found[1], bool):
-            value = float(found[1])
-            if key == "M" and value <= 0.0:
-                values[key], sources[key] = model.M, f"M of {model.params.name} (eq. 15; {found[0]} M_d = 0)"
-            else:
-                values[key], sources[key] = value, f"bag: {found[0]} {param}"
-            changes = rec.changed(found[0], param)
-            if changes:
-                seen = ", ".join(f"{c.value!r}" for c in changes)
-                warnings.append(f"{found[0]} changed {param} while recording (to {seen}); compared against "
-                                f"the value at the start, {value:g}")
-            continue
-        if key == "Kd":
-            raise ValidationError(f"{series.path}: the bag records no {options.node} parameters; give the "
-                                  "desired stiffness with --kd")
-        if key == "zeta":
-            values[key], sources[key] = model.params.zeta, f"parameter set {model.params.name}"
-        else:
-            values[key], sources[key] = model.M, f"M of {model.params.name} (eq. 15)"
-    if not (math.isfinite(values["Kd"]) and values["Kd"] > 0.0 and math.isfinite(values["M"]) and values["M"] > 0.0
-            and math.isfinite(values["zeta"]) and values["zeta"] >= 0.0):
-        raise ValidationError(f"desired Kd = {values['Kd']:g}, zeta = {values['zeta']:g}, M = {values['M']:g} are "
-                              "not a physical admittance")
-    return Desired(Kd=values["Kd"], zeta=values["zeta"], M=values["M"], sources=sources)
+def _series_time(js: JointSeries, t0_ns: int, time_base: str) -> Callable[[int], float]:
+    """Receive time (ns) -> the series' time (s): the time of the first joint state received then or after."""
+    if time_base != "header.stamp" or js.recv_ns is None or len(js.t) == 0:
+        return lambda t_ns: (t_ns - t0_ns) * 1e-9
+    order = np.argsort(js.recv_ns, kind="stable")
+    recv, t = js.recv_ns[order], js.t[order]
+
+    def at(t_ns: int) -> float:
+        i = int(np.searchsorted(recv, t_ns))
+        return float(t[i]) if i < len(t) else math.inf
+    return at
 
 
 def _input_series(options: ValidationOptions, series: BagSeries, topics: dict[str, str]
@@ -328,6 +274,35 @@ def _input_series(options: ValidationOptions, series: BagSeries, topics: dict[st
                               "(or fewer than 8 messages)")
     raise ValidationError(f"{series.path}: no external torque: the bag has neither {topics['sim_external_wrench']} "
                           f"nor {topics['external_wrench']} (or fewer than 8 messages)")
+
+
+def _identify(opts: ValidationOptions, t_u: Vec, u: Vec, t_q: Vec, q: Vec, kind: str, desired: Desired | None,
+              model: RdjaModel, source: str) -> tuple[Frf, CVec, Sampling, float, SecondOrderFit]:
+    """The measured response, the sampling removed, the settling time used and the fit of one record."""
+    if opts.hold is not None:
+        hold = opts.hold
+    else:
+        hold = float(np.median(np.diff(t_u))) if kind == "applied" and len(t_u) > 1 else 0.0
+    sampling = Sampling(hold=hold, delay=opts.delay if opts.delay is not None else 0.5 * hold)
+    # Settle 5 / (zeta wn) of the desired model; with none, of the joint at its lowest stiffness, then again
+    # with the identified one.
+    guess = desired.model if desired is not None else SecondOrder.from_targets(
+        model.params.Kd_min, model.params.zeta, model.M)
+    for _ in range(1 if desired is not None or opts.settle is not None else 2):
+        decay = guess.zeta * guess.wn
+        settle = opts.settle if opts.settle is not None else (min(5.0 / decay, 2.0) if decay > 0.0 else 2.0)
+        try:
+            frf = estimate_frf(t_u, u, t_q, q, method=opts.method, settle_time=settle)
+            Y = sampling.correct(frf.w, frf.H)
+            fit = fit_second_order(frf.w, Y, frf.coherence)
+        except (FrfError, IdentificationError) as exc:
+            raise ValidationError(f"{source}: {exc}") from None
+        guess = fit.model
+    return frf, Y, sampling, settle, fit
+
+
+def _cut(t: Vec, t0: float, t1: float) -> npt.NDArray[np.bool_]:
+    return (t >= t0) & (t < t1)
 
 
 def validate_bag(path: str | Path, options: ValidationOptions | None = None,
@@ -362,34 +337,21 @@ def validate_bag(path: str | Path, options: ValidationOptions | None = None,
             not math.isclose(found_alpha[1], model.alpha, rel_tol=1e-4):
         warnings.append(f"{found_alpha[0]} ran with alpha = {found_alpha[1]:.6g}; parameter set {set_name} has "
                         f"alpha = {model.alpha:.6g}")
-    desired = _desired(opts, series, model, warnings)
 
     js: JointSeries = series.joints[topics["joint_states"]]
     q = js.column("position", RDJA_JOINTS[0])
     if q is None:
         raise ValidationError(f"{source}: {js.topic} carries no positions")
+    try:
+        spans = desired_spans(DesiredValues(Kd=opts.Kd, zeta=opts.zeta, M=opts.M), series.parameters,
+                              series.events, opts.node, model, _series_time(js, series.t0_ns, series.time_base))
+    except ValueError as exc:
+        raise ValidationError(str(exc)) from None
     u_series, kind = _input_series(opts, series, topics)
     if any(f not in ("", OUTPUT_FRAME) for f in u_series.frame_ids):
         warnings.append(f"{u_series.topic} is in frame(s) {', '.join(u_series.frame_ids)}, expected "
                         f"{OUTPUT_FRAME!r}; torque.z used as tau_E")
     t_u, u = u_series.t, u_series.torque[:, 2]
-    if opts.hold is not None:
-        hold = opts.hold
-    else:
-        hold = float(np.median(np.diff(t_u))) if kind == "applied" and len(t_u) > 1 else 0.0
-    sampling = Sampling(hold=hold, delay=opts.delay if opts.delay is not None else 0.5 * hold)
-    if opts.settle is not None:
-        settle = opts.settle
-    else:
-        decay = desired.zeta * desired.wn
-        settle = min(5.0 / decay, 2.0) if decay > 0.0 else 2.0
-    try:
-        frf = estimate_frf(t_u, u, js.t, q, method=opts.method, settle_time=settle)
-        Y = sampling.correct(frf.w, frf.H)
-        fit = fit_second_order(frf.w, Y, frf.coherence)
-    except (FrfError, IdentificationError) as exc:
-        raise ValidationError(f"{source}: {exc}") from None
-    warnings.extend(frf.notes)
 
     states = series.joints.get(topics["actuator_states"])
     commands = series.joints.get(topics["actuator_commands"])
@@ -403,10 +365,36 @@ def validate_bag(path: str | Path, options: ValidationOptions | None = None,
         t_cmd=commands.t if commands is not None else None,
         tau_Am=commands.effort if commands is not None else None,
         t_spring=js.t if spring is not None else None, tau_A2k=spring)
-    return ValidationReport(
-        bag=source, namespace=namespace, message_count=series.message_count, read_count=series.read_count,
-        duration=series.duration, time_base=series.time_base, input_topic=u_series.topic, input_kind=kind,
-        output_topic=js.topic, parameter_set=model.params.name, frf=frf, Y=Y, sampling=sampling, settle=settle,
-        fit=fit, desired=desired, limits=tuple(checks), limit_notes=tuple(notes), tolerance=opts.tolerance,
-        warnings=tuple(warnings))
 
+    def report(span: DesiredSpan, frf: Frf, Y: CVec, sampling: Sampling, settle: float, fit: SecondOrderFit,
+               notes_: Sequence[str]) -> ValidationReport:
+        return ValidationReport(
+            bag=source, namespace=namespace, message_count=series.message_count, read_count=series.read_count,
+            duration=series.duration, time_base=series.time_base, input_topic=u_series.topic, input_kind=kind,
+            output_topic=js.topic, parameter_set=model.params.name, frf=frf, Y=Y, sampling=sampling,
+            settle=settle, fit=fit, desired=span.desired, limits=tuple(checks), limit_notes=tuple(notes),
+            tolerance=opts.tolerance, warnings=tuple(notes_), span=(span.t0, span.t1))
+
+    if len(spans) == 1:
+        frf, Y, sampling, settle, fit = _identify(opts, t_u, u, js.t, q, kind, spans[0].desired, model, source)
+        return report(spans[0], frf, Y, sampling, settle, fit, [*warnings, *frf.notes])
+    parts: list[ValidationReport] = []
+    for k, span in enumerate(spans):
+        # from the second part on, skip the settling after the change (the gains ramp, the joint follows)
+        skip = 0.0 if k == 0 else (opts.settle if opts.settle is not None else 0.5)
+        in_u, in_q = _cut(t_u, span.t0 + skip, span.t1), _cut(js.t, span.t0 + skip, span.t1)
+        where = f"{source} [{span.t0:.2f}, {span.t1:.2f}) s"
+        try:
+            if in_u.sum() < 8 or in_q.sum() < 8:
+                raise ValidationError(f"{where}: fewer than 8 samples")
+            frf, Y, sampling, settle, fit = _identify(opts, t_u[in_u], u[in_u], js.t[in_q], q[in_q], kind,
+                                                      span.desired, model, where)
+        except ValidationError as exc:
+            warnings.append(f"part not identified: {exc}")
+            continue
+        parts.append(report(span, frf, Y, sampling, settle, fit, frf.notes))
+    if not parts:
+        raise ValidationError(f"{source}: no part of the record between the changes of the desired values "
+                              "could be identified")
+    main = max(parts, key=lambda p: (p.desired is not None, len(p.frf.w), p.span[1] - p.span[0]))
+    return dataclasses.replace(main, warnings=(*warnings, *main.warnings), segments=tuple(parts))

@@ -5,7 +5,8 @@ rosbag2 default storage), written with rosbags: every topic's connection carries
 and RIHS01 type hash of the ROS 2 Jazzy typestore and the QoS profiles its publishers offered, and the
 messages are the CDR bytes exactly as rclpy serialised them. ``ros2 bag info`` / ``ros2 bag play`` read
 it. Recorded controller parameters go into the metadata's ``custom_data``
-(:mod:`rdja_msgs_py.bags.parameters` describes the keys).
+(:mod:`rdja_msgs_py.bags.parameters` describes the keys). The metadata (``metadata.yaml`` and its copy in
+the MCAP file) says ``ros_distro: jazzy``, the distribution whose message definitions the bag holds.
 """
 
 from __future__ import annotations
@@ -31,6 +32,10 @@ from rdja_msgs_py.bags.reading import BagError
 from rdja_msgs_py.typestore import jazzy_typestore
 
 __all__ = ["BagWriter", "message_class", "qos_from_rclpy", "qos_to_rclpy"]
+
+#: ``ros_distro`` of the bags written here (rosbags would write its own name).
+ROS_DISTRO = "jazzy"
+_ROSBAGS_DISTRO = "ros_distro: rosbags"
 
 _INFINITE = QosTime(2147483647, 4294967295)  # how rosbag2 writes an unset (infinite) duration
 
@@ -145,4 +150,15 @@ class BagWriter:
     def close(self) -> None:
         if self._open:
             self._open = False
+            storage = self._writer.storage
+            if storage is not None:      # the metadata copy inside the MCAP file
+                close_storage = storage.close
+                storage.close = lambda version, metadata: close_storage(version, _retag(metadata))  # type: ignore[method-assign]
             self._writer.close()
+            meta = self.path / "metadata.yaml"
+            meta.write_text(_retag(meta.read_text(encoding="utf8")), encoding="utf8")
+
+
+def _retag(metadata: str) -> str:
+    """rosbag2 metadata text with ``ros_distro`` set to :data:`ROS_DISTRO`."""
+    return metadata.replace(_ROSBAGS_DISTRO, f"ros_distro: {ROS_DISTRO}")
