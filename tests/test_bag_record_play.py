@@ -13,6 +13,8 @@ import yaml
 from builtin_interfaces.msg import Time
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import WrenchStamped
+from mcap.reader import make_reader
+from mcap_ros2.decoder import DecoderFactory
 from rclpy.duration import Duration
 from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
@@ -91,12 +93,13 @@ def test_record_info_play_round_trip(graph: Graph, probe: Probe, tmp_path: Path)
     assert info.returncode == 0, info.stderr
     summary = json.loads(info.stdout)
     counts = {t["name"]: t["count"] for t in summary["topics"]}
+    assert counts.pop("/parameter_events") >= 1      # recorded by default: the Kd change is on it
     assert counts == {"/rdja/joint_states": 200, "/rdja/sim/external_wrench": 10}
     assert summary["parameters"]["/test_probe"]["Kd"] == 80.0  # in force when the recording started
     assert ["/test_probe", "Kd", 120.0] in [c[1:] for c in summary["parameter_changes"]]
 
     meta = yaml.safe_load((bag / "metadata.yaml").read_text())["rosbag2_bagfile_information"]
-    assert meta["version"] == 9 and meta["storage_identifier"] == "mcap"
+    assert meta["version"] == 9 and meta["storage_identifier"] == "mcap" and meta["ros_distro"] == "jazzy"
     topic = next(t["topic_metadata"] for t in meta["topics_with_message_count"]
                  if t["topic_metadata"]["name"] == "/rdja/joint_states")
     assert topic["type_description_hash"] == jazzy_typestore().hash_rihs01(MSG_TYPES["JointState"])
@@ -106,6 +109,20 @@ def test_record_info_play_round_trip(graph: Graph, probe: Probe, tmp_path: Path)
     wrench = next(t["topic_metadata"] for t in meta["topics_with_message_count"]
                   if t["topic_metadata"]["name"] == "/rdja/sim/external_wrench")
     assert wrench["offered_qos_profiles"][0]["durability"] == "transient_local"
+
+    # An independent reader (the MCAP project's mcap_ros2) decodes every message of the bag.
+    with (bag / meta["relative_file_paths"][0]).open("rb") as f:
+        decoded = [(channel.topic, msg) for _, channel, _, msg in
+                   make_reader(f, decoder_factories=[DecoderFactory()]).iter_decoded_messages()]
+    assert len(decoded) == meta["message_count"]
+    joints = [m for t, m in decoded if t == "/rdja/joint_states"]
+    assert [(list(m.position), list(m.velocity), list(m.effort)) for m in joints] == \
+        [(list(m.position), list(m.velocity), list(m.effort)) for m in sent]
+    assert [m.wrench.torque.z for t, m in decoded if t == "/rdja/sim/external_wrench"] == \
+        [w.wrench.torque.z for w in wrenches]
+    changed = [(e.node, p.name, p.value.double_value) for t, e in decoded
+               if t == "/parameter_events" for p in e.changed_parameters]
+    assert ("/test_probe", "Kd", 120.0) in changed
 
     store = jazzy_typestore()
     with Reader(bag) as reader:
