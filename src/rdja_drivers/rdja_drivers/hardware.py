@@ -31,6 +31,7 @@ from typing import Literal
 
 from rdja_description.config_reader import ParameterError, YamlReader, config_names, find_config, read_yaml
 from rdja_description.params import ArmParams, RdjaParams, load_arm, load_rdja
+from rdja_drivers.eds import EdsError, resolve_eds
 from rdja_drivers.object_dictionary import OBJECTS, OdObject
 from rdja_drivers.pdo import PDO_MAX_BYTES
 from rdja_msgs_py.names import ARM_ACTUATORS, ARM_JOINTS, RDJA_ACTUATORS, Mechanism
@@ -110,6 +111,7 @@ class DriveSpec:
     tpdo1: tuple[OdObject, ...]
     tpdo2: tuple[OdObject, ...]
     tpdo2_event_timer: float   # s, 0: only on a change of the statusword
+    eds: Path | None = None    # the drive's EDS/DCF file (checked at configure), None: not described
 
     @property
     def rad_per_count(self) -> float:
@@ -269,6 +271,18 @@ def _offset(r: YamlReader, key: str) -> int:
     return _int(r, key, -(2**31), 2**31 - 1) if r.has(key) else 0
 
 
+def _eds(r: YamlReader, key: str, path: Path) -> Path | None:
+    if not r.has(key) or r.raw(key) is None:
+        return None
+    raw = r.raw(key)
+    if not isinstance(raw, str) or not raw.strip():
+        raise r.fail(key, f"must name an EDS/DCF file, got {raw!r}")
+    try:
+        return resolve_eds(raw, path.parent)
+    except EdsError as exc:
+        raise r.fail(key, str(exc)) from None
+
+
 def load_hardware(name: str = "nagai2011") -> HardwareSpec:
     """Load and check a hardware file (preset name or YAML path) with the parameter set it names.
 
@@ -362,12 +376,13 @@ def _load(path: Path) -> HardwareSpec:
             raise r.fail(f"{k}.tpdo1", "additional_position is mapped exactly on the drives that read a joint "
                         "encoder")
         timer = r.number(f"{k}.tpdo2_event_timer", low=0.0, high=65.535) if r.has(f"{k}.tpdo2_event_timer") else 0.0
+        eds = _eds(r, f"{k}.eds", path)
         drives.append(DriveSpec(
             name=dname, node_id=node_id, gear_ratio=float(N),
             counts_per_rev=_int(r, f"{k}.counts_per_rev", 4, 2**30),
             rated_torque=rated, direction=_direction(r, f"{k}.direction"), zero_offset=_offset(r, f"{k}.zero_offset"),
             tau_max=tau_max, speed_max=speed_max, power_max=power_max, stroke=stroke,
-            rpdo1=rpdo1, tpdo1=tpdo1, tpdo2=tpdo2, tpdo2_event_timer=timer))
+            rpdo1=rpdo1, tpdo1=tpdo1, tpdo2=tpdo2, tpdo2_event_timer=timer, eds=eds))
 
     sim: RdjaSimSpec | ArmSimSpec
     if mechanism == "rdja":

@@ -27,6 +27,7 @@ drives:
     direction: 1
     zero_offset: 0           # counts at q_A1 = 0
     rpdo1: [target_torque]
+    eds: cia402_generic.eds  # the generic CiA 402 drive (a vendor's EDS/DCF on hardware)
     tpdo1: [statusword, position_actual, torque_actual]
   actuator2:
     node_id: 2
@@ -35,6 +36,7 @@ drives:
     direction: 1
     zero_offset: 0           # counts at q_A2 = 0, the spring zero
     rpdo1: [target_torque]
+    eds: cia402_generic.eds  # the generic CiA 402 drive (a vendor's EDS/DCF on hardware)
     tpdo1: [statusword, position_actual, torque_actual]
 
 sim:

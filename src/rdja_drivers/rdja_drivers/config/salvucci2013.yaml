@@ -28,6 +28,7 @@ drives:
     direction: 1
     zero_offset: 0
     rpdo1: [target_position]
+    eds: cia402_generic.eds  # the generic CiA 402 drive (a vendor's EDS/DCF on hardware)
     tpdo1: [position_actual, additional_position]
     tpdo2: [statusword, torque_actual]
     tpdo2_event_timer: 0.01  # s
@@ -38,6 +39,7 @@ drives:
     direction: 1
     zero_offset: 0
     rpdo1: [target_position]
+    eds: cia402_generic.eds  # the generic CiA 402 drive (a vendor's EDS/DCF on hardware)
     tpdo1: [position_actual, additional_position]
     tpdo2: [statusword, torque_actual]
     tpdo2_event_timer: 0.01
@@ -48,6 +50,7 @@ drives:
     direction: 1
     zero_offset: 0
     rpdo1: [target_position]
+    eds: cia402_generic.eds  # the generic CiA 402 drive (a vendor's EDS/DCF on hardware)
     tpdo1: [position_actual, torque_actual, statusword]
 
 joint_encoders:              # assumption: 19-bit absolute encoders on the joints

@@ -7,6 +7,7 @@ import threading
 import time
 
 from rdja_drivers.cia402 import DriveState
+from rdja_drivers.eds import check_hardware_eds
 from rdja_drivers.master.bus import MasterError
 from rdja_drivers.master.recovery import Recovery
 from rdja_drivers.master.status import MasterStatus, drive_status, period_percentiles
@@ -19,8 +20,10 @@ class Cia402Master(Recovery):
     """CiA 402 master of the drives of one hardware file on one python-can bus (see :mod:`rdja_drivers.master`)."""
 
     def configure(self) -> None:
-        """Open the bus, configure every drive by SDO, NMT start, and start the cycle (drives disabled)."""
+        """Check the drives' EDS/DCF files (:mod:`rdja_drivers.eds`), open the bus, configure every drive by
+        SDO, NMT start, and start the cycle (drives disabled)."""
         with self._lock:
+            check_hardware_eds(self.hw, MasterError)     # the drives' EDS/DCF files against the mapping
             self._closing.clear()
             self._bring_up()
             self.bus_state = "up"

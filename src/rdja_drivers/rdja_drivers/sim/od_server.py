@@ -3,9 +3,10 @@
 An expedited SDO server over the objects of :data:`rdja_drivers.object_dictionary.OBJECTS`, the PDO
 communication (0x1400-0x1403, 0x1800-0x1803) and mapping (0x1600-0x1603, 0x1A00-0x1A03) parameters, with
 the CiA 301 rules (a mapping changes only while its PDO is invalid, at most 8 bytes, mappable objects only)
-and the producer heartbeat time 0x1017. Malformed or unknown requests are answered with the abort a drive
-sends. The drive (:class:`~rdja_drivers.sim.drive.SimDrive`) supplies the objects' values and what a write
-of one does.
+and the producer heartbeat time 0x1017. Access, mappability and the constant entries (identity 0x1018) are
+those of the generic CiA 402 EDS shipped with the package (:data:`rdja_drivers.eds.GENERIC_EDS`).
+Malformed or unknown requests are answered with the abort a drive sends. The drive
+(:class:`~rdja_drivers.sim.drive.SimDrive`) supplies the objects' values and what a write of one does.
 """
 
 from __future__ import annotations
@@ -15,6 +16,7 @@ import struct
 from collections.abc import Callable
 from dataclasses import dataclass, field
 
+from rdja_drivers.eds import generic_dictionary
 from rdja_drivers.frame import FrameError
 from rdja_drivers.hardware import JointEncoderSpec
 from rdja_drivers.object_dictionary import OBJECTS, OdObject, object_at
@@ -33,12 +35,13 @@ __all__ = ["CanFrame", "ObjectDictionaryServer", "PdoParameters", "SdoAbortError
 #: A frame out of a drive: (COB-ID, data).
 CanFrame = tuple[int, bytes]
 
-_READ_ONLY = {"device_type", "error_register", "error_code", "statusword", "modes_of_operation_display",
-              "position_actual", "velocity_actual", "torque_actual", "additional_position", "supported_modes",
-              "rated_torque"}
-_RPDO_MAPPABLE = {"controlword", "target_torque", "target_position"}
-_TPDO_MAPPABLE = {"statusword", "position_actual", "velocity_actual", "torque_actual", "additional_position",
-                  "error_code", "modes_of_operation_display"}
+# The generic CiA 402 EDS shipped with this package is the emulated drive's object dictionary: which
+# objects are read-only or mappable, and the constant entries (identity 0x1018, sub-index counts).
+_GENERIC = generic_dictionary()
+_READ_ONLY = _GENERIC.read_only
+_RPDO_MAPPABLE = _GENERIC.rpdo_mappable
+_TPDO_MAPPABLE = _GENERIC.tpdo_mappable
+_ENCODER_INDEX = OBJECTS["additional_position"].index
 
 
 @dataclass
@@ -148,8 +151,17 @@ class ObjectDictionaryServer:
             raise SdoAbortError(SDO_ABORT["no_subindex"])
         if index == 0x1017 and sub == 0:
             return struct.pack("<H", self.heartbeat_ms)
+        constant = self._constant(index, sub)
+        if constant is not None:
+            return constant
         obj = self._object(index, sub)
         return obj.pack(self._value(obj.name))
+
+    def _constant(self, index: int, sub: int) -> bytes | None:
+        """A constant entry of the generic EDS (None: not one); 0x60E4 only with a joint encoder."""
+        if index == _ENCODER_INDEX and self.encoder is None:
+            raise SdoAbortError(SDO_ABORT["no_object"])
+        return _GENERIC.constants.get((index, sub))
 
     def _object(self, index: int, sub: int) -> OdObject:
         obj = object_at(index, sub)
@@ -175,6 +187,8 @@ class ObjectDictionaryServer:
         if index == 0x1017 and sub == 0:
             self.heartbeat_ms = int_of(data, 2, False)
             return []
+        if self._constant(index, sub) is not None:
+            raise SdoAbortError(SDO_ABORT["read_only"])
         obj = self._object(index, sub)
         if obj.name in _READ_ONLY:
             raise SdoAbortError(SDO_ABORT["read_only"])

@@ -1,0 +1,203 @@
+"""EDS/DCF files of the drives: the object dictionary a drive declares, checked against what the master maps.
+
+A drive entry of a hardware file may name an ``eds:`` file (CiA 306 EDS or DCF, e.g. the one a drive's
+vendor ships): a path (absolute, or relative to the hardware file) or the name of a file shipped in this
+package's ``config/`` (``cia402_generic.eds``: the generic CiA 402 servo drive that the simulated drives
+answer to). At configure the master loads it with ``canopen`` (:func:`check_hardware_eds`) and checks,
+before it opens the bus, every object it will use on that drive:
+
+* each object mapped into a PDO (RPDO1, the controlword's RPDO2, TPDO1, TPDO2) exists, is PDO-mappable,
+  has the data type the stack packs (size and sign) and the access the direction needs (written by the
+  master: ``rw``/``wo``/``rww``; read: ``ro``/``rw``/``rwr``/``const``);
+* the objects written or read by SDO at bring-up exist with that type and access;
+* the PDO communication and mapping parameters the master writes (0x1400/0x1600, 0x1401/0x1601,
+  0x1800/0x1A00 and, with a TPDO2, 0x1801/0x1A01) exist;
+* a DCF's node id (``[DeviceComissioning] NodeID``), when it gives one, is the hardware file's.
+
+A mismatch is an error that names the drive, the file and the object (index, sub-index and name).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from functools import lru_cache
+from importlib import resources
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
+
+from rdja_drivers.object_dictionary import OBJECTS, OdObject
+
+if TYPE_CHECKING:
+    from rdja_drivers.hardware import DriveSpec, HardwareSpec
+
+__all__ = ["GENERIC_EDS", "EdsError", "EdsUse", "GenericDictionary", "check_drive", "check_hardware_eds",
+           "drive_uses", "generic_dictionary", "load_eds", "resolve_eds"]
+
+#: The EDS of the generic CiA 402 servo drive shipped in ``config/`` (the simulated drives answer to it).
+GENERIC_EDS = "cia402_generic.eds"
+
+#: CiA 301 data type codes of the (size, signed) the stack packs.
+_DATA_TYPES = {(1, True): 0x2, (2, True): 0x3, (4, True): 0x4, (1, False): 0x5, (2, False): 0x6, (4, False): 0x7}
+_TYPE_NAMES = {0x1: "BOOLEAN", 0x2: "INTEGER8", 0x3: "INTEGER16", 0x4: "INTEGER32", 0x5: "UNSIGNED8",
+               0x6: "UNSIGNED16", 0x7: "UNSIGNED32", 0x8: "REAL32", 0x9: "VISIBLE_STRING", 0xF: "DOMAIN"}
+_READABLE = frozenset({"ro", "rw", "rwr", "rww", "const"})
+_WRITABLE = frozenset({"rw", "wo", "rww", "rwr"})
+
+#: Written (w) or read (r) by SDO at bring-up (:mod:`rdja_drivers.master.bringup`).
+_SDO = (("device_type", "r"), ("supported_modes", "r"), ("rated_torque", "r"), ("modes_of_operation", "w"),
+        ("max_torque", "w"), ("max_motor_speed", "w"), ("quick_stop_option", "w"), ("cycle_period", "w"))
+
+
+class EdsError(ValueError):
+    """An EDS/DCF file that cannot be read, or that does not have what the master maps or writes."""
+
+
+@dataclass(frozen=True)
+class EdsUse:
+    """How the master uses one object of a drive: ``rpdo``/``tpdo`` (mapped) or ``read``/``write`` (SDO)."""
+
+    obj: OdObject
+    use: str
+
+
+def resolve_eds(name: str, base: Path | None = None) -> Path:
+    """The EDS/DCF file ``name``: a path (relative to ``base``, the hardware file's folder) or a shipped one."""
+    p = Path(name).expanduser()
+    candidates = [p] if p.is_absolute() else [*([base / p] if base is not None else []), p]
+    for c in candidates:
+        if c.is_file():
+            return c.resolve()
+    shipped = Path(str(resources.files("rdja_drivers") / "config" / p.name))
+    if p.name == name and shipped.is_file():
+        return shipped.resolve()
+    raise EdsError(f"{name}: no such EDS/DCF file (a path, relative to the hardware file, or one shipped with "
+                   f"rdja_drivers: {GENERIC_EDS})")
+
+
+@lru_cache(maxsize=16)
+def _load(path: str, mtime_ns: int) -> Any:
+    import canopen
+
+    try:
+        return canopen.import_od(path)
+    except Exception as exc:  # canopen raises configparser, KeyError, ValueError ... on a bad file
+        raise EdsError(f"{path}: not a readable EDS/DCF file: {type(exc).__name__}: {exc}") from None
+
+
+def load_eds(path: str | Path) -> Any:
+    """The canopen ObjectDictionary of an EDS/DCF file (cached while the file is unchanged)."""
+    p = Path(path)
+    try:
+        mtime = p.stat().st_mtime_ns
+    except OSError as exc:
+        raise EdsError(f"{p}: cannot read the EDS/DCF file: {exc.strerror}") from None
+    return _load(str(p), mtime)
+
+
+def drive_uses(drive: DriveSpec) -> list[EdsUse]:
+    """Every object the master maps into a PDO of ``drive`` or reads or writes by SDO at bring-up."""
+    uses = [EdsUse(o, "rpdo") for o in (*drive.rpdo1, OBJECTS["controlword"])]
+    uses += [EdsUse(o, "tpdo") for o in (*drive.tpdo1, *drive.tpdo2)]
+    uses += [EdsUse(OBJECTS[name], "write" if how == "w" else "read") for name, how in _SDO]
+    return uses
+
+
+def _entry(od: Any, index: int, sub: int) -> Any:
+    """The canopen Variable at (index, sub), or None."""
+    try:
+        item = od[index]
+    except KeyError:
+        return None
+    if sub == 0 and not hasattr(item, "subindices"):
+        return item
+    try:
+        return item[sub]
+    except (KeyError, TypeError):
+        return None
+
+
+def check_drive(od: Any, drive: DriveSpec, source: str) -> None:
+    """EdsError unless the object dictionary ``od`` has what the master uses on ``drive`` (module docstring)."""
+    where = f"drive {drive.name} (node {drive.node_id}), {source}"
+    node_id = getattr(od, "node_id", None)
+    if node_id is not None and node_id != drive.node_id:
+        raise EdsError(f"{where}: the DCF is for node {node_id}, the hardware file says {drive.node_id}")
+    for u in drive_uses(drive):
+        o = u.obj
+        name = f"0x{o.index:04X}:{o.subindex} ({o.name})"
+        var = _entry(od, o.index, o.subindex)
+        if var is None:
+            raise EdsError(f"{where}: object {name} is not in the object dictionary")
+        want = _DATA_TYPES[(o.size, o.signed)]
+        if var.data_type != want:
+            raise EdsError(f"{where}: object {name} is {_TYPE_NAMES.get(var.data_type, hex(var.data_type))}, the "
+                           f"master uses it as {_TYPE_NAMES[want]}")
+        access = str(var.access_type).lower()
+        needs = _WRITABLE if u.use in ("rpdo", "write") else _READABLE
+        if access not in needs:
+            verb = "written" if needs is _WRITABLE else "read"
+            raise EdsError(f"{where}: object {name} has access '{access}' but is {verb} by the master "
+                           f"({'mapped into an ' + u.use.upper() if u.use in ('rpdo', 'tpdo') else 'by SDO'})")
+        if u.use in ("rpdo", "tpdo") and not var.pdo_mappable:
+            raise EdsError(f"{where}: object {name} is mapped into an {u.use.upper()} but is not PDO-mappable")
+    pdos = [0x1400, 0x1600, 0x1401, 0x1601, 0x1800, 0x1A00] + ([0x1801, 0x1A01] if drive.tpdo2 else [])
+    for index in pdos:
+        if _entry(od, index, 1) is None:
+            raise EdsError(f"{where}: PDO parameter 0x{index:04X} (sub-index 1) is not in the object dictionary")
+
+
+def check_hardware_eds(hw: HardwareSpec, error: type[Exception] = EdsError) -> None:
+    """Check every drive of ``hw`` that names an EDS/DCF file against it; ``error`` is raised on a mismatch."""
+    for drive in hw.drives:
+        if drive.eds is None:
+            continue
+        try:
+            check_drive(load_eds(drive.eds), drive, f"EDS {drive.eds}")
+        except EdsError as exc:
+            raise error(f"{hw.source}: {exc}") from exc
+
+
+@dataclass(frozen=True)
+class GenericDictionary:
+    """What the generic EDS says of the stack's objects, as the simulated drives answer to it."""
+
+    read_only: frozenset[str]                # objects of OBJECTS no SDO may write
+    rpdo_mappable: frozenset[str]            # objects of OBJECTS an RPDO may carry
+    tpdo_mappable: frozenset[str]            # objects of OBJECTS a TPDO may carry
+    constants: dict[tuple[int, int], bytes]  # every other read-only entry (identity, sub-index counts): its bytes
+
+
+def _is_communication(index: int) -> bool:
+    """The PDO parameters and the heartbeat time, which the simulated drives keep as state of their own."""
+    return 0x1400 <= index <= 0x1403 or 0x1600 <= index <= 0x1603 or 0x1800 <= index <= 0x1803 \
+        or 0x1A00 <= index <= 0x1A03 or index == 0x1017
+
+
+@lru_cache(maxsize=1)
+def generic_dictionary() -> GenericDictionary:
+    """The generic CiA 402 EDS shipped in ``config/`` (:data:`GENERIC_EDS`) as the simulated drives use it."""
+    od = load_eds(resolve_eds(GENERIC_EDS))
+    read_only: set[str] = set()
+    rpdo: set[str] = set()
+    tpdo: set[str] = set()
+    for name, o in OBJECTS.items():
+        var = _entry(od, o.index, o.subindex)
+        if var is None:
+            raise EdsError(f"{GENERIC_EDS}: object 0x{o.index:04X}:{o.subindex} ({name}) is missing")
+        access = str(var.access_type).lower()
+        if access not in _WRITABLE:
+            read_only.add(name)
+        if var.pdo_mappable:
+            (rpdo if access in _WRITABLE else tpdo).add(name)
+    known = {(o.index, o.subindex) for o in OBJECTS.values()}
+    constants: dict[tuple[int, int], bytes] = {}
+    for index in od:
+        item = od[index]
+        entries = list(item.subindices.values()) if hasattr(item, "subindices") else [item]
+        for var in entries:
+            address = (int(index), int(var.subindex))
+            if address in known or _is_communication(address[0]):
+                continue
+            size_signed = next(k for k, v in _DATA_TYPES.items() if v == var.data_type)
+            constants[address] = int(var.default or 0).to_bytes(size_signed[0], "little", signed=size_signed[1])
+    return GenericDictionary(frozenset(read_only), frozenset(rpdo), frozenset(tpdo), constants)
