@@ -18,7 +18,7 @@ Topics (relative names, mechanism from the hardware file; :mod:`rdja_msgs_py.nam
 * subscribes ``rdja/actuator_commands`` (effort tau_Ami, N m actuator side) or ``arm/actuator_commands``
   (position: motor angle set-points, rad). A command with wrong names or lengths, a missing field or a
   NaN is refused with a log line and changes nothing on the bus;
-* with ``simulate:=true``: subscribes ``<mech>/sim/external_wrench`` (WrenchStamped, QoS COMMAND_INPUT;
+* with ``simulate:=true``: subscribes ``<mech>/sim/external_wrench`` (WrenchStamped, QoS SCHEDULED_INPUT;
   RDJ-DA torque.z at the output joint in frame ``output``, arm force x, y at the end effector in frame
   ``base_link``) and publishes ``<mech>/sim/ground_truth`` (names and fields in
   :mod:`rdja_drivers.sim.plant`);
@@ -80,6 +80,7 @@ from rdja_msgs_py.hotpath import HotPath
 from rdja_msgs_py.names import CLOCK, topics_for
 from rdja_msgs_py.node_support import (
     StartupError,
+    accept_whole_numbers,
     check_node_parameters,
     init_or_reason,
     raise_hot_path_error,
@@ -98,6 +99,7 @@ class CanMotorDriver(LifecycleNode):
 
     def __init__(self) -> None:
         super().__init__(NODE_NAME)
+        accept_whole_numbers(self)
         self.p = declare_parameters(self)
         self.command_timeout = self.p.command_timeout
         try:

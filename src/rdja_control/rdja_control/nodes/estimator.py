@@ -51,7 +51,7 @@ from rdja_control.nodes.estimator_arm import ArmPart
 from rdja_control.nodes.estimator_rdja import RdjaPart
 from rdja_msgs_py.conversions import diagnostic_status
 from rdja_msgs_py.hotpath import HotPath
-from rdja_msgs_py.node_support import StartupError, descriptor, float_reason, refuse, run_node
+from rdja_msgs_py.node_support import StartupError, accept_whole_numbers, descriptor, float_reason, refuse, run_node
 from rdja_msgs_py.publishing import DiagnosticsPublisher, StepTimes
 
 __all__ = ["NODE_NAME", "SpringDeflectionEstimator", "main"]
@@ -93,6 +93,7 @@ class SpringDeflectionEstimator(Node):
 
     def __init__(self, **kwargs: Any) -> None:
         super().__init__(NODE_NAME, **kwargs)
+        accept_whole_numbers(self)
         mech = self.declare_parameter(
             "mechanism", "rdja",
             descriptor("Mechanism to estimate: 'rdja' (RDJ-DA joint) or 'arm' (1m2b two-link arm).",
