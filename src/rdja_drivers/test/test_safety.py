@@ -1,0 +1,156 @@
+"""The driver's safety logic, ROS-free: the timing watchdog, the URDF limits and the stop reactions."""
+
+from __future__ import annotations
+
+import math
+
+import pytest
+
+from rdja_description.joint_limits import read_joint_limits
+from rdja_description.params import urdf_path
+from rdja_drivers.cia402 import DriveState
+from rdja_drivers.hardware import load_hardware
+from rdja_drivers.safety.joint_limits import LimitMonitor, limits_of
+from rdja_drivers.safety.stop import stamp_reason, stop_target
+from rdja_drivers.safety.watchdog import TimingWatchdog, WatchdogConfig
+
+RDJA_HW = load_hardware("nagai2011")
+ARM_HW = load_hardware("salvucci2013")
+
+
+# ------------------------------------------------------------------------------------------ watchdog
+
+def test_late_by_one_but_steady_never_stops() -> None:
+    """Wall clock with separate processes: most commands answer the sample before the newest."""
+    w = TimingWatchdog()
+    for k in range(20_000):
+        assert w.observe(1 if k % 7 else 2) == ""       # late by one, now and then by two
+    assert w.late == 20_000 and w.missing == 0
+    assert w.warning(w.take_longest()) == ""
+
+
+def test_twenty_missing_syncs_stop_and_say_so() -> None:
+    w = TimingWatchdog()
+    for _ in range(100):
+        w.observe(1)
+    breach = ""
+    for age in range(3, 3 + 20):                        # nothing new: the command grows older every SYNC
+        breach = w.observe(age)
+        if breach:
+            break
+    assert w.consecutive == 20 and "20 consecutive SYNCs" in breach and "limit 20" in breach
+    assert w.observe(30) == ""                          # reported once
+
+
+def test_a_burst_warns_before_it_stops() -> None:
+    w = TimingWatchdog()
+    for _ in range(200):
+        w.observe(0)
+    for age in range(3, 3 + 10):                        # a 10-SYNC stall: a burst, no stop
+        assert w.observe(age) == ""
+    for _ in range(10):
+        w.observe(0)
+    assert "burst: 10 consecutive" in w.warning(w.take_longest())
+    assert w.warning(w.take_longest()) == ""            # the next period saw no burst
+
+
+def test_a_poor_fresh_share_over_the_window_stops() -> None:
+    w = TimingWatchdog(WatchdogConfig(window=100))
+    breach = ""
+    for k in range(300):                                # every other SYNC missing: never 20 in a row
+        breach = w.observe(0 if k % 5 < 2 else 5) or breach
+    assert w.consecutive < 20
+    assert "of the last 100 SYNCs had a fresh command" in breach
+
+
+def test_watchdog_thresholds_are_checked() -> None:
+    with pytest.raises(ValueError, match="warn_cycles"):
+        TimingWatchdog(WatchdogConfig(warn_cycles=30, stop_cycles=20))
+    with pytest.raises(ValueError, match="min_fresh"):
+        TimingWatchdog(WatchdogConfig(min_fresh=0.95, warn_fresh=0.9))
+
+
+# ---------------------------------------------------------------------------------------- URDF limits
+
+def test_urdf_limits_are_read() -> None:
+    lim = read_joint_limits(urdf_path("rdja_bench.urdf"))
+    assert lim["output"].upper == pytest.approx(3.1416) and lim["output"].velocity == 40.0
+    assert lim["actuator1"].effort == pytest.approx(41.52)
+    assert lim["actuator2"].upper == pytest.approx(0.33088)
+    arm = read_joint_limits(urdf_path("arm_2link.urdf"))
+    assert arm["joint2"].lower == 0.0 and arm["joint2"].upper == pytest.approx(3.1416)
+
+
+def test_position_beyond_its_urdf_limit_is_named() -> None:
+    m = LimitMonitor(limits_of(RDJA_HW), brake_time=0.0)
+    assert m.check([0.0, 0.0], [0.0, 0.0], [0.0, 0.0]) == ""
+    why = m.check([6.3, 0.0], [0.0, 0.0], [0.0, 0.0])
+    assert "actuator1 position +6.3000 rad" in why and "<= 6.2832 rad" in why and "rdja_bench.urdf" in why
+    # the output q = J q_A (eq. 3; J = (1/3, 2/3)) on its own: +-pi
+    out = LimitMonitor([limits_of(RDJA_HW)[2]], brake_time=0.0)
+    J1, J2 = out.channels[0].coeffs
+    assert pytest.approx(1 / 3) == J1 and pytest.approx(2 / 3) == J2
+    why = out.check([3.15 / J1, 0.0], [0.0, 0.0], [0.0, 0.0])
+    assert "output position +3.1500 rad" in why and "<= 3.1416 rad" in why
+
+
+def test_speed_and_effort_limits_stop() -> None:
+    m = LimitMonitor(limits_of(RDJA_HW))
+    why = m.check([0.0, 0.0], [70.0, 0.0], [0.0, 0.0])
+    assert "actuator1 velocity +70 rad/s beyond its limit 67.5 rad/s" in why
+    why = m.check([0.0, 0.0], [0.0, 0.0], [0.0, 17.0])
+    assert "actuator2 effort +17 N m beyond its limit 16.608 N m" in why
+
+
+def test_moving_towards_a_limit_stops_before_it_is_passed() -> None:
+    m = LimitMonitor(limits_of(RDJA_HW), brake_time=0.01)
+    # actuator 2 at 0.30 rad moving out at 5 rad/s: 0.35 rad within 10 ms, beyond the 0.331 rad stroke
+    why = m.check([0.0, 0.30], [0.0, 5.0], [0.0, 0.0])
+    assert "actuator2 position +0.3000 rad" in why
+    assert m.check([0.0, 0.30], [0.0, -5.0], [0.0, 0.0]) == ""
+
+
+def test_soft_limits_cut_only_torque_that_pushes_further_out() -> None:
+    m = LimitMonitor(limits_of(RDJA_HW), margin=0.05)
+    soft = m.soft[1][1]                                 # actuator 2: 5 % of the range inside the stroke
+    assert soft is not None and soft == pytest.approx(0.33088 - 0.05 * 2 * 0.33088)
+    tau = [1.0, 2.0]
+    assert m.cut_torques(tau, [0.0, soft + 1e-3], [0.0, 0.0]) and tau == [1.0, 0.0]
+    tau = [1.0, -2.0]
+    assert not m.cut_torques(tau, [0.0, soft + 1e-3], [0.0, 0.0]) and tau == [1.0, -2.0]
+    # the output at its soft limit: both actuators' outward shares are cut
+    J1 = m.channels[2].coeffs[0]
+    hi = m.soft[2][1]
+    assert hi is not None
+    q_A1 = hi / J1 + 1e-3
+    tau = [1.0, 1.0]
+    m2 = LimitMonitor([m.channels[2]], margin=0.05)
+    assert m2.cut_torques(tau, [q_A1, 0.0], [0.0, 0.0]) and tau == [0.0, 0.0]
+
+
+def test_arm_joints_from_the_urdf_and_motors_from_the_hardware_file() -> None:
+    m = LimitMonitor(limits_of(ARM_HW), brake_time=0.0)
+    names = [c.limit.name for c in m.channels]
+    assert names == ["mono", "flexor", "extensor", "joint1", "joint2"]
+    zero3 = [0.0, 0.0, 0.0]
+    assert m.check(zero3, zero3, zero3, [0.0, 1.57], [0.0, 0.0]) == ""
+    why = m.check(zero3, zero3, zero3, [0.0, -0.01], [0.0, 0.0])
+    assert "joint2 position -0.0100 rad" in why and ">= 0 rad" in why
+    why = m.check(zero3, [0.0, 25.0, 0.0], zero3, [0.0, 1.57], [0.0, 0.0])
+    assert "flexor velocity" in why
+
+
+# ------------------------------------------------------------------------------------- stop reactions
+
+def test_stop_reactions_and_stamps() -> None:
+    assert stop_target("hold") is DriveState.QUICK_STOP_ACTIVE
+    assert stop_target("limp") is DriveState.SWITCH_ON_DISABLED
+    with pytest.raises(ValueError, match="hold, limp"):
+        stop_target("brake")
+    now = 1.8e9
+    assert stamp_reason(now - 0.01, now, 1.0, 0.5, wall_clock=True) == ""
+    assert "before 2001" in stamp_reason(0.0, now, 1.0, 0.5, wall_clock=True)
+    assert "ahead" in stamp_reason(2.0**31 + 1e9, now, 1.0, 0.5, wall_clock=True)
+    assert "older" in stamp_reason(now - 5.0, now, 1.0, 0.5, wall_clock=True)
+    assert "not finite" in stamp_reason(math.nan, now, 1.0, 0.5, wall_clock=True)
+    assert stamp_reason(0.004, 0.005, 1.0, 0.5, wall_clock=False) == ""     # lockstep time starts at 0
