@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import math
 
+import numpy as np
 import pytest
 
 from rdja_description.joint_limits import read_joint_limits
@@ -154,3 +155,30 @@ def test_stop_reactions_and_stamps() -> None:
     assert "older" in stamp_reason(now - 5.0, now, 1.0, 0.5, wall_clock=True)
     assert "not finite" in stamp_reason(math.nan, now, 1.0, 0.5, wall_clock=True)
     assert stamp_reason(0.004, 0.005, 1.0, 0.5, wall_clock=False) == ""     # lockstep time starts at 0
+
+
+def test_a_torque_mode_drive_in_quick_stop_holds_a_loaded_joint() -> None:
+    """Category 2 needs no host: the simulated drives' quick-stop hold keeps the RDJ-DA output where it
+    was under 5 N m at the output (at zero torque it would run away: 71 rad in 3 s at 1 N m)."""
+    from rdja_drivers.sim.drive import SimDrive
+    from rdja_drivers.sim.plant import RdjaPlant, make_plant
+    from rdja_drivers.sim.simulated_hardware import rdja_hold_gains
+
+    plant = make_plant(RDJA_HW)
+    assert isinstance(plant, RdjaPlant)
+    holds = rdja_hold_gains(plant)
+    drives = [SimDrive(d, 1e-3, hold=g) for d, g in zip(RDJA_HW.drives, holds, strict=True)]
+    for d in drives:
+        d.mode = 10
+        d.state = DriveState.QUICK_STOP_ACTIVE
+        d.theta = 0.0
+    plant.set_external(np.zeros(3), np.array([0.0, 0.0, 5.0]))
+    h = 1e-4
+    peak = 0.0
+    for _ in range(20_000):                             # 2 s
+        theta, omega = plant.shaft_state()
+        plant.step(h, [d.motor_torque(theta[i], omega[i], h) for i, d in enumerate(drives)])
+        peak = max(peak, abs(float(plant.ground_truth()[0][2])))
+    print(f"output held within {1e3 * peak:.2f} mrad under 5 N m")
+    assert peak < 0.02
+    assert abs(float(plant.ground_truth()[0][2])) < 0.002      # the integrator takes the offset out

@@ -19,8 +19,11 @@ It implements what the master uses and refuses the rest the way a drive does (SD
 * RPDO deadline monitoring (0x14xx sub 5, ms): when RPDOs stop arriving the drive faults and removes
   torque by itself; a dead master does not leave a motor driving.
 
-A drive in quick stop active holds zero torque (CST) or the position where the quick stop began (CSP);
-fault reaction removes torque at once and ends in Fault, cleared by a fault reset.
+A drive in quick stop active holds the position where the quick stop began with its own position loop
+(quick stop option 5-8, stay in quick stop active; in CST too: the hold gains ``hold``), or removes torque
+when it has no gains; fault reaction removes torque at once and ends in Fault, cleared by a fault reset.
+Software position limits (0x607D sub 1, 2, counts; equal: none): no torque drives the motor further
+beyond one (CST), and position set-points are clamped inside them (CSP).
 
 The drive works at its motor shaft: angles in rad, torques in N m, times in s on the simulation's clock.
 Frames come in through :meth:`SimDrive.receive` and go out as (COB-ID, data) pairs.
@@ -33,6 +36,7 @@ import struct
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from enum import Enum
+from typing import Protocol
 
 from rdja_drivers.cia402 import DriveState, device_transition, statusword_of
 from rdja_drivers.hardware import MODES, ArmSimSpec, DriveSpec, JointEncoderSpec
@@ -64,7 +68,7 @@ from rdja_drivers.pdo import (
     wrap_int32,
 )
 
-__all__ = ["DEVICE_TYPE", "NmtState", "SimDrive"]
+__all__ = ["DEVICE_TYPE", "Gains", "HoldGains", "NmtState", "SimDrive"]
 
 Frame = tuple[int, bytes]
 
@@ -85,6 +89,26 @@ _TPDO_MAPPABLE = {"statusword", "position_actual", "velocity_actual", "torque_ac
 _ERR_REG_GENERIC = 0x01
 _ERR_REG_CURRENT = 0x02
 _ERR_REG_COMMUNICATION = 0x10
+
+
+class Gains(Protocol):
+    """Gains of a drive's position loop at the motor shaft: N m/rad, N m/(rad s), N m s/rad."""
+
+    @property
+    def kp(self) -> float: ...
+    @property
+    def ki(self) -> float: ...
+    @property
+    def kd(self) -> float: ...
+
+
+@dataclass(frozen=True)
+class HoldGains:
+    """A position loop's gains (the quick-stop hold of a torque-mode drive)."""
+
+    kp: float
+    ki: float
+    kd: float
 
 
 class NmtState(Enum):
@@ -123,11 +147,12 @@ class SimDrive:
     """One emulated CiA 402 drive (motor shaft side) on node ``spec.node_id``."""
 
     def __init__(self, spec: DriveSpec, sync_period: float, encoder: JointEncoderSpec | None = None,
-                 servo: ArmSimSpec | None = None) -> None:
+                 servo: ArmSimSpec | None = None, hold: Gains | None = None) -> None:
         self.spec = spec
         self.id = spec.node_id
         self.encoder = encoder
-        self.servo = servo
+        self.servo: Gains | None = servo
+        self.hold_gains: Gains | None = hold if hold is not None else servo
         self.sync_period = sync_period
         self._sdo_rx = sdo_rx_cob_id(self.id)
         self._sw_state: DriveState | None = None
@@ -159,6 +184,8 @@ class SimDrive:
         self.error_register = 0
         self.max_torque = self.spec.max_torque_permille
         self.max_motor_speed = self.spec.max_motor_speed_rpm
+        self.position_limit_min = 0     # 0x607D, counts (min = max: no limits)
+        self.position_limit_max = 0
         self.target_torque = 0          # latched on SYNC, thousandths of rated torque
         self.target_position = 0        # latched on SYNC, counts
         self._pending: dict[str, int] = {}
@@ -377,6 +404,8 @@ class SimDrive:
             "torque_actual": lambda: self._permille(self.torque),
             "target_position": lambda: self.target_position,
             "max_motor_speed": lambda: self.max_motor_speed,
+            "position_limit_min": lambda: self.position_limit_min,
+            "position_limit_max": lambda: self.position_limit_max,
             "additional_position": self._joint_counts,
             "supported_modes": lambda: _SUPPORTED_MODES,
         }
@@ -420,6 +449,10 @@ class SimDrive:
             if value > self.spec.max_motor_speed_rpm:
                 raise _SdoAbortError(SDO_ABORT["range"])
             self.max_motor_speed = value
+        elif obj.name == "position_limit_min":
+            self.position_limit_min = value
+        elif obj.name == "position_limit_max":
+            self.position_limit_max = value
         elif obj.name in ("target_torque", "target_position"):
             self._apply_target(obj.name, value)
         return []
@@ -502,7 +535,7 @@ class SimDrive:
             self._apply_target(name, value)
         self._pending.clear()
         if self.mode == _CSP:
-            ref = (self.target_position - self.spec.zero_offset) * _TWO_PI / self.spec.counts_per_rev
+            ref = (self._clamped(self.target_position) - self.spec.zero_offset) * _TWO_PI / self.spec.counts_per_rev
             period = self.cycle_period_us * 1e-6
             self._ref_velocity = 0.0 if self._ref_prev is None else (ref - self._ref_prev) / period
             self._ref_prev = ref
@@ -612,10 +645,14 @@ class SimDrive:
                 tau = self._servo(self._ref, self._ref_velocity, theta, omega, h)
             else:
                 tau = 0.0
-        elif state is DriveState.QUICK_STOP_ACTIVE and self.mode == _CSP:
-            tau = self._servo(self._hold, 0.0, theta, omega, h)
+        elif state is DriveState.QUICK_STOP_ACTIVE and 5 <= self.quick_stop_option <= 8:
+            tau = self._servo(self._hold, 0.0, theta, omega, h, self.hold_gains)
         else:
             tau = 0.0
+        if self.position_limit_min != self.position_limit_max and state is DriveState.OPERATION_ENABLED:
+            counts = self._counts(theta)
+            if (counts >= self.position_limit_max and tau > 0.0) or (counts <= self.position_limit_min and tau < 0.0):
+                tau = 0.0                        # software position limit: nothing drives it further out
         cap = self.max_torque * 1e-3 * s.rated_torque
         if omega != 0.0:
             cap = min(cap, s.power_max / abs(omega))
@@ -626,8 +663,14 @@ class SimDrive:
         self.torque = tau
         return tau
 
-    def _servo(self, ref: float, ref_velocity: float, theta: float, omega: float, h: float) -> float:
-        g = self.servo
+    def _clamped(self, target: int) -> int:
+        """A target position inside the software position limits (0x607D), counts."""
+        lo, hi = self.position_limit_min, self.position_limit_max
+        return target if lo == hi else min(max(target, lo), hi)
+
+    def _servo(self, ref: float, ref_velocity: float, theta: float, omega: float, h: float,
+               gains: Gains | None = None) -> float:
+        g = gains if gains is not None else self.servo
         if g is None:
             return 0.0
         e = ref - theta
