@@ -104,6 +104,9 @@ from rdja_drivers.pdo import (
     tpdo_cob_id,
     wrap_int32,
 )
+from rdja_drivers.safety.joint_limits import LimitMonitor, limits_of
+from rdja_drivers.safety.stop import stop_target
+from rdja_drivers.safety.supervisor import SafetyConfig, SafetySnapshot, Supervisor
 
 __all__ = ["BusConfig", "Cia402Master", "DriveStatus", "MasterError", "MasterStatus", "Sample"]
 
@@ -192,6 +195,7 @@ class MasterStatus:
     command_timeouts: int
     command_state: str            # none, fresh, stale
     limited: int
+    safety: SafetySnapshot
     fault: str                    # empty: no fault stop latched
     halted: bool
     enabled: bool
@@ -358,7 +362,7 @@ class Cia402Master:
     def __init__(self, hw: HardwareSpec, bus: BusConfig, sync_period: float = 0.001, *,
                  command_timeout: float = 0.1, lockstep: bool = False, lockstep_wait: float = 0.1,
                  on_sample: Callable[[Sample], None] | None = None,
-                 on_event: Callable[[str, str], None] | None = None) -> None:
+                 on_event: Callable[[str, str], None] | None = None, safety: SafetyConfig | None = None) -> None:
         if not (math.isfinite(sync_period) and 0.0 < sync_period <= 0.1):
             raise ValueError(f"sync_period must be in (0, 0.1] s, got {sync_period}")
         self.hw = hw
@@ -369,6 +373,12 @@ class Cia402Master:
         self.lockstep_wait = lockstep_wait
         self.on_sample = on_sample
         self.on_event = on_event
+        self.safety = safety or SafetyConfig()
+        channels = limits_of(hw)
+        self.supervisor = Supervisor(self.safety, LimitMonitor(channels, self.safety.soft_limit_margin,
+                                                               self.safety.brake_time))
+        self._position_limits = {ch.limit.name: ch.limit for ch in channels if ch.actuator >= 0}
+        self._enabled_once = False
         self.n = len(hw.drives)
         self._lost_cycles = max(self.DRIVE_LOST_CYCLES, math.ceil(hw.rpdo_timeout / sync_period))
         self.csp = hw.mode == "csp"
@@ -625,6 +635,11 @@ class Cia402Master:
             self._write_obj(d, "max_torque", s.max_torque_permille)
             self._write_obj(d, "max_motor_speed", s.max_motor_speed_rpm)
             self._write_obj(d, "quick_stop_option", 6)
+            lim = self._position_limits.get(s.name)
+            if lim is not None and lim.lower is not None and lim.upper is not None:
+                ends = sorted((s.to_counts(lim.lower), s.to_counts(lim.upper)))   # (direction -1 swaps them)
+                self._write_obj(d, "position_limit_min", ends[0])
+                self._write_obj(d, "position_limit_max", ends[1])
             self._write_obj(d, "cycle_period", round(self.sync_period * 1e6))
             d.target = DriveState.SWITCH_ON_DISABLED
             d.last_cw = None
@@ -641,6 +656,8 @@ class Cia402Master:
         """Bring every drive to operation enabled (faults reset); MasterError if one does not get there."""
         with self._lock:
             self._require_cycle()
+            hold = self._enabled_once        # enabled again (after a stop, a lost bus): hold until a fresh command
+            self.supervisor.holding = False
             self.fault = ""
             self.halted = False
             self._command = None            # nothing from before: a controller's next command is the first
@@ -655,6 +672,13 @@ class Cia402Master:
                 for d in self._drives:
                     d.target = DriveState.READY_TO_SWITCH_ON
                 raise
+            self._enabled_once = True
+            self.supervisor.restart(hold, self.now)
+            if hold:
+                for d in self._drives:
+                    d.target = DriveState.QUICK_STOP_ACTIVE
+                self._wait_states(lambda d: d.state is DriveState.QUICK_STOP_ACTIVE or not self.supervisor.holding,
+                                  timeout, "quick stop active (holding until a fresh command)")
 
     def disable(self, timeout: float = 1.0) -> None:
         """Power the drives off: shutdown (0x06) to ready to switch on; commands are no longer applied."""
@@ -843,14 +867,27 @@ class Cia402Master:
         fresh = cmd is not None and now - cmd[1] <= self.command_timeout
         allowed = self._commands_allowed()
         state = "none" if cmd is None else ("fresh" if fresh else "stale")
+        sup = self.supervisor
         if state == "stale" and self._fresh_state == "fresh":
             self.command_timeouts += 1
-            self._emit("warn", f"no command for {self.command_timeout:g} s: "
-                       + ("holding position" if self.csp else "zero torque"))
-        elif state == "fresh" and self._fresh_state == "stale":
-            self._emit("info", "commands resumed")
+            self._emit("warn", f"no command for {self.command_timeout:g} s")
+            if allowed:
+                self._fault_stop(f"controller lost: no command for {self.command_timeout:g} s",
+                                 reaction=self.safety.stop_reaction)
+                allowed = False
         self._fresh_state = state
+        if (fresh and cmd is not None and sup.holding and self._want_enabled and not self.fault
+                and not self.halted and sup.releases_hold(cmd[2], cmd[1])):
+            for d in drives:                  # the hold ends with this command: enable operation, apply it
+                d.target = DriveState.OPERATION_ENABLED
+            allowed = all(d.state in (DriveState.OPERATION_ENABLED, DriveState.QUICK_STOP_ACTIVE) for d in drives)
+            self._emit("info", "fresh command after the recovery: drives follow commands again")
         apply = allowed and fresh
+        if apply and cmd is not None:
+            breach = sup.on_command(cmd[2])
+            if breach:
+                self._fault_stop(breach, reaction=self.safety.stop_reaction)
+                apply = False
         # 1. controlwords that change (event-driven RPDO2)
         for d in drives:
             if (d.state is DriveState.OPERATION_ENABLED and d.target is DriveState.OPERATION_ENABLED
@@ -873,6 +910,11 @@ class Cia402Master:
                 d.cw_age += 1
         # 2. set-points (RPDO1)
         values = cmd[0] if (apply and cmd is not None) else None
+        if values is not None and not self.csp:
+            cut = values.tolist()
+            if sup.cut_torques(cut, [d.position for d in drives], [d.velocity for d in drives]):
+                values = np.array(cut)
+                self.limited += 1
         if values is not None and cmd is not None and cmd[2] is not None:
             if cmd[2] == self._published_ns:
                 self.commands_on_time += 1
@@ -1012,6 +1054,11 @@ class Cia402Master:
             if len(before) > self.PUBLISHED_MEMORY:
                 seen.discard(before.popleft())
         self._published_ns = round(sample.stamp * 1e9)     # as the states' header.stamp carries it
+        why = self.supervisor.on_sample(
+            self._published_ns, sample.position.tolist(), sample.velocity.tolist(), sample.effort.tolist(),
+            sample.joint_position.tolist(), sample.joint_velocity.tolist())
+        if why and self._want_enabled and not self.fault:
+            self._fault_stop(why, reaction=self.safety.stop_reaction)
         try:
             cb(sample)
         except Exception as exc:
@@ -1026,19 +1073,22 @@ class Cia402Master:
             why = f": {d.emcy}" if d.emcy is not None else ""
             self._fault_stop(f"drive {d.spec.name} (node {d.spec.node_id}) faulted{why}", source=d)
 
-    def _fault_stop(self, why: str, source: _Drive | None = None) -> None:
-        """Latch a fault stop: quick stop for the other drives, the faulted one powered off (never reset here);
-        commands are ignored until recover."""
+    def _fault_stop(self, why: str, source: _Drive | None = None, reaction: str | None = None) -> None:
+        """Latch a fault stop: the other drives to the stop ``reaction`` (default: the fault reaction; hold =
+        quick stop, limp = disable voltage), the faulted one powered off (never reset here); commands are
+        ignored until recover."""
         first = not self.fault
         if first:
             self.fault = why
+        target = stop_target(reaction or self.safety.fault_reaction)
+        self.supervisor.holding = False
         for d in self._drives:
-            if d.target is not DriveState.OPERATION_ENABLED:
+            if d.target not in (DriveState.OPERATION_ENABLED, DriveState.QUICK_STOP_ACTIVE):
                 continue
             if d is source or d.state is DriveState.FAULT:
                 d.target = DriveState.READY_TO_SWITCH_ON     # power off; only recover resets the fault
-            else:
-                d.target = DriveState.QUICK_STOP_ACTIVE
+            elif not (d.target is DriveState.QUICK_STOP_ACTIVE and target is DriveState.QUICK_STOP_ACTIVE):
+                d.target = target
         if first:
             self._emit("error", f"fault stop: {why}")
 
@@ -1252,6 +1302,7 @@ class Cia402Master:
             reinitialisations=self.reinitialisations, malformed_frames=self.malformed, commands=self.commands,
             commands_on_time=self.commands_on_time, commands_late=self.commands_late,
             command_timeouts=self.command_timeouts, command_state=self._fresh_state, limited=self.limited,
+            safety=self.supervisor.snapshot(),
             fault=self.fault, halted=self.halted, enabled=self._want_enabled, drives=drives,
             last_error=self.last_error)
 
