@@ -111,7 +111,8 @@ def test_drive_fault_stops_the_others_and_recover_brings_them_back(graph: Graph,
                    and status(diag, "safety").level == DiagnosticStatus.ERROR, 10.0,
                    "the fault stop in /diagnostics", graph)
     assert "0x2310" in status(diag, "safety").message
-    probe.wait_for(lambda: status(diag, "drive actuator1").message == "quick stop active"
+    # fault_reaction limp (category 0): the other drive is powered off too
+    probe.wait_for(lambda: status(diag, "drive actuator1").message == "switch on disabled"
                    and status(diag, "drive actuator2").message == "fault", 10.0, "the others stopped", graph)
     assert "0x2310" in value(status(diag, "drive actuator2"), "last_emcy")
     # Commands are ignored while the fault stop holds.
@@ -120,10 +121,17 @@ def test_drive_fault_stops_the_others_and_recover_brings_them_back(graph: Graph,
     t_recover = time.time()
     r = call(probe, "recover")
     assert r.success, r.message
+    assert "holding position until a fresh command" in r.message, r.message
+    # Enabled again, holding position until a fresh command; the next command releases the hold.
+    probe.wait_for(lambda: "holding" in status(diag, "safety").message
+                   and all(status(diag, f"drive {a}").message == "quick stop active" for a in RDJA_ACTUATORS),
+                   10.0, "both drives holding after the recovery", graph)
+    t_release = time.time()
+    pub.publish(joint_state(probe.now(), RDJA_ACTUATORS, effort=(0.1, 0.0)))
     probe.wait_for(lambda: status(diag, "safety").level == DiagnosticStatus.OK
                    and status(diag, "drive actuator1").message == "operation enabled"
                    and status(diag, "drive actuator2").message == "operation enabled", 10.0,
-                   "both drives enabled again", graph)
+                   "both drives following commands again", graph)
     # Halt quick-stops every drive until the next recover.
     assert call(probe, "halt").success
     probe.wait_for(lambda: all(status(diag, f"drive {a}").message == "quick stop active" for a in RDJA_ACTUATORS),
@@ -136,16 +144,22 @@ def test_drive_fault_stops_the_others_and_recover_brings_them_back(graph: Graph,
     t_emcy = emcy[0].t
     cw1 = [(t, struct.unpack("<H", f)[0]) for t, f in ((f.t, f.data) for f in frames if f.can_id == 0x301)]
     cw2 = [(t, struct.unpack("<H", f)[0]) for t, f in ((f.t, f.data) for f in frames if f.can_id == 0x302)]
-    # actuator1 got a quick stop (0x02) after the EMCY, then enable operation (0x0F) on recover.
+    # actuator1 got disable voltage (0x00) after the EMCY; on recover 0x06, 0x07, 0x0F, then the hold (0x02)
+    # until the fresh command (0x0F).
     after1 = [cw for t, cw in cw1 if t > t_emcy]
-    assert after1[:2] == [0x02, 0x0F], after1
-    t_stop = next(t for t, cw in cw1 if t > t_emcy and cw == 0x02)
-    print(f"quick stop of actuator1 {1e3 * (t_stop - t_emcy):.1f} ms after the EMCY of actuator2")
-    # actuator2: powered off at most (never reset before recover), then fault reset 0x80, 0x06, 0x07, 0x0F.
+    print("actuator1 controlwords after the EMCY (ms, cw):", [(round(1e3 * (t - t_emcy)), cw) for t, cw in cw1
+                                                             if t > t_emcy][:12], f"recover at {t_recover - t_emcy:.3f}")
+    assert after1[:6] == [0x00, 0x06, 0x07, 0x0F, 0x02, 0x0F], after1
+    t_stop = next(t for t, cw in cw1 if t > t_emcy and cw == 0x00)
+    t_hold_end = [t for t, cw in cw1 if t > t_recover and cw == 0x0F][1]
+    assert t_hold_end > t_release - 0.05
+    print(f"actuator1 powered off {1e3 * (t_stop - t_emcy):.1f} ms after the EMCY of actuator2")
+    # actuator2: powered off at most (never reset before recover), then fault reset 0x80, 0x06, 0x07, 0x0F,
+    # the hold 0x02, and 0x0F.
     after2 = [cw for t, cw in cw2 if t > t_emcy]
     k = after2.index(0x80)
     assert set(after2[:k]) <= {0x06} and all(t > t_recover for t, cw in cw2 if cw == 0x80), after2
-    assert after2[k:k + 4] == [0x80, 0x06, 0x07, 0x0F], after2
+    assert after2[k:k + 6] == [0x80, 0x06, 0x07, 0x0F, 0x02, 0x0F], after2
     # While stopped, zero torque was sent to both (the 0.3 N m command changed nothing).
     stopped = [v for t, v in target_torques(frames, 1) if t_stop + 0.0015 < t < t_recover]
     assert stopped and set(stopped) == {0}
@@ -153,7 +167,9 @@ def test_drive_fault_stops_the_others_and_recover_brings_them_back(graph: Graph,
 
 def test_dead_master_lets_the_drives_stop_by_themselves(graph: Graph, probe: Probe, tmp_path: Path) -> None:
     log = tmp_path / "bus.log"
-    diag = start(graph, probe, log, command_timeout=10.0)
+    # The open-loop torque below runs the joint past its URDF limits within a second: the limits (their
+    # own tests) would stop it; here the drives' own deadline monitoring is under test.
+    diag = start(graph, probe, log, command_timeout=10.0, enforce_limits=False)
     truth = probe.subscribe(JointState, RDJA.sim_ground_truth)
     pub = probe.publisher(JointState, RDJA.actuator_commands)
     tau = (0.2, 0.1)

@@ -70,6 +70,8 @@ from std_srvs.srv import Trigger
 from rdja_description.params import ParameterError
 from rdja_drivers.hardware import HardwareSpec, load_hardware
 from rdja_drivers.master import BusConfig, Cia402Master, MasterError, MasterStatus, Sample
+from rdja_drivers.safety.stop import stamp_reason
+from rdja_drivers.safety_node import declare_safety, safety_status
 from rdja_drivers.sim.plant import ground_truth_names
 from rdja_drivers.sim.simulated_hardware import SimulatedHardware
 from rdja_msgs_py import qos
@@ -88,6 +90,12 @@ from rdja_msgs_py.publishing import JointStateOut
 __all__ = ["NODE_NAME", "CanMotorDriver", "main"]
 
 NODE_NAME = "can_motor_driver"
+#: command_timeout is at least this many SYNC periods (a shorter one stops on ordinary jitter).
+MIN_TIMEOUT_SYNCS = 10
+#: Commands stamped more than this before the driver's clock (or command_timeout, if longer), or this far
+#: ahead of it, are refused, s.
+STAMP_MAX_AGE = 1.0
+STAMP_MAX_AHEAD = 0.5
 LOG_SUFFIXES = (".asc", ".blf", ".csv", ".db", ".log", ".mf4", ".trc", ".txt")
 
 Vec = npt.NDArray[np.float64]
@@ -115,8 +123,8 @@ class CanMotorDriver(LifecycleNode):
         self.sync_period = float(d("sync_period", 0.001, descriptor(
             "SYNC period, s.", low=0.0005, high=0.1, read_only=True)).value)
         self.command_timeout = float(d("command_timeout", 0.1, descriptor(
-            "Seconds without a fresh command before the drives get zero torque (CST) or hold position (CSP).",
-            low=0.002, high=10.0)).value)
+            "Seconds without a fresh command before the drives are stopped (stop_reaction: hold position, or "
+            f"limp); at least {MIN_TIMEOUT_SYNCS} SYNC periods.", low=0.01, high=10.0)).value)
         self.can_log = str(d("can_log", "", descriptor(
             "File to log every CAN frame to (python-can Logger, format by extension: .asc, .blf, .log, ...); "
             "empty: none.", read_only=True)).value)
@@ -131,6 +139,7 @@ class CanMotorDriver(LifecycleNode):
             read_only=True)).value)
         self.diagnostic_period = float(d("diagnostic_period", 0.5, descriptor(
             "Seconds between /diagnostics messages.", low=0.05, high=60.0, read_only=True)).value)
+        self.safety = declare_safety(self)
         self._check_startup()
         try:
             self.hw: HardwareSpec = load_hardware(self.hardware_name)
@@ -210,12 +219,13 @@ class CanMotorDriver(LifecycleNode):
             raise StartupError(why)
 
     def _timeout_reason(self, value: Any) -> str | None:
-        why = float_reason("command_timeout", value, low=0.002, high=10.0, unit="s")
+        why = float_reason("command_timeout", value, low=0.01, high=10.0, unit="s")
         if why:
             return why
-        if float(value) < 2.0 * self.sync_period:
-            return (f"command_timeout = {float(value):g} s must be at least two SYNC periods "
-                    f"({2.0 * self.sync_period:g} s)")
+        low = MIN_TIMEOUT_SYNCS * self.sync_period
+        if float(value) < low:
+            return (f"command_timeout = {float(value):g} s must be at least {MIN_TIMEOUT_SYNCS} SYNC periods "
+                    f"({low:g} s)")
         return None
 
     def _check_parameters(self, params: Sequence[Parameter]) -> SetParametersResult:
@@ -245,7 +255,7 @@ class CanMotorDriver(LifecycleNode):
             self._master = Cia402Master(
                 self.hw, BusConfig(self.interface, self.channel, self.bitrate, self.can_log), self.sync_period,
                 command_timeout=self.command_timeout, lockstep=self.lockstep, lockstep_wait=self.lockstep_wait,
-                on_sample=self._on_sample, on_event=self._on_event)
+                on_sample=self._on_sample, on_event=self._on_event, safety=self.safety)
             self._master.configure()
         except (MasterError, ValueError, OSError) as exc:
             self.get_logger().error(f"configure failed: {exc}")
@@ -346,6 +356,12 @@ class CanMotorDriver(LifecycleNode):
             return
         if master is None or not self._active:
             return
+        if arrays.stamp_ns is not None:
+            why = stamp_reason(arrays.stamp_ns * 1e-9, master.now, max(STAMP_MAX_AGE, self.command_timeout),
+                               STAMP_MAX_AHEAD, wall_clock=not self.lockstep)
+            if why:
+                self._refuse(f"command on {self.topics.actuator_commands}", why)
+                return
         try:
             master.set_command(values, arrays.stamp_ns)
         except ValueError as exc:
@@ -413,13 +429,9 @@ class CanMotorDriver(LifecycleNode):
                 response.message = ("drives in operation enabled" if response.success
                                     else "bring-up failed: see the log and /diagnostics")
             elif self._lifecycle == "active" and master is not None:
-                if master.bus_state == "up" and master.cycle_running:
-                    response.success = True
-                    response.message = "already running"
-                else:
-                    master.reinitialise()
-                    response.success = True
-                    response.message = "bus re-initialised, drives in operation enabled"
+                done = self._bring_back(master, init=True)
+                response.success, states = self._chain_state(master)
+                response.message = f"{done or 'already running'}: {states}"
             else:
                 response.success = False
                 response.message = f"the node is {self._lifecycle}"
@@ -452,18 +464,57 @@ class CanMotorDriver(LifecycleNode):
             response.message = f"the node is {self._lifecycle}: use ~/init"
             return response
         try:
-            if master.bus_state != "up" or not master.cycle_running:
-                master.reinitialise()
-            else:
-                master.recover()
-            response.success = True
-            response.message = "drives in operation enabled"
-            self.get_logger().info("recovered: drives in operation enabled")
+            done = self._bring_back(master, init=False)
+            response.success, states = self._chain_state(master)
+            response.message = f"{done}: {states}"
+            log = self.get_logger()
+            (log.info if response.success else log.error)(f"recover: {response.message}")
         except MasterError as exc:
             response.success = False
             response.message = str(exc)
         self._diag_wake.set()
         return response
+
+    def _bring_back(self, master: Cia402Master, init: bool) -> str:
+        """~/init, ~/recover: restart a stopped simulation, re-initialise a lost bus, or reset faults and
+        re-enable; what was done ("" when ~/init found everything running)."""
+        sim = self._sim
+        if sim is not None and (sim.error or not sim.running):
+            why = sim.error or "not running"
+            sim.stop()
+            self._sim = SimulatedHardware(self.hw, self.channel, self.sync_period, lockstep=self.lockstep,
+                                          on_ground_truth=self._on_truth, on_error=self._on_sim_error)
+            self._sim.start()
+            master.reinitialise()
+            return f"simulation restarted ({why}), bus re-initialised"
+        if master.bus_state != "up" or not master.cycle_running:
+            master.reinitialise()
+            return "bus re-initialised"
+        st = master.status()
+        running = all(d.state in ("operation enabled", "quick stop active") for d in st.drives)
+        if init and not st.fault and not st.halted and running:
+            return ""
+        master.recover()
+        return "faults reset, drives re-enabled"
+
+    def _chain_state(self, master: Cia402Master) -> tuple[bool, str]:
+        """Whether the simulation, the bus and every drive are running, and the drives' states."""
+        st = master.status()
+        holding = st.safety.holding
+        # (quick stop active without a halt or a fault: holding, or leaving the hold for a fresh command)
+        ok = (st.bus_state == "up" and st.cycle_running and not st.fault and not st.halted
+              and all(d.state in ("operation enabled", "quick stop active") for d in st.drives))
+        parts = [f"{d.name} {d.state}" + (f" ({d.emcy})" if d.emcy and d.state == "fault" else "") for d in st.drives]
+        text = ", ".join(parts)
+        if holding and ok:
+            text += "; holding position until a fresh command"
+        if st.fault:
+            text += f"; fault stop: {st.fault}"
+        sim = self._sim
+        if sim is not None and (sim.error or not sim.running):
+            ok = False
+            text += f"; simulation: {sim.error or 'not running'}"
+        return ok, text
 
     def _fault_service(self, drive: str) -> Any:
         def serve(request: Trigger.Request, response: Trigger.Response) -> Trigger.Response:
@@ -584,7 +635,7 @@ class CanMotorDriver(LifecycleNode):
     ON_TIME_WARN = 0.9
 
     def _command_status(self, st: MasterStatus, hw_id: str) -> DiagnosticStatus:
-        stop = "holding position" if self.csp else "zero torque"
+        stop = {"hold": "drives holding position", "limp": "drives powered off"}[self.safety.stop_reaction]
         on0, late0 = self._on_time_seen
         on, late = st.commands_on_time - on0, st.commands_late - late0
         if on < 0 or late < 0:              # a new master (configured again) counts from zero
@@ -611,15 +662,8 @@ class CanMotorDriver(LifecycleNode):
             "command_timeout": self.command_timeout, "limited": st.limited})
 
     def _safety_status(self, st: MasterStatus, hw_id: str) -> DiagnosticStatus:
-        if st.fault:
-            level, msg = "error", f"fault stop: {st.fault}"
-        elif st.halted:
-            level, msg = "warn", "halted (quick stop)"
-        else:
-            level, msg = "ok", "no fault"
-        return diagnostic_status(f"{NODE_NAME}: safety", hw_id, level, msg,
-                                 {"fault": st.fault or "none", "halted": st.halted, "enabled": st.enabled,
-                                  "lifecycle": self._lifecycle})
+        return safety_status(f"{NODE_NAME}: safety", hw_id, st.fault, st.halted, st.enabled, self._lifecycle,
+                             st.safety, self.safety)
 
 
 def main(args: list[str] | None = None) -> int:

@@ -182,3 +182,14 @@ def test_a_torque_mode_drive_in_quick_stop_holds_a_loaded_joint() -> None:
     print(f"output held within {1e3 * peak:.2f} mrad under 5 N m")
     assert peak < 0.02
     assert abs(float(plant.ground_truth()[0][2])) < 0.002      # the integrator takes the offset out
+
+
+def test_a_joint_found_beyond_a_limit_after_recovery_may_come_back() -> None:
+    m = LimitMonitor(limits_of(RDJA_HW), brake_time=0.0)
+    assert "actuator1 position" in m.check([7.0, 0.0], [0.0, 0.0], [0.0, 0.0])
+    m.rearm()
+    assert m.check([7.0, 0.0], [0.0, 0.0], [0.0, 0.0]) == ""        # excused: it was out when re-armed
+    tau = [1.0, 0.0]
+    assert m.cut_torques(tau, [7.0, 0.0], [0.0, 0.0]) and tau == [0.0, 0.0]   # but not pushed further
+    assert m.check([6.0, 0.0], [0.0, 0.0], [0.0, 0.0]) == ""        # back inside ...
+    assert "actuator1 position" in m.check([6.5, 0.0], [0.0, 0.0], [0.0, 0.0])   # ... and out again: stop

@@ -99,6 +99,14 @@ class LimitMonitor:
                 lo, hi = lo + span, hi - span
             self.soft.append((lo, hi, None if vel is None else (1.0 - margin) * vel))
         self.cuts = 0
+        self._excused: set[int] = set()      # channels found beyond a hard limit when re-armed
+        self._rearm = False
+
+    def rearm(self) -> None:
+        """After a recovery: a quantity still beyond its hard limit at the next sample is excused (the soft
+        limits keep torque from pushing it further out) until it is back inside, so the joint can be
+        brought back; one that crosses a limit afresh stops again."""
+        self._rearm = True
 
     def _values(self, ch: Channel, position: Sequence[float], velocity: Sequence[float],
                 joint_position: Sequence[float], joint_velocity: Sequence[float]) -> tuple[float, float]:
@@ -109,21 +117,35 @@ class LimitMonitor:
     def check(self, position: Sequence[float], velocity: Sequence[float], effort: Sequence[float],
               joint_position: Sequence[float] = (), joint_velocity: Sequence[float] = ()) -> str:
         """The first hard-limit violation of one sample, as a sentence with the figures; "" when none."""
-        for ch in self.channels:
-            lim = ch.limit
-            q, v = self._values(ch, position, velocity, joint_position, joint_velocity)
-            ahead = q + v * self.brake_time
-            if lim.upper is not None and (q > lim.upper or ahead > lim.upper):
-                return self._say(lim, "position", q, f"<= {lim.upper:g} rad", v)
-            if lim.lower is not None and (q < lim.lower or ahead < lim.lower):
-                return self._say(lim, "position", q, f">= {lim.lower:g} rad", v)
-            if lim.velocity is not None and abs(v) > lim.velocity:
-                return f"limit: {lim.name} velocity {v:+.4g} rad/s beyond its limit {lim.velocity:g} rad/s" \
-                       f" ({_src(lim)})"
-            if lim.effort is not None and ch.actuator >= 0:
-                tau = float(effort[ch.actuator])
-                if abs(tau) > lim.effort * (1.0 + EFFORT_TOLERANCE):
-                    return f"limit: {lim.name} effort {tau:+.4g} N m beyond its limit {lim.effort:g} N m ({_src(lim)})"
+        rearm, self._rearm = self._rearm, False
+        if rearm:
+            self._excused.clear()
+        for k, ch in enumerate(self.channels):
+            why = self._check(ch, position, velocity, effort, joint_position, joint_velocity)
+            if not why:
+                self._excused.discard(k)
+            elif rearm:
+                self._excused.add(k)
+            elif k not in self._excused:
+                return why
+        return ""
+
+    def _check(self, ch: Channel, position: Sequence[float], velocity: Sequence[float], effort: Sequence[float],
+               joint_position: Sequence[float], joint_velocity: Sequence[float]) -> str:
+        lim = ch.limit
+        q, v = self._values(ch, position, velocity, joint_position, joint_velocity)
+        ahead = q + v * self.brake_time
+        if lim.upper is not None and (q > lim.upper or ahead > lim.upper):
+            return self._say(lim, "position", q, f"<= {lim.upper:g} rad", v)
+        if lim.lower is not None and (q < lim.lower or ahead < lim.lower):
+            return self._say(lim, "position", q, f">= {lim.lower:g} rad", v)
+        if lim.velocity is not None and abs(v) > lim.velocity:
+            return f"limit: {lim.name} velocity {v:+.4g} rad/s beyond its limit {lim.velocity:g} rad/s" \
+                   f" ({_src(lim)})"
+        if lim.effort is not None and ch.actuator >= 0:
+            tau = float(effort[ch.actuator])
+            if abs(tau) > lim.effort * (1.0 + EFFORT_TOLERANCE):
+                return f"limit: {lim.name} effort {tau:+.4g} N m beyond its limit {lim.effort:g} N m ({_src(lim)})"
         return ""
 
     def _say(self, lim: JointLimit, what: str, q: float, bound: str, v: float) -> str:

@@ -126,6 +126,8 @@ class Supervisor:
         """Drives enabled again (at time ``now``, s): the watchdog starts afresh; with ``hold`` the drives
         hold until a fresh command (:meth:`releases_hold`)."""
         self.watchdog.reset()
+        if self.monitor is not None:
+            self.monitor.rearm()
         self.last_age = -1
         self.holding = hold
         self._resume_seq = self._seq + 1
