@@ -1026,7 +1026,7 @@ class Cia402Master:
             d.sampled = True
             d.history[j % self.HISTORY] = (j, d.position, d.velocity, d.effort, d.jposition, d.jvelocity)
         cb = self.on_sample
-        if cb is None or not all(d.sampled for d in drives):
+        if not all(d.sampled for d in drives):
             return
         # Publish the newest SYNC every drive has answered, each drive's values of that very SYNC.
         newest = min(d.decoded_index for d in drives)
@@ -1059,6 +1059,8 @@ class Cia402Master:
             sample.joint_position.tolist(), sample.joint_velocity.tolist())
         if why and self._want_enabled and not self.fault:
             self._fault_stop(why, reaction=self.safety.stop_reaction)
+        if cb is None:
+            return
         try:
             cb(sample)
         except Exception as exc:

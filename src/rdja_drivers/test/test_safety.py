@@ -97,8 +97,12 @@ def test_position_beyond_its_urdf_limit_is_named() -> None:
 
 def test_speed_and_effort_limits_stop() -> None:
     m = LimitMonitor(limits_of(RDJA_HW))
+    # at 70 rad/s the 50 W motor could not stop actuator 1 within its 2 pi: a stop, whatever the position
     why = m.check([0.0, 0.0], [70.0, 0.0], [0.0, 0.0])
-    assert "actuator1 velocity +70 rad/s beyond its limit 67.5 rad/s" in why
+    assert "actuator1 position +0.0000 rad at +70 rad/s must stay <= 6.2832 rad" in why
+    assert m.channels[0].stopping_distance(36.0) == pytest.approx(2.0, rel=0.1)     # eq. 46-47
+    why = LimitMonitor(limits_of(ARM_HW)).check([0.0] * 3, [0.0, 0.0, 21.0], [0.0] * 3, [0.0, 1.57], [0.0, 0.0])
+    assert "extensor velocity +21 rad/s beyond its limit 20 rad/s" in why
     why = m.check([0.0, 0.0], [0.0, 0.0], [0.0, 17.0])
     assert "actuator2 effort +17 N m beyond its limit 16.608 N m" in why
 

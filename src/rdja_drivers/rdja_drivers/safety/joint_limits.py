@@ -10,8 +10,10 @@ no joint for a quantity:
 * arm (``arm_2link.urdf``): ``joint1``, ``joint2`` (theta from the joint encoders; position, velocity);
   the motors ``mono``, ``flexor``, ``extensor`` have no URDF joint: speed and torque from the hardware file.
 
-**Hard** limits: a sample beyond one (or, at its speed, about to pass one within ``brake_time`` s) is a
-violation naming the joint, the value and the limit; the driver stops the drives. **Soft** limits lie a
+**Hard** limits: a sample beyond one, or one that could no longer stop before it, is a violation naming
+the joint, the value and the limit; the driver stops the drives. "Could no longer stop": the position
+``brake_time`` s on at its speed plus twice the distance its drive needs to brake (torque and power limits,
+eq. 46-47: at 36 rad/s the 50 W motor of actuator 1 needs about 2 rad) is beyond the limit. **Soft** limits lie a
 ``margin`` (a fraction of each range) inside the hard ones: in torque mode a torque that would push a
 quantity already at its soft limit further out is cut to zero (both actuators move the output, so each
 actuator torque whose share pushes the output out is cut). In position mode the set-points are motor
@@ -21,6 +23,7 @@ ROS-free; :meth:`LimitMonitor.check` and :meth:`LimitMonitor.cut_torques` run on
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
 from dataclasses import dataclass
 
@@ -31,6 +34,8 @@ from rdja_drivers.hardware import HardwareSpec
 
 __all__ = ["Channel", "LimitMonitor", "limits_of"]
 
+#: Safety factor on the braking distance (a load may push against the brake).
+STOP_FACTOR = 2.0
 #: Measured efforts are quantised to a thousandth of the rated torque: this much over the limit is noise.
 EFFORT_TOLERANCE = 0.01
 
@@ -43,6 +48,21 @@ class Channel:
     coeffs: tuple[float, ...] = ()      # over the actuator positions (q = coeffs . q_A); empty: a joint
     joint: int = -1                     # index into the joint encoders
     actuator: int = -1                  # index of the drive whose effort this is (-1: effort not measured)
+    inertia: float = 0.0                # kg m^2 it brakes (0: braking distance not modelled)
+    torque: float = 0.0                 # N m, the most its drive can brake with
+    power: float = 0.0                  # W, the drive's power limit (it caps braking torque at speed)
+
+    def stopping_distance(self, speed: float) -> float:
+        """Distance, rad, the drive needs to stop from ``speed`` rad/s at its torque and power limits
+        (eq. 46-47): M v^2 / 2 tau below v_p = P / tau, plus M (v^3 - v_p^3) / 3 P above."""
+        M, tau, P = self.inertia, self.torque, self.power
+        v = abs(speed)
+        if M <= 0.0 or tau <= 0.0:
+            return 0.0
+        vp = P / tau if P > 0.0 else math.inf
+        if v <= vp:
+            return M * v * v / (2.0 * tau)
+        return M * vp * vp / (2.0 * tau) + M * (v**3 - vp**3) / (3.0 * P)
 
 
 def limits_of(hw: HardwareSpec) -> list[Channel]:
@@ -56,9 +76,11 @@ def limits_of(hw: HardwareSpec) -> list[Channel]:
 
     out: list[Channel] = []
     if isinstance(params, RdjaParams):
-        J = RdjaModel.from_params(params).J
+        model = RdjaModel.from_params(params)
+        J = model.J
         for i, d in enumerate(hw.drives):
-            out.append(Channel(_need(urdf, d.name, params.urdf.name), unit(i), actuator=i))
+            out.append(Channel(_need(urdf, d.name, params.urdf.name), unit(i), actuator=i,
+                               inertia=float(model.M_A[i, i]), torque=d.tau_A_max, power=d.power_max))
         out.append(Channel(_need(urdf, "output", params.urdf.name), (float(J[0]), float(J[1]))))
     else:
         assert isinstance(params, ArmParams)
@@ -134,7 +156,7 @@ class LimitMonitor:
                joint_position: Sequence[float], joint_velocity: Sequence[float]) -> str:
         lim = ch.limit
         q, v = self._values(ch, position, velocity, joint_position, joint_velocity)
-        ahead = q + v * self.brake_time
+        ahead = q + v * self.brake_time + math.copysign(STOP_FACTOR * ch.stopping_distance(v), v)
         if lim.upper is not None and (q > lim.upper or ahead > lim.upper):
             return self._say(lim, "position", q, f"<= {lim.upper:g} rad", v)
         if lim.lower is not None and (q < lim.lower or ahead < lim.lower):
@@ -148,9 +170,9 @@ class LimitMonitor:
                 return f"limit: {lim.name} effort {tau:+.4g} N m beyond its limit {lim.effort:g} N m ({_src(lim)})"
         return ""
 
-    def _say(self, lim: JointLimit, what: str, q: float, bound: str, v: float) -> str:
-        return (f"limit: {lim.name} {what} {q:+.4f} rad at {v:+.3g} rad/s (within {self.brake_time:g} s: "
-                f"{q + v * self.brake_time:+.4f} rad) must stay {bound} ({_src(lim)})")
+    @staticmethod
+    def _say(lim: JointLimit, what: str, q: float, bound: str, v: float) -> str:
+        return f"limit: {lim.name} {what} {q:+.4f} rad at {v:+.3g} rad/s must stay {bound} ({_src(lim)})"
 
     def cut_torques(self, tau: list[float], position: Sequence[float], velocity: Sequence[float]) -> bool:
         """Zero in place each actuator torque that pushes a quantity at its soft limit further out; whether

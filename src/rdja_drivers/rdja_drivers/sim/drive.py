@@ -22,8 +22,9 @@ It implements what the master uses and refuses the rest the way a drive does (SD
 A drive in quick stop active holds the position where the quick stop began with its own position loop
 (quick stop option 5-8, stay in quick stop active; in CST too: the hold gains ``hold``), or removes torque
 when it has no gains; fault reaction removes torque at once and ends in Fault, cleared by a fault reset.
-Software position limits (0x607D sub 1, 2, counts; equal: none): no torque drives the motor further
-beyond one (CST), and position set-points are clamped inside them (CSP).
+Software position limits (0x607D sub 1, 2, counts; equal: none): beyond one the drive's position loop
+holds the motor at the limit and no torque drives it further out (CST), and position set-points are
+clamped inside them (CSP).
 
 The drive works at its motor shaft: angles in rad, torques in N m, times in s on the simulation's clock.
 Frames come in through :meth:`SimDrive.receive` and go out as (COB-ID, data) pairs.
@@ -651,8 +652,12 @@ class SimDrive:
             tau = 0.0
         if self.position_limit_min != self.position_limit_max and state is DriveState.OPERATION_ENABLED:
             counts = self._counts(theta)
-            if (counts >= self.position_limit_max and tau > 0.0) or (counts <= self.position_limit_min and tau < 0.0):
-                tau = 0.0                        # software position limit: nothing drives it further out
+            if counts >= self.position_limit_max:       # software position limit: held at it, never pushed out
+                tau = min(tau, self._servo(self._shaft(self.position_limit_max), 0.0, theta, omega, h,
+                                           self.hold_gains))
+            elif counts <= self.position_limit_min:
+                tau = max(tau, self._servo(self._shaft(self.position_limit_min), 0.0, theta, omega, h,
+                                           self.hold_gains))
         cap = self.max_torque * 1e-3 * s.rated_torque
         if omega != 0.0:
             cap = min(cap, s.power_max / abs(omega))
@@ -662,6 +667,10 @@ class SimDrive:
             tau = 0.0
         self.torque = tau
         return tau
+
+    def _shaft(self, counts: int) -> float:
+        """Shaft angle of a position in counts, rad."""
+        return (counts - self.spec.zero_offset) * _TWO_PI / self.spec.counts_per_rev
 
     def _clamped(self, target: int) -> int:
         """A target position inside the software position limits (0x607D), counts."""
