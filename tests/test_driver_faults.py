@@ -52,6 +52,11 @@ def target_torques(frames: list[LoggedFrame], node: int) -> list[tuple[float, in
     return [(f.t, struct.unpack("<h", f.data)[0]) for f in frames if f.can_id == 0x200 + node]
 
 
+def steps(cws: list[int]) -> list[int]:
+    """Controlwords without the repeats of an unanswered one."""
+    return [cw for k, cw in enumerate(cws) if k == 0 or cw != cws[k - 1]]
+
+
 def call(probe: Probe, service: str) -> Any:
     return probe.call(Trigger, f"{NODE}/{service}", Trigger.Request(), timeout=15.0)
 
@@ -146,9 +151,7 @@ def test_drive_fault_stops_the_others_and_recover_brings_them_back(graph: Graph,
     cw2 = [(t, struct.unpack("<H", f)[0]) for t, f in ((f.t, f.data) for f in frames if f.can_id == 0x302)]
     # actuator1 got disable voltage (0x00) after the EMCY; on recover 0x06, 0x07, 0x0F, then the hold (0x02)
     # until the fresh command (0x0F).
-    after1 = [cw for t, cw in cw1 if t > t_emcy]
-    print("actuator1 controlwords after the EMCY (ms, cw):", [(round(1e3 * (t - t_emcy)), cw) for t, cw in cw1
-                                                             if t > t_emcy][:12], f"recover at {t_recover - t_emcy:.3f}")
+    after1 = steps([cw for t, cw in cw1 if t > t_emcy])     # (an unanswered controlword is repeated)
     assert after1[:6] == [0x00, 0x06, 0x07, 0x0F, 0x02, 0x0F], after1
     t_stop = next(t for t, cw in cw1 if t > t_emcy and cw == 0x00)
     t_hold_end = [t for t, cw in cw1 if t > t_recover and cw == 0x0F][1]
@@ -156,7 +159,7 @@ def test_drive_fault_stops_the_others_and_recover_brings_them_back(graph: Graph,
     print(f"actuator1 powered off {1e3 * (t_stop - t_emcy):.1f} ms after the EMCY of actuator2")
     # actuator2: powered off at most (never reset before recover), then fault reset 0x80, 0x06, 0x07, 0x0F,
     # the hold 0x02, and 0x0F.
-    after2 = [cw for t, cw in cw2 if t > t_emcy]
+    after2 = steps([cw for t, cw in cw2 if t > t_emcy and cw != 0x00])   # (0x00 re-arms a repeated 0x80)
     k = after2.index(0x80)
     assert set(after2[:k]) <= {0x06} and all(t > t_recover for t, cw in cw2 if cw == 0x80), after2
     assert after2[k:k + 6] == [0x80, 0x06, 0x07, 0x0F, 0x02, 0x0F], after2
