@@ -32,6 +32,7 @@ from std_srvs.srv import Trigger
 from rdja_drivers.canlog import LoggedFrame, read_frames
 from rdja_msgs_py.conversions import joint_state, stamp_to_seconds, wrench_stamped
 from rdja_msgs_py.names import DIAGNOSTICS, OUTPUT_FRAME, RDJA, RDJA_ACTUATORS
+from rdja_msgs_py.qos import SCHEDULED_INPUT
 
 pytestmark = pytest.mark.system
 
@@ -77,7 +78,7 @@ def start_loop(graph: Graph, probe: Probe, log: Path, **driver: object) -> Loop:
 
 
 def load(probe: Probe, torque: float) -> None:
-    pub = probe.publisher(WrenchStamped, RDJA.sim_external_wrench)
+    pub = probe.publisher(WrenchStamped, RDJA.sim_external_wrench, SCHEDULED_INPUT)
     time.sleep(0.3)
     pub.publish(wrench_stamped(probe.now(), OUTPUT_FRAME, torque=(0.0, 0.0, torque)))
 

@@ -379,6 +379,7 @@ class Cia402Master:
                                                                self.safety.brake_time))
         self._position_limits = {ch.limit.name: ch.limit for ch in channels if ch.actuator >= 0}
         self._enabled_once = False
+        self._last_applied: tuple[Vec, float, int | None] | None = None   # the command of the SYNC before
         self.n = len(hw.drives)
         self._lost_cycles = max(self.DRIVE_LOST_CYCLES, math.ceil(hw.rpdo_timeout / sync_period))
         self.csp = hw.mode == "csp"
@@ -883,8 +884,9 @@ class Cia402Master:
             allowed = all(d.state in (DriveState.OPERATION_ENABLED, DriveState.QUICK_STOP_ACTIVE) for d in drives)
             self._emit("info", "fresh command after the recovery: drives follow commands again")
         apply = allowed and fresh
+        new, self._last_applied = cmd is not self._last_applied, cmd
         if apply and cmd is not None:
-            breach = sup.on_command(cmd[2])
+            breach = sup.on_command(cmd[2], new)
             if breach:
                 self._fault_stop(breach, reaction=self.safety.stop_reaction)
                 apply = False

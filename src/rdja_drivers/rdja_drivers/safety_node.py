@@ -7,7 +7,7 @@ its range stops the start with a message naming it):
 ``stop_reaction``                 hold     timing, limit and controller-loss stops: ``hold`` (category 2,
                                            the drives hold position) or ``limp`` (category 0, power off)
 ``fault_reaction``                limp     drive faults (EMCY, Fault, a drive that stopped answering)
-``watchdog_late_cycles``          2        a command answering a sample up to this many SYNCs old is fresh
+``watchdog_max_age``              10       a new command answering a sample up to this many SYNCs old is fresh
 ``watchdog_warn_cycles``          5        consecutive SYNCs without a fresh command: warning (a burst)
 ``watchdog_stop_cycles``          20       consecutive SYNCs without a fresh command: stop (libfranka: 20)
 ``watchdog_window``               1000     SYNCs of the sliding window of the fresh share
@@ -59,9 +59,9 @@ def declare_safety(node: Node) -> SafetyConfig:
     """Declare the safety parameters on the driver node; the configuration they give (StartupError if
     they do not fit together)."""
     wd = WatchdogConfig(
-        late_cycles=_int(node, "watchdog_late_cycles", 2, 0, 100,
-                         "Timing watchdog: a command answering a sample up to this many SYNCs old is fresh "
-                         "(late but fresh); older, or none, is missing."),
+        max_age=_int(node, "watchdog_max_age", 10, 0, 1000,
+                     "Timing watchdog: a new command answering a sample up to this many SYNCs old is fresh "
+                     "(late but steady); an older one, or none new, is missing."),
         warn_cycles=_int(node, "watchdog_warn_cycles", 5, 1, 10_000,
                          "Timing watchdog: consecutive SYNCs without a fresh command that warn (a burst)."),
         stop_cycles=_int(node, "watchdog_stop_cycles", 20, 2, 10_000,

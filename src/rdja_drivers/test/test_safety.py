@@ -21,12 +21,13 @@ ARM_HW = load_hardware("salvucci2013")
 
 # ------------------------------------------------------------------------------------------ watchdog
 
-def test_late_by_one_but_steady_never_stops() -> None:
-    """Wall clock with separate processes: most commands answer the sample before the newest."""
+def test_late_but_steady_never_stops() -> None:
+    """Wall clock with separate processes: a new command every SYNC, most answering the sample before the
+    newest, some a few SYNCs older (a loaded host); now and then two in one SYNC and none in the next."""
     w = TimingWatchdog()
     for k in range(20_000):
-        assert w.observe(1 if k % 7 else 2) == ""       # late by one, now and then by two
-    assert w.late == 20_000 and w.missing == 0
+        assert w.observe(1 + k % 5, new=k % 50 != 0) == ""
+    assert w.late == 19_600 and w.missing == 400
     assert w.warning(w.take_longest()) == ""
 
 
@@ -35,20 +36,28 @@ def test_twenty_missing_syncs_stop_and_say_so() -> None:
     for _ in range(100):
         w.observe(1)
     breach = ""
-    for age in range(3, 3 + 20):                        # nothing new: the command grows older every SYNC
-        breach = w.observe(age)
+    for age in range(2, 2 + 20):                        # nothing new: the command grows older every SYNC
+        breach = w.observe(age, new=False)
         if breach:
             break
     assert w.consecutive == 20 and "20 consecutive SYNCs" in breach and "limit 20" in breach
-    assert w.observe(30) == ""                          # reported once
+    assert w.observe(30, new=False) == ""               # reported once
+
+
+def test_commands_too_old_count_as_missing() -> None:
+    w = TimingWatchdog(WatchdogConfig(max_age=10))
+    breach = ""
+    for _ in range(25):
+        breach = w.observe(11) or breach                # new every SYNC but 11 SYNCs behind
+    assert "consecutive SYNCs without a fresh command" in breach
 
 
 def test_a_burst_warns_before_it_stops() -> None:
     w = TimingWatchdog()
     for _ in range(200):
         w.observe(0)
-    for age in range(3, 3 + 10):                        # a 10-SYNC stall: a burst, no stop
-        assert w.observe(age) == ""
+    for age in range(1, 1 + 10):                        # a 10-SYNC stall: a burst, no stop
+        assert w.observe(age, new=False) == ""
     for _ in range(10):
         w.observe(0)
     assert "burst: 10 consecutive" in w.warning(w.take_longest())
@@ -58,8 +67,8 @@ def test_a_burst_warns_before_it_stops() -> None:
 def test_a_poor_fresh_share_over_the_window_stops() -> None:
     w = TimingWatchdog(WatchdogConfig(window=100))
     breach = ""
-    for k in range(300):                                # every other SYNC missing: never 20 in a row
-        breach = w.observe(0 if k % 5 < 2 else 5) or breach
+    for k in range(300):                                # a command every 2.5 SYNCs: never 20 missing in a row
+        breach = w.observe(1, new=k % 5 < 2) or breach
     assert w.consecutive < 20
     assert "of the last 100 SYNCs had a fresh command" in breach
 

@@ -94,13 +94,14 @@ class Supervisor:
 
     # ----------------------------------------------------------------------------- commands
 
-    def on_command(self, stamp_ns: int | None) -> str:
-        """Before packing a SYNC's command (stamped ``stamp_ns``): the watchdog's breach, or ""."""
+    def on_command(self, stamp_ns: int | None, new: bool) -> str:
+        """Before packing a SYNC's command (stamped ``stamp_ns``, ``new`` since the SYNC before): the
+        watchdog's breach, or ""."""
         age = self.age(stamp_ns)
         if age is None:
             return ""
         self.last_age = age
-        return self.watchdog.observe(age)
+        return self.watchdog.observe(age, new)
 
     def releases_hold(self, stamp_ns: int | None, arrival: float) -> bool:
         """While holding after a recovery: whether this fresh command (stamp, arrival time s) ends the hold."""
@@ -108,7 +109,7 @@ class Supervisor:
             return True
         seq = self._seq_of.get(stamp_ns) if stamp_ns is not None else None
         if seq is not None:
-            ok = seq >= self._resume_seq and self._seq - seq <= self.config.watchdog.late_cycles
+            ok = seq >= self._resume_seq and self._seq - seq <= self.config.watchdog.max_age
         else:
             ok = arrival > self._resume_time
         if ok:

@@ -1,25 +1,26 @@
-"""The timing watchdog: how old the command each SYNC applies is, and when that stops the drives.
+"""The timing watchdog: whether each SYNC applies a new command, how old it is, and when that stops the drives.
 
-Each SYNC applies the latest command. Its **age** is how many samples the driver has published since
-the sample that command answers: 0 is on time (the answer to the sample of the SYNC before), 1 late by
-one SYNC, and a command applied again because no newer one came grows one older every SYNC. A command
-that answers no published sample (an open-loop publisher) is aged by its arrival instead.
+Each SYNC applies the latest command. It is **new** when it arrived since the SYNC before; its **age** is
+how many samples the driver has published since the sample it answers (0: on time, the answer to the
+sample of the SYNC before; 1: late by one SYNC).
 
-What the age means for safety, and so what the thresholds are:
+What they mean for safety, and so what the thresholds are:
 
-* **Late but fresh** (age 1..``late_cycles``): the torque was computed from a state one or two SYNCs
-  older than the newest; the loop has one more SYNC of delay (phase lag the controller's lead can take).
-  It is the normal state of a wall-clock graph of separate processes on a loaded host, so it is counted
-  (the on-time share is reported) but never stops anything.
-* **Missing** (age > ``late_cycles``): nothing new came; the driver re-applies an old torque open loop.
-  ``stop_cycles`` consecutive missing SYNCs (default 20, as libfranka's communication constraint) or a
-  share of fresh SYNCs below ``min_fresh`` over the last ``window`` SYNCs is a breach: the driver stops
-  the drives (:mod:`rdja_drivers.safety.stop`).
-* Before that, a warning: ``warn_cycles`` consecutive missing SYNCs is a **burst** (a stall of the
-  controller or of the host); a fresh share below ``warn_fresh`` over the window is **degraded running**.
+* **Late but steady** (a new command every SYNC, age 1 or more): the torque was computed from a state a
+  SYNC or a few older than the newest; the loop has that much more delay (phase lag the controller's
+  lead can take). It is the normal state of a wall-clock graph of separate processes on a loaded 2-core
+  host, so it is counted (the on-time share is reported) but does not stop anything, up to ``max_age``.
+* **Missing** (no new command this SYNC, or one more than ``max_age`` SYNCs old): the driver re-applies an
+  old torque open loop. ``stop_cycles`` missing SYNCs in a row (default 20, as libfranka's communication
+  constraint) is a stall: a breach. So is a share of SYNCs with a fresh (new, not too old) command below
+  ``min_fresh`` over the last ``window`` SYNCs: a controller running at a fraction of the rate.
+* Before that, a warning: ``warn_cycles`` missing SYNCs in a row is a **burst** (a stall of the
+  controller or of the host, reported with its length); a fresh share below ``warn_fresh`` over the
+  window is **degraded running**.
 
-Only SYNCs that apply a command are observed (not before the first command after an enable, not while
-stopped), so a driver with no controller yet is not in breach. ROS-free; one ``observe`` per SYNC.
+On a breach the driver stops the drives (:mod:`rdja_drivers.safety.stop`). Only SYNCs that apply a
+command answering a published sample are observed (not before the first command after an enable, not
+while stopped), so a driver with no controller yet is not in breach. ROS-free; one ``observe`` per SYNC.
 """
 
 from __future__ import annotations
@@ -33,7 +34,7 @@ __all__ = ["TimingWatchdog", "WatchdogConfig"]
 class WatchdogConfig:
     """Thresholds of the timing watchdog (SYNCs and shares)."""
 
-    late_cycles: int = 2        # ages up to this count as fresh (late but fresh)
+    max_age: int = 10           # a new command answering a sample older than this many SYNCs counts as missing
     warn_cycles: int = 5        # consecutive missing SYNCs: warning (a burst)
     stop_cycles: int = 20       # consecutive missing SYNCs: stop
     window: int = 1000          # SYNCs of the sliding window
@@ -42,8 +43,8 @@ class WatchdogConfig:
 
     def check(self) -> None:
         """ValueError naming the first threshold out of its range or out of order."""
-        if not 0 <= self.late_cycles <= 100:
-            raise ValueError(f"late_cycles must be in [0, 100], got {self.late_cycles}")
+        if not 0 <= self.max_age <= 1000:
+            raise ValueError(f"max_age must be in [0, 1000] SYNCs, got {self.max_age}")
         if not 1 <= self.warn_cycles <= self.stop_cycles:
             raise ValueError(f"warn_cycles must be in [1, stop_cycles = {self.stop_cycles}], got {self.warn_cycles}")
         if not 2 <= self.stop_cycles <= 10_000:
@@ -80,20 +81,21 @@ class TimingWatchdog:
 
     @property
     def fresh_share(self) -> float:
-        """Share of fresh SYNCs (age <= late_cycles) in the window so far (1.0 when empty)."""
+        """Share of SYNCs with a fresh command (new, age <= max_age) in the window so far (1.0 when empty)."""
         return self._fresh_in_window / self._filled if self._filled else 1.0
 
-    def observe(self, age: int) -> str:
-        """One SYNC applied a command ``age`` samples old; the breach if this SYNC makes one, else ""."""
+    def observe(self, age: int, new: bool = True) -> str:
+        """One SYNC applied a command ``age`` samples old, ``new`` since the SYNC before or not; the breach
+        if this SYNC makes one, else ""."""
         c = self.config
         self.observed += 1
-        fresh = age <= c.late_cycles
-        if age <= 0:
-            self.on_time += 1
-        elif fresh:
-            self.late += 1
-        else:
+        fresh = new and age <= c.max_age
+        if not fresh:
             self.missing += 1
+        elif age <= 0:
+            self.on_time += 1
+        else:
+            self.late += 1
         ring, k = self._ring, self._k
         if self._filled == c.window:
             self._fresh_in_window -= ring[k]
