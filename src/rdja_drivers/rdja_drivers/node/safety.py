@@ -1,4 +1,5 @@
-"""The driver node's safety parameters and its ``safety`` diagnostic (the ROS side of :mod:`rdja_drivers.safety`).
+"""The driver node's safety parameters, its ``safety`` diagnostic and the stamp check of commands (the ROS
+side of :mod:`rdja_drivers.safety`).
 
 Parameters of ``can_motor_driver`` (read-only: set at start with ``-p`` or ``--params-file``; a value out of
 its range stops the start with a message naming it):
@@ -28,13 +29,24 @@ from diagnostic_msgs.msg import DiagnosticStatus
 from rcl_interfaces.msg import IntegerRange, ParameterDescriptor
 from rclpy.node import Node
 
-from rdja_drivers.safety.stop import REACTIONS
+from rdja_drivers.safety.stop import REACTIONS, stamp_reason
 from rdja_drivers.safety.supervisor import SafetyConfig, SafetySnapshot
 from rdja_drivers.safety.watchdog import WatchdogConfig
 from rdja_msgs_py.conversions import diagnostic_status
 from rdja_msgs_py.node_support import StartupError, descriptor
 
-__all__ = ["declare_safety", "safety_status"]
+__all__ = ["STAMP_MAX_AGE", "STAMP_MAX_AHEAD", "command_stamp_reason", "declare_safety", "safety_status"]
+
+#: Commands stamped more than this before the driver's clock (or command_timeout, if longer), or this far
+#: ahead of it, are refused, s.
+STAMP_MAX_AGE = 1.0
+STAMP_MAX_AHEAD = 0.5
+
+
+def command_stamp_reason(stamp_ns: int, now: float, command_timeout: float, lockstep: bool) -> str:
+    """Why a command stamped ``stamp_ns`` is refused at the driver's time ``now`` (s); "" if it is not."""
+    return stamp_reason(stamp_ns * 1e-9, now, max(STAMP_MAX_AGE, command_timeout), STAMP_MAX_AHEAD,
+                        wall_clock=not lockstep)
 
 
 def _int(node: Node, name: str, default: int, low: int, high: int, text: str) -> int:
