@@ -103,6 +103,22 @@ def call(probe: Probe, service: str) -> Any:
     return probe.call(Trigger, f"{NODE}/{service}", Trigger.Request(), timeout=20.0)
 
 
+def settle(probe: Probe, graph: Graph, loop: Loop, quiet: float = 1.5, tries: int = 8) -> int:
+    """Wait for ``quiet`` s of the loop running without a stop; a stop a host stall caused on the way (the
+    watchdog doing its job on a shared 2-core host) is recovered. How many there were."""
+    for trips in range(tries):
+        t0 = time.time()
+        probe.wait_for(lambda t0=t0: time.time() - t0 > quiet or "fault stop" in safety_message(loop.diag),
+                       quiet + 5.0, "a quiet period", graph)
+        if "fault stop" not in safety_message(loop.diag):
+            return trips
+        print(f"host stall before the fault: {safety_message(loop.diag)}")
+        r = call(probe, "recover")
+        assert r.success, r.message
+        probe.wait_for(lambda: safety_message(loop.diag) == "no fault", 20.0, "the loop after a recovery", graph)
+    raise AssertionError(f"the loop did not run {quiet} s without a stop in {tries} tries")
+
+
 def held_then_resumed(probe: Probe, graph: Graph, loop: Loop, t_stop: float) -> tuple[float, float]:
     """After a stop under the load: how far the output moved in the next second (held), then ~/recover and
     how far it moved, and the peak |torque|, in the second after the hold ends (bumpless)."""
@@ -127,8 +143,7 @@ def test_stalled_controller_is_stopped_by_the_watchdog_held_and_resumed(graph: G
                                                                          tmp_path: Path) -> None:
     loop = start_loop(graph, probe, tmp_path / "bus.log")
     load(probe, 1.0)
-    time.sleep(1.0)
-    assert "fault" not in safety_message(loop.diag), safety_message(loop.diag)
+    trips = settle(probe, graph, loop)
     pid = loop.controller.popen.pid
     for _ in range(3):                           # short pulses: no stop
         os.kill(pid, signal.SIGSTOP)
@@ -143,15 +158,14 @@ def test_stalled_controller_is_stopped_by_the_watchdog_held_and_resumed(graph: G
     probe.wait_for(lambda: "timing watchdog" in safety_message(loop.diag), 10.0, "the watchdog stop", graph)
     s = status(loop.diag, "safety")
     assert s is not None and s.level == DiagnosticStatus.ERROR and "consecutive SYNCs" in s.message, s.message
-    frames_so_far = time.time()
-    drift, jump = held_then_resumed(probe, graph, loop, frames_so_far)
+    drift, jump = held_then_resumed(probe, graph, loop, time.time())
     graph.stop()
     frames = read_frames(loop.log)
     t_stop = first_cw(frames, 1, CW_HOLD, t_fault)
     n = syncs_between(frames, t_fault, t_stop)
     a = truth_after(loop, t_fault, t_stop + 1.0)
     print(f"watchdog: hold {1e3 * (t_stop - t_fault):.1f} ms and {n} SYNCs after the SIGSTOP; short pulses "
-          f"{'passed' if short_ok else 'stopped'}")
+          f"{'passed' if short_ok else 'stopped'}; {trips} host-stall stops before")
     record("controller stalled (SIGSTOP 0.5 s)", "hold", t_stop - t_fault, float(np.max(np.abs(a[:, 4:6]))),
            float(np.max(np.abs(a[:, 3]))), f"<= 20 + 12 SYNCs; held < 20 mrad ({1e3 * drift:.1f})")
     assert n <= 20 + 12                          # 20 missing + 2 late-but-fresh + in-flight and host slack
@@ -163,7 +177,7 @@ def test_killed_controller_is_held_within_the_command_timeout_and_a_restarted_on
         graph: Graph, probe: Probe, tmp_path: Path) -> None:
     loop = start_loop(graph, probe, tmp_path / "bus.log")
     load(probe, 1.0)
-    time.sleep(1.0)
+    settle(probe, graph, loop)
     t_fault = time.time()
     loop.controller.popen.kill()
     loop.controller.popen.wait(5.0)
@@ -174,6 +188,8 @@ def test_killed_controller_is_held_within_the_command_timeout_and_a_restarted_on
     drift = float(np.ptp(held[:, 3]))
     loop.controller = graph.start("rdja_control", "impedance_controller")
     time.sleep(3.0)                              # the new controller answers the samples; the drives hold
+    held2 = truth_after(loop, t_fault + 1.3)
+    drift = max(drift, float(np.ptp(held2[:, 3])))
     r = call(probe, "recover")
     assert r.success, r.message
     t_rec = time.time()

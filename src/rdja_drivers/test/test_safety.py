@@ -33,8 +33,9 @@ def test_late_but_steady_never_stops() -> None:
 
 def test_twenty_missing_syncs_stop_and_say_so() -> None:
     w = TimingWatchdog()
-    for _ in range(100):
+    for _ in range(100):                                # the loop established: armed
         w.observe(1)
+    assert w.armed
     breach = ""
     for age in range(2, 2 + 20):                        # nothing new: the command grows older every SYNC
         breach = w.observe(age, new=False)
@@ -46,6 +47,8 @@ def test_twenty_missing_syncs_stop_and_say_so() -> None:
 
 def test_commands_too_old_count_as_missing() -> None:
     w = TimingWatchdog(WatchdogConfig(max_age=10))
+    for _ in range(100):
+        w.observe(1)
     breach = ""
     for _ in range(25):
         breach = w.observe(11) or breach                # new every SYNC but 11 SYNCs behind
@@ -64,8 +67,15 @@ def test_a_burst_warns_before_it_stops() -> None:
     assert w.warning(w.take_longest()) == ""            # the next period saw no burst
 
 
+def test_a_start_up_stall_before_the_loop_is_established_only_warns() -> None:
+    w = TimingWatchdog()
+    for age in range(40):                               # the first commands trickle in through cold processes
+        assert w.observe(age, new=age % 8 == 0) == ""
+    assert not w.armed and "burst" in w.warning(w.take_longest())
+
+
 def test_a_poor_fresh_share_over_the_window_stops() -> None:
-    w = TimingWatchdog(WatchdogConfig(window=100))
+    w = TimingWatchdog(WatchdogConfig(window=100, arm_cycles=1000))
     breach = ""
     for k in range(300):                                # a command every 2.5 SYNCs: never 20 missing in a row
         breach = w.observe(1, new=k % 5 < 2) or breach

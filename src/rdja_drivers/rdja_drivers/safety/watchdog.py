@@ -20,7 +20,10 @@ What they mean for safety, and so what the thresholds are:
 
 On a breach the driver stops the drives (:mod:`rdja_drivers.safety.stop`). Only SYNCs that apply a
 command answering a published sample are observed (not before the first command after an enable, not
-while stopped), so a driver with no controller yet is not in breach. ROS-free; one ``observe`` per SYNC.
+while stopped), so a driver with no controller yet is not in breach. The stops are **armed** once the
+loop is established: ``arm_cycles`` fresh SYNCs in a row (or a full window) after the enable, so the
+start-up of a graph (discovery, the first samples through cold processes) is not taken for a stall; the
+warnings and counts run from the first command. ROS-free; one ``observe`` per SYNC.
 """
 
 from __future__ import annotations
@@ -40,6 +43,7 @@ class WatchdogConfig:
     window: int = 1000          # SYNCs of the sliding window
     warn_fresh: float = 0.9     # fresh share in the window below this: warning
     min_fresh: float = 0.5      # fresh share in the window below this: stop
+    arm_cycles: int = 100       # fresh SYNCs in a row (or a full window) before a breach can stop
 
     def check(self) -> None:
         """ValueError naming the first threshold out of its range or out of order."""
@@ -78,6 +82,8 @@ class TimingWatchdog:
         self.longest = 0                # longest run of missing SYNCs since the last take_longest
         self.bursts = 0                 # runs of >= warn_cycles missing SYNCs
         self.breach = ""                # the first breach, with its figures; empty: none
+        self.armed = False
+        self._run = 0                   # fresh SYNCs in a row
 
     @property
     def fresh_share(self) -> float:
@@ -106,12 +112,18 @@ class TimingWatchdog:
         self._k = (k + 1) % c.window
         if fresh:
             self.consecutive = 0
+            self._run += 1
+            if self._run >= c.arm_cycles:
+                self.armed = True
         else:
+            self._run = 0
             self.consecutive += 1
             self.longest = max(self.longest, self.consecutive)
             if self.consecutive == c.warn_cycles:
                 self.bursts += 1
-        if self.breach:
+        if self._filled == c.window:
+            self.armed = True
+        if self.breach or not self.armed:
             return ""
         if self.consecutive >= c.stop_cycles:
             self.breach = (f"timing watchdog: {self.consecutive} consecutive SYNCs without a fresh command "
