@@ -11,6 +11,7 @@ from typing import Any
 
 import pytest
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
+from rdja_faults import record
 from rdja_testing import Graph, Probe
 from sensor_msgs.msg import JointState
 from std_srvs.srv import Trigger
@@ -23,6 +24,7 @@ pytestmark = pytest.mark.system
 
 NODE = "/can_motor_driver"
 RPDO_TIMEOUT = 0.25            # s, rpdo_timeout of the nagai2011 hardware file
+TORQUE_UNIT = 0.346e-3 * 60    # N m at actuator 1 per 0x6071 unit (rated torque 0.346 N m, N1 = 60)
 
 
 def status(diag: Any, name: str) -> DiagnosticStatus | None:
@@ -157,6 +159,9 @@ def test_drive_fault_stops_the_others_and_recover_brings_them_back(graph: Graph,
     t_hold_end = [t for t, cw in cw1 if t > t_recover and cw == 0x0F][1]
     assert t_hold_end > t_release - 0.05
     print(f"actuator1 powered off {1e3 * (t_stop - t_emcy):.1f} ms after the EMCY of actuator2")
+    sent_after = [abs(v) * TORQUE_UNIT for t, v in target_torques(frames, 1) if t_emcy <= t <= t_stop + 0.5]
+    record("drive fault (EMCY 0x2310 on actuator2)", "limp (fault_reaction)", t_stop - t_emcy,
+           max(sent_after, default=0.0), float("nan"), "the other drive off; zero torque while stopped")
     # actuator2: powered off at most (never reset before recover), then fault reset 0x80, 0x06, 0x07, 0x0F,
     # the hold 0x02, and 0x0F.
     after2 = steps([cw for t, cw in cw2 if t > t_emcy and cw != 0x00])   # (0x00 re-arms a repeated 0x80)
@@ -196,6 +201,11 @@ def test_dead_master_lets_the_drives_stop_by_themselves(graph: Graph, probe: Pro
         t_stop = next(t for t in (m.header.stamp.sec + 1e-9 * m.header.stamp.nanosec for m in truth.messages
                                   if m.effort[0] == 0.0) if t > t_kill)
         print(f"drives stopped {1e3 * (t_stop - t_kill):.0f} ms after the master died (RPDO timeout 250 ms)")
+        q_out = [abs(m.position[2]) for m in truth.messages
+                 if t_kill <= m.header.stamp.sec + 1e-9 * m.header.stamp.nanosec <= t_stop]
+        record("master killed (~/sim/kill_master)", "drives' own RPDO timeout", t_stop - t_kill,
+               max(abs(tau[0]), abs(tau[1])), max(q_out, default=float("nan")),
+               "> 0.5 x rpdo_timeout, torque 0 after it")
         assert t_stop - t_kill > 0.5 * RPDO_TIMEOUT         # their own deadline monitoring, not a command
         probe.wait_for(lambda: status(diag, "bus").level == DiagnosticStatus.ERROR, 5.0,
                        "the dead cycle in /diagnostics", graph)

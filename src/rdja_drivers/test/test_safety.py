@@ -75,7 +75,7 @@ def test_a_start_up_stall_before_the_loop_is_established_only_warns() -> None:
 
 
 def test_a_poor_fresh_share_over_the_window_stops() -> None:
-    w = TimingWatchdog(WatchdogConfig(window=100, arm_cycles=1000))
+    w = TimingWatchdog(WatchdogConfig(window=100, grace_cycles=100))
     breach = ""
     for k in range(300):                                # a command every 2.5 SYNCs: never 20 missing in a row
         breach = w.observe(1, new=k % 5 < 2) or breach

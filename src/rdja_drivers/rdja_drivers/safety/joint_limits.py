@@ -12,7 +12,7 @@ no joint for a quantity:
 
 **Hard** limits: a sample beyond one, or one that could no longer stop before it, is a violation naming
 the joint, the value and the limit; the driver stops the drives. "Could no longer stop": the position
-``brake_time`` s on at its speed plus twice the distance its drive needs to brake (torque and power limits,
+``brake_time`` s on at its speed plus three times the distance its drive needs to brake (torque and power limits,
 eq. 46-47: at 36 rad/s the 50 W motor of actuator 1 needs about 2 rad) is beyond the limit. **Soft** limits lie a
 ``margin`` (a fraction of each range) inside the hard ones: in torque mode a torque that would push a
 quantity already at its soft limit further out is cut to zero (both actuators move the output, so each
@@ -34,8 +34,8 @@ from rdja_drivers.hardware import HardwareSpec
 
 __all__ = ["Channel", "LimitMonitor", "limits_of"]
 
-#: Safety factor on the braking distance (a load may push against the brake).
-STOP_FACTOR = 2.0
+#: Safety factor on the braking distance (a load may push against the brake, the host may be late).
+STOP_FACTOR = 3.0
 #: Measured efforts are quantised to a thousandth of the rated torque: this much over the limit is noise.
 EFFORT_TOLERANCE = 0.01
 
@@ -105,7 +105,7 @@ def _dot(c: Sequence[float], x: Sequence[float]) -> float:
 class LimitMonitor:
     """Checks samples against the hard limits and cuts torques at the soft ones."""
 
-    def __init__(self, channels: Sequence[Channel], margin: float = 0.05, brake_time: float = 0.01) -> None:
+    def __init__(self, channels: Sequence[Channel], margin: float = 0.05, brake_time: float = 0.02) -> None:
         if not 0.0 <= margin <= 0.5:
             raise ValueError(f"soft-limit margin must be in [0, 0.5] of each range, got {margin}")
         if not 0.0 <= brake_time <= 1.0:

@@ -41,7 +41,7 @@ class SafetyConfig:
     stop_reaction: str = "hold"       # timing, limit and controller-loss stops
     fault_reaction: str = "limp"      # drive faults: EMCY, a drive in Fault, a drive that stopped answering
     soft_limit_margin: float = 0.05   # fraction of each range inside the hard limits
-    brake_time: float = 0.01          # s: a position that would pass its limit within this, at its speed, stops
+    brake_time: float = 0.02          # s: a position that would pass its limit within this, at its speed, stops
     limits: bool = True               # enforce the URDF limits
 
     def check(self) -> None:
@@ -114,7 +114,7 @@ class Supervisor:
             ok = arrival > self._resume_time
         if ok:
             self.holding = False
-            self.watchdog.reset()
+            self.watchdog.reset(armed=True)
         return ok
 
     def cut_torques(self, tau: list[float], position: Sequence[float], velocity: Sequence[float]) -> bool:
@@ -126,7 +126,7 @@ class Supervisor:
     def restart(self, hold: bool, now: float) -> None:
         """Drives enabled again (at time ``now``, s): the watchdog starts afresh; with ``hold`` the drives
         hold until a fresh command (:meth:`releases_hold`)."""
-        self.watchdog.reset()
+        self.watchdog.reset(armed=hold)
         if self.monitor is not None:
             self.monitor.rearm()
         self.last_age = -1

@@ -20,10 +20,11 @@ What they mean for safety, and so what the thresholds are:
 
 On a breach the driver stops the drives (:mod:`rdja_drivers.safety.stop`). Only SYNCs that apply a
 command answering a published sample are observed (not before the first command after an enable, not
-while stopped), so a driver with no controller yet is not in breach. The stops are **armed** once the
-loop is established: ``arm_cycles`` fresh SYNCs in a row (or a full window) after the enable, so the
-start-up of a graph (discovery, the first samples through cold processes) is not taken for a stall; the
-warnings and counts run from the first command. ROS-free; one ``observe`` per SYNC.
+while stopped), so a driver with no controller yet is not in breach. After the first enable the stops
+are **armed** once the loop is established: ``arm_cycles`` fresh SYNCs in a row, or ``grace_cycles``
+observed SYNCs at the latest, so the start-up of a graph (discovery, the first samples through cold
+processes) is not taken for a stall; after a recovery (:meth:`TimingWatchdog.reset` with ``armed``) they
+are armed at once. The warnings and counts run from the first command. ROS-free; one ``observe`` per SYNC.
 """
 
 from __future__ import annotations
@@ -43,7 +44,8 @@ class WatchdogConfig:
     window: int = 1000          # SYNCs of the sliding window
     warn_fresh: float = 0.9     # fresh share in the window below this: warning
     min_fresh: float = 0.5      # fresh share in the window below this: stop
-    arm_cycles: int = 100       # fresh SYNCs in a row (or a full window) before a breach can stop
+    arm_cycles: int = 100       # fresh SYNCs in a row after the first enable before a breach can stop ...
+    grace_cycles: int = 500     # ... or this many observed SYNCs at the latest
 
     def check(self) -> None:
         """ValueError naming the first threshold out of its range or out of order."""
@@ -67,8 +69,9 @@ class TimingWatchdog:
         self.config.check()
         self.reset()
 
-    def reset(self) -> None:
-        """Forget everything (a new enable): the window starts empty, no breach."""
+    def reset(self, armed: bool = False) -> None:
+        """Forget everything (a new enable): the window starts empty, no breach; ``armed``: the stops act
+        from the first SYNC (a recovery of an established loop)."""
         n = self.config.window
         self._ring = bytearray(n)       # 1: fresh
         self._k = 0
@@ -82,7 +85,7 @@ class TimingWatchdog:
         self.longest = 0                # longest run of missing SYNCs since the last take_longest
         self.bursts = 0                 # runs of >= warn_cycles missing SYNCs
         self.breach = ""                # the first breach, with its figures; empty: none
-        self.armed = False
+        self.armed = armed
         self._run = 0                   # fresh SYNCs in a row
 
     @property
@@ -121,7 +124,7 @@ class TimingWatchdog:
             self.longest = max(self.longest, self.consecutive)
             if self.consecutive == c.warn_cycles:
                 self.bursts += 1
-        if self._filled == c.window:
+        if self.observed >= c.grace_cycles:
             self.armed = True
         if self.breach or not self.armed:
             return ""
