@@ -28,10 +28,12 @@ Topics (relative names, mechanism from the hardware file; :mod:`rdja_msgs_py.nam
 * ``/clock`` (rosgraph_msgs/Clock) with ``lockstep:=true``: the simulated time, which also stamps every
   message; other nodes follow it with ``use_sim_time:=true``.
 
-Services (std_srvs/Trigger, as ros2_canopen names them): ``~/init`` brings the chain up from whatever
-state (configure, activate, or re-initialise a lost or killed bus), ``~/halt`` quick-stops every drive
-(zero torque, or hold position) until ``~/recover``, ``~/recover`` resets faults and re-enables every
-drive (and re-initialises a lost bus). Debug services of the simulation (only with ``simulate:=true``):
+Services (std_srvs/Trigger, as ros2_canopen names them; :mod:`rdja_drivers.node.services`): ``~/init``
+brings the chain up from whatever state, ``~/halt`` quick-stops every drive (holding position) until
+``~/recover``, ``~/recover`` resets faults and re-enables every drive; both say every drive's state.
+Safety (:mod:`rdja_drivers.safety`, parameters in :mod:`rdja_drivers.node.safety`): the timing
+watchdog, the URDF limits and the stop reactions; commands with absurd stamps are refused. Debug
+services of the simulation (only with ``simulate:=true``):
 ``~/sim/<drive>/inject_fault`` makes that simulated drive fault (EMCY 0x2310 on the bus, statusword
 Fault), ``~/sim/kill_master`` stops the master's cycle abruptly, sending nothing more (the drives' own
 RPDO deadline monitoring then stops them).

@@ -212,7 +212,7 @@ class BringUp(BusLink):
                               "ready to switch on")
 
     def halt(self, timeout: float = 1.0) -> None:
-        """Quick stop every drive (zero torque, or hold position); ``recover`` or ``enable`` resumes."""
+        """Quick stop every drive (the drives hold position); ``recover`` or ``enable`` resumes."""
         with self._lock:
             self._require_cycle()
             self.halted = True
