@@ -78,7 +78,8 @@ def test_bring_up_cycle_and_sigint_seen_on_the_bus(graph: Graph, probe: Probe, t
 
     # The CiA 402 state machine: shutdown, switch on, enable operation; on SIGINT shutdown, disable voltage.
     for n in NODES:
-        cws = [cw for _, cw in controlwords(frames, n)]
+        cws = [cw for k, (_, cw) in enumerate(controlwords(frames, n))     # (an unanswered one is repeated)
+               if k == 0 or cw != controlwords(frames, n)[k - 1][1]]
         assert cws[:3] == [0x06, 0x07, 0x0F], cws
         assert cws[-2:] == [0x06, 0x00], cws
     t_enabled = max(controlwords(frames, n)[2][0] for n in NODES)
@@ -143,7 +144,7 @@ def test_malformed_commands_change_nothing_on_the_bus(graph: Graph, probe: Probe
     pub = probe.publisher(JointState, RDJA.actuator_commands)
     probe.wait_for(lambda: probe.node.count_subscribers(RDJA.actuator_commands) > 0, 20.0, "the driver", graph)
     time.sleep(0.5)
-    tau = (0.2, 0.05)                              # N m, actuator side
+    tau = (0.05, 0.05)                             # N m, actuator side (small: the joint stays inside its limits)
     for _ in range(20):
         pub.publish(joint_state(probe.now(), RDJA_ACTUATORS, effort=tau))
         time.sleep(0.01)

@@ -253,15 +253,17 @@ def test_a_runaway_external_torque_is_stopped_inside_the_urdf_limits(graph: Grap
         pub.publish(joint_state(probe.now(), RDJA_ACTUATORS, effort=(0.0, 0.0)))
         time.sleep(0.005)
     probe.wait_for(lambda: "limit:" in safety_message(diag), 10.0, "the limit stop", graph)
-    time.sleep(1.5)
+    t_seen = time.time()
+    probe.wait_for(lambda: stamp_to_seconds(truth.last().header.stamp) > t_seen + 1.5, 20.0,
+                   "the ground truth of the held joint", graph)
     graph.stop()
     a = truth_after(loop, t0)
     frames = read_frames(log)
     t_stop = first_cw(frames, 1, CW_HOLD, t0)
-    held = a[a[:, 0] > t_stop + 0.5]
+    held = a[a[:, 0] > t_seen + 0.3]
     print(f"runaway: {safety_message(diag)}; peak |q_A1| {np.max(np.abs(a[:, 1])):.3f} rad, |q| "
           f"{np.max(np.abs(a[:, 3])):.3f} rad; held within {1e3 * np.ptp(held[:, 3]):.1f} mrad")
-    record("runaway external torque (1 N m, no controller)", "hold", math.nan, float(np.max(np.abs(a[:, 4:6]))),
+    record("runaway external torque (1 N m, no controller)", "hold", t_stop - t0, float(np.max(np.abs(a[:, 4:6]))),
            float(np.max(np.abs(a[:, 3]))), "|q| <= pi, |q_A1| <= 2 pi, then held")
     assert np.max(np.abs(a[:, 3])) <= OUTPUT_MAX
     assert np.max(np.abs(a[:, 1])) <= Q_A1_MAX

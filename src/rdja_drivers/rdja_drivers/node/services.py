@@ -20,6 +20,9 @@ if TYPE_CHECKING:
 
 __all__ = ["DriverServices"]
 
+#: Seconds ~/init and ~/recover give the drives to reach operation enabled (fault reset, re-enable, hold).
+RECOVER_TIMEOUT = 5.0
+
 
 class DriverServices:
     """``~/init``, ``~/halt`` and ``~/recover`` of one driver node."""
@@ -102,7 +105,7 @@ class DriverServices:
         running = all(d.state in ("operation enabled", "quick stop active") for d in st.drives)
         if init and not st.fault and not st.halted and running:
             return ""
-        master.recover()
+        master.recover(RECOVER_TIMEOUT)
         return "faults reset, drives re-enabled"
 
     def _chain_state(self, master: Cia402Master) -> tuple[bool, str]:
