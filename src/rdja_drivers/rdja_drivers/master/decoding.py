@@ -117,7 +117,8 @@ class Decoding(FaultStop):
 
     def _sample_of_sync(self) -> Sample | None:
         """The newest SYNC every drive has answered, each drive's values of that very SYNC, as a Sample; None
-        when nobody listens, a drive has not answered yet, or that SYNC was published already."""
+        when a drive has not answered yet, or that SYNC was published already (built without a listener too:
+        the safety supervisor checks every sample)."""
         drives = self._drives
         if not all(d.sampled for d in drives):
             return None
