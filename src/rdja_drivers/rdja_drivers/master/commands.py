@@ -1,10 +1,11 @@
 """Commands: the latest one, its freshness, the limits, and its packing into the RPDO1s of a SYNC.
 
-A command older than ``command_timeout`` is a controller loss: a fault stop with the ``stop_reaction``
-(default hold, :mod:`rdja_drivers.safety.stop`), reported through ``on_event``; the timing watchdog
-(:mod:`rdja_drivers.safety.watchdog`) judges every applied command first. None is applied unless every
-drive is operation enabled, no fault stop is latched and no halt is on; after a recovery the drives hold
-until a fresh command releases them (:mod:`rdja_drivers.safety.supervisor`). Every torque sent is cut at
+A command older than ``command_timeout`` is a controller loss: the drives stop with the ``stop_reaction``
+(default hold, :mod:`rdja_drivers.safety.stop`) until a fresh command comes (the bumpless hand-over of
+:mod:`rdja_drivers.safety.supervisor`), reported through ``on_event``; the timing watchdog
+(:mod:`rdja_drivers.safety.watchdog`) judges every applied command first, and its breach latches. None
+is applied unless every drive is operation enabled, no fault stop is latched and no halt is on; after a
+recovery the drives hold until a fresh command releases them. Every torque sent is cut at
 the soft URDF limits, then to the drive's torque, power and speed limits and to the spring stroke
 (:mod:`rdja_drivers.limits`); every position set-point moves at most at the motor's speed limit.
 """
@@ -20,6 +21,7 @@ from rdja_drivers.master.bringup import BringUp
 from rdja_drivers.master.runtime import DriveRuntime
 from rdja_drivers.master.sample import Vec
 from rdja_drivers.object_dictionary import wrap_int32
+from rdja_drivers.safety.stop import stop_target
 
 __all__ = ["Commands"]
 
@@ -63,9 +65,11 @@ class Commands(BringUp):
         if state == "stale" and self._fresh_state == "fresh":
             self.counters.command_timeouts += 1
             self._emit("warn", f"no command for {self.command_timeout:g} s")
-            if allowed:                       # controller lost: the stop reaction
-                self._fault_stop(f"controller lost: no command for {self.command_timeout:g} s",
-                                 reaction=self.safety.stop_reaction)
+            if allowed:                       # controller lost: the stop reaction, until a fresh command
+                target = stop_target(self.safety.stop_reaction)
+                for d in self._drives:
+                    d.target = target
+                sup.restart(True, now)
                 allowed = False
         self._fresh_state = state
         if (fresh and cmd is not None and sup.holding and self._want_enabled and not self.fault
