@@ -156,7 +156,8 @@ def test_drive_fault_stops_the_others_and_recover_brings_them_back(graph: Graph,
     after1 = steps([cw for t, cw in cw1 if t > t_emcy])     # (an unanswered controlword is repeated)
     assert after1[:6] == [0x00, 0x06, 0x07, 0x0F, 0x02, 0x0F], after1
     t_stop = next(t for t, cw in cw1 if t > t_emcy and cw == 0x00)
-    t_hold_end = [t for t, cw in cw1 if t > t_recover and cw == 0x0F][1]
+    t_held = next(t for t, cw in cw1 if t > t_recover and cw == 0x02)
+    t_hold_end = next(t for t, cw in cw1 if t > t_held and cw == 0x0F)
     assert t_hold_end > t_release - 0.05
     print(f"actuator1 powered off {1e3 * (t_stop - t_emcy):.1f} ms after the EMCY of actuator2")
     sent_after = [abs(v) * TORQUE_UNIT for t, v in target_torques(frames, 1) if t_emcy <= t <= t_stop + 0.5]
