@@ -23,6 +23,7 @@ its range stops the start with a message naming it):
 
 from __future__ import annotations
 
+import time
 from typing import Any
 
 from diagnostic_msgs.msg import DiagnosticStatus
@@ -44,9 +45,16 @@ STAMP_MAX_AHEAD = 0.5
 
 
 def command_stamp_reason(stamp_ns: int, now: float, command_timeout: float, lockstep: bool) -> str:
-    """Why a command stamped ``stamp_ns`` is refused at the driver's time ``now`` (s); "" if it is not."""
-    return stamp_reason(stamp_ns * 1e-9, now, max(STAMP_MAX_AGE, command_timeout), STAMP_MAX_AHEAD,
-                        wall_clock=not lockstep)
+    """Why a command stamped ``stamp_ns`` is refused at the driver's time ``now`` (s); "" if it is not.
+
+    In lockstep a stamp of the simulated time (a controller answering a sample) or of the wall clock (an
+    open-loop publisher without ``use_sim_time``) is accepted; one that is neither is refused."""
+    max_age = max(STAMP_MAX_AGE, command_timeout)
+    why = stamp_reason(stamp_ns * 1e-9, now, max_age, STAMP_MAX_AHEAD, wall_clock=not lockstep)
+    if why and lockstep and not stamp_reason(stamp_ns * 1e-9, time.time(), max_age, STAMP_MAX_AHEAD,
+                                             wall_clock=True):
+        return ""
+    return why
 
 
 def _int(node: Node, name: str, default: int, low: int, high: int, text: str) -> int:

@@ -12,8 +12,8 @@ no joint for a quantity:
 
 **Hard** limits: a sample beyond one, or one that could no longer stop before it, is a violation naming
 the joint, the value and the limit; the driver stops the drives. "Could no longer stop": the position
-``brake_time`` s on at its speed plus three times the distance its drive needs to brake (torque and power limits,
-eq. 46-47: at 36 rad/s the 50 W motor of actuator 1 needs about 2 rad) is beyond the limit. **Soft** limits lie a
+``brake_time`` s on at its speed plus three times the distance its drive needs to brake at its torque
+limit (eq. 46) is beyond the limit. **Soft** limits lie a
 ``margin`` (a fraction of each range) inside the hard ones: in torque mode a torque that would push a
 quantity already at its soft limit further out is cut to zero (both actuators move the output, so each
 actuator torque whose share pushes the output out is cut). In position mode the set-points are motor
@@ -50,19 +50,14 @@ class Channel:
     actuator: int = -1                  # index of the drive whose effort this is (-1: effort not measured)
     inertia: float = 0.0                # kg m^2 it brakes (0: braking distance not modelled)
     torque: float = 0.0                 # N m, the most its drive can brake with
-    power: float = 0.0                  # W, the drive's power limit (it caps braking torque at speed)
 
     def stopping_distance(self, speed: float) -> float:
-        """Distance, rad, the drive needs to stop from ``speed`` rad/s at its torque and power limits
-        (eq. 46-47): M v^2 / 2 tau below v_p = P / tau, plus M (v^3 - v_p^3) / 3 P above."""
-        M, tau, P = self.inertia, self.torque, self.power
-        v = abs(speed)
+        """Distance, rad, the drive needs to stop from ``speed`` rad/s braking at its torque limit (eq. 46;
+        the power limit caps motoring torque only, ``rdja_description.rdja.limits``): M v^2 / 2 tau."""
+        M, tau = self.inertia, self.torque
         if M <= 0.0 or tau <= 0.0:
             return 0.0
-        vp = P / tau if P > 0.0 else math.inf
-        if v <= vp:
-            return M * v * v / (2.0 * tau)
-        return M * vp * vp / (2.0 * tau) + M * (v**3 - vp**3) / (3.0 * P)
+        return M * speed * speed / (2.0 * tau)
 
 
 def limits_of(hw: HardwareSpec) -> list[Channel]:
@@ -80,7 +75,7 @@ def limits_of(hw: HardwareSpec) -> list[Channel]:
         J = model.J
         for i, d in enumerate(hw.drives):
             out.append(Channel(_need(urdf, d.name, params.urdf.name), unit(i), actuator=i,
-                               inertia=float(model.M_A[i, i]), torque=d.tau_A_max, power=d.power_max))
+                               inertia=float(model.M_A[i, i]), torque=d.tau_A_max))
         out.append(Channel(_need(urdf, "output", params.urdf.name), (float(J[0]), float(J[1]))))
     else:
         assert isinstance(params, ArmParams)
