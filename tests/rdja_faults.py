@@ -13,6 +13,17 @@ import math
 import os
 import sys
 from pathlib import Path
+from typing import Any
+
+
+def status(diag: Any, name: str) -> Any:
+    """The latest ``can_motor_driver: <name>`` status a /diagnostics recorder holds (None before any)."""
+    for msg in reversed(diag.messages):
+        for s in msg.status:
+            if s.name == f"can_motor_driver: {name}":
+                return s
+    return None
+
 
 FIGURES = Path(os.environ.get("RDJA_FAULT_FIGURES", "out/faults/figures.jsonl"))
 

@@ -11,7 +11,7 @@ from typing import Any
 
 import pytest
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
-from rdja_faults import record
+from rdja_faults import record, status
 from rdja_testing import Graph, Probe, without_repeats
 from sensor_msgs.msg import JointState
 from std_srvs.srv import Trigger
@@ -25,14 +25,6 @@ pytestmark = pytest.mark.system
 NODE = "/can_motor_driver"
 RPDO_TIMEOUT = 0.25            # s, rpdo_timeout of the nagai2011 hardware file
 TORQUE_UNIT = 0.346e-3 * 60    # N m at actuator 1 per 0x6071 unit (rated torque 0.346 N m, N1 = 60)
-
-
-def status(diag: Any, name: str) -> DiagnosticStatus | None:
-    for msg in reversed(diag.messages):
-        for s in msg.status:
-            if s.name == f"can_motor_driver: {name}":
-                return s
-    return None
 
 
 def value(s: DiagnosticStatus | None, key: str) -> str:

@@ -24,7 +24,7 @@ import numpy as np
 import pytest
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from geometry_msgs.msg import WrenchStamped
-from rdja_faults import record
+from rdja_faults import record, status
 from rdja_testing import Graph, NodeProcess, Probe
 from sensor_msgs.msg import JointState
 from std_srvs.srv import Trigger
@@ -50,14 +50,6 @@ class Loop:
     diag: Any
     truth: Any
     log: Path
-
-
-def status(diag: Any, name: str) -> DiagnosticStatus | None:
-    for msg in reversed(diag.messages):
-        for s in msg.status:
-            if s.name == f"can_motor_driver: {name}":
-                return s
-    return None
 
 
 def safety_message(diag: Any) -> str:
@@ -97,6 +89,15 @@ def first_cw(frames: list[LoggedFrame], node: int, cw: int, after: float) -> flo
 
 def syncs_between(frames: list[LoggedFrame], t0: float, t1: float) -> int:
     return sum(1 for f in frames if f.can_id == 0x080 and t0 < f.t < t1)
+
+
+def stop_figures(graph: Graph, loop: Loop, t_fault: float) -> tuple[float, int, np.ndarray]:
+    """After the graph stopped: when the hold went out on the bus after ``t_fault``, how many SYNCs came
+    between, and the ground truth of the second after it."""
+    graph.stop()
+    frames = read_frames(loop.log)
+    t_stop = first_cw(frames, 1, CW_HOLD, t_fault)
+    return t_stop, syncs_between(frames, t_fault, t_stop), truth_after(loop, t_fault, t_stop + 1.0)
 
 
 def call(probe: Probe, service: str) -> Any:
@@ -159,11 +160,7 @@ def test_stalled_controller_is_stopped_by_the_watchdog_held_and_resumed(graph: G
     s = status(loop.diag, "safety")
     assert s is not None and s.level == DiagnosticStatus.ERROR and "consecutive SYNCs" in s.message, s.message
     drift, jump = held_then_resumed(probe, graph, loop, time.time())
-    graph.stop()
-    frames = read_frames(loop.log)
-    t_stop = first_cw(frames, 1, CW_HOLD, t_fault)
-    n = syncs_between(frames, t_fault, t_stop)
-    a = truth_after(loop, t_fault, t_stop + 1.0)
+    t_stop, n, a = stop_figures(graph, loop, t_fault)
     print(f"watchdog: hold {1e3 * (t_stop - t_fault):.1f} ms and {n} SYNCs after the SIGSTOP; short pulses "
           f"{'passed' if short_ok else 'stopped'}; {trips} host-stall stops before")
     record("controller stalled (SIGSTOP 0.5 s)", "hold", t_stop - t_fault, float(np.max(np.abs(a[:, 4:6]))),
@@ -198,11 +195,7 @@ def test_killed_controller_is_held_within_the_command_timeout_and_a_restarted_on
     time.sleep(1.0)
     after = truth_after(loop, t_rec, t_rec + 1.0)
     jump = float(np.max(np.abs(after[:, 3] - held[-1, 3])))
-    graph.stop()
-    frames = read_frames(loop.log)
-    t_stop = first_cw(frames, 1, CW_HOLD, t_fault)
-    n = syncs_between(frames, t_fault, t_stop)
-    a = truth_after(loop, t_fault, t_stop + 1.0)
+    t_stop, n, a = stop_figures(graph, loop, t_fault)
     print(f"killed: hold {1e3 * (t_stop - t_fault):.1f} ms, {n} SYNCs after SIGKILL; held {1e3 * drift:.2f} mrad; "
           f"restarted controller took over {1e3 * jump:.1f} mrad from the held pose")
     record("controller killed (SIGKILL), restarted", "hold", t_stop - t_fault, float(np.max(np.abs(a[:, 4:6]))),

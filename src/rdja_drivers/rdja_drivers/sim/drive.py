@@ -10,7 +10,8 @@ It implements what the master uses and refuses the rest the way a drive does (SD
 * cyclic synchronous torque (mode 10: the target torque 0x6071, thousandths of rated torque 0x6076,
   capped by 0x6072) and cyclic synchronous position (mode 8: a PID position loop with velocity
   feed-forward, gains from the hardware file, torque capped by 0x6072); both cut torque that would
-  drive the motor beyond 0x6080 or beyond the motor's power limit;
+  drive the motor beyond 0x6080, and motoring torque beyond the motor's power limit (braking is bounded by
+  0x6072 alone, the project's braking rule);
 * synchronous RPDOs (transmission type 0-240) latched on the next SYNC, asynchronous ones (254, 255)
   applied on receipt; TPDOs sampled on SYNC (type 1-240: every n-th SYNC) or event-driven (254, 255: on a
   change of the statusword and every event timer 0x18xx sub 5, no faster than the inhibit time sub 3);
@@ -37,6 +38,7 @@ from dataclasses import dataclass
 from enum import Enum
 from typing import Protocol
 
+from rdja_description.rdja.limits import torque_power_clip
 from rdja_drivers.cia402 import DriveState, device_transition, statusword_of
 from rdja_drivers.emcy import emcy_cob_id, encode_emcy
 from rdja_drivers.frame import FrameError
@@ -470,10 +472,8 @@ class SimDrive(ObjectDictionaryServer):
             elif counts <= self.position_limit_min:
                 tau = max(tau, self._servo(self._shaft(self.position_limit_min), 0.0, theta, omega, h,
                                            self.hold_gains))
-        cap = self.max_torque * 1e-3 * s.rated_torque
-        if omega != 0.0:
-            cap = min(cap, s.power_max / abs(omega))
-        tau = max(-cap, min(cap, tau))
+        # 0x6072 and, while motoring only, the power limit (the project's braking rule, eq. 46-47)
+        tau = torque_power_clip(tau, omega, self.max_torque * 1e-3 * s.rated_torque, s.power_max)
         speed_cap = self.max_motor_speed * _TWO_PI / 60.0
         if abs(omega) >= speed_cap and tau * omega > 0.0:
             tau = 0.0
