@@ -54,7 +54,8 @@ def table(path: Path = FIGURES) -> str:
            "|---|---|---:|---:|---:|---|"]
     for r in rows.values():
         out.append(f"| {r['fault']} | {r['reaction']} | {_cell(r['time_to_stop_ms'], '.0f')} | "
-                   f"{_cell(r['peak_command_Nm'], '.3g')} | {_cell(r['peak_q_rad'], '.3g')} | {r['bound']} |")
+                   f"{_cell(r['peak_command_Nm'], '.3g')} | {_cell(r['peak_q_rad'], '.3g')} | "
+                   f"{str(r['bound']).replace('|', chr(92) + '|')} |")
     return "\n".join(out)
 
 
