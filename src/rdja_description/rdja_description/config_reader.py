@@ -53,18 +53,49 @@ class YamlReader:
         self.data = data
         self.source = source
         self.error = error
+        self._read: set[str] = set()     # keys whose whole value was taken
+        self._listed: set[str] = set()   # mappings whose entries are read one by one
 
     def fail(self, key: str, why: str) -> ParameterError:
         """The error to raise for ``key``: "<file>: <key>: <why>"."""
         return self.error(f"{self.source}: {key}: {why}")
 
-    def raw(self, key: str) -> Any:
+    def raw(self, key: str, whole: bool = True) -> Any:
+        """The value at ``key`` (dotted path). ``whole``: the caller takes the whole value; else (a mapping
+        whose entries are read one by one) the entries still count as unread until they are."""
         node: Any = self.data
         for part in key.split("."):
             if not isinstance(node, Mapping) or part not in node:
                 raise self.fail(key, "missing")
             node = node[part]
+        (self._read if whole else self._listed).add(key)
         return node
+
+    def unknown_keys(self) -> list[str]:
+        """The keys of the file that nothing has read (nor read anything below), in file order."""
+        known = self._read | self._listed
+        for key in self._read | self._listed:
+            parts = key.split(".")
+            known.update(".".join(parts[:i]) for i in range(1, len(parts)))
+        out: list[str] = []
+
+        def walk(node: Mapping[str, Any], prefix: str) -> None:
+            for name, value in node.items():
+                key = f"{prefix}{name}"
+                if key not in known:
+                    out.append(key)
+                elif isinstance(value, Mapping) and key not in self._read:
+                    walk(value, key + ".")
+
+        walk(self.data, "")
+        return out
+
+    def reject_unknown_keys(self) -> None:
+        """Raise the error for the first key nothing has read (a misspelt or unsupported key)."""
+        unknown = self.unknown_keys()
+        if unknown:
+            more = f" (and {', '.join(unknown[1:])})" if len(unknown) > 1 else ""
+            raise self.fail(unknown[0], f"unknown key{more}: not a field of this file; check its spelling")
 
     def has(self, key: str) -> bool:
         try:

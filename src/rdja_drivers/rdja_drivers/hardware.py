@@ -311,14 +311,14 @@ def _load(path: Path) -> HardwareSpec:
         raise r.fail("mode", "the RDJ-DA impedance controller commands torques: must be 'cst'")
     if mechanism == "arm" and mode != "csp":
         raise r.fail("mode", "the arm controller commands motor angles: must be 'csp'")
-    drives_raw = r.raw("drives")
+    drives_raw = r.raw("drives", whole=False)
     if not isinstance(drives_raw, dict) or list(drives_raw) != list(expected):
         got = list(drives_raw) if isinstance(drives_raw, dict) else drives_raw
         raise r.fail("drives", f"must name exactly {', '.join(expected)} in this order, got {got!r}")
 
     encoders: list[JointEncoderSpec] = []
     if mechanism == "arm":
-        enc_raw = r.raw("joint_encoders")
+        enc_raw = r.raw("joint_encoders", whole=False)
         if not isinstance(enc_raw, dict) or list(enc_raw) != list(ARM_JOINTS):
             raise r.fail("joint_encoders", f"must name exactly {', '.join(ARM_JOINTS)}, got {enc_raw!r}")
         for j in ARM_JOINTS:
@@ -402,7 +402,9 @@ def _load(path: Path) -> HardwareSpec:
             joint_damping=r.number("sim.joint_damping", low=0.0),
             theta0=(float(theta0[0]), float(theta0[1])), f_cc0=f_cc0)
 
+    name = r.text("name")
+    r.reject_unknown_keys()
     return HardwareSpec(
-        name=r.text("name"), source=str(path), mechanism="rdja" if mechanism == "rdja" else "arm",
+        name=name, source=str(path), mechanism="rdja" if mechanism == "rdja" else "arm",
         parameter_set=parameter_set, mode="cst" if mode == "cst" else "csp", rpdo_timeout=rpdo_timeout,
         drives=tuple(drives), joint_encoders=tuple(encoders), params=params, sim=sim)

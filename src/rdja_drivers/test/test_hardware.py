@@ -96,6 +96,12 @@ def _set(path: str, value: Any) -> Callable[[dict[str, Any]], None]:
     ("salvucci2013", "motor.speed_max", None, "motor.speed_max: missing"),
     ("salvucci2013", "sim.theta0", [0.0], "sim.theta0: must be two finite joint angles"),
     ("salvucci2013", "sim.f_cc0", 500.0, "sim.f_cc0: must be <= 100"),
+    # Unknown keys (a misspelling, or a field of the other mechanism) are errors that name the key.
+    ("nagai2011", "drives.actuator1.nodeid", 5, "drives.actuator1.nodeid: unknown key"),
+    ("nagai2011", "sim.stop_stifness", 1e6, "sim.stop_stifness: unknown key"),
+    ("nagai2011", "rpdo_timeuot", 0.1, "rpdo_timeuot: unknown key"),
+    ("salvucci2013", "joint_encoders.joint1.zero_ofset", 0, "joint_encoders.joint1.zero_ofset: unknown key"),
+    ("salvucci2013", "sim.stop_stiffness", 1e6, "sim.stop_stiffness: unknown key"),
 ])
 def test_bad_files_name_the_field_and_the_file(tmp_path: Path, name: str, path: str, value: Any,
                                                message: str) -> None:
