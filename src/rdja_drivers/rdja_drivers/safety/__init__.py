@@ -1,1 +1,0 @@
-"""Driver-side safety: the timing watchdog, URDF limits, stop reactions (ROS-free)."""
