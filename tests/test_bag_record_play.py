@@ -19,7 +19,7 @@ from rclpy.duration import Duration
 from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.serialization import deserialize_message, serialize_message
-from rdja_testing import Graph, Probe, ros_env
+from rdja_testing import Graph, NodeProcess, Probe, ros_env
 from rosbags.rosbag2 import Reader
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
@@ -45,8 +45,8 @@ def _bag_cli(graph: Graph, *args: str) -> subprocess.CompletedProcess[str]:
                           env=ros_env(graph.domain), check=False)
 
 
-def _wait_exit(graph: Graph, proc: object, timeout: float) -> int:
-    popen = proc.popen  # type: ignore[attr-defined]
+def _wait_exit(graph: Graph, proc: NodeProcess, timeout: float) -> int:
+    popen = proc.popen
     try:
         return int(popen.wait(timeout))
     except subprocess.TimeoutExpired:
@@ -129,7 +129,7 @@ def test_record_info_play_round_trip(graph: Graph, probe: Probe, tmp_path: Path)
         conn = next(c for c in reader.connections if c.topic == "/rdja/joint_states")
         raw = [data for _, _, data in reader.messages([conn])]
     assert [deserialize_message(d, JointState) for d in raw] == sent
-    assert [list(deserialize(store, d, JOINT_STATE).velocity) for d in raw] == [list(m.velocity) for m in sent]  # type: ignore[attr-defined]
+    assert [list(deserialize(store, d, JOINT_STATE).velocity) for d in raw] == [list(m.velocity) for m in sent]  # type: ignore[attr-defined]  # rosbags builds the class at run time: deserialize gives object
 
     replay = probe.subscribe(JointState, "/replay/joint_states", DEEP)
     clock = probe.subscribe(Clock, "/clock", QoSProfile(depth=100, reliability=ReliabilityPolicy.BEST_EFFORT))

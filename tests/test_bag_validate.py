@@ -12,6 +12,7 @@ import math
 import shutil
 import subprocess
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pytest
@@ -79,7 +80,8 @@ def _sweep(n_freq: int = 12) -> np.ndarray:
     return stepped_sine(np.geomspace(10.0, 500.0, n_freq), 2.0, H, settle_time=0.15, cycles=4).u
 
 
-def _validate(*args: str) -> tuple[int, dict[str, object], str]:
+def _validate(*args: str) -> tuple[int, dict[str, Any], str]:
+    """Run rdja-validate: its exit code, its JSON document (ValidationReport.to_dict, untyped JSON), stderr."""
     assert RDJA_VALIDATE is not None, "rdja-validate is not installed in the venv (make setup)"
     out = subprocess.run([RDJA_VALIDATE, *args], capture_output=True, text=True, timeout=120, check=False)
     doc = json.loads(out.stdout) if out.stdout.strip().startswith("{") else {}
@@ -127,8 +129,8 @@ def test_identifies_under_broadband_input_with_h1(tmp_path: Path) -> None:
     assert doc["Kd"] == pytest.approx(KD_TRUE, rel=0.03)
     assert doc["zeta"] == pytest.approx(ZETA_TRUE, rel=0.03)
     assert doc["M"] == pytest.approx(M_TRUE, rel=0.03)
-    assert all(p["coherence"] >= 0.8 for p in doc["frf"])  # type: ignore[index, union-attr]
-    assert doc["desired"]["sources"]["Kd"] == "--kd"  # type: ignore[index]
+    assert all(p["coherence"] >= 0.8 for p in doc["frf"])
+    assert doc["desired"]["sources"]["Kd"] == "--kd"
 
 
 def test_recorded_motor_torque_beyond_its_limit_fails(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:

@@ -17,6 +17,7 @@ import numpy as np
 import pytest
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import PointStamped, WrenchStamped
+from rclpy.publisher import Publisher
 from rdja_testing import Graph, Probe, Recorder, sim_time, wait_sim
 from scipy.optimize import curve_fit
 from sensor_msgs.msg import JointState
@@ -52,13 +53,13 @@ def end_effector(truth: Recorder, seconds: float) -> np.ndarray:
     return np.mean(xy, axis=0)
 
 
-def ramp_force(truth: Recorder, probe: Probe, pub: object, start: float, end: float, seconds: float) -> None:
+def ramp_force(truth: Recorder, probe: Probe, pub: Publisher, start: float, end: float, seconds: float) -> None:
     """Force along x from ``start`` to ``end`` N along a smoothstep over ``seconds`` of simulated time."""
     t0 = sim_time(truth)
     while True:
         u = min(1.0, (sim_time(truth) - t0) / seconds)
         f = start + (end - start) * u * u * (3.0 - 2.0 * u)
-        pub.publish(wrench_stamped(probe.now(), BASE_FRAME, force=(f, 0.0, 0.0)))  # type: ignore[attr-defined]
+        pub.publish(wrench_stamped(probe.now(), BASE_FRAME, force=(f, 0.0, 0.0)))
         if u >= 1.0:
             return
         time.sleep(0.01)

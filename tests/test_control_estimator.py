@@ -50,7 +50,7 @@ def connected(probe: Probe, graph: Graph, pub: Any) -> None:
     probe.wait_matched(pub, 20.0, graph)
 
 
-def last_status(diag, name: str):
+def last_status(diag: Recorder, name: str) -> DiagnosticStatus | None:
     for msg in reversed(diag.messages):
         for s in msg.status:
             if s.name.startswith(name):

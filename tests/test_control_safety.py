@@ -12,7 +12,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from rdja_testing import Graph, Probe, Recorder
+from rdja_testing import Graph, NodeProcess, Probe, Recorder
 from sensor_msgs.msg import JointState
 
 from rdja_description.params import load_rdja
@@ -27,13 +27,13 @@ NODES = (("rdja_control", "impedance_controller"), ("rdja_control", "spring_defl
          ("rdja_control", "arm_1m2b_controller"), ("rdja_drivers", "can_motor_driver"))
 
 
-def wait_exit(graph: Graph, proc: object, what: str) -> str:
+def wait_exit(graph: Graph, proc: NodeProcess, what: str) -> str:
     deadline = time.monotonic() + 30.0
-    while proc.alive() and time.monotonic() < deadline:  # type: ignore[attr-defined]
+    while proc.alive() and time.monotonic() < deadline:
         time.sleep(0.05)
-    assert not proc.alive(), f"{what}: still running\n{proc.output()[-2000:]}"  # type: ignore[attr-defined]
-    graph.processes.remove(proc)  # type: ignore[arg-type]
-    return str(proc.output())  # type: ignore[attr-defined]
+    assert not proc.alive(), f"{what}: still running\n{proc.output()[-2000:]}"
+    graph.processes.remove(proc)
+    return proc.output()
 
 
 def test_unknown_parameter_names_and_a_bad_params_file_stop_every_node_with_one_line(
@@ -46,7 +46,7 @@ def test_unknown_parameter_names_and_a_bad_params_file_stop_every_node_with_one_
         typo = tmp_path / f"{exe}.yaml"
         typo.write_text(f"{exe}:\n  ros__parameters:\n    Kdd: 100\n")
         for kind, start in (("-p", {"params": {"Kdd": 100.0}}), ("file", {"params_file": typo})):
-            out = wait_exit(graph, graph.start(package, exe, **start), f"{exe} with Kdd ({kind})")  # type: ignore[arg-type]
+            out = wait_exit(graph, graph.start(package, exe, **start), f"{exe} with Kdd ({kind})")
             assert "unknown parameter 'Kdd'" in out and "Traceback" not in out, f"{exe} ({kind}):\n{out[-1500:]}"
         proc = graph.start(package, exe, params_file=bad)
         out = wait_exit(graph, proc, f"{exe} with a bad params file")

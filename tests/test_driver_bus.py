@@ -11,7 +11,7 @@ from pathlib import Path
 
 import pytest
 from diagnostic_msgs.msg import DiagnosticArray
-from rdja_testing import Graph, Probe, without_repeats
+from rdja_testing import Graph, Probe, Recorder, without_repeats
 from sensor_msgs.msg import JointState
 from std_srvs.srv import Trigger
 
@@ -36,7 +36,7 @@ def syncs(frames: list[LoggedFrame]) -> list[float]:
     return [f.t for f in frames if f.can_id == SYNC and not f.data]
 
 
-def wait_states(probe: Probe, graph: Graph, topic: str, n: int) -> list:
+def wait_states(probe: Probe, graph: Graph, topic: str, n: int) -> Recorder:
     rec = probe.subscribe(JointState, topic)
     probe.wait_for(lambda: len(rec) >= n, 40.0, f"{n} messages on {topic}", graph)
     return rec

@@ -77,8 +77,13 @@ def _publish(probe: Any, n: int, period: float = 0.0005) -> None:
 
 def test_remapped_namespaced_samples_arrive_in_order_on_the_hot_thread(ros_domain: int, probe: Any) -> None:
     got: list[tuple[float, str]] = []
-    node = _Node(ros_domain, lambda data: got.append(
-        (float(read_joint_state_cdr(data, ["a"]).position[0]), threading.current_thread().name)), raw=True)
+
+    def on_sample(data: bytes) -> None:
+        position = read_joint_state_cdr(data, ["a"]).position
+        assert position is not None                      # position is required: read_joint_state_cdr checks it
+        got.append((float(position[0]), threading.current_thread().name))
+
+    node = _Node(ros_domain, on_sample, raw=True)
     try:
         _publish(probe, 300)
         _wait(lambda: len(got) >= 300 or node.hot.error is not None, 10.0, f"300 samples (got {len(got)})")

@@ -69,7 +69,11 @@ def test_rdja_inputs_from_any_publisher_and_whole_number_gains(graph: Graph, pro
     for label, profile, tau in (("plain", 10, 1.0), ("transient local", TOPIC_PUB, 0.5)):
         pub = user.create_publisher(WrenchStamped, RDJA.sim_external_wrench, profile)
         _publish_when_matched(probe, graph, pub, wrench_stamped(probe.now(), OUTPUT_FRAME, torque=(0.0, 0.0, tau)))
-        probe.wait_for(lambda tau=tau: truth.last().effort[OUTPUT] == tau, 20.0, f"the {label} wrench applied", graph)
+
+        def applied(tau: float = tau) -> bool:
+            return bool(truth.last().effort[OUTPUT] == tau)
+
+        probe.wait_for(applied, 20.0, f"the {label} wrench applied", graph)
     zero = user.create_publisher(WrenchStamped, RDJA.sim_external_wrench, 10)
     _publish_when_matched(probe, graph, zero, wrench_stamped(probe.now(), OUTPUT_FRAME))
     probe.wait_for(lambda: truth.last().effort[OUTPUT] == 0.0, 20.0, "the load removed", graph)
@@ -111,7 +115,11 @@ def test_arm_equilibrium_from_any_publisher(graph: Graph, probe: Probe, user: An
         _, motors = equilibrium_setpoints(p, np.array(xy), 10.0)
         pub = user.create_publisher(PointStamped, ARM.equilibrium, profile)
         _publish_when_matched(probe, graph, pub, point_stamped(probe.now(), BASE_FRAME, (xy[0], xy[1], 0.0)))
-        probe.wait_for(lambda motors=motors: bool(np.allclose(commanded(), motors, atol=1e-9)), 60.0,
+
+        def at_set_points(motors: np.ndarray = motors) -> bool:
+            return bool(np.allclose(commanded(), motors, atol=1e-9))
+
+        probe.wait_for(at_set_points, 60.0,
                        f"set-points of the {label} equilibrium {xy} (motors {motors}, last {commanded()})", graph)
     ok = probe.set_parameters("arm_1m2b_controller", {"co_contraction": 20})[0]
     assert ok.successful, ok.reason

@@ -10,9 +10,10 @@ from pathlib import Path
 
 import pytest
 import yaml
+from canopen.objectdictionary import ObjectDictionary, ODVariable
 
 from rdja_drivers.eds import GENERIC_EDS, EdsError, check_hardware_eds, load_eds, resolve_eds
-from rdja_drivers.hardware import HardwareError, hardware_path, load_hardware
+from rdja_drivers.hardware import ArmSimSpec, HardwareError, hardware_path, load_hardware
 from rdja_drivers.master import BusConfig, Cia402Master, MasterError
 from rdja_drivers.sdo import SDO_ABORT
 from rdja_drivers.sim.drive import SimDrive
@@ -40,10 +41,10 @@ def _abort(resp: bytes) -> int | None:
     return struct.unpack_from("<I", resp, 4)[0] if resp[0] == 0x80 else None
 
 
-def _entries(od: object) -> list[tuple[int, int, object]]:
+def _entries(od: ObjectDictionary) -> list[tuple[int, int, ODVariable]]:
     out = []
-    for index in od:  # type: ignore[attr-defined]
-        item = od[index]  # type: ignore[index]
+    for index in od:
+        item = od[index]
         subs = list(item.subindices.values()) if hasattr(item, "subindices") else [item]
         out += [(int(index), int(v.subindex), v) for v in subs]
     return out
@@ -63,17 +64,18 @@ def test_the_simulated_drives_answer_to_the_generic_eds(hardware: str) -> None:
     od = load_eds(resolve_eds(GENERIC_EDS))
     encoders = {e.drive: e for e in hw.joint_encoders}
     for spec in hw.drives:
-        d = SimDrive(spec, T, encoder=encoders.get(spec.name), servo=hw.sim if hw.mechanism == "arm" else None)
+        d = SimDrive(spec, T, encoder=encoders.get(spec.name), servo=hw.sim if isinstance(hw.sim, ArmSimSpec) else None)
         for index, sub, var in _entries(od):
             resp = _upload(d, index, sub)
             if index == 0x60E4 and spec.name not in encoders:   # the additional position input is not wired
                 assert _abort(resp) == SDO_ABORT["no_object"], (spec.name, hex(index), sub)
                 continue
             assert _abort(resp) is None, (spec.name, hex(index), sub, hex(_abort(resp) or 0))
-            assert resp[0] & 0x02 and 4 - ((resp[0] >> 2) & 0x3) == _SIZES[var.data_type], (hex(index), sub)  # type: ignore[attr-defined]
-            access = var.access_type  # type: ignore[attr-defined]
+            assert var.data_type is not None, (hex(index), sub)              # every EDS entry has a DataType
+            assert resp[0] & 0x02 and 4 - ((resp[0] >> 2) & 0x3) == _SIZES[var.data_type], (hex(index), sub)
+            access = var.access_type
             if access in ("ro", "const") and not (0x1400 <= index < 0x1C00):
-                code = _abort(_download(d, index, sub, resp[4:4 + _SIZES[var.data_type]]))  # type: ignore[attr-defined]
+                code = _abort(_download(d, index, sub, resp[4:4 + _SIZES[var.data_type]]))
                 assert code == SDO_ABORT["read_only"], (hex(index), sub, code)
         assert _abort(_upload(d, 0x2000, 0)) == SDO_ABORT["no_object"]     # and nothing the EDS does not list
 
@@ -81,7 +83,7 @@ def test_the_simulated_drives_answer_to_the_generic_eds(hardware: str) -> None:
 def _vendor_eds(tmp_path: Path, change: dict[str, dict[str, str] | None]) -> Path:
     """A copy of the generic EDS with sections changed (or removed, None), as a vendor's file might differ."""
     cp = configparser.ConfigParser(interpolation=None)
-    cp.optionxform = str  # type: ignore[assignment,method-assign]
+    cp.optionxform = str  # type: ignore[assignment,method-assign]  # the documented way to keep key case
     cp.read(resolve_eds(GENERIC_EDS))
     for section, values in change.items():
         if values is None:

@@ -25,7 +25,7 @@ def test_worst_case_frame_lengths() -> None:
     assert frame_bits(0, extended=True) == 64 + 13 + 3
     for bad in (-1, 9, 2.0, True):
         with pytest.raises(ValueError, match=r"0\.\.8"):
-            frame_bits(bad)  # type: ignore[arg-type]
+            frame_bits(bad)  # type: ignore[arg-type]  # the wrong types are the point
 
 
 def test_nominal_bus_load_of_both_hardware_files() -> None:

@@ -41,6 +41,7 @@ def test_speed_limit_allows_braking_only() -> None:
 
 def test_stroke_guard_of_the_springs() -> None:
     s = A2.stroke
+    assert s is not None
     assert s == pytest.approx(0.0225 / (2 * 0.034))              # eq. 44
     assert limit_torque(A2, 1.0, 0.0, s + 1e-3) == (0.0, True)   # no push further out
     assert limit_torque(A2, -1.0, 0.0, s + 1e-3) == (-1.0, False)

@@ -5,7 +5,7 @@ from __future__ import annotations
 
 import itertools
 import time
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from pathlib import Path
 
 import numpy as np
@@ -33,7 +33,7 @@ def sim(channel: str) -> Iterator[SimulatedHardware]:
     s.stop()
 
 
-def wait(pred, timeout: float, what: str) -> None:  # type: ignore[no-untyped-def]
+def wait(pred: Callable[[], object], timeout: float, what: str) -> None:
     deadline = time.monotonic() + timeout
     while time.monotonic() < deadline:
         if pred():
@@ -151,7 +151,7 @@ def test_a_failing_receive_path_is_a_lost_bus(sim: SimulatedHardware, channel: s
     try:
         m.configure()
         m.enable()
-        m._listeners.append(Failing())  # type: ignore[arg-type]
+        m._listeners.append(Failing())  # type: ignore[arg-type]  # a failing listener beside the master's own
         assert m.wait_recovered(10.0) or m.bus_state == "up", events
         wait(lambda: m.counters.reinitialisations >= 1 and m.bus_state == "up", 10.0, "the re-initialisation")
         assert any("handling a received frame failed" in text for _, text in events), events

@@ -9,7 +9,8 @@ import pytest
 from rdja_description.arm.kinematics import jacobian
 from rdja_description.arm.torque import joint_torque_1m2b, motor_loads_1m2b, spring_forces_1m2b
 from rdja_description.rdja.dynamics import actuator_acceleration
-from rdja_drivers.hardware import load_hardware
+from rdja_description.rdja.model import RdjaModel
+from rdja_drivers.hardware import ArmSimSpec, load_hardware
 from rdja_drivers.sim.plant import ARM_SPEED_BOUND, MAX_SUBSTEP, ArmPlant, RdjaPlant, SimulationError, make_plant
 
 H = MAX_SUBSTEP
@@ -27,7 +28,7 @@ def arm() -> ArmPlant:
     return p
 
 
-def rk4(model, x: np.ndarray, tau_Am: np.ndarray, tau_E: float, dt: float, n: int) -> np.ndarray:
+def rk4(model: RdjaModel, x: np.ndarray, tau_Am: np.ndarray, tau_E: float, dt: float, n: int) -> np.ndarray:
     """Reference: eq. 40-41 through actuator_acceleration, RK4 with n steps."""
     def f(x: np.ndarray) -> np.ndarray:
         return np.concatenate([x[2:], actuator_acceleration(model, float(x[1]), tau_Am, tau_E)])
@@ -108,13 +109,14 @@ def test_rdja_ground_truth_fields() -> None:
 
 def test_arm_starts_at_rest_and_brakes_hold() -> None:
     p = arm()
-    hw = load_hardware("salvucci2013")
-    assert np.allclose(p.theta, hw.sim.theta0)  # type: ignore[union-attr]
+    sim = load_hardware("salvucci2013").sim
+    assert isinstance(sim, ArmSimSpec)
+    assert np.allclose(p.theta, sim.theta0)
     assert np.allclose(p.T, 0.0, atol=1e-9)                        # the initial motor angles balance the springs
     m0 = p.m.copy()
     for _ in range(500):
         p.step(H, np.zeros(3), [True, True, True])
-    assert np.allclose(p.m, m0) and np.allclose(p.theta, hw.sim.theta0, atol=1e-9)  # type: ignore[union-attr]
+    assert np.allclose(p.m, m0) and np.allclose(p.theta, sim.theta0, atol=1e-9)
     assert np.allclose(p.tau_motor, 0.0)
 
 
@@ -192,13 +194,14 @@ def test_arm_stays_finite_under_saturated_servo_jumps() -> None:
     a bounded input. With the falling branch the arm diverged within 0.05 s."""
     p = arm()
     g = load_hardware("salvucci2013").sim
+    assert isinstance(g, ArmSimSpec)
     rng = np.random.default_rng(0)
     integral, sp = np.zeros(3), p.motor_angles()
     for k in range(10000):                                         # 1 s
         if k % 2000 == 0:
             sp = p.motor_angles() + rng.uniform(-0.3, 0.3, 3)
         e = sp - p.motor_angles()
-        tau = np.clip(g.kp * e + g.ki * integral - g.kd * p.motor_velocities(), -10.0, 10.0)  # type: ignore[union-attr]
+        tau = np.clip(g.kp * e + g.ki * integral - g.kd * p.motor_velocities(), -10.0, 10.0)
         integral += e * H
         p.step(H, tau)
     assert np.all(np.isfinite(p.z)) and np.max(np.abs(p.zd)) < 100.0, f"z {p.z}, z' {p.zd}"

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+from typing import TypedDict, Unpack
 
 import numpy as np
 import pytest
@@ -12,6 +13,7 @@ from sensor_msgs.msg import JointState
 
 from rdja_msgs_py.cdr import CdrError, LayoutCache, joint_state_layout, wrench_layout
 from rdja_msgs_py.conversions import (
+    JointArrays,
     MessageError,
     joint_state,
     read_joint_state,
@@ -26,29 +28,38 @@ from rdja_msgs_py.conversions import (
 NAMES = ("output", "q1", "q2", "spring")
 
 
-def _js(names: tuple[str, ...] = NAMES, frame: str = "", t: float = 12.345678901, **fields: list[float]) -> JointState:
+class Fields(TypedDict, total=False):
+    """The vector fields of a JointState, each as long as the names."""
+
+    position: list[float]
+    velocity: list[float]
+    effort: list[float]
+
+
+def _js(names: tuple[str, ...] = NAMES, frame: str = "", t: float = 12.345678901,
+        **fields: Unpack[Fields]) -> JointState:
     return joint_state(seconds_to_stamp(t), names, frame_id=frame, **fields)
 
 
-def _same(a: object, b: object) -> None:
+def _same(a: JointArrays, b: JointArrays) -> None:
     for f in ("position", "velocity", "effort"):
         x, y = getattr(a, f), getattr(b, f)
         assert (x is None) == (y is None), f
         if x is not None:
             np.testing.assert_array_equal(x, y)
-    assert a.stamp == b.stamp and a.stamp_ns == b.stamp_ns  # type: ignore[attr-defined]
+    assert a.stamp == b.stamp and a.stamp_ns == b.stamp_ns
 
 
 CASES = [
-    dict(position=[0.1, -0.2, 0.3, 1e-9], velocity=[1.0, 2.0, 3.0, 4.0], effort=[-5.0, 6.0, 7.5, 0.0]),
-    dict(effort=[1.0, 2.0, 3.0, 4.0]),                       # Fast DDS pads the empty sequences
-    dict(position=[1.0, 2.0, 3.0, 4.0], effort=[0.5, 0.5, 0.5, 0.5]),
+    Fields(position=[0.1, -0.2, 0.3, 1e-9], velocity=[1.0, 2.0, 3.0, 4.0], effort=[-5.0, 6.0, 7.5, 0.0]),
+    Fields(effort=[1.0, 2.0, 3.0, 4.0]),                     # Fast DDS pads the empty sequences
+    Fields(position=[1.0, 2.0, 3.0, 4.0], effort=[0.5, 0.5, 0.5, 0.5]),
 ]
 
 
 @pytest.mark.parametrize("fields", CASES)
 @pytest.mark.parametrize("frame", ["", "b", "base_link"])
-def test_cdr_reader_equals_the_message_reader(fields: dict[str, list[float]], frame: str) -> None:
+def test_cdr_reader_equals_the_message_reader(fields: Fields, frame: str) -> None:
     msg = _js(frame=frame, **fields)
     data = serialize_message(msg)
     got = read_joint_state_cdr(data, NAMES, require=())

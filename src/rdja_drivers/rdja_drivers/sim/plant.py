@@ -60,9 +60,12 @@ from rdja_description.rdja.model import RdjaModel
 from rdja_drivers.hardware import ArmSimSpec, HardwareSpec, RdjaSimSpec
 from rdja_msgs_py.names import ARM_ACTUATORS, ARM_JOINTS, RDJA_ACTUATORS
 
-__all__ = ["ARM_SPEED_BOUND", "MAX_SUBSTEP", "ArmPlant", "Plant", "RdjaPlant", "SimulationError", "make_plant"]
+__all__ = ["ARM_SPEED_BOUND", "MAX_SUBSTEP", "ArmPlant", "Plant", "RdjaPlant", "SimulationError", "Torques",
+           "make_plant"]
 
 Vec = npt.NDArray[np.float64]
+#: Motor-shaft torques a plant steps under, N m: any indexable run of floats (a list, a tuple, a numpy vector).
+Torques = Sequence[float] | Vec
 
 #: Longest integration step, s.
 MAX_SUBSTEP = 1e-4
@@ -87,7 +90,7 @@ class Plant(Protocol):
     def shaft_state(self) -> tuple[list[float], list[float]]: ...
     def joint_angles(self) -> Vec: ...
     def set_external(self, force: Vec, torque: Vec) -> None: ...
-    def step(self, h: float, tau_m: Sequence[float], held: Sequence[bool] | None = None) -> None: ...
+    def step(self, h: float, tau_m: Torques, held: Sequence[bool] | None = None) -> None: ...
     def ground_truth(self) -> tuple[Vec, Vec, Vec]: ...
 
 
@@ -196,7 +199,7 @@ class RdjaPlant:
             return max(0.0, -self.stop_stiffness * (q2 + stroke) - self.stop_damping * v2)
         return 0.0
 
-    def step(self, h: float, tau_m: Sequence[float], held: Sequence[bool] | None = None) -> None:
+    def step(self, h: float, tau_m: Torques, held: Sequence[bool] | None = None) -> None:
         """Advance ``h`` s (<= MAX_SUBSTEP) under motor-shaft torques tau_m, N m (no brakes: ``held`` unused).
 
         x <- Phi x + Gamma [tau_Am1, tau_Am2 + stop torque, tau_E], the ZOH step of eq. 40-41, in scalars.
@@ -353,7 +356,7 @@ class ArmPlant:
                 out.append(f0[i] + d * (k0[i] + self._cl[i] * d))
         return out
 
-    def step(self, h: float, tau_m: Sequence[float], held: Sequence[bool] | None = None) -> None:
+    def step(self, h: float, tau_m: Torques, held: Sequence[bool] | None = None) -> None:
         """Advance ``h`` s (<= MAX_SUBSTEP) under motor-shaft torques tau_m, N m; ``held`` motors are braked.
 
         Semi-implicit Euler on the joints (ABA through Pinocchio) and the motors: the springs act on the
