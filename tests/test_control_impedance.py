@@ -11,6 +11,7 @@ import math
 import time
 
 import numpy as np
+import numpy.typing as npt
 import pytest
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from geometry_msgs.msg import WrenchStamped
@@ -33,6 +34,13 @@ CONTROLLER = "impedance_controller"
 #: Output deflection the static tests load the joint to, rad (well inside the spring stroke at every Kd).
 DEFLECTION = 0.05
 
+
+
+def _effort(msg: JointState) -> npt.NDArray[np.float64]:
+    """The actuator torques of a command, N m (required: the reader refuses a command without them)."""
+    effort = read_joint_state(msg, RDJA_ACTUATORS, require=("effort",)).effort
+    assert effort is not None
+    return effort
 
 def start_loop(graph: Graph, probe: Probe, **controller: object) -> tuple[Recorder, object]:
     """Driver (simulated, in lockstep), estimator and controller; the ground-truth recorder and the load
@@ -260,7 +268,7 @@ def test_start_hold_reference_stale_input_and_alpha(graph: Graph, probe: Probe) 
     # No reference yet: it holds the angle it found (zero torque at rest there) ...
     feed(20)
     probe.wait_for(lambda: len(commands) >= 10, 30.0, "commands for the first samples", graph, lambda: len(commands))
-    holding = [read_joint_state(m, RDJA_ACTUATORS, require=("effort",)).effort for m in commands.messages]
+    holding = [_effort(m) for m in commands.messages]
     assert np.max(np.abs(holding)) < 1e-9
     # ... until a reference q_d = 0 arrives: then it pulls the joint back.
     ref = probe.publisher(JointState, RDJA.reference, qos.COMMAND_INPUT)
@@ -268,7 +276,7 @@ def test_start_hold_reference_stale_input_and_alpha(graph: Graph, probe: Probe) 
     ref.publish(joint_state(probe.now(), ("output",), position=(0.0,)))
 
     def efforts() -> list[list[float]]:
-        return [read_joint_state(m, RDJA_ACTUATORS, require=("effort",)).effort.tolist() for m in commands.messages]
+        return [_effort(m).tolist() for m in commands.messages]
 
     # The reference has reached the controller once a sample gets a pulling command.
     deadline = time.monotonic() + 10.0

@@ -25,16 +25,16 @@ NODE = "/can_motor_driver"
 RPDO_TIMEOUT = 0.25            # s, rpdo_timeout of the nagai2011 hardware file
 
 
-def status(diag: Any, name: str) -> DiagnosticStatus | None:
+def status(diag: Any, name: str) -> DiagnosticStatus:
+    """The newest status ``name`` of the driver; while it has published none, a STALE status "(none)"."""
     for msg in reversed(diag.messages):
         for s in msg.status:
             if s.name == f"can_motor_driver: {name}":
                 return s
-    return None
+    return DiagnosticStatus(level=DiagnosticStatus.STALE, name=f"can_motor_driver: {name}", message="(none)")
 
 
-def value(s: DiagnosticStatus | None, key: str) -> str:
-    assert s is not None
+def value(s: DiagnosticStatus, key: str) -> str:
     return next(kv.value for kv in s.values if kv.key == key)
 
 
