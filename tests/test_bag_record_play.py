@@ -127,7 +127,8 @@ def test_record_info_play_round_trip(graph: Graph, probe: Probe, tmp_path: Path)
     store = jazzy_typestore()
     with Reader(bag) as reader:
         conn = next(c for c in reader.connections if c.topic == "/rdja/joint_states")
-        raw = [data for _, _, data in reader.messages([conn])]
+        rows = list(reader.messages([conn]))
+        raw = [data for _, _, data in rows]
     assert [deserialize_message(d, JointState) for d in raw] == sent
     assert [list(deserialize(store, d, JOINT_STATE).velocity) for d in raw] == [list(m.velocity) for m in sent]  # type: ignore[attr-defined]  # rosbags builds the class at run time: deserialize gives object
 
@@ -141,8 +142,9 @@ def test_record_info_play_round_trip(graph: Graph, probe: Probe, tmp_path: Path)
     probe.wait_for(lambda: len(replay) >= len(sent), 10.0, "the replayed messages", graph)
     assert replay.messages == sent  # every message, in order, unchanged
     arrivals = [t for t, _ in replay.items]
-    bag_span = (meta["duration"]["nanoseconds"]) * 1e-9
-    assert arrivals[-1] - arrivals[0] >= 0.8 * bag_span / 2.0  # never faster than the recorded timing / rate
+    # The played topic's own recorded span (the bag's whole duration also covers /parameter_events).
+    topic_span = (rows[-1][1] - rows[0][1]) * 1e-9
+    assert arrivals[-1] - arrivals[0] >= 0.8 * topic_span / 2.0  # never faster than the recorded timing / rate
     assert arrivals[0] > t0
     ticks = [m.clock.sec * 1_000_000_000 + m.clock.nanosec for m in clock.messages]
     start = meta["starting_time"]["nanoseconds_since_epoch"]
