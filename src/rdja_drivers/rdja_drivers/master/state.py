@@ -130,4 +130,4 @@ class MasterState:
 
     def _bus_error(self, why: str) -> None:
         """Stop the cycle and re-initialise the bus (:mod:`rdja_drivers.master.recovery` implements it)."""
-        raise NotImplementedError
+        raise TypeError(f"{type(self).__name__} has no bus recovery layer (rdja_drivers.master.recovery)")

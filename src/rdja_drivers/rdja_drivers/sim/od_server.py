@@ -96,11 +96,11 @@ class ObjectDictionaryServer:
 
     def _write_object(self, obj: OdObject, value: int, t: float) -> list[CanFrame]:
         """What writing ``value`` to the writable object ``obj`` does (the drive decides); the frames it sends."""
-        raise NotImplementedError
+        raise TypeError(f"{type(self).__name__} is not a drive: it must define _write_object")
 
     def _pdo_changed(self) -> None:
         """Called after any change of the PDO parameters (the drive recomputes its frame paths)."""
-        raise NotImplementedError
+        raise TypeError(f"{type(self).__name__} is not a drive: it must define _pdo_changed")
 
     def _sdo(self, data: bytes, t: float) -> list[CanFrame]:
         tx = sdo_tx_cob_id(self.id)
