@@ -18,7 +18,7 @@ export PYTHONUNBUFFERED := 1
 # reads unset variables such as COLCON_TRACE, so -u is off while it is sourced).
 RUN := set +u && source $(VENV)/bin/activate && source install/setup.bash && set -u &&
 
-.PHONY: help setup build test test-stress unit system lint demo demo-full demo-arm bench clean distclean
+.PHONY: help setup build test test-stress unit system lint demo demo-full demo-arm bench faults clean distclean
 
 help:
 	@echo "make setup   - .venv on Python 3.12, pinned dependencies, colcon build into install/ (idempotent)"
@@ -26,6 +26,7 @@ help:
 	@echo "make test-stress - make test 3 times, each in a fresh clone of HEAD, with one core hogged (STRESS_RUNS=n)"
 	@echo "make demo    - set up if needed, then the simulated RDJ-DA joint, sweep, bag and validation report in out/demo/"
 	@echo "make bench   - benchmarks (not part of make test)"
+	@echo "make faults  - the wall-clock fault campaign, its figures as one table (not part of make test)"
 
 $(VENV)/.installed: requirements.txt constraints.txt $(SETUPS)
 	@py312=$$(scripts/find-python312) || exit 1; \
@@ -81,6 +82,13 @@ demo-arm: install/.built
 
 bench: install/.built
 	@$(RUN) python benchmarks/run.py
+
+# The wall-clock fault campaign: each fault's time to stop, peak |command| and peak |q| as one table.
+faults: install/.built
+	@rm -f out/faults/figures.jsonl
+	@$(RUN) RDJA_FAULT_FIGURES=out/faults/figures.jsonl python -m pytest -q -p no:cacheprovider \
+	  tests/test_safety_faults.py tests/test_driver_faults.py || true
+	@$(RUN) python tests/rdja_faults.py out/faults/figures.jsonl
 
 clean:
 	rm -rf build install log out .pytest_cache .mypy_cache .ruff_cache

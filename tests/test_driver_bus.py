@@ -213,4 +213,4 @@ def test_init_brings_up_a_node_started_without_autostart(graph: Graph, probe: Pr
     assert r.success, r.message
     probe.wait_for(lambda: len(states) > 50, 20.0, "actuator states after ~/init", graph)
     r = probe.call(Trigger, "/can_motor_driver/init", Trigger.Request(), timeout=30.0)
-    assert r.success and r.message == "already running"
+    assert r.success and r.message.startswith("already running: actuator1 operation enabled"), r.message

@@ -11,6 +11,7 @@ from typing import Any
 
 import pytest
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
+from rdja_faults import record, status
 from rdja_testing import Graph, Probe, without_repeats
 from sensor_msgs.msg import JointState
 from std_srvs.srv import Trigger
@@ -23,18 +24,11 @@ pytestmark = pytest.mark.system
 
 NODE = "/can_motor_driver"
 RPDO_TIMEOUT = 0.25            # s, rpdo_timeout of the nagai2011 hardware file
+TORQUE_UNIT = 0.346e-3 * 60    # N m at actuator 1 per 0x6071 unit (rated torque 0.346 N m, N1 = 60)
 
 
-def status(diag: Any, name: str) -> DiagnosticStatus:
-    """The newest status ``name`` of the driver; while it has published none, a STALE status "(none)"."""
-    for msg in reversed(diag.messages):
-        for s in msg.status:
-            if s.name == f"can_motor_driver: {name}":
-                return s
-    return DiagnosticStatus(level=DiagnosticStatus.STALE, name=f"can_motor_driver: {name}", message="(none)")
-
-
-def value(s: DiagnosticStatus, key: str) -> str:
+def value(s: DiagnosticStatus | None, key: str) -> str:
+    assert s is not None
     return next(kv.value for kv in s.values if kv.key == key)
 
 
@@ -124,7 +118,8 @@ def test_drive_fault_stops_the_others_and_recover_brings_them_back(graph: Graph,
                    and status(diag, "safety").level == DiagnosticStatus.ERROR, 10.0,
                    "the fault stop in /diagnostics", graph)
     assert "0x2310" in status(diag, "safety").message
-    probe.wait_for(lambda: status(diag, "drive actuator1").message == "quick stop active"
+    # fault_reaction limp (category 0): the other drive is powered off too
+    probe.wait_for(lambda: status(diag, "drive actuator1").message == "switch on disabled"
                    and status(diag, "drive actuator2").message == "fault", 10.0, "the others stopped", graph)
     assert "0x2310" in value(status(diag, "drive actuator2"), "last_emcy")
     # Commands are ignored while the fault stop holds (taken, and then cycles with it: the drive states).
@@ -137,10 +132,17 @@ def test_drive_fault_stops_the_others_and_recover_brings_them_back(graph: Graph,
     t_recover = time.time()
     r = call(probe, "recover")
     assert r.success, r.message
+    assert "holding position until a fresh command" in r.message, r.message
+    # Enabled again, holding position until a fresh command; the next command releases the hold.
+    probe.wait_for(lambda: "holding" in status(diag, "safety").message
+                   and all(status(diag, f"drive {a}").message == "quick stop active" for a in RDJA_ACTUATORS),
+                   10.0, "both drives holding after the recovery", graph)
+    t_release = time.time()
+    pub.publish(joint_state(probe.now(), RDJA_ACTUATORS, effort=(0.1, 0.0)))
     probe.wait_for(lambda: status(diag, "safety").level == DiagnosticStatus.OK
                    and status(diag, "drive actuator1").message == "operation enabled"
                    and status(diag, "drive actuator2").message == "operation enabled", 10.0,
-                   "both drives enabled again", graph)
+                   "both drives following commands again", graph)
     # Halt quick-stops every drive until the next recover.
     assert call(probe, "halt").success
     probe.wait_for(lambda: all(status(diag, f"drive {a}").message == "quick stop active" for a in RDJA_ACTUATORS),
@@ -153,19 +155,24 @@ def test_drive_fault_stops_the_others_and_recover_brings_them_back(graph: Graph,
     t_emcy = emcy[0].t
     cw1 = [(t, struct.unpack("<H", f)[0]) for t, f in ((f.t, f.data) for f in frames if f.can_id == 0x301)]
     cw2 = [(t, struct.unpack("<H", f)[0]) for t, f in ((f.t, f.data) for f in frames if f.can_id == 0x302)]
-    # actuator1 got a quick stop (0x02) after the EMCY, then enable operation (0x0F) on recover.
-    after1 = [cw for t, cw in cw1 if t > t_emcy]
-    assert without_repeats(after1)[:2] == [0x02, 0x0F], after1
-    t_stop = next(t for t, cw in cw1 if t > t_emcy and cw == 0x02)
-    print(f"quick stop of actuator1 {1e3 * (t_stop - t_emcy):.1f} ms after the EMCY of actuator2")
-    # actuator2: powered off at most (never reset before recover), then fault reset 0x80, 0x06, 0x07, 0x0F.
-    after2 = [cw for t, cw in cw2 if t > t_emcy]
+    # actuator1 got disable voltage (0x00) after the EMCY; on recover 0x06, 0x07, 0x0F, then the hold (0x02)
+    # until the fresh command (0x0F).
+    after1 = without_repeats([cw for t, cw in cw1 if t > t_emcy])     # (an unanswered controlword is repeated)
+    assert after1[:6] == [0x00, 0x06, 0x07, 0x0F, 0x02, 0x0F], after1
+    t_stop = next(t for t, cw in cw1 if t > t_emcy and cw == 0x00)
+    t_held = next(t for t, cw in cw1 if t > t_recover and cw == 0x02)
+    t_hold_end = next(t for t, cw in cw1 if t > t_held and cw == 0x0F)
+    assert t_hold_end > t_release - 0.05
+    print(f"actuator1 powered off {1e3 * (t_stop - t_emcy):.1f} ms after the EMCY of actuator2")
+    sent_after = [abs(v) * TORQUE_UNIT for t, v in target_torques(frames, 1) if t_emcy <= t <= t_stop + 0.5]
+    record("drive fault (EMCY 0x2310 on actuator2)", "limp (fault_reaction)", t_stop - t_emcy,
+           max(sent_after, default=0.0), float("nan"), "the other drive off; zero torque while stopped")
+    # actuator2: powered off at most (never reset before recover), then fault reset 0x80, 0x06, 0x07, 0x0F,
+    # the hold 0x02, and 0x0F.
+    after2 = without_repeats([cw for t, cw in cw2 if t > t_emcy and cw != 0x00])   # (0x00 re-arms a repeated 0x80)
     k = after2.index(0x80)
     assert set(after2[:k]) <= {0x06} and all(t > t_recover for t, cw in cw2 if cw == 0x80), after2
-    # (a fault reset repeated acts on a rising edge of bit 7: the master drops it, 0x00, in between)
-    reset = without_repeats(after2[k:])
-    j = reset.index(0x0F)
-    assert reset[j - 2:j + 1] == [0x06, 0x07, 0x0F] and set(reset[:j - 2]) <= {0x80, 0x00}, after2
+    assert after2[k:k + 6] == [0x80, 0x06, 0x07, 0x0F, 0x02, 0x0F], after2
     # While stopped, zero torque was sent to both (the 0.3 N m command changed nothing).
     stopped = [v for t, v in target_torques(frames, 1) if t_stop + 0.0015 < t < t_recover]
     assert stopped and set(stopped) == {0}
@@ -173,7 +180,9 @@ def test_drive_fault_stops_the_others_and_recover_brings_them_back(graph: Graph,
 
 def test_dead_master_lets_the_drives_stop_by_themselves(graph: Graph, probe: Probe, tmp_path: Path) -> None:
     log = tmp_path / "bus.log"
-    diag, pub = start(graph, probe, log, command_timeout=10.0)
+    # The open-loop torque below runs the joint past its URDF limits within a second: the limits (their
+    # own tests) would stop it; here the drives' own deadline monitoring is under test.
+    diag, pub = start(graph, probe, log, command_timeout=10.0, enforce_limits=False)
     truth = probe.subscribe(JointState, RDJA.sim_ground_truth)
     tau = (0.2, 0.1)
     stop = threading.Event()
@@ -198,6 +207,11 @@ def test_dead_master_lets_the_drives_stop_by_themselves(graph: Graph, probe: Pro
                                   if m.effort[0] == 0.0) if t > t_kill)
         print(f"drives stopped {1e3 * (t_stop - t_call):.0f} ms after the kill was asked for, "
               f"{1e3 * (t_stop - t_kill):.0f} ms after it was confirmed (RPDO timeout 250 ms)")
+        q_out = [abs(m.position[2]) for m in truth.messages
+                 if t_call <= m.header.stamp.sec + 1e-9 * m.header.stamp.nanosec <= t_stop]
+        record("master killed (~/sim/kill_master)", "drives' own RPDO timeout", t_stop - t_call,
+               max(abs(tau[0]), abs(tau[1])), max(q_out, default=float("nan")),
+               "> 0.5 x rpdo_timeout, torque 0 after it")
         assert t_stop - t_call > 0.5 * RPDO_TIMEOUT         # their own deadline monitoring, not a command
         probe.wait_for(lambda: status(diag, "bus").level == DiagnosticStatus.ERROR, 5.0,
                        "the dead cycle in /diagnostics", graph)

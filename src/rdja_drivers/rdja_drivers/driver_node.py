@@ -28,10 +28,12 @@ Topics (relative names, mechanism from the hardware file; :mod:`rdja_msgs_py.nam
 * ``/clock`` (rosgraph_msgs/Clock) with ``lockstep:=true``: the simulated time, which also stamps every
   message; other nodes follow it with ``use_sim_time:=true``.
 
-Services (std_srvs/Trigger, as ros2_canopen names them): ``~/init`` brings the chain up from whatever
-state (configure, activate, or re-initialise a lost or killed bus), ``~/halt`` quick-stops every drive
-(zero torque, or hold position) until ``~/recover``, ``~/recover`` resets faults and re-enables every
-drive (and re-initialises a lost bus). Debug services of the simulation (only with ``simulate:=true``):
+Services (std_srvs/Trigger, as ros2_canopen names them; :mod:`rdja_drivers.node.services`): ``~/init``
+brings the chain up from whatever state, ``~/halt`` quick-stops every drive (holding position) until
+``~/recover``, ``~/recover`` resets faults and re-enables every drive; both say every drive's state.
+Safety (:mod:`rdja_drivers.safety`, parameters in :mod:`rdja_drivers.node.safety`): the timing
+watchdog, the URDF limits and the stop reactions; commands with absurd stamps are refused. Debug
+services of the simulation (only with ``simulate:=true``):
 ``~/sim/<drive>/inject_fault`` makes that simulated drive fault (EMCY 0x2310 on the bus, statusword
 Fault), ``~/sim/kill_master`` stops the master's cycle abruptly, sending nothing more (the drives' own
 RPDO deadline monitoring then stops them).
@@ -68,6 +70,7 @@ from rdja_drivers.hardware import HardwareSpec, load_hardware
 from rdja_drivers.master import BusConfig, Cia402Master, MasterError, Sample
 from rdja_drivers.node.diagnostics import DriverDiagnostics
 from rdja_drivers.node.parameters import NODE_NAME, declare_parameters, timeout_reason
+from rdja_drivers.node.safety import command_stamp_reason, declare_safety
 from rdja_drivers.node.services import DriverServices
 from rdja_drivers.node.simulation import SimulationHost
 from rdja_drivers.sim.simulated_hardware import SimulatedHardware
@@ -101,6 +104,7 @@ class CanMotorDriver(LifecycleNode):
         super().__init__(NODE_NAME)
         accept_whole_numbers(self)
         self.p = declare_parameters(self)
+        self.safety = declare_safety(self)
         self.command_timeout = self.p.command_timeout
         try:
             self.hw: HardwareSpec = load_hardware(self.p.hardware_name)
@@ -174,7 +178,7 @@ class CanMotorDriver(LifecycleNode):
                 self.hw, BusConfig(self.p.interface, self.p.channel, self.p.bitrate, self.p.can_log),
                 self.p.sync_period,
                 command_timeout=self.command_timeout, lockstep=self.p.lockstep, lockstep_wait=self.p.lockstep_wait,
-                on_sample=self._on_sample, on_event=self._on_event)
+                on_sample=self._on_sample, on_event=self._on_event, safety=self.safety)
             self.master.configure()
         except (MasterError, ValueError, OSError) as exc:
             self.get_logger().error(f"configure failed: {exc}")
@@ -271,6 +275,11 @@ class CanMotorDriver(LifecycleNode):
             return
         if master is None or not self._active:
             return
+        if arrays.stamp_ns is not None:
+            why = command_stamp_reason(arrays.stamp_ns, master.now, self.command_timeout, self.p.lockstep)
+            if why:
+                self._refuse(f"command on {self.topics.actuator_commands}", why)
+                return
         try:
             master.set_command(values, arrays.stamp_ns)
         except ValueError as exc:

@@ -66,6 +66,8 @@ OBJECTS: dict[str, OdObject] = dict([
     _obj("rated_torque", 0x6076, 0, 4, False),            # mN m
     _obj("torque_actual", 0x6077, 0, 2, True),            # thousandths of rated torque
     _obj("target_position", 0x607A, 0, 4, True),          # counts
+    _obj("position_limit_min", 0x607D, 1, 4, True),       # counts: software position limits
+    _obj("position_limit_max", 0x607D, 2, 4, True),       # counts (min = max: none)
     _obj("max_motor_speed", 0x6080, 0, 4, False),         # rpm
     _obj("additional_position", 0x60E4, 1, 4, True),      # counts of the joint encoder
     _obj("supported_modes", 0x6502, 0, 4, False),

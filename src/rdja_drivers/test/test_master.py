@@ -55,8 +55,11 @@ def test_bus_loss_is_counted_and_recovered_without_a_restart(sim: SimulatedHardw
         assert m.wait_recovered(10.0), events
         st = m.status()
         assert st.send_failures + st.receive_errors >= 1 and st.reinitialisations == 1
-        assert st.cycle_running and all(d.state == "operation enabled" for d in st.drives)
+        # enabled again, holding position (quick stop active) until a fresh command: then they follow it
+        assert st.cycle_running and st.safety.holding and all(d.state == "quick stop active" for d in st.drives)
         assert any("re-initialising" in text for _, text in events)
+        m.set_command([0.0, 0.0])
+        wait(lambda: all(d.state is DriveState.OPERATION_ENABLED for d in m._drives), 5.0, "the hold to end")
         n = m.counters.cycles
         wait(lambda: m.counters.cycles > n + 50, 5.0, "cycles after the recovery")
     finally:

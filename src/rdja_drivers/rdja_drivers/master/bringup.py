@@ -151,6 +151,11 @@ class BringUp(BusLink):
             self._write_obj(d, "max_torque", s.max_torque_permille)
             self._write_obj(d, "max_motor_speed", s.max_motor_speed_rpm)
             self._write_obj(d, "quick_stop_option", 6)
+            lim = self._position_limits.get(s.name)
+            if lim is not None and lim.lower is not None and lim.upper is not None:
+                ends = sorted((s.to_counts(lim.lower), s.to_counts(lim.upper)))   # (direction -1 swaps them)
+                self._write_obj(d, "position_limit_min", ends[0])                  # 0x607D: the URDF limits
+                self._write_obj(d, "position_limit_max", ends[1])
             self._write_obj(d, "cycle_period", round(self.sync_period * 1e6))
             d.target = DriveState.SWITCH_ON_DISABLED
             d.last_cw = None
@@ -164,9 +169,14 @@ class BringUp(BusLink):
     # ---------------------------------------------------------------------------- state steps
 
     def enable(self, timeout: float = 2.0) -> None:
-        """Bring every drive to operation enabled (faults reset); MasterError if one does not get there."""
+        """Bring every drive to operation enabled (faults reset); MasterError if one does not get there.
+
+        Enabled again (after a stop or a lost bus), the drives then hold position (quick stop active) until
+        a fresh command comes (:meth:`~rdja_drivers.safety.supervisor.Supervisor.releases_hold`)."""
         with self._lock:
             self._require_cycle()
+            hold = self._enabled_once
+            self.supervisor.holding = False
             self.fault = ""
             self.halted = False
             self._command = None            # nothing from before: a controller's next command is the first
@@ -181,6 +191,13 @@ class BringUp(BusLink):
                 for d in self._drives:
                     d.target = DriveState.READY_TO_SWITCH_ON
                 raise
+            self._enabled_once = True
+            self.supervisor.restart(hold, self.now)
+            if hold:
+                for d in self._drives:
+                    d.target = DriveState.QUICK_STOP_ACTIVE
+                self._wait_states(lambda d: d.state is DriveState.QUICK_STOP_ACTIVE or not self.supervisor.holding,
+                                  timeout, "quick stop active (holding until a fresh command)")
 
     def disable(self, timeout: float = 1.0) -> None:
         """Power the drives off: shutdown (0x06) to ready to switch on; commands are no longer applied."""
@@ -195,7 +212,7 @@ class BringUp(BusLink):
                               "ready to switch on")
 
     def halt(self, timeout: float = 1.0) -> None:
-        """Quick stop every drive (zero torque, or hold position); ``recover`` or ``enable`` resumes."""
+        """Quick stop every drive (the drives hold position); ``recover`` or ``enable`` resumes."""
         with self._lock:
             self._require_cycle()
             self.halted = True

@@ -63,4 +63,5 @@ class Cia402Master(Recovery):
             self.counters, bus_state=self.bus_state, cycle_running=self.cycle_running,
             periods=period_percentiles(self._periods, self.counters.cycles), command_state=self._fresh_state,
             fault=self.fault, halted=self.halted, enabled=self._want_enabled,
-            drives=tuple(drive_status(d) for d in self._drives), last_error=self.last_error)
+            drives=tuple(drive_status(d) for d in self._drives), last_error=self.last_error,
+            safety=self.supervisor.snapshot())

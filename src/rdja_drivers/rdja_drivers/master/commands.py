@@ -1,10 +1,13 @@
 """Commands: the latest one, its freshness, the limits, and its packing into the RPDO1s of a SYNC.
 
-A command older than ``command_timeout`` is replaced by zero torque (CST) or by holding the position where
-the motor was (CSP), reported through ``on_event``; none is applied unless every drive is operation
-enabled, no fault stop is latched and no halt is on. Every torque sent is cut to the drive's torque, power
-and speed limits and to the spring stroke (:mod:`rdja_drivers.limits`); every position set-point moves at
-most at the motor's speed limit.
+A command older than ``command_timeout`` is a controller loss: the drives stop with the ``stop_reaction``
+(default hold, :mod:`rdja_drivers.safety.stop`) until a fresh command comes (the bumpless hand-over of
+:mod:`rdja_drivers.safety.supervisor`), reported through ``on_event``; the timing watchdog
+(:mod:`rdja_drivers.safety.watchdog`) judges every applied command first, and its breach latches. None
+is applied unless every drive is operation enabled, no fault stop is latched and no halt is on; after a
+recovery the drives hold until a fresh command releases them. Every torque sent is cut at
+the soft URDF limits, then to the drive's torque, power and speed limits and to the spring stroke
+(:mod:`rdja_drivers.limits`); every position set-point moves at most at the motor's speed limit.
 """
 
 from __future__ import annotations
@@ -18,6 +21,7 @@ from rdja_drivers.master.bringup import BringUp
 from rdja_drivers.master.runtime import DriveRuntime
 from rdja_drivers.master.sample import Vec
 from rdja_drivers.object_dictionary import wrap_int32
+from rdja_drivers.safety.stop import stop_target
 
 __all__ = ["Commands"]
 
@@ -57,14 +61,30 @@ class Commands(BringUp):
         fresh = cmd is not None and now - cmd[1] <= self.command_timeout
         allowed = self._commands_allowed()
         state = "none" if cmd is None else ("fresh" if fresh else "stale")
+        sup = self.supervisor
         if state == "stale" and self._fresh_state == "fresh":
             self.counters.command_timeouts += 1
-            self._emit("warn", f"no command for {self.command_timeout:g} s: "
-                       + ("holding position" if self.csp else "zero torque"))
-        elif state == "fresh" and self._fresh_state == "stale":
-            self._emit("info", "commands resumed")
+            self._emit("warn", f"no command for {self.command_timeout:g} s")
+            if allowed:                       # controller lost: the stop reaction, until a fresh command
+                target = stop_target(self.safety.stop_reaction)
+                for d in self._drives:
+                    d.target = target
+                sup.restart(True, now)
+                allowed = False
         self._fresh_state = state
+        if (fresh and cmd is not None and sup.holding and self._want_enabled and not self.fault
+                and not self.halted and sup.releases_hold(cmd[2], cmd[1])):
+            for d in self._drives:            # the hold ends with this command: enable operation, apply it
+                d.target = DriveState.OPERATION_ENABLED
+            allowed = all(d.state in (DriveState.OPERATION_ENABLED, DriveState.QUICK_STOP_ACTIVE)
+                          for d in self._drives)
+            self._emit("info", "a fresh command after the recovery: the drives follow commands again")
+        new, self._last_applied = cmd is not self._last_applied, cmd
         if not (allowed and fresh) or cmd is None:
+            return None
+        breach = sup.on_command(cmd[2], new)
+        if breach:                            # the timing watchdog
+            self._fault_stop(breach, reaction=self.safety.stop_reaction)
             return None
         if cmd[2] is not None:
             if cmd[2] == self._published_ns:
@@ -74,7 +94,14 @@ class Commands(BringUp):
         return cmd[0]
 
     def _send_setpoints(self, values: Vec | None) -> None:
-        """One RPDO1 per drive: ``values`` (or zero torque / hold for None) cut to the limits and packed."""
+        """One RPDO1 per drive: ``values`` (or zero torque / hold for None) cut to the soft URDF limits
+        (torque mode) and the drives' limits, and packed."""
+        if values is not None and not self.csp:
+            cut = values.tolist()
+            if self.supervisor.cut_torques(cut, [d.position for d in self._drives],
+                                           [d.velocity for d in self._drives]):
+                values = np.array(cut)
+                self.counters.limited += 1
         for i, d in enumerate(self._drives):
             cut = self._pack_setpoint(d, None if values is None else float(values[i]))
             if cut and values is not None:

@@ -117,9 +117,10 @@ class Decoding(FaultStop):
 
     def _sample_of_sync(self) -> Sample | None:
         """The newest SYNC every drive has answered, each drive's values of that very SYNC, as a Sample; None
-        when nobody listens, a drive has not answered yet, or that SYNC was published already."""
+        when a drive has not answered yet, or that SYNC was published already (built without a listener too:
+        the safety supervisor checks every sample)."""
         drives = self._drives
-        if self.on_sample is None or not all(d.sampled for d in drives):
+        if not all(d.sampled for d in drives):
             return None
         newest = min(d.decoded_index for d in drives)
         if newest <= self._published:
@@ -150,6 +151,11 @@ class Decoding(FaultStop):
             if len(before) > self.PUBLISHED_MEMORY:
                 seen.discard(before.popleft())
         self._published_ns = round(sample.stamp * 1e9)     # as the states' header.stamp carries it
+        why = self.supervisor.on_sample(
+            self._published_ns, sample.position.tolist(), sample.velocity.tolist(), sample.effort.tolist(),
+            sample.joint_position.tolist(), sample.joint_velocity.tolist())
+        if why and self._want_enabled and not self.fault:
+            self._fault_stop(why, reaction=self.safety.stop_reaction)     # a URDF limit
         cb = self.on_sample
         if cb is None:
             return

@@ -1,9 +1,11 @@
 """The fault stop: a drive that faults, sends an EMCY or stops answering stops the others.
 
-An EMCY or a drive entering Fault latches a fault stop: the other drives get quick stop (zero torque, or
-hold position), the faulted one is powered off (never reset here), and commands are ignored until
-``recover`` (fault reset, re-enable). A drive with no TPDO1 for ``rpdo_timeout`` (and at least
-``DRIVE_LOST_CYCLES`` SYNCs) does the same (:mod:`rdja_drivers.master.decoding` counts it).
+An EMCY or a drive entering Fault latches a fault stop: the other drives get the ``fault_reaction``
+(default limp: disable voltage; hold: quick stop, holding position), the faulted one is powered off
+(never reset here), and commands are ignored until ``recover`` (fault reset, re-enable). A drive with no
+TPDO1 for ``rpdo_timeout`` (and at least ``DRIVE_LOST_CYCLES`` SYNCs) does the same
+(:mod:`rdja_drivers.master.decoding` counts it). The safety supervisor's stops (watchdog, URDF limits,
+controller loss) latch the same way with the ``stop_reaction``.
 """
 
 from __future__ import annotations
@@ -15,6 +17,7 @@ from rdja_drivers.emcy import decode_emcy
 from rdja_drivers.frame import FrameError
 from rdja_drivers.master.runtime import DriveRuntime
 from rdja_drivers.master.state import MasterState
+from rdja_drivers.safety.stop import stop_target
 
 __all__ = ["FaultStop"]
 
@@ -32,19 +35,22 @@ class FaultStop(MasterState):
             why = f": {d.emcy}" if d.emcy is not None else ""
             self._fault_stop(f"drive {d.spec.name} (node {d.spec.node_id}) faulted{why}", source=d)
 
-    def _fault_stop(self, why: str, source: DriveRuntime | None = None) -> None:
-        """Latch a fault stop: quick stop for the other drives, the faulted one powered off (never reset here);
-        commands are ignored until recover."""
+    def _fault_stop(self, why: str, source: DriveRuntime | None = None, reaction: str | None = None) -> None:
+        """Latch a fault stop: the other drives to the stop ``reaction`` (default: the fault reaction; hold =
+        quick stop, limp = disable voltage; :mod:`rdja_drivers.safety.stop`), the faulted one powered off
+        (never reset here); commands are ignored until recover."""
         first = not self.fault
         if first:
             self.fault = why
+        target = stop_target(reaction or self.safety.fault_reaction)
+        self.supervisor.holding = False
         for d in self._drives:
-            if d.target is not DriveState.OPERATION_ENABLED:
+            if d.target not in (DriveState.OPERATION_ENABLED, DriveState.QUICK_STOP_ACTIVE):
                 continue
             if d is source or d.state is DriveState.FAULT:
                 d.target = DriveState.READY_TO_SWITCH_ON     # power off; only recover resets the fault
-            else:
-                d.target = DriveState.QUICK_STOP_ACTIVE
+            elif not (d.target is DriveState.QUICK_STOP_ACTIVE and target is DriveState.QUICK_STOP_ACTIVE):
+                d.target = target
         if first:
             self._emit("error", f"fault stop: {why}")
 

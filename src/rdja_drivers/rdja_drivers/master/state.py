@@ -25,6 +25,8 @@ from rdja_drivers.master.runtime import HISTORY, DriveRuntime
 from rdja_drivers.master.sample import Sample, Vec
 from rdja_drivers.master.status import MasterCounters
 from rdja_drivers.pdo import SYNC_COB_ID
+from rdja_drivers.safety.joint_limits import LimitMonitor, limits_of
+from rdja_drivers.safety.supervisor import SafetyConfig, Supervisor
 
 __all__ = ["MasterState"]
 
@@ -60,7 +62,7 @@ class MasterState:
     def __init__(self, hw: HardwareSpec, bus: BusConfig, sync_period: float = 0.001, *,
                  command_timeout: float = 0.1, lockstep: bool = False, lockstep_wait: float = 0.1,
                  on_sample: Callable[[Sample], None] | None = None,
-                 on_event: Callable[[str, str], None] | None = None) -> None:
+                 on_event: Callable[[str, str], None] | None = None, safety: SafetyConfig | None = None) -> None:
         if not (math.isfinite(sync_period) and 0.0 < sync_period <= 0.1):
             raise ValueError(f"sync_period must be in (0, 0.1] s, got {sync_period}")
         self.hw = hw
@@ -71,6 +73,13 @@ class MasterState:
         self.lockstep_wait = lockstep_wait
         self.on_sample = on_sample
         self.on_event = on_event
+        self.safety = safety or SafetyConfig()
+        channels = limits_of(hw)
+        self.supervisor = Supervisor(self.safety, LimitMonitor(channels, self.safety.soft_limit_margin,
+                                                               self.safety.brake_time))
+        self._position_limits = {ch.limit.name: ch.limit for ch in channels if ch.actuator >= 0}
+        self._enabled_once = False         # enabled before: a later enable holds until a fresh command
+        self._last_applied: tuple[Vec, float, int | None] | None = None   # the command of the SYNC before
         self.n = len(hw.drives)
         self._lost_cycles = max(self.DRIVE_LOST_CYCLES, math.ceil(hw.rpdo_timeout / sync_period))
         self.csp = hw.mode == "csp"

@@ -8,6 +8,7 @@ import numpy as np
 import numpy.typing as npt
 
 from rdja_drivers.master.runtime import DriveRuntime
+from rdja_drivers.safety.supervisor import SafetySnapshot
 
 __all__ = ["DriveStatus", "MasterCounters", "MasterStatus", "drive_status", "period_percentiles"]
 
@@ -68,6 +69,7 @@ class MasterStatus:
     enabled: bool
     drives: tuple[DriveStatus, ...]
     last_error: str
+    safety: SafetySnapshot
     cycles: int
     missed_cycles: int
     late_tpdo: int
@@ -90,12 +92,12 @@ class MasterStatus:
     @classmethod
     def of(cls, counters: MasterCounters, *, bus_state: str, cycle_running: bool,
            periods: tuple[float, float, float], command_state: str, fault: str, halted: bool, enabled: bool,
-           drives: tuple[DriveStatus, ...], last_error: str) -> MasterStatus:
+           drives: tuple[DriveStatus, ...], last_error: str, safety: SafetySnapshot) -> MasterStatus:
         """The snapshot of ``counters`` with the master's state; ``periods`` = (p50, p99, max), s."""
         p50, p99, pmax = periods
         return cls(bus_state=bus_state, cycle_running=cycle_running, period_p50=p50, period_p99=p99,
                    period_max=pmax, command_state=command_state, fault=fault, halted=halted, enabled=enabled,
-                   drives=drives, last_error=last_error, **asdict(counters))
+                   drives=drives, last_error=last_error, safety=safety, **asdict(counters))
 
 
 def drive_status(d: DriveRuntime) -> DriveStatus:

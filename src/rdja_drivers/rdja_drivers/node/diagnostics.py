@@ -16,6 +16,7 @@ from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 
 from rdja_drivers.master import MasterStatus
 from rdja_drivers.node.parameters import NODE_NAME
+from rdja_drivers.node.safety import safety_status
 from rdja_msgs_py import qos
 from rdja_msgs_py.conversions import diagnostic_array, diagnostic_status
 from rdja_msgs_py.names import DIAGNOSTICS
@@ -150,7 +151,7 @@ class DriverDiagnostics:
 
     def _command_status(self, st: MasterStatus, hw_id: str) -> DiagnosticStatus:
         node = self.node
-        stop = "holding position" if node.csp else "zero torque"
+        stop = {"hold": "drives holding position", "limp": "drives powered off"}[node.safety.stop_reaction]
         on0, late0 = self._on_time_seen
         on, late = st.commands_on_time - on0, st.commands_late - late0
         if on < 0 or late < 0:              # a new master (configured again) counts from zero
@@ -177,12 +178,5 @@ class DriverDiagnostics:
             "command_timeout": node.command_timeout, "limited": st.limited})
 
     def _safety_status(self, st: MasterStatus, hw_id: str) -> DiagnosticStatus:
-        if st.fault:
-            level, msg = "error", f"fault stop: {st.fault}"
-        elif st.halted:
-            level, msg = "warn", "halted (quick stop)"
-        else:
-            level, msg = "ok", "no fault"
-        return diagnostic_status(f"{self.name}: safety", hw_id, level, msg,
-                                 {"fault": st.fault or "none", "halted": st.halted, "enabled": st.enabled,
-                                  "lifecycle": self.node.lifecycle})
+        return safety_status(f"{self.name}: safety", hw_id, st.fault, st.halted, st.enabled, self.node.lifecycle,
+                             st.safety, self.node.safety)

@@ -15,6 +15,9 @@ __all__ = ["LOG_SUFFIXES", "NODE_NAME", "DriverParameters", "declare_parameters"
 #: The node's name.
 NODE_NAME = "can_motor_driver"
 
+#: command_timeout is at least this many SYNC periods (a shorter one stops on ordinary jitter).
+MIN_TIMEOUT_SYNCS = 10
+
 #: Log formats python-can's Logger writes, by file extension.
 LOG_SUFFIXES = (".asc", ".blf", ".csv", ".db", ".log", ".mf4", ".trc", ".txt")
 
@@ -57,8 +60,8 @@ def declare_parameters(node: Node) -> DriverParameters:
         sync_period=float(d("sync_period", 0.001, descriptor(
             "SYNC period, s.", low=0.0005, high=0.1, read_only=True)).value),
         command_timeout=float(d("command_timeout", 0.1, descriptor(
-            "Seconds without a fresh command before the drives get zero torque (CST) or hold position (CSP).",
-            low=0.002, high=10.0)).value),
+            "Seconds without a fresh command before the drives are stopped (stop_reaction: hold position, or "
+            f"limp); at least {MIN_TIMEOUT_SYNCS} SYNC periods.", low=0.01, high=10.0)).value),
         can_log=str(d("can_log", "", descriptor(
             "File to log every CAN frame to (python-can Logger, format by extension: .asc, .blf, .log, ...); "
             "empty: none.", read_only=True)).value),
@@ -93,10 +96,11 @@ def _check_startup(p: DriverParameters) -> None:
 
 def timeout_reason(value: Any, sync_period: float) -> str | None:
     """Why ``value`` cannot be the command_timeout with SYNC every ``sync_period`` s (None: it can)."""
-    why = float_reason("command_timeout", value, low=0.002, high=10.0, unit="s")
+    why = float_reason("command_timeout", value, low=0.01, high=10.0, unit="s")
     if why:
         return why
-    if float(value) < 2.0 * sync_period:
-        return (f"command_timeout = {float(value):g} s must be at least two SYNC periods "
-                f"({2.0 * sync_period:g} s)")
+    low = MIN_TIMEOUT_SYNCS * sync_period
+    if float(value) < low:
+        return (f"command_timeout = {float(value):g} s must be at least {MIN_TIMEOUT_SYNCS} SYNC periods "
+                f"({low:g} s)")
     return None

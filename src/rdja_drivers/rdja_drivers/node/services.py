@@ -1,8 +1,10 @@
 """The services of ``can_motor_driver`` (std_srvs/Trigger, as ros2_canopen names them).
 
-``~/init`` brings the chain up from whatever state (configure, activate, or re-initialise a lost or killed
-bus), ``~/halt`` quick-stops every drive (zero torque, or hold position) until ``~/recover``, ``~/recover``
-resets faults and re-enables every drive (and re-initialises a lost bus).
+``~/init`` brings the chain up from whatever state (configure, activate, restart a stopped simulation,
+re-initialise a lost or killed bus, reset faults), ``~/halt`` quick-stops every drive (hold position) until
+``~/recover``, ``~/recover`` restarts a stopped simulation, re-initialises a lost bus, or resets faults and
+re-enables every drive. Both answer with every drive's state, and fail unless all run (operation enabled,
+or holding until a fresh command after the recovery) with no fault stop latched and the simulation alive.
 """
 
 from __future__ import annotations
@@ -11,12 +13,15 @@ from typing import TYPE_CHECKING
 
 from std_srvs.srv import Trigger
 
-from rdja_drivers.master import MasterError
+from rdja_drivers.master import Cia402Master, MasterError
 
 if TYPE_CHECKING:
     from rdja_drivers.driver_node import CanMotorDriver
 
 __all__ = ["DriverServices"]
+
+#: Seconds ~/init and ~/recover give the drives to reach operation enabled (fault reset, re-enable, hold).
+RECOVER_TIMEOUT = 5.0
 
 
 class DriverServices:
@@ -37,13 +42,9 @@ class DriverServices:
                 response.message = ("drives in operation enabled" if response.success
                                     else "bring-up failed: see the log and /diagnostics")
             elif node.lifecycle == "active" and master is not None:
-                if master.bus_state == "up" and master.cycle_running:
-                    response.success = True
-                    response.message = "already running"
-                else:
-                    master.reinitialise()
-                    response.success = True
-                    response.message = "bus re-initialised, drives in operation enabled"
+                done = self._bring_back(master, init=True)
+                response.success, states = self._chain_state(master)
+                response.message = f"{done or 'already running'}: {states}"
             else:
                 response.success = False
                 response.message = f"the node is {node.lifecycle}"
@@ -78,15 +79,49 @@ class DriverServices:
             response.message = f"the node is {node.lifecycle}: use ~/init"
             return response
         try:
-            if master.bus_state != "up" or not master.cycle_running:
-                master.reinitialise()
-            else:
-                master.recover()
-            response.success = True
-            response.message = "drives in operation enabled"
-            node.get_logger().info("recovered: drives in operation enabled")
+            done = self._bring_back(master, init=False)
+            response.success, states = self._chain_state(master)
+            response.message = f"{done}: {states}"
+            log = node.get_logger()
+            (log.info if response.success else log.error)(f"recover: {response.message}")
         except MasterError as exc:
             response.success = False
             response.message = str(exc)
         node.diagnostics.wake()
         return response
+
+    def _bring_back(self, master: Cia402Master, init: bool) -> str:
+        """~/init, ~/recover: restart a stopped simulation, re-initialise a lost bus, or reset faults and
+        re-enable; what was done ("" when ~/init found everything running)."""
+        sim = self.node.simulation
+        if sim is not None and sim.failed:
+            why = sim.restart()
+            master.reinitialise()
+            return f"simulation restarted ({why}), bus re-initialised"
+        if master.bus_state != "up" or not master.cycle_running:
+            master.reinitialise()
+            return "bus re-initialised"
+        st = master.status()
+        running = all(d.state in ("operation enabled", "quick stop active") for d in st.drives)
+        if init and not st.fault and not st.halted and running:
+            return ""
+        master.recover(RECOVER_TIMEOUT)
+        return "faults reset, drives re-enabled"
+
+    def _chain_state(self, master: Cia402Master) -> tuple[bool, str]:
+        """Whether the simulation, the bus and every drive run, and the drives' states."""
+        st = master.status()
+        # (quick stop active without a halt or a fault: holding, or leaving the hold for a fresh command)
+        ok = (st.bus_state == "up" and st.cycle_running and not st.fault and not st.halted
+              and all(d.state in ("operation enabled", "quick stop active") for d in st.drives))
+        text = ", ".join(f"{d.name} {d.state}" + (f" ({d.emcy})" if d.emcy and d.state == "fault" else "")
+                         for d in st.drives)
+        if st.safety.holding and ok:
+            text += "; holding position until a fresh command"
+        if st.fault:
+            text += f"; fault stop: {st.fault}"
+        sim = self.node.simulation
+        if sim is not None and sim.failed:
+            ok = False
+            text += f"; simulation: {sim.sim.error if sim.sim is not None and sim.sim.error else 'not running'}"
+        return ok, text

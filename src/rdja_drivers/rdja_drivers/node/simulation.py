@@ -51,6 +51,18 @@ class SimulationHost:
                                      on_ground_truth=self._on_truth, on_error=self._on_sim_error)
         self.sim.start()
 
+    @property
+    def failed(self) -> bool:
+        """Whether the simulation stopped (an error in its thread) while it should run."""
+        return self.sim is not None and (self.sim.error is not None or not self.sim.running)
+
+    def restart(self) -> str:
+        """Start the simulation afresh after it stopped; why it had stopped."""
+        why = (self.sim.error if self.sim is not None else None) or "not running"
+        self.stop()
+        self.start()
+        return why
+
     def stop(self) -> None:
         if self.sim is not None:
             self.sim.stop()

@@ -46,7 +46,7 @@ import numpy.typing as npt
 from rdja_drivers.frame import Frame
 from rdja_drivers.hardware import ArmSimSpec, HardwareSpec
 from rdja_drivers.pdo import SYNC_COB_ID
-from rdja_drivers.sim.drive import SimDrive
+from rdja_drivers.sim.drive import HoldGains, SimDrive
 from rdja_drivers.sim.plant import MAX_SUBSTEP, ArmPlant, RdjaPlant, make_plant
 
 __all__ = ["GroundTruthCallback", "SimulatedHardware"]
@@ -56,6 +56,24 @@ GroundTruthCallback = Callable[[float, Sequence[str], Vec, Vec, Vec], None]
 
 #: Longest stretch integrated in one go after a stall, s; a longer gap is skipped (and counted).
 MAX_CATCH_UP = 0.25
+
+
+#: Bandwidth (Hz) and damping ratio of the simulated RDJ-DA drives' quick-stop position hold (assumption:
+#: a servo drive's position loop; 40 Hz holds a few N m at the output within a few mrad).
+HOLD_BANDWIDTH = 40.0
+HOLD_DAMPING = 0.7
+
+
+def rdja_hold_gains(plant: RdjaPlant) -> list[HoldGains]:
+    """Motor-shaft PID gains of each torque-mode drive's quick-stop hold, placed on the actuator inertia
+    reflected to its motor (M_A,ii / N_i^2): kp = J w^2, kd = 2 zeta J w, ki = kp w / 10."""
+    w = 2.0 * math.pi * HOLD_BANDWIDTH
+    out = []
+    for i, N in enumerate(plant.N):
+        J = float(plant.model.M_A[i, i]) / float(N) ** 2
+        kp = J * w * w
+        out.append(HoldGains(kp=kp, ki=kp * w / 10.0, kd=2.0 * HOLD_DAMPING * J * w))
+    return out
 
 
 class SimulatedHardware:
@@ -86,7 +104,9 @@ class SimulatedHardware:
         self.plant: RdjaPlant | ArmPlant = make_plant(hw)
         encoders = {e.drive: e for e in hw.joint_encoders}
         servo = hw.sim if isinstance(hw.sim, ArmSimSpec) else None
-        self.drives = [SimDrive(d, sync_period, encoders.get(d.name), servo) for d in hw.drives]
+        holds = rdja_hold_gains(self.plant) if isinstance(self.plant, RdjaPlant) else [None] * len(hw.drives)
+        self.drives = [SimDrive(d, sync_period, encoders.get(d.name), servo, hold)
+                       for d, hold in zip(hw.drives, holds, strict=True)]
         self._by_id = {d.id: d for d in self.drives}
         joints = list(hw.joint_names)
         self._joint_of = [joints.index(encoders[d.name].name) if d.name in encoders else -1 for d in hw.drives]

@@ -1,0 +1,1 @@
+"""Driver-side safety: the timing watchdog, URDF limits, stop reactions (ROS-free)."""

@@ -1,0 +1,195 @@
+"""URDF joint limits on every sample: hard limits that stop the drives, soft limits that cut commands.
+
+The limits come from the mechanism's URDF in rdja_description
+(:func:`rdja_description.joint_limits.read_joint_limits`), and from the hardware file where the URDF has
+no joint for a quantity:
+
+* RDJ-DA (``rdja_bench.urdf``): ``actuator1``, ``actuator2`` (q_A, rad on the actuator side; velocity;
+  effort tau_A, N m) and ``output`` (q = J q_A, eq. 3; position and velocity: its torque is not measured
+  at the drives, the estimator gives it);
+* arm (``arm_2link.urdf``): ``joint1``, ``joint2`` (theta from the joint encoders; position, velocity);
+  the motors ``mono``, ``flexor``, ``extensor`` have no URDF joint: speed and torque from the hardware file.
+
+**Hard** limits: a sample beyond one, or one that could no longer stop before it, is a violation naming
+the joint, the value and the limit; the driver stops the drives. "Could no longer stop": the position
+``brake_time`` s on at its speed plus three times the distance its drive needs to brake at its torque
+limit (eq. 46) is beyond the limit. **Soft** limits lie a
+``margin`` (a fraction of each range) inside the hard ones: in torque mode a torque that would push a
+quantity already at its soft limit further out is cut to zero (both actuators move the output, so each
+actuator torque whose share pushes the output out is cut). In position mode the set-points are motor
+angles, not joint angles; the drives' speed limit applies and the joints have the hard check only.
+ROS-free; :meth:`LimitMonitor.check` and :meth:`LimitMonitor.cut_torques` run once per SYNC.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+from rdja_description.joint_limits import JointLimit, read_joint_limits
+from rdja_description.params import ArmParams, RdjaParams
+from rdja_description.rdja.model import RdjaModel
+from rdja_drivers.hardware import HardwareSpec
+
+__all__ = ["Channel", "LimitMonitor", "limits_of"]
+
+#: Safety factor on the braking distance (a load may push against the brake, the host may be late).
+STOP_FACTOR = 3.0
+#: Measured efforts are quantised to a thousandth of the rated torque: this much over the limit is noise.
+EFFORT_TOLERANCE = 0.01
+
+
+@dataclass(frozen=True)
+class Channel:
+    """One limited quantity: a combination of the actuator vector, or one joint-encoder angle."""
+
+    limit: JointLimit
+    coeffs: tuple[float, ...] = ()      # over the actuator positions (q = coeffs . q_A); empty: a joint
+    joint: int = -1                     # index into the joint encoders
+    actuator: int = -1                  # index of the drive whose effort this is (-1: effort not measured)
+    inertia: float = 0.0                # kg m^2 it brakes (0: braking distance not modelled)
+    torque: float = 0.0                 # N m, the most its drive can brake with
+
+    def stopping_distance(self, speed: float) -> float:
+        """Distance, rad, the drive needs to stop from ``speed`` rad/s braking at its torque limit (eq. 46;
+        the power limit caps motoring torque only, ``rdja_description.rdja.limits``): M v^2 / 2 tau."""
+        M, tau = self.inertia, self.torque
+        if M <= 0.0 or tau <= 0.0:
+            return 0.0
+        return M * speed * speed / (2.0 * tau)
+
+
+def limits_of(hw: HardwareSpec) -> list[Channel]:
+    """The limited quantities of a hardware file's mechanism, with their limits."""
+    params = hw.params
+    urdf = read_joint_limits(params.urdf)
+    n = len(hw.drives)
+
+    def unit(i: int) -> tuple[float, ...]:
+        return tuple(1.0 if k == i else 0.0 for k in range(n))
+
+    out: list[Channel] = []
+    if isinstance(params, RdjaParams):
+        model = RdjaModel.from_params(params)
+        J = model.J
+        for i, d in enumerate(hw.drives):
+            out.append(Channel(_need(urdf, d.name, params.urdf.name), unit(i), actuator=i,
+                               inertia=float(model.M_A[i, i]), torque=d.tau_A_max))
+        out.append(Channel(_need(urdf, "output", params.urdf.name), (float(J[0]), float(J[1]))))
+    else:
+        assert isinstance(params, ArmParams)
+        for i, d in enumerate(hw.drives):
+            out.append(Channel(JointLimit(d.name, None, None, d.speed_A_max, d.tau_A_max, hw.source), unit(i),
+                               actuator=i))
+        for j, enc in enumerate(hw.joint_encoders):
+            out.append(Channel(_need(urdf, enc.name, params.urdf.name), joint=j))
+    return out
+
+
+def _need(urdf: dict[str, JointLimit], name: str, where: str) -> JointLimit:
+    if name not in urdf:
+        raise ValueError(f"{where}: no <limit> for joint {name!r}")
+    return urdf[name]
+
+
+def _dot(c: Sequence[float], x: Sequence[float]) -> float:
+    return sum(a * b for a, b in zip(c, x, strict=True))
+
+
+class LimitMonitor:
+    """Checks samples against the hard limits and cuts torques at the soft ones."""
+
+    def __init__(self, channels: Sequence[Channel], margin: float = 0.05, brake_time: float = 0.02) -> None:
+        if not 0.0 <= margin <= 0.5:
+            raise ValueError(f"soft-limit margin must be in [0, 0.5] of each range, got {margin}")
+        if not 0.0 <= brake_time <= 1.0:
+            raise ValueError(f"brake_time must be in [0, 1] s, got {brake_time}")
+        self.channels = tuple(channels)
+        self.margin = margin
+        self.brake_time = brake_time
+        self.soft: list[tuple[float | None, float | None, float | None]] = []
+        for ch in self.channels:
+            lo, hi, vel = ch.limit.lower, ch.limit.upper, ch.limit.velocity
+            if lo is not None and hi is not None:
+                span = margin * (hi - lo)
+                lo, hi = lo + span, hi - span
+            self.soft.append((lo, hi, None if vel is None else (1.0 - margin) * vel))
+        self.cuts = 0
+        self._excused: set[int] = set()      # channels found beyond a hard limit when re-armed
+        self._rearm = False
+
+    def rearm(self) -> None:
+        """After a recovery: a quantity still beyond its hard limit at the next sample is excused (the soft
+        limits keep torque from pushing it further out) until it is back inside, so the joint can be
+        brought back; one that crosses a limit afresh stops again."""
+        self._rearm = True
+
+    def _values(self, ch: Channel, position: Sequence[float], velocity: Sequence[float],
+                joint_position: Sequence[float], joint_velocity: Sequence[float]) -> tuple[float, float]:
+        if ch.joint >= 0:
+            return float(joint_position[ch.joint]), float(joint_velocity[ch.joint])
+        return _dot(ch.coeffs, position), _dot(ch.coeffs, velocity)
+
+    def check(self, position: Sequence[float], velocity: Sequence[float], effort: Sequence[float],
+              joint_position: Sequence[float] = (), joint_velocity: Sequence[float] = ()) -> str:
+        """The first hard-limit violation of one sample, as a sentence with the figures; "" when none."""
+        rearm, self._rearm = self._rearm, False
+        if rearm:
+            self._excused.clear()
+        for k, ch in enumerate(self.channels):
+            why = self._check(ch, position, velocity, effort, joint_position, joint_velocity)
+            if not why:
+                self._excused.discard(k)
+            elif rearm:
+                self._excused.add(k)
+            elif k not in self._excused:
+                return why
+        return ""
+
+    def _check(self, ch: Channel, position: Sequence[float], velocity: Sequence[float], effort: Sequence[float],
+               joint_position: Sequence[float], joint_velocity: Sequence[float]) -> str:
+        lim = ch.limit
+        q, v = self._values(ch, position, velocity, joint_position, joint_velocity)
+        ahead = q + v * self.brake_time + math.copysign(STOP_FACTOR * ch.stopping_distance(v), v)
+        if lim.upper is not None and (q > lim.upper or ahead > lim.upper):
+            return self._say(lim, "position", q, f"<= {lim.upper:g} rad", v)
+        if lim.lower is not None and (q < lim.lower or ahead < lim.lower):
+            return self._say(lim, "position", q, f">= {lim.lower:g} rad", v)
+        if lim.velocity is not None and abs(v) > lim.velocity:
+            return f"limit: {lim.name} velocity {v:+.4g} rad/s beyond its limit {lim.velocity:g} rad/s" \
+                   f" ({_src(lim)})"
+        if lim.effort is not None and ch.actuator >= 0:
+            tau = float(effort[ch.actuator])
+            if abs(tau) > lim.effort * (1.0 + EFFORT_TOLERANCE):
+                return f"limit: {lim.name} effort {tau:+.4g} N m beyond its limit {lim.effort:g} N m ({_src(lim)})"
+        return ""
+
+    @staticmethod
+    def _say(lim: JointLimit, what: str, q: float, bound: str, v: float) -> str:
+        return f"limit: {lim.name} {what} {q:+.4f} rad at {v:+.3g} rad/s must stay {bound} ({_src(lim)})"
+
+    def cut_torques(self, tau: list[float], position: Sequence[float], velocity: Sequence[float]) -> bool:
+        """Zero in place each actuator torque that pushes a quantity at its soft limit further out; whether
+        one was cut. (Torque mode; joints measured by separate encoders are not cut here.)"""
+        cut = False
+        for ch, (lo, hi, vmax) in zip(self.channels, self.soft, strict=True):
+            if not ch.coeffs:
+                continue
+            q, v = _dot(ch.coeffs, position), _dot(ch.coeffs, velocity)
+            out = 1.0 if hi is not None and q >= hi else (-1.0 if lo is not None and q <= lo else 0.0)
+            fast = 1.0 if vmax is not None and v >= vmax else (-1.0 if vmax is not None and v <= -vmax else 0.0)
+            for direction in (out, fast):
+                if direction == 0.0:
+                    continue
+                for i, c in enumerate(ch.coeffs):
+                    if c * tau[i] * direction > 0.0:
+                        tau[i] = 0.0
+                        cut = True
+        if cut:
+            self.cuts += 1
+        return cut
+
+
+def _src(lim: JointLimit) -> str:
+    return lim.source.rsplit("/", 1)[-1] if lim.source else "limits"

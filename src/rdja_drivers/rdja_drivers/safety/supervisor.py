@@ -1,0 +1,163 @@
+"""The driver's safety supervisor: the object the CAN cycle calls at two points of every SYNC.
+
+* :meth:`Supervisor.on_sample`, for each sample published: the sample is remembered (so a command can
+  be aged by the sample it answers) and checked against the hard URDF limits
+  (:class:`~rdja_drivers.safety.joint_limits.LimitMonitor`); a violation is returned for a stop;
+* :meth:`Supervisor.on_command`, before the command of a SYNC is packed: it is aged and fed to the
+  timing watchdog (:class:`~rdja_drivers.safety.watchdog.TimingWatchdog`); a breach is returned for a
+  stop; while the supervisor holds after a recovery it says whether this command releases the hold;
+* :meth:`Supervisor.cut_torques`, on the torques to pack (torque mode): the soft limits.
+
+The watchdog judges the loop's timing, so it watches commands that answer a published sample (every
+controller of the stack copies the stamp of the sample it answers); a command stamped otherwise (an
+open-loop publisher) has no loop to time and is governed by ``command_timeout`` alone.
+
+**Bumpless resume**: after a stop, :meth:`restart` with ``hold=True`` (``~/recover``) keeps the drives
+holding position until a fresh command comes that answers a sample published after the recovery (or,
+from an open-loop publisher, that arrived after it): the controller starts from the held pose it has
+just measured, never from what it computed before the stop. The state is in the driver's diagnostics
+(``safety`` status: ``holding: waiting for a fresh command``) so a controller can re-initialise on it.
+ROS-free.
+"""
+
+from __future__ import annotations
+
+from collections import deque
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+
+from rdja_drivers.safety.joint_limits import LimitMonitor
+from rdja_drivers.safety.stop import stop_target
+from rdja_drivers.safety.watchdog import TimingWatchdog, WatchdogConfig
+
+__all__ = ["SafetyConfig", "SafetySnapshot", "Supervisor"]
+
+
+@dataclass(frozen=True)
+class SafetyConfig:
+    """The driver's safety settings (parameters of can_motor_driver)."""
+
+    watchdog: WatchdogConfig = field(default_factory=WatchdogConfig)
+    stop_reaction: str = "hold"       # timing, limit and controller-loss stops
+    fault_reaction: str = "limp"      # drive faults: EMCY, a drive in Fault, a drive that stopped answering
+    soft_limit_margin: float = 0.05   # fraction of each range inside the hard limits
+    brake_time: float = 0.02          # s: a position that would pass its limit within this, at its speed, stops
+    limits: bool = True               # enforce the URDF limits
+
+    def check(self) -> None:
+        self.watchdog.check()
+        stop_target(self.stop_reaction)
+        stop_target(self.fault_reaction)
+
+
+class Supervisor:
+    """Per-SYNC safety decisions of the driver (see the module text)."""
+
+    #: Published samples remembered to age the commands that answer them.
+    MEMORY = 2000
+
+    def __init__(self, config: SafetyConfig, monitor: LimitMonitor | None) -> None:
+        config.check()
+        self.config = config
+        self.monitor = monitor if config.limits else None
+        self.watchdog = TimingWatchdog(config.watchdog)
+        self._seq = 0
+        self._seq_of: dict[int, int] = {}
+        self._order: deque[int] = deque()
+        self.holding = False              # after a recovery: holding until a fresh command
+        self._resume_seq = 0              # ... answering a sample at least this new
+        self._resume_time = 0.0           # ... or (open loop) arriving after this
+        self.last_age = -1                # age of the last command the watchdog saw, SYNCs
+
+    # ------------------------------------------------------------------------------ samples
+
+    def on_sample(self, stamp_ns: int, position: Sequence[float], velocity: Sequence[float],
+                  effort: Sequence[float], joint_position: Sequence[float] = (),
+                  joint_velocity: Sequence[float] = ()) -> str:
+        """A sample was published with ``stamp_ns``: remember it; the hard-limit violation, or ""."""
+        self._seq += 1
+        self._seq_of[stamp_ns] = self._seq
+        self._order.append(stamp_ns)
+        if len(self._order) > self.MEMORY:
+            self._seq_of.pop(self._order.popleft(), None)
+        if self.monitor is None:
+            return ""
+        return self.monitor.check(position, velocity, effort, joint_position, joint_velocity)
+
+    def age(self, stamp_ns: int | None) -> int | None:
+        """Samples published since the one a command stamped ``stamp_ns`` answers (0: on time); None when
+        it answers none remembered."""
+        if stamp_ns is None:
+            return None
+        seq = self._seq_of.get(stamp_ns)
+        return None if seq is None else self._seq - seq
+
+    # ----------------------------------------------------------------------------- commands
+
+    def on_command(self, stamp_ns: int | None, new: bool) -> str:
+        """Before packing a SYNC's command (stamped ``stamp_ns``, ``new`` since the SYNC before): the
+        watchdog's breach, or ""."""
+        age = self.age(stamp_ns)
+        if age is None:
+            return ""
+        self.last_age = age
+        return self.watchdog.observe(age, new)
+
+    def releases_hold(self, stamp_ns: int | None, arrival: float) -> bool:
+        """While holding after a recovery: whether this fresh command (stamp, arrival time s) ends the hold."""
+        if not self.holding:
+            return True
+        seq = self._seq_of.get(stamp_ns) if stamp_ns is not None else None
+        if seq is not None:
+            ok = seq >= self._resume_seq and self._seq - seq <= self.config.watchdog.max_age
+        else:
+            ok = arrival > self._resume_time
+        if ok:
+            self.holding = False
+            self.watchdog.reset(armed=True)
+        return ok
+
+    def cut_torques(self, tau: list[float], position: Sequence[float], velocity: Sequence[float]) -> bool:
+        """Soft limits on torques about to be packed (in place); whether one was cut."""
+        if self.monitor is None:
+            return False
+        return self.monitor.cut_torques(tau, position, velocity)
+
+    def restart(self, hold: bool, now: float) -> None:
+        """Drives enabled again (at time ``now``, s): the watchdog starts afresh; with ``hold`` the drives
+        hold until a fresh command (:meth:`releases_hold`)."""
+        self.watchdog.reset(armed=hold)
+        if self.monitor is not None:
+            self.monitor.rearm()
+        self.last_age = -1
+        self.holding = hold
+        self._resume_seq = self._seq + 1
+        self._resume_time = now
+
+    def snapshot(self) -> SafetySnapshot:
+        """The figures for diagnostics; the longest missing run is the one since the last snapshot."""
+        w = self.watchdog
+        longest = w.take_longest()
+        return SafetySnapshot(
+            holding=self.holding, observed=w.observed, on_time=w.on_time, late=w.late, missing=w.missing,
+            consecutive=w.consecutive, longest=longest, bursts=w.bursts, fresh_share=w.fresh_share,
+            warning=w.warning(longest), limit_cuts=self.monitor.cuts if self.monitor is not None else 0,
+            last_age=self.last_age)
+
+
+@dataclass(frozen=True)
+class SafetySnapshot:
+    """What the diagnostics show of the supervisor."""
+
+    holding: bool
+    observed: int
+    on_time: int
+    late: int
+    missing: int
+    consecutive: int
+    longest: int
+    bursts: int
+    fresh_share: float
+    warning: str
+    limit_cuts: int
+    last_age: int

@@ -1,0 +1,156 @@
+"""The timing watchdog: whether each SYNC applies a new command, how old it is, and when that stops the drives.
+
+Each SYNC applies the latest command. It is **new** when it arrived since the SYNC before; its **age** is
+how many samples the driver has published since the sample it answers (0: on time, the answer to the
+sample of the SYNC before; 1: late by one SYNC).
+
+What they mean for safety, and so what the thresholds are:
+
+* **Late but steady** (a new command every SYNC, age 1 or more): the torque was computed from a state a
+  SYNC or a few older than the newest; the loop has that much more delay (phase lag the controller's
+  lead can take). It is the normal state of a wall-clock graph of separate processes on a loaded 2-core
+  host, so it is counted (the on-time share is reported) but does not stop anything, up to ``max_age``.
+* **Missing** (no new command this SYNC, or one more than ``max_age`` SYNCs old): the driver re-applies an
+  old torque open loop. ``stop_cycles`` missing SYNCs in a row (default 20, as libfranka's communication
+  constraint) is a stall: a breach. So is a share of SYNCs with a fresh (new, not too old) command below
+  ``min_fresh`` over the last ``window`` SYNCs: a controller running at a fraction of the rate.
+* Before that, a warning: ``warn_cycles`` missing SYNCs in a row is a **burst** (a stall of the
+  controller or of the host, reported with its length); a fresh share below ``warn_fresh`` over the
+  window is **degraded running**.
+
+On a breach the driver stops the drives (:mod:`rdja_drivers.safety.stop`). Only SYNCs that apply a
+command answering a published sample are observed (not before the first command after an enable, not
+while stopped), so a driver with no controller yet is not in breach. After the first enable the stops
+are **armed** once the loop is established: ``arm_cycles`` fresh SYNCs in a row, or ``grace_cycles``
+observed SYNCs at the latest, so the start-up of a graph (discovery, the first samples through cold
+processes) is not taken for a stall; after a recovery (:meth:`TimingWatchdog.reset` with ``armed``) they
+are armed at once. The warnings and counts run from the first command. ROS-free; one ``observe`` per SYNC.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+__all__ = ["TimingWatchdog", "WatchdogConfig"]
+
+
+@dataclass(frozen=True)
+class WatchdogConfig:
+    """Thresholds of the timing watchdog (SYNCs and shares)."""
+
+    max_age: int = 10           # a new command answering a sample older than this many SYNCs counts as missing
+    warn_cycles: int = 5        # consecutive missing SYNCs: warning (a burst)
+    stop_cycles: int = 20       # consecutive missing SYNCs: stop
+    window: int = 1000          # SYNCs of the sliding window
+    warn_fresh: float = 0.9     # fresh share in the window below this: warning
+    min_fresh: float = 0.5      # fresh share in the window below this: stop
+    arm_cycles: int = 100       # fresh SYNCs in a row after the first enable before a breach can stop ...
+    grace_cycles: int = 500     # ... or this many observed SYNCs at the latest
+
+    def check(self) -> None:
+        """ValueError naming the first threshold out of its range or out of order."""
+        if not 0 <= self.max_age <= 1000:
+            raise ValueError(f"max_age must be in [0, 1000] SYNCs, got {self.max_age}")
+        if not 1 <= self.warn_cycles <= self.stop_cycles:
+            raise ValueError(f"warn_cycles must be in [1, stop_cycles = {self.stop_cycles}], got {self.warn_cycles}")
+        if not 2 <= self.stop_cycles <= 10_000:
+            raise ValueError(f"stop_cycles must be in [2, 10000], got {self.stop_cycles}")
+        if not 10 <= self.window <= 100_000:
+            raise ValueError(f"window must be in [10, 100000] SYNCs, got {self.window}")
+        if not 0.0 <= self.min_fresh <= self.warn_fresh <= 1.0:
+            raise ValueError(f"need 0 <= min_fresh ({self.min_fresh}) <= warn_fresh ({self.warn_fresh}) <= 1")
+
+
+class TimingWatchdog:
+    """Counts fresh, late and missing SYNCs; reports a warning and, once, a breach with the figures."""
+
+    def __init__(self, config: WatchdogConfig | None = None) -> None:
+        self.config = config or WatchdogConfig()
+        self.config.check()
+        self.reset()
+
+    def reset(self, armed: bool = False) -> None:
+        """Forget everything (a new enable): the window starts empty, no breach; ``armed``: the stops act
+        from the first SYNC (a recovery of an established loop)."""
+        n = self.config.window
+        self._ring = bytearray(n)       # 1: fresh
+        self._k = 0
+        self._filled = 0
+        self._fresh_in_window = 0
+        self.observed = 0
+        self.on_time = 0
+        self.late = 0
+        self.missing = 0
+        self.consecutive = 0            # missing SYNCs in a row now
+        self.longest = 0                # longest run of missing SYNCs since the last take_longest
+        self.bursts = 0                 # runs of >= warn_cycles missing SYNCs
+        self.breach = ""                # the first breach, with its figures; empty: none
+        self.armed = armed
+        self._run = 0                   # fresh SYNCs in a row
+
+    @property
+    def fresh_share(self) -> float:
+        """Share of SYNCs with a fresh command (new, age <= max_age) in the window so far (1.0 when empty)."""
+        return self._fresh_in_window / self._filled if self._filled else 1.0
+
+    def observe(self, age: int, new: bool = True) -> str:
+        """One SYNC applied a command ``age`` samples old, ``new`` since the SYNC before or not; the breach
+        if this SYNC makes one, else ""."""
+        c = self.config
+        self.observed += 1
+        fresh = new and age <= c.max_age
+        if not fresh:
+            self.missing += 1
+        elif age <= 0:
+            self.on_time += 1
+        else:
+            self.late += 1
+        ring, k = self._ring, self._k
+        if self._filled == c.window:
+            self._fresh_in_window -= ring[k]
+        else:
+            self._filled += 1
+        ring[k] = 1 if fresh else 0
+        self._fresh_in_window += ring[k]
+        self._k = (k + 1) % c.window
+        if fresh:
+            self.consecutive = 0
+            self._run += 1
+            if self._run >= c.arm_cycles:
+                self.armed = True
+        else:
+            self._run = 0
+            self.consecutive += 1
+            self.longest = max(self.longest, self.consecutive)
+            if self.consecutive == c.warn_cycles:
+                self.bursts += 1
+        if self.observed >= c.grace_cycles:
+            self.armed = True
+        if self.breach or not self.armed:
+            return ""
+        if self.consecutive >= c.stop_cycles:
+            self.breach = (f"timing watchdog: {self.consecutive} consecutive SYNCs without a fresh command "
+                           f"(limit {c.stop_cycles}; the last applied answers a sample {age} SYNCs old)")
+        elif self._filled == c.window and self.fresh_share < c.min_fresh:
+            self.breach = (f"timing watchdog: {self.fresh_share:.0%} of the last {c.window} SYNCs had a fresh "
+                           f"command (minimum {c.min_fresh:.0%}; {self.missing} missing, {self.late} late, "
+                           f"{self.on_time} on time since enabled)")
+        return self.breach
+
+    def take_longest(self) -> int:
+        """The longest run of missing SYNCs since the last call (what a diagnostics period saw)."""
+        out, self.longest = self.longest, self.consecutive
+        return out
+
+    def warning(self, longest: int) -> str:
+        """The warning for a diagnostics period whose longest missing run was ``longest``; "" when normal."""
+        c = self.config
+        if self.breach:
+            return ""
+        if longest >= c.warn_cycles:
+            return (f"burst: {longest} consecutive SYNCs without a fresh command (stop at {c.stop_cycles}); "
+                    f"{self.bursts} bursts since enabled")
+        if self._filled >= min(c.window, 100) and self.fresh_share < c.warn_fresh:
+            return (f"degraded: {self.fresh_share:.0%} of the last {self._filled} SYNCs had a fresh command "
+                    f"(stop below {c.min_fresh:.0%})")
+        return ""

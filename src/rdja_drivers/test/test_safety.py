@@ -1,0 +1,220 @@
+"""The driver's safety logic, ROS-free: the timing watchdog, the URDF limits and the stop reactions."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from rdja_description.joint_limits import read_joint_limits
+from rdja_description.params import urdf_path
+from rdja_drivers.cia402 import DriveState
+from rdja_drivers.hardware import load_hardware
+from rdja_drivers.safety.joint_limits import LimitMonitor, limits_of
+from rdja_drivers.safety.stop import stamp_reason, stop_target
+from rdja_drivers.safety.watchdog import TimingWatchdog, WatchdogConfig
+
+RDJA_HW = load_hardware("nagai2011")
+ARM_HW = load_hardware("salvucci2013")
+
+
+# ------------------------------------------------------------------------------------------ watchdog
+
+def test_late_but_steady_never_stops() -> None:
+    """Wall clock with separate processes: a new command every SYNC, most answering the sample before the
+    newest, some a few SYNCs older (a loaded host); now and then two in one SYNC and none in the next."""
+    w = TimingWatchdog()
+    for k in range(20_000):
+        assert w.observe(1 + k % 5, new=k % 50 != 0) == ""
+    assert w.late == 19_600 and w.missing == 400
+    assert w.warning(w.take_longest()) == ""
+
+
+def test_twenty_missing_syncs_stop_and_say_so() -> None:
+    w = TimingWatchdog()
+    for _ in range(100):                                # the loop established: armed
+        w.observe(1)
+    assert w.armed
+    breach = ""
+    for age in range(2, 2 + 20):                        # nothing new: the command grows older every SYNC
+        breach = w.observe(age, new=False)
+        if breach:
+            break
+    assert w.consecutive == 20 and "20 consecutive SYNCs" in breach and "limit 20" in breach
+    assert w.observe(30, new=False) == ""               # reported once
+
+
+def test_commands_too_old_count_as_missing() -> None:
+    w = TimingWatchdog(WatchdogConfig(max_age=10))
+    for _ in range(100):
+        w.observe(1)
+    breach = ""
+    for _ in range(25):
+        breach = w.observe(11) or breach                # new every SYNC but 11 SYNCs behind
+    assert "consecutive SYNCs without a fresh command" in breach
+
+
+def test_a_burst_warns_before_it_stops() -> None:
+    w = TimingWatchdog()
+    for _ in range(200):
+        w.observe(0)
+    for age in range(1, 1 + 10):                        # a 10-SYNC stall: a burst, no stop
+        assert w.observe(age, new=False) == ""
+    for _ in range(10):
+        w.observe(0)
+    assert "burst: 10 consecutive" in w.warning(w.take_longest())
+    assert w.warning(w.take_longest()) == ""            # the next period saw no burst
+
+
+def test_a_start_up_stall_before_the_loop_is_established_only_warns() -> None:
+    w = TimingWatchdog()
+    for age in range(40):                               # the first commands trickle in through cold processes
+        assert w.observe(age, new=age % 8 == 0) == ""
+    assert not w.armed and "burst" in w.warning(w.take_longest())
+
+
+def test_a_poor_fresh_share_over_the_window_stops() -> None:
+    w = TimingWatchdog(WatchdogConfig(window=100, grace_cycles=100))
+    breach = ""
+    for k in range(300):                                # a command every 2.5 SYNCs: never 20 missing in a row
+        breach = w.observe(1, new=k % 5 < 2) or breach
+    assert w.consecutive < 20
+    assert "of the last 100 SYNCs had a fresh command" in breach
+
+
+def test_watchdog_thresholds_are_checked() -> None:
+    with pytest.raises(ValueError, match="warn_cycles"):
+        TimingWatchdog(WatchdogConfig(warn_cycles=30, stop_cycles=20))
+    with pytest.raises(ValueError, match="min_fresh"):
+        TimingWatchdog(WatchdogConfig(min_fresh=0.95, warn_fresh=0.9))
+
+
+# ---------------------------------------------------------------------------------------- URDF limits
+
+def test_urdf_limits_are_read() -> None:
+    lim = read_joint_limits(urdf_path("rdja_bench.urdf"))
+    assert lim["output"].upper == pytest.approx(3.1416) and lim["output"].velocity == 40.0
+    assert lim["actuator1"].effort == pytest.approx(41.52)
+    assert lim["actuator2"].upper == pytest.approx(0.33088)
+    arm = read_joint_limits(urdf_path("arm_2link.urdf"))
+    assert arm["joint2"].lower == 0.0 and arm["joint2"].upper == pytest.approx(3.1416)
+
+
+def test_position_beyond_its_urdf_limit_is_named() -> None:
+    m = LimitMonitor(limits_of(RDJA_HW), brake_time=0.0)
+    assert m.check([0.0, 0.0], [0.0, 0.0], [0.0, 0.0]) == ""
+    why = m.check([6.3, 0.0], [0.0, 0.0], [0.0, 0.0])
+    assert "actuator1 position +6.3000 rad" in why and "<= 6.2832 rad" in why and "rdja_bench.urdf" in why
+    # the output q = J q_A (eq. 3; J = (1/3, 2/3)) on its own: +-pi
+    out = LimitMonitor([limits_of(RDJA_HW)[2]], brake_time=0.0)
+    J1, J2 = out.channels[0].coeffs
+    assert pytest.approx(1 / 3) == J1 and pytest.approx(2 / 3) == J2
+    why = out.check([3.15 / J1, 0.0], [0.0, 0.0], [0.0, 0.0])
+    assert "output position +3.1500 rad" in why and "<= 3.1416 rad" in why
+
+
+def test_speed_and_effort_limits_stop() -> None:
+    m = LimitMonitor(limits_of(RDJA_HW))
+    why = m.check([0.0, 0.0], [70.0, 0.0], [0.0, 0.0])
+    assert "actuator1 velocity +70 rad/s beyond its limit 67.5 rad/s" in why
+    # braking at 41.5 N m on M_A1 = 6.3e-3 kg m^2 (eq. 46): 0.1 rad from 36 rad/s
+    assert m.channels[0].stopping_distance(36.0) == pytest.approx(6.32e-3 * 36.0**2 / (2 * 41.52), rel=0.01)
+    why = m.check([6.0, 0.0], [30.0, 0.0], [0.0, 0.0])               # 6 + 0.6 + 3 x 0.068 > 2 pi: stop now
+    assert "actuator1 position +6.0000 rad at +30 rad/s must stay <= 6.2832 rad" in why
+    why = LimitMonitor(limits_of(ARM_HW)).check([0.0] * 3, [0.0, 0.0, 21.0], [0.0] * 3, [0.0, 1.57], [0.0, 0.0])
+    assert "extensor velocity +21 rad/s beyond its limit 20 rad/s" in why
+    why = m.check([0.0, 0.0], [0.0, 0.0], [0.0, 17.0])
+    assert "actuator2 effort +17 N m beyond its limit 16.608 N m" in why
+
+
+def test_moving_towards_a_limit_stops_before_it_is_passed() -> None:
+    m = LimitMonitor(limits_of(RDJA_HW), brake_time=0.01)
+    # actuator 2 at 0.30 rad moving out at 5 rad/s: 0.35 rad within 10 ms, beyond the 0.331 rad stroke
+    why = m.check([0.0, 0.30], [0.0, 5.0], [0.0, 0.0])
+    assert "actuator2 position +0.3000 rad" in why
+    assert m.check([0.0, 0.30], [0.0, -5.0], [0.0, 0.0]) == ""
+
+
+def test_soft_limits_cut_only_torque_that_pushes_further_out() -> None:
+    m = LimitMonitor(limits_of(RDJA_HW), margin=0.05)
+    soft = m.soft[1][1]                                 # actuator 2: 5 % of the range inside the stroke
+    assert soft is not None and soft == pytest.approx(0.33088 - 0.05 * 2 * 0.33088)
+    tau = [1.0, 2.0]
+    assert m.cut_torques(tau, [0.0, soft + 1e-3], [0.0, 0.0]) and tau == [1.0, 0.0]
+    tau = [1.0, -2.0]
+    assert not m.cut_torques(tau, [0.0, soft + 1e-3], [0.0, 0.0]) and tau == [1.0, -2.0]
+    # the output at its soft limit: both actuators' outward shares are cut
+    J1 = m.channels[2].coeffs[0]
+    hi = m.soft[2][1]
+    assert hi is not None
+    q_A1 = hi / J1 + 1e-3
+    tau = [1.0, 1.0]
+    m2 = LimitMonitor([m.channels[2]], margin=0.05)
+    assert m2.cut_torques(tau, [q_A1, 0.0], [0.0, 0.0]) and tau == [0.0, 0.0]
+
+
+def test_arm_joints_from_the_urdf_and_motors_from_the_hardware_file() -> None:
+    m = LimitMonitor(limits_of(ARM_HW), brake_time=0.0)
+    names = [c.limit.name for c in m.channels]
+    assert names == ["mono", "flexor", "extensor", "joint1", "joint2"]
+    zero3 = [0.0, 0.0, 0.0]
+    assert m.check(zero3, zero3, zero3, [0.0, 1.57], [0.0, 0.0]) == ""
+    why = m.check(zero3, zero3, zero3, [0.0, -0.01], [0.0, 0.0])
+    assert "joint2 position -0.0100 rad" in why and ">= 0 rad" in why
+    why = m.check(zero3, [0.0, 25.0, 0.0], zero3, [0.0, 1.57], [0.0, 0.0])
+    assert "flexor velocity" in why
+
+
+# ------------------------------------------------------------------------------------- stop reactions
+
+def test_stop_reactions_and_stamps() -> None:
+    assert stop_target("hold") is DriveState.QUICK_STOP_ACTIVE
+    assert stop_target("limp") is DriveState.SWITCH_ON_DISABLED
+    with pytest.raises(ValueError, match="hold, limp"):
+        stop_target("brake")
+    now = 1.8e9
+    assert stamp_reason(now - 0.01, now, 1.0, 0.5, wall_clock=True) == ""
+    assert "before 2001" in stamp_reason(0.0, now, 1.0, 0.5, wall_clock=True)
+    assert "ahead" in stamp_reason(2.0**31 + 1e9, now, 1.0, 0.5, wall_clock=True)
+    assert "older" in stamp_reason(now - 5.0, now, 1.0, 0.5, wall_clock=True)
+    assert "not finite" in stamp_reason(math.nan, now, 1.0, 0.5, wall_clock=True)
+    assert stamp_reason(0.004, 0.005, 1.0, 0.5, wall_clock=False) == ""     # lockstep time starts at 0
+
+
+def test_a_torque_mode_drive_in_quick_stop_holds_a_loaded_joint() -> None:
+    """Category 2 needs no host: the simulated drives' quick-stop hold keeps the RDJ-DA output where it
+    was under 5 N m at the output (at zero torque it would run away: 71 rad in 3 s at 1 N m)."""
+    from rdja_drivers.sim.drive import SimDrive
+    from rdja_drivers.sim.plant import RdjaPlant, make_plant
+    from rdja_drivers.sim.simulated_hardware import rdja_hold_gains
+
+    plant = make_plant(RDJA_HW)
+    assert isinstance(plant, RdjaPlant)
+    holds = rdja_hold_gains(plant)
+    drives = [SimDrive(d, 1e-3, hold=g) for d, g in zip(RDJA_HW.drives, holds, strict=True)]
+    for d in drives:
+        d.mode = 10
+        d.state = DriveState.QUICK_STOP_ACTIVE
+        d.theta = 0.0
+    plant.set_external(np.zeros(3), np.array([0.0, 0.0, 5.0]))
+    h = 1e-4
+    peak = 0.0
+    for _ in range(20_000):                             # 2 s
+        theta, omega = plant.shaft_state()
+        plant.step(h, [d.motor_torque(theta[i], omega[i], h) for i, d in enumerate(drives)])
+        peak = max(peak, abs(float(plant.ground_truth()[0][2])))
+    print(f"output held within {1e3 * peak:.2f} mrad under 5 N m")
+    assert peak < 0.02
+    assert abs(float(plant.ground_truth()[0][2])) < 0.002      # the integrator takes the offset out
+
+
+def test_a_joint_found_beyond_a_limit_after_recovery_may_come_back() -> None:
+    m = LimitMonitor(limits_of(RDJA_HW), brake_time=0.0)
+    assert "actuator1 position" in m.check([7.0, 0.0], [0.0, 0.0], [0.0, 0.0])
+    m.rearm()
+    assert m.check([7.0, 0.0], [0.0, 0.0], [0.0, 0.0]) == ""        # excused: it was out when re-armed
+    tau = [1.0, 0.0]
+    assert m.cut_torques(tau, [7.0, 0.0], [0.0, 0.0]) and tau == [0.0, 0.0]   # but not pushed further
+    assert m.check([6.0, 0.0], [0.0, 0.0], [0.0, 0.0]) == ""        # back inside ...
+    assert "actuator1 position" in m.check([6.5, 0.0], [0.0, 0.0], [0.0, 0.0])   # ... and out again: stop

@@ -1,0 +1,306 @@
+"""The fault campaign in wall clock: the RDJ-DA loop as separate processes (simulated drives, estimator,
+controller), faults from the test, and what the driver does about them, read from the CAN log and the
+simulated plant's ground truth.
+
+Each test asserts a physical bound (SYNCs of stale torque on the bus, rad of motion under a load, the
+URDF limits) with the margins a shared 2-core host needs, and records its figures (time to stop, peak
+|command|, peak |q|) for ``make faults`` (:mod:`rdja_faults`).
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import signal
+import struct
+import subprocess
+import sys
+import time
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pytest
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
+from geometry_msgs.msg import WrenchStamped
+from rdja_faults import record, status
+from rdja_testing import Graph, NodeProcess, Probe
+from sensor_msgs.msg import JointState
+from std_srvs.srv import Trigger
+
+from rdja_drivers.canlog import LoggedFrame, read_frames
+from rdja_msgs_py.conversions import joint_state, stamp_to_seconds, wrench_stamped
+from rdja_msgs_py.names import DIAGNOSTICS, OUTPUT_FRAME, RDJA, RDJA_ACTUATORS
+from rdja_msgs_py.qos import SCHEDULED_INPUT
+
+pytestmark = pytest.mark.system
+
+NODE = "/can_motor_driver"
+T = 0.001                       # s, SYNC period
+Q_A1_MAX = 6.2832               # rad, actuator1 <limit> of rdja_bench.urdf
+OUTPUT_MAX = 3.1416             # rad, output <limit>
+CW_HOLD, CW_LIMP = 0x02, 0x00   # quick stop (hold), disable voltage (limp)
+
+
+@dataclass
+class Loop:
+    driver: NodeProcess
+    controller: NodeProcess
+    diag: Any
+    truth: Any
+    log: Path
+
+
+def safety_message(diag: Any) -> str:
+    s = status(diag, "safety")
+    return "" if s is None else s.message
+
+
+def start_loop(graph: Graph, probe: Probe, log: Path, **driver: object) -> Loop:
+    diag = probe.subscribe(DiagnosticArray, DIAGNOSTICS)
+    truth = probe.subscribe(JointState, RDJA.sim_ground_truth)
+    commands = probe.subscribe(JointState, RDJA.actuator_commands)
+    drv = graph.start("rdja_drivers", "can_motor_driver", params={"simulate": True, "can_log": str(log), **driver})
+    graph.start("rdja_control", "spring_deflection_estimator")
+    ctrl = graph.start("rdja_control", "impedance_controller")
+    probe.wait_for(lambda: len(commands) > 500, 60.0, "the loop running", graph)
+    probe.wait_for(lambda: safety_message(diag) != "", 10.0, "the safety diagnostic", graph)
+    return Loop(drv, ctrl, diag, truth, log)
+
+
+def load(probe: Probe, torque: float) -> None:
+    pub = probe.publisher(WrenchStamped, RDJA.sim_external_wrench, SCHEDULED_INPUT)
+    time.sleep(0.3)
+    pub.publish(wrench_stamped(probe.now(), OUTPUT_FRAME, torque=(0.0, 0.0, torque)))
+
+
+def truth_after(loop: Loop, t0: float, t1: float = math.inf) -> np.ndarray:
+    """Rows (t, q_A1, q_A2, q, tau_A1, tau_A2) of the ground truth between t0 and t1 (wall clock, s)."""
+    rows = [(stamp_to_seconds(m.header.stamp), *m.position[:3], *m.effort[:2]) for m in loop.truth.messages]
+    a = np.array(rows)
+    return a[(a[:, 0] >= t0) & (a[:, 0] <= t1)]
+
+
+def first_cw(frames: list[LoggedFrame], node: int, cw: int, after: float) -> float:
+    return next(f.t for f in frames if f.can_id == 0x300 + node and f.t > after
+                and struct.unpack("<H", f.data)[0] == cw)
+
+
+def syncs_between(frames: list[LoggedFrame], t0: float, t1: float) -> int:
+    return sum(1 for f in frames if f.can_id == 0x080 and t0 < f.t < t1)
+
+
+def stop_figures(graph: Graph, loop: Loop, t_fault: float) -> tuple[float, int, np.ndarray]:
+    """After the graph stopped: when the hold went out on the bus after ``t_fault``, how many SYNCs came
+    between, and the ground truth of the second after it."""
+    graph.stop()
+    frames = read_frames(loop.log)
+    t_stop = first_cw(frames, 1, CW_HOLD, t_fault)
+    return t_stop, syncs_between(frames, t_fault, t_stop), truth_after(loop, t_fault, t_stop + 1.0)
+
+
+def call(probe: Probe, service: str) -> Any:
+    return probe.call(Trigger, f"{NODE}/{service}", Trigger.Request(), timeout=20.0)
+
+
+def settle(probe: Probe, graph: Graph, loop: Loop, quiet: float = 1.5, tries: int = 8) -> int:
+    """Wait for ``quiet`` s of the loop running without a stop; a stop a host stall caused on the way (the
+    watchdog doing its job on a shared 2-core host) is recovered. How many there were."""
+    for trips in range(tries):
+        t0 = time.time()
+        probe.wait_for(lambda t0=t0: time.time() - t0 > quiet or "fault stop" in safety_message(loop.diag),
+                       quiet + 5.0, "a quiet period", graph)
+        if "fault stop" not in safety_message(loop.diag):
+            return trips
+        print(f"host stall before the fault: {safety_message(loop.diag)}")
+        r = call(probe, "recover")
+        assert r.success, r.message
+        probe.wait_for(lambda: safety_message(loop.diag) == "no fault", 20.0, "the loop after a recovery", graph)
+    raise AssertionError(f"the loop did not run {quiet} s without a stop in {tries} tries")
+
+
+def held_then_resumed(probe: Probe, graph: Graph, loop: Loop, t_stop: float) -> tuple[float, float]:
+    """After a stop under the load: how far the output moved in the next second (held), then ~/recover and
+    how far it moved, and the peak |torque|, in the second after the hold ends (bumpless)."""
+    time.sleep(1.2)
+    held = truth_after(loop, t_stop + 0.1, t_stop + 1.1)
+    drift = float(np.ptp(held[:, 3]))
+    r = call(probe, "recover")
+    assert r.success, r.message
+    t_rec = time.time()
+    probe.wait_for(lambda: status(loop.diag, "safety").level == DiagnosticStatus.OK
+                   and status(loop.diag, "safety").message == "no fault", 20.0, "commands followed again", graph)
+    time.sleep(1.0)
+    after = truth_after(loop, t_rec, t_rec + 1.0)
+    jump = float(np.max(np.abs(after[:, 3] - held[-1, 3])))
+    peak = float(np.max(np.abs(after[:, 4:6])))
+    print(f"held: output moved {1e3 * drift:.2f} mrad in 1 s under the load; resumed: {1e3 * jump:.1f} mrad from "
+          f"the held pose, peak |tau_A| {peak:.2f} N m")
+    return drift, jump
+
+
+def test_stalled_controller_is_stopped_by_the_watchdog_held_and_resumed(graph: Graph, probe: Probe,
+                                                                         tmp_path: Path) -> None:
+    loop = start_loop(graph, probe, tmp_path / "bus.log")
+    load(probe, 1.0)
+    trips = settle(probe, graph, loop)
+    pid = loop.controller.popen.pid
+    for _ in range(3):                           # short pulses: no stop
+        os.kill(pid, signal.SIGSTOP)
+        time.sleep(0.003)
+        os.kill(pid, signal.SIGCONT)
+        time.sleep(0.3)
+    short_ok = "fault" not in safety_message(loop.diag)
+    t_fault = time.time()
+    os.kill(pid, signal.SIGSTOP)                 # a stall of 0.5 s: the watchdog stops the drives
+    time.sleep(0.5)
+    os.kill(pid, signal.SIGCONT)
+    probe.wait_for(lambda: "timing watchdog" in safety_message(loop.diag), 10.0, "the watchdog stop", graph)
+    s = status(loop.diag, "safety")
+    assert s is not None and s.level == DiagnosticStatus.ERROR and "consecutive SYNCs" in s.message, s.message
+    drift, jump = held_then_resumed(probe, graph, loop, time.time())
+    t_stop, n, a = stop_figures(graph, loop, t_fault)
+    print(f"watchdog: hold {1e3 * (t_stop - t_fault):.1f} ms and {n} SYNCs after the SIGSTOP; short pulses "
+          f"{'passed' if short_ok else 'stopped'}; {trips} host-stall stops before")
+    record("controller stalled (SIGSTOP 0.5 s)", "hold", t_stop - t_fault, float(np.max(np.abs(a[:, 4:6]))),
+           float(np.max(np.abs(a[:, 3]))), f"<= 20 + 12 SYNCs; held < 20 mrad ({1e3 * drift:.1f})")
+    assert n <= 20 + 12                          # 20 missing + 2 late-but-fresh + in-flight and host slack
+    assert drift < 0.02                          # held under 1 N m (free: 71 rad in 3 s)
+    assert jump < 0.05                           # no lurch when the controller takes over again
+
+
+def test_killed_controller_is_held_within_the_command_timeout_and_a_restarted_one_takes_over(
+        graph: Graph, probe: Probe, tmp_path: Path) -> None:
+    loop = start_loop(graph, probe, tmp_path / "bus.log")
+    load(probe, 1.0)
+    settle(probe, graph, loop)
+    t_fault = time.time()
+    loop.controller.popen.kill()
+    loop.controller.popen.wait(5.0)
+    graph.processes.remove(loop.controller)
+    probe.wait_for(lambda: "fault stop" in safety_message(loop.diag), 10.0, "the stop", graph)
+    time.sleep(1.2)
+    held = truth_after(loop, t_fault + 0.3, t_fault + 1.3)
+    drift = float(np.ptp(held[:, 3]))
+    loop.controller = graph.start("rdja_control", "impedance_controller")
+    time.sleep(3.0)                              # the new controller answers the samples; the drives hold
+    held2 = truth_after(loop, t_fault + 1.3)
+    drift = max(drift, float(np.ptp(held2[:, 3])))
+    r = call(probe, "recover")
+    assert r.success, r.message
+    t_rec = time.time()
+    probe.wait_for(lambda: safety_message(loop.diag) == "no fault", 20.0, "the restarted controller in control",
+                   graph)
+    time.sleep(1.0)
+    after = truth_after(loop, t_rec, t_rec + 1.0)
+    jump = float(np.max(np.abs(after[:, 3] - held[-1, 3])))
+    t_stop, n, a = stop_figures(graph, loop, t_fault)
+    print(f"killed: hold {1e3 * (t_stop - t_fault):.1f} ms, {n} SYNCs after SIGKILL; held {1e3 * drift:.2f} mrad; "
+          f"restarted controller took over {1e3 * jump:.1f} mrad from the held pose")
+    record("controller killed (SIGKILL), restarted", "hold", t_stop - t_fault, float(np.max(np.abs(a[:, 4:6]))),
+           float(np.max(np.abs(a[:, 3]))), f"<= 100 + 2 SYNCs (command_timeout); held < 20 mrad ({1e3 * drift:.1f})")
+    assert n <= 100 + 2 + 10
+    assert drift < 0.02
+    assert jump < 0.05
+
+
+def test_a_hogged_core_never_takes_the_joint_beyond_a_limit(graph: Graph, probe: Probe, tmp_path: Path) -> None:
+    loop = start_loop(graph, probe, tmp_path / "bus.log")
+    load(probe, 1.0)
+    time.sleep(0.5)
+    t0 = time.time()
+    hog = subprocess.Popen([sys.executable, "-c", "import time\nt = time.time()\nwhile time.time() - t < 4: pass"])
+    hog.wait(20.0)
+    time.sleep(0.5)
+    graph.stop()
+    a = truth_after(loop, t0)
+    frames = read_frames(loop.log)
+    stops = [f.t for f in frames if f.can_id == 0x301 and f.t > t0 and struct.unpack("<H", f.data)[0] == CW_HOLD]
+    msg = safety_message(loop.diag)
+    print(f"one core hogged 4 s: peak |q| {np.max(np.abs(a[:, 3])):.3f} rad, |q_A1| {np.max(np.abs(a[:, 1])):.3f};"
+          f" {'stopped: ' + msg if stops else 'kept running'}")
+    record("one core hogged 4 s", "hold" if stops else "ran on", stops[0] - t0 if stops else math.nan,
+           float(np.max(np.abs(a[:, 4:6]))), float(np.max(np.abs(a[:, 3]))), "|q| <= pi, |q_A1| <= 2 pi")
+    assert np.max(np.abs(a[:, 3])) <= OUTPUT_MAX
+    assert np.max(np.abs(a[:, 1])) <= Q_A1_MAX
+
+
+def test_a_runaway_external_torque_is_stopped_inside_the_urdf_limits(graph: Graph, probe: Probe,
+                                                                     tmp_path: Path) -> None:
+    """No controller resists (an open-loop stream of zero torques): 1 N m on the output runs the joint
+    away until the limits stop and hold it."""
+    log = tmp_path / "bus.log"
+    diag = probe.subscribe(DiagnosticArray, DIAGNOSTICS)
+    truth = probe.subscribe(JointState, RDJA.sim_ground_truth)
+    graph.start("rdja_drivers", "can_motor_driver", params={"simulate": True, "can_log": str(log),
+                                                             "command_timeout": 1.0})
+    probe.wait_for(lambda: probe.node.count_subscribers(RDJA.actuator_commands) > 0, 30.0, "the driver", graph)
+    pub = probe.publisher(JointState, RDJA.actuator_commands)
+    time.sleep(0.5)
+    loop = Loop(graph.processes[0], graph.processes[0], diag, truth, log)
+    t0 = time.time()
+    load(probe, 1.0)
+    deadline = time.time() + 6.0
+    while time.time() < deadline and "limit" not in safety_message(diag):
+        pub.publish(joint_state(probe.now(), RDJA_ACTUATORS, effort=(0.0, 0.0)))
+        time.sleep(0.005)
+    probe.wait_for(lambda: "limit:" in safety_message(diag), 10.0, "the limit stop", graph)
+    t_seen = time.time()
+    probe.wait_for(lambda: stamp_to_seconds(truth.last().header.stamp) > t_seen + 1.5, 20.0,
+                   "the ground truth of the held joint", graph)
+    graph.stop()
+    a = truth_after(loop, t0)
+    frames = read_frames(log)
+    t_stop = first_cw(frames, 1, CW_HOLD, t0)
+    held = a[a[:, 0] > t_seen + 0.3]
+    print(f"runaway: {safety_message(diag)}; peak |q_A1| {np.max(np.abs(a[:, 1])):.3f} rad, |q| "
+          f"{np.max(np.abs(a[:, 3])):.3f} rad; held within {1e3 * np.ptp(held[:, 3]):.1f} mrad")
+    record("runaway external torque (1 N m, no controller)", "hold", t_stop - t0, float(np.max(np.abs(a[:, 4:6]))),
+           float(np.max(np.abs(a[:, 3]))), "|q| <= pi, |q_A1| <= 2 pi, then held")
+    assert np.max(np.abs(a[:, 3])) <= OUTPUT_MAX
+    assert np.max(np.abs(a[:, 1])) <= Q_A1_MAX
+    assert np.ptp(held[:, 3]) < 0.02
+
+
+def test_absurd_stamps_are_refused(graph: Graph, probe: Probe, tmp_path: Path) -> None:
+    from builtin_interfaces.msg import Time
+
+    log = tmp_path / "bus.log"
+    node = graph.start("rdja_drivers", "can_motor_driver", params={"simulate": True, "can_log": str(log),
+                                                                    "command_timeout": 5.0})
+    diag = probe.subscribe(DiagnosticArray, DIAGNOSTICS)
+    probe.wait_for(lambda: probe.node.count_subscribers(RDJA.actuator_commands) > 0, 30.0, "the driver", graph)
+    pub = probe.publisher(JointState, RDJA.actuator_commands)
+    time.sleep(0.5)
+    t_a = time.time()
+    for sec in (0, 1, 2**31 - 1, int(time.time()) - 100, int(time.time()) + 100):
+        for _ in range(5):
+            pub.publish(joint_state(Time(sec=sec, nanosec=0), RDJA_ACTUATORS, effort=(1.0, 1.0)))
+            time.sleep(0.01)
+    time.sleep(0.3)
+    t_b = time.time()
+    probe.wait_for(lambda: status(diag, "commands") is not None and int(next(
+        kv.value for kv in status(diag, "commands").values if kv.key == "refused")) >= 25, 10.0,
+        "25 refused commands", graph)
+    assert node.interrupt() == 0
+    assert "stamp" in node.output() and "refused command" in node.output()
+    frames = read_frames(log)
+    sent = {struct.unpack("<h", f.data)[0] for f in frames if f.can_id in (0x201, 0x202) and t_a < f.t < t_b}
+    assert sent == {0}, sent
+    record("commands stamped 0, 1 s, 2^31 s, now -+ 100 s", "refused", math.nan, 0.0, math.nan,
+           "nothing applied")
+
+
+@pytest.mark.parametrize(("params", "message"), [
+    ({"command_timeout": 0.002}, "command_timeout"),
+    ({"watchdog_stop_cycles": 1}, "watchdog_stop_cycles"),
+    ({"watchdog_min_fresh": 0.95}, "min_fresh"),
+    ({"stop_reaction": "brake"}, "stop_reaction must be one of hold, limp"),
+    ({"soft_limit_margin": 0.9}, "soft_limit_margin"),
+])
+def test_out_of_range_safety_parameters_stop_the_start(graph: Graph, params: dict[str, object],
+                                                       message: str) -> None:
+    node = graph.start("rdja_drivers", "can_motor_driver", params={"simulate": True, **params})
+    assert node.popen.wait(30.0) == 2
+    assert message in node.output(), node.output()
