@@ -109,8 +109,11 @@ def settle(probe: Probe, graph: Graph, loop: Loop, quiet: float = 1.5, tries: in
     watchdog doing its job on a shared 2-core host) is recovered. How many there were."""
     for trips in range(tries):
         t0 = time.time()
-        probe.wait_for(lambda t0=t0: time.time() - t0 > quiet or "fault stop" in safety_message(loop.diag),
-                       quiet + 5.0, "a quiet period", graph)
+
+        def quiet_or_stopped(t0: float = t0) -> bool:
+            return time.time() - t0 > quiet or "fault stop" in safety_message(loop.diag)
+
+        probe.wait_for(quiet_or_stopped, quiet + 5.0, "a quiet period", graph)
         if "fault stop" not in safety_message(loop.diag):
             return trips
         print(f"host stall before the fault: {safety_message(loop.diag)}")
