@@ -257,6 +257,14 @@ def test_a_runaway_external_torque_is_stopped_inside_the_urdf_limits(graph: Grap
     frames = read_frames(log)
     t_stop = first_cw(frames, 1, CW_HOLD, t0)
     held = a[a[:, 0] > t_seen + 0.3]
+    if os.environ.get("RDJA_DEBUG"):
+        k = int(np.argmax(np.abs(a[:, 1])))
+        print("t_stop", t_stop - t0, "peak at", a[k, 0] - t0)
+        for r in a[max(0, k - 120):k + 20:4]:
+            print(f"{r[0] - t0:.4f} qA1 {r[1]:.4f} tau {r[4]:+.2f} {r[5]:+.2f}")
+        for f in frames:
+            if f.t > t_stop - 0.01 and f.t < t_stop + 0.02 and f.can_id in (0x301, 0x302, 0x181, 0x80):
+                print(f"{f.t - t0:.4f} {f.can_id:#x} {f.data.hex()}")
     print(f"runaway: {safety_message(diag)}; peak |q_A1| {np.max(np.abs(a[:, 1])):.3f} rad, |q| "
           f"{np.max(np.abs(a[:, 3])):.3f} rad; held within {1e3 * np.ptp(held[:, 3]):.1f} mrad")
     record("runaway external torque (1 N m, no controller)", "hold", t_stop - t0, float(np.max(np.abs(a[:, 4:6]))),

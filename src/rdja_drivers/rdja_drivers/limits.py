@@ -12,9 +12,11 @@ These are :func:`rdja_description.rdja.limits.limit_torque`, the one implementat
 validation share (its module states why braking is not capped by power). A non-finite command or sample
 sends zero torque.
 
-Cyclic synchronous position (arm): a set-point moves at most speed_max / N times the SYNC period from the
-last one sent, so the drive is never asked for more than its speed; its own servo holds the torque limit
-written to 0x6072 at bring-up and the power limit.
+Cyclic synchronous position (arm): a set-point moves at most ``fraction`` x speed_max / N times the SYNC
+period from the last one sent. The master passes the soft speed limit (``fraction`` = 1 - the driver's
+``soft_limit_margin``): the drive's servo overshoots a ramping set-point a little, so a set-point moving
+at the hard speed would trip the hard velocity check in normal operation; at the soft one the motor stays
+inside it. Its own servo holds the torque limit written to 0x6072 at bring-up and the power limit.
 """
 
 from __future__ import annotations
@@ -35,9 +37,11 @@ def limit_torque(drive: DriveSpec, tau_A: float, velocity: float, position: floa
     return tau, bool(hits)
 
 
-def limit_setpoint(drive: DriveSpec, target: float, last_sent: float, period: float) -> tuple[float, bool]:
-    """(set-point to send, whether the speed limit cut it) for an actuator-side position command, rad."""
-    step = drive.speed_A_max * period
+def limit_setpoint(drive: DriveSpec, target: float, last_sent: float, period: float,
+                   fraction: float = 1.0) -> tuple[float, bool]:
+    """(set-point to send, whether the speed limit cut it) for an actuator-side position command, rad: at
+    most ``fraction`` of the drive's speed limit."""
+    step = fraction * drive.speed_A_max * period
     delta = target - last_sent
     if abs(delta) > step:
         return last_sent + math.copysign(step, delta), True

@@ -55,3 +55,5 @@ def test_setpoint_moves_at_most_at_the_speed_limit() -> None:
     assert limit_setpoint(arm, 1.0, 0.0, 1e-3) == (pytest.approx(step), True)
     assert limit_setpoint(arm, -1.0, 0.0, 1e-3) == (pytest.approx(-step), True)
     assert limit_setpoint(arm, 0.5 * step, 0.0, 1e-3) == (0.5 * step, False)
+    # the master passes the soft speed limit (1 - soft_limit_margin of the hard one)
+    assert limit_setpoint(arm, 1.0, 0.0, 1e-3, 0.95) == (pytest.approx(0.95 * step), True)

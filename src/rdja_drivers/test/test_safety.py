@@ -13,6 +13,7 @@ from rdja_drivers.cia402 import DriveState
 from rdja_drivers.hardware import load_hardware
 from rdja_drivers.safety.joint_limits import LimitMonitor, limits_of
 from rdja_drivers.safety.stop import stamp_reason, stop_target
+from rdja_drivers.safety.supervisor import LATENCY_BOUND, SafetyConfig, Supervisor
 from rdja_drivers.safety.watchdog import TimingWatchdog, WatchdogConfig
 
 RDJA_HW = load_hardware("nagai2011")
@@ -218,3 +219,23 @@ def test_a_joint_found_beyond_a_limit_after_recovery_may_come_back() -> None:
     assert m.cut_torques(tau, [7.0, 0.0], [0.0, 0.0]) and tau == [0.0, 0.0]   # but not pushed further
     assert m.check([6.0, 0.0], [0.0, 0.0], [0.0, 0.0]) == ""        # back inside ...
     assert "actuator1 position" in m.check([6.5, 0.0], [0.0, 0.0], [0.0, 0.0])   # ... and out again: stop
+
+
+def test_the_limit_check_predicts_over_the_measured_latency() -> None:
+    """A sample checked late (a stalled driver thread checks the newest sample only) is already that old
+    when its stop reaches the drives: the check predicts over the measured latency too, so a joint moving
+    at 24 rad/s stops where a check on time would have let it run on past the limit."""
+    sup = Supervisor(SafetyConfig(), LimitMonitor(limits_of(RDJA_HW), brake_time=0.02), period=1e-3)
+    # on time (checked 2 SYNCs after the one before, + 1 for the stop): 5.55 + 24 x 0.023 + 3 x 0.044 < 2 pi
+    assert sup.on_sample(1_000_000_000, [5.55, 0.0], [24.0, 0.0], [0.0, 0.0], now=1.001) == ""
+    assert sup.on_sample(1_001_000_000, [5.55, 0.0], [24.0, 0.0], [0.0, 0.0], now=1.002) == ""
+    assert sup.latency == pytest.approx(0.003)
+    # the driver stalled 20 ms: the next sample is checked 20 ms after the one before
+    assert sup.on_sample(1_002_000_000, [5.00, 0.0], [24.0, 0.0], [0.0, 0.0], now=1.021) == ""
+    assert sup.latency == pytest.approx(0.021)
+    # the same 5.55 rad at 24 rad/s now stops: 5.55 + 24 x 0.041 + 0.13 > 2 pi
+    why = sup.on_sample(1_003_000_000, [5.55, 0.0], [24.0, 0.0], [0.0, 0.0], now=1.022)
+    assert "actuator1 position +5.5500 rad" in why
+    # the latency is bounded
+    sup.on_sample(1_004_000_000, [0.0, 0.0], [0.0, 0.0], [0.0, 0.0], now=1.3)
+    assert sup.latency == pytest.approx(LATENCY_BOUND)

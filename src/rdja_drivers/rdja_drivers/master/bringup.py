@@ -152,9 +152,9 @@ class BringUp(BusLink):
             self._write_obj(d, "max_motor_speed", s.max_motor_speed_rpm)
             self._write_obj(d, "quick_stop_option", 6)
             lim = self._position_limits.get(s.name)
-            if lim is not None and lim.lower is not None and lim.upper is not None:
-                ends = sorted((s.to_counts(lim.lower), s.to_counts(lim.upper)))   # (direction -1 swaps them)
-                self._write_obj(d, "position_limit_min", ends[0])                  # 0x607D: the URDF limits
+            if lim is not None:
+                ends = sorted((s.to_counts(lim[0]), s.to_counts(lim[1])))   # (direction -1 swaps them)
+                self._write_obj(d, "position_limit_min", ends[0])            # 0x607D: the soft URDF limits
                 self._write_obj(d, "position_limit_max", ends[1])
             self._write_obj(d, "cycle_period", round(self.sync_period * 1e6))
             d.target = DriveState.SWITCH_ON_DISABLED

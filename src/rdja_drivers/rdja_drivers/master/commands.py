@@ -7,7 +7,8 @@ A command older than ``command_timeout`` is a controller loss: the drives stop w
 is applied unless every drive is operation enabled, no fault stop is latched and no halt is on; after a
 recovery the drives hold until a fresh command releases them. Every torque sent is cut at
 the soft URDF limits, then to the drive's torque, power and speed limits and to the spring stroke
-(:mod:`rdja_drivers.limits`); every position set-point moves at most at the motor's speed limit.
+(:mod:`rdja_drivers.limits`); every position set-point moves at most at the motor's soft speed limit
+(``soft_limit_margin`` inside the hard one the supervisor checks).
 """
 
 from __future__ import annotations
@@ -121,7 +122,7 @@ class Commands(BringUp):
                 d.hold = d.position
             else:
                 target = d.hold
-            sent, cut = limit_setpoint(s, target, d.sent, self.sync_period)
+            sent, cut = limit_setpoint(s, target, d.sent, self.sync_period, 1.0 - self.safety.soft_limit_margin)
             d.sent = sent
             d.rpdo1.pack_into(d.msg_rpdo1.data, wrap_int32(s.to_counts(sent)))
         else:

@@ -153,7 +153,7 @@ class Decoding(FaultStop):
         self._published_ns = round(sample.stamp * 1e9)     # as the states' header.stamp carries it
         why = self.supervisor.on_sample(
             self._published_ns, sample.position.tolist(), sample.velocity.tolist(), sample.effort.tolist(),
-            sample.joint_position.tolist(), sample.joint_velocity.tolist())
+            sample.joint_position.tolist(), sample.joint_velocity.tolist(), self.now)
         if why and self._want_enabled and not self.fault:
             self._fault_stop(why, reaction=self.safety.stop_reaction)     # a URDF limit
         cb = self.on_sample

@@ -75,9 +75,13 @@ class MasterState:
         self.on_event = on_event
         self.safety = safety or SafetyConfig()
         channels = limits_of(hw)
-        self.supervisor = Supervisor(self.safety, LimitMonitor(channels, self.safety.soft_limit_margin,
-                                                               self.safety.brake_time))
-        self._position_limits = {ch.limit.name: ch.limit for ch in channels if ch.actuator >= 0}
+        monitor = LimitMonitor(channels, self.safety.soft_limit_margin, self.safety.brake_time)
+        self.supervisor = Supervisor(self.safety, monitor, sync_period)
+        # the drives' software position limits (0x607D): the actuators' soft limits, so the drive's own loop
+        # holds a joint before its hard URDF limit, however late the host is
+        self._position_limits: dict[str, tuple[float, float]] = {
+            ch.limit.name: (lo, hi) for ch, (lo, hi, _) in zip(monitor.channels, monitor.soft, strict=True)
+            if ch.actuator >= 0 and lo is not None and hi is not None}
         self._enabled_once = False         # enabled before: a later enable holds until a fresh command
         self._last_applied: tuple[Vec, float, int | None] | None = None   # the command of the SYNC before
         self.n = len(hw.drives)

@@ -134,5 +134,5 @@ def safety_status(name: str, hw_id: str, fault: str, halted: bool, enabled: bool
         "watchdog_missing": s.missing, "watchdog_consecutive": s.consecutive, "watchdog_longest": s.longest,
         "watchdog_bursts": s.bursts, "watchdog_fresh_percent": 100.0 * s.fresh_share,
         "watchdog_last_age": s.last_age, "watchdog_stop_cycles": config.watchdog.stop_cycles,
-        "limit_cuts": s.limit_cuts}
+        "limit_cuts": s.limit_cuts, "limit_latency_ms": 1e3 * s.latency}
     return diagnostic_status(name, hw_id, level, msg, values)

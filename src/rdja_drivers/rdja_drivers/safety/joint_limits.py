@@ -12,8 +12,12 @@ no joint for a quantity:
 
 **Hard** limits: a sample beyond one, or one that could no longer stop before it, is a violation naming
 the joint, the value and the limit; the driver stops the drives. "Could no longer stop": the position
-``brake_time`` s on at its speed plus three times the distance its drive needs to brake at its torque
-limit (eq. 46) is beyond the limit. **Soft** limits lie a
+the quantity reaches at its measured speed over the **reaction time** plus three times the distance its
+drive needs to brake at its torque limit (eq. 46) is beyond the limit. The reaction time is
+``brake_time`` plus the driver's **latency**: how long after a sample's SYNC the next sample is checked
+and its stop reaches the drives (measured by the supervisor, peak-held, at most
+:data:`~rdja_drivers.safety.supervisor.LATENCY_BOUND`), so the check acts on a sample that is already
+that old when the hold begins, and the hold starts before the hard limit. **Soft** limits lie a
 ``margin`` (a fraction of each range) inside the hard ones: in torque mode a torque that would push a
 quantity already at its soft limit further out is cut to zero (both actuators move the output, so each
 actuator torque whose share pushes the output out is cut). In position mode the set-points are motor
@@ -132,13 +136,17 @@ class LimitMonitor:
         return _dot(ch.coeffs, position), _dot(ch.coeffs, velocity)
 
     def check(self, position: Sequence[float], velocity: Sequence[float], effort: Sequence[float],
-              joint_position: Sequence[float] = (), joint_velocity: Sequence[float] = ()) -> str:
-        """The first hard-limit violation of one sample, as a sentence with the figures; "" when none."""
+              joint_position: Sequence[float] = (), joint_velocity: Sequence[float] = (),
+              latency: float = 0.0) -> str:
+        """The first hard-limit violation of one sample, as a sentence with the figures; "" when none.
+        ``latency``, s: how much older than its SYNC the sample is when a stop it causes reaches the drives
+        (added to ``brake_time``)."""
         rearm, self._rearm = self._rearm, False
         if rearm:
             self._excused.clear()
         for k, ch in enumerate(self.channels):
-            why = self._check(ch, position, velocity, effort, joint_position, joint_velocity)
+            why = self._check(ch, position, velocity, effort, joint_position, joint_velocity,
+                              self.brake_time + latency)
             if not why:
                 self._excused.discard(k)
             elif rearm:
@@ -148,10 +156,10 @@ class LimitMonitor:
         return ""
 
     def _check(self, ch: Channel, position: Sequence[float], velocity: Sequence[float], effort: Sequence[float],
-               joint_position: Sequence[float], joint_velocity: Sequence[float]) -> str:
+               joint_position: Sequence[float], joint_velocity: Sequence[float], reaction: float) -> str:
         lim = ch.limit
         q, v = self._values(ch, position, velocity, joint_position, joint_velocity)
-        ahead = q + v * self.brake_time + math.copysign(STOP_FACTOR * ch.stopping_distance(v), v)
+        ahead = q + v * reaction + math.copysign(STOP_FACTOR * ch.stopping_distance(v), v)
         if lim.upper is not None and (q > lim.upper or ahead > lim.upper):
             return self._say(lim, "position", q, f"<= {lim.upper:g} rad", v)
         if lim.lower is not None and (q < lim.lower or ahead < lim.lower):

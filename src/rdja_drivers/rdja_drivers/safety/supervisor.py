@@ -2,7 +2,12 @@
 
 * :meth:`Supervisor.on_sample`, for each sample published: the sample is remembered (so a command can
   be aged by the sample it answers) and checked against the hard URDF limits
-  (:class:`~rdja_drivers.safety.joint_limits.LimitMonitor`); a violation is returned for a stop;
+  (:class:`~rdja_drivers.safety.joint_limits.LimitMonitor`); a violation is returned for a stop. The
+  check predicts over the **latency** as well: the time from the SYNC of the sample checked before to
+  this check (how old a sample is when the stop it causes is decided; a stalled driver thread checks
+  the newest sample only), plus one SYNC for the stop to reach the drives, peak-held over
+  :data:`LATENCY_MEMORY` s and at most :data:`LATENCY_BOUND` s (a longer stall cannot be predicted
+  without stopping every joint far from its limits);
 * :meth:`Supervisor.on_command`, before the command of a SYNC is packed: it is aged and fed to the
   timing watchdog (:class:`~rdja_drivers.safety.watchdog.TimingWatchdog`); a breach is returned for a
   stop; while the supervisor holds after a recovery it says whether this command releases the hold;
@@ -30,7 +35,13 @@ from rdja_drivers.safety.joint_limits import LimitMonitor
 from rdja_drivers.safety.stop import stop_target
 from rdja_drivers.safety.watchdog import TimingWatchdog, WatchdogConfig
 
-__all__ = ["SafetyConfig", "SafetySnapshot", "Supervisor"]
+__all__ = ["LATENCY_BOUND", "LATENCY_MEMORY", "SafetyConfig", "SafetySnapshot", "Supervisor"]
+
+#: The most latency the limit check predicts over, s (a stall of the driver's thread longer than this is
+#: not covered by the prediction; the drives' software position limits, 0x607D, remain).
+LATENCY_BOUND = 0.05
+#: The measured latency is the largest of the last this many seconds (of sample stamps).
+LATENCY_MEMORY = 2.0
 
 
 @dataclass(frozen=True)
@@ -56,8 +67,12 @@ class Supervisor:
     #: Published samples remembered to age the commands that answer them.
     MEMORY = 2000
 
-    def __init__(self, config: SafetyConfig, monitor: LimitMonitor | None) -> None:
+    def __init__(self, config: SafetyConfig, monitor: LimitMonitor | None, period: float = 0.001) -> None:
         config.check()
+        self.period = period              # s, SYNC period
+        self._last_stamp: float | None = None
+        self._lag_bucket = (0.0, 0.0, -float("inf"))   # peak lag of this and of the previous bucket, its start
+        self.latency = 2.0 * period       # s, the peak-held latency the limit check predicts over
         self.config = config
         self.monitor = monitor if config.limits else None
         self.watchdog = TimingWatchdog(config.watchdog)
@@ -73,16 +88,32 @@ class Supervisor:
 
     def on_sample(self, stamp_ns: int, position: Sequence[float], velocity: Sequence[float],
                   effort: Sequence[float], joint_position: Sequence[float] = (),
-                  joint_velocity: Sequence[float] = ()) -> str:
-        """A sample was published with ``stamp_ns``: remember it; the hard-limit violation, or ""."""
+                  joint_velocity: Sequence[float] = (), now: float | None = None) -> str:
+        """A sample was published with ``stamp_ns`` at the driver's time ``now`` (s; None: on time): remember
+        it; the hard-limit violation, or ""."""
         self._seq += 1
         self._seq_of[stamp_ns] = self._seq
         self._order.append(stamp_ns)
         if len(self._order) > self.MEMORY:
             self._seq_of.pop(self._order.popleft(), None)
+        self._measure_latency(stamp_ns * 1e-9, now)
         if self.monitor is None:
             return ""
-        return self.monitor.check(position, velocity, effort, joint_position, joint_velocity)
+        return self.monitor.check(position, velocity, effort, joint_position, joint_velocity, self.latency)
+
+    def _measure_latency(self, stamp: float, now: float | None) -> None:
+        """The latency of this check: from the SYNC of the sample checked before to now, plus one SYNC for
+        the stop to reach the drives; peak-held (two buckets of LATENCY_MEMORY / 2) and bounded."""
+        before, self._last_stamp = self._last_stamp, stamp
+        if now is None or before is None or stamp - before > LATENCY_BOUND * 10.0:
+            return                      # the first sample, or one after the drives were off
+        lag = min(max(now - before, self.period) + self.period, LATENCY_BOUND)
+        peak, prev, start = self._lag_bucket
+        if stamp - start > LATENCY_MEMORY / 2.0:
+            peak, prev, start = 0.0, peak, stamp
+        peak = max(peak, lag)
+        self._lag_bucket = (peak, prev, start)
+        self.latency = max(peak, prev)
 
     def age(self, stamp_ns: int | None) -> int | None:
         """Samples published since the one a command stamped ``stamp_ns`` answers (0: on time); None when
@@ -142,7 +173,7 @@ class Supervisor:
             holding=self.holding, observed=w.observed, on_time=w.on_time, late=w.late, missing=w.missing,
             consecutive=w.consecutive, longest=longest, bursts=w.bursts, fresh_share=w.fresh_share,
             warning=w.warning(longest), limit_cuts=self.monitor.cuts if self.monitor is not None else 0,
-            last_age=self.last_age)
+            last_age=self.last_age, latency=self.latency)
 
 
 @dataclass(frozen=True)
@@ -161,3 +192,4 @@ class SafetySnapshot:
     warning: str
     limit_cuts: int
     last_age: int
+    latency: float = 0.0        # s, the latency the limit check predicts over
