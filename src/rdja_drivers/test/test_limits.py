@@ -5,7 +5,7 @@ from __future__ import annotations
 import pytest
 
 from rdja_drivers.hardware import load_hardware
-from rdja_drivers.limits import limit_setpoint, limit_torque
+from rdja_drivers.limits import SETPOINT_RAMP_TIME, limit_setpoint, limit_torque
 
 HW = load_hardware("nagai2011")
 A1, A2 = HW.drives
@@ -52,8 +52,28 @@ def test_stroke_guard_of_the_springs() -> None:
 def test_setpoint_moves_at_most_at_the_speed_limit() -> None:
     arm = load_hardware("salvucci2013").drives[0]
     step = arm.speed_A_max * 1e-3
-    assert limit_setpoint(arm, 1.0, 0.0, 1e-3) == (pytest.approx(step), True)
-    assert limit_setpoint(arm, -1.0, 0.0, 1e-3) == (pytest.approx(-step), True)
-    assert limit_setpoint(arm, 0.5 * step, 0.0, 1e-3) == (0.5 * step, False)
-    # the master passes the soft speed limit (1 - soft_limit_margin of the hard one)
-    assert limit_setpoint(arm, 1.0, 0.0, 1e-3, 0.95) == (pytest.approx(0.95 * step), True)
+    assert limit_setpoint(arm, 1.0, 0.0, 1e-3)[::2] == (pytest.approx(step), True)
+    assert limit_setpoint(arm, -1.0, 0.0, 1e-3)[::2] == (pytest.approx(-step), True)
+    assert limit_setpoint(arm, 0.5 * step, 0.0, 1e-3)[::2] == (0.5 * step, False)
+    assert limit_setpoint(arm, 1.0, 0.0, 1e-3, 0.95)[::2] == (pytest.approx(0.95 * step), True)
+
+
+def test_setpoint_profile_ramps_its_speed_and_arrives_without_passing_the_target() -> None:
+    """The master's profile (soft speed limit, speed ramped over SETPOINT_RAMP_TIME): a jump of 1 rad is
+    followed at most at 95 % of the speed limit, with no speed step larger than the ramp allows, and ends
+    on the target without passing it."""
+    arm = load_hardware("salvucci2013").drives[0]
+    T, v_soft = 1e-3, 0.95 * arm.speed_A_max
+    x, v, speeds, arrival = 0.0, 0.0, [], -1
+    for k in range(2000):
+        x, v, cut = limit_setpoint(arm, 1.0, x, T, 0.95, v)
+        speeds.append(v)
+        assert x <= 1.0 + 1e-12
+        if not cut and arrival < 0:
+            arrival = k
+    assert x == 1.0 and speeds[-1] == 0.0
+    assert max(speeds) == pytest.approx(v_soft)
+    steps = [abs(b - a) for a, b in zip([0.0, *speeds], speeds, strict=False)]
+    dv = v_soft * T / SETPOINT_RAMP_TIME
+    assert max(steps[:arrival]) <= dv + 1e-9          # ramped; the SYNC that lands on the target, and the
+    assert max(steps[arrival:]) <= 2.0 * dv           # one after, change the speed by less than two ramp steps

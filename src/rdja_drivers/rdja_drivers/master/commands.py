@@ -116,13 +116,15 @@ class Commands(BringUp):
         if self.csp:
             if d.state is not DriveState.OPERATION_ENABLED or not d.sampled:
                 d.sent = d.hold = d.position          # follow the motor while it is not driven
+                d.sent_velocity = 0.0
                 target = d.position
             elif value is not None:
                 target = value
                 d.hold = d.position
             else:
                 target = d.hold
-            sent, cut = limit_setpoint(s, target, d.sent, self.sync_period, 1.0 - self.safety.soft_limit_margin)
+            sent, d.sent_velocity, cut = limit_setpoint(s, target, d.sent, self.sync_period,
+                                                        1.0 - self.safety.soft_limit_margin, d.sent_velocity)
             d.sent = sent
             d.rpdo1.pack_into(d.msg_rpdo1.data, wrap_int32(s.to_counts(sent)))
         else:

@@ -75,6 +75,7 @@ class DriveRuntime:
     emcy_count: int = 0
     sent: float = 0.0            # last set-point sent (CSP, rad) or torque (CST, N m)
     hold: float = 0.0            # CSP: where to hold when the command is stale
+    sent_velocity: float = 0.0   # CSP: speed of the set-points sent, rad/s (the profile's state)
     sampled: bool = False
 
 
