@@ -109,3 +109,32 @@ def test_guard_pieces() -> None:
     assert resume_reason(1.0, 1.05, 0.1, False) is None
     assert "gap of 0.200 s" in (resume_reason(1.0, 1.2, 0.1, False) or "")
     assert resume_reason(1.0, 1.001, 0.1, True) == "the input timeout"
+
+
+def test_a_driver_hold_re_initialises_from_the_held_pose_so_the_resume_has_no_lurch() -> None:
+    """The driver holds the drives (a watchdog stop) while the joint, pushed by 1 N m before the stop, sits
+    0.5 rad from the reference: re-initialised at every held sample, the first command the driver applies
+    again is the load's feed-forward (about 1 N m), not Kd 0.5 rad = 25 N m towards the old reference; a
+    reference given during the hold is kept."""
+    st = make()
+    st.set_reference(Reference(0.0))
+    run(st, 0, 50, 0.0, tau_E=1.0)
+    st.driver_holds("fault stop: timing watchdog")
+    run(st, 50 * MS, 200, 0.5, tau_E=1.0)              # samples go on while the drives hold
+    assert st.reference is not None and st.reference.q_d == pytest.approx(0.5)
+    st.driver_holds("")
+    first = st.step(estimate(250 * MS, 0.5, 1.0))
+    assert isinstance(first, Command) and not first.hit
+    assert np.max(np.abs(first.tau_Am)) < 3.0, first.tau_Am
+    # without the hold the same sample would be commanded towards q_d = 0.5 rad away
+    lurch = make()
+    lurch.set_reference(Reference(0.0))
+    cmd = run(lurch, 0, 50, 0.5, tau_E=1.0)[-1]
+    assert isinstance(cmd, Command) and np.max(np.abs(cmd.tau_Am)) > 10.0
+    # a reference set during a hold stays
+    st.driver_holds("holding: waiting for a fresh command")
+    run(st, 251 * MS, 5, 0.5, tau_E=1.0)
+    st.set_reference(Reference(0.4, source="rdja/reference"))
+    run(st, 256 * MS, 5, 0.5, tau_E=1.0)
+    assert st.reference is not None and st.reference.q_d == 0.4
+    assert st.driver_holds_seen == 2

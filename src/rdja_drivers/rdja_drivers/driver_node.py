@@ -311,8 +311,7 @@ class CanMotorDriver(LifecycleNode):
     def _on_event(self, level: str, text: str) -> None:
         log = self.get_logger()
         {"error": log.error, "warn": log.warning}.get(level, log.info)(text)
-        if level in ("error", "warn"):
-            self.diagnostics.wake()
+        self.diagnostics.wake()     # every event at once (a stop, a hold's end: a controller re-initialises on it)
 
 
 

@@ -32,6 +32,11 @@ the output angle found; the reference stays if one came during the stop or the o
 ``resume_tolerance`` rad). Samples and references with absurd stamps (0, 2^31 s) and references older than
 the last one are refused with a log line.
 
+The driver's hold: the node reads the driver's ``safety`` status on ``/diagnostics`` (its ``fault``,
+``halted`` and ``holding`` values); while the driver holds the drives the step re-initialises from the
+held pose at every sample (:meth:`~rdja_control.rdja.controller_step.ImpedanceStep.driver_holds`), so
+the controller resumes from it when the driver follows commands again.
+
 The node is parse -> step -> publish: it pairs the two topics by stamp and hands each pair to
 :class:`rdja_control.rdja.controller_step.ImpedanceStep`, which depends only on the messages (stamps,
 values) and the parameters, never on the wall clock, so a replayed stream gives the same commands bit for
@@ -45,6 +50,7 @@ import time
 from collections.abc import Sequence
 from typing import Any
 
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from geometry_msgs.msg import WrenchStamped
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.node import Node
@@ -71,7 +77,7 @@ from rdja_msgs_py.conversions import (
 )
 from rdja_msgs_py.hotpath import HotPath
 from rdja_msgs_py.inputs import subscribe_input
-from rdja_msgs_py.names import OUTPUT_FRAME, RDJA, RDJA_ACTUATORS, RDJA_JOINTS
+from rdja_msgs_py.names import DIAGNOSTICS, OUTPUT_FRAME, RDJA, RDJA_ACTUATORS, RDJA_JOINTS
 from rdja_msgs_py.node_support import (
     StartupError,
     accept_whole_numbers,
@@ -188,6 +194,7 @@ class ImpedanceController(Node):
         hot.subscribe(WrenchStamped, RDJA.external_wrench, self._on_wrench, qos.CONTROL, raw=True)
         subscribe_input(self, JointState, RDJA.reference, hot.locked(self._on_reference), best_effort=True)
         self.create_service(Trigger, "~/resume", hot.locked(self._on_resume))
+        self.create_subscription(DiagnosticArray, DIAGNOSTICS, hot.locked(self._on_diagnostics), 10)
         self.diagnostics = DiagnosticsPublisher(self)
         self.add_on_set_parameters_callback(hot.locked(self._check_parameters))
         self.add_post_set_parameters_callback(hot.locked(self._apply_parameters))
@@ -379,6 +386,16 @@ class ImpedanceController(Node):
                             + (" and command again" if stopped else ""))
         return response
 
+    def _on_diagnostics(self, msg: DiagnosticArray) -> None:
+        for status in msg.status:
+            why = driver_hold_reason(status)
+            if why is None:
+                continue
+            if why != self.step.driver_hold:
+                self.get_logger().info(f"the driver holds the drives ({why}): re-initialising from the held pose"
+                                       if why else "the driver follows commands again")
+            self.step.driver_holds(why)
+
     # ---------------------------------------------------------------------------------- timeout
 
     def _now(self) -> float:
@@ -443,6 +460,19 @@ class ImpedanceController(Node):
             f"{self.get_name()}: impedance", self.parameter_set, level, message, values)])
 
 
+def driver_hold_reason(status: DiagnosticStatus) -> str | None:
+    """Why the driver's drives hold, from its ``safety`` status ("" when they follow commands); None for
+    another status."""
+    if not status.name.endswith(": safety"):
+        return None
+    values = {kv.key: kv.value for kv in status.values}
+    if "stop_reaction" not in values:
+        return None
+    if values.get("fault", "none") != "none" or values.get("halted") == "True" or values.get("holding") == "True":
+        return status.message
+    return ""
+
+
 def main(args: Sequence[str] | None = None) -> int:
     """``ros2 run rdja_control impedance_controller``."""
     return run_node(ImpedanceController, NODE_NAME, args)
@@ -450,3 +480,4 @@ def main(args: Sequence[str] | None = None) -> int:
 
 if __name__ == "__main__":
     raise SystemExit(main())
+

@@ -21,6 +21,12 @@ the next sample re-initialises the step from the output angle it finds (bumpless
 q_d' = 0, no command in flight, gain ramp finished). The reference stays if one was set during the stop,
 or, after a gap or timeout, if the output moved no more than ``resume_tolerance`` rad.
 
+**The driver's hold** (:meth:`driver_holds`, fed by the node from the driver's ``safety`` status): while
+the driver's drives hold position by themselves (a fault stop, a halt, the hold after a recovery), the
+commands are not applied, so the step re-initialises at every sample from the held pose it measures:
+q_d = q (unless a reference came during the hold), nothing in flight, the saturation watch and the gain
+ramp reset. The first command the driver applies again starts from the held pose: no lurch.
+
 Settings that change while samples flow are immutable and swapped in one assignment: :meth:`retarget`
 stores a new :class:`Retarget` (the gain targets and the ramp time) that the next sample turns into a ramp
 from wherever the gains are then; :meth:`set_reference` stores a new :class:`Reference`. A parameter change
@@ -114,6 +120,9 @@ class ImpedanceStep:
         self.last_resume = ""
         self.last_q: float | None = None
         self._reference_at_step: Reference | None = None
+        self.driver_hold = ""           # why the driver holds the drives (its safety status), empty if not
+        self._held_reference: Reference | None = None   # the reference set from the held pose
+        self.driver_holds_seen = 0      # holds of the driver the step re-initialised for
 
     @classmethod
     def for_law(cls, law: ImpedanceLaw, predictor: StatePredictor | None = None, limits: bool = True) -> ImpedanceStep:
@@ -157,6 +166,25 @@ class ImpedanceStep:
     def request_resume(self, why: str = "~/resume") -> None:
         """Re-initialise at the next sample and command again after a saturation stop."""
         self.resume_request = why
+
+    def driver_holds(self, why: str) -> None:
+        """The driver holds the drives (``why``, its safety status) or, with "", follows commands again."""
+        if why and not self.driver_hold:
+            self.driver_holds_seen += 1
+            self._held_reference = None
+        self.driver_hold = why
+
+    def _reinit_held(self, q: float) -> None:
+        """One sample while the driver holds: re-initialise from the held pose ``q`` (see the module)."""
+        if self._held_reference is None or self._reference is self._held_reference:
+            self._reference = self._held_reference = Reference(
+                q, 0.0, f"the held pose {q:.6g} rad while the driver holds ({self.driver_hold})")
+        self.inflight = np.zeros(2)
+        if self.ramp is not None or (self._request is not None and self._request is not self._taken):
+            self._taken = self._request
+            self.current, self.ramp = self.targets, None
+            self.law.set_gains(self.gains_for(self.current))
+        self.saturation.reset()
 
     def _resume(self, q: float, why: str) -> None:
         still = (not self.stopped and not self.resume_request and self.last_q is not None
@@ -216,6 +244,8 @@ class ImpedanceStep:
         self.last_ns = ns
         if why:
             self._resume(q, why)
+        if self.driver_hold:
+            self._reinit_held(q)
         self._reference_at_step, self.last_q = self._reference, q
         if self.stopped:
             return Drop("stale", f"stopped: {self.stopped}")
