@@ -2,6 +2,21 @@
 controller), faults from the test, and what the driver does about them, read from the CAN log and the
 simulated plant's ground truth.
 
+The controller faults (stalled, killed) run the separate-process graph at 1 kHz with the driver's default
+safety thresholds (what a user gets). On this shared 2-core host such a graph stalls for 100-250 ms again
+and again (the composed mode is the remedy for 1 kHz), and the watchdog stops it on those stalls: a stop a
+host stall causes before the fault is recovered (:func:`settle`; a recovery the next stall undoes is
+retried) and the fault is injected only into a loop found running for a second. A slower SYNC was tried
+and verified, not assumed: the estimator takes its dt from the stamps and the controller its ``period``
+from a parameter, and the sampled loop of eq. 42 is stable at 2 and 4 ms in
+:func:`rdja_control.rdja.closed_loop.step_response` (Kd = 50 N m/rad, one SYNC of delay: 4.5 % and 4 %
+overshoot), but the real graph of separate processes at 2 or 4 ms rings actuator 2 on its springs at
+7-25 rad/s under 1 N m, so the campaign stays at 1 kHz. Raising the thresholds to let the host's stalls
+pass would let a stalled loop apply a stale torque for that long. The injected faults are far beyond the
+thresholds (a 0.5 s SIGSTOP is 500 SYNCs, the watchdog stops at 20), so the bounds asserted are the
+mechanism's: the hold within 20 SYNCs plus slack, held under 1 N m (free, the joint runs 71 rad in 3 s),
+a bumpless take-over.
+
 Each test asserts a physical bound (SYNCs of stale torque on the bus, rad of motion under a load, the
 URDF limits) with the margins a shared 2-core host needs, and records its figures (time to stop, peak
 |command|, peak |q|) for ``make faults`` (:mod:`rdja_faults`).
@@ -37,7 +52,9 @@ from rdja_msgs_py.qos import SCHEDULED_INPUT
 pytestmark = pytest.mark.system
 
 NODE = "/can_motor_driver"
-T = 0.001                       # s, SYNC period
+CAMPAIGN_PERIOD = 0.001         # s, SYNC period of the controller-fault graph (see the module)
+STOP_CYCLES = 20                # the watchdog's default stop, SYNCs
+COMMAND_TIMEOUT = 0.1           # s, the driver's default
 Q_A1_MAX = 6.2832               # rad, actuator1 <limit> of rdja_bench.urdf
 OUTPUT_MAX = 3.1416             # rad, output <limit>
 CW_HOLD, CW_LIMP = 0x02, 0x00   # quick stop (hold), disable voltage (limp)
@@ -57,16 +74,21 @@ def safety_message(diag: Any) -> str:
     return "" if s is None else s.message
 
 
-def start_loop(graph: Graph, probe: Probe, log: Path, **driver: object) -> Loop:
+def start_loop(graph: Graph, probe: Probe, log: Path, period: float = CAMPAIGN_PERIOD, **driver: object) -> Loop:
     diag = probe.subscribe(DiagnosticArray, DIAGNOSTICS)
     truth = probe.subscribe(JointState, RDJA.sim_ground_truth)
     commands = probe.subscribe(JointState, RDJA.actuator_commands)
-    drv = graph.start("rdja_drivers", "can_motor_driver", params={"simulate": True, "can_log": str(log), **driver})
+    drv = graph.start("rdja_drivers", "can_motor_driver", params={
+        "simulate": True, "can_log": str(log), "sync_period": period, **driver})
     graph.start("rdja_control", "spring_deflection_estimator")
-    ctrl = graph.start("rdja_control", "impedance_controller")
-    probe.wait_for(lambda: len(commands) > 500, 60.0, "the loop running", graph)
+    ctrl = start_controller(graph, period)
+    probe.wait_for(lambda: len(commands) > 0.5 / period, 60.0, "the loop running", graph)
     probe.wait_for(lambda: safety_message(diag) != "", 10.0, "the safety diagnostic", graph)
     return Loop(drv, ctrl, diag, truth, log)
+
+
+def start_controller(graph: Graph, period: float = CAMPAIGN_PERIOD) -> NodeProcess:
+    return graph.start("rdja_control", "impedance_controller", params={"period": period})
 
 
 def load(probe: Probe, torque: float) -> None:
@@ -104,7 +126,7 @@ def call(probe: Probe, service: str) -> Any:
     return probe.call(Trigger, f"{NODE}/{service}", Trigger.Request(), timeout=20.0)
 
 
-def settle(probe: Probe, graph: Graph, loop: Loop, quiet: float = 1.5, tries: int = 8) -> int:
+def settle(probe: Probe, graph: Graph, loop: Loop, quiet: float = 1.0, tries: int = 25) -> int:
     """Wait for ``quiet`` s of the loop running without a stop; a stop a host stall caused on the way (the
     watchdog doing its job on a shared 2-core host) is recovered. How many there were."""
     for trips in range(tries):
@@ -118,9 +140,18 @@ def settle(probe: Probe, graph: Graph, loop: Loop, quiet: float = 1.5, tries: in
             return trips
         print(f"host stall before the fault: {safety_message(loop.diag)}")
         r = call(probe, "recover")
-        assert r.success, r.message
-        probe.wait_for(lambda: safety_message(loop.diag) == "no fault", 20.0, "the loop after a recovery", graph)
+        if not r.success:                        # the next host stall stopped it again at once
+            print(f"recovery undone: {r.message}")
+            continue
+        probe.wait_for(lambda: following(loop) or "fault stop" in safety_message(loop.diag), 20.0,
+                       "the loop after a recovery", graph)
     raise AssertionError(f"the loop did not run {quiet} s without a stop in {tries} tries")
+
+
+def following(loop: Loop) -> bool:
+    """Whether the drives follow commands (no stop latched, no hold; a watchdog warning may be on)."""
+    msg = safety_message(loop.diag)
+    return msg != "" and "fault stop" not in msg and "holding" not in msg and "halted" not in msg
 
 
 def held_then_resumed(probe: Probe, graph: Graph, loop: Loop, t_stop: float) -> tuple[float, float]:
@@ -132,8 +163,7 @@ def held_then_resumed(probe: Probe, graph: Graph, loop: Loop, t_stop: float) -> 
     r = call(probe, "recover")
     assert r.success, r.message
     t_rec = time.time()
-    probe.wait_for(lambda: status(loop.diag, "safety").level == DiagnosticStatus.OK
-                   and status(loop.diag, "safety").message == "no fault", 20.0, "commands followed again", graph)
+    probe.wait_for(lambda: following(loop), 20.0, "commands followed again", graph)
     time.sleep(1.0)
     after = truth_after(loop, t_rec, t_rec + 1.0)
     jump = float(np.max(np.abs(after[:, 3] - held[-1, 3])))
@@ -145,16 +175,24 @@ def held_then_resumed(probe: Probe, graph: Graph, loop: Loop, t_stop: float) -> 
 
 def test_stalled_controller_is_stopped_by_the_watchdog_held_and_resumed(graph: Graph, probe: Probe,
                                                                          tmp_path: Path) -> None:
+    """SIGSTOP pulses: short ones pass, one of 0.5 s (500 SYNCs) is stopped by the watchdog within its 20
+    SYNCs plus slack, held, and resumed bumplessly after ~/recover (the module says how host stalls are told apart)."""
     loop = start_loop(graph, probe, tmp_path / "bus.log")
     load(probe, 1.0)
-    trips = settle(probe, graph, loop)
     pid = loop.controller.popen.pid
-    for _ in range(3):                           # short pulses: no stop
-        os.kill(pid, signal.SIGSTOP)
-        time.sleep(0.003)
-        os.kill(pid, signal.SIGCONT)
-        time.sleep(0.3)
-    short_ok = "fault" not in safety_message(loop.diag)
+    trips, short_ok = 0, False
+    for _ in range(5):
+        trips += settle(probe, graph, loop)
+        for _ in range(3):                       # short pulses: no stop
+            os.kill(pid, signal.SIGSTOP)
+            time.sleep(0.003)
+            os.kill(pid, signal.SIGCONT)
+            time.sleep(0.3)
+        if "fault" not in safety_message(loop.diag):
+            short_ok = True
+            break
+        print(f"a stop during the short pulses (the host, or the pulses): {safety_message(loop.diag)}")
+    assert short_ok, "every try stopped during the 3 ms pulses"
     t_fault = time.time()
     os.kill(pid, signal.SIGSTOP)                 # a stall of 0.5 s: the watchdog stops the drives
     time.sleep(0.5)
@@ -164,17 +202,21 @@ def test_stalled_controller_is_stopped_by_the_watchdog_held_and_resumed(graph: G
     assert s is not None and s.level == DiagnosticStatus.ERROR and "consecutive SYNCs" in s.message, s.message
     drift, jump = held_then_resumed(probe, graph, loop, time.time())
     t_stop, n, a = stop_figures(graph, loop, t_fault)
-    print(f"watchdog: hold {1e3 * (t_stop - t_fault):.1f} ms and {n} SYNCs after the SIGSTOP; short pulses "
-          f"{'passed' if short_ok else 'stopped'}; {trips} host-stall stops before")
-    record("controller stalled (SIGSTOP 0.5 s)", "hold", t_stop - t_fault, float(np.max(np.abs(a[:, 4:6]))),
-           float(np.max(np.abs(a[:, 3]))), f"<= 20 + 12 SYNCs; held < 20 mrad ({1e3 * drift:.1f})")
-    assert n <= 20 + 12                          # 20 missing + 2 late-but-fresh + in-flight and host slack
+    print(f"watchdog: hold {1e3 * (t_stop - t_fault):.1f} ms and {n} SYNCs after the SIGSTOP; {trips} host-stall "
+          "stops before")
+    record("controller stalled (SIGSTOP 0.5 s)", "hold", t_stop - t_fault,
+           float(np.max(np.abs(a[:, 4:6]))), float(np.max(np.abs(a[:, 3]))),
+           f"<= {STOP_CYCLES} + 12 SYNCs; held < 20 mrad ({1e3 * drift:.1f}); resumed < 50 mrad ({1e3 * jump:.1f})")
+    assert n <= STOP_CYCLES + 12                 # 20 missing + 2 late-but-fresh + in-flight and host slack
     assert drift < 0.02                          # held under 1 N m (free: 71 rad in 3 s)
     assert jump < 0.05                           # no lurch when the controller takes over again
 
 
 def test_killed_controller_is_held_within_the_command_timeout_and_a_restarted_one_takes_over(
         graph: Graph, probe: Probe, tmp_path: Path) -> None:
+    """SIGKILL: the watchdog (20 SYNCs) holds the drives well within the command timeout (0.1 s = 100
+    SYNCs) plus 2 SYNCs; a restarted controller answers the samples while the drives hold, and
+    after ~/recover takes over from the held pose (the module says how host stalls are told apart)."""
     loop = start_loop(graph, probe, tmp_path / "bus.log")
     load(probe, 1.0)
     settle(probe, graph, loop)
@@ -186,30 +228,32 @@ def test_killed_controller_is_held_within_the_command_timeout_and_a_restarted_on
     time.sleep(1.2)
     held = truth_after(loop, t_fault + 0.3, t_fault + 1.3)
     drift = float(np.ptp(held[:, 3]))
-    loop.controller = graph.start("rdja_control", "impedance_controller")
+    loop.controller = start_controller(graph)
     time.sleep(3.0)                              # the new controller answers the samples; the drives hold
-    held2 = truth_after(loop, t_fault + 1.3)
-    drift = max(drift, float(np.ptp(held2[:, 3])))
+    drift = max(drift, float(np.ptp(truth_after(loop, t_fault + 1.3)[:, 3])))
     r = call(probe, "recover")
     assert r.success, r.message
     t_rec = time.time()
-    probe.wait_for(lambda: safety_message(loop.diag) == "no fault", 20.0, "the restarted controller in control",
-                   graph)
+    probe.wait_for(lambda: following(loop), 20.0, "the restarted controller in control", graph)
     time.sleep(1.0)
     after = truth_after(loop, t_rec, t_rec + 1.0)
     jump = float(np.max(np.abs(after[:, 3] - held[-1, 3])))
     t_stop, n, a = stop_figures(graph, loop, t_fault)
+    timeout_syncs = round(COMMAND_TIMEOUT / CAMPAIGN_PERIOD)
     print(f"killed: hold {1e3 * (t_stop - t_fault):.1f} ms, {n} SYNCs after SIGKILL; held {1e3 * drift:.2f} mrad; "
           f"restarted controller took over {1e3 * jump:.1f} mrad from the held pose")
-    record("controller killed (SIGKILL), restarted", "hold", t_stop - t_fault, float(np.max(np.abs(a[:, 4:6]))),
-           float(np.max(np.abs(a[:, 3]))), f"<= 100 + 2 SYNCs (command_timeout); held < 20 mrad ({1e3 * drift:.1f})")
-    assert n <= 100 + 2 + 10
+    record("controller killed (SIGKILL), restarted", "hold", t_stop - t_fault,
+           float(np.max(np.abs(a[:, 4:6]))), float(np.max(np.abs(a[:, 3]))),
+           f"<= {timeout_syncs} + 2 SYNCs (command_timeout); held < 20 mrad ({1e3 * drift:.1f}); resumed < 50 mrad "
+           f"({1e3 * jump:.1f})")
+    assert n <= timeout_syncs + 2
     assert drift < 0.02
     assert jump < 0.05
 
 
 def test_a_hogged_core_never_takes_the_joint_beyond_a_limit(graph: Graph, probe: Probe, tmp_path: Path) -> None:
-    loop = start_loop(graph, probe, tmp_path / "bus.log")
+    """At 1 kHz, the harder case: the host's stalls may stop the loop (held), never beyond a limit."""
+    loop = start_loop(graph, probe, tmp_path / "bus.log", period=0.001)
     load(probe, 1.0)
     time.sleep(0.5)
     t0 = time.time()

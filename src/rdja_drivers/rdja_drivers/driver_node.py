@@ -310,7 +310,12 @@ class CanMotorDriver(LifecycleNode):
 
     def _on_event(self, level: str, text: str) -> None:
         log = self.get_logger()
-        {"error": log.error, "warn": log.warning}.get(level, log.info)(text)
+        if level == "error":                # (rclpy: one severity per call site)
+            log.error(text)
+        elif level == "warn":
+            log.warning(text)
+        else:
+            log.info(text)
         self.diagnostics.wake()     # every event at once (a stop, a hold's end: a controller re-initialises on it)
 
 

@@ -121,7 +121,7 @@ def test_speed_and_effort_limits_stop() -> None:
     assert "actuator1 velocity +70 rad/s beyond its limit 67.5 rad/s" in why
     # braking at 41.5 N m on M_A1 = 6.3e-3 kg m^2 (eq. 46): 0.1 rad from 36 rad/s
     assert m.channels[0].stopping_distance(36.0) == pytest.approx(6.32e-3 * 36.0**2 / (2 * 41.52), rel=0.01)
-    why = m.check([6.0, 0.0], [30.0, 0.0], [0.0, 0.0])               # 6 + 0.6 + 3 x 0.068 > 2 pi: stop now
+    why = m.check([6.0, 0.0], [30.0, 0.0], [0.0, 0.0])               # 6 + 30 x 0.01 + 3 x 0.068 > 2 pi: stop now
     assert "actuator1 position +6.0000 rad at +30 rad/s must stay <= 6.2832 rad" in why
     why = LimitMonitor(limits_of(ARM_HW)).check([0.0] * 3, [0.0, 0.0, 21.0], [0.0] * 3, [0.0, 1.57], [0.0, 0.0])
     assert "extensor velocity +21 rad/s beyond its limit 20 rad/s" in why
@@ -225,17 +225,31 @@ def test_the_limit_check_predicts_over_the_measured_latency() -> None:
     """A sample checked late (a stalled driver thread checks the newest sample only) is already that old
     when its stop reaches the drives: the check predicts over the measured latency too, so a joint moving
     at 24 rad/s stops where a check on time would have let it run on past the limit."""
-    sup = Supervisor(SafetyConfig(), LimitMonitor(limits_of(RDJA_HW), brake_time=0.02), period=1e-3)
-    # on time (checked 2 SYNCs after the one before, + 1 for the stop): 5.55 + 24 x 0.023 + 3 x 0.044 < 2 pi
-    assert sup.on_sample(1_000_000_000, [5.55, 0.0], [24.0, 0.0], [0.0, 0.0], now=1.001) == ""
-    assert sup.on_sample(1_001_000_000, [5.55, 0.0], [24.0, 0.0], [0.0, 0.0], now=1.002) == ""
+    sup = Supervisor(SafetyConfig(), LimitMonitor(limits_of(RDJA_HW), brake_time=0.01), period=1e-3)
+    # on time (checked 2 SYNCs after the one before, + 1 for the stop): 5.80 + 24 x 0.013 + 3 x 0.044 < 2 pi
+    assert sup.on_sample(1_000_000_000, [5.80, 0.0], [24.0, 0.0], [0.0, 0.0], now=1.001) == ""
+    assert sup.on_sample(1_001_000_000, [5.80, 0.0], [24.0, 0.0], [0.0, 0.0], now=1.002) == ""
     assert sup.latency == pytest.approx(0.003)
     # the driver stalled 20 ms: the next sample is checked 20 ms after the one before
     assert sup.on_sample(1_002_000_000, [5.00, 0.0], [24.0, 0.0], [0.0, 0.0], now=1.021) == ""
     assert sup.latency == pytest.approx(0.021)
-    # the same 5.55 rad at 24 rad/s now stops: 5.55 + 24 x 0.041 + 0.13 > 2 pi
-    why = sup.on_sample(1_003_000_000, [5.55, 0.0], [24.0, 0.0], [0.0, 0.0], now=1.022)
-    assert "actuator1 position +5.5500 rad" in why
+    # the same 5.80 rad at 24 rad/s now stops: 5.80 + 24 x 0.031 + 0.13 > 2 pi
+    why = sup.on_sample(1_003_000_000, [5.80, 0.0], [24.0, 0.0], [0.0, 0.0], now=1.022)
+    assert "actuator1 position +5.8000 rad" in why
     # the latency is bounded
     sup.on_sample(1_004_000_000, [0.0, 0.0], [0.0, 0.0], [0.0, 0.0], now=1.3)
     assert sup.latency == pytest.approx(LATENCY_BOUND)
+
+
+def test_a_spring_held_actuator_is_extrapolated_over_a_quarter_period_of_its_spring_at_most() -> None:
+    """Actuator 2 ringing on its springs (K_r = 444 N m/rad, M_A2 = 5.4e-3 kg m^2: 45 Hz, a quarter period
+    5.5 ms) at 10 rad/s and 30 mrad: free motion over 40 ms would pass the 0.331 rad stroke, the spring
+    turns it round first; one running at the stroke still stops."""
+    m = LimitMonitor(limits_of(RDJA_HW), brake_time=0.01)
+    ch = m.channels[1]
+    assert ch.stiffness == pytest.approx(443.904)
+    assert ch.quarter_period() == pytest.approx(0.5 * math.pi * math.sqrt(ch.inertia / ch.stiffness))
+    assert 0.005 < ch.quarter_period() < 0.006
+    assert m.check([0.0, 0.03], [0.0, 10.0], [0.0, 0.0], latency=0.03) == ""
+    assert "actuator2 position" in m.check([0.0, 0.30], [0.0, 5.0], [0.0, 0.0], latency=0.03)
+    assert m.channels[0].quarter_period() == math.inf

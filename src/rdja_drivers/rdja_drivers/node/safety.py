@@ -15,8 +15,8 @@ its range stops the start with a message naming it):
 ``watchdog_warn_fresh``           0.9      fresh share in the window below which: warning
 ``watchdog_min_fresh``            0.5      fresh share in the window below which: stop
 ``soft_limit_margin``             0.05     soft limits this fraction of each URDF range inside the hard ones
-``limit_brake_time``              0.02 s   a position that would pass its hard limit within this, at its
-                                           speed, stops now
+``limit_brake_time``              0.01 s   a position that would pass its hard limit within this plus the
+                                           measured latency (at most 0.03 s), at its speed, stops now
 ``enforce_limits``                true     check the URDF limits on every sample
 ================================  =======  ==========================================================
 """
@@ -103,8 +103,9 @@ def declare_safety(node: Node) -> SafetyConfig:
         soft_limit_margin=_float(node, "soft_limit_margin", 0.05, 0.0, 0.5,
                                  "Soft limits lie this fraction of each URDF range inside the hard limits; torque "
                                  "pushing further out there is cut."),
-        brake_time=_float(node, "limit_brake_time", 0.02, 0.0, 1.0,
-                          "s: a position that would pass its URDF limit within this time at its speed stops now."),
+        brake_time=_float(node, "limit_brake_time", 0.01, 0.0, 1.0,
+                          "s: a position that would pass its URDF limit within this time plus the driver's measured "
+                          "latency (at most 0.03 s) at its speed stops now."),
         limits=bool(node.declare_parameter("enforce_limits", True, descriptor(
             "Check the URDF position, velocity and effort limits on every sample.", read_only=True)).value))
     try:

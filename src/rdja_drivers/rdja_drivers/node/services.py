@@ -82,8 +82,11 @@ class DriverServices:
             done = self._bring_back(master, init=False)
             response.success, states = self._chain_state(master)
             response.message = f"{done}: {states}"
-            log = node.get_logger()
-            (log.info if response.success else log.error)(f"recover: {response.message}")
+            log = node.get_logger()          # (rclpy: one severity per call site)
+            if response.success:
+                log.info(f"recover: {response.message}")
+            else:
+                log.error(f"recover: {response.message}")
         except MasterError as exc:
             response.success = False
             response.message = str(exc)

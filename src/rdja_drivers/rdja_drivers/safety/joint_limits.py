@@ -17,11 +17,16 @@ drive needs to brake at its torque limit (eq. 46) is beyond the limit. The react
 ``brake_time`` plus the driver's **latency**: how long after a sample's SYNC the next sample is checked
 and its stop reaches the drives (measured by the supervisor, peak-held, at most
 :data:`~rdja_drivers.safety.supervisor.LATENCY_BOUND`), so the check acts on a sample that is already
-that old when the hold begins, and the hold starts before the hard limit. **Soft** limits lie a
-``margin`` (a fraction of each range) inside the hard ones: in torque mode a torque that would push a
-quantity already at its soft limit further out is cut to zero (both actuators move the output, so each
-actuator torque whose share pushes the output out is cut). In position mode the set-points are motor
-angles, not joint angles; the drives' speed limit applies and the joints have the hard check only.
+that old when the hold begins, and the hold starts before the hard limit. A quantity a spring pulls back
+(actuator 2, the springs' stroke, eq. 44) is extrapolated over a quarter period of its spring mode at the
+most (:meth:`Channel.quarter_period`, 5.5 ms: K_r = 444 N m/rad on M_A2 = 5.4e-3 kg m^2, 45 Hz): a free
+extrapolation over the reaction time would carry a spring oscillation of a few mrad past the stroke.
+**Soft** limits lie a ``margin`` (a fraction of each range) inside the hard ones: in torque mode a
+torque that would push a quantity already at its soft limit further out is cut to zero (both actuators
+move the output, so each actuator torque whose share pushes the output out is cut); the actuators' soft
+position limits are also the drives' software position limits (0x607D), where the drive's own loop holds
+the motor however late the host is. In position mode the set-points are motor angles, not joint angles;
+the drives' speed limit applies and the joints have the hard check only.
 ROS-free; :meth:`LimitMonitor.check` and :meth:`LimitMonitor.cut_torques` run once per SYNC.
 """
 
@@ -54,6 +59,7 @@ class Channel:
     actuator: int = -1                  # index of the drive whose effort this is (-1: effort not measured)
     inertia: float = 0.0                # kg m^2 it brakes (0: braking distance not modelled)
     torque: float = 0.0                 # N m, the most its drive can brake with
+    stiffness: float = 0.0              # N m/rad of a spring that pulls it back to 0 (actuator 2: K_r)
 
     def stopping_distance(self, speed: float) -> float:
         """Distance, rad, the drive needs to stop from ``speed`` rad/s braking at its torque limit (eq. 46;
@@ -62,6 +68,14 @@ class Channel:
         if M <= 0.0 or tau <= 0.0:
             return 0.0
         return M * speed * speed / (2.0 * tau)
+
+    def quarter_period(self) -> float:
+        """s: a quarter period of the spring mode sqrt(K / M) of a quantity a spring holds (inf without):
+        the spring turns any motion round within it, so no free extrapolation runs longer."""
+        K, M = self.stiffness, self.inertia
+        if K <= 0.0 or M <= 0.0:
+            return math.inf
+        return 0.5 * math.pi / math.sqrt(K / M)
 
 
 def limits_of(hw: HardwareSpec) -> list[Channel]:
@@ -79,7 +93,8 @@ def limits_of(hw: HardwareSpec) -> list[Channel]:
         J = model.J
         for i, d in enumerate(hw.drives):
             out.append(Channel(_need(urdf, d.name, params.urdf.name), unit(i), actuator=i,
-                               inertia=float(model.M_A[i, i]), torque=d.tau_A_max))
+                               inertia=float(model.M_A[i, i]), torque=d.tau_A_max,
+                               stiffness=float(model.K_r) if i == 1 else 0.0))    # the springs act on q_A2
         out.append(Channel(_need(urdf, "output", params.urdf.name), (float(J[0]), float(J[1]))))
     else:
         assert isinstance(params, ArmParams)
@@ -104,7 +119,7 @@ def _dot(c: Sequence[float], x: Sequence[float]) -> float:
 class LimitMonitor:
     """Checks samples against the hard limits and cuts torques at the soft ones."""
 
-    def __init__(self, channels: Sequence[Channel], margin: float = 0.05, brake_time: float = 0.02) -> None:
+    def __init__(self, channels: Sequence[Channel], margin: float = 0.05, brake_time: float = 0.01) -> None:
         if not 0.0 <= margin <= 0.5:
             raise ValueError(f"soft-limit margin must be in [0, 0.5] of each range, got {margin}")
         if not 0.0 <= brake_time <= 1.0:
@@ -159,7 +174,8 @@ class LimitMonitor:
                joint_position: Sequence[float], joint_velocity: Sequence[float], reaction: float) -> str:
         lim = ch.limit
         q, v = self._values(ch, position, velocity, joint_position, joint_velocity)
-        ahead = q + v * reaction + math.copysign(STOP_FACTOR * ch.stopping_distance(v), v)
+        horizon = min(reaction, ch.quarter_period())      # a spring turns the motion round within it
+        ahead = q + v * horizon + math.copysign(STOP_FACTOR * ch.stopping_distance(v), v)
         if lim.upper is not None and (q > lim.upper or ahead > lim.upper):
             return self._say(lim, "position", q, f"<= {lim.upper:g} rad", v)
         if lim.lower is not None and (q < lim.lower or ahead < lim.lower):

@@ -39,7 +39,7 @@ __all__ = ["LATENCY_BOUND", "LATENCY_MEMORY", "SafetyConfig", "SafetySnapshot", 
 
 #: The most latency the limit check predicts over, s (a stall of the driver's thread longer than this is
 #: not covered by the prediction; the drives' software position limits, 0x607D, remain).
-LATENCY_BOUND = 0.05
+LATENCY_BOUND = 0.03
 #: The measured latency is the largest of the last this many seconds (of sample stamps).
 LATENCY_MEMORY = 2.0
 
@@ -52,7 +52,8 @@ class SafetyConfig:
     stop_reaction: str = "hold"       # timing, limit and controller-loss stops
     fault_reaction: str = "limp"      # drive faults: EMCY, a drive in Fault, a drive that stopped answering
     soft_limit_margin: float = 0.05   # fraction of each range inside the hard limits
-    brake_time: float = 0.02          # s: a position that would pass its limit within this, at its speed, stops
+    brake_time: float = 0.01          # s: a position that would pass its limit within this (plus the latency)
+    #                                   at its speed stops
     limits: bool = True               # enforce the URDF limits
 
     def check(self) -> None:
