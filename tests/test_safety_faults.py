@@ -52,7 +52,7 @@ from rdja_msgs_py.qos import SCHEDULED_INPUT
 pytestmark = pytest.mark.system
 
 NODE = "/can_motor_driver"
-CAMPAIGN_PERIOD = 0.001         # s, SYNC period of the controller-fault graph (see the module)
+CAMPAIGN_PERIOD = 0.002         # s, SYNC period of the controller-fault graph (see the module)
 STOP_CYCLES = 20                # the watchdog's default stop, SYNCs
 COMMAND_TIMEOUT = 0.1           # s, the driver's default
 Q_A1_MAX = 6.2832               # rad, actuator1 <limit> of rdja_bench.urdf
@@ -154,23 +154,46 @@ def following(loop: Loop) -> bool:
     return msg != "" and "fault stop" not in msg and "holding" not in msg and "halted" not in msg
 
 
-def held_then_resumed(probe: Probe, graph: Graph, loop: Loop, t_stop: float) -> tuple[float, float]:
-    """After a stop under the load: how far the output moved in the next second (held), then ~/recover and
-    how far it moved, and the peak |torque|, in the second after the hold ends (bumpless)."""
+CW_ENABLE = 0x0F                # enable operation: the end of a hold
+
+
+def held(probe: Probe, graph: Graph, loop: Loop, t_stop: float) -> tuple[float, float]:
+    """After a stop under the load: how far the output moved in the next second (held), and where it is."""
     time.sleep(1.2)
-    held = truth_after(loop, t_stop + 0.1, t_stop + 1.1)
-    drift = float(np.ptp(held[:, 3]))
+    a = truth_after(loop, t_stop + 0.1, t_stop + 1.1)
+    return float(np.ptp(a[:, 3])), float(a[-1, 3])
+
+
+def recover(probe: Probe, graph: Graph, loop: Loop) -> float:
+    """~/recover, and wait for the drives to follow commands again; when it was called."""
+    t_rec = time.time()
     r = call(probe, "recover")
     assert r.success, r.message
-    t_rec = time.time()
     probe.wait_for(lambda: following(loop), 20.0, "commands followed again", graph)
     time.sleep(1.0)
-    after = truth_after(loop, t_rec, t_rec + 1.0)
-    jump = float(np.max(np.abs(after[:, 3] - held[-1, 3])))
-    peak = float(np.max(np.abs(after[:, 4:6])))
-    print(f"held: output moved {1e3 * drift:.2f} mrad in 1 s under the load; resumed: {1e3 * jump:.1f} mrad from "
-          f"the held pose, peak |tau_A| {peak:.2f} N m")
-    return drift, jump
+    return t_rec
+
+
+def resumed(loop: Loop, frames: list[LoggedFrame], t_rec: float, q_held: float) -> tuple[float, float, float]:
+    """After the graph stopped: the take-over after ``t_rec`` (the first enable operation ends the hold).
+    How far the output moved from the held pose until 1 s later or the next stop (a host stall the watchdog
+    stops again), the peak |tau_A| in the first 0.1 s of it (a lurch saturates) and the window, s."""
+    t_go = first_cw(frames, 1, CW_ENABLE, t_rec)
+    t_end = next((f.t for f in frames if f.can_id == 0x301 and f.t > t_go
+                  and struct.unpack("<H", f.data)[0] == CW_HOLD), t_go + 1.0)
+    t_end = min(t_end, t_go + 1.0)
+    a = truth_after(loop, t_go, t_end)
+    jump = float(np.max(np.abs(a[:, 3] - q_held)))
+    first = a[a[:, 0] <= t_go + 0.1]
+    peak = float(np.max(np.abs(first[:, 4:6])))
+    print(f"resumed: {1e3 * jump:.1f} mrad from the held pose within {1e3 * (t_end - t_go):.0f} ms, peak |tau_A| "
+          f"{peak:.2f} N m in the first 0.1 s")
+    return jump, peak, t_end - t_go
+
+
+#: The largest |tau_A| a bumpless take-over under 1 N m may show, N m: the load's share on actuator 1 and
+#: the law's answer to the 20 mrad deflection Kd = 50 N m/rad gives it; a lurch saturates (41.5, 16.6).
+TAKE_OVER_PEAK = 5.0
 
 
 def test_stalled_controller_is_stopped_by_the_watchdog_held_and_resumed(graph: Graph, probe: Probe,
@@ -200,16 +223,18 @@ def test_stalled_controller_is_stopped_by_the_watchdog_held_and_resumed(graph: G
     probe.wait_for(lambda: "timing watchdog" in safety_message(loop.diag), 10.0, "the watchdog stop", graph)
     s = status(loop.diag, "safety")
     assert s is not None and s.level == DiagnosticStatus.ERROR and "consecutive SYNCs" in s.message, s.message
-    drift, jump = held_then_resumed(probe, graph, loop, time.time())
+    drift, q_held = held(probe, graph, loop, time.time())
+    t_rec = recover(probe, graph, loop)
     t_stop, n, a = stop_figures(graph, loop, t_fault)
-    print(f"watchdog: hold {1e3 * (t_stop - t_fault):.1f} ms and {n} SYNCs after the SIGSTOP; {trips} host-stall "
-          "stops before")
-    record("controller stalled (SIGSTOP 0.5 s)", "hold", t_stop - t_fault,
+    jump, peak, _window = resumed(loop, read_frames(loop.log), t_rec, q_held)
+    print(f"watchdog: hold {1e3 * (t_stop - t_fault):.1f} ms and {n} SYNCs after the SIGSTOP; held {1e3 * drift:.2f} "
+          f"mrad; {trips} host-stall stops before")
+    record("controller stalled (SIGSTOP 0.5 s; 2 ms SYNC)", "hold", t_stop - t_fault,
            float(np.max(np.abs(a[:, 4:6]))), float(np.max(np.abs(a[:, 3]))),
            f"<= {STOP_CYCLES} + 12 SYNCs; held < 20 mrad ({1e3 * drift:.1f}); resumed < 50 mrad ({1e3 * jump:.1f})")
     assert n <= STOP_CYCLES + 12                 # 20 missing + 2 late-but-fresh + in-flight and host slack
     assert drift < 0.02                          # held under 1 N m (free: 71 rad in 3 s)
-    assert jump < 0.05                           # no lurch when the controller takes over again
+    assert jump < 0.05 and peak < TAKE_OVER_PEAK  # no lurch when the controller takes over again
 
 
 def test_killed_controller_is_held_within_the_command_timeout_and_a_restarted_one_takes_over(
@@ -224,31 +249,26 @@ def test_killed_controller_is_held_within_the_command_timeout_and_a_restarted_on
     loop.controller.popen.kill()
     loop.controller.popen.wait(5.0)
     graph.processes.remove(loop.controller)
-    probe.wait_for(lambda: "fault stop" in safety_message(loop.diag), 10.0, "the stop", graph)
+    probe.wait_for(lambda: not following(loop), 10.0, "the stop (watchdog) or hold (command timeout)", graph)
     time.sleep(1.2)
-    held = truth_after(loop, t_fault + 0.3, t_fault + 1.3)
-    drift = float(np.ptp(held[:, 3]))
+    held_q = truth_after(loop, t_fault + 0.3, t_fault + 1.3)
+    drift = float(np.ptp(held_q[:, 3]))
     loop.controller = start_controller(graph)
     time.sleep(3.0)                              # the new controller answers the samples; the drives hold
     drift = max(drift, float(np.ptp(truth_after(loop, t_fault + 1.3)[:, 3])))
-    r = call(probe, "recover")
-    assert r.success, r.message
-    t_rec = time.time()
-    probe.wait_for(lambda: following(loop), 20.0, "the restarted controller in control", graph)
-    time.sleep(1.0)
-    after = truth_after(loop, t_rec, t_rec + 1.0)
-    jump = float(np.max(np.abs(after[:, 3] - held[-1, 3])))
+    t_rec = recover(probe, graph, loop)
     t_stop, n, a = stop_figures(graph, loop, t_fault)
+    jump, peak, _window = resumed(loop, read_frames(loop.log), t_rec, float(held_q[-1, 3]))
     timeout_syncs = round(COMMAND_TIMEOUT / CAMPAIGN_PERIOD)
     print(f"killed: hold {1e3 * (t_stop - t_fault):.1f} ms, {n} SYNCs after SIGKILL; held {1e3 * drift:.2f} mrad; "
           f"restarted controller took over {1e3 * jump:.1f} mrad from the held pose")
-    record("controller killed (SIGKILL), restarted", "hold", t_stop - t_fault,
+    record("controller killed (SIGKILL), restarted (2 ms SYNC)", "hold", t_stop - t_fault,
            float(np.max(np.abs(a[:, 4:6]))), float(np.max(np.abs(a[:, 3]))),
            f"<= {timeout_syncs} + 2 SYNCs (command_timeout); held < 20 mrad ({1e3 * drift:.1f}); resumed < 50 mrad "
            f"({1e3 * jump:.1f})")
     assert n <= timeout_syncs + 2
     assert drift < 0.02
-    assert jump < 0.05
+    assert jump < 0.05 and peak < TAKE_OVER_PEAK
 
 
 def test_a_hogged_core_never_takes_the_joint_beyond_a_limit(graph: Graph, probe: Probe, tmp_path: Path) -> None:

@@ -181,11 +181,12 @@ class BringUp(BusLink):
             self.halted = False
             self._command = None            # nothing from before: a controller's next command is the first
             self._want_enabled = True
-            for d in self._drives:
-                d.target = DriveState.OPERATION_ENABLED
+            for d in self._drives:          # a drive holding already (a hold stop) keeps holding: no moment of
+                d.target = (DriveState.QUICK_STOP_ACTIVE        # operation enabled at zero torque in between
+                            if hold and d.state is DriveState.QUICK_STOP_ACTIVE else DriveState.OPERATION_ENABLED)
                 d.cw_age = 0
             try:
-                self._wait_states(lambda d: d.state is DriveState.OPERATION_ENABLED, timeout, "operation enabled")
+                self._wait_states(lambda d: d.state is d.target, timeout, "operation enabled")
             except MasterError:
                 self._want_enabled = False             # a failed bring-up leaves the power stages off
                 for d in self._drives:
