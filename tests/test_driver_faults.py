@@ -3,6 +3,7 @@ master, halt and recover; the test reads the CAN log and /diagnostics itself."""
 
 from __future__ import annotations
 
+import math
 import struct
 import threading
 import time
@@ -230,3 +231,53 @@ def test_dead_master_lets_the_drives_stop_by_themselves(graph: Graph, probe: Pro
     for n in (1, 2):
         codes = [struct.unpack_from("<H", f.data)[0] for f in dead if f.can_id == 0x080 + n]
         assert 0x8250 in codes, f"no RPDO-timeout EMCY from node {n}"
+
+
+def test_bus_off_is_counted_and_the_bus_re_initialised_in_process_holding_until_a_fresh_command(
+        graph: Graph, probe: Probe, tmp_path: Path) -> None:
+    """A bus-off error frame (``~/sim/bus_off``): the driver counts it, re-initialises the bus in its own
+    process (close, reopen, configure, enable), the drives then hold until a command arriving after it,
+    and the joint (no load, open-loop zero torque) never moves more than a few mrad through it all."""
+    log = tmp_path / "bus.log"
+    diag, pub = start(graph, probe, log, command_timeout=1.0)
+    truth = probe.subscribe(JointState, RDJA.sim_ground_truth)
+    stop = threading.Event()
+
+    def keep_commanding() -> None:
+        while not stop.is_set():
+            pub.publish(joint_state(probe.now(), RDJA_ACTUATORS, effort=(0.0, 0.0)))
+            time.sleep(0.01)
+
+    th = threading.Thread(target=keep_commanding, daemon=True)
+    th.start()
+    driver = graph.processes[0]
+    try:
+        probe.wait_for(lambda: len(truth) > 100, 10.0, "the ground truth", graph)
+        q0 = float(truth.last().position[2])
+        t_fault = time.time()
+        r = call(probe, "sim/bus_off")
+        assert r.success, r.message
+        probe.wait_for(lambda: status(diag, "bus") is not None and int(value(status(diag, "bus"), "bus_off")) >= 1,
+                       10.0, "the bus-off counted", graph)
+        probe.wait_for(lambda: "bus re-initialised" in driver.output(), 20.0, "the bus re-initialised", graph)
+        probe.wait_for(lambda: status(diag, "safety") is not None and status(diag, "safety").message == "no fault"
+                       and status(diag, "drive actuator2").message == "operation enabled", 20.0,
+                       "the drives following commands again", graph)
+        time.sleep(0.5)
+    finally:
+        stop.set()
+        th.join(1.0)
+    assert driver.popen.poll() is None                        # recovered in-process
+    out = driver.output()
+    # the re-enabled drives held until a command that arrived after the re-initialisation released them
+    assert out.index("bus lost (bus-off)") < out.index("a fresh command after the recovery")
+    t_back = time.time()
+    graph.stop()
+    q = [float(m.position[2]) for m in truth.messages
+         if m.header.stamp.sec + 1e-9 * m.header.stamp.nanosec > t_fault]
+    moved = max(abs(x - q0) for x in q)
+    print(f"bus-off: re-initialised and following again within {1e3 * (t_back - t_fault):.0f} ms (wall, incl. 0.5 s "
+          f"of waiting); output moved {1e3 * moved:.2f} mrad")
+    record("bus-off (~/sim/bus_off), no load", "bus re-initialised in-process, hold", math.nan, 0.0,
+           max(abs(x) for x in q), f"counted, same process, held then released; moved < 5 mrad ({1e3 * moved:.2f})")
+    assert moved < 0.005

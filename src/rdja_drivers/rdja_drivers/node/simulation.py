@@ -3,7 +3,8 @@ virtual bus (:class:`~rdja_drivers.sim.simulated_hardware.SimulatedHardware`), t
 
 It subscribes ``<mech>/sim/external_wrench`` and publishes ``<mech>/sim/ground_truth``;
 ``~/sim/<drive>/inject_fault`` makes that simulated drive fault (EMCY 0x2310), ``~/sim/kill_master`` stops
-the master's cycle abruptly, sending nothing more.
+the master's cycle abruptly, sending nothing more, ``~/sim/bus_off`` puts a bus-off error frame on the bus
+(the master re-initialises the bus in-process).
 """
 
 from __future__ import annotations
@@ -43,6 +44,7 @@ class SimulationHost:
         for drive in node.hw.actuator_names:
             node.create_service(Trigger, f"~/sim/{drive}/inject_fault", self._fault_service(drive))
         node.create_service(Trigger, "~/sim/kill_master", self._srv_kill)
+        node.create_service(Trigger, "~/sim/bus_off", self._srv_bus_off)
 
     def start(self) -> None:
         """Start the simulated drives and plant on the node's channel."""
@@ -122,4 +124,16 @@ class SimulationHost:
         response.message = "master cycle stopped without a frame more; ~/init re-initialises"
         node.get_logger().warning(f"debug: {response.message}")
         node.diagnostics.wake()
+        return response
+
+    def _srv_bus_off(self, request: Trigger.Request, response: Trigger.Response) -> Trigger.Response:
+        node = self.node
+        if self.sim is None or not self.sim.running:
+            response.success = False
+            response.message = "the simulation is not running"
+            return response
+        self.sim.inject_bus_off()
+        response.success = True
+        response.message = "bus-off error frame sent; the master re-initialises the bus"
+        node.get_logger().warning(f"debug: {response.message}")
         return response

@@ -33,6 +33,7 @@ first, with the plant still at the SYNC: the master's cycle, which shares the GI
 from __future__ import annotations
 
 import bisect
+import contextlib
 import math
 import queue
 import threading
@@ -45,6 +46,7 @@ import numpy.typing as npt
 
 from rdja_drivers.frame import Frame
 from rdja_drivers.hardware import ArmSimSpec, HardwareSpec
+from rdja_drivers.master.bus import CAN_ERR_BUSOFF
 from rdja_drivers.pdo import SYNC_COB_ID
 from rdja_drivers.sim.drive import HoldGains, SimDrive
 from rdja_drivers.sim.plant import MAX_SUBSTEP, ArmPlant, RdjaPlant, make_plant
@@ -175,6 +177,11 @@ class SimulatedHardware:
             raise ValueError(f"an EMCY error code is 0x1000..0xFFFF, got 0x{code:X}")
         self._requests.put(("fault", drive, code))
 
+    def inject_bus_off(self) -> None:
+        """Put a bus-off error frame on the bus (SocketCAN's error class CAN_ERR_BUSOFF, as a controller that
+        left the bus after too many errors reports it): the master's bus-off handling re-initialises the bus."""
+        self._requests.put(("bus_off", None, None))
+
     def now(self) -> float:
         """The plant's time as a stamp, s (wall clock: epoch seconds; lockstep: from the start)."""
         if self.lockstep:
@@ -260,6 +267,10 @@ class SimulatedHardware:
                 drive = next(d for d in self.drives if d.spec.name == a)
                 assert isinstance(b, int)
                 self._send(drive.inject_fault(b, self.now()))
+            elif kind == "bus_off" and self._bus is not None:
+                with contextlib.suppress(can.CanError):
+                    self._bus.send(can.Message(arbitration_id=CAN_ERR_BUSOFF, is_error_frame=True,
+                                               is_extended_id=False, data=bytes(8)))
 
     #: Stamps are ns from a float time: a stamp this close to the simulation's time is that time, s.
     _STAMP_TOLERANCE = 1e-7
