@@ -24,6 +24,7 @@ URDF limits) with the margins a shared 2-core host needs, and records its figure
 
 from __future__ import annotations
 
+import itertools
 import math
 import os
 import signal
@@ -139,12 +140,15 @@ def settle(probe: Probe, graph: Graph, loop: Loop, quiet: float = 1.0, tries: in
         if "fault stop" not in safety_message(loop.diag):
             return trips
         print(f"host stall before the fault: {safety_message(loop.diag)}")
+        n = len(loop.diag)
         r = call(probe, "recover")
         if not r.success:                        # the next host stall stopped it again at once
             print(f"recovery undone: {r.message}")
             continue
-        probe.wait_for(lambda: following(loop) or "fault stop" in safety_message(loop.diag), 20.0,
-                       "the loop after a recovery", graph)
+        def back(n: int = n) -> bool:
+            return len(loop.diag) > n + 1 and (following(loop) or "fault stop" in safety_message(loop.diag))
+
+        probe.wait_for(back, 20.0, "the loop after a recovery", graph)
     raise AssertionError(f"the loop did not run {quiet} s without a stop in {tries} tries")
 
 
@@ -176,11 +180,15 @@ def recover(probe: Probe, graph: Graph, loop: Loop) -> float:
 
 def resumed(loop: Loop, frames: list[LoggedFrame], t_rec: float, q_held: float) -> tuple[float, float, float]:
     """After the graph stopped: the take-over after ``t_rec`` (the first enable operation ends the hold).
-    How far the output moved from the held pose until 1 s later or the next stop (a host stall the watchdog
-    stops again), the peak |tau_A| in the first 0.1 s of it (a lurch saturates) and the window, s."""
+    How far the output moved from the held pose until 1 s later, the next stop, or the next host stall
+    (10 SYNC periods without a SYNC: the drives apply a stale torque open loop, which no controller can
+    help), the peak |tau_A| in the first 0.1 s of it (a lurch saturates) and the window, s."""
     t_go = first_cw(frames, 1, CW_ENABLE, t_rec)
     t_end = next((f.t for f in frames if f.can_id == 0x301 and f.t > t_go
                   and struct.unpack("<H", f.data)[0] == CW_HOLD), t_go + 1.0)
+    syncs = [f.t for f in frames if f.can_id == 0x080 and t_go < f.t < t_end]
+    # a host stall (no SYNC for 10 periods) applies the last torque open loop: the take-over ends there
+    t_end = next((b for a, b in itertools.pairwise(syncs) if b - a > 10 * CAMPAIGN_PERIOD), t_end)
     t_end = min(t_end, t_go + 1.0)
     a = truth_after(loop, t_go, t_end)
     jump = float(np.max(np.abs(a[:, 3] - q_held)))

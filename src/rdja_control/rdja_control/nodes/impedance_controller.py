@@ -22,7 +22,9 @@ q_d, optional velocity q_d'); until one arrives the joint holds the output angle
 * No complete sample for ``input_timeout`` s of the node clock (wall time; the simulation's /clock with
   ``use_sim_time:=true``, so a lockstep simulation waiting for the graph is not a timeout): one zero
   command, an error on /diagnostics, and nothing more until samples return (the driver stops the drives on
-  its own command timeout).
+  its own command timeout). When the driver's ``safety`` status says it holds on a controller loss
+  (``stop_reaction`` hold), no zero command: zero torque would free a loaded joint the driver's watchdog
+  holds.
 
 Safety (in the step, :mod:`rdja_control.rdja.command_guard`): ``saturation_timeout`` (a command limited
 that long without a break: one zero command, an ERROR with the figures, silence until ``~/resume``,
@@ -178,6 +180,7 @@ class ImpedanceController(Node):
         self.last_arrival: float | None = None     # node-clock time of the last complete sample, s
         self.timed_out = False
         self.timeouts = 0
+        self.driver_holds_on_loss = False   # a driver's safety status says it holds on a controller loss
         self.last_reference_ns = -1
         self.steps = 0
         self.limited: dict[str, int] = {"stroke": 0, "speed": 0, "torque/power": 0}
@@ -391,6 +394,7 @@ class ImpedanceController(Node):
             why = driver_hold_reason(status)
             if why is None:
                 continue
+            self.driver_holds_on_loss = any(kv.key == "stop_reaction" and kv.value == "hold" for kv in status.values)
             if why != self.step.driver_hold:
                 self.get_logger().info(f"the driver holds the drives ({why}): re-initialising from the held pose"
                                        if why else "the driver follows commands again")
@@ -410,8 +414,13 @@ class ImpedanceController(Node):
             return
         self.timed_out = True
         self.step.zero_command()
-        self.pub.publish(self.get_clock().now().to_msg(), effort=(0.0, 0.0))
         self.timeouts += 1
+        if self.driver_holds_on_loss:   # zero torque would free a loaded joint the driver's watchdog holds
+            self.get_logger().error(f"no complete estimator sample for {age:.3f} s (input_timeout "
+                                    f"{self.input_timeout:g} s): no command; the driver holds the drives on a "
+                                    f"controller loss (timeout {self.timeouts})", throttle_duration_sec=2.0)
+            return
+        self.pub.publish(self.get_clock().now().to_msg(), effort=(0.0, 0.0))
         self.get_logger().error(f"no complete estimator sample for {age:.3f} s (input_timeout "
                                 f"{self.input_timeout:g} s): commanded zero torque (timeout {self.timeouts})",
                                 throttle_duration_sec=2.0)
@@ -445,7 +454,8 @@ class ImpedanceController(Node):
         if st.stopped:
             level, message = "error", st.stopped
         elif self.timed_out:
-            level, message = "error", f"no estimator samples for {age:.2f} s: zero torque commanded"
+            level, message = "error", f"no estimator samples for {age:.2f} s: " + (
+                "no command (the driver holds)" if self.driver_holds_on_loss else "zero torque commanded")
         elif age is None:
             level, message = "stale", "waiting for rdja/joint_states and rdja/external_wrench"
         elif self.recent_limited:
