@@ -10,7 +10,8 @@ the motor angles of the inverse problem for the equilibrium ([1m2b] eq. 13-21).
 
 from __future__ import annotations
 
-from collections.abc import Iterator
+import time
+from collections.abc import Callable, Iterator
 from typing import Any
 
 import numpy as np
@@ -48,8 +49,15 @@ def _publish_when_matched(probe: Probe, graph: Graph, pub: Any, msg: Any) -> Non
     pub.publish(msg)
 
 
-def _settles(probe: Probe, graph: Graph, truth: Recorder, q_d: float, what: str) -> None:
+def _settles(probe: Probe, graph: Graph, truth: Recorder, q_d: float, what: str,
+             repeat: Callable[[], None] | None = None) -> None:
+    """Wait for the output to settle at ``q_d``; ``repeat`` (a best-effort stream) is called every 0.1 s."""
+    last = [0.0]
+
     def near() -> bool:
+        if repeat is not None and time.monotonic() - last[0] > 0.1:
+            last[0] = time.monotonic()
+            repeat()
         recent = truth.messages[-50:]
         return len(recent) == 50 and all(abs(m.position[OUTPUT] - q_d) < 2e-3 for m in recent)
     probe.wait_for(near, 60.0, f"the output at q_d = {q_d} rad ({what}); last "
@@ -83,10 +91,12 @@ def test_rdja_inputs_from_any_publisher_and_whole_number_gains(graph: Graph, pro
                                 ("best effort", BEST_EFFORT, 0.02)):
         pub = user.create_publisher(JointState, RDJA.reference, profile)
         _publish_when_matched(probe, graph, pub, joint_state(probe.now(), ("output",), position=(q_d,)))
-        if label == "best effort":      # a best-effort sample may be lost by design: the stream repeats it
-            for _ in range(5):
-                pub.publish(joint_state(probe.now(), ("output",), position=(q_d,)))
-        _settles(probe, graph, truth, q_d, label)
+
+        def again(pub: Any = pub, q_d: float = q_d) -> None:
+            pub.publish(joint_state(probe.now(), ("output",), position=(q_d,)))
+
+        # A best-effort sample may be lost by design (a stalled host drops it): the stream repeats it.
+        _settles(probe, graph, truth, q_d, label, again if label == "best effort" else None)
 
     # Whole numbers through the parameter service: stored as floats; the range [Kd_min, Kd_max] still holds.
     ok = probe.set_parameters("impedance_controller", {"Kd": 150, "zeta": 1})
