@@ -120,7 +120,12 @@ class Cycle(Commands):
         else:
             self._fail_streak = 0
         # this SYNC's TPDO1s, received here (no hand-off from another thread)
-        if not self._receive_until(t_sync + (0.1 if self.lockstep else 0.8 * T), complete=True):
+        if self.lockstep:
+            answering = all(d.missing == 0 for d in self._drives)
+            wait = self.LOCKSTEP_TPDO_WAIT if answering else self.LOCKSTEP_TPDO_WAIT_MISSING
+        else:
+            wait = 0.8 * T
+        if not self._receive_until(t_sync + wait, complete=True):
             if self._cycle_failed:
                 return
             self.counters.late_tpdo += 1

@@ -36,6 +36,10 @@ class MasterState:
     BUS_FAIL_CYCLES = 3
     #: Fewest SYNCs without a drive's TPDO1 before it counts as lost (a fault stop).
     DRIVE_LOST_CYCLES = 20
+    #: Lockstep: wall-clock seconds to wait for a SYNC's TPDO1s while every drive answers (a host stall must
+    #: not drop a simulated sample), and once a drive has missed one (a dead drive costs little time).
+    LOCKSTEP_TPDO_WAIT = 2.0
+    LOCKSTEP_TPDO_WAIT_MISSING = 0.01
     #: Seconds between re-initialisation attempts.
     RECOVERY_BACKOFF = 0.5
     #: SDO response timeout, s, and tries per request (a loaded host may answer slowly).
