@@ -11,6 +11,8 @@ setup(
     package_data={package_name: ['config/*']},
     data_files=[
         ('share/ament_index/resource_index/packages', ['resource/' + package_name]),
+        # Its nodes as components a composed container loads by name (rdja_msgs_py.components).
+        ('share/ament_index/resource_index/rdja_components', ['resource/rdja_components/' + package_name]),
         ('share/' + package_name, ['package.xml']),
         ('share/' + package_name + '/config', glob(package_name + '/config/*')),
     ],
@@ -29,6 +31,7 @@ setup(
             'spring_deflection_estimator = rdja_control.nodes.estimator:main',
             'impedance_controller = rdja_control.nodes.impedance_controller:main',
             'arm_1m2b_controller = rdja_control.nodes.arm_controller:main',
+            'composed_stack = rdja_control.composed.container:main',
             'stack = rdja_control.tools.stack:main',
             'rdja-stack = rdja_control.tools.stack:main',
             'rdja-design = rdja_control.tools.design_cli:main',

@@ -11,6 +11,8 @@ setup(
     package_data={package_name: ['config/*']},
     data_files=[
         ('share/ament_index/resource_index/packages', ['resource/' + package_name]),
+        # Its nodes as components a composed container loads by name (rdja_msgs_py.components).
+        ('share/ament_index/resource_index/rdja_components', ['resource/rdja_components/' + package_name]),
         ('share/' + package_name, ['package.xml']),
         ('share/' + package_name + '/config', glob(package_name + '/config/*')),
     ],

@@ -63,7 +63,6 @@ from rclpy.exceptions import InvalidParameterTypeException, InvalidParameterValu
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.lifecycle import LifecycleNode, LifecycleState, TransitionCallbackReturn
 from rclpy.parameter import Parameter
-from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 from std_srvs.srv import Trigger
 
@@ -72,6 +71,7 @@ from rdja_drivers.hardware import HardwareSpec, load_hardware
 from rdja_drivers.master import BusConfig, Cia402Master, MasterError, MasterStatus, Sample
 from rdja_drivers.sim.plant import ground_truth_names
 from rdja_drivers.sim.simulated_hardware import SimulatedHardware
+from rdja_drivers.sim.sync_bus import SyncSimulation
 from rdja_msgs_py import qos
 from rdja_msgs_py.conversions import (
     MessageError,
@@ -83,7 +83,7 @@ from rdja_msgs_py.conversions import (
 from rdja_msgs_py.hotpath import HotPath
 from rdja_msgs_py.names import BASE_FRAME, CLOCK, DIAGNOSTICS, OUTPUT_FRAME, topics_for
 from rdja_msgs_py.node_support import StartupError, descriptor, float_reason, raise_hot_path_error, refuse
-from rdja_msgs_py.publishing import JointStateOut
+from rdja_msgs_py.publishing import ClockOut, JointStateOut
 
 __all__ = ["NODE_NAME", "CanMotorDriver", "main"]
 
@@ -146,8 +146,7 @@ class CanMotorDriver(LifecycleNode):
         self._joints = (JointStateOut(self, topics.joint_states, self.hw.joint_names)
                         if self.hw.joint_encoders else None)
         self._truth: JointStateOut | None = None
-        self._clock_pub = self.create_publisher(Clock, CLOCK, 10) if self.lockstep else None
-        self._clock_msg = Clock()
+        self._clock_pub = ClockOut(self, CLOCK, 10) if self.lockstep else None
         self._diag = self.create_publisher(DiagnosticArray, DIAGNOSTICS, qos.DIAGNOSTICS)
         # The commands are served by a hot path of their own (the executor keeps the ~20 services).
         self.hot_path = HotPath(self, "commands")
@@ -165,6 +164,7 @@ class CanMotorDriver(LifecycleNode):
 
         self._master: Cia402Master | None = None
         self._sim: SimulatedHardware | None = None
+        self._sync: SyncSimulation | None = None
         self._lifecycle = "unconfigured"
         self._active = False
         self._publishing = True
@@ -239,13 +239,16 @@ class CanMotorDriver(LifecycleNode):
     def on_configure(self, state: LifecycleState) -> TransitionCallbackReturn:
         try:
             if self.simulate:
+                # The simulated drives answer in the master's own thread (rdja_drivers.sim.sync_bus).
                 self._sim = SimulatedHardware(self.hw, self.channel, self.sync_period, lockstep=self.lockstep,
                                               on_ground_truth=self._on_truth, on_error=self._on_sim_error)
-                self._sim.start()
+                self._sync = SyncSimulation(self._sim)
+                self._sync.start()
             self._master = Cia402Master(
                 self.hw, BusConfig(self.interface, self.channel, self.bitrate, self.can_log), self.sync_period,
                 command_timeout=self.command_timeout, lockstep=self.lockstep, lockstep_wait=self.lockstep_wait,
-                on_sample=self._on_sample, on_event=self._on_event)
+                on_sample=self._on_sample, on_event=self._on_event,
+                bus_factory=self._sync.open_bus if self._sync is not None else None)
             self._master.configure()
         except (MasterError, ValueError, OSError) as exc:
             self.get_logger().error(f"configure failed: {exc}")
@@ -300,6 +303,11 @@ class CanMotorDriver(LifecycleNode):
             return False
         return self._lifecycle == "active"
 
+    def compose_start(self) -> None:
+        """In a composed container, once every node of the process exists: autostart as ``main()`` does."""
+        if self.autostart and not self.start():
+            self.get_logger().error("autostart failed: the node stays up; call ~/init to retry")
+
     def _close_hardware(self) -> None:
         self._active = False
         if self._master is not None:
@@ -308,6 +316,9 @@ class CanMotorDriver(LifecycleNode):
             except Exception as exc:
                 self.get_logger().error(f"closing the bus: {exc}")
             self._master = None
+        if self._sync is not None:
+            self._sync.stop()
+            self._sync = None
         if self._sim is not None:
             self._sim.stop()
             self._sim = None
@@ -374,9 +385,7 @@ class CanMotorDriver(LifecycleNode):
         try:
             ns = round(s.stamp * 1e9)
             if self._clock_pub is not None:
-                self._clock_msg.clock.sec = ns // 1_000_000_000
-                self._clock_msg.clock.nanosec = ns % 1_000_000_000
-                self._clock_pub.publish(self._clock_msg)
+                self._clock_pub.publish(ns)
             if self._active:
                 self._states.publish(ns, s.position.tolist(), s.velocity.tolist(), s.effort.tolist())
                 if self._joints is not None:
@@ -471,7 +480,7 @@ class CanMotorDriver(LifecycleNode):
         return serve
 
     def _srv_fault(self, drive: str, response: Trigger.Response) -> Trigger.Response:
-        if self._sim is None or not self._sim.running:
+        if self._sim is None or self._sync is None or not self._sync.running:
             response.success = False
             response.message = "the simulation is not running"
             return response
@@ -550,7 +559,8 @@ class CanMotorDriver(LifecycleNode):
             out.append(diagnostic_status(
                 name + "simulation", hw_id, "error" if sim.error else "ok",
                 sim.error or ("lockstep" if self.lockstep else "wall clock"),
-                {"running": sim.running, "time": sim.now(), "syncs": sim.syncs, "frames_in": sim.frames_in,
+                {"running": self._sync is not None and self._sync.running, "time": sim.now(), "syncs": sim.syncs,
+                 "frames_in": sim.frames_in,
                  "frames_out": sim.frames_out, "stalls_skipped": sim.stalls, "time_skipped": sim.skipped}))
         return out
 

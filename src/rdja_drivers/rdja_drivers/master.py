@@ -358,7 +358,10 @@ class Cia402Master:
     def __init__(self, hw: HardwareSpec, bus: BusConfig, sync_period: float = 0.001, *,
                  command_timeout: float = 0.1, lockstep: bool = False, lockstep_wait: float = 0.1,
                  on_sample: Callable[[Sample], None] | None = None,
-                 on_event: Callable[[str, str], None] | None = None) -> None:
+                 on_event: Callable[[str, str], None] | None = None,
+                 bus_factory: Callable[[bool], can.BusABC] | None = None) -> None:
+        """``bus_factory(receive_own_messages)``: opens the bus instead of ``can.Bus`` of ``bus`` (the
+        simulation's synchronous bus, :mod:`rdja_drivers.sim.sync_bus`)."""
         if not (math.isfinite(sync_period) and 0.0 < sync_period <= 0.1):
             raise ValueError(f"sync_period must be in (0, 0.1] s, got {sync_period}")
         self.hw = hw
@@ -369,6 +372,7 @@ class Cia402Master:
         self.lockstep_wait = lockstep_wait
         self.on_sample = on_sample
         self.on_event = on_event
+        self.bus_factory = bus_factory
         self.n = len(hw.drives)
         self._lost_cycles = max(self.DRIVE_LOST_CYCLES, math.ceil(hw.rpdo_timeout / sync_period))
         self.csp = hw.mode == "csp"
@@ -465,7 +469,9 @@ class Cia402Master:
         cfg = self.bus_config
         log = bool(cfg.can_log)
         try:
-            if cfg.interface == "virtual":
+            if self.bus_factory is not None:
+                bus = self.bus_factory(log)
+            elif cfg.interface == "virtual":
                 bus = can.Bus(interface=cfg.interface, channel=cfg.channel, receive_own_messages=log)
             else:
                 bus = can.Bus(interface=cfg.interface, channel=cfg.channel, receive_own_messages=log,

@@ -17,6 +17,10 @@ executor and waits on them alone:
 * a callback that raises stops the loop, logs the traceback and shuts the node's context down, so the
   node's ``spin`` ends and ``main()`` re-raises it (:attr:`HotPath.error`): a node never goes deaf quietly.
 
+In a composed process (:mod:`rdja_msgs_py.inprocess`) a raw subscription on a topic the router carries
+is registered with the router instead: its callback runs in the publisher's thread, holding the same
+lock, and no DDS reader exists for it.
+
 The loop is the one rclpy's own ``wait_for_message`` uses (``WaitSet`` and ``take_message`` of the rclpy
 implementation module, which rclpy 7.1 exposes no other way), kept alive across messages.
 """
@@ -36,6 +40,8 @@ from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
 from rclpy.node import Node
 from rclpy.qos import QoSProfile
 from rclpy.subscription import Subscription
+
+from rdja_msgs_py.inprocess import ROUTER
 
 __all__ = ["HotPath", "HotPathGroup"]
 
@@ -74,6 +80,7 @@ class HotPath:
         self.error: BaseException | None = None
         self.taken = 0
         self._subs: list[Subscription] = []
+        self.in_process: list[str] = []     # topics delivered in-process (composed), not by DDS
         self._stop = threading.Event()      # of the running thread (each start makes its own)
         self._guard: GuardCondition | None = None
         self._thread: threading.Thread | None = None
@@ -81,10 +88,17 @@ class HotPath:
     # ---------------------------------------------------------------------------------- set-up
 
     def subscribe(self, msg_type: Any, topic: str, callback: Callable[[Any], None],
-                  qos_profile: QoSProfile, *, raw: bool = False) -> Subscription:
+                  qos_profile: QoSProfile, *, raw: bool = False) -> Subscription | None:
         """A subscription of the node served by this hot path; ``raw``: the callback gets the serialized
         message (bytes). A running hot path is stopped and started again around it (the wait set is built
-        once per start; messages that come meanwhile wait in their queues)."""
+        once per start; messages that come meanwhile wait in their queues). A raw subscription on a topic
+        the in-process router carries is registered there (None returned: no DDS subscription)."""
+        if raw:
+            name = self.node.resolve_topic_name(topic)
+            if ROUTER.carries(name):
+                ROUTER.subscribe(name, self, callback)
+                self.in_process.append(name)
+                return None
         running = self._thread is not None
         if running:
             self.stop()
@@ -120,7 +134,10 @@ class HotPath:
         self._thread.start()
 
     def stop(self, timeout: float = 2.0) -> None:
-        """Stop the thread (before the node is destroyed); idempotent."""
+        """Stop the thread (before the node is destroyed) and the in-process deliveries; idempotent."""
+        if self.in_process:
+            ROUTER.unsubscribe(self)
+            self.in_process = []
         self._stop.set()
         thread, guard = self._thread, self._guard
         if thread is None or guard is None:
@@ -178,9 +195,13 @@ class HotPath:
         except Exception as exc:
             if stop.is_set() or not context.ok():
                 return                      # the node is going away under the loop
-            self._fail(exc)
+            self.fail(exc)
 
-    def _fail(self, exc: BaseException) -> None:
+    def fail(self, exc: BaseException) -> None:
+        """A callback raised: log it, keep the error and shut the node's context down (nothing while the
+        context is already going down: a publish racing the shutdown)."""
+        if not self.node.context.ok():
+            return
         self.error = exc
         text = "".join(traceback.format_exception(exc))
         with contextlib.suppress(Exception):

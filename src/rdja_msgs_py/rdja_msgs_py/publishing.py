@@ -1,9 +1,18 @@
-"""Publishing helpers of the 1 kHz path: stamps, reused JointState / WrenchStamped messages, /diagnostics
-and the per-sample step-time summary."""
+"""Publishing helpers of the 1 kHz path: stamps, JointState / WrenchStamped / Clock publishers that write
+their CDR themselves, /diagnostics and the per-sample step-time summary.
+
+rclpy turns a message object into CDR through its C conversion of every field (about 0.13 ms for a
+JointState with four names here, more than the whole estimator step). The messages of one 1 kHz topic
+share their structure (frame id, names, which fields are set and how long), so :class:`CdrTemplate` has
+rclpy serialize one message of that structure once and then writes only the stamp and the float64 values
+of each message into a copy of those bytes, at the places :mod:`rdja_msgs_py.cdr` finds for them, and
+publishes the bytes (rclpy's serialized publish). The bytes are rclpy's own but for padding. On a topic
+the in-process router carries (:mod:`rdja_msgs_py.inprocess`, composed mode) they go to the in-process
+subscribers first, then to DDS."""
 
 from __future__ import annotations
 
-from array import array
+import struct
 from collections.abc import Sequence
 from typing import Any
 
@@ -13,13 +22,21 @@ from builtin_interfaces.msg import Time
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from geometry_msgs.msg import WrenchStamped
 from rclpy.node import Node
+from rclpy.publisher import Publisher
+from rclpy.serialization import serialize_message
+from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 
 from rdja_msgs_py import qos
+from rdja_msgs_py.cdr import JOINT_FIELDS, joint_state_layout, wrench_layout
 from rdja_msgs_py.conversions import diagnostic_array
+from rdja_msgs_py.inprocess import ROUTER
 from rdja_msgs_py.names import DIAGNOSTICS
 
-__all__ = ["DiagnosticsPublisher", "JointStateOut", "StepTimes", "TorqueOut", "format_vector", "set_stamp"]
+__all__ = ["ClockOut", "DiagnosticsPublisher", "JointStateOut", "RawOut", "StepTimes", "TorqueOut",
+           "format_vector", "set_stamp"]
+
+_STAMP = struct.Struct("<iI")
 
 
 def format_vector(values: npt.ArrayLike) -> str:
@@ -57,41 +74,104 @@ def set_stamp(header: Any, stamp: Time | int) -> None:
         header.stamp = stamp
 
 
-class JointStateOut:
-    """A JointState publisher on the CONTROL QoS that reuses one message (the 1 kHz path allocates little)."""
+class RawOut:
+    """A publisher of serialized messages: to the in-process subscribers of its topic (composed mode),
+    then to DDS."""
+
+    def __init__(self, node: Node, msg_type: Any, topic: str, qos_profile: Any = qos.CONTROL) -> None:
+        self.pub: Publisher = node.create_publisher(msg_type, topic, qos_profile)
+        self.topic = self.pub.topic_name
+        self.local = ROUTER.carries(self.topic)
+
+    def publish_bytes(self, data: bytes) -> None:
+        if self.local:
+            ROUTER.deliver(self.topic, data)
+        self.pub.publish(data)
+
+
+class _Template:
+    """CDR bytes of one message structure, and where its stamp and float64 arrays go."""
+
+    def __init__(self, data: bytes, arrays: dict[str, tuple[int, int]]) -> None:
+        self.data = bytearray(data)
+        self.writers = {name: (offset, struct.Struct(f"<{count}d")) for name, (offset, count) in arrays.items()
+                        if count}
+
+    def fill(self, stamp: Time | int, values: dict[str, Sequence[float]]) -> bytes:
+        buf = self.data
+        if isinstance(stamp, int):
+            _STAMP.pack_into(buf, 4, *divmod(stamp, 1_000_000_000))
+        else:
+            _STAMP.pack_into(buf, 4, stamp.sec, stamp.nanosec)
+        for name, vals in values.items():
+            offset, packer = self.writers[name]
+            packer.pack_into(buf, offset, *vals)
+        return bytes(buf)
+
+
+class JointStateOut(RawOut):
+    """A JointState publisher on the CONTROL QoS writing its CDR itself (see the module)."""
 
     def __init__(self, node: Node, topic: str, names: Sequence[str]) -> None:
-        self.pub = node.create_publisher(JointState, topic, qos.CONTROL)
-        self.msg = JointState()
-        self.msg.name = list(names)
+        super().__init__(node, JointState, topic)
+        self.names = list(names)
         self.n = len(names)
+        self._templates: dict[tuple[bool, bool, bool], _Template] = {}
+
+    def _template(self, key: tuple[bool, bool, bool]) -> _Template:
+        t = self._templates.get(key)
+        if t is None:
+            msg = JointState()
+            msg.name = self.names
+            for name, present in zip(JOINT_FIELDS, key, strict=True):
+                if present:
+                    setattr(msg, name, [0.0] * self.n)
+            data = serialize_message(msg)
+            t = self._templates[key] = _Template(data, joint_state_layout(data).arrays)
+        return t
 
     def publish(self, stamp: Time | int, position: Sequence[float] | None = None,
                 velocity: Sequence[float] | None = None, effort: Sequence[float] | None = None) -> None:
         """Publish the fields given (each as long as the names; floats), stamped ``stamp`` (a Time, or ns)."""
-        m = self.msg
-        set_stamp(m.header, stamp)
-        for name, values in (("position", position), ("velocity", velocity), ("effort", effort)):
-            if values is not None:
-                if len(values) != self.n:
-                    raise ValueError(f"{name} has {len(values)} values for {self.n} names")
-                setattr(m, name, array("d", values))
-        self.pub.publish(m)
+        values = {}
+        for name, vals in (("position", position), ("velocity", velocity), ("effort", effort)):
+            if vals is not None:
+                if len(vals) != self.n:
+                    raise ValueError(f"{name} has {len(vals)} values for {self.n} names")
+                values[name] = vals
+        key = (position is not None, velocity is not None, effort is not None)
+        self.publish_bytes(self._template(key).fill(stamp, values))
 
 
-class TorqueOut:
-    """A WrenchStamped publisher (CONTROL QoS) of a torque about z, reusing one message."""
+class TorqueOut(RawOut):
+    """A WrenchStamped publisher (CONTROL QoS) of a force and a torque, writing its CDR itself."""
 
     def __init__(self, node: Node, topic: str, frame_id: str) -> None:
-        self.pub = node.create_publisher(WrenchStamped, topic, qos.CONTROL)
-        self.msg = WrenchStamped()
-        self.msg.header.frame_id = frame_id
+        super().__init__(node, WrenchStamped, topic)
+        msg = WrenchStamped()
+        msg.header.frame_id = frame_id
+        data = serialize_message(msg)
+        self._template = _Template(data, wrench_layout(data).arrays)
 
     def publish(self, stamp: Time | int, torque_z: float) -> None:
         """Publish torque z, N m, stamped ``stamp`` (a Time, or ns)."""
-        set_stamp(self.msg.header, stamp)
-        self.msg.wrench.torque.z = float(torque_z)
-        self.pub.publish(self.msg)
+        self.publish_bytes(self._template.fill(stamp, {"torque": (0.0, 0.0, float(torque_z))}))
+
+    def publish_force(self, stamp: Time | int, fx: float, fy: float, fz: float = 0.0) -> None:
+        """Publish a force, N, and no torque, stamped ``stamp`` (a Time, or ns)."""
+        self.publish_bytes(self._template.fill(stamp, {"force": (float(fx), float(fy), float(fz))}))
+
+
+class ClockOut(RawOut):
+    """``/clock`` (rosgraph_msgs/Clock), its 12 bytes of CDR written directly."""
+
+    def __init__(self, node: Node, topic: str, qos_profile: Any) -> None:
+        super().__init__(node, Clock, topic, qos_profile)
+        self._buf = bytearray(serialize_message(Clock()))
+
+    def publish(self, stamp_ns: int) -> None:
+        _STAMP.pack_into(self._buf, 4, *divmod(stamp_ns, 1_000_000_000))
+        self.publish_bytes(bytes(self._buf))
 
 
 class DiagnosticsPublisher:

@@ -107,6 +107,8 @@ class SimulatedHardware:
         self._tick = max(self.IDLE_TICK, sync_period)
         self._carry = 0.0
         self.error: str | None = None
+        #: Where the drives' answers go instead of the virtual bus (the synchronous bus sets it).
+        self.deliver: Callable[[list[tuple[int, bytes]]], None] | None = None
 
     # ---------------------------------------------------------------------------------- control
 
@@ -172,9 +174,7 @@ class SimulatedHardware:
                 self._serve_requests()
                 if self._after_sync is not None:
                     msg = bus.recv(timeout=self.AFTER_SYNC)
-                    t_sync, self._after_sync = self._after_sync, None
-                    self._poll(t_sync)          # the plant is still at the SYNC: nothing has advanced it
-                    self._publish_truth()
+                    self.after_sync()           # the plant is still at the SYNC: nothing has advanced it
                 else:
                     msg = bus.recv(timeout=self._tick if not self.lockstep else 0.05)
                 if not self.lockstep:
@@ -184,33 +184,53 @@ class SimulatedHardware:
                     last_run = now
                 if msg is None:
                     if not self.lockstep:
-                        self._advance_to(now)
-                        if now - self._last_poll >= self.IDLE_TICK:
-                            self._poll(now)
-                        if now - self._last_truth >= self.IDLE_TICK:
-                            self._publish_truth()
+                        self.idle(now)
                     continue
                 if msg.is_error_frame or msg.is_remote_frame:
                     continue
-                self.frames_in += 1
-                if self.lockstep:
-                    if msg.arbitration_id == SYNC_COB_ID:
-                        self._apply_scheduled()
-                        self._advance_by(self.sync_period)
-                        self.syncs += 1
-                    t = self.now()
-                else:
-                    t = float(msg.timestamp)
-                    self._advance_to(t)
-                    if msg.arbitration_id == SYNC_COB_ID:
-                        self.syncs += 1
-                self._handle(msg.arbitration_id, bytes(msg.data), t)
+                self.frame(msg.arbitration_id, bytes(msg.data), float(msg.timestamp))
         except Exception as exc:   # the simulation must not die silently: report, then stop the drives
-            self.error = f"simulation stopped: {type(exc).__name__}: {exc}"
-            for d in self.drives:
-                self._send(d.inject_fault(0x6000, self.now()))
-            if self.on_error is not None:
-                self.on_error(self.error)
+            self.fail(exc)
+
+    def frame(self, can_id: int, data: bytes, timestamp: float) -> None:
+        """One frame from the master, sent at ``timestamp`` (wall clock, s): the plant is brought up to
+        that time (lockstep: a SYNC advances it one period) and the drive it is addressed to answers."""
+        self.frames_in += 1
+        if self.lockstep:
+            if can_id == SYNC_COB_ID:
+                self._apply_scheduled()
+                self._advance_by(self.sync_period)
+                self.syncs += 1
+            t = self.now()
+        else:
+            t = timestamp
+            self._advance_to(t)
+            if can_id == SYNC_COB_ID:
+                self.syncs += 1
+        self._handle(can_id, data, t)
+
+    def after_sync(self) -> None:
+        """What the last SYNC set off besides the TPDOs (the drives' timers, the ground truth), if due."""
+        t_sync, self._after_sync = self._after_sync, None
+        if t_sync is not None:
+            self._poll(t_sync)
+            self._publish_truth()
+
+    def idle(self, now: float) -> None:
+        """Wall clock, no frame for a while: the plant up to ``now``, the drives' timers, the ground truth."""
+        self._advance_to(now)
+        if now - self._last_poll >= self.IDLE_TICK:
+            self._poll(now)
+        if now - self._last_truth >= self.IDLE_TICK:
+            self._publish_truth()
+
+    def fail(self, exc: Exception) -> None:
+        """The simulation must not die silently: report, then stop the drives."""
+        self.error = f"simulation stopped: {type(exc).__name__}: {exc}"
+        for d in self.drives:
+            self._send(d.inject_fault(0x6000, self.now()))
+        if self.on_error is not None:
+            self.on_error(self.error)
 
     def _stalled(self, gap: float) -> None:
         """The thread was not scheduled for ``gap`` s: the drives' timers move on by it."""
@@ -221,7 +241,7 @@ class SimulatedHardware:
             d.shift_timers(gap)
 
     def _serve_requests(self) -> None:
-        while True:
+        while not self._requests.empty():
             try:
                 kind, a, b = self._requests.get_nowait()
             except queue.Empty:
@@ -280,6 +300,11 @@ class SimulatedHardware:
             self._send(d.poll(t))
 
     def _send(self, frames: list[tuple[int, bytes]]) -> None:
+        if self.deliver is not None:
+            if frames:
+                self.frames_out += len(frames)
+                self.deliver(frames)
+            return
         bus = self._bus
         if bus is None:
             return

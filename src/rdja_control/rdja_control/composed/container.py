@@ -1,0 +1,190 @@
+"""composed_stack: the node graph of one mechanism in one process, the per-sample chain in the driver's cycle.
+
+    ros2 run rdja_control composed_stack --ros-args -p can_motor_driver:simulate:=true
+    ros2 run rdja_control composed_stack --mechanism arm --ros-args -p can_motor_driver:simulate:=true
+    composed_stack --ros-args -p impedance_controller:Kd:=200.0 --params-file stack.yaml
+
+It hosts ``can_motor_driver`` (loaded by name from the ament index, :mod:`rdja_msgs_py.components`: this
+package does not import rdja_drivers), ``spring_deflection_estimator`` and the mechanism's controller
+(``impedance_controller`` for rdja, ``arm_1m2b_controller`` for the arm) as separate rclpy Nodes in one
+context. Each keeps its own name, parameters (node-scoped: ``-p impedance_controller:Kd:=200.0``, a
+``--params-file`` with a section per node), services, /diagnostics and topics; an observer in another
+process sees the graph of the separate processes.
+
+The per-sample topics (actuator_states, joint_states, external_wrench, actuator_commands) are delivered
+in-process (:mod:`rdja_msgs_py.inprocess`): the driver's publishing of SYNC k's states, in its CAN cycle
+thread, runs the estimator, whose publishing runs the controller, whose command reaches the master before
+any of those messages goes out on DDS; the command answering SYNC k goes out with SYNC k+1. They are
+still published on DDS with the same names, types and content, for bags, ``rdja-validate`` and plots.
+The driver takes commands only from the controller in this process (no DDS subscription on
+actuator_commands). With ``can_motor_driver:simulate:=true`` the simulated drives answer in the cycle
+thread too (:mod:`rdja_drivers.sim.sync_bus`).
+
+``--mechanism arm`` sets the defaults ``can_motor_driver:hardware:=salvucci2013`` and
+``spring_deflection_estimator:mechanism:=arm``; any ``--ros-args`` given override them.
+
+Scheduling. In wall clock, once the nodes exist and before the drives start, every thread of the process
+is put on ``SCHED_FIFO`` priority ``FIFO_PRIORITY`` where permitted (root or CAP_SYS_NICE; threads started
+later inherit it), else on nice ``NICE``. All threads of the process share the GIL: a thread of ours
+descheduled in favour of another process while it holds the GIL holds up the cycle, so the whole process
+gets the priority, not only the cycle thread. The threads sleep most of each period (the cycle, the
+simulation's clock, diagnostics, the executor, DDS); the kernel's real-time throttling still leaves 5 % of
+every second to everyone else. In lockstep (no deadlines; the cycle runs flat out) the process keeps
+normal scheduling. SIGINT disables the drives, destroys the nodes and exits 0; a node that cannot start
+exits 2 with the reason.
+"""
+
+from __future__ import annotations
+
+import argparse
+import contextlib
+import itertools
+import os
+import sys
+from collections.abc import Sequence
+from typing import Any
+
+import rclpy
+from rclpy.exceptions import InvalidParameterTypeException, InvalidParameterValueException
+from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.node import Node
+from rclpy.utilities import remove_ros_args
+
+from rdja_msgs_py.components import Component, ComponentError, find_component
+from rdja_msgs_py.inprocess import ROUTER
+from rdja_msgs_py.names import topics_for
+from rdja_msgs_py.node_support import StartupError, raise_hot_path_error
+
+__all__ = ["DRIVER", "FIFO_PRIORITY", "NICE", "NODES", "in_process_topics", "main", "mechanism_defaults",
+           "realtime_threads"]
+
+PROG = "composed_stack"
+DRIVER = "can_motor_driver"
+ESTIMATOR = "spring_deflection_estimator"
+#: The nodes of each mechanism, in creation order.
+NODES: dict[str, tuple[str, ...]] = {
+    "rdja": (DRIVER, ESTIMATOR, "impedance_controller"),
+    "arm": (DRIVER, ESTIMATOR, "arm_1m2b_controller"),
+}
+#: Real-time priority the process's threads ask for in wall clock (SCHED_FIFO, 1..99).
+FIFO_PRIORITY = 10
+#: Scheduling priority (Linux nice) asked for where SCHED_FIFO is not permitted.
+NICE = -10
+
+
+def mechanism_defaults(mechanism: str) -> list[str]:
+    """The node-scoped ``-p`` arguments that make the default nodes those of ``mechanism``."""
+    if mechanism == "arm":
+        return ["-p", f"{DRIVER}:hardware:=salvucci2013", "-p", f"{ESTIMATOR}:mechanism:=arm"]
+    return []
+
+
+def _namespace(argv: Sequence[str]) -> str:
+    """The namespace a global ``-r __ns:=/x`` (or ``--remap``) gives every node ("/" without one)."""
+    ns = "/"
+    for flag, value in itertools.pairwise(argv):
+        if flag in ("-r", "--remap") and value.startswith("__ns:="):
+            ns = value.removeprefix("__ns:=")
+    return ns if ns.startswith("/") else "/" + ns
+
+
+def in_process_topics(mechanism: str, namespace: str = "/") -> list[str]:
+    """The fully resolved names of the per-sample topics of ``mechanism`` carried in-process."""
+    t = topics_for(mechanism)
+    names = [t.actuator_states, t.actuator_commands, t.joint_states]
+    if t.external_wrench:
+        names.append(t.external_wrench)
+    base = namespace.rstrip("/")
+    return [f"{base}/{n}" for n in names]
+
+
+def realtime_threads(priority: int = FIFO_PRIORITY, nice: int = NICE) -> str:
+    """Every thread of this process on SCHED_FIFO ``priority`` (else on nice ``nice``) where permitted;
+    threads started later by them inherit it. What it got, for the log."""
+    try:
+        tids = [int(t) for t in os.listdir("/proc/self/task")]
+        for tid in tids:
+            os.sched_setscheduler(tid, os.SCHED_FIFO, os.sched_param(priority))
+        return f"SCHED_FIFO priority {priority}"
+    except (OSError, AttributeError, ValueError) as exc:
+        reason = str(exc)
+    with contextlib.suppress(OSError, AttributeError):
+        for tid in (int(t) for t in os.listdir("/proc/self/task")):
+            os.setpriority(os.PRIO_PROCESS, tid, nice)
+    return f"nice {os.getpriority(os.PRIO_PROCESS, 0)} (SCHED_FIFO not permitted: {reason})"
+
+
+def _parser() -> argparse.ArgumentParser:
+    ap = argparse.ArgumentParser(prog=PROG, description="The rdja node graph of one mechanism in one process.")
+    ap.add_argument("--mechanism", choices=tuple(NODES), default="rdja",
+                    help="rdja: RDJ-DA joint (impedance_controller); arm: 1m2b arm (arm_1m2b_controller)")
+    return ap
+
+
+def main(args: Sequence[str] | None = None) -> int:
+    """Entry point of ``ros2 run rdja_control composed_stack``."""
+    argv = list(sys.argv if args is None else [PROG, *args])
+    opts = _parser().parse_args(remove_ros_args(argv)[1:])
+    sys.setswitchinterval(2e-4)       # let the cycle thread in within 0.2 ms of its deadline
+    defaults = mechanism_defaults(opts.mechanism)
+    full = [argv[0], *(["--ros-args", *defaults, "--"] if defaults else []), *argv[1:]]
+    ROUTER.enable(in_process_topics(opts.mechanism, _namespace(argv)))
+    rclpy.init(args=full)
+    nodes: list[Node] = []
+    try:
+        for name in NODES[opts.mechanism]:
+            nodes.append(find_component(name).load()())
+    except InvalidParameterTypeException as exc:
+        return _cannot_start(nodes, f"{exc} (write floating-point values with a decimal point, e.g. Kd:=200.0)")
+    except (StartupError, ComponentError, InvalidParameterValueException, ValueError) as exc:
+        return _cannot_start(nodes, str(exc))
+    except KeyboardInterrupt:
+        _close(nodes)
+        return 0
+    executor = SingleThreadedExecutor()
+    for node in nodes:
+        executor.add_node(node)
+    try:
+        driver = nodes[0]
+        lockstep = driver.has_parameter("lockstep") and bool(driver.get_parameter("lockstep").value)
+        driver.get_logger().info(
+            f"composed: {', '.join(n.get_name() for n in nodes)} in one process; "
+            + ("lockstep: normal scheduling" if lockstep else f"threads on {realtime_threads()}"))
+        for node in nodes:
+            if isinstance(node, Component):
+                node.compose_start()
+        executor.spin()
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    except RuntimeError:
+        if rclpy.ok():            # not a take that raced the shutdown of the context
+            raise
+    finally:
+        executor.shutdown(timeout_sec=0.5)
+        _close(nodes)
+    for node in nodes:
+        raise_hot_path_error(node)
+    return 0
+
+
+def _close(nodes: list[Any]) -> None:
+    """Release (the driver disables its drives) and destroy every node, the driver last; shut rclpy down."""
+    for node in reversed(nodes):
+        if isinstance(node, Component):
+            with contextlib.suppress(Exception):
+                node.release()
+    for node in reversed(nodes):
+        with contextlib.suppress(Exception):
+            node.destroy_node()
+    ROUTER.disable()
+    rclpy.try_shutdown()
+
+
+def _cannot_start(nodes: list[Any], why: str) -> int:
+    print(f"[{PROG}] cannot start: {why}", file=sys.stderr, flush=True)
+    _close(nodes)
+    return 2
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,97 @@
+"""In-process delivery of the 1 kHz topics: the composed cycle's wiring between the nodes of one process.
+
+rclpy has no intra-process transport: a message published and taken in the same process still goes
+through the DDS writer and reader, a wait set and a thread hand-off. In the composed container
+(``rdja_control.composed``) the driver, the estimator and the controller are separate Nodes in one
+process; the container enables :data:`ROUTER` for the mechanism's per-sample topics before it creates
+them, and from then on:
+
+* a hot-path subscription (:meth:`rdja_msgs_py.hotpath.HotPath.subscribe`, raw) on one of those topics
+  is registered here instead of with DDS;
+* a publisher of the publishing helpers (:class:`rdja_msgs_py.publishing.JointStateOut`, ``TorqueOut``)
+  on one of them hands the serialized message to those subscribers at once, in its own thread and
+  before it publishes to DDS, then publishes it to DDS for observers in other processes (bags,
+  ``rdja-validate``, plots) exactly as in separate mode.
+
+So the driver's publishing of the states of SYNC k, in its CAN cycle thread, runs the estimator's
+callback, whose publishing runs the controller's, whose command reaches the driver's command callback:
+the command answering SYNC k is with the master before any of those messages is on DDS, and long
+before SYNC k+1. Each callback runs holding its node's hot-path lock, as it would on its hot-path
+thread; one that raises stops its node as there (:meth:`HotPath.fail`). Matching is by fully resolved
+topic name: a hot-path topic remapped to another name leaves the in-process path and flows over DDS.
+"""
+
+from __future__ import annotations
+
+import threading
+from collections.abc import Callable, Iterable
+from typing import Protocol
+
+__all__ = ["ROUTER", "InProcessRouter", "Subscriber"]
+
+
+class Subscriber(Protocol):
+    """What the router needs of a hot path: its lock, and how it fails."""
+
+    lock: threading.RLock
+
+    def fail(self, exc: BaseException) -> None: ...
+
+
+class InProcessRouter:
+    """Topic name -> the in-process subscribers of one process (see the module)."""
+
+    def __init__(self) -> None:
+        self._topics: frozenset[str] = frozenset()
+        self._subs: dict[str, tuple[tuple[Subscriber, Callable[[bytes], None]], ...]] = {}
+        self._lock = threading.Lock()
+        self.delivered = 0
+
+    def enable(self, topics: Iterable[str]) -> None:
+        """Carry these fully resolved topic names in-process (e.g. ``/rdja/actuator_states``)."""
+        names = frozenset(topics)
+        bad = [t for t in names if not t.startswith("/")]
+        if bad:
+            raise ValueError(f"in-process topics are fully resolved names (starting with /), got {bad}")
+        self._topics = names
+
+    def disable(self) -> None:
+        """Carry nothing in-process (every subscriber forgotten)."""
+        with self._lock:
+            self._topics = frozenset()
+            self._subs = {}
+
+    @property
+    def topics(self) -> frozenset[str]:
+        return self._topics
+
+    def carries(self, name: str) -> bool:
+        """Whether ``name`` (a fully resolved topic name) is delivered in-process."""
+        return name in self._topics
+
+    def subscribe(self, name: str, owner: Subscriber, callback: Callable[[bytes], None]) -> None:
+        """Deliver every message published on ``name`` in this process to ``callback`` (holding ``owner.lock``)."""
+        if not self.carries(name):
+            raise ValueError(f"{name} is not carried in-process (carried: {sorted(self._topics)})")
+        with self._lock:
+            self._subs[name] = (*self._subs.get(name, ()), (owner, callback))
+
+    def unsubscribe(self, owner: Subscriber) -> None:
+        """Forget every subscription of ``owner`` (its node is going away)."""
+        with self._lock:
+            self._subs = {k: kept for k, v in self._subs.items()
+                          if (kept := tuple(s for s in v if s[0] is not owner))}
+
+    def deliver(self, name: str, data: bytes) -> None:
+        """Hand a serialized message on ``name`` to its in-process subscribers, in this thread."""
+        for owner, callback in self._subs.get(name, ()):
+            self.delivered += 1
+            try:
+                with owner.lock:
+                    callback(data)
+            except Exception as exc:
+                owner.fail(exc)
+
+
+#: The process's router: disabled (nothing in-process) unless a composed container enables it.
+ROUTER = InProcessRouter()
