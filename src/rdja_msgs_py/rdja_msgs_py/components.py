@@ -52,7 +52,8 @@ class ComponentEntry:
         """The component's class, imported now."""
         module, _, cls = self.target.partition(":")
         try:
-            return getattr(importlib.import_module(module), cls)  # type: ignore[no-any-return]
+            loaded: type[Any] = getattr(importlib.import_module(module), cls)
+            return loaded
         except (ImportError, AttributeError) as exc:
             raise ComponentError(f"component {self.name!r} of {self.package}: cannot load {self.target}: "
                                  f"{exc}") from exc

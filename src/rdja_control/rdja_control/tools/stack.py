@@ -1,21 +1,29 @@
-"""rdja-stack: start the node graph of one mechanism as separate processes, like a launch file.
+"""rdja-stack: start the node graph of one mechanism, composed in one process (default) or as separate ones.
 
     rdja-stack --mechanism rdja --sim                    # driver (simulated), estimator, impedance_controller
     rdja-stack --mechanism arm --sim --params my.yaml    # driver, estimator (arm), arm_1m2b_controller
     rdja-stack --sim -p impedance_controller:Kd:=200.0 --log-dir out/logs
     rdja-stack --sim --lockstep                          # simulated time: the plant waits for the graph
+    rdja-stack --sim --separate                          # one process a node (to spread them over machines)
 
-Each node is the executable ``ros2 run`` would start (``install/<pkg>/lib/<pkg>/<exe>``, found through the
-ament index). ``--params FILE`` is passed to every node as ``--params-file`` (ROS 2 format:
-``node_name: {ros__parameters: {...}}``; each node reads its own section and ``/**``). SIGINT and SIGTERM
-are forwarded to the nodes, which are then waited for. If a node dies, the stack says which, with its exit
-code and the tail of its output, stops the others and exits with status 1. ROS_AUTOMATIC_DISCOVERY_RANGE
-is set to LOCALHOST unless the caller set it.
+Composed (default): one process, ``ros2 run rdja_control composed_stack`` (:mod:`rdja_control.composed.container`):
+the per-sample chain driver -> estimator -> controller -> driver runs in the driver's SYNC cycle thread, so
+the command answering SYNC k's sample goes out before SYNC k+1; the nodes keep their names, parameters,
+services and topics. Parameters are given node-scoped (``-p impedance_controller:Kd:=200.0``). Separate
+(``--separate``): each node is the executable ``ros2 run`` would start, one process a node; the same
+topics carry the loop. Executables are found through the ament index (``install/<pkg>/lib/<pkg>/<exe>``).
+``--params FILE`` is passed as ``--params-file`` (ROS 2 format: ``node_name: {ros__parameters: {...}}``;
+each node reads its own section and ``/**``). SIGINT and SIGTERM are forwarded to the processes, which are
+then waited for. If a process dies, the stack says which, with its exit code and the tail of its output,
+stops the others and exits with status 1. ROS_AUTOMATIC_DISCOVERY_RANGE is set to LOCALHOST unless the
+caller set it.
 
 The same machinery is a Python API for the demo and the tests::
 
     with Stack("rdja", sim=True, params={"impedance_controller": {"Kd": 200.0}}) as stack:
         ...                      # the graph runs; stack.check() raises NodeDied if a node died
+
+``Stack(..., composed=False)`` (or an explicit ``nodes`` list) starts separate processes.
 """
 
 from __future__ import annotations
@@ -54,6 +62,9 @@ __all__ = [
 
 MECHANISMS = ("rdja", "arm")
 
+#: The composed container: one process hosting a mechanism's whole graph.
+CONTAINER = ("rdja_control", "composed_stack")
+
 #: Exit codes that mean "stopped as asked" after SIGINT/SIGTERM.
 _CLEAN_EXITS = {0, -signal.SIGINT, -signal.SIGTERM, 128 + signal.SIGINT, 128 + signal.SIGTERM}
 
@@ -82,18 +93,20 @@ class NodeSpec:
     params: Mapping[str, Any] = field(default_factory=dict)
 
 
-def graph_for(mechanism: str, sim: bool, lockstep: bool = False) -> list[NodeSpec]:
+def graph_for(mechanism: str, sim: bool, lockstep: bool = False, composed: bool = False) -> list[NodeSpec]:
     """The nodes of a mechanism's graph in start order: driver, estimator, controller.
 
     ``lockstep`` (simulation only): the driver advances the simulated plant one SYNC per command and
-    publishes /clock, which the other nodes follow (``use_sim_time``).
+    publishes /clock, which the other nodes follow (``use_sim_time``) when they are separate processes.
+    Composed, they get every sample in the driver's cycle and keep the wall clock for their timers (a
+    /clock subscription per node would wake the executor at the simulation's rate).
     """
     if mechanism not in MECHANISMS:
         raise StackError(f"mechanism must be one of {', '.join(MECHANISMS)}, got {mechanism!r}")
     if lockstep and not sim:
         raise StackError("lockstep advances the simulated plant: it needs --sim")
     driver: dict[str, Any] = {"simulate": True} if sim else {}
-    clock: dict[str, Any] = {"use_sim_time": True} if lockstep else {}
+    clock: dict[str, Any] = {"use_sim_time": True} if lockstep and not composed else {}
     if lockstep:
         driver["lockstep"] = True
     if mechanism == "rdja":
@@ -213,12 +226,15 @@ class Stack:
                  params_file: str | Path | None = None,
                  params: Mapping[str, Mapping[str, Any]] | None = None, domain_id: int | None = None,
                  log_dir: str | Path | None = None, echo: TextIO | None = None,
-                 nodes: Sequence[NodeSpec] | None = None, env: Mapping[str, str] | None = None) -> None:
+                 nodes: Sequence[NodeSpec] | None = None, env: Mapping[str, str] | None = None,
+                 composed: bool = True) -> None:
         """``params``: extra ``{node: {name: value}}`` given as ``-p`` after the file; ``nodes`` replaces the
-        default graph of ``mechanism``; ``echo``: stream the nodes' output there, each line prefixed with
-        its node's name (None: keep it, for :meth:`output` and the log files)."""
+        default graph of ``mechanism`` (separate processes); ``echo``: stream the output there, each line
+        prefixed with its process's name (None: keep it, for :meth:`output` and the log files);
+        ``composed``: the whole graph in one process (the container), else one process a node."""
         self.mechanism = mechanism
-        self.specs = list(nodes) if nodes is not None else graph_for(mechanism, sim, lockstep)
+        self.composed = composed and nodes is None
+        self.specs = list(nodes) if nodes is not None else graph_for(mechanism, sim, lockstep, self.composed)
         self.params_file = Path(params_file).resolve() if params_file is not None else None
         if self.params_file is not None:
             read_params_file(self.params_file)
@@ -249,8 +265,24 @@ class Stack:
         env.update(self.extra_env)
         return env
 
+    def container_command(self) -> list[str]:
+        """The command line of the composed container: every node's parameters node-scoped."""
+        cmd = [str(executable(*CONTAINER)), "--mechanism", self.mechanism, "--ros-args"]
+        if self.params_file is not None:
+            cmd += ["--params-file", str(self.params_file)]
+        for spec in self.specs:
+            for k, v in {**spec.params, **self.params.get(spec.name, {})}.items():
+                cmd += ["-p", f"{spec.name}:{k}:={param_text(v)}"]
+        return cmd
+
+    def processes(self) -> list[tuple[NodeSpec, list[str]]]:
+        """(spec, command line) of every process to start: the container, or one a node."""
+        if self.composed:
+            return [(NodeSpec(CONTAINER[1], *CONTAINER), self.container_command())]
+        return [(spec, self.command(spec)) for spec in self.specs]
+
     def command(self, spec: NodeSpec) -> list[str]:
-        """The command line of one node."""
+        """The command line of one node (separate processes)."""
         cmd = [str(executable(spec.package, spec.executable)), "--ros-args", "-r", f"__node:={spec.name}"]
         if self.params_file is not None:
             cmd += ["--params-file", str(self.params_file)]
@@ -263,7 +295,7 @@ class Stack:
         """Start every node (in graph order); raises StackError before starting any if one is missing."""
         if self.children:
             raise StackError("the stack is already running")
-        commands = [(spec, self.command(spec)) for spec in self.specs]
+        commands = self.processes()
         if self.log_dir is not None:
             self.log_dir.mkdir(parents=True, exist_ok=True)
         env = self.environment()
@@ -321,9 +353,9 @@ class Stack:
         return None
 
     def output(self, name: str) -> str:
-        """Everything a node printed so far (the last 400 lines)."""
+        """Everything a node printed so far (the last 400 lines; composed: the container's)."""
         for child in self.children:
-            if child.spec.name == name:
+            if child.spec.name == name or (self.composed and name in {s.name for s in self.specs}):
                 return child.output()
         raise KeyError(f"no node {name!r} in the stack")
 
@@ -353,7 +385,12 @@ def _parse_param(text: str) -> tuple[str, str, Any]:
 
 def _parser() -> argparse.ArgumentParser:
     ap = argparse.ArgumentParser(
-        prog="rdja-stack", description="Start the rdja node graph of one mechanism as separate processes.")
+        prog="rdja-stack", description="Start the rdja node graph of one mechanism (one process by default).")
+    mode = ap.add_mutually_exclusive_group()
+    mode.add_argument("--composed", dest="composed", action="store_true", default=True,
+                      help="one process, the per-sample chain in the driver's cycle (default)")
+    mode.add_argument("--separate", dest="composed", action="store_false",
+                      help="one process a node (to spread the nodes over machines)")
     ap.add_argument("--mechanism", choices=MECHANISMS, default="rdja",
                     help="rdja: RDJ-DA joint (impedance_controller); arm: 1m2b arm (arm_1m2b_controller)")
     ap.add_argument("--sim", action="store_true", help="simulated drives and plant inside the driver")
@@ -378,7 +415,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     out = sys.stdout
     try:
         stack = Stack(args.mechanism, sim=args.sim, lockstep=args.lockstep, params_file=args.params, params=extra,
-                      domain_id=args.domain_id, log_dir=args.log_dir, echo=None if args.quiet else out)
+                      domain_id=args.domain_id, log_dir=args.log_dir, echo=None if args.quiet else out,
+                      composed=args.composed)
     except StackError as exc:
         print(f"rdja-stack: {exc}", file=sys.stderr)
         return 2
@@ -402,7 +440,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         except StackError as exc:
             print(f"rdja-stack: {exc}", file=sys.stderr)
             return 2
-        print(f"rdja-stack: {args.mechanism}{' (simulated)' if args.sim else ''}: "
+        print(f"rdja-stack: {args.mechanism}{' (simulated)' if args.sim else ''}"
+              f"{' composed' if stack.composed else ''}: "
               + ", ".join(f"{c.spec.name} (pid {c.popen.pid})" for c in stack.children), file=sys.stderr,
               flush=True)
         died: NodeDied | None = None
@@ -412,7 +451,7 @@ def main(argv: Sequence[str] | None = None) -> int:
                 break
             stop.wait(0.1)
         if died is not None:
-            print(f"rdja-stack: node {died.name} died with exit code {died.returncode}; its last output:\n"
+            print(f"rdja-stack: {died.name} died with exit code {died.returncode}; its last output:\n"
                   + "\n".join(f"  | {line}" for line in died.tail.splitlines()) + "\nrdja-stack: stopping the others",
                   file=sys.stderr, flush=True)
         codes = stack.stop()

@@ -1,0 +1,202 @@
+"""The composed container (``composed_stack``): the RDJ-DA loop in one process, the per-sample chain in the
+driver's SYNC cycle, in wall clock and in lockstep; seen from outside, the graph of the separate processes.
+
+Numbers from eq. 42 with M_d = M (eq. 30): the static output stiffness is Kd (q = tau_E / Kd), the output a
+second-order system of natural frequency sqrt(Kd / M) and damping ratio zeta. Wall-clock runs use the
+simulation's ground truth (stamped with the wall clock) and bounds a shared two-core host allows.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+from diagnostic_msgs.msg import DiagnosticArray
+from geometry_msgs.msg import WrenchStamped
+from rdja_testing import Graph, Probe, Recorder, python_tool, ros_env
+from scipy.optimize import curve_fit
+from sensor_msgs.msg import JointState
+from test_control_impedance import (
+    MODEL,
+    _has_driver_commands,
+    apply_load,
+    driver_commands,
+    output_angle,
+    ramp_load,
+    sim_time,
+    step_response,
+    wait_sim,
+)
+
+from rdja_control.rdja.closed_loop import ideal_overshoot
+from rdja_msgs_py import qos
+from rdja_msgs_py.names import DIAGNOSTICS, RDJA
+
+pytestmark = pytest.mark.system
+
+CONTROLLER = "impedance_controller"
+NODES = {"can_motor_driver", "spring_deflection_estimator", CONTROLLER}
+
+
+def start_composed(graph: Graph, probe: Probe, lockstep: bool, **controller: object) -> tuple[Recorder, object]:
+    """The composed RDJ-DA graph (simulated), node-scoped parameters; the ground truth and the load publisher."""
+    params: dict[str, object] = {"can_motor_driver:simulate": True}
+    if lockstep:
+        params |= {"can_motor_driver:lockstep": True, "can_motor_driver:lockstep_wait": 2.0,
+                   f"{CONTROLLER}:input_timeout": 2.0}
+    params |= {f"{CONTROLLER}:{k}": v for k, v in controller.items()}
+    truth = probe.subscribe(JointState, RDJA.sim_ground_truth)
+    graph.start("rdja_control", "composed_stack", params=params)
+    probe.wait_for(lambda: len(truth) > 300, 60.0, "the composed loop running", graph)
+    load = probe.publisher(WrenchStamped, RDJA.sim_external_wrench, qos.COMMAND_INPUT)
+    probe.wait_for(lambda: probe.node.count_subscribers(RDJA.sim_external_wrench) > 0, 20.0,
+                   "the simulated plant listening for loads", graph)
+    wait_sim(truth, 0.2, graph, probe)
+    return truth, load
+
+
+def settled(truth: Recorder, graph: Graph, probe: Probe, settle: float, window: float) -> tuple[float, float, int]:
+    """(mean, std, count) of the output angle over ``window`` s after ``settle`` s (simulation stamps)."""
+    t0 = wait_sim(truth, settle, graph, probe)
+    t1 = wait_sim(truth, window, graph, probe)
+    _, q = output_angle(truth, t0, t1)
+    return float(np.mean(q)), float(np.std(q)), len(q)
+
+
+def test_wall_clock_static_stiffness_and_a_live_Kd_change_under_load(graph: Graph, probe: Probe) -> None:
+    """5 N m on the output at Kd = 200, then Kd -> 50 live under that load: q = tau / Kd within 5 %, in wall
+    clock (the loop delay is the one SYNC the controller's prediction assumes only if the chain keeps up)."""
+    diag = probe.subscribe(DiagnosticArray, DIAGNOSTICS)
+    truth, load = start_composed(graph, probe, lockstep=False, Kd=200.0)
+    tau = 5.0
+    ramp_load(probe, load, truth, 0.0, tau, 0.2)
+    seen = {}
+    for Kd in (200.0, 50.0):
+        if Kd != 200.0:
+            result = probe.set_parameters(CONTROLLER, {"Kd": Kd})[0]
+            assert result.successful, result.reason
+        q, spread, n = settled(truth, graph, probe, settle=0.6, window=0.5)
+        seen[Kd] = (q, spread, n)
+        assert n > 150, f"Kd = {Kd}: only {n} ground-truth samples in 0.5 s"
+        assert q == pytest.approx(tau / Kd, rel=0.05), f"Kd = {Kd}: q = {q:.5f} rad (std {spread:.2g}) under {tau} N m"
+    probe.wait_for(lambda: _has_driver_commands(diag), 10.0, "the driver's diagnostics", graph)
+    commands = driver_commands(diag)
+    print("composed wall clock: q (rad, std, samples) under 5 N m:", seen, "driver commands:",
+          {k: commands[k] for k in ("on_time", "late", "on_time_percent")})
+    assert int(commands["late"]) <= 0.01 * int(commands["on_time"]), commands
+
+
+def _fit_step(truth: Recorder, graph: Graph, probe: Probe, load: object, Kd: float) -> tuple[float, float, float]:
+    """Load step of 0.04 Kd N m: (wn, zeta, overshoot) of the fitted second-order step response."""
+    tau = 0.04 * Kd
+    t_start = sim_time(truth)
+    apply_load(probe, load, tau)
+    t_end = wait_sim(truth, 0.4, graph, probe)
+    t, q = output_angle(truth, t_start, t_end)
+    q_before = float(q[0])
+    moved = np.nonzero(np.abs(q - q_before) > 0.01 * tau / Kd)[0]
+    assert moved.size, "the output never moved"
+    t_step = t[moved[0]] - 1e-3
+    p0 = (t_step, q_before, tau / Kd + q_before, math.sqrt(Kd / MODEL.M), 0.7)
+    popt, _ = curve_fit(step_response, t, q, p0=p0, maxfev=20000)
+    _, q0, _, wn, zeta = popt
+    final = float(np.mean(q[t > t_step + 0.3]))
+    return float(wn), float(zeta), (float(np.max(q)) - final) / (final - q0)
+
+
+@pytest.mark.parametrize("lockstep", [True, False], ids=["lockstep", "wall-clock"])
+def test_step_response_composed(graph: Graph, probe: Probe, lockstep: bool) -> None:
+    """The step response at Kd = 200: natural frequency sqrt(Kd/M), zeta = 0.7 and its overshoot; wall clock
+    with wider bounds (a SYNC missed on a loaded host lengthens the loop delay for that cycle)."""
+    truth, load = start_composed(graph, probe, lockstep=lockstep, Kd=200.0)
+    Kd = 200.0
+    wn, zeta, overshoot = _fit_step(truth, graph, probe, load, Kd)
+    wn_model = math.sqrt(Kd / MODEL.M)
+    print(f"composed {'lockstep' if lockstep else 'wall clock'}: wn = {wn:.2f} rad/s (model {wn_model:.2f}), "
+          f"zeta = {zeta:.3f}, overshoot = {overshoot:.2%} (ideal {ideal_overshoot(0.7):.2%})")
+    rel, dz, dov = (0.05, 0.07, 0.015) if lockstep else (0.08, 0.1, 0.03)
+    assert wn == pytest.approx(wn_model, rel=rel), f"wn {wn:.1f} rad/s, model {wn_model:.1f}"
+    assert zeta == pytest.approx(0.7, abs=dz), f"fitted zeta {zeta:.3f}"
+    assert overshoot == pytest.approx(ideal_overshoot(0.7), abs=dov), f"overshoot {overshoot:.3%}"
+
+
+def _graph_view(probe: Probe) -> tuple[set[str], set[tuple[str, str]], set[str]]:
+    """(node names, (topic, type) of the rdja topics, the parameter services) as another process sees them."""
+    nodes = {n for n, _ in probe.node.get_node_names_and_namespaces()} & NODES
+    topics = {(t, ",".join(types)) for t, types in probe.node.get_topic_names_and_types()
+              if t.startswith("/rdja/") or t == DIAGNOSTICS}
+    services = {s for s, _ in probe.node.get_service_names_and_types()
+                if any(s.startswith(f"/{n}/") for n in NODES)}
+    return nodes, topics, services
+
+
+def test_composed_graph_looks_like_the_separate_one(graph: Graph, probe: Probe) -> None:
+    """Node names, topics (names and types) and services, parameter services included, are the same."""
+    views = []
+    for composed in (True, False):
+        if composed:
+            procs = [graph.start("rdja_control", "composed_stack", params={"can_motor_driver:simulate": True})]
+        else:
+            procs = [graph.start("rdja_drivers", "can_motor_driver", params={"simulate": True}),
+                     graph.start("rdja_control", "spring_deflection_estimator"),
+                     graph.start("rdja_control", CONTROLLER)]
+        truth = probe.subscribe(JointState, RDJA.sim_ground_truth)
+        probe.wait_for(lambda rec=truth: len(rec) > 100, 60.0, "the graph running", graph)
+
+        def complete() -> bool:
+            nodes, topics, services = _graph_view(probe)
+            return (nodes == NODES and len(services) >= 3 * 6
+                    and {t for t, _ in topics} >= {f"/{t}" for t in (RDJA.actuator_states, RDJA.actuator_commands,
+                                                                      RDJA.joint_states, RDJA.external_wrench)})
+        probe.wait_for(complete, 30.0, "the whole graph discovered", graph)
+        time.sleep(1.0)
+        views.append(_graph_view(probe))
+        for p in procs:
+            assert p.interrupt() == 0, p.output()[-3000:]
+        graph.processes.clear()
+    (n1, t1, s1), (n2, t2, s2) = views
+    assert n1 == n2 == NODES
+    assert t1 == t2, f"composed only: {t1 - t2}; separate only: {t2 - t1}"
+    assert s1 == s2, f"composed only: {s1 - s2}; separate only: {s2 - s1}"
+    for node in NODES:
+        assert f"/{node}/set_parameters" in s1 and f"/{node}/describe_parameters" in s1
+
+
+def test_node_scoped_parameters_from_a_params_file_and_the_command_line(graph: Graph, probe: Probe,
+                                                                        tmp_path: Path) -> None:
+    """One --params-file with a section per node, and -p node:name:=value after it, reach each node."""
+    f = tmp_path / "stack.yaml"
+    f.write_text("impedance_controller:\n  ros__parameters:\n    Kd: 120.0\n    zeta: 0.6\n"
+                 "spring_deflection_estimator:\n  ros__parameters:\n    velocity_cutoff: 200.0\n"
+                 "can_motor_driver:\n  ros__parameters:\n    command_timeout: 0.2\n")
+    truth = probe.subscribe(JointState, RDJA.sim_ground_truth)
+    graph.start("rdja_control", "composed_stack", params_file=f,
+                params={"can_motor_driver:simulate": True, f"{CONTROLLER}:Kd": 150.0})
+    probe.wait_for(lambda: len(truth) > 100, 60.0, "the graph running", graph)
+    got = probe.get_parameters(CONTROLLER, ["Kd", "zeta"], timeout=30.0)
+    assert got == {"Kd": 150.0, "zeta": 0.6}, got
+    assert probe.get_parameters("spring_deflection_estimator", ["velocity_cutoff"]) == {"velocity_cutoff": 200.0}
+    assert probe.get_parameters("can_motor_driver", ["command_timeout", "simulate"]) == {
+        "command_timeout": 0.2, "simulate": True}
+    bad = probe.set_parameters(CONTROLLER, {"Kd": 600.0})[0]
+    assert not bad.successful and "range" in bad.reason, bad.reason
+
+
+def test_realtime_demo_validates_composed(tmp_path: Path, ros_domain: int) -> None:
+    """``make demo``'s graph (composed) against the wall clock, the quick sweep: its validation passes."""
+    import json
+    import subprocess
+
+    out = tmp_path / "demo"
+    run = subprocess.run(
+        python_tool("rdja_control.tools.demo", "--out", str(out), "--quick", "--realtime", "--kd", "100",
+                    "--no-design", "--domain-id", str(ros_domain)),
+        env=ros_env(ros_domain), capture_output=True, text=True, timeout=600, check=False)
+    report = out / "report.json"
+    doc = json.loads(report.read_text()) if report.exists() else {}
+    print(run.stdout[-3000:])
+    assert run.returncode == 0, f"demo failed ({run.returncode}):\n{run.stdout[-6000:]}\n{run.stderr[-4000:]}"
+    assert doc.get("passed") is True, doc
