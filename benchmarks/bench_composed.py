@@ -1,0 +1,195 @@
+"""The 1 kHz loop composed in one process, beside the separate-process graph and a C floor, in one run.
+
+Each case runs a graph for ``--seconds`` of wall clock and reads the driver's own counters from
+/diagnostics (a probe in this process subscribes to nothing else):
+
+* on time: the share of SYNCs (sent + missed) that applied the command computed from the sample of the
+  SYNC before (the driver's on-time count);
+* SYNC period p50 / p99 (the driver's, over its last 4096 cycles) and missed SYNCs;
+* CPU of the graph's processes (utime + stime from /proc over the window, % of one core);
+* lockstep: the real-time factor (simulated seconds per wall second).
+
+The C floor is a 1 kHz loop sleeping to absolute deadlines with ``clock_nanosleep`` (compiled here with
+``cc``), with the scheduling the composed container asks for (SCHED_FIFO where permitted), run during
+each wall-clock case, so it sees the same load. Targets (issue): rdja composed >= 99.5 % on time and p99
+period <= 1.15 x the C loop's; arm composed >= 99 % on time; composed rdja CPU <= 60 % of a core; lockstep
+composed >= 3 x real time. ``--short`` runs 8 s cases (a check that the bench works, not figures).
+"""
+
+from __future__ import annotations
+
+import argparse
+import contextlib
+import os
+import shutil
+import subprocess
+import sys
+import tempfile
+import time
+from collections.abc import Iterator
+from dataclasses import dataclass
+from pathlib import Path
+
+HERE = Path(__file__).resolve().parent
+sys.path.insert(0, str(HERE.parent / "tests"))
+
+TARGET_ON_TIME = 0.995
+TARGET_ON_TIME_ARM = 0.99
+TARGET_P99_RATIO = 1.15
+TARGET_CPU = 60.0
+TARGET_RTF = 3.0
+
+C_LOOP = r"""
+#include <sched.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <time.h>
+static int cmp(const void *a, const void *b) { double x = *(const double *)a, y = *(const double *)b; return (x > y) - (x < y); }
+int main(int argc, char **argv) {
+    int n = atoi(argv[1]), prio = argc > 2 ? atoi(argv[2]) : 0;
+    if (prio > 0) { struct sched_param p = {.sched_priority = prio}; sched_setscheduler(0, SCHED_FIFO, &p); }
+    double *d = malloc(sizeof(double) * n);
+    struct timespec t, now, prev;
+    clock_gettime(CLOCK_MONOTONIC, &t); prev = t;
+    for (int i = 0; i < n; i++) {
+        t.tv_nsec += 1000000; if (t.tv_nsec >= 1000000000) { t.tv_nsec -= 1000000000; t.tv_sec += 1; }
+        clock_nanosleep(CLOCK_MONOTONIC, TIMER_ABSTIME, &t, NULL);
+        clock_gettime(CLOCK_MONOTONIC, &now);
+        d[i] = (now.tv_sec - prev.tv_sec) * 1e3 + (now.tv_nsec - prev.tv_nsec) * 1e-6; prev = now;
+    }
+    qsort(d, n, sizeof(double), cmp);
+    printf("%f %f %f %f\n", d[n / 2], d[(int)(0.99 * n)], d[(int)(0.999 * n)], d[n - 1]);
+    return 0;
+}
+"""
+
+
+@dataclass
+class Figures:
+    name: str
+    on_time: float = float("nan")
+    p50_ms: float = float("nan")
+    p99_ms: float = float("nan")
+    missed: int = 0
+    syncs: int = 0
+    cpu: float = float("nan")
+    rtf: float = float("nan")
+    c_p99_ms: float = float("nan")
+
+
+def compile_c_loop(tmp: Path) -> Path | None:
+    cc = shutil.which("cc") or shutil.which("gcc")
+    if cc is None:
+        return None
+    src, exe = tmp / "loop.c", tmp / "loop"
+    src.write_text(C_LOOP)
+    subprocess.run([cc, "-O2", "-o", str(exe), str(src)], check=True)
+    return exe
+
+
+def _cpu_ticks(pids: list[int]) -> int:
+    total = 0
+    for pid in pids:
+        with contextlib.suppress(OSError):
+            for tid in os.listdir(f"/proc/{pid}/task"):
+                with contextlib.suppress(OSError):
+                    stat = Path(f"/proc/{pid}/task/{tid}/stat").read_text()
+                    f = stat[stat.rindex(")") + 2:].split()
+                    total += int(f[11]) + int(f[12])
+    return total
+
+
+def _status(diag: object, name: str) -> dict[str, str] | None:
+    for msg in reversed(diag.messages):  # type: ignore[attr-defined]
+        for st in msg.status:
+            if st.name == name:
+                return {kv.key: kv.value for kv in st.values}
+    return None
+
+
+@contextlib.contextmanager
+def graph(mechanism: str, composed: bool, lockstep: bool, domain: int) -> Iterator[list[int]]:
+    from rdja_control.tools.stack import Stack
+
+    with Stack(mechanism, sim=True, lockstep=lockstep, composed=composed, domain_id=domain) as stack:
+        yield [c.popen.pid for c in stack.children]
+        died = stack.dead()
+        if died is not None:
+            raise RuntimeError(str(died))
+
+
+def run_case(name: str, mechanism: str, composed: bool, lockstep: bool, seconds: float, c_loop: Path | None,
+             domain: int) -> Figures:
+    from diagnostic_msgs.msg import DiagnosticArray
+    from rdja_testing import Probe
+
+    fig = Figures(name)
+    probe = Probe(domain, name="bench_probe")
+    try:
+        diag = probe.subscribe(DiagnosticArray, "/diagnostics")
+        with graph(mechanism, composed, lockstep, domain) as pids:
+            probe.wait_for(lambda: (_status(diag, "can_motor_driver: commands") or {}).get("state") == "fresh",
+                           90.0, f"{name}: commands flowing")
+            time.sleep(2.0)
+            cyc0, cmd0, sim0 = (_status(diag, f"can_motor_driver: {s}") for s in ("cycle", "commands", "simulation"))
+            t0, ticks0 = time.monotonic(), _cpu_ticks(pids)
+            c_proc = None
+            if c_loop is not None and not lockstep:
+                c_proc = subprocess.Popen([str(c_loop), str(int(seconds * 1000)), "10"], stdout=subprocess.PIPE,
+                                          text=True)
+            time.sleep(seconds)
+            t1, ticks1 = time.monotonic(), _cpu_ticks(pids)
+            time.sleep(0.7)                       # the next diagnostics (every 0.5 s)
+            cyc1, cmd1, sim1 = (_status(diag, f"can_motor_driver: {s}") for s in ("cycle", "commands", "simulation"))
+            if c_proc is not None:
+                out, _ = c_proc.communicate(timeout=30.0)
+                fig.c_p99_ms = float(out.split()[1])
+    finally:
+        probe.close()
+    assert cyc0 and cyc1 and cmd0 and cmd1 and sim0 and sim1
+    syncs = int(cyc1["cycles"]) - int(cyc0["cycles"])
+    missed = int(cyc1["missed_cycles"]) - int(cyc0["missed_cycles"])
+    on_time = int(cmd1["on_time"]) - int(cmd0["on_time"])
+    fig.syncs, fig.missed = syncs, missed
+    fig.on_time = on_time / max(1, syncs + missed)
+    fig.p50_ms, fig.p99_ms = float(cyc1["period_p50_ms"]), float(cyc1["period_p99_ms"])
+    fig.cpu = 100.0 * (ticks1 - ticks0) / os.sysconf("SC_CLK_TCK") / (t1 - t0)
+    fig.rtf = (float(sim1["time"]) - float(sim0["time"])) / (t1 - t0 + 0.7)
+    return fig
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--seconds", type=float, default=30.0, help="wall-clock seconds per case")
+    ap.add_argument("--short", action="store_true", help="8 s cases: check that the bench runs")
+    args = ap.parse_args()
+    seconds = 8.0 if args.short else args.seconds
+    os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
+    from rdja_testing import domain_lease
+
+    cases = [("rdja composed", "rdja", True, False), ("rdja separate", "rdja", False, False),
+             ("arm composed", "arm", True, False), ("rdja composed lockstep", "rdja", True, True)]
+    results = []
+    with tempfile.TemporaryDirectory() as tmp, domain_lease() as domain:
+        c_loop = compile_c_loop(Path(tmp))
+        for name, mech, composed, lockstep in cases:
+            results.append(run_case(name, mech, composed, lockstep, seconds, c_loop, domain))
+    print(f"{'case':<24} {'on time':>8} {'missed':>7} {'p50 ms':>7} {'p99 ms':>7} {'C p99':>6} {'ratio':>6} "
+          f"{'CPU %':>6} {'RTF':>5}")
+    for f in results:
+        print(f"{f.name:<24} {100 * f.on_time:7.2f}% {f.missed:7d} {f.p50_ms:7.3f} {f.p99_ms:7.3f} "
+              f"{f.c_p99_ms:6.3f} {f.p99_ms / f.c_p99_ms:6.2f} {f.cpu:6.1f} {f.rtf:5.2f}")
+    rdja, _, arm, lock = results
+    checks = [("rdja composed on time", rdja.on_time >= TARGET_ON_TIME, f"{100 * rdja.on_time:.2f} % >= 99.5 %"),
+              ("rdja composed p99 / C p99", rdja.p99_ms <= TARGET_P99_RATIO * rdja.c_p99_ms,
+               f"{rdja.p99_ms / rdja.c_p99_ms:.2f} <= {TARGET_P99_RATIO}"),
+              ("arm composed on time", arm.on_time >= TARGET_ON_TIME_ARM, f"{100 * arm.on_time:.2f} % >= 99 %"),
+              ("rdja composed CPU", rdja.cpu <= TARGET_CPU, f"{rdja.cpu:.1f} % <= {TARGET_CPU:g} % of a core"),
+              ("lockstep composed RTF", lock.rtf >= TARGET_RTF, f"{lock.rtf:.2f} x >= {TARGET_RTF:g} x")]
+    for what, ok, text in checks:
+        print(f"{'met' if ok else 'NOT MET':>8}  {what}: {text}")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
