@@ -44,7 +44,10 @@ C_LOOP = r"""
 #include <stdio.h>
 #include <stdlib.h>
 #include <time.h>
-static int cmp(const void *a, const void *b) { double x = *(const double *)a, y = *(const double *)b; return (x > y) - (x < y); }
+static int cmp(const void *a, const void *b) {
+    double x = *(const double *)a, y = *(const double *)b;
+    return (x > y) - (x < y);
+}
 int main(int argc, char **argv) {
     int n = atoi(argv[1]), prio = argc > 2 ? atoi(argv[2]) : 0;
     if (prio > 0) { struct sched_param p = {.sched_priority = prio}; sched_setscheduler(0, SCHED_FIFO, &p); }
