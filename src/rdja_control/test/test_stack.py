@@ -105,3 +105,24 @@ def test_example_parameter_files_are_valid() -> None:
         mech = "arm" if "arm" in f.name else "rdja"
         nodes = {s.name for s in graph_for(mech, sim=True)}
         assert set(data) <= nodes | {"/**"}, f"{f.name} names nodes outside the {mech} graph"
+
+
+def test_composed_is_one_process_with_node_scoped_parameters(tmp_path: Path) -> None:
+    f = tmp_path / "p.yaml"
+    f.write_text("arm_1m2b_controller:\n  ros__parameters:\n    co_contraction: 30.0\n")
+    stack = Stack("arm", sim=True, lockstep=True, params_file=f,
+                  params={"arm_1m2b_controller": {"co_contraction": 20.0}})
+    [(spec, cmd)] = stack.processes()
+    assert spec.executable == "composed_stack" and Path(cmd[0]).name == "composed_stack"
+    assert cmd[1:4] == ["--mechanism", "arm", "--ros-args"]
+    assert Path(cmd[cmd.index("--params-file") + 1]) == f.resolve()
+    for arg in ("can_motor_driver:simulate:=true", "can_motor_driver:lockstep:=true",
+                "can_motor_driver:hardware:=salvucci2013", "spring_deflection_estimator:mechanism:=arm",
+                "arm_1m2b_controller:co_contraction:=20.0"):
+        assert arg in cmd, (arg, cmd)
+    assert cmd.index("--params-file") < cmd.index("arm_1m2b_controller:co_contraction:=20.0")
+    assert not any("use_sim_time" in a for a in cmd)      # composed nodes get every sample synchronously
+    separate = Stack("rdja", sim=True, lockstep=True, composed=False)
+    assert [s.name for s, _ in separate.processes()] == [
+        "can_motor_driver", "spring_deflection_estimator", "impedance_controller"]
+    assert "use_sim_time:=true" in separate.command(separate.specs[1])

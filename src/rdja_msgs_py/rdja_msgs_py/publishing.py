@@ -76,17 +76,28 @@ def set_stamp(header: Any, stamp: Time | int) -> None:
 
 class RawOut:
     """A publisher of serialized messages: to the in-process subscribers of its topic (composed mode),
-    then to DDS."""
+    then to DDS when a DDS subscription matches it (a publish no reader takes costs 25-100 µs of the 1 kHz
+    cycle for nothing). The match count is looked up every ``RECOUNT`` messages, so a subscriber that
+    appears gets the messages from at most that many after its match on."""
+
+    RECOUNT = 50
 
     def __init__(self, node: Node, msg_type: Any, topic: str, qos_profile: Any = qos.CONTROL) -> None:
         self.pub: Publisher = node.create_publisher(msg_type, topic, qos_profile)
         self.topic = self.pub.topic_name
         self.local = ROUTER.carries(self.topic)
+        self._matched = 0
+        self._until_recount = 0
 
     def publish_bytes(self, data: bytes) -> None:
         if self.local:
             ROUTER.deliver(self.topic, data)
-        self.pub.publish(data)
+        if self._until_recount <= 0:
+            self._matched = self.pub.get_subscription_count()
+            self._until_recount = self.RECOUNT
+        self._until_recount -= 1
+        if self._matched:
+            self.pub.publish(data)
 
 
 class _Template:

@@ -309,7 +309,8 @@ def run_arm_demo(opts: ArmDemoOptions, stream: TextIO = sys.stdout) -> dict[str,
                   echo=stream if opts.echo else None)
     mode = "lockstep (simulated time)" if opts.lockstep else "wall-clock time"
     _say(stream, f"graph    can_motor_driver (3 simulated drives, CSP, {mode}), spring_deflection_estimator "
-                 f"(arm), arm_1m2b_controller (co_contraction {f0:g} N) on ROS_DOMAIN_ID {opts.domain_id}; logs in "
+                 f"(arm), arm_1m2b_controller (co_contraction {f0:g} N){' composed' if stack.composed else ''} on "
+                 f"ROS_DOMAIN_ID {opts.domain_id}; logs in "
                  f"{logs}")
     try:
         stack.start()

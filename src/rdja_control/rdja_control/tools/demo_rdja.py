@@ -119,7 +119,8 @@ def run_rdja_demo(opts: RdjaDemoOptions, stream: TextIO = sys.stdout) -> dict[st
     env = demo_environment(opts.domain_id)
     mode = "lockstep (simulated time)" if opts.lockstep else "wall-clock time"
     _say(stream, f"graph    can_motor_driver (simulated drives, {mode}), spring_deflection_estimator, "
-                 f"impedance_controller on ROS_DOMAIN_ID {opts.domain_id}; logs in {logs}")
+                 f"impedance_controller{' composed in one process' if stack.composed else ''} on ROS_DOMAIN_ID "
+                 f"{opts.domain_id}; logs in {logs}")
     wall0 = time.monotonic()
     try:
         stack.start()
