@@ -7,7 +7,10 @@ Each case runs a graph for ``--seconds`` of wall clock and reads the driver's ow
   SYNC before (the driver's on-time count);
 * SYNC period p50 / p99 (the driver's, over its last 4096 cycles) and missed SYNCs;
 * CPU of the graph's processes (utime + stime from /proc over the window, % of one core);
-* lockstep: the real-time factor (simulated seconds per wall second).
+* lockstep: the real-time factor (simulated seconds per wall second), and simulated seconds per CPU
+  second of the process (what a free core would give: a host loaded by other work lowers the first,
+  not the second);
+* CPU µs per SYNC sent, likewise independent of other load.
 
 The C floor is a 1 kHz loop sleeping to absolute deadlines with ``clock_nanosleep`` (compiled here with
 ``cc``), with the scheduling the composed container asks for (SCHED_FIFO where permitted), run during
@@ -77,6 +80,8 @@ class Figures:
     syncs: int = 0
     cpu: float = float("nan")
     rtf: float = float("nan")
+    rtf_cpu: float = float("nan")
+    cpu_per_sync_us: float = float("nan")
     c_p99_ms: float = float("nan")
 
 
@@ -158,6 +163,9 @@ def run_case(name: str, mechanism: str, composed: bool, lockstep: bool, seconds:
     fig.p50_ms, fig.p99_ms = float(cyc1["period_p50_ms"]), float(cyc1["period_p99_ms"])
     fig.cpu = 100.0 * (ticks1 - ticks0) / os.sysconf("SC_CLK_TCK") / (t1 - t0)
     fig.rtf = (float(sim1["time"]) - float(sim0["time"])) / (t1 - t0 + 0.7)
+    cpu_s = (ticks1 - ticks0) / os.sysconf("SC_CLK_TCK")
+    fig.rtf_cpu = (float(sim1["time"]) - float(sim0["time"])) * (t1 - t0) / (t1 - t0 + 0.7) / max(cpu_s, 1e-9)
+    fig.cpu_per_sync_us = 1e6 * cpu_s / max(1, syncs)
     return fig
 
 
@@ -178,17 +186,19 @@ def main() -> int:
         for name, mech, composed, lockstep in cases:
             results.append(run_case(name, mech, composed, lockstep, seconds, c_loop, domain))
     print(f"{'case':<24} {'on time':>8} {'missed':>7} {'p50 ms':>7} {'p99 ms':>7} {'C p99':>6} {'ratio':>6} "
-          f"{'CPU %':>6} {'RTF':>5}")
+          f"{'CPU %':>6} {'us/SYNC':>8} {'RTF':>5} {'RTF/CPU':>7}")
     for f in results:
         print(f"{f.name:<24} {100 * f.on_time:7.2f}% {f.missed:7d} {f.p50_ms:7.3f} {f.p99_ms:7.3f} "
-              f"{f.c_p99_ms:6.3f} {f.p99_ms / f.c_p99_ms:6.2f} {f.cpu:6.1f} {f.rtf:5.2f}")
+              f"{f.c_p99_ms:6.3f} {f.p99_ms / f.c_p99_ms:6.2f} {f.cpu:6.1f} {f.cpu_per_sync_us:8.0f} {f.rtf:5.2f} "
+              f"{f.rtf_cpu:7.2f}")
     rdja, _, arm, lock = results
     checks = [("rdja composed on time", rdja.on_time >= TARGET_ON_TIME, f"{100 * rdja.on_time:.2f} % >= 99.5 %"),
               ("rdja composed p99 / C p99", rdja.p99_ms <= TARGET_P99_RATIO * rdja.c_p99_ms,
                f"{rdja.p99_ms / rdja.c_p99_ms:.2f} <= {TARGET_P99_RATIO}"),
               ("arm composed on time", arm.on_time >= TARGET_ON_TIME_ARM, f"{100 * arm.on_time:.2f} % >= 99 %"),
               ("rdja composed CPU", rdja.cpu <= TARGET_CPU, f"{rdja.cpu:.1f} % <= {TARGET_CPU:g} % of a core"),
-              ("lockstep composed RTF", lock.rtf >= TARGET_RTF, f"{lock.rtf:.2f} x >= {TARGET_RTF:g} x")]
+              ("lockstep composed RTF", lock.rtf >= TARGET_RTF, f"{lock.rtf:.2f} x >= {TARGET_RTF:g} x "
+               f"({lock.rtf_cpu:.2f} x per CPU second)")]
     for what, ok, text in checks:
         print(f"{'met' if ok else 'NOT MET':>8}  {what}: {text}")
     return 0

@@ -96,6 +96,7 @@ def _fit_step(truth: Recorder, graph: Graph, probe: Probe, load: object, Kd: flo
     apply_load(probe, load, tau)
     t_end = wait_sim(truth, 0.4, graph, probe)
     t, q = output_angle(truth, t_start, t_end)
+    t = t - t_start                 # wall-clock stamps are ~1.8e9 s: the fit's steps need a small origin
     q_before = float(q[0])
     moved = np.nonzero(np.abs(q - q_before) > 0.01 * tau / Kd)[0]
     assert moved.size, "the output never moved"
@@ -103,6 +104,7 @@ def _fit_step(truth: Recorder, graph: Graph, probe: Probe, load: object, Kd: flo
     p0 = (t_step, q_before, tau / Kd + q_before, math.sqrt(Kd / MODEL.M), 0.7)
     popt, _ = curve_fit(step_response, t, q, p0=p0, maxfev=20000)
     _, q0, _, wn, zeta = popt
+    assert not np.allclose(popt, p0), f"the fit did not move from its start {p0}"
     final = float(np.mean(q[t > t_step + 0.3]))
     return float(wn), float(zeta), (float(np.max(q)) - final) / (final - q0)
 

@@ -57,7 +57,7 @@ import numpy.typing as npt
 import rclpy
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.exceptions import InvalidParameterTypeException, InvalidParameterValueException
-from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.executors import SingleThreadedExecutor
 from rclpy.lifecycle import LifecycleNode, LifecycleState, TransitionCallbackReturn
 from rclpy.parameter import Parameter
 from sensor_msgs.msg import JointState
@@ -77,7 +77,7 @@ from rdja_msgs_py.conversions import (
 )
 from rdja_msgs_py.hotpath import HotPath
 from rdja_msgs_py.names import CLOCK, topics_for
-from rdja_msgs_py.node_support import StartupError, raise_hot_path_error, refuse
+from rdja_msgs_py.node_support import StartupError, raise_hot_path_error, refuse, spin
 from rdja_msgs_py.publishing import ClockOut, JointStateOut
 
 __all__ = ["NODE_NAME", "CanMotorDriver", "main"]
@@ -321,12 +321,7 @@ def main(args: list[str] | None = None) -> int:
     try:
         if node.p.autostart and not node.start():
             node.get_logger().error("autostart failed: the node stays up; call ~/init to retry")
-        executor.spin()
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    except RuntimeError:
-        if rclpy.ok():            # not a take that raced the shutdown of the context
-            raise
+        spin(executor)
     finally:
         node.release()
         executor.shutdown(timeout_sec=0.5)

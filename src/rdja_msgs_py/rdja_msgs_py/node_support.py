@@ -15,13 +15,14 @@ from typing import Any
 import rclpy
 from rcl_interfaces.msg import FloatingPointRange, ParameterDescriptor, SetParametersResult
 from rclpy.exceptions import InvalidParameterTypeException, InvalidParameterValueException
-from rclpy.executors import ExternalShutdownException
+from rclpy.executors import Executor, ExternalShutdownException
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 
 from rdja_msgs_py.hotpath import HotPath
 
-__all__ = ["StartupError", "descriptor", "float_reason", "raise_hot_path_error", "refuse", "run_node", "values_of"]
+__all__ = ["StartupError", "descriptor", "float_reason", "raise_hot_path_error", "refuse", "run_node", "spin",
+           "values_of"]
 
 
 class StartupError(RuntimeError):
@@ -93,6 +94,17 @@ def run_node(factory: Callable[[], Node], name: str, args: Sequence[str] | None 
         rclpy.try_shutdown()
     raise_hot_path_error(node)
     return 0
+
+
+def spin(executor: Executor) -> None:
+    """Spin ``executor`` until SIGINT or the context's shutdown (a take that raced the shutdown is not an error)."""
+    try:
+        executor.spin()
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    except RuntimeError:
+        if rclpy.ok():
+            raise
 
 
 def raise_hot_path_error(node: Node) -> None:

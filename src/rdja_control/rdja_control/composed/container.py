@@ -46,14 +46,14 @@ from typing import Any
 
 import rclpy
 from rclpy.exceptions import InvalidParameterTypeException, InvalidParameterValueException
-from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.utilities import remove_ros_args
 
 from rdja_msgs_py.components import Component, ComponentError, find_component
 from rdja_msgs_py.inprocess import ROUTER
 from rdja_msgs_py.names import topics_for
-from rdja_msgs_py.node_support import StartupError, raise_hot_path_error
+from rdja_msgs_py.node_support import StartupError, raise_hot_path_error, spin
 
 __all__ = ["DRIVER", "FIFO_PRIORITY", "NICE", "NODES", "in_process_topics", "main", "mechanism_defaults",
            "realtime_threads"]
@@ -153,12 +153,9 @@ def main(args: Sequence[str] | None = None) -> int:
         for node in nodes:
             if isinstance(node, Component):
                 node.compose_start()
-        executor.spin()
-    except (KeyboardInterrupt, ExternalShutdownException):
+        spin(executor)
+    except KeyboardInterrupt:     # SIGINT while the drives came up
         pass
-    except RuntimeError:
-        if rclpy.ok():            # not a take that raced the shutdown of the context
-            raise
     finally:
         executor.shutdown(timeout_sec=0.5)
         _close(nodes)

@@ -76,7 +76,9 @@ class Cycle(Commands):
 
     def _run_cycles(self) -> None:
         set_timer_slack(1000)
-        self.counters.cycle_nice = raise_priority(self.CYCLE_NICE)
+        # Lockstep has no deadlines and runs flat out: a raised priority would only starve its observers
+        # (a bag recorder) on a busy host.
+        self.counters.cycle_nice = raise_priority(0 if self.lockstep else self.CYCLE_NICE)
         T = self.sync_period
         deadline = time.perf_counter()
         while not self._cycle_stop.is_set():
