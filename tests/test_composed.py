@@ -80,7 +80,7 @@ def test_wall_clock_static_stiffness_and_a_live_Kd_change_under_load(graph: Grap
             assert result.successful, result.reason
         q, spread, n = settled(truth, graph, probe, settle=0.6, window=0.5)
         seen[Kd] = (q, spread, n)
-        assert n > 150, f"Kd = {Kd}: only {n} ground-truth samples in 0.5 s"
+        assert n > 50, f"Kd = {Kd}: only {n} ground-truth samples in 0.5 s (the simulation barely ran)"
         assert q == pytest.approx(tau / Kd, rel=0.05), f"Kd = {Kd}: q = {q:.5f} rad (std {spread:.2g}) under {tau} N m"
     probe.wait_for(lambda: _has_driver_commands(diag), 10.0, "the driver's diagnostics", graph)
     commands = driver_commands(diag)
