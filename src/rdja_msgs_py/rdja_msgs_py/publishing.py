@@ -30,6 +30,7 @@ from sensor_msgs.msg import JointState
 from rdja_msgs_py import qos
 from rdja_msgs_py.cdr import JOINT_FIELDS, joint_state_layout, wrench_layout
 from rdja_msgs_py.conversions import diagnostic_array
+from rdja_msgs_py.hotpath import HotPathGroup
 from rdja_msgs_py.inprocess import ROUTER
 from rdja_msgs_py.names import DIAGNOSTICS
 
@@ -83,7 +84,9 @@ class RawOut:
     RECOUNT = 50
 
     def __init__(self, node: Node, msg_type: Any, topic: str, qos_profile: Any = qos.CONTROL) -> None:
-        self.pub: Publisher = node.create_publisher(msg_type, topic, qos_profile)
+        # In a group the executor never waits on: its QoS event handlers would be rebuilt into the
+        # executor's wait set at every wake-up (as a hot path's subscriptions are kept out of it).
+        self.pub: Publisher = node.create_publisher(msg_type, topic, qos_profile, callback_group=HotPathGroup())
         self.topic = self.pub.topic_name
         self.local = ROUTER.carries(self.topic)
         self._matched = 0
