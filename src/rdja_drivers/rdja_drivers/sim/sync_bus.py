@@ -41,6 +41,7 @@ class SyncBus(can.BusABC):
                  **kwargs: Any) -> None:
         super().__init__(channel=channel, **kwargs)
         self.channel_info = f"rdja synchronous simulation bus {channel!r}"
+        self._channel = channel            # the frames' channel, as a CAN log writes it (no spaces)
         self._sim = sim
         self._own = receive_own_messages
         self._rx: deque[can.Message] = deque()
@@ -55,7 +56,7 @@ class SyncBus(can.BusABC):
         if self._own:
             self._rx.append(Frame(timestamp=t, arbitration_id=msg.arbitration_id, data=bytes(msg.data),
                                   is_extended_id=msg.is_extended_id, is_remote_frame=msg.is_remote_frame,
-                                  is_error_frame=msg.is_error_frame, is_rx=False, channel=self.channel_info))
+                                  is_error_frame=msg.is_error_frame, is_rx=False, channel=self._channel))
         if not (msg.is_error_frame or msg.is_remote_frame):
             self._sim.frame(msg.arbitration_id, bytes(msg.data), t)
 
@@ -65,7 +66,7 @@ class SyncBus(can.BusABC):
         rx = self._rx
         for cob, data in frames:
             rx.append(Frame(timestamp=t, arbitration_id=cob, data=data, is_extended_id=False, is_rx=True,
-                            channel=self.channel_info))
+                            channel=self._channel))
         with self._ready:
             self._ready.notify()
 
