@@ -57,6 +57,8 @@ class SyncBus(can.BusABC):
             self._rx.append(Frame(timestamp=t, arbitration_id=msg.arbitration_id, data=bytes(msg.data),
                                   is_extended_id=msg.is_extended_id, is_remote_frame=msg.is_remote_frame,
                                   is_error_frame=msg.is_error_frame, is_rx=False, channel=self._channel))
+            with self._ready:                # a receiver waiting for the log's frames wakes now
+                self._ready.notify()
         if not (msg.is_error_frame or msg.is_remote_frame):
             self._sim.frame(msg.arbitration_id, bytes(msg.data), t)
 
