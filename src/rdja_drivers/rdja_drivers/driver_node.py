@@ -164,6 +164,7 @@ class CanMotorDriver(LifecycleNode):
                 self.hw, BusConfig(self.p.interface, self.p.channel, self.p.bitrate, self.p.can_log),
                 self.p.sync_period,
                 command_timeout=self.command_timeout, lockstep=self.p.lockstep, lockstep_wait=self.p.lockstep_wait,
+                lockstep_rate=self.p.lockstep_rate,
                 on_sample=self._on_sample, on_event=self._on_event,
                 bus_factory=self.simulation.open_bus if self.simulation is not None else None)
             self.master.configure()

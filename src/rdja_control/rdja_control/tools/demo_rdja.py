@@ -52,6 +52,10 @@ BAG_TOPICS = (RDJA.joint_states, RDJA.external_wrench, RDJA.sim_external_wrench,
 CONTROLLER = "impedance_controller"
 #: Controller input timeout in lockstep, s: a host stall is no lost sample there (the plant waits).
 LOCKSTEP_INPUT_TIMEOUT = 2.0
+#: The driver's lockstep_rate, the largest real-time factor of the lockstep run: the bag recorder, a process
+#: of its own, and the demo's excitation keep up with it on a loaded two-core host (the composed graph, alone, takes
+#: more CPU than they get at 0.2).
+LOCKSTEP_RATE = 0.1
 
 
 @dataclass(frozen=True)
@@ -113,7 +117,8 @@ def run_rdja_demo(opts: RdjaDemoOptions, stream: TextIO = sys.stdout) -> dict[st
     if opts.lockstep:
         controller["input_timeout"] = LOCKSTEP_INPUT_TIMEOUT
     stack = Stack("rdja", sim=True, domain_id=opts.domain_id, log_dir=logs,
-                  params={"can_motor_driver": {"lockstep": opts.lockstep},
+                  params={"can_motor_driver": {"lockstep": opts.lockstep,
+                                               **({"lockstep_rate": LOCKSTEP_RATE} if opts.lockstep else {})},
                           CONTROLLER: {"parameter_set": params.name, **controller}},
                   echo=stream if opts.echo else None)
     env = demo_environment(opts.domain_id)

@@ -21,7 +21,10 @@ while commands are coming (the last one younger than ``command_timeout`` of simu
 controller it simulates as fast as it can, with one it keeps step with it, and a controller that stalls
 costs a cycle per ``lockstep_wait``, not a run of cycles without commands. Time is (SYNCs sent) x
 ``sync_period``, the clock of :class:`~rdja_drivers.sim.simulated_hardware.SimulatedHardware` in lockstep;
-stamps and the command timeout use it.
+stamps and the command timeout use it. ``lockstep_rate`` > 0 caps the pace at that real-time factor (the
+cycle sleeps when the simulated time runs ahead of ``lockstep_rate`` x the wall-clock time since the cycle
+started; a stall is not made up by a burst beyond ``PACE_SLACK`` s of simulated time), so that observers in
+other processes (a bag recorder) keep up with a composed graph that could otherwise outrun them.
 """
 
 from __future__ import annotations
@@ -38,6 +41,9 @@ __all__ = ["Cycle"]
 
 class Cycle(Commands):
     """The cycle thread and one cycle."""
+
+    #: Lockstep pacing: simulated time, s, the cycle may catch up by in a burst after a stall.
+    PACE_SLACK = 0.02
 
     def _start_cycle(self) -> None:
         for d in self._drives:
@@ -81,6 +87,8 @@ class Cycle(Commands):
         self.counters.cycle_nice = raise_priority(0 if self.lockstep else self.CYCLE_NICE)
         T = self.sync_period
         deadline = time.perf_counter()
+        pace = self.lockstep and self.lockstep_rate > 0.0
+        pace_wall, pace_index = deadline, self._sync_index
         while not self._cycle_stop.is_set():
             if not self.lockstep:
                 self._receive_until(deadline)      # late TPDOs, EMCY, heartbeats; else asleep until the deadline
@@ -102,9 +110,22 @@ class Cycle(Commands):
             if self._cycle_failed:
                 return
             deadline += T
+            if pace:
+                pace_wall, pace_index = self._pace(pace_wall, pace_index)
             if self.lockstep and self._commands_allowed() and self._controller_present():
                 self._command_event.wait(self.lockstep_wait)
                 self._command_event.clear()
+
+    def _pace(self, wall0: float, index0: int) -> tuple[float, int]:
+        """Lockstep at most ``lockstep_rate`` x real time: sleep while the simulated time since ``index0``
+        runs ahead of the wall-clock time since ``wall0`` (perf_counter s); the origin, moved on after a
+        stall longer than ``PACE_SLACK``."""
+        ahead = (self._sync_index - index0) * self.sync_period / self.lockstep_rate - (time.perf_counter() - wall0)
+        if ahead > 0.0:
+            self._cycle_stop.wait(ahead)
+        elif -ahead * self.lockstep_rate > self.PACE_SLACK:
+            return time.perf_counter(), self._sync_index
+        return wall0, index0
 
     def _cycle(self) -> None:
         """One SYNC: command, controlwords, set-points, SYNC, this SYNC's TPDO1s decoded and published."""

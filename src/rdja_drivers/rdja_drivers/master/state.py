@@ -59,6 +59,7 @@ class MasterState:
 
     def __init__(self, hw: HardwareSpec, bus: BusConfig, sync_period: float = 0.001, *,
                  command_timeout: float = 0.1, lockstep: bool = False, lockstep_wait: float = 0.1,
+                 lockstep_rate: float = 0.0,
                  on_sample: Callable[[Sample], None] | None = None,
                  on_event: Callable[[str, str], None] | None = None,
                  bus_factory: Callable[[bool], can.BusABC] | None = None) -> None:
@@ -72,6 +73,9 @@ class MasterState:
         self.command_timeout = command_timeout
         self.lockstep = lockstep
         self.lockstep_wait = lockstep_wait
+        if not (math.isfinite(lockstep_rate) and lockstep_rate >= 0.0):
+            raise ValueError(f"lockstep_rate must be a finite real-time factor >= 0, got {lockstep_rate}")
+        self.lockstep_rate = lockstep_rate
         self.on_sample = on_sample
         self.on_event = on_event
         self.bus_factory = bus_factory

@@ -34,6 +34,7 @@ class DriverParameters:
     autostart: bool
     lockstep: bool
     lockstep_wait: float          # s, wall clock
+    lockstep_rate: float          # maximum real-time factor in lockstep (0: none)
     diagnostic_period: float      # s
 
 
@@ -71,6 +72,10 @@ def declare_parameters(node: Node) -> DriverParameters:
             "Lockstep: wall-clock seconds to wait for the next command after each state (while commands come).",
             low=0.001, high=10.0,
             read_only=True)).value),
+        lockstep_rate=float(d("lockstep_rate", 0.0, descriptor(
+            "Lockstep: the largest real-time factor (simulated s per wall-clock s) the cycle may run at, so that "
+            "observers in other processes (a bag recorder) keep up; 0: as fast as the graph answers.",
+            low=0.0, high=100.0, read_only=True)).value),
         diagnostic_period=float(d("diagnostic_period", 0.5, descriptor(
             "Seconds between /diagnostics messages.", low=0.05, high=60.0, read_only=True)).value))
     _check_startup(p)
