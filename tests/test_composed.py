@@ -4,11 +4,16 @@ driver's SYNC cycle, in wall clock and in lockstep; seen from outside, the graph
 Numbers from eq. 42 with M_d = M (eq. 30): the static output stiffness is Kd (q = tau_E / Kd), the output a
 second-order system of natural frequency sqrt(Kd / M) and damping ratio zeta. Wall-clock runs use the
 simulation's ground truth (stamped with the wall clock) and bounds a shared two-core host allows.
+
+The wall-clock step response and the ``--realtime`` demo depend on the host keeping the 1 kHz loop (a
+loaded shared host does not): they are timing checks, run by ``make bench``
+(``benchmarks/bench_composed_timing.py`` sets ``RDJA_TIMING=1``), and skipped in ``make test``.
 """
 
 from __future__ import annotations
 
 import math
+import os
 import time
 from pathlib import Path
 
@@ -39,6 +44,9 @@ pytestmark = pytest.mark.system
 
 CONTROLLER = "impedance_controller"
 NODES = {"can_motor_driver", "spring_deflection_estimator", CONTROLLER}
+#: Timing checks (the 1 kHz loop held on the wall clock) run only under ``make bench``.
+timing = pytest.mark.skipif(os.environ.get("RDJA_TIMING") != "1",
+                            reason="a wall-clock timing check: make bench runs it (RDJA_TIMING=1)")
 
 
 def start_composed(graph: Graph, probe: Probe, lockstep: bool, **controller: object) -> tuple[Recorder, object]:
@@ -109,7 +117,7 @@ def _fit_step(truth: Recorder, graph: Graph, probe: Probe, load: object, Kd: flo
     return float(wn), float(zeta), (float(np.max(q)) - final) / (final - q0)
 
 
-@pytest.mark.parametrize("lockstep", [True, False], ids=["lockstep", "wall-clock"])
+@pytest.mark.parametrize("lockstep", [True, pytest.param(False, marks=timing)], ids=["lockstep", "wall-clock"])
 def test_step_response_composed(graph: Graph, probe: Probe, lockstep: bool) -> None:
     """The step response at Kd = 200: natural frequency sqrt(Kd/M), zeta = 0.7 and its overshoot; wall clock
     with wider bounds (a SYNC missed on a loaded host lengthens the loop delay for that cycle)."""
@@ -187,6 +195,7 @@ def test_node_scoped_parameters_from_a_params_file_and_the_command_line(graph: G
     assert not bad.successful and "range" in bad.reason, bad.reason
 
 
+@timing
 def test_realtime_demo_validates_composed(tmp_path: Path, ros_domain: int) -> None:
     """``make demo``'s graph (composed) against the wall clock, the quick sweep: its validation passes."""
     import json

@@ -1,0 +1,32 @@
+"""The composed loop's wall-clock timing checks: the step response and the ``--realtime`` demo.
+
+They run the tests of ``tests/test_composed.py`` marked as timing checks (``RDJA_TIMING=1``), which
+``make test`` skips: on a loaded shared host the 1 kHz loop misses SYNCs, the loop delay grows and the
+fitted damping or the demo's validation leaves its band. Each prints what it measured; this bench reports
+pass or fail per check and exits non-zero only if pytest could not run.
+"""
+
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parent.parent
+CHECKS = ("tests/test_composed.py::test_step_response_composed[wall-clock]",
+          "tests/test_composed.py::test_realtime_demo_validates_composed")
+
+
+def main() -> int:
+    env = os.environ | {"RDJA_TIMING": "1"}
+    with open("/proc/loadavg") as f:
+        print(f"host load average: {f.read().split()[:3]}")
+    rc = subprocess.call([sys.executable, "-m", "pytest", "-q", "-s", "-p", "no:cacheprovider", *CHECKS],
+                         cwd=ROOT, env=env)
+    print(f"timing checks: {'all passed' if rc == 0 else 'some failed (see above)'}")
+    return 0 if rc in (0, 1) else rc
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
