@@ -20,7 +20,8 @@ pytestmark = pytest.mark.system
 
 
 def stack_command(*args: str) -> list[str]:
-    return [str(executable("rdja_control", "stack")), *args]
+    """rdja-stack with separate node processes (``--separate``; the composed default: tests/test_composed.py)."""
+    return [str(executable("rdja_control", "stack")), "--separate", *args]
 
 
 def node_pids(output: str) -> dict[str, int]:

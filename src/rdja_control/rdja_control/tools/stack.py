@@ -451,7 +451,7 @@ def main(argv: Sequence[str] | None = None) -> int:
                 break
             stop.wait(0.1)
         if died is not None:
-            print(f"rdja-stack: {died.name} died with exit code {died.returncode}; its last output:\n"
+            print(f"rdja-stack: node {died.name} died with exit code {died.returncode}; its last output:\n"
                   + "\n".join(f"  | {line}" for line in died.tail.splitlines()) + "\nrdja-stack: stopping the others",
                   file=sys.stderr, flush=True)
         codes = stack.stop()
