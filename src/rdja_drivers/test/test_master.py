@@ -112,6 +112,29 @@ def test_lockstep_time_is_sync_periods(channel: str) -> None:
     assert abs(sim.now() - m.now) < 1e-12                           # the plant's clock is the master's
 
 
+def test_lockstep_rate_caps_the_real_time_factor(channel: str) -> None:
+    """lockstep_rate = 0.2: the simulated time runs at most 0.2 x the wall clock (an upper bound: a loaded
+    host may run it slower), and a rate that is no real-time factor is refused."""
+    hw = load_hardware("nagai2011")
+    with pytest.raises(ValueError, match="lockstep_rate"):
+        Cia402Master(hw, BusConfig("virtual", channel), lockstep=True, lockstep_rate=-1.0)
+    sim = SimulatedHardware(hw, channel, 0.001, lockstep=True)
+    sim.start()
+    samples: list[tuple[float, float]] = []
+    m = Cia402Master(hw, BusConfig("virtual", channel), lockstep=True, lockstep_rate=0.2,
+                     on_sample=lambda s: samples.append((s.stamp, time.perf_counter())))
+    try:
+        m.configure()
+        m.enable()
+        wait(lambda: len(samples) > 400, 20.0, "lockstep samples")
+    finally:
+        m.shutdown()
+        sim.stop()
+    (s0, w0), (s1, w1) = samples[100], samples[-1]
+    factor = (s1 - s0) / (w1 - w0)
+    assert factor <= 0.2 * 1.05, f"real-time factor {factor:.3f} above the cap 0.2"
+
+
 def test_enable_after_disable_does_not_apply_the_command_from_before(sim: SimulatedHardware, channel: str) -> None:
     """A command set before a disable (a deactivation) is forgotten: enabled again, the drives get zero
     torque until a controller commands anew, however soon that is (well within command_timeout)."""
