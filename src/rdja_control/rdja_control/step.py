@@ -27,12 +27,13 @@ from typing import Literal
 
 __all__ = ["Drop", "DropKind"]
 
-DropKind = Literal["malformed", "stale"]
+DropKind = Literal["malformed", "stale", "implausible"]
 
 
 @dataclass(frozen=True)
 class Drop:
-    """A sample a step did not use: ``kind`` (malformed or stale), a one-line ``reason``, and the ``source``
+    """A sample a step did not use: ``kind`` (malformed, stale, or implausible: an impossible state), a
+    one-line ``reason``, and the ``source``
     it concerns when that is not the step's main input (e.g. ``"sensor"``)."""
 
     kind: DropKind

@@ -18,7 +18,7 @@ Topics (relative names, mechanism from the hardware file; :mod:`rdja_msgs_py.nam
 * subscribes ``rdja/actuator_commands`` (effort tau_Ami, N m actuator side) or ``arm/actuator_commands``
   (position: motor angle set-points, rad). A command with wrong names or lengths, a missing field or a
   NaN is refused with a log line and changes nothing on the bus;
-* with ``simulate:=true``: subscribes ``<mech>/sim/external_wrench`` (WrenchStamped, QoS COMMAND_INPUT;
+* with ``simulate:=true``: subscribes ``<mech>/sim/external_wrench`` (WrenchStamped, QoS SCHEDULED_INPUT;
   RDJ-DA torque.z at the output joint in frame ``output``, arm force x, y at the end effector in frame
   ``base_link``) and publishes ``<mech>/sim/ground_truth`` (names and fields in
   :mod:`rdja_drivers.sim.plant`);
@@ -28,10 +28,12 @@ Topics (relative names, mechanism from the hardware file; :mod:`rdja_msgs_py.nam
 * ``/clock`` (rosgraph_msgs/Clock) with ``lockstep:=true``: the simulated time, which also stamps every
   message; other nodes follow it with ``use_sim_time:=true``.
 
-Services (std_srvs/Trigger, as ros2_canopen names them): ``~/init`` brings the chain up from whatever
-state (configure, activate, or re-initialise a lost or killed bus), ``~/halt`` quick-stops every drive
-(zero torque, or hold position) until ``~/recover``, ``~/recover`` resets faults and re-enables every
-drive (and re-initialises a lost bus). Debug services of the simulation (only with ``simulate:=true``):
+Services (std_srvs/Trigger, as ros2_canopen names them; :mod:`rdja_drivers.node.services`): ``~/init``
+brings the chain up from whatever state, ``~/halt`` quick-stops every drive (holding position) until
+``~/recover``, ``~/recover`` resets faults and re-enables every drive; both say every drive's state.
+Safety (:mod:`rdja_drivers.safety`, parameters in :mod:`rdja_drivers.node.safety`): the timing
+watchdog, the URDF limits and the stop reactions; commands with absurd stamps are refused. Debug
+services of the simulation (only with ``simulate:=true``):
 ``~/sim/<drive>/inject_fault`` makes that simulated drive fault (EMCY 0x2310 on the bus, statusword
 Fault), ``~/sim/kill_master`` stops the master's cycle abruptly, sending nothing more (the drives' own
 RPDO deadline monitoring then stops them).
@@ -67,6 +69,7 @@ from rdja_drivers.hardware import HardwareSpec, load_hardware
 from rdja_drivers.master import BusConfig, Cia402Master, MasterError, Sample
 from rdja_drivers.node.diagnostics import DriverDiagnostics
 from rdja_drivers.node.parameters import NODE_NAME, declare_parameters, timeout_reason
+from rdja_drivers.node.safety import command_stamp_reason, declare_safety
 from rdja_drivers.node.services import DriverServices
 from rdja_drivers.node.simulation import SimulationHost
 from rdja_drivers.sim.simulated_hardware import SimulatedHardware
@@ -77,7 +80,15 @@ from rdja_msgs_py.conversions import (
 )
 from rdja_msgs_py.hotpath import HotPath
 from rdja_msgs_py.names import CLOCK, topics_for
-from rdja_msgs_py.node_support import StartupError, raise_hot_path_error, refuse, spin
+from rdja_msgs_py.node_support import (
+    StartupError,
+    accept_whole_numbers,
+    check_node_parameters,
+    init_or_reason,
+    raise_hot_path_error,
+    refuse,
+    spin,
+)
 from rdja_msgs_py.publishing import ClockOut, JointStateOut
 
 __all__ = ["NODE_NAME", "CanMotorDriver", "main"]
@@ -91,7 +102,9 @@ class CanMotorDriver(LifecycleNode):
 
     def __init__(self) -> None:
         super().__init__(NODE_NAME)
+        accept_whole_numbers(self)
         self.p = declare_parameters(self)
+        self.safety = declare_safety(self)
         self.command_timeout = self.p.command_timeout
         try:
             self.hw: HardwareSpec = load_hardware(self.p.hardware_name)
@@ -165,7 +178,7 @@ class CanMotorDriver(LifecycleNode):
                 self.p.sync_period,
                 command_timeout=self.command_timeout, lockstep=self.p.lockstep, lockstep_wait=self.p.lockstep_wait,
                 lockstep_rate=self.p.lockstep_rate,
-                on_sample=self._on_sample, on_event=self._on_event,
+                on_sample=self._on_sample, on_event=self._on_event, safety=self.safety,
                 bus_factory=self.simulation.open_bus if self.simulation is not None else None)
             self.master.configure()
         except (MasterError, ValueError, OSError) as exc:
@@ -268,6 +281,11 @@ class CanMotorDriver(LifecycleNode):
             return
         if master is None or not self._active:
             return
+        if arrays.stamp_ns is not None:
+            why = command_stamp_reason(arrays.stamp_ns, master.now, self.command_timeout, self.p.lockstep)
+            if why:
+                self._refuse(f"command on {self.topics.actuator_commands}", why)
+                return
         try:
             master.set_command(values, arrays.stamp_ns)
         except ValueError as exc:
@@ -306,9 +324,13 @@ class CanMotorDriver(LifecycleNode):
 def main(args: list[str] | None = None) -> int:
     """Entry point of ``ros2 run rdja_drivers can_motor_driver``."""
     sys.setswitchinterval(2e-4)       # let the cycle thread in within 0.2 ms of its deadline
-    rclpy.init(args=args)
+    why = init_or_reason(args)
+    if why:
+        print(f"[{NODE_NAME}] cannot start: {why}", file=sys.stderr, flush=True)
+        return 2
     try:
         node = CanMotorDriver()
+        check_node_parameters(node, args)
     except (StartupError, ParameterError, InvalidParameterValueException, InvalidParameterTypeException,
             ValueError) as exc:
         print(f"[{NODE_NAME}] cannot start: {exc}", file=sys.stderr, flush=True)

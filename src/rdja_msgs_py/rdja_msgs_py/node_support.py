@@ -2,7 +2,13 @@
 
 A node that cannot start (a parameter out of range, a parameter set that does not load, ``alpha`` that
 does not match the hardware) raises :class:`StartupError` (or a ``ValueError``); :func:`run_node` prints
-its message on stderr and exits with status 2, so ``ros2 run`` and ``rdja-stack`` show why.
+its message on stderr and exits with status 2, so ``ros2 run`` and ``rdja-stack`` show why. So does a
+parameter name the node does not have (``Kdd: 100``) and a ``--params-file`` that is not valid YAML
+(:mod:`rdja_msgs_py.parameter_names`): one line, no traceback.
+
+:func:`accept_whole_numbers` (one call right after ``Node.__init__``) lets every floating-point parameter
+of a node take a whole number too (``ros2 param set /impedance_controller Kd 200``, ``-p Kd:=200``,
+``Kd: 200`` in a params file): stored as a float, the declared range and the node's checks still applied.
 """
 
 from __future__ import annotations
@@ -13,16 +19,21 @@ from collections.abc import Callable, Sequence
 from typing import Any
 
 import rclpy
-from rcl_interfaces.msg import FloatingPointRange, ParameterDescriptor, SetParametersResult
+from rcl_interfaces.msg import FloatingPointRange, ParameterDescriptor, ParameterType, SetParametersResult
 from rclpy.exceptions import InvalidParameterTypeException, InvalidParameterValueException
 from rclpy.executors import Executor, ExternalShutdownException
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 
 from rdja_msgs_py.hotpath import HotPath
+from rdja_msgs_py.parameter_names import check_parameter_names, params_file_error, params_files
 
-__all__ = ["StartupError", "descriptor", "float_reason", "raise_hot_path_error", "refuse", "run_node", "spin",
+__all__ = ["STAMP_MAX_NS", "StartupError", "accept_whole_numbers", "check_node_parameters", "descriptor",
+           "float_reason", "init_or_reason", "raise_hot_path_error", "refuse", "run_node", "spin", "stamp_reason",
            "values_of"]
+
+#: First stamp that is absurd, ns: 2^31 - 1 s (2038-01-19), where a 32-bit seconds counter saturates or wraps.
+STAMP_MAX_NS = (2**31 - 1) * 1_000_000_000
 
 
 class StartupError(RuntimeError):
@@ -55,6 +66,65 @@ def float_reason(name: str, value: Any, *, low: float | None = None, high: float
     return None
 
 
+def stamp_reason(stamp_ns: int) -> str | None:
+    """Why a command's or set-point's stamp (ns) is absurd (None when it is not).
+
+    Zero is an unset header (1970-01-01); 2^31 - 1 s and beyond is a saturated or wrapped 32-bit clock.
+    Simulated time starts near zero, so any other stamp may be right; staleness against the stream is the
+    reader's check (later than the last one accepted).
+    """
+    if stamp_ns == 0:
+        return "stamp 0 s (an unset header, 1970-01-01)"
+    if stamp_ns < 0 or stamp_ns >= STAMP_MAX_NS:
+        return f"stamp {stamp_ns * 1e-9:.9g} s is outside (0, 2^31 - 1) s (a wrapped or saturated clock)"
+    return None
+
+
+def _as_double(param: Parameter) -> Parameter:
+    """An INTEGER parameter as the DOUBLE of the same value (anything else as it is)."""
+    if param.type_ == Parameter.Type.INTEGER:
+        return Parameter(param.name, Parameter.Type.DOUBLE, float(param.value))
+    return param
+
+
+def _declares_double(entry: tuple[Any, ...]) -> bool:
+    """Whether a ``declare_parameters`` entry (name, default, descriptor) declares a DOUBLE parameter."""
+    if len(entry) < 2:
+        return False
+    default = entry[1]
+    if isinstance(default, Parameter.Type):
+        return default == Parameter.Type.DOUBLE
+    return isinstance(default, float) and not (len(entry) > 2 and entry[2].dynamic_typing)
+
+
+def accept_whole_numbers(node: Node) -> None:
+    """Let every DOUBLE parameter of ``node`` also take an integer value, stored as a float.
+
+    Values set at run time are rewritten by a pre-set callback (rclpy runs it before the type and range
+    checks); start-up overrides (``-p``, params files) are rewritten as each parameter is declared."""
+    declare = node.declare_parameters
+
+    def declare_parameters(namespace: str, parameters: Any, ignore_override: bool = False) -> Any:
+        overrides = node._parameter_overrides
+        for entry in parameters:
+            name = f"{namespace}.{entry[0]}" if namespace else entry[0]
+            if name in overrides and _declares_double(entry):
+                overrides[name] = _as_double(overrides[name])
+        return declare(namespace, parameters, ignore_override)
+
+    def whole_to_float(params: list[Parameter]) -> list[Parameter]:
+        out = []
+        for p in params:
+            if (p.type_ == Parameter.Type.INTEGER and node.has_parameter(p.name)
+                    and node.describe_parameter(p.name).type == ParameterType.PARAMETER_DOUBLE):
+                p = _as_double(p)
+            out.append(p)
+        return out
+
+    node.declare_parameters = declare_parameters  # type: ignore[method-assign]
+    node.add_pre_set_parameters_callback(whole_to_float)
+
+
 def refuse(reason: str) -> SetParametersResult:
     """An unsuccessful SetParametersResult that says why."""
     return SetParametersResult(successful=False, reason=reason)
@@ -65,14 +135,40 @@ def values_of(params: Sequence[Parameter]) -> dict[str, Any]:
     return {p.name: p.value for p in params}
 
 
+def init_or_reason(args: Sequence[str] | None) -> str | None:
+    """``rclpy.init(args)``, or why it cannot start (a parameter file that does not read as YAML, an rcl error)."""
+    argv = list(args) if args is not None else sys.argv
+    for path in params_files(argv):
+        why = params_file_error(path)
+        if why:
+            return why
+    try:
+        rclpy.init(args=list(args) if args is not None else None)
+    except RuntimeError as exc:   # rclpy's RCLError
+        return str(exc).splitlines()[0] if str(exc) else type(exc).__name__
+    return None
+
+
+def check_node_parameters(node: Node, args: Sequence[str] | None) -> None:
+    """Raise :class:`StartupError` if ``node`` was given a parameter it does not declare."""
+    check_parameter_names(node, list(args) if args is not None else sys.argv, StartupError)
+
+
 def run_node(factory: Callable[[], Node], name: str, args: Sequence[str] | None = None) -> int:
     """``main()`` of a node: init, build, spin until SIGINT or shutdown, clean up; the exit status."""
-    rclpy.init(args=list(args) if args is not None else None)
+    why = init_or_reason(args)
+    if why:
+        print(f"[{name}] cannot start: {why}", file=sys.stderr, flush=True)
+        return 2
     try:
         node = factory()
+        try:
+            check_node_parameters(node, args)
+        except StartupError:
+            node.destroy_node()
+            raise
     except InvalidParameterTypeException as exc:
-        print(f"[{name}] cannot start: {exc} (write floating-point values with a decimal point, "
-              "e.g. Kd:=200.0)", file=sys.stderr, flush=True)
+        print(f"[{name}] cannot start: {exc}", file=sys.stderr, flush=True)
         rclpy.try_shutdown()
         return 2
     except (StartupError, InvalidParameterValueException, ValueError) as exc:

@@ -28,9 +28,13 @@ from rdja_description.arm.inverse import equilibrium_setpoints, motor_angles_1m2
 from rdja_description.arm.kinematics import forward_kinematics
 from rdja_description.params import ArmParams
 
-__all__ = ["ArmSetpointStep", "ArmTarget", "MotorSample", "Setpoints", "rate_limited"]
+__all__ = ["SINGULARITY_MARGIN", "ArmSetpointStep", "ArmTarget", "MotorSample", "Setpoints", "rate_limited"]
 
 Vec = npt.NDArray[np.float64]
+
+
+#: Default closest approach of theta2 to a singularity (0 or 180 deg), rad: theta2 in [1, 179] deg.
+SINGULARITY_MARGIN = math.radians(1.0)
 
 
 def rate_limited(current: Vec, target: Vec, max_step: float) -> Vec:
@@ -76,8 +80,11 @@ class ArmSetpointStep:
     """Equilibrium + co-contraction -> rate-limited motor set-points (see the module)."""
 
     def __init__(self, params: ArmParams, f_cc: float, *, elbow: Literal["positive", "negative"] = "positive",
-                 max_speed: float = 2.0, max_interval: float = 0.01) -> None:
+                 max_speed: float = 2.0, max_interval: float = 0.01,
+                 singularity_margin: float = SINGULARITY_MARGIN) -> None:
         self.p = params
+        #: Closest |theta2| (rad) to a singularity (0 or pi) of an accepted equilibrium: the README's [1, 179] deg.
+        self.singularity_margin = float(singularity_margin)
         self.elbow: Literal["positive", "negative"] = elbow
         self.check_co_contraction(f_cc)
         self.f_cc = float(f_cc)
@@ -102,7 +109,7 @@ class ArmSetpointStep:
     def set_equilibrium(self, xy: npt.ArrayLike) -> ArmTarget:
         """Aim at end-effector point xy (m); raises UnreachableError or ValueError and keeps the old target."""
         point = np.array(xy, dtype=float)[:2]
-        theta, _ = equilibrium_setpoints(self.p, point, self.f_cc, elbow=self.elbow)
+        theta, _ = equilibrium_setpoints(self.p, point, self.f_cc, elbow=self.elbow, margin=self.singularity_margin)
         self.target = ArmTarget(theta=theta, xy=point, source="arm/equilibrium")
         return self.target
 

@@ -14,7 +14,10 @@ more than ``max_motor_speed`` rad/s of message time: the three motors move toget
 between the old and the new motor angles, which at a fixed co-contraction passes through equilibria only.
 Samples that are not later than the last one are dropped (counted in the diagnostics).
 
-An unreachable or near-singular target is refused with a warning and the last valid one is kept. Until
+An unreachable or near-singular target is refused with a warning (and a WARN on /diagnostics) and the last
+valid one is kept: near-singular is |theta2| within ``singularity_margin`` (default 1 deg, the README's
+theta2 in [1, 179] deg) of 0 or 180 deg. Equilibria with absurd stamps (0, 2^31 s) or older than the last
+one accepted are refused too. Until
 the first equilibrium arrives the controller holds the pose measured on ``arm/joint_states`` when it
 started (and sends nothing before it has one); the set-points start from the motor angles measured on
 ``arm/actuator_states``, so the first one does not jump.
@@ -41,7 +44,7 @@ from rclpy.parameter import Parameter
 from sensor_msgs.msg import JointState
 
 from rdja_control.arm.force import fsmin
-from rdja_control.arm.setpoint_step import ArmSetpointStep, MotorSample
+from rdja_control.arm.setpoint_step import SINGULARITY_MARGIN, ArmSetpointStep, MotorSample
 from rdja_control.step import Drop
 from rdja_description.arm.kinematics import UnreachableError, jacobian
 from rdja_description.arm.stiffness import cartesian_stiffness, condition_number
@@ -56,8 +59,17 @@ from rdja_msgs_py.conversions import (
     read_point,
 )
 from rdja_msgs_py.hotpath import HotPath
+from rdja_msgs_py.inputs import subscribe_input
 from rdja_msgs_py.names import ARM, ARM_ACTUATORS, ARM_JOINTS, BASE_FRAME
-from rdja_msgs_py.node_support import StartupError, descriptor, float_reason, refuse, run_node
+from rdja_msgs_py.node_support import (
+    StartupError,
+    accept_whole_numbers,
+    descriptor,
+    float_reason,
+    refuse,
+    run_node,
+    stamp_reason,
+)
 from rdja_msgs_py.publishing import DiagnosticsPublisher, JointStateOut, format_vector
 
 __all__ = ["NODE_NAME", "ArmController", "main"]
@@ -72,6 +84,7 @@ class ArmController(Node):
 
     def __init__(self, **kwargs: Any) -> None:
         super().__init__(NODE_NAME, **kwargs)
+        accept_whole_numbers(self)
         d = self.declare_parameter
         self.parameter_set: str = d("parameter_set", "salvucci2013", descriptor(
             "Parameter set of the arm (a preset name of rdja_description or a YAML path).", read_only=True)).value
@@ -92,11 +105,16 @@ class ArmController(Node):
         max_interval = float(d("max_interval", 0.01, descriptor(
             "Longest sample interval (s) a set-point step is rate-limited over; a longer gap moves no further.",
             low=1e-4, high=1.0)).value)
+        margin = float(d("singularity_margin", SINGULARITY_MARGIN, descriptor(
+            "Closest |theta2| to a singularity (0 or pi) of an accepted equilibrium, rad (default 1 deg).",
+            low=1e-3, high=math.pi / 4)).value)
         try:
-            self.step = ArmSetpointStep(p, f_cc, elbow=branch, max_speed=max_speed, max_interval=max_interval)
+            self.step = ArmSetpointStep(p, f_cc, elbow=branch, max_speed=max_speed, max_interval=max_interval,
+                                        singularity_margin=margin)
         except ValueError as exc:
             raise StartupError(f"co_contraction: {exc}") from exc
         self.refused = 0
+        self.last_equilibrium_ns = -1
         self.last_refusal = ""
         self.recent_refusal = False
         self.dropped = 0
@@ -104,7 +122,7 @@ class ArmController(Node):
         self.pub = JointStateOut(self, ARM.actuator_commands, ARM_ACTUATORS)
         # The drive samples are served by the hot path's thread; everything else by the executor, holding its lock.
         self.hot_path = hot = HotPath(self, "samples")
-        self.create_subscription(PointStamped, ARM.equilibrium, hot.locked(self._on_equilibrium), qos.COMMAND_INPUT)
+        subscribe_input(self, PointStamped, ARM.equilibrium, hot.locked(self._on_equilibrium), best_effort=True)
         # Needed once, for the pose to hold until an equilibrium arrives; dropped after that.
         self._joints_sub: Any = self.create_subscription(JointState, ARM.joint_states,
                                                          hot.locked(self._on_joint_states), qos.CONTROL)
@@ -137,6 +155,11 @@ class ArmController(Node):
                 why = float_reason("max_motor_speed", prm.value, low=0.0, low_open=True, unit="rad/s")
                 if why:
                     return refuse(why)
+            elif prm.name == "singularity_margin":
+                why = float_reason("singularity_margin", prm.value, low=0.0, low_open=True, high=math.pi / 4,
+                                   unit="rad")
+                if why:
+                    return refuse(why)
         return SetParametersResult(successful=True)
 
     def _apply_parameters(self, params: Sequence[Parameter]) -> None:
@@ -148,13 +171,21 @@ class ArmController(Node):
                 self.step.max_speed = float(prm.value)
             elif prm.name == "max_interval":
                 self.step.max_interval = float(prm.value)
+            elif prm.name == "singularity_margin":
+                self.step.singularity_margin = float(prm.value)
 
     # ---------------------------------------------------------------------------------- inputs
 
     def _on_equilibrium(self, msg: PointStamped) -> None:
         try:
+            ns = msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
+            why = stamp_reason(ns) or (None if ns >= self.last_equilibrium_ns else f"stamp {ns * 1e-9:.6f} s is "
+                                       f"older than the last equilibrium's {self.last_equilibrium_ns * 1e-9:.6f} s")
+            if why:
+                raise MessageError(why)
             xyz = read_point(msg, BASE_FRAME)
             target = self.step.set_equilibrium(xyz[:2])
+            self.last_equilibrium_ns = ns
         except (MessageError, UnreachableError, ValueError) as exc:
             self.refused += 1
             self.recent_refusal = True
@@ -195,6 +226,11 @@ class ArmController(Node):
             self.get_logger().warning(f"dropped arm/actuator_states: {exc}", throttle_duration_sec=2.0)
             return
         assert s.position is not None
+        why = stamp_reason(s.stamp_ns)
+        if why:
+            self.dropped += 1
+            self.get_logger().warning(f"dropped arm/actuator_states: {why}", throttle_duration_sec=2.0)
+            return
         out = self.step.step(MotorSample(s.stamp, s.stamp_ns, s.position))
         if isinstance(out, Drop):
             self.dropped += 1

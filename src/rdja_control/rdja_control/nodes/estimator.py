@@ -51,7 +51,7 @@ from rdja_control.nodes.estimator_arm import ArmPart
 from rdja_control.nodes.estimator_rdja import RdjaPart
 from rdja_msgs_py.conversions import diagnostic_status
 from rdja_msgs_py.hotpath import HotPath
-from rdja_msgs_py.node_support import StartupError, descriptor, float_reason, refuse, run_node
+from rdja_msgs_py.node_support import StartupError, accept_whole_numbers, descriptor, float_reason, refuse, run_node
 from rdja_msgs_py.publishing import DiagnosticsPublisher, StepTimes
 
 __all__ = ["NODE_NAME", "SpringDeflectionEstimator", "main"]
@@ -66,6 +66,7 @@ class _Counters:
         self.accepted = 0
         self.malformed = 0
         self.stale = 0
+        self.implausible = 0
         self.restarts = 0
         self.recent_drops = 0
         self.last_reason = ""
@@ -74,6 +75,8 @@ class _Counters:
     def drop(self, kind: str, reason: str) -> None:
         if kind == "stale":
             self.stale += 1
+        elif kind == "implausible":
+            self.implausible += 1
         else:
             self.malformed += 1
         self.recent_drops += 1
@@ -81,7 +84,8 @@ class _Counters:
 
     def values(self) -> dict[str, object]:
         return {"accepted": self.accepted, "dropped_malformed": self.malformed, "dropped_stale": self.stale,
-                "restarts": self.restarts, "last_drop": self.last_reason or "none"}
+                "dropped_implausible": self.implausible, "restarts": self.restarts,
+                "last_drop": self.last_reason or "none"}
 
 
 class SpringDeflectionEstimator(Node):
@@ -89,6 +93,7 @@ class SpringDeflectionEstimator(Node):
 
     def __init__(self, **kwargs: Any) -> None:
         super().__init__(NODE_NAME, **kwargs)
+        accept_whole_numbers(self)
         mech = self.declare_parameter(
             "mechanism", "rdja",
             descriptor("Mechanism to estimate: 'rdja' (RDJ-DA joint) or 'arm' (1m2b two-link arm).",
@@ -152,7 +157,8 @@ class SpringDeflectionEstimator(Node):
         """Count, log and report a sample that is not used."""
         text = f"dropped {kind} sample on {topic}: {reason}"
         self.counters.drop(kind, text)
-        self.get_logger().warning(text, throttle_duration_sec=2.0)
+        log = self.get_logger().error if kind == "implausible" else self.get_logger().warning
+        log(text, throttle_duration_sec=2.0)
 
     # ---------------------------------------------------------------------------------- diagnostics
 

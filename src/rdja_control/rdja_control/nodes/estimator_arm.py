@@ -30,7 +30,7 @@ from rdja_description.params import load_arm
 from rdja_msgs_py import qos
 from rdja_msgs_py.conversions import MessageError, read_joint_state_cdr, stamp_from_ns, wrench_stamped
 from rdja_msgs_py.names import ARM, ARM_ACTUATORS, ARM_JOINTS, BASE_FRAME
-from rdja_msgs_py.node_support import descriptor, float_reason
+from rdja_msgs_py.node_support import descriptor, float_reason, stamp_reason
 from rdja_msgs_py.publishing import format_vector
 
 if TYPE_CHECKING:
@@ -75,6 +75,10 @@ class ArmPart:
             self.node.drop("malformed", topic, str(exc))
             return
         assert s.position is not None
+        why = stamp_reason(s.stamp_ns)
+        if why:
+            self.node.drop("stale", topic, why)
+            return
         out = self.step.step(ArmReading(s.stamp, s.stamp_ns, s.position, motors))
         if out is None:
             return

@@ -18,13 +18,14 @@ from std_srvs.srv import Trigger
 
 from rdja_control.rdja.estimator_step import ActuatorSample, RdjaEstimatorStep
 from rdja_control.rdja.observer import static_spring_zero
+from rdja_control.rdja.plausibility import DEFAULT_MISMATCH_MARGIN, DEFAULT_TAU_E_MARGIN, EstimateBounds
 from rdja_control.step import Drop
 from rdja_description.params import load_rdja
 from rdja_description.rdja.model import RdjaModel
 from rdja_msgs_py import qos
 from rdja_msgs_py.conversions import MessageError, read_joint_state_cdr, read_wrench_cdr
 from rdja_msgs_py.names import OUTPUT_FRAME, RDJA, RDJA_ACTUATORS, RDJA_JOINTS
-from rdja_msgs_py.node_support import StartupError, descriptor, float_reason
+from rdja_msgs_py.node_support import StartupError, descriptor, float_reason, stamp_reason
 from rdja_msgs_py.publishing import JointStateOut, TorqueOut
 
 if TYPE_CHECKING:
@@ -33,7 +34,7 @@ if TYPE_CHECKING:
 __all__ = ["RdjaPart"]
 
 _FLOATS = ("spring_zero", "observer_bandwidth", "velocity_cutoff", "max_gap", "calibration_window",
-           "rest_velocity", "sensor_timeout")
+           "rest_velocity", "sensor_timeout", "tau_E_margin", "mismatch_margin")
 
 
 class RdjaPart:
@@ -72,10 +73,17 @@ class RdjaPart:
         sensor_timeout = float(d("sensor_timeout", 0.01, descriptor(
             "Oldest torque-sensor reading (s before the actuator sample) that is still used.",
             low=1e-4, high=10.0)).value)
+        self.margins = {"tau_E_margin": float(d("tau_E_margin", DEFAULT_TAU_E_MARGIN, descriptor(
+            "Samples with |tau_E| beyond this times what the motors balance through the gearing are dropped "
+            "as impossible states.", low=1.0, high=100.0)).value),
+            "mismatch_margin": float(d("mismatch_margin", DEFAULT_MISMATCH_MARGIN, descriptor(
+                "Samples with an observer mismatch beyond this times min(tau_A,max) are dropped as impossible "
+                "states.", low=0.01, high=100.0)).value)}
         self.step = RdjaEstimatorStep(
             m, bandwidth=bandwidth, cutoff=cutoff, delay_fraction=0.5 if source == "difference" else 0.0,
             max_gap=max_gap, spring_zero=spring_zero, calibration_window=window,
-            use_sensor=bool(self.sensor_topic), sensor_timeout=sensor_timeout)
+            use_sensor=bool(self.sensor_topic), sensor_timeout=sensor_timeout,
+            bounds=EstimateBounds.from_model(m, **self.margins))
         self.pub_wrench = TorqueOut(node, RDJA.external_wrench, OUTPUT_FRAME)
         self.pub_joints = JointStateOut(node, RDJA.joint_states, RDJA_JOINTS)
         node.hot_path.subscribe(JointState, RDJA.actuator_states, self.on_actuator_states, qos.CONTROL, raw=True)
@@ -106,6 +114,9 @@ class RdjaPart:
             self.rest_velocity = float(p.value)
         elif p.name == "sensor_timeout":
             st.sensor_timeout = float(p.value)
+        elif p.name in self.margins:
+            self.margins[p.name] = float(p.value)
+            st.bounds = EstimateBounds.from_model(self.model, **self.margins)
 
     # ------------------------------------------------------------------------------ samples
 
@@ -132,6 +143,10 @@ class RdjaPart:
             return
         assert s.position is not None and s.velocity is not None and s.effort is not None
         restarts = self.step.restarts
+        why = stamp_reason(s.stamp_ns)
+        if why:
+            node.drop("stale", topic, why)
+            return
         out = self.step.step(ActuatorSample(t=s.stamp, stamp_ns=s.stamp_ns, q_A=s.position, q_A_dot=s.velocity,
                                             tau_Am=s.effort))
         node.counters.restarts += self.step.restarts - restarts
@@ -195,8 +210,12 @@ class RdjaPart:
             "observer_bandwidth_rad_s": st.observer.bandwidth, "observer_mismatch_Nm": st.mismatch,
             "velocity_cutoff_Hz": st.filter.cutoff,
             "tau_E_source": self.sensor_topic or "momentum observer",
+            "tau_E_bound_Nm": st.bounds.tau_E_max, "observer_mismatch_bound_Nm": st.bounds.mismatch_max,
         }
         peak = st.take_peak()
+        if st.implausible:
+            message, st.implausible = f"impossible state, samples dropped: {st.implausible}", ""
+            return "error", message, values
         if math.isfinite(m.stroke) and peak > m.stroke:
             return "error", f"spring deflection {peak:.4f} rad beyond the stroke {m.stroke:.4f} rad", values
         return "ok", "", values

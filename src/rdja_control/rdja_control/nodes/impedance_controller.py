@@ -24,6 +24,14 @@ q_d, optional velocity q_d'); until one arrives the joint holds the output angle
   command, an error on /diagnostics, and nothing more until samples return (the driver stops the drives on
   its own command timeout).
 
+Safety (in the step, :mod:`rdja_control.rdja.command_guard`): ``saturation_timeout`` (a command limited
+that long without a break: one zero command, an ERROR with the figures, silence until ``~/resume``,
+std_srvs/Trigger, so the driver's command timeout stops and holds); bumpless resume after the input
+timeout, a stamp gap longer than ``input_timeout``, a saturation stop or ``~/resume`` (re-initialised from
+the output angle found; the reference stays if one came during the stop or the output moved no more than
+``resume_tolerance`` rad). Samples and references with absurd stamps (0, 2^31 s) and references older than
+the last one are refused with a log line.
+
 The node is parse -> step -> publish: it pairs the two topics by stamp and hands each pair to
 :class:`rdja_control.rdja.controller_step.ImpedanceStep`, which depends only on the messages (stamps,
 values) and the parameters, never on the wall clock, so a replayed stream gives the same commands bit for
@@ -42,7 +50,9 @@ from rcl_interfaces.msg import SetParametersResult
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from sensor_msgs.msg import JointState
+from std_srvs.srv import Trigger
 
+from rdja_control.rdja.command_guard import DEFAULT_SATURATION_TIMEOUT
 from rdja_control.rdja.controller_step import ImpedanceStep, Reference
 from rdja_control.rdja.estimator_step import JointEstimate
 from rdja_control.rdja.prediction import StatePredictor
@@ -60,8 +70,17 @@ from rdja_msgs_py.conversions import (
     read_wrench_cdr,
 )
 from rdja_msgs_py.hotpath import HotPath
+from rdja_msgs_py.inputs import subscribe_input
 from rdja_msgs_py.names import OUTPUT_FRAME, RDJA, RDJA_ACTUATORS, RDJA_JOINTS
-from rdja_msgs_py.node_support import StartupError, descriptor, float_reason, refuse, run_node
+from rdja_msgs_py.node_support import (
+    StartupError,
+    accept_whole_numbers,
+    descriptor,
+    float_reason,
+    refuse,
+    run_node,
+    stamp_reason,
+)
 from rdja_msgs_py.publishing import DiagnosticsPublisher, JointStateOut, StepTimes
 
 __all__ = ["NODE_NAME", "ZETA_MAX", "ImpedanceController", "joint_estimate", "main"]
@@ -87,6 +106,7 @@ class ImpedanceController(Node):
 
     def __init__(self, **kwargs: Any) -> None:
         super().__init__(NODE_NAME, **kwargs)
+        accept_whole_numbers(self)
         d = self.declare_parameter
         self.parameter_set: str = d("parameter_set", "nagai2011", descriptor(
             "Parameter set of the joint (a preset name of rdja_description or a YAML path).",
@@ -119,6 +139,12 @@ class ImpedanceController(Node):
             low=0.01, high=10.0)).value)
         self.input_timeout = float(d("input_timeout", 0.1, descriptor(
             "Seconds without a complete sample before the command is zeroed.", low=0.002, high=10.0)).value)
+        saturation_timeout = float(d("saturation_timeout", DEFAULT_SATURATION_TIMEOUT, descriptor(
+            "Longest unbroken time (s, message time) the command may stay limited before the controller "
+            "commands zero and stops until ~/resume.", low=0.01, high=10.0)).value)
+        resume_tolerance = float(d("resume_tolerance", 0.01, descriptor(
+            "After an input gap or timeout the reference is kept if the output is within this (rad) of where "
+            "the last sample had it; otherwise it is re-initialised there.", low=0.0, high=1.0)).value)
         delay_compensation = bool(d("delay_compensation", True, descriptor(
             "Apply eq. 42 to the state predicted lead_cycles periods ahead under the command in flight."
         )).value)
@@ -134,7 +160,8 @@ class ImpedanceController(Node):
         try:
             self.step = ImpedanceStep(m, targets, predictor=StatePredictor(m, period, lead),
                                       M_d=M_d if M_d > 0.0 else None, M1d=M1d if M1d > 0.0 else None,
-                                      ramp_time=ramp_time)
+                                      ramp_time=ramp_time, max_gap=self.input_timeout,
+                                      saturation_timeout=saturation_timeout, resume_tolerance=resume_tolerance)
         except ValueError as exc:
             raise StartupError(str(exc)) from exc
         self.step.delay_compensation = delay_compensation
@@ -145,6 +172,7 @@ class ImpedanceController(Node):
         self.last_arrival: float | None = None     # node-clock time of the last complete sample, s
         self.timed_out = False
         self.timeouts = 0
+        self.last_reference_ns = -1
         self.steps = 0
         self.limited: dict[str, int] = {"stroke": 0, "speed": 0, "torque/power": 0}
         self.recent_limited = 0
@@ -158,7 +186,8 @@ class ImpedanceController(Node):
         self.hot_path = hot = HotPath(self, "samples")
         hot.subscribe(JointState, RDJA.joint_states, self._on_joint_states, qos.CONTROL, raw=True)
         hot.subscribe(WrenchStamped, RDJA.external_wrench, self._on_wrench, qos.CONTROL, raw=True)
-        self.create_subscription(JointState, RDJA.reference, hot.locked(self._on_reference), qos.COMMAND_INPUT)
+        subscribe_input(self, JointState, RDJA.reference, hot.locked(self._on_reference), best_effort=True)
+        self.create_service(Trigger, "~/resume", hot.locked(self._on_resume))
         self.diagnostics = DiagnosticsPublisher(self)
         self.add_on_set_parameters_callback(hot.locked(self._check_parameters))
         self.add_post_set_parameters_callback(hot.locked(self._apply_parameters))
@@ -193,7 +222,11 @@ class ImpedanceController(Node):
                 self.step.gains_for(self._targets(new))
             except ValueError as exc:
                 return refuse(str(exc))
-        for name, unit in (("ramp_time", "s"), ("input_timeout", "s")):
+        if "resume_tolerance" in new:
+            why = float_reason("resume_tolerance", new["resume_tolerance"], low=0.0, unit="rad")
+            if why:
+                return refuse(why)
+        for name, unit in (("ramp_time", "s"), ("input_timeout", "s"), ("saturation_timeout", "s")):
             if name in new:
                 why = float_reason(name, new[name], low=0.0, low_open=True, unit=unit)
                 if why:
@@ -211,7 +244,11 @@ class ImpedanceController(Node):
         if "ramp_time" in new:
             st.ramp_time = float(new["ramp_time"])
         if "input_timeout" in new:
-            self.input_timeout = float(new["input_timeout"])
+            self.input_timeout = st.max_gap = float(new["input_timeout"])
+        if "saturation_timeout" in new:
+            st.saturation.limit = float(new["saturation_timeout"])
+        if "resume_tolerance" in new:
+            st.resume_tolerance = float(new["resume_tolerance"])
         if "delay_compensation" in new:
             st.delay_compensation = bool(new["delay_compensation"])
         if any(n in new for n in _GAIN_NAMES):
@@ -229,6 +266,10 @@ class ImpedanceController(Node):
         self.get_logger().warning(f"dropped {kind} sample on {topic}: {reason}", throttle_duration_sec=2.0)
 
     def _slot(self, ns: int, topic: str) -> list[Any] | None:
+        why = stamp_reason(ns)
+        if why:
+            self._drop("stale", topic, why)
+            return None
         last = self.step.last_ns
         if last is not None and ns <= last:
             self._drop("stale", topic, f"stamp {ns * 1e-9:.6f} s is not later than the last step's "
@@ -284,6 +325,13 @@ class ImpedanceController(Node):
         except MessageError as exc:
             self._drop("malformed", RDJA.reference, str(exc))
             return
+        ns = msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
+        why = stamp_reason(ns) or (None if ns >= self.last_reference_ns else f"stamp {ns * 1e-9:.6f} s is older "
+                                   f"than the last reference's {self.last_reference_ns * 1e-9:.6f} s")
+        if why:
+            self._drop("stale", RDJA.reference, f"reference refused, keeping the last one: {why}")
+            return
+        self.last_reference_ns = ns
         assert r.position is not None
         ref = Reference(float(r.position[0]), float(r.velocity[0]) if r.velocity is not None else 0.0, RDJA.reference)
         self.step.set_reference(ref)
@@ -298,10 +346,20 @@ class ImpedanceController(Node):
             del self.pending[old]
         assert s.position is not None and s.velocity is not None and s.effort is not None
         estimate = joint_estimate(s, float(slot[1]), ns)
-        held = self.step.hold
+        held, resumes, stopped = self.step.hold, self.step.resumes, self.step.stopped
         cmd = self.step.step(estimate)
+        self.last_arrival = self._now()
+        if self.step.resumes != resumes:
+            self.timed_out = False
+            self.get_logger().info(f"controlling again {self.step.last_resume}")
         if isinstance(cmd, Drop):
-            self._drop(cmd.kind, RDJA.joint_states, cmd.reason)
+            if not self.step.stopped:     # a stopped step answers nothing: no drop to count
+                self._drop(cmd.kind, RDJA.joint_states, cmd.reason)
+            return
+        if cmd.stopped and not stopped:
+            self.pub.publish(ns, effort=(0.0, 0.0))
+            self.get_logger().error(cmd.stopped)
+            self._publish_diagnostics()
             return
         if self.step.hold is not held and self.step.hold is not None:
             self.get_logger().info(f"no reference yet: holding the output at q_d = {self.step.hold.q_d:.6g} rad")
@@ -311,10 +369,15 @@ class ImpedanceController(Node):
             self.recent_limited += 1
         self.pub.publish(ns, effort=(float(cmd.tau_Am[0]), float(cmd.tau_Am[1])))
         self.steps += 1
-        self.last_arrival = self._now()
-        if self.timed_out:
-            self.timed_out = False
-            self.get_logger().info("samples are back: controlling again", throttle_duration_sec=2.0)
+
+    def _on_resume(self, request: Trigger.Request, response: Trigger.Response) -> Trigger.Response:
+        del request
+        stopped = self.step.stopped
+        self.step.request_resume("~/resume" + (f" (stopped: {stopped})" if stopped else ""))
+        response.success = True
+        response.message = ("will re-initialise from the output angle of the next sample"
+                            + (" and command again" if stopped else ""))
+        return response
 
     # ---------------------------------------------------------------------------------- timeout
 
@@ -360,7 +423,11 @@ class ImpedanceController(Node):
         }
         age = None if self.last_arrival is None else self._now() - self.last_arrival
         values["input_age_s"] = "never" if age is None else age
-        if self.timed_out:
+        values["stopped"] = st.stopped or "no"
+        values["resumes"] = st.resumes
+        if st.stopped:
+            level, message = "error", st.stopped
+        elif self.timed_out:
             level, message = "error", f"no estimator samples for {age:.2f} s: zero torque commanded"
         elif age is None:
             level, message = "stale", "waiting for rdja/joint_states and rdja/external_wrench"

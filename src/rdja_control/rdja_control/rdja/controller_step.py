@@ -13,6 +13,14 @@ stamp) the step
    (:class:`~rdja_control.rdja.impedance.ImpedanceLaw`) and passes the result through every limit
    (:func:`~rdja_control.rdja.command_limits.limit_command`: stroke, speed, torque, power).
 
+Safety (:mod:`rdja_control.rdja.command_guard`): a command limited without a break for longer than
+``saturation_timeout`` s of message time is answered with one zero command (:attr:`Command.stopped` says
+why) and then :class:`Drop` ("stopped") until :meth:`request_resume`. After the input timeout
+(:meth:`zero_command`), a stamp gap longer than ``max_gap``, a saturation stop or :meth:`request_resume`,
+the next sample re-initialises the step from the output angle it finds (bumpless resume: q_d = q,
+q_d' = 0, no command in flight, gain ramp finished). The reference stays if one was set during the stop,
+or, after a gap or timeout, if the output moved no more than ``resume_tolerance`` rad.
+
 Settings that change while samples flow are immutable and swapped in one assignment: :meth:`retarget`
 stores a new :class:`Retarget` (the gain targets and the ramp time) that the next sample turns into a ramp
 from wherever the gains are then; :meth:`set_reference` stores a new :class:`Reference`. A parameter change
@@ -27,6 +35,7 @@ from dataclasses import dataclass
 import numpy as np
 import numpy.typing as npt
 
+from rdja_control.rdja.command_guard import DEFAULT_SATURATION_TIMEOUT, SaturationWatch, resume_reason
 from rdja_control.rdja.command_limits import LimitedCommand, limit_command
 from rdja_control.rdja.estimator_step import JointEstimate
 from rdja_control.rdja.impedance import ImpedanceGains, ImpedanceLaw
@@ -64,6 +73,7 @@ class Command:
     stamp_ns: int
     tau_Am: Vec
     hit: tuple[str, ...]
+    stopped: str = ""      # set on the zero command of a saturation stop: why
 
 
 class ImpedanceStep:
@@ -75,7 +85,8 @@ class ImpedanceStep:
 
     def __init__(self, model: RdjaModel, targets: GainTargets, *, predictor: StatePredictor | None = None,
                  M_d: float | None = None, M1d: float | None = None, ramp_time: float = 0.25,
-                 limits: bool = True, law: ImpedanceLaw | None = None) -> None:
+                 limits: bool = True, law: ImpedanceLaw | None = None, max_gap: float = 0.1,
+                 saturation_timeout: float = DEFAULT_SATURATION_TIMEOUT, resume_tolerance: float = 0.01) -> None:
         self.model = model
         self.M_d, self.M1d = M_d, M1d
         self.law = law if law is not None else ImpedanceLaw(model, self.gains_for(targets), springs=model.K_r > 0.0)
@@ -93,6 +104,16 @@ class ImpedanceStep:
         self.inflight = np.zeros(2)
         self.last_ns: int | None = None
         self.steps = 0
+        self.max_gap = float(max_gap)
+        self.saturation = SaturationWatch(float(saturation_timeout))
+        self.resume_tolerance = float(resume_tolerance)
+        self.timed_out = False         # zero_command() since the last step
+        self.stopped = ""              # why a saturation stop holds the step, empty if none
+        self.resume_request = ""
+        self.resumes = 0
+        self.last_resume = ""
+        self.last_q: float | None = None
+        self._reference_at_step: Reference | None = None
 
     @classmethod
     def for_law(cls, law: ImpedanceLaw, predictor: StatePredictor | None = None, limits: bool = True) -> ImpedanceStep:
@@ -128,8 +149,30 @@ class ImpedanceStep:
         return self.ramp is not None or (self._request is not None and self._request is not self._taken)
 
     def zero_command(self) -> None:
-        """The drives were sent zero torque (input timeout): that is the command in flight now."""
+        """The drives were sent zero torque (input timeout): that is the command in flight now, and the next
+        sample resumes (see the module)."""
         self.inflight = np.zeros(2)
+        self.timed_out = True
+
+    def request_resume(self, why: str = "~/resume") -> None:
+        """Re-initialise at the next sample and command again after a saturation stop."""
+        self.resume_request = why
+
+    def _resume(self, q: float, why: str) -> None:
+        still = (not self.stopped and not self.resume_request and self.last_q is not None
+                 and abs(q - self.last_q) <= self.resume_tolerance)
+        if self._reference is self._reference_at_step and not still:
+            self._reference = Reference(q, 0.0, f"resumed at the output angle {q:.6g} rad after {why}")
+        self.inflight = np.zeros(2)
+        if self.ramp is not None or (self._request is not None and self._request is not self._taken):
+            self._taken = self._request
+            self.current, self.ramp = self.targets, None
+            self.law.set_gains(self.gains_for(self.current))
+        self.saturation.reset()
+        self.timed_out, self.stopped, self.resume_request = False, "", ""
+        self.resumes += 1
+        ref = self.reference
+        self.last_resume = f"after {why}: q_d = {ref.q_d if ref else q:.6g} rad"
 
     # ------------------------------------------------------------------------------ the step
 
@@ -168,7 +211,14 @@ class ImpedanceStep:
         t = ns * 1e-9
         if self.last_ns is None and self._reference is None:
             self.hold = Reference(q, 0.0, f"holding the start-up output angle {q:.6g} rad")
+        why = resume_reason(None if self.last_ns is None else self.last_ns * 1e-9, t, self.max_gap,
+                            self.timed_out, self.resume_request)
         self.last_ns = ns
+        if why:
+            self._resume(q, why)
+        self._reference_at_step, self.last_q = self._reference, q
+        if self.stopped:
+            return Drop("stale", f"stopped: {self.stopped}")
         self._advance_ramp(t)
         ref = self.reference
         assert ref is not None
@@ -186,6 +236,13 @@ class ImpedanceStep:
                 cmd = LimitedCommand(tau_Am=raw, hit=())
         except ValueError as exc:  # an overflow from values that are finite but absurd
             return Drop("malformed", f"no command from this sample: {exc}")
+        if self.saturation.exceeded(t, bool(cmd.hit)):
+            self.inflight = np.zeros(2)
+            self.stopped = (f"command limited ({', '.join(cmd.hit)}) for {t - (self.saturation.since or t):.3f} s "
+                            f"without a break (saturation_timeout {self.saturation.limit:g} s): law "
+                            f"{np.round(raw, 4).tolist()} N m, limited to {np.round(cmd.tau_Am, 4).tolist()} N m, "
+                            f"limits {np.round(m.tau_A_max, 4).tolist()} N m; zero torque, stopped until a resume")
+            return Command(ns, np.zeros(2), cmd.hit, stopped=self.stopped)
         self.inflight = cmd.tau_Am
         self.steps += 1
         return Command(ns, cmd.tau_Am, cmd.hit)

@@ -32,6 +32,7 @@ from rdja_control.rdja.observer import (
     VelocityFilter,
     VelocityState,
 )
+from rdja_control.rdja.plausibility import EstimateBounds
 from rdja_control.step import Drop
 from rdja_description.rdja.model import RdjaModel
 
@@ -86,8 +87,12 @@ class RdjaEstimatorStep:
 
     def __init__(self, model: RdjaModel, *, bandwidth: float = 2000.0, cutoff: float = 250.0,
                  delay_fraction: float = 0.5, max_gap: float = 0.05, spring_zero: float = 0.0,
-                 calibration_window: float = 0.5, use_sensor: bool = False, sensor_timeout: float = 0.01) -> None:
+                 calibration_window: float = 0.5, use_sensor: bool = False, sensor_timeout: float = 0.01,
+                 bounds: EstimateBounds | None = None) -> None:
         self.model = model
+        #: Impossible states (:mod:`rdja_control.rdja.plausibility`) are dropped as "implausible".
+        self.bounds = bounds if bounds is not None else EstimateBounds.from_model(model)
+        self.implausible = ""          # the last impossible state, until taken by the diagnostics
         self.spring_zero = float(spring_zero)
         self.delay_fraction = float(delay_fraction)
         self.max_gap = float(max_gap)
@@ -185,6 +190,10 @@ class RdjaEstimatorStep:
                             float(tau_Am[0]), float(tau_Am[1])))
         while self.window and self.window[0][0] < t - self.calibration_window:
             self.window.popleft()
+        why = self.bounds.reason(tau_E, 0.0 if self.use_sensor else self.mismatch)
+        if why:
+            self.implausible = why
+            return Drop("implausible", f"stamp {t:.6f} s: {why}")
         J1, J2 = m.J1, m.J2
         v = self.vel_state.v
         q1, q2 = J1 * float(q_A[0]), J2 * float(q_A[1])

@@ -64,6 +64,18 @@ class SimulationHost:
     def running(self) -> bool:
         return self.sync is not None and self.sync.running
 
+    @property
+    def failed(self) -> bool:
+        """Whether the simulation stopped (an error in its thread) while it should run."""
+        return self.sim is not None and (self.sim.error is not None or not self.sim.running)
+
+    def restart(self) -> str:
+        """Start the simulation afresh after it stopped; why it had stopped."""
+        why = (self.sim.error if self.sim is not None else None) or "not running"
+        self.stop()
+        self.start()
+        return why
+
     def stop(self) -> None:
         if self.sync is not None:
             self.sync.stop()
