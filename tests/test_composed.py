@@ -62,14 +62,14 @@ def start_composed(graph: Graph, probe: Probe, lockstep: bool, **controller: obj
     load = probe.publisher(WrenchStamped, RDJA.sim_external_wrench, qos.COMMAND_INPUT)
     probe.wait_for(lambda: probe.node.count_subscribers(RDJA.sim_external_wrench) > 0, 20.0,
                    "the simulated plant listening for loads", graph)
-    wait_sim(truth, 0.2, graph, probe)
+    wait_sim(truth, 0.2, graph)
     return truth, load
 
 
 def settled(truth: Recorder, graph: Graph, probe: Probe, settle: float, window: float) -> tuple[float, float, int]:
     """(mean, std, count) of the output angle over ``window`` s after ``settle`` s (simulation stamps)."""
-    t0 = wait_sim(truth, settle, graph, probe)
-    t1 = wait_sim(truth, window, graph, probe)
+    t0 = wait_sim(truth, settle, graph)
+    t1 = wait_sim(truth, window, graph)
     _, q = output_angle(truth, t0, t1)
     return float(np.mean(q)), float(np.std(q)), len(q)
 
@@ -102,7 +102,7 @@ def _fit_step(truth: Recorder, graph: Graph, probe: Probe, load: object, Kd: flo
     tau = 0.04 * Kd
     t_start = sim_time(truth)
     apply_load(probe, load, tau)
-    t_end = wait_sim(truth, 0.4, graph, probe)
+    t_end = wait_sim(truth, 0.4, graph)
     t, q = output_angle(truth, t_start, t_end)
     t = t - t_start                 # wall-clock stamps are ~1.8e9 s: the fit's steps need a small origin
     q_before = float(q[0])
@@ -154,7 +154,10 @@ def test_composed_graph_looks_like_the_separate_one(graph: Graph, probe: Probe) 
                      graph.start("rdja_control", "spring_deflection_estimator"),
                      graph.start("rdja_control", CONTROLLER)]
         truth = probe.subscribe(JointState, RDJA.sim_ground_truth)
-        probe.wait_for(lambda rec=truth: len(rec) > 100, 60.0, "the graph running", graph)
+
+        def running(rec: Recorder = truth) -> bool:
+            return len(rec) > 100
+        probe.wait_for(running, 60.0, "the graph running", graph)
 
         def complete() -> bool:
             nodes, topics, services = _graph_view(probe)
