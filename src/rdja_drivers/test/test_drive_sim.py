@@ -9,7 +9,7 @@ import struct
 import pytest
 
 from rdja_drivers.cia402 import DriveState, decode_statusword
-from rdja_drivers.hardware import ArmSimSpec, load_hardware
+from rdja_drivers.hardware import MODES, ArmSimSpec, load_hardware
 from rdja_drivers.object_dictionary import OBJECTS
 from rdja_drivers.pdo import mapping_entry
 from rdja_drivers.sdo import SDO_ABORT
@@ -208,3 +208,37 @@ def test_csp_servo_follows_and_quick_stop_holds() -> None:
     assert d.state is DriveState.QUICK_STOP_ACTIVE
     assert d.motor_torque(0.0, 0.0, 1e-4) == pytest.approx(0.0, abs=1e-9)
     assert d.motor_torque(0.001, 0.0, 1e-4) < 0.0               # pushed off the hold point: pulls back
+
+
+def test_a_held_torque_steps_the_rdja_plant_over_a_sync_at_once_as_its_substeps_would() -> None:
+    """Both drives in CST, far from every limit: one exact ZOH step over the SYNC period gives what ten
+    0.1 ms substeps give; near a power limit the plant goes back to its substeps."""
+    import numpy as np
+
+    from rdja_drivers.sim.plant import RdjaPlant
+    from rdja_drivers.sim.simulated_hardware import SimulatedHardware
+
+    held, substeps = (SimulatedHardware(RDJA, "held", T, lockstep=True) for _ in range(2))
+    for sim in (held, substeps):
+        for d, permille in zip(sim.drives, (40, -30), strict=True):
+            d.state, d.mode, d.target_torque = DriveState.OPERATION_ENABLED, MODES["cst"], permille
+    substeps._advance_held = lambda plant, dt: False   # type: ignore[method-assign]
+    one_step = held._advance_held
+    used = []
+
+    def counted(plant: object, dt: float) -> bool:
+        used.append(one_step(plant, dt))  # type: ignore[arg-type]
+        return used[-1]
+    held._advance_held = counted           # type: ignore[method-assign]
+    for k in range(400):
+        if k == 200:                       # a larger torque: the motors come near their power limit
+            for sim in (held, substeps):
+                sim.drives[1].target_torque = 900
+        held._advance_by(T)
+        substeps._advance_by(T)
+        a, b = held.plant, substeps.plant
+        assert isinstance(a, RdjaPlant) and isinstance(b, RdjaPlant)
+        assert np.allclose(a.x, b.x, rtol=1e-9, atol=1e-12), k
+        assert [d.torque for d in held.drives] == pytest.approx([d.torque for d in substeps.drives])
+    assert any(used[:200]), "the held torque never took the one-step path"
+    assert not all(used), "the one-step path never gave way to the substeps"

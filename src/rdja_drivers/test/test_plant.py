@@ -136,17 +136,14 @@ def test_arm_springs_match_eq_19_and_the_motor_loads() -> None:
     for _ in range(400):                                           # motors driven hard: fast elongations
         p.step(H, rng.normal(0.0, 1.0, 3))
         f_full = slack_rule(p, spring_forces_1m2b(p.p, p.theta, p.m))
-        left = p._anchor_left
         worst = max(worst, float(np.max(np.abs(p.spring_forces() - f_full))))
-        p._anchor_left = left
     assert np.max(np.abs(p.zd[2:])) > 5.0                          # rad/s: the test did move the motors
-    assert worst < 1e-9                                            # the expansion between anchors is exact (N)
-    # At an anchor the forces are the full model's: T of eq. 19 and the motor loads r_m f.
+    assert worst < 1e-9                                            # the plant's forces are eq. 16-18's (N)
+    # The forces give T of eq. 19 and the motor loads r_m f.
     p = arm()
     for _ in range(40):
         p.step(H, np.array([0.5, -0.5, 0.5]))
     assert np.all((p.Dz @ p.z)[1:] > -p.p.k1 / (2.0 * p.p.k2))     # on the rising branch: eq. 17-18 as they are
-    p._anchor_left = 0
     f = p.spring_forces()
     assert np.allclose(-p.Dz.T[:2] @ f, joint_torque_1m2b(p.p, p.theta, p.m))
     assert np.allclose(p.Dz.T[2:] @ f, motor_loads_1m2b(p.p, p.theta, p.m))
@@ -184,7 +181,6 @@ def test_arm_slack_springs_hold_their_least_force_and_the_free_arm_stays_finite(
     dl = p.Dz @ p.z                                                 # elongations (eq. 13-15)
     slack = dl[1:] < -p.p.k1 / (2.0 * p.p.k2)
     assert slack.any(), f"elongations {dl} m: the test meant to make a spring slack"
-    p._anchor_left = 0
     assert np.allclose(p.spring_forces()[1:][slack], least)
     assert np.max(np.abs(p.zd)) < 0.5 * 10.0 / 1e-3                 # motors below tau / b_m of the springs' pull
 
@@ -209,7 +205,7 @@ def test_arm_stays_finite_under_saturated_servo_jumps() -> None:
 
 def test_a_diverging_arm_state_raises_a_simulation_fault_and_keeps_the_state() -> None:
     p = arm()
-    p.zd[:] = [0.0, 0.5 * ARM_SPEED_BOUND, 0.0, 0.0, 0.0]
+    p.zd = np.array([0.0, 0.5 * ARM_SPEED_BOUND, 0.0, 0.0, 0.0])
     p.set_external(np.array([1e12, 0.0, 0.0]), np.zeros(3))      # absurd, but finite: it would blow up
     z, zd, t = p.z.copy(), p.zd.copy(), p.t
     with pytest.raises(SimulationError, match="diverged"):

@@ -480,6 +480,32 @@ class SimDrive(ObjectDictionaryServer):
         self.torque = tau
         return tau
 
+    #: Share of the power and speed limits below which :meth:`held_torque` counts them out, and the least
+    #: distance (rad at the shaft) from a software position limit.
+    HELD_MARGIN = 0.5
+    HELD_LIMIT_DISTANCE = 0.01
+
+    def held_torque(self, theta: float, omega: float) -> float | None:
+        """The shaft torque (N m) :meth:`motor_torque` gives at this state and at any state near it, if it
+        does not depend on the state there: torque mode (CST) in operation enabled, the shaft at least
+        ``HELD_LIMIT_DISTANCE`` inside its software position limits, power and speed below
+        ``HELD_MARGIN`` of their limits. None otherwise (a servo, a stop, a limit near)."""
+        if self.state is not DriveState.OPERATION_ENABLED or self.mode != _CST:
+            return None
+        s = self.spec
+        lo, hi = self.position_limit_min, self.position_limit_max
+        if lo != hi:
+            margin = self.HELD_LIMIT_DISTANCE / _TWO_PI * s.counts_per_rev
+            counts = self._counts(theta)
+            if not lo + margin < counts < hi - margin:
+                return None
+        cap = self.max_torque * 1e-3 * s.rated_torque
+        tau = min(max(self.target_torque * 1e-3 * s.rated_torque, -cap), cap)
+        margin = self.HELD_MARGIN
+        if abs(tau * omega) >= margin * s.power_max or abs(omega) >= margin * self.max_motor_speed * _TWO_PI / 60.0:
+            return None
+        return tau
+
     def _shaft(self, counts: int) -> float:
         """Shaft angle of a position in counts, rad."""
         return (counts - self.spec.zero_offset) * _TWO_PI / self.spec.counts_per_rev

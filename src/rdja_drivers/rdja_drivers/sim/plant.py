@@ -22,8 +22,8 @@ actuator it drives.
   joint torques of [1m2b] eq. 19, Jᵀ F of the external end-effector force and viscous joint friction;
   each motor J_m m'' = tau_m - r_m f - b_m m' (the springs' pull on the motors). The spring forces f
   give both the joint torques T = -Dᵀ f (``joint_torque_1m2b``) and the motor loads r_m f
-  (``motor_loads_1m2b``), with D of ``spring_jacobian_1m2b`` (see :class:`ArmPlant` for how f is
-  evaluated; a test checks both against those functions); a motor whose
+  (``motor_loads_1m2b``), with D of ``spring_jacobian_1m2b`` (a test checks both against those
+  functions); a motor whose
   drive is off is held by its brake (``held``). The paper gives no motor dynamics: inertia, friction and
   the drives' servo gains are assumptions of the hardware file.
   Ground truth (names joint1, joint2, mono, flexor, extensor): theta and the motor angles alpha1, phi12,
@@ -47,11 +47,8 @@ import numpy.typing as npt
 from rdja_description.arm.inverse import motor_angles_1m2b
 from rdja_description.arm.kinematics import jacobian
 from rdja_description.arm.torque import (
-    elongations_1m2b,
     joint_torque_1m2b,
-    spring_forces_1m2b,
     spring_jacobian_1m2b,
-    spring_rates_1m2b,
 )
 from rdja_description.arm.urdf import ArmModel
 from rdja_description.params import ArmParams, RdjaParams
@@ -220,6 +217,37 @@ class RdjaPlant:
                    d[0] * q1 + d[1] * q2 + d[2] * v1 + d[3] * v2 + d[4] * t1 + d[5] * u2 + d[6] * u3]
         self.t += h
 
+    def step_held(self, h: float, tau_m: tuple[float, float]) -> bool:
+        """Advance ``h`` s of any length in one exact ZOH step under motor-shaft torques tau_m held over
+        it (N m), if the hard stop stays out of it: ``|q_A2|`` below the stroke by the distance the spring
+        can travel at its speed, before and after. False (the state as it was) if not: then
+        :meth:`step` in substeps, with the stop's contact, must do it."""
+        stroke, s0, t0 = self._stroke, self._s, self.t
+        if abs(s0[1]) + abs(s0[3]) * h >= stroke:
+            return False
+        m1, m2 = self._m1, self._m2
+        t1 = self._g1 * min(max(tau_m[0], -m1), m1)
+        t2 = self._g2 * min(max(tau_m[1], -m2), m2)
+        q1, q2, v1, v2 = s0
+        u3 = self.tau_E
+        a, b, c, d = self._discrete(h)
+        s = [a[0] * q1 + a[1] * q2 + a[2] * v1 + a[3] * v2 + a[4] * t1 + a[5] * t2 + a[6] * u3,
+             b[0] * q1 + b[1] * q2 + b[2] * v1 + b[3] * v2 + b[4] * t1 + b[5] * t2 + b[6] * u3,
+             c[0] * q1 + c[1] * q2 + c[2] * v1 + c[3] * v2 + c[4] * t1 + c[5] * t2 + c[6] * u3,
+             d[0] * q1 + d[1] * q2 + d[2] * v1 + d[3] * v2 + d[4] * t1 + d[5] * t2 + d[6] * u3]
+        if abs(s[1]) + abs(s[3]) * h >= stroke:
+            return False
+        self._s, self._tau, self.t = s, (t1, t2), t0 + h
+        return True
+
+    def restore(self, state: tuple[list[float], tuple[float, float], float]) -> None:
+        """Put back a state :meth:`saved` gave."""
+        self._s, self._tau, self.t = state
+
+    def saved(self) -> tuple[list[float], tuple[float, float], float]:
+        """The state (for :meth:`restore`; the lists are never changed in place)."""
+        return self._s, self._tau, self.t
+
     def ground_truth(self) -> tuple[Vec, Vec, Vec]:
         """(position, velocity, effort) in the order of ``ground_truth_names``."""
         m = self.model
@@ -236,18 +264,13 @@ class ArmPlant:
 
     State z = (theta1, theta2, alpha1, phi12, epsilon12) with velocities z'. The springs act on z through
     their elongations dl = Dz z (Dz = [D | r_m I], eq. 13-15) as the generalised forces -Dzᵀ f: the joint
-    torques T = -Dᵀ f of eq. 19 and the reactions -r_m f on the motors. The forces f come from
-    :func:`~rdja_description.arm.torque.spring_forces_1m2b` at an anchor state every ``ANCHOR_STEPS`` steps
-    (0.5 ms) and from its second-order expansion in between, f = f0 + k0 d + c d² with d = dl - dl0,
-    k0 = :func:`~rdja_description.arm.torque.spring_rates_1m2b` at the anchor and c half the derivative of
-    the rates (taken once from the rates themselves). The springs of eq. 16-18 are at most quadratic, so
-    the expansion is exact (a unit test compares it with the full model at every step); it only keeps
-    the 0.1 ms steps affordable in real time.
+    torques T = -Dᵀ f of eq. 19 and the reactions -r_m f on the motors. The forces f are eq. 16-18 at
+    every step (the same laws as :func:`~rdja_description.arm.torque.spring_forces_1m2b`, which a unit
+    test checks them against), written out in Python floats: at 10 kHz the checks and small arrays of the
+    library functions cost ten times the arithmetic. Pinocchio's ABA is called once a step.
     """
 
     ground_truth_names = (*ARM_JOINTS, *ARM_ACTUATORS)
-    #: Steps between evaluations of the full spring model.
-    ANCHOR_STEPS = 5
 
     def __init__(self, p: ArmParams, arm: ArmModel, directions: Sequence[int], sim: ArmSimSpec) -> None:
         self.p = p
@@ -258,62 +281,92 @@ class ArmPlant:
         self.b_m = sim.motor_damping
         self.b_j = sim.joint_damping
         theta0 = np.array(sim.theta0, dtype=float)
-        self.z = np.concatenate([theta0, np.asarray(motor_angles_1m2b(p, theta0, sim.f_cc0), dtype=float)])
-        self.zd = np.zeros(5)
+        z0 = np.concatenate([theta0, np.asarray(motor_angles_1m2b(p, theta0, sim.f_cc0), dtype=float)])
+        # The state as Python floats (the 10 kHz step's own form); ``z``, ``zd`` give arrays.
+        self._z: list[float] = z0.tolist()
+        self._zd: list[float] = [0.0] * 5
         self.t = 0.0
-        self.tau_motor = np.zeros(3)             # applied motor torques in the paper's motor directions
+        self._tau = (0.0, 0.0, 0.0)              # applied motor torques in the paper's motor directions
         self.force = np.zeros(2)                 # external end-effector force (x, y), N
+        self._forced = False
         self.Dz = np.hstack([spring_jacobian_1m2b(p), p.r_m * np.eye(3)])   # d(dl)/dz
-        self.T = np.asarray(joint_torque_1m2b(p, theta0, self.z[2:]), dtype=float)
-        self._damping = np.array([sim.joint_damping] * 2 + [sim.motor_damping] * 3)
+        self._T = tuple(float(x) for x in joint_torque_1m2b(p, theta0, z0[2:]))
         self._inv_J_m = 1.0 / sim.motor_inertia
-        self._anchor_left = 0
-        self._z0 = self.z.copy()
-        self._f0 = np.zeros(3)
-        self._k0 = np.zeros(3)
-        # c = (1/2) dk/d(dl): the rates at elongations eps longer (every motor turned by eps / r_m).
-        eps = 1e-4
-        k_lo = np.asarray(spring_rates_1m2b(p, theta0, self.z[2:]), dtype=float)
-        k_hi = np.asarray(spring_rates_1m2b(p, theta0, self.z[2:] + eps / p.r_m), dtype=float)
-        self._c = (k_hi - k_lo) / (2.0 * eps)
-        # The 10 kHz step in Python floats (small numpy arrays cost more than their arithmetic):
-        # the rows of D (3 x 2), r_m, the expansion's anchor and coefficients, the damping.
-        self._D = [tuple(row) for row in spring_jacobian_1m2b(p).tolist()]
+        # The 10 kHz step in Python floats: the rows of D (3 x 2), r_m, the spring constants, the damping.
+        self._D = [(float(a), float(b)) for a, b in spring_jacobian_1m2b(p).tolist()]
         self._r_m = float(p.r_m)
-        self._anchor = (self._z0.tolist(), self._f0.tolist(), self._k0.tolist())
-        self._cl = self._c.tolist()
+        self._k = (float(p.k3_net), float(p.k2), float(p.k1), float(p.k0))
         # The quadratic springs below their rising branch hold the least force (see the module).
         self._dl_min = -p.k1 / (2.0 * p.k2)
         self._f_min = p.k0 - p.k1 * p.k1 / (4.0 * p.k2)
-        self._dl0 = [0.0, 0.0, 0.0]
         self._b = (float(sim.joint_damping), float(sim.motor_damping))
         self._dirl = [float(x) for x in self.dir]
         self._pin = arm._pin
+        self._q = np.zeros(2)                    # Pinocchio's inputs, filled in place each step
+        self._v = np.zeros(2)
+        self._joint = np.zeros(2)
+
+    @property
+    def z(self) -> Vec:
+        """State (theta1, theta2, alpha1, phi12, epsilon12), rad (a copy: assign to set it)."""
+        return np.array(self._z)
+
+    @z.setter
+    def z(self, value: npt.ArrayLike) -> None:
+        self._z = self._state(value, "z")
+
+    @property
+    def zd(self) -> Vec:
+        """Velocities z', rad/s (a copy: assign to set it)."""
+        return np.array(self._zd)
+
+    @zd.setter
+    def zd(self, value: npt.ArrayLike) -> None:
+        self._zd = self._state(value, "z'")
+
+    @staticmethod
+    def _state(value: npt.ArrayLike, name: str) -> list[float]:
+        v = np.asarray(value, dtype=float).reshape(5)
+        if not np.all(np.isfinite(v)):
+            raise ValueError(f"{name} must be finite, got {v.tolist()}")
+        return v.tolist()
 
     @property
     def theta(self) -> Vec:
-        return self.z[:2]
+        return np.array(self._z[:2])
 
     @property
     def m(self) -> Vec:
-        return self.z[2:]
+        return np.array(self._z[2:])
+
+    @property
+    def T(self) -> Vec:
+        """The springs' joint torques (T1, T2) of the last step, N m (eq. 19)."""
+        return np.array(self._T)
+
+    @property
+    def tau_motor(self) -> Vec:
+        """The applied motor torques of the last step in the paper's motor directions, N m."""
+        return np.array(self._tau)
 
     def motor_angles(self) -> Vec:
-        return self.dir * self.z[2:]
+        return self.dir * self.m
 
     def motor_velocities(self) -> Vec:
-        return self.dir * self.zd[2:]
+        return self.dir * np.array(self._zd[2:])
 
     def shaft_state(self) -> tuple[list[float], list[float]]:
-        return (self.dir * self.z[2:]).tolist(), (self.dir * self.zd[2:]).tolist()
+        d1, d2, d3 = self._dirl
+        z, zd = self._z, self._zd
+        return [d1 * z[2], d2 * z[3], d3 * z[4]], [d1 * zd[2], d2 * zd[3], d3 * zd[4]]
 
     def at_rest(self) -> bool:
         """Whether, with the motors braked, the arm stays as it is (still, springs balanced, no force)."""
-        return (not self.force.any() and bool(np.all(np.abs(self.zd) < 1e-12))
-                and bool(np.all(np.abs(self.T) < 1e-9)))
+        return (not self.force.any() and all(abs(w) < 1e-12 for w in self._zd)
+                and all(abs(x) < 1e-9 for x in self._T))
 
     def joint_angles(self) -> Vec:
-        return self.z[:2].copy()
+        return self.theta
 
     def set_external(self, force: Vec, torque: Vec) -> None:
         """External force (x, y) at the end effector, N (base frame)."""
@@ -321,40 +374,27 @@ class ArmPlant:
         if not np.all(np.isfinite(f)):
             raise ValueError(f"external force must be finite, got {f.tolist()}")
         self.force = f.copy()
+        self._forced = bool(f.any())
 
     def spring_forces(self) -> Vec:
-        """Spring forces (f_alpha, f_phi12, f_eps12) at the current state, N (expanded about the anchor).
+        """Spring forces (f_alpha, f_phi12, f_eps12) at the current state, N.
 
         eq. 16-18, except that a quadratic spring below its rising branch (dl < -k1 / (2 k2)) holds its
         least force k0 - k1² / (4 k2) (rate 0: the force stays continuous and never grows with slack)."""
-        return np.array(self._spring_forces(self.z.tolist()))
+        return np.array(self._spring_forces(self._z))
 
     def _spring_forces(self, z: list[float]) -> list[float]:
         """:meth:`spring_forces` at ``z`` = [theta1, theta2, alpha1, phi12, epsilon12], in floats."""
-        if self._anchor_left <= 0:
-            arr = np.array(z)
-            self._f0 = np.asarray(spring_forces_1m2b(self.p, arr[:2], arr[2:]), dtype=float)
-            self._k0 = np.asarray(spring_rates_1m2b(self.p, arr[:2], arr[2:]), dtype=float)
-            self._dl0 = np.asarray(elongations_1m2b(self.p, arr[:2], arr[2:]), dtype=float).tolist()
-            self._z0 = arr
-            self._anchor = (z, self._f0.tolist(), self._k0.tolist())
-            self._anchor_left = self.ANCHOR_STEPS
-            f = list(self._anchor[1])
-            for i in (1, 2):
-                if self._dl0[i] < self._dl_min:
-                    f[i] = self._f_min
-            return f
-        z0, f0, k0 = self._anchor
-        d1, d2 = z[0] - z0[0], z[1] - z0[1]
+        t1, t2 = z[0], z[1]
         r = self._r_m
-        out = []
-        for i, (a, b) in enumerate(self._D):   # d = D (theta - theta0) + r_m (m - m0): elongation change
-            d = a * d1 + b * d2 + r * (z[2 + i] - z0[2 + i])
-            if i and self._dl0[i] + d < self._dl_min:
-                out.append(self._f_min)         # slack: the least force (the expansion is exact otherwise)
-            else:
-                out.append(f0[i] + d * (k0[i] + self._cl[i] * d))
-        return out
+        (a1, b1), (a2, b2), (a3, b3) = self._D
+        k3, k2, k1, k0 = self._k
+        dl_min, f_min = self._dl_min, self._f_min
+        dl_phi = r * z[3] + a2 * t1 + b2 * t2           # eq. 13-15: dl = r_m m + D theta
+        dl_eps = r * z[4] + a3 * t1 + b3 * t2
+        return [k3 * (r * z[2] + a1 * t1 + b1 * t2),     # eq. 16: the SEA, linear
+                f_min if dl_phi < dl_min else (k2 * dl_phi + k1) * dl_phi + k0,   # eq. 17-18
+                f_min if dl_eps < dl_min else (k2 * dl_eps + k1) * dl_eps + k0]
 
     def step(self, h: float, tau_m: Torques, held: Sequence[bool] | None = None) -> None:
         """Advance ``h`` s (<= MAX_SUBSTEP) under motor-shaft torques tau_m, N m; ``held`` motors are braked.
@@ -364,42 +404,46 @@ class ArmPlant:
         if not 0.0 < h <= MAX_SUBSTEP * (1.0 + 1e-9):
             raise ValueError(f"step must be in (0, {MAX_SUBSTEP}] s, got {h}")
         lim = self.tau_max
-        tau = [dr * min(max(float(x), -lim), lim) for dr, x in zip(self._dirl, tau_m, strict=True)]
-        z = self.z.tolist()
-        zd = self.zd.tolist()
-        f = self._spring_forces(z)
-        self._anchor_left -= 1
+        x1, x2, x3 = tau_m
+        d1, d2, d3 = self._dirl
+        tau = [d1 * min(max(float(x1), -lim), lim), d2 * min(max(float(x2), -lim), lim),
+               d3 * min(max(float(x3), -lim), lim)]
+        z, zd = self._z, self._zd
+        f1, f2, f3 = self._spring_forces(z)
         (a1, b1), (a2, b2), (a3, b3) = self._D
-        T1 = -(a1 * f[0] + a2 * f[1] + a3 * f[2])       # -Q[:2], Q = Dzᵀ f
-        T2 = -(b1 * f[0] + b2 * f[1] + b3 * f[2])
-        self.T = np.array([T1, T2])
+        T1 = -(a1 * f1 + a2 * f2 + a3 * f3)             # -Q[:2], Q = Dzᵀ f
+        T2 = -(b1 * f1 + b2 * f2 + b3 * f3)
         bj, bm = self._b
-        joint = np.array([T1 - bj * zd[0], T2 - bj * zd[1]])
-        if self.force[0] != 0.0 or self.force[1] != 0.0:
-            joint += jacobian(self.p, z[:2]).T @ self.force
-        qdd = self._pin.aba(self.arm.model, self.arm.data, self.z[:2], self.zd[:2], joint)
-        r, inv_J = self._r_m, self._inv_J_m
-        zd = [zd[0] + float(qdd[0]) * h, zd[1] + float(qdd[1]) * h,
-              *(w + (t - r * fi - bm * w) * inv_J * h for w, t, fi in zip(zd[2:], tau, f, strict=True))]
+        q, v, joint = self._q, self._v, self._joint
+        q[0], q[1], v[0], v[1] = z[0], z[1], zd[0], zd[1]
+        joint[0], joint[1] = T1 - bj * zd[0], T2 - bj * zd[1]
+        if self._forced:
+            joint += jacobian(self.p, q).T @ self.force
+        qdd1, qdd2 = self._pin.aba(self.arm.model, self.arm.data, q, v, joint).tolist()
+        r, k = self._r_m, self._inv_J_m * h
+        w1, w2, w3 = zd[2], zd[3], zd[4]
+        new = [zd[0] + qdd1 * h, zd[1] + qdd2 * h, w1 + (tau[0] - r * f1 - bm * w1) * k,
+               w2 + (tau[1] - r * f2 - bm * w2) * k, w3 + (tau[2] - r * f3 - bm * w3) * k]
         if held is not None and any(held):
             for i, brake in enumerate(held):
                 if brake:
-                    zd[2 + i] = 0.0           # holding brake: the motor stands, the brake takes the spring load
+                    new[2 + i] = 0.0          # holding brake: the motor stands, the brake takes the spring load
                     tau[i] = 0.0
         bound = ARM_SPEED_BOUND
-        if not all(-bound < w < bound for w in zd):   # also false for NaN: the state stays as it was
+        if not all(-bound < w < bound for w in new):  # also false for NaN: the state stays as it was
             raise SimulationError(
-                f"arm simulation diverged at t = {self.t:.4f} s: velocities {[float(f'{w:.4g}') for w in zd]} "
-                f"rad/s beyond {bound:g} rad/s at theta = {[round(q, 4) for q in z[:2]]} rad, motors "
-                f"{[round(q, 4) for q in z[2:]]} rad; the state is kept from before this step")
-        self.tau_motor = np.array(tau)
-        self.zd[:] = zd
-        self.z[:] = [q + w * h for q, w in zip(z, zd, strict=True)]
+                f"arm simulation diverged at t = {self.t:.4f} s: velocities {[float(f'{w:.4g}') for w in new]} "
+                f"rad/s beyond {bound:g} rad/s at theta = {[round(x, 4) for x in z[:2]]} rad, motors "
+                f"{[round(x, 4) for x in z[2:]]} rad; the state is kept from before this step")
+        self._T = (T1, T2)
+        self._tau = (tau[0], tau[1], tau[2])
+        self._zd = new
+        self._z = [z[0] + new[0] * h, z[1] + new[1] * h, z[2] + new[2] * h, z[3] + new[3] * h, z[4] + new[4] * h]
         self.t += h
 
     def ground_truth(self) -> tuple[Vec, Vec, Vec]:
         """(position, velocity, effort) in the order of ``ground_truth_names``."""
-        return self.z.copy(), self.zd.copy(), np.concatenate([self.T, self.tau_motor])
+        return np.array(self._z), np.array(self._zd), np.array([*self._T, *self._tau])
 
 
 def ground_truth_names(hw: HardwareSpec) -> tuple[str, ...]:

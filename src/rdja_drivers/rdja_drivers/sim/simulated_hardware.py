@@ -370,6 +370,8 @@ class SimulatedHardware:
             return
         step, shaft_state = plant.step, plant.shaft_state
         torque = [d.motor_torque for d in self.drives]
+        if isinstance(plant, RdjaPlant) and n > 1 and self._advance_held(plant, n * h):
+            return
         if len(torque) == 2:                    # the RDJ-DA: 10 substeps a SYNC, unrolled
             torque1, torque2 = torque
             for _ in range(n):
@@ -379,3 +381,22 @@ class SimulatedHardware:
         for _ in range(n):
             theta, omega = shaft_state()
             step(h, [f(theta[i], omega[i], h) for i, f in enumerate(torque)], held)
+
+    def _advance_held(self, plant: RdjaPlant, dt: float) -> bool:
+        """The RDJ-DA over ``dt`` in one exact step, if both drives hold a torque that does not depend on the
+        state at its start and at its end (:meth:`SimDrive.held_torque`) and the hard stop stays out of it:
+        what the substeps would give, for a tenth of the work. False (nothing changed) if not."""
+        d1, d2 = self.drives
+        (theta1, theta2), (omega1, omega2) = plant.shaft_state()
+        u1, u2 = d1.held_torque(theta1, omega1), d2.held_torque(theta2, omega2)
+        if u1 is None or u2 is None:
+            return False
+        before = plant.saved()
+        if not plant.step_held(dt, (u1, u2)):
+            return False
+        (theta1, theta2), (omega1, omega2) = plant.shaft_state()
+        if d1.held_torque(theta1, omega1) != u1 or d2.held_torque(theta2, omega2) != u2:
+            plant.restore(before)
+            return False
+        d1.torque, d2.torque = u1, u2
+        return True
