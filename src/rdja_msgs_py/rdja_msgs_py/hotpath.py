@@ -43,7 +43,7 @@ from rclpy.subscription import Subscription
 
 from rdja_msgs_py.inprocess import ROUTER
 
-__all__ = ["HotPath", "HotPathGroup"]
+__all__ = ["HotPath", "HotPathGroup", "Ticker"]
 
 P = ParamSpec("P")
 R = TypeVar("R")
@@ -208,3 +208,49 @@ class HotPath:
             self.node.get_logger().fatal(f"{self.name}: a callback raised; shutting the node down:\n{text}")
         with contextlib.suppress(Exception):
             self.node.context.try_shutdown()
+
+
+class Ticker:
+    """A periodic check of a node run from a thread of its own, holding its hot path's lock: a node timer
+    that does not wake the node's executor. Each executor wake-up rebuilds the wait set over every entity
+    of the process's nodes (about a millisecond of Python for the three nodes of a composed process, with
+    the GIL held against the 1 kHz cycle); a 50 Hz timeout check on the executor cost a quarter of a core.
+
+    ``fn`` runs every ``period`` s of wall clock (it reads whatever clock it needs itself) until
+    :meth:`stop` or the node's context shuts down; one that raises fails the hot path (:meth:`HotPath.fail`).
+    """
+
+    def __init__(self, hot: HotPath, period: float, fn: Callable[[], None], name: str = "ticker") -> None:
+        if not period > 0.0:
+            raise ValueError(f"a ticker's period must be > 0 s, got {period}")
+        self.hot = hot
+        self.period = period
+        self.fn = fn
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=self._run, name=name, daemon=True)
+
+    def start(self) -> None:
+        """Start ticking (once)."""
+        if not self._thread.is_alive() and not self._stop.is_set():
+            self._thread.start()
+
+    def stop(self, timeout: float = 2.0) -> None:
+        """Stop ticking (idempotent)."""
+        self._stop.set()
+        if self._thread.is_alive() and self._thread is not threading.current_thread():
+            self._thread.join(timeout)
+
+    def _run(self) -> None:
+        context = self.hot.node.context
+        lock, fn, period = self.hot.lock, self.fn, self.period
+        while not self._stop.wait(period):
+            if not context.ok():
+                return
+            try:
+                with lock:
+                    fn()
+            except Exception as exc:
+                if self._stop.is_set() or not context.ok():
+                    return
+                self.hot.fail(exc)
+                return

@@ -69,7 +69,7 @@ from rdja_msgs_py.conversions import (
     read_joint_state_cdr,
     read_wrench_cdr,
 )
-from rdja_msgs_py.hotpath import HotPath
+from rdja_msgs_py.hotpath import HotPath, Ticker
 from rdja_msgs_py.inputs import subscribe_input
 from rdja_msgs_py.names import OUTPUT_FRAME, RDJA, RDJA_ACTUATORS, RDJA_JOINTS
 from rdja_msgs_py.node_support import (
@@ -191,15 +191,18 @@ class ImpedanceController(Node):
         self.diagnostics = DiagnosticsPublisher(self)
         self.add_on_set_parameters_callback(hot.locked(self._check_parameters))
         self.add_post_set_parameters_callback(hot.locked(self._apply_parameters))
-        self.timeout_timer = self.create_timer(min(0.02, self.input_timeout / 4.0), hot.locked(self._check_timeout))
+        # The input timeout is checked from a thread of its own: a 50 Hz executor timer costs a quarter of a core.
+        self.timeout_ticker = Ticker(hot, min(0.02, self.input_timeout / 4.0), self._check_timeout, "input-timeout")
         self.create_timer(diag_period, hot.locked(self._publish_diagnostics))
         self.get_logger().info(
             f"{params.name}: Kd = {gains.Kd:g} N m/rad (K1d = {gains.K1d:.4g}), zeta = {gains.zeta:g}, "
             f"zeta1 = {gains.zeta1:g}, M_d = {gains.M_d:.4g} kg m^2, delay compensation "
             f"{'on' if delay_compensation else 'off'}")
         hot.start()
+        self.timeout_ticker.start()
 
     def destroy_node(self) -> None:
+        self.timeout_ticker.stop()
         self.hot_path.stop()
         super().destroy_node()
 

@@ -256,9 +256,11 @@ class Stack:
     # ------------------------------------------------------------------------------ start / stop
 
     def environment(self) -> dict[str, str]:
-        """The nodes' environment: this one, DDS on loopback unless set, and the domain id if given."""
+        """The nodes' environment: this one, DDS on loopback unless set, one BLAS thread unless set (see
+        :mod:`rdja_control.composed`), and the domain id if given."""
         env = dict(os.environ)
         env.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
+        env.setdefault("OPENBLAS_NUM_THREADS", "1")
         env["PYTHONUNBUFFERED"] = "1"
         if self.domain_id is not None:
             env["ROS_DOMAIN_ID"] = str(int(self.domain_id))

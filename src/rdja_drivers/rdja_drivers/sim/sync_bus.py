@@ -12,11 +12,12 @@ hand-off is gone. Hardware keeps its own interface (``socketcan``).
 :class:`SyncSimulation` serves one :class:`~rdja_drivers.sim.simulated_hardware.SimulatedHardware` this
 way. What a SYNC sets off besides the TPDOs (the drives' timers, the ground truth) runs when the master
 has taken the SYNC's answers (its next ``recv`` finds the queue empty) or at the next frame, whichever is
-first. A clock thread keeps time while the master is silent (a stopped or killed cycle): every
-``IDLE_TICK`` without frames it brings the plant to the present and runs the drives' timers, so their
-RPDO deadline monitoring stops a motor whose master died. A gap in the clock thread's own schedule
-longer than ``STALL`` (the whole process was not scheduled) moves the drives' timers on, as the
-simulation thread of the virtual transport does.
+first. A clock thread keeps time while the master is silent (a stopped or killed cycle): while frames
+come it only looks every ``WATCH`` s (waking every 2 ms cost about a sixth of a core, mostly in taking
+the GIL from the cycle); without frames it brings the plant to the present every ``IDLE_TICK`` and runs
+the drives' timers, so their RPDO deadline monitoring stops a motor whose master died. A gap in the
+clock thread's own schedule longer than ``STALL`` (the whole process was not scheduled) moves the
+drives' timers on, as the simulation thread of the virtual transport does.
 """
 
 from __future__ import annotations
@@ -102,6 +103,8 @@ class SyncSimulation:
 
     IDLE_TICK = SimulatedHardware.IDLE_TICK
     STALL = SimulatedHardware.STALL
+    #: The clock's period while frames come, s: the master's silence is noticed within it (then IDLE_TICK).
+    WATCH = 0.01
 
     def __init__(self, sim: SimulatedHardware) -> None:
         self.sim = sim
@@ -182,20 +185,24 @@ class SyncSimulation:
         sim = self.sim
         tick = self.IDLE_TICK
         last_run = time.time()
-        while not self._stop.wait(tick):
+        wait = tick
+        while not self._stop.wait(wait):
             now = time.time()
             with self._lock:
                 if sim.error is not None:
                     return
                 try:
                     sim._serve_requests()
+                    silent = now - self._last_frame >= tick
                     if not sim.lockstep:
-                        if now - last_run > self.STALL:
-                            sim._stalled(now - last_run - tick)
-                        if now - self._last_frame >= tick:
+                        if now - last_run - wait > self.STALL:
+                            sim._stalled(now - last_run - wait)
+                        if silent:
                             sim.after_sync()
                             sim.idle(now)
                 except Exception as exc:
                     sim.fail(exc)
                     return
             last_run = now
+            # While the master's frames keep the simulation going, the clock only watches for its silence.
+            wait = tick if silent else self.WATCH
