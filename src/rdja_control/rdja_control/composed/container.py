@@ -30,14 +30,17 @@ descheduled in favour of another process while it holds the GIL holds up the cyc
 gets the priority, not only the cycle thread. The threads sleep most of each period (the cycle, the
 simulation's clock, diagnostics, the executor, DDS); the kernel's real-time throttling still leaves 5 % of
 every second to everyone else. In lockstep (no deadlines; the cycle runs flat out) the process keeps
-normal scheduling. SIGINT disables the drives, destroys the nodes and exits 0; a node that cannot start
-exits 2 with the reason.
+normal scheduling. Once the nodes exist, every object so far is moved out of the garbage collector's
+generations (``gc.freeze``): a full collection no longer walks the process's modules and models.
+SIGINT disables the drives, destroys the nodes and exits 0; a node that cannot start exits 2 with the
+reason.
 """
 
 from __future__ import annotations
 
 import argparse
 import contextlib
+import gc
 import itertools
 import os
 import sys
@@ -150,6 +153,10 @@ def main(args: Sequence[str] | None = None) -> int:
         driver.get_logger().info(
             f"composed: {', '.join(n.get_name() for n in nodes)} in one process; "
             + ("lockstep: normal scheduling" if lockstep else f"threads on {realtime_threads()}"))
+        # What exists now (modules, nodes, models) lives as long as the process: out of the garbage
+        # collector's sight, so that a full collection does not walk it inside a SYNC period.
+        gc.collect()
+        gc.freeze()
         for node in nodes:
             if isinstance(node, Component):
                 node.compose_start()
