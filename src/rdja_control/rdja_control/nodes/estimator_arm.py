@@ -11,7 +11,6 @@ from collections.abc import Sequence
 from typing import TYPE_CHECKING
 
 import numpy as np
-from geometry_msgs.msg import WrenchStamped
 from rclpy.parameter import Parameter
 from sensor_msgs.msg import JointState
 
@@ -28,10 +27,10 @@ from rdja_description.arm.torque import (
 )
 from rdja_description.params import load_arm
 from rdja_msgs_py import qos
-from rdja_msgs_py.conversions import MessageError, read_joint_state_cdr, stamp_from_ns, wrench_stamped
+from rdja_msgs_py.conversions import MessageError, read_joint_state_cdr
 from rdja_msgs_py.names import ARM, ARM_ACTUATORS, ARM_JOINTS, BASE_FRAME
 from rdja_msgs_py.node_support import descriptor, float_reason, stamp_reason
-from rdja_msgs_py.publishing import format_vector
+from rdja_msgs_py.publishing import TorqueOut, format_vector
 
 if TYPE_CHECKING:
     from rdja_control.nodes.estimator import SpringDeflectionEstimator
@@ -49,7 +48,7 @@ class ArmPart:
             "Largest stamp difference (s) between arm/actuator_states and arm/joint_states that still "
             "pairs them as one sample.", low=0.0, high=0.1)).value)
         self.step = ArmEstimatorStep(self.p, tolerance)
-        self.pub = node.create_publisher(WrenchStamped, ARM.end_effector_wrench, qos.CONTROL)
+        self.pub = TorqueOut(node, ARM.end_effector_wrench, BASE_FRAME)   # CDR written here, only to readers
         node.hot_path.subscribe(JointState, ARM.actuator_states, self.on_actuators, qos.CONTROL, raw=True)
         node.hot_path.subscribe(JointState, ARM.joint_states, self.on_joints, qos.CONTROL, raw=True)
 
@@ -85,8 +84,7 @@ class ArmPart:
         if isinstance(out, Drop):
             self.node.drop(out.kind, ARM.joint_states if out.source == "joints" else topic, out.reason)
             return
-        self.pub.publish(wrench_stamped(stamp_from_ns(out.stamp_ns), BASE_FRAME,
-                                        force=(float(out.F[0]), float(out.F[1]), 0.0)))
+        self.pub.publish_force(out.stamp_ns, float(out.F[0]), float(out.F[1]))
         self.node.counters.accepted += 1
         self.node.counters.last_arrival = time.monotonic()
 
