@@ -14,6 +14,8 @@ actuator it drives.
   and the hard stop at the spring stroke (eq. 44) as inputs held over the step: beyond
   |q_A2| = stroke a stiff, lightly damped contact (``sim.stop_stiffness``, ``sim.stop_damping`` of the
   hardware file) pushes back, so the energy the stop takes is its damping's, not a clamp's.
+  ``step_held`` takes a longer stretch in one exact step while the torques are held and the stop is out
+  of reach (a whole SYNC period, when the drives' torques do not depend on the state).
   Ground truth (names actuator1, actuator2, output, spring): positions q_A1, q_A2, q = J q_A, the spring
   deflection q_A2e (the spring zero is q_A2 = 0); velocities alike; efforts the applied motor torques on
   the actuator side (N tau_m), the external torque tau_E at the output, and the torque the spring pack

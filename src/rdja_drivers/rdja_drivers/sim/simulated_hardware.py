@@ -10,6 +10,9 @@ handled, the plant is integrated up to the moment it was sent, in steps of at mo
 samples the state at the SYNC and the set-points latched on it act from then on (zero-order hold).
 Plant steps are a fixed 0.1 ms (the remainder carries over), so the plant's time trails the frames'
 by less than a step; while every drive is off and the plant is at rest, time passes without steps.
+While both RDJ-DA drives hold a torque that does not depend on the state (torque mode, no limit near:
+:meth:`~rdja_drivers.sim.drive.SimDrive.held_torque`) and the hard stop is out of reach, the stretch is
+one exact ZOH step instead, the same state the substeps give for a tenth of the work.
 Without frames the plant is brought up to the present every 2 ms, so it keeps
 moving when the master falls silent; the drives' RPDO deadline monitoring runs on the same clock. If
 the simulation thread itself was not scheduled for more than ``STALL`` s (a loaded host), the plant
