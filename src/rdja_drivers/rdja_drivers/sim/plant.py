@@ -209,15 +209,19 @@ class RdjaPlant:
         t1 = self._g1 * min(max(float(tau_m[0]), -m1), m1)
         t2 = self._g2 * min(max(float(tau_m[1]), -m2), m2)
         self._tau = (t1, t2)
-        q1, q2, v1, v2 = self._s
-        u2 = t2 + self._stop(q2, v2)
+        s = self._s
+        self._s = self._zoh_step(h, s, t1, t2 + self._stop(s[1], s[3]))
+        self.t += h
+
+    def _zoh_step(self, h: float, s: list[float], u1: float, u2: float) -> list[float]:
+        """Phi s + Gamma [u1, u2, tau_E] over ``h``: the exact ZOH step of eq. 40-41, in scalars."""
+        q1, q2, v1, v2 = s
         u3 = self.tau_E
         a, b, c, d = self._discrete(h)
-        self._s = [a[0] * q1 + a[1] * q2 + a[2] * v1 + a[3] * v2 + a[4] * t1 + a[5] * u2 + a[6] * u3,
-                   b[0] * q1 + b[1] * q2 + b[2] * v1 + b[3] * v2 + b[4] * t1 + b[5] * u2 + b[6] * u3,
-                   c[0] * q1 + c[1] * q2 + c[2] * v1 + c[3] * v2 + c[4] * t1 + c[5] * u2 + c[6] * u3,
-                   d[0] * q1 + d[1] * q2 + d[2] * v1 + d[3] * v2 + d[4] * t1 + d[5] * u2 + d[6] * u3]
-        self.t += h
+        return [a[0] * q1 + a[1] * q2 + a[2] * v1 + a[3] * v2 + a[4] * u1 + a[5] * u2 + a[6] * u3,
+                b[0] * q1 + b[1] * q2 + b[2] * v1 + b[3] * v2 + b[4] * u1 + b[5] * u2 + b[6] * u3,
+                c[0] * q1 + c[1] * q2 + c[2] * v1 + c[3] * v2 + c[4] * u1 + c[5] * u2 + c[6] * u3,
+                d[0] * q1 + d[1] * q2 + d[2] * v1 + d[3] * v2 + d[4] * u1 + d[5] * u2 + d[6] * u3]
 
     def step_held(self, h: float, tau_m: tuple[float, float]) -> bool:
         """Advance ``h`` s of any length in one exact ZOH step under motor-shaft torques tau_m held over
@@ -230,13 +234,7 @@ class RdjaPlant:
         m1, m2 = self._m1, self._m2
         t1 = self._g1 * min(max(tau_m[0], -m1), m1)
         t2 = self._g2 * min(max(tau_m[1], -m2), m2)
-        q1, q2, v1, v2 = s0
-        u3 = self.tau_E
-        a, b, c, d = self._discrete(h)
-        s = [a[0] * q1 + a[1] * q2 + a[2] * v1 + a[3] * v2 + a[4] * t1 + a[5] * t2 + a[6] * u3,
-             b[0] * q1 + b[1] * q2 + b[2] * v1 + b[3] * v2 + b[4] * t1 + b[5] * t2 + b[6] * u3,
-             c[0] * q1 + c[1] * q2 + c[2] * v1 + c[3] * v2 + c[4] * t1 + c[5] * t2 + c[6] * u3,
-             d[0] * q1 + d[1] * q2 + d[2] * v1 + d[3] * v2 + d[4] * t1 + d[5] * t2 + d[6] * u3]
+        s = self._zoh_step(h, s0, t1, t2)
         if abs(s[1]) + abs(s[3]) * h >= stroke:
             return False
         self._s, self._tau, self.t = s, (t1, t2), t0 + h
