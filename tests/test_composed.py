@@ -80,7 +80,9 @@ def test_wall_clock_static_stiffness_and_a_live_Kd_change_under_load(graph: Grap
     diag = probe.subscribe(DiagnosticArray, DIAGNOSTICS)
     truth, load = start_composed(graph, probe, lockstep=False, Kd=200.0)
     tau = 5.0
-    ramp_load(probe, load, truth, 0.0, tau, 0.2)
+    # Over 0.6 s: a stalled probe can send the ramp in steps, which rings the spring mode (~146 rad/s);
+    # at 7 rad/s the driver's limit check, predicting over its measured latency, stopped the drives.
+    ramp_load(probe, load, truth, 0.0, tau, 0.6)
     seen = {}
     for Kd in (200.0, 50.0):
         if Kd != 200.0:
