@@ -59,10 +59,9 @@ import numpy.typing as npt
 import rclpy
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.exceptions import InvalidParameterTypeException, InvalidParameterValueException
-from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.executors import SingleThreadedExecutor
 from rclpy.lifecycle import LifecycleNode, LifecycleState, TransitionCallbackReturn
 from rclpy.parameter import Parameter
-from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 
 from rdja_description.params import ParameterError
@@ -88,8 +87,9 @@ from rdja_msgs_py.node_support import (
     init_or_reason,
     raise_hot_path_error,
     refuse,
+    spin,
 )
-from rdja_msgs_py.publishing import JointStateOut
+from rdja_msgs_py.publishing import ClockOut, JointStateOut
 
 __all__ = ["NODE_NAME", "CanMotorDriver", "main"]
 
@@ -119,8 +119,7 @@ class CanMotorDriver(LifecycleNode):
         self._states = JointStateOut(self, topics.actuator_states, self.hw.actuator_names)
         self._joints = (JointStateOut(self, topics.joint_states, self.hw.joint_names)
                         if self.hw.joint_encoders else None)
-        self._clock_pub = self.create_publisher(Clock, CLOCK, 10) if self.p.lockstep else None
-        self._clock_msg = Clock()
+        self._clock_pub = ClockOut(self, CLOCK, 10) if self.p.lockstep else None
         # The commands are served by a hot path of their own (the executor keeps the ~20 services).
         self.hot_path = HotPath(self, "commands")
         self.hot_path.subscribe(JointState, topics.actuator_commands, self._on_command, qos.CONTROL, raw=True)
@@ -178,7 +177,9 @@ class CanMotorDriver(LifecycleNode):
                 self.hw, BusConfig(self.p.interface, self.p.channel, self.p.bitrate, self.p.can_log),
                 self.p.sync_period,
                 command_timeout=self.command_timeout, lockstep=self.p.lockstep, lockstep_wait=self.p.lockstep_wait,
-                on_sample=self._on_sample, on_event=self._on_event, safety=self.safety)
+                lockstep_rate=self.p.lockstep_rate,
+                on_sample=self._on_sample, on_event=self._on_event, safety=self.safety,
+                bus_factory=self.simulation.open_bus if self.simulation is not None else None)
             self.master.configure()
         except (MasterError, ValueError, OSError) as exc:
             self.get_logger().error(f"configure failed: {exc}")
@@ -232,6 +233,11 @@ class CanMotorDriver(LifecycleNode):
         if self.lifecycle == "inactive" and self.trigger_activate() != TransitionCallbackReturn.SUCCESS:
             return False
         return self.lifecycle == "active"
+
+    def compose_start(self) -> None:
+        """In a composed container, once every node of the process exists: autostart as ``main()`` does."""
+        if self.p.autostart and not self.start():
+            self.get_logger().error("autostart failed: the node stays up; call ~/init to retry")
 
     def _close_hardware(self) -> None:
         self._active = False
@@ -298,9 +304,7 @@ class CanMotorDriver(LifecycleNode):
         try:
             ns = round(s.stamp * 1e9)
             if self._clock_pub is not None:
-                self._clock_msg.clock.sec = ns // 1_000_000_000
-                self._clock_msg.clock.nanosec = ns % 1_000_000_000
-                self._clock_pub.publish(self._clock_msg)
+                self._clock_pub.publish(ns)
             if self._active:
                 self._states.publish(ns, s.position.tolist(), s.velocity.tolist(), s.effort.tolist())
                 if self._joints is not None:
@@ -344,12 +348,7 @@ def main(args: list[str] | None = None) -> int:
     try:
         if node.p.autostart and not node.start():
             node.get_logger().error("autostart failed: the node stays up; call ~/init to retry")
-        executor.spin()
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    except RuntimeError:
-        if rclpy.ok():            # not a take that raced the shutdown of the context
-            raise
+        spin(executor)
     finally:
         node.release()
         executor.shutdown(timeout_sec=0.5)

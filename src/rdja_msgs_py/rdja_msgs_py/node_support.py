@@ -21,7 +21,7 @@ from typing import Any
 import rclpy
 from rcl_interfaces.msg import FloatingPointRange, ParameterDescriptor, ParameterType, SetParametersResult
 from rclpy.exceptions import InvalidParameterTypeException, InvalidParameterValueException
-from rclpy.executors import ExternalShutdownException
+from rclpy.executors import Executor, ExternalShutdownException
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 
@@ -29,7 +29,8 @@ from rdja_msgs_py.hotpath import HotPath
 from rdja_msgs_py.parameter_names import check_parameter_names, params_file_error, params_files
 
 __all__ = ["STAMP_MAX_NS", "StartupError", "accept_whole_numbers", "check_node_parameters", "descriptor",
-           "float_reason", "init_or_reason", "raise_hot_path_error", "refuse", "run_node", "stamp_reason", "values_of"]
+           "float_reason", "init_or_reason", "raise_hot_path_error", "refuse", "run_node", "spin", "stamp_reason",
+           "values_of"]
 
 #: First stamp that is absurd, ns: 2^31 - 1 s (2038-01-19), where a 32-bit seconds counter saturates or wraps.
 STAMP_MAX_NS = (2**31 - 1) * 1_000_000_000
@@ -189,6 +190,17 @@ def run_node(factory: Callable[[], Node], name: str, args: Sequence[str] | None 
         rclpy.try_shutdown()
     raise_hot_path_error(node)
     return 0
+
+
+def spin(executor: Executor) -> None:
+    """Spin ``executor`` until SIGINT or the context's shutdown (a take that raced the shutdown is not an error)."""
+    try:
+        executor.spin()
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    except RuntimeError:
+        if rclpy.ok():
+            raise
 
 
 def raise_hot_path_error(node: Node) -> None:

@@ -83,7 +83,7 @@ class BusLink(Decoding):
     def _connect(self) -> None:
         """Open the bus, make the drives' canopen nodes and run-time state, route their frames, receive."""
         cfg = self.bus_config
-        bus = open_bus(cfg)
+        bus = self.bus_factory(bool(cfg.can_log)) if self.bus_factory is not None else open_bus(cfg)
         self._bus = bus
         network = _CountingNetwork(self, bus)
         self._network = network

@@ -118,7 +118,8 @@ class DriverDiagnostics:
             out.append(diagnostic_status(
                 name + "simulation", hw_id, "error" if sim.error else "ok",
                 sim.error or ("lockstep" if node.p.lockstep else "wall clock"),
-                {"running": sim.running, "time": sim.now(), "syncs": sim.syncs, "frames_in": sim.frames_in,
+                {"running": node.simulation is not None and node.simulation.running, "time": sim.now(),
+                 "syncs": sim.syncs, "frames_in": sim.frames_in,
                  "frames_out": sim.frames_out, "stalls_skipped": sim.stalls, "time_skipped": sim.skipped}))
         return out
 

@@ -1,5 +1,6 @@
-"""The simulation ``can_motor_driver`` hosts with ``simulate:=true``: the simulated drives and plant on the
-virtual bus (:class:`~rdja_drivers.sim.simulated_hardware.SimulatedHardware`), their topics and debug services.
+"""The simulation ``can_motor_driver`` hosts with ``simulate:=true``: the simulated drives and plant
+(:class:`~rdja_drivers.sim.simulated_hardware.SimulatedHardware`) answering in the master's own thread over
+the synchronous in-process bus (:mod:`rdja_drivers.sim.sync_bus`), their topics and debug services.
 
 It subscribes ``<mech>/sim/external_wrench`` and publishes ``<mech>/sim/ground_truth``;
 ``~/sim/<drive>/inject_fault`` makes that simulated drive fault (EMCY 0x2310), ``~/sim/kill_master`` stops
@@ -19,6 +20,7 @@ from std_srvs.srv import Trigger
 
 from rdja_drivers.sim.plant import ground_truth_names
 from rdja_drivers.sim.simulated_hardware import SimulatedHardware
+from rdja_drivers.sim.sync_bus import SyncBus, SyncSimulation
 from rdja_msgs_py import qos
 from rdja_msgs_py.conversions import MessageError, read_wrench
 from rdja_msgs_py.names import BASE_FRAME, OUTPUT_FRAME
@@ -38,6 +40,7 @@ class SimulationHost:
     def __init__(self, node: CanMotorDriver) -> None:
         self.node = node
         self.sim: SimulatedHardware | None = None
+        self.sync: SyncSimulation | None = None
         topics = node.topics
         node.create_subscription(WrenchStamped, topics.sim_external_wrench, self._on_wrench, qos.SCHEDULED_INPUT)
         self._truth = JointStateOut(node, topics.sim_ground_truth, ground_truth_names(node.hw))
@@ -51,7 +54,17 @@ class SimulationHost:
         p = self.node.p
         self.sim = SimulatedHardware(self.node.hw, p.channel, p.sync_period, lockstep=p.lockstep,
                                      on_ground_truth=self._on_truth, on_error=self._on_sim_error)
-        self.sim.start()
+        self.sync = SyncSimulation(self.sim)
+        self.sync.start()
+
+    def open_bus(self, receive_own_messages: bool) -> SyncBus:
+        """The master's end of the simulation's bus (its ``bus_factory``)."""
+        assert self.sync is not None
+        return self.sync.open_bus(receive_own_messages)
+
+    @property
+    def running(self) -> bool:
+        return self.sync is not None and self.sync.running
 
     @property
     def failed(self) -> bool:
@@ -66,6 +79,9 @@ class SimulationHost:
         return why
 
     def stop(self) -> None:
+        if self.sync is not None:
+            self.sync.stop()
+            self.sync = None
         if self.sim is not None:
             self.sim.stop()
             self.sim = None
@@ -103,7 +119,7 @@ class SimulationHost:
 
     def _srv_fault(self, drive: str, response: Trigger.Response) -> Trigger.Response:
         node = self.node
-        if self.sim is None or not self.sim.running:
+        if self.sim is None or not self.running:
             response.success = False
             response.message = "the simulation is not running"
             return response

@@ -10,6 +10,9 @@ handled, the plant is integrated up to the moment it was sent, in steps of at mo
 samples the state at the SYNC and the set-points latched on it act from then on (zero-order hold).
 Plant steps are a fixed 0.1 ms (the remainder carries over), so the plant's time trails the frames'
 by less than a step; while every drive is off and the plant is at rest, time passes without steps.
+While both RDJ-DA drives hold a torque that does not depend on the state (torque mode, no limit near:
+:meth:`~rdja_drivers.sim.drive.SimDrive.held_torque`) and the hard stop is out of reach, the stretch is
+one exact ZOH step instead, the same state the substeps give for a tenth of the work.
 Without frames the plant is brought up to the present every 2 ms, so it keeps
 moving when the master falls silent; the drives' RPDO deadline monitoring runs on the same clock. If
 the simulation thread itself was not scheduled for more than ``STALL`` s (a loaded host), the plant
@@ -129,6 +132,8 @@ class SimulatedHardware:
         self._tick = max(self.IDLE_TICK, sync_period)
         self._carry = 0.0
         self.error: str | None = None
+        #: Where the drives' answers go instead of the virtual bus (the synchronous bus sets it).
+        self.deliver: Callable[[list[tuple[int, bytes]]], None] | None = None
 
     # ---------------------------------------------------------------------------------- control
 
@@ -199,9 +204,7 @@ class SimulatedHardware:
                 self._serve_requests()
                 if self._after_sync is not None:
                     msg = bus.recv(timeout=self.AFTER_SYNC)
-                    t_sync, self._after_sync = self._after_sync, None
-                    self._poll(t_sync)          # the plant is still at the SYNC: nothing has advanced it
-                    self._publish_truth()
+                    self.after_sync()           # the plant is still at the SYNC: nothing has advanced it
                 else:
                     msg = bus.recv(timeout=self._tick if not self.lockstep else 0.05)
                 if not self.lockstep:
@@ -211,33 +214,53 @@ class SimulatedHardware:
                     last_run = now
                 if msg is None:
                     if not self.lockstep:
-                        self._advance_to(now)
-                        if now - self._last_poll >= self.IDLE_TICK:
-                            self._poll(now)
-                        if now - self._last_truth >= self.IDLE_TICK:
-                            self._publish_truth()
+                        self.idle(now)
                     continue
                 if msg.is_error_frame or msg.is_remote_frame:
                     continue
-                self.frames_in += 1
-                if self.lockstep:
-                    if msg.arbitration_id == SYNC_COB_ID:
-                        self._apply_scheduled()
-                        self._advance_by(self.sync_period)
-                        self.syncs += 1
-                    t = self.now()
-                else:
-                    t = float(msg.timestamp)
-                    self._advance_to(t)
-                    if msg.arbitration_id == SYNC_COB_ID:
-                        self.syncs += 1
-                self._handle(msg.arbitration_id, bytes(msg.data), t)
+                self.frame(msg.arbitration_id, bytes(msg.data), float(msg.timestamp))
         except Exception as exc:   # the simulation must not die silently: report, then stop the drives
-            self.error = f"simulation stopped: {type(exc).__name__}: {exc}"
-            for d in self.drives:
-                self._send(d.inject_fault(0x6000, self.now()))
-            if self.on_error is not None:
-                self.on_error(self.error)
+            self.fail(exc)
+
+    def frame(self, can_id: int, data: bytes, timestamp: float) -> None:
+        """One frame from the master, sent at ``timestamp`` (wall clock, s): the plant is brought up to
+        that time (lockstep: a SYNC advances it one period) and the drive it is addressed to answers."""
+        self.frames_in += 1
+        if self.lockstep:
+            if can_id == SYNC_COB_ID:
+                self._apply_scheduled()
+                self._advance_by(self.sync_period)
+                self.syncs += 1
+            t = self.now()
+        else:
+            t = timestamp
+            self._advance_to(t)
+            if can_id == SYNC_COB_ID:
+                self.syncs += 1
+        self._handle(can_id, data, t)
+
+    def after_sync(self) -> None:
+        """What the last SYNC set off besides the TPDOs (the drives' timers, the ground truth), if due."""
+        t_sync, self._after_sync = self._after_sync, None
+        if t_sync is not None:
+            self._poll(t_sync)
+            self._publish_truth()
+
+    def idle(self, now: float) -> None:
+        """Wall clock, no frame for a while: the plant up to ``now``, the drives' timers, the ground truth."""
+        self._advance_to(now)
+        if now - self._last_poll >= self.IDLE_TICK:
+            self._poll(now)
+        if now - self._last_truth >= self.IDLE_TICK:
+            self._publish_truth()
+
+    def fail(self, exc: Exception) -> None:
+        """The simulation must not die silently: report, then stop the drives."""
+        self.error = f"simulation stopped: {type(exc).__name__}: {exc}"
+        for d in self.drives:
+            self._send(d.inject_fault(0x6000, self.now()))
+        if self.on_error is not None:
+            self.on_error(self.error)
 
     def _stalled(self, gap: float) -> None:
         """The thread was not scheduled for ``gap`` s: the drives' timers move on by it."""
@@ -248,7 +271,7 @@ class SimulatedHardware:
             d.shift_timers(gap)
 
     def _serve_requests(self) -> None:
-        while True:
+        while not self._requests.empty():
             try:
                 kind, a, b = self._requests.get_nowait()
             except queue.Empty:
@@ -311,6 +334,11 @@ class SimulatedHardware:
             self._send(d.poll(t))
 
     def _send(self, frames: list[tuple[int, bytes]]) -> None:
+        if self.deliver is not None:
+            if frames:
+                self.frames_out += len(frames)
+                self.deliver(frames)
+            return
         bus = self._bus
         if bus is None:
             return
@@ -356,6 +384,8 @@ class SimulatedHardware:
             return
         step, shaft_state = plant.step, plant.shaft_state
         torque = [d.motor_torque for d in self.drives]
+        if isinstance(plant, RdjaPlant) and n > 1 and self._advance_held(plant, n * h):
+            return
         if len(torque) == 2:                    # the RDJ-DA: 10 substeps a SYNC, unrolled
             torque1, torque2 = torque
             for _ in range(n):
@@ -365,3 +395,22 @@ class SimulatedHardware:
         for _ in range(n):
             theta, omega = shaft_state()
             step(h, [f(theta[i], omega[i], h) for i, f in enumerate(torque)], held)
+
+    def _advance_held(self, plant: RdjaPlant, dt: float) -> bool:
+        """The RDJ-DA over ``dt`` in one exact step, if both drives hold a torque that does not depend on the
+        state at its start and at its end (:meth:`SimDrive.held_torque`) and the hard stop stays out of it:
+        what the substeps would give, for a tenth of the work. False (nothing changed) if not."""
+        d1, d2 = self.drives
+        (theta1, theta2), (omega1, omega2) = plant.shaft_state()
+        u1, u2 = d1.held_torque(theta1, omega1), d2.held_torque(theta2, omega2)
+        if u1 is None or u2 is None:
+            return False
+        before = plant.saved()
+        if not plant.step_held(dt, (u1, u2)):
+            return False
+        (theta1, theta2), (omega1, omega2) = plant.shaft_state()
+        if d1.held_torque(theta1, omega1) != u1 or d2.held_torque(theta2, omega2) != u2:
+            plant.restore(before)
+            return False
+        d1.torque, d2.torque = u1, u2
+        return True
