@@ -86,7 +86,7 @@ bench: install/.built
 # The wall-clock fault campaign: each fault's time to stop, peak |command| and peak |q| as one table.
 faults: install/.built
 	@rm -f out/faults/figures.jsonl
-	@$(RUN) RDJA_FAULT_FIGURES=out/faults/figures.jsonl python -m pytest -q -p no:cacheprovider \
+	@$(RUN) RDJA_FAULTS=1 RDJA_FAULT_FIGURES=out/faults/figures.jsonl python -m pytest -q -p no:cacheprovider \
 	  tests/test_safety_faults.py tests/test_driver_faults.py || true
 	@$(RUN) python tests/rdja_faults.py out/faults/figures.jsonl
 

@@ -204,6 +204,14 @@ def resumed(loop: Loop, frames: list[LoggedFrame], t_rec: float, q_held: float) 
 TAKE_OVER_PEAK = 5.0
 
 
+#: The controller-fault tests need a second of the separate-process 1 kHz loop running without a host-stall
+#: stop before their fault; on a loaded 2-core host it rarely has one (see the module docstring), so they
+#: run in ``make faults`` (RDJA_FAULTS=1), not in ``make test``.
+CONTROLLER_FAULTS = pytest.mark.skipif(os.environ.get("RDJA_FAULTS") != "1",
+                                       reason="controller-fault campaign: make faults (RDJA_FAULTS=1)")
+
+
+@CONTROLLER_FAULTS
 def test_stalled_controller_is_stopped_by_the_watchdog_held_and_resumed(graph: Graph, probe: Probe,
                                                                          tmp_path: Path) -> None:
     """SIGSTOP pulses: short ones pass, one of 0.5 s (500 SYNCs) is stopped by the watchdog within its 20
@@ -245,6 +253,7 @@ def test_stalled_controller_is_stopped_by_the_watchdog_held_and_resumed(graph: G
     assert jump < 0.05 and peak < TAKE_OVER_PEAK  # no lurch when the controller takes over again
 
 
+@CONTROLLER_FAULTS
 def test_killed_controller_is_held_within_the_command_timeout_and_a_restarted_one_takes_over(
         graph: Graph, probe: Probe, tmp_path: Path) -> None:
     """SIGKILL: the watchdog (20 SYNCs) holds the drives well within the command timeout (0.1 s = 100
