@@ -138,3 +138,57 @@ def test_a_driver_hold_re_initialises_from_the_held_pose_so_the_resume_has_no_lu
     run(st, 256 * MS, 5, 0.5, tau_E=1.0)
     assert st.reference is not None and st.reference.q_d == 0.4
     assert st.driver_holds_seen == 2
+
+
+def _held_then_released(late: int) -> tuple[float, float, bool]:
+    """A closed loop of the step on the exact ZOH plant (eq. 40-41, 1 kHz, one SYNC of transport delay)
+    under a 1 N m load: the drives hold the output at q_h = 0.3 rad with the torques that balance the
+    load (the spring carrying actuator 2's share), the driver releases the hold, and the step learns it
+    ``late`` samples after (the driver's status travels on /diagnostics). Returns the largest |q - q_h|
+    (rad) and |tau_Am| (N m) of the next 0.5 s, and whether a command was limited."""
+    from rdja_description.rdja.dynamics import discretize, state_space
+
+    m, tau_E, q_h = MODEL, 1.0, 0.3
+    Phi, Gamma = discretize(*state_space(m), 1e-3)
+    q_A2e = m.J2 * tau_E / m.K_r
+    x = np.array(((q_h - m.J2 * q_A2e) / m.J1, q_A2e, 0.0, 0.0))
+    applied = np.array((-m.J1 * tau_E, 0.0))           # the hold's torques: M_A q_A'' = 0 (eq. 40)
+    st = make()
+
+    def sample(k: int) -> JointEstimate:
+        q1, q2 = m.J1 * x[0], m.J2 * x[1]
+        v1, v2 = m.J1 * x[2], m.J2 * x[3]
+        tau_A2k = -m.K_r * x[1]
+        return JointEstimate(stamp_ns=k * MS, q=q1 + q2, q1=q1, q2=q2, q_A2e=float(x[1]), q_dot=v1 + v2,
+                             q1_dot=v1, q2_dot=v2, q_A2_dot=float(x[3]), tau_E=tau_E,
+                             tau_1=float(applied[0]) / m.J1, tau_2=(float(applied[1]) + tau_A2k) / m.J2,
+                             tau_A2k=tau_A2k)
+
+    st.driver_holds("fault stop: timing watchdog")
+    jump, peak, hit = 0.0, 0.0, False
+    for k in range(700):
+        if k == 200 + late:
+            st.driver_holds("")
+        c = st.step(sample(k))
+        assert isinstance(c, Command), c
+        x = Phi @ x + Gamma @ np.array((*applied, tau_E))
+        if k >= 200:                                   # released: the drives apply the command of this sample
+            applied = c.tau_Am
+            jump, peak = max(jump, abs(m.J1 * x[0] + m.J2 * x[1] - q_h)), max(peak, float(np.max(np.abs(c.tau_Am))))
+            hit = hit or bool(c.hit)
+    return jump, peak, hit
+
+
+@pytest.mark.parametrize("late", [100, 250])
+def test_a_release_of_the_hold_the_step_learns_late_still_takes_over_without_a_lurch(late: int) -> None:
+    """The drives follow the commands again before the step learns it (the driver's status comes 100 or
+    250 ms late on a loaded host): the output moves no further than the law's answer to the load (tau_E /
+    Kd = 20 mrad at Kd = 50 N m/rad) and the torques are those of a release the step knows at once (the
+    law's transient, 5.8 N m on actuator 2 in this frictionless plant), never limited. A reference that
+    kept following the moving output left the load only the damping: 123 mrad and 16.6 N m (saturated)
+    at 100 ms."""
+    prompt_jump, prompt_peak, prompt_hit = _held_then_released(0)
+    assert prompt_jump < 0.025 and not prompt_hit, (prompt_jump, prompt_hit)
+    jump, peak, hit = _held_then_released(late)
+    assert jump < 0.025, f"{1e3 * jump:.1f} mrad from the held pose"
+    assert peak < 1.1 * prompt_peak and not hit, f"peak |tau_Am| {peak:.2f} N m ({prompt_peak:.2f}), limited {hit}"
