@@ -92,10 +92,21 @@ def start_controller(graph: Graph, period: float = CAMPAIGN_PERIOD) -> NodeProce
     return graph.start("rdja_control", "impedance_controller", params={"period": period})
 
 
-def load(probe: Probe, torque: float) -> None:
+def load(probe: Probe, graph: Graph, truth: Any, torque: float) -> None:
+    """Put ``torque`` N m on the output and wait until the simulated plant's ground truth shows it (the
+    output's effort), so that what follows runs under the load."""
     pub = probe.publisher(WrenchStamped, RDJA.sim_external_wrench, SCHEDULED_INPUT)
-    time.sleep(0.3)
-    pub.publish(wrench_stamped(probe.now(), OUTPUT_FRAME, torque=(0.0, 0.0, torque)))
+    probe.wait_matched(pub, 20.0, graph)
+
+    def applied() -> bool:
+        m = truth.last() if len(truth) else None
+        if m is not None and len(m.effort) > 2 and abs(m.effort[2] - torque) < 1e-6:
+            return True
+        pub.publish(wrench_stamped(probe.now(), OUTPUT_FRAME, torque=(0.0, 0.0, torque)))
+        return False
+
+    probe.wait_for(applied, 20.0, f"{torque:g} N m on the output in the ground truth", graph,
+                   lambda: list(truth.last().effort) if len(truth) else "no ground truth")
 
 
 def truth_after(loop: Loop, t0: float, t1: float = math.inf) -> np.ndarray:
@@ -217,7 +228,7 @@ def test_stalled_controller_is_stopped_by_the_watchdog_held_and_resumed(graph: G
     """SIGSTOP pulses: short ones pass, one of 0.5 s (500 SYNCs) is stopped by the watchdog within its 20
     SYNCs plus slack, held, and resumed bumplessly after ~/recover (the module says how host stalls are told apart)."""
     loop = start_loop(graph, probe, tmp_path / "bus.log")
-    load(probe, 1.0)
+    load(probe, graph, loop.truth, 1.0)
     pid = loop.controller.popen.pid
     trips, short_ok = 0, False
     for _ in range(5):
@@ -260,7 +271,7 @@ def test_killed_controller_is_held_within_the_command_timeout_and_a_restarted_on
     SYNCs) plus 2 SYNCs; a restarted controller answers the samples while the drives hold, and
     after ~/recover takes over from the held pose (the module says how host stalls are told apart)."""
     loop = start_loop(graph, probe, tmp_path / "bus.log")
-    load(probe, 1.0)
+    load(probe, graph, loop.truth, 1.0)
     settle(probe, graph, loop)
     t_fault = time.time()
     loop.controller.popen.kill()
@@ -291,7 +302,7 @@ def test_killed_controller_is_held_within_the_command_timeout_and_a_restarted_on
 def test_a_hogged_core_never_takes_the_joint_beyond_a_limit(graph: Graph, probe: Probe, tmp_path: Path) -> None:
     """At 1 kHz, the harder case: the host's stalls may stop the loop (held), never beyond a limit."""
     loop = start_loop(graph, probe, tmp_path / "bus.log", period=0.001)
-    load(probe, 1.0)
+    load(probe, graph, loop.truth, 1.0)
     time.sleep(0.5)
     t0 = time.time()
     hog = subprocess.Popen([sys.executable, "-c", "import time\nt = time.time()\nwhile time.time() - t < 4: pass"])
@@ -324,7 +335,7 @@ def test_a_runaway_external_torque_is_stopped_inside_the_urdf_limits(graph: Grap
     time.sleep(0.5)
     loop = Loop(graph.processes[0], graph.processes[0], diag, truth, log)
     t0 = time.time()
-    load(probe, 1.0)
+    load(probe, graph, loop.truth, 1.0)
     deadline = time.time() + 6.0
     while time.time() < deadline and "limit" not in safety_message(diag):
         pub.publish(joint_state(probe.now(), RDJA_ACTUATORS, effort=(0.0, 0.0)))
