@@ -54,7 +54,7 @@ from rdja_msgs_py.qos import SCHEDULED_INPUT
 pytestmark = pytest.mark.system
 
 NODE = "/can_motor_driver"
-CAMPAIGN_PERIOD = 0.002         # s, SYNC period of the controller-fault graph (see the module)
+CAMPAIGN_PERIOD = 0.001         # s, SYNC period of the controller-fault graph (see the module)
 STOP_CYCLES = 20                # the watchdog's default stop, SYNCs
 COMMAND_TIMEOUT = 0.1           # s, the driver's default
 Q_A1_MAX = 6.2832               # rad, actuator1 <limit> of rdja_bench.urdf
@@ -263,7 +263,7 @@ def test_stalled_controller_is_stopped_by_the_watchdog_held_and_resumed(graph: G
             time.sleep(0.003)
             os.kill(pid, signal.SIGCONT)
             time.sleep(0.3)
-        if "fault" not in safety_message(loop.diag):
+        if "fault stop" not in safety_message(loop.diag):   # ("no fault" when running)
             short_ok = True
             break
         print(f"a stop during the short pulses (the host, or the pulses): {safety_message(loop.diag)}")
@@ -282,7 +282,7 @@ def test_stalled_controller_is_stopped_by_the_watchdog_held_and_resumed(graph: G
     jump, peak, _window = resumed(loop, read_frames(loop.log), t_rec, q_held)
     print(f"watchdog: hold {1e3 * (t_stop - t_fault):.1f} ms and {n} SYNCs after the SIGSTOP; held {1e3 * drift:.2f} "
           f"mrad; {trips} host-stall stops before")
-    record("controller stalled (SIGSTOP 0.5 s; 2 ms SYNC)", "hold", t_stop - t_fault,
+    record("controller stalled (SIGSTOP 0.5 s; 1 ms SYNC)", "hold", t_stop - t_fault,
            float(np.max(np.abs(a[:, 4:6]))), float(np.max(np.abs(a[:, 3]))),
            f"<= {STOP_CYCLES} + 12 SYNCs; held < 20 mrad ({1e3 * drift:.1f}); resumed < 50 mrad ({1e3 * jump:.1f})")
     assert n <= STOP_CYCLES + 12                 # 20 missing + 2 late-but-fresh + in-flight and host slack
@@ -316,7 +316,7 @@ def test_killed_controller_is_held_within_the_command_timeout_and_a_restarted_on
     timeout_syncs = round(COMMAND_TIMEOUT / CAMPAIGN_PERIOD)
     print(f"killed: hold {1e3 * (t_stop - t_fault):.1f} ms, {n} SYNCs after SIGKILL; held {1e3 * drift:.2f} mrad; "
           f"restarted controller took over {1e3 * jump:.1f} mrad from the held pose")
-    record("controller killed (SIGKILL), restarted (2 ms SYNC)", "hold", t_stop - t_fault,
+    record("controller killed (SIGKILL), restarted (1 ms SYNC)", "hold", t_stop - t_fault,
            float(np.max(np.abs(a[:, 4:6]))), float(np.max(np.abs(a[:, 3]))),
            f"<= {timeout_syncs} + 2 SYNCs (command_timeout); held < 20 mrad ({1e3 * drift:.1f}); resumed < 50 mrad "
            f"({1e3 * jump:.1f})")
