@@ -69,6 +69,7 @@ class Loop:
     diag: Any
     truth: Any
     log: Path
+    torque: float = 0.0     # N m on the output (:func:`load`)
 
 
 def safety_message(diag: Any) -> str:
@@ -108,6 +109,11 @@ def load(probe: Probe, graph: Graph, truth: Any, torque: float) -> None:
 
     probe.wait_for(applied, 20.0, f"{torque:g} N m on the output in the ground truth", graph,
                    lambda: list(truth.last().effort) if len(truth) else "no ground truth")
+
+
+def loaded(loop: Loop) -> bool:
+    """Whether the last ground truth has the load ``loop.torque`` on the output."""
+    return len(loop.truth) > 0 and abs(loop.truth.last().effort[2] - loop.torque) < 1e-6
 
 
 def truth_after(loop: Loop, t0: float, t1: float = math.inf) -> np.ndarray:
@@ -161,6 +167,9 @@ def running(probe: Probe, graph: Graph, loop: Loop, tries: int = 25) -> int:
         if "fault stop" in safety_message(loop.diag):
             print(f"host stall before the fault: {safety_message(loop.diag)}")
             recovered(probe, graph, loop)
+            if loop.torque and not loaded(loop):   # a recovery that restarted the simulation starts it unloaded
+                print("the recovery restarted the simulation without the load: loading it again")
+                load(probe, graph, loop.truth, loop.torque)
             continue
         n0 = commands_seen(loop)
 
@@ -227,6 +236,9 @@ def resumed(loop: Loop, frames: list[LoggedFrame], t_rec: float, q_held: float) 
     t_end = next((b for a, b in itertools.pairwise(syncs) if b - a > 10 * CAMPAIGN_PERIOD), t_end)
     t_end = min(t_end, t_go + 1.0)
     a = truth_after(loop, t_go, t_end)
+    loads = {round(m.effort[2], 6) for m in loop.truth.messages if t_go <= stamp_to_seconds(m.header.stamp) <= t_end}
+    assert loads == {loop.torque}, f"the take-over ran with {loads} N m on the output, not {loop.torque} (a recovery " \
+        "that restarted the simulation starts it afresh, unloaded)"
     jump = float(np.max(np.abs(a[:, 3] - q_held)))
     first = a[a[:, 0] <= t_go + 0.1]
     peak = float(np.max(np.abs(first[:, 4:6])))
@@ -240,9 +252,12 @@ def resumed(loop: Loop, frames: list[LoggedFrame], t_rec: float, q_held: float) 
 TAKE_OVER_PEAK = 5.0
 
 
-#: The controller-fault tests need a second of the separate-process 1 kHz loop running without a host-stall
-#: stop before their fault; on a loaded 2-core host it rarely has one (see the module docstring), so they
-#: run in ``make faults`` (RDJA_FAULTS=1), not in ``make test``.
+#: The controller-fault tests inject their fault as soon as the drives follow fresh commands under the 1 N m
+#: load. On a loaded 2-core host the separate-process loop rarely gets there: its stalls stop it (watchdog,
+#: and at 2 ms SYNC actuator 2 ringing to its velocity limit), and a ~/recover after a stop restarts the
+#: simulation afresh (at rest, unloaded) when its thread has ended, so the load is put on again and the
+#: next stall stops it again; a take-over measured after such a restart is not under the load, and
+#: :func:`resumed` refuses it. They run in ``make faults`` (RDJA_FAULTS=1), not in ``make test``.
 CONTROLLER_FAULTS = pytest.mark.skipif(os.environ.get("RDJA_FAULTS") != "1",
                                        reason="controller-fault campaign: make faults (RDJA_FAULTS=1)")
 
@@ -254,6 +269,7 @@ def test_stalled_controller_is_stopped_by_the_watchdog_held_and_resumed(graph: G
     SYNCs plus slack, held, and resumed bumplessly after ~/recover (the module says how host stalls are told apart)."""
     loop = start_loop(graph, probe, tmp_path / "bus.log")
     load(probe, graph, loop.truth, 1.0)
+    loop.torque = 1.0
     pid = loop.controller.popen.pid
     trips, short_ok = 0, False
     for _ in range(5):
@@ -298,6 +314,7 @@ def test_killed_controller_is_held_within_the_command_timeout_and_a_restarted_on
     after ~/recover takes over from the held pose (the module says how host stalls are told apart)."""
     loop = start_loop(graph, probe, tmp_path / "bus.log")
     load(probe, graph, loop.truth, 1.0)
+    loop.torque = 1.0
     running(probe, graph, loop)
     t_fault = time.time()
     loop.controller.popen.kill()
@@ -329,6 +346,7 @@ def test_a_hogged_core_never_takes_the_joint_beyond_a_limit(graph: Graph, probe:
     """At 1 kHz, the harder case: the host's stalls may stop the loop (held), never beyond a limit."""
     loop = start_loop(graph, probe, tmp_path / "bus.log", period=0.001)
     load(probe, graph, loop.truth, 1.0)
+    loop.torque = 1.0
     time.sleep(0.5)
     t0 = time.time()
     hog = subprocess.Popen([sys.executable, "-c", "import time\nt = time.time()\nwhile time.time() - t < 4: pass"])
@@ -362,6 +380,7 @@ def test_a_runaway_external_torque_is_stopped_inside_the_urdf_limits(graph: Grap
     loop = Loop(graph.processes[0], graph.processes[0], diag, truth, log)
     t0 = time.time()
     load(probe, graph, loop.truth, 1.0)
+    loop.torque = 1.0
     deadline = time.time() + 6.0
     while time.time() < deadline and "limit" not in safety_message(diag):
         pub.publish(joint_state(probe.now(), RDJA_ACTUATORS, effort=(0.0, 0.0)))
