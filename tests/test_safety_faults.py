@@ -33,6 +33,7 @@ import struct
 import subprocess
 import sys
 import time
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -94,13 +95,16 @@ def start_controller(graph: Graph, period: float = CAMPAIGN_PERIOD) -> NodeProce
     return graph.start("rdja_control", "impedance_controller", params={"period": period})
 
 
-def load(probe: Probe, graph: Graph, truth: Any, torque: float) -> None:
+def load(probe: Probe, graph: Graph, truth: Any, torque: float, each: Callable[[], object] | None = None) -> None:
     """Put ``torque`` N m on the output and wait until the simulated plant's ground truth shows it (the
-    output's effort), so that what follows runs under the load."""
+    output's effort), so that what follows runs under the load. ``each``: called at every look meanwhile
+    (an open-loop command stream that must not pause)."""
     pub = probe.publisher(WrenchStamped, RDJA.sim_external_wrench, SCHEDULED_INPUT)
     probe.wait_matched(pub, 20.0, graph)
 
     def applied() -> bool:
+        if each is not None:
+            each()
         m = truth.last() if len(truth) else None
         if m is not None and len(m.effort) > 2 and abs(m.effort[2] - torque) < 1e-6:
             return True
@@ -379,7 +383,11 @@ def test_a_runaway_external_torque_is_stopped_inside_the_urdf_limits(graph: Grap
     time.sleep(0.5)
     loop = Loop(graph.processes[0], graph.processes[0], diag, truth, log)
     t0 = time.time()
-    load(probe, graph, loop.truth, 1.0)
+
+    def zero() -> None:
+        pub.publish(joint_state(probe.now(), RDJA_ACTUATORS, effort=(0.0, 0.0)))
+
+    load(probe, graph, loop.truth, 1.0, zero)    # the stream goes on meanwhile: no command timeout's hold
     loop.torque = 1.0
     deadline = time.time() + 6.0
     while time.time() < deadline and "limit" not in safety_message(diag):
