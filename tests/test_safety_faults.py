@@ -430,15 +430,23 @@ def test_absurd_stamps_are_refused(graph: Graph, probe: Probe, tmp_path: Path) -
     pub = probe.publisher(JointState, RDJA.actuator_commands)
     time.sleep(0.5)
     t_a = time.time()
+
+    def refused() -> int:
+        s = status(diag, "commands")
+        return 0 if s is None else int(next((kv.value for kv in s.values if kv.key == "refused"), 0))
+
     for sec in (0, 1, 2**31 - 1, int(time.time()) - 100, int(time.time()) + 100):
-        for _ in range(5):
+        # each kind until the driver counts it refused (a loaded host may let a newer command replace one
+        # in the driver's queue before it is read: a count of what was sent would not be what was read)
+        n0 = refused()
+
+        def counted(sec: int = sec, n0: int = n0) -> bool:
             pub.publish(joint_state(Time(sec=sec, nanosec=0), RDJA_ACTUATORS, effort=(1.0, 1.0)))
-            time.sleep(0.01)
+            return refused() > n0
+
+        probe.wait_for(counted, 20.0, f"a command stamped {sec} s refused", graph, refused)
     time.sleep(0.3)
     t_b = time.time()
-    probe.wait_for(lambda: status(diag, "commands") is not None and int(next(
-        kv.value for kv in status(diag, "commands").values if kv.key == "refused")) >= 25, 10.0,
-        "25 refused commands", graph)
     assert node.interrupt() == 0
     assert "stamp" in node.output() and "refused command" in node.output()
     frames = read_frames(log)
