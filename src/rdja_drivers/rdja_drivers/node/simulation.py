@@ -69,7 +69,7 @@ class SimulationHost:
     @property
     def failed(self) -> bool:
         """Whether the simulation stopped (an error in its thread) while it should run."""
-        return self.sim is not None and (self.sim.error is not None or not self.sim.running)
+        return self.sim is not None and (self.sim.error is not None or not self.running)
 
     def restart(self) -> str:
         """Start the simulation afresh after it stopped; why it had stopped."""
@@ -144,7 +144,7 @@ class SimulationHost:
 
     def _srv_bus_off(self, request: Trigger.Request, response: Trigger.Response) -> Trigger.Response:
         node = self.node
-        if self.sim is None or not self.sim.running:
+        if self.sim is None or not self.running:
             response.success = False
             response.message = "the simulation is not running"
             return response

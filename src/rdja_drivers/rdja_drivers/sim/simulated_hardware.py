@@ -134,6 +134,8 @@ class SimulatedHardware:
         self.error: str | None = None
         #: Where the drives' answers go instead of the virtual bus (the synchronous bus sets it).
         self.deliver: Callable[[list[tuple[int, bytes]]], None] | None = None
+        #: With ``deliver``: hands an error frame (its error-class id) to the master's end of the bus.
+        self.deliver_error: Callable[[int], None] | None = None
 
     # ---------------------------------------------------------------------------------- control
 
@@ -290,10 +292,13 @@ class SimulatedHardware:
                 drive = next(d for d in self.drives if d.spec.name == a)
                 assert isinstance(b, int)
                 self._send(drive.inject_fault(b, self.now()))
-            elif kind == "bus_off" and self._bus is not None:
-                with contextlib.suppress(can.CanError):
-                    self._bus.send(can.Message(arbitration_id=CAN_ERR_BUSOFF, is_error_frame=True,
-                                               is_extended_id=False, data=bytes(8)))
+            elif kind == "bus_off":
+                if self.deliver_error is not None:
+                    self.deliver_error(CAN_ERR_BUSOFF)
+                elif self._bus is not None:
+                    with contextlib.suppress(can.CanError):
+                        self._bus.send(can.Message(arbitration_id=CAN_ERR_BUSOFF, is_error_frame=True,
+                                                   is_extended_id=False, data=bytes(8)))
 
     #: Stamps are ns from a float time: a stamp this close to the simulation's time is that time, s.
     _STAMP_TOLERANCE = 1e-7

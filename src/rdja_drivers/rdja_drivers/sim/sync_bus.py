@@ -73,6 +73,14 @@ class SyncBus(can.BusABC):
         with self._ready:
             self._ready.notify()
 
+    def deliver_error(self, error_class: int) -> None:
+        """An error frame of ``error_class`` (SocketCAN's error-class id, e.g. CAN_ERR_BUSOFF), queued for
+        :meth:`recv` as a controller reports it."""
+        self._rx.append(Frame(timestamp=time.time(), arbitration_id=error_class, data=bytes(8),
+                              is_extended_id=False, is_error_frame=True, is_rx=True, channel=self._channel))
+        with self._ready:
+            self._ready.notify()
+
     def recv(self, timeout: float | None = None) -> can.Message | None:
         rx = self._rx
         if rx:
@@ -114,6 +122,7 @@ class SyncSimulation:
         self._thread: threading.Thread | None = None
         self._last_frame = 0.0
         sim.deliver = self._deliver
+        sim.deliver_error = self._deliver_error
 
     # ---------------------------------------------------------------------------------- bus
 
@@ -133,6 +142,11 @@ class SyncSimulation:
         bus = self._bus
         if bus is not None:
             bus.deliver(frames)
+
+    def _deliver_error(self, error_class: int) -> None:
+        bus = self._bus
+        if bus is not None:
+            bus.deliver_error(error_class)
 
     def frame(self, can_id: int, data: bytes, timestamp: float) -> None:
         sim = self.sim
