@@ -133,7 +133,10 @@ def test_bring_up_cycle_and_sigint_seen_on_the_bus(graph: Graph, probe: Probe, t
 def test_malformed_commands_change_nothing_on_the_bus(graph: Graph, probe: Probe, tmp_path: Path) -> None:
     log = tmp_path / "bus.log"
     pub = probe.publisher(JointState, RDJA.actuator_commands)
-    node = graph.start("rdja_drivers", "can_motor_driver", params={"simulate": True, "can_log": str(log)})
+    # The good command below runs actuator 1 towards its URDF limit (2 pi, reached after about 1.5 s): the
+    # limit stop, which would change what is sent, is not what this test is about (tests/test_safety_faults).
+    node = graph.start("rdja_drivers", "can_motor_driver",
+                       params={"simulate": True, "can_log": str(log), "enforce_limits": False})
     diag = probe.subscribe(DiagnosticArray, DIAGNOSTICS)
     states = wait_states(probe, graph, RDJA.actuator_states, 100)
     # Parameters: a live command_timeout, refused values leave it untouched and say why.
