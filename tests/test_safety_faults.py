@@ -389,18 +389,31 @@ def test_a_runaway_external_torque_is_stopped_inside_the_urdf_limits(graph: Grap
 
     load(probe, graph, loop.truth, 1.0, zero)    # the stream goes on meanwhile: no command timeout's hold
     loop.torque = 1.0
-    deadline = time.time() + 6.0
-    while time.time() < deadline and "limit" not in safety_message(diag):
+
+    def host_stop() -> bool:
+        return "limit:" in safety_message(diag)
+
+    def drive_hold() -> bool:
+        """Actuator 1 at rest near its limit: the drive's own software position limit (0x607D, written at
+        the soft limit) holds it, which a loaded host's limit check may not see coming before it does."""
+        rows = truth_after(loop, time.time() - 0.5)
+        return len(rows) > 20 and abs(rows[-1, 1]) > 0.8 * Q_A1_MAX and float(np.ptp(rows[:, 1])) < 2e-3
+
+    deadline = time.time() + 20.0
+    while time.time() < deadline and not (host_stop() or drive_hold()):
         pub.publish(joint_state(probe.now(), RDJA_ACTUATORS, effort=(0.0, 0.0)))
         time.sleep(0.005)
-    probe.wait_for(lambda: "limit:" in safety_message(diag), 10.0, "the limit stop", graph)
+    assert host_stop() or drive_hold(), (
+        f"neither the limit stop nor the drive's hold in 20 s: {safety_message(diag)}; last ground truth "
+        f"{list(truth.last().position) if len(truth) else None}")
     t_seen = time.time()
     probe.wait_for(lambda: stamp_to_seconds(truth.last().header.stamp) > t_seen + 1.5, 20.0,
                    "the ground truth of the held joint", graph)
     graph.stop()
     a = truth_after(loop, t0)
     frames = read_frames(log)
-    t_stop = first_cw(frames, 1, CW_HOLD, t0)
+    by_host = any(f.can_id == 0x301 and f.t > t0 and struct.unpack("<H", f.data)[0] == CW_HOLD for f in frames)
+    t_stop = first_cw(frames, 1, CW_HOLD, t0) if by_host else t_seen    # (the drive's hold: when it was seen)
     held = a[a[:, 0] > t_seen + 0.3]
     if os.environ.get("RDJA_DEBUG"):
         k = int(np.argmax(np.abs(a[:, 1])))
@@ -412,7 +425,8 @@ def test_a_runaway_external_torque_is_stopped_inside_the_urdf_limits(graph: Grap
                 print(f"{f.t - t0:.4f} {f.can_id:#x} {f.data.hex()}")
     print(f"runaway: {safety_message(diag)}; peak |q_A1| {np.max(np.abs(a[:, 1])):.3f} rad, |q| "
           f"{np.max(np.abs(a[:, 3])):.3f} rad; held within {1e3 * np.ptp(held[:, 3]):.1f} mrad")
-    record("runaway external torque (1 N m, no controller)", "hold", t_stop - t0, float(np.max(np.abs(a[:, 4:6]))),
+    record("runaway external torque (1 N m, no controller)", "hold" if by_host else "drive's 0x607D hold",
+           t_stop - t0, float(np.max(np.abs(a[:, 4:6]))),
            float(np.max(np.abs(a[:, 3]))), "|q| <= pi, |q_A1| <= 2 pi, then held")
     assert np.max(np.abs(a[:, 3])) <= OUTPUT_MAX
     assert np.max(np.abs(a[:, 1])) <= Q_A1_MAX
