@@ -42,9 +42,27 @@ def wait_states(probe: Probe, graph: Graph, topic: str, n: int) -> Recorder:
     return rec
 
 
+def _patient_hardware(tmp_path: Path) -> Path:
+    """The nagai2011 hardware file with a 2 s RPDO deadline (0.25 s in the file): a loaded host that keeps
+    the driver's cycle from running for 0.25 s makes the drives stop themselves (EMCY 0x8250, what the
+    deadline is for, tests/test_driver_faults.py), which would change the SIGINT sequence this test reads."""
+    import shutil
+
+    import rdja_drivers
+
+    config = Path(rdja_drivers.__file__).resolve().parent / "config"
+    text = (config / "nagai2011.yaml").read_text()
+    assert "rpdo_timeout: 0.25" in text
+    hw = tmp_path / "nagai2011_patient.yaml"
+    hw.write_text(text.replace("rpdo_timeout: 0.25", "rpdo_timeout: 2.0"))
+    shutil.copy(config / "cia402_generic.eds", tmp_path / "cia402_generic.eds")
+    return hw
+
+
 def test_bring_up_cycle_and_sigint_seen_on_the_bus(graph: Graph, probe: Probe, tmp_path: Path) -> None:
     log = tmp_path / "bus.log"
-    node = graph.start("rdja_drivers", "can_motor_driver", params={"simulate": True, "can_log": str(log)})
+    node = graph.start("rdja_drivers", "can_motor_driver",
+                       params={"simulate": True, "can_log": str(log), "hardware": str(_patient_hardware(tmp_path))})
     states = wait_states(probe, graph, RDJA.actuator_states, 1500)
     last = states.last()
     assert list(last.name) == list(RDJA_ACTUATORS)
