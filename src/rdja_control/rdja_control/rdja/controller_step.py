@@ -24,10 +24,8 @@ or, after a gap or timeout, if the output moved no more than ``resume_tolerance`
 **The driver's hold** (:meth:`driver_holds`, fed by the node from the driver's ``safety`` status): while
 the driver's drives hold position by themselves (a fault stop, a halt, the hold after a recovery), the
 commands are not applied, so the step re-initialises at every sample from the held pose it measures:
-q_d = q (unless a reference came during the hold, and only until the output moves: the drives may follow
-the commands again before the status says so), in flight the torque the drives apply (the sample's), the
-saturation watch and the gain ramp reset.
-The first command the driver applies again starts from the held pose: no lurch.
+q_d = q (unless a reference came during the hold), nothing in flight, the saturation watch and the gain
+ramp reset. The first command the driver applies again starts from the held pose: no lurch.
 
 Settings that change while samples flow are immutable and swapped in one assignment: :meth:`retarget`
 stores a new :class:`Retarget` (the gain targets and the ramp time) that the next sample turns into a ramp
@@ -125,11 +123,6 @@ class ImpedanceStep:
         self.driver_hold = ""           # why the driver holds the drives (its safety status), empty if not
         self._held_reference: Reference | None = None   # the reference set from the held pose
         self.driver_holds_seen = 0      # holds of the driver the step re-initialised for
-        self._held_moved = False        # the output moved during this hold: the held reference stays
-
-    #: |q'| (rad/s) up to which the output counts as still while the driver holds: a hold drifts less than
-    #: 20 mrad in a second, a released joint under 1 N m with only the damping against it moves 0.5 rad/s.
-    HELD_STILL = 0.05
 
     @classmethod
     def for_law(cls, law: ImpedanceLaw, predictor: StatePredictor | None = None, limits: bool = True) -> ImpedanceStep:
@@ -179,23 +172,14 @@ class ImpedanceStep:
         if why and not self.driver_hold:
             self.driver_holds_seen += 1
             self._held_reference = None
-            self._held_moved = False
         self.driver_hold = why
 
-    def _reinit_held(self, e: JointEstimate) -> None:
-        """One sample while the driver holds: re-initialise from the held pose (see the module).
-
-        The reference follows the output only until it moves (|q'| > ``HELD_STILL`` once in this hold): the
-        drives may follow the commands again before the driver's status says so, and a reference that
-        follows a moving output leaves a load nothing but the damping. In flight is the torque the drives apply
-        (the sample's), not the step's last command."""
-        q = e.q
-        self._held_moved = self._held_moved or abs(e.q_dot) > self.HELD_STILL
-        if self._held_reference is None or (self._reference is self._held_reference and not self._held_moved):
+    def _reinit_held(self, q: float) -> None:
+        """One sample while the driver holds: re-initialise from the held pose ``q`` (see the module)."""
+        if self._held_reference is None or self._reference is self._held_reference:
             self._reference = self._held_reference = Reference(
                 q, 0.0, f"the held pose {q:.6g} rad while the driver holds ({self.driver_hold})")
-        m = self.model
-        self.inflight = np.array((e.tau_1 * m.J1, e.tau_2 * m.J2 - e.tau_A2k))
+        self.inflight = np.zeros(2)
         if self.ramp is not None or (self._request is not None and self._request is not self._taken):
             self._taken = self._request
             self.current, self.ramp = self.targets, None
@@ -261,7 +245,7 @@ class ImpedanceStep:
         if why:
             self._resume(q, why)
         if self.driver_hold:
-            self._reinit_held(e)
+            self._reinit_held(q)
         self._reference_at_step, self.last_q = self._reference, q
         if self.stopped:
             return Drop("stale", f"stopped: {self.stopped}")
