@@ -179,7 +179,7 @@ class CanMotorDriver(LifecycleNode):
                 command_timeout=self.command_timeout, lockstep=self.p.lockstep, lockstep_wait=self.p.lockstep_wait,
                 lockstep_rate=self.p.lockstep_rate,
                 on_sample=self._on_sample, on_event=self._on_event, safety=self.safety,
-                bus_factory=self.simulation.open_bus if self.simulation is not None else None)
+                bus_factory=self.simulation.bus_factory if self.simulation is not None else None)
             self.master.configure()
         except (MasterError, ValueError, OSError) as exc:
             self.get_logger().error(f"configure failed: {exc}")
@@ -343,6 +343,8 @@ def main(args: list[str] | None = None) -> int:
     except KeyboardInterrupt:
         rclpy.try_shutdown()
         return 0
+    if node.simulation is not None:
+        node.simulation.synchronous = False    # a process of its own: the simulation in its own thread
     executor = SingleThreadedExecutor()
     executor.add_node(node)
     try:

@@ -1,6 +1,8 @@
 """The simulation ``can_motor_driver`` hosts with ``simulate:=true``: the simulated drives and plant
-(:class:`~rdja_drivers.sim.simulated_hardware.SimulatedHardware`) answering in the master's own thread over
-the synchronous in-process bus (:mod:`rdja_drivers.sim.sync_bus`), their topics and debug services.
+(:class:`~rdja_drivers.sim.simulated_hardware.SimulatedHardware`), their topics and debug services. In a
+composed process they answer in the master's own thread over the synchronous in-process bus
+(:mod:`rdja_drivers.sim.sync_bus`); in a driver process of its own (``ros2 run``, ``--separate``) they run in
+their own thread on python-can's ``virtual`` bus.
 
 It subscribes ``<mech>/sim/external_wrench`` and publishes ``<mech>/sim/ground_truth``;
 ``~/sim/<drive>/inject_fault`` makes that simulated drive fault (EMCY 0x2310), ``~/sim/kill_master`` stops
@@ -10,7 +12,7 @@ the master's cycle abruptly, sending nothing more, ``~/sim/bus_off`` puts a bus-
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
@@ -41,6 +43,10 @@ class SimulationHost:
         self.node = node
         self.sim: SimulatedHardware | None = None
         self.sync: SyncSimulation | None = None
+        #: Serve the simulation in the master's cycle thread over the synchronous bus (a composed process:
+        #: the whole chain in one thread); False: its own thread on python-can's ``virtual`` bus (a driver
+        #: process of its own, whose cycle thread then carries no plant, so a loaded host stalls it less).
+        self.synchronous = True
         topics = node.topics
         node.create_subscription(WrenchStamped, topics.sim_external_wrench, self._on_wrench, qos.SCHEDULED_INPUT)
         self._truth = JointStateOut(node, topics.sim_ground_truth, ground_truth_names(node.hw))
@@ -54,8 +60,16 @@ class SimulationHost:
         p = self.node.p
         self.sim = SimulatedHardware(self.node.hw, p.channel, p.sync_period, lockstep=p.lockstep,
                                      on_ground_truth=self._on_truth, on_error=self._on_sim_error)
+        if not self.synchronous:
+            self.sim.start()
+            return
         self.sync = SyncSimulation(self.sim)
         self.sync.start()
+
+    @property
+    def bus_factory(self) -> Callable[[bool], SyncBus] | None:
+        """The master's ``bus_factory``: the synchronous bus, or None (the master opens ``virtual``)."""
+        return self.open_bus if self.synchronous else None
 
     def open_bus(self, receive_own_messages: bool) -> SyncBus:
         """The master's end of the simulation's bus (its ``bus_factory``)."""
@@ -64,7 +78,9 @@ class SimulationHost:
 
     @property
     def running(self) -> bool:
-        return self.sync is not None and self.sync.running
+        if self.sync is not None:
+            return self.sync.running
+        return self.sim is not None and self.sim.running
 
     @property
     def failed(self) -> bool:
