@@ -179,6 +179,11 @@ class ImpedanceStep:
         if self._held_reference is None or self._reference is self._held_reference:
             self._reference = self._held_reference = Reference(
                 q, 0.0, f"the held pose {q:.6g} rad while the driver holds ({self.driver_hold})")
+        self._settle()
+
+    def _settle(self) -> None:
+        """Start afresh: no torque in flight, the gain ramp (or a pending gain request) taken at once, the
+        saturation run forgotten."""
         self.inflight = np.zeros(2)
         if self.ramp is not None or (self._request is not None and self._request is not self._taken):
             self._taken = self._request
@@ -191,12 +196,7 @@ class ImpedanceStep:
                  and abs(q - self.last_q) <= self.resume_tolerance)
         if self._reference is self._reference_at_step and not still:
             self._reference = Reference(q, 0.0, f"resumed at the output angle {q:.6g} rad after {why}")
-        self.inflight = np.zeros(2)
-        if self.ramp is not None or (self._request is not None and self._request is not self._taken):
-            self._taken = self._request
-            self.current, self.ramp = self.targets, None
-            self.law.set_gains(self.gains_for(self.current))
-        self.saturation.reset()
+        self._settle()
         self.timed_out, self.stopped, self.resume_request = False, "", ""
         self.resumes += 1
         ref = self.reference
