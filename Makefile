@@ -13,6 +13,9 @@ SETUPS  := $(foreach p,$(PKGS),src/$(p)/setup.py src/$(p)/setup.cfg src/$(p)/pac
 export ROS_AUTOMATIC_DISCOVERY_RANGE ?= LOCALHOST
 export RMW_IMPLEMENTATION ?= rmw_fastrtps_cpp
 export PYTHONUNBUFFERED := 1
+# The unit tests (no ROS graph, no wall-clock timing) run on this many pytest-xdist workers; the system
+# tests, which run real-time graphs, one at a time.
+UNIT_WORKERS ?= 2
 
 # Activate the venv and the colcon overlay (ament index, PYTHONPATH) for a recipe line (colcon's setup.bash
 # reads unset variables such as COLCON_TRACE, so -u is off while it is sourced).
@@ -56,7 +59,7 @@ lint: install/.built
 	@$(RUN) lint-imports --no-cache
 
 unit: install/.built
-	@$(RUN) python -m pytest src/*/test
+	@$(RUN) python -m pytest -n $(UNIT_WORKERS) src/*/test
 
 system: install/.built
 	@$(RUN) python -m pytest tests
@@ -65,7 +68,7 @@ test: install/.built
 	@$(RUN) ruff check src tests benchmarks
 	@$(RUN) mypy
 	@$(RUN) lint-imports --no-cache
-	@$(RUN) python -m pytest src/*/test tests
+	@$(RUN) rc=0; python -m pytest -n $(UNIT_WORKERS) src/*/test || rc=$$?; python -m pytest tests || rc=$$?; exit $$rc
 
 # Not on install/.built: each run sets up its own fresh clone of HEAD (scripts/test-stress says how).
 test-stress:

@@ -1,7 +1,9 @@
-"""The 1m2b arm as separate processes: simulated drives and arm (can_motor_driver ``hardware:=salvucci2013``
-``simulate:=true`` in lockstep: the plant advances one SYNC per set-point and waits for it, so the
-physics do not depend on how busy the machine is; times are the stamps, simulated time), the estimator
-``mechanism:=arm`` and arm_1m2b_controller (one set-point per drive sample).
+"""The 1m2b arm composed (``composed_stack --mechanism arm``): simulated drives and arm (can_motor_driver
+``hardware:=salvucci2013`` ``simulate:=true`` in lockstep: the plant advances one SYNC per set-point and
+waits for it, so the physics do not depend on how busy the machine is; times are the stamps, simulated
+time), the estimator ``mechanism:=arm`` and arm_1m2b_controller (one set-point per drive sample), every
+topic and parameter service as in the separate graph (tests/test_inputs_qos.py and test_control_stack.py
+run the arm's nodes as separate processes).
 
 Physics ([1m2b] eq. 13-28): with the motors at the set-points of an equilibrium, a small end-effector
 force F deflects the end effector by K⁻¹ F, K = J⁻ᵀ Kj J⁻¹ the Cartesian stiffness; the co-contraction
@@ -105,10 +107,9 @@ def test_equilibrium_and_stiffness_are_set_independently(graph: Graph, probe: Pr
     truth = probe.subscribe(JointState, ARM.sim_ground_truth)
     wrench = probe.subscribe(WrenchStamped, ARM.end_effector_wrench)
     diag = probe.subscribe(DiagnosticArray, DIAGNOSTICS)
-    graph.start("rdja_drivers", "can_motor_driver",
-                params={"simulate": True, "hardware": "salvucci2013", "lockstep": True, "lockstep_wait": 2.0})
-    graph.start("rdja_control", "spring_deflection_estimator", params={"mechanism": "arm"})
-    graph.start("rdja_control", CONTROLLER)
+    graph.start("rdja_control", "composed_stack", args=["--mechanism", "arm"],
+                params={"can_motor_driver:simulate": True, "can_motor_driver:lockstep": True,
+                        "can_motor_driver:lockstep_wait": 2.0})
     commands = probe.subscribe(JointState, ARM.actuator_commands)
     probe.wait_for(lambda: len(commands) > 100 and len(truth) > 100 and len(wrench) > 100, 40.0,
                    "the arm graph running", graph)

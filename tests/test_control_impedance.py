@@ -71,8 +71,21 @@ def ramp_load(probe: Probe, load: object, truth: Recorder, start: float, end: fl
         u = min(1.0, (sim_time(truth) - t0) / duration)
         apply_load(probe, load, start + (end - start) * u * u * (3.0 - 2.0 * u))
         if u >= 1.0:
-            return
+            break
         time.sleep(0.002)
+    # The last value is the load from now on once the plant applies it (the ground truth's output effort):
+    # on a loaded host the wrench can reach the driver after the ramp's time; it is sent until it has.
+    deadline = time.monotonic() + 20.0
+    while applied_load(truth) != end:
+        assert time.monotonic() < deadline, f"the load {end} N m never reached the plant (last {applied_load(truth)})"
+        time.sleep(0.01)
+        apply_load(probe, load, end)
+
+
+def applied_load(truth: Recorder) -> float:
+    """The external torque on the output in the latest ground-truth sample, N m."""
+    m = truth.last()
+    return float(m.effort[list(m.name).index("output")])
 
 
 def output_angle(truth: Recorder, t_from: float, t_to: float = math.inf) -> tuple[np.ndarray, np.ndarray]:

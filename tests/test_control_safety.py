@@ -28,7 +28,7 @@ NODES = (("rdja_control", "impedance_controller"), ("rdja_control", "spring_defl
 
 
 def wait_exit(graph: Graph, proc: NodeProcess, what: str) -> str:
-    deadline = time.monotonic() + 30.0
+    deadline = time.monotonic() + 60.0
     while proc.alive() and time.monotonic() < deadline:
         time.sleep(0.05)
     assert not proc.alive(), f"{what}: still running\n{proc.output()[-2000:]}"
@@ -42,18 +42,25 @@ def test_unknown_parameter_names_and_a_bad_params_file_stop_every_node_with_one_
     wild.write_text("/**:\n  ros__parameters:\n    Kd: 100.0\n")
     bad = tmp_path / "bad.yaml"
     bad.write_text("impedance_controller:\n  ros__parameters:\n    Kd: [100.0\n")
+    # Every start at once (each process stops by itself at start-up, or runs: the wildcard one).
+    ok = graph.start("rdja_control", "arm_1m2b_controller", params_file=wild)
+    started = []
     for package, exe in NODES:
         typo = tmp_path / f"{exe}.yaml"
         typo.write_text(f"{exe}:\n  ros__parameters:\n    Kdd: 100\n")
         for kind, start in (("-p", {"params": {"Kdd": 100.0}}), ("file", {"params_file": typo})):
-            out = wait_exit(graph, graph.start(package, exe, **start), f"{exe} with Kdd ({kind})")
-            assert "unknown parameter 'Kdd'" in out and "Traceback" not in out, f"{exe} ({kind}):\n{out[-1500:]}"
-        proc = graph.start(package, exe, params_file=bad)
-        out = wait_exit(graph, proc, f"{exe} with a bad params file")
-        assert proc.popen.returncode == 2
-        assert f"parameter file {bad}: line" in out and "YAML error" in out and "Traceback" not in out, out[-1500:]
-    ok = graph.start("rdja_control", "arm_1m2b_controller", params_file=wild)
-    time.sleep(3.0)
+            started.append((f"{exe} with Kdd ({kind})", "typo", graph.start(package, exe, **start)))
+        started.append((f"{exe} with a bad params file", "yaml", graph.start(package, exe, params_file=bad)))
+    for what, kind, proc in started:
+        out = wait_exit(graph, proc, what)
+        assert "Traceback" not in out, f"{what}:\n{out[-1500:]}"
+        if kind == "typo":
+            assert "unknown parameter 'Kdd'" in out, f"{what}:\n{out[-1500:]}"
+        else:
+            assert proc.popen.returncode == 2, f"{what}: exit code {proc.popen.returncode}"
+            assert f"parameter file {bad}: line" in out and "YAML error" in out, f"{what}:\n{out[-1500:]}"
+    # The wildcard one has run as long as the others took to start and stop.
+    time.sleep(0.5)
     assert ok.alive(), f"the wildcard section was refused:\n{ok.output()[-1500:]}"
 
 

@@ -44,8 +44,8 @@ def start_driver(graph: Graph, probe: Probe, pub: object, **params: object) -> N
 
 
 def test_torque_command_accelerates_the_joint_by_M_A_inverse(graph: Graph, probe: Probe) -> None:
-    """Lockstep, the test answering every state (a controller at the SYNC rate): the torque for 60 ms of
-    simulated time, then zero."""
+    """Lockstep, the test answering every state (a controller at the SYNC rate): zero torque until the
+    lockstep keeps step with the answers, then the torque for 60 ms of simulated time, then zero."""
     truth = probe.subscribe(JointState, RDJA.sim_ground_truth)
     pub = probe.publisher(JointState, RDJA.actuator_commands)
     # Torques that accelerate actuator 1 at a and leave actuator 2 (the spring) at rest: tau = M_A [a, 0].
@@ -55,12 +55,14 @@ def test_torque_command_accelerates_the_joint_by_M_A_inverse(graph: Graph, probe
     t_on: list[float] = []                                # simulated s of the first state answered
 
     def answer(msg: JointState) -> None:
+        effort = [0.0, 0.0]
         if go.is_set():
             t = stamp_to_seconds(msg.header.stamp)
             if not t_on:
                 t_on.append(t)
-            effort = tau.tolist() if t < t_on[0] + 0.06 else [0.0, 0.0]
-            pub.publish(joint_state(msg.header.stamp, RDJA_ACTUATORS, effort=effort))
+            if t < t_on[0] + 0.06:
+                effort = tau.tolist()
+        pub.publish(joint_state(msg.header.stamp, RDJA_ACTUATORS, effort=effort))
 
     probe.node.create_subscription(JointState, RDJA.actuator_states, answer, 5)
     start_driver(graph, probe, pub, lockstep=True, lockstep_wait=0.5)

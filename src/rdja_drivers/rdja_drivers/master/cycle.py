@@ -16,7 +16,8 @@ So the state sampled at SYNC k → command computed → sent before SYNC k+1 →
 deadline missed by more than a period is skipped and counted.
 
 Lockstep (``lockstep=True``): no deadlines; after publishing a sample the cycle waits up to
-``lockstep_wait`` s (wall clock) for the next command and then runs the next cycle at once. It waits only
+``lockstep_wait`` s (wall clock) for the command answering it and then runs the next cycle at once
+(:meth:`Cycle._await_answer`: an answer to an earlier sample does not end the wait at once). It waits only
 while commands are coming (the last one younger than ``command_timeout`` of simulated time): with no
 controller it simulates as fast as it can, with one it keeps step with it, and a controller that stalls
 costs a cycle per ``lockstep_wait``, not a run of cycles without commands. Time is (SYNCs sent) x
@@ -113,8 +114,33 @@ class Cycle(Commands):
             if pace:
                 pace_wall, pace_index = self._pace(pace_wall, pace_index)
             if self.lockstep and self._commands_allowed() and self._controller_present():
-                self._command_event.wait(self.lockstep_wait)
-                self._command_event.clear()
+                self._await_answer()
+
+    def _await_answer(self) -> None:
+        """Lockstep: wait up to ``lockstep_wait`` s for the answer to the sample just published, a new
+        command stamped with its stamp (or one that answers no sample: unstamped, or stamped with the wall
+        clock). A new command answering an earlier sample (a controller working through a queue of
+        samples, say after a stall of the host) gives the answer ``LOCKSTEP_LATE_PATIENCE`` s more, while
+        the queue drains: the loop keeps step with the newest sample instead of staying a few SYNCs
+        behind for good, which the delay compensation does not expect and which made the loop unstable. A
+        controller that always answers late costs that much per cycle."""
+        end = time.perf_counter() + self.lockstep_wait
+        published, seen = self._published_ns, self._published_set
+        late_end = None
+        while not self._cycle_stop.is_set():
+            cmd = self._command
+            if cmd is not None and cmd is not self._last_applied:
+                stamp = cmd[2]
+                if stamp is None or stamp == published or stamp not in seen:
+                    break
+                if late_end is None:
+                    late_end = time.perf_counter() + self.LOCKSTEP_LATE_PATIENCE
+                    end = min(end, late_end)
+            remaining = end - time.perf_counter()
+            if remaining <= 0.0:
+                break
+            self._command_event.wait(remaining)
+            self._command_event.clear()
 
     def _pace(self, wall0: float, index0: int) -> tuple[float, int]:
         """Lockstep at most ``lockstep_rate`` x real time: sleep while the simulated time since ``index0``

@@ -42,6 +42,8 @@ class MasterState:
     #: not drop a simulated sample), and once a drive has missed one (a dead drive costs little time).
     LOCKSTEP_TPDO_WAIT = 2.0
     LOCKSTEP_TPDO_WAIT_MISSING = 0.01
+    #: Lockstep: s more to wait for the answer to the newest sample once an answer to an earlier one came.
+    LOCKSTEP_LATE_PATIENCE = 0.02
     #: Seconds between re-initialisation attempts.
     RECOVERY_BACKOFF = 0.5
     #: SDO response timeout, s, and tries per request (a loaded host may answer slowly).
