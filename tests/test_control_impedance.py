@@ -195,13 +195,29 @@ def _has_driver_commands(diag: Recorder) -> bool:
     return any(st.name == "can_motor_driver: commands" for m in diag.messages for st in m.status)
 
 
-def driver_commands(diag: Recorder) -> dict[str, str]:
-    """The values of the driver's newest "commands" diagnostic."""
+def driver_commands(diag: Recorder, part: str = "commands") -> dict[str, str]:
+    """The values of the driver's newest diagnostic ``can_motor_driver: <part>`` (commands, cycle, safety)."""
     for msg in reversed(diag.messages):
         for status in msg.status:
-            if status.name == "can_motor_driver: commands":
+            if status.name == f"can_motor_driver: {part}":
                 return {kv.key: kv.value for kv in status.values}
-    raise AssertionError("no commands diagnostic from can_motor_driver")
+    raise AssertionError(f"no {part} diagnostic from can_motor_driver")
+
+
+def driver_figures(diag: Recorder) -> str:
+    """The driver's timing as its newest diagnostics give it (for a failure message)."""
+    out = []
+    for part, keys in (("cycle", ("cycles", "missed_cycles", "late_tpdo", "period_p99_ms", "period_max_ms",
+                                  "cpu_percent")),
+                       ("commands", ("on_time", "late", "on_time_percent", "timeouts", "limited")),
+                       ("safety", ("fault", "holding", "watchdog_late", "watchdog_missing", "watchdog_longest",
+                                   "limit_latency_ms"))):
+        try:
+            values = driver_commands(diag, part)
+        except AssertionError:
+            continue
+        out.append(f"{part}: " + ", ".join(f"{k} {values.get(k)}" for k in keys))
+    return "; ".join(out) or "no driver diagnostics"
 
 
 def switch_step(tau: float) -> np.ndarray:

@@ -69,7 +69,9 @@ def test_rdja_inputs_from_any_publisher_and_whole_number_gains(graph: Graph, pro
     graph.start("rdja_drivers", "can_motor_driver", params={"simulate": True, "lockstep": True, "lockstep_wait": 2.0})
     graph.start("rdja_control", "spring_deflection_estimator")
     graph.start("rdja_control", "impedance_controller", params={"input_timeout": 2.0, "Kd": 200})   # -p Kd:=200
-    probe.wait_for(lambda: len(truth) > 200, 40.0, "the closed loop running", graph)
+    commands = probe.subscribe(JointState, RDJA.actuator_commands)
+    # Loads only once the controller commands: before its first command the torque-mode drives apply none.
+    probe.wait_for(lambda: len(commands) > 200 and len(truth) > 200, 40.0, "the closed loop running", graph)
     got = probe.get_parameters("impedance_controller", ["Kd"])["Kd"]
     assert isinstance(got, float) and got == 200.0, f"Kd:=200 at start-up gave {got!r}"
 
