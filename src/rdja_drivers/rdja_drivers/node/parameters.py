@@ -72,7 +72,8 @@ def declare_parameters(node: Node) -> DriverParameters:
             "Simulation only: advance the plant one SYNC period per cycle as fast as the graph answers, and "
             "publish /clock.", read_only=True)).value),
         lockstep_wait=float(d("lockstep_wait", 0.1, descriptor(
-            "Lockstep: wall-clock seconds to wait for the next command after each state (while commands come).",
+            "Lockstep: wall-clock seconds to wait after each state for the command answering it (while commands "
+            "come; an answer to an earlier state waits 0.02 s more for it).",
             low=0.001, high=10.0,
             read_only=True)).value),
         lockstep_rate=float(d("lockstep_rate", 0.0, descriptor(
