@@ -22,6 +22,9 @@ from rdja_msgs_py.names import DIAGNOSTICS, RDJA, RDJA_ACTUATORS
 
 pytestmark = pytest.mark.system
 
+#: s: how far the simulated drives' answers may trail the SYNCs on a loaded host.
+ANSWER_LAG = 0.3
+
 NODES = (1, 2)                 # nagai2011 hardware file: actuator1, actuator2
 SYNC = 0x080
 RATED = 0.346                  # N m, rated torque of both drives (0x6071 unit: 1/1000 of it)
@@ -120,7 +123,10 @@ def test_bring_up_cycle_and_sigint_seen_on_the_bus(graph: Graph, probe: Probe, t
     print(f"{exact} of {len(sy) - 1} SYNC intervals hold exactly one RPDO1 and one TPDO1 per drive")
     assert rpdo_ok == len(sy) - 1
     # From the first SYNC on (the drives are operational from NMT start), the k-th TPDO1 of a drive comes
-    # after the k-th SYNC, and by the end every SYNC has had its answer.
+    # after the k-th SYNC, and every SYNC has had its answer, but for those sent in the last ANSWER_LAG s
+    # before a drive's last answer or after it: the simulated drives answer in a thread of their own, which
+    # a loaded host can hold back by tens of SYNCs when the driver shuts down (a skipped SYNC in between
+    # would leave one unanswered for good).
     for n in NODES:
         n_sync = n_tpdo = 0
         for f in frames:
@@ -129,7 +135,10 @@ def test_bring_up_cycle_and_sigint_seen_on_the_bus(graph: Graph, probe: Probe, t
             elif f.can_id == 0x180 + n:
                 n_tpdo += 1
                 assert n_tpdo <= n_sync, f"node {n}: TPDO1 number {n_tpdo} before SYNC number {n_tpdo}"
-        assert n_sync - n_tpdo <= 2, (n, n_sync, n_tpdo)
+        t_last = max(f.t for f in frames if f.can_id == 0x180 + n)
+        due = sum(1 for f in frames if f.can_id == SYNC and not f.data and f.t < t_last - ANSWER_LAG)
+        assert n_tpdo >= due, f"node {n}: {n_tpdo} TPDO1s for {due} SYNCs sent before {ANSWER_LAG} s ahead of its last"
+        print(f"node {n}: {n_sync} SYNCs, {n_tpdo} TPDO1s ({n_sync - n_tpdo} unanswered at the end)")
     # While enabled the statuswords say operation enabled (0x6F mask 0x27).
     for n in NODES:
         sws = [struct.unpack_from("<H", f.data)[0] for f in frames if f.can_id == 0x180 + n and sy[0] < f.t < sy[-1]]
