@@ -27,12 +27,11 @@ from sensor_msgs.msg import JointState
 from test_control_impedance import (
     MODEL,
     _has_driver_commands,
-    apply_load,
     driver_commands,
     driver_figures,
     output_angle,
     ramp_load,
-    sim_time,
+    step_load,
     step_response,
     wait_sim,
 )
@@ -145,8 +144,7 @@ def _stopped_safely(probe: Probe, graph: Graph, diag: Recorder, truth: Recorder,
 def _fit_step(truth: Recorder, graph: Graph, probe: Probe, load: object, Kd: float) -> tuple[float, float, float]:
     """Load step of 0.04 Kd N m: (wn, zeta, overshoot) of the fitted second-order step response."""
     tau = 0.04 * Kd
-    t_start = sim_time(truth)
-    apply_load(probe, load, tau)
+    t_start = step_load(probe, load, truth, tau) - 0.02
     t_end = wait_sim(truth, 0.4, graph)
     t, q = output_angle(truth, t_start, t_end)
     t = t - t_start                 # wall-clock stamps are ~1.8e9 s: the fit's steps need a small origin

@@ -82,6 +82,23 @@ def ramp_load(probe: Probe, load: object, truth: Recorder, start: float, end: fl
         apply_load(probe, load, end)
 
 
+def step_load(probe: Probe, load: object, truth: Recorder, tau: float) -> float:
+    """A load step to ``tau`` N m, sent until the plant applies it (the ground truth's output effort); the
+    stamp of the first sample under it, s (on a loaded host the wrench can come many samples late)."""
+    apply_load(probe, load, tau)
+    deadline = time.monotonic() + 20.0
+    while applied_load(truth) != tau:
+        assert time.monotonic() < deadline, f"the load step to {tau} N m never reached the plant"
+        time.sleep(0.01)
+        apply_load(probe, load, tau)
+    t_applied = math.inf
+    for m in reversed(truth.messages):
+        if float(m.effort[list(m.name).index("output")]) != tau:
+            break
+        t_applied = stamp_to_seconds(m.header.stamp)
+    return t_applied
+
+
 def applied_load(truth: Recorder) -> float:
     """The external torque on the output in the latest ground-truth sample, N m."""
     m = truth.last()
@@ -161,8 +178,7 @@ def test_step_response_frequency_and_damping(graph: Graph, probe: Probe) -> None
             assert probe.set_parameters(CONTROLLER, {"Kd": Kd})[0].successful
             wait_sim(truth, 0.3, graph)
         tau = 0.04 * Kd
-        t_start = sim_time(truth)
-        apply_load(probe, load, tau)
+        t_start = step_load(probe, load, truth, tau) - 0.02
         t_end = wait_sim(truth, 0.4, graph)
         t, q = output_angle(truth, t_start, t_end)
         ramp_load(probe, load, truth, tau, 0.0, 0.1)
