@@ -37,6 +37,8 @@ from test_control_impedance import (
 )
 
 from rdja_control.rdja.closed_loop import ideal_overshoot
+from rdja_description.joint_limits import read_joint_limits
+from rdja_description.params import load_rdja
 from rdja_msgs_py import qos
 from rdja_msgs_py.names import DIAGNOSTICS, RDJA
 
@@ -109,8 +111,8 @@ def test_wall_clock_static_stiffness_and_a_live_Kd_change_under_load(graph: Grap
     assert int(commands["late"]) <= 0.01 * int(commands["on_time"]), commands
 
 
-#: URDF limits of rdja_bench.urdf, rad: output, actuator1, and actuator2 (the spring stroke).
-LIMITS = {"output": math.pi, "actuator1": 2.0 * math.pi, "actuator2": 0.33088}
+#: The URDF's position limits (rdja_bench.urdf: output, actuator1, actuator2 the spring stroke), rad.
+LIMITS = read_joint_limits(load_rdja("nagai2011").urdf)
 
 
 def _stopped_safely(probe: Probe, graph: Graph, diag: Recorder, truth: Recorder, Kd: float, q: float) -> bool:
@@ -133,8 +135,10 @@ def _stopped_safely(probe: Probe, graph: Graph, diag: Recorder, truth: Recorder,
         f"Kd = {Kd}: a stop ({fault}) of a loop that kept its 1 kHz SYNC ({missed} missed of {missed + cycles})")
     for m in truth.messages:
         for name, value in zip(m.name, m.position, strict=True):
-            if name in LIMITS:
-                assert abs(value) <= LIMITS[name], f"{name} at {value:.4f} rad, beyond its limit {LIMITS[name]}"
+            lim = LIMITS.get(name)
+            if lim is not None and lim.lower is not None and lim.upper is not None:
+                assert lim.lower <= value <= lim.upper, (
+                    f"{name} at {value:.4f} rad, beyond its limits [{lim.lower}, {lim.upper}] ({lim.source})")
     print(f"composed wall clock: the host did not hold the 1 kHz loop ({missed} of {missed + cycles} SYNCs "
           f"missed); at Kd = {Kd} the driver stopped and held the joint at q = {q:.5f} rad inside its URDF "
           f"limits: {fault}; {figures}")

@@ -73,35 +73,36 @@ def ramp_load(probe: Probe, load: object, truth: Recorder, start: float, end: fl
         if u >= 1.0:
             break
         time.sleep(0.002)
-    # The last value is the load from now on once the plant applies it (the ground truth's output effort):
-    # on a loaded host the wrench can reach the driver after the ramp's time; it is sent until it has.
-    deadline = time.monotonic() + 20.0
-    while applied_load(truth) != end:
-        assert time.monotonic() < deadline, f"the load {end} N m never reached the plant (last {applied_load(truth)})"
-        time.sleep(0.01)
-        apply_load(probe, load, end)
+    # The last value is the load from now on once the plant applies it: on a loaded host the wrench can
+    # reach the driver after the ramp's time.
+    send_until_applied(probe, load, truth, end)
 
 
 def step_load(probe: Probe, load: object, truth: Recorder, tau: float) -> float:
-    """A load step to ``tau`` N m, sent until the plant applies it (the ground truth's output effort); the
-    stamp of the first sample under it, s (on a loaded host the wrench can come many samples late)."""
+    """A load step to ``tau`` N m, sent until the plant applies it; the stamp of the first sample under it,
+    s (on a loaded host the wrench can come many samples late)."""
     apply_load(probe, load, tau)
-    deadline = time.monotonic() + 20.0
-    while applied_load(truth) != tau:
-        assert time.monotonic() < deadline, f"the load step to {tau} N m never reached the plant"
-        time.sleep(0.01)
-        apply_load(probe, load, tau)
+    send_until_applied(probe, load, truth, tau)
     t_applied = math.inf
     for m in reversed(truth.messages):
-        if float(m.effort[list(m.name).index("output")]) != tau:
+        if output_load(m) != tau:
             break
         t_applied = stamp_to_seconds(m.header.stamp)
     return t_applied
 
 
-def applied_load(truth: Recorder) -> float:
-    """The external torque on the output in the latest ground-truth sample, N m."""
-    m = truth.last()
+def send_until_applied(probe: Probe, load: object, truth: Recorder, tau: float, timeout: float = 20.0) -> None:
+    """Send the load ``tau`` N m every 10 ms until the ground truth's output effort shows it."""
+    deadline = time.monotonic() + timeout
+    while output_load(truth.last()) != tau:
+        assert time.monotonic() < deadline, (
+            f"the load {tau} N m never reached the plant (last {output_load(truth.last())})")
+        time.sleep(0.01)
+        apply_load(probe, load, tau)
+
+
+def output_load(m: JointState) -> float:
+    """The external torque on the output in a ground-truth sample, N m."""
     return float(m.effort[list(m.name).index("output")])
 
 

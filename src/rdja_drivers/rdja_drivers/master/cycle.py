@@ -126,16 +126,16 @@ class Cycle(Commands):
         controller that always answers late costs that much per cycle."""
         end = time.perf_counter() + self.lockstep_wait
         published, seen = self._published_ns, self._published_set
-        late_end = None
+        late = False
         while not self._cycle_stop.is_set():
             cmd = self._command
             if cmd is not None and cmd is not self._last_applied:
                 stamp = cmd[2]
                 if stamp is None or stamp == published or stamp not in seen:
                     break
-                if late_end is None:
-                    late_end = time.perf_counter() + self.LOCKSTEP_LATE_PATIENCE
-                    end = min(end, late_end)
+                if not late:
+                    late = True
+                    end = min(end, time.perf_counter() + self.LOCKSTEP_LATE_PATIENCE)
             remaining = end - time.perf_counter()
             if remaining <= 0.0:
                 break
