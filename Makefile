@@ -14,7 +14,8 @@ export ROS_AUTOMATIC_DISCOVERY_RANGE ?= LOCALHOST
 export RMW_IMPLEMENTATION ?= rmw_fastrtps_cpp
 export PYTHONUNBUFFERED := 1
 # The unit tests (no ROS graph, no wall-clock timing) run on this many pytest-xdist workers; the system
-# tests, which run real-time graphs, one at a time.
+# tests, which run real-time graphs, one at a time, with the light ones marked ``background`` (the demo's
+# rate-capped lockstep run) beside them on a second worker (tests/conftest.py).
 UNIT_WORKERS ?= 2
 
 # Activate the venv and the colcon overlay (ament index, PYTHONPATH) for a recipe line (colcon's setup.bash
@@ -62,13 +63,13 @@ unit: install/.built
 	@$(RUN) python -m pytest -n $(UNIT_WORKERS) src/*/test
 
 system: install/.built
-	@$(RUN) python -m pytest tests
+	@$(RUN) python -m pytest -n 2 --dist loadgroup tests
 
 test: install/.built
 	@$(RUN) ruff check src tests benchmarks
 	@$(RUN) mypy
 	@$(RUN) lint-imports --no-cache
-	@$(RUN) rc=0; python -m pytest -n $(UNIT_WORKERS) src/*/test || rc=$$?; python -m pytest tests || rc=$$?; exit $$rc
+	@$(RUN) rc=0; python -m pytest -n $(UNIT_WORKERS) src/*/test || rc=$$?; python -m pytest -n 2 --dist loadgroup tests || rc=$$?; exit $$rc
 
 # Not on install/.built: each run sets up its own fresh clone of HEAD (scripts/test-stress says how).
 test-stress:

@@ -1,4 +1,9 @@
-"""Fixtures of the system tests: each test's ROS graph on a domain of its own, DDS on loopback."""
+"""Fixtures of the system tests: each test's ROS graph on a domain of its own, DDS on loopback.
+
+``make test`` runs them on two pytest-xdist workers with ``--dist loadgroup``: the tests marked
+``background`` (light ones: a lockstep graph capped at a low real-time factor) on one, every other test
+on the other, one at a time, so that a wall-clock test never shares the host with another heavy one.
+"""
 
 from __future__ import annotations
 
@@ -38,6 +43,13 @@ def probe(ros_domain: int) -> Iterator[Probe]:
     p = Probe(ros_domain)
     yield p
     p.close()
+
+
+def pytest_collection_modifyitems(items: list[pytest.Item]) -> None:
+    """Two xdist groups: ``background`` tests beside the ``foreground`` ones, each group in turn."""
+    for item in items:
+        group = "background" if item.get_closest_marker("background") else "foreground"
+        item.add_marker(pytest.mark.xdist_group(group))
 
 
 @pytest.hookimpl(wrapper=True, tryfirst=True)

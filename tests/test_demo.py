@@ -1,9 +1,10 @@
 """``make demo`` end to end, shortened: the whole simulated RDJ-DA graph, a sweep, a real bag, its validation.
 
-``python -m rdja_control.tools.demo --quick --kd 100`` runs can_motor_driver (simulated CiA 402 drives and
-plant, lockstep), spring_deflection_estimator and impedance_controller as processes on this test's domain,
-sets Kd = 100 N m/rad through the parameter service, drives six eq. 43 dwells (19 .. 256 rad/s, around
-wn = sqrt(Kd / M) = 91 rad/s) on rdja/sim/external_wrench, records them with ``rdja-bag record`` and
+``python -m rdja_control.tools.demo --quick --kd 100 --min-dwell 0.5`` runs can_motor_driver (simulated
+CiA 402 drives and plant, lockstep), spring_deflection_estimator and impedance_controller composed in one
+process on this test's domain, sets Kd = 100 N m/rad through the parameter service, drives six eq. 43
+dwells (19 .. 256 rad/s, around wn = sqrt(Kd / M) = 91 rad/s; 4.3 s of excitation, each dwell its 1 + 3
+periods and at least 0.5 s) on rdja/sim/external_wrench, records them with ``rdja-bag record`` and
 validates the bag. The identified Kd must be the commanded one within 5 % (issue 5), and the outputs
 must be there: report.json with its keys, a bag ``rdja-bag info`` reads, PNG plots.
 """
@@ -19,16 +20,18 @@ from pathlib import Path
 import pytest
 from rdja_testing import ros_env
 
-pytestmark = pytest.mark.system
+# Light (lockstep at the demo's 0.1 x real time): make test runs it beside the other system tests.
+pytestmark = [pytest.mark.system, pytest.mark.background]
 
 KD = 100.0
+MIN_DWELL = 0.5      # s: each dwell still holds its 1 + 3 periods (4.3 s of excitation instead of 6.6 s)
 
 
 def test_demo_validates_the_commanded_kd_within_5_percent(tmp_path: Path, ros_domain: int) -> None:
     out = tmp_path / "demo"
     run = subprocess.run(
         [sys.executable, "-m", "rdja_control.tools.demo", "--out", str(out), "--quick", "--kd", str(KD),
-         "--no-design", "--domain-id", str(ros_domain)],
+         "--min-dwell", str(MIN_DWELL), "--no-design", "--domain-id", str(ros_domain)],
         capture_output=True, text=True, timeout=280, env=ros_env(ros_domain), check=False)
     assert run.returncode == 0, f"demo failed ({run.returncode}):\n{run.stdout[-6000:]}\n{run.stderr[-4000:]}"
     assert "PASSED" in run.stdout
@@ -46,6 +49,8 @@ def test_demo_validates_the_commanded_kd_within_5_percent(tmp_path: Path, ros_do
     assert all(c["ok"] for c in v["limits"])
     assert report["controller"]["Kd"] == KD
     assert report["sweep"]["subset"] == "quick" and len(report["sweep"]["dwells"]) == 6
+    excitation = report["sweep"]["duration_s"]
+    assert excitation == pytest.approx(4.297, abs=1e-3)
 
     bag = Path(report["bag"])
     assert bag == out / "bag"
@@ -58,7 +63,7 @@ def test_demo_validates_the_commanded_kd_within_5_percent(tmp_path: Path, ros_do
     counts = {t["name"]: t["count"] for t in doc["topics"]}
     for topic in ("/rdja/joint_states", "/rdja/sim/external_wrench", "/rdja/actuator_commands",
                   "/rdja/actuator_states"):
-        assert counts.get(topic, 0) > 6000, counts            # 6.6 s of sweep at 1 kHz
+        assert counts.get(topic, 0) > 1000 * excitation, counts     # the sweep's samples at 1 kHz
     assert doc["parameters"]["/impedance_controller"]["Kd"] == KD
     for png in report["plots"]:
         assert Path(png).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"

@@ -4,6 +4,7 @@ that the validation's dwell detector finds again, and a torque signal that is co
 from __future__ import annotations
 
 import math
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -61,3 +62,29 @@ def test_bad_requests_are_refused() -> None:
     with pytest.raises(ValueError, match="min_dwell"):
         plan_sweep(PARAMS, "default", min_dwell=math.nan)
     assert set(SUBSETS) == {"default", "quick", "full"}
+
+
+def test_shorter_dwells_keep_their_periods_and_are_found_again() -> None:
+    plan = plan_sweep(PARAMS, "quick", min_dwell=0.5)        # what tests/test_demo.py drives
+    assert plan.duration == pytest.approx(4.297, abs=1e-3)
+    t = np.arange(-0.1, plan.duration + 0.1, 1e-3)
+    found = detect_dwells(t, np.array([plan.torque(x) for x in t]))
+    np.testing.assert_allclose([d.w for d in found], plan.w, rtol=2e-3)
+    for d, w in zip(plan.dwells, plan.w, strict=True):
+        assert (d.t_end - d.t_start) * w / (2.0 * math.pi) >= SETTLE_PERIODS + MEASURE_PERIODS - 1e-9
+        assert d.t_end - d.t_start >= 0.5 - 1e-9
+
+
+@pytest.mark.parametrize(("args", "message"), [
+    (["--quick", "--min-dwell", "-1"], "min_dwell must be finite and >= 0 s, got -1.0"),
+    (["--quick", "--min-dwell", "inf"], "min_dwell must be finite and >= 0 s, got inf"),
+    (["--mechanism", "arm", "--min-dwell", "0.5"], "--min-dwell are options of the RDJ-DA demo"),
+])
+def test_the_demo_refuses_a_bad_min_dwell_before_it_starts_a_node(
+        args: list[str], message: str, tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    from rdja_control.tools.demo import main
+
+    assert main(["--out", str(tmp_path / "demo"), *args]) == 2
+    err = capsys.readouterr().err
+    assert message in err and err.count("\n") == 1, err
+    assert not (tmp_path / "demo" / "logs").exists()           # no graph was started

@@ -249,6 +249,9 @@ def play(path: str | Path, options: PlayOptions, ros_args: Sequence[str] = ()) -
         player.flush()
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
+    except RuntimeError:
+        if rclpy.ok():            # not a publish that raced the shutdown of the context by SIGINT
+            raise
     finally:
         print(f"rdja-bag: published {total} messages", file=sys.stderr)
         if player is not None:

@@ -6,7 +6,7 @@
     python -m rdja_control.tools.demo --out out/demo --mechanism arm     # 1m2b arm: equilibrium, stiffness
 
 RDJ-DA (:mod:`rdja_control.tools.demo_rdja`): the design analysis, then ``can_motor_driver`` with simulated
-drives and plant, ``spring_deflection_estimator`` and ``impedance_controller`` as separate processes, the
+drives and plant, ``spring_deflection_estimator`` and ``impedance_controller`` (composed in one process), the
 eq. 43 external-torque sweep on ``rdja/sim/external_wrench``, ``rdja-bag record`` and ``rdja-validate``'s
 analysis of the bag. Output in ``OUT``: ``report.json``, ``bag/`` (rosbag2, MCAP), ``plots/`` (bode.png,
 limits.png, sweep.png), ``design/`` (rdja-design's figures), ``logs/`` (one file per node). A previous
@@ -54,6 +54,9 @@ def _parser() -> argparse.ArgumentParser:
     size = ap.add_mutually_exclusive_group()
     size.add_argument("--full", action="store_true", help="all 53 frequencies of eq. 43 (25 min of excitation)")
     size.add_argument("--quick", action="store_true", help="6 frequencies around the natural frequency (a test)")
+    ap.add_argument("--min-dwell", type=float, default=None, metavar="SECONDS",
+                    help="shortest dwell, s (default 1; each dwell lasts at least its 4 periods: --quick drives "
+                         "6.6 s of excitation at 1, 4.3 s at 0.5)")
     ap.add_argument("--kd", type=float, metavar="N_M_PER_RAD",
                     help="desired stiffness, set through the parameter service before the sweep (default: the "
                          "controller's, Kd_min = 50 for nagai2011)")
@@ -84,12 +87,14 @@ def _run(args: argparse.Namespace) -> int:
         from rdja_control.tools.demo_rdja import RdjaDemoOptions, run_rdja_demo
 
         subset = "full" if args.full else "quick" if args.quick else "default"
-        doc = run_rdja_demo(RdjaDemoOptions(out=out, domain_id=args.domain_id, subset=subset, Kd=args.kd,
+        dwell = {} if args.min_dwell is None else {"min_dwell": args.min_dwell}
+        doc = run_rdja_demo(RdjaDemoOptions(out=out, domain_id=args.domain_id, subset=subset, Kd=args.kd, **dwell,
                                             lockstep=not args.realtime, design=not args.no_design, echo=args.echo))
         report = out / "report.json"
     else:
-        if args.kd is not None or args.full or args.quick:
-            raise ValueError("--kd, --full and --quick are options of the RDJ-DA demo, not of --mechanism arm")
+        if args.kd is not None or args.full or args.quick or args.min_dwell is not None:
+            raise ValueError("--kd, --full, --quick and --min-dwell are options of the RDJ-DA demo, not of "
+                             "--mechanism arm")
         from rdja_control.tools.demo_arm import ArmDemoOptions, run_arm_demo
 
         doc = run_arm_demo(ArmDemoOptions(out=out / "arm", domain_id=args.domain_id, lockstep=not args.realtime,
