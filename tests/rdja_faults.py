@@ -25,6 +25,12 @@ def status(diag: Any, name: str) -> Any:
     return None
 
 
+def safety_message(diag: Any) -> str:
+    """The message of the driver's latest ``safety`` status ("" before any)."""
+    s = status(diag, "safety")
+    return "" if s is None else s.message
+
+
 FIGURES = Path(os.environ.get("RDJA_FAULT_FIGURES", "out/faults/figures.jsonl"))
 
 

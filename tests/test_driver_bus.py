@@ -97,11 +97,12 @@ def test_bring_up_cycle_and_sigint_seen_on_the_bus(graph: Graph, probe: Probe, t
                 and f.data[0] == 0x23 and f.data[1:3] == bytes([0x00, 0x1A]) and f.data[3] >= 1]
         assert tmap == [(1, 0x60410010), (2, 0x60640020), (3, 0x60770010)]
 
-    # The CiA 402 state machine: shutdown, switch on, enable operation; on SIGINT shutdown, disable voltage
-    # (the master repeats a controlword a drive has not confirmed yet: the same sequence).
+    # The CiA 402 state machine: shutdown, switch on, enable operation, then quick stop: no command comes,
+    # so the drives hold position (the start-up hold, stop_reaction hold); on SIGINT shutdown, disable
+    # voltage (the master repeats a controlword a drive has not confirmed yet: the same sequence).
     for n in NODES:
         cws = without_repeats([cw for _, cw in controlwords(frames, n)])
-        assert cws[:3] == [0x06, 0x07, 0x0F], cws
+        assert cws[:4] == [0x06, 0x07, 0x0F, 0x02], cws
         assert cws[-2:] == [0x06, 0x00], cws
     # Enabled: from the first TPDO1 of every drive saying operation enabled, to the shutdown controlword.
     t_enabled = max(next(f.t for f in frames if f.can_id == 0x180 + n and struct.unpack_from("<H", f.data)[0] & 0x6F
@@ -139,10 +140,12 @@ def test_bring_up_cycle_and_sigint_seen_on_the_bus(graph: Graph, probe: Probe, t
         due = sum(1 for f in frames if f.can_id == SYNC and not f.data and f.t < t_last - ANSWER_LAG)
         assert n_tpdo >= due, f"node {n}: {n_tpdo} TPDO1s for {due} SYNCs sent before {ANSWER_LAG} s ahead of its last"
         print(f"node {n}: {n_sync} SYNCs, {n_tpdo} TPDO1s ({n_sync - n_tpdo} unanswered at the end)")
-    # While enabled the statuswords say operation enabled (0x6F mask 0x27).
+    # While enabled the statuswords say quick stop active (0x6F mask 0x07): holding until a first command,
+    # after at most a few SYNCs of operation enabled (0x27) while the quick stop goes out.
     for n in NODES:
-        sws = [struct.unpack_from("<H", f.data)[0] for f in frames if f.can_id == 0x180 + n and sy[0] < f.t < sy[-1]]
-        assert sws and all(sw & 0x6F == 0x27 for sw in sws)
+        sws = [struct.unpack_from("<H", f.data)[0] & 0x6F for f in frames
+               if f.can_id == 0x180 + n and sy[0] < f.t < sy[-1]]
+        assert sws and set(sws) <= {0x27, 0x07} and sws.count(0x27) <= 20 and sws[-1] == 0x07, sorted(set(sws))
     # Worst-case bus load of the cycle: SYNC + 2 x 2-byte RPDO + 2 x 8-byte TPDO = 475 bit per ms.
     load = log_bus_load(frames, 1_000_000, sy[0], sy[-1])
     print(f"RDJ-DA bus load {load}")
@@ -243,4 +246,6 @@ def test_init_brings_up_a_node_started_without_autostart(graph: Graph, probe: Pr
     assert r.success, r.message
     probe.wait_for(lambda: len(states) > 50, 20.0, "actuator states after ~/init", graph)
     r = probe.call(Trigger, "/can_motor_driver/init", Trigger.Request(), timeout=30.0)
-    assert r.success and r.message.startswith("already running: actuator1 operation enabled"), r.message
+    # (no command yet: the drives hold, the start-up hold)
+    assert r.success and r.message.startswith("already running: actuator1 quick stop active, actuator2 quick stop "
+                                              "active; holding position until the first command"), r.message

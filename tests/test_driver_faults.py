@@ -12,7 +12,7 @@ from typing import Any
 
 import pytest
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
-from rdja_faults import record, status
+from rdja_faults import record, safety_message, status
 from rdja_testing import Graph, Probe, without_repeats
 from sensor_msgs.msg import JointState
 from std_srvs.srv import Trigger
@@ -34,15 +34,17 @@ def value(s: DiagnosticStatus | None, key: str) -> str:
 
 
 def start(graph: Graph, probe: Probe, log: Path, **params: object) -> tuple[Any, Any]:
-    """The simulated driver with its drives enabled: (its /diagnostics recorder, a command publisher
-    matched to it)."""
+    """The simulated driver with its drives enabled, holding until the first command (the start-up hold):
+    (its /diagnostics recorder, a command publisher matched to it)."""
     pub = probe.publisher(JointState, RDJA.actuator_commands)
     graph.start("rdja_drivers", "can_motor_driver", params={"simulate": True, "can_log": str(log), **params})
     diag = probe.subscribe(DiagnosticArray, DIAGNOSTICS)
     states = probe.subscribe(JointState, RDJA.actuator_states)
     probe.wait_matched(pub, 30.0, graph)
     probe.wait_for(lambda: status(diag, "drive actuator2") is not None
-                   and status(diag, "drive actuator2").message == "operation enabled", 20.0, "enabled drives", graph)
+                   and status(diag, "drive actuator2").message == "quick stop active"
+                   and safety_message(diag) == "holding position until the first command", 20.0,
+                   "enabled drives holding until the first command", graph)
     # The cycle in its steady state (start-up work done): 300 states since the drives were enabled.
     n = len(states)
     probe.wait_for(lambda: len(states) >= n + 300, 30.0, "300 states of the running cycle", graph,

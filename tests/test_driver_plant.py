@@ -95,10 +95,11 @@ def test_torque_command_accelerates_the_joint_by_M_A_inverse(graph: Graph, probe
 
 def test_external_torque_on_the_output_moves_the_joint_as_eq_40_41(graph: Graph, probe: Probe) -> None:
     # Lockstep (with no controller the SYNCs run freely): simulated time, so a stall of the host cannot
-    # leave the 20-60 ms window below without ground truth.
+    # leave the 20-60 ms window below without ground truth. stop_reaction limp: zero torque until a first
+    # command (hold, the default, would hold the joint where it starts).
     truth = probe.subscribe(JointState, RDJA.sim_ground_truth)
     pub = probe.publisher(WrenchStamped, RDJA.sim_external_wrench, COMMAND_INPUT)
-    start_driver(graph, probe, pub, lockstep=True)
+    start_driver(graph, probe, pub, lockstep=True, stop_reaction="limp")
     probe.wait_for(lambda: len(truth) > 200, 20.0, "ground truth", graph)
     tau_E = 2.0                                            # N m about the output joint
     pub.publish(wrench_stamped(probe.now(), OUTPUT_FRAME, torque=(0.0, 0.0, tau_E)))
@@ -108,7 +109,7 @@ def test_external_torque_on_the_output_moves_the_joint_as_eq_40_41(graph: Graph,
     samples = [read_joint_state(m, TRUTH_NAMES, require=("position", "velocity", "effort"))
                for m in truth.messages]
     pushed = [s for s in samples if s.effort is not None and s.effort[2] == tau_E]
-    # The drives hold zero torque (no commands): from the first pushed sample on, the plant is the linear
+    # The drives apply zero torque (no commands, limp): from the first pushed sample on, the plant is the linear
     # eq. 40-41 under u = [0, 0, tau_E]; propagate it exactly and compare 50 ms later.
     A, B = state_space(MODEL)
     first = pushed[0]

@@ -42,7 +42,7 @@ import numpy as np
 import pytest
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from geometry_msgs.msg import WrenchStamped
-from rdja_faults import record, status
+from rdja_faults import record, safety_message, status
 from rdja_testing import Graph, NodeProcess, Probe
 from sensor_msgs.msg import JointState
 from std_srvs.srv import Trigger
@@ -71,11 +71,6 @@ class Loop:
     truth: Any
     log: Path
     torque: float = 0.0     # N m on the output (:func:`load`)
-
-
-def safety_message(diag: Any) -> str:
-    s = status(diag, "safety")
-    return "" if s is None else s.message
 
 
 def start_loop(graph: Graph, probe: Probe, log: Path, period: float = CAMPAIGN_PERIOD, **driver: object) -> Loop:

@@ -199,7 +199,7 @@ class CanMotorDriver(LifecycleNode):
             return TransitionCallbackReturn.FAILURE
         self._active = True
         self.lifecycle = "active"
-        self.get_logger().info("drives in operation enabled")
+        self.get_logger().info(self.master.enabled_text())
         return super().on_activate(state)
 
     def on_deactivate(self, state: LifecycleState) -> TransitionCallbackReturn:

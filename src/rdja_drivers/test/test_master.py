@@ -15,6 +15,7 @@ import yaml
 from rdja_drivers.cia402 import DriveState
 from rdja_drivers.hardware import hardware_path, load_hardware
 from rdja_drivers.master import BusConfig, Cia402Master, MasterError, Sample
+from rdja_drivers.safety.supervisor import SafetyConfig
 from rdja_drivers.sim.simulated_hardware import SimulatedHardware
 
 _channels = itertools.count()
@@ -183,3 +184,41 @@ def test_a_failing_receive_path_is_a_lost_bus(sim: SimulatedHardware, channel: s
         wait(lambda: m.counters.cycles > n + 50, 5.0, "cycles after the recovery")
     finally:
         m.shutdown()
+
+
+@pytest.mark.parametrize("reaction", ["hold", "limp"])
+def test_the_first_enable_holds_a_loaded_joint_until_the_first_command(channel: str, reaction: str) -> None:
+    """Torque mode, 1 N m on the output, no controller yet (lockstep: the same on any host). With the hold
+    reaction the drives hold position from the first enable (quick stop active) and the first command
+    releases them, the watchdog not armed by it; with limp they apply zero torque and the joint runs off."""
+    hw = load_hardware("nagai2011")
+    sim = SimulatedHardware(hw, channel, 0.001, lockstep=True)
+    sim.start()
+    samples: list[Sample] = []
+    events: list[tuple[str, str]] = []
+    m = Cia402Master(hw, BusConfig("virtual", channel), lockstep=True, lockstep_wait=0.001,
+                     on_sample=samples.append, on_event=lambda *e: events.append(e),
+                     safety=SafetyConfig(stop_reaction=reaction))
+    try:
+        m.configure()
+        sim.set_external((0.0, 0.0, 0.0), (0.0, 0.0, 1.0))
+        m.enable()
+        assert m.startup_hold() is (reaction == "hold")
+        wait(lambda: len(samples) > 500, 10.0, "0.5 s of lockstep samples")
+        st = m.status()
+        q = np.array([s.position for s in samples[-300:]])
+        if reaction == "limp":
+            assert not st.safety.holding and all(d.state == "operation enabled" for d in st.drives)
+            assert np.ptp(q[:, 0]) > 0.01          # free: 1 N m on M ~ 0.012 kg m^2 runs it off
+            return
+        assert st.safety.holding and st.safety.startup
+        assert all(d.state == "quick stop active" for d in st.drives)
+        assert np.max(np.ptp(q, axis=0)) < 1e-3    # held by the drives' own loops, within a mrad
+        m.set_command([0.0, 0.0], stamp_ns=round(samples[-1].stamp * 1e9))   # answering the newest sample
+        wait(lambda: all(d.state is DriveState.OPERATION_ENABLED for d in m._drives), 5.0, "the hold to end")
+        st = m.status()
+        assert not st.safety.holding and not st.safety.startup and not m.supervisor.watchdog.armed
+        assert any("the first command: the drives follow commands" in text for _, text in events)
+    finally:
+        m.shutdown()
+        sim.stop()

@@ -172,10 +172,13 @@ class BringUp(BusLink):
         """Bring every drive to operation enabled (faults reset); MasterError if one does not get there.
 
         Enabled again (after a stop or a lost bus), the drives then hold position (quick stop active) until
-        a fresh command comes (:meth:`~rdja_drivers.safety.supervisor.Supervisor.releases_hold`)."""
+        a fresh command comes (:meth:`~rdja_drivers.safety.supervisor.Supervisor.releases_hold`). Enabled
+        the first time in torque mode with the ``hold`` stop reaction, they hold until the first command
+        (:meth:`startup_hold`); with ``limp`` they apply zero torque until then."""
         with self._lock:
             self._require_cycle()
             hold = self._enabled_once
+            startup = not hold and self.startup_hold()
             self.supervisor.holding = False
             self.fault = ""
             self.halted = False
@@ -193,12 +196,25 @@ class BringUp(BusLink):
                     d.target = DriveState.READY_TO_SWITCH_ON
                 raise
             self._enabled_once = True
-            self.supervisor.restart(hold, self.now)
-            if hold:
+            self.supervisor.restart(hold or startup, self.now, startup=startup)
+            if hold or startup:
                 for d in self._drives:
                     d.target = DriveState.QUICK_STOP_ACTIVE
                 self._wait_states(lambda d: d.state is DriveState.QUICK_STOP_ACTIVE or not self.supervisor.holding,
                                   timeout, "quick stop active (holding until a fresh command)")
+
+    def enabled_text(self) -> str:
+        """What the drives do once enabled, for the log and ``~/init``."""
+        if self.supervisor.holding:
+            return ("drives enabled, holding position until the first command" if self.supervisor.startup
+                    else "drives enabled, holding position until a fresh command")
+        return "drives in operation enabled"
+
+    def startup_hold(self) -> bool:
+        """Whether the first enable holds position until the first command: in torque mode with the ``hold``
+        stop reaction (no controller yet is a controller not there; a free loaded joint would run away). A
+        position-mode drive holds its position set-point anyway."""
+        return not self.csp and self.safety.stop_reaction == "hold"
 
     def disable(self, timeout: float = 1.0) -> None:
         """Power the drives off: shutdown (0x06) to ready to switch on; commands are no longer applied."""

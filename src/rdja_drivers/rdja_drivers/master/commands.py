@@ -5,7 +5,8 @@ A command older than ``command_timeout`` is a controller loss: the drives stop w
 :mod:`rdja_drivers.safety.supervisor`), reported through ``on_event``; the timing watchdog
 (:mod:`rdja_drivers.safety.watchdog`) judges every applied command first, and its breach latches. None
 is applied unless every drive is operation enabled, no fault stop is latched and no halt is on; after a
-recovery the drives hold until a fresh command releases them. Every torque sent is cut at
+recovery (and, in torque mode with the hold reaction, after the first enable) the drives hold until a
+fresh command releases them. Every torque sent is cut at
 the soft URDF limits, then to the drive's torque, power and speed limits and to the spring stroke
 (:mod:`rdja_drivers.limits`); every position set-point moves at most at the motor's soft speed limit
 (``soft_limit_margin`` inside the hard one the supervisor checks).
@@ -73,13 +74,15 @@ class Commands(BringUp):
                 sup.restart(True, now)
                 allowed = False
         self._fresh_state = state
+        startup = sup.startup
         if (fresh and cmd is not None and sup.holding and self._want_enabled and not self.fault
                 and not self.halted and sup.releases_hold(cmd[2], cmd[1])):
             for d in self._drives:            # the hold ends with this command: enable operation, apply it
                 d.target = DriveState.OPERATION_ENABLED
             allowed = all(d.state in (DriveState.OPERATION_ENABLED, DriveState.QUICK_STOP_ACTIVE)
                           for d in self._drives)
-            self._emit("info", "a fresh command after the recovery: the drives follow commands again")
+            self._emit("info", "the first command: the drives follow commands" if startup
+                       else "a fresh command after the recovery: the drives follow commands again")
         new, self._last_applied = cmd is not self._last_applied, cmd
         if not (allowed and fresh) or cmd is None:
             return None

@@ -171,7 +171,7 @@ class DriverDiagnostics:
             level, msg = "warn", f"command timeout: {stop}"
         else:   # before the first command: what the drives do then (the stop reaction acts on a lost one)
             level, msg = "ok", ("no command yet: drives holding position" if node.hw.mode == "csp"
-                                else "no command yet: zero torque until the first command")
+                                or st.safety.startup else "no command yet: zero torque until the first command")
         return diagnostic_status(f"{self.name}: commands", hw_id, level, msg, {
             "state": st.command_state, "commands": st.commands, "on_time": st.commands_on_time,
             "late": st.commands_late,

@@ -6,7 +6,9 @@ its range stops the start with a message naming it):
 
 ================================  =======  ==========================================================
 ``stop_reaction``                 hold     timing, limit and controller-loss stops: ``hold`` (category 2,
-                                           the drives hold position) or ``limp`` (category 0, power off)
+                                           the drives hold position; in torque mode also from the first
+                                           enable until the first command) or ``limp`` (category 0, power
+                                           off; zero torque before the first command)
 ``fault_reaction``                limp     drive faults (EMCY, Fault, a drive that stopped answering)
 ``watchdog_max_age``              10       a new command answering a sample up to this many SYNCs old is fresh
 ``watchdog_warn_cycles``          5        consecutive SYNCs without a fresh command: warning (a burst)
@@ -96,7 +98,9 @@ def declare_safety(node: Node) -> SafetyConfig:
         watchdog=wd,
         stop_reaction=_reaction(node, "stop_reaction", "hold",
                                 "Stop of timing, limit and controller-loss faults: hold (category 2, the drives "
-                                "hold position with their own loop) or limp (category 0, power off)."),
+                                "hold position with their own loop; in torque mode also from the first enable "
+                                "until the first command) or limp (category 0, power off; zero torque before "
+                                "the first command)."),
         fault_reaction=_reaction(node, "fault_reaction", "limp",
                                  "Stop of drive faults (EMCY, Fault, a drive that stopped answering): limp "
                                  "(category 0) or hold."),
@@ -122,6 +126,8 @@ def safety_status(name: str, hw_id: str, fault: str, halted: bool, enabled: bool
         level, msg = "error", f"fault stop: {fault}"
     elif halted:
         level, msg = "warn", "halted (quick stop)"
+    elif s.holding and s.startup:
+        level, msg = "ok", "holding position until the first command"
     elif s.holding:
         level, msg = "warn", "holding: waiting for a fresh command (answering a sample after the recovery)"
     elif s.warning:

@@ -39,7 +39,7 @@ class DriverServices:
         try:
             if node.lifecycle in ("unconfigured", "inactive"):
                 response.success = node.start()
-                response.message = ("drives in operation enabled" if response.success
+                response.message = (node.master.enabled_text() if response.success and node.master is not None
                                     else "bring-up failed: see the log and /diagnostics")
             elif node.lifecycle == "active" and master is not None:
                 done = self._bring_back(master, init=True)
@@ -120,7 +120,8 @@ class DriverServices:
         text = ", ".join(f"{d.name} {d.state}" + (f" ({d.emcy})" if d.emcy and d.state == "fault" else "")
                          for d in st.drives)
         if st.safety.holding and ok:
-            text += "; holding position until a fresh command"
+            text += ("; holding position until the first command" if st.safety.startup
+                     else "; holding position until a fresh command")
         if st.fault:
             text += f"; fault stop: {st.fault}"
         sim = self.node.simulation

@@ -22,7 +22,10 @@ holding position until a fresh command comes that answers a sample published aft
 from an open-loop publisher, that arrived after it): the controller starts from the held pose it has
 just measured, never from what it computed before the stop. The state is in the driver's diagnostics
 (``safety`` status: ``holding: waiting for a fresh command``) so a controller can re-initialise on it.
-ROS-free.
+The first enable of a torque-mode driver with the ``hold`` stop reaction holds the same way until the
+first command (``restart(..., startup=True)``): a loaded joint is not free while no controller runs yet;
+the watchdog then keeps its start-up grace (the stops arm once the loop is established), where after a
+recovery they act at once. ROS-free.
 """
 
 from __future__ import annotations
@@ -81,6 +84,7 @@ class Supervisor:
         self._seq_of: dict[int, int] = {}
         self._order: deque[int] = deque()
         self.holding = False              # after a recovery: holding until a fresh command
+        self.startup = False              # ... the hold of the first enable, until the first command
         self._resume_seq = 0              # ... answering a sample at least this new
         self._resume_time = 0.0           # ... or (open loop) arriving after this
         self.last_age = -1                # age of the last command the watchdog saw, SYNCs
@@ -146,7 +150,8 @@ class Supervisor:
             ok = arrival > self._resume_time
         if ok:
             self.holding = False
-            self.watchdog.reset(armed=True)
+            self.watchdog.reset(armed=not self.startup)
+            self.startup = False
         return ok
 
     def cut_torques(self, tau: list[float], position: Sequence[float], velocity: Sequence[float]) -> bool:
@@ -155,10 +160,13 @@ class Supervisor:
             return False
         return self.monitor.cut_torques(tau, position, velocity)
 
-    def restart(self, hold: bool, now: float) -> None:
-        """Drives enabled again (at time ``now``, s): the watchdog starts afresh; with ``hold`` the drives
-        hold until a fresh command (:meth:`releases_hold`)."""
-        self.watchdog.reset(armed=hold)
+    def restart(self, hold: bool, now: float, startup: bool = False) -> None:
+        """Drives enabled (at time ``now``, s): the watchdog starts afresh; with ``hold`` the drives hold
+        until a fresh command (:meth:`releases_hold`). ``startup``: the first enable, whose hold waits for
+        the first command and leaves the watchdog its start-up grace; else (a recovery) the stops arm at
+        once."""
+        self.startup = hold and startup
+        self.watchdog.reset(armed=hold and not startup)
         if self.monitor is not None:
             self.monitor.rearm()
         self.last_age = -1
@@ -171,7 +179,8 @@ class Supervisor:
         w = self.watchdog
         longest = w.take_longest()
         return SafetySnapshot(
-            holding=self.holding, observed=w.observed, on_time=w.on_time, late=w.late, missing=w.missing,
+            holding=self.holding, startup=self.startup, observed=w.observed, on_time=w.on_time, late=w.late,
+            missing=w.missing,
             consecutive=w.consecutive, longest=longest, bursts=w.bursts, fresh_share=w.fresh_share,
             warning=w.warning(longest), limit_cuts=self.monitor.cuts if self.monitor is not None else 0,
             last_age=self.last_age, latency=self.latency)
@@ -194,3 +203,4 @@ class SafetySnapshot:
     limit_cuts: int
     last_age: int
     latency: float = 0.0        # s, the latency the limit check predicts over
+    startup: bool = False       # the hold is the first enable's, until the first command
