@@ -47,6 +47,8 @@ from rdja_testing import Graph, NodeProcess, Probe
 from sensor_msgs.msg import JointState
 from std_srvs.srv import Trigger
 
+from rdja_description.joint_limits import read_joint_limits
+from rdja_description.params import load_rdja
 from rdja_drivers.canlog import LoggedFrame, read_frames
 from rdja_msgs_py.conversions import joint_state, stamp_to_seconds, wrench_stamped
 from rdja_msgs_py.names import DIAGNOSTICS, OUTPUT_FRAME, RDJA, RDJA_ACTUATORS
@@ -58,8 +60,9 @@ NODE = "/can_motor_driver"
 CAMPAIGN_PERIOD = 0.001         # s, SYNC period of the controller-fault graph (see the module)
 STOP_CYCLES = 20                # the watchdog's default stop, SYNCs
 COMMAND_TIMEOUT = 0.1           # s, the driver's default
-Q_A1_MAX = 6.2832               # rad, actuator1 <limit> of rdja_bench.urdf
-OUTPUT_MAX = 3.1416             # rad, output <limit>
+_LIMITS = read_joint_limits(load_rdja("nagai2011").urdf)   # rdja_bench.urdf
+Q_A1_MAX = float(_LIMITS["actuator1"].upper or math.inf)   # rad, actuator1 <limit> (2 pi)
+OUTPUT_MAX = float(_LIMITS["output"].upper or math.inf)    # rad, output <limit> (pi)
 CW_HOLD, CW_LIMP = 0x02, 0x00   # quick stop (hold), disable voltage (limp)
 
 
