@@ -354,8 +354,9 @@ def test_a_hogged_core_never_takes_the_joint_beyond_a_limit(graph: Graph, probe:
     hog = subprocess.Popen([sys.executable, "-c", "import time\nt = time.time()\nwhile time.time() - t < 4: pass"])
     hog.wait(20.0)
     time.sleep(0.5)
+    t_end = time.time()          # (not after: SIGINT disables the drives, and the test's load stays on)
     graph.stop()
-    a = truth_after(loop, t0)
+    a = truth_after(loop, t0, t_end)
     frames = read_frames(loop.log)
     stops = [f.t for f in frames if f.can_id == 0x301 and f.t > t0 and struct.unpack("<H", f.data)[0] == CW_HOLD]
     msg = safety_message(loop.diag)
@@ -407,8 +408,9 @@ def test_a_runaway_external_torque_is_stopped_inside_the_urdf_limits(graph: Grap
     t_seen = time.time()
     probe.wait_for(lambda: stamp_to_seconds(truth.last().header.stamp) > t_seen + 1.5, 20.0,
                    "the ground truth of the held joint", graph)
+    t_end = time.time()          # (not after: SIGINT disables the drives, and the test's load stays on)
     graph.stop()
-    a = truth_after(loop, t0)
+    a = truth_after(loop, t0, t_end)
     frames = read_frames(log)
     by_host = any(f.can_id == 0x301 and f.t > t0 and struct.unpack("<H", f.data)[0] == CW_HOLD for f in frames)
     t_stop = first_cw(frames, 1, CW_HOLD, t0) if by_host else t_seen    # (the drive's hold: when it was seen)

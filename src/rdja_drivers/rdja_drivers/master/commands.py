@@ -47,8 +47,14 @@ class Commands(BringUp):
         self._command_event.set()
 
     def _commands_allowed(self) -> bool:
+        """Whether the drives take commands: every one operation enabled, or leaving a hold for it (quick stop
+        active with operation enabled as its target: the command that released the hold, and those after
+        it, go out while the drive confirms; it holds until then), with no fault stop or halt."""
         return (self._want_enabled and not self.fault and not self.halted
-                and all(d.state is DriveState.OPERATION_ENABLED for d in self._drives))
+                and all(d.state is DriveState.OPERATION_ENABLED
+                        or (d.state is DriveState.QUICK_STOP_ACTIVE and d.target is DriveState.OPERATION_ENABLED
+                            and not self.supervisor.holding)
+                        for d in self._drives))
 
     def _controller_present(self) -> bool:
         """Lockstep: whether commands are coming (the last one is younger than command_timeout)."""
@@ -79,8 +85,7 @@ class Commands(BringUp):
                 and not self.halted and sup.releases_hold(cmd[2], cmd[1])):
             for d in self._drives:            # the hold ends with this command: enable operation, apply it
                 d.target = DriveState.OPERATION_ENABLED
-            allowed = all(d.state in (DriveState.OPERATION_ENABLED, DriveState.QUICK_STOP_ACTIVE)
-                          for d in self._drives)
+            allowed = self._commands_allowed()
             self._emit("info", "the first command: the drives follow commands" if startup
                        else "a fresh command after the recovery: the drives follow commands again")
         new, self._last_applied = cmd is not self._last_applied, cmd
