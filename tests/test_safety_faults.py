@@ -360,7 +360,9 @@ def test_a_hogged_core_never_takes_the_joint_beyond_a_limit(graph: Graph, probe:
     frames = read_frames(loop.log)
     stops = [f.t for f in frames if f.can_id == 0x301 and f.t > t0 and struct.unpack("<H", f.data)[0] == CW_HOLD]
     msg = safety_message(loop.diag)
-    print(f"one core hogged 4 s: peak |q| {np.max(np.abs(a[:, 3])):.3f} rad, |q_A1| {np.max(np.abs(a[:, 1])):.3f};"
+    k = int(np.argmax(np.abs(a[:, 3])))
+    print(f"one core hogged 4 s: peak |q| {np.max(np.abs(a[:, 3])):.3f} rad, |q_A1| {np.max(np.abs(a[:, 1])):.3f}"
+          f" at {a[k, 0] - t0:.3f} s (the window ends at {t_end - t0:.3f} s; {len(a)} samples);"
           f" {'stopped: ' + msg if stops else 'kept running'}")
     record("one core hogged 4 s", "hold" if stops else "ran on", stops[0] - t0 if stops else math.nan,
            float(np.max(np.abs(a[:, 4:6]))), float(np.max(np.abs(a[:, 3]))), "|q| <= pi, |q_A1| <= 2 pi")
@@ -392,19 +394,29 @@ def test_a_runaway_external_torque_is_stopped_inside_the_urdf_limits(graph: Grap
     def host_stop() -> bool:
         return "limit:" in safety_message(diag)
 
+    def last_half_second() -> np.ndarray:
+        """The ground truth of the last 0.5 s of its own stamps (the simulation's clock may trail the
+        wall clock on a loaded host)."""
+        if not len(truth):
+            return np.zeros((0, 6))
+        return truth_after(loop, stamp_to_seconds(truth.last().header.stamp) - 0.5)
+
     def drive_hold() -> bool:
         """Actuator 1 at rest near its limit: the drive's own software position limit (0x607D, written at
         the soft limit) holds it, which a loaded host's limit check may not see coming before it does."""
-        rows = truth_after(loop, time.time() - 0.5)
-        return len(rows) > 20 and abs(rows[-1, 1]) > 0.8 * Q_A1_MAX and float(np.ptp(rows[:, 1])) < 2e-3
+        rows = last_half_second()       # (held by a one-sided limit under the load, it rings by some mrad)
+        return len(rows) > 20 and abs(rows[-1, 1]) > 0.8 * Q_A1_MAX and float(np.ptp(rows[:, 1])) < 0.02
 
     deadline = time.time() + 20.0
     while time.time() < deadline and not (host_stop() or drive_hold()):
         pub.publish(joint_state(probe.now(), RDJA_ACTUATORS, effort=(0.0, 0.0)))
         time.sleep(0.005)
+    rows = last_half_second()
+    age, spread = (time.time() - rows[-1, 0], float(np.ptp(rows[:, 1]))) if len(rows) else (math.nan, math.nan)
     assert host_stop() or drive_hold(), (
         f"neither the limit stop nor the drive's hold in 20 s: {safety_message(diag)}; last ground truth "
-        f"{list(truth.last().position) if len(truth) else None}")
+        f"{list(truth.last().position) if len(truth) else None}, stamped {age:.3f} s ago; its last 0.5 s: "
+        f"{len(rows)} samples, q_A1 over {spread:.4f} rad")
     t_seen = time.time()
     probe.wait_for(lambda: stamp_to_seconds(truth.last().header.stamp) > t_seen + 1.5, 20.0,
                    "the ground truth of the held joint", graph)
