@@ -21,6 +21,9 @@ UNIT_WORKERS ?= 2
 # Activate the venv and the colcon overlay (ament index, PYTHONPATH) for a recipe line (colcon's setup.bash
 # reads unset variables such as COLCON_TRACE, so -u is off while it is sourced).
 RUN := set +u && source $(VENV)/bin/activate && source install/setup.bash && set -u &&
+# The two test commands of make test (make unit and make system run one each).
+UNIT_TESTS   := python -m pytest -n $(UNIT_WORKERS) src/*/test
+SYSTEM_TESTS := python -m pytest -n 2 --dist loadgroup tests
 
 .PHONY: help setup build test test-stress unit system lint demo demo-full demo-arm bench faults clean distclean
 
@@ -60,16 +63,16 @@ lint: install/.built
 	@$(RUN) lint-imports --no-cache
 
 unit: install/.built
-	@$(RUN) python -m pytest -n $(UNIT_WORKERS) src/*/test
+	@$(RUN) $(UNIT_TESTS)
 
 system: install/.built
-	@$(RUN) python -m pytest -n 2 --dist loadgroup tests
+	@$(RUN) $(SYSTEM_TESTS)
 
 test: install/.built
 	@$(RUN) ruff check src tests benchmarks
 	@$(RUN) mypy
 	@$(RUN) lint-imports --no-cache
-	@$(RUN) rc=0; python -m pytest -n $(UNIT_WORKERS) src/*/test || rc=$$?; python -m pytest -n 2 --dist loadgroup tests || rc=$$?; exit $$rc
+	@$(RUN) rc=0; $(UNIT_TESTS) || rc=$$?; $(SYSTEM_TESTS) || rc=$$?; exit $$rc
 
 # Not on install/.built: each run sets up its own fresh clone of HEAD (scripts/test-stress says how).
 test-stress:

@@ -85,10 +85,12 @@ def _run(args: argparse.Namespace) -> int:
     t0 = time.monotonic()
     if args.mechanism == "rdja":
         from rdja_control.tools.demo_rdja import RdjaDemoOptions, run_rdja_demo
+        from rdja_control.tools.demo_sweep import MIN_DWELL
 
         subset = "full" if args.full else "quick" if args.quick else "default"
-        dwell = {} if args.min_dwell is None else {"min_dwell": args.min_dwell}
-        doc = run_rdja_demo(RdjaDemoOptions(out=out, domain_id=args.domain_id, subset=subset, Kd=args.kd, **dwell,
+        min_dwell = MIN_DWELL if args.min_dwell is None else args.min_dwell
+        doc = run_rdja_demo(RdjaDemoOptions(out=out, domain_id=args.domain_id, subset=subset, Kd=args.kd,
+                                            min_dwell=min_dwell,
                                             lockstep=not args.realtime, design=not args.no_design, echo=args.echo))
         report = out / "report.json"
     else:

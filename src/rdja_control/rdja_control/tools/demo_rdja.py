@@ -38,7 +38,7 @@ from rdja_control.tools.demo_report import (
     validation_text,
     write_sweep_plot,
 )
-from rdja_control.tools.demo_sweep import plan_sweep
+from rdja_control.tools.demo_sweep import MIN_DWELL, plan_sweep
 from rdja_control.tools.stack import Stack, StackError
 from rdja_control.validation.report import ValidationError, ValidationOptions, validate_bag
 from rdja_description.params import load_rdja
@@ -70,7 +70,7 @@ class RdjaDemoOptions:
     lockstep: bool = True
     design: bool = True
     echo: bool = False
-    min_dwell: float = 1.0
+    min_dwell: float = MIN_DWELL
 
 
 def _say(stream: TextIO, text: str = "") -> None:

@@ -34,6 +34,7 @@ from rdja_drivers.master.runtime import DriveRuntime
 from rdja_drivers.nmt import NMT_ENTER_PREOPERATIONAL, NMT_START
 from rdja_drivers.object_dictionary import OBJECTS
 from rdja_drivers.pdo import PdoLayout, mapping_entry, rpdo_cob_id, tpdo_cob_id
+from rdja_drivers.safety.supervisor import hold_text
 
 __all__ = ["BringUp"]
 
@@ -206,8 +207,7 @@ class BringUp(BusLink):
     def enabled_text(self) -> str:
         """What the drives do once enabled, for the log and ``~/init``."""
         if self.supervisor.holding:
-            return ("drives enabled, holding position until the first command" if self.supervisor.startup
-                    else "drives enabled, holding position until a fresh command")
+            return f"drives enabled, {hold_text(self.supervisor.startup)}"
         return "drives in operation enabled"
 
     def startup_hold(self) -> bool:

@@ -33,7 +33,7 @@ from rcl_interfaces.msg import IntegerRange, ParameterDescriptor
 from rclpy.node import Node
 
 from rdja_drivers.safety.stop import REACTIONS, stamp_reason
-from rdja_drivers.safety.supervisor import SafetyConfig, SafetySnapshot
+from rdja_drivers.safety.supervisor import SafetyConfig, SafetySnapshot, hold_text
 from rdja_drivers.safety.watchdog import WatchdogConfig
 from rdja_msgs_py.conversions import diagnostic_status
 from rdja_msgs_py.node_support import StartupError, descriptor
@@ -127,7 +127,7 @@ def safety_status(name: str, hw_id: str, fault: str, halted: bool, enabled: bool
     elif halted:
         level, msg = "warn", "halted (quick stop)"
     elif s.holding and s.startup:
-        level, msg = "ok", "holding position until the first command"
+        level, msg = "ok", hold_text(startup=True)
     elif s.holding:
         level, msg = "warn", "holding: waiting for a fresh command (answering a sample after the recovery)"
     elif s.warning:

@@ -14,6 +14,7 @@ from typing import TYPE_CHECKING
 from std_srvs.srv import Trigger
 
 from rdja_drivers.master import Cia402Master, MasterError
+from rdja_drivers.safety.supervisor import hold_text
 
 if TYPE_CHECKING:
     from rdja_drivers.driver_node import CanMotorDriver
@@ -120,8 +121,7 @@ class DriverServices:
         text = ", ".join(f"{d.name} {d.state}" + (f" ({d.emcy})" if d.emcy and d.state == "fault" else "")
                          for d in st.drives)
         if st.safety.holding and ok:
-            text += ("; holding position until the first command" if st.safety.startup
-                     else "; holding position until a fresh command")
+            text += f"; {hold_text(st.safety.startup)}"
         if st.fault:
             text += f"; fault stop: {st.fault}"
         sim = self.node.simulation

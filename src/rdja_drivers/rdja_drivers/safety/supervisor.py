@@ -38,7 +38,7 @@ from rdja_drivers.safety.joint_limits import LimitMonitor
 from rdja_drivers.safety.stop import stop_target
 from rdja_drivers.safety.watchdog import TimingWatchdog, WatchdogConfig
 
-__all__ = ["LATENCY_BOUND", "LATENCY_MEMORY", "SafetyConfig", "SafetySnapshot", "Supervisor"]
+__all__ = ["LATENCY_BOUND", "LATENCY_MEMORY", "SafetyConfig", "SafetySnapshot", "Supervisor", "hold_text"]
 
 #: The most latency the limit check predicts over, s (a stall of the driver's thread longer than this is
 #: not covered by the prediction; the drives' software position limits, 0x607D, remain).
@@ -64,6 +64,12 @@ class SafetyConfig:
         stop_target(self.stop_reaction)
         stop_target(self.fault_reaction)
 
+
+
+def hold_text(startup: bool) -> str:
+    """What the drives wait for while the supervisor holds them: the first command (``startup``, the hold of
+    the first enable) or a fresh one (after a stop)."""
+    return "holding position until the first command" if startup else "holding position until a fresh command"
 
 class Supervisor:
     """Per-SYNC safety decisions of the driver (see the module text)."""
