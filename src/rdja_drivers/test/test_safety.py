@@ -253,3 +253,20 @@ def test_a_spring_held_actuator_is_extrapolated_over_a_quarter_period_of_its_spr
     assert m.check([0.0, 0.03], [0.0, 10.0], [0.0, 0.0], latency=0.03) == ""
     assert "actuator2 position" in m.check([0.0, 0.30], [0.0, 5.0], [0.0, 0.0], latency=0.03)
     assert m.channels[0].quarter_period() == math.inf
+
+
+def test_the_start_up_hold_is_reported_only_while_it_holds() -> None:
+    """A hold of the first enable waits for the first command; a fault stop in it (which ends the hold) or
+    the command that releases it leaves no start-up hold in the snapshot the diagnostics show."""
+    for end in ("fault stop", "release"):
+        sup = Supervisor(SafetyConfig(), None, period=1e-3)
+        sup.restart(True, 0.0, startup=True)
+        s = sup.snapshot()
+        assert s.holding and s.startup
+        assert not sup.watchdog.armed                     # the start-up grace
+        if end == "fault stop":
+            sup.holding = False                           # what the master's fault stop does
+        else:
+            assert sup.releases_hold(None, 1.0)           # an open-loop command after the enable
+        s = sup.snapshot()
+        assert not s.holding and not s.startup, end

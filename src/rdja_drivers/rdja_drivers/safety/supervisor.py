@@ -185,8 +185,8 @@ class Supervisor:
         w = self.watchdog
         longest = w.take_longest()
         return SafetySnapshot(
-            holding=self.holding, startup=self.startup, observed=w.observed, on_time=w.on_time, late=w.late,
-            missing=w.missing,
+            holding=self.holding, startup=self.holding and self.startup, observed=w.observed, on_time=w.on_time,
+            late=w.late, missing=w.missing,
             consecutive=w.consecutive, longest=longest, bursts=w.bursts, fresh_share=w.fresh_share,
             warning=w.warning(longest), limit_cuts=self.monitor.cuts if self.monitor is not None else 0,
             last_age=self.last_age, latency=self.latency)
