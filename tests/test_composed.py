@@ -21,9 +21,11 @@ import numpy as np
 import pytest
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import WrenchStamped
+from rdja_faults import safety_message
 from rdja_testing import Graph, Probe, Recorder, python_tool, ros_env
 from scipy.optimize import curve_fit
 from sensor_msgs.msg import JointState
+from std_srvs.srv import Trigger
 from test_control_impedance import (
     MODEL,
     _has_driver_commands,
@@ -243,6 +245,54 @@ def test_node_scoped_parameters_from_a_params_file_and_the_command_line(graph: G
         "command_timeout": 0.2, "simulate": True}
     bad = probe.set_parameters(CONTROLLER, {"Kd": 600.0})[0]
     assert not bad.successful and "range" in bad.reason, bad.reason
+
+
+def _safety(diag: Recorder) -> str:
+    try:
+        return driver_commands(diag, "safety").get("fault", "none")
+    except AssertionError:
+        return "no status yet"
+
+
+def test_a_halted_loaded_joint_is_taken_over_where_it_was_held(graph: Graph, probe: Probe) -> None:
+    """Wall clock, 1 N m on the output at Kd = 50 N m/rad (q = tau / Kd = 20 mrad): ~/halt holds the joint
+    with the drives' own loops, ~/recover hands it back to the controller. From the release on, the output
+    stays within half of tau / Kd of the held pose: a controller re-initialised at q_d = q would let the load
+    push it another tau / Kd (more while it has not heard of the release), and a lurch to a stale reference
+    saturates. A stop of a late loop on the way (a loaded host) must be a safe one, as in the stiffness test."""
+    diag = probe.subscribe(DiagnosticArray, DIAGNOSTICS)
+    truth, load = start_composed(graph, probe, lockstep=False, Kd=50.0)
+    tau, Kd = 1.0, 50.0
+    ramp_load(probe, load, truth, 0.0, tau, 0.6)
+    q, _, _ = settled(truth, graph, probe, settle=0.6, window=0.3)
+    if q != pytest.approx(tau / Kd, rel=0.05) and _stopped_safely(probe, graph, diag, truth, Kd, q):
+        return
+    assert probe.call(Trigger, "/can_motor_driver/halt", Trigger.Request(), timeout=20.0).success
+    probe.wait_for(lambda: "halted" in safety_message(diag), 10.0, "the drives halted", graph,
+                   lambda: safety_message(diag))
+    t0 = wait_sim(truth, 0.5, graph)
+    _, q_hold = output_angle(truth, t0 - 0.3, t0)
+    q_held = float(np.mean(q_hold))
+    assert float(np.ptp(q_hold)) < 0.1 * tau / Kd, f"the halted joint moved {np.ptp(q_hold):.2e} rad"
+    t_recover = time.time()
+    r = probe.call(Trigger, "/can_motor_driver/recover", Trigger.Request(), timeout=20.0)
+    assert r.success, r.message
+    probe.wait_for(lambda: _safety(diag) == "none" and "holding" not in safety_message(diag)
+                   and "halted" not in safety_message(diag), 10.0, "the controller in charge again", graph,
+                   lambda: safety_message(diag))
+    t1 = wait_sim(truth, 1.0, graph)
+    stamps, q_after = output_angle(truth, t_recover, t1)
+    assert len(q_after) > 300, f"{len(q_after)} ground-truth samples in the second after the recovery"
+    moved = float(np.max(np.abs(q_after - q_held)))
+    fault = _safety(diag)
+    if fault != "none" and _stopped_safely(probe, graph, diag, truth, Kd, q_held):
+        return
+    print(f"composed wall clock: held at {1e3 * q_held:.2f} mrad under {tau} N m, the take-over moved "
+          f"{1e3 * moved:.2f} mrad (tau / Kd = {1e3 * tau / Kd:.1f}); {driver_figures(diag)}")
+    assert moved < 0.5 * tau / Kd, (
+        f"the take-over moved the output {1e3 * moved:.2f} mrad from the held {1e3 * q_held:.2f} mrad "
+        f"(tau / Kd = {1e3 * tau / Kd:.1f}); {driver_figures(diag)}")
+    assert float(np.mean(q_after[stamps > t1 - 0.3])) == pytest.approx(q_held, abs=0.1 * tau / Kd)
 
 
 @timing

@@ -3,7 +3,8 @@ resume after a stamp gap, after the input timeout and after a resume request; th
 
 Numbers from eq. 42 with nagai2011 at Kd = 50 N m/rad: a joint found 1 rad from an old reference would be
 commanded Kd 1 rad = 50 N m at the output (motor 2 saturates at 16.6 N m on the actuator side);
-re-initialised there at rest, the command is the load's feed-forward, about |tau_E| = 1 N m.
+re-initialised there at rest, at the balanced reference q_d = q - tau_E / Kd, the command is the torque
+that holds the load, about |tau_E| = 1 N m.
 """
 
 from __future__ import annotations
@@ -52,9 +53,11 @@ def test_a_stamp_gap_resumes_from_the_current_pose_without_a_lurch() -> None:
     # The stream stops for 1 s; the joint is found 1 rad away, at rest, under the same 1 N m.
     after = run(st, T0 + 1050 * MS, 30, 1.0, 1.0)
     ref = st.reference
-    assert ref is not None and ref.q_d == 1.0 and "resumed" in ref.source and st.resumes == 1
+    # balanced: the equilibrium of Kd under the 1 N m found is where the joint is (q_d = q - tau_E / Kd)
+    assert ref is not None and ref.q_d == pytest.approx(1.0 - 1.0 / 50.0) and "resumed" in ref.source
+    assert st.resumes == 1
     peak = max(fraction(c) for c in after)
-    # The law at rest at q_d = q: the load's feed-forward, ~|J| tau_E = 1 N m, a few % of the limits.
+    # The law at rest there: the torque that holds the load, ~|J| tau_E = 1 N m, a few % of the limits.
     assert peak < 0.1, f"peak |tau_Am| / tau_A,max = {peak:.3f} after the gap"
     # Without the gap the same jump is answered from the old reference: Kd 1 rad = 50 N m, saturated.
     other = make(max_gap=0.1)
@@ -113,15 +116,15 @@ def test_guard_pieces() -> None:
 
 def test_a_driver_hold_re_initialises_from_the_held_pose_so_the_resume_has_no_lurch() -> None:
     """The driver holds the drives (a watchdog stop) while the joint, pushed by 1 N m before the stop, sits
-    0.5 rad from the reference: re-initialised at every held sample, the first command the driver applies
-    again is the load's feed-forward (about 1 N m), not Kd 0.5 rad = 25 N m towards the old reference; a
-    reference given during the hold is kept."""
+    0.5 rad from the reference: re-initialised at every held sample at the balanced held pose (q_d = 0.5 -
+    1 / Kd), the first command the driver applies again holds the load there (about 1 N m), not Kd 0.5 rad =
+    25 N m towards the old reference; a reference given during the hold is kept."""
     st = make()
     st.set_reference(Reference(0.0))
     run(st, 0, 50, 0.0, tau_E=1.0)
     st.driver_holds("fault stop: timing watchdog")
     run(st, 50 * MS, 200, 0.5, tau_E=1.0)              # samples go on while the drives hold
-    assert st.reference is not None and st.reference.q_d == pytest.approx(0.5)
+    assert st.reference is not None and st.reference.q_d == pytest.approx(0.5 - 1.0 / 50.0)
     st.driver_holds("")
     first = st.step(estimate(250 * MS, 0.5, 1.0))
     assert isinstance(first, Command) and not first.hit

@@ -29,14 +29,14 @@ q_d, optional velocity q_d'); until one arrives the joint holds the output angle
 Safety (in the step, :mod:`rdja_control.rdja.command_guard`): ``saturation_timeout`` (a command limited
 that long without a break: one zero command, an ERROR with the figures, silence until ``~/resume``,
 std_srvs/Trigger, so the driver's command timeout stops and holds); bumpless resume after the input
-timeout, a stamp gap longer than ``input_timeout``, a saturation stop or ``~/resume`` (re-initialised from
-the output angle found; the reference stays if one came during the stop or the output moved no more than
-``resume_tolerance`` rad). Samples and references with absurd stamps (0, 2^31 s) and references older than
-the last one are refused with a log line.
+timeout, a stamp gap longer than ``input_timeout``, a saturation stop or ``~/resume`` (re-initialised at
+the balanced pose found, q_d = q - tau_E / Kd; the reference stays if one came during the stop or the
+output moved no more than ``resume_tolerance`` rad). Samples and references with absurd stamps (0, 2^31 s)
+and references older than the last one are refused with a log line.
 
 The driver's hold: the node reads the driver's ``safety`` status on ``/diagnostics`` (its ``fault``,
-``halted`` and ``holding`` values); while the driver holds the drives the step re-initialises from the
-held pose at every sample (:meth:`~rdja_control.rdja.controller_step.ImpedanceStep.driver_holds`), so
+``halted`` and ``holding`` values); while the driver holds the drives the step re-initialises at the
+balanced held pose at every sample (:meth:`~rdja_control.rdja.controller_step.ImpedanceStep.driver_holds`), so
 the controller resumes from it when the driver follows commands again.
 
 The node is parse -> step -> publish: it pairs the two topics by stamp and hands each pair to
@@ -399,7 +399,7 @@ class ImpedanceController(Node):
                 continue
             self.driver_holds_on_loss = any(kv.key == "stop_reaction" and kv.value == "hold" for kv in status.values)
             if why != self.step.driver_hold:
-                self.get_logger().info(f"the driver holds the drives ({why}): re-initialising from the held pose"
+                self.get_logger().info(f"the driver holds the drives ({why}): re-initialising at the balanced held pose"
                                        if why else "the driver follows commands again")
             self.step.driver_holds(why)
 

@@ -28,6 +28,7 @@ from rdja_description.rdja.dynamics import discretize, state_space
 from rdja_description.rdja.model import RdjaModel
 
 __all__ = [
+    "Hold",
     "LoopResponse",
     "StepResponse",
     "continuous_closed_loop",
@@ -100,16 +101,33 @@ class StepResponse:
         return self.tau_E / self.Kd
 
 
+@dataclass(frozen=True)
+class Hold:
+    """The driver's hold in a closed-loop run, s: from ``start`` the drives hold the joint by themselves
+    (ideally: the plant stands still) and the step is told so; at ``release`` they apply the step's commands
+    again, beginning with the one in flight; the step hears of the release at ``heard`` (>= release: the
+    driver's status reaches the controller later than its first command goes out)."""
+
+    start: float
+    release: float
+    heard: float
+
+    def __post_init__(self) -> None:
+        if not (0.0 <= self.start <= self.release <= self.heard and math.isfinite(self.heard)):
+            raise ValueError(f"a hold needs 0 <= start <= release <= heard, finite, got {self}")
+
+
 def simulate(model: RdjaModel, law: ImpedanceLaw, tau_E: float | Callable[[float], float], duration: float,
              *, period: float = 1e-3, substep: float = 1e-4, delay_cycles: int = 1,
              predictor: StatePredictor | None = None, q_d: float = 0.0,
-             saturate: bool = False) -> LoopResponse:
+             saturate: bool = False, hold: Hold | None = None) -> LoopResponse:
     """Run the sampled loop for ``duration`` seconds from rest at q_A = 0 with the springs at their zero.
 
     ``tau_E`` is the external torque at the output, N m: a constant or a function of time held over each
     sub-step. The controller sees tau_E and the state exactly as sampled at each SYNC; a predictor is given
     the command the drives hold during the coming cycle (the one computed ``delay_cycles`` SYNCs earlier).
-    ``saturate`` passes every command through the limits of eq. 44-47, as the node does.
+    ``saturate`` passes every command through the limits of eq. 44-47, as the node does. ``hold``: a hold
+    of the driver's (:class:`Hold`) in the run.
     """
     for name, value in (("duration", duration), ("period", period), ("substep", substep)):
         if not (math.isfinite(value) and value > 0.0):
@@ -139,6 +157,11 @@ def simulate(model: RdjaModel, law: ImpedanceLaw, tau_E: float | Callable[[float
     step.set_reference(Reference(q_d, 0.0, "simulation"))
     for k in range(n_cycles):
         t_k = k * period
+        held = hold is not None and hold.start <= t_k < hold.release
+        if hold is not None:
+            step.driver_holds("holding" if hold.start <= t_k < hold.heard else "")
+        if held:
+            x[2:] = 0.0                  # the drives hold the joint at rest where the hold began
         tE = float(torque_of(t_k))
         q1, q2 = float(J1 * x[0]), float(J2 * x[1])
         q1_dot, q2_dot = float(J1 * x[2]), float(J2 * x[3])
@@ -159,7 +182,8 @@ def simulate(model: RdjaModel, law: ImpedanceLaw, tau_E: float | Callable[[float
             u_now = u
         for j in range(n_sub):
             t_j = t_k + j * h
-            x = Phi @ x + Gamma @ np.array((u_now[0], u_now[1], torque_of(t_j)))
+            if not held:
+                x = Phi @ x + Gamma @ np.array((u_now[0], u_now[1], torque_of(t_j)))
             ts.append(t_j + h)
             qs.append(J1 * x[0] + J2 * x[1])
             q1s.append(J1 * x[0])

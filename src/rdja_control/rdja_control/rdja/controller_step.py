@@ -17,15 +17,24 @@ Safety (:mod:`rdja_control.rdja.command_guard`): a command limited without a bre
 ``saturation_timeout`` s of message time is answered with one zero command (:attr:`Command.stopped` says
 why) and then :class:`Drop` ("stopped") until :meth:`request_resume`. After the input timeout
 (:meth:`zero_command`), a stamp gap longer than ``max_gap``, a saturation stop or :meth:`request_resume`,
-the next sample re-initialises the step from the output angle it finds (bumpless resume: q_d = q,
-q_d' = 0, no command in flight, gain ramp finished). The reference stays if one was set during the stop,
-or, after a gap or timeout, if the output moved no more than ``resume_tolerance`` rad.
+the next sample re-initialises the step at the pose it finds (bumpless resume: q_d' = 0, no command in
+flight, gain ramp finished). The reference stays if one was set during the stop, or, after a gap or
+timeout, if the output moved no more than ``resume_tolerance`` rad.
+
+**The balanced pose.** Where the step re-initialises, the new reference is the one whose equilibrium is
+the pose found under the load found: from the closed loop M_d q'' + D_d q' + Kd (q - q_d) = tau_E,
+q_d = q - tau_E / Kd (:func:`balanced_reference`). Its first command holds the load where the joint is,
+as the drives' own hold did: the output neither sags by tau_E / Kd (q_d = q would let the load push it
+there, with the overshoot of zeta on the way) nor lurches.
 
 **The driver's hold** (:meth:`driver_holds`, fed by the node from the driver's ``safety`` status): while
 the driver's drives hold position by themselves (a fault stop, a halt, the hold after a recovery), the
-commands are not applied, so the step re-initialises at every sample from the held pose it measures:
-q_d = q (unless a reference came during the hold), nothing in flight, the saturation watch and the gain
-ramp reset. The first command the driver applies again starts from the held pose: no lurch.
+commands are not applied, so the step re-initialises at every sample at the balanced pose of the held
+one (unless a reference came during the hold), the saturation watch and the gain ramp reset. The command
+it computes is taken as the one in flight: at rest under the load it is the torque the drives' hold
+applies. The driver may apply commands again a little before the step hears of it: those commands hold
+the load where it is, so the first command applied, and those until the step hears, start from the held
+pose with no lurch and no sag.
 
 Settings that change while samples flow are immutable and swapped in one assignment: :meth:`retarget`
 stores a new :class:`Retarget` (the gain targets and the ramp time) that the next sample turns into a ramp
@@ -50,7 +59,7 @@ from rdja_control.rdja.ramp import GainRamp, GainTargets
 from rdja_control.step import Drop
 from rdja_description.rdja.model import RdjaModel
 
-__all__ = ["Command", "ImpedanceStep", "Reference", "Retarget"]
+__all__ = ["Command", "ImpedanceStep", "Reference", "Retarget", "balanced_reference"]
 
 Vec = npt.NDArray[np.float64]
 
@@ -62,6 +71,13 @@ class Reference:
     q_d: float
     q_d_dot: float = 0.0
     source: str = "rdja/reference"
+
+
+def balanced_reference(q: float, tau_E: float, Kd: float, why: str) -> Reference:
+    """The set-point at rest whose equilibrium under the external torque ``tau_E`` (N m) is the output angle
+    ``q`` (rad) at stiffness ``Kd`` (N m/rad): q_d = q - tau_E / Kd (eq. 42's closed loop at rest)."""
+    q_d = q - tau_E / Kd
+    return Reference(q_d, 0.0, f"{q_d:.6g} rad, balancing {tau_E:.4g} N m at the output angle {q:.6g} rad {why}")
 
 
 @dataclass(frozen=True)
@@ -174,12 +190,14 @@ class ImpedanceStep:
             self._held_reference = None
         self.driver_hold = why
 
-    def _reinit_held(self, q: float) -> None:
-        """One sample while the driver holds: re-initialise from the held pose ``q`` (see the module)."""
-        if self._held_reference is None or self._reference is self._held_reference:
-            self._reference = self._held_reference = Reference(
-                q, 0.0, f"the held pose {q:.6g} rad while the driver holds ({self.driver_hold})")
+    def _reinit_held(self, q: float, tau_E: float) -> None:
+        """One sample while the driver holds: re-initialise at the balanced held pose (see the module)."""
+        inflight = self.inflight
         self._settle()
+        self.inflight = inflight        # replaced by this sample's command: the torque that holds the load
+        if self._held_reference is None or self._reference is self._held_reference:
+            self._reference = self._held_reference = balanced_reference(
+                q, tau_E, self.law.gains.Kd, f"while the driver holds ({self.driver_hold})")
 
     def _settle(self) -> None:
         """Start afresh: no torque in flight, the gain ramp (or a pending gain request) taken at once, the
@@ -191,12 +209,12 @@ class ImpedanceStep:
             self.law.set_gains(self.gains_for(self.current))
         self.saturation.reset()
 
-    def _resume(self, q: float, why: str) -> None:
+    def _resume(self, q: float, tau_E: float, why: str) -> None:
         still = (not self.stopped and not self.resume_request and self.last_q is not None
                  and abs(q - self.last_q) <= self.resume_tolerance)
-        if self._reference is self._reference_at_step and not still:
-            self._reference = Reference(q, 0.0, f"resumed at the output angle {q:.6g} rad after {why}")
         self._settle()
+        if self._reference is self._reference_at_step and not still:
+            self._reference = balanced_reference(q, tau_E, self.law.gains.Kd, f"resumed after {why}")
         self.timed_out, self.stopped, self.resume_request = False, "", ""
         self.resumes += 1
         ref = self.reference
@@ -243,9 +261,9 @@ class ImpedanceStep:
                             self.timed_out, self.resume_request)
         self.last_ns = ns
         if why:
-            self._resume(q, why)
+            self._resume(q, tau_E, why)
         if self.driver_hold:
-            self._reinit_held(q)
+            self._reinit_held(q, tau_E)
         self._reference_at_step, self.last_q = self._reference, q
         if self.stopped:
             return Drop("stale", f"stopped: {self.stopped}")
