@@ -242,3 +242,34 @@ def test_a_held_torque_steps_the_rdja_plant_over_a_sync_at_once_as_its_substeps_
         assert [d.torque for d in held.drives] == pytest.approx([d.torque for d in substeps.drives])
     assert any(used[:200]), "the held torque never took the one-step path"
     assert not all(used), "the one-step path never gave way to the substeps"
+
+
+def test_a_simulation_behind_the_master_skips_to_the_present_and_answers_no_past_sync() -> None:
+    """Wall clock: frames taken up 0.5 s after they were sent (the simulation's thread starved) are handled
+    as if MAX_LAG late: the simulation's clock jumps there with the plant standing still (the 0.49 s is
+    counted as skipped), and those SYNCs get no TPDOs (a drive answers within its cycle; answers from 0.5 s
+    ago would give the loop that much delay). A SYNC taken up in time is answered."""
+    import time
+
+    from rdja_drivers.pdo import SYNC_COB_ID
+    from rdja_drivers.sim.simulated_hardware import SimulatedHardware
+
+    sim = SimulatedHardware(RDJA, "late", T)
+    answers: list[list[tuple[int, bytes]]] = []
+    sim.deliver = answers.append
+    latched = []
+    for d in sim.drives:
+        def sync(t: float, *_: float, node: int = d.id) -> list[tuple[int, bytes]]:
+            latched.append(t)
+            return [(0x180 + node, b"\x00")]
+        d.sync = sync                                        # type: ignore[method-assign,assignment]
+    sent = time.time() - 0.5
+    sim._t0 = sent                                           # the plant at the time of the first frame
+    for k in range(3):                                       # a backlog of three SYNC periods
+        sim.frame(SYNC_COB_ID, b"", sent + k * T)
+    assert answers == [] and sim.unanswered == 3 and sim.late_frames == 3
+    assert len(latched) == 6                                 # the drives still took each SYNC up
+    assert sim.now() == pytest.approx(time.time() - sim.MAX_LAG, abs=0.05)
+    assert sim.plant.t < 0.01 and sim.skipped == pytest.approx(0.49, abs=0.05)   # not integrated
+    sim.frame(SYNC_COB_ID, b"", time.time())
+    assert len(answers) == 1 and sim.unanswered == 3

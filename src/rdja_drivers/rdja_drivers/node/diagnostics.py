@@ -120,7 +120,8 @@ class DriverDiagnostics:
                 sim.error or ("lockstep" if node.p.lockstep else "wall clock"),
                 {"running": node.simulation is not None and node.simulation.running, "time": sim.now(),
                  "syncs": sim.syncs, "frames_in": sim.frames_in,
-                 "frames_out": sim.frames_out, "stalls_skipped": sim.stalls, "time_skipped": sim.skipped}))
+                 "frames_out": sim.frames_out, "stalls_skipped": sim.stalls, "time_skipped": sim.skipped,
+                 "late_frames": sim.late_frames, "syncs_unanswered_late": sim.unanswered}))
         return out
 
     def _bus_status(self, st: MasterStatus, hw_id: str) -> DiagnosticStatus:

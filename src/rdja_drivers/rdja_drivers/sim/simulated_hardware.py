@@ -91,6 +91,15 @@ class SimulatedHardware:
     #: After answering a SYNC, the drives' timers and the ground truth wait this long for the bus to go
     #: quiet, s: the master takes the TPDOs and publishes the states first (they share the GIL).
     AFTER_SYNC = 2.5e-4
+    #: Wall clock: a frame taken up more than this after the master sent it finds the simulation behind
+    #: the master (its thread starved of the GIL or the CPU), s. The simulation's clock jumps to this lag
+    #: with the plant standing still (the time skipped is counted, the drives' timers move on with it, as
+    #: after a stall of the thread), the frame is handled then, and a SYNC that old is not answered: a
+    #: drive answers within its cycle. Handled in order at their own times instead, a backlog handed the
+    #: loop samples and applied its commands that late (1.1 s on a loaded host: the loop ran away while
+    #: the master saw fresh commands); integrated up to the present under the torque in force, it ran the
+    #: motors open loop for that long. So the loop's delay stays bounded; the SYNCs unanswered are counted.
+    MAX_LAG = 0.01
     #: Lockstep: an external wrench stamped at most this far ahead of the simulation's time acts from its
     #: stamp on (a schedule); any other stamp (the past, or another clock) acts from its arrival, s.
     SCHEDULE_HORIZON = 1.0
@@ -129,6 +138,8 @@ class SimulatedHardware:
         self.frames_out = 0
         self.skipped = 0.0          # s of plant time skipped after stalls longer than MAX_CATCH_UP
         self.stalls = 0             # stalls of the simulation thread longer than STALL
+        self.late_frames = 0        # frames taken up more than MAX_LAG after they were sent
+        self.unanswered = 0         # SYNCs among them, not answered
         self._tick = max(self.IDLE_TICK, sync_period)
         self._carry = 0.0
         self.error: str | None = None
@@ -236,9 +247,17 @@ class SimulatedHardware:
             t = self.now()
         else:
             t = timestamp
+            lag = time.time() - timestamp
+            if lag > self.MAX_LAG:
+                t = timestamp + (lag - self.MAX_LAG)
+                self.late_frames += 1
+                self._skip_to(t)
             self._advance_to(t)
             if can_id == SYNC_COB_ID:
                 self.syncs += 1
+                if lag > self.MAX_LAG:
+                    self._handle_sync(t, answer=False)
+                    return
         self._handle(can_id, data, t)
 
     def after_sync(self) -> None:
@@ -314,14 +333,7 @@ class SimulatedHardware:
 
     def _handle(self, can_id: int, data: bytes, t: float) -> None:
         if can_id == SYNC_COB_ID:
-            theta, omega = self.plant.shaft_state()
-            joints = self.plant.joint_angles()
-            out = []
-            for i, d in enumerate(self.drives):
-                j = self._joint_of[i]
-                out += d.sync(t, theta[i], omega[i], float(joints[j]) if j >= 0 else 0.0)
-            self._send(out)
-            self._after_sync = t                # timers and truth once the master has the TPDOs
+            self._handle_sync(t)
             return
         if can_id == 0x000:
             for d in self.drives:
@@ -332,6 +344,21 @@ class SimulatedHardware:
             self._send(drive.receive(can_id, data, t))
         # The timers run on SYNC and when the bus is idle, never between the frames of one cycle: the
         # RPDOs queued behind this frame were sent before it was handled.
+
+    def _handle_sync(self, t: float, answer: bool = True) -> None:
+        """The drives take up SYNC at ``t`` (their set-points latch) and answer it, unless ``answer`` is
+        False (a SYNC found too late: see MAX_LAG)."""
+        theta, omega = self.plant.shaft_state()
+        joints = self.plant.joint_angles()
+        out = []
+        for i, d in enumerate(self.drives):
+            j = self._joint_of[i]
+            out += d.sync(t, theta[i], omega[i], float(joints[j]) if j >= 0 else 0.0)
+        if answer:
+            self._send(out)
+        else:
+            self.unanswered += 1
+        self._after_sync = t                # timers and truth once the master has the TPDOs
 
     def _poll(self, t: float) -> None:
         self._last_poll = t
@@ -374,6 +401,16 @@ class SimulatedHardware:
             self.skipped += skip
             dt = MAX_CATCH_UP
         self._advance_by(dt)
+
+    def _skip_to(self, t_wall: float) -> None:
+        """The simulation's clock to ``t_wall`` with the plant standing still (see MAX_LAG)."""
+        gap = t_wall - (self._t0 + self.plant.t + self._carry)
+        if gap <= 0.0:
+            return
+        self._t0 += gap
+        self.skipped += gap
+        for d in self.drives:
+            d.shift_timers(gap)
 
     def _advance_by(self, dt: float) -> None:
         h = MAX_SUBSTEP
