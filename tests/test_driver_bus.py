@@ -62,11 +62,26 @@ def _patient_hardware(tmp_path: Path) -> Path:
     return hw
 
 
+def _unanswered(diag: Recorder) -> int | None:
+    """The SYNCs the simulation took up too late to answer, from its latest status (None before one)."""
+    for msg in reversed(diag.messages):
+        for st in msg.status:
+            if st.name.endswith(": simulation"):
+                values = {kv.key: kv.value for kv in st.values}
+                return int(values["syncs_unanswered_late"])
+    return None
+
+
 def test_bring_up_cycle_and_sigint_seen_on_the_bus(graph: Graph, probe: Probe, tmp_path: Path) -> None:
     log = tmp_path / "bus.log"
+    diag = probe.subscribe(DiagnosticArray, DIAGNOSTICS)
     node = graph.start("rdja_drivers", "can_motor_driver",
                        params={"simulate": True, "can_log": str(log), "hardware": str(_patient_hardware(tmp_path))})
     states = wait_states(probe, graph, RDJA.actuator_states, 1500)
+    probe.wait_for(lambda: _unanswered(diag) is not None, 10.0, "the simulation's status", graph)
+    t_diag = time.time()
+    unanswered = _unanswered(diag)
+    assert unanswered is not None
     last = states.last()
     assert list(last.name) == list(RDJA_ACTUATORS)
     assert len(last.position) == len(last.velocity) == len(last.effort) == 2
@@ -104,11 +119,11 @@ def test_bring_up_cycle_and_sigint_seen_on_the_bus(graph: Graph, probe: Probe, t
         cws = without_repeats([cw for _, cw in controlwords(frames, n)])
         assert cws[:4] == [0x06, 0x07, 0x0F, 0x02], cws
         assert cws[-2:] == [0x06, 0x00], cws
-    # Enabled: from the first TPDO1 of every drive saying operation enabled, to the shutdown controlword.
-    t_enabled = max(next(f.t for f in frames if f.can_id == 0x180 + n and struct.unpack_from("<H", f.data)[0] & 0x6F
-                         == 0x27) for n in NODES)
+    # Enabled: from the enable operation controlword of every drive to the first controlword of the shut-down.
+    t_enabled = max(next(t for t, cw in controlwords(frames, n) if cw == 0x0F) for n in NODES)
     t_disable = min(next(t for t, cw in reversed(controlwords(frames, n)) if cw == 0x0F) for n in NODES)
-    t_disable = min(t for n in NODES for t, cw in controlwords(frames, n) if cw == 0x06 and t > t_disable)
+    # (from the hold, quick stop active, the shut-down begins with disable voltage: transition 12)
+    t_disable = min(t for n in NODES for t, cw in controlwords(frames, n) if cw in (0x00, 0x06) and t > t_disable)
 
     # Steady cycle: per SYNC one RPDO1 to every drive, sent before the SYNC, and one TPDO1 from every drive
     # answering it (on a loaded host an answer may come after the next SYNC, never twice nor skipped).
@@ -125,9 +140,9 @@ def test_bring_up_cycle_and_sigint_seen_on_the_bus(graph: Graph, probe: Probe, t
     assert rpdo_ok == len(sy) - 1
     # From the first SYNC on (the drives are operational from NMT start), the k-th TPDO1 of a drive comes
     # after the k-th SYNC, and every SYNC has had its answer, but for those sent in the last ANSWER_LAG s
-    # before a drive's last answer or after it: the simulated drives answer in a thread of their own, which
-    # a loaded host can hold back by tens of SYNCs when the driver shuts down (a skipped SYNC in between
-    # would leave one unanswered for good).
+    # before a drive's last answer or after it, and those the simulation took up too late to answer (its
+    # status counts them, syncs_unanswered_late; SimulatedHardware.MAX_LAG): the simulated drives answer in
+    # a thread of their own, which a loaded host can hold back.
     for n in NODES:
         n_sync = n_tpdo = 0
         for f in frames:
@@ -137,14 +152,22 @@ def test_bring_up_cycle_and_sigint_seen_on_the_bus(graph: Graph, probe: Probe, t
                 n_tpdo += 1
                 assert n_tpdo <= n_sync, f"node {n}: TPDO1 number {n_tpdo} before SYNC number {n_tpdo}"
         t_last = max(f.t for f in frames if f.can_id == 0x180 + n)
-        due = sum(1 for f in frames if f.can_id == SYNC and not f.data and f.t < t_last - ANSWER_LAG)
-        assert n_tpdo >= due, f"node {n}: {n_tpdo} TPDO1s for {due} SYNCs sent before {ANSWER_LAG} s ahead of its last"
-        print(f"node {n}: {n_sync} SYNCs, {n_tpdo} TPDO1s ({n_sync - n_tpdo} unanswered at the end)")
+        t_cut = min(t_last - ANSWER_LAG, t_diag - 0.5)      # (taken up by the simulation before its status)
+        due = sum(1 for f in frames if f.can_id == SYNC and not f.data and f.t < t_cut)
+        assert n_tpdo >= due - unanswered, (
+            f"node {n}: {n_tpdo} TPDO1s for {due} SYNCs sent before {t_last - t_cut:.2f} s ahead of its last, "
+            f"{unanswered} of them taken up too late to answer")
+        print(f"node {n}: {n_sync} SYNCs, {n_tpdo} TPDO1s ({n_sync - n_tpdo} unanswered: {unanswered} taken up "
+              "too late, the rest at the end)")
     # While enabled the statuswords say quick stop active (0x6F mask 0x07): holding until a first command,
-    # after at most a few SYNCs of operation enabled (0x27) while the quick stop goes out.
+    # after at most a few SYNCs of switched on (0x23, the enable on its way) and of operation enabled (0x27)
+    # while the quick stop goes out.
     for n in NODES:
         sws = [struct.unpack_from("<H", f.data)[0] & 0x6F for f in frames
                if f.can_id == 0x180 + n and sy[0] < f.t < sy[-1]]
+        switching = next((i for i, sw in enumerate(sws) if sw != 0x23), len(sws))
+        assert switching <= 20, f"node {n}: {switching} TPDO1s still switched on after enable operation"
+        sws = sws[switching:]
         assert sws and set(sws) <= {0x27, 0x07} and sws.count(0x27) <= 20 and sws[-1] == 0x07, sorted(set(sws))
     # Worst-case bus load of the cycle: SYNC + 2 x 2-byte RPDO + 2 x 8-byte TPDO = 475 bit per ms.
     load = log_bus_load(frames, 1_000_000, sy[0], sy[-1])

@@ -7,6 +7,7 @@ import itertools
 import time
 from collections.abc import Callable, Iterator
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pytest
@@ -16,6 +17,7 @@ from rdja_drivers.cia402 import DriveState
 from rdja_drivers.hardware import hardware_path, load_hardware
 from rdja_drivers.master import BusConfig, Cia402Master, MasterError, Sample
 from rdja_drivers.safety.supervisor import SafetyConfig
+from rdja_drivers.sim.drive import SimDrive
 from rdja_drivers.sim.simulated_hardware import SimulatedHardware
 
 _channels = itertools.count()
@@ -214,8 +216,19 @@ def test_the_first_enable_holds_a_loaded_joint_until_the_first_command(channel: 
         assert st.safety.holding and st.safety.startup
         assert all(d.state == "quick stop active" for d in st.drives)
         assert np.max(np.ptp(q, axis=0)) < 1e-3    # held by the drives' own loops, within a mrad
-        m.set_command([0.0, 0.0], stamp_ns=round(samples[-1].stamp * 1e9))   # answering the newest sample
+        # The drives leave the hold with the command's torque already latched, not the zero of the hold.
+        entered: list[int] = []
+        for drive in sim.drives:
+            def controlword(cw: int, t: float, d: SimDrive = drive, f: Any = drive._controlword) -> Any:
+                before = d.state
+                out = f(cw, t)
+                if d.state is DriveState.OPERATION_ENABLED and before is DriveState.QUICK_STOP_ACTIVE:
+                    entered.append(d.target_torque)
+                return out
+            drive._controlword = controlword                 # type: ignore[method-assign]
+        m.set_command([0.5, 0.2], stamp_ns=round(samples[-1].stamp * 1e9))   # answering the newest sample
         wait(lambda: all(d.state is DriveState.OPERATION_ENABLED for d in m._drives), 5.0, "the hold to end")
+        assert len(entered) == 2 and all(v != 0 for v in entered), entered
         st = m.status()
         assert not st.safety.holding and not st.safety.startup and not m.supervisor.watchdog.armed
         assert any("the first command: the drives follow commands" in text for _, text in events)

@@ -115,7 +115,10 @@ class Commands(BringUp):
             cut = self._pack_setpoint(d, None if values is None else float(values[i]))
             if cut and values is not None:
                 self.counters.limited += 1
-            self._send(d.msg_rpdo1)
+            if self._send(d.msg_rpdo1) and values is not None and d.target is DriveState.OPERATION_ENABLED:
+                d.armed = True                # latched at this SYNC: enable operation may follow
+            elif d.target is not DriveState.OPERATION_ENABLED:
+                d.armed = False
 
     def _pack_setpoint(self, d: DriveRuntime, value: float | None) -> bool:
         """Pack a drive's set-point (``value``, or zero torque / hold for None) into its RPDO1 after the

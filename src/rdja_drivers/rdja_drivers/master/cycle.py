@@ -182,12 +182,20 @@ class Cycle(Commands):
 
     def _send_controlwords(self) -> None:
         """The controlwords that step each drive towards its target (event-driven RPDO2), repeated when
-        unanswered for ``CW_REPEAT`` cycles."""
+        unanswered for ``CW_REPEAT`` cycles. A held drive (quick stop active) is told to enable operation only
+        once a command's set-point has gone out with a SYNC before (``armed``): enable operation acts on
+        receipt, and the drive then applies the target it latched last, which during the hold was zero
+        torque (in the composed loop on a loaded host, zero torque for the 10 ms to the next SYNC let a held
+        1 N m sag the output 4 mrad at the take-over)."""
         for d in self._drives:
             if (d.state is DriveState.OPERATION_ENABLED and d.target is DriveState.OPERATION_ENABLED
                     and d.last_cw == CW_ENABLE_OPERATION):
                 d.cw_age += 1                 # enabled and told so: what the general case below does
+                d.armed = False
                 continue
+            if (d.state is DriveState.QUICK_STOP_ACTIVE and d.target is DriveState.OPERATION_ENABLED
+                    and not d.armed):
+                continue                      # this cycle's set-point first (see above)
             cw = None if d.state is None else controlword_towards(d.state, d.target)
             if cw is None or (d.last_cw is None and self._reached(d)):
                 continue                      # nothing to ask (a drive already where it should be)

@@ -53,6 +53,9 @@ class DriveRuntime:
     target: DriveState = DriveState.SWITCH_ON_DISABLED
     last_cw: int | None = None
     cw_age: int = 0
+    #: A held drive told to enable: a command's set-point has gone out with a SYNC (latched), so enable
+    #: operation may follow (it acts at once, and the drive then applies its latched target torque).
+    armed: bool = False
     data1: bytes = b""
     data1_index: int = -1        # SYNC index the last TPDO1 sampled
     decoded_index: int = -1      # SYNC index of the last decoded sample
