@@ -94,7 +94,8 @@ bench: install/.built
 faults: install/.built
 	@rm -f out/faults/figures.jsonl
 	@$(RUN) RDJA_FAULTS=1 RDJA_FAULT_FIGURES=out/faults/figures.jsonl python -m pytest -q -p no:cacheprovider \
-	  tests/test_safety_faults.py tests/test_driver_faults.py || true
+	  tests/test_safety_faults.py tests/test_driver_faults.py \
+	  "tests/test_composed.py::test_a_halted_loaded_joint_is_taken_over_where_it_was_held" || true
 	@$(RUN) python tests/rdja_faults.py out/faults/figures.jsonl
 
 clean:

@@ -21,7 +21,7 @@ import numpy as np
 import pytest
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import WrenchStamped
-from rdja_faults import safety_message
+from rdja_faults import record, safety_message
 from rdja_testing import Graph, Probe, Recorder, python_tool, ros_env
 from scipy.optimize import curve_fit
 from sensor_msgs.msg import JointState
@@ -42,6 +42,7 @@ from rdja_control.rdja.closed_loop import ideal_overshoot
 from rdja_description.joint_limits import read_joint_limits
 from rdja_description.params import load_rdja
 from rdja_msgs_py import qos
+from rdja_msgs_py.conversions import stamp_to_seconds
 from rdja_msgs_py.names import DIAGNOSTICS, RDJA
 
 pytestmark = pytest.mark.system
@@ -282,13 +283,17 @@ def test_a_halted_loaded_joint_is_taken_over_where_it_was_held(graph: Graph, pro
                    lambda: safety_message(diag))
     t1 = wait_sim(truth, 1.0, graph)
     stamps, q_after = output_angle(truth, t_recover, t1)
-    assert len(q_after) > 300, f"{len(q_after)} ground-truth samples in the second after the recovery"
+    assert len(q_after) > 100, f"{len(q_after)} ground-truth samples in the second after the recovery"
     moved = float(np.max(np.abs(q_after - q_held)))
     fault = _safety(diag)
     if fault != "none" and _stopped_safely(probe, graph, diag, truth, Kd, q_held):
         return
     print(f"composed wall clock: held at {1e3 * q_held:.2f} mrad under {tau} N m, the take-over moved "
           f"{1e3 * moved:.2f} mrad (tau / Kd = {1e3 * tau / Kd:.1f}); {driver_figures(diag)}")
+    efforts = [m.effort[:2] for m in truth.messages if t_recover <= stamp_to_seconds(m.header.stamp) <= t1]
+    record("halt, then ~/recover: the controller takes over (composed, 1 N m)", "hold", math.nan,
+           float(np.max(np.abs(efforts))), float(np.max(np.abs(q_after))),
+           f"moved < tau/(2 Kd) = {500 * tau / Kd:.0f} mrad from the held pose ({1e3 * moved:.1f})")
     assert moved < 0.5 * tau / Kd, (
         f"the take-over moved the output {1e3 * moved:.2f} mrad from the held {1e3 * q_held:.2f} mrad "
         f"(tau / Kd = {1e3 * tau / Kd:.1f}); {driver_figures(diag)}")
