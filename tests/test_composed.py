@@ -12,6 +12,7 @@ loaded shared host does not): they are timing checks, run by ``make bench``
 
 from __future__ import annotations
 
+import itertools
 import math
 import os
 import time
@@ -41,6 +42,7 @@ from test_control_impedance import (
 from rdja_control.rdja.closed_loop import ideal_overshoot
 from rdja_description.joint_limits import read_joint_limits
 from rdja_description.params import load_rdja
+from rdja_drivers.canlog import read_frames
 from rdja_msgs_py import qos
 from rdja_msgs_py.conversions import stamp_to_seconds
 from rdja_msgs_py.names import DIAGNOSTICS, RDJA
@@ -54,9 +56,11 @@ timing = pytest.mark.skipif(os.environ.get("RDJA_TIMING") != "1",
                             reason="a wall-clock timing check: make bench runs it (RDJA_TIMING=1)")
 
 
-def start_composed(graph: Graph, probe: Probe, lockstep: bool, **controller: object) -> tuple[Recorder, object]:
+def start_composed(graph: Graph, probe: Probe, lockstep: bool, driver: dict[str, object] | None = None,
+                   **controller: object) -> tuple[Recorder, object]:
     """The composed RDJ-DA graph (simulated), node-scoped parameters; the ground truth and the load publisher."""
     params: dict[str, object] = {"can_motor_driver:simulate": True}
+    params |= {f"can_motor_driver:{k}": v for k, v in (driver or {}).items()}
     if lockstep:
         params |= {"can_motor_driver:lockstep": True, "can_motor_driver:lockstep_wait": 2.0,
                    f"{CONTROLLER}:input_timeout": 2.0}
@@ -255,14 +259,17 @@ def _safety(diag: Recorder) -> str:
         return "no status yet"
 
 
-def test_a_halted_loaded_joint_is_taken_over_where_it_was_held(graph: Graph, probe: Probe) -> None:
+def test_a_halted_loaded_joint_is_taken_over_where_it_was_held(graph: Graph, probe: Probe, tmp_path: Path) -> None:
     """Wall clock, 1 N m on the output at Kd = 50 N m/rad (q = tau / Kd = 20 mrad): ~/halt holds the joint
     with the drives' own loops, ~/recover hands it back to the controller. From the release on, the output
     stays within half of tau / Kd of the held pose: a controller re-initialised at q_d = q would let the load
     push it another tau / Kd (more while it has not heard of the release), and a lurch to a stale reference
-    saturates. A stop of a late loop on the way (a loaded host) must be a safe one, as in the stiffness test."""
+    saturates. The take-over is read for 1 s, or up to a host stall (no SYNC for 10 periods: the drives apply
+    the last command open loop, which no controller can help), as in tests/test_safety_faults.py. A stop of a
+    late loop on the way (a loaded host) must be a safe one, as in the stiffness test."""
     diag = probe.subscribe(DiagnosticArray, DIAGNOSTICS)
-    truth, load = start_composed(graph, probe, lockstep=False, Kd=50.0)
+    log = tmp_path / "bus.log"
+    truth, load = start_composed(graph, probe, lockstep=False, driver={"can_log": str(log)}, Kd=50.0)
     tau, Kd = 1.0, 50.0
     ramp_load(probe, load, truth, 0.0, tau, 0.6)
     q, _, _ = settled(truth, graph, probe, settle=0.6, window=0.3)
@@ -282,22 +289,28 @@ def test_a_halted_loaded_joint_is_taken_over_where_it_was_held(graph: Graph, pro
                    and "halted" not in safety_message(diag), 10.0, "the controller in charge again", graph,
                    lambda: safety_message(diag))
     t1 = wait_sim(truth, 1.0, graph)
-    stamps, q_after = output_angle(truth, t_recover, t1)
-    assert len(q_after) > 100, f"{len(q_after)} ground-truth samples in the second after the recovery"
-    moved = float(np.max(np.abs(q_after - q_held)))
-    fault = _safety(diag)
-    if fault != "none" and _stopped_safely(probe, graph, diag, truth, Kd, q_held):
+    if _safety(diag) != "none" and _stopped_safely(probe, graph, diag, truth, Kd, q_held):
         return
+    figures = driver_figures(diag)
+    graph.stop()
+    frames = read_frames(log)
+    t_go = next(f.t for f in frames if f.can_id == 0x301 and f.t > t_recover and f.data[:2] == b"\x0f\x00")
+    syncs = [f.t for f in frames if f.can_id == 0x080 and t_go < f.t < t1]
+    t_end = next((a for a, b in itertools.pairwise(syncs) if b - a > 10e-3), t1)
+    stamps, q_after = output_angle(truth, t_recover, t_end)
+    assert len(q_after) > 20, f"{len(q_after)} ground-truth samples in the take-over ({t_end - t_go:.3f} s)"
+    moved = float(np.max(np.abs(q_after - q_held)))
     print(f"composed wall clock: held at {1e3 * q_held:.2f} mrad under {tau} N m, the take-over moved "
-          f"{1e3 * moved:.2f} mrad (tau / Kd = {1e3 * tau / Kd:.1f}); {driver_figures(diag)}")
-    efforts = [m.effort[:2] for m in truth.messages if t_recover <= stamp_to_seconds(m.header.stamp) <= t1]
+          f"{1e3 * moved:.2f} mrad in {t_end - t_go:.3f} s (tau / Kd = {1e3 * tau / Kd:.1f}); {figures}")
+    efforts = [m.effort[:2] for m in truth.messages if t_recover <= stamp_to_seconds(m.header.stamp) <= t_end]
     record("halt, then ~/recover: the controller takes over (composed, 1 N m)", "hold", math.nan,
            float(np.max(np.abs(efforts))), float(np.max(np.abs(q_after))),
            f"moved < tau/(2 Kd) = {500 * tau / Kd:.0f} mrad from the held pose ({1e3 * moved:.1f})")
     assert moved < 0.5 * tau / Kd, (
         f"the take-over moved the output {1e3 * moved:.2f} mrad from the held {1e3 * q_held:.2f} mrad "
-        f"(tau / Kd = {1e3 * tau / Kd:.1f}); {driver_figures(diag)}")
-    assert float(np.mean(q_after[stamps > t1 - 0.3])) == pytest.approx(q_held, abs=0.1 * tau / Kd)
+        f"in {t_end - t_go:.3f} s (tau / Kd = {1e3 * tau / Kd:.1f}); {figures}")
+    if t_end - t_go > 0.6:
+        assert float(np.mean(q_after[stamps > t_end - 0.3])) == pytest.approx(q_held, abs=0.1 * tau / Kd)
 
 
 @timing
