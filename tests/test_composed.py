@@ -122,16 +122,19 @@ def test_wall_clock_static_stiffness_and_a_live_Kd_change_under_load(graph: Grap
 LIMITS = read_joint_limits(load_rdja("nagai2011").urdf)
 
 
+def _safety(diag: Recorder) -> dict[str, str] | None:
+    """The values of the driver's latest safety status (None before one)."""
+    try:
+        return driver_commands(diag, "safety")
+    except AssertionError:
+        return None
+
+
 def _stopped_safely(probe: Probe, graph: Graph, diag: Recorder, truth: Recorder, Kd: float, q: float) -> bool:
     """Whether the stiffness was not held because the driver stopped a late loop: a limit or timing stop,
     SYNCs missed, the joint inside its URDF limits throughout (asserted). False without a fault stop."""
-    def safety() -> dict[str, str] | None:
-        try:
-            return driver_commands(diag, "safety")
-        except AssertionError:
-            return None
-    probe.wait_for(lambda: safety() is not None, 10.0, "the driver's safety diagnostics", graph)
-    fault = (safety() or {}).get("fault", "none")
+    probe.wait_for(lambda: _safety(diag) is not None, 10.0, "the driver's safety diagnostics", graph)
+    fault = (_safety(diag) or {}).get("fault", "none")
     if fault == "none":
         return False
     figures = driver_figures(diag)
@@ -252,13 +255,6 @@ def test_node_scoped_parameters_from_a_params_file_and_the_command_line(graph: G
     assert not bad.successful and "range" in bad.reason, bad.reason
 
 
-def _safety(diag: Recorder) -> str:
-    try:
-        return driver_commands(diag, "safety").get("fault", "none")
-    except AssertionError:
-        return "no status yet"
-
-
 def test_a_halted_loaded_joint_is_taken_over_where_it_was_held(graph: Graph, probe: Probe, tmp_path: Path) -> None:
     """Wall clock, 1 N m on the output at Kd = 50 N m/rad (q = tau / Kd = 20 mrad): ~/halt holds the joint
     with the drives' own loops, ~/recover hands it back to the controller. From the release on, the output
@@ -285,11 +281,11 @@ def test_a_halted_loaded_joint_is_taken_over_where_it_was_held(graph: Graph, pro
     t_recover = time.time()
     r = probe.call(Trigger, "/can_motor_driver/recover", Trigger.Request(), timeout=20.0)
     assert r.success, r.message
-    probe.wait_for(lambda: _safety(diag) == "none" and "holding" not in safety_message(diag)
+    probe.wait_for(lambda: (_safety(diag) or {}).get("fault") == "none" and "holding" not in safety_message(diag)
                    and "halted" not in safety_message(diag), 10.0, "the controller in charge again", graph,
                    lambda: safety_message(diag))
     t1 = wait_sim(truth, 1.0, graph)
-    if _safety(diag) != "none" and _stopped_safely(probe, graph, diag, truth, Kd, q_held):
+    if (_safety(diag) or {}).get("fault") != "none" and _stopped_safely(probe, graph, diag, truth, Kd, q_held):
         return
     figures = driver_figures(diag)
     graph.stop()

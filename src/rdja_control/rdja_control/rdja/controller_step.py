@@ -191,18 +191,16 @@ class ImpedanceStep:
         self.driver_hold = why
 
     def _reinit_held(self, q: float, tau_E: float) -> None:
-        """One sample while the driver holds: re-initialise at the balanced held pose (see the module)."""
-        inflight = self.inflight
+        """One sample while the driver holds: re-initialise at the balanced held pose (see the module); the
+        command in flight stays this step's own (at rest, the torque that holds the load)."""
         self._settle()
-        self.inflight = inflight        # replaced by this sample's command: the torque that holds the load
         if self._held_reference is None or self._reference is self._held_reference:
             self._reference = self._held_reference = balanced_reference(
                 q, tau_E, self.law.gains.Kd, f"while the driver holds ({self.driver_hold})")
 
     def _settle(self) -> None:
-        """Start afresh: no torque in flight, the gain ramp (or a pending gain request) taken at once, the
-        saturation run forgotten."""
-        self.inflight = np.zeros(2)
+        """Start afresh: the gain ramp (or a pending gain request) taken at once, the saturation run
+        forgotten."""
         if self.ramp is not None or (self._request is not None and self._request is not self._taken):
             self._taken = self._request
             self.current, self.ramp = self.targets, None
@@ -213,6 +211,7 @@ class ImpedanceStep:
         still = (not self.stopped and not self.resume_request and self.last_q is not None
                  and abs(q - self.last_q) <= self.resume_tolerance)
         self._settle()
+        self.inflight = np.zeros(2)     # the drives were sent zero torque, or none of the step's commands
         if self._reference is self._reference_at_step and not still:
             self._reference = balanced_reference(q, tau_E, self.law.gains.Kd, f"resumed after {why}")
         self.timed_out, self.stopped, self.resume_request = False, "", ""

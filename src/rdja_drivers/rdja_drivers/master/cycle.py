@@ -191,7 +191,6 @@ class Cycle(Commands):
             if (d.state is DriveState.OPERATION_ENABLED and d.target is DriveState.OPERATION_ENABLED
                     and d.last_cw == CW_ENABLE_OPERATION):
                 d.cw_age += 1                 # enabled and told so: what the general case below does
-                d.armed = False
                 continue
             if (d.state is DriveState.QUICK_STOP_ACTIVE and d.target is DriveState.OPERATION_ENABLED
                     and not d.armed):

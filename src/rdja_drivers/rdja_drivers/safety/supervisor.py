@@ -65,11 +65,11 @@ class SafetyConfig:
         stop_target(self.fault_reaction)
 
 
-
 def hold_text(startup: bool) -> str:
     """What the drives wait for while the supervisor holds them: the first command (``startup``, the hold of
     the first enable) or a fresh one (after a stop)."""
     return "holding position until the first command" if startup else "holding position until a fresh command"
+
 
 class Supervisor:
     """Per-SYNC safety decisions of the driver (see the module text)."""

@@ -248,14 +248,15 @@ class SimulatedHardware:
         else:
             t = timestamp
             lag = time.time() - timestamp
-            if lag > self.MAX_LAG:
+            late = lag > self.MAX_LAG
+            if late:
                 t = timestamp + (lag - self.MAX_LAG)
                 self.late_frames += 1
                 self._skip_to(t)
             self._advance_to(t)
             if can_id == SYNC_COB_ID:
                 self.syncs += 1
-                if lag > self.MAX_LAG:
+                if late:
                     self._handle_sync(t, answer=False)
                     return
         self._handle(can_id, data, t)
