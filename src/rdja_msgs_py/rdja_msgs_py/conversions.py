@@ -10,6 +10,10 @@ objects costs more than the rest of a sample's work. :func:`read_joint_state_cdr
 write (their places from :mod:`rdja_msgs_py.cdr`, parsed once per layout), with the checks and results
 of :func:`read_joint_state` and :func:`read_wrench`; any other encoding (big-endian, XCDR2) and any
 malformed bytes go to rclpy's deserialiser, so the result never depends on the path.
+
+In a composed process the same readers take the in-process forms :class:`LocalJointState` and
+:class:`LocalWrench`: the publisher's values handed over unserialized (:mod:`rdja_msgs_py.inprocess`), with
+the same checks and results, so the subscriber's code does not know which it got.
 """
 
 from __future__ import annotations
@@ -31,6 +35,8 @@ from rdja_msgs_py.cdr import JOINT_FIELDS, LE_HEADER, CdrError, LayoutCache, joi
 
 __all__ = [
     "JointArrays",
+    "LocalJointState",
+    "LocalWrench",
     "MessageError",
     "diagnostic_array",
     "diagnostic_status",
@@ -54,15 +60,40 @@ class MessageError(ValueError):
     """A message that is malformed for the rdja contract."""
 
 
-@dataclass(frozen=True)
+@dataclass(slots=True)
 class JointArrays:
-    """The fields of a JointState ordered as the caller's names; an absent field is None."""
+    """The fields of a JointState ordered as the caller's names; an absent field is None. Read-only by
+    convention (not frozen: a frozen dataclass costs 3 µs more to build here, three times a sample)."""
 
     stamp: float          # s
     position: Vec | None
     velocity: Vec | None
     effort: Vec | None
     stamp_ns: int = 0     # the stamp exactly, ns (sec * 1e9 + nanosec)
+
+
+@dataclass(slots=True)
+class LocalJointState:
+    """A JointState handed over in-process unserialized: stamp (sec, nanosec), names, fields (an absent
+    field is empty). Not frozen (a frozen dataclass costs 3 µs more to build here); nobody changes one."""
+
+    sec: int
+    nanosec: int
+    names: list[str]
+    position: Sequence[float]
+    velocity: Sequence[float]
+    effort: Sequence[float]
+
+
+@dataclass(slots=True)
+class LocalWrench:
+    """A WrenchStamped handed over in-process unserialized: stamp (sec, nanosec), frame id, and
+    (force x, y, z N, torque x, y, z N m)."""
+
+    sec: int
+    nanosec: int
+    frame_id: str
+    values: tuple[float, float, float, float, float, float]
 
 
 def stamp_to_seconds(stamp: Time) -> float:
@@ -109,34 +140,37 @@ def _check_stamp(sec: int, nanosec: int) -> None:
 
 def _joint_arrays(got: list[str], names: Sequence[str], fields: tuple[Sequence[float], ...],
                   require: Sequence[str], sec: int, nanosec: int) -> JointArrays:
-    """The checks of :func:`read_joint_state` on the names and fields of a JointState, and its arrays."""
-    _check_stamp(sec, nanosec)
-    expected = list(names)
+    """The checks of :func:`read_joint_state` on the names and fields of a JointState, and its arrays.
+
+    Written for the 1 kHz path (three of these a sample in a composed process): a finite sum stands for
+    all values finite (a NaN or infinity makes the sum so; only then are the values looked at one by one),
+    and the arrays are built without a dtype when the values are floats already."""
+    if not 0 <= nanosec < 1_000_000_000:
+        _check_stamp(sec, nanosec)
+    expected = names if type(names) is list else list(names)
     if got == expected:
         order: list[int] | None = None
     else:
         if len(got) != len(expected) or set(got) != set(expected) or len(set(got)) != len(got):
             raise MessageError(f"joint names {got} do not match the expected {expected}")
         order = [got.index(n) for n in expected]
-    out: list[Vec | None] = []
     n = len(expected)
     isfinite = math.isfinite
-    for field, raw in zip(JOINT_FIELDS, fields, strict=True):
-        if len(raw) == 0:
+    array = np.array
+    out: list[Vec | None] = [None, None, None]
+    for i, raw in enumerate(fields):
+        if not raw:
+            field = JOINT_FIELDS[i]
             if field in require:
                 raise MessageError(f"{field} is empty; it is required with names {expected}")
-            out.append(None)
             continue
         if len(raw) != n:
-            raise MessageError(f"{field} has {len(raw)} values for {n} names {got}")
-        arr = np.array(raw, dtype=float)
-        if order is not None:
-            arr = arr[order]
-        if not all(map(isfinite, raw)):
-            raise MessageError(f"{field} holds a NaN or infinite value: {arr.tolist()}")
-        out.append(arr)
-    return JointArrays(stamp=float(sec) + 1e-9 * float(nanosec), position=out[0], velocity=out[1], effort=out[2],
-                       stamp_ns=sec * 1_000_000_000 + nanosec)
+            raise MessageError(f"{JOINT_FIELDS[i]} has {len(raw)} values for {n} names {got}")
+        if not isfinite(sum(raw)) and not all(map(isfinite, raw)):
+            raise MessageError(f"{JOINT_FIELDS[i]} holds a NaN or infinite value: {list(map(float, raw))}")
+        arr = array(raw) if type(raw[0]) is float else array(raw, dtype=float)   # a float first: all floats
+        out[i] = arr if order is None else arr[order]
+    return JointArrays(float(sec) + 1e-9 * float(nanosec), out[0], out[1], out[2], sec * 1_000_000_000 + nanosec)
 
 
 # ------------------------------------------------------------------------------------- serialized (CDR)
@@ -159,9 +193,14 @@ def _deserialize(data: bytes, msg_type: Any, why: CdrError) -> Any:
         raise MessageError(f"not a serialized {msg_type.__name__} ({len(data)} bytes): {exc}") from None
 
 
-def read_joint_state_cdr(data: bytes, names: Sequence[str],
+def read_joint_state_cdr(data: bytes | LocalJointState, names: Sequence[str],
                          require: Sequence[str] = ("position",)) -> JointArrays:
-    """:func:`read_joint_state` of a serialized JointState (rclpy ``raw=True``): the same checks and arrays."""
+    """:func:`read_joint_state` of a serialized JointState (rclpy ``raw=True``), or of its in-process form:
+    the same checks and arrays."""
+    if type(data) is LocalJointState:
+        return _joint_arrays(data.names, names, (data.position, data.velocity, data.effort), require,
+                             data.sec, data.nanosec)
+    assert isinstance(data, bytes | bytearray | memoryview)
     try:
         layout = _JOINT_LAYOUTS.layout(data)
     except CdrError as exc:
@@ -212,19 +251,25 @@ def _wrench_arrays(frame: str, values: Sequence[float], frame_id: str | None) ->
     return force, torque
 
 
-def read_wrench_cdr(data: bytes, frame_id: str | None = None) -> tuple[int, Vec, Vec]:
-    """(stamp in ns, force, torque) of a serialized WrenchStamped, with the checks of :func:`read_wrench`."""
-    try:
-        layout = _WRENCH_LAYOUTS.layout(data)
-    except CdrError as exc:
-        msg = _deserialize(data, WrenchStamped, exc)
-        f, t = msg.wrench.force, msg.wrench.torque
-        frame, values = msg.header.frame_id, (f.x, f.y, f.z, t.x, t.y, t.z)
-        sec, nanosec = int(msg.header.stamp.sec), int(msg.header.stamp.nanosec)
+def read_wrench_cdr(data: bytes | LocalWrench, frame_id: str | None = None) -> tuple[int, Vec, Vec]:
+    """(stamp in ns, force, torque) of a serialized WrenchStamped, or of its in-process form, with the
+    checks of :func:`read_wrench`."""
+    values: Sequence[float]
+    if type(data) is LocalWrench:
+        frame, values, sec, nanosec = data.frame_id, data.values, data.sec, data.nanosec
     else:
-        frame = layout.strings[0]
-        sec, nanosec = _STAMP.unpack_from(data, 4)
-        values = struct.unpack_from("<6d", data, layout.arrays["force"][0])
+        assert isinstance(data, bytes | bytearray | memoryview)
+        try:
+            layout = _WRENCH_LAYOUTS.layout(data)
+        except CdrError as exc:
+            msg = _deserialize(data, WrenchStamped, exc)
+            f, t = msg.wrench.force, msg.wrench.torque
+            frame, values = msg.header.frame_id, (f.x, f.y, f.z, t.x, t.y, t.z)
+            sec, nanosec = int(msg.header.stamp.sec), int(msg.header.stamp.nanosec)
+        else:
+            frame = layout.strings[0]
+            sec, nanosec = _STAMP.unpack_from(data, 4)
+            values = struct.unpack_from("<6d", data, layout.arrays["force"][0])
     _check_stamp(sec, nanosec)
     force, torque = _wrench_arrays(frame, values, frame_id)
     return sec * 1_000_000_000 + nanosec, force, torque

@@ -9,9 +9,10 @@ them, and from then on:
 * a hot-path subscription (:meth:`rdja_msgs_py.hotpath.HotPath.subscribe`, raw) on one of those topics
   is registered here instead of with DDS;
 * a publisher of the publishing helpers (:class:`rdja_msgs_py.publishing.JointStateOut`, ``TorqueOut``)
-  on one of them hands the serialized message to those subscribers at once, in its own thread and
-  before it publishes to DDS, then publishes it to DDS for observers in other processes (bags,
-  ``rdja-validate``, plots) exactly as in separate mode.
+  on one of them hands the message to those subscribers at once, in its own thread and before it
+  publishes to DDS, unserialized (:class:`rdja_msgs_py.conversions.LocalJointState`, ``LocalWrench``,
+  which the readers of :mod:`rdja_msgs_py.conversions` take as they take the bytes), then publishes it to
+  DDS for observers in other processes (bags, ``rdja-validate``, plots) exactly as in separate mode.
 
 So the driver's publishing of the states of SYNC k, in its CAN cycle thread, runs the estimator's
 callback, whose publishing runs the controller's, whose command reaches the driver's command callback:
@@ -25,7 +26,7 @@ from __future__ import annotations
 
 import threading
 from collections.abc import Callable, Iterable
-from typing import Protocol
+from typing import Any, Protocol
 
 __all__ = ["ROUTER", "InProcessRouter", "Subscriber"]
 
@@ -43,7 +44,7 @@ class InProcessRouter:
 
     def __init__(self) -> None:
         self._topics: frozenset[str] = frozenset()
-        self._subs: dict[str, tuple[tuple[Subscriber, Callable[[bytes], None]], ...]] = {}
+        self._subs: dict[str, tuple[tuple[Subscriber, Callable[[Any], None]], ...]] = {}
         self._lock = threading.Lock()
         self.delivered = 0
 
@@ -69,7 +70,7 @@ class InProcessRouter:
         """Whether ``name`` (a fully resolved topic name) is delivered in-process."""
         return name in self._topics
 
-    def subscribe(self, name: str, owner: Subscriber, callback: Callable[[bytes], None]) -> None:
+    def subscribe(self, name: str, owner: Subscriber, callback: Callable[[Any], None]) -> None:
         """Deliver every message published on ``name`` in this process to ``callback`` (holding ``owner.lock``)."""
         if not self.carries(name):
             raise ValueError(f"{name} is not carried in-process (carried: {sorted(self._topics)})")
@@ -82,8 +83,9 @@ class InProcessRouter:
             self._subs = {k: kept for k, v in self._subs.items()
                           if (kept := tuple(s for s in v if s[0] is not owner))}
 
-    def deliver(self, name: str, data: bytes) -> None:
-        """Hand a serialized message on ``name`` to its in-process subscribers, in this thread."""
+    def deliver(self, name: str, data: object) -> None:
+        """Hand a message on ``name`` (serialized, or in an in-process form) to its in-process subscribers,
+        in this thread."""
         for owner, callback in self._subs.get(name, ()):
             self.delivered += 1
             try:

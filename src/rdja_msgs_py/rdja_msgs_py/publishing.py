@@ -7,8 +7,11 @@ share their structure (frame id, names, which fields are set and how long), so :
 rclpy serialize one message of that structure once and then writes only the stamp and the float64 values
 of each message into a copy of those bytes, at the places :mod:`rdja_msgs_py.cdr` finds for them, and
 publishes the bytes (rclpy's serialized publish). The bytes are rclpy's own but for padding. On a topic
-the in-process router carries (:mod:`rdja_msgs_py.inprocess`, composed mode) they go to the in-process
-subscribers first, then to DDS."""
+the in-process router carries (:mod:`rdja_msgs_py.inprocess`, composed mode) the in-process subscribers
+get the message first, unserialized (:class:`~rdja_msgs_py.conversions.LocalJointState`,
+:class:`~rdja_msgs_py.conversions.LocalWrench`: the readers of :mod:`rdja_msgs_py.conversions` take either
+form with the same checks), then DDS gets the bytes; the bytes are written only while a DDS reader
+matches (writing and parsing them cost 40 µs a message here)."""
 
 from __future__ import annotations
 
@@ -29,7 +32,7 @@ from sensor_msgs.msg import JointState
 
 from rdja_msgs_py import qos
 from rdja_msgs_py.cdr import JOINT_FIELDS, joint_state_layout, wrench_layout
-from rdja_msgs_py.conversions import diagnostic_array
+from rdja_msgs_py.conversions import LocalJointState, LocalWrench, diagnostic_array
 from rdja_msgs_py.hotpath import HotPathGroup
 from rdja_msgs_py.inprocess import ROUTER
 from rdja_msgs_py.names import DIAGNOSTICS
@@ -95,12 +98,22 @@ class RawOut:
     def publish_bytes(self, data: bytes) -> None:
         if self.local:
             ROUTER.deliver(self.topic, data)
+        if self.dds_readers():
+            self.pub.publish(data)
+
+    def dds_readers(self) -> int:
+        """The DDS subscriptions matched (looked up every ``RECOUNT`` calls: call once per message)."""
         if self._until_recount <= 0:
             self._matched = self.pub.get_subscription_count()
             self._until_recount = self.RECOUNT
         self._until_recount -= 1
-        if self._matched:
-            self.pub.publish(data)
+        return self._matched
+
+
+def _sec_nanosec(stamp: Time | int) -> tuple[int, int]:
+    if isinstance(stamp, int):
+        return divmod(stamp, 1_000_000_000)
+    return stamp.sec, stamp.nanosec
 
 
 class _Template:
@@ -111,12 +124,9 @@ class _Template:
         self.writers = {name: (offset, struct.Struct(f"<{count}d")) for name, (offset, count) in arrays.items()
                         if count}
 
-    def fill(self, stamp: Time | int, values: dict[str, Sequence[float]]) -> bytes:
+    def fill(self, sec: int, nanosec: int, values: dict[str, Sequence[float]]) -> bytes:
         buf = self.data
-        if isinstance(stamp, int):
-            _STAMP.pack_into(buf, 4, *divmod(stamp, 1_000_000_000))
-        else:
-            _STAMP.pack_into(buf, 4, stamp.sec, stamp.nanosec)
+        _STAMP.pack_into(buf, 4, sec, nanosec)
         for name, vals in values.items():
             offset, packer = self.writers[name]
             packer.pack_into(buf, offset, *vals)
@@ -153,8 +163,13 @@ class JointStateOut(RawOut):
                 if len(vals) != self.n:
                     raise ValueError(f"{name} has {len(vals)} values for {self.n} names")
                 values[name] = vals
-        key = (position is not None, velocity is not None, effort is not None)
-        self.publish_bytes(self._template(key).fill(stamp, values))
+        sec, nanosec = _sec_nanosec(stamp)
+        if self.local:
+            ROUTER.deliver(self.topic, LocalJointState(sec, nanosec, self.names, values.get("position", ()),
+                                                       values.get("velocity", ()), values.get("effort", ())))
+        if self.dds_readers():
+            key = (position is not None, velocity is not None, effort is not None)
+            self.pub.publish(self._template(key).fill(sec, nanosec, values))
 
 
 class TorqueOut(RawOut):
@@ -163,17 +178,24 @@ class TorqueOut(RawOut):
     def __init__(self, node: Node, topic: str, frame_id: str) -> None:
         super().__init__(node, WrenchStamped, topic)
         msg = WrenchStamped()
-        msg.header.frame_id = frame_id
+        msg.header.frame_id = self.frame_id = frame_id
         data = serialize_message(msg)
         self._template = _Template(data, wrench_layout(data).arrays)
 
     def publish(self, stamp: Time | int, torque_z: float) -> None:
         """Publish torque z, N m, stamped ``stamp`` (a Time, or ns)."""
-        self.publish_bytes(self._template.fill(stamp, {"torque": (0.0, 0.0, float(torque_z))}))
+        self._publish(stamp, (0.0, 0.0, 0.0, 0.0, 0.0, float(torque_z)))
 
     def publish_force(self, stamp: Time | int, fx: float, fy: float, fz: float = 0.0) -> None:
         """Publish a force, N, and no torque, stamped ``stamp`` (a Time, or ns)."""
-        self.publish_bytes(self._template.fill(stamp, {"force": (float(fx), float(fy), float(fz))}))
+        self._publish(stamp, (float(fx), float(fy), float(fz), 0.0, 0.0, 0.0))
+
+    def _publish(self, stamp: Time | int, values: tuple[float, float, float, float, float, float]) -> None:
+        sec, nanosec = _sec_nanosec(stamp)
+        if self.local:
+            ROUTER.deliver(self.topic, LocalWrench(sec, nanosec, self.frame_id, values))
+        if self.dds_readers():
+            self.pub.publish(self._template.fill(sec, nanosec, {"force": values[:3], "torque": values[3:]}))
 
 
 class ClockOut(RawOut):
