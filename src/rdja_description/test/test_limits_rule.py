@@ -77,3 +77,20 @@ def test_the_clip_never_reverses_a_torque_and_motoring_power_ignores_braking() -
             c = torque_power_clip(tau, speed, TAU, P)
             assert c * tau >= 0.0 and abs(c) <= TAU and motoring_power(c, speed) <= P * (1 + 1e-12)
     assert motoring_power(-0.5, 1000.0) == 0.0 and motoring_power(0.05, 1000.0) == pytest.approx(50.0)
+
+
+def test_the_clip_is_min_of_max_comparison_for_comparison() -> None:
+    """torque_power_clip's clip without the builtins is min(max(tau, -tau_max), tau_max) for every input,
+    NaN and odd limits included."""
+    values = (-5.0, -2.0, -1.0, -0.0, 0.0, 0.5, 2.0, 7.0, math.inf, -math.inf, math.nan)
+    for tau in values:
+        for tau_max in values:
+            want = min(max(tau, -tau_max), tau_max)
+            got = torque_power_clip(tau, 0.0, tau_max, math.inf)
+            assert repr(got) == repr(want)   # signed zeros and NaN alike
+
+
+def test_finite_values_whose_sum_overflows_are_limited_not_zeroed() -> None:
+    assert lim(1e308, 1e308) == (0.0, (SPEED,))
+    assert lim(1e308, -1e308) == (TAU, (POWER,))
+    assert lim(1e308, math.nan) == (0.0, (NON_FINITE,))

@@ -55,6 +55,7 @@ from typing import Any
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from geometry_msgs.msg import WrenchStamped
 from rcl_interfaces.msg import SetParametersResult
+from rclpy.clock import ROSClock
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from sensor_msgs.msg import JointState
@@ -65,7 +66,7 @@ from rdja_control.rdja.controller_step import ImpedanceStep, Reference
 from rdja_control.rdja.estimator_step import JointEstimate
 from rdja_control.rdja.prediction import StatePredictor
 from rdja_control.rdja.ramp import SMOOTHSTEP_MAX_SLOPE, GainTargets
-from rdja_control.step import Drop
+from rdja_control.step import Drop, frozen_instance
 from rdja_description.params import load_rdja
 from rdja_description.rdja.model import RdjaModel
 from rdja_msgs_py import qos
@@ -103,14 +104,18 @@ def joint_estimate(s: JointArrays, tau_E: float, stamp_ns: int) -> JointEstimate
     """The controller's input from the estimator's ``rdja/joint_states`` (names output, q1, q2, spring) and
     the ``rdja/external_wrench`` torque tau_E (N m) of the same stamp."""
     assert s.position is not None and s.velocity is not None and s.effort is not None
-    p, v, f = s.position, s.velocity, s.effort
-    return JointEstimate(stamp_ns=stamp_ns, q=float(p[0]), q1=float(p[1]), q2=float(p[2]), q_A2e=float(p[3]),
-                         q_dot=float(v[0]), q1_dot=float(v[1]), q2_dot=float(v[2]), q_A2_dot=float(v[3]),
-                         tau_E=float(tau_E), tau_1=float(f[1]), tau_2=float(f[2]), tau_A2k=float(f[3]))
+    (q, q1, q2, q_A2e), (q_dot, q1_dot, q2_dot, q_A2_dot), (_, tau_1, tau_2, tau_A2k) = (
+        s.position.tolist(), s.velocity.tolist(), s.effort.tolist())
+    return frozen_instance(JointEstimate, {
+        "stamp_ns": stamp_ns, "q": q, "q1": q1, "q2": q2, "q_A2e": q_A2e, "q_dot": q_dot, "q1_dot": q1_dot,
+        "q2_dot": q2_dot, "q_A2_dot": q_A2_dot, "tau_E": float(tau_E), "tau_1": tau_1, "tau_2": tau_2,
+        "tau_A2k": tau_A2k})
 
 
 class ImpedanceController(Node):
     """eq. 42 stepping on the estimator's samples, with bumpless live gains and every limit enforced."""
+
+    SIM_TIME_RECHECK = 100
 
     def __init__(self, **kwargs: Any) -> None:
         super().__init__(NODE_NAME, **kwargs)
@@ -178,6 +183,8 @@ class ImpedanceController(Node):
 
         self.pending: dict[int, list[Any]] = {}   # stamp ns -> [JointArrays | None, tau_E | None, stamp ns]
         self.last_arrival: float | None = None     # node-clock time of the last complete sample, s
+        self._sim_time = False
+        self._until_sim_recheck = 0
         self.timed_out = False
         self.timeouts = 0
         self.driver_holds_on_loss = False   # a driver's safety status says it holds on a controller loss
@@ -406,8 +413,19 @@ class ImpedanceController(Node):
     # ---------------------------------------------------------------------------------- timeout
 
     def _now(self) -> float:
-        """The node clock, s: wall time, or the simulation's /clock with use_sim_time:=true."""
-        return self.get_clock().now().nanoseconds * 1e-9
+        """The node clock, s: wall time, or the simulation's /clock with use_sim_time:=true.
+
+        Without /clock the node's ROS clock is the system clock, read here directly (rclpy's
+        ``Clock.now()`` costs 10 µs, ``ros_time_is_active`` 3 µs: the latter is looked up every
+        ``SIM_TIME_RECHECK`` calls, so a use_sim_time change takes effect within 0.1 s at 1 kHz)."""
+        clock = self.get_clock()
+        self._until_sim_recheck -= 1
+        if self._until_sim_recheck <= 0:
+            self._sim_time = isinstance(clock, ROSClock) and clock.ros_time_is_active
+            self._until_sim_recheck = self.SIM_TIME_RECHECK
+        if self._sim_time:
+            return clock.now().nanoseconds * 1e-9
+        return time.time()
 
     def _check_timeout(self) -> None:
         if self.last_arrival is None or self.timed_out:

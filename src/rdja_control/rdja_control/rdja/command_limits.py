@@ -10,6 +10,9 @@ Applied to the actuator-side command tau_Am (N m) of eq. 42 per actuator, on the
 3. motor torque and power (eq. 46-47): clipped to the torque limit, and while motoring to P_max / |q_m'|.
 
 Pure functions of their inputs (no ROS), so the node's behaviour at the limits is testable on its own.
+:class:`CommandLimits` holds one model's limits as floats for the per-sample check on plain floats
+(:class:`~rdja_control.rdja.controller_step.ImpedanceStep`); :func:`limit_command` is the same check on
+(2,) arrays.
 """
 
 from __future__ import annotations
@@ -23,7 +26,7 @@ import numpy.typing as npt
 from rdja_description.rdja.limits import POWER, SPEED, STROKE, limit_torque
 from rdja_description.rdja.model import RdjaModel
 
-__all__ = ["LimitedCommand", "limit_command"]
+__all__ = ["CommandLimits", "LimitedCommand", "limit_command"]
 
 Vec = npt.NDArray[np.float64]
 
@@ -38,29 +41,57 @@ class LimitedCommand:
     hit: tuple[str, ...]
 
 
+class CommandLimits:
+    """The limits of eq. 44-47 of one model's actuators as floats (motor side), checked on plain floats.
+
+    ``stroke_margin``: the share of the spring stroke beyond which motor 2 may only pull back (eq. 44).
+    """
+
+    __slots__ = ("N1", "N2", "power_max1", "power_max2", "speed_max1", "speed_max2", "stroke", "tau_max1",
+                 "tau_max2")
+
+    def __init__(self, model: RdjaModel, stroke_margin: float = 0.95) -> None:
+        self.N1, self.N2 = (float(x) for x in model.N)
+        self.tau_max1, self.tau_max2 = (float(x) for x in model.tau_m_max)
+        self.speed_max1, self.speed_max2 = (float(x) for x in model.speed_m_max)
+        self.power_max1, self.power_max2 = (float(x) for x in model.power_max)
+        self.stroke = stroke_margin * model.stroke if math.isfinite(model.stroke) else math.inf
+
+    def apply(self, tau_Am1: float, tau_Am2: float, q_A1_dot: float, q_A2_dot: float,
+              q_A2e: float) -> tuple[float, float, tuple[str, ...]]:
+        """(tau_Am1, tau_Am2 limited, N m; the limits met in the order stroke, speed, torque/power).
+
+        Actuator-side torques tau_Am (N m) and velocities q_A' (rad/s), spring deflection q_A2e (rad).
+        Raises ValueError on a non-finite input, so nothing unchecked reaches a drive.
+        """
+        # finite values have a finite sum (x - x == 0) unless it overflows: one sum checks all five
+        total = tau_Am1 + tau_Am2 + q_A1_dot + q_A2_dot + q_A2e
+        if total - total != 0.0 and not all(math.isfinite(x) for x in (tau_Am1, tau_Am2, q_A1_dot, q_A2_dot,
+                                                                       q_A2e)):
+            raise ValueError(f"command limits need finite inputs: tau_Am={[tau_Am1, tau_Am2]}, "
+                             f"q_A_dot={[q_A1_dot, q_A2_dot]}, q_A2e={q_A2e}")
+        n1, n2 = self.N1, self.N2
+        tau_m1, hit1 = limit_torque(tau_Am1 / n1, n1 * q_A1_dot, tau_max=self.tau_max1,
+                                    power_max=self.power_max1, speed_max=self.speed_max1)
+        tau_m2, hit2 = limit_torque(tau_Am2 / n2, n2 * q_A2_dot, tau_max=self.tau_max2,
+                                    power_max=self.power_max2, speed_max=self.speed_max2,
+                                    deflection=q_A2e, stroke=self.stroke)
+        hit = tuple(h for h in _ORDER if h in hit1 or h in hit2) if hit1 or hit2 else ()
+        return tau_m1 * n1, tau_m2 * n2, hit
+
+
 def limit_command(model: RdjaModel, tau_Am: npt.ArrayLike, q_A_dot: npt.ArrayLike, q_A2e: float,
                   stroke_margin: float = 0.95) -> LimitedCommand:
     """tau_Am (2,) N m limited by the stroke (eq. 44), speed (eq. 45), torque (eq. 46) and power (eq. 47).
 
     ``q_A_dot``: (2,) actuator velocities, rad/s; ``q_A2e``: spring deflection, rad. Raises ValueError on
-    a non-finite input, so nothing unchecked reaches a drive.
+    a non-finite input, so nothing unchecked reaches a drive. (:meth:`CommandLimits.apply` on arrays.)
     """
     u = np.array(tau_Am, dtype=float)
     v = np.asarray(q_A_dot, dtype=float)
     if u.shape != (2,) or v.shape != (2,):
         raise ValueError(f"tau_Am and q_A_dot must have shape (2,), got {u.shape} and {v.shape}")
-    if not (np.all(np.isfinite(u)) and np.all(np.isfinite(v)) and math.isfinite(q_A2e)):
-        raise ValueError(f"command limits need finite inputs: tau_Am={u.tolist()}, q_A_dot={v.tolist()}, "
-                         f"q_A2e={q_A2e}")
-    N, tau_max, speed_max, power_max = model.N, model.tau_m_max, model.speed_m_max, model.power_max
-    stroke = stroke_margin * model.stroke if math.isfinite(model.stroke) else math.inf
-    out = [0.0, 0.0]
-    hits: set[str] = set()
-    for i in range(2):
-        n = float(N[i])
-        tau_m, hit = limit_torque(float(u[i]) / n, n * float(v[i]), tau_max=float(tau_max[i]),
-                                  power_max=float(power_max[i]), speed_max=float(speed_max[i]),
-                                  deflection=q_A2e if i == 1 else 0.0, stroke=stroke if i == 1 else math.inf)
-        out[i] = tau_m * n
-        hits.update(hit)
-    return LimitedCommand(tau_Am=np.array(out), hit=tuple(h for h in _ORDER if h in hits))
+    u1, u2 = u.tolist()
+    v1, v2 = v.tolist()
+    c1, c2, hit = CommandLimits(model, stroke_margin).apply(u1, u2, v1, v2, q_A2e)
+    return LimitedCommand(tau_Am=np.array((c1, c2)), hit=hit)

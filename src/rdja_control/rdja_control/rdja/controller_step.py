@@ -41,6 +41,10 @@ stores a new :class:`Retarget` (the gain targets and the ramp time) that the nex
 from wherever the gains are then; :meth:`set_reference` stores a new :class:`Reference`. A parameter change
 on another thread therefore never needs a lock held across a cycle. The step reads no clock: a replayed
 stream gives the same commands bit for bit (``tests/data/impedance_regression``).
+
+At 1 kHz the step works on plain floats: eq. 42 (:meth:`ImpedanceLaw.torques`) and the limits
+(:class:`~rdja_control.rdja.command_limits.CommandLimits`, computed once from the model) take and give
+floats, and the one array per sample is the command's tau_Am.
 """
 
 from __future__ import annotations
@@ -51,12 +55,12 @@ import numpy as np
 import numpy.typing as npt
 
 from rdja_control.rdja.command_guard import DEFAULT_SATURATION_TIMEOUT, SaturationWatch, resume_reason
-from rdja_control.rdja.command_limits import LimitedCommand, limit_command
+from rdja_control.rdja.command_limits import CommandLimits
 from rdja_control.rdja.estimator_step import JointEstimate
 from rdja_control.rdja.impedance import ImpedanceGains, ImpedanceLaw
 from rdja_control.rdja.prediction import StatePredictor
 from rdja_control.rdja.ramp import GainRamp, GainTargets
-from rdja_control.step import Drop
+from rdja_control.step import Drop, frozen_instance
 from rdja_description.rdja.model import RdjaModel
 
 __all__ = ["Command", "ImpedanceStep", "Reference", "Retarget", "balanced_reference"]
@@ -115,6 +119,8 @@ class ImpedanceStep:
         self.predictor = predictor
         self.delay_compensation = predictor is not None
         self.limits = bool(limits)
+        self._limits = CommandLimits(model)
+        self._J1, self._J2, self._K_r = model.J1, model.J2, float(model.K_r)
         self.ramp_time = float(ramp_time)
         self.targets = targets          # what was asked for last
         self.current = targets          # where the gains are now
@@ -242,11 +248,10 @@ class ImpedanceStep:
         ``inflight``: the command the drives hold while this one travels (default: the last one returned,
         the bus's one-SYNC transport delay).
         """
-        ns = e.stamp_ns
-        if self.last_ns is not None and ns <= self.last_ns:
+        ns, last_ns = e.stamp_ns, self.last_ns
+        if last_ns is not None and ns <= last_ns:
             return Drop("stale", f"stamp {ns * 1e-9:.6f} s is not later than the last step's "
-                        f"{self.last_ns * 1e-9:.6f} s")
-        m = self.model
+                        f"{last_ns * 1e-9:.6f} s")
         q, q1, q2 = e.q, e.q1, e.q2
         v, v1, v2 = e.q_dot, e.q1_dot, e.q2_dot
         tau_A2k, tau_E = e.tau_A2k, e.tau_E
@@ -254,9 +259,9 @@ class ImpedanceStep:
             return Drop("malformed", f"output {q:.6g} rad, {v:.6g} rad/s is not q1 + q2 = {q1 + q2:.6g} rad, "
                         f"{v1 + v2:.6g} rad/s (eq. 18)")
         t = ns * 1e-9
-        if self.last_ns is None and self._reference is None:
+        if last_ns is None and self._reference is None:
             self.hold = Reference(q, 0.0, f"holding the start-up output angle {q:.6g} rad")
-        why = resume_reason(None if self.last_ns is None else self.last_ns * 1e-9, t, self.max_gap,
+        why = resume_reason(None if last_ns is None else last_ns * 1e-9, t, self.max_gap,
                             self.timed_out, self.resume_request)
         self.last_ns = ns
         if why:
@@ -266,30 +271,33 @@ class ImpedanceStep:
         self._reference_at_step, self.last_q = self._reference, q
         if self.stopped:
             return Drop("stale", f"stopped: {self.stopped}")
-        self._advance_ramp(t)
-        ref = self.reference
+        if self.ramp is not None or (self._request is not None and self._request is not self._taken):  # ramping
+            self._advance_ramp(t)
+        ref = self._reference if self._reference is not None else self.hold   # self.reference
         assert ref is not None
-        J1, J2 = m.J1, m.J2
         try:
             if self.delay_compensation and self.predictor is not None:
                 q1, q, v1, v, tau_A2k = self.predictor.predict_joint(
                     q1, q, v1, v, tau_A2k, self.inflight if inflight is None else inflight, tau_E)
-            raw = self.law.torque(q1, q, v1, v, tau_A2k, tau_E, ref.q_d, ref.q_d_dot)
+            raw1, raw2 = self.law.torques(q1, q, v1, v, tau_A2k, tau_E, ref.q_d, ref.q_d_dot)
             if self.limits:
-                q_A_dot = np.array((v1 / J1, (v - v1) / J2))
-                q_A2e = -tau_A2k / m.K_r if m.K_r > 0.0 else (q - q1) / J2
-                cmd = limit_command(m, raw, q_A_dot, q_A2e)
+                J1, J2, K_r = self._J1, self._J2, self._K_r
+                q_A2e = -tau_A2k / K_r if K_r > 0.0 else (q - q1) / J2
+                tau1, tau2, hit = self._limits.apply(raw1, raw2, v1 / J1, (v - v1) / J2, q_A2e)
             else:
-                cmd = LimitedCommand(tau_Am=raw, hit=())
+                tau1, tau2, hit = raw1, raw2, ()
         except ValueError as exc:  # an overflow from values that are finite but absurd
             return Drop("malformed", f"no command from this sample: {exc}")
-        if self.saturation.exceeded(t, bool(cmd.hit)):
+        if self.saturation.exceeded(t, bool(hit)):
             self.inflight = np.zeros(2)
-            self.stopped = (f"command limited ({', '.join(cmd.hit)}) for {t - (self.saturation.since or t):.3f} s "
+            self.stopped = (f"command limited ({', '.join(hit)}) for {t - (self.saturation.since or t):.3f} s "
                             f"without a break (saturation_timeout {self.saturation.limit:g} s): law "
-                            f"{np.round(raw, 4).tolist()} N m, limited to {np.round(cmd.tau_Am, 4).tolist()} N m, "
-                            f"limits {np.round(m.tau_A_max, 4).tolist()} N m; zero torque, stopped until a resume")
-            return Command(ns, np.zeros(2), cmd.hit, stopped=self.stopped)
-        self.inflight = cmd.tau_Am
+                            f"{np.round(np.array((raw1, raw2)), 4).tolist()} N m, limited to "
+                            f"{np.round(np.array((tau1, tau2)), 4).tolist()} N m, "
+                            f"limits {np.round(self.model.tau_A_max, 4).tolist()} N m; zero torque, stopped until "
+                            "a resume")
+            return Command(ns, np.zeros(2), hit, stopped=self.stopped)
+        tau_Am = np.array((tau1, tau2))
+        self.inflight = tau_Am
         self.steps += 1
-        return Command(ns, cmd.tau_Am, cmd.hit)
+        return frozen_instance(Command, {"stamp_ns": ns, "tau_Am": tau_Am, "hit": hit, "stopped": ""})

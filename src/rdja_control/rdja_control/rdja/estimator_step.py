@@ -14,6 +14,10 @@ From the drives' sample (stamp, q_A rad, q_A' rad/s, tau_Am N m on the actuator 
 A gap longer than ``max_gap`` restarts the observer and the filter. Dropped: a wrong size or a non-finite
 value (malformed, nothing changes), a stamp not later than the last one (stale, nothing changes), and with
 a sensor a reading older than ``sensor_timeout`` (stale, source ``"sensor"``: the observer has stepped).
+
+At 1 kHz the step works on plain floats: the sample's arrays are read once, the observer and the filter
+advance their scalar tracks in place, and the estimate is built without the frozen dataclass's per-field
+``object.__setattr__`` (:func:`frozen_instance`).
 """
 
 from __future__ import annotations
@@ -27,13 +31,14 @@ import numpy.typing as npt
 
 from rdja_control.rdja.observer import (
     MomentumObserver,
-    ObserverSample,
     ObserverState,
+    ObserverTrack,
     VelocityFilter,
     VelocityState,
+    VelocityTrack,
 )
 from rdja_control.rdja.plausibility import EstimateBounds
-from rdja_control.step import Drop
+from rdja_control.step import Drop, frozen_instance
 from rdja_description.rdja.model import RdjaModel
 
 __all__ = ["ActuatorSample", "JointEstimate", "RdjaEstimatorStep"]
@@ -82,6 +87,26 @@ def _bad_pair(name: str, v: Vec) -> str | None:
     return None
 
 
+def _sample_values(s: ActuatorSample) -> tuple[float, float, float, float, float, float] | str:
+    """(q_A1, q_A2, q_A1', q_A2', tau_Am1, tau_Am2) of a well-formed sample, or why it is malformed."""
+    q_A, q_A_dot, tau_Am = s.q_A, s.q_A_dot, s.tau_Am
+    if q_A.shape == (2,) and q_A_dot.shape == (2,) and tau_Am.shape == (2,):
+        a1, a2 = q_A.tolist()
+        v1, v2 = q_A_dot.tolist()
+        u1, u2 = tau_Am.tolist()
+        # finite values have a finite sum (x - x == 0) unless it overflows: one sum checks all seven
+        total = s.t + a1 + a2 + v1 + v2 + u1 + u2
+        if total - total == 0.0:
+            return a1, a2, v1, v2, u1, u2
+    for name, v in (("q_A", q_A), ("q_A_dot", q_A_dot), ("tau_Am", tau_Am)):
+        why = _bad_pair(name, v)
+        if why:
+            return why
+    if not math.isfinite(s.t):
+        return f"stamp must be finite, got {s.t}"
+    return a1, a2, v1, v2, u1, u2   # all finite: the sum overflowed
+
+
 class RdjaEstimatorStep:
     """The per-sample estimation of one RDJ-DA joint (see the module)."""
 
@@ -101,8 +126,9 @@ class RdjaEstimatorStep:
         self.sensor_timeout = float(sensor_timeout)
         self.observer = MomentumObserver(model, bandwidth)
         self.filter = VelocityFilter(model, cutoff)
-        self.obs_state: ObserverState | None = None
-        self.vel_state: VelocityState | None = None
+        #: The observer's and the filter's states (None: the next sample starts them afresh).
+        self.obs_track: ObserverTrack | None = None
+        self.vel_track: VelocityTrack | None = None
         self.last_q_A2e_sample = 0.0   # spring deflection of the previous sample (trapezoid in the model)
         self.last_t: float | None = None
         #: (t, q_A2, q_A1', q_A2', tau_Am1, tau_Am2) of the last ``calibration_window`` s of accepted samples
@@ -113,6 +139,17 @@ class RdjaEstimatorStep:
         self.peak_q_A2e = 0.0
         self.mismatch = 0.0
         self.restarts = 0
+        self._J1, self._J2, self._K_r = model.J1, model.J2, float(model.K_r)
+
+    @property
+    def obs_state(self) -> ObserverState | None:
+        """The observer's state after the last sample, frozen (None before the next start)."""
+        return None if self.obs_track is None else self.obs_track.state()
+
+    @property
+    def vel_state(self) -> VelocityState | None:
+        """The filtered velocities after the last sample, frozen (None before the next start)."""
+        return None if self.vel_track is None else self.vel_track.state()
 
     # ------------------------------------------------------------------------------ settings
 
@@ -125,12 +162,12 @@ class RdjaEstimatorStep:
 
     def set_cutoff(self, cutoff: float) -> None:
         self.filter = VelocityFilter(self.model, float(cutoff))
-        self.vel_state = None
+        self.vel_track = None
 
     def restart(self) -> None:
         """Forget the observer and filter states: the next sample starts them afresh."""
-        self.obs_state = None
-        self.vel_state = None
+        self.obs_track = None
+        self.vel_track = None
 
     def sensor_reading(self, t: float, tau_E: float) -> None:
         """The torque sensor's latest reading: stamp s, tau_E N m at the output."""
@@ -140,40 +177,40 @@ class RdjaEstimatorStep:
 
     def step(self, s: ActuatorSample) -> JointEstimate | Drop:
         """The joint estimate of one actuator sample, or why it is dropped."""
-        for name, v in (("q_A", s.q_A), ("q_A_dot", s.q_A_dot), ("tau_Am", s.tau_Am)):
-            why = _bad_pair(name, v)
-            if why:
-                return Drop("malformed", why)
-        t = s.t
-        if not math.isfinite(t):
-            return Drop("malformed", f"stamp must be finite, got {t}")
-        if self.last_t is not None and t <= self.last_t:
-            return Drop("stale", f"stamp {t:.6f} s is not later than the last sample's {self.last_t:.6f} s")
-        m = self.model
-        q_A, q_A_dot, tau_Am = s.q_A, s.q_A_dot, s.tau_Am
-        q_A2e = float(q_A[1]) - self.spring_zero
-        tau_A2k = -m.K_r * q_A2e
-        gap = self.last_t is not None and t - self.last_t > self.max_gap
+        values = _sample_values(s)
+        if isinstance(values, str):
+            return Drop("malformed", values)
+        a1, a2, v1, v2, u1, u2 = values            # q_A rad, q_A' rad/s, tau_Am N m
+        t, last_t = s.t, self.last_t
+        if last_t is not None and t <= last_t:
+            return Drop("stale", f"stamp {t:.6f} s is not later than the last sample's {last_t:.6f} s")
+        q_A2e = a2 - self.spring_zero
+        tau_A2k = -self._K_r * q_A2e
+        gap = last_t is not None and t - last_t > self.max_gap
         if gap:
             self.restarts += 1
             self.restart()
-        fresh = self.obs_state is None or self.vel_state is None or self.last_t is None
-        h = 0.0 if fresh or self.last_t is None else t - self.last_t
+        obs, vel = self.obs_track, self.vel_track
+        tau_E0 = 0.0 if gap else self.last_tau_E
         # The acceleration over the last interval (eq. 40-41): held motor torques, the spring at the interval's
         # middle, the external torque as last estimated. It moves the measured velocity to the sample time.
-        a = self.filter.acceleration(0.5 * (q_A2e + self.last_q_A2e_sample) if not fresh else q_A2e, tau_Am,
-                                     self.last_tau_E if not gap else 0.0)
-        delay = self.delay_fraction * h
-        v_now = q_A_dot + delay * a
-        sample = ObserverSample(t=t, q_A2e=q_A2e, q_A_dot=v_now, tau_Am=tau_Am)
-        if self.obs_state is None:
-            self.obs_state = self.observer.start(sample, self.last_tau_E if not gap else 0.0)
+        if obs is None or vel is None or last_t is None:   # fresh
+            h, q_A2e_mid = 0.0, q_A2e
         else:
-            self.obs_state = self.observer.step(self.obs_state, sample)
-        self.vel_state = (self.filter.start(t, q_A_dot, a, delay) if self.vel_state is None
-                          else self.filter.step(self.vel_state, t, q_A_dot, a, delay))
+            h, q_A2e_mid = t - last_t, 0.5 * (q_A2e + self.last_q_A2e_sample)
+        acc1, acc2 = self.filter.accelerations(q_A2e_mid, u1, u2, tau_E0)
+        delay = self.delay_fraction * h
+        w1, w2 = v1 + delay * acc1, v2 + delay * acc2
+        if obs is None:
+            self.obs_track = obs = self.observer.begin(t, q_A2e, w1, w2, u1, u2, tau_E0)
+        else:
+            self.observer.advance(obs, t, q_A2e, w1, w2, u1, u2)
+        if vel is None:
+            self.vel_track = vel = self.filter.begin(t, v1, v2, acc1, acc2, delay)
+        else:
+            self.filter.advance(vel, t, v1, v2, acc1, acc2, delay)
         self.last_q_A2e_sample = q_A2e
-        tau_E = self.obs_state.tau_E
+        tau_E = obs.tau_E
         if self.use_sensor:
             if self.sensor is None or abs(t - self.sensor[0]) > self.sensor_timeout:
                 age = "no reading yet" if self.sensor is None else f"reading {t - self.sensor[0]:.4f} s old"
@@ -185,22 +222,23 @@ class RdjaEstimatorStep:
         self.last_tau_E = tau_E
         self.last_q_A2e = q_A2e
         self.peak_q_A2e = max(self.peak_q_A2e, abs(q_A2e))
-        self.mismatch = self.obs_state.mismatch
-        self.window.append((t, float(q_A[1]), float(q_A_dot[0]), float(q_A_dot[1]),
-                            float(tau_Am[0]), float(tau_Am[1])))
-        while self.window and self.window[0][0] < t - self.calibration_window:
-            self.window.popleft()
+        self.mismatch = obs.mismatch
+        window = self.window
+        window.append((t, a2, v1, v2, u1, u2))
+        oldest = t - self.calibration_window
+        while window and window[0][0] < oldest:
+            window.popleft()
         why = self.bounds.reason(tau_E, 0.0 if self.use_sensor else self.mismatch)
         if why:
             self.implausible = why
             return Drop("implausible", f"stamp {t:.6f} s: {why}")
-        J1, J2 = m.J1, m.J2
-        v = self.vel_state.v
-        q1, q2 = J1 * float(q_A[0]), J2 * float(q_A[1])
-        v1, v2 = J1 * float(v[0]), J2 * float(v[1])
-        return JointEstimate(stamp_ns=s.stamp_ns, q=q1 + q2, q1=q1, q2=q2, q_A2e=q_A2e, q_dot=v1 + v2,
-                             q1_dot=v1, q2_dot=v2, q_A2_dot=float(v[1]), tau_E=tau_E,
-                             tau_1=float(tau_Am[0]) / J1, tau_2=(float(tau_Am[1]) + tau_A2k) / J2, tau_A2k=tau_A2k)
+        J1, J2 = self._J1, self._J2
+        q1, q2 = J1 * a1, J2 * a2
+        r1, r2 = J1 * vel.v1, J2 * vel.v2
+        return frozen_instance(JointEstimate, {
+            "stamp_ns": s.stamp_ns, "q": q1 + q2, "q1": q1, "q2": q2, "q_A2e": q_A2e, "q_dot": r1 + r2,
+            "q1_dot": r1, "q2_dot": r2, "q_A2_dot": vel.v2, "tau_E": tau_E, "tau_1": u1 / J1,
+            "tau_2": (u2 + tau_A2k) / J2, "tau_A2k": tau_A2k})
 
     def take_peak(self) -> float:
         """The largest |q_A2e| since the last call, rad (restarted from the last sample's)."""

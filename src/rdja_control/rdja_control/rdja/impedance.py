@@ -163,7 +163,12 @@ class ImpedanceLaw:
 
     def torque(self, q1: float, q: float, q1_dot: float, q_dot: float, tau_A2k: float,
                tau_E: float, q_d: float, q_d_dot: float = 0.0) -> Vec:
-        """tau_Am (2,), N m on the actuator side (eq. 42; eq. 28 without springs).
+        """tau_Am (2,), N m on the actuator side (eq. 42; eq. 28 without springs): :meth:`torques` as an array."""
+        return np.array(self.torques(q1, q, q1_dot, q_dot, tau_A2k, tau_E, q_d, q_d_dot))
+
+    def torques(self, q1: float, q: float, q1_dot: float, q_dot: float, tau_A2k: float,
+                tau_E: float, q_d: float, q_d_dot: float = 0.0) -> tuple[float, float]:
+        """(tau_Am1, tau_Am2), N m on the actuator side (eq. 42; eq. 28 without springs).
 
         q1 = J1 q_A1 and q = J q_A in rad, their rates in rad/s (eq. 17-20); tau_A2k the spring torque about
         pulley A2 (eq. 39) and tau_E the external torque at the output, N m; q_d, q_d_dot the desired output
@@ -175,10 +180,12 @@ class ImpedanceLaw:
         t2 = self._a21 * f1 + self._a22 * f - self._J2 * tau_E
         if self._springs:
             t2 -= tau_A2k
-        if not (math.isfinite(t1) and math.isfinite(t2) and math.isfinite(tau_A2k)):
+        # finite values have a finite sum (x - x == 0) unless it overflows: one sum checks all three
+        total = t1 + t2 + tau_A2k
+        if total - total != 0.0 and not (math.isfinite(t1) and math.isfinite(t2) and math.isfinite(tau_A2k)):
             self._reject(q1=q1, q=q, q1_dot=q1_dot, q_dot=q_dot, tau_A2k=tau_A2k, tau_E=tau_E,
                          q_d=q_d, q_d_dot=q_d_dot)
-        return np.array((t1, t2))
+        return t1, t2
 
     @staticmethod
     def _reject(**inputs: float) -> None:

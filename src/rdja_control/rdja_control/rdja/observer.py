@@ -33,8 +33,12 @@ towards that measurement with the gain of a first-order low-pass of cutoff f_c (
 Measurement noise is filtered at f_c, while motion the model explains passes without the phase lag a plain
 low-pass would add (which, with the delay of the drives, shifts the controlled natural frequency).
 
-Everything here is a pure function of its inputs over small frozen dataclasses, so a replayed stream of
-samples gives the same estimates bit for bit.
+Everything here is a pure function of its inputs: a replayed stream of samples gives the same estimates
+bit for bit. Two forms share one implementation of the equations above. The 1 kHz estimator keeps the
+states as plain floats in :class:`ObserverTrack` and :class:`VelocityTrack`, updated in place by
+:meth:`MomentumObserver.advance` and :meth:`VelocityFilter.advance` (no (2,) arrays, no new object per
+sample); :meth:`MomentumObserver.start` / :meth:`~MomentumObserver.step` and their
+:class:`VelocityFilter` counterparts take and return the small frozen dataclasses with (2,) arrays.
 """
 
 from __future__ import annotations
@@ -51,17 +55,38 @@ __all__ = [
     "MomentumObserver",
     "ObserverSample",
     "ObserverState",
+    "ObserverTrack",
     "VelocityFilter",
     "VelocityState",
+    "VelocityTrack",
     "static_spring_zero",
 ]
 
 Vec = npt.NDArray[np.float64]
 
+_INF = math.inf
 
-def _check_interval(h: float) -> None:
-    if not (math.isfinite(h) and h > 0.0):
-        raise ValueError(f"sample interval must be finite and > 0 s, got {h}")
+
+def _interval_error(h: float) -> ValueError:
+    return ValueError(f"sample interval must be finite and > 0 s, got {h}")
+
+
+def _check_values(t: float, q_A2e: float, v1: float, v2: float, u1: float, u2: float) -> None:
+    """Raise ValueError unless the sample's values are all finite.
+
+    A sum of finite values is finite (x - x == 0) unless it overflows, so one sum checks all six in the
+    common case; only a sum that is not finite (a NaN, an infinity or an overflow) is looked at value by value.
+    """
+    total = t + q_A2e + v1 + v2 + u1 + u2
+    if total - total != 0.0 and not all(math.isfinite(x) for x in (t, q_A2e, v1, v2, u1, u2)):
+        raise ValueError(f"observer sample holds a NaN or infinite value: {[t, q_A2e, v1, v2, u1, u2]}")
+
+
+def _two(name: str, x: npt.ArrayLike) -> tuple[float, float]:
+    v = np.asarray(x, dtype=float)
+    if v.shape != (2,):
+        raise ValueError(f"{name} must hold two values (actuator 1, actuator 2), got shape {v.shape}")
+    return float(v[0]), float(v[1])
 
 
 @dataclass(frozen=True)
@@ -84,7 +109,7 @@ class ObserverState:
 
     p: (2,) momentum M_A q_A', kg m^2/s; tau_Am, tau_Ak: (2,) motor and spring torques of that sample, N m;
     r: (2,) residual,
-    an estimate of Jᵀ tau_E, N m; tau_E: external torque at the output, N m; mismatch: the component of r
+    an estimate of Jᵀ tau_E; tau_E: external torque at the output, N m; mismatch: the component of r
     orthogonal to Jᵀ (what no output torque explains), N m.
     """
 
@@ -97,7 +122,44 @@ class ObserverState:
     mismatch: float
 
 
-@dataclass(frozen=True)
+@dataclass(slots=True)
+class ObserverTrack:
+    """The momentum observer's state in plain floats, updated in place at every sample.
+
+    The fields of :class:`ObserverState` per actuator (t s; p kg m^2/s; tau_Am, r, tau_E, mismatch N m);
+    of tau_Ak = [0, -K_r q_A2e] only tau_Ak2 is kept. :meth:`MomentumObserver.advance` is its only writer.
+    """
+
+    t: float
+    p1: float
+    p2: float
+    tau_Am1: float
+    tau_Am2: float
+    tau_Ak2: float
+    r1: float
+    r2: float
+    tau_E: float
+    mismatch: float
+    _view: ObserverState | None = field(default=None, repr=False, compare=False)
+
+    @classmethod
+    def of(cls, state: ObserverState) -> ObserverTrack:
+        """The track of a frozen state (tau_Ak1 is 0 in every state the observer makes)."""
+        return cls(t=state.t, p1=float(state.p[0]), p2=float(state.p[1]), tau_Am1=float(state.tau_Am[0]),
+                   tau_Am2=float(state.tau_Am[1]), tau_Ak2=float(state.tau_Ak[1]), r1=float(state.r[0]),
+                   r2=float(state.r[1]), tau_E=state.tau_E, mismatch=state.mismatch)
+
+    def state(self) -> ObserverState:
+        """The frozen :class:`ObserverState` of the track (made once per sample, when asked for)."""
+        if self._view is None:
+            self._view = ObserverState(t=self.t, p=np.array((self.p1, self.p2)),
+                                       tau_Am=np.array((self.tau_Am1, self.tau_Am2)),
+                                       tau_Ak=np.array((0.0, self.tau_Ak2)), r=np.array((self.r1, self.r2)),
+                                       tau_E=self.tau_E, mismatch=self.mismatch)
+        return self._view
+
+
+@dataclass(frozen=True, slots=True)
 class MomentumObserver:
     """Generalised-momentum observer of tau_E for one RDJ-DA (eq. 40-41), bandwidth K_O in rad/s.
 
@@ -108,50 +170,100 @@ class MomentumObserver:
     model: RdjaModel
     bandwidth: float
     held_effort: bool = True
+    # the model's constants as floats: M_A (row-major), J1, J2, J Jᵀ and K_r
+    _M_A: tuple[float, float, float, float] = field(init=False, repr=False, compare=False)
+    _J: tuple[float, float, float] = field(init=False, repr=False, compare=False)
+    _K_r: float = field(init=False, repr=False, compare=False)
+    # [h, exp(-K_O h)] of the last interval: a steady SYNC period costs no exp per sample
+    _pole: list[float] = field(init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:
         if not (math.isfinite(self.bandwidth) and self.bandwidth > 0.0):
             raise ValueError(f"observer bandwidth must be finite and > 0 rad/s, got {self.bandwidth}")
+        M_A, J = self.model.M_A, self.model.J
+        object.__setattr__(self, "_M_A", (float(M_A[0, 0]), float(M_A[0, 1]), float(M_A[1, 0]), float(M_A[1, 1])))
+        object.__setattr__(self, "_J", (float(J[0]), float(J[1]), float(J @ J)))
+        object.__setattr__(self, "_K_r", float(self.model.K_r))
+        object.__setattr__(self, "_pole", [math.nan, math.nan])
 
     def spring_torque(self, sample: ObserverSample) -> Vec:
         """tau_Ak = [0, -K_r q_A2e], N m (eq. 39, 41)."""
-        return np.array((0.0, -self.model.K_r * sample.q_A2e))
+        return np.array((0.0, -self._K_r * sample.q_A2e))
+
+    # ------------------------------------------------------------------------------ scalar form
+
+    def begin(self, t: float, q_A2e: float, v1: float, v2: float, u1: float, u2: float,
+              tau_E: float = 0.0) -> ObserverTrack:
+        """The track at a first sample (or after a gap), residual seeded with a known tau_E (N m, default 0).
+
+        t s; q_A2e rad; v1, v2 the actuator velocities q_A' rad/s; u1, u2 the motor torques tau_Am N m.
+        Raises ValueError on a non-finite value.
+        """
+        _check_values(t, q_A2e, v1, v2, u1, u2)
+        if not math.isfinite(tau_E):
+            raise ValueError(f"tau_E must be finite, got {tau_E}")
+        m11, m12, m21, m22 = self._M_A
+        J1, J2, _ = self._J
+        tau_E = float(tau_E)
+        return ObserverTrack(t=t, p1=m11 * v1 + m12 * v2, p2=m21 * v1 + m22 * v2, tau_Am1=u1, tau_Am2=u2,
+                             tau_Ak2=-self._K_r * q_A2e, r1=J1 * tau_E, r2=J2 * tau_E, tau_E=tau_E, mismatch=0.0)
+
+    def advance(self, track: ObserverTrack, t: float, q_A2e: float, v1: float, v2: float, u1: float,
+                u2: float) -> None:
+        """Step ``track`` in place to the next sample (arguments as :meth:`begin`; t later than track.t).
+
+        Raises ValueError, leaving the track as it was, on a non-finite value or a non-positive interval.
+        """
+        _check_values(t, q_A2e, v1, v2, u1, u2)
+        h = t - track.t
+        if not 0.0 < h < _INF:
+            raise _interval_error(h)
+        m11, m12, m21, m22 = self._M_A
+        p1 = m11 * v1 + m12 * v2                    # p = M_A q_A'
+        p2 = m21 * v1 + m22 * v2
+        tau_Ak2 = -self._K_r * q_A2e                # tau_Ak = [0, -K_r q_A2e] (eq. 39)
+        if self.held_effort:
+            mean1, mean2 = u1, u2
+        else:
+            mean1, mean2 = 0.5 * (track.tau_Am1 + u1), 0.5 * (track.tau_Am2 + u2)
+        d1 = (p1 - track.p1) / h - mean1            # tau_Ak1 = 0 at both ends
+        d2 = (p2 - track.p2) / h - mean2 - 0.5 * (track.tau_Ak2 + tau_Ak2)
+        pole = self._pole
+        if h != pole[0]:
+            pole[0], pole[1] = h, math.exp(-self.bandwidth * h)
+        a = pole[1]
+        r1 = a * track.r1 + (1.0 - a) * d1
+        r2 = a * track.r2 + (1.0 - a) * d2
+        J1, J2, JJ = self._J
+        tau_E = (J1 * r1 + J2 * r2) / JJ            # least squares of Jᵀ tau_E = r
+        mismatch = math.hypot(r1 - J1 * tau_E, r2 - J2 * tau_E)
+        track.t, track.p1, track.p2, track.tau_Am1, track.tau_Am2 = t, p1, p2, u1, u2
+        track.tau_Ak2, track.r1, track.r2, track.tau_E, track.mismatch = tau_Ak2, r1, r2, tau_E, mismatch
+        track._view = None
+
+    # ------------------------------------------------------------------------------ frozen form
 
     def start(self, sample: ObserverSample, tau_E: float = 0.0) -> ObserverState:
         """The state at a first sample (or after a gap): residual seeded with a known tau_E (default 0)."""
-        _check_sample(sample)
-        if not math.isfinite(tau_E):
-            raise ValueError(f"tau_E must be finite, got {tau_E}")
-        r = self.model.J * float(tau_E)
-        return ObserverState(t=sample.t, p=self.model.M_A @ sample.q_A_dot,
-                             tau_Am=np.array(sample.tau_Am, dtype=float), tau_Ak=self.spring_torque(sample),
-                             r=r, tau_E=float(tau_E), mismatch=0.0)
+        v1, v2, u1, u2 = _check_sample(sample)
+        return self.begin(sample.t, sample.q_A2e, v1, v2, u1, u2, tau_E).state()
 
     def step(self, state: ObserverState, sample: ObserverSample) -> ObserverState:
         """The state after the next sample (its time must be later than the state's)."""
-        _check_sample(sample)
-        h = sample.t - state.t
-        _check_interval(h)
-        p = self.model.M_A @ sample.q_A_dot
-        tau_Am = np.array(sample.tau_Am, dtype=float)
-        tau_Ak = self.spring_torque(sample)
-        motor = tau_Am if self.held_effort else 0.5 * (state.tau_Am + tau_Am)
-        d = (p - state.p) / h - motor - 0.5 * (state.tau_Ak + tau_Ak)
-        a = math.exp(-self.bandwidth * h)
-        r = a * state.r + (1.0 - a) * d
-        J = self.model.J
-        tau_E = float(J @ r) / float(J @ J)
-        mismatch = math.hypot(float(r[0]) - float(J[0]) * tau_E, float(r[1]) - float(J[1]) * tau_E)
-        return ObserverState(t=sample.t, p=p, tau_Am=tau_Am, tau_Ak=tau_Ak, r=r, tau_E=tau_E, mismatch=mismatch)
+        v1, v2, u1, u2 = _check_sample(sample)
+        track = ObserverTrack.of(state)
+        self.advance(track, sample.t, sample.q_A2e, v1, v2, u1, u2)
+        return track.state()
 
 
-def _check_sample(sample: ObserverSample) -> None:
+def _check_sample(sample: ObserverSample) -> tuple[float, float, float, float]:
+    """(q_A1', q_A2', tau_Am1, tau_Am2) of a sample; ValueError unless two of each, all finite."""
     if np.shape(sample.q_A_dot) != (2,) or np.shape(sample.tau_Am) != (2,):
         raise ValueError("q_A_dot and tau_Am must each hold two values (actuator 1, actuator 2)")
     v, u = sample.q_A_dot, sample.tau_Am
-    values = (sample.t, sample.q_A2e, float(v[0]), float(v[1]), float(u[0]), float(u[1]))
-    if not all(math.isfinite(x) for x in values):
-        raise ValueError(f"observer sample holds a NaN or infinite value: {list(values)}")
+    v1, v2, u1, u2 = float(v[0]), float(v[1]), float(u[0]), float(u[1])
+    _check_values(sample.t, sample.q_A2e, v1, v2, u1, u2)
+    return v1, v2, u1, u2
 
 
 @dataclass(frozen=True)
@@ -162,7 +274,24 @@ class VelocityState:
     v: Vec
 
 
-@dataclass(frozen=True)
+@dataclass(slots=True)
+class VelocityTrack:
+    """The filtered velocities v1, v2 (rad/s) at time t (s) in plain floats, updated in place by
+    :meth:`VelocityFilter.advance`."""
+
+    t: float
+    v1: float
+    v2: float
+    _view: VelocityState | None = field(default=None, repr=False, compare=False)
+
+    def state(self) -> VelocityState:
+        """The frozen :class:`VelocityState` of the track (made once per sample, when asked for)."""
+        if self._view is None:
+            self._view = VelocityState(t=self.t, v=np.array((self.v1, self.v2)))
+        return self._view
+
+
+@dataclass(frozen=True, slots=True)
 class VelocityFilter:
     """Model-based velocity filter of cutoff f_c (Hz; 0: no filtering, the delay correction only).
 
@@ -171,34 +300,78 @@ class VelocityFilter:
 
     model: RdjaModel
     cutoff: float
-    _M_A_inv: Vec = field(init=False, repr=False, compare=False)
+    # M_A⁻¹ (row-major), J1, J2 and K_r as floats
+    _M_A_inv: tuple[float, float, float, float] = field(init=False, repr=False, compare=False)
+    _J: tuple[float, float] = field(init=False, repr=False, compare=False)
+    _K_r: float = field(init=False, repr=False, compare=False)
+    # [h, 1 - exp(-2 pi f_c h)] of the last interval
+    _gain: list[float] = field(init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:
         if not (math.isfinite(self.cutoff) and self.cutoff >= 0.0):
             raise ValueError(f"cutoff must be finite and >= 0 Hz (0: no filter), got {self.cutoff}")
-        object.__setattr__(self, "_M_A_inv", np.linalg.inv(self.model.M_A))
+        inv = np.linalg.inv(self.model.M_A)
+        object.__setattr__(self, "_M_A_inv", (float(inv[0, 0]), float(inv[0, 1]), float(inv[1, 0]),
+                                              float(inv[1, 1])))
+        object.__setattr__(self, "_J", (self.model.J1, self.model.J2))
+        object.__setattr__(self, "_K_r", float(self.model.K_r))
+        object.__setattr__(self, "_gain", [math.nan, math.nan])
+
+    def accelerations(self, q_A2e: float, u1: float, u2: float, tau_E: float) -> tuple[float, float]:
+        """(q_A1'', q_A2'') = M_A⁻¹ (tau_Am + tau_Ak + Jᵀ tau_E) under the held motor torques u1, u2 (N m),
+        rad/s^2 (eq. 40-41; :func:`~rdja_description.rdja.dynamics.actuator_acceleration` with M_A⁻¹
+        computed once); q_A2e rad, tau_E N m."""
+        J1, J2 = self._J
+        tau1 = u1 + J1 * tau_E
+        tau2 = u2 - self._K_r * q_A2e + J2 * tau_E
+        i11, i12, i21, i22 = self._M_A_inv
+        return i11 * tau1 + i12 * tau2, i21 * tau1 + i22 * tau2
 
     def acceleration(self, q_A2e: float, tau_Am: Vec, tau_E: float) -> Vec:
-        """q_A'' = M_A⁻¹ (tau_Am + tau_Ak + Jᵀ tau_E) under the held motor torques, rad/s^2 (eq. 40-41;
-        :func:`~rdja_description.rdja.dynamics.actuator_acceleration` with M_A⁻¹ computed once)."""
-        tau = np.array((float(tau_Am[0]), float(tau_Am[1]) - self.model.K_r * q_A2e)) + self.model.J * tau_E
-        return np.asarray(self._M_A_inv @ tau)
+        """q_A'' (2,), rad/s^2, of the (2,) motor torques ``tau_Am``: :meth:`accelerations` as an array."""
+        return np.array(self.accelerations(q_A2e, float(tau_Am[0]), float(tau_Am[1]), tau_E))
+
+    # ------------------------------------------------------------------------------ scalar form
+
+    def begin(self, t: float, v1: float, v2: float, a1: float, a2: float, delay: float) -> VelocityTrack:
+        """The filter on its first sample: the measured v1, v2 (rad/s) moved to the sample time with the
+        accelerations a1, a2 (rad/s^2) over ``delay`` s."""
+        return VelocityTrack(t=t, v1=v1 + delay * a1, v2=v2 + delay * a2)
+
+    def advance(self, track: VelocityTrack, t: float, v1: float, v2: float, a1: float, a2: float,
+                delay: float) -> None:
+        """Step ``track`` in place to t from the measurement v1, v2 ``delay`` s old and the accelerations
+        a1, a2 since track.t (units as :meth:`begin`). Raises ValueError unless t is later than track.t."""
+        h = t - track.t
+        if not 0.0 < h < _INF:
+            raise _interval_error(h)
+        measured1, measured2 = v1 + delay * a1, v2 + delay * a2
+        if self.cutoff == 0.0:
+            track.v1, track.v2 = measured1, measured2
+        else:
+            predicted1, predicted2 = track.v1 + h * a1, track.v2 + h * a2
+            gain = self._gain
+            if h != gain[0]:
+                gain[0], gain[1] = h, 1.0 - math.exp(-2.0 * math.pi * self.cutoff * h)
+            g = gain[1]
+            track.v1 = predicted1 + g * (measured1 - predicted1)
+            track.v2 = predicted2 + g * (measured2 - predicted2)
+        track.t = t
+        track._view = None
+
+    # ------------------------------------------------------------------------------ frozen form
 
     def start(self, t: float, v_measured: Vec, a: Vec, delay: float) -> VelocityState:
         """The filter on its first sample: the measurement moved to the sample time."""
-        return VelocityState(t=t, v=np.asarray(v_measured, dtype=float) + delay * np.asarray(a, dtype=float))
+        (v1, v2), (a1, a2) = _two("v_measured", v_measured), _two("a", a)
+        return self.begin(t, v1, v2, a1, a2, delay).state()
 
     def step(self, state: VelocityState, t: float, v_measured: Vec, a: Vec, delay: float) -> VelocityState:
         """The filtered velocity at t from the measurement ``delay`` s old and the acceleration a since state.t."""
-        h = t - state.t
-        _check_interval(h)
-        acc = np.asarray(a, dtype=float)
-        predicted = state.v + h * acc
-        measured = np.asarray(v_measured, dtype=float) + delay * acc
-        if self.cutoff == 0.0:
-            return VelocityState(t=t, v=measured)
-        g = 1.0 - math.exp(-2.0 * math.pi * self.cutoff * h)
-        return VelocityState(t=t, v=predicted + g * (measured - predicted))
+        (v1, v2), (a1, a2) = _two("v_measured", v_measured), _two("a", a)
+        track = VelocityTrack(t=state.t, v1=float(state.v[0]), v2=float(state.v[1]))
+        self.advance(track, t, v1, v2, a1, a2, delay)
+        return track.state()
 
 
 def static_spring_zero(model: RdjaModel, q_A2: npt.ArrayLike, tau_Am: npt.ArrayLike) -> float:

@@ -60,10 +60,11 @@ class StatePredictor:
 
     def _advance(self, z: tuple[float, ...]) -> tuple[float, float, float, float]:
         a, b, c, d, e, f, g = z
-        out = []
-        for r in self._rows:
-            out.append(r[0] * a + r[1] * b + r[2] * c + r[3] * d + r[4] * e + r[5] * f + r[6] * g)
-        return out[0], out[1], out[2], out[3]
+        r0, r1, r2, r3 = self._rows
+        return (r0[0] * a + r0[1] * b + r0[2] * c + r0[3] * d + r0[4] * e + r0[5] * f + r0[6] * g,
+                r1[0] * a + r1[1] * b + r1[2] * c + r1[3] * d + r1[4] * e + r1[5] * f + r1[6] * g,
+                r2[0] * a + r2[1] * b + r2[2] * c + r2[3] * d + r2[4] * e + r2[5] * f + r2[6] * g,
+                r3[0] * a + r3[1] * b + r3[2] * c + r3[3] * d + r3[4] * e + r3[5] * f + r3[6] * g)
 
     def predict(self, q_A: npt.ArrayLike, q_A_dot: npt.ArrayLike, q_A2e: float,
                 tau_Am_inflight: npt.ArrayLike, tau_E: float) -> tuple[Vec, Vec, float]:
@@ -95,14 +96,20 @@ class StatePredictor:
         ``law.torque(*predictor.predict_joint(...), tau_E, q_d)`` is eq. 42 on the predicted state.
         """
         J1, J2, K_r = self._J1, self._J2, self._K_r
-        u = _pair("tau_Am_inflight", tau_Am_inflight)
+        if type(tau_Am_inflight) is np.ndarray and tau_Am_inflight.shape == (2,):
+            u0, u1 = tau_Am_inflight.tolist()
+        else:
+            u = _pair("tau_Am_inflight", tau_Am_inflight)
+            u0, u1 = float(u[0]), float(u[1])
         q_A2 = (q - q1) / J2
         q_A2e = -tau_A2k / K_r if K_r > 0.0 else q_A2
-        z = (q1 / J1, q_A2e, q1_dot / J1, (q_dot - q1_dot) / J2, float(u[0]), float(u[1]), tau_E)
-        if not (all(math.isfinite(v) for v in z) and math.isfinite(q) and math.isfinite(tau_A2k)):
+        z = (q1 / J1, q_A2e, q1_dot / J1, (q_dot - q1_dot) / J2, u0, u1, tau_E)
+        # one finite sum stands for every value finite (a NaN or an infinity makes it so)
+        if not math.isfinite(sum(z) + q + tau_A2k) and not (all(math.isfinite(v) for v in z) and math.isfinite(q)
+                                                           and math.isfinite(tau_A2k)):
             raise ValueError(
                 f"prediction input must be finite: q1={q1}, q={q}, q1_dot={q1_dot}, q_dot={q_dot}, "
-                f"tau_A2k={tau_A2k}, tau_Am_inflight={u.tolist()}, tau_E={tau_E}")
+                f"tau_A2k={tau_A2k}, tau_Am_inflight={[u0, u1]}, tau_E={tau_E}")
         x0, x1, x2, x3 = self._advance(z)
         q1_p = J1 * x0
         q1_dot_p = J1 * x2

@@ -41,7 +41,9 @@ NON_FINITE = "non-finite"
 
 def torque_power_clip(tau: float, speed: float, tau_max: float, power_max: float) -> float:
     """``tau`` clipped to +-tau_max (eq. 46) and, while motoring (tau speed > 0), to P_max / |speed| (eq. 47)."""
-    c = min(max(tau, -tau_max), tau_max)
+    # min(max(tau, -tau_max), tau_max), comparison for comparison, without the builtins' calls
+    c = -tau_max if tau < -tau_max else tau
+    c = tau_max if tau_max < c else c
     if c * speed > power_max:
         c = power_max / speed
     return c
@@ -55,19 +57,21 @@ def limit_torque(tau: float, speed: float, *, tau_max: float, power_max: float, 
     ``speed_max`` on the same side; ``deflection`` and ``stroke`` the spring's deflection and its limit,
     rad (``inf``: no spring). A torque within every limit is returned unchanged (the same float).
     """
-    if not (math.isfinite(tau) and math.isfinite(speed) and math.isfinite(deflection)):
+    # finite values have a finite sum (x - x == 0) unless it overflows: one sum checks all three
+    total = tau + speed + deflection
+    if total - total != 0.0 and not (math.isfinite(tau) and math.isfinite(speed) and math.isfinite(deflection)):
         return 0.0, (NON_FINITE,)
-    hits: list[str] = []
-    if abs(deflection) >= stroke and tau * deflection > 0.0:
+    hits: tuple[str, ...] = ()
+    if tau * deflection > 0.0 and abs(deflection) >= stroke:
         tau = 0.0
-        hits.append(STROKE)
-    if abs(speed) >= speed_max and tau * speed > 0.0:
+        hits = (STROKE,)
+    if tau * speed > 0.0 and abs(speed) >= speed_max:
         tau = 0.0
-        hits.append(SPEED)
+        hits += (SPEED,)
     c = torque_power_clip(tau, speed, tau_max, power_max)
     if c != tau:
-        hits.append(POWER)
-    return c, tuple(hits)
+        hits += (POWER,)
+    return c, hits
 
 
 def motoring_power(tau: float, speed: float) -> float:
