@@ -7,6 +7,12 @@ angles theta (rad), with its stamp. The step pairs a reading with the first one 
 effector). It returns the estimate, ``None`` while the reading waits for its partner, or a
 :class:`~rdja_control.step.Drop`: a stamp not later than the last estimate's (stale), a non-finite or
 wrongly sized reading, or a pose where F is undefined (malformed).
+
+At 1 kHz the step works on Python floats: each reading's values are read once into floats and checked
+there, the torque and the force come from the scalar model (:func:`joint_torque_1m2b_scalar`,
+:func:`end_effector_force_scalar`, the same arithmetic as the public array functions) on the arm's
+:class:`~rdja_description.arm.constants.ArmConstants` gathered at construction, and the estimate is
+built without the frozen dataclass's per-field ``object.__setattr__`` (:func:`frozen_instance`).
 """
 
 from __future__ import annotations
@@ -18,9 +24,11 @@ from dataclasses import dataclass
 import numpy as np
 import numpy.typing as npt
 
-from rdja_control.step import Drop
-from rdja_description.arm.kinematics import end_effector_force
-from rdja_description.arm.torque import joint_torque_1m2b
+from rdja_control.step import Drop, frozen_instance
+from rdja_description.arm.constants import ArmConstants
+from rdja_description.arm.inputs import all_finite
+from rdja_description.arm.kinematics import end_effector_force_scalar
+from rdja_description.arm.torque import joint_torque_1m2b_scalar
 from rdja_description.params import ArmParams
 
 __all__ = ["ArmEstimate", "ArmEstimatorStep", "ArmReading"]
@@ -62,35 +70,59 @@ class ArmEstimatorStep:
         self.theta = np.zeros(2)
         self.m = np.zeros(3)
 
+    @property
+    def p(self) -> ArmParams:
+        """The arm's parameters (assigning them gathers their :class:`ArmConstants` anew)."""
+        return self._p
+
+    @p.setter
+    def p(self, params: ArmParams) -> None:
+        self._p = params
+        self._constants = ArmConstants.of(params)
+
     def step(self, r: ArmReading) -> ArmEstimate | Drop | None:
         """The estimate this reading completes, None while it waits for its partner, or why it is dropped."""
-        size = 3 if r.motors else 2
-        if r.values.shape != (size,):
-            return Drop("malformed", f"expected {size} positions, got shape {r.values.shape}")
-        if not (math.isfinite(r.t) and all(math.isfinite(float(x)) for x in r.values)):
-            return Drop("malformed", f"non-finite reading at stamp {r.t}: {r.values.tolist()}")
-        if self.last_t is not None and r.t <= self.last_t:
-            return Drop("stale", f"stamp {r.t:.6f} s is not later than the last sample's {self.last_t:.6f} s")
-        own, other = (self.motors, self.joints) if r.motors else (self.joints, self.motors)
+        motors = r.motors
+        size = 3 if motors else 2
+        values = r.values
+        if values.shape != (size,):
+            return Drop("malformed", f"expected {size} positions, got shape {values.shape}")
+        t = r.t
+        own_floats: list[float] = values.tolist()
+        if not (math.isfinite(t) and all_finite(own_floats)):
+            return Drop("malformed", f"non-finite reading at stamp {t}: {own_floats}")
+        last_t = self.last_t
+        if last_t is not None and t <= last_t:
+            return Drop("stale", f"stamp {t:.6f} s is not later than the last sample's {last_t:.6f} s")
+        own, other = (self.motors, self.joints) if motors else (self.joints, self.motors)
+        tolerance = self.pair_tolerance
         for i, partner in enumerate(other):
-            if abs(partner.t - r.t) <= self.pair_tolerance:
-                m, theta = (r.values, partner.values) if r.motors else (partner.values, r.values)
+            if abs(partner.t - t) <= tolerance:
                 for _ in range(i + 1):
                     other.popleft()
                 own.clear()
-                later = r if r.t >= partner.t else partner
-                return self._compute(later, theta, m)
+                later = r if t >= partner.t else partner
+                if motors:
+                    return self._compute(later, partner.values, values, partner.values.tolist(), own_floats)
+                return self._compute(later, values, partner.values, own_floats, partner.values.tolist())
         own.append(r)
         return None
 
-    def _compute(self, reading: ArmReading, theta: Vec, m: Vec) -> ArmEstimate | Drop:
-        p = self.p
+    def _compute(self, reading: ArmReading, theta: Vec, m: Vec,
+                 theta_floats: list[float], m_floats: list[float]) -> ArmEstimate | Drop:
+        """The estimate of a checked pair (theta (2,), m (3,) rad, as arrays and as floats): T of the springs
+        (eq. 19) and F = J⁻ᵀ T, or the Drop of a pose without an end-effector force (singular, or an
+        overflowed elongation or torque)."""
+        c = self._constants
+        theta1, theta2 = theta_floats
+        alpha1, phi12, epsilon12 = m_floats
         try:
-            T = joint_torque_1m2b(p, theta, m)
-            F = end_effector_force(p, theta, T)
+            T1, T2 = joint_torque_1m2b_scalar(c, theta1, theta2, alpha1, phi12, epsilon12)
+            Fx, Fy = end_effector_force_scalar(c, theta1, theta2, T1, T2)
         except ValueError as exc:
             return Drop("malformed", f"no end-effector force at theta = {np.round(theta, 4).tolist()} rad: {exc}",
                         source="joints")
         self.last_t = reading.t
         self.theta, self.m = theta, m
-        return ArmEstimate(stamp_ns=reading.stamp_ns, theta=theta, m=m, T=T, F=F)
+        return frozen_instance(ArmEstimate, {"stamp_ns": reading.stamp_ns, "theta": theta, "m": m,
+                                             "T": np.array((T1, T2)), "F": np.array((Fx, Fy))})

@@ -12,6 +12,10 @@ by at most ``max_speed`` rad/s times the sample interval (capped at ``max_interv
 the straight line between the old and new angles (:func:`rate_limited`); the first set-points start from
 the measured angles. Returns the set-points, ``None`` while there is no target, or a
 :class:`~rdja_control.step.Drop` for a stale stamp or a malformed sample.
+
+At 1 kHz the step works on Python floats: the sample's values are read and checked once, the rate limit
+is scalar arithmetic on the three motors, and the set-points are built without the frozen dataclass's
+per-field ``object.__setattr__`` (:func:`frozen_instance`).
 """
 
 from __future__ import annotations
@@ -23,7 +27,8 @@ from typing import Literal
 import numpy as np
 import numpy.typing as npt
 
-from rdja_control.step import Drop
+from rdja_control.step import Drop, frozen_instance
+from rdja_description.arm.inputs import all_finite
 from rdja_description.arm.inverse import equilibrium_setpoints, motor_angles_1m2b
 from rdja_description.arm.kinematics import forward_kinematics
 from rdja_description.params import ArmParams
@@ -41,13 +46,22 @@ def rate_limited(current: Vec, target: Vec, max_step: float) -> Vec:
     """``current`` moved towards ``target`` by at most ``max_step`` in every component, all together.
 
     The step is the full difference scaled down so that its largest component is ``max_step``: the
-    components arrive together and the path is the straight line between the two vectors.
+    components arrive together and the path is the straight line between the two vectors. The vectors
+    (1-D) hold a few values, so the arithmetic is on Python floats, elementwise the same as numpy's.
     """
-    delta = target - current
-    largest = float(np.max(np.abs(delta))) if delta.size else 0.0
+    now = current.tolist()
+    delta = [b - a for a, b in zip(now, target.tolist(), strict=True)]
+    if not delta:
+        largest = 0.0
+    elif all_finite(delta):
+        hi, lo = max(delta), min(delta)
+        largest = hi if hi >= -lo else -lo             # max |delta|, exactly
+    else:                        # a NaN propagates into the largest component as numpy's max has it
+        largest = float(np.max(np.abs(np.array(delta))))
     if largest <= max_step:
         return target.copy()
-    return current + delta * (max_step / largest)
+    scale = max_step / largest
+    return np.array([a + d * scale for a, d in zip(now, delta, strict=True)])
 
 
 @dataclass(frozen=True)
@@ -125,7 +139,8 @@ class ArmSetpointStep:
         target = self.target
         if target is None:
             return None
-        key = (float(target.theta[0]), float(target.theta[1]), self.f_cc)
+        theta1, theta2 = target.theta.tolist()
+        key = (theta1, theta2, self.f_cc)
         if self._cache is None or self._cache[0] != key:
             self._cache = (key, motor_angles_1m2b(self.p, target.theta, self.f_cc))
         return self._cache[1]
@@ -134,18 +149,20 @@ class ArmSetpointStep:
 
     def step(self, s: MotorSample) -> Setpoints | Drop | None:
         """The set-points of one drive sample, None without a target, or why the sample is dropped."""
-        if s.motors.shape != (3,) or not all(math.isfinite(float(x)) for x in s.motors) or not math.isfinite(s.t):
-            return Drop("malformed", f"expected 3 finite motor angles, got {s.motors.tolist()} at {s.t}")
-        if self.last_t is not None and s.t <= self.last_t:
-            return Drop("stale", f"stamp {s.t:.6f} s is not later than the last sample's {self.last_t:.6f} s")
-        dt = 0.0 if self.last_t is None else min(s.t - self.last_t, self.max_interval)
-        self.last_t = s.t
+        motors, t = s.motors, s.t
+        if motors.shape != (3,) or not (all_finite(motors.tolist()) and math.isfinite(t)):
+            return Drop("malformed", f"expected 3 finite motor angles, got {motors.tolist()} at {t}")
+        last_t = self.last_t
+        if last_t is not None and t <= last_t:
+            return Drop("stale", f"stamp {t:.6f} s is not later than the last sample's {last_t:.6f} s")
+        dt = 0.0 if last_t is None else min(t - last_t, self.max_interval)
+        self.last_t = t
         if self.setpoint is None:
-            self.measured_motors = s.motors.copy()
+            self.measured_motors = motors.copy()
         target = self.target_motors()
         if target is None:
             return None
         if self.setpoint is None:
             self.setpoint = self.measured_motors if self.measured_motors is not None else target
         self.setpoint = rate_limited(self.setpoint, target, self.max_speed * dt)
-        return Setpoints(s.stamp_ns, self.setpoint)
+        return frozen_instance(Setpoints, {"stamp_ns": s.stamp_ns, "position": self.setpoint})

@@ -1,12 +1,14 @@
 """Checks of the values handed to the arm models: shapes, finiteness and the structure's name.
 
 Every public function of :mod:`rdja_control.arm` passes its inputs through these, so bad input fails
-with a ``ValueError`` that names the argument before anything is computed.
+with a ``ValueError`` that names the argument before anything is computed. The per-sample models work on
+Python floats (:func:`floats`): on two or three values scalar arithmetic is several times cheaper than numpy.
 """
 
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from typing import Literal
 
 import numpy as np
@@ -14,7 +16,7 @@ import numpy.typing as npt
 
 from rdja_description.params import ArmParams
 
-__all__ = ["STRUCTURES", "Structure", "co_contraction", "finite", "structure", "vector"]
+__all__ = ["STRUCTURES", "Structure", "all_finite", "co_contraction", "finite", "floats", "structure", "vector"]
 
 Vec = npt.NDArray[np.float64]
 
@@ -22,17 +24,37 @@ Structure = Literal["1m2b", "4m"]
 STRUCTURES: tuple[Structure, ...] = ("1m2b", "4m")
 
 
-def vector(value: npt.ArrayLike, n: int, name: str) -> Vec:
-    """``value`` as a float array of shape (n,), finite, or a ValueError naming ``name``."""
+def all_finite(values: Sequence[float]) -> bool:
+    """Whether every one of ``values`` (Python floats) is finite.
+
+    A sum of finite values is finite unless it overflows, so one sum stands for the whole list; only a
+    non-finite sum (a NaN or infinity, or an overflow) has the values looked at one by one.
+    """
+    return math.isfinite(sum(values)) or all(map(math.isfinite, values))
+
+
+def _checked(value: npt.ArrayLike, n: int, name: str) -> tuple[Vec, list[float]]:
+    """``value`` as a float array of shape (n,) and as its n Python floats, finite, or a ValueError."""
     try:
         arr = np.asarray(value, dtype=float)
     except (TypeError, ValueError):
         raise ValueError(f"{name}: expected {n} numbers, got {value!r}") from None
     if arr.shape != (n,):
         raise ValueError(f"{name}: expected {n} values, got shape {arr.shape}")
-    if not np.all(np.isfinite(arr)):
-        raise ValueError(f"{name}: must be finite, got {arr.tolist()}")
-    return arr
+    values: list[float] = arr.tolist()
+    if not all_finite(values):
+        raise ValueError(f"{name}: must be finite, got {values}")
+    return arr, values
+
+
+def vector(value: npt.ArrayLike, n: int, name: str) -> Vec:
+    """``value`` as a float array of shape (n,), finite, or a ValueError naming ``name``."""
+    return _checked(value, n, name)[0]
+
+
+def floats(value: npt.ArrayLike, n: int, name: str) -> list[float]:
+    """The n values of ``value`` as Python floats, checked as :func:`vector` checks them."""
+    return _checked(value, n, name)[1]
 
 
 def finite(value: float, name: str) -> float:

@@ -6,6 +6,9 @@ the force is at least the least force k0 − k1² / (4 k2) (1.9 N in Table I) an
 The mono-articular SEA is linear, f = k3_net dl, with k3_net set by ``ArmParams.sea_arrangement``:
 ``"pair"`` = two pre-tensioned k3 springs pulling against each other (k3_net = 2 k3), ``"resultant"`` =
 one equivalent spring (k3_net = k3). Its force may be positive or negative (the springs stay taut).
+
+:func:`quadratic_law` is the one expression of the quadratic law, on a float as on an array: the public
+functions check their input and apply it elementwise, the per-sample model applies it to floats.
 """
 
 from __future__ import annotations
@@ -13,11 +16,13 @@ from __future__ import annotations
 import numpy as np
 import numpy.typing as npt
 
+from rdja_description.arm.constants import ArmLike
 from rdja_description.params import ArmParams
 
 __all__ = [
     "quadratic_elongation",
     "quadratic_force",
+    "quadratic_law",
     "quadratic_least_force",
     "quadratic_stiffness",
     "sea_force",
@@ -32,15 +37,22 @@ def _finite(x: npt.ArrayLike, name: str) -> Vec:
         arr = np.asarray(x, dtype=float)
     except (TypeError, ValueError):
         raise ValueError(f"{name}: expected numbers, got {x!r}") from None
-    if not np.all(np.isfinite(arr)):
+    if not np.isfinite(arr).all():
         raise ValueError(f"{name}: must be finite, got {arr.tolist()}")
     return arr
 
 
+def quadratic_law[Elongation: (float, Vec)](p: ArmLike, dl: Elongation) -> Elongation:
+    """k2 dl² + k1 dl + k0 (N) of a finite elongation ``dl`` (m), a float or elementwise (eq. 5-8, 17-18).
+
+    Unchecked: the law itself, in Horner form, shared by :func:`quadratic_force` and the per-sample model.
+    """
+    return (p.k2 * dl + p.k1) * dl + p.k0
+
+
 def quadratic_force(p: ArmParams, dl: npt.ArrayLike) -> Vec:
     """Force of a quadratic spring, N: k2 dl² + k1 dl + k0 (eq. 5-8, 17-18)."""
-    d = _finite(dl, "elongation")
-    return np.asarray((p.k2 * d + p.k1) * d + p.k0)
+    return np.asarray(quadratic_law(p, _finite(dl, "elongation")))
 
 
 def quadratic_stiffness(p: ArmParams, dl: npt.ArrayLike) -> Vec:

@@ -19,29 +19,41 @@ Every spring elongation is affine, dl = r_m m + D theta, with D = d(dl)/d(theta)
   m), so a motor model reads J_m m'' = tau_m − r_m f; the limit is |r_m f| <= tau_motor_max.
 
 The torque is the full nonlinear model, not the linearisation of eq. 20-21.
+
+The 1m2b model is written once on Python floats (the ``*_scalar`` functions, unchecked: the caller has
+checked its floats) and the public array functions check their input and call it: on two joints and three
+springs scalar arithmetic is several times cheaper than numpy, and the 1 kHz estimator uses it directly.
+The products and sums are those of the matrix form r_m m + D theta and −Dᵀ f, each written out (numpy's
+matrix product may fuse or reorder them: the two agree to rounding, ~1e-16 of the terms).
 """
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 import numpy.typing as npt
 
-from rdja_description.arm.inputs import vector
-from rdja_description.arm.springs import quadratic_force, quadratic_stiffness, sea_force, sea_stiffness
+from rdja_description.arm.constants import ArmLike
+from rdja_description.arm.inputs import all_finite, floats, vector
+from rdja_description.arm.springs import quadratic_force, quadratic_law, quadratic_stiffness, sea_stiffness
 from rdja_description.params import ArmParams
 
 __all__ = [
     "MOTORS_1M2B",
     "MOTORS_4M",
     "elongations_1m2b",
+    "elongations_1m2b_scalar",
     "elongations_4m",
     "joint_stiffness_1m2b",
     "joint_stiffness_4m",
     "joint_torque_1m2b",
+    "joint_torque_1m2b_scalar",
     "joint_torque_4m",
     "motor_loads_1m2b",
     "motor_loads_4m",
     "spring_forces_1m2b",
+    "spring_forces_1m2b_scalar",
     "spring_forces_4m",
     "spring_jacobian_1m2b",
     "spring_jacobian_4m",
@@ -50,6 +62,10 @@ __all__ = [
 ]
 
 Vec = npt.NDArray[np.float64]
+Pair = tuple[float, float]
+Triple = tuple[float, float, float]
+#: (theta1, theta2, alpha1, phi12, epsilon12), rad: a 1m2b pose and its motor angles as floats.
+Pose1m2b = tuple[float, float, float, float, float]
 
 MOTORS_1M2B = ("alpha1", "phi12", "epsilon12")
 MOTORS_4M = ("phi1", "epsilon1", "phi2", "epsilon2")
@@ -65,17 +81,48 @@ def spring_jacobian_1m2b(p: ArmParams) -> Vec:
                      [p.r12, p.r2]])
 
 
+def _pose_1m2b(theta: npt.ArrayLike, m: npt.ArrayLike) -> Pose1m2b:
+    """theta (2,) and the motor angles m (3,) checked (theta first) and as floats."""
+    t1, t2 = floats(theta, 2, "theta")
+    alpha1, phi12, epsilon12 = floats(m, 3, "motor angles (alpha1, phi12, epsilon12)")
+    return t1, t2, alpha1, phi12, epsilon12
+
+
+def elongations_1m2b_scalar(p: ArmLike, theta1: float, theta2: float,
+                            alpha1: float, phi12: float, epsilon12: float) -> Triple:
+    """(dl_alpha, dl_phi12, dl_eps12), m, of finite floats theta (rad) and motors m (rad) (eq. 13-15).
+
+    dl = r_m m + D theta with D of :func:`spring_jacobian_1m2b`: the SEA's joint-side term is −r1 theta1,
+    the pair's ∓(r12 theta1 + r2 theta2) (the flexor phi12 shortens, the extensor epsilon12 lengthens).
+    """
+    r_m = p.r_m
+    pair = p.r12 * theta1 + p.r2 * theta2
+    return r_m * alpha1 - p.r1 * theta1, r_m * phi12 - pair, r_m * epsilon12 + pair
+
+
 def elongations_1m2b(p: ArmParams, theta: npt.ArrayLike, m: npt.ArrayLike) -> Vec:
     """Spring elongations (dl_alpha, dl_phi12, dl_eps12), m (eq. 13-15)."""
-    th = vector(theta, 2, "theta")
-    motors = vector(m, 3, "motor angles (alpha1, phi12, epsilon12)")
-    return p.r_m * motors + spring_jacobian_1m2b(p) @ th
+    return np.array(elongations_1m2b_scalar(p, *_pose_1m2b(theta, m)))
+
+
+def spring_forces_1m2b_scalar(p: ArmLike, theta1: float, theta2: float,
+                              alpha1: float, phi12: float, epsilon12: float) -> Triple:
+    """(f_alpha, f_phi12, f_eps12), N, of finite floats theta and m, rad (eq. 16-18).
+
+    f_alpha = k3_net dl_alpha (the SEA), the pair's forces k2 dl² + k1 dl + k0. Raises ValueError for an
+    elongation that overflowed to infinity (a motor or joint angle beyond any physical value).
+    """
+    dl = elongations_1m2b_scalar(p, theta1, theta2, alpha1, phi12, epsilon12)
+    dl_alpha, dl_phi, dl_eps = dl
+    if not all_finite(dl):
+        bad = dl_alpha if not math.isfinite(dl_alpha) else [dl_phi, dl_eps]
+        raise ValueError(f"elongation: must be finite, got {bad}")
+    return p.k3_net * dl_alpha, quadratic_law(p, dl_phi), quadratic_law(p, dl_eps)
 
 
 def spring_forces_1m2b(p: ArmParams, theta: npt.ArrayLike, m: npt.ArrayLike) -> Vec:
     """Spring forces (f_alpha, f_phi12, f_eps12), N (eq. 16-18)."""
-    dl = elongations_1m2b(p, theta, m)
-    return np.array([float(sea_force(p, dl[0])), *quadratic_force(p, dl[1:])])
+    return np.array(spring_forces_1m2b_scalar(p, *_pose_1m2b(theta, m)))
 
 
 def spring_rates_1m2b(p: ArmParams, theta: npt.ArrayLike, m: npt.ArrayLike) -> Vec:
@@ -84,9 +131,21 @@ def spring_rates_1m2b(p: ArmParams, theta: npt.ArrayLike, m: npt.ArrayLike) -> V
     return np.array([sea_stiffness(p), *quadratic_stiffness(p, dl[1:])])
 
 
+def joint_torque_1m2b_scalar(p: ArmLike, theta1: float, theta2: float,
+                             alpha1: float, phi12: float, epsilon12: float) -> Pair:
+    """(T1, T2), N m, of finite floats theta and m, rad: T = −Dᵀ f (eq. 19).
+
+    T1 = r1 f_alpha + r12 (f_phi − f_eps), T2 = r2 (f_phi − f_eps), each product taken separately as in
+    the matrix form. ValueError as :func:`spring_forces_1m2b_scalar`.
+    """
+    f_alpha, f_phi, f_eps = spring_forces_1m2b_scalar(p, theta1, theta2, alpha1, phi12, epsilon12)
+    r12, r2 = p.r12, p.r2
+    return p.r1 * f_alpha + r12 * f_phi - r12 * f_eps, r2 * f_phi - r2 * f_eps
+
+
 def joint_torque_1m2b(p: ArmParams, theta: npt.ArrayLike, m: npt.ArrayLike) -> Vec:
     """Joint torques (T1, T2), N m: (r1 f_alpha + r12 (f_phi − f_eps), r2 (f_phi − f_eps)) (eq. 19)."""
-    return -spring_jacobian_1m2b(p).T @ spring_forces_1m2b(p, theta, m)
+    return np.array(joint_torque_1m2b_scalar(p, *_pose_1m2b(theta, m)))
 
 
 def joint_stiffness_1m2b(p: ArmParams, theta: npt.ArrayLike, m: npt.ArrayLike) -> Vec:
