@@ -16,13 +16,25 @@ __all__ = ["INTERFRAME_BITS", "BusLoad", "bus_load", "frame_bits"]
 INTERFRAME_BITS = 3
 
 
-def frame_bits(dlc: int, extended: bool = False) -> int:
-    """Worst-case length of one data frame on the bus, bits (stuffing and interframe space included)."""
-    if isinstance(dlc, bool) or not isinstance(dlc, int) or not 0 <= dlc <= 8:
-        raise ValueError(f"a classical CAN frame carries 0..8 data bytes, got {dlc!r}")
+def _bits(dlc: int, extended: bool) -> int:
     fixed, stuffed = (64, 54) if extended else (44, 34)
     n = 8 * dlc
     return fixed + n + (stuffed + n - 1) // 4 + INTERFRAME_BITS
+
+
+#: :func:`frame_bits` of 0..8 data bytes, 11-bit identifiers (row 0) and 29-bit ones (row 1).
+_FRAME_BITS = (tuple(_bits(n, False) for n in range(9)), tuple(_bits(n, True) for n in range(9)))
+
+
+def frame_bits(dlc: int, extended: bool = False) -> int:
+    """Worst-case length of one data frame on the bus, bits (stuffing and interframe space included).
+
+    The master counts every frame it sends and receives: a table look-up for a plain int ``dlc``."""
+    if type(dlc) is int and 0 <= dlc <= 8:
+        return _FRAME_BITS[1 if extended else 0][dlc]
+    if isinstance(dlc, bool) or not isinstance(dlc, int) or not 0 <= dlc <= 8:
+        raise ValueError(f"a classical CAN frame carries 0..8 data bytes, got {dlc!r}")
+    return _bits(dlc, extended)            # an int subclass (IntEnum)
 
 
 @dataclass(frozen=True)

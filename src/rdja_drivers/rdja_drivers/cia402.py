@@ -74,8 +74,8 @@ _STATE_BITS: dict[DriveState, int] = {
 }
 
 
-def decode_statusword(sw: int) -> DriveState:
-    """The state a statusword reports."""
+def _decode(sw: int) -> DriveState:
+    """The state a statusword reports (bits 0-3, 5 and 6 decide it)."""
     if sw & 0x4F == 0x00:
         return DriveState.NOT_READY_TO_SWITCH_ON
     if sw & 0x4F == 0x40:
@@ -95,6 +95,15 @@ def decode_statusword(sw: int) -> DriveState:
         return DriveState.QUICK_STOP_ACTIVE
     # Bit patterns CiA 402 leaves undefined: report what the fault bit says.
     return DriveState.FAULT if sw & 0x08 else DriveState.NOT_READY_TO_SWITCH_ON
+
+
+#: The state of each value of the statusword's bits 0-3, 5 and 6 (``sw & 0x6F``), the only bits that decide it.
+_STATE_OF_LOW_BITS = tuple(_decode(low) for low in range(0x70))
+
+
+def decode_statusword(sw: int) -> DriveState:
+    """The state a statusword reports (the master decodes one per drive and SYNC: a table look-up)."""
+    return _STATE_OF_LOW_BITS[sw & 0x6F]
 
 
 def statusword_of(state: DriveState, *, voltage: bool = True, remote: bool = True, following: bool = False,

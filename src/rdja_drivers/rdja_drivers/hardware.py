@@ -26,6 +26,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from functools import cached_property
 from pathlib import Path
 from typing import Literal
 
@@ -74,7 +75,7 @@ class JointEncoderSpec:
     direction: int          # +1 / -1
     zero_offset: int        # counts at theta = 0
 
-    @property
+    @cached_property
     def rad_per_count(self) -> float:
         """Joint angle of one count, rad."""
         return TWO_PI / self.counts_per_rev
@@ -93,7 +94,8 @@ class DriveSpec:
     """One CiA 402 drive and the actuator it moves.
 
     Positions of the actuator are on the actuator side of the gearing (q_A = motor angle / N); torques
-    there are N times the motor's. ``tau_max``, ``speed_max`` are at the motor shaft (eq. 45-46).
+    there are N times the motor's. ``tau_max``, ``speed_max`` are at the motor shaft (eq. 45-46). The
+    figures derived from the fields are computed once (the master converts with them every SYNC).
     """
 
     name: str
@@ -113,32 +115,32 @@ class DriveSpec:
     tpdo2_event_timer: float   # s, 0: only on a change of the statusword
     eds: Path | None = None    # the drive's EDS/DCF file (checked at configure), None: not described
 
-    @property
+    @cached_property
     def rad_per_count(self) -> float:
         """Actuator-side angle of one motor encoder count, rad."""
         return TWO_PI / (self.counts_per_rev * self.gear_ratio)
 
-    @property
+    @cached_property
     def torque_unit(self) -> float:
         """Actuator-side torque of one unit of 0x6071/0x6077 (a thousandth of rated torque), N m."""
         return self.rated_torque * 1e-3 * self.gear_ratio
 
-    @property
+    @cached_property
     def max_torque_permille(self) -> int:
         """0x6072 max torque, thousandths of rated torque: the motor's limit."""
         return math.floor(self.tau_max / self.rated_torque * 1000.0 + 1e-9)
 
-    @property
+    @cached_property
     def max_motor_speed_rpm(self) -> int:
         """0x6080 max motor speed, rpm: the motor's limit."""
         return math.floor(self.speed_max * 60.0 / TWO_PI + 1e-9)
 
-    @property
+    @cached_property
     def tau_A_max(self) -> float:
         """Actuator-side torque limit N tau_max, N m (eq. 46)."""
         return self.gear_ratio * self.tau_max
 
-    @property
+    @cached_property
     def speed_A_max(self) -> float:
         """Actuator-side speed limit speed_max / N, rad/s (eq. 45)."""
         return self.speed_max / self.gear_ratio
@@ -159,7 +161,7 @@ class DriveSpec:
         """0x6071 value of an actuator-side torque (rounded, clamped to 0x6072)."""
         v = round(self.direction * tau_A / self.torque_unit)
         m = self.max_torque_permille
-        return max(-m, min(m, v))
+        return -m if v < -m else (m if v > m else v)
 
 
 @dataclass(frozen=True)
@@ -204,11 +206,11 @@ class HardwareSpec:
         """0x6060 modes of operation value."""
         return MODES[self.mode]
 
-    @property
+    @cached_property
     def actuator_names(self) -> tuple[str, ...]:
         return tuple(d.name for d in self.drives)
 
-    @property
+    @cached_property
     def joint_names(self) -> tuple[str, ...]:
         return tuple(j.name for j in self.joint_encoders)
 

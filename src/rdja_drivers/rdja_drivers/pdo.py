@@ -36,21 +36,17 @@ class PdoLayout:
 
     objects: tuple[OdObject, ...]
     _struct: struct.Struct = field(init=False, repr=False, compare=False)
+    #: Frame length (DLC), bytes.
+    size: int = field(init=False, repr=False, compare=False)
+    names: tuple[str, ...] = field(init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:
         size = sum(o.size for o in self.objects)
         if size > PDO_MAX_BYTES:
             raise ValueError(f"PDO of {[o.name for o in self.objects]} is {size} bytes, more than {PDO_MAX_BYTES}")
         object.__setattr__(self, "_struct", struct.Struct("<" + "".join(o.fmt for o in self.objects)))
-
-    @property
-    def size(self) -> int:
-        """Frame length (DLC), bytes."""
-        return self._struct.size
-
-    @property
-    def names(self) -> tuple[str, ...]:
-        return tuple(o.name for o in self.objects)
+        object.__setattr__(self, "size", self._struct.size)
+        object.__setattr__(self, "names", tuple(o.name for o in self.objects))
 
     def pack(self, *values: int) -> bytes:
         try:
@@ -63,8 +59,8 @@ class PdoLayout:
 
     def unpack(self, data: bytes | bytearray) -> tuple[int, ...]:
         """The mapped values of a PDO frame; FrameError if its length is not the layout's."""
-        if len(data) != self._struct.size:
-            raise FrameError(f"PDO of {list(self.names)} has {len(data)} bytes, expected {self._struct.size}")
+        if len(data) != self.size:
+            raise FrameError(f"PDO of {list(self.names)} has {len(data)} bytes, expected {self.size}")
         return self._struct.unpack(data)
 
 

@@ -14,6 +14,8 @@ the soft URDF limits, then to the drive's torque, power and speed limits and to 
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 import numpy.typing as npt
 
@@ -21,7 +23,7 @@ from rdja_drivers.cia402 import DriveState
 from rdja_drivers.limits import limit_setpoint, limit_torque
 from rdja_drivers.master.bringup import BringUp
 from rdja_drivers.master.runtime import DriveRuntime
-from rdja_drivers.master.sample import Vec
+from rdja_drivers.master.sample import Values
 from rdja_drivers.object_dictionary import wrap_int32
 from rdja_drivers.safety.stop import stop_target
 
@@ -40,28 +42,36 @@ class Commands(BringUp):
         v = np.array(values, dtype=float).reshape(-1)
         if v.shape != (self.n,):
             raise ValueError(f"a command has {self.n} values, got {v.shape[0]}")
-        if not np.all(np.isfinite(v)):
+        floats = tuple(v.tolist())
+        # a non-finite value makes the sum non-finite (finite values overflowing it are told apart by numpy)
+        if not math.isfinite(sum(floats)) and not np.isfinite(v).all():
             raise ValueError(f"a command must be finite, got {v.tolist()}")
-        self._command = (v, self.now, stamp_ns)
+        self._command = (floats, self.now, stamp_ns)
         self.counters.commands += 1
-        self._command_event.set()
+        event = self._command_event
+        if not event.is_set():                # (set already: nobody waits, and the cycle reads _command first)
+            event.set()
 
     def _commands_allowed(self) -> bool:
         """Whether the drives take commands: every one operation enabled, or leaving a hold for it (quick stop
         active with operation enabled as its target: the command that released the hold, and those after
         it, go out while the drive confirms; it holds until then), with no fault stop or halt."""
-        return (self._want_enabled and not self.fault and not self.halted
-                and all(d.state is DriveState.OPERATION_ENABLED
-                        or (d.state is DriveState.QUICK_STOP_ACTIVE and d.target is DriveState.OPERATION_ENABLED
-                            and not self.supervisor.holding)
-                        for d in self._drives))
+        if not self._want_enabled or self.fault or self.halted:
+            return False
+        for d in self._drives:
+            if d.state is DriveState.OPERATION_ENABLED:
+                continue
+            if not (d.state is DriveState.QUICK_STOP_ACTIVE and d.target is DriveState.OPERATION_ENABLED
+                    and not self.supervisor.holding):
+                return False
+        return True
 
     def _controller_present(self) -> bool:
         """Lockstep: whether commands are coming (the last one is younger than command_timeout)."""
         cmd = self._command
         return cmd is not None and self.now - cmd[1] <= self.command_timeout
 
-    def _command_to_apply(self) -> Vec | None:
+    def _command_to_apply(self) -> Values | None:
         """The command values this SYNC applies, or None (zero torque, or hold): the latest command if it is
         fresh and commands are allowed. Reports a timeout or a resumption, counts on-time and late answers."""
         now = self.now
@@ -102,22 +112,23 @@ class Commands(BringUp):
                 self.counters.commands_late += 1
         return cmd[0]
 
-    def _send_setpoints(self, values: Vec | None) -> None:
+    def _send_setpoints(self, values: Values | None) -> None:
         """One RPDO1 per drive: ``values`` (or zero torque / hold for None) cut to the soft URDF limits
         (torque mode) and the drives' limits, and packed."""
+        drives = self._drives
+        counters = self.counters
         if values is not None and not self.csp:
-            cut = values.tolist()
-            if self.supervisor.cut_torques(cut, [d.position for d in self._drives],
-                                           [d.velocity for d in self._drives]):
-                values = np.array(cut)
-                self.counters.limited += 1
-        for i, d in enumerate(self._drives):
-            cut = self._pack_setpoint(d, None if values is None else float(values[i]))
-            if cut and values is not None:
-                self.counters.limited += 1
-            if self._send(d.msg_rpdo1) and values is not None and d.target is DriveState.OPERATION_ENABLED:
+            cut = list(values)
+            if self.supervisor.cut_torques(cut, [d.position for d in drives], [d.velocity for d in drives]):
+                values = tuple(cut)
+                counters.limited += 1
+        enabled = DriveState.OPERATION_ENABLED
+        for i, d in enumerate(drives):
+            if self._pack_setpoint(d, None if values is None else values[i]) and values is not None:
+                counters.limited += 1
+            if self._send(d.msg_rpdo1) and values is not None and d.target is enabled:
                 d.armed = True                # latched at this SYNC: enable operation may follow
-            elif d.target is not DriveState.OPERATION_ENABLED:
+            elif d.target is not enabled:
                 d.armed = False
 
     def _pack_setpoint(self, d: DriveRuntime, value: float | None) -> bool:

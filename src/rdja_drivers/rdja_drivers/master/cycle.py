@@ -170,8 +170,11 @@ class Cycle(Commands):
             self._fail_streak = 0
         # this SYNC's TPDO1s, received here (no hand-off from another thread)
         if self.lockstep:
-            answering = all(d.missing == 0 for d in self._drives)
-            wait = self.LOCKSTEP_TPDO_WAIT if answering else self.LOCKSTEP_TPDO_WAIT_MISSING
+            wait = self.LOCKSTEP_TPDO_WAIT          # while every drive answers; else LOCKSTEP_TPDO_WAIT_MISSING
+            for d in self._drives:
+                if d.missing:
+                    wait = self.LOCKSTEP_TPDO_WAIT_MISSING
+                    break
         else:
             wait = 0.8 * T
         if not self._receive_until(t_sync + wait, complete=True):
@@ -213,15 +216,17 @@ class Cycle(Commands):
     def _send_sync(self) -> float:
         """Send SYNC k (recording its time and stamp, counting the period); the perf_counter after it, s."""
         self._tpdo_complete = False
-        self._sync_index += 1
-        k = self._sync_index % self.SYNC_RING
+        index = self._sync_index = self._sync_index + 1
+        k = index % self.SYNC_RING
         self._sync_perf[k] = time.perf_counter()
         self._sync_stamp[k] = self.now
         if not self._send(self._sync_msg):
             self._sync_index -= 1
         t_sync = time.perf_counter()
-        if self._t_last_sync is not None:
-            self._periods[self.counters.cycles % self.PERIOD_WINDOW] = t_sync - self._t_last_sync
-            self.counters.cycles += 1
+        last = self._t_last_sync
+        if last is not None:
+            c = self.counters
+            self._periods[c.cycles % self.PERIOD_WINDOW] = t_sync - last
+            c.cycles += 1
         self._t_last_sync = t_sync
         return t_sync

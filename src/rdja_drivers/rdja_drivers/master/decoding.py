@@ -27,18 +27,23 @@ class Decoding(FaultStop):
     """The receive handlers of TPDO1/TPDO2 and the decoding of one SYNC into a :class:`Sample`."""
 
     def _tpdo1_handler(self, d: DriveRuntime) -> Callable[[bytearray, float], None]:
+        max_lag = self.MAX_LAG
+
         def handle(data: bytearray, timestamp: float) -> None:
             current = self._sync_index
-            d.rx_count += 1
-            j = d.base + d.rx_count
-            if j > current or j < current - self.MAX_LAG:   # more TPDOs than SYNCs, or SYNCs skipped
-                d.base = current - d.rx_count
+            rx = d.rx_count = d.rx_count + 1
+            j = d.base + rx
+            if j > current or j < current - max_lag:   # more TPDOs than SYNCs, or SYNCs skipped
+                d.base = current - rx
                 d.resyncs += 1
                 j = current
             d.data1 = bytes(data)
             d.data1_index = j
-            if j == current and all(x.data1_index >= current for x in self._drives):
-                self._tpdo_complete = True
+            if j == current:
+                for x in self._drives:
+                    if x.data1_index < current:
+                        return
+                self._tpdo_complete = True      # every drive's TPDO1 of this SYNC has come
         return handle
 
     def _tpdo2_handler(self, d: DriveRuntime) -> Callable[[bytearray, float], None]:
@@ -71,7 +76,8 @@ class Decoding(FaultStop):
         and, after ``rpdo_timeout``, a fault stop)."""
         s = d.spec
         j = d.data1_index
-        if j <= d.decoded_index or not d.data1:
+        prev = d.decoded_index
+        if j <= prev or not d.data1:
             d.missing += 1
             d.missing_total += 1
             if d.missing == self._lost_cycles and d.sampled:
@@ -86,19 +92,19 @@ class Decoding(FaultStop):
             return
         d.missing = 0
         ring = self.SYNC_RING
-        prev = d.decoded_index
         if not d.sampled or prev < 0 or j - prev >= ring:
             dt = 0.0
         elif self.lockstep:
             dt = (j - prev) * self.sync_period
         else:
-            dt = float(self._sync_perf[j % ring] - self._sync_perf[prev % ring])
+            perf = self._sync_perf
+            dt = perf[j % ring] - perf[prev % ring]
         d.decoded_index = j
         raw = v[d.i_position]
-        d.counts = extended(d.counts, d.raw, raw)
+        counts = d.counts = extended(d.counts, d.raw, raw)
         d.raw = raw
-        pos = s.to_position(d.counts)
-        d.velocity = (pos - d.position) / dt if dt > 0.0 else 0.0
+        pos = s.to_position(counts)
+        velocity = d.velocity = (pos - d.position) / dt if dt > 0.0 else 0.0
         d.position = pos
         if d.i_status1 is not None:
             self._status(d, v[d.i_status1])
@@ -113,34 +119,34 @@ class Decoding(FaultStop):
             d.jvelocity = (jpos - d.jposition) / dt if dt > 0.0 else 0.0
             d.jposition = jpos
         d.sampled = True
-        d.history[j % self.HISTORY] = (j, d.position, d.velocity, d.effort, d.jposition, d.jvelocity)
+        d.history[j % self.HISTORY] = (j, pos, velocity, d.effort, d.jposition, d.jvelocity)
 
     def _sample_of_sync(self) -> Sample | None:
         """The newest SYNC every drive has answered, each drive's values of that very SYNC, as a Sample; None
         when a drive has not answered yet, or that SYNC was published already (built without a listener too:
         the safety supervisor checks every sample)."""
         drives = self._drives
-        if not all(d.sampled for d in drives):
-            return None
-        newest = min(d.decoded_index for d in drives)
+        for d in drives:
+            if not d.sampled:
+                return None
+        newest = min([d.decoded_index for d in drives])
         if newest <= self._published:
             return None
         self._published = newest
+        k = newest % self.HISTORY
         rows = []
         for d in drives:
-            e = d.history[newest % self.HISTORY]
+            e = d.history[k]
             rows.append(e if e is not None and e[0] == newest else
                         (newest, d.position, d.velocity, d.effort, d.jposition, d.jvelocity))
-        by_name = {d.spec.name: row for d, row in zip(drives, rows, strict=True)}
-        enc_rows = [by_name[e.drive] for e in self.hw.joint_encoders]
+        enc_rows = [rows[i] for i in self._encoder_drives]
         index = self._sync_index
+        _, position, velocity, effort, _, _ = zip(*rows, strict=True)
         return Sample(
             stamp=float(self._sync_stamp[newest % self.SYNC_RING]),
-            position=np.array([r[1] for r in rows]),
-            velocity=np.array([r[2] for r in rows]),
-            effort=np.array([r[3] for r in rows]),
+            position=np.array(position), velocity=np.array(velocity), effort=np.array(effort),
             joint_position=np.array([r[4] for r in enc_rows]), joint_velocity=np.array([r[5] for r in enc_rows]),
-            fresh=tuple(r[0] == index for r in rows))
+            fresh=tuple([r[0] == index for r in rows]))
 
     def _publish(self, sample: Sample) -> None:
         """Hand ``sample`` to ``on_sample``, remembering its stamp to tell on-time commands from late ones."""

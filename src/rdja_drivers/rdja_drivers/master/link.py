@@ -46,13 +46,14 @@ class _Dispatch(can.Listener):
         c.rx_bits += frame_bits(min(msg.dlc, 8), msg.is_extended_id)
         if msg.is_remote_frame:
             return
-        handler = m._fast.get(msg.arbitration_id)
+        cob = msg.arbitration_id
+        handler = m._fast.get(cob)
         if handler is not None:
             handler(msg.data, msg.timestamp)
             return
         network = m._network
         if network is not None:
-            network.notify(msg.arbitration_id, msg.data, msg.timestamp)
+            network.notify(cob, msg.data, msg.timestamp)
 
     def on_error(self, exc: Exception) -> None:
         self.master.counters.receive_errors += 1
@@ -171,6 +172,7 @@ class BusLink(Decoding):
         return True
 
     def _send(self, msg: can.Message) -> bool:
+        """Send ``msg`` (counted); whether it went out (a failure is counted and marks the cycle's sends)."""
         bus = self._bus
         if bus is None:
             return False
@@ -183,6 +185,7 @@ class BusLink(Decoding):
                 self.last_error = f"send failed: {exc}"
             self._send_failed = True
             return False
-        self.counters.tx_frames += 1
-        self.counters.tx_bits += frame_bits(msg.dlc, msg.is_extended_id)
+        c = self.counters
+        c.tx_frames += 1
+        c.tx_bits += frame_bits(msg.dlc, msg.is_extended_id)
         return True

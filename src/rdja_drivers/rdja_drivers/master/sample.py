@@ -7,9 +7,11 @@ from dataclasses import dataclass
 import numpy as np
 import numpy.typing as npt
 
-__all__ = ["Sample", "Vec"]
+__all__ = ["Sample", "Values", "Vec"]
 
 Vec = npt.NDArray[np.float64]
+#: A command as the master keeps it: one float per drive (N m or rad, actuator side).
+Values = tuple[float, ...]
 
 
 @dataclass(frozen=True)

@@ -16,13 +16,12 @@ from collections.abc import Callable
 
 import can
 import canopen
-import numpy as np
 
 from rdja_drivers.frame import Frame
 from rdja_drivers.hardware import HardwareSpec
 from rdja_drivers.master.bus import BusConfig
 from rdja_drivers.master.runtime import HISTORY, DriveRuntime
-from rdja_drivers.master.sample import Sample, Vec
+from rdja_drivers.master.sample import Sample, Values
 from rdja_drivers.master.status import MasterCounters
 from rdja_drivers.pdo import SYNC_COB_ID
 from rdja_drivers.safety.joint_limits import LimitMonitor, limits_of
@@ -97,8 +96,10 @@ class MasterState:
             ch.limit.name: (lo, hi) for ch, (lo, hi, _) in zip(monitor.channels, monitor.soft, strict=True)
             if ch.actuator >= 0 and lo is not None and hi is not None}
         self._enabled_once = False         # enabled before: a later enable holds until a fresh command
-        self._last_applied: tuple[Vec, float, int | None] | None = None   # the command of the SYNC before
+        self._last_applied: tuple[Values, float, int | None] | None = None   # the command of the SYNC before
         self.n = len(hw.drives)
+        #: For each joint encoder, the index of the drive that reads it (the drives are in ``hw.drives`` order).
+        self._encoder_drives = tuple([d.name for d in hw.drives].index(e.drive) for e in hw.joint_encoders)
         self._lost_cycles = max(self.DRIVE_LOST_CYCLES, math.ceil(hw.rpdo_timeout / sync_period))
         self.csp = hw.mode == "csp"
         self._lock = threading.RLock()
@@ -118,16 +119,17 @@ class MasterState:
         self._recovery_thread: threading.Thread | None = None
         self._closing = threading.Event()
         self._sync_msg = Frame(arbitration_id=SYNC_COB_ID, data=b"", is_extended_id=False)
-        self._command: tuple[Vec, float, int | None] | None = None   # values, arrival (s), sample stamp ns
+        self._command: tuple[Values, float, int | None] | None = None   # values, arrival (s), sample stamp ns
         self._published_ns: int | None = None                      # stamp of the last sample published
         self._published_before: deque[int] = deque()               # ... and of the PUBLISHED_MEMORY before it
         self._published_set: set[int] = set()
         self._sync_index = 0           # SYNCs sent (never reset: the lockstep clock)
         self._fresh_state = "none"
         self._published = 0
-        self._sync_perf = np.zeros(self.SYNC_RING)      # perf_counter of each SYNC, by index mod ring
-        self._sync_stamp = np.zeros(self.SYNC_RING)     # stamps of each SYNC
-        self._periods = np.zeros(self.PERIOD_WINDOW)
+        # Rings written and read once a SYNC: Python lists (a float in and out of a numpy array costs more).
+        self._sync_perf = [0.0] * self.SYNC_RING        # perf_counter of each SYNC, by index mod ring
+        self._sync_stamp = [0.0] * self.SYNC_RING       # stamps of each SYNC
+        self._periods = [0.0] * self.PERIOD_WINDOW
         self._t_last_sync: float | None = None
         self._want_enabled = False
         self.bus_state = "down"

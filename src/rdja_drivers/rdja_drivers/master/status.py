@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import asdict, dataclass
 
 import numpy as np
@@ -108,7 +109,7 @@ def drive_status(d: DriveRuntime) -> DriveStatus:
                        velocity=d.velocity, effort=d.effort)
 
 
-def period_percentiles(periods: npt.NDArray[np.float64], cycles: int) -> tuple[float, float, float]:
+def period_percentiles(periods: Sequence[float] | npt.NDArray[np.float64], cycles: int) -> tuple[float, float, float]:
     """p50, p99 and max of the SYNC periods, s, from the ring ``periods`` after ``cycles`` cycles (zeros
     before the first)."""
     window = len(periods)

@@ -35,6 +35,7 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
+from operator import mul
 
 from rdja_description.joint_limits import JointLimit, read_joint_limits
 from rdja_description.params import ArmParams, RdjaParams
@@ -112,12 +113,21 @@ def _need(urdf: dict[str, JointLimit], name: str, where: str) -> JointLimit:
     return urdf[name]
 
 
-def _dot(c: Sequence[float], x: Sequence[float]) -> float:
-    return sum(a * b for a, b in zip(c, x, strict=True))
+#: What :meth:`LimitMonitor.check` needs of one channel, as plain values: (index, channel, coeffs, joint,
+#: upper rad (inf: none), lower rad (-inf: none), velocity rad/s (inf: none), actuator of the effort check
+#: (-1: none), effort bound N m, quarter period s, braking inertia kg m^2 (0: not modelled), 2 x braking
+#: torque N m).
+_Check = tuple[int, Channel, tuple[float, ...], int, float, float, float, int, float, float, float, float]
+#: What :meth:`LimitMonitor.cut_torques` needs of one actuator channel: (coeffs, (index, coeff) pairs,
+#: soft lower, soft upper, soft velocity limit (None: none)).
+_Cut = tuple[tuple[float, ...], tuple[tuple[int, float], ...], float | None, float | None, float | None]
 
 
 class LimitMonitor:
-    """Checks samples against the hard limits and cuts torques at the soft ones."""
+    """Checks samples against the hard limits and cuts torques at the soft ones.
+
+    Both run every SYNC, so the channels' figures are laid out once as plain floats (``_checks``,
+    ``_cuts``): the same arithmetic as :class:`Channel`'s methods, without their calls per sample."""
 
     def __init__(self, channels: Sequence[Channel], margin: float = 0.05, brake_time: float = 0.01) -> None:
         if not 0.0 <= margin <= 0.5:
@@ -137,6 +147,20 @@ class LimitMonitor:
         self.cuts = 0
         self._excused: set[int] = set()      # channels found beyond a hard limit when re-armed
         self._rearm = False
+        self._checks: list[_Check] = []
+        for k, ch in enumerate(self.channels):
+            lim = ch.limit
+            effort = lim.effort is not None and ch.actuator >= 0
+            brakes = ch.inertia > 0.0 and ch.torque > 0.0        # as Channel.stopping_distance
+            self._checks.append((
+                k, ch, ch.coeffs, ch.joint, math.inf if lim.upper is None else lim.upper,
+                -math.inf if lim.lower is None else lim.lower, math.inf if lim.velocity is None else lim.velocity,
+                ch.actuator if effort else -1, lim.effort * (1.0 + EFFORT_TOLERANCE) if lim.effort is not None else 0.0,
+                ch.quarter_period(), ch.inertia if brakes else 0.0, 2.0 * ch.torque))
+        self._cuts: list[_Cut] = [(ch.coeffs, tuple(enumerate(ch.coeffs)), lo, hi, vmax)
+                                  for ch, (lo, hi, vmax) in zip(self.channels, self.soft, strict=True) if ch.coeffs]
+        #: The length of the actuator vectors the channels combine (None: no such channel).
+        self._n = len(self._cuts[0][0]) if self._cuts else None
 
     def rearm(self) -> None:
         """After a recovery: a quantity still beyond its hard limit at the next sample is excused (the soft
@@ -144,49 +168,56 @@ class LimitMonitor:
         brought back; one that crosses a limit afresh stops again."""
         self._rearm = True
 
-    def _values(self, ch: Channel, position: Sequence[float], velocity: Sequence[float],
-                joint_position: Sequence[float], joint_velocity: Sequence[float]) -> tuple[float, float]:
-        if ch.joint >= 0:
-            return float(joint_position[ch.joint]), float(joint_velocity[ch.joint])
-        return _dot(ch.coeffs, position), _dot(ch.coeffs, velocity)
+    def _need_actuators(self, position: Sequence[float], velocity: Sequence[float]) -> None:
+        """ValueError unless both vectors have the length the channels combine (q = coeffs . q_A)."""
+        n = self._n
+        if n is not None and (len(position) != n or len(velocity) != n):
+            raise ValueError(f"the limits combine {n} actuator values, got {len(position)} and {len(velocity)}")
 
     def check(self, position: Sequence[float], velocity: Sequence[float], effort: Sequence[float],
               joint_position: Sequence[float] = (), joint_velocity: Sequence[float] = (),
               latency: float = 0.0) -> str:
         """The first hard-limit violation of one sample, as a sentence with the figures; "" when none.
         ``latency``, s: how much older than its SYNC the sample is when a stop it causes reaches the drives
-        (added to ``brake_time``)."""
-        rearm, self._rearm = self._rearm, False
-        if rearm:
-            self._excused.clear()
-        for k, ch in enumerate(self.channels):
-            why = self._check(ch, position, velocity, effort, joint_position, joint_velocity,
-                              self.brake_time + latency)
-            if not why:
-                self._excused.discard(k)
-            elif rearm:
-                self._excused.add(k)
-            elif k not in self._excused:
-                return why
-        return ""
+        (added to ``brake_time``).
 
-    def _check(self, ch: Channel, position: Sequence[float], velocity: Sequence[float], effort: Sequence[float],
-               joint_position: Sequence[float], joint_velocity: Sequence[float], reaction: float) -> str:
-        lim = ch.limit
-        q, v = self._values(ch, position, velocity, joint_position, joint_velocity)
-        horizon = min(reaction, ch.quarter_period())      # a spring turns the motion round within it
-        ahead = q + v * horizon + math.copysign(STOP_FACTOR * ch.stopping_distance(v), v)
-        if lim.upper is not None and (q > lim.upper or ahead > lim.upper):
-            return self._say(lim, "position", q, f"<= {lim.upper:g} rad", v)
-        if lim.lower is not None and (q < lim.lower or ahead < lim.lower):
-            return self._say(lim, "position", q, f">= {lim.lower:g} rad", v)
-        if lim.velocity is not None and abs(v) > lim.velocity:
-            return f"limit: {lim.name} velocity {v:+.4g} rad/s beyond its limit {lim.velocity:g} rad/s" \
-                   f" ({_src(lim)})"
-        if lim.effort is not None and ch.actuator >= 0:
-            tau = float(effort[ch.actuator])
-            if abs(tau) > lim.effort * (1.0 + EFFORT_TOLERANCE):
-                return f"limit: {lim.name} effort {tau:+.4g} N m beyond its limit {lim.effort:g} N m ({_src(lim)})"
+        A quantity q at speed v violates its limits when q, or where it gets to, q + v horizon ± 3 x its
+        braking distance (:meth:`Channel.stopping_distance`; the horizon is the reaction time, at most
+        :meth:`Channel.quarter_period`), is beyond a position limit, |v| beyond the velocity limit, or the
+        measured effort beyond the effort limit by more than ``EFFORT_TOLERANCE``."""
+        self._need_actuators(position, velocity)
+        rearm, self._rearm = self._rearm, False
+        excused = self._excused
+        if rearm:
+            excused.clear()
+        reaction = self.brake_time + latency
+        copysign = math.copysign
+        for k, ch, coeffs, joint, hi, lo, vel, act, emax, quarter, inertia, two_tau in self._checks:
+            if joint >= 0:
+                q, v = float(joint_position[joint]), float(joint_velocity[joint])
+            else:
+                q, v = sum(map(mul, coeffs, position)), sum(map(mul, coeffs, velocity))
+            horizon = min(reaction, quarter)      # a spring turns the motion round within it
+            stop = inertia * v * v / two_tau if inertia else 0.0
+            ahead = q + v * horizon + copysign(STOP_FACTOR * stop, v)
+            if q > hi or ahead > hi:
+                why = self._say(ch.limit, "position", q, f"<= {hi:g} rad", v)
+            elif q < lo or ahead < lo:
+                why = self._say(ch.limit, "position", q, f">= {lo:g} rad", v)
+            elif abs(v) > vel:
+                lim = ch.limit
+                why = f"limit: {lim.name} velocity {v:+.4g} rad/s beyond its limit {vel:g} rad/s ({_src(lim)})"
+            elif act >= 0 and abs(tau := float(effort[act])) > emax:
+                lim = ch.limit
+                why = f"limit: {lim.name} effort {tau:+.4g} N m beyond its limit {lim.effort:g} N m ({_src(lim)})"
+            else:
+                if excused:
+                    excused.discard(k)
+                continue
+            if rearm:
+                excused.add(k)
+            elif k not in excused:
+                return why
         return ""
 
     @staticmethod
@@ -196,17 +227,18 @@ class LimitMonitor:
     def cut_torques(self, tau: list[float], position: Sequence[float], velocity: Sequence[float]) -> bool:
         """Zero in place each actuator torque that pushes a quantity at its soft limit further out; whether
         one was cut. (Torque mode; joints measured by separate encoders are not cut here.)"""
+        self._need_actuators(position, velocity)
         cut = False
-        for ch, (lo, hi, vmax) in zip(self.channels, self.soft, strict=True):
-            if not ch.coeffs:
-                continue
-            q, v = _dot(ch.coeffs, position), _dot(ch.coeffs, velocity)
+        for coeffs, pairs, lo, hi, vmax in self._cuts:
+            q, v = sum(map(mul, coeffs, position)), sum(map(mul, coeffs, velocity))
             out = 1.0 if hi is not None and q >= hi else (-1.0 if lo is not None and q <= lo else 0.0)
             fast = 1.0 if vmax is not None and v >= vmax else (-1.0 if vmax is not None and v <= -vmax else 0.0)
+            if out == 0.0 and fast == 0.0:
+                continue
             for direction in (out, fast):
                 if direction == 0.0:
                     continue
-                for i, c in enumerate(ch.coeffs):
+                for i, c in pairs:
                     if c * tau[i] * direction > 0.0:
                         tau[i] = 0.0
                         cut = True

@@ -113,6 +113,7 @@ class SimDrive(ObjectDictionaryServer):
         self._sw_state: DriveState | None = None
         self._sw_mode: int | None = None
         self._sw = 0
+        self._held_counts = self.HELD_LIMIT_DISTANCE / _TWO_PI * spec.counts_per_rev   # (see held_torque)
         self._values = self._value_getters()
         self._reset_communication()
         self._reset_application()
@@ -195,6 +196,13 @@ class SimDrive(ObjectDictionaryServer):
             if pdo is not None:
                 return self._rpdo(pdo, data, t)
         return []
+
+    def latches(self, can_id: int, data: bytes) -> bool:
+        """Whether this frame only queues set-points for the next SYNC (a well-formed synchronous RPDO
+        without the controlword): nothing acts on its receipt."""
+        pdo = self._rpdo_by_cob.get(can_id) if self.nmt is NmtState.OPERATIONAL else None
+        return (pdo is not None and pdo.layout is not None and pdo.transmission <= 240
+                and "controlword" not in pdo.names and len(data) == pdo.layout.size)
 
     def _nmt(self, data: bytes, t: float) -> list[CanFrame]:
         try:
@@ -334,11 +342,6 @@ class SimDrive(ObjectDictionaryServer):
             "supported_modes": lambda: _SUPPORTED_MODES,
         }
 
-
-
-
-
-
     # ------------------------------------------------------------------------------- SYNC, time
 
     def sync(self, t: float, theta: float, omega: float, joint_theta: float = 0.0) -> list[CanFrame]:
@@ -421,7 +424,7 @@ class SimDrive(ObjectDictionaryServer):
 
     def _permille(self, torque: float) -> int:
         v = round(torque / self.spec.rated_torque * 1000.0)
-        return max(-32768, min(32767, v))
+        return -32768 if v < -32768 else (32767 if v > 32767 else v)
 
     # ------------------------------------------------------------------------------------ faults
 
@@ -495,12 +498,15 @@ class SimDrive(ObjectDictionaryServer):
         s = self.spec
         lo, hi = self.position_limit_min, self.position_limit_max
         if lo != hi:
-            margin = self.HELD_LIMIT_DISTANCE / _TWO_PI * s.counts_per_rev
+            margin = self._held_counts              # HELD_LIMIT_DISTANCE in counts
             counts = self._counts(theta)
             if not lo + margin < counts < hi - margin:
                 return None
-        cap = self.max_torque * 1e-3 * s.rated_torque
-        tau = min(max(self.target_torque * 1e-3 * s.rated_torque, -cap), cap)
+        rated = s.rated_torque
+        cap = self.max_torque * 1e-3 * rated
+        tau = self.target_torque * 1e-3 * rated
+        tau = -cap if -cap > tau else tau           # min(max(tau, -cap), cap), as the builtins pick
+        tau = cap if cap < tau else tau             # (this runs four times a SYNC)
         margin = self.HELD_MARGIN
         if abs(tau * omega) >= margin * s.power_max or abs(omega) >= margin * self.max_motor_speed * _TWO_PI / 60.0:
             return None

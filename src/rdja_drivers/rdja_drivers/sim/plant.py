@@ -104,6 +104,7 @@ class RdjaPlant:
     """The RDJ-DA joint (eq. 40-41) with the spring hard stop and motor saturation."""
 
     ground_truth_names = (*RDJA_ACTUATORS, "output", "spring")
+    ZOH_CACHE = 4096          # ZOH steps kept (28 floats each)
 
     def __init__(self, model: RdjaModel, directions: Sequence[int], sim: RdjaSimSpec) -> None:
         self.model = model
@@ -167,10 +168,12 @@ class RdjaPlant:
         return [self._g1 * q1, self._g2 * q2], [self._g1 * v1, self._g2 * v2]
 
     def _discrete(self, h: float) -> tuple[tuple[float, ...], ...]:
-        """The rows of [Phi Gamma] of the ZOH step h (4 rows of 7), cached."""
+        """The rows of [Phi Gamma] of the ZOH step h (4 rows of 7), cached: in wall clock a SYNC interval is
+        a whole number of substeps up to ``MAX_CATCH_UP`` (a few thousand lengths, one matrix exponential
+        each; a cache of 64 cleared itself on a loaded host and cost 3 % of the cycle)."""
         zoh = self._zoh.get(h)
         if zoh is None:
-            if len(self._zoh) > 64:
+            if len(self._zoh) >= self.ZOH_CACHE:
                 self._zoh.clear()
             Phi, Gamma = discretize(self._A, self._B, h)
             zoh = self._zoh[h] = tuple(tuple(row) for row in np.hstack([Phi, Gamma]).tolist())

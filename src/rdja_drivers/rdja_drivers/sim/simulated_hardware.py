@@ -124,6 +124,7 @@ class SimulatedHardware:
         self._by_id = {d.id: d for d in self.drives}
         joints = list(hw.joint_names)
         self._joint_of = [joints.index(encoders[d.name].name) if d.name in encoders else -1 for d in hw.drives]
+        self._joints_read = any(j >= 0 for j in self._joint_of)     # a drive reads a joint encoder
         self._requests: queue.SimpleQueue[tuple[str, object, object]] = queue.SimpleQueue()
         self._stop = threading.Event()
         self._thread: threading.Thread | None = None
@@ -237,7 +238,8 @@ class SimulatedHardware:
 
     def frame(self, can_id: int, data: bytes, timestamp: float) -> None:
         """One frame from the master, sent at ``timestamp`` (wall clock, s): the plant is brought up to
-        that time (lockstep: a SYNC advances it one period) and the drive it is addressed to answers."""
+        that time (lockstep: a SYNC advances it one period; a set-point that waits for the SYNC, it leaves to
+        the next frame) and the drive it is addressed to answers."""
         self.frames_in += 1
         if self.lockstep:
             if can_id == SYNC_COB_ID:
@@ -253,7 +255,9 @@ class SimulatedHardware:
                 t = timestamp + (lag - self.MAX_LAG)
                 self.late_frames += 1
                 self._skip_to(t)
-            self._advance_to(t)
+            drive = self._by_id.get(can_id & 0x7F)
+            if drive is None or not drive.latches(can_id, data):
+                self._advance_to(t)     # (a set-point acts from the next SYNC: the plant moves on then)
             if can_id == SYNC_COB_ID:
                 self.syncs += 1
                 if late:
@@ -350,7 +354,7 @@ class SimulatedHardware:
         """The drives take up SYNC at ``t`` (their set-points latch) and answer it, unless ``answer`` is
         False (a SYNC found too late: see MAX_LAG)."""
         theta, omega = self.plant.shaft_state()
-        joints = self.plant.joint_angles()
+        joints = self.plant.joint_angles() if self._joints_read else ()
         out = []
         for i, d in enumerate(self.drives):
             j = self._joint_of[i]
@@ -425,10 +429,10 @@ class SimulatedHardware:
         if all(held) and plant.at_rest():
             plant.t += n * h                    # nothing can move: no torque, nothing out of balance
             return
+        if n > 1 and isinstance(plant, RdjaPlant) and self._advance_held(plant, n * h):
+            return
         step, shaft_state = plant.step, plant.shaft_state
         torque = [d.motor_torque for d in self.drives]
-        if isinstance(plant, RdjaPlant) and n > 1 and self._advance_held(plant, n * h):
-            return
         if len(torque) == 2:                    # the RDJ-DA: 10 substeps a SYNC, unrolled
             torque1, torque2 = torque
             for _ in range(n):

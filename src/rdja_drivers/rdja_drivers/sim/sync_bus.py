@@ -156,7 +156,8 @@ class SyncSimulation:
             self._last_frame = timestamp
             try:
                 sim._serve_requests()
-                sim.after_sync()               # a frame before the master took the answers: due now
+                if sim._after_sync is not None:
+                    sim.after_sync()           # a frame before the master took the answers: due now
                 sim.frame(can_id, data, timestamp)
             except Exception as exc:
                 sim.fail(exc)
