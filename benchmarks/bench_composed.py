@@ -169,17 +169,22 @@ def run_case(name: str, mechanism: str, composed: bool, lockstep: bool, seconds:
     return fig
 
 
+CASES = [("rdja composed", "rdja", True, False), ("rdja separate", "rdja", False, False),
+         ("arm composed", "arm", True, False), ("rdja composed lockstep", "rdja", True, True)]
+
+
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--seconds", type=float, default=30.0, help="wall-clock seconds per case")
     ap.add_argument("--short", action="store_true", help="8 s cases: check that the bench runs")
+    ap.add_argument("--case", action="append", choices=[c[0] for c in CASES], default=None,
+                    help="run only this case (repeatable); the targets are checked for the cases run")
     args = ap.parse_args()
     seconds = 8.0 if args.short else args.seconds
     os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
     from rdja_testing import domain_lease
 
-    cases = [("rdja composed", "rdja", True, False), ("rdja separate", "rdja", False, False),
-             ("arm composed", "arm", True, False), ("rdja composed lockstep", "rdja", True, True)]
+    cases = [c for c in CASES if args.case is None or c[0] in args.case]
     results = []
     with tempfile.TemporaryDirectory() as tmp, domain_lease() as domain:
         c_loop = compile_c_loop(Path(tmp))
@@ -191,14 +196,18 @@ def main() -> int:
         print(f"{f.name:<24} {100 * f.on_time:7.2f}% {f.missed:7d} {f.p50_ms:7.3f} {f.p99_ms:7.3f} "
               f"{f.c_p99_ms:6.3f} {f.p99_ms / f.c_p99_ms:6.2f} {f.cpu:6.1f} {f.cpu_per_sync_us:8.0f} {f.rtf:5.2f} "
               f"{f.rtf_cpu:7.2f}")
-    rdja, _, arm, lock = results
-    checks = [("rdja composed on time", rdja.on_time >= TARGET_ON_TIME, f"{100 * rdja.on_time:.2f} % >= 99.5 %"),
-              ("rdja composed p99 / C p99", rdja.p99_ms <= TARGET_P99_RATIO * rdja.c_p99_ms,
-               f"{rdja.p99_ms / rdja.c_p99_ms:.2f} <= {TARGET_P99_RATIO}"),
-              ("arm composed on time", arm.on_time >= TARGET_ON_TIME_ARM, f"{100 * arm.on_time:.2f} % >= 99 %"),
-              ("rdja composed CPU", rdja.cpu <= TARGET_CPU, f"{rdja.cpu:.1f} % <= {TARGET_CPU:g} % of a core"),
-              ("lockstep composed RTF", lock.rtf >= TARGET_RTF, f"{lock.rtf:.2f} x >= {TARGET_RTF:g} x "
-               f"({lock.rtf_cpu:.2f} x per CPU second)")]
+    by = {f.name: f for f in results}
+    checks = []
+    if (rdja := by.get("rdja composed")) is not None:
+        checks += [("rdja composed on time", rdja.on_time >= TARGET_ON_TIME, f"{100 * rdja.on_time:.2f} % >= 99.5 %"),
+                   ("rdja composed p99 / C p99", rdja.p99_ms <= TARGET_P99_RATIO * rdja.c_p99_ms,
+                    f"{rdja.p99_ms / rdja.c_p99_ms:.2f} <= {TARGET_P99_RATIO}"),
+                   ("rdja composed CPU", rdja.cpu <= TARGET_CPU, f"{rdja.cpu:.1f} % <= {TARGET_CPU:g} % of a core")]
+    if (arm := by.get("arm composed")) is not None:
+        checks.append(("arm composed on time", arm.on_time >= TARGET_ON_TIME_ARM, f"{100 * arm.on_time:.2f} % >= 99 %"))
+    if (lock := by.get("rdja composed lockstep")) is not None:
+        checks.append(("lockstep composed RTF", lock.rtf >= TARGET_RTF, f"{lock.rtf:.2f} x >= {TARGET_RTF:g} x "
+                       f"({lock.rtf_cpu:.2f} x per CPU second)"))
     for what, ok, text in checks:
         print(f"{'met' if ok else 'NOT MET':>8}  {what}: {text}")
     return 0

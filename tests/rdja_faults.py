@@ -8,12 +8,17 @@ bound the test asserted. Figures go to ``$RDJA_FAULT_FIGURES`` (default ``out/fa
 
 from __future__ import annotations
 
+import itertools
 import json
 import math
 import os
 import sys
+from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
+
+#: A host stall, in SYNC periods without a SYNC: the drives apply the last command open loop meanwhile.
+STALL_PERIODS = 10
 
 
 def status(diag: Any, name: str) -> Any:
@@ -29,6 +34,13 @@ def safety_message(diag: Any) -> str:
     """The message of the driver's latest ``safety`` status ("" before any)."""
     s = status(diag, "safety")
     return "" if s is None else s.message
+
+
+def before_stall(syncs: Sequence[float], t_end: float, period: float) -> float:
+    """Where a take-over window ends: at ``t_end``, or at the last SYNC (of the sorted SYNC times ``syncs``)
+    before the first host stall, no SYNC for :data:`STALL_PERIODS` periods (through a stall the drives apply
+    the last command open loop, which no controller can help: what the joint does there is the host's)."""
+    return min(t_end, next((a for a, b in itertools.pairwise(syncs) if b - a > STALL_PERIODS * period), t_end))
 
 
 FIGURES = Path(os.environ.get("RDJA_FAULT_FIGURES", "out/faults/figures.jsonl"))

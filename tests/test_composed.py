@@ -12,7 +12,6 @@ loaded shared host does not): they are timing checks, run by ``make bench``
 
 from __future__ import annotations
 
-import itertools
 import math
 import os
 import time
@@ -22,7 +21,7 @@ import numpy as np
 import pytest
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import WrenchStamped
-from rdja_faults import record, safety_message
+from rdja_faults import before_stall, record, safety_message
 from rdja_testing import Graph, Probe, Recorder, python_tool, ros_env
 from scipy.optimize import curve_fit
 from sensor_msgs.msg import JointState
@@ -292,7 +291,7 @@ def test_a_halted_loaded_joint_is_taken_over_where_it_was_held(graph: Graph, pro
     frames = read_frames(log)
     t_go = next(f.t for f in frames if f.can_id == 0x301 and f.t > t_recover and f.data[:2] == b"\x0f\x00")
     syncs = [f.t for f in frames if f.can_id == 0x080 and t_go < f.t < t1]
-    t_end = next((a for a, b in itertools.pairwise(syncs) if b - a > 10e-3), t1)
+    t_end = before_stall(syncs, t1, 1e-3)
     stamps, q_after = output_angle(truth, t_recover, t_end)
     assert len(q_after) > 20, f"{len(q_after)} ground-truth samples in the take-over ({t_end - t_go:.3f} s)"
     moved = float(np.max(np.abs(q_after - q_held)))

@@ -25,7 +25,6 @@ URDF limits) with the margins a shared 2-core host needs, and records its figure
 
 from __future__ import annotations
 
-import itertools
 import math
 import os
 import signal
@@ -42,7 +41,7 @@ import numpy as np
 import pytest
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from geometry_msgs.msg import WrenchStamped
-from rdja_faults import record, safety_message, status
+from rdja_faults import before_stall, record, safety_message, status
 from rdja_testing import Graph, NodeProcess, Probe
 from sensor_msgs.msg import JointState
 from std_srvs.srv import Trigger
@@ -234,9 +233,7 @@ def resumed(loop: Loop, frames: list[LoggedFrame], t_rec: float, q_held: float) 
     t_end = next((f.t for f in frames if f.can_id == 0x301 and f.t > t_go
                   and struct.unpack("<H", f.data)[0] == CW_HOLD), t_go + 1.0)
     syncs = [f.t for f in frames if f.can_id == 0x080 and t_go < f.t < t_end]
-    # a host stall (no SYNC for 10 periods) applies the last torque open loop: the take-over ends there
-    t_end = next((b for a, b in itertools.pairwise(syncs) if b - a > 10 * CAMPAIGN_PERIOD), t_end)
-    t_end = min(t_end, t_go + 1.0)
+    t_end = before_stall(syncs, min(t_end, t_go + 1.0), CAMPAIGN_PERIOD)
     a = truth_after(loop, t_go, t_end)
     loads = {round(m.effort[2], 6) for m in loop.truth.messages if t_go <= stamp_to_seconds(m.header.stamp) <= t_end}
     assert loads == {loop.torque}, f"the take-over ran with {loads} N m on the output, not {loop.torque} (a recovery " \
