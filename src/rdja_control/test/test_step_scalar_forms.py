@@ -108,16 +108,16 @@ def test_the_scalar_and_the_frozen_forms_of_the_observer_and_filter_agree() -> N
     obs, vf = MomentumObserver(MODEL, 500.0, held_effort=False), VelocityFilter(MODEL, 80.0)
     s0 = samples[0]
     z = np.zeros(2)
-    (v1, v2), (u1, u2) = pair(s0.q_A_dot), pair(s0.tau_Am)
-    state = obs.start(ObserverSample(s0.t, 0.001, s0.q_A_dot, s0.tau_Am), 0.25)
+    (v1, v2), (u1, u2) = pair(np.asarray(s0.q_A_dot)), pair(np.asarray(s0.tau_Am))
+    state = obs.start(ObserverSample(s0.t, 0.001, np.asarray(s0.q_A_dot), np.asarray(s0.tau_Am)), 0.25)
     track = obs.begin(s0.t, 0.001, v1, v2, u1, u2, 0.25)
-    vstate, vtrack = vf.start(s0.t, s0.q_A_dot, z, 0.0), vf.begin(s0.t, v1, v2, 0.0, 0.0, 0.0)
+    vstate, vtrack = vf.start(s0.t, np.asarray(s0.q_A_dot), z, 0.0), vf.begin(s0.t, v1, v2, 0.0, 0.0, 0.0)
     for s in samples[1:]:
-        (v1, v2), (u1, u2) = pair(s.q_A_dot), pair(s.tau_Am)
-        a = vf.acceleration(0.002, s.tau_Am, state.tau_E)
-        state = obs.step(state, ObserverSample(s.t, 0.002, s.q_A_dot, s.tau_Am))
+        (v1, v2), (u1, u2) = pair(np.asarray(s.q_A_dot)), pair(np.asarray(s.tau_Am))
+        a = vf.acceleration(0.002, np.asarray(s.tau_Am), state.tau_E)
+        state = obs.step(state, ObserverSample(s.t, 0.002, np.asarray(s.q_A_dot), np.asarray(s.tau_Am)))
         obs.advance(track, s.t, 0.002, v1, v2, u1, u2)
-        vstate = vf.step(vstate, s.t, s.q_A_dot, a, 5e-4)
+        vstate = vf.step(vstate, s.t, np.asarray(s.q_A_dot), a, 5e-4)
         vf.advance(vtrack, s.t, v1, v2, *pair(a), 5e-4)
         snap = track.state()
         assert track.state() is snap                                   # one snapshot per sample

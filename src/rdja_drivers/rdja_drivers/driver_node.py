@@ -76,7 +76,7 @@ from rdja_drivers.sim.simulated_hardware import SimulatedHardware
 from rdja_msgs_py import qos
 from rdja_msgs_py.conversions import (
     MessageError,
-    read_joint_state_cdr,
+    read_joint_values,
 )
 from rdja_msgs_py.hotpath import HotPath
 from rdja_msgs_py.names import CLOCK, topics_for
@@ -272,7 +272,7 @@ class CanMotorDriver(LifecycleNode):
     def _on_command(self, data: bytes) -> None:
         master = self.master
         try:
-            arrays = read_joint_state_cdr(data, self.hw.actuator_names,
+            arrays = read_joint_values(data, self.hw.actuator_names,
                                       require=("position",) if self.csp else ("effort",))
             values = arrays.position if self.csp else arrays.effort
             assert values is not None
@@ -306,9 +306,9 @@ class CanMotorDriver(LifecycleNode):
             if self._clock_pub is not None:
                 self._clock_pub.publish(ns)
             if self._active:
-                self._states.publish(ns, s.position.tolist(), s.velocity.tolist(), s.effort.tolist())
+                self._states.publish(ns, s.position, s.velocity, s.effort)
                 if self._joints is not None:
-                    self._joints.publish(ns, s.joint_position.tolist(), s.joint_velocity.tolist())
+                    self._joints.publish(ns, s.joint_position, s.joint_velocity)
         except Exception:   # the context is shutting down
             self.publishing = False
 

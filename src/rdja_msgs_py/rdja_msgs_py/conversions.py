@@ -35,6 +35,7 @@ from rdja_msgs_py.cdr import JOINT_FIELDS, LE_HEADER, CdrError, LayoutCache, joi
 
 __all__ = [
     "JointArrays",
+    "JointValues",
     "LocalJointState",
     "LocalWrench",
     "MessageError",
@@ -44,6 +45,7 @@ __all__ = [
     "point_stamped",
     "read_joint_state",
     "read_joint_state_cdr",
+    "read_joint_values",
     "read_point",
     "read_wrench",
     "read_wrench_cdr",
@@ -70,6 +72,19 @@ class JointArrays:
     velocity: Vec | None
     effort: Vec | None
     stamp_ns: int = 0     # the stamp exactly, ns (sec * 1e9 + nanosec)
+
+
+@dataclass(slots=True)
+class JointValues:
+    """The fields of a JointState ordered as the caller's names, as float sequences (an absent field is
+    None): what :func:`read_joint_values` gives the 1 kHz consumers that compute on floats, without the
+    arrays of :class:`JointArrays`. Read-only by convention."""
+
+    stamp: float          # s, as in JointArrays
+    stamp_ns: int
+    position: Sequence[float] | None
+    velocity: Sequence[float] | None
+    effort: Sequence[float] | None
 
 
 @dataclass(slots=True)
@@ -138,13 +153,13 @@ def _check_stamp(sec: int, nanosec: int) -> None:
         raise MessageError(f"stamp nanosec {nanosec} is outside [0, 1e9) (sec {sec})")
 
 
-def _joint_arrays(got: list[str], names: Sequence[str], fields: tuple[Sequence[float], ...],
-                  require: Sequence[str], sec: int, nanosec: int) -> JointArrays:
-    """The checks of :func:`read_joint_state` on the names and fields of a JointState, and its arrays.
+def _joint_fields(got: list[str], names: Sequence[str], fields: tuple[Sequence[float], ...],
+                  require: Sequence[str], sec: int, nanosec: int) -> list[Sequence[float] | None]:
+    """The checks of :func:`read_joint_state` on the names and fields of a JointState; its fields in the
+    order of ``names`` (None for an empty one).
 
     Written for the 1 kHz path (three of these a sample in a composed process): a finite sum stands for
-    all values finite (a NaN or infinity makes the sum so; only then are the values looked at one by one),
-    and the arrays are built without a dtype when the values are floats already."""
+    all values finite (a NaN or infinity makes the sum so; only then are the values looked at one by one)."""
     if not 0 <= nanosec < 1_000_000_000:
         _check_stamp(sec, nanosec)
     expected = names if type(names) is list else list(names)
@@ -156,8 +171,7 @@ def _joint_arrays(got: list[str], names: Sequence[str], fields: tuple[Sequence[f
         order = [got.index(n) for n in expected]
     n = len(expected)
     isfinite = math.isfinite
-    array = np.array
-    out: list[Vec | None] = [None, None, None]
+    out: list[Sequence[float] | None] = [None, None, None]
     for i, raw in enumerate(fields):
         if not raw:
             field = JOINT_FIELDS[i]
@@ -168,8 +182,17 @@ def _joint_arrays(got: list[str], names: Sequence[str], fields: tuple[Sequence[f
             raise MessageError(f"{JOINT_FIELDS[i]} has {len(raw)} values for {n} names {got}")
         if not isfinite(sum(raw)) and not all(map(isfinite, raw)):
             raise MessageError(f"{JOINT_FIELDS[i]} holds a NaN or infinite value: {list(map(float, raw))}")
-        arr = array(raw) if type(raw[0]) is float else array(raw, dtype=float)   # a float first: all floats
-        out[i] = arr if order is None else arr[order]
+        out[i] = raw if order is None else [raw[k] for k in order]
+    return out
+
+
+def _joint_arrays(got: list[str], names: Sequence[str], fields: tuple[Sequence[float], ...],
+                  require: Sequence[str], sec: int, nanosec: int) -> JointArrays:
+    """:func:`_joint_fields` as a :class:`JointArrays` (float64 arrays; no dtype asked when the values are
+    floats, which is cheaper and gives float64 either way)."""
+    array = np.array
+    out = [None if f is None else array(f) if type(f[0]) is float else array(f, dtype=float)
+           for f in _joint_fields(got, names, fields, require, sec, nanosec)]
     return JointArrays(float(sec) + 1e-9 * float(nanosec), out[0], out[1], out[2], sec * 1_000_000_000 + nanosec)
 
 
@@ -206,9 +229,33 @@ def read_joint_state_cdr(data: bytes | LocalJointState, names: Sequence[str],
     except CdrError as exc:
         return read_joint_state(_deserialize(data, JointState, exc), names, require)
     sec, nanosec = _STAMP.unpack_from(data, 4)
-    fields = tuple(struct.unpack_from(f"<{n}d", data, offset) if n else ()
-                   for offset, n in (layout.arrays[f] for f in JOINT_FIELDS))
-    return _joint_arrays(list(layout.strings[1:]), names, fields, require, sec, nanosec)
+    return _joint_arrays(list(layout.strings[1:]), names, _cdr_fields(data, layout.arrays), require, sec, nanosec)
+
+
+def read_joint_values(data: bytes | LocalJointState, names: Sequence[str],
+                      require: Sequence[str] = ("position",)) -> JointValues:
+    """:func:`read_joint_state_cdr` with the fields as float sequences (:class:`JointValues`): the same checks."""
+    fields: tuple[Sequence[float], ...]
+    if type(data) is LocalJointState:
+        got, fields, sec, nanosec = data.names, (data.position, data.velocity, data.effort), data.sec, data.nanosec
+    else:
+        assert isinstance(data, bytes | bytearray | memoryview)
+        try:
+            layout = _JOINT_LAYOUTS.layout(data)
+        except CdrError as exc:
+            msg = _deserialize(data, JointState, exc)
+            got, fields = list(msg.name), (msg.position, msg.velocity, msg.effort)
+            sec, nanosec = int(msg.header.stamp.sec), int(msg.header.stamp.nanosec)
+        else:
+            sec, nanosec = _STAMP.unpack_from(data, 4)
+            got, fields = list(layout.strings[1:]), _cdr_fields(data, layout.arrays)
+    out = _joint_fields(got, names, fields, require, sec, nanosec)
+    return JointValues(float(sec) + 1e-9 * float(nanosec), sec * 1_000_000_000 + nanosec, out[0], out[1], out[2])
+
+
+def _cdr_fields(data: bytes, arrays: dict[str, tuple[int, int]]) -> tuple[tuple[float, ...], ...]:
+    return tuple(struct.unpack_from(f"<{n}d", data, offset) if n else ()
+                 for offset, n in (arrays[f] for f in JOINT_FIELDS))
 
 
 def joint_state(stamp: Time, names: Sequence[str], position: Sequence[float] | Vec | None = None,

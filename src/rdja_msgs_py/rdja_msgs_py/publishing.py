@@ -157,17 +157,20 @@ class JointStateOut(RawOut):
     def publish(self, stamp: Time | int, position: Sequence[float] | None = None,
                 velocity: Sequence[float] | None = None, effort: Sequence[float] | None = None) -> None:
         """Publish the fields given (each as long as the names; floats), stamped ``stamp`` (a Time, or ns)."""
-        values = {}
-        for name, vals in (("position", position), ("velocity", velocity), ("effort", effort)):
-            if vals is not None:
-                if len(vals) != self.n:
-                    raise ValueError(f"{name} has {len(vals)} values for {self.n} names")
-                values[name] = vals
-        sec, nanosec = _sec_nanosec(stamp)
+        n = self.n
+        if ((position is not None and len(position) != n) or (velocity is not None and len(velocity) != n)
+                or (effort is not None and len(effort) != n)):
+            name, vals = next((k, v) for k, v in (("position", position), ("velocity", velocity), ("effort", effort))
+                              if v is not None and len(v) != n)
+            raise ValueError(f"{name} has {len(vals)} values for {n} names")
+        sec, nanosec = divmod(stamp, 1_000_000_000) if type(stamp) is int else _sec_nanosec(stamp)
         if self.local:
-            ROUTER.deliver(self.topic, LocalJointState(sec, nanosec, self.names, values.get("position", ()),
-                                                       values.get("velocity", ()), values.get("effort", ())))
+            ROUTER.deliver(self.topic, LocalJointState(sec, nanosec, self.names, () if position is None else position,
+                                                       () if velocity is None else velocity,
+                                                       () if effort is None else effort))
         if self.dds_readers():
+            values = {k: v for k, v in (("position", position), ("velocity", velocity), ("effort", effort))
+                      if v is not None}
             key = (position is not None, velocity is not None, effort is not None)
             self.pub.publish(self._template(key).fill(sec, nanosec, values))
 

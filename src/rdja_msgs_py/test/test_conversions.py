@@ -20,6 +20,7 @@ from rdja_msgs_py.conversions import (
     joint_state,
     read_joint_state,
     read_joint_state_cdr,
+    read_joint_values,
     read_wrench,
     read_wrench_cdr,
     seconds_to_stamp,
@@ -125,6 +126,33 @@ def test_the_in_process_form_is_refused_as_the_bytes(msg: JointState, needle: st
         read_joint_state_cdr(short, NAMES)
     with pytest.raises(MessageError, match="nanosec"):
         read_joint_state_cdr(LocalJointState(1, 2_000_000_000, list(NAMES), [0.0] * 4, [], []), NAMES)
+
+
+@pytest.mark.parametrize("fields", CASES)
+def test_the_float_reader_gives_the_arrays_values(fields: Fields) -> None:
+    for msg in (_js(**fields), _js(("q2", "output", "spring", "q1"), **fields)):
+        arrays = read_joint_state_cdr(serialize_message(msg), NAMES, require=())
+        for data in (serialize_message(msg), _local(msg)):
+            values = read_joint_values(data, NAMES, require=())
+            assert values.stamp_ns == arrays.stamp_ns and values.stamp == arrays.stamp
+            for f in ("position", "velocity", "effort"):
+                a, v = getattr(arrays, f), getattr(values, f)
+                assert (a is None) == (v is None), f
+                if a is not None:
+                    assert list(v) == a.tolist()
+
+
+@pytest.mark.parametrize(("msg", "needle"), [
+    (_js(position=[1.0, math.nan, 0.0, 0.0]), "NaN or infinite"),
+    (_js(("output", "q1", "q2", "wrong"), position=[0.0] * 4), "do not match"),
+    (_js(velocity=[0.0] * 4), "position is empty"),
+])
+def test_the_float_reader_refuses_what_the_array_reader_refuses(msg: JointState, needle: str) -> None:
+    for data in (serialize_message(msg), _local(msg)):
+        with pytest.raises(MessageError, match=needle):
+            read_joint_values(data, NAMES)
+    with pytest.raises(MessageError, match="not a serialized JointState"):
+        read_joint_values(serialize_message(msg)[:20], NAMES)
 
 
 def test_the_in_process_wrench_reads_as_the_bytes() -> None:

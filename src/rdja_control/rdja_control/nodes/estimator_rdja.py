@@ -19,11 +19,11 @@ from std_srvs.srv import Trigger
 from rdja_control.rdja.estimator_step import ActuatorSample, RdjaEstimatorStep
 from rdja_control.rdja.observer import static_spring_zero
 from rdja_control.rdja.plausibility import DEFAULT_MISMATCH_MARGIN, DEFAULT_TAU_E_MARGIN, EstimateBounds
-from rdja_control.step import Drop
+from rdja_control.step import Drop, frozen_instance
 from rdja_description.params import load_rdja
 from rdja_description.rdja.model import RdjaModel
 from rdja_msgs_py import qos
-from rdja_msgs_py.conversions import MessageError, read_joint_state_cdr, read_wrench_cdr
+from rdja_msgs_py.conversions import MessageError, read_joint_values, read_wrench_cdr
 from rdja_msgs_py.names import OUTPUT_FRAME, RDJA, RDJA_ACTUATORS, RDJA_JOINTS
 from rdja_msgs_py.node_support import StartupError, descriptor, float_reason, stamp_reason
 from rdja_msgs_py.publishing import JointStateOut, TorqueOut
@@ -137,7 +137,7 @@ class RdjaPart:
         node = self.node
         topic = RDJA.actuator_states
         try:
-            s = read_joint_state_cdr(data, RDJA_ACTUATORS, require=("position", "velocity", "effort"))
+            s = read_joint_values(data, RDJA_ACTUATORS, require=("position", "velocity", "effort"))
         except MessageError as exc:
             node.drop("malformed", topic, str(exc))
             return
@@ -147,8 +147,8 @@ class RdjaPart:
         if why:
             node.drop("stale", topic, why)
             return
-        out = self.step.step(ActuatorSample(t=s.stamp, stamp_ns=s.stamp_ns, q_A=s.position, q_A_dot=s.velocity,
-                                            tau_Am=s.effort))
+        out = self.step.step(frozen_instance(ActuatorSample, {
+            "t": s.stamp, "stamp_ns": s.stamp_ns, "q_A": s.position, "q_A_dot": s.velocity, "tau_Am": s.effort}))
         node.counters.restarts += self.step.restarts - restarts
         if isinstance(out, Drop):
             node.drop(out.kind, self.sensor_topic if out.source == "sensor" else topic, out.reason)

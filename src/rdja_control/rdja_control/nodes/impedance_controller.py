@@ -71,11 +71,11 @@ from rdja_description.params import load_rdja
 from rdja_description.rdja.model import RdjaModel
 from rdja_msgs_py import qos
 from rdja_msgs_py.conversions import (
-    JointArrays,
+    JointValues,
     MessageError,
     diagnostic_status,
     read_joint_state,
-    read_joint_state_cdr,
+    read_joint_values,
     read_wrench_cdr,
 )
 from rdja_msgs_py.hotpath import HotPath, Ticker
@@ -100,16 +100,15 @@ ZETA_MAX = 2.0
 _GAIN_NAMES = ("Kd", "zeta", "zeta1")
 
 
-def joint_estimate(s: JointArrays, tau_E: float, stamp_ns: int) -> JointEstimate:
+def joint_estimate(s: JointValues, tau_E: float, stamp_ns: int) -> JointEstimate:
     """The controller's input from the estimator's ``rdja/joint_states`` (names output, q1, q2, spring) and
     the ``rdja/external_wrench`` torque tau_E (N m) of the same stamp."""
     assert s.position is not None and s.velocity is not None and s.effort is not None
-    (q, q1, q2, q_A2e), (q_dot, q1_dot, q2_dot, q_A2_dot), (_, tau_1, tau_2, tau_A2k) = (
-        s.position.tolist(), s.velocity.tolist(), s.effort.tolist())
+    (q, q1, q2, q_A2e), (q_dot, q1_dot, q2_dot, q_A2_dot), (_, tau_1, tau_2, tau_A2k) = s.position, s.velocity, s.effort
     return frozen_instance(JointEstimate, {
-        "stamp_ns": stamp_ns, "q": q, "q1": q1, "q2": q2, "q_A2e": q_A2e, "q_dot": q_dot, "q1_dot": q1_dot,
-        "q2_dot": q2_dot, "q_A2_dot": q_A2_dot, "tau_E": float(tau_E), "tau_1": tau_1, "tau_2": tau_2,
-        "tau_A2k": tau_A2k})
+        "stamp_ns": stamp_ns, "q": float(q), "q1": float(q1), "q2": float(q2), "q_A2e": float(q_A2e),
+        "q_dot": float(q_dot), "q1_dot": float(q1_dot), "q2_dot": float(q2_dot), "q_A2_dot": float(q_A2_dot),
+        "tau_E": float(tau_E), "tau_1": float(tau_1), "tau_2": float(tau_2), "tau_A2k": float(tau_A2k)})
 
 
 class ImpedanceController(Node):
@@ -181,7 +180,7 @@ class ImpedanceController(Node):
         gains = self.step.law.gains
         self.period = period
 
-        self.pending: dict[int, list[Any]] = {}   # stamp ns -> [JointArrays | None, tau_E | None, stamp ns]
+        self.pending: dict[int, list[Any]] = {}   # stamp ns -> [JointValues | None, tau_E | None, stamp ns]
         self.last_arrival: float | None = None     # node-clock time of the last complete sample, s
         self._sim_time = False
         self._until_sim_recheck = 0
@@ -310,7 +309,7 @@ class ImpedanceController(Node):
 
     def _on_joint_states_timed(self, data: bytes) -> None:
         try:
-            s = read_joint_state_cdr(data, RDJA_JOINTS, require=("position", "velocity", "effort"))
+            s = read_joint_values(data, RDJA_JOINTS, require=("position", "velocity", "effort"))
         except MessageError as exc:
             self._drop("malformed", RDJA.joint_states, str(exc))
             return
@@ -360,7 +359,7 @@ class ImpedanceController(Node):
     # ---------------------------------------------------------------------------------- control step
 
     def _step(self, slot: list[Any]) -> None:
-        s: JointArrays = slot[0]
+        s: JointValues = slot[0]
         ns: int = slot[2]
         for old in [k for k in self.pending if k <= ns]:
             del self.pending[old]

@@ -24,6 +24,7 @@ from __future__ import annotations
 
 import math
 from collections import deque
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -48,13 +49,14 @@ Vec = npt.NDArray[np.float64]
 
 @dataclass(frozen=True)
 class ActuatorSample:
-    """One sample of the two drives: stamp (s and exactly in ns), q_A (2,) rad, q_A' (2,) rad/s, tau_Am (2,) N m."""
+    """One sample of the two drives: stamp (s and exactly in ns), q_A (2,) rad, q_A' (2,) rad/s, tau_Am (2,) N m
+    (each a (2,) array or two floats)."""
 
     t: float
     stamp_ns: int
-    q_A: Vec
-    q_A_dot: Vec
-    tau_Am: Vec
+    q_A: Vec | Sequence[float]
+    q_A_dot: Vec | Sequence[float]
+    tau_Am: Vec | Sequence[float]
 
 
 @dataclass(frozen=True)
@@ -79,7 +81,8 @@ class JointEstimate:
     tau_A2k: float
 
 
-def _bad_pair(name: str, v: Vec) -> str | None:
+def _bad_pair(name: str, value: Vec | Sequence[float]) -> str | None:
+    v = np.asarray(value, dtype=float)
     if v.shape != (2,):
         return f"{name} must hold 2 values, got shape {v.shape}"
     if not (math.isfinite(float(v[0])) and math.isfinite(float(v[1]))):
@@ -87,24 +90,29 @@ def _bad_pair(name: str, v: Vec) -> str | None:
     return None
 
 
+def _two(v: Vec | Sequence[float]) -> Sequence[float] | None:
+    """The two values of a (2,) array or of a pair of floats (None for another shape)."""
+    if isinstance(v, np.ndarray):
+        return v.tolist() if v.shape == (2,) else None
+    return v if len(v) == 2 else None
+
+
 def _sample_values(s: ActuatorSample) -> tuple[float, float, float, float, float, float] | str:
     """(q_A1, q_A2, q_A1', q_A2', tau_Am1, tau_Am2) of a well-formed sample, or why it is malformed."""
-    q_A, q_A_dot, tau_Am = s.q_A, s.q_A_dot, s.tau_Am
-    if q_A.shape == (2,) and q_A_dot.shape == (2,) and tau_Am.shape == (2,):
-        a1, a2 = q_A.tolist()
-        v1, v2 = q_A_dot.tolist()
-        u1, u2 = tau_Am.tolist()
+    q_A, q_A_dot, tau_Am = _two(s.q_A), _two(s.q_A_dot), _two(s.tau_Am)
+    if q_A is not None and q_A_dot is not None and tau_Am is not None:
+        (a1, a2), (v1, v2), (u1, u2) = q_A, q_A_dot, tau_Am
         # finite values have a finite sum (x - x == 0) unless it overflows: one sum checks all seven
         total = s.t + a1 + a2 + v1 + v2 + u1 + u2
         if total - total == 0.0:
-            return a1, a2, v1, v2, u1, u2
-    for name, v in (("q_A", q_A), ("q_A_dot", q_A_dot), ("tau_Am", tau_Am)):
+            return float(a1), float(a2), float(v1), float(v2), float(u1), float(u2)
+    for name, v in (("q_A", s.q_A), ("q_A_dot", s.q_A_dot), ("tau_Am", s.tau_Am)):
         why = _bad_pair(name, v)
         if why:
             return why
     if not math.isfinite(s.t):
         return f"stamp must be finite, got {s.t}"
-    return a1, a2, v1, v2, u1, u2   # all finite: the sum overflowed
+    return float(a1), float(a2), float(v1), float(v2), float(u1), float(u2)   # all finite: the sum overflowed
 
 
 class RdjaEstimatorStep:

@@ -21,7 +21,7 @@ from rdja_control.rdja.ramp import GainTargets
 from rdja_control.tools.regression import Event, Session
 from rdja_description.params import load_rdja
 from rdja_description.rdja.model import RdjaModel
-from rdja_msgs_py.conversions import read_joint_state_cdr, read_wrench_cdr
+from rdja_msgs_py.conversions import read_joint_values, read_wrench_cdr
 from rdja_msgs_py.names import OUTPUT_FRAME, RDJA, RDJA_JOINTS
 
 __all__ = ["replay_steps", "step_from_parameters"]
@@ -71,7 +71,7 @@ def replay_steps(session: Session, step: ImpedanceStep | None = None) -> dict[in
         for ev in events.get(s.stamp_ns, ()):
             _apply(st, ev)
         _, _, torque = read_wrench_cdr(s.wrench, OUTPUT_FRAME)
-        js = read_joint_state_cdr(s.joints, RDJA_JOINTS, require=("position", "velocity", "effort"))
+        js = read_joint_values(s.joints, RDJA_JOINTS, require=("position", "velocity", "effort"))
         cmd = st.step(joint_estimate(js, float(torque[2]), js.stamp_ns))
         if isinstance(cmd, Command):
             out[cmd.stamp_ns] = (float(cmd.tau_Am[0]), float(cmd.tau_Am[1]))
