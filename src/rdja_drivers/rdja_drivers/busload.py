@@ -11,7 +11,7 @@ from __future__ import annotations
 from collections.abc import Iterable
 from dataclasses import dataclass
 
-__all__ = ["INTERFRAME_BITS", "BusLoad", "bus_load", "frame_bits"]
+__all__ = ["FRAME_BITS_11", "INTERFRAME_BITS", "BusLoad", "bus_load", "frame_bits"]
 
 INTERFRAME_BITS = 3
 
@@ -24,6 +24,8 @@ def _bits(dlc: int, extended: bool) -> int:
 
 #: :func:`frame_bits` of 0..8 data bytes, 11-bit identifiers (row 0) and 29-bit ones (row 1).
 _FRAME_BITS = (tuple(_bits(n, False) for n in range(9)), tuple(_bits(n, True) for n in range(9)))
+#: :func:`frame_bits` of 0..8 data bytes with an 11-bit identifier (the master looks its frames up here).
+FRAME_BITS_11 = _FRAME_BITS[0]
 
 
 def frame_bits(dlc: int, extended: bool = False) -> int:

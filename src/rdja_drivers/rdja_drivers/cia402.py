@@ -26,6 +26,7 @@ __all__ = [
     "CW_QUICK_STOP",
     "CW_SHUTDOWN",
     "CW_SWITCH_ON",
+    "STATE_OF_LOW_BITS",
     "DriveState",
     "controlword_towards",
     "decode_statusword",
@@ -99,6 +100,8 @@ def _decode(sw: int) -> DriveState:
 
 #: The state of each value of the statusword's bits 0-3, 5 and 6 (``sw & 0x6F``), the only bits that decide it.
 _STATE_OF_LOW_BITS = tuple(_decode(low) for low in range(0x70))
+#: (The same table, for the master's per-SYNC decoding: ``STATE_OF_LOW_BITS[sw & 0x6F]``.)
+STATE_OF_LOW_BITS = _STATE_OF_LOW_BITS
 
 
 def decode_statusword(sw: int) -> DriveState:

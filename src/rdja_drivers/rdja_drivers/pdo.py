@@ -35,7 +35,9 @@ class PdoLayout:
     """The objects of one PDO in frame order, with their packed struct."""
 
     objects: tuple[OdObject, ...]
-    _struct: struct.Struct = field(init=False, repr=False, compare=False)
+    #: The packed struct ("<" and the objects' formats). The per-SYNC paths call its ``unpack`` and
+    #: ``pack_into`` themselves after checking the frame length (what :meth:`unpack` checks).
+    codec: struct.Struct = field(init=False, repr=False, compare=False)
     #: Frame length (DLC), bytes.
     size: int = field(init=False, repr=False, compare=False)
     names: tuple[str, ...] = field(init=False, repr=False, compare=False)
@@ -44,24 +46,24 @@ class PdoLayout:
         size = sum(o.size for o in self.objects)
         if size > PDO_MAX_BYTES:
             raise ValueError(f"PDO of {[o.name for o in self.objects]} is {size} bytes, more than {PDO_MAX_BYTES}")
-        object.__setattr__(self, "_struct", struct.Struct("<" + "".join(o.fmt for o in self.objects)))
-        object.__setattr__(self, "size", self._struct.size)
+        object.__setattr__(self, "codec", struct.Struct("<" + "".join(o.fmt for o in self.objects)))
+        object.__setattr__(self, "size", self.codec.size)
         object.__setattr__(self, "names", tuple(o.name for o in self.objects))
 
     def pack(self, *values: int) -> bytes:
         try:
-            return self._struct.pack(*values)
+            return self.codec.pack(*values)
         except struct.error as exc:
             raise ValueError(f"values {values} do not fit {self.names}: {exc}") from exc
 
     def pack_into(self, buffer: bytearray, *values: int) -> None:
-        self._struct.pack_into(buffer, 0, *values)
+        self.codec.pack_into(buffer, 0, *values)
 
     def unpack(self, data: bytes | bytearray) -> tuple[int, ...]:
         """The mapped values of a PDO frame; FrameError if its length is not the layout's."""
         if len(data) != self.size:
             raise FrameError(f"PDO of {list(self.names)} has {len(data)} bytes, expected {self.size}")
-        return self._struct.unpack(data)
+        return self.codec.unpack(data)
 
 
 def rpdo_cob_id(n: int, node_id: int) -> int:

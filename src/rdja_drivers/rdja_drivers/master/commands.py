@@ -15,6 +15,7 @@ the soft URDF limits, then to the drive's torque, power and speed limits and to 
 from __future__ import annotations
 
 import math
+import time
 
 import numpy as np
 import numpy.typing as npt
@@ -39,14 +40,23 @@ class Commands(BringUp):
         ``stamp_ns``: the stamp of the sample it answers (a controller copies it): counted on time when it
         is the sample published last at the SYNC that applies it (``counters.commands_on_time``), late when
         it is an earlier one (``counters.commands_late``); a command stamped otherwise answers no sample."""
-        v = np.array(values, dtype=float).reshape(-1)
-        if v.shape != (self.n,):
-            raise ValueError(f"a command has {self.n} values, got {v.shape[0]}")
-        floats = tuple(v.tolist())
-        # a non-finite value makes the sum non-finite (finite values overflowing it are told apart by numpy)
-        if not math.isfinite(sum(floats)) and not np.isfinite(v).all():
-            raise ValueError(f"a command must be finite, got {v.tolist()}")
-        self._command = (floats, self.now, stamp_ns)
+        floats: Values | None = None
+        if (type(values) is list or type(values) is tuple) and len(values) == self.n:
+            floats = tuple(values)            # n Python floats: what numpy would make of them, without the array
+            for x in floats:
+                if type(x) is not float:
+                    floats = None
+                    break
+        if floats is None:                    # anything else: through numpy
+            v = np.array(values, dtype=float).reshape(-1)
+            if v.shape != (self.n,):
+                raise ValueError(f"a command has {self.n} values, got {v.shape[0]}")
+            floats = tuple(v.tolist())
+        # a non-finite value makes the sum non-finite (finite values overflowing it are told apart one by one)
+        if not math.isfinite(sum(floats)) and not all(map(math.isfinite, floats)):
+            raise ValueError(f"a command must be finite, got {list(floats)}")
+        now = self._sync_index * self.sync_period if self.lockstep else time.time()     # (self.now)
+        self._command = (floats, now, stamp_ns)
         self.counters.commands += 1
         event = self._command_event
         if not event.is_set():                # (set already: nobody waits, and the cycle reads _command first)
@@ -69,12 +79,15 @@ class Commands(BringUp):
     def _controller_present(self) -> bool:
         """Lockstep: whether commands are coming (the last one is younger than command_timeout)."""
         cmd = self._command
-        return cmd is not None and self.now - cmd[1] <= self.command_timeout
+        if cmd is None:
+            return False
+        now = self._sync_index * self.sync_period if self.lockstep else time.time()     # (self.now)
+        return now - cmd[1] <= self.command_timeout
 
     def _command_to_apply(self) -> Values | None:
         """The command values this SYNC applies, or None (zero torque, or hold): the latest command if it is
         fresh and commands are allowed. Reports a timeout or a resumption, counts on-time and late answers."""
-        now = self.now
+        now = self._sync_index * self.sync_period if self.lockstep else time.time()     # (self.now)
         cmd = self._command
         fresh = cmd is not None and now - cmd[1] <= self.command_timeout
         allowed = self._commands_allowed()
@@ -148,10 +161,12 @@ class Commands(BringUp):
             sent, d.sent_velocity, cut = limit_setpoint(s, target, d.sent, self.sync_period,
                                                         1.0 - self.safety.soft_limit_margin, d.sent_velocity)
             d.sent = sent
-            d.rpdo1.pack_into(d.msg_rpdo1.data, wrap_int32(s.to_counts(sent)))
+            d.rpdo1.codec.pack_into(d.msg_rpdo1.data, 0, wrap_int32(s.to_counts(sent)))
         else:
             tau = value if value is not None else 0.0
             sent, cut = limit_torque(s, tau, d.velocity, d.position)
             d.sent = sent
-            d.rpdo1.pack_into(d.msg_rpdo1.data, s.to_permille(sent))
+            v = round(s.direction * sent / s.torque_unit)       # s.to_permille(sent), written out
+            m = s.max_torque_permille
+            d.rpdo1.codec.pack_into(d.msg_rpdo1.data, 0, -m if v < -m else (m if v > m else v))
         return cut

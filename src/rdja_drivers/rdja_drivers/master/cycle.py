@@ -219,7 +219,7 @@ class Cycle(Commands):
         index = self._sync_index = self._sync_index + 1
         k = index % self.SYNC_RING
         self._sync_perf[k] = time.perf_counter()
-        self._sync_stamp[k] = self.now
+        self._sync_stamp[k] = index * self.sync_period if self.lockstep else time.time()    # (self.now)
         if not self._send(self._sync_msg):
             self._sync_index -= 1
         t_sync = time.perf_counter()

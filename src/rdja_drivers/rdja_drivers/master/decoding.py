@@ -11,16 +11,18 @@ the newest SYNC every drive has answered, each drive's values of that very SYNC,
 
 from __future__ import annotations
 
+import time
 from collections.abc import Callable
 
-import numpy as np
-
+from rdja_drivers.cia402 import STATE_OF_LOW_BITS as _STATE_OF
 from rdja_drivers.frame import FrameError
 from rdja_drivers.master.faults import FaultStop
 from rdja_drivers.master.runtime import DriveRuntime, extended
-from rdja_drivers.master.sample import Sample
+from rdja_drivers.master.sample import Floats, Sample, make_sample
 
 __all__ = ["Decoding"]
+
+_NONE = Floats()        # the joint values of a mechanism without joint encoders
 
 
 class Decoding(FaultStop):
@@ -73,23 +75,29 @@ class Decoding(FaultStop):
 
     def _decode_drive(self, d: DriveRuntime) -> None:
         """Decode the drive's TPDO1 not decoded yet into its SI state and history (a missing one is counted
-        and, after ``rpdo_timeout``, a fault stop)."""
+        and, after ``rpdo_timeout``, a fault stop). (Once a SYNC per drive: the spec's conversions, the
+        int32 roll-over and an unchanged statusword are written out.)"""
         s = d.spec
         j = d.data1_index
         prev = d.decoded_index
-        if j <= prev or not d.data1:
+        data = d.data1
+        if j <= prev or not data:
             d.missing += 1
             d.missing_total += 1
             if d.missing == self._lost_cycles and d.sampled:
                 self._fault_stop(f"drive {s.name} (node {s.node_id}) stopped answering: no TPDO1 for "
                                  f"{self._lost_cycles} SYNCs")
             return
-        try:
-            v = d.tpdo1.unpack(d.data1)
-        except FrameError as exc:
-            self.counters.malformed_frames += 1
-            self.last_error = f"{s.name}: {exc}"
-            return
+        layout = d.tpdo1
+        if len(data) == layout.size:
+            v = layout.codec.unpack(data)
+        else:
+            try:
+                v = layout.unpack(data)         # (raises the FrameError saying why)
+            except FrameError as exc:
+                self.counters.malformed_frames += 1
+                self.last_error = f"{s.name}: {exc}"
+                return
         d.missing = 0
         ring = self.SYNC_RING
         if not d.sampled or prev < 0 or j - prev >= ring:
@@ -101,15 +109,21 @@ class Decoding(FaultStop):
             dt = perf[j % ring] - perf[prev % ring]
         d.decoded_index = j
         raw = v[d.i_position]
-        counts = d.counts = extended(d.counts, d.raw, raw)
+        last = d.raw
+        # extended(d.counts, last, raw): the counts past the int32 roll-over
+        counts = d.counts = raw if last is None else d.counts + (((raw - last + 0x80000000) & 0xFFFFFFFF) - 0x80000000)
         d.raw = raw
-        pos = s.to_position(counts)
+        pos = s.direction * (counts - s.zero_offset) * s.rad_per_count         # s.to_position(counts)
         velocity = d.velocity = (pos - d.position) / dt if dt > 0.0 else 0.0
         d.position = pos
-        if d.i_status1 is not None:
-            self._status(d, v[d.i_status1])
-        if d.i_torque1 is not None:
-            d.effort = s.to_torque(v[d.i_torque1])
+        i = d.i_status1
+        if i is not None:
+            sw = v[i]
+            if sw != d.statusword or _STATE_OF[sw & 0x6F] is not d.state:    # (unchanged: nothing to do)
+                self._status(d, sw)
+        i = d.i_torque1
+        if i is not None:
+            d.effort = s.direction * v[i] * s.torque_unit                     # s.to_torque
         enc = d.encoder
         if enc is not None and d.i_additional is not None:
             jraw = v[d.i_additional]
@@ -126,11 +140,14 @@ class Decoding(FaultStop):
         when a drive has not answered yet, or that SYNC was published already (built without a listener too:
         the safety supervisor checks every sample)."""
         drives = self._drives
+        newest = None
         for d in drives:
             if not d.sampled:
                 return None
-        newest = min([d.decoded_index for d in drives])
-        if newest <= self._published:
+            j = d.decoded_index
+            if newest is None or j < newest:
+                newest = j
+        if newest is None or newest <= self._published:
             return None
         self._published = newest
         k = newest % self.HISTORY
@@ -139,27 +156,28 @@ class Decoding(FaultStop):
             e = d.history[k]
             rows.append(e if e is not None and e[0] == newest else
                         (newest, d.position, d.velocity, d.effort, d.jposition, d.jvelocity))
-        enc_rows = [rows[i] for i in self._encoder_drives]
-        index = self._sync_index
-        _, position, velocity, effort, _, _ = zip(*rows, strict=True)
-        return Sample(
-            stamp=float(self._sync_stamp[newest % self.SYNC_RING]),
-            position=np.array(position), velocity=np.array(velocity), effort=np.array(effort),
-            joint_position=np.array([r[4] for r in enc_rows]), joint_velocity=np.array([r[5] for r in enc_rows]),
-            fresh=tuple([r[0] == index for r in rows]))
+        # every row is of SYNC ``newest``: each drive's TPDO1 of it is fresh if it is the latest SYNC
+        fresh = (newest == self._sync_index,) * len(rows)
+        _, position, velocity, effort, jposition, jvelocity = zip(*rows, strict=True)
+        enc = self._encoder_drives
+        return make_sample(
+            float(self._sync_stamp[newest % self.SYNC_RING]), Floats(position), Floats(velocity),
+            Floats(effort), Floats([jposition[i] for i in enc]) if enc else _NONE,
+            Floats([jvelocity[i] for i in enc]) if enc else _NONE, fresh)
 
     def _publish(self, sample: Sample) -> None:
         """Hand ``sample`` to ``on_sample``, remembering its stamp to tell on-time commands from late ones."""
-        if self._published_ns is not None:
+        ns = self._published_ns
+        if ns is not None:
             before, seen = self._published_before, self._published_set
-            before.append(self._published_ns)
-            seen.add(self._published_ns)
+            before.append(ns)
+            seen.add(ns)
             if len(before) > self.PUBLISHED_MEMORY:
                 seen.discard(before.popleft())
-        self._published_ns = round(sample.stamp * 1e9)     # as the states' header.stamp carries it
-        why = self.supervisor.on_sample(
-            self._published_ns, sample.position.tolist(), sample.velocity.tolist(), sample.effort.tolist(),
-            sample.joint_position.tolist(), sample.joint_velocity.tolist(), self.now)
+        ns = self._published_ns = round(sample.stamp * 1e9)     # as the states' header.stamp carries it
+        why = self.supervisor.on_sample(ns, sample.position, sample.velocity, sample.effort,
+                                        sample.joint_position, sample.joint_velocity,
+                                        self._sync_index * self.sync_period if self.lockstep else time.time())
         if why and self._want_enabled and not self.fault:
             self._fault_stop(why, reaction=self.safety.stop_reaction)     # a URDF limit
         cb = self.on_sample

@@ -15,7 +15,7 @@ from typing import TYPE_CHECKING
 import can
 import canopen
 
-from rdja_drivers.busload import frame_bits
+from rdja_drivers.busload import FRAME_BITS_11, frame_bits
 from rdja_drivers.emcy import emcy_cob_id
 from rdja_drivers.master.bus import CAN_ERR_BUSOFF, LogForward, MasterError, open_bus
 from rdja_drivers.master.decoding import Decoding
@@ -26,6 +26,8 @@ if TYPE_CHECKING:
     from rdja_drivers.master.state import MasterState
 
 __all__ = ["BusLink"]
+
+_BITS_11 = FRAME_BITS_11
 
 
 class _Dispatch(can.Listener):
@@ -43,7 +45,9 @@ class _Dispatch(can.Listener):
             return
         c = m.counters
         c.rx_frames += 1
-        c.rx_bits += frame_bits(min(msg.dlc, 8), msg.is_extended_id)
+        dlc = msg.dlc                       # frame_bits(min(dlc, 8), ...), its table looked up here
+        c.rx_bits += (_BITS_11[dlc if dlc < 8 else 8] if type(dlc) is int and dlc >= 0 and not msg.is_extended_id
+                      else frame_bits(min(dlc, 8), msg.is_extended_id))
         if msg.is_remote_frame:
             return
         cob = msg.arbitration_id
@@ -187,5 +191,7 @@ class BusLink(Decoding):
             return False
         c = self.counters
         c.tx_frames += 1
-        c.tx_bits += frame_bits(msg.dlc, msg.is_extended_id)
+        dlc = msg.dlc
+        c.tx_bits += (_BITS_11[dlc] if type(dlc) is int and 0 <= dlc <= 8 and not msg.is_extended_id
+                      else frame_bits(dlc, msg.is_extended_id))
         return True

@@ -113,14 +113,15 @@ class SimulationHost:
         if self.sim is not None:
             self.sim.set_external(force, torque, stamp)
 
-    def _on_truth(self, stamp: float, names: Sequence[str], position: Vec, velocity: Vec, effort: Vec) -> None:
+    def _on_truth(self, stamp: float, names: Sequence[str], position: Sequence[float], velocity: Sequence[float],
+                  effort: Sequence[float]) -> None:
         """From the simulation's thread: its ground truth."""
         node = self.node
         out = self._truth
         if out is None or not node.publishing:
             return
         try:
-            out.publish(round(stamp * 1e9), position.tolist(), velocity.tolist(), effort.tolist())
+            out.publish(round(stamp * 1e9), position, velocity, effort)
         except Exception:   # the context is shutting down
             node.publishing = False
 

@@ -185,7 +185,9 @@ class LimitMonitor:
         braking distance (:meth:`Channel.stopping_distance`; the horizon is the reaction time, at most
         :meth:`Channel.quarter_period`), is beyond a position limit, |v| beyond the velocity limit, or the
         measured effort beyond the effort limit by more than ``EFFORT_TOLERANCE``."""
-        self._need_actuators(position, velocity)
+        n = self._n
+        if n is not None and (len(position) != n or len(velocity) != n):
+            self._need_actuators(position, velocity)
         rearm, self._rearm = self._rearm, False
         excused = self._excused
         if rearm:
@@ -227,7 +229,9 @@ class LimitMonitor:
     def cut_torques(self, tau: list[float], position: Sequence[float], velocity: Sequence[float]) -> bool:
         """Zero in place each actuator torque that pushes a quantity at its soft limit further out; whether
         one was cut. (Torque mode; joints measured by separate encoders are not cut here.)"""
-        self._need_actuators(position, velocity)
+        n = self._n
+        if n is not None and (len(position) != n or len(velocity) != n):
+            self._need_actuators(position, velocity)
         cut = False
         for coeffs, pairs, lo, hi, vmax in self._cuts:
             q, v = sum(map(mul, coeffs, position)), sum(map(mul, coeffs, velocity))

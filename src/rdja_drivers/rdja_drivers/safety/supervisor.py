@@ -102,29 +102,29 @@ class Supervisor:
                   joint_velocity: Sequence[float] = (), now: float | None = None) -> str:
         """A sample was published with ``stamp_ns`` at the driver's time ``now`` (s; None: on time): remember
         it; the hard-limit violation, or ""."""
-        self._seq += 1
-        self._seq_of[stamp_ns] = self._seq
-        self._order.append(stamp_ns)
-        if len(self._order) > self.MEMORY:
-            self._seq_of.pop(self._order.popleft(), None)
-        self._measure_latency(stamp_ns * 1e-9, now)
-        if self.monitor is None:
-            return ""
-        return self.monitor.check(position, velocity, effort, joint_position, joint_velocity, self.latency)
-
-    def _measure_latency(self, stamp: float, now: float | None) -> None:
-        """The latency of this check: from the SYNC of the sample checked before to now, plus one SYNC for
-        the stop to reach the drives; peak-held (two buckets of LATENCY_MEMORY / 2) and bounded."""
+        seq = self._seq = self._seq + 1
+        seq_of, order = self._seq_of, self._order
+        seq_of[stamp_ns] = seq
+        order.append(stamp_ns)
+        if len(order) > self.MEMORY:
+            seq_of.pop(order.popleft(), None)
+        # The latency of this check: from the SYNC of the sample checked before to now, plus one SYNC for the
+        # stop to reach the drives; peak-held (two buckets of LATENCY_MEMORY / 2) and bounded.
+        stamp = stamp_ns * 1e-9
         before, self._last_stamp = self._last_stamp, stamp
-        if now is None or before is None or stamp - before > LATENCY_BOUND * 10.0:
-            return                      # the first sample, or one after the drives were off
-        lag = min(max(now - before, self.period) + self.period, LATENCY_BOUND)
-        peak, prev, start = self._lag_bucket
-        if stamp - start > LATENCY_MEMORY / 2.0:
-            peak, prev, start = 0.0, peak, stamp
-        peak = max(peak, lag)
-        self._lag_bucket = (peak, prev, start)
-        self.latency = max(peak, prev)
+        if now is not None and before is not None and not stamp - before > LATENCY_BOUND * 10.0:
+            period = self.period            # (else the first sample, or one after the drives were off)
+            lag = min(max(now - before, period) + period, LATENCY_BOUND)
+            peak, prev, start = self._lag_bucket
+            if stamp - start > LATENCY_MEMORY / 2.0:
+                peak, prev, start = 0.0, peak, stamp
+            peak = max(peak, lag)
+            self._lag_bucket = (peak, prev, start)
+            self.latency = max(peak, prev)
+        monitor = self.monitor
+        if monitor is None:
+            return ""
+        return monitor.check(position, velocity, effort, joint_position, joint_velocity, self.latency)
 
     def age(self, stamp_ns: int | None) -> int | None:
         """Samples published since the one a command stamped ``stamp_ns`` answers (0: on time); None when
@@ -139,10 +139,12 @@ class Supervisor:
     def on_command(self, stamp_ns: int | None, new: bool) -> str:
         """Before packing a SYNC's command (stamped ``stamp_ns``, ``new`` since the SYNC before): the
         watchdog's breach, or ""."""
-        age = self.age(stamp_ns)
-        if age is None:
+        if stamp_ns is None:                # self.age(stamp_ns), written out
             return ""
-        self.last_age = age
+        seq = self._seq_of.get(stamp_ns)
+        if seq is None:
+            return ""
+        age = self.last_age = self._seq - seq
         return self.watchdog.observe(age, new)
 
     def releases_hold(self, stamp_ns: int | None, arrival: float) -> bool:

@@ -97,7 +97,7 @@ class TimingWatchdog:
         """One SYNC applied a command ``age`` samples old, ``new`` since the SYNC before or not; the breach
         if this SYNC makes one, else ""."""
         c = self.config
-        self.observed += 1
+        observed = self.observed = self.observed + 1
         fresh = new and age <= c.max_age
         if not fresh:
             self.missing += 1
@@ -105,33 +105,34 @@ class TimingWatchdog:
             self.on_time += 1
         else:
             self.late += 1
-        ring, k = self._ring, self._k
-        if self._filled == c.window:
-            self._fresh_in_window -= ring[k]
+        ring, k, window = self._ring, self._k, c.window
+        bit = 1 if fresh else 0
+        if self._filled == window:
+            self._fresh_in_window += bit - ring[k]
         else:
             self._filled += 1
-        ring[k] = 1 if fresh else 0
-        self._fresh_in_window += ring[k]
-        self._k = (k + 1) % c.window
+            self._fresh_in_window += bit
+        ring[k] = bit
+        self._k = (k + 1) % window
         if fresh:
             self.consecutive = 0
-            self._run += 1
-            if self._run >= c.arm_cycles:
+            run = self._run = self._run + 1
+            if run >= c.arm_cycles:
                 self.armed = True
         else:
             self._run = 0
-            self.consecutive += 1
-            self.longest = max(self.longest, self.consecutive)
-            if self.consecutive == c.warn_cycles:
+            consecutive = self.consecutive = self.consecutive + 1
+            self.longest = max(self.longest, consecutive)
+            if consecutive == c.warn_cycles:
                 self.bursts += 1
-        if self.observed >= c.grace_cycles:
+        if observed >= c.grace_cycles:
             self.armed = True
         if self.breach or not self.armed:
             return ""
         if self.consecutive >= c.stop_cycles:
             self.breach = (f"timing watchdog: {self.consecutive} consecutive SYNCs without a fresh command "
                            f"(limit {c.stop_cycles}; the last applied answers a sample {age} SYNCs old)")
-        elif self._filled == c.window and self.fresh_share < c.min_fresh:
+        elif self._filled == window and self._fresh_in_window / window < c.min_fresh:     # (fresh_share)
             self.breach = (f"timing watchdog: {self.fresh_share:.0%} of the last {c.window} SYNCs had a fresh "
                            f"command (minimum {c.min_fresh:.0%}; {self.missing} missing, {self.late} late, "
                            f"{self.on_time} on time since enabled)")

@@ -33,12 +33,10 @@ Frames come in through :meth:`SimDrive.receive` and go out as (COB-ID, data) pai
 from __future__ import annotations
 
 import math
+import struct
 from collections.abc import Callable
-from dataclasses import dataclass
 from enum import Enum
-from typing import Protocol
 
-from rdja_description.rdja.limits import torque_power_clip
 from rdja_drivers.cia402 import DriveState, device_transition, statusword_of
 from rdja_drivers.emcy import emcy_cob_id, encode_emcy
 from rdja_drivers.frame import FrameError
@@ -54,6 +52,7 @@ from rdja_drivers.nmt import (
 from rdja_drivers.object_dictionary import OdObject, wrap_int32
 from rdja_drivers.pdo import SYNC_COB_ID, rpdo_cob_id, tpdo_cob_id
 from rdja_drivers.sdo import SDO_ABORT, sdo_rx_cob_id
+from rdja_drivers.sim.drive_torque import DriveTorque, Gains, HoldGains
 from rdja_drivers.sim.od_server import CanFrame, ObjectDictionaryServer, PdoParameters, SdoAbortError
 
 __all__ = ["DEVICE_TYPE", "Gains", "HoldGains", "NmtState", "SimDrive"]
@@ -62,33 +61,14 @@ __all__ = ["DEVICE_TYPE", "Gains", "HoldGains", "NmtState", "SimDrive"]
 DEVICE_TYPE = 0x00020192
 _SUPPORTED_MODES = (1 << 7) | (1 << 9)          # 0x6502: csp, cst
 _TWO_PI = 2.0 * math.pi
-_CST = MODES["cst"]
 _CSP = MODES["csp"]
 _MODE_CODES = frozenset(MODES.values())
+#: A TPDO mapping :meth:`SimDrive.sync` fills with one call (:meth:`SimDrive._status_position_torque`).
+_STATUS_POSITION_TORQUE = ("statusword", "position_actual", "torque_actual")
 
 _ERR_REG_GENERIC = 0x01
 _ERR_REG_CURRENT = 0x02
 _ERR_REG_COMMUNICATION = 0x10
-
-
-class Gains(Protocol):
-    """Gains of a drive's position loop at the motor shaft: N m/rad, N m/(rad s), N m s/rad."""
-
-    @property
-    def kp(self) -> float: ...
-    @property
-    def ki(self) -> float: ...
-    @property
-    def kd(self) -> float: ...
-
-
-@dataclass(frozen=True)
-class HoldGains:
-    """A position loop's gains (the quick-stop hold of a torque-mode drive)."""
-
-    kp: float
-    ki: float
-    kd: float
 
 
 class NmtState(Enum):
@@ -98,7 +78,7 @@ class NmtState(Enum):
     PRE_OPERATIONAL = 0x7F
 
 
-class SimDrive(ObjectDictionaryServer):
+class SimDrive(ObjectDictionaryServer, DriveTorque):
     """One emulated CiA 402 drive (motor shaft side) on node ``spec.node_id``."""
 
     def __init__(self, spec: DriveSpec, sync_period: float, encoder: JointEncoderSpec | None = None,
@@ -113,7 +93,7 @@ class SimDrive(ObjectDictionaryServer):
         self._sw_state: DriveState | None = None
         self._sw_mode: int | None = None
         self._sw = 0
-        self._held_counts = self.HELD_LIMIT_DISTANCE / _TWO_PI * spec.counts_per_rev   # (see held_torque)
+        self._torque_constants(spec)
         self._values = self._value_getters()
         self._reset_communication()
         self._reset_application()
@@ -157,6 +137,9 @@ class SimDrive(ObjectDictionaryServer):
 
     @property
     def statusword(self) -> int:
+        return self._statusword()
+
+    def _statusword(self) -> int:
         state, mode = self.state, self.mode
         if state is not self._sw_state or mode != self._sw_mode:    # it changes with these two only
             self._sw = statusword_of(state, following=mode in _MODE_CODES, warning=False)
@@ -176,6 +159,11 @@ class SimDrive(ObjectDictionaryServer):
             if pdo.valid:
                 self._rpdo_by_cob.setdefault(pdo.cob_id & 0x7FF, pdo)    # the first with that COB-ID
         self._sync_tpdos = [p for p in self.tpdo if p.valid and p.layout is not None and 1 <= p.transmission <= 240]
+        #: What :meth:`sync` sends of them: (PDO, COB-ID, the layout's struct pack, the mapped values' getters,
+        #: or one function giving them all for a mapping it knows).
+        self._sync_tx = [(p, p.cob_id & 0x7FF, p.layout.codec.pack, p.getters,
+                          self._status_position_torque if p.names == _STATUS_POSITION_TORQUE else None)
+                         for p in self._sync_tpdos if p.layout is not None]
         self._event_tpdos = [p for p in self.tpdo if p.valid and p.layout is not None and p.transmission >= 254]
         self._monitored = [p for p in self.rpdo if p.valid and p.event_timer]
 
@@ -239,13 +227,21 @@ class SimDrive(ObjectDictionaryServer):
         layout = pdo.layout
         if layout is None:
             return []
-        try:
-            values = layout.unpack(data)
-        except FrameError:
+        if len(data) != layout.size:                # what PdoLayout.unpack refuses
             return self._emcy(0x8210, _ERR_REG_COMMUNICATION)
+        values = layout.codec.unpack(data)
         pdo.last_rx = t
         pdo.timed_out = False
         synchronous = pdo.transmission <= 240
+        names = pdo.names
+        if synchronous and "controlword" not in names:   # set-points only: latched on the next SYNC
+            if len(names) == 1:
+                self._pending[names[0]] = values[0]
+            else:
+                pending = self._pending
+                for name, value in zip(names, values, strict=True):
+                    pending[name] = value
+            return []
         out: list[CanFrame] = []
         for name, value in zip(pdo.names, values, strict=True):
             if name == "controlword":
@@ -324,16 +320,16 @@ class SimDrive(ObjectDictionaryServer):
             "cycle_period": lambda: self.cycle_period_us,
             "error_code": lambda: self.error_code,
             "controlword": lambda: self.controlword,
-            "statusword": lambda: self.statusword,
+            "statusword": self._statusword,
             "quick_stop_option": lambda: self.quick_stop_option,
             "modes_of_operation": lambda: self.mode,
             "modes_of_operation_display": lambda: self.mode,
-            "position_actual": lambda: self._counts(self.theta),
+            "position_actual": self._position_actual,
             "velocity_actual": lambda: round(self.omega / _TWO_PI * s.counts_per_rev),
             "target_torque": lambda: self.target_torque,
             "max_torque": lambda: self.max_torque,
             "rated_torque": lambda: round(s.rated_torque * 1000.0),      # mN m
-            "torque_actual": lambda: self._permille(self.torque),
+            "torque_actual": self._torque_actual,
             "target_position": lambda: self.target_position,
             "max_motor_speed": lambda: self.max_motor_speed,
             "position_limit_min": lambda: self.position_limit_min,
@@ -349,9 +345,14 @@ class SimDrive(ObjectDictionaryServer):
         self.theta, self.omega, self.joint_theta = theta, omega, joint_theta
         if self.nmt is not NmtState.OPERATIONAL:
             return []
-        for name, value in self._pending.items():
-            self._apply_target(name, value)
-        self._pending.clear()
+        pending = self._pending
+        if pending:
+            for name, value in pending.items():          # _apply_target, written out
+                if name == "target_torque":
+                    self.target_torque = value
+                elif name == "target_position":
+                    self.target_position = value
+            pending.clear()
         if self.mode == _CSP:
             ref = self._shaft(self._clamped(self.target_position))
             period = self.cycle_period_us * 1e-6
@@ -359,12 +360,18 @@ class SimDrive(ObjectDictionaryServer):
             self._ref_prev = ref
             self._ref = ref
         out: list[CanFrame] = []
-        for pdo in self._sync_tpdos:
-            pdo.sync_counter += 1
-            if pdo.sync_counter >= pdo.transmission:
+        for pdo, cob, pack, getters, values in self._sync_tx:
+            counter = pdo.sync_counter + 1
+            if counter >= pdo.transmission:
                 pdo.sync_counter = 0
-                out.append((pdo.cob_id & 0x7FF, self._tpdo_data(pdo)))
+                try:
+                    data = pack(*(values() if values is not None else [get() for get in getters]))
+                except struct.error:
+                    data = self._tpdo_data(pdo)         # the ValueError of PdoLayout.pack
+                out.append((cob, data))
                 pdo.last_tx = t
+            else:
+                pdo.sync_counter = counter
         if self._event_tpdos:
             out += self._events(t)
         return out
@@ -398,7 +405,7 @@ class SimDrive(ObjectDictionaryServer):
         if self.nmt is not NmtState.OPERATIONAL:
             return []
         out: list[CanFrame] = []
-        status = self.statusword
+        status = self._statusword()
         for pdo in self._event_tpdos:
             changed = status != pdo.last_status and "statusword" in pdo.names
             due = pdo.event_timer > 0 and t - pdo.last_tx >= pdo.event_timer * 1e-3
@@ -412,10 +419,17 @@ class SimDrive(ObjectDictionaryServer):
         assert pdo.layout is not None
         return pdo.layout.pack(*[get() for get in pdo.getters])
 
-    def _counts(self, theta: float) -> int:
-        s = self.spec
-        c = s.zero_offset + math.floor(theta / _TWO_PI * s.counts_per_rev)
-        return wrap_int32(c)
+    def _status_position_torque(self) -> tuple[int, int, int]:
+        """The getters of statusword, position_actual and torque_actual (the RDJ-DA drives' TPDO1) in one."""
+        c = self._zero_offset + math.floor(self.theta / _TWO_PI * self._cpr)
+        v = round(self.torque / self._rated * 1000.0)
+        return (self._statusword(), ((c + 0x80000000) & 0xFFFFFFFF) - 0x80000000,
+                -32768 if v < -32768 else (32767 if v > 32767 else v))
+
+    def _position_actual(self) -> int:
+        """0x6064 of the last shaft sample (:meth:`_counts` of it, written out)."""
+        c = self._zero_offset + math.floor(self.theta / _TWO_PI * self._cpr)
+        return ((c + 0x80000000) & 0xFFFFFFFF) - 0x80000000       # wrap_int32
 
     def _joint_counts(self) -> int:
         if self.encoder is None:
@@ -423,7 +437,12 @@ class SimDrive(ObjectDictionaryServer):
         return wrap_int32(self.encoder.to_counts(self.joint_theta))
 
     def _permille(self, torque: float) -> int:
-        v = round(torque / self.spec.rated_torque * 1000.0)
+        v = round(torque / self._rated * 1000.0)
+        return -32768 if v < -32768 else (32767 if v > 32767 else v)
+
+    def _torque_actual(self) -> int:
+        """0x6077 of the applied torque (:meth:`_permille` of it, written out)."""
+        v = round(self.torque / self._rated * 1000.0)
         return -32768 if v < -32768 else (32767 if v > 32767 else v)
 
     # ------------------------------------------------------------------------------------ faults
@@ -446,89 +465,3 @@ class SimDrive(ObjectDictionaryServer):
         """Raise a fault as the drive's own monitoring would (e.g. 0x2310 over-current)."""
         register = _ERR_REG_CURRENT if code & 0xF000 == 0x2000 else 0
         return self._fault(code, register, t)
-
-    # ------------------------------------------------------------------------------------ torque
-
-    def motor_torque(self, theta: float, omega: float, h: float) -> float:
-        """Shaft torque for the next ``h`` s, N m, given the shaft angle and speed now."""
-        s = self.spec
-        state = self.state
-        if state is DriveState.OPERATION_ENABLED:
-            if self.mode == _CST:
-                tau = self.target_torque * 1e-3 * s.rated_torque
-            elif self.mode == _CSP:
-                if self._ref_prev is None:          # no set-point latched since enabling: hold here
-                    self._ref = self._ref_prev = theta
-                    self._ref_velocity = 0.0
-                tau = self._servo(self._ref, self._ref_velocity, theta, omega, h)
-            else:
-                tau = 0.0
-        elif state is DriveState.QUICK_STOP_ACTIVE and 5 <= self.quick_stop_option <= 8:
-            tau = self._servo(self._hold, 0.0, theta, omega, h, self.hold_gains)
-        else:
-            tau = 0.0
-        if self.position_limit_min != self.position_limit_max and state is DriveState.OPERATION_ENABLED:
-            counts = self._counts(theta)
-            if counts >= self.position_limit_max:       # software position limit: held at it, never pushed out
-                tau = min(tau, self._servo(self._shaft(self.position_limit_max), 0.0, theta, omega, h,
-                                           self.hold_gains))
-            elif counts <= self.position_limit_min:
-                tau = max(tau, self._servo(self._shaft(self.position_limit_min), 0.0, theta, omega, h,
-                                           self.hold_gains))
-        # 0x6072 and, while motoring only, the power limit (the project's braking rule, eq. 46-47)
-        tau = torque_power_clip(tau, omega, self.max_torque * 1e-3 * s.rated_torque, s.power_max)
-        speed_cap = self.max_motor_speed * _TWO_PI / 60.0
-        if abs(omega) >= speed_cap and tau * omega > 0.0:
-            tau = 0.0
-        self.torque = tau
-        return tau
-
-    #: Share of the power and speed limits below which :meth:`held_torque` counts them out, and the least
-    #: distance (rad at the shaft) from a software position limit.
-    HELD_MARGIN = 0.5
-    HELD_LIMIT_DISTANCE = 0.01
-
-    def held_torque(self, theta: float, omega: float) -> float | None:
-        """The shaft torque (N m) :meth:`motor_torque` gives at this state and at any state near it, if it
-        does not depend on the state there: torque mode (CST) in operation enabled, the shaft at least
-        ``HELD_LIMIT_DISTANCE`` inside its software position limits, power and speed below
-        ``HELD_MARGIN`` of their limits. None otherwise (a servo, a stop, a limit near)."""
-        if self.state is not DriveState.OPERATION_ENABLED or self.mode != _CST:
-            return None
-        s = self.spec
-        lo, hi = self.position_limit_min, self.position_limit_max
-        if lo != hi:
-            margin = self._held_counts              # HELD_LIMIT_DISTANCE in counts
-            counts = self._counts(theta)
-            if not lo + margin < counts < hi - margin:
-                return None
-        rated = s.rated_torque
-        cap = self.max_torque * 1e-3 * rated
-        tau = self.target_torque * 1e-3 * rated
-        tau = -cap if -cap > tau else tau           # min(max(tau, -cap), cap), as the builtins pick
-        tau = cap if cap < tau else tau             # (this runs four times a SYNC)
-        margin = self.HELD_MARGIN
-        if abs(tau * omega) >= margin * s.power_max or abs(omega) >= margin * self.max_motor_speed * _TWO_PI / 60.0:
-            return None
-        return tau
-
-    def _shaft(self, counts: int) -> float:
-        """Shaft angle of a position in counts, rad."""
-        return (counts - self.spec.zero_offset) * _TWO_PI / self.spec.counts_per_rev
-
-    def _clamped(self, target: int) -> int:
-        """A target position inside the software position limits (0x607D), counts."""
-        lo, hi = self.position_limit_min, self.position_limit_max
-        return target if lo == hi else min(max(target, lo), hi)
-
-    def _servo(self, ref: float, ref_velocity: float, theta: float, omega: float, h: float,
-               gains: Gains | None = None) -> float:
-        g = gains if gains is not None else self.servo
-        if g is None:
-            return 0.0
-        e = ref - theta
-        tau = g.kp * e + g.ki * self._integral + g.kd * (ref_velocity - omega)
-        cap = self.max_torque * 1e-3 * self.spec.rated_torque
-        if abs(tau) < cap or tau * e < 0.0:        # integrate only while not saturated (anti-windup)
-            self._integral += e * h
-        return tau

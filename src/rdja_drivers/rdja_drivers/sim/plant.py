@@ -90,7 +90,7 @@ class Plant(Protocol):
     def joint_angles(self) -> Vec: ...
     def set_external(self, force: Vec, torque: Vec) -> None: ...
     def step(self, h: float, tau_m: Torques, held: Sequence[bool] | None = None) -> None: ...
-    def ground_truth(self) -> tuple[Vec, Vec, Vec]: ...
+    def ground_truth(self) -> tuple[Sequence[float], Sequence[float], Sequence[float]]: ...
 
 
 def _directions(directions: Sequence[int], n: int) -> Vec:
@@ -121,6 +121,7 @@ class RdjaPlant:
         self._g1, self._g2 = (float(g) for g in self.gear)
         self._m1, self._m2 = (float(m) for m in self.tau_m_max)
         self._stroke = float(model.stroke)
+        self._J1, self._J2, self._K_r = model.J1, model.J2, model.K_r    # (the model is frozen)
         # The state and the applied torques as Python floats: at 10 kHz, scalar arithmetic beats small arrays.
         self._s = [0.0, 0.0, 0.0, 0.0]          # [q_A1, q_A2e, q_A1', q_A2'] (the spring zero is q_A2 = 0)
         self._tau = (0.0, 0.0)                   # applied actuator-side motor torques, N m
@@ -209,8 +210,11 @@ class RdjaPlant:
         if not 0.0 < h <= MAX_SUBSTEP * (1.0 + 1e-9):
             raise ValueError(f"step must be in (0, {MAX_SUBSTEP}] s, got {h}")
         m1, m2 = self._m1, self._m2
-        t1 = self._g1 * min(max(float(tau_m[0]), -m1), m1)
-        t2 = self._g2 * min(max(float(tau_m[1]), -m2), m2)
+        x1, x2 = float(tau_m[0]), float(tau_m[1])
+        x1 = -m1 if -m1 > x1 else x1                  # min(max(x, -m), m), as the builtins compare
+        x2 = -m2 if -m2 > x2 else x2
+        t1 = self._g1 * (m1 if m1 < x1 else x1)
+        t2 = self._g2 * (m2 if m2 < x2 else x2)
         self._tau = (t1, t2)
         s = self._s
         self._s = self._zoh_step(h, s, t1, t2 + self._stop(s[1], s[3]))
@@ -220,7 +224,7 @@ class RdjaPlant:
         """Phi s + Gamma [u1, u2, tau_E] over ``h``: the exact ZOH step of eq. 40-41, in scalars."""
         q1, q2, v1, v2 = s
         u3 = self.tau_E
-        a, b, c, d = self._discrete(h)
+        a, b, c, d = self._zoh.get(h) or self._discrete(h)
         return [a[0] * q1 + a[1] * q2 + a[2] * v1 + a[3] * v2 + a[4] * u1 + a[5] * u2 + a[6] * u3,
                 b[0] * q1 + b[1] * q2 + b[2] * v1 + b[3] * v2 + b[4] * u1 + b[5] * u2 + b[6] * u3,
                 c[0] * q1 + c[1] * q2 + c[2] * v1 + c[3] * v2 + c[4] * u1 + c[5] * u2 + c[6] * u3,
@@ -251,15 +255,14 @@ class RdjaPlant:
         """The state (for :meth:`restore`; the lists are never changed in place)."""
         return self._s, self._tau, self.t
 
-    def ground_truth(self) -> tuple[Vec, Vec, Vec]:
-        """(position, velocity, effort) in the order of ``ground_truth_names``."""
-        m = self.model
+    def ground_truth(self) -> tuple[Sequence[float], Sequence[float], Sequence[float]]:
+        """(position, velocity, effort) in the order of ``ground_truth_names`` (floats)."""
         q1, q2, v1, v2 = self._s
-        J1, J2 = m.J1, m.J2
-        spring = float(m.spring_torque(q2)) + self._stop(q2, v2)
-        return (np.array([q1, q2, J1 * q1 + J2 * q2, q2]),
-                np.array([v1, v2, J1 * v1 + J2 * v2, v2]),
-                np.array([self._tau[0], self._tau[1], self.tau_E, spring]))
+        J1, J2, stroke = self._J1, self._J2, self._stroke
+        # model.spring_torque(q2) plus the stop's contact (:meth:`_stop`: none inside the stroke)
+        spring = float(-self._K_r * q2) + (self._stop(q2, v2) if q2 > stroke or q2 < -stroke else 0.0)
+        return ((q1, q2, J1 * q1 + J2 * q2, q2), (v1, v2, J1 * v1 + J2 * v2, v2),
+                (self._tau[0], self._tau[1], self.tau_E, spring))
 
 
 class ArmPlant:
@@ -409,8 +412,13 @@ class ArmPlant:
         lim = self.tau_max
         x1, x2, x3 = tau_m
         d1, d2, d3 = self._dirl
-        tau = [d1 * min(max(float(x1), -lim), lim), d2 * min(max(float(x2), -lim), lim),
-               d3 * min(max(float(x3), -lim), lim)]
+        # min(max(x, -lim), lim), comparison for comparison as the builtins make them (NaN stays NaN)
+        low = -lim
+        x1, x2, x3 = float(x1), float(x2), float(x3)
+        x1 = low if low > x1 else x1
+        x2 = low if low > x2 else x2
+        x3 = low if low > x3 else x3
+        tau = [d1 * (lim if lim < x1 else x1), d2 * (lim if lim < x2 else x2), d3 * (lim if lim < x3 else x3)]
         z, zd = self._z, self._zd
         f1, f2, f3 = self._spring_forces(z)
         (a1, b1), (a2, b2), (a3, b3) = self._D
@@ -433,7 +441,9 @@ class ArmPlant:
                     new[2 + i] = 0.0          # holding brake: the motor stands, the brake takes the spring load
                     tau[i] = 0.0
         bound = ARM_SPEED_BOUND
-        if not all(-bound < w < bound for w in new):  # also false for NaN: the state stays as it was
+        n0, n1, n2, n3, n4 = new                      # (every one inside, written out; false for NaN too:)
+        if not (-bound < n0 < bound and -bound < n1 < bound and -bound < n2 < bound and -bound < n3 < bound
+                and -bound < n4 < bound):             # the state stays as it was
             raise SimulationError(
                 f"arm simulation diverged at t = {self.t:.4f} s: velocities {[float(f'{w:.4g}') for w in new]} "
                 f"rad/s beyond {bound:g} rad/s at theta = {[round(x, 4) for x in z[:2]]} rad, motors "
@@ -444,9 +454,9 @@ class ArmPlant:
         self._z = [z[0] + new[0] * h, z[1] + new[1] * h, z[2] + new[2] * h, z[3] + new[3] * h, z[4] + new[4] * h]
         self.t += h
 
-    def ground_truth(self) -> tuple[Vec, Vec, Vec]:
-        """(position, velocity, effort) in the order of ``ground_truth_names``."""
-        return np.array(self._z), np.array(self._zd), np.array([*self._T, *self._tau])
+    def ground_truth(self) -> tuple[Sequence[float], Sequence[float], Sequence[float]]:
+        """(position, velocity, effort) in the order of ``ground_truth_names`` (floats)."""
+        return tuple(self._z), tuple(self._zd), (*self._T, *self._tau)
 
 
 def ground_truth_names(hw: HardwareSpec) -> tuple[str, ...]:

@@ -57,7 +57,7 @@ from rdja_drivers.sim.plant import MAX_SUBSTEP, ArmPlant, RdjaPlant, make_plant
 __all__ = ["GroundTruthCallback", "SimulatedHardware"]
 
 Vec = npt.NDArray[np.float64]
-GroundTruthCallback = Callable[[float, Sequence[str], Vec, Vec, Vec], None]
+GroundTruthCallback = Callable[[float, Sequence[str], Sequence[float], Sequence[float], Sequence[float]], None]
 
 #: Longest stretch integrated in one go after a stall, s; a longer gap is skipped (and counted).
 MAX_CATCH_UP = 0.25
@@ -243,10 +243,20 @@ class SimulatedHardware:
         self.frames_in += 1
         if self.lockstep:
             if can_id == SYNC_COB_ID:
-                self._apply_scheduled()
+                if self._scheduled:
+                    self._apply_scheduled()
                 self._advance_by(self.sync_period)
-                self.syncs += 1
-            t = self.now()
+                syncs = self.syncs = self.syncs + 1
+                self._handle_sync(syncs * self.sync_period)      # (now())
+                return
+            t = self.syncs * self.sync_period                  # (now())
+            if can_id != 0x000:                                 # (_handle of a frame to one drive)
+                drive = self._by_id.get(can_id & 0x7F)
+                if drive is not None:
+                    frames = drive.receive(can_id, data, t)
+                    if frames:
+                        self._send(frames)
+                return
         else:
             t = timestamp
             lag = time.time() - timestamp
@@ -269,8 +279,13 @@ class SimulatedHardware:
         """What the last SYNC set off besides the TPDOs (the drives' timers, the ground truth), if due."""
         t_sync, self._after_sync = self._after_sync, None
         if t_sync is not None:
-            self._poll(t_sync)
-            self._publish_truth()
+            self._last_poll = t_sync                # self._poll(t_sync), written out
+            for d in self.drives:
+                frames = d.poll(t_sync)
+                if frames:
+                    self._send(frames)
+            if self.on_ground_truth is not None:
+                self._publish_truth()
 
     def idle(self, now: float) -> None:
         """Wall clock, no frame for a while: the plant up to ``now``, the drives' timers, the ground truth."""
@@ -346,7 +361,9 @@ class SimulatedHardware:
             return
         drive = self._by_id.get(can_id & 0x7F)
         if drive is not None:
-            self._send(drive.receive(can_id, data, t))
+            frames = drive.receive(can_id, data, t)
+            if frames:                      # (a set-point has no answer)
+                self._send(frames)
         # The timers run on SYNC and when the bus is idle, never between the frames of one cycle: the
         # RPDOs queued behind this frame were sent before it was handled.
 
@@ -354,11 +371,14 @@ class SimulatedHardware:
         """The drives take up SYNC at ``t`` (their set-points latch) and answer it, unless ``answer`` is
         False (a SYNC found too late: see MAX_LAG)."""
         theta, omega = self.plant.shaft_state()
-        joints = self.plant.joint_angles() if self._joints_read else ()
         out = []
-        for i, d in enumerate(self.drives):
-            j = self._joint_of[i]
-            out += d.sync(t, theta[i], omega[i], float(joints[j]) if j >= 0 else 0.0)
+        if self._joints_read:
+            joints = self.plant.joint_angles()
+            for d, j, th, om in zip(self.drives, self._joint_of, theta, omega, strict=True):
+                out += d.sync(t, th, om, float(joints[j]) if j >= 0 else 0.0)
+        else:
+            for d, th, om in zip(self.drives, theta, omega, strict=True):
+                out += d.sync(t, th, om, 0.0)
         if answer:
             self._send(out)
         else:
@@ -368,7 +388,9 @@ class SimulatedHardware:
     def _poll(self, t: float) -> None:
         self._last_poll = t
         for d in self.drives:
-            self._send(d.poll(t))
+            frames = d.poll(t)
+            if frames:
+                self._send(frames)
 
     def _send(self, frames: list[tuple[int, bytes]]) -> None:
         if self.deliver is not None:
@@ -425,11 +447,12 @@ class SimulatedHardware:
         if n <= 0:
             return
         plant = self.plant
+        # (first: held torques need both drives powered, so the branch below would not have been taken)
+        if n > 1 and isinstance(plant, RdjaPlant) and self._advance_held(plant, n * h):
+            return
         held = [not d.powered for d in self.drives]
         if all(held) and plant.at_rest():
             plant.t += n * h                    # nothing can move: no torque, nothing out of balance
-            return
-        if n > 1 and isinstance(plant, RdjaPlant) and self._advance_held(plant, n * h):
             return
         step, shaft_state = plant.step, plant.shaft_state
         torque = [d.motor_torque for d in self.drives]
@@ -438,6 +461,12 @@ class SimulatedHardware:
             for _ in range(n):
                 (theta1, theta2), (omega1, omega2) = shaft_state()
                 step(h, (torque1(theta1, omega1, h), torque2(theta2, omega2, h)), held)
+            return
+        if len(torque) == 3:                    # the arm: alike
+            torque1, torque2, torque3 = torque
+            for _ in range(n):
+                (theta1, theta2, theta3), (omega1, omega2, omega3) = shaft_state()
+                step(h, (torque1(theta1, omega1, h), torque2(theta2, omega2, h), torque3(theta3, omega3, h)), held)
             return
         for _ in range(n):
             theta, omega = shaft_state()
@@ -449,8 +478,11 @@ class SimulatedHardware:
         what the substeps would give, for a tenth of the work. False (nothing changed) if not."""
         d1, d2 = self.drives
         (theta1, theta2), (omega1, omega2) = plant.shaft_state()
-        u1, u2 = d1.held_torque(theta1, omega1), d2.held_torque(theta2, omega2)
-        if u1 is None or u2 is None:
+        u1 = d1.held_torque(theta1, omega1)
+        if u1 is None:
+            return False
+        u2 = d2.held_torque(theta2, omega2)
+        if u2 is None:
             return False
         before = plant.saved()
         if not plant.step_held(dt, (u1, u2)):

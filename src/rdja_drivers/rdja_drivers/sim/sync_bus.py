@@ -22,6 +22,7 @@ drives' timers on, as the simulation thread of the virtual transport does.
 
 from __future__ import annotations
 
+import contextlib
 import threading
 import time
 from collections import deque
@@ -29,7 +30,7 @@ from typing import Any
 
 import can
 
-from rdja_drivers.frame import Frame
+from rdja_drivers.frame import Frame, rx_frame
 from rdja_drivers.sim.simulated_hardware import SimulatedHardware
 
 __all__ = ["SyncBus", "SyncSimulation"]
@@ -46,8 +47,18 @@ class SyncBus(can.BusABC):
         self._sim = sim
         self._own = receive_own_messages
         self._rx: deque[can.Message] = deque()
-        self._ready = threading.Condition(threading.Lock())
+        # The receiver's wake-up: a lock held while nothing is signalled (released: a frame may have come).
+        # One lock for the bus's life: a Condition's wait allocates a lock per call.
+        self._wake = threading.Lock()
+        self._wake.acquire()
         self._open = True
+
+    def _signal(self) -> None:
+        """Wake a receiver waiting in :meth:`recv` (a frame was queued, or the bus closed); any thread."""
+        wake = self._wake
+        if wake.locked():
+            with contextlib.suppress(RuntimeError):   # another thread signalled in between
+                wake.release()
 
     def send(self, msg: can.Message, timeout: float | None = None) -> None:
         """Hand ``msg`` to the simulated drives now; their answers wait for :meth:`recv`."""
@@ -58,28 +69,38 @@ class SyncBus(can.BusABC):
             self._rx.append(Frame(timestamp=t, arbitration_id=msg.arbitration_id, data=bytes(msg.data),
                                   is_extended_id=msg.is_extended_id, is_remote_frame=msg.is_remote_frame,
                                   is_error_frame=msg.is_error_frame, is_rx=False, channel=self._channel))
-            with self._ready:                # a receiver waiting for the log's frames wakes now
-                self._ready.notify()
-        if not (msg.is_error_frame or msg.is_remote_frame):
-            self._sim.frame(msg.arbitration_id, bytes(msg.data), t)
+            self._signal()                   # a receiver waiting for the log's frames wakes now
+        if msg.is_error_frame or msg.is_remote_frame:
+            return
+        sync = self._sim                     # the frame to the simulation (under its lock), here: once a frame
+        sim = sync.sim
+        with sync._lock:
+            if sim.error is not None:
+                return
+            sync._last_frame = t
+            try:
+                if not sim._requests.empty():
+                    sim._serve_requests()
+                if sim._after_sync is not None:
+                    sim.after_sync()           # a frame before the master took the answers: due now
+                sim.frame(msg.arbitration_id, bytes(msg.data), t)
+            except Exception as exc:
+                sim.fail(exc)
 
     def deliver(self, frames: list[tuple[int, bytes]]) -> None:
         """Frames from the drives (any thread): queued for :meth:`recv`."""
         t = time.time()
-        rx = self._rx
+        rx, channel = self._rx, self._channel
         for cob, data in frames:
-            rx.append(Frame(timestamp=t, arbitration_id=cob, data=data, is_extended_id=False, is_rx=True,
-                            channel=self._channel))
-        with self._ready:
-            self._ready.notify()
+            rx.append(rx_frame(t, cob, data, channel))
+        self._signal()
 
     def deliver_error(self, error_class: int) -> None:
         """An error frame of ``error_class`` (SocketCAN's error-class id, e.g. CAN_ERR_BUSOFF), queued for
         :meth:`recv` as a controller reports it."""
         self._rx.append(Frame(timestamp=time.time(), arbitration_id=error_class, data=bytes(8),
                               is_extended_id=False, is_error_frame=True, is_rx=True, channel=self._channel))
-        with self._ready:
-            self._ready.notify()
+        self._signal()
 
     def recv(self, timeout: float | None = None) -> can.Message | None:
         rx = self._rx
@@ -90,9 +111,20 @@ class SyncBus(can.BusABC):
         self._sim.taken()                    # the master has every answer: the SYNC's other work runs now
         if rx:
             return rx.popleft()
-        with self._ready:
-            if not rx:
-                self._ready.wait(timeout)
+        # Wait for a signal; one left from a frame taken already (or a frame and its signal racing) wakes
+        # early: then wait again for the rest of ``timeout``. A closed bus ends the wait.
+        wake = self._wake
+        if timeout is None:
+            while not rx and self._open:
+                wake.acquire()
+        elif timeout > 0.0:
+            end = time.monotonic() + timeout
+            while not rx and self._open and wake.acquire(timeout=timeout):
+                timeout = end - time.monotonic()
+                if timeout <= 0.0:
+                    break
+        if not self._open:
+            self._signal()                   # the next waiter too
         return rx.popleft() if rx else None
 
     def _recv_internal(self, timeout: float | None) -> tuple[can.Message | None, bool]:
@@ -101,8 +133,7 @@ class SyncBus(can.BusABC):
     def shutdown(self) -> None:
         self._open = False
         self._sim.detach(self)
-        with self._ready:
-            self._ready.notify_all()
+        self._signal()                       # every waiter: each passes the signal on (see recv)
         super().shutdown()
 
 
@@ -131,14 +162,17 @@ class SyncSimulation:
         bus = SyncBus(self, self.sim.channel, receive_own_messages=receive_own_messages)
         with self._lock:
             self._bus = bus
+            self.sim.deliver = bus.deliver   # the drives' answers straight to it
         return bus
 
     def detach(self, bus: SyncBus) -> None:
         with self._lock:
             if self._bus is bus:
                 self._bus = None
+                self.sim.deliver = self._deliver
 
     def _deliver(self, frames: list[tuple[int, bytes]]) -> None:
+        """The drives' answers while no bus is open: nobody hears them (the current bus, if one opened)."""
         bus = self._bus
         if bus is not None:
             bus.deliver(frames)
@@ -147,20 +181,6 @@ class SyncSimulation:
         bus = self._bus
         if bus is not None:
             bus.deliver_error(error_class)
-
-    def frame(self, can_id: int, data: bytes, timestamp: float) -> None:
-        sim = self.sim
-        with self._lock:
-            if sim.error is not None:
-                return
-            self._last_frame = timestamp
-            try:
-                sim._serve_requests()
-                if sim._after_sync is not None:
-                    sim.after_sync()           # a frame before the master took the answers: due now
-                sim.frame(can_id, data, timestamp)
-            except Exception as exc:
-                sim.fail(exc)
 
     def taken(self) -> None:
         """The master has taken every answer so far: run what the last SYNC set off."""
