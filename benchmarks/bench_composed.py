@@ -162,9 +162,10 @@ def run_case(name: str, mechanism: str, composed: bool, lockstep: bool, seconds:
     fig.on_time = on_time / max(1, syncs + missed)
     fig.p50_ms, fig.p99_ms = float(cyc1["period_p50_ms"]), float(cyc1["period_p99_ms"])
     fig.cpu = 100.0 * (ticks1 - ticks0) / os.sysconf("SC_CLK_TCK") / (t1 - t0)
-    fig.rtf = (float(sim1["time"]) - float(sim0["time"])) / (t1 - t0 + 0.7)
     cpu_s = (ticks1 - ticks0) / os.sysconf("SC_CLK_TCK")
-    fig.rtf_cpu = (float(sim1["time"]) - float(sim0["time"])) * (t1 - t0) / (t1 - t0 + 0.7) / max(cpu_s, 1e-9)
+    if lockstep:              # (in wall clock the simulation's time is the wall clock's)
+        fig.rtf = (float(sim1["time"]) - float(sim0["time"])) / (t1 - t0 + 0.7)
+        fig.rtf_cpu = (float(sim1["time"]) - float(sim0["time"])) * (t1 - t0) / (t1 - t0 + 0.7) / max(cpu_s, 1e-9)
     fig.cpu_per_sync_us = 1e6 * cpu_s / max(1, syncs)
     return fig
 

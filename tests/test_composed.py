@@ -5,8 +5,9 @@ Numbers from eq. 42 with M_d = M (eq. 30): the static output stiffness is Kd (q 
 second-order system of natural frequency sqrt(Kd / M) and damping ratio zeta. Wall-clock runs use the
 simulation's ground truth (stamped with the wall clock) and bounds a shared two-core host allows.
 
-The wall-clock step response and the ``--realtime`` demo depend on the host keeping the 1 kHz loop (a
-loaded shared host does not): they are timing checks, run by ``make bench``
+The wall-clock step response asserts its bounds where the loop kept its SYNCs (it says so and is skipped
+where the host made it miss more than 2 % of them). The ``--realtime`` demo depends on its recorder in
+another process keeping up with 1 kHz on the same two cores: it is a timing check, run by ``make bench``
 (``benchmarks/bench_composed_timing.py`` sets ``RDJA_TIMING=1``), and skipped in ``make test``.
 """
 
@@ -173,16 +174,39 @@ def _fit_step(truth: Recorder, graph: Graph, probe: Probe, load: object, Kd: flo
     return float(wn), float(zeta), (float(np.max(q)) - final) / (final - q0)
 
 
-@pytest.mark.parametrize("lockstep", [True, pytest.param(False, marks=timing)], ids=["lockstep", "wall-clock"])
+#: Wall clock: the share of SYNCs a loop may miss in the step response's window for its bounds to apply.
+STEP_MISSED_MAX = 0.02
+
+
+def _cycles(probe: Probe, graph: Graph, diag: Recorder) -> tuple[int, int]:
+    """(SYNCs sent, SYNCs missed) of the driver's next cycle status."""
+    n = len(diag)
+    probe.wait_for(lambda: len(diag) > n + 1, 10.0, "the driver's next diagnostics", graph)
+    cycle = driver_commands(diag, "cycle")
+    return int(cycle["cycles"]), int(cycle["missed_cycles"])
+
+
+@pytest.mark.parametrize("lockstep", [True, False], ids=["lockstep", "wall-clock"])
 def test_step_response_composed(graph: Graph, probe: Probe, lockstep: bool) -> None:
     """The step response at Kd = 200: natural frequency sqrt(Kd/M), zeta = 0.7 and its overshoot; wall clock
-    with wider bounds (a SYNC missed on a loaded host lengthens the loop delay for that cycle)."""
+    with wider bounds (a SYNC missed on a loaded host lengthens the loop delay for that cycle). The wall-clock
+    bounds are those of a loop that keeps its SYNCs: where the host let it miss more than STEP_MISSED_MAX of
+    them in the step's window (another test's graph on the same two cores), the run says so and is skipped."""
+    diag = probe.subscribe(DiagnosticArray, DIAGNOSTICS)
     truth, load = start_composed(graph, probe, lockstep=lockstep, Kd=200.0)
     Kd = 200.0
+    before = None if lockstep else _cycles(probe, graph, diag)
     wn, zeta, overshoot = _fit_step(truth, graph, probe, load, Kd)
     wn_model = math.sqrt(Kd / MODEL.M)
     print(f"composed {'lockstep' if lockstep else 'wall clock'}: wn = {wn:.2f} rad/s (model {wn_model:.2f}), "
           f"zeta = {zeta:.3f}, overshoot = {overshoot:.2%} (ideal {ideal_overshoot(0.7):.2%})")
+    if before is not None:
+        after = _cycles(probe, graph, diag)
+        sent, missed = after[0] - before[0], after[1] - before[1]
+        print(f"composed wall clock: {missed} of {sent + missed} SYNCs missed around the step; {driver_figures(diag)}")
+        if missed > STEP_MISSED_MAX * (sent + missed):
+            pytest.skip(f"the host did not keep the 1 kHz loop during the step ({missed} of {sent + missed} SYNCs "
+                        f"missed, more than {STEP_MISSED_MAX:.0%}): the wall-clock bounds do not apply")
     rel, dz, dov = (0.05, 0.07, 0.015) if lockstep else (0.08, 0.1, 0.03)
     assert wn == pytest.approx(wn_model, rel=rel), f"wn {wn:.1f} rad/s, model {wn_model:.1f}"
     assert zeta == pytest.approx(0.7, abs=dz), f"fitted zeta {zeta:.3f}"
