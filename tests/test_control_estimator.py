@@ -212,3 +212,30 @@ def test_an_impossible_external_torque_is_dropped_and_reported(graph: Graph, pro
     print(f"{len(published)} estimates published, largest {max(published):.2f} N m; bound 249.1 N m")
     assert max(published) <= 249.12 and len(published) <= 31
     assert published[29] == pytest.approx(100.0, rel=1e-4)
+
+
+def test_samples_that_waited_in_a_backlog_are_dropped(graph: Graph, probe: Probe) -> None:
+    """A stream stamped 5 s in the past (a bag replayed with its stamps, no use_sim_time) is estimated: its
+    offset is the stream's own. Samples that then arrive 0.5 s later than their stamps say (what a reader
+    starved of CPU finds waiting in the transport) are dropped as stale, the next fresh one estimated."""
+    graph.start("rdja_control", "spring_deflection_estimator", params={"diagnostic_period": 0.2})
+    js = probe.subscribe(JointState, RDJA.joint_states)
+    diag = probe.subscribe(DiagnosticArray, DIAGNOSTICS)
+    pub = probe.publisher(JointState, RDJA.actuator_states)
+    connected(probe, graph, pub)
+    offset = 5.0
+    for _ in range(50):                          # each stamped as it goes out
+        feed(probe, pub, [held_sample(time.time() - offset, 0.0, 0.0)], out=js)
+    assert len(js) == 50, f"{len(js)} of 50 samples of a stream 5 s behind the clock estimated"
+    last = stamp_to_seconds(js.last().header.stamp)
+    time.sleep(0.5)
+    feed(probe, pub, [held_sample(last + 1e-3 * (k + 1), 0.0, 0.0) for k in range(4)])   # 0.5 s late
+
+    def stale() -> str:
+        st = last_status(diag, "spring_deflection_estimator")
+        return next((kv.value for kv in st.values if kv.key == "dropped_stale"), "") if st is not None else ""
+
+    probe.wait_for(lambda: stale() == "4", 10.0, "4 stale samples in the diagnostics", graph, stale)
+    feed(probe, pub, [held_sample(time.time() - offset, 0.0, 0.0)], out=js)
+    assert len(js) == 51, "the fresh sample after the backlog was not estimated"
+    assert stamp_to_seconds(js.last().header.stamp) > last + 0.4

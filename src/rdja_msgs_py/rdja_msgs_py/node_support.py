@@ -15,11 +15,13 @@ from __future__ import annotations
 
 import math
 import sys
+import time
 from collections.abc import Callable, Sequence
 from typing import Any
 
 import rclpy
 from rcl_interfaces.msg import FloatingPointRange, ParameterDescriptor, ParameterType, SetParametersResult
+from rclpy.clock import ROSClock
 from rclpy.exceptions import InvalidParameterTypeException, InvalidParameterValueException
 from rclpy.executors import Executor, ExternalShutdownException
 from rclpy.node import Node
@@ -28,12 +30,33 @@ from rclpy.parameter import Parameter
 from rdja_msgs_py.hotpath import HotPath
 from rdja_msgs_py.parameter_names import check_parameter_names, params_file_error, params_files
 
-__all__ = ["STAMP_MAX_NS", "StartupError", "accept_whole_numbers", "check_node_parameters", "descriptor",
+__all__ = ["STAMP_MAX_NS", "NodeClock", "StartupError", "accept_whole_numbers", "check_node_parameters", "descriptor",
            "float_reason", "init_or_reason", "raise_hot_path_error", "refuse", "run_node", "spin", "stamp_reason",
            "values_of"]
 
 #: First stamp that is absurd, ns: 2^31 - 1 s (2038-01-19), where a 32-bit seconds counter saturates or wraps.
 STAMP_MAX_NS = (2**31 - 1) * 1_000_000_000
+
+
+class NodeClock:
+    """A node's ROS time in ns, cheaply: the system clock, read directly, unless ``/clock`` drives the node
+    (use_sim_time). rclpy's ``Clock.now()`` costs 10 µs here and ``ros_time_is_active`` 3 µs: the latter is
+    looked up every ``RECHECK`` calls, so a use_sim_time change takes effect within 0.1 s at 1 kHz."""
+
+    RECHECK = 100
+
+    def __init__(self, node: Node) -> None:
+        self._clock = node.get_clock()
+        self._sim = False
+        self._left = 0
+
+    def now_ns(self) -> int:
+        self._left -= 1
+        if self._left <= 0:
+            clock = self._clock
+            self._sim = isinstance(clock, ROSClock) and clock.ros_time_is_active
+            self._left = self.RECHECK
+        return self._clock.now().nanoseconds if self._sim else time.time_ns()
 
 
 class StartupError(RuntimeError):

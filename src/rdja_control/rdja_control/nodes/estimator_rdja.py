@@ -23,9 +23,10 @@ from rdja_control.step import Drop, frozen_instance
 from rdja_description.params import load_rdja
 from rdja_description.rdja.model import RdjaModel
 from rdja_msgs_py import qos
+from rdja_msgs_py.backlog import BacklogGuard
 from rdja_msgs_py.conversions import MessageError, read_joint_values, read_wrench_cdr
 from rdja_msgs_py.names import OUTPUT_FRAME, RDJA, RDJA_ACTUATORS, RDJA_JOINTS
-from rdja_msgs_py.node_support import StartupError, descriptor, float_reason, stamp_reason
+from rdja_msgs_py.node_support import NodeClock, StartupError, descriptor, float_reason, stamp_reason
 from rdja_msgs_py.publishing import JointStateOut, TorqueOut
 
 if TYPE_CHECKING:
@@ -42,6 +43,9 @@ class RdjaPart:
 
     def __init__(self, node: SpringDeflectionEstimator) -> None:
         self.node = node
+        self.clock = NodeClock(node)
+        #: Actuator samples over DDS that waited in a transport backlog are dropped (rdja_msgs_py.backlog).
+        self.backlog = BacklogGuard()
         self.model = m = RdjaModel.from_params(load_rdja(node.parameter_set))
         stroke = m.stroke if math.isfinite(m.stroke) else math.pi
         d = node.declare_parameter
@@ -143,7 +147,8 @@ class RdjaPart:
             return
         assert s.position is not None and s.velocity is not None and s.effort is not None
         restarts = self.step.restarts
-        why = stamp_reason(s.stamp_ns)
+        why = stamp_reason(s.stamp_ns) or (self.backlog.reason(s.stamp_ns, self.clock.now_ns())
+                                           if type(data) is bytes else None)   # (in-process: no backlog)
         if why:
             node.drop("stale", topic, why)
             return

@@ -55,7 +55,6 @@ from typing import Any
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from geometry_msgs.msg import WrenchStamped
 from rcl_interfaces.msg import SetParametersResult
-from rclpy.clock import ROSClock
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from sensor_msgs.msg import JointState
@@ -70,6 +69,7 @@ from rdja_control.step import Drop, frozen_instance
 from rdja_description.params import load_rdja
 from rdja_description.rdja.model import RdjaModel
 from rdja_msgs_py import qos
+from rdja_msgs_py.backlog import BacklogGuard
 from rdja_msgs_py.conversions import (
     JointValues,
     MessageError,
@@ -82,6 +82,7 @@ from rdja_msgs_py.hotpath import HotPath, Ticker
 from rdja_msgs_py.inputs import subscribe_input
 from rdja_msgs_py.names import DIAGNOSTICS, OUTPUT_FRAME, RDJA, RDJA_ACTUATORS, RDJA_JOINTS
 from rdja_msgs_py.node_support import (
+    NodeClock,
     StartupError,
     accept_whole_numbers,
     descriptor,
@@ -113,8 +114,6 @@ def joint_estimate(s: JointValues, tau_E: float, stamp_ns: int) -> JointEstimate
 
 class ImpedanceController(Node):
     """eq. 42 stepping on the estimator's samples, with bumpless live gains and every limit enforced."""
-
-    SIM_TIME_RECHECK = 100
 
     def __init__(self, **kwargs: Any) -> None:
         super().__init__(NODE_NAME, **kwargs)
@@ -182,8 +181,9 @@ class ImpedanceController(Node):
 
         self.pending: dict[int, list[Any]] = {}   # stamp ns -> [JointValues | None, tau_E | None, stamp ns]
         self.last_arrival: float | None = None     # node-clock time of the last complete sample, s
-        self._sim_time = False
-        self._until_sim_recheck = 0
+        self.clock = NodeClock(self)
+        #: Estimates over DDS that waited in a transport backlog are dropped (rdja_msgs_py.backlog).
+        self.backlog = BacklogGuard()
         self.timed_out = False
         self.timeouts = 0
         self.driver_holds_on_loss = False   # a driver's safety status says it holds on a controller loss
@@ -313,6 +313,11 @@ class ImpedanceController(Node):
         except MessageError as exc:
             self._drop("malformed", RDJA.joint_states, str(exc))
             return
+        if type(data) is bytes:    # over DDS (a sample handed over in-process waits in no backlog)
+            why = self.backlog.reason(s.stamp_ns, self.clock.now_ns())
+            if why:
+                self._drop("stale", RDJA.joint_states, why)
+                return
         slot = self._slot(s.stamp_ns, RDJA.joint_states)
         if slot is None:
             return
@@ -412,19 +417,8 @@ class ImpedanceController(Node):
     # ---------------------------------------------------------------------------------- timeout
 
     def _now(self) -> float:
-        """The node clock, s: wall time, or the simulation's /clock with use_sim_time:=true.
-
-        Without /clock the node's ROS clock is the system clock, read here directly (rclpy's
-        ``Clock.now()`` costs 10 µs, ``ros_time_is_active`` 3 µs: the latter is looked up every
-        ``SIM_TIME_RECHECK`` calls, so a use_sim_time change takes effect within 0.1 s at 1 kHz)."""
-        clock = self.get_clock()
-        self._until_sim_recheck -= 1
-        if self._until_sim_recheck <= 0:
-            self._sim_time = isinstance(clock, ROSClock) and clock.ros_time_is_active
-            self._until_sim_recheck = self.SIM_TIME_RECHECK
-        if self._sim_time:
-            return clock.now().nanoseconds * 1e-9
-        return time.time()
+        """The node clock, s: wall time, or the simulation's /clock with use_sim_time:=true."""
+        return self.clock.now_ns() * 1e-9
 
     def _check_timeout(self) -> None:
         if self.last_arrival is None or self.timed_out:
