@@ -216,39 +216,34 @@ def _deserialize(data: bytes, msg_type: Any, why: CdrError) -> Any:
         raise MessageError(f"not a serialized {msg_type.__name__} ({len(data)} bytes): {exc}") from None
 
 
-def read_joint_state_cdr(data: bytes | LocalJointState, names: Sequence[str],
-                         require: Sequence[str] = ("position",)) -> JointArrays:
-    """:func:`read_joint_state` of a serialized JointState (rclpy ``raw=True``), or of its in-process form:
-    the same checks and arrays."""
+def _joint_source(data: bytes | LocalJointState) -> tuple[list[str], tuple[Sequence[float], ...], int, int]:
+    """(names, (position, velocity, effort), sec, nanosec) of a serialized JointState or of its in-process
+    form: little-endian CDR read in place, any other encoding through rclpy's deserialiser."""
     if type(data) is LocalJointState:
-        return _joint_arrays(data.names, names, (data.position, data.velocity, data.effort), require,
-                             data.sec, data.nanosec)
+        return data.names, (data.position, data.velocity, data.effort), data.sec, data.nanosec
     assert isinstance(data, bytes | bytearray | memoryview)
     try:
         layout = _JOINT_LAYOUTS.layout(data)
     except CdrError as exc:
-        return read_joint_state(_deserialize(data, JointState, exc), names, require)
+        msg = _deserialize(data, JointState, exc)
+        return (list(msg.name), (msg.position, msg.velocity, msg.effort), int(msg.header.stamp.sec),
+                int(msg.header.stamp.nanosec))
     sec, nanosec = _STAMP.unpack_from(data, 4)
-    return _joint_arrays(list(layout.strings[1:]), names, _cdr_fields(data, layout.arrays), require, sec, nanosec)
+    return list(layout.strings[1:]), _cdr_fields(data, layout.arrays), sec, nanosec
+
+
+def read_joint_state_cdr(data: bytes | LocalJointState, names: Sequence[str],
+                         require: Sequence[str] = ("position",)) -> JointArrays:
+    """:func:`read_joint_state` of a serialized JointState (rclpy ``raw=True``), or of its in-process form:
+    the same checks and arrays."""
+    got, fields, sec, nanosec = _joint_source(data)
+    return _joint_arrays(got, names, fields, require, sec, nanosec)
 
 
 def read_joint_values(data: bytes | LocalJointState, names: Sequence[str],
                       require: Sequence[str] = ("position",)) -> JointValues:
     """:func:`read_joint_state_cdr` with the fields as float sequences (:class:`JointValues`): the same checks."""
-    fields: tuple[Sequence[float], ...]
-    if type(data) is LocalJointState:
-        got, fields, sec, nanosec = data.names, (data.position, data.velocity, data.effort), data.sec, data.nanosec
-    else:
-        assert isinstance(data, bytes | bytearray | memoryview)
-        try:
-            layout = _JOINT_LAYOUTS.layout(data)
-        except CdrError as exc:
-            msg = _deserialize(data, JointState, exc)
-            got, fields = list(msg.name), (msg.position, msg.velocity, msg.effort)
-            sec, nanosec = int(msg.header.stamp.sec), int(msg.header.stamp.nanosec)
-        else:
-            sec, nanosec = _STAMP.unpack_from(data, 4)
-            got, fields = list(layout.strings[1:]), _cdr_fields(data, layout.arrays)
+    got, fields, sec, nanosec = _joint_source(data)
     out = _joint_fields(got, names, fields, require, sec, nanosec)
     return JointValues(float(sec) + 1e-9 * float(nanosec), sec * 1_000_000_000 + nanosec, out[0], out[1], out[2])
 

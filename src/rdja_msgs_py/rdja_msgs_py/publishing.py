@@ -163,7 +163,7 @@ class JointStateOut(RawOut):
             name, vals = next((k, v) for k, v in (("position", position), ("velocity", velocity), ("effort", effort))
                               if v is not None and len(v) != n)
             raise ValueError(f"{name} has {len(vals)} values for {n} names")
-        sec, nanosec = divmod(stamp, 1_000_000_000) if type(stamp) is int else _sec_nanosec(stamp)
+        sec, nanosec = _sec_nanosec(stamp)
         if self.local:
             ROUTER.deliver(self.topic, LocalJointState(sec, nanosec, self.names, () if position is None else position,
                                                        () if velocity is None else velocity,

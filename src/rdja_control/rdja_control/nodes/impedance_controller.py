@@ -17,7 +17,7 @@ q_d, optional velocity q_d'); until one arrives the joint holds the output angle
   M1d = M~1 (eq. 29-30) unless ``M_d`` / ``M1d`` are given at start-up.
 * ``alpha`` is read-only and must equal the parameter set's alpha: a different value at start-up is a
   controller for another mechanism, and the node refuses to start.
-* Every command passes :func:`rdja_control.rdja.command_limits.limit_command` (spring stroke, motor speed,
+* Every command passes :class:`rdja_control.rdja.command_limits.CommandLimits` (spring stroke, motor speed,
   torque and power limits); what was limited is counted in the diagnostics.
 * No complete sample for ``input_timeout`` s of the node clock (wall time; the simulation's /clock with
   ``use_sim_time:=true``, so a lockstep simulation waiting for the graph is not a timeout): one zero

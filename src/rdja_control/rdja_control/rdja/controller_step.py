@@ -11,7 +11,7 @@ stamp) the step
 4. predicts the state ``lead_cycles`` periods ahead under the command in flight (delay compensation,
    :class:`~rdja_control.rdja.prediction.StatePredictor`), applies eq. 42
    (:class:`~rdja_control.rdja.impedance.ImpedanceLaw`) and passes the result through every limit
-   (:func:`~rdja_control.rdja.command_limits.limit_command`: stroke, speed, torque, power).
+   (:class:`~rdja_control.rdja.command_limits.CommandLimits`: stroke, speed, torque, power).
 
 Safety (:mod:`rdja_control.rdja.command_guard`): a command limited without a break for longer than
 ``saturation_timeout`` s of message time is answered with one zero command (:attr:`Command.stopped` says
