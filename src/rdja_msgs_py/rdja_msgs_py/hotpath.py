@@ -80,6 +80,7 @@ class HotPath:
         self.error: BaseException | None = None
         self.taken = 0
         self._subs: list[Subscription] = []
+        self._with_info: set[int] = set()  # the subscriptions whose callback takes the message info too
         self.in_process: list[str] = []     # topics delivered in-process (composed), not by DDS
         self._stop = threading.Event()      # of the running thread (each start makes its own)
         self._guard: GuardCondition | None = None
@@ -87,13 +88,15 @@ class HotPath:
 
     # ---------------------------------------------------------------------------------- set-up
 
-    def subscribe(self, msg_type: Any, topic: str, callback: Callable[[Any], None],
-                  qos_profile: QoSProfile, *, raw: bool = False) -> Subscription | None:
+    def subscribe(self, msg_type: Any, topic: str, callback: Callable[..., None],
+                  qos_profile: QoSProfile, *, raw: bool = False, info: bool = False) -> Subscription | None:
         """A subscription of the node served by this hot path; ``raw``: the callback gets the serialized
-        message (bytes). A running hot path is stopped and started again around it (the wait set is built
-        once per start; messages that come meanwhile wait in their queues). A raw subscription on a topic
-        the in-process router carries is registered there (None returned: no DDS subscription)."""
-        if raw:
+        message (bytes); ``info``: it gets the message info too, as a second argument (rclpy's dict:
+        ``source_timestamp``, ``received_timestamp``, ns). A running hot path is stopped and started again
+        around it (the wait set is built once per start; messages that come meanwhile wait in their
+        queues). A raw subscription without info on a topic the in-process router carries is registered
+        there (None returned: no DDS subscription)."""
+        if raw and not info:
             name = self.node.resolve_topic_name(topic)
             if ROUTER.carries(name):
                 ROUTER.subscribe(name, self, callback)
@@ -105,6 +108,8 @@ class HotPath:
         sub = self.node.create_subscription(msg_type, topic, callback, qos_profile, callback_group=self.group,
                                             raw=raw)
         self._subs.append(sub)
+        if info:
+            self._with_info.add(id(sub))
         if running:
             self.start()
         return sub
@@ -167,7 +172,7 @@ class HotPath:
                 subs = []
                 for sub in self._subs:
                     held.enter_context(sub.handle)
-                    subs.append((sub.handle, sub.msg_type, sub.raw, sub.callback))
+                    subs.append((sub.handle, sub.msg_type, sub.raw, sub.callback, id(sub) in self._with_info))
                 guard = stop_guard.handle
                 held.enter_context(guard)
                 wait_set = _rclpy.WaitSet(len(subs), 1, 0, 0, 0, 0, context_handle)
@@ -175,7 +180,7 @@ class HotPath:
                 lock = self.lock
                 while not stop.is_set():
                     wait_set.clear_entities()
-                    for handle, _, _, _ in subs:
+                    for handle, _, _, _, _ in subs:
                         wait_set.add_subscription(handle)
                     wait_set.add_guard_condition(guard)
                     wait_set.wait(poll_ns)
@@ -184,14 +189,17 @@ class HotPath:
                     busy = True
                     while busy and not stop.is_set():   # every ready message, one per subscription in turn
                         busy = False
-                        for handle, msg_type, raw, callback in subs:
+                        for handle, msg_type, raw, callback, with_info in subs:
                             taken = handle.take_message(msg_type, raw)
                             if taken is None:
                                 continue
                             busy = True
                             self.taken += 1
                             with lock:
-                                callback(taken[0])
+                                if with_info:
+                                    callback(taken[0], taken[1])
+                                else:
+                                    callback(taken[0])
         except Exception as exc:
             if stop.is_set() or not context.ok():
                 return                      # the node is going away under the loop

@@ -3,8 +3,11 @@
 The recorder is an rclpy node (``rdja_bag_recorder`` in the joint's namespace, so relative topic names
 resolve as the joint's nodes resolve them). It subscribes with raw subscriptions, so the bag holds the
 CDR bytes exactly as the publishers' rclpy serialised them, each stamped with its receive time
-(the middleware's, or the node clock's with ``--use-sim-time``). Topics are subscribed when they appear
-(checked every 0.1 s), with the QoS their publishers offer (reliable unless a publisher is best
+(the middleware's, or the node clock's with ``--use-sim-time``). The recorded topics are taken by a
+:class:`~rdja_msgs_py.hotpath.HotPath` of their own (a wait loop over them alone), not by the executor,
+whose spin costs about half a millisecond of Python a message: it could not keep up with six topics at
+1 kHz. The executor serves discovery, parameters and diagnostics. Topics are subscribed when they
+appear (checked every 0.1 s), with the QoS their publishers offer (reliable unless a publisher is best
 effort, transient local if all publishers are), and the offered profiles go into the bag.
 
 Every parameter of the ``--params-from`` nodes is read with rclpy's AsyncParameterClient: before
@@ -47,6 +50,7 @@ from rdja_msgs_py.bags.parameters import ParameterChange, encode_parameters
 from rdja_msgs_py.bags.reading import BagError
 from rdja_msgs_py.bags.writing import BagWriter, message_class
 from rdja_msgs_py.conversions import diagnostic_array, diagnostic_status
+from rdja_msgs_py.hotpath import HotPath
 from rdja_msgs_py.names import DIAGNOSTICS, RDJA
 from rdja_msgs_py.qos import DIAGNOSTICS as DIAGNOSTICS_QOS
 
@@ -134,6 +138,7 @@ class BagRecorder(Node):
         self.counts: dict[str, int] = {}
         self.stopping = False  # set by SIGINT / SIGTERM
         self._diagnostics: Any = None
+        self.hot = HotPath(self, "recorder")  # takes the recorded topics (the writer under its lock)
 
     # ----------------------------------------------------------------------------------- parameters
     def _call(self, executor: SingleThreadedExecutor, request: Any, deadline: float) -> Any:
@@ -202,7 +207,7 @@ class BagRecorder(Node):
         self._discover()
         self.create_timer(0.1, self._discover)
         self._diagnostics = self.create_publisher(DiagnosticArray, DIAGNOSTICS, DIAGNOSTICS_QOS)
-        self.create_timer(1.0, self._publish_diagnostics)
+        self.create_timer(1.0, self.hot.locked(self._publish_diagnostics))
 
     def _publish_diagnostics(self) -> None:
         if self.writer is None:
@@ -232,15 +237,17 @@ class BagRecorder(Node):
                 continue  # only subscribers so far: wait for a publisher to learn the offered QoS
             try:
                 cls = message_class(types[0])
-                conn = self.writer.add_topic(name, types[0], offered)
+                with self.hot.lock:           # (the hot path writes meanwhile)
+                    conn = self.writer.add_topic(name, types[0], offered)
             except BagError as exc:
                 print(f"rdja-bag: {name} not recorded: {exc}", file=sys.stderr)
                 self._skipped.add(name)
                 continue
             self._connections[name] = conn
             self.counts[name] = 0
-            self.create_subscription(cls, name, partial(self._on_message, name, conn), _subscription_qos(offered),
-                                     raw=True)
+            self.hot.subscribe(cls, name, partial(self._on_message, name, conn), _subscription_qos(offered),
+                               raw=True, info=True)
+            self.hot.start()
             print(f"rdja-bag: recording {name} ({types[0]})", file=sys.stderr)
 
     def _on_message(self, topic: str, conn: Any, data: bytes, info: dict[str, Any]) -> None:
@@ -262,15 +269,17 @@ def default_output() -> Path:
     return Path(datetime.now().strftime("rosbag2_%Y_%m_%d-%H_%M_%S"))
 
 
-def _drain(executor: SingleThreadedExecutor, writer: BagWriter, limit: float = 1.0) -> None:
-    """Write what the middleware has already received: spin until a pass brings nothing new."""
+def _drain(executor: SingleThreadedExecutor, node: BagRecorder, writer: BagWriter, limit: float = 1.0) -> None:
+    """Write what the middleware has already received: spin (the hot path takes meanwhile) until a pass
+    brings nothing new; then stop the hot path."""
     deadline = time.monotonic() + limit
     while time.monotonic() < deadline:
         before = writer.count
         for _ in range(50):
             executor.spin_once(timeout_sec=0.01)
         if writer.count == before:
-            return
+            break
+    node.hot.stop()
 
 
 def record(options: RecordOptions, ros_args: Sequence[str] = ()) -> int:
@@ -319,7 +328,7 @@ def record(options: RecordOptions, ros_args: Sequence[str] = ()) -> int:
             signal.signal(sig, handler)
         if writer is not None and node is not None and executor is not None:
             node.stopping = False
-            _drain(executor, writer)
+            _drain(executor, node, writer)
             writer.set_custom_data(encode_parameters(
                 node.recorded.nodes, node.recorded.changes,
                 recorded_by="rdja-bag record " + ("--all" if options.all_topics else " ".join(options.topics))))
