@@ -24,7 +24,7 @@ from rdja_drivers.sim.plant import ground_truth_names
 from rdja_drivers.sim.simulated_hardware import SimulatedHardware
 from rdja_drivers.sim.sync_bus import SyncBus, SyncSimulation
 from rdja_msgs_py import qos
-from rdja_msgs_py.conversions import MessageError, read_wrench
+from rdja_msgs_py.conversions import LocalWrench, MessageError, read_wrench_cdr
 from rdja_msgs_py.names import BASE_FRAME, OUTPUT_FRAME
 from rdja_msgs_py.publishing import JointStateOut
 
@@ -48,7 +48,10 @@ class SimulationHost:
         #: process of its own, whose cycle thread then carries no plant, so a loaded host stalls it less).
         self.synchronous = True
         topics = node.topics
-        node.create_subscription(WrenchStamped, topics.sim_external_wrench, self._on_wrench, qos.SCHEDULED_INPUT)
+        # On the driver's hot path, not its executor: a 1 kHz excitation (the demo's sweep) through the
+        # executor cost about half a millisecond of Python a message, holding the GIL against the cycle.
+        node.hot_path.subscribe(WrenchStamped, topics.sim_external_wrench, self._on_wrench, qos.SCHEDULED_INPUT,
+                                raw=True)
         self._truth = JointStateOut(node, topics.sim_ground_truth, ground_truth_names(node.hw))
         for drive in node.hw.actuator_names:
             node.create_service(Trigger, f"~/sim/{drive}/inject_fault", self._fault_service(drive))
@@ -102,16 +105,17 @@ class SimulationHost:
             self.sim.stop()
             self.sim = None
 
-    def _on_wrench(self, msg: WrenchStamped) -> None:
+    def _on_wrench(self, data: bytes | LocalWrench) -> None:
         node = self.node
         frame = OUTPUT_FRAME if node.hw.mechanism == "rdja" else BASE_FRAME
         try:
-            stamp, force, torque = read_wrench(msg, frame)
+            stamp_ns, force, torque = read_wrench_cdr(data, frame)
         except MessageError as exc:
             node._refuse(f"wrench on {node.topics.sim_external_wrench}", str(exc))
             return
         if self.sim is not None:
-            self.sim.set_external(force, torque, stamp)
+            sec, nanosec = divmod(stamp_ns, 1_000_000_000)   # seconds as stamp_to_seconds gives them
+            self.sim.set_external(force, torque, float(sec) + 1e-9 * float(nanosec))
 
     def _on_truth(self, stamp: float, names: Sequence[str], position: Sequence[float], velocity: Sequence[float],
                   effort: Sequence[float]) -> None:
