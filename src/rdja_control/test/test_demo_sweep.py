@@ -78,9 +78,12 @@ def test_shorter_dwells_keep_their_periods_and_are_found_again() -> None:
 @pytest.mark.parametrize(("args", "message"), [
     (["--quick", "--min-dwell", "-1"], "min_dwell must be finite and >= 0 s, got -1.0"),
     (["--quick", "--min-dwell", "inf"], "min_dwell must be finite and >= 0 s, got inf"),
-    (["--mechanism", "arm", "--min-dwell", "0.5"], "--min-dwell are options of the RDJ-DA demo"),
+    (["--mechanism", "arm", "--min-dwell", "0.5"], "--min-dwell and --rate are options of the RDJ-DA demo"),
+    (["--mechanism", "arm", "--rate", "0.5"], "--min-dwell and --rate are options of the RDJ-DA demo"),
+    (["--quick", "--rate", "-1"], "--rate must be finite and >= 0, got -1.0"),
+    (["--quick", "--rate", "nan"], "--rate must be finite and >= 0, got nan"),
 ])
-def test_the_demo_refuses_a_bad_min_dwell_before_it_starts_a_node(
+def test_the_demo_refuses_a_bad_dwell_or_rate_before_it_starts_a_node(
         args: list[str], message: str, tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     from rdja_control.tools.demo import main
 

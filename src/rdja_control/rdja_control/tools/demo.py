@@ -23,6 +23,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import os
 import sys
 import time
@@ -46,8 +47,8 @@ def _parser() -> argparse.ArgumentParser:
                "above): default i = 19, 22, .., 46 (2.38 .. 256 rad/s, 10 dwells, 29.4 s of excitation); --quick "
                "i = 31, 34, .., 46 (19 .. 256 rad/s, 6 dwells, 6.6 s); --full i = 1 .. 53 (0.105 .. 861 rad/s, "
                "1519 s). Each dwell: 1 period to settle, 3 measured, at least 1 s. In lockstep the wall-clock time "
-               "is the excitation time divided by the real-time factor the demo prints: 0.15 .. 0.3 on a two-core "
-               "host (default: about 2 min of sweep; --full: 1.5 .. 3 h).")
+               "is the excitation time divided by the real-time factor the demo prints: about 0.5 on a two-core "
+               "host (default: about 1 min of sweep; --full: about 50 min).")
     ap.add_argument("--out", type=Path, default=Path("out/demo"), help="output directory (default out/demo)")
     ap.add_argument("--mechanism", choices=("rdja", "arm"), default="rdja",
                     help="rdja: RDJ-DA joint, sweep and validation (default); arm: the 1m2b arm")
@@ -65,6 +66,10 @@ def _parser() -> argparse.ArgumentParser:
     ap.add_argument("--realtime", action="store_true",
                     help="run the simulated joint against the wall clock instead of in lockstep (needs a host "
                          "that keeps the 1 kHz loop: about two free cores)")
+    ap.add_argument("--rate", type=float, default=None, metavar="FACTOR",
+                    help="RDJ-DA, lockstep: the largest real-time factor of the simulated joint, the driver's "
+                         "lockstep_rate (default 1; a two-core host reaches about 0.5 with the recorder and "
+                         "the demo's own process beside the graph; 0: no cap)")
     ap.add_argument("--no-design", action="store_true", help="skip the design / arm-analysis figures")
     ap.add_argument("--echo", action="store_true", help="print the nodes' output as it comes")
     return ap
@@ -80,22 +85,25 @@ def _write_json(path: Path, doc: dict[str, Any]) -> None:
 def _run(args: argparse.Namespace) -> int:
     if not 0 <= args.domain_id <= 232:
         raise ValueError(f"--domain-id must be in 0..232, got {args.domain_id}")
+    if args.rate is not None and not (math.isfinite(args.rate) and args.rate >= 0.0):
+        raise ValueError(f"--rate must be finite and >= 0, got {args.rate}")
     os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
     out: Path = args.out
     t0 = time.monotonic()
     if args.mechanism == "rdja":
-        from rdja_control.tools.demo_rdja import RdjaDemoOptions, run_rdja_demo
+        from rdja_control.tools.demo_rdja import LOCKSTEP_RATE, RdjaDemoOptions, run_rdja_demo
         from rdja_control.tools.demo_sweep import MIN_DWELL
 
         subset = "full" if args.full else "quick" if args.quick else "default"
         min_dwell = MIN_DWELL if args.min_dwell is None else args.min_dwell
         doc = run_rdja_demo(RdjaDemoOptions(out=out, domain_id=args.domain_id, subset=subset, Kd=args.kd,
                                             min_dwell=min_dwell,
+                                            rate=LOCKSTEP_RATE if args.rate is None else args.rate,
                                             lockstep=not args.realtime, design=not args.no_design, echo=args.echo))
         report = out / "report.json"
     else:
-        if args.kd is not None or args.full or args.quick or args.min_dwell is not None:
-            raise ValueError("--kd, --full, --quick and --min-dwell are options of the RDJ-DA demo, not of "
+        if args.kd is not None or args.full or args.quick or args.min_dwell is not None or args.rate is not None:
+            raise ValueError("--kd, --full, --quick, --min-dwell and --rate are options of the RDJ-DA demo, not of "
                              "--mechanism arm")
         from rdja_control.tools.demo_arm import ArmDemoOptions, run_arm_demo
 

@@ -52,10 +52,16 @@ BAG_TOPICS = (RDJA.joint_states, RDJA.external_wrench, RDJA.sim_external_wrench,
 CONTROLLER = "impedance_controller"
 #: Controller input timeout in lockstep, s: a host stall is no lost sample there (the plant waits).
 LOCKSTEP_INPUT_TIMEOUT = 2.0
-#: The driver's lockstep_rate, the largest real-time factor of the lockstep run: the bag recorder, a process
-#: of its own, and the demo's excitation keep up with it on a loaded two-core host (the composed graph, alone, takes
-#: more CPU than they get at 0.2).
-LOCKSTEP_RATE = 0.1
+#: The driver's lockstep_rate unless ``--rate`` says otherwise: the largest real-time factor of the lockstep
+#: run. On a two-core host the graph, the bag recorder and the demo's own process share the cores and
+#: reach about half of it. The recorder keeps every sample (it takes them on a hot path) and the sweep's
+#: torques come ahead of time (SWEEP_AHEAD), so the run is as fast as the host allows and loses nothing.
+LOCKSTEP_RATE = 1.0
+#: Lockstep: how far ahead of the latest sample the sweep's torques are sent, s of simulated time (the
+#: plant applies each from its stamp; below the simulation's one-second scheduling horizon). The demo's
+#: process may fall this far behind the joint, on a busy host, without a torque coming late (with 10 ms,
+#: 22 % came late at 0.35x and the identified zeta was 24 % off).
+SWEEP_AHEAD = 0.5
 
 
 @dataclass(frozen=True)
@@ -71,6 +77,7 @@ class RdjaDemoOptions:
     design: bool = True
     echo: bool = False
     min_dwell: float = MIN_DWELL
+    rate: float = LOCKSTEP_RATE
 
 
 def _say(stream: TextIO, text: str = "") -> None:
@@ -118,7 +125,7 @@ def run_rdja_demo(opts: RdjaDemoOptions, stream: TextIO = sys.stdout) -> dict[st
         controller["input_timeout"] = LOCKSTEP_INPUT_TIMEOUT
     stack = Stack("rdja", sim=True, domain_id=opts.domain_id, log_dir=logs,
                   params={"can_motor_driver": {"lockstep": opts.lockstep,
-                                               **({"lockstep_rate": LOCKSTEP_RATE} if opts.lockstep else {})},
+                                               **({"lockstep_rate": opts.rate} if opts.lockstep else {})},
                           CONTROLLER: {"parameter_set": params.name, **controller}},
                   echo=stream if opts.echo else None)
     env = demo_environment(opts.domain_id)
@@ -146,9 +153,9 @@ def run_rdja_demo(opts: RdjaDemoOptions, stream: TextIO = sys.stdout) -> dict[st
         demo.unwatch(RDJA.joint_states)
         demo.unwatch(RDJA.actuator_commands)
         # 3. the recording and the sweep
-        # Lockstep: torques planned 10 SYNCs (of the driver's default 1 ms) ahead, scheduled by their stamps.
+        # Lockstep: torques planned SWEEP_AHEAD s ahead of the latest sample, scheduled by their stamps.
         sweep = TorqueSweep(demo, plan, stamp_with="sample" if opts.lockstep else "now",
-                            ahead=10e-3 if opts.lockstep else 0.0, period=1e-3)
+                            ahead=SWEEP_AHEAD if opts.lockstep else 0.0, period=1e-3)
         recording = BagRecording(bag, [*BAG_TOPICS, DIAGNOSTICS], env, params_from=(CONTROLLER,))
         recording.wait_ready(["/" + t for t in BAG_TOPICS], timeout=60.0)
         _say(stream, f"record   rdja-bag record -o {bag} {' '.join(BAG_TOPICS)} {DIAGNOSTICS} "
