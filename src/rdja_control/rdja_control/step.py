@@ -23,9 +23,9 @@ be held across a cycle when the steps run on a cycle thread and the settings cha
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Any, Literal
+from typing import Literal
 
-__all__ = ["Drop", "DropKind", "frozen_instance"]
+__all__ = ["Drop", "DropKind"]
 
 DropKind = Literal["malformed", "stale", "implausible"]
 
@@ -39,15 +39,3 @@ class Drop:
     kind: DropKind
     reason: str
     source: str = ""
-
-
-def frozen_instance[T](cls: type[T], fields: dict[str, Any]) -> T:
-    """An instance of the frozen dataclass ``cls`` whose fields are ``fields`` (every one, in order).
-
-    The same object as ``cls(**fields)`` (equal, hashed and printed alike, still frozen), made without the
-    generated ``__init__``'s ``object.__setattr__`` per field, which costs most of a small estimate at 1 kHz.
-    For dataclasses without ``__post_init__`` and without slots only.
-    """
-    obj = object.__new__(cls)
-    object.__setattr__(obj, "__dict__", fields)
-    return obj

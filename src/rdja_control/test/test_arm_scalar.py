@@ -18,7 +18,7 @@ from rdja_control.arm.estimator_step import ArmEstimate, ArmEstimatorStep, ArmRe
 from rdja_control.arm.setpoint_step import ArmSetpointStep, MotorSample, Setpoints, rate_limited
 from rdja_control.step import Drop
 from rdja_description.arm.constants import ArmConstants
-from rdja_description.arm.inputs import all_finite, floats, vector
+from rdja_description.arm.inputs import floats, vector
 from rdja_description.arm.inverse import motor_angles_1m2b
 from rdja_description.arm.kinematics import (
     end_effector_force,
@@ -35,6 +35,7 @@ from rdja_description.arm.torque import (
     spring_forces_1m2b,
     spring_jacobian_1m2b,
 )
+from rdja_description.fast import all_finite
 from rdja_description.params import ArmParams, load_arm
 
 Vec = npt.NDArray[np.float64]

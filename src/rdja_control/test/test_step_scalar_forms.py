@@ -22,7 +22,8 @@ from rdja_control.rdja.impedance import ImpedanceGains, ImpedanceLaw
 from rdja_control.rdja.observer import MomentumObserver, ObserverSample, VelocityFilter
 from rdja_control.rdja.prediction import StatePredictor
 from rdja_control.rdja.ramp import GainTargets
-from rdja_control.step import Drop, frozen_instance
+from rdja_control.step import Drop
+from rdja_description.fast import frozen_instance
 from rdja_description.params import load_rdja
 from rdja_description.rdja.dynamics import discretize, state_space
 from rdja_description.rdja.limits import limit_torque

@@ -24,11 +24,11 @@ from dataclasses import dataclass
 import numpy as np
 import numpy.typing as npt
 
-from rdja_control.step import Drop, frozen_instance
+from rdja_control.step import Drop
 from rdja_description.arm.constants import ArmConstants
-from rdja_description.arm.inputs import all_finite
 from rdja_description.arm.kinematics import end_effector_force_scalar
 from rdja_description.arm.torque import joint_torque_1m2b_scalar
+from rdja_description.fast import all_finite, frozen_instance
 from rdja_description.params import ArmParams
 
 __all__ = ["ArmEstimate", "ArmEstimatorStep", "ArmReading"]

@@ -27,10 +27,10 @@ from typing import Literal
 import numpy as np
 import numpy.typing as npt
 
-from rdja_control.step import Drop, frozen_instance
-from rdja_description.arm.inputs import all_finite
+from rdja_control.step import Drop
 from rdja_description.arm.inverse import equilibrium_setpoints, motor_angles_1m2b
 from rdja_description.arm.kinematics import forward_kinematics
+from rdja_description.fast import all_finite, frozen_instance
 from rdja_description.params import ArmParams
 
 __all__ = ["SINGULARITY_MARGIN", "ArmSetpointStep", "ArmTarget", "MotorSample", "Setpoints", "rate_limited"]

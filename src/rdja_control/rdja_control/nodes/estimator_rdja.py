@@ -19,7 +19,8 @@ from std_srvs.srv import Trigger
 from rdja_control.rdja.estimator_step import ActuatorSample, RdjaEstimatorStep
 from rdja_control.rdja.observer import static_spring_zero
 from rdja_control.rdja.plausibility import DEFAULT_MISMATCH_MARGIN, DEFAULT_TAU_E_MARGIN, EstimateBounds
-from rdja_control.step import Drop, frozen_instance
+from rdja_control.step import Drop
+from rdja_description.fast import frozen_instance
 from rdja_description.params import load_rdja
 from rdja_description.rdja.model import RdjaModel
 from rdja_msgs_py import qos

@@ -65,7 +65,8 @@ from rdja_control.rdja.controller_step import ImpedanceStep, Reference
 from rdja_control.rdja.estimator_step import JointEstimate
 from rdja_control.rdja.prediction import StatePredictor
 from rdja_control.rdja.ramp import SMOOTHSTEP_MAX_SLOPE, GainTargets
-from rdja_control.step import Drop, frozen_instance
+from rdja_control.step import Drop
+from rdja_description.fast import frozen_instance
 from rdja_description.params import load_rdja
 from rdja_description.rdja.model import RdjaModel
 from rdja_msgs_py import qos

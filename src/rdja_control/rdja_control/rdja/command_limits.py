@@ -23,6 +23,7 @@ from dataclasses import dataclass
 import numpy as np
 import numpy.typing as npt
 
+from rdja_description.fast import all_finite
 from rdja_description.rdja.limits import POWER, SPEED, STROKE, limit_torque
 from rdja_description.rdja.model import RdjaModel
 
@@ -64,10 +65,7 @@ class CommandLimits:
         Actuator-side torques tau_Am (N m) and velocities q_A' (rad/s), spring deflection q_A2e (rad).
         Raises ValueError on a non-finite input, so nothing unchecked reaches a drive.
         """
-        # finite values have a finite sum (x - x == 0) unless it overflows: one sum checks all five
-        total = tau_Am1 + tau_Am2 + q_A1_dot + q_A2_dot + q_A2e
-        if total - total != 0.0 and not all(math.isfinite(x) for x in (tau_Am1, tau_Am2, q_A1_dot, q_A2_dot,
-                                                                       q_A2e)):
+        if not all_finite((tau_Am1, tau_Am2, q_A1_dot, q_A2_dot, q_A2e)):
             raise ValueError(f"command limits need finite inputs: tau_Am={[tau_Am1, tau_Am2]}, "
                              f"q_A_dot={[q_A1_dot, q_A2_dot]}, q_A2e={q_A2e}")
         n1, n2 = self.N1, self.N2

@@ -60,7 +60,8 @@ from rdja_control.rdja.estimator_step import JointEstimate
 from rdja_control.rdja.impedance import ImpedanceGains, ImpedanceLaw
 from rdja_control.rdja.prediction import StatePredictor
 from rdja_control.rdja.ramp import GainRamp, GainTargets
-from rdja_control.step import Drop, frozen_instance
+from rdja_control.step import Drop
+from rdja_description.fast import frozen_instance
 from rdja_description.rdja.model import RdjaModel
 
 __all__ = ["Command", "ImpedanceStep", "Reference", "Retarget", "balanced_reference"]

@@ -39,7 +39,8 @@ from rdja_control.rdja.observer import (
     VelocityTrack,
 )
 from rdja_control.rdja.plausibility import EstimateBounds
-from rdja_control.step import Drop, frozen_instance
+from rdja_control.step import Drop
+from rdja_description.fast import all_finite, frozen_instance
 from rdja_description.rdja.model import RdjaModel
 
 __all__ = ["ActuatorSample", "JointEstimate", "RdjaEstimatorStep"]
@@ -102,9 +103,7 @@ def _sample_values(s: ActuatorSample) -> tuple[float, float, float, float, float
     q_A, q_A_dot, tau_Am = _two(s.q_A), _two(s.q_A_dot), _two(s.tau_Am)
     if q_A is not None and q_A_dot is not None and tau_Am is not None:
         (a1, a2), (v1, v2), (u1, u2) = q_A, q_A_dot, tau_Am
-        # finite values have a finite sum (x - x == 0) unless it overflows: one sum checks all seven
-        total = s.t + a1 + a2 + v1 + v2 + u1 + u2
-        if total - total == 0.0:
+        if all_finite((s.t, a1, a2, v1, v2, u1, u2)):
             return float(a1), float(a2), float(v1), float(v2), float(u1), float(u2)
     for name, v in (("q_A", s.q_A), ("q_A_dot", s.q_A_dot), ("tau_Am", s.tau_Am)):
         why = _bad_pair(name, v)
@@ -112,7 +111,7 @@ def _sample_values(s: ActuatorSample) -> tuple[float, float, float, float, float
             return why
     if not math.isfinite(s.t):
         return f"stamp must be finite, got {s.t}"
-    return float(a1), float(a2), float(v1), float(v2), float(u1), float(u2)   # all finite: the sum overflowed
+    raise AssertionError("a value is not finite, yet every check above passed")
 
 
 class RdjaEstimatorStep:

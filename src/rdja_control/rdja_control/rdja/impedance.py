@@ -23,6 +23,7 @@ from dataclasses import dataclass, fields
 import numpy as np
 import numpy.typing as npt
 
+from rdja_description.fast import all_finite
 from rdja_description.rdja.limits import torque_power_clip
 from rdja_description.rdja.model import RdjaModel
 
@@ -180,9 +181,7 @@ class ImpedanceLaw:
         t2 = self._a21 * f1 + self._a22 * f - self._J2 * tau_E
         if self._springs:
             t2 -= tau_A2k
-        # finite values have a finite sum (x - x == 0) unless it overflows: one sum checks all three
-        total = t1 + t2 + tau_A2k
-        if total - total != 0.0 and not (math.isfinite(t1) and math.isfinite(t2) and math.isfinite(tau_A2k)):
+        if not all_finite((t1, t2, tau_A2k)):
             self._reject(q1=q1, q=q, q1_dot=q1_dot, q_dot=q_dot, tau_A2k=tau_A2k, tau_E=tau_E,
                          q_d=q_d, q_d_dot=q_d_dot)
         return t1, t2

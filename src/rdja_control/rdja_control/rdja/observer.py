@@ -49,6 +49,7 @@ from dataclasses import dataclass, field
 import numpy as np
 import numpy.typing as npt
 
+from rdja_description.fast import all_finite
 from rdja_description.rdja.model import RdjaModel
 
 __all__ = [
@@ -72,13 +73,8 @@ def _interval_error(h: float) -> ValueError:
 
 
 def _check_values(t: float, q_A2e: float, v1: float, v2: float, u1: float, u2: float) -> None:
-    """Raise ValueError unless the sample's values are all finite.
-
-    A sum of finite values is finite (x - x == 0) unless it overflows, so one sum checks all six in the
-    common case; only a sum that is not finite (a NaN, an infinity or an overflow) is looked at value by value.
-    """
-    total = t + q_A2e + v1 + v2 + u1 + u2
-    if total - total != 0.0 and not all(math.isfinite(x) for x in (t, q_A2e, v1, v2, u1, u2)):
+    """Raise ValueError unless the sample's values are all finite."""
+    if not all_finite((t, q_A2e, v1, v2, u1, u2)):
         raise ValueError(f"observer sample holds a NaN or infinite value: {[t, q_A2e, v1, v2, u1, u2]}")
 
 

@@ -17,6 +17,7 @@ import math
 import numpy as np
 import numpy.typing as npt
 
+from rdja_description.fast import all_finite
 from rdja_description.rdja.dynamics import discretize, state_space
 from rdja_description.rdja.model import RdjaModel
 
@@ -104,9 +105,7 @@ class StatePredictor:
         q_A2 = (q - q1) / J2
         q_A2e = -tau_A2k / K_r if K_r > 0.0 else q_A2
         z = (q1 / J1, q_A2e, q1_dot / J1, (q_dot - q1_dot) / J2, u0, u1, tau_E)
-        # one finite sum stands for every value finite (a NaN or an infinity makes it so)
-        if not math.isfinite(sum(z) + q + tau_A2k) and not (all(math.isfinite(v) for v in z) and math.isfinite(q)
-                                                           and math.isfinite(tau_A2k)):
+        if not all_finite((*z, q, tau_A2k)):
             raise ValueError(
                 f"prediction input must be finite: q1={q1}, q={q}, q1_dot={q1_dot}, q_dot={q_dot}, "
                 f"tau_A2k={tau_A2k}, tau_Am_inflight={[u0, u1]}, tau_E={tau_E}")

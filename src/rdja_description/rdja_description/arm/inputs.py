@@ -8,29 +8,20 @@ Python floats (:func:`floats`): on two or three values scalar arithmetic is seve
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
 from typing import Literal
 
 import numpy as np
 import numpy.typing as npt
 
+from rdja_description.fast import all_finite
 from rdja_description.params import ArmParams
 
-__all__ = ["STRUCTURES", "Structure", "all_finite", "co_contraction", "finite", "floats", "structure", "vector"]
+__all__ = ["STRUCTURES", "Structure", "co_contraction", "finite", "floats", "structure", "vector"]
 
 Vec = npt.NDArray[np.float64]
 
 Structure = Literal["1m2b", "4m"]
 STRUCTURES: tuple[Structure, ...] = ("1m2b", "4m")
-
-
-def all_finite(values: Sequence[float]) -> bool:
-    """Whether every one of ``values`` (Python floats) is finite.
-
-    A sum of finite values is finite unless it overflows, so one sum stands for the whole list; only a
-    non-finite sum (a NaN or infinity, or an overflow) has the values looked at one by one.
-    """
-    return math.isfinite(sum(values)) or all(map(math.isfinite, values))
 
 
 def _checked(value: npt.ArrayLike, n: int, name: str) -> tuple[Vec, list[float]]:

@@ -35,8 +35,9 @@ import numpy as np
 import numpy.typing as npt
 
 from rdja_description.arm.constants import ArmLike
-from rdja_description.arm.inputs import all_finite, floats, vector
+from rdja_description.arm.inputs import floats, vector
 from rdja_description.arm.springs import quadratic_force, quadratic_law, quadratic_stiffness, sea_stiffness
+from rdja_description.fast import all_finite
 from rdja_description.params import ArmParams
 
 __all__ = [

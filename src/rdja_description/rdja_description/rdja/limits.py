@@ -31,6 +31,8 @@ from __future__ import annotations
 
 import math
 
+from rdja_description.fast import all_finite
+
 __all__ = ["NON_FINITE", "POWER", "SPEED", "STROKE", "limit_torque", "motoring_power", "torque_power_clip"]
 
 STROKE = "stroke"
@@ -57,9 +59,7 @@ def limit_torque(tau: float, speed: float, *, tau_max: float, power_max: float, 
     ``speed_max`` on the same side; ``deflection`` and ``stroke`` the spring's deflection and its limit,
     rad (``inf``: no spring). A torque within every limit is returned unchanged (the same float).
     """
-    # finite values have a finite sum (x - x == 0) unless it overflows: one sum checks all three
-    total = tau + speed + deflection
-    if total - total != 0.0 and not (math.isfinite(tau) and math.isfinite(speed) and math.isfinite(deflection)):
+    if not all_finite((tau, speed, deflection)):
         return 0.0, (NON_FINITE,)
     hits: tuple[str, ...] = ()
     if tau * deflection > 0.0 and abs(deflection) >= stroke:

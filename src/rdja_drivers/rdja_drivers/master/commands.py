@@ -14,12 +14,12 @@ the soft URDF limits, then to the drive's torque, power and speed limits and to 
 
 from __future__ import annotations
 
-import math
 import time
 
 import numpy as np
 import numpy.typing as npt
 
+from rdja_description.fast import all_finite
 from rdja_drivers.cia402 import DriveState
 from rdja_drivers.limits import limit_setpoint, limit_torque
 from rdja_drivers.master.bringup import BringUp
@@ -52,8 +52,7 @@ class Commands(BringUp):
             if v.shape != (self.n,):
                 raise ValueError(f"a command has {self.n} values, got {v.shape[0]}")
             floats = tuple(v.tolist())
-        # a non-finite value makes the sum non-finite (finite values overflowing it are told apart one by one)
-        if not math.isfinite(sum(floats)) and not all(map(math.isfinite, floats)):
+        if not all_finite(floats):
             raise ValueError(f"a command must be finite, got {list(floats)}")
         now = self._sync_index * self.sync_period if self.lockstep else time.time()     # (self.now)
         self._command = (floats, now, stamp_ns)

@@ -7,6 +7,8 @@ from dataclasses import dataclass
 import numpy as np
 import numpy.typing as npt
 
+from rdja_description.fast import frozen_instance
+
 __all__ = ["Floats", "Sample", "Values", "Vec", "make_sample"]
 
 Vec = npt.NDArray[np.float64]
@@ -38,15 +40,10 @@ class Sample:
     fresh: tuple[bool, ...]       # whether each drive's TPDO1 of this SYNC arrived
 
 
-_new = object.__new__
-_set = object.__setattr__
-
-
 def make_sample(stamp: float, position: Floats, velocity: Floats, effort: Floats, joint_position: Floats,
                 joint_velocity: Floats, fresh: tuple[bool, ...]) -> Sample:
     """The same (equal, frozen) :class:`Sample` as its constructor gives, made without the generated
     ``__init__``'s ``object.__setattr__`` per field (once a SYNC)."""
-    s: Sample = _new(Sample)
-    _set(s, "__dict__", {"stamp": stamp, "position": position, "velocity": velocity, "effort": effort,
-                         "joint_position": joint_position, "joint_velocity": joint_velocity, "fresh": fresh})
-    return s
+    return frozen_instance(Sample, {"stamp": stamp, "position": position, "velocity": velocity, "effort": effort,
+                                    "joint_position": joint_position, "joint_velocity": joint_velocity,
+                                    "fresh": fresh})
