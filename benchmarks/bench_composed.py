@@ -16,7 +16,9 @@ The C floor is a 1 kHz loop sleeping to absolute deadlines with ``clock_nanoslee
 ``cc``), with the scheduling the composed container asks for (SCHED_FIFO where permitted), run during
 each wall-clock case, so it sees the same load. Targets (issue): rdja composed >= 99.5 % on time and p99
 period <= 1.15 x the C loop's; arm composed >= 99 % on time; composed rdja CPU <= 60 % of a core; lockstep
-composed >= 3 x real time. ``--short`` runs 8 s cases (a check that the bench works, not figures).
+composed >= 3 x real time. "rdja composed + recorder" is the composed case with ``rdja-bag record`` taking
+every topic in another process (the figures are the composed process's: what observers on DDS cost the
+loop). ``--short`` runs 8 s cases (a check that the bench works, not figures).
 """
 
 from __future__ import annotations
@@ -25,6 +27,7 @@ import argparse
 import contextlib
 import os
 import shutil
+import signal
 import subprocess
 import sys
 import tempfile
@@ -126,19 +129,28 @@ def graph(mechanism: str, composed: bool, lockstep: bool, domain: int) -> Iterat
             raise RuntimeError(str(died))
 
 
+def _recorder(domain: int, out: Path) -> subprocess.Popen[str]:
+    """``rdja-bag record`` of every /rdja topic (its default) into ``out``, on ``domain``."""
+    env = dict(os.environ, ROS_DOMAIN_ID=str(domain))
+    return subprocess.Popen([sys.executable, "-m", "rdja_control.tools.bag_cli", "record", "-o", str(out)], env=env,
+                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, text=True)
+
+
 def run_case(name: str, mechanism: str, composed: bool, lockstep: bool, seconds: float, c_loop: Path | None,
-             domain: int) -> Figures:
+             domain: int, record: Path | None = None) -> Figures:
     from diagnostic_msgs.msg import DiagnosticArray
     from rdja_testing import Probe
 
     fig = Figures(name)
     probe = Probe(domain, name="bench_probe")
+    recorder: subprocess.Popen[str] | None = None
     try:
         diag = probe.subscribe(DiagnosticArray, "/diagnostics")
         with graph(mechanism, composed, lockstep, domain) as pids:
             probe.wait_for(lambda: (_status(diag, "can_motor_driver: commands") or {}).get("state") == "fresh",
                            90.0, f"{name}: commands flowing")
-            time.sleep(2.0)
+            recorder = _recorder(domain, record) if record is not None else None
+            time.sleep(2.0 if recorder is None else 5.0)   # (the recorder: its topics subscribed)
             cyc0, cmd0, sim0 = (_status(diag, f"can_motor_driver: {s}") for s in ("cycle", "commands", "simulation"))
             t0, ticks0 = time.monotonic(), _cpu_ticks(pids)
             c_proc = None
@@ -152,8 +164,13 @@ def run_case(name: str, mechanism: str, composed: bool, lockstep: bool, seconds:
             if c_proc is not None:
                 out, _ = c_proc.communicate(timeout=30.0)
                 fig.c_p99_ms = float(out.split()[1])
+            if recorder is not None:
+                recorder.send_signal(signal.SIGINT)
+                recorder.wait(30.0)
     finally:
         probe.close()
+        if recorder is not None and recorder.poll() is None:
+            recorder.kill()
     assert cyc0 and cyc1 and cmd0 and cmd1 and sim0 and sim1
     syncs = int(cyc1["cycles"]) - int(cyc0["cycles"])
     missed = int(cyc1["missed_cycles"]) - int(cyc0["missed_cycles"])
@@ -170,8 +187,9 @@ def run_case(name: str, mechanism: str, composed: bool, lockstep: bool, seconds:
     return fig
 
 
-CASES = [("rdja composed", "rdja", True, False), ("rdja separate", "rdja", False, False),
-         ("arm composed", "arm", True, False), ("rdja composed lockstep", "rdja", True, True)]
+CASES = [("rdja composed", "rdja", True, False, False), ("rdja separate", "rdja", False, False, False),
+         ("arm composed", "arm", True, False, False), ("rdja composed lockstep", "rdja", True, True, False),
+         ("rdja composed + recorder", "rdja", True, False, True)]
 
 
 def main() -> int:
@@ -189,8 +207,9 @@ def main() -> int:
     results = []
     with tempfile.TemporaryDirectory() as tmp, domain_lease() as domain:
         c_loop = compile_c_loop(Path(tmp))
-        for name, mech, composed, lockstep in cases:
-            results.append(run_case(name, mech, composed, lockstep, seconds, c_loop, domain))
+        for name, mech, composed, lockstep, record in cases:
+            bag = Path(tmp) / f"bag{len(results)}" if record else None
+            results.append(run_case(name, mech, composed, lockstep, seconds, c_loop, domain, bag))
     print(f"{'case':<24} {'on time':>8} {'missed':>7} {'p50 ms':>7} {'p99 ms':>7} {'C p99':>6} {'ratio':>6} "
           f"{'CPU %':>6} {'us/SYNC':>8} {'RTF':>5} {'RTF/CPU':>7}")
     for f in results:
