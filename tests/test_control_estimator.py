@@ -191,7 +191,9 @@ def test_an_impossible_external_torque_is_dropped_and_reported(graph: Graph, pro
     """Held at rest under 100 N m (inside the 124.6 N m motor 1 balances through N1 = 60 and J1 = 1/3): published.
     Then samples that report 300 N m, beyond tau_E_margin (2) x 124.6 = 249.1 N m (the observer passes the
     bound within one sample at 2000 rad/s): none beyond it is published, they are counted, and the
-    diagnostics are an ERROR that names the figure and the bound."""
+    diagnostics are an ERROR that names the figure and the bound. A stale sample before them (logged as a
+    warning, the impossible ones as errors) does not stop the node: rclpy refuses two severities at one
+    call site, which once made the first impossible sample after a stale one kill the estimator."""
     graph.start("rdja_control", "spring_deflection_estimator", params={"diagnostic_period": 0.2})
     wr = probe.subscribe(WrenchStamped, RDJA.external_wrench)
     diag = probe.subscribe(DiagnosticArray, DIAGNOSTICS)
@@ -199,6 +201,7 @@ def test_an_impossible_external_torque_is_dropped_and_reported(graph: Graph, pro
     connected(probe, graph, pub)
     feed(probe, pub, [held_sample(30.0 + k * 1e-3, 0.0, 100.0) for k in range(30)], out=wr)
     probe.wait_for(lambda: len(wr) >= 30, 10.0, "30 plausible estimates", graph)
+    feed(probe, pub, [held_sample(30.0, 0.0, 100.0)])                                  # stale: a warning
     feed(probe, pub, [held_sample(30.03 + k * 1e-3, 0.0, 300.0) for k in range(4)])   # fits the keep-last queue
 
     def reported() -> bool:
@@ -208,6 +211,8 @@ def test_an_impossible_external_torque_is_dropped_and_reported(graph: Graph, pro
                     and "tau_E = " in s.message and "249.1 N m" in s.message for m in diag.messages for s in m.status)
         return counted and error
     probe.wait_for(reported, 10.0, "the impossible samples counted and an ERROR naming the bound", graph)
+    time.sleep(0.5)
+    graph.check_alive()                     # a warning and errors logged, the node still running
     published = [m.wrench.torque.z for m in wr.messages]
     print(f"{len(published)} estimates published, largest {max(published):.2f} N m; bound 249.1 N m")
     assert max(published) <= 249.12 and len(published) <= 31

@@ -157,8 +157,10 @@ class SpringDeflectionEstimator(Node):
         """Count, log and report a sample that is not used."""
         text = f"dropped {kind} sample on {topic}: {reason}"
         self.counters.drop(kind, text)
-        log = self.get_logger().error if kind == "implausible" else self.get_logger().warning
-        log(text, throttle_duration_sec=2.0)
+        if kind == "implausible":           # (rclpy: one severity per call site, else a ValueError)
+            self.get_logger().error(text, throttle_duration_sec=2.0)
+        else:
+            self.get_logger().warning(text, throttle_duration_sec=2.0)
 
     # ---------------------------------------------------------------------------------- diagnostics
 
