@@ -20,12 +20,15 @@ The driver takes commands only from the controller in this process (no DDS subsc
 actuator_commands). With ``can_motor_driver:simulate:=true`` the simulated drives answer in the cycle
 thread too (:mod:`rdja_drivers.sim.sync_bus`).
 
-DDS writes leave the cycle thread: unless ``RMW_FASTRTPS_PUBLICATION_MODE`` is set, the process sets it
-to ``ASYNCHRONOUS`` (``ASYNCHRONOUS_PUBLISH_MODE``), so that a message for a reader in another process (a
-bag recorder, a plot) is queued and sent by Fast DDS's own thread, outside the GIL, not inside the SYNC
-period (Jazzy's rmw_fastrtps default is synchronous). The chain itself is in-process and never waits for
-DDS. With ``rdja-bag record`` taking every topic, the wall-clock loop missed 11 % of its SYNCs with
-synchronous writes and 4 % with asynchronous ones on a two-core host.
+In wall clock the DDS writes leave the cycle thread: unless ``RMW_FASTRTPS_PUBLICATION_MODE`` is set,
+the process sets it to ``ASYNCHRONOUS``, so that a message for a reader in another process (a bag
+recorder, a plot) is queued and sent by Fast DDS's own thread, outside the GIL and the SYNC period
+(Jazzy's rmw_fastrtps default is synchronous). The chain itself is in-process and never waits for DDS.
+With ``rdja-bag record`` taking every topic, the wall-clock loop missed 11 % of its SYNCs with
+synchronous writes and 4-6 % with asynchronous ones on a two-core host. In lockstep (``-p
+can_motor_driver:lockstep:=true`` on the command line, as ``rdja-stack`` and the demo give it) the writes
+stay synchronous: the loop has no deadline, and every sample reaches the observers (through the depth-5
+history of asynchronous writes a demo's bag lost 0.5 % of its samples on a busy host).
 
 ``--mechanism arm`` sets the defaults ``can_motor_driver:hardware:=salvucci2013`` and
 ``spring_deflection_estimator:mechanism:=arm``; any ``--ros-args`` given override them.
@@ -65,8 +68,8 @@ from rdja_msgs_py.inprocess import ROUTER
 from rdja_msgs_py.names import topics_for
 from rdja_msgs_py.node_support import StartupError, raise_hot_path_error, spin
 
-__all__ = ["DRIVER", "FIFO_PRIORITY", "NICE", "NODES", "in_process_topics", "main", "mechanism_defaults",
-           "realtime_threads"]
+__all__ = ["DRIVER", "FIFO_PRIORITY", "NICE", "NODES", "in_process_topics", "lockstep_requested", "main",
+           "mechanism_defaults", "realtime_threads"]
 
 PROG = "composed_stack"
 DRIVER = "can_motor_driver"
@@ -87,6 +90,18 @@ def mechanism_defaults(mechanism: str) -> list[str]:
     if mechanism == "arm":
         return ["-p", f"{DRIVER}:hardware:=salvucci2013", "-p", f"{ESTIMATOR}:mechanism:=arm"]
     return []
+
+
+def lockstep_requested(argv: Sequence[str]) -> bool:
+    """Whether the command line sets the driver's ``lockstep`` true (``-p [can_motor_driver:]lockstep:=true``;
+    a ``--params-file`` is not read: such a lockstep run writes to DDS asynchronously)."""
+    on = False
+    for flag, value in itertools.pairwise(argv):
+        if flag in ("-p", "--param"):
+            name, sep, text = value.partition(":=")
+            if sep and name in ("lockstep", f"{DRIVER}:lockstep"):
+                on = text.strip().lower() == "true"
+    return on
 
 
 def _namespace(argv: Sequence[str]) -> str:
@@ -136,7 +151,8 @@ def main(args: Sequence[str] | None = None) -> int:
     argv = list(sys.argv if args is None else [PROG, *args])
     opts = _parser().parse_args(remove_ros_args(argv)[1:])
     sys.setswitchinterval(2e-4)       # let the cycle thread in within 0.2 ms of its deadline
-    os.environ.setdefault("RMW_FASTRTPS_PUBLICATION_MODE", "ASYNCHRONOUS")   # DDS sends off the cycle (module)
+    if not lockstep_requested(argv):
+        os.environ.setdefault("RMW_FASTRTPS_PUBLICATION_MODE", "ASYNCHRONOUS")   # DDS sends off the cycle (module)
     defaults = mechanism_defaults(opts.mechanism)
     full = [argv[0], *(["--ros-args", *defaults, "--"] if defaults else []), *argv[1:]]
     ROUTER.enable(in_process_topics(opts.mechanism, _namespace(argv)))
