@@ -189,7 +189,7 @@ def run_case(name: str, mechanism: str, composed: bool, lockstep: bool, seconds:
 
 CASES = [("rdja composed", "rdja", True, False, False), ("rdja separate", "rdja", False, False, False),
          ("arm composed", "arm", True, False, False), ("rdja composed lockstep", "rdja", True, True, False),
-         ("rdja composed + recorder", "rdja", True, False, True)]
+         ("rdja composed + recorder", "rdja", True, False, True), ("arm composed lockstep", "arm", True, True, False)]
 
 
 def main() -> int:

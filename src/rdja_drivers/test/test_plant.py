@@ -162,10 +162,12 @@ def test_arm_external_force_through_the_jacobian() -> None:
         a.set_external(np.array([np.nan, 0.0, 0.0]), np.zeros(3))
 
 
-def test_steps_longer_than_a_tenth_of_a_millisecond_are_refused() -> None:
-    for p in (rdja(), arm()):
-        with pytest.raises(ValueError, match=r"\(0, 0.0001\]"):
-            p.step(2e-4, np.zeros(len(p.motor_angles())))
+def test_steps_longer_than_the_plants_substep_are_refused() -> None:
+    """0.1 ms for the RDJ-DA, 0.2 ms for the arm (ARM_SUBSTEP)."""
+    for p, h, limit in ((rdja(), 2e-4, r"\(0, 0.0001\]"), (arm(), 3e-4, r"\(0, 0.0002\]")):
+        with pytest.raises(ValueError, match=limit):
+            p.step(h, np.zeros(len(p.motor_angles())))
+        p.step(p.substep, np.zeros(len(p.motor_angles())))        # its own substep is accepted
 
 
 def test_arm_slack_springs_hold_their_least_force_and_the_free_arm_stays_finite() -> None:
@@ -213,3 +215,42 @@ def test_a_diverging_arm_state_raises_a_simulation_fault_and_keeps_the_state() -
             p.step(H, np.zeros(3))
     assert np.all(np.isfinite(p.z)) and np.all(np.isfinite(p.zd))
     assert p.t >= t and (p.t > t or (np.array_equal(p.z, z) and np.array_equal(p.zd, zd)))
+
+
+def _arm_servo_step(h: float, seconds: float = 1.0) -> np.ndarray:
+    """The arm under the drives' position loop (the CSP law and gains of salvucci2013's sim section) after
+    motor set-point steps of 0.2, -0.2, 0.1 rad, with 3 N, -2 N on the end effector: z and z' every 1 ms."""
+    hw = load_hardware("salvucci2013")
+    assert isinstance(hw.sim, ArmSimSpec)
+    kp, ki, kd = hw.sim.kp, hw.sim.ki, hw.sim.kd
+    p = make_plant(hw)
+    assert isinstance(p, ArmPlant)
+    ref = p.motor_angles() + np.array([0.2, -0.2, 0.1])
+    integral = np.zeros(3)
+    p.set_external(np.array([3.0, -2.0]), np.zeros(3))
+    per_ms = round(1e-3 / h)
+    out = []
+    for k in range(round(seconds / h)):
+        theta, omega = p.shaft_state()
+        e = ref - np.array(theta)
+        tau = kp * e + ki * integral - kd * np.array(omega)
+        integral += e * h
+        p.step(h, tau.tolist())
+        if (k + 1) % per_ms == 0:
+            out.append(np.concatenate([p.z, p.zd]))
+    return np.array(out)
+
+
+def test_the_arm_substep_follows_a_four_times_finer_integration() -> None:
+    """ARM_SUBSTEP (0.2 ms, the drives' position loop at 5 kHz) against 0.05 ms steps through a servo
+    transient of 0.2 rad peaking at 27 rad/s: positions within 3 mrad (1.5 % of the step), speeds within
+    0.3 rad/s (about 1 % of the peak). Semi-implicit Euler is first order: 0.1 ms halves both."""
+    fine, coarse = _arm_servo_step(5e-5), _arm_servo_step(ArmPlant.substep)
+    dz = np.abs(coarse[:, :5] - fine[:, :5]).max()
+    dzd = np.abs(coarse[:, 5:] - fine[:, 5:]).max()
+    peak = np.abs(fine[:, 5:]).max()
+    print(f"substep {ArmPlant.substep * 1e3:g} ms: |dz| <= {dz * 1e3:.2f} mrad, |dz'| <= {dzd:.3f} rad/s "
+          f"(peak {peak:.1f} rad/s)")
+    assert ArmPlant.substep == pytest.approx(2e-4)
+    assert peak > 20.0                              # a real transient
+    assert dz < 3e-3 and dzd < 0.3

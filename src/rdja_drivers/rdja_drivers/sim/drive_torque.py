@@ -102,7 +102,7 @@ class DriveTorque:
                     self._ref = self._ref_prev = theta
                     self._ref_velocity = 0.0
                 g = self.servo                      # self._servo(self._ref, self._ref_velocity, ...), written
-                if g is None:                       # out (three drives, ten substeps a SYNC)
+                if g is None:                       # out (three drives, five substeps a SYNC)
                     tau = 0.0
                 else:
                     e = self._ref - theta

@@ -1,8 +1,9 @@
 """Plant physics behind the simulated drives: the RDJ-DA joint and the 1m2b two-link arm.
 
 Both plants are driven at the motor shafts (what a drive sees): ``step(h, tau_m)`` applies motor torques
-tau_m (N m) for ``h`` seconds (at most :data:`MAX_SUBSTEP` = 0.1 ms), ``motor_angles()`` /
-``motor_velocities()`` (or both as Python lists, ``shaft_state()``, on the 10 kHz path) are the shaft
+tau_m (N m) for ``h`` seconds (at most the plant's ``substep``: :data:`MAX_SUBSTEP` = 0.1 ms for the
+RDJ-DA, :data:`ARM_SUBSTEP` = 0.2 ms for the arm), ``motor_angles()`` /
+``motor_velocities()`` (or both as Python lists, ``shaft_state()``, on the substeps' path) are the shaft
 angles (rad) and speeds (rad/s) the drives' encoders read. A shaft turns ``direction * N`` times the
 actuator it drives.
 
@@ -59,15 +60,20 @@ from rdja_description.rdja.model import RdjaModel
 from rdja_drivers.hardware import ArmSimSpec, HardwareSpec, RdjaSimSpec
 from rdja_msgs_py.names import ARM_ACTUATORS, ARM_JOINTS, RDJA_ACTUATORS
 
-__all__ = ["ARM_SPEED_BOUND", "MAX_SUBSTEP", "ArmPlant", "Plant", "RdjaPlant", "SimulationError", "Torques",
-           "make_plant"]
+__all__ = ["ARM_SPEED_BOUND", "ARM_SUBSTEP", "MAX_SUBSTEP", "ArmPlant", "Plant", "RdjaPlant", "SimulationError",
+           "Torques", "make_plant"]
 
 Vec = npt.NDArray[np.float64]
 #: Motor-shaft torques a plant steps under, N m: any indexable run of floats (a list, a tuple, a numpy vector).
 Torques = Sequence[float] | Vec
 
-#: Longest integration step, s.
+#: Longest integration step of the RDJ-DA, s (its stiff springs and small inertias).
 MAX_SUBSTEP = 1e-4
+#: Longest integration step of the arm, s: the drives' position loop (kp = 200 N m/rad, kd = 0.9 N m s/rad on
+#: 2e-3 kg m^2: 316 rad/s, 450 1/s) and the spring modes (70-320 rad/s) take 100 steps or more a period
+#: (omega h <= 0.07, kd h / J <= 0.09), and 5 kHz is a drive's position-loop rate (2.5-10 kHz in
+#: industrial servo drives). At 10 kHz the arm's substeps took a quarter of the composed cycle.
+ARM_SUBSTEP = 2e-4
 #: Largest |velocity| of any arm coordinate (rad/s) the simulation accepts: far beyond anything the motors
 #: (20 rad/s) and springs can give a bounded input; a state beyond it is a fault of the simulation.
 ARM_SPEED_BOUND = 1e4
@@ -105,6 +111,7 @@ class RdjaPlant:
 
     ground_truth_names = (*RDJA_ACTUATORS, "output", "spring")
     ZOH_CACHE = 4096          # ZOH steps kept (28 floats each)
+    substep = MAX_SUBSTEP     # s, the longest step
 
     def __init__(self, model: RdjaModel, directions: Sequence[int], sim: RdjaSimSpec) -> None:
         self.model = model
@@ -272,11 +279,12 @@ class ArmPlant:
     their elongations dl = Dz z (Dz = [D | r_m I], eq. 13-15) as the generalised forces -Dzᵀ f: the joint
     torques T = -Dᵀ f of eq. 19 and the reactions -r_m f on the motors. The forces f are eq. 16-18 at
     every step (the same laws as :func:`~rdja_description.arm.torque.spring_forces_1m2b`, which a unit
-    test checks them against), written out in Python floats: at 10 kHz the checks and small arrays of the
+    test checks them against), written out in Python floats: at 5 kHz the checks and small arrays of the
     library functions cost ten times the arithmetic. Pinocchio's ABA is called once a step.
     """
 
     ground_truth_names = (*ARM_JOINTS, *ARM_ACTUATORS)
+    substep = ARM_SUBSTEP     # s, the longest step
 
     def __init__(self, p: ArmParams, arm: ArmModel, directions: Sequence[int], sim: ArmSimSpec) -> None:
         self.p = p
@@ -288,7 +296,7 @@ class ArmPlant:
         self.b_j = sim.joint_damping
         theta0 = np.array(sim.theta0, dtype=float)
         z0 = np.concatenate([theta0, np.asarray(motor_angles_1m2b(p, theta0, sim.f_cc0), dtype=float)])
-        # The state as Python floats (the 10 kHz step's own form); ``z``, ``zd`` give arrays.
+        # The state as Python floats (the 5 kHz step's own form); ``z``, ``zd`` give arrays.
         self._z: list[float] = z0.tolist()
         self._zd: list[float] = [0.0] * 5
         self.t = 0.0
@@ -298,7 +306,7 @@ class ArmPlant:
         self.Dz = np.hstack([spring_jacobian_1m2b(p), p.r_m * np.eye(3)])   # d(dl)/dz
         self._T = tuple(float(x) for x in joint_torque_1m2b(p, theta0, z0[2:]))
         self._inv_J_m = 1.0 / sim.motor_inertia
-        # The 10 kHz step in Python floats: the rows of D (3 x 2), r_m, the spring constants, the damping.
+        # The 5 kHz step in Python floats: the rows of D (3 x 2), r_m, the spring constants, the damping.
         self._D = [(float(a), float(b)) for a, b in spring_jacobian_1m2b(p).tolist()]
         self._r_m = float(p.r_m)
         self._k = (float(p.k3_net), float(p.k2), float(p.k1), float(p.k0))
@@ -403,12 +411,12 @@ class ArmPlant:
                 f_min if dl_eps < dl_min else (k2 * dl_eps + k1) * dl_eps + k0]
 
     def step(self, h: float, tau_m: Torques, held: Sequence[bool] | None = None) -> None:
-        """Advance ``h`` s (<= MAX_SUBSTEP) under motor-shaft torques tau_m, N m; ``held`` motors are braked.
+        """Advance ``h`` s (<= ARM_SUBSTEP) under motor-shaft torques tau_m, N m; ``held`` motors are braked.
 
         Semi-implicit Euler on the joints (ABA through Pinocchio) and the motors: the springs act on the
         joints with T = −Dᵀ f (eq. 19) and load the motors with r_m f; viscous friction on both."""
-        if not 0.0 < h <= MAX_SUBSTEP * (1.0 + 1e-9):
-            raise ValueError(f"step must be in (0, {MAX_SUBSTEP}] s, got {h}")
+        if not 0.0 < h <= ARM_SUBSTEP * (1.0 + 1e-9):
+            raise ValueError(f"step must be in (0, {ARM_SUBSTEP}] s, got {h}")
         lim = self.tau_max
         x1, x2, x3 = tau_m
         d1, d2, d3 = self._dirl

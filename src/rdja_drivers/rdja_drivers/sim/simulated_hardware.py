@@ -52,7 +52,7 @@ from rdja_drivers.hardware import ArmSimSpec, HardwareSpec
 from rdja_drivers.master.bus import CAN_ERR_BUSOFF
 from rdja_drivers.pdo import SYNC_COB_ID
 from rdja_drivers.sim.drive import HoldGains, SimDrive
-from rdja_drivers.sim.plant import MAX_SUBSTEP, ArmPlant, RdjaPlant, make_plant
+from rdja_drivers.sim.plant import ArmPlant, RdjaPlant, make_plant
 
 __all__ = ["GroundTruthCallback", "SimulatedHardware"]
 
@@ -440,7 +440,7 @@ class SimulatedHardware:
             d.shift_timers(gap)
 
     def _advance_by(self, dt: float) -> None:
-        h = MAX_SUBSTEP
+        h = self.plant.substep
         total = dt + self._carry
         n = math.floor(total / h + 1e-6)
         self._carry = max(0.0, total - n * h)
@@ -462,7 +462,7 @@ class SimulatedHardware:
                 (theta1, theta2), (omega1, omega2) = shaft_state()
                 step(h, (torque1(theta1, omega1, h), torque2(theta2, omega2, h)), held)
             return
-        if len(torque) == 3:                    # the arm: alike
+        if len(torque) == 3:                    # the arm: alike, 5 substeps a SYNC
             torque1, torque2, torque3 = torque
             for _ in range(n):
                 (theta1, theta2, theta3), (omega1, omega2, omega3) = shaft_state()
