@@ -218,6 +218,13 @@ def test_dead_master_lets_the_drives_stop_by_themselves(graph: Graph, probe: Pro
         assert t_stop - t_call > 0.5 * RPDO_TIMEOUT         # their own deadline monitoring, not a command
         probe.wait_for(lambda: status(diag, "bus").level == DiagnosticStatus.ERROR, 5.0,
                        "the dead cycle in /diagnostics", graph)
+        # Both drives' own deadlines before the re-initialisation: their RPDO timers run apart by the time
+        # between their last RPDO1s, and more after a stall of the simulation's clock thread (which moves
+        # the drives' timers on by it), so the second may time out some ms after the first (on a loaded host
+        # ~/init came 27 ms after the first and reset the second before it did).
+        driver = graph.processes[0]
+        probe.wait_for(lambda: all(f"(node {n}): EMCY 0x8250" in driver.output() for n in (1, 2)), 5.0,
+                       "both drives' RPDO-timeout EMCY", graph)
         # ~/init brings the bus up again: the drives' RPDO-timeout faults are reset and they are enabled.
         t_init = time.time()
         r = call(probe, "init")
