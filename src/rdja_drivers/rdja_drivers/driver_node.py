@@ -84,6 +84,7 @@ from rdja_msgs_py.node_support import (
     StartupError,
     accept_whole_numbers,
     check_node_parameters,
+    freeze_heap,
     init_or_reason,
     raise_hot_path_error,
     refuse,
@@ -348,8 +349,10 @@ def main(args: list[str] | None = None) -> int:
     executor = SingleThreadedExecutor()
     executor.add_node(node)
     try:
+        freeze_heap()                          # the node: out of the collector's sight ...
         if node.p.autostart and not node.start():
             node.get_logger().error("autostart failed: the node stays up; call ~/init to retry")
+        freeze_heap(collect=False)             # ... and its master and simulation (no 40 ms pass: the cycle runs)
         spin(executor)
     finally:
         node.release()

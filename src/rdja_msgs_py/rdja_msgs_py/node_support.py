@@ -13,6 +13,7 @@ of a node take a whole number too (``ros2 param set /impedance_controller Kd 200
 
 from __future__ import annotations
 
+import gc
 import math
 import sys
 import time
@@ -31,8 +32,8 @@ from rdja_msgs_py.hotpath import HotPath
 from rdja_msgs_py.parameter_names import check_parameter_names, params_file_error, params_files
 
 __all__ = ["STAMP_MAX_NS", "NodeClock", "StartupError", "accept_whole_numbers", "check_node_parameters", "descriptor",
-           "float_reason", "init_or_reason", "raise_hot_path_error", "refuse", "run_node", "spin", "stamp_reason",
-           "values_of"]
+           "float_reason", "freeze_heap", "init_or_reason", "raise_hot_path_error", "refuse", "run_node", "spin",
+           "stamp_reason", "values_of"]
 
 #: First stamp that is absurd, ns: 2^31 - 1 s (2038-01-19), where a 32-bit seconds counter saturates or wraps.
 STAMP_MAX_NS = (2**31 - 1) * 1_000_000_000
@@ -177,6 +178,19 @@ def check_node_parameters(node: Node, args: Sequence[str] | None) -> None:
     check_parameter_names(node, list(args) if args is not None else sys.argv, StartupError)
 
 
+def freeze_heap(collect: bool = True) -> None:
+    """Move every object that exists now (modules, nodes, models: they live as long as the process) out of
+    the garbage collector's generations (``gc.freeze``), after one collection of the start-up garbage
+    (``collect``: 40 ms; skip it once a 1 kHz thread runs, and freeze its garbage with the rest).
+
+    A full collection walks every tracked object: in a node process (rclpy, numpy, Pinocchio, a node) about
+    55,000 of them, 40 ms, 40 SYNCs of a 1 kHz loop, whenever enough survivors pile up to trigger one.
+    Frozen, it walks only what came since (0.01 ms)."""
+    if collect:
+        gc.collect()
+    gc.freeze()
+
+
 def run_node(factory: Callable[[], Node], name: str, args: Sequence[str] | None = None) -> int:
     """``main()`` of a node: init, build, spin until SIGINT or shutdown, clean up; the exit status."""
     why = init_or_reason(args)
@@ -201,6 +215,7 @@ def run_node(factory: Callable[[], Node], name: str, args: Sequence[str] | None 
     except KeyboardInterrupt:
         rclpy.try_shutdown()
         return 0
+    freeze_heap()
     try:
         rclpy.spin(node)
     except (KeyboardInterrupt, ExternalShutdownException):

@@ -50,7 +50,6 @@ from __future__ import annotations
 
 import argparse
 import contextlib
-import gc
 import itertools
 import os
 import sys
@@ -66,7 +65,7 @@ from rclpy.utilities import remove_ros_args
 from rdja_msgs_py.components import Component, ComponentError, find_component
 from rdja_msgs_py.inprocess import ROUTER
 from rdja_msgs_py.names import topics_for
-from rdja_msgs_py.node_support import StartupError, raise_hot_path_error, spin
+from rdja_msgs_py.node_support import StartupError, freeze_heap, raise_hot_path_error, spin
 
 __all__ = ["DRIVER", "FIFO_PRIORITY", "NICE", "NODES", "in_process_topics", "lockstep_requested", "main",
            "mechanism_defaults", "realtime_threads"]
@@ -179,8 +178,7 @@ def main(args: Sequence[str] | None = None) -> int:
             + ("lockstep: normal scheduling" if lockstep else f"threads on {realtime_threads()}"))
         # What exists now (modules, nodes, models) lives as long as the process: out of the garbage
         # collector's sight, so that a full collection does not walk it inside a SYNC period.
-        gc.collect()
-        gc.freeze()
+        freeze_heap()
         for node in nodes:
             if isinstance(node, Component):
                 node.compose_start()
