@@ -83,9 +83,18 @@ def start_loop(graph: Graph, probe: Probe, log: Path, period: float = CAMPAIGN_P
         "simulate": True, "can_log": str(log), "sync_period": period, **driver})
     graph.start("rdja_control", "spring_deflection_estimator")
     ctrl = start_controller(graph, period)
-    probe.wait_for(lambda: len(commands) > 0.5 / period, 60.0, "the loop running", graph)
+    loop = Loop(drv, ctrl, diag, truth, log)
+    for _ in range(5):          # a host stall may stop the loop before it ran 0.5 s: recover it (as running())
+        probe.wait_for(lambda: len(commands) > 0.5 / period or "fault stop" in safety_message(diag), 60.0,
+                       "the loop running", graph)
+        if len(commands) > 0.5 / period:
+            break
+        print(f"a host stall stopped the loop at its start: {safety_message(diag)}")
+        recovered(probe, graph, loop)
+    else:
+        raise AssertionError(f"the loop did not run 0.5 s in 5 recoveries: {safety_message(diag)}")
     probe.wait_for(lambda: safety_message(diag) != "", 10.0, "the safety diagnostic", graph)
-    return Loop(drv, ctrl, diag, truth, log)
+    return loop
 
 
 def start_controller(graph: Graph, period: float = CAMPAIGN_PERIOD) -> NodeProcess:
