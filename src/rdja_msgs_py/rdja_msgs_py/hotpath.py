@@ -79,8 +79,7 @@ class HotPath:
         self.lock = threading.RLock()
         self.error: BaseException | None = None
         self.taken = 0
-        self._subs: list[Subscription] = []
-        self._with_info: set[int] = set()  # the subscriptions whose callback takes the message info too
+        self._subs: list[tuple[Subscription, bool]] = []   # and whether its callback takes the message info
         self.in_process: list[str] = []     # topics delivered in-process (composed), not by DDS
         self._stop = threading.Event()      # of the running thread (each start makes its own)
         self._guard: GuardCondition | None = None
@@ -107,9 +106,7 @@ class HotPath:
             self.stop()
         sub = self.node.create_subscription(msg_type, topic, callback, qos_profile, callback_group=self.group,
                                             raw=raw)
-        self._subs.append(sub)
-        if info:
-            self._with_info.add(id(sub))
+        self._subs.append((sub, info))
         if running:
             self.start()
         return sub
@@ -170,9 +167,9 @@ class HotPath:
                     return
                 held.enter_context(context_handle)
                 subs = []
-                for sub in self._subs:
+                for sub, with_info in self._subs:
                     held.enter_context(sub.handle)
-                    subs.append((sub.handle, sub.msg_type, sub.raw, sub.callback, id(sub) in self._with_info))
+                    subs.append((sub.handle, sub.msg_type, sub.raw, sub.callback, with_info))
                 guard = stop_guard.handle
                 held.enter_context(guard)
                 wait_set = _rclpy.WaitSet(len(subs), 1, 0, 0, 0, 0, context_handle)
