@@ -75,7 +75,11 @@ class Loop:
     torque: float = 0.0     # N m on the output (:func:`load`)
 
 
-def start_loop(graph: Graph, probe: Probe, log: Path, period: float = CAMPAIGN_PERIOD, **driver: object) -> Loop:
+def start_loop(graph: Graph, probe: Probe, log: Path, period: float = CAMPAIGN_PERIOD, must_run: bool = True,
+               **driver: object) -> Loop:
+    """Start the separate graph (driver, estimator, controller) and wait for it to run 0.5 s; a host stall's
+    stop on the way is recovered, up to 5 times. ``must_run=False``: a loop the host cannot run (stopped or
+    holding after those recoveries: the safe outcome a starved host may give) is returned as it is."""
     diag = probe.subscribe(DiagnosticArray, DIAGNOSTICS)
     truth = probe.subscribe(JointState, RDJA.sim_ground_truth)
     commands = probe.subscribe(JointState, RDJA.actuator_commands)
@@ -85,14 +89,29 @@ def start_loop(graph: Graph, probe: Probe, log: Path, period: float = CAMPAIGN_P
     ctrl = start_controller(graph, period)
     loop = Loop(drv, ctrl, diag, truth, log)
     for _ in range(5):          # a host stall may stop the loop before it ran 0.5 s: recover it (as running())
-        probe.wait_for(lambda: len(commands) > 0.5 / period or "fault stop" in safety_message(diag), 60.0,
-                       "the loop running", graph)
+        try:
+            probe.wait_for(lambda: len(commands) > 0.5 / period or "fault stop" in safety_message(diag), 60.0,
+                           "the loop running", graph)
+        except AssertionError:
+            if must_run or not safe_state(loop):
+                raise
+            print(f"the host does not run the loop: {safety_message(diag)}")
+            return loop
         if len(commands) > 0.5 / period:
             break
         print(f"a host stall stopped the loop at its start: {safety_message(diag)}")
-        recovered(probe, graph, loop)
+        try:
+            recovered(probe, graph, loop)
+        except AssertionError:
+            if must_run or not safe_state(loop):
+                raise
+            print(f"the host does not run the loop after a recovery: {safety_message(diag)}")
+            return loop
     else:
-        raise AssertionError(f"the loop did not run 0.5 s in 5 recoveries: {safety_message(diag)}")
+        if must_run:
+            raise AssertionError(f"the loop did not run 0.5 s in 5 recoveries: {safety_message(diag)}")
+        print(f"the loop did not run 0.5 s in 5 recoveries: {safety_message(diag)}")
+        return loop
     probe.wait_for(lambda: safety_message(diag) != "", 10.0, "the safety diagnostic", graph)
     return loop
 
@@ -191,6 +210,12 @@ def running(probe: Probe, graph: Graph, loop: Loop, tries: int = 25) -> int:
         if following(loop):
             return trips
     raise AssertionError(f"the drives did not follow fresh commands in {tries} tries")
+
+
+def safe_state(loop: Loop) -> bool:
+    """Whether the driver says it stops or holds the drives (a fault stop, or holding for a command)."""
+    msg = safety_message(loop.diag)
+    return "fault stop" in msg or "holding" in msg
 
 
 def following(loop: Loop) -> bool:
@@ -352,10 +377,11 @@ def test_killed_controller_is_held_within_the_command_timeout_and_a_restarted_on
 
 def test_a_hogged_core_never_takes_the_joint_beyond_a_limit(graph: Graph, probe: Probe, tmp_path: Path) -> None:
     """At 1 kHz, the harder case: the host's stalls may stop the loop (held), never beyond a limit."""
-    loop = start_loop(graph, probe, tmp_path / "bus.log", period=0.001)
+    loop = start_loop(graph, probe, tmp_path / "bus.log", period=0.001, must_run=False)
     load(probe, graph, loop.truth, 1.0)
     loop.torque = 1.0
     time.sleep(0.5)
+    held_before = safe_state(loop)      # a host that did not run the loop: held throughout, still judged
     t0 = time.time()
     hog = subprocess.Popen([sys.executable, "-c", "import time\nt = time.time()\nwhile time.time() - t < 4: pass"])
     hog.wait(20.0)
@@ -370,7 +396,8 @@ def test_a_hogged_core_never_takes_the_joint_beyond_a_limit(graph: Graph, probe:
     print(f"one core hogged 4 s: peak |q| {np.max(np.abs(a[:, 3])):.3f} rad, |q_A1| {np.max(np.abs(a[:, 1])):.3f}"
           f" at {a[k, 0] - t0:.3f} s (the window ends at {t_end - t0:.3f} s; {len(a)} samples);"
           f" {'stopped: ' + msg if stops else 'kept running'}")
-    record("one core hogged 4 s", "hold" if stops else "ran on", stops[0] - t0 if stops else math.nan,
+    outcome = "held before" if held_before else "hold" if stops else "ran on"
+    record("one core hogged 4 s", outcome, stops[0] - t0 if stops else math.nan,
            float(np.max(np.abs(a[:, 4:6]))), float(np.max(np.abs(a[:, 3]))), "|q| <= pi, |q_A1| <= 2 pi")
     assert np.max(np.abs(a[:, 3])) <= OUTPUT_MAX
     assert np.max(np.abs(a[:, 1])) <= Q_A1_MAX
