@@ -235,3 +235,33 @@ def test_the_first_enable_holds_a_loaded_joint_until_the_first_command(channel: 
     finally:
         m.shutdown()
         sim.stop()
+
+
+def test_a_stall_of_the_cycle_longer_than_the_watchdog_stops_and_holds(sim: SimulatedHardware, channel: str) -> None:
+    """Wall clock, the chain in the cycle (as composed): every sample answered at once, on time. Once the
+    loop is established, one answer takes 40 ms (a stalled step): the cycle skips the SYNCs it could not
+    send, the drives ran open loop that long, and the watchdog counts them as missing: a fault stop that
+    holds, though the command after the stall is on time."""
+    events: list[tuple[str, str]] = []
+    stalled: list[int] = []
+    m: Cia402Master
+
+    def answer(s: Sample) -> None:
+        if m.supervisor.watchdog.armed and not stalled and not m.fault:
+            stalled.append(m.counters.cycles)
+            time.sleep(0.04)
+        m.set_command([0.0, 0.0], stamp_ns=round(s.stamp * 1e9))
+
+    m = Cia402Master(load_hardware("nagai2011"), BusConfig("virtual", channel), on_sample=answer,
+                     on_event=lambda *e: events.append(e))
+    try:
+        m.configure()
+        m.enable()
+        wait(lambda: m.fault, 10.0, "a fault stop")
+        assert stalled, f"stopped before the stall: {m.fault}"
+        assert "timing watchdog" in m.fault and "never sent" in m.fault, m.fault
+        assert m.counters.missed_cycles >= 20
+        wait(lambda: all(d.state is DriveState.QUICK_STOP_ACTIVE for d in m._drives), 2.0, "the hold")
+        assert any("fault stop: timing watchdog" in text for _, text in events)
+    finally:
+        m.shutdown()

@@ -84,6 +84,30 @@ def test_a_poor_fresh_share_over_the_window_stops() -> None:
     assert "of the last 100 SYNCs had a fresh command" in breach
 
 
+def test_a_stall_of_the_drivers_cycle_counts_its_skipped_syncs_as_missing() -> None:
+    """The cycle thread woke 25 periods late: 24 SYNCs never went out, the drives ran open loop as long as
+    for 24 missing commands. The on-time command after the stall does not hide it: a stop."""
+    w = TimingWatchdog()
+    for _ in range(200):
+        w.observe(0)
+    breach = w.observe(0, skipped=24)
+    assert "24 consecutive SYNCs" in breach and "24 of them never sent" in breach
+    assert w.missing == 24 and w.observed == 224 and w.consecutive == 24   # (the stop: not applied)
+
+
+def test_short_stalls_of_the_cycle_warn_and_a_host_that_skips_half_its_syncs_stops() -> None:
+    w = TimingWatchdog(WatchdogConfig(window=100, grace_cycles=100))
+    for _ in range(200):
+        w.observe(0)
+    assert w.observe(0, skipped=8) == ""                # an 8-period stall: a burst, counted, no stop
+    assert w.consecutive == 0 and w.bursts == 1
+    assert "burst: 8 consecutive" in w.warning(w.take_longest())
+    breach = ""
+    for _ in range(100):                                # every SYNC sent after another one skipped
+        breach = w.observe(0, skipped=1) or breach
+    assert "of the last 100 SYNCs had a fresh command" in breach
+
+
 def test_watchdog_thresholds_are_checked() -> None:
     with pytest.raises(ValueError, match="warn_cycles"):
         TimingWatchdog(WatchdogConfig(warn_cycles=30, stop_cycles=20))

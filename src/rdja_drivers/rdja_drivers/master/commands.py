@@ -111,9 +111,10 @@ class Commands(BringUp):
             self._emit("info", "the first command: the drives follow commands" if startup
                        else "a fresh command after the recovery: the drives follow commands again")
         new, self._last_applied = cmd is not self._last_applied, cmd
+        skipped, self._skipped = self._skipped, 0
         if not (allowed and fresh) or cmd is None:
             return None
-        breach = sup.on_command(cmd[2], new)
+        breach = sup.on_command(cmd[2], new, skipped)
         if breach:                            # the timing watchdog
             self._fault_stop(breach, reaction=self.safety.stop_reaction)
             return None

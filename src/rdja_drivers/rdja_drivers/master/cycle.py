@@ -99,6 +99,7 @@ class Cycle(Commands):
                 if late > T:
                     skipped = int(late // T)
                     self.counters.missed_cycles += skipped
+                    self._skipped += skipped       # missing SYNCs for the timing watchdog
                     deadline += skipped * T
                 if self._cycle_stop.is_set():
                     break

@@ -125,6 +125,7 @@ class MasterState:
         self._published_set: set[int] = set()
         self._sync_index = 0           # SYNCs sent (never reset: the lockstep clock)
         self._fresh_state = "none"
+        self._skipped = 0              # SYNCs never sent (a stall) since the last one, for the watchdog
         self._published = 0
         # Rings written and read once a SYNC: Python lists (a float in and out of a numpy array costs more).
         self._sync_perf = [0.0] * self.SYNC_RING        # perf_counter of each SYNC, by index mod ring

@@ -83,7 +83,8 @@ def declare_safety(node: Node) -> SafetyConfig:
     wd = WatchdogConfig(
         max_age=_int(node, "watchdog_max_age", 10, 0, 1000,
                      "Timing watchdog: a new command answering a sample up to this many SYNCs old is fresh "
-                     "(late but steady); an older one, or none new, is missing."),
+                     "(late but steady); an older one, none new, or a SYNC the cycle never sent (a stall) "
+                     "is missing."),
         warn_cycles=_int(node, "watchdog_warn_cycles", 5, 1, 10_000,
                          "Timing watchdog: consecutive SYNCs without a fresh command that warn (a burst)."),
         stop_cycles=_int(node, "watchdog_stop_cycles", 20, 2, 10_000,

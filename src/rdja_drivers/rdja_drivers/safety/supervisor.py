@@ -9,7 +9,8 @@
   :data:`LATENCY_MEMORY` s and at most :data:`LATENCY_BOUND` s (a longer stall cannot be predicted
   without stopping every joint far from its limits);
 * :meth:`Supervisor.on_command`, before the command of a SYNC is packed: it is aged and fed to the
-  timing watchdog (:class:`~rdja_drivers.safety.watchdog.TimingWatchdog`); a breach is returned for a
+  timing watchdog (:class:`~rdja_drivers.safety.watchdog.TimingWatchdog`), with the SYNCs the cycle
+  skipped since the one before (a stall of the host: missing ones); a breach is returned for a
   stop; while the supervisor holds after a recovery it says whether this command releases the hold;
 * :meth:`Supervisor.cut_torques`, on the torques to pack (torque mode): the soft limits.
 
@@ -136,16 +137,16 @@ class Supervisor:
 
     # ----------------------------------------------------------------------------- commands
 
-    def on_command(self, stamp_ns: int | None, new: bool) -> str:
-        """Before packing a SYNC's command (stamped ``stamp_ns``, ``new`` since the SYNC before): the
-        watchdog's breach, or ""."""
+    def on_command(self, stamp_ns: int | None, new: bool, skipped: int = 0) -> str:
+        """Before packing a SYNC's command (stamped ``stamp_ns``, ``new`` since the SYNC before; ``skipped``
+        SYNCs the cycle never sent since the one before): the watchdog's breach, or ""."""
         if stamp_ns is None:                # self.age(stamp_ns), written out
             return ""
         seq = self._seq_of.get(stamp_ns)
         if seq is None:
             return ""
         age = self.last_age = self._seq - seq
-        return self.watchdog.observe(age, new)
+        return self.watchdog.observe(age, new, skipped)
 
     def releases_hold(self, stamp_ns: int | None, arrival: float) -> bool:
         """While holding after a recovery: whether this fresh command (stamp, arrival time s) ends the hold."""

@@ -14,6 +14,11 @@ What they mean for safety, and so what the thresholds are:
   old torque open loop. ``stop_cycles`` missing SYNCs in a row (default 20, as libfranka's communication
   constraint) is a stall: a breach. So is a share of SYNCs with a fresh (new, not too old) command below
   ``min_fresh`` over the last ``window`` SYNCs: a controller running at a fraction of the rate.
+* **Skipped** (a SYNC the driver never sent: its cycle thread woke more than a period late, a stall of
+  the host): the drives re-apply the old torque open loop as for a missing command, so each skipped SYNC
+  counts as missing, in the run and in the window, before the SYNC that follows the stall is judged. A
+  stall of the driver longer than ``stop_cycles`` periods is a breach even when the command after it
+  is on time.
 * Before that, a warning: ``warn_cycles`` missing SYNCs in a row is a **burst** (a stall of the
   controller or of the host, reported with its length); a fresh share below ``warn_fresh`` over the
   window is **degraded running**.
@@ -93,10 +98,39 @@ class TimingWatchdog:
         """Share of SYNCs with a fresh command (new, age <= max_age) in the window so far (1.0 when empty)."""
         return self._fresh_in_window / self._filled if self._filled else 1.0
 
-    def observe(self, age: int, new: bool = True) -> str:
-        """One SYNC applied a command ``age`` samples old, ``new`` since the SYNC before or not; the breach
-        if this SYNC makes one, else ""."""
+    def _skip(self, skipped: int) -> None:
+        """``skipped`` SYNCs were never sent (a stall of the driver's cycle): each is a missing one."""
         c = self.config
+        self.observed += skipped
+        self.missing += skipped
+        self._run = 0
+        before = self.consecutive
+        consecutive = self.consecutive = before + skipped
+        self.longest = max(self.longest, consecutive)
+        if before < c.warn_cycles <= consecutive:
+            self.bursts += 1
+        ring, window = self._ring, c.window
+        for _ in range(min(skipped, window)):       # zeros into the window (a rare event: a stall)
+            k = self._k
+            if self._filled == window:
+                self._fresh_in_window -= ring[k]
+            else:
+                self._filled += 1
+            ring[k] = 0
+            self._k = (k + 1) % window
+
+    def observe(self, age: int, new: bool = True, skipped: int = 0) -> str:
+        """One SYNC applied a command ``age`` samples old, ``new`` since the SYNC before or not, after
+        ``skipped`` SYNCs the driver's cycle never sent since the one before; the breach if this SYNC (or
+        the stall before it) makes one, else ""."""
+        c = self.config
+        if skipped > 0:
+            self._skip(skipped)
+            if self.consecutive >= c.stop_cycles and self.armed and not self.breach:
+                self.breach = (f"timing watchdog: {self.consecutive} consecutive SYNCs without a fresh command "
+                               f"(limit {c.stop_cycles}; {skipped} of them never sent: the driver's cycle "
+                               f"stalled {skipped} periods)")
+                return self.breach
         observed = self.observed = self.observed + 1
         fresh = new and age <= c.max_age
         if not fresh:
