@@ -13,7 +13,7 @@ import numpy as np
 import pytest
 
 from rdja_control.rdja.command_guard import SaturationWatch, resume_reason
-from rdja_control.rdja.controller_step import Command, ImpedanceStep, Reference
+from rdja_control.rdja.controller_step import RETURN_SPEED, Command, ImpedanceStep, Reference
 from rdja_control.rdja.estimator_step import JointEstimate
 from rdja_control.rdja.prediction import StatePredictor
 from rdja_control.rdja.ramp import GainTargets
@@ -53,8 +53,9 @@ def test_a_stamp_gap_resumes_from_the_current_pose_without_a_lurch() -> None:
     # The stream stops for 1 s; the joint is found 1 rad away, at rest, under the same 1 N m.
     after = run(st, T0 + 1050 * MS, 30, 1.0, 1.0)
     ref = st.reference
-    # balanced: the equilibrium of Kd under the 1 N m found is where the joint is (q_d = q - tau_E / Kd)
-    assert ref is not None and ref.q_d == pytest.approx(1.0 - 1.0 / 50.0) and "resumed" in ref.source
+    # balanced: the equilibrium of Kd under the 1 N m found is where the joint is (q_d = q - tau_E / Kd);
+    # 30 ms into a return of about 3 s the set-point has moved by well under a mrad
+    assert ref is not None and ref.q_d == pytest.approx(1.0 - 1.0 / 50.0, abs=1e-3) and "returning" in ref.source
     assert st.resumes == 1
     peak = max(fraction(c) for c in after)
     # The law at rest there: the torque that holds the load, ~|J| tau_E = 1 N m, a few % of the limits.
@@ -63,6 +64,53 @@ def test_a_stamp_gap_resumes_from_the_current_pose_without_a_lurch() -> None:
     other = make(max_gap=0.1)
     run(other, T0, 50, 0.0, 1.0)
     assert fraction(other.step(estimate(T0 + 50 * MS, 1.0, 1.0))) > 0.99 and other.resumes == 0
+
+
+def test_after_a_gap_the_set_point_returns_to_the_users_at_a_bounded_rate() -> None:
+    """The user's set-point 0.2 rad under 1 N m; a 1 s stall leaves the joint 0.8 rad away. The step resumes
+    at the balanced pose and takes the set-point back to 0.2 rad along a smoothstep of peak rate
+    RETURN_SPEED (1.5 x 0.8 rad / 0.5 rad/s = 2.4 s), the joint following at rest: every command small, the
+    user's reference in force at the end. A reference given on the way ends the return at once."""
+    st = make(max_gap=0.1)
+    T0 = 2_000_000 * MS
+    user = Reference(0.2)
+    st.set_reference(user)
+    run(st, T0, 50, 0.2 + 1.0 / 50.0, 1.0)
+    t, rates, peak = T0 + 1050 * MS, [], 0.0
+    q = 1.0
+    for _ in range(2600):
+        c = st.step(estimate(t, q, 1.0))
+        ref = st.reference
+        assert ref is not None
+        rates.append(ref.q_d_dot)
+        peak = max(peak, fraction(c))
+        q = ref.q_d + 1.0 / 50.0                        # the joint follows, balanced under its load
+        t += MS
+    assert st.reference is user and st.resumes == 1
+    assert max(abs(r) for r in rates) == pytest.approx(RETURN_SPEED, rel=0.01)
+    assert peak < 0.2, f"peak |tau_Am| / tau_A,max = {peak:.3f} on the way back"
+    # again, and a new reference on the way ends the return
+    run(st, t + 1000 * MS, 10, 1.0, 1.0)
+    ref = st.reference
+    assert ref is not None and "returning to 0.2" in ref.source
+    mine = Reference(0.9)
+    st.set_reference(mine)
+    st.step(estimate(t + 1010 * MS, 1.0, 1.0))
+    assert st.reference is mine
+
+
+def test_a_hold_of_the_driver_keeps_the_held_pose_instead_of_returning() -> None:
+    """A stop is not a stall: after the driver held the drives the step keeps the held pose (balanced)."""
+    st = make(max_gap=0.1)
+    T0 = 3_000_000 * MS
+    st.set_reference(Reference(0.0))
+    run(st, T0, 50, 1.0 / 50.0, 1.0)
+    st.driver_holds("fault stop: timing watchdog")
+    run(st, T0 + 1050 * MS, 20, 0.5, 1.0)               # after a gap, during the hold
+    st.driver_holds("")
+    run(st, T0 + 1070 * MS, 500, 0.5, 1.0)
+    ref = st.reference
+    assert ref is not None and ref.q_d == pytest.approx(0.5 - 1.0 / 50.0) and "returning" not in ref.source
 
 
 def test_the_input_timeout_resumes_and_a_reference_set_during_the_stop_or_a_still_joint_keeps_it() -> None:

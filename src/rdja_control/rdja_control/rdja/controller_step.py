@@ -21,6 +21,15 @@ the next sample re-initialises the step at the pose it finds (bumpless resume: q
 flight, gain ramp finished). The reference stays if one was set during the stop, or, after a gap or
 timeout, if the output moved no more than ``resume_tolerance`` rad.
 
+**The return after a gap.** A gap or an input timeout is an interruption, not a stop: nobody asked for a
+new set-point, yet the joint may have moved (it ran open loop under its load while the stream stalled).
+The step resumes at the balanced pose (below), so its first command holds the load where the joint is,
+and then :class:`ReferenceReturn` takes the set-point back to the one in force before, along a smoothstep
+whose peak rate is at most :data:`RETURN_SPEED` (and over ``ramp_time`` at least): the user's set-point
+survives a stall of the host without a lurch. A reference given meanwhile, or a hold of the driver, ends
+the return. After a stop (a saturation stop's ``~/resume``, a hold of the driver: a fault stop, a halt, a
+recovery) the step keeps the held pose, as a controller activated on a joint does.
+
 **The balanced pose.** Where the step re-initialises, the new reference is the one whose equilibrium is
 the pose found under the load found: from the closed loop M_d q'' + D_d q' + Kd (q - q_d) = tau_E,
 q_d = q - tau_E / Kd (:func:`balanced_reference`). Its first command holds the load where the joint is,
@@ -59,14 +68,18 @@ from rdja_control.rdja.command_limits import CommandLimits
 from rdja_control.rdja.estimator_step import JointEstimate
 from rdja_control.rdja.impedance import ImpedanceGains, ImpedanceLaw
 from rdja_control.rdja.prediction import StatePredictor
-from rdja_control.rdja.ramp import GainRamp, GainTargets
+from rdja_control.rdja.ramp import SMOOTHSTEP_MAX_SLOPE, GainRamp, GainTargets, smoothstep
 from rdja_control.step import Drop
 from rdja_description.fast import frozen_instance
 from rdja_description.rdja.model import RdjaModel
 
-__all__ = ["Command", "ImpedanceStep", "Reference", "Retarget", "balanced_reference"]
+__all__ = ["RETURN_SPEED", "Command", "ImpedanceStep", "Reference", "ReferenceReturn", "Retarget",
+           "balanced_reference"]
 
 Vec = npt.NDArray[np.float64]
+
+#: Peak rate of the set-point's return to the reference in force before a gap, rad/s.
+RETURN_SPEED = 0.5
 
 
 @dataclass(frozen=True)
@@ -83,6 +96,34 @@ def balanced_reference(q: float, tau_E: float, Kd: float, why: str) -> Reference
     ``q`` (rad) at stiffness ``Kd`` (N m/rad): q_d = q - tau_E / Kd (eq. 42's closed loop at rest)."""
     q_d = q - tau_E / Kd
     return Reference(q_d, 0.0, f"{q_d:.6g} rad, balancing {tau_E:.4g} N m at the output angle {q:.6g} rad {why}")
+
+
+@dataclass(frozen=True)
+class ReferenceReturn:
+    """After a gap: the set-point from ``start`` (rad, the balanced pose) back to ``end`` along the smoothstep
+    s(u) of u = (t - t0) / duration, q_d = start + s (end.q_d - start), q_d' = s'(u) (end.q_d - start) /
+    duration; ``duration`` s at least ``min_duration`` and long enough for a peak rate of ``speed`` rad/s."""
+
+    start: float
+    end: Reference
+    t0: float
+    duration: float
+
+    @classmethod
+    def towards(cls, start: float, end: Reference, t0: float, min_duration: float,
+                speed: float = RETURN_SPEED) -> ReferenceReturn:
+        return cls(start, end, t0, max(min_duration, SMOOTHSTEP_MAX_SLOPE * abs(end.q_d - start) / speed))
+
+    def at(self, t: float) -> Reference | None:
+        """The set-point at message time t s, None once the return is over (``end`` holds from then)."""
+        u = (t - self.t0) / self.duration
+        if u >= 1.0:
+            return None
+        u = max(0.0, u)
+        delta = self.end.q_d - self.start
+        return Reference(self.start + smoothstep(u) * delta, 6.0 * u * (1.0 - u) * delta / self.duration,
+                         f"returning to {self.end.q_d:.6g} rad ({self.end.source}) after a gap, "
+                         f"{u:.0%} of {self.duration:.3g} s")
 
 
 @dataclass(frozen=True)
@@ -145,6 +186,8 @@ class ImpedanceStep:
         self._reference_at_step: Reference | None = None
         self.driver_hold = ""           # why the driver holds the drives (its safety status), empty if not
         self._held_reference: Reference | None = None   # the reference set from the held pose
+        self._return: ReferenceReturn | None = None      # the set-point's way back after a gap
+        self._returning: Reference | None = None         # ... and where it was at the last step
         self.driver_holds_seen = 0      # holds of the driver the step re-initialised for
 
     @classmethod
@@ -173,7 +216,10 @@ class ImpedanceStep:
 
     @property
     def reference(self) -> Reference | None:
-        """The set-point in force: the last one given, else the held start-up angle (None before both)."""
+        """The set-point in force: on the way back after a gap, where it is; else the last one given, else
+        the held start-up angle (None before both)."""
+        if self._return is not None and self._returning is not None:
+            return self._returning
         return self._reference if self._reference is not None else self.hold
 
     @property
@@ -214,17 +260,41 @@ class ImpedanceStep:
             self.law.set_gains(self.gains_for(self.current))
         self.saturation.reset()
 
-    def _resume(self, q: float, tau_E: float, why: str) -> None:
-        still = (not self.stopped and not self.resume_request and self.last_q is not None
-                 and abs(q - self.last_q) <= self.resume_tolerance)
+    def _resume(self, q: float, tau_E: float, why: str, t: float) -> None:
+        interrupted = not self.stopped and not self.resume_request     # a gap or the input timeout: no stop
+        still = interrupted and self.last_q is not None and abs(q - self.last_q) <= self.resume_tolerance
         self._settle()
         self.inflight = np.zeros(2)     # the drives were sent zero torque, or none of the step's commands
+        end = self._reference if self._reference is not None else self.hold    # (a return's end too)
+        self._return = self._returning = None
         if self._reference is self._reference_at_step and not still:
-            self._reference = balanced_reference(q, tau_E, self.law.gains.Kd, f"resumed after {why}")
+            balanced = balanced_reference(q, tau_E, self.law.gains.Kd, f"resumed after {why}")
+            if interrupted and end is not None and not self.driver_hold:
+                self._return = ReferenceReturn.towards(balanced.q_d, end, t, self.ramp_time)
+                self._returning = Reference(balanced.q_d, 0.0, balanced.source)
+            else:
+                self._reference = balanced
         self.timed_out, self.stopped, self.resume_request = False, "", ""
         self.resumes += 1
         ref = self.reference
-        self.last_resume = f"after {why}: q_d = {ref.q_d if ref else q:.6g} rad"
+        back = self._return
+        self.last_resume = (f"after {why}: q_d = {ref.q_d if ref else q:.6g} rad"
+                            + (f", returning to {back.end.q_d:.6g} rad in {back.duration:.3g} s" if back else ""))
+
+    def _reference_now(self, t: float) -> Reference:
+        """The set-point of the sample at t s: on the way back after a gap (ended by a new reference or a
+        hold of the driver), else the one in force."""
+        ret = self._return
+        if ret is not None:
+            current = self._reference if self._reference is not None else self.hold
+            here = ret.at(t) if current is ret.end and not self.driver_hold else None
+            if here is not None:
+                self._returning = here
+                return here
+            self._return = self._returning = None
+        ref = self._reference if self._reference is not None else self.hold
+        assert ref is not None
+        return ref
 
     # ------------------------------------------------------------------------------ the step
 
@@ -266,7 +336,7 @@ class ImpedanceStep:
                             self.timed_out, self.resume_request)
         self.last_ns = ns
         if why:
-            self._resume(q, tau_E, why)
+            self._resume(q, tau_E, why, t)
         if self.driver_hold:
             self._reinit_held(q, tau_E)
         self._reference_at_step, self.last_q = self._reference, q
@@ -274,8 +344,11 @@ class ImpedanceStep:
             return Drop("stale", f"stopped: {self.stopped}")
         if self.ramp is not None or (self._request is not None and self._request is not self._taken):  # ramping
             self._advance_ramp(t)
-        ref = self._reference if self._reference is not None else self.hold   # self.reference
-        assert ref is not None
+        if self._return is None:
+            ref = self._reference if self._reference is not None else self.hold   # self._reference_now(t)
+            assert ref is not None
+        else:
+            ref = self._reference_now(t)
         try:
             if self.delay_compensation and self.predictor is not None:
                 q1, q, v1, v, tau_A2k = self.predictor.predict_joint(
