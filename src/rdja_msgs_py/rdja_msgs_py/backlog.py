@@ -19,6 +19,7 @@ day from the reader's clock are another clock's (simulated time from zero, an ol
 from __future__ import annotations
 
 from collections import deque
+from collections.abc import Callable
 
 __all__ = ["BacklogGuard"]
 
@@ -55,3 +56,11 @@ class BacklogGuard:
         self.dropped += 1
         return (f"stamp {stamp_ns * 1e-9:.6f} s is {age * 1e-9:.3f} s old, {excess * 1e-9:.3f} s more than the "
                 f"stream's latency of the last {self.window_ns * 1e-9:g} s: a sample that waited in a backlog")
+
+    def reason_for(self, data: object, stamp_ns: int, now_ns: Callable[[], int]) -> str | None:
+        """:meth:`reason` for a sample that came over a transport (``data`` serialized: bytes), at the
+        reader's clock ``now_ns()``; a sample handed over in-process (any other object) waited in no
+        backlog and is not judged (nor the clock read)."""
+        if type(data) is not bytes:
+            return None
+        return self.reason(stamp_ns, now_ns())

@@ -51,6 +51,7 @@ __all__ = [
     "read_wrench_cdr",
     "seconds_to_stamp",
     "stamp_from_ns",
+    "stamp_seconds",
     "stamp_to_seconds",
     "wrench_stamped",
 ]
@@ -111,9 +112,14 @@ class LocalWrench:
     values: tuple[float, float, float, float, float, float]
 
 
+def stamp_seconds(sec: int, nanosec: int) -> float:
+    """A stamp's ``sec`` and ``nanosec`` fields as seconds (one sum everywhere, so stamps compare equal)."""
+    return float(sec) + 1e-9 * float(nanosec)
+
+
 def stamp_to_seconds(stamp: Time) -> float:
     """A ``builtin_interfaces/Time`` as seconds."""
-    return float(stamp.sec) + 1e-9 * float(stamp.nanosec)
+    return stamp_seconds(stamp.sec, stamp.nanosec)
 
 
 def seconds_to_stamp(t: float) -> Time:
@@ -193,7 +199,7 @@ def _joint_arrays(got: list[str], names: Sequence[str], fields: tuple[Sequence[f
     array = np.array
     out = [None if f is None else array(f) if type(f[0]) is float else array(f, dtype=float)
            for f in _joint_fields(got, names, fields, require, sec, nanosec)]
-    return JointArrays(float(sec) + 1e-9 * float(nanosec), out[0], out[1], out[2], sec * 1_000_000_000 + nanosec)
+    return JointArrays(stamp_seconds(sec, nanosec), out[0], out[1], out[2], sec * 1_000_000_000 + nanosec)
 
 
 # ------------------------------------------------------------------------------------- serialized (CDR)
@@ -245,7 +251,7 @@ def read_joint_values(data: bytes | LocalJointState, names: Sequence[str],
     """:func:`read_joint_state_cdr` with the fields as float sequences (:class:`JointValues`): the same checks."""
     got, fields, sec, nanosec = _joint_source(data)
     out = _joint_fields(got, names, fields, require, sec, nanosec)
-    return JointValues(float(sec) + 1e-9 * float(nanosec), sec * 1_000_000_000 + nanosec, out[0], out[1], out[2])
+    return JointValues(stamp_seconds(sec, nanosec), sec * 1_000_000_000 + nanosec, out[0], out[1], out[2])
 
 
 def _cdr_fields(data: bytes, arrays: dict[str, tuple[int, int]]) -> tuple[tuple[float, ...], ...]:

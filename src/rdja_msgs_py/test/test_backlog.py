@@ -43,3 +43,18 @@ def test_another_clock_is_not_judged() -> None:
 def test_the_bounds_must_be_positive() -> None:
     with pytest.raises(ValueError, match="> 0"):
         BacklogGuard(max_excess=0.0)
+
+
+def test_only_samples_over_a_transport_are_judged() -> None:
+    """Serialized bytes came through DDS and may have waited; a message handed over in-process did not (and
+    the reader's clock is not read for it)."""
+    g = BacklogGuard(max_excess=0.1)
+    for k in range(100):
+        now = T0 + k * MS
+        assert g.reason_for(b"\x00", now - 200_000, lambda: now) is None   # noqa: B023 (called at once)
+
+    def no_clock() -> int:
+        raise AssertionError("the clock is read for an in-process sample")
+
+    assert g.reason_for(object(), T0, no_clock) is None
+    assert "backlog" in (g.reason_for(b"\x00", T0, lambda: T0 + 600 * MS) or "")

@@ -148,8 +148,7 @@ class RdjaPart:
             return
         assert s.position is not None and s.velocity is not None and s.effort is not None
         restarts = self.step.restarts
-        why = stamp_reason(s.stamp_ns) or (self.backlog.reason(s.stamp_ns, self.clock.now_ns())
-                                           if type(data) is bytes else None)   # (in-process: no backlog)
+        why = stamp_reason(s.stamp_ns) or self.backlog.reason_for(data, s.stamp_ns, self.clock.now_ns)
         if why:
             node.drop("stale", topic, why)
             return

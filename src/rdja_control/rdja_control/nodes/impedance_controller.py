@@ -314,11 +314,10 @@ class ImpedanceController(Node):
         except MessageError as exc:
             self._drop("malformed", RDJA.joint_states, str(exc))
             return
-        if type(data) is bytes:    # over DDS (a sample handed over in-process waits in no backlog)
-            why = self.backlog.reason(s.stamp_ns, self.clock.now_ns())
-            if why:
-                self._drop("stale", RDJA.joint_states, why)
-                return
+        why = self.backlog.reason_for(data, s.stamp_ns, self.clock.now_ns)
+        if why:
+            self._drop("stale", RDJA.joint_states, why)
+            return
         slot = self._slot(s.stamp_ns, RDJA.joint_states)
         if slot is None:
             return

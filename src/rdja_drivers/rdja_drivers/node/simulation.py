@@ -24,7 +24,7 @@ from rdja_drivers.sim.plant import ground_truth_names
 from rdja_drivers.sim.simulated_hardware import SimulatedHardware
 from rdja_drivers.sim.sync_bus import SyncBus, SyncSimulation
 from rdja_msgs_py import qos
-from rdja_msgs_py.conversions import LocalWrench, MessageError, read_wrench_cdr
+from rdja_msgs_py.conversions import LocalWrench, MessageError, read_wrench_cdr, stamp_seconds
 from rdja_msgs_py.names import BASE_FRAME, OUTPUT_FRAME
 from rdja_msgs_py.publishing import JointStateOut
 
@@ -114,8 +114,7 @@ class SimulationHost:
             node._refuse(f"wrench on {node.topics.sim_external_wrench}", str(exc))
             return
         if self.sim is not None:
-            sec, nanosec = divmod(stamp_ns, 1_000_000_000)   # seconds as stamp_to_seconds gives them
-            self.sim.set_external(force, torque, float(sec) + 1e-9 * float(nanosec))
+            self.sim.set_external(force, torque, stamp_seconds(*divmod(stamp_ns, 1_000_000_000)))
 
     def _on_truth(self, stamp: float, names: Sequence[str], position: Sequence[float], velocity: Sequence[float],
                   effort: Sequence[float]) -> None:
