@@ -257,11 +257,60 @@ def test_a_stall_of_the_cycle_longer_than_the_watchdog_stops_and_holds(sim: Simu
     try:
         m.configure()
         m.enable()
-        wait(lambda: m.fault, 10.0, "a fault stop")
+        for _ in range(5):
+            wait(lambda: m.fault, 10.0, "a fault stop")
+            if stalled:
+                break
+            m.recover()                 # a loaded host's own stall stopped it before the injected one
         assert stalled, f"stopped before the stall: {m.fault}"
         assert "timing watchdog" in m.fault and "never sent" in m.fault, m.fault
         assert m.counters.missed_cycles >= 20
         wait(lambda: all(d.state is DriveState.QUICK_STOP_ACTIVE for d in m._drives), 2.0, "the hold")
         assert any("fault stop: timing watchdog" in text for _, text in events)
+    finally:
+        m.shutdown()
+
+
+def test_a_take_over_that_falls_behind_holds_again_until_the_controller_keeps_up(sim: SimulatedHardware,
+                                                                                 channel: str) -> None:
+    """Wall clock, the chain in the cycle. After a fault stop and ~/recover the controller takes over on
+    time, then falls 8 SYNCs behind (a restarted controller still cold): the take-over is lost, the
+    drives hold again, and no fault is latched; once it answers on time again the drives follow it."""
+    from collections import deque
+    events: list[tuple[str, str]] = []
+    stamps: deque[int] = deque(maxlen=9)
+    mode = {"lag": 0, "answered": 0}
+    m: Cia402Master
+
+    def answer(s: Sample) -> None:
+        stamps.append(round(s.stamp * 1e9))
+        if mode["lag"] < 0:                                    # no controller: the watchdog stops
+            return
+        mode["answered"] += 1
+        lag = mode["lag"] if mode["answered"] > 20 else 0      # on time for 20 SYNCs, then behind
+        if len(stamps) > lag:
+            m.set_command([0.0, 0.0], stamp_ns=stamps[-1 - lag])
+
+    m = Cia402Master(load_hardware("nagai2011"), BusConfig("virtual", channel), on_sample=answer,
+                     on_event=lambda *e: events.append(e))
+    try:
+        m.configure()
+        m.enable()
+        wait(lambda: m.supervisor.watchdog.armed, 10.0, "the loop established")
+        mode["lag"] = -1
+        wait(lambda: m.fault, 5.0, "the watchdog's stop")
+        mode.update(lag=8, answered=0)
+        m.recover()
+        wait(lambda: m.counters.take_overs_lost >= 1, 5.0, "a lost take-over")
+        assert not m.fault, m.fault
+        lost = [text for _, text in events if "take-over lost" in text]
+        # (on a loaded host a late TPDO may leave SYNCs unanswered first, which loses it as well)
+        assert lost and ("a command answering a sample 8 SYNCs old" in lost[0]
+                         or "SYNCs sent without a fresh command" in lost[0]), events
+        wait(lambda: all(d.state is DriveState.QUICK_STOP_ACTIVE for d in m._drives), 2.0, "the hold")
+        mode.update(lag=0)
+        wait(lambda: all(d.state is DriveState.OPERATION_ENABLED for d in m._drives) or m.fault, 5.0,
+             "following again")
+        assert not m.fault or "never sent" in m.fault, m.fault    # (a stall of a loaded host may stop it)
     finally:
         m.shutdown()

@@ -294,3 +294,56 @@ def test_the_start_up_hold_is_reported_only_while_it_holds() -> None:
             assert sup.releases_hold(None, 1.0)           # an open-loop command after the enable
         s = sup.snapshot()
         assert not s.holding and not s.startup, end
+
+
+def _recovered_supervisor() -> tuple[Supervisor, int]:
+    """A supervisor holding after a recovery, 20 samples published since: (it, the newest stamp ns)."""
+    sup = Supervisor(SafetyConfig(), None, period=1e-3)
+    sup.restart(True, 0.0)
+    for k in range(1, 21):
+        sup.on_sample(k * 1_000_000, (0.0, 0.0), (0.0, 0.0), (0.0, 0.0))
+    return sup, 20 * 1_000_000
+
+
+def test_a_take_over_needs_a_young_command_and_is_lost_when_the_controller_falls_behind() -> None:
+    """After a recovery the hold ends only with a command at most take_over_max_age (5) SYNCs old; in the
+    200 SYNCs that follow, one more than 5 old loses the take-over (the driver holds again), where the
+    steady state tolerates up to max_age (10)."""
+    sup, newest = _recovered_supervisor()
+    assert not sup.releases_hold(newest - 8_000_000, 0.0)      # 8 SYNCs old: not a take-over
+    assert sup.holding
+    assert sup.releases_hold(newest - 2_000_000, 0.0)          # 2 old: released, the take-over begins
+    assert sup.watchdog.take_over_left == 200
+    ns = newest
+    for _ in range(50):                                        # following, 2 SYNCs late
+        ns += 1_000_000
+        sup.on_sample(ns, (0.0, 0.0), (0.0, 0.0), (0.0, 0.0))
+        assert sup.on_command(ns - 2_000_000, True) == "" and not sup.watchdog.take_over_lost
+    ns += 1_000_000
+    sup.on_sample(ns, (0.0, 0.0), (0.0, 0.0), (0.0, 0.0))
+    assert sup.on_command(ns - 8_000_000, True) == ""          # 8 behind: not a breach ...
+    assert "take-over lost: a command answering a sample 8 SYNCs old" in sup.watchdog.take_over_lost
+
+
+def test_a_stall_in_the_take_over_loses_it_and_after_the_take_over_the_steady_rules_apply() -> None:
+    sup, newest = _recovered_supervisor()
+    assert sup.releases_hold(newest, 0.0)
+    w = sup.watchdog
+    assert w.observe(0, skipped=6) == "" and not w.take_over_lost     # a stall of the driver: not judged here
+    for age in range(1, 5):
+        assert w.observe(age, new=False) == "" and not w.take_over_lost
+    assert w.observe(5, new=False) == "" and "5 SYNCs sent without a fresh command" in w.take_over_lost
+    sup, newest = _recovered_supervisor()
+    assert sup.releases_hold(newest, 0.0)
+    w = sup.watchdog
+    for _ in range(200):
+        w.observe(1)
+    assert w.take_over_left == 0
+    assert w.observe(9) == "" and not w.take_over_lost         # steady state: up to max_age
+
+
+def test_take_over_thresholds_are_checked() -> None:
+    with pytest.raises(ValueError, match="take_over_max_age"):
+        TimingWatchdog(WatchdogConfig(max_age=4, take_over_max_age=5))
+    with pytest.raises(ValueError, match="take_over_cycles"):
+        TimingWatchdog(WatchdogConfig(take_over_cycles=-1))

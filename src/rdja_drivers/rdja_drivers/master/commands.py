@@ -96,10 +96,7 @@ class Commands(BringUp):
             self.counters.command_timeouts += 1
             self._emit("warn", f"no command for {self.command_timeout:g} s")
             if allowed:                       # controller lost: the stop reaction, until a fresh command
-                target = stop_target(self.safety.stop_reaction)
-                for d in self._drives:
-                    d.target = target
-                sup.restart(True, now)
+                self._hold_until_fresh(now)
                 allowed = False
         self._fresh_state = state
         startup = sup.startup
@@ -118,12 +115,26 @@ class Commands(BringUp):
         if breach:                            # the timing watchdog
             self._fault_stop(breach, reaction=self.safety.stop_reaction)
             return None
+        lost = sup.watchdog.take_over_lost
+        if lost:                              # a controller that fell behind in its take-over: hold again
+            self._emit("warn", f"{lost}: holding position until a fresh command")
+            self.counters.take_overs_lost += 1
+            self._hold_until_fresh(now)
+            return None
         if cmd[2] is not None:
             if cmd[2] == self._published_ns:
                 self.counters.commands_on_time += 1
             elif cmd[2] in self._published_set:       # (a command stamped otherwise answers no sample)
                 self.counters.commands_late += 1
         return cmd[0]
+
+    def _hold_until_fresh(self, now: float) -> None:
+        """The stop reaction (hold) until a fresh command answering a sample after ``now`` (s) takes over:
+        a lost controller or take-over, not a fault."""
+        target = stop_target(self.safety.stop_reaction)
+        for d in self._drives:
+            d.target = target
+        self.supervisor.restart(True, now)
 
     def _send_setpoints(self, values: Values | None) -> None:
         """One RPDO1 per drive: ``values`` (or zero torque / hold for None) cut to the soft URDF limits

@@ -35,6 +35,7 @@ class MasterCounters:
     commands_on_time: int = 0     # SYNCs that applied the answer to the sample of the SYNC before
     commands_late: int = 0        # SYNCs that applied an older command (the answer had not come yet)
     command_timeouts: int = 0
+    take_overs_lost: int = 0      # take-overs after a recovery lost to a controller that fell behind
     limited: int = 0
 
 
@@ -88,6 +89,7 @@ class MasterStatus:
     commands_on_time: int
     commands_late: int
     command_timeouts: int
+    take_overs_lost: int
     limited: int
 
     @classmethod

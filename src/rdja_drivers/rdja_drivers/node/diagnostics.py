@@ -178,7 +178,7 @@ class DriverDiagnostics:
             "late": st.commands_late,
             "on_time_percent": 100.0 * self._on_time, "refused": node.refused,
             "last_refused": node.last_refusal or "none", "timeouts": st.command_timeouts,
-            "command_timeout": node.command_timeout, "limited": st.limited})
+            "take_overs_lost": st.take_overs_lost, "command_timeout": node.command_timeout, "limited": st.limited})
 
     def _safety_status(self, st: MasterStatus, hw_id: str) -> DiagnosticStatus:
         return safety_status(f"{self.name}: safety", hw_id, st.fault, st.halted, st.enabled, self.node.lifecycle,

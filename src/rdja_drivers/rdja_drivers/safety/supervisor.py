@@ -153,13 +153,14 @@ class Supervisor:
         if not self.holding:
             return True
         seq = self._seq_of.get(stamp_ns) if stamp_ns is not None else None
-        if seq is not None:
-            ok = seq >= self._resume_seq and self._seq - seq <= self.config.watchdog.max_age
+        if seq is not None:         # a take-over needs a command as young as its stricter bound
+            c = self.config.watchdog
+            ok = seq >= self._resume_seq and self._seq - seq <= (c.max_age if self.startup else c.take_over_max_age)
         else:
             ok = arrival > self._resume_time
         if ok:
             self.holding = False
-            self.watchdog.reset(armed=not self.startup)
+            self.watchdog.reset(armed=not self.startup, take_over=not self.startup and seq is not None)
             self.startup = False
         return ok
 

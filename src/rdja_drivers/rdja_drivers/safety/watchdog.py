@@ -23,6 +23,14 @@ What they mean for safety, and so what the thresholds are:
   controller or of the host, reported with its length); a fresh share below ``warn_fresh`` over the
   window is **degraded running**.
 
+**The take-over** (the first ``take_over_cycles`` SYNCs after a hold of a recovery ended) is judged more
+strictly: a new command more than ``take_over_max_age`` SYNCs old, or ``warn_cycles`` SYNCs sent without
+a fresh command in a row (a stall of the driver itself is left to the rules above), **loses** it
+(:attr:`TimingWatchdog.take_over_lost`): the driver holds the drives again until a fresh command, instead
+of letting a controller that falls behind at once (a restarted process still cold, a host stall) lurch
+the joint away from the held pose with torques computed from ever older states. Not a fault: the next
+fresh command takes over again.
+
 On a breach the driver stops the drives (:mod:`rdja_drivers.safety.stop`). Only SYNCs that apply a
 command answering a published sample are observed (not before the first command after an enable, not
 while stopped), so a driver with no controller yet is not in breach. After the first enable the stops
@@ -51,6 +59,8 @@ class WatchdogConfig:
     min_fresh: float = 0.5      # fresh share in the window below this: stop
     arm_cycles: int = 100       # fresh SYNCs in a row after the first enable before a breach can stop ...
     grace_cycles: int = 500     # ... or this many observed SYNCs at the latest
+    take_over_cycles: int = 200     # SYNCs after a recovery's hold ended that are judged as a take-over
+    take_over_max_age: int = 5      # a new command older than this in the take-over loses it (re-hold)
 
     def check(self) -> None:
         """ValueError naming the first threshold out of its range or out of order."""
@@ -64,6 +74,11 @@ class WatchdogConfig:
             raise ValueError(f"window must be in [10, 100000] SYNCs, got {self.window}")
         if not 0.0 <= self.min_fresh <= self.warn_fresh <= 1.0:
             raise ValueError(f"need 0 <= min_fresh ({self.min_fresh}) <= warn_fresh ({self.warn_fresh}) <= 1")
+        if not 0 <= self.take_over_cycles <= 100_000:
+            raise ValueError(f"take_over_cycles must be in [0, 100000] SYNCs, got {self.take_over_cycles}")
+        if not 0 <= self.take_over_max_age <= self.max_age:
+            raise ValueError(f"take_over_max_age must be in [0, max_age = {self.max_age}] SYNCs, "
+                             f"got {self.take_over_max_age}")
 
 
 class TimingWatchdog:
@@ -74,9 +89,10 @@ class TimingWatchdog:
         self.config.check()
         self.reset()
 
-    def reset(self, armed: bool = False) -> None:
+    def reset(self, armed: bool = False, take_over: bool = False) -> None:
         """Forget everything (a new enable): the window starts empty, no breach; ``armed``: the stops act
-        from the first SYNC (a recovery of an established loop)."""
+        from the first SYNC (a recovery of an established loop); ``take_over``: the SYNCs from here on are
+        a take-over (a recovery's hold just ended)."""
         n = self.config.window
         self._ring = bytearray(n)       # 1: fresh
         self._k = 0
@@ -92,6 +108,9 @@ class TimingWatchdog:
         self.breach = ""                # the first breach, with its figures; empty: none
         self.armed = armed
         self._run = 0                   # fresh SYNCs in a row
+        self.take_over_left = self.config.take_over_cycles if take_over else 0
+        self.take_over_lost = ""        # why the take-over was lost (the driver holds again), empty if not
+        self._take_over_run = 0         # SYNCs sent without a fresh command in a row in the take-over
 
     @property
     def fresh_share(self) -> float:
@@ -161,6 +180,16 @@ class TimingWatchdog:
                 self.bursts += 1
         if observed >= c.grace_cycles:
             self.armed = True
+        if self.take_over_left:         # (a stall of the driver itself, skipped SYNCs, is not judged here)
+            self.take_over_left -= 1
+            run = self._take_over_run = 0 if fresh else self._take_over_run + 1
+            if new and age > c.take_over_max_age:
+                self.take_over_left = 0
+                self.take_over_lost = (f"take-over lost: a command answering a sample {age} SYNCs old (at most "
+                                       f"{c.take_over_max_age} in the first {c.take_over_cycles} SYNCs)")
+            elif run >= c.warn_cycles:
+                self.take_over_left = 0
+                self.take_over_lost = f"take-over lost: {run} SYNCs sent without a fresh command in a row"
         if self.breach or not self.armed:
             return ""
         if self.consecutive >= c.stop_cycles:
