@@ -107,7 +107,9 @@ def test_wall_clock_static_stiffness_and_a_live_Kd_change_under_load(graph: Grap
         q_d = _reference(probe, graph, diag)
         seen[Kd] = (q, spread, n, q_d)
         assert n > 50, f"Kd = {Kd}: only {n} ground-truth samples in 0.5 s (the simulation barely ran)"
-        if q - q_d != pytest.approx(tau / Kd, rel=0.05) and _stopped_safely(probe, graph, diag, truth, Kd, q):
+        # A stop first: the drives' own hold keeps q - q_d at tau / Kd too (the controller balances its
+        # reference at the held pose), which is not the stiffness of the loop.
+        if _stopped_safely(probe, graph, diag, truth, Kd, q):
             return
         if abs(q_d) > 0.2 * tau / Kd:      # (the start-up hold is the first sample's angle, ~0)
             _moved_by_a_stall(diag, Kd, q_d)
@@ -117,7 +119,8 @@ def test_wall_clock_static_stiffness_and_a_live_Kd_change_under_load(graph: Grap
             if missed > STALLED_SHARE * (missed + cycles):
                 pytest.skip(f"Kd = {Kd}: q = {q:.5f} rad about q_d = {q_d:.5f} rad under {tau} N m: the host ran "
                             f"the 1 kHz loop at {cycles} of {missed + cycles} SYNCs and the driver did not stop it "
-                            f"(missed SYNCs are not judged by its watchdog): the stiffness bounds do not apply")
+                            f"(its watchdog stops below half the SYNCs, or on 20 in a row): the stiffness bounds "
+                            f"do not apply")
         assert q - q_d == pytest.approx(tau / Kd, rel=0.05), (
             f"Kd = {Kd}: q = {q:.5f} rad (std {spread:.2g}) about q_d = {q_d:.5f} rad under {tau} N m; "
             f"{driver_figures(diag)}\n{graph.last_lines()}")
@@ -190,7 +193,9 @@ def _stopped_safely(probe: Probe, graph: Graph, diag: Recorder, truth: Recorder,
     cycle = driver_commands(diag, "cycle")
     missed, cycles = int(cycle["missed_cycles"]), int(cycle["cycles"])
     assert fault.startswith(("limit:", "timing")), f"Kd = {Kd}: stopped by {fault!r}; {figures}"
-    assert missed > 0.05 * (missed + cycles), (
+    # A stall of the process the watchdog saw (SYNCs never sent) is a host's, however rare; else the loop
+    # must have missed SYNCs.
+    assert "never sent" in fault or missed > 0.05 * (missed + cycles), (
         f"Kd = {Kd}: a stop ({fault}) of a loop that kept its 1 kHz SYNC ({missed} missed of {missed + cycles})")
     for m in truth.messages:
         for name, value in zip(m.name, m.position, strict=True):
@@ -352,7 +357,7 @@ def test_a_halted_loaded_joint_is_taken_over_where_it_was_held(graph: Graph, pro
     tau, Kd = 1.0, 50.0
     ramp_load(probe, load, truth, 0.0, tau, 0.6)
     q, _, _ = settled(truth, graph, probe, settle=0.6, window=0.3)
-    if q != pytest.approx(tau / Kd, rel=0.05) and _stopped_safely(probe, graph, diag, truth, Kd, q):
+    if _stopped_safely(probe, graph, diag, truth, Kd, q):       # (a host stall stopped it before the halt)
         return
     assert probe.call(Trigger, "/can_motor_driver/halt", Trigger.Request(), timeout=20.0).success
     probe.wait_for(lambda: "halted" in safety_message(diag), 10.0, "the drives halted", graph,
@@ -364,8 +369,9 @@ def test_a_halted_loaded_joint_is_taken_over_where_it_was_held(graph: Graph, pro
     t_recover = time.time()
     r = probe.call(Trigger, "/can_motor_driver/recover", Trigger.Request(), timeout=20.0)
     assert r.success, r.message
-    probe.wait_for(lambda: (_safety(diag) or {}).get("fault") == "none" and "holding" not in safety_message(diag)
-                   and "halted" not in safety_message(diag), 10.0, "the controller in charge again", graph,
+    probe.wait_for(lambda: (_safety(diag) or {}).get("fault") not in (None, "none")      # a stop (a host stall)
+                   or ((_safety(diag) or {}).get("fault") == "none" and "holding" not in safety_message(diag)
+                       and "halted" not in safety_message(diag)), 10.0, "the controller in charge again", graph,
                    lambda: safety_message(diag))
     t1 = wait_sim(truth, 1.0, graph)
     if (_safety(diag) or {}).get("fault") != "none" and _stopped_safely(probe, graph, diag, truth, Kd, q_held):

@@ -65,6 +65,11 @@ OUTPUT_MAX = float(_LIMITS["output"].upper or math.inf)    # rad, output <limit>
 CW_HOLD, CW_LIMP = 0x02, 0x00   # quick stop (hold), disable voltage (limp)
 
 
+#: Recoveries :func:`start_loop` makes of the separate graph's start-up stops (the watchdog counts the SYNCs
+#: a stalled driver never sent, so on this host a 1 kHz separate loop is stopped every second or so).
+START_TRIES = 25
+
+
 @dataclass
 class Loop:
     driver: NodeProcess
@@ -78,8 +83,9 @@ class Loop:
 def start_loop(graph: Graph, probe: Probe, log: Path, period: float = CAMPAIGN_PERIOD, must_run: bool = True,
                **driver: object) -> Loop:
     """Start the separate graph (driver, estimator, controller) and wait for it to run 0.5 s; a host stall's
-    stop on the way is recovered, up to 5 times. ``must_run=False``: a loop the host cannot run (stopped or
-    holding after those recoveries: the safe outcome a starved host may give) is returned as it is."""
+    stop on the way is recovered, up to ``START_TRIES`` times. ``must_run=False``: a loop the host cannot
+    run (stopped or holding after those recoveries: the safe outcome a starved host may give) is returned
+    as it is."""
     diag = probe.subscribe(DiagnosticArray, DIAGNOSTICS)
     truth = probe.subscribe(JointState, RDJA.sim_ground_truth)
     commands = probe.subscribe(JointState, RDJA.actuator_commands)
@@ -88,7 +94,7 @@ def start_loop(graph: Graph, probe: Probe, log: Path, period: float = CAMPAIGN_P
     graph.start("rdja_control", "spring_deflection_estimator")
     ctrl = start_controller(graph, period)
     loop = Loop(drv, ctrl, diag, truth, log)
-    for _ in range(5):          # a host stall may stop the loop before it ran 0.5 s: recover it (as running())
+    for _ in range(START_TRIES):    # a host stall may stop the loop before it ran 0.5 s: recover it (running())
         try:
             probe.wait_for(lambda: len(commands) > 0.5 / period or "fault stop" in safety_message(diag), 60.0,
                            "the loop running", graph)
@@ -109,8 +115,8 @@ def start_loop(graph: Graph, probe: Probe, log: Path, period: float = CAMPAIGN_P
             return loop
     else:
         if must_run:
-            raise AssertionError(f"the loop did not run 0.5 s in 5 recoveries: {safety_message(diag)}")
-        print(f"the loop did not run 0.5 s in 5 recoveries: {safety_message(diag)}")
+            raise AssertionError(f"the loop did not run 0.5 s in {START_TRIES} recoveries: {safety_message(diag)}")
+        print(f"the loop did not run 0.5 s in {START_TRIES} recoveries: {safety_message(diag)}")
         return loop
     probe.wait_for(lambda: safety_message(diag) != "", 10.0, "the safety diagnostic", graph)
     return loop

@@ -304,9 +304,7 @@ def test_a_take_over_that_falls_behind_holds_again_until_the_controller_keeps_up
         wait(lambda: m.counters.take_overs_lost >= 1, 5.0, "a lost take-over")
         assert not m.fault, m.fault
         lost = [text for _, text in events if "take-over lost" in text]
-        # (on a loaded host a late TPDO may leave SYNCs unanswered first, which loses it as well)
-        assert lost and ("a command answering a sample 8 SYNCs old" in lost[0]
-                         or "SYNCs sent without a fresh command" in lost[0]), events
+        assert lost and "a command answering a sample 8 SYNCs old" in lost[0], events
         wait(lambda: all(d.state is DriveState.QUICK_STOP_ACTIVE for d in m._drives), 2.0, "the hold")
         mode.update(lag=0)
         wait(lambda: all(d.state is DriveState.OPERATION_ENABLED for d in m._drives) or m.fault, 5.0,

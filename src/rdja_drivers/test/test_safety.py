@@ -91,7 +91,7 @@ def test_a_stall_of_the_drivers_cycle_counts_its_skipped_syncs_as_missing() -> N
     for _ in range(200):
         w.observe(0)
     breach = w.observe(0, skipped=24)
-    assert "24 consecutive SYNCs" in breach and "24 of them never sent" in breach
+    assert "24 consecutive SYNCs" in breach and "the last 24 never sent" in breach
     assert w.missing == 24 and w.observed == 224 and w.consecutive == 24   # (the stop: not applied)
 
 
@@ -325,14 +325,13 @@ def test_a_take_over_needs_a_young_command_and_is_lost_when_the_controller_falls
     assert "take-over lost: a command answering a sample 8 SYNCs old" in sup.watchdog.take_over_lost
 
 
-def test_a_stall_in_the_take_over_loses_it_and_after_the_take_over_the_steady_rules_apply() -> None:
+def test_only_an_old_answer_loses_a_take_over_and_after_it_the_steady_rules_apply() -> None:
     sup, newest = _recovered_supervisor()
     assert sup.releases_hold(newest, 0.0)
     w = sup.watchdog
     assert w.observe(0, skipped=6) == "" and not w.take_over_lost     # a stall of the driver: not judged here
-    for age in range(1, 5):
+    for age in range(1, 12):                                   # nor a burst of missing ones (up to the stop)
         assert w.observe(age, new=False) == "" and not w.take_over_lost
-    assert w.observe(5, new=False) == "" and "5 SYNCs sent without a fresh command" in w.take_over_lost
     sup, newest = _recovered_supervisor()
     assert sup.releases_hold(newest, 0.0)
     w = sup.watchdog

@@ -17,7 +17,7 @@ its range stops the start with a message naming it):
 ``watchdog_warn_fresh``           0.9      fresh share in the window below which: warning
 ``watchdog_min_fresh``            0.5      fresh share in the window below which: stop
 ``watchdog_take_over_cycles``     200      SYNCs after a recovery's hold ended that are a take-over (0: none)
-``watchdog_take_over_max_age``    5        in a take-over, a command older than this (or a burst) holds again
+``watchdog_take_over_max_age``    5        in a take-over, a command older than this holds the drives again
 ``soft_limit_margin``             0.05     soft limits this fraction of each URDF range inside the hard ones
 ``limit_brake_time``              0.01 s   a position that would pass its hard limit within this plus the
                                            measured latency (at most 0.03 s), at its speed, stops now
@@ -102,8 +102,8 @@ def declare_safety(node: Node) -> SafetyConfig:
                               "take-over (0: none)."),
         take_over_max_age=_int(node, "watchdog_take_over_max_age", 5, 0, 1000,
                                "Timing watchdog: in a take-over, a command answering a sample older than this "
-                               "many SYNCs (or a burst of watchdog_warn_cycles missing ones) holds the drives "
-                               "again until a fresh command; at most watchdog_max_age."))
+                               "many SYNCs holds the drives again until a fresh command; at most "
+                               "watchdog_max_age."))
     config = SafetyConfig(
         watchdog=wd,
         stop_reaction=_reaction(node, "stop_reaction", "hold",

@@ -24,9 +24,9 @@ What they mean for safety, and so what the thresholds are:
   window is **degraded running**.
 
 **The take-over** (the first ``take_over_cycles`` SYNCs after a hold of a recovery ended) is judged more
-strictly: a new command more than ``take_over_max_age`` SYNCs old, or ``warn_cycles`` SYNCs sent without
-a fresh command in a row (a stall of the driver itself is left to the rules above), **loses** it
-(:attr:`TimingWatchdog.take_over_lost`): the driver holds the drives again until a fresh command, instead
+strictly: a new command more than ``take_over_max_age`` SYNCs old **loses** it
+(:attr:`TimingWatchdog.take_over_lost`; missing ones are left to the rules above: bursts of a few are the
+normal running of separate processes on a loaded host): the driver holds the drives again until a fresh command, instead
 of letting a controller that falls behind at once (a restarted process still cold, a host stall) lurch
 the joint away from the held pose with torques computed from ever older states. Not a fault: the next
 fresh command takes over again.
@@ -110,7 +110,6 @@ class TimingWatchdog:
         self._run = 0                   # fresh SYNCs in a row
         self.take_over_left = self.config.take_over_cycles if take_over else 0
         self.take_over_lost = ""        # why the take-over was lost (the driver holds again), empty if not
-        self._take_over_run = 0         # SYNCs sent without a fresh command in a row in the take-over
 
     @property
     def fresh_share(self) -> float:
@@ -147,8 +146,8 @@ class TimingWatchdog:
             self._skip(skipped)
             if self.consecutive >= c.stop_cycles and self.armed and not self.breach:
                 self.breach = (f"timing watchdog: {self.consecutive} consecutive SYNCs without a fresh command "
-                               f"(limit {c.stop_cycles}; {skipped} of them never sent: the driver's cycle "
-                               f"stalled {skipped} periods)")
+                               f"(limit {c.stop_cycles}; the last {skipped} never sent: the driver's cycle woke "
+                               f"{skipped + 1} periods late)")
                 return self.breach
         observed = self.observed = self.observed + 1
         fresh = new and age <= c.max_age
@@ -180,16 +179,12 @@ class TimingWatchdog:
                 self.bursts += 1
         if observed >= c.grace_cycles:
             self.armed = True
-        if self.take_over_left:         # (a stall of the driver itself, skipped SYNCs, is not judged here)
+        if self.take_over_left:
             self.take_over_left -= 1
-            run = self._take_over_run = 0 if fresh else self._take_over_run + 1
             if new and age > c.take_over_max_age:
                 self.take_over_left = 0
                 self.take_over_lost = (f"take-over lost: a command answering a sample {age} SYNCs old (at most "
                                        f"{c.take_over_max_age} in the first {c.take_over_cycles} SYNCs)")
-            elif run >= c.warn_cycles:
-                self.take_over_left = 0
-                self.take_over_lost = f"take-over lost: {run} SYNCs sent without a fresh command in a row"
         if self.breach or not self.armed:
             return ""
         if self.consecutive >= c.stop_cycles:
