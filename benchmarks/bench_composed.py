@@ -10,7 +10,10 @@ Each case runs a graph for ``--seconds`` of wall clock and reads the driver's ow
 * lockstep: the real-time factor (simulated seconds per wall second), and simulated seconds per CPU
   second of the process (what a free core would give: a host loaded by other work lowers the first,
   not the second);
-* CPU µs per SYNC sent, likewise independent of other load.
+* CPU µs per SYNC sent, likewise independent of other load;
+* stall: the longest run of SYNCs without a fresh command (the watchdog's, skipped SYNCs included). The
+  bench times the loop and does not let the watchdog stop it (:data:`TIMING_ONLY`): at the defaults a
+  stall of 20 SYNCs stops and holds the drives, and this column says whether one would have.
 
 The C floor is a 1 kHz loop sleeping to absolute deadlines with ``clock_nanosleep`` (compiled here with
 ``cc``), with the scheduling the composed container asks for (SCHED_FIFO where permitted), run during
@@ -86,6 +89,7 @@ class Figures:
     rtf_cpu: float = float("nan")
     cpu_per_sync_us: float = float("nan")
     c_p99_ms: float = float("nan")
+    longest: int = 0          # the longest run of SYNCs without a fresh command (watchdog; a stall)
 
 
 def compile_c_loop(tmp: Path) -> Path | None:
@@ -118,11 +122,19 @@ def _status(diag: object, name: str) -> dict[str, str] | None:
     return None
 
 
+#: The bench times the loop; it does not stop it. The timing watchdog would stop and hold the drives on a
+#: stall of 20 SYNCs (a loaded host's), after which no command is on time and the figures would measure
+#: the stop; its stops are widened here to what its parameters allow, and the longest stall is reported.
+TIMING_ONLY = {"can_motor_driver": {"watchdog_stop_cycles": 10_000, "watchdog_min_fresh": 0.0,
+                                    "watchdog_warn_fresh": 0.0}}
+
+
 @contextlib.contextmanager
 def graph(mechanism: str, composed: bool, lockstep: bool, domain: int) -> Iterator[list[int]]:
     from rdja_control.tools.stack import Stack
 
-    with Stack(mechanism, sim=True, lockstep=lockstep, composed=composed, domain_id=domain) as stack:
+    with Stack(mechanism, sim=True, lockstep=lockstep, composed=composed, domain_id=domain,
+               params=TIMING_ONLY) as stack:
         yield [c.popen.pid for c in stack.children]
         died = stack.dead()
         if died is not None:
@@ -157,7 +169,12 @@ def run_case(name: str, mechanism: str, composed: bool, lockstep: bool, seconds:
             if c_loop is not None and not lockstep:
                 c_proc = subprocess.Popen([str(c_loop), str(int(seconds * 1000)), "10"], stdout=subprocess.PIPE,
                                           text=True)
-            time.sleep(seconds)
+            longest = 0
+            t_end = time.monotonic() + seconds
+            while time.monotonic() < t_end:       # the safety status's longest run, per diagnostics period
+                time.sleep(min(0.25, max(0.0, t_end - time.monotonic())))
+                longest = max(longest, int((_status(diag, "can_motor_driver: safety") or {}).get(
+                    "watchdog_longest", 0)))
             t1, ticks1 = time.monotonic(), _cpu_ticks(pids)
             time.sleep(0.7)                       # the next diagnostics (every 0.5 s)
             cyc1, cmd1, sim1 = (_status(diag, f"can_motor_driver: {s}") for s in ("cycle", "commands", "simulation"))
@@ -178,6 +195,7 @@ def run_case(name: str, mechanism: str, composed: bool, lockstep: bool, seconds:
     fig.syncs, fig.missed = syncs, missed
     fig.on_time = on_time / max(1, syncs + missed)
     fig.p50_ms, fig.p99_ms = float(cyc1["period_p50_ms"]), float(cyc1["period_p99_ms"])
+    fig.longest = longest
     fig.cpu = 100.0 * (ticks1 - ticks0) / os.sysconf("SC_CLK_TCK") / (t1 - t0)
     cpu_s = (ticks1 - ticks0) / os.sysconf("SC_CLK_TCK")
     if lockstep:              # (in wall clock the simulation's time is the wall clock's)
@@ -211,11 +229,11 @@ def main() -> int:
             bag = Path(tmp) / f"bag{len(results)}" if record else None
             results.append(run_case(name, mech, composed, lockstep, seconds, c_loop, domain, bag))
     print(f"{'case':<24} {'on time':>8} {'missed':>7} {'p50 ms':>7} {'p99 ms':>7} {'C p99':>6} {'ratio':>6} "
-          f"{'CPU %':>6} {'us/SYNC':>8} {'RTF':>5} {'RTF/CPU':>7}")
+          f"{'CPU %':>6} {'us/SYNC':>8} {'RTF':>5} {'RTF/CPU':>7} {'stall':>5}")
     for f in results:
         print(f"{f.name:<24} {100 * f.on_time:7.2f}% {f.missed:7d} {f.p50_ms:7.3f} {f.p99_ms:7.3f} "
               f"{f.c_p99_ms:6.3f} {f.p99_ms / f.c_p99_ms:6.2f} {f.cpu:6.1f} {f.cpu_per_sync_us:8.0f} {f.rtf:5.2f} "
-              f"{f.rtf_cpu:7.2f}")
+              f"{f.rtf_cpu:7.2f} {f.longest:5d}")
     by = {f.name: f for f in results}
     checks = []
     if (rdja := by.get("rdja composed")) is not None:
