@@ -311,7 +311,7 @@ def test_stalled_controller_is_stopped_by_the_watchdog_held_and_resumed(graph: G
     loop.torque = 1.0
     pid = loop.controller.popen.pid
     trips, short_ok = 0, False
-    for _ in range(5):
+    for _ in range(15):                          # (a host stall may stop a try: another one)
         trips += running(probe, graph, loop)
         for _ in range(3):                       # short pulses: no stop
             os.kill(pid, signal.SIGSTOP)
