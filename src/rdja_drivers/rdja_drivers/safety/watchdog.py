@@ -25,11 +25,11 @@ What they mean for safety, and so what the thresholds are:
 
 **The take-over** (the first ``take_over_cycles`` SYNCs after a hold of a recovery ended) is judged more
 strictly: a new command more than ``take_over_max_age`` SYNCs old **loses** it
-(:attr:`TimingWatchdog.take_over_lost`; missing ones are left to the rules above: bursts of a few are the
-normal running of separate processes on a loaded host): the driver holds the drives again until a fresh command, instead
-of letting a controller that falls behind at once (a restarted process still cold, a host stall) lurch
-the joint away from the held pose with torques computed from ever older states. Not a fault: the next
-fresh command takes over again.
+(:attr:`TimingWatchdog.take_over_lost`). The driver then holds the drives again until a fresh command,
+instead of letting a controller that falls behind at once (a restarted process still cold, a host stall)
+lurch the joint away from the held pose with torques computed from ever older states. Not a fault: the
+next fresh command takes over again. Missing commands are left to the rules above (bursts of a few are
+the normal running of separate processes on a loaded host).
 
 On a breach the driver stops the drives (:mod:`rdja_drivers.safety.stop`). Only SYNCs that apply a
 command answering a published sample are observed (not before the first command after an enable, not
