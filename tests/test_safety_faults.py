@@ -94,29 +94,23 @@ def start_loop(graph: Graph, probe: Probe, log: Path, period: float = CAMPAIGN_P
     graph.start("rdja_control", "spring_deflection_estimator")
     ctrl = start_controller(graph, period)
     loop = Loop(drv, ctrl, diag, truth, log)
-    for _ in range(START_TRIES):    # a host stall may stop the loop before it ran 0.5 s: recover it (running())
-        try:
+    try:
+        for _ in range(START_TRIES):    # a host stall may stop the loop before it ran 0.5 s: recover it (running())
             probe.wait_for(lambda: len(commands) > 0.5 / period or "fault stop" in safety_message(diag), 60.0,
                            "the loop running", graph)
-        except AssertionError:
-            if must_run or not safe_state(loop):
-                raise
-            print(f"the host does not run the loop: {safety_message(diag)}")
-            return loop
-        if len(commands) > 0.5 / period:
-            break
-        print(f"a host stall stopped the loop at its start: {safety_message(diag)}")
-        try:
+            if len(commands) > 0.5 / period:
+                break
+            print(f"a host stall stopped the loop at its start: {safety_message(diag)}")
             recovered(probe, graph, loop)
-        except AssertionError:
-            if must_run or not safe_state(loop):
-                raise
-            print(f"the host does not run the loop after a recovery: {safety_message(diag)}")
+        else:
+            if must_run:
+                raise AssertionError(f"the loop did not run 0.5 s in {START_TRIES} recoveries: {safety_message(diag)}")
+            print(f"the loop did not run 0.5 s in {START_TRIES} recoveries: {safety_message(diag)}")
             return loop
-    else:
-        if must_run:
-            raise AssertionError(f"the loop did not run 0.5 s in {START_TRIES} recoveries: {safety_message(diag)}")
-        print(f"the loop did not run 0.5 s in {START_TRIES} recoveries: {safety_message(diag)}")
+    except AssertionError:      # a wait that timed out: acceptable only as a loop the host left stopped or held
+        if must_run or not safe_state(loop):
+            raise
+        print(f"the host does not run the loop: {safety_message(diag)}")
         return loop
     probe.wait_for(lambda: safety_message(diag) != "", 10.0, "the safety diagnostic", graph)
     return loop

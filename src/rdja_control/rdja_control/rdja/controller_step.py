@@ -218,8 +218,12 @@ class ImpedanceStep:
     def reference(self) -> Reference | None:
         """The set-point in force: on the way back after a gap, where it is; else the last one given, else
         the held start-up angle (None before both)."""
-        if self._return is not None and self._returning is not None:
+        if self._returning is not None:       # (set and cleared with _return)
             return self._returning
+        return self._given()
+
+    def _given(self) -> Reference | None:
+        """The set-point given: the last reference, else the held start-up angle (None before both)."""
         return self._reference if self._reference is not None else self.hold
 
     @property
@@ -265,7 +269,7 @@ class ImpedanceStep:
         still = interrupted and self.last_q is not None and abs(q - self.last_q) <= self.resume_tolerance
         self._settle()
         self.inflight = np.zeros(2)     # the drives were sent zero torque, or none of the step's commands
-        end = self._reference if self._reference is not None else self.hold    # (a return's end too)
+        end = self._given()             # (a return's end too)
         self._return = self._returning = None
         if self._reference is self._reference_at_step and not still:
             balanced = balanced_reference(q, tau_E, self.law.gains.Kd, f"resumed after {why}")
@@ -286,13 +290,12 @@ class ImpedanceStep:
         hold of the driver), else the one in force."""
         ret = self._return
         if ret is not None:
-            current = self._reference if self._reference is not None else self.hold
-            here = ret.at(t) if current is ret.end and not self.driver_hold else None
+            here = ret.at(t) if self._given() is ret.end and not self.driver_hold else None
             if here is not None:
                 self._returning = here
                 return here
             self._return = self._returning = None
-        ref = self._reference if self._reference is not None else self.hold
+        ref = self._given()
         assert ref is not None
         return ref
 
@@ -344,11 +347,7 @@ class ImpedanceStep:
             return Drop("stale", f"stopped: {self.stopped}")
         if self.ramp is not None or (self._request is not None and self._request is not self._taken):  # ramping
             self._advance_ramp(t)
-        if self._return is None:
-            ref = self._reference if self._reference is not None else self.hold   # self._reference_now(t)
-            assert ref is not None
-        else:
-            ref = self._reference_now(t)
+        ref = self._reference_now(t)
         try:
             if self.delay_compensation and self.predictor is not None:
                 q1, q, v1, v, tau_A2k = self.predictor.predict_joint(

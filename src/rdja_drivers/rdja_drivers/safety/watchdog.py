@@ -127,15 +127,19 @@ class TimingWatchdog:
         self.longest = max(self.longest, consecutive)
         if before < c.warn_cycles <= consecutive:
             self.bursts += 1
-        ring, window = self._ring, c.window
-        for _ in range(min(skipped, window)):       # zeros into the window (a rare event: a stall)
-            k = self._k
-            if self._filled == window:
-                self._fresh_in_window -= ring[k]
-            else:
-                self._filled += 1
-            ring[k] = 0
-            self._k = (k + 1) % window
+        for _ in range(min(skipped, c.window)):     # zeros into the window (a rare event: a stall)
+            self._push(0)
+
+    def _push(self, bit: int) -> None:
+        """One SYNC into the window: 1 fresh, 0 not."""
+        ring, k, window = self._ring, self._k, self.config.window
+        if self._filled == window:
+            self._fresh_in_window += bit - ring[k]
+        else:
+            self._filled += 1
+            self._fresh_in_window += bit
+        ring[k] = bit
+        self._k = (k + 1) % window
 
     def observe(self, age: int, new: bool = True, skipped: int = 0) -> str:
         """One SYNC applied a command ``age`` samples old, ``new`` since the SYNC before or not, after
@@ -157,15 +161,7 @@ class TimingWatchdog:
             self.on_time += 1
         else:
             self.late += 1
-        ring, k, window = self._ring, self._k, c.window
-        bit = 1 if fresh else 0
-        if self._filled == window:
-            self._fresh_in_window += bit - ring[k]
-        else:
-            self._filled += 1
-            self._fresh_in_window += bit
-        ring[k] = bit
-        self._k = (k + 1) % window
+        self._push(1 if fresh else 0)
         if fresh:
             self.consecutive = 0
             run = self._run = self._run + 1
@@ -190,7 +186,7 @@ class TimingWatchdog:
         if self.consecutive >= c.stop_cycles:
             self.breach = (f"timing watchdog: {self.consecutive} consecutive SYNCs without a fresh command "
                            f"(limit {c.stop_cycles}; the last applied answers a sample {age} SYNCs old)")
-        elif self._filled == window and self._fresh_in_window / window < c.min_fresh:     # (fresh_share)
+        elif self._filled == c.window and self._fresh_in_window / c.window < c.min_fresh:     # (fresh_share)
             self.breach = (f"timing watchdog: {self.fresh_share:.0%} of the last {c.window} SYNCs had a fresh "
                            f"command (minimum {c.min_fresh:.0%}; {self.missing} missing, {self.late} late, "
                            f"{self.on_time} on time since enabled)")
