@@ -11,12 +11,12 @@ smallest age of the last ``window`` s of samples: a stream's age is its transpor
 offset its clock has from the reader's (a bag replayed with its recorded stamps, a simulation's clock),
 constant while the reader keeps up; a sample ``max_excess`` s older than that has waited behind others.
 Dropping those is fast, so a reader that drops them catches up with its stream at once. A backlog that
-grows more slowly than ``max_excess`` per ``window`` (0.01 s a second by default) is not seen: the
-window's minimum rises with it. The window is 10 s: with 2 s (before 2026-12-17) a separate chain on a
-loaded host, dropping the samples beyond the bound and keeping nearly up with the rest, crept to answers
-1.1 s old within the bound's 0.05 s a second, and the driver refused every answer for 20 s. Stamps
-more than a day from the reader's clock are another clock's (simulated time from zero, an old bag): not
-judged.
+grows more slowly than ``max_excess`` per ``window`` (0.05 s a second by default) is not seen: the
+window's minimum rises with it. (A 10 s window, tried on 2026-12-17, did not let a starved separate chain
+catch up either, and with it a clean-clone run on a loaded host failed the ``rdja-stack --separate``
+test, which needs 500 joint states in 40 s, while the estimator dropped samples 0.4-0.9 s old.)
+Stamps more than a day from the reader's clock are another clock's (simulated time from zero, an old
+bag): not judged.
 """
 
 from __future__ import annotations
@@ -32,7 +32,7 @@ _DAY_NS = 86_400 * 1_000_000_000
 class BacklogGuard:
     """Whether a sample waited in a backlog (see the module): ``max_excess`` and ``window`` in s."""
 
-    def __init__(self, max_excess: float = 0.1, window: float = 10.0) -> None:
+    def __init__(self, max_excess: float = 0.1, window: float = 2.0) -> None:
         if not (max_excess > 0.0 and window > 0.0):
             raise ValueError(f"max_excess and window must be > 0 s, got {max_excess}, {window}")
         self.max_excess_ns = round(max_excess * 1e9)

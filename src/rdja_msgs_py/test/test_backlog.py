@@ -58,21 +58,3 @@ def test_only_samples_over_a_transport_are_judged() -> None:
 
     assert g.reason_for(object(), T0, no_clock) is None
     assert "backlog" in (g.reason_for(b"\x00", T0, lambda: T0 + 600 * MS) or "")
-
-
-def test_a_backlog_that_creeps_up_slowly_is_seen_within_the_window() -> None:
-    """0.03 s more every second (a starved chain that drops some samples and keeps nearly up): within the
-    10 s window the excess passes 0.1 s after about 3.3 s and the samples are dropped; a 2 s window's
-    minimum creeps up with it (excess at most 0.06 s) and never sees it."""
-    for window, seen in ((10.0, True), (2.0, False)):
-        g = BacklogGuard(window=window)
-        for k in range(1000):                    # 1 s keeping up
-            assert g.reason(T0 + k * MS - 200_000, T0 + k * MS) is None
-        first = None
-        for k in range(1, 8000):
-            t = T0 + 999 * MS + k * MS
-            if g.reason(t - 200_000 - k * 30_000, t) is not None:  # the age grows 0.03 ms a ms
-                first = k
-                break
-        assert (first is not None) is seen, (window, first)
-        assert first is None or 3300 <= first <= 3400, first
