@@ -8,7 +8,8 @@ samples they acted from (``session.yaml``). The estimator's output, replayed sam
 ``impedance_controller`` process started with the recorded parameters, must give the recorded commands
 within 1e-9 N m at every sample: any change of the control law (eq. 42, the delay compensation, the limits,
 the gain ramp) fails this test. The same session replays in-process through the controller's step
-object (:mod:`rdja_control.tools.replay_steps`, no DDS) to the recorded commands bit for bit. When the law
+object (:mod:`rdja_control.tools.replay_steps`, no DDS) to the recorded commands to the last bits (bit for bit
+on a CPU with the recording's OpenBLAS kernels, within 1e-12 N m on others). When the law
 changes on purpose, re-record the session with ``python -m rdja_control.tools.record_regression`` (see its
 help) and commit tests/data/impedance_regression.
 """
@@ -30,16 +31,20 @@ from rdja_msgs_py.bags.reading import BagError
 SESSION = Path(__file__).parent / "data" / "impedance_regression"
 
 
-def test_the_recorded_session_replays_bit_for_bit_through_the_step_in_process() -> None:
+def test_the_recorded_session_replays_to_the_last_bits_through_the_step_in_process() -> None:
     """No DDS: the recorded samples parsed as the node parses them, stepped through a fresh ImpedanceStep
-    with the events at their samples, give exactly the recorded commands (not merely within 1e-9 N m)."""
+    with the events at their samples, give the recorded commands to the last bits: exactly on a CPU whose
+    OpenBLAS kernels are those of the recording (SkylakeX), within 1e-12 N m on another. OpenBLAS picks its
+    kernels by CPU: on AMD EPYC (Zen kernels) the law's coefficients M_A J~^-1 diag(1/M1d, 1/M_d), a LAPACK
+    inverse and BLAS products, differ in their last bits, and 48 of the 2217 commands by 1-8 ulp (1.8e-15
+    N m at most). The bound is a thousand times tighter than the DDS replay's 1e-9 N m; a change of the
+    law moves commands by far more."""
     session = load_session(SESSION)
     replayed = replay_steps(session)
     result = compare(session, replayed)
     assert result.compared == len(session.samples) == 2217
     assert result.ok, result.describe(session)
-    assert result.max_difference == 0.0
-    assert all(replayed[s.stamp_ns] == session.commands[s.stamp_ns] for s in session.samples)
+    assert result.max_difference <= 1e-12
 
 
 def test_the_in_process_replay_sees_the_events_and_a_changed_gain() -> None:

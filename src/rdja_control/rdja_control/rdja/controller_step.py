@@ -49,7 +49,8 @@ Settings that change while samples flow are immutable and swapped in one assignm
 stores a new :class:`Retarget` (the gain targets and the ramp time) that the next sample turns into a ramp
 from wherever the gains are then; :meth:`set_reference` stores a new :class:`Reference`. A parameter change
 on another thread therefore never needs a lock held across a cycle. The step reads no clock: a replayed
-stream gives the same commands bit for bit (``tests/data/impedance_regression``).
+stream gives the same commands bit for bit on one machine (``tests/data/impedance_regression``; on another
+CPU, OpenBLAS's kernels may change the law's coefficients in their last bits).
 
 At 1 kHz the step works on plain floats: eq. 42 (:meth:`ImpedanceLaw.torques`) and the limits
 (:class:`~rdja_control.rdja.command_limits.CommandLimits`, computed once from the model) take and give
