@@ -21,7 +21,8 @@ each wall-clock case, so it sees the same load. Targets (issue): rdja composed >
 period <= 1.15 x the C loop's; arm composed >= 99 % on time; composed rdja CPU <= 60 % of a core; lockstep
 composed >= 3 x real time. "rdja composed + recorder" is the composed case with ``rdja-bag record`` taking
 every topic in another process (the figures are the composed process's: what observers on DDS cost the
-loop). ``--short`` runs 8 s cases (a check that the bench works, not figures).
+loop); "rdja lockstep + recorder" is the same in lockstep (what ``make demo`` runs, without its sweep).
+``--short`` runs 8 s cases (a check that the bench works, not figures).
 """
 
 from __future__ import annotations
@@ -207,7 +208,8 @@ def run_case(name: str, mechanism: str, composed: bool, lockstep: bool, seconds:
 
 CASES = [("rdja composed", "rdja", True, False, False), ("rdja separate", "rdja", False, False, False),
          ("arm composed", "arm", True, False, False), ("rdja composed lockstep", "rdja", True, True, False),
-         ("rdja composed + recorder", "rdja", True, False, True), ("arm composed lockstep", "arm", True, True, False)]
+         ("rdja composed + recorder", "rdja", True, False, True), ("arm composed lockstep", "arm", True, True, False),
+         ("rdja lockstep + recorder", "rdja", True, True, True)]
 
 
 def main() -> int:

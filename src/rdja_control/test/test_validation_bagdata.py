@@ -69,6 +69,32 @@ def test_series_on_the_header_time_axis(tmp_path: Path) -> None:
     assert s.parameters.changed("/impedance_controller", "Kd")[0].value == 90.0
 
 
+def test_topics_read_aside_share_the_pass_not_the_time_axis(tmp_path: Path) -> None:
+    # the plant's ground truth starts 10 ms before the joint's samples: read aside, it does not move t0
+    store = jazzy_typestore()
+    truth_names = ("actuator1", "actuator2", "output")
+    with Writer(tmp_path / "b", version=9, storage_plugin=StoragePlugin.MCAP) as w:
+        cj = w.add_connection("/rdja/joint_states", MSG_TYPES["JointState"], typestore=store)
+        cg = w.add_connection("/rdja/sim/ground_truth", MSG_TYPES["JointState"], typestore=store)
+        for k in range(30):
+            t_ns = T0_S * 1_000_000_000 + k * 1_000_000
+            w.write(cg, t_ns, serialize_message(joint_state(Time(sec=T0_S, nanosec=k * 1_000_000), truth_names,
+                                                            [float(k), 0.0, -k])))
+            if k >= 10:
+                w.write(cj, t_ns, serialize_message(joint_state(Time(sec=T0_S, nanosec=k * 1_000_000), RDJA_JOINTS,
+                                                                [k * 1e-3, 0.0, 0.0, 0.0])))
+    joints = {"/rdja/joint_states": RDJA_JOINTS}
+    alone = read_series(tmp_path / "b", store, joints=joints)
+    both = read_series(tmp_path / "b", store, joints=joints, aside={"/rdja/sim/ground_truth": truth_names})
+    assert both.t0_ns == alone.t0_ns == T0_S * 1_000_000_000 + 10_000_000
+    np.testing.assert_array_equal(both.joints["/rdja/joint_states"].t, alone.joints["/rdja/joint_states"].t)
+    truth = both.joints["/rdja/sim/ground_truth"]
+    np.testing.assert_allclose(truth.t, (np.arange(30) - 10) * 1e-3, atol=1e-12)   # on the joint's axis
+    np.testing.assert_array_equal(truth.column("position", "output"), -np.arange(30.0))
+    assert "/rdja/sim/ground_truth" not in alone.joints
+    assert both.read_count == 50 and alone.read_count == 20
+
+
 def test_receive_times_without_stamps(tmp_path: Path) -> None:
     s = read_series(_bag(tmp_path / "b", stamped=False), jazzy_typestore(), joints={"/rdja/joint_states": RDJA_JOINTS})
     assert s.time_base == "receive time"

@@ -47,6 +47,7 @@ __all__ = [
     "read_joint_state_cdr",
     "read_joint_values",
     "read_point",
+    "read_stamp_ns_cdr",
     "read_wrench",
     "read_wrench_cdr",
     "seconds_to_stamp",
@@ -236,6 +237,16 @@ def _joint_source(data: bytes | LocalJointState) -> tuple[list[str], tuple[Seque
                 int(msg.header.stamp.nanosec))
     sec, nanosec = _STAMP.unpack_from(data, 4)
     return list(layout.strings[1:]), _cdr_fields(data, layout.arrays), sec, nanosec
+
+
+def read_stamp_ns_cdr(data: bytes) -> int:
+    """The header stamp of a serialized stamped message (little-endian CDR, its header first), ns; a pacing
+    read that checks nothing else of the message."""
+    if len(data) < 12 or data[1] != 1:
+        raise MessageError(f"not a little-endian CDR message with a header ({len(data)} bytes)")
+    sec, nanosec = _STAMP.unpack_from(data, 4)
+    _check_stamp(sec, nanosec)
+    return sec * 1_000_000_000 + nanosec
 
 
 def read_joint_state_cdr(data: bytes | LocalJointState, names: Sequence[str],

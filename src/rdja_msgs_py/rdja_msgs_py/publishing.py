@@ -176,10 +176,10 @@ class JointStateOut(RawOut):
 
 
 class TorqueOut(RawOut):
-    """A WrenchStamped publisher (CONTROL QoS) of a force and a torque, writing its CDR itself."""
+    """A WrenchStamped publisher (CONTROL QoS unless told) of a force and a torque, writing its CDR itself."""
 
-    def __init__(self, node: Node, topic: str, frame_id: str) -> None:
-        super().__init__(node, WrenchStamped, topic)
+    def __init__(self, node: Node, topic: str, frame_id: str, qos_profile: Any = qos.CONTROL) -> None:
+        super().__init__(node, WrenchStamped, topic, qos_profile)
         msg = WrenchStamped()
         msg.header.frame_id = self.frame_id = frame_id
         data = serialize_message(msg)

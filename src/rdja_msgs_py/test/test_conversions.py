@@ -21,6 +21,7 @@ from rdja_msgs_py.conversions import (
     read_joint_state,
     read_joint_state_cdr,
     read_joint_values,
+    read_stamp_ns_cdr,
     read_wrench,
     read_wrench_cdr,
     seconds_to_stamp,
@@ -70,6 +71,17 @@ def test_cdr_reader_equals_the_message_reader(fields: Fields, frame: str) -> Non
     assert got.stamp_ns == 12_345_678_901
     again = read_joint_state_cdr(data, NAMES, require=())   # from the cached layout
     _same(again, got)
+
+
+def test_stamp_only_read_of_a_serialized_message() -> None:
+    assert read_joint_state_cdr(serialize_message(_js()), NAMES, require=()).stamp_ns == 12_345_678_901
+    assert read_stamp_ns_cdr(serialize_message(_js())) == 12_345_678_901
+    assert read_stamp_ns_cdr(serialize_message(wrench_stamped(stamp_from_ns(7_000_000_001), "output"))) == 7_000_000_001
+    good = serialize_message(_js())
+    for bad, needle in ((good[:11], "11 bytes"), (b"\x00\x00" + good[2:], "little-endian"),
+                        (good[:8] + (2_000_000_000).to_bytes(4, "little") + good[12:], "nanosec")):
+        with pytest.raises(MessageError, match=needle):
+            read_stamp_ns_cdr(bad)
 
 
 def test_cdr_reader_reorders_names_and_keeps_layouts_apart() -> None:

@@ -68,8 +68,8 @@ def _parser() -> argparse.ArgumentParser:
                          "that keeps the 1 kHz loop: about two free cores)")
     ap.add_argument("--rate", type=float, default=None, metavar="FACTOR",
                     help="RDJ-DA, lockstep: the largest real-time factor of the simulated joint, the driver's "
-                         "lockstep_rate (default 1; a two-core host reaches about 0.5 with the recorder and "
-                         "the demo's own process beside the graph; 0: no cap)")
+                         "lockstep_rate (default 0: no cap; a quiet two-core host runs the sweep at about 3.5x "
+                         "with the recorder and the demo's own process beside the graph)")
     ap.add_argument("--no-design", action="store_true", help="skip the design / arm-analysis figures")
     ap.add_argument("--echo", action="store_true", help="print the nodes' output as it comes")
     return ap

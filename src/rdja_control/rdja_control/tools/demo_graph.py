@@ -28,7 +28,6 @@ from typing import Any
 import rclpy
 from builtin_interfaces.msg import Time
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
-from geometry_msgs.msg import WrenchStamped
 from rclpy.context import Context
 from rclpy.executors import ExternalShutdownException, ShutdownException
 from rclpy.experimental import EventsExecutor
@@ -40,9 +39,10 @@ from sensor_msgs.msg import JointState
 from rdja_control.tools.demo_sweep import SweepPlan
 from rdja_control.tools.stack import Stack, with_parent_death_signal
 from rdja_msgs_py import qos
-from rdja_msgs_py.conversions import MessageError, read_joint_state_cdr, seconds_to_stamp, wrench_stamped
+from rdja_msgs_py.conversions import MessageError, read_stamp_ns_cdr
 from rdja_msgs_py.hotpath import HotPath
-from rdja_msgs_py.names import DIAGNOSTICS, OUTPUT_FRAME, RDJA, RDJA_ACTUATORS
+from rdja_msgs_py.names import DIAGNOSTICS, OUTPUT_FRAME, RDJA
+from rdja_msgs_py.publishing import TorqueOut
 
 __all__ = ["SWEEP_QOS", "BagRecording", "DemoError", "DemoNode", "TorqueSweep", "demo_environment", "stamp_ns"]
 
@@ -200,24 +200,29 @@ class DemoNode:
 class TorqueSweep:
     """Applies a :class:`SweepPlan` through ``rdja/sim/external_wrench``, paced by the joint's samples.
 
-    ``stamp_with``: ``"sample"`` (lockstep): on the sample at t_k, the torque of every period of ``period``
-    s not yet sent up to t_k + ``ahead``, each stamped with the start of its period (when the plant starts
-    to apply it), so a stall of this process shorter than ``ahead`` loses nothing; ``"now"`` (wall-clock
-    simulation): one torque per sample, stamped with the node clock at publishing (it acts from when it
-    arrives)."""
+    ``stamp_with``: ``"sample"`` (lockstep): the torque of every period of ``period`` s up to t_k + ``ahead``
+    after the sample at t_k, each stamped with the start of its period (when the plant starts to apply it),
+    so a stall of this process shorter than ``ahead`` loses nothing; they go out ``batch`` at a time (one
+    wake-up of the driver's input thread and of this process for that many periods, not one a period);
+    ``"now"`` (wall-clock simulation): one torque per sample, stamped with the node clock at publishing (it
+    acts from when it arrives)."""
 
     def __init__(self, demo: DemoNode, plan: SweepPlan, stamp_with: str = "sample", lead: float = 0.2,
-                 tail: float = 0.3, ahead: float = 0.0, period: float = 1e-3) -> None:
+                 tail: float = 0.3, ahead: float = 0.0, period: float = 1e-3, batch: int = 1) -> None:
         """``lead``: seconds of zero torque before the first dwell, ``tail`` after the last (the joint
         settles; the last torque published, zero, stays applied: the topic is latched); ``ahead``: how far
-        ahead of the sample torques are planned and stamped, s; ``period``: the SYNC period, s."""
+        ahead of the sample torques are planned and stamped, s; ``period``: the SYNC period, s; ``batch``:
+        "sample" only, how many periods' torques go out together (at most ``ahead`` / ``period``)."""
         if stamp_with not in ("sample", "now"):
             raise ValueError(f"stamp_with must be 'sample' or 'now', got {stamp_with!r}")
+        if not 1 <= batch <= max(1, round(ahead / period)):
+            raise ValueError(f"batch must be in [1, ahead / period = {round(ahead / period)}], got {batch}")
         self.demo = demo
         self.plan = plan
         self.stamp_with = stamp_with
         self.ahead = ahead
         self.period = period
+        self.batch = batch
         self._next: int | None = None      # "sample": the index (stamp / period) of the next period to send
         self.lead = lead
         self.tail = tail
@@ -230,8 +235,8 @@ class TorqueSweep:
         self._armed = False
         self._lock = threading.Lock()
         # COMMAND_INPUT (latched) as the plant expects it, with a history deep enough that the bag recorder,
-        # which may lag the joint by many samples, gets every one of them.
-        self.pub = demo.node.create_publisher(WrenchStamped, RDJA.sim_external_wrench, SWEEP_QOS)
+        # which may lag the joint by many samples, gets every one of them; the CDR written directly.
+        self.out = TorqueOut(demo.node, RDJA.sim_external_wrench, OUTPUT_FRAME, SWEEP_QOS)
         self._clock = demo.node.get_clock()
         demo.hot_path.subscribe(JointState, RDJA.actuator_states, self._on_sample, qos.CONTROL, raw=True)
         demo.hot_path.start()
@@ -249,11 +254,13 @@ class TorqueSweep:
                 self._send(self._clock.now().nanoseconds * 1e-9)
                 return
             try:
-                t = read_joint_state_cdr(data, RDJA_ACTUATORS).stamp_ns * 1e-9
+                t = read_stamp_ns_cdr(data) * 1e-9
             except MessageError:
                 return                      # (the driver's samples are never malformed; nothing to answer)
             last = round((t + self.ahead) / self.period)
             first = last if self._next is None else self._next
+            if last - first + 1 < self.batch and self._next is not None:
+                return                      # the torques sent still reach far enough ahead
             for j in range(first, last + 1):
                 if self.finished.is_set():
                     return
@@ -267,7 +274,7 @@ class TorqueSweep:
             self.started.set()
         rel = t - self.t0
         u = self.plan.torque(rel)
-        self.pub.publish(wrench_stamped(seconds_to_stamp(t), OUTPUT_FRAME, torque=(0.0, 0.0, u)))
+        self.out.publish(round(t * 1e9), u)
         self.samples += 1
         self.t_last = rel
         self.peak = max(self.peak, abs(u))

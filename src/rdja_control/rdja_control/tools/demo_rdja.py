@@ -11,7 +11,8 @@
 3. Kd (if asked) through ``/impedance_controller/set_parameters``, then ``rdja-bag record`` (a process of
    its own, the controller's parameters in the bag), the sweep on ``rdja/sim/external_wrench``
    (:class:`~rdja_control.tools.demo_graph.TorqueSweep`), SIGINT to the recorder and the graph.
-4. :func:`rdja_control.validation.report.validate_bag` on the bag, its plots and a time-series plot.
+4. :func:`rdja_control.validation.report.validate_series` on the bag, read once with the plant's ground
+   truth beside it (``validate_bag`` would read it again), its plots and a time-series plot.
 """
 
 from __future__ import annotations
@@ -40,7 +41,7 @@ from rdja_control.tools.demo_report import (
 )
 from rdja_control.tools.demo_sweep import MIN_DWELL, plan_sweep
 from rdja_control.tools.stack import Stack, StackError
-from rdja_control.validation.report import ValidationError, ValidationOptions, validate_bag
+from rdja_control.validation.report import ValidationError, ValidationOptions, validate_series
 from rdja_description.params import load_rdja
 from rdja_msgs_py.names import DIAGNOSTICS, RDJA
 
@@ -52,16 +53,18 @@ BAG_TOPICS = (RDJA.joint_states, RDJA.external_wrench, RDJA.sim_external_wrench,
 CONTROLLER = "impedance_controller"
 #: Controller input timeout in lockstep, s: a host stall is no lost sample there (the plant waits).
 LOCKSTEP_INPUT_TIMEOUT = 2.0
-#: The driver's lockstep_rate unless ``--rate`` says otherwise: the largest real-time factor of the lockstep
-#: run. On a two-core host the graph, the bag recorder and the demo's own process share the cores and
-#: reach about half of it. The recorder keeps every sample (it takes them on a hot path) and the sweep's
-#: torques come ahead of time (SWEEP_AHEAD), so the run is as fast as the host allows and loses nothing.
-LOCKSTEP_RATE = 1.0
+#: The driver's lockstep_rate unless ``--rate`` says otherwise: 0, no cap; the run is as fast as the host
+#: allows and loses nothing: the recorder takes every sample (on a hot path, with a history of 1000), and the
+#: sweep's torques go out ahead of time (SWEEP_AHEAD), stamped with the period they act in.
+LOCKSTEP_RATE = 0.0
 #: Lockstep: how far ahead of the latest sample the sweep's torques are sent, s of simulated time (the
 #: plant applies each from its stamp; below the simulation's one-second scheduling horizon). The demo's
 #: process may fall this far behind the joint, on a busy host, without a torque coming late (with 10 ms,
 #: 22 % came late at 0.35x and the identified zeta was 24 % off).
 SWEEP_AHEAD = 0.5
+#: Lockstep: the sweep's torques go out this many periods at a time (25 ms of simulated time; the plant's
+#: scheduled input keeps 100).
+SWEEP_BATCH = 25
 
 
 @dataclass(frozen=True)
@@ -155,7 +158,8 @@ def run_rdja_demo(opts: RdjaDemoOptions, stream: TextIO = sys.stdout) -> dict[st
         # 3. the recording and the sweep
         # Lockstep: torques planned SWEEP_AHEAD s ahead of the latest sample, scheduled by their stamps.
         sweep = TorqueSweep(demo, plan, stamp_with="sample" if opts.lockstep else "now",
-                            ahead=SWEEP_AHEAD if opts.lockstep else 0.0, period=1e-3)
+                            ahead=SWEEP_AHEAD if opts.lockstep else 0.0, period=1e-3,
+                            batch=SWEEP_BATCH if opts.lockstep else 1)
         recording = BagRecording(bag, [*BAG_TOPICS, DIAGNOSTICS], env, params_from=(CONTROLLER,))
         recording.wait_ready(["/" + t for t in BAG_TOPICS], timeout=60.0)
         _say(stream, f"record   rdja-bag record -o {bag} {' '.join(BAG_TOPICS)} {DIAGNOSTICS} "
@@ -179,9 +183,10 @@ def run_rdja_demo(opts: RdjaDemoOptions, stream: TextIO = sys.stdout) -> dict[st
     if unclean:
         _say(stream, "warning  nodes that did not exit cleanly: " + ", ".join(f"{n} ({c})" for n, c in unclean.items()))
 
-    # 4. validation
+    # 4. validation (one pass over the bag, the plant's ground truth read beside the validation's topics)
     try:
-        report = validate_bag(bag, ValidationOptions())
+        record, namespace = read_sweep(bag, ValidationOptions())
+        report = validate_series(record.series, namespace, ValidationOptions(), source=str(bag))
     except ValidationError as exc:
         hint = ("; in --realtime the joint ran on the wall clock and this host did not keep its 1 kHz loop "
                 "(see the sweep's sample rate above): run without --realtime") if not opts.lockstep else ""
@@ -189,7 +194,6 @@ def run_rdja_demo(opts: RdjaDemoOptions, stream: TextIO = sys.stdout) -> dict[st
     from rdja_control.tools.validate_plots import write_plots
 
     plots = [str(p) for p in write_plots(report, plots_dir)]
-    record = read_sweep(bag, report)
     plots.append(str(write_sweep_plot(record, report, design, plots_dir / "sweep.png")))
     excitation = excitation_check(record) if opts.lockstep else None
     _say(stream, validation_text(report, predicted, plan, limited, excitation))
@@ -222,7 +226,7 @@ def _drive(sweep: TorqueSweep, demo: DemoNode, stack: Stack, recording: BagRecor
     """Run the sweep to its end, reporting progress every 5 s; the wall-clock seconds it took."""
     plan = sweep.plan
     # The plant's subscription is volatile: nothing sent before it matched would reach it.
-    demo.wait_for(lambda: sweep.pub.get_subscription_count() >= 2, 30.0,
+    demo.wait_for(lambda: sweep.out.pub.get_subscription_count() >= 2, 30.0,
                   "the simulated plant and the recorder on sim/external_wrench", stack)
     sweep.start()
     demo.wait_for(sweep.started.is_set, 30.0, "the first joint sample of the sweep", stack)

@@ -10,7 +10,7 @@ limits and against the peaks of the ideally controlled joint over the same frequ
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, replace
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -21,10 +21,9 @@ from matplotlib.figure import Figure
 from rdja_control.rdja.design import DesignEvaluation
 from rdja_control.rdja.sweep import PEAK_KEYS, SweepResult
 from rdja_control.tools.demo_sweep import SweepPlan
-from rdja_control.validation.bagdata import BagSeries, JointSeries, read_series
-from rdja_control.validation.report import ValidationReport, joint_topics
+from rdja_control.validation.bagdata import BagSeries, JointSeries
+from rdja_control.validation.report import ValidationOptions, ValidationReport, joint_topics, read_joint_series
 from rdja_msgs_py.names import RDJA_ACTUATORS, RDJA_JOINTS
-from rdja_msgs_py.typestore import jazzy_typestore
 
 __all__ = ["GROUND_TRUTH", "LIMIT_LABELS", "Excitation", "SweepRecord", "design_text", "excitation_check",
            "rdja_document", "read_sweep", "validation_text", "write_sweep_plot"]
@@ -132,19 +131,13 @@ class SweepRecord:
     truth: JointSeries | None    # sim/ground_truth, on the same time axis
 
 
-def read_sweep(bag: Path, report: ValidationReport) -> SweepRecord:
-    """Read the bag the way the validation did, plus ``sim/ground_truth``."""
-    topics = joint_topics(report.namespace)
-    store = jazzy_typestore()
-    series = read_series(bag, store, joints={topics["joint_states"]: RDJA_JOINTS,
-                                             topics["actuator_states"]: RDJA_ACTUATORS,
-                                             topics["actuator_commands"]: RDJA_ACTUATORS},
-                         wrenches=(topics["external_wrench"], topics["sim_external_wrench"]))
-    truth = read_series(bag, store, joints={topics["sim_ground_truth"]: GROUND_TRUTH})
-    g = truth.joints.get(topics["sim_ground_truth"])
-    if g is not None:
-        g = replace(g, t=g.t + (truth.t0_ns - series.t0_ns) * 1e-9)
-    return SweepRecord(series=series, topics=topics, truth=g)
+def read_sweep(bag: Path, options: ValidationOptions | None = None) -> tuple[SweepRecord, str]:
+    """Read the bag once, as the validation does, with ``sim/ground_truth`` on the same time axis; the
+    record and the joint's namespace (:func:`~rdja_control.validation.report.validate_series` validates
+    ``record.series``)."""
+    series, namespace = read_joint_series(bag, options, aside={"sim_ground_truth": GROUND_TRUTH})
+    topics = joint_topics(namespace)
+    return SweepRecord(series=series, topics=topics, truth=series.joints.get(topics["sim_ground_truth"])), namespace
 
 
 @dataclass(frozen=True)

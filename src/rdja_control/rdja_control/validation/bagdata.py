@@ -142,16 +142,21 @@ def _check_finite(topic: str, t: Vec, arrays: dict[str, Vec | None], source: str
 
 
 def read_series(path: str | Path, typestore: Typestore, joints: Mapping[str, Sequence[str]],
-                wrenches: Sequence[str] = (), progress: Progress | None = None) -> BagSeries:
+                wrenches: Sequence[str] = (), progress: Progress | None = None,
+                aside: Mapping[str, Sequence[str]] | None = None) -> BagSeries:
     """Read JointState topics (topic -> joint names, in the order wanted) and WrenchStamped topics.
 
     Topics the bag lacks are absent from the result (the caller says which it needs); a topic of another
     type, messages that do not name the joints, NaN or infinite values raise :class:`BagError`.
-    ``progress`` is reset to the number of messages to read, then updated as they are read.
+    ``progress`` is reset to the number of messages to read, then updated as they are read. ``aside``: more
+    JointState topics read in the same pass (one pass over a long bag instead of two) that do not choose
+    the time axis: its origin and base are those of ``joints`` and ``wrenches`` alone, as if read without them.
     """
     source = str(path)
     wanted: dict[str, tuple[str, tuple[str, ...]]] = {t: (JOINT_STATE, tuple(n)) for t, n in joints.items()}
     wanted.update({t: (WRENCH_STAMPED, ()) for t in wrenches})
+    extra = {t: (JOINT_STATE, tuple(n)) for t, n in (aside or {}).items() if t not in wanted}
+    wanted.update(extra)
     with open_bag(path) as reader:
         topics = {c.topic: c.msgtype for c in reader.connections}
         parameters = decode_parameters(custom_data(reader), source)
@@ -189,9 +194,10 @@ def read_series(path: str | Path, typestore: Typestore, joints: Mapping[str, Seq
 
     stamps = {t: np.concatenate([b.stamp_ns for b in p.blocks]) for t, p in pending.items() if p.blocks}
     recvs = {t: np.concatenate(p.recv_blocks) for t, p in pending.items() if p.blocks}
-    use_stamps = bool(stamps) and all(np.all(s > 0) for s in stamps.values())
+    primary = [t for t in stamps if t not in extra]
+    use_stamps = bool(primary) and all(np.all(stamps[t] > 0) for t in primary)
     times = stamps if use_stamps else recvs
-    t0 = min((int(v.min()) for v in times.values()), default=0)
+    t0 = min((int(times[t].min()) for t in primary), default=0)
     joint_out: dict[str, JointSeries] = {}
     wrench_out: dict[str, WrenchSeries] = {}
     for topic, p in pending.items():

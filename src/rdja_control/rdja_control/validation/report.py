@@ -54,7 +54,9 @@ __all__ = [
     "ValidationOptions",
     "ValidationReport",
     "joint_topics",
+    "read_joint_series",
     "validate_bag",
+    "validate_series",
 ]
 
 Vec = npt.NDArray[np.float64]
@@ -311,6 +313,16 @@ def validate_bag(path: str | Path, options: ValidationOptions | None = None,
     cannot be read (:mod:`.bagdata`), :class:`ValidationError` for data or options that do not allow the
     validation."""
     opts = options or ValidationOptions()
+    series, namespace = read_joint_series(path, opts, progress)
+    return validate_series(series, namespace, opts, source=str(path))
+
+
+def read_joint_series(path: str | Path, options: ValidationOptions | None = None, progress: Progress | None = None,
+                      aside: dict[str, Sequence[str]] | None = None) -> tuple[BagSeries, str]:
+    """The series :func:`validate_bag` validates, and the joint's namespace. ``aside``: more JointState
+    topics of the joint (keys of :func:`joint_topics`, e.g. ``sim_ground_truth``, -> joint names) read in the
+    same pass, on the same time axis (:func:`.bagdata.read_series`)."""
+    opts = options or ValidationOptions()
     source = str(path)
     with open_bag(path) as reader:
         bag_topics = {c.topic: c.msgtype for c in reader.connections}
@@ -321,7 +333,18 @@ def validate_bag(path: str | Path, options: ValidationOptions | None = None,
     series = read_series(path, jazzy_typestore(),
                          joints={topics["joint_states"]: RDJA_JOINTS, topics["actuator_states"]: RDJA_ACTUATORS,
                                  topics["actuator_commands"]: RDJA_ACTUATORS},
-                         wrenches=(topics["external_wrench"], topics["sim_external_wrench"]), progress=progress)
+                         wrenches=(topics["external_wrench"], topics["sim_external_wrench"]), progress=progress,
+                         aside={topics[k]: names for k, names in (aside or {}).items()})
+    return series, namespace
+
+
+def validate_series(series: BagSeries, namespace: str, options: ValidationOptions | None = None,
+                    source: str | None = None) -> ValidationReport:
+    """:func:`validate_bag` of series already read (:func:`read_joint_series`); ``source`` names the bag in
+    the report and the errors (default: the series' path)."""
+    opts = options or ValidationOptions()
+    source = str(series.path) if source is None else source
+    topics = joint_topics(namespace)
     warnings: list[str] = []
     if series.time_base != "header.stamp":
         warnings.append("some messages have no header stamp: times are the recorder's receive times")
