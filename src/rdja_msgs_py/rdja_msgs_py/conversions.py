@@ -242,7 +242,7 @@ def _joint_source(data: bytes | LocalJointState) -> tuple[list[str], tuple[Seque
 def read_stamp_ns_cdr(data: bytes) -> int:
     """The header stamp of a serialized stamped message (little-endian CDR, its header first), ns; a pacing
     read that checks nothing else of the message."""
-    if len(data) < 12 or data[1] != 1:
+    if len(data) < 12 or data[:2] != LE_HEADER:
         raise MessageError(f"not a little-endian CDR message with a header ({len(data)} bytes)")
     sec, nanosec = _STAMP.unpack_from(data, 4)
     _check_stamp(sec, nanosec)

@@ -185,8 +185,9 @@ def run_rdja_demo(opts: RdjaDemoOptions, stream: TextIO = sys.stdout) -> dict[st
 
     # 4. validation (one pass over the bag, the plant's ground truth read beside the validation's topics)
     try:
-        record, namespace = read_sweep(bag, ValidationOptions())
-        report = validate_series(record.series, namespace, ValidationOptions(), source=str(bag))
+        options = ValidationOptions()
+        record, namespace = read_sweep(bag, options)
+        report = validate_series(record.series, namespace, options, source=str(bag))
     except ValidationError as exc:
         hint = ("; in --realtime the joint ran on the wall clock and this host did not keep its 1 kHz loop "
                 "(see the sweep's sample rate above): run without --realtime") if not opts.lockstep else ""

@@ -22,7 +22,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -318,7 +318,7 @@ def validate_bag(path: str | Path, options: ValidationOptions | None = None,
 
 
 def read_joint_series(path: str | Path, options: ValidationOptions | None = None, progress: Progress | None = None,
-                      aside: dict[str, Sequence[str]] | None = None) -> tuple[BagSeries, str]:
+                      aside: Mapping[str, Sequence[str]] | None = None) -> tuple[BagSeries, str]:
     """The series :func:`validate_bag` validates, and the joint's namespace. ``aside``: more JointState
     topics of the joint (keys of :func:`joint_topics`, e.g. ``sim_ground_truth``, -> joint names) read in the
     same pass, on the same time axis (:func:`.bagdata.read_series`)."""
