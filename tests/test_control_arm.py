@@ -107,9 +107,13 @@ def test_equilibrium_and_stiffness_are_set_independently(graph: Graph, probe: Pr
     truth = probe.subscribe(JointState, ARM.sim_ground_truth)
     wrench = probe.subscribe(WrenchStamped, ARM.end_effector_wrench)
     diag = probe.subscribe(DiagnosticArray, DIAGNOSTICS)
+    # Lockstep at most real time: the test's inputs (the forces, the co-contraction, the equilibrium) come on
+    # the wall clock and its windows are read in simulated time. Uncapped, on a quiet host the plant ran
+    # several times faster than the test's process, the equilibrium acted a varying time after t_goal, and
+    # the fitted rest missed the goal by 2.7-54 mm in 5 runs of 9 (0.25-0.26 mm in 5 of 5 capped).
     graph.start("rdja_control", "composed_stack", args=["--mechanism", "arm"],
                 params={"can_motor_driver:simulate": True, "can_motor_driver:lockstep": True,
-                        "can_motor_driver:lockstep_wait": 2.0})
+                        "can_motor_driver:lockstep_wait": 2.0, "can_motor_driver:lockstep_rate": 1.0})
     commands = probe.subscribe(JointState, ARM.actuator_commands)
     probe.wait_for(lambda: len(commands) > 100 and len(truth) > 100 and len(wrench) > 100, 40.0,
                    "the arm graph running", graph)
