@@ -142,12 +142,20 @@ def test_a_lockstep_loop_over_the_synchronous_bus_answers_every_sample_on_time()
     sync.start()
     samples: list[Sample] = []
     done = threading.Event()
+    # The 400 samples from the first command the drives applied. enable() waits in wall-clock time while the
+    # lockstep cycle runs free, so how many SYNCs the bring-up takes (commands not applied yet: the drives
+    # hold) depends on the host's speed; from the first applied command on, the run is the same on any host.
+    first: list[int] = []
+    on_time: list[int] = []
     m: Cia402Master
 
     def on_sample(s: Sample) -> None:
         samples.append(s)
         m.set_command([0.2 - 5.0 * s.position[0], -0.5 * s.velocity[1]], stamp_ns=round(s.stamp * 1e9))
-        if len(samples) >= 400:
+        if not first and m.counters.commands_on_time > 0:
+            first.append(len(samples) - 1)
+        if first and len(samples) == first[0] + 400:
+            on_time.append(m.counters.commands_on_time)
             done.set()
 
     m = Cia402Master(RDJA_HW, BusConfig("virtual", "test-fast-paths"), lockstep=True, on_sample=on_sample,
@@ -158,11 +166,12 @@ def test_a_lockstep_loop_over_the_synchronous_bus_answers_every_sample_on_time()
         assert done.wait(30.0)
         c = m.counters
         assert c.malformed_frames == 0 and c.late_tpdo == 0 and not m.fault
-        assert c.commands_on_time >= 300 and c.commands_late == 0
+        assert on_time[0] >= 300 and c.commands_late == 0
     finally:
         m.shutdown()
         sync.stop()
-    stamps = np.array([s.stamp for s in samples[:400]])
+    n = first[0] + 400                                         # the bring-up and the 400 samples after it
+    stamps = np.array([s.stamp for s in samples[:n]])
     assert np.allclose(np.diff(stamps), 1e-3, atol=1e-12)     # one sample per SYNC, none skipped
-    assert all(s.fresh == (True, True) for s in samples[:400])
-    assert samples[399].position[0] > 0.0                     # the command moved actuator 1
+    assert all(s.fresh == (True, True) for s in samples[:n])
+    assert samples[n - 1].position[0] > 0.0                   # the command moved actuator 1
