@@ -21,7 +21,8 @@ each wall-clock case, so it sees the same load. Targets (issue): rdja composed >
 period <= 1.15 x the C loop's; arm composed >= 99 % on time; composed rdja CPU <= 60 % of a core; lockstep
 composed >= 3 x real time. "rdja composed + recorder" is the composed case with ``rdja-bag record`` taking
 every topic in another process (the figures are the composed process's: what observers on DDS cost the
-loop); "rdja lockstep + recorder" is the same in lockstep (what ``make demo`` runs, without its sweep).
+loop); "rdja lockstep + recorder" is the same in lockstep. The "+ own recorder" cases record the same
+topics inside the composed process instead (``composed_stack --record``, what ``make demo`` runs).
 ``--short`` runs 8 s cases (a check that the bench works, not figures).
 """
 
@@ -131,11 +132,13 @@ TIMING_ONLY = {"can_motor_driver": {"watchdog_stop_cycles": 10_000, "watchdog_mi
 
 
 @contextlib.contextmanager
-def graph(mechanism: str, composed: bool, lockstep: bool, domain: int) -> Iterator[list[int]]:
-    from rdja_control.tools.stack import Stack
+def graph(mechanism: str, composed: bool, lockstep: bool, domain: int,
+          bag: Path | None = None) -> Iterator[list[int]]:
+    """The graph's processes (``bag``: recorded inside the composed process)."""
+    from rdja_control.tools.stack import Recording, Stack
 
     with Stack(mechanism, sim=True, lockstep=lockstep, composed=composed, domain_id=domain,
-               params=TIMING_ONLY) as stack:
+               params=TIMING_ONLY, record=None if bag is None else Recording(bag)) as stack:
         yield [c.popen.pid for c in stack.children]
         died = stack.dead()
         if died is not None:
@@ -150,7 +153,8 @@ def _recorder(domain: int, out: Path) -> subprocess.Popen[str]:
 
 
 def run_case(name: str, mechanism: str, composed: bool, lockstep: bool, seconds: float, c_loop: Path | None,
-             domain: int, record: Path | None = None) -> Figures:
+             domain: int, record: Path | None = None, own: bool = False) -> Figures:
+    """One case; ``record``: a bag of every topic, by ``rdja-bag record`` (or in the process, ``own``)."""
     from diagnostic_msgs.msg import DiagnosticArray
     from rdja_testing import Probe
 
@@ -159,10 +163,10 @@ def run_case(name: str, mechanism: str, composed: bool, lockstep: bool, seconds:
     recorder: subprocess.Popen[str] | None = None
     try:
         diag = probe.subscribe(DiagnosticArray, "/diagnostics")
-        with graph(mechanism, composed, lockstep, domain) as pids:
+        with graph(mechanism, composed, lockstep, domain, record if own else None) as pids:
             probe.wait_for(lambda: (_status(diag, "can_motor_driver: commands") or {}).get("state") == "fresh",
                            90.0, f"{name}: commands flowing")
-            recorder = _recorder(domain, record) if record is not None else None
+            recorder = _recorder(domain, record) if record is not None and not own else None
             time.sleep(2.0 if recorder is None else 5.0)   # (the recorder: its topics subscribed)
             cyc0, cmd0, sim0 = (_status(diag, f"can_motor_driver: {s}") for s in ("cycle", "commands", "simulation"))
             t0, ticks0 = time.monotonic(), _cpu_ticks(pids)
@@ -206,10 +210,14 @@ def run_case(name: str, mechanism: str, composed: bool, lockstep: bool, seconds:
     return fig
 
 
-CASES = [("rdja composed", "rdja", True, False, False), ("rdja separate", "rdja", False, False, False),
-         ("arm composed", "arm", True, False, False), ("rdja composed lockstep", "rdja", True, True, False),
-         ("rdja composed + recorder", "rdja", True, False, True), ("arm composed lockstep", "arm", True, True, False),
-         ("rdja lockstep + recorder", "rdja", True, True, True)]
+#: (name, mechanism, composed, lockstep, recorded: "" no, "dds" by rdja-bag record, "own" in the process)
+CASES = [("rdja composed", "rdja", True, False, ""), ("rdja separate", "rdja", False, False, ""),
+         ("arm composed", "arm", True, False, ""), ("rdja composed lockstep", "rdja", True, True, ""),
+         ("rdja composed + recorder", "rdja", True, False, "dds"),
+         ("rdja composed + own recorder", "rdja", True, False, "own"),
+         ("arm composed lockstep", "arm", True, True, ""),
+         ("rdja lockstep + recorder", "rdja", True, True, "dds"),
+         ("rdja lockstep + own recorder", "rdja", True, True, "own")]
 
 
 def main() -> int:
@@ -229,11 +237,11 @@ def main() -> int:
         c_loop = compile_c_loop(Path(tmp))
         for name, mech, composed, lockstep, record in cases:
             bag = Path(tmp) / f"bag{len(results)}" if record else None
-            results.append(run_case(name, mech, composed, lockstep, seconds, c_loop, domain, bag))
-    print(f"{'case':<24} {'on time':>8} {'missed':>7} {'p50 ms':>7} {'p99 ms':>7} {'C p99':>6} {'ratio':>6} "
+            results.append(run_case(name, mech, composed, lockstep, seconds, c_loop, domain, bag, own=record == "own"))
+    print(f"{'case':<28} {'on time':>8} {'missed':>7} {'p50 ms':>7} {'p99 ms':>7} {'C p99':>6} {'ratio':>6} "
           f"{'CPU %':>6} {'us/SYNC':>8} {'RTF':>5} {'RTF/CPU':>7} {'stall':>5}")
     for f in results:
-        print(f"{f.name:<24} {100 * f.on_time:7.2f}% {f.missed:7d} {f.p50_ms:7.3f} {f.p99_ms:7.3f} "
+        print(f"{f.name:<28} {100 * f.on_time:7.2f}% {f.missed:7d} {f.p50_ms:7.3f} {f.p99_ms:7.3f} "
               f"{f.c_p99_ms:6.3f} {f.p99_ms / f.c_p99_ms:6.2f} {f.cpu:6.1f} {f.cpu_per_sync_us:8.0f} {f.rtf:5.2f} "
               f"{f.rtf_cpu:7.2f} {f.longest:5d}")
     by = {f.name: f for f in results}

@@ -7,7 +7,9 @@ from pathlib import Path
 import pytest
 
 from rdja_control.tools.stack import (
+    RECORDER,
     NodeSpec,
+    Recording,
     Stack,
     StackError,
     _parse_param,
@@ -126,3 +128,23 @@ def test_composed_is_one_process_with_node_scoped_parameters(tmp_path: Path) -> 
     assert [s.name for s, _ in separate.processes()] == [
         "can_motor_driver", "spring_deflection_estimator", "impedance_controller"]
     assert "use_sim_time:=true" in separate.command(separate.specs[1])
+
+
+def test_a_recording_goes_to_the_container_or_to_an_rdja_bag_process(tmp_path: Path) -> None:
+    bag = tmp_path / "bag"
+    rec = Recording(bag, topics=("rdja/joint_states", "/diagnostics"), params_from=("impedance_controller",),
+                    on_request=True)
+    cmd = Stack("rdja", sim=True, record=rec).container_command()
+    ros = cmd.index("--ros-args")
+    assert cmd[1:ros] == ["--mechanism", "rdja", "--record", str(bag), "--record-topics", "rdja/joint_states",
+                          "/diagnostics", "--record-params-from", "impedance_controller", "--record-on-request"]
+    separate = Stack("rdja", sim=True, composed=False, record=Recording(bag)).processes()
+    assert [spec.name for spec, _ in separate][-1] == RECORDER
+    recorder = separate[-1][1]
+    assert recorder[1:6] == ["-m", "rdja_control.tools.bag_cli", "record", "-o", str(bag)]
+    assert "rdja/actuator_states" in recorder and "rdja/sim/ground_truth" in recorder   # the mechanism's topics
+    with pytest.raises(StackError, match="composed"):
+        Stack("rdja", sim=True, composed=False, record=rec)
+    bag.mkdir()
+    with pytest.raises(StackError, match="never overwritten"):
+        Stack("rdja", sim=True, record=Recording(bag))

@@ -223,14 +223,18 @@ class Ticker:
 
     ``fn`` runs every ``period`` s of wall clock (it reads whatever clock it needs itself) until
     :meth:`stop` or the node's context shuts down; one that raises fails the hot path (:meth:`HotPath.fail`).
+    ``locked=False``: ``fn`` runs without the lock (it takes what it needs itself, so a long ``fn`` does
+    not hold up the hot path's callbacks).
     """
 
-    def __init__(self, hot: HotPath, period: float, fn: Callable[[], None], name: str = "ticker") -> None:
+    def __init__(self, hot: HotPath, period: float, fn: Callable[[], None], name: str = "ticker",
+                 locked: bool = True) -> None:
         if not period > 0.0:
             raise ValueError(f"a ticker's period must be > 0 s, got {period}")
         self.hot = hot
         self.period = period
         self.fn = fn
+        self.locked = locked
         self._stop = threading.Event()
         self._thread = threading.Thread(target=self._run, name=name, daemon=True)
 
@@ -247,7 +251,8 @@ class Ticker:
 
     def _run(self) -> None:
         context = self.hot.node.context
-        lock, fn, period = self.hot.lock, self.fn, self.period
+        lock: Any = self.hot.lock if self.locked else contextlib.nullcontext()
+        fn, period = self.fn, self.period
         while not self._stop.wait(period):
             if not context.ok():
                 return

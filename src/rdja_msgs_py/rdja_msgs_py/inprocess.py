@@ -20,15 +20,24 @@ the command answering SYNC k is with the master before any of those messages is 
 before SYNC k+1. Each callback runs holding its node's hot-path lock, as it would on its hot-path
 thread; one that raises stops its node as there (:meth:`HotPath.fail`). Matching is by fully resolved
 topic name: a hot-path topic remapped to another name leaves the in-process path and flows over DDS.
+
+Taps are the in-process bag recorder's side (``rdja_control.composed.recorder``, rosbag2's composable
+recorder pattern): on any topic, enabled or not, a publisher of the publishing helpers registers itself as
+a *source* (its node's namespace and name), and a tap on the topic gets the CDR bytes of every message it
+publishes, in its thread, with no DDS write for it. A recorder taps a topic only while every publisher the
+graph shows on it is a source of this process (:meth:`InProcessRouter.local_only`): a publisher in another
+process is recorded over DDS.
 """
 
 from __future__ import annotations
 
 import threading
+import weakref
+from collections import Counter
 from collections.abc import Callable, Iterable
 from typing import Any, Protocol
 
-__all__ = ["ROUTER", "InProcessRouter", "Subscriber"]
+__all__ = ["ROUTER", "InProcessRouter", "Source", "Subscriber"]
 
 
 class Subscriber(Protocol):
@@ -39,6 +48,13 @@ class Subscriber(Protocol):
     def fail(self, exc: BaseException) -> None: ...
 
 
+class Source(Protocol):
+    """What the router needs of a tap-capable publisher: its topic and its node's (namespace, name)."""
+
+    topic: str
+    node_key: tuple[str, str]
+
+
 class InProcessRouter:
     """Topic name -> the in-process subscribers of one process (see the module)."""
 
@@ -47,6 +63,9 @@ class InProcessRouter:
         self._subs: dict[str, tuple[tuple[Subscriber, Callable[[Any], None]], ...]] = {}
         self._lock = threading.Lock()
         self.delivered = 0
+        #: topic -> the taps on it, read by the publishers at every message (replaced, never mutated).
+        self.taps: dict[str, tuple[tuple[Subscriber, Callable[[bytes], None]], ...]] = {}
+        self._sources: weakref.WeakSet[Any] = weakref.WeakSet()
 
     def enable(self, topics: Iterable[str]) -> None:
         """Carry these fully resolved topic names in-process (e.g. ``/rdja/actuator_states``)."""
@@ -57,10 +76,11 @@ class InProcessRouter:
         self._topics = names
 
     def disable(self) -> None:
-        """Carry nothing in-process (every subscriber forgotten)."""
+        """Carry nothing in-process (every subscriber and tap forgotten)."""
         with self._lock:
             self._topics = frozenset()
             self._subs = {}
+            self.taps = {}
 
     @property
     def topics(self) -> frozenset[str]:
@@ -88,6 +108,43 @@ class InProcessRouter:
         in this thread."""
         for owner, callback in self._subs.get(name, ()):
             self.delivered += 1
+            try:
+                with owner.lock:
+                    callback(data)
+            except Exception as exc:
+                owner.fail(exc)
+
+
+    # ------------------------------------------------------------------------------------ taps
+
+    def add_source(self, source: Source) -> None:
+        """A publisher of this process whose messages taps on its topic get (kept while it lives)."""
+        with self._lock:
+            self._sources.add(source)
+
+    def local_only(self, name: str, publishers: Iterable[tuple[str, str]]) -> bool:
+        """Whether the publishers the graph shows on ``name`` ((namespace, node name) each) are all sources
+        of this process, and there is at least one."""
+        with self._lock:
+            local = Counter(s.node_key for s in self._sources if s.topic == name)
+        remote = Counter(publishers)
+        return bool(remote) and not remote - local
+
+    def tap(self, name: str, owner: Subscriber, callback: Callable[[bytes], None]) -> None:
+        """Hand the CDR bytes of every message this process's sources publish on ``name`` to ``callback``
+        (holding ``owner.lock``, in the publisher's thread)."""
+        with self._lock:
+            self.taps = {**self.taps, name: (*self.taps.get(name, ()), (owner, callback))}
+
+    def untap(self, owner: Subscriber, name: str | None = None) -> None:
+        """Forget the taps of ``owner`` (on ``name`` only, if given)."""
+        with self._lock:
+            self.taps = {k: kept for k, v in self.taps.items()
+                         if (kept := tuple(t for t in v if t[0] is not owner or (name is not None and k != name)))}
+
+    def deliver_tapped(self, taps: tuple[tuple[Subscriber, Callable[[bytes], None]], ...], data: bytes) -> None:
+        """Hand ``data`` to ``taps`` (``self.taps[topic]``, read by the publisher), in this thread."""
+        for owner, callback in taps:
             try:
                 with owner.lock:
                     callback(data)

@@ -11,7 +11,8 @@ the in-process router carries (:mod:`rdja_msgs_py.inprocess`, composed mode) the
 get the message first, unserialized (:class:`~rdja_msgs_py.conversions.LocalJointState`,
 :class:`~rdja_msgs_py.conversions.LocalWrench`: the readers of :mod:`rdja_msgs_py.conversions` take either
 form with the same checks), then DDS gets the bytes; the bytes are written only while a DDS reader
-matches (writing and parsing them cost 40 µs a message here)."""
+matches or an in-process recorder taps the topic (:meth:`~rdja_msgs_py.inprocess.InProcessRouter.tap`;
+writing and parsing them cost 40 µs a message here)."""
 
 from __future__ import annotations
 
@@ -79,10 +80,10 @@ def set_stamp(header: Any, stamp: Time | int) -> None:
 
 
 class RawOut:
-    """A publisher of serialized messages: to the in-process subscribers of its topic (composed mode),
-    then to DDS when a DDS subscription matches it (a publish no reader takes costs 25-100 µs of the 1 kHz
-    cycle for nothing). The match count is looked up every ``RECOUNT`` messages, so a subscriber that
-    appears gets the messages from at most that many after its match on."""
+    """A publisher of serialized messages: to the in-process subscribers of its topic (composed mode) and
+    its taps (an in-process recorder), then to DDS when a DDS subscription matches it (a publish no reader
+    takes costs 25-100 µs of the 1 kHz cycle for nothing). The match count is looked up every ``RECOUNT``
+    messages, so a subscriber that appears gets the messages from at most that many after its match on."""
 
     RECOUNT = 50
 
@@ -91,13 +92,18 @@ class RawOut:
         # executor's wait set at every wake-up (as a hot path's subscriptions are kept out of it).
         self.pub: Publisher = node.create_publisher(msg_type, topic, qos_profile, callback_group=HotPathGroup())
         self.topic = self.pub.topic_name
+        self.node_key = (node.get_namespace(), node.get_name())
         self.local = ROUTER.carries(self.topic)
         self._matched = 0
         self._until_recount = 0
+        ROUTER.add_source(self)
 
     def publish_bytes(self, data: bytes) -> None:
         if self.local:
             ROUTER.deliver(self.topic, data)
+        taps = ROUTER.taps.get(self.topic)
+        if taps:
+            ROUTER.deliver_tapped(taps, data)
         if self.dds_readers():
             self.pub.publish(data)
 
@@ -168,11 +174,17 @@ class JointStateOut(RawOut):
             ROUTER.deliver(self.topic, LocalJointState(sec, nanosec, self.names, () if position is None else position,
                                                        () if velocity is None else velocity,
                                                        () if effort is None else effort))
-        if self.dds_readers():
+        taps = ROUTER.taps.get(self.topic)
+        readers = self.dds_readers()
+        if taps or readers:
             values = {k: v for k, v in (("position", position), ("velocity", velocity), ("effort", effort))
                       if v is not None}
             key = (position is not None, velocity is not None, effort is not None)
-            self.pub.publish(self._template(key).fill(sec, nanosec, values))
+            data = self._template(key).fill(sec, nanosec, values)
+            if taps:
+                ROUTER.deliver_tapped(taps, data)
+            if readers:
+                self.pub.publish(data)
 
 
 class TorqueOut(RawOut):
@@ -197,8 +209,14 @@ class TorqueOut(RawOut):
         sec, nanosec = _sec_nanosec(stamp)
         if self.local:
             ROUTER.deliver(self.topic, LocalWrench(sec, nanosec, self.frame_id, values))
-        if self.dds_readers():
-            self.pub.publish(self._template.fill(sec, nanosec, {"force": values[:3], "torque": values[3:]}))
+        taps = ROUTER.taps.get(self.topic)
+        readers = self.dds_readers()
+        if taps or readers:
+            data = self._template.fill(sec, nanosec, {"force": values[:3], "torque": values[3:]})
+            if taps:
+                ROUTER.deliver_tapped(taps, data)
+            if readers:
+                self.pub.publish(data)
 
 
 class ClockOut(RawOut):

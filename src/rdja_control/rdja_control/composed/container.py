@@ -30,6 +30,13 @@ can_motor_driver:lockstep:=true`` on the command line, as ``rdja-stack`` and the
 stay synchronous: the loop has no deadline, and every sample reaches the observers (through the depth-5
 history of asynchronous writes a demo's bag lost 0.5 % of its samples on a busy host).
 
+Recording. ``--record BAG`` adds ``rdja_bag_recorder`` to the process (:mod:`rdja_control.composed.recorder`,
+rosbag2's composable recorder pattern): the per-sample topics go into the bag from the threads that
+publish them, with no DDS write and no recorder process (``--record-topics``, ``--record-all``,
+``--record-params-from`` as ``rdja-bag record``'s topics, ``--all`` and ``--params-from``;
+``--record-on-request``: only from a call of ``/rdja_bag_recorder/record``). The bag is closed by
+``/rdja_bag_recorder/stop`` or at shutdown, after the drives are released.
+
 ``--mechanism arm`` sets the defaults ``can_motor_driver:hardware:=salvucci2013`` and
 ``spring_deflection_estimator:mechanism:=arm``; any ``--ros-args`` given override them.
 
@@ -54,6 +61,7 @@ import itertools
 import os
 import sys
 from collections.abc import Sequence
+from pathlib import Path
 from typing import Any
 
 import rclpy
@@ -62,6 +70,7 @@ from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.utilities import remove_ros_args
 
+from rdja_msgs_py.bags.reading import BagError
 from rdja_msgs_py.components import Component, ComponentError, find_component
 from rdja_msgs_py.inprocess import ROUTER
 from rdja_msgs_py.names import topics_for
@@ -142,7 +151,35 @@ def _parser() -> argparse.ArgumentParser:
     ap = argparse.ArgumentParser(prog=PROG, description="The rdja node graph of one mechanism in one process.")
     ap.add_argument("--mechanism", choices=tuple(NODES), default="rdja",
                     help="rdja: RDJ-DA joint (impedance_controller); arm: 1m2b arm (arm_1m2b_controller)")
+    rec = ap.add_argument_group("recording (rdja_bag_recorder in this process)")
+    rec.add_argument("--record", type=Path, metavar="BAG", help="record into a new rosbag2 bag BAG (MCAP)")
+    rec.add_argument("--record-topics", nargs="+", metavar="TOPIC", default=[],
+                     help="topics to record (default: every topic of the mechanism; /parameter_events always)")
+    rec.add_argument("--record-all", action="store_true", help="record every topic that appears")
+    rec.add_argument("--record-params-from", action="append", metavar="NODE", default=[],
+                     help="record the parameters of this node of the process (repeatable; default the controller)")
+    rec.add_argument("--record-on-request", action="store_true",
+                     help="create the bag and record only when /rdja_bag_recorder/record is called")
     return ap
+
+
+def _recorder(opts: argparse.Namespace, nodes: list[Node]) -> Any:
+    """The in-process recorder the options ask for, or None."""
+    if opts.record is None:
+        return None
+    from rdja_control.composed.recorder import InProcessRecorder, mechanism_topics
+    from rdja_control.tools.bag_record import RecordOptions
+
+    if opts.record.exists():
+        raise BagError(f"{opts.record} exists already; rosbag2 bags are never overwritten")
+    options = RecordOptions(
+        output=opts.record, all_topics=opts.record_all,
+        topics=() if opts.record_all else tuple(opts.record_topics or mechanism_topics(opts.mechanism)),
+        params_from=tuple(opts.record_params_from or [NODES[opts.mechanism][-1]]),
+        params_explicit=bool(opts.record_params_from))
+    driver = nodes[0]
+    lockstep = driver.has_parameter("lockstep") and bool(driver.get_parameter("lockstep").value)
+    return InProcessRecorder(options, nodes, on_request=opts.record_on_request, realtime=not lockstep)
 
 
 def main(args: Sequence[str] | None = None) -> int:
@@ -157,19 +194,24 @@ def main(args: Sequence[str] | None = None) -> int:
     ROUTER.enable(in_process_topics(opts.mechanism, _namespace(argv)))
     rclpy.init(args=full)
     nodes: list[Node] = []
+    recorder: Any = None
     try:
         for name in NODES[opts.mechanism]:
             nodes.append(find_component(name).load()())
+        recorder = _recorder(opts, nodes)
     except InvalidParameterTypeException as exc:
         return _cannot_start(nodes, f"{exc} (write floating-point values with a decimal point, e.g. Kd:=200.0)")
-    except (StartupError, ComponentError, InvalidParameterValueException, ValueError) as exc:
+    except (StartupError, ComponentError, InvalidParameterValueException, ValueError, BagError) as exc:
         return _cannot_start(nodes, str(exc))
     except KeyboardInterrupt:
         _close(nodes)
         return 0
+    rc = 0
     executor = SingleThreadedExecutor()
     for node in nodes:
         executor.add_node(node)
+    if recorder is not None:
+        executor.add_node(recorder)
     try:
         driver = nodes[0]
         lockstep = driver.has_parameter("lockstep") and bool(driver.get_parameter("lockstep").value)
@@ -179,26 +221,39 @@ def main(args: Sequence[str] | None = None) -> int:
         # What exists now (modules, nodes, models) lives as long as the process: out of the garbage
         # collector's sight, so that a full collection does not walk it inside a SYNC period.
         freeze_heap()
+        if recorder is not None:      # (the others' publishers exist: the first samples are in the bag)
+            recorder.compose_start()
         for node in nodes:
             if isinstance(node, Component):
                 node.compose_start()
         spin(executor)
     except KeyboardInterrupt:     # SIGINT while the drives came up
         pass
+    except BagError as exc:       # the bag could not be created, or a node to read parameters from is missing
+        print(f"[{PROG}] cannot record: {exc}", file=sys.stderr, flush=True)
+        rc = 2
     finally:
         executor.shutdown(timeout_sec=0.5)
-        _close(nodes)
+        _close(nodes, recorder)
     for node in nodes:
         raise_hot_path_error(node)
-    return 0
+    return rc
 
 
-def _close(nodes: list[Any]) -> None:
-    """Release (the driver disables its drives) and destroy every node, the driver last; shut rclpy down."""
+def _close(nodes: list[Any], recorder: Any = None) -> None:
+    """Release (the driver disables its drives) and destroy every node, the driver last; the recorder's bag
+    closed in between (it holds the last samples); shut rclpy down."""
     for node in reversed(nodes):
         if isinstance(node, Component):
             with contextlib.suppress(Exception):
                 node.release()
+    if recorder is not None:
+        try:
+            recorder.release()
+        except Exception as exc:
+            print(f"[{PROG}] closing the bag failed: {exc}", file=sys.stderr, flush=True)
+        with contextlib.suppress(Exception):
+            recorder.destroy_node()
     for node in reversed(nodes):
         with contextlib.suppress(Exception):
             node.destroy_node()

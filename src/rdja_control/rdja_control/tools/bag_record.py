@@ -48,13 +48,14 @@ from rclpy.signals import SignalHandlerOptions
 from rdja_msgs_py.bags.events import PARAMETER_EVENTS
 from rdja_msgs_py.bags.parameters import ParameterChange, encode_parameters
 from rdja_msgs_py.bags.reading import BagError
-from rdja_msgs_py.bags.writing import BagWriter, message_class
+from rdja_msgs_py.bags.writing import BagWriter, QueuedWriter, message_class
 from rdja_msgs_py.conversions import diagnostic_array, diagnostic_status
 from rdja_msgs_py.hotpath import HotPath
 from rdja_msgs_py.names import DIAGNOSTICS, RDJA
 from rdja_msgs_py.qos import DIAGNOSTICS as DIAGNOSTICS_QOS
 
-__all__ = ["DEFAULT_PARAMS_FROM", "DEFAULT_TOPICS", "BagRecorder", "RecordOptions", "record"]
+__all__ = ["DEFAULT_PARAMS_FROM", "DEFAULT_TOPICS", "BagRecorder", "RecordOptions", "parameter_json",
+           "qualified_node_name", "record"]
 
 #: Topics recorded when none are named: every topic of the RDJ-DA joint (relative names).
 DEFAULT_TOPICS: tuple[str, ...] = tuple(
@@ -90,9 +91,10 @@ class _Recorded:
     changes: list[ParameterChange] = field(default_factory=list)
 
 
-def _jsonable(value: Any) -> Any:
+def parameter_json(value: Any) -> Any:
+    """A parameter value as JSON takes it (arrays as lists, bytes as lists of ints, non-finite floats as text)."""
     if isinstance(value, array.array | tuple | list):
-        return [_jsonable(v) for v in value]
+        return [parameter_json(v) for v in value]
     if isinstance(value, bytes):
         return list(value)
     if isinstance(value, float) and not math.isfinite(value):
@@ -100,7 +102,8 @@ def _jsonable(value: Any) -> Any:
     return value
 
 
-def _qualified(namespace: str, node: str) -> str:
+def qualified_node_name(namespace: str, node: str) -> str:
+    """The fully qualified name of ``node`` (absolute, or relative to ``namespace``)."""
     if node.startswith("/"):
         return node
     ns = "/" + namespace.strip("/")
@@ -129,7 +132,7 @@ class BagRecorder(Node):
         self.wanted = {self.resolve_topic_name(t) for t in options.topics}
         if options.parameter_events:
             self.wanted.add(PARAMETER_EVENTS)
-        self.writer: BagWriter | None = None
+        self.writer: BagWriter | QueuedWriter | None = None
         self.recorded = _Recorded()
         self._connections: dict[str, Any] = {}
         self._skipped: set[str] = set()
@@ -164,7 +167,7 @@ class BagRecorder(Node):
         ``required``, else a warning."""
         timeout = self.options.params_timeout
         for name in nodes:
-            fqn = _qualified(self.get_namespace(), name)
+            fqn = qualified_node_name(self.get_namespace(), name)
             self._watched.add(fqn)  # changes announced from now on are kept
             if self._events is None:
                 self._events = self.create_subscription(ParameterEvent, PARAMETER_EVENTS,
@@ -188,7 +191,7 @@ class BagRecorder(Node):
                     raise BagError(f"node {fqn} did not answer its parameter services within {timeout:g} s") from None
                 print(f"rdja-bag: {fqn} is not running: its parameters are not recorded", file=sys.stderr)
                 continue
-            self.recorded.nodes[fqn] = {n: _jsonable(parameter_value_to_python(v))
+            self.recorded.nodes[fqn] = {n: parameter_json(parameter_value_to_python(v))
                                         for n, v in zip(names, values, strict=True)}
             print(f"rdja-bag: recorded the {len(names)} parameters of {fqn}", file=sys.stderr)
 
@@ -198,10 +201,10 @@ class BagRecorder(Node):
         t = self.get_clock().now().nanoseconds
         for p in list(event.new_parameters) + list(event.changed_parameters):
             self.recorded.changes.append(
-                ParameterChange(t, event.node, p.name, _jsonable(parameter_value_to_python(p.value))))
+                ParameterChange(t, event.node, p.name, parameter_json(parameter_value_to_python(p.value))))
 
     # ------------------------------------------------------------------------------------- topics
-    def start(self, writer: BagWriter) -> None:
+    def start(self, writer: BagWriter | QueuedWriter) -> None:
         """Begin recording into ``writer``: discover topics now and every 0.1 s; report on /diagnostics."""
         self.writer = writer
         self._discover()
@@ -245,10 +248,15 @@ class BagRecorder(Node):
                 continue
             self._connections[name] = conn
             self.counts[name] = 0
-            self.hot.subscribe(cls, name, partial(self._on_message, name, conn), _subscription_qos(offered),
-                               raw=True, info=True)
-            self.hot.start()
-            print(f"rdja-bag: recording {name} ({types[0]})", file=sys.stderr)
+            how = self._take(name, cls, conn, offered)
+            print(f"rdja-bag: recording {name} ({types[0]}{how})", file=sys.stderr)
+
+    def _take(self, name: str, cls: Any, conn: Any, offered: Sequence[Any]) -> str:
+        """Start taking ``name``'s messages into ``conn``; how, for the log ("" here: over DDS)."""
+        self.hot.subscribe(cls, name, partial(self._on_message, name, conn), _subscription_qos(offered),
+                           raw=True, info=True)
+        self.hot.start()
+        return ""
 
     def _on_message(self, topic: str, conn: Any, data: bytes, info: dict[str, Any]) -> None:
         if self.writer is None:

@@ -8,7 +8,9 @@
   sample k it publishes the torque of the period from k+1 to k+2 stamped t_(k+1): the simulated plant
   applies a wrench stamped ahead from that SYNC exactly (a schedule), so the excitation is exact even when
   this process answers late within the period; a zero-order hold.
-* :class:`BagRecording`: ``rdja-bag record`` as a separate process, stopped with SIGINT.
+* :class:`BagRecording`: ``rdja-bag record`` as a separate process, stopped with SIGINT (the regression
+  recording's; the demo records in the graph's process, :class:`rdja_control.tools.stack.Recording`, and
+  starts and stops it with :meth:`DemoNode.trigger` on ``/rdja_bag_recorder/record`` and ``stop``).
 """
 
 from __future__ import annotations
@@ -35,6 +37,7 @@ from rclpy.parameter import Parameter
 from rclpy.parameter_client import AsyncParameterClient
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import JointState
+from std_srvs.srv import Trigger
 
 from rdja_control.tools.demo_sweep import SweepPlan
 from rdja_control.tools.stack import Stack, with_parent_death_signal
@@ -95,6 +98,7 @@ class DemoNode:
         self._diagnostics: dict[str, DiagnosticStatus] = {}
         self._diag_lock = threading.Lock()
         self._clients: dict[str, AsyncParameterClient] = {}
+        self._triggers: dict[str, Any] = {}
         self.node.create_subscription(DiagnosticArray, DIAGNOSTICS, self._on_diagnostics, qos.DIAGNOSTICS)
         # The 1 kHz samples the sweep answers: a lean wait loop of their own, as the nodes take theirs.
         self.hot_path = HotPath(self.node, "rdja-demo-samples")
@@ -179,6 +183,22 @@ class DemoNode:
                 raise DemoError(f"{node_name} did not answer set_parameters within {timeout:g} s")
             time.sleep(0.005)
         return list(future.result().results)
+
+    def trigger(self, service: str, timeout: float = 20.0) -> tuple[bool, str]:
+        """Call a std_srvs/Trigger service: (success, message)."""
+        client = self._triggers.get(service)
+        if client is None:
+            client = self._triggers[service] = self.node.create_client(Trigger, service)
+        if not client.wait_for_service(timeout_sec=timeout):
+            raise DemoError(f"the service {service} did not appear within {timeout:g} s")
+        future = client.call_async(Trigger.Request())
+        deadline = time.monotonic() + timeout
+        while not future.done():
+            if time.monotonic() > deadline:
+                raise DemoError(f"{service} did not answer within {timeout:g} s")
+            time.sleep(0.005)
+        result = future.result()
+        return bool(result.success), str(result.message)
 
     def close(self) -> None:
         self.hot_path.stop()

@@ -5,12 +5,14 @@
    loop's peaks over the frequencies the demo drives, to compare with what the simulation records.
 2. The graph (:class:`rdja_control.tools.stack.Stack`): ``can_motor_driver`` with simulated CiA 402 drives
    and plant on python-can's virtual bus, ``spring_deflection_estimator``, ``impedance_controller``, as
-   separate processes on the demo's ROS domain. By default the driver runs in lockstep (``lockstep:=true``:
+   one process (composed) on the demo's ROS domain. By default the driver runs in lockstep (``lockstep:=true``:
    the plant advances one 1 ms SYNC per command, so every sample gets its command whatever the host's
    load, and the simulated time stamps every message); ``realtime`` runs it against the wall clock.
-3. Kd (if asked) through ``/impedance_controller/set_parameters``, then ``rdja-bag record`` (a process of
-   its own, the controller's parameters in the bag), the sweep on ``rdja/sim/external_wrench``
-   (:class:`~rdja_control.tools.demo_graph.TorqueSweep`), SIGINT to the recorder and the graph.
+3. Kd (if asked) through ``/impedance_controller/set_parameters``, then the recording: the bag is written
+   inside the graph's process (``rdja_bag_recorder``, :mod:`rdja_control.composed.recorder`), started by
+   ``/rdja_bag_recorder/record`` with the controller's parameters in it; the sweep on
+   ``rdja/sim/external_wrench`` (:class:`~rdja_control.tools.demo_graph.TorqueSweep`);
+   ``/rdja_bag_recorder/stop`` closes the bag, SIGINT stops the graph.
 4. :func:`rdja_control.validation.report.validate_series` on the bag, read once with the plant's ground
    truth beside it (``validate_bag`` would read it again), its plots and a time-series plot.
 """
@@ -30,7 +32,7 @@ from sensor_msgs.msg import JointState
 
 from rdja_control.rdja.design import evaluate_design
 from rdja_control.rdja.sweep import run_sweep
-from rdja_control.tools.demo_graph import BagRecording, DemoError, DemoNode, TorqueSweep, demo_environment, stamp_ns
+from rdja_control.tools.demo_graph import DemoError, DemoNode, TorqueSweep, stamp_ns
 from rdja_control.tools.demo_report import (
     design_text,
     excitation_check,
@@ -40,7 +42,7 @@ from rdja_control.tools.demo_report import (
     write_sweep_plot,
 )
 from rdja_control.tools.demo_sweep import MIN_DWELL, plan_sweep
-from rdja_control.tools.stack import Stack, StackError
+from rdja_control.tools.stack import Recording, Stack, StackError
 from rdja_control.validation.report import ValidationError, ValidationOptions, validate_series
 from rdja_description.params import load_rdja
 from rdja_msgs_py.names import DIAGNOSTICS, RDJA
@@ -51,6 +53,9 @@ __all__ = ["BAG_TOPICS", "RdjaDemoOptions", "run_rdja_demo"]
 BAG_TOPICS = (RDJA.joint_states, RDJA.external_wrench, RDJA.sim_external_wrench, RDJA.sim_ground_truth,
               RDJA.actuator_states, RDJA.actuator_commands)
 CONTROLLER = "impedance_controller"
+#: The services of the graph's bag recorder (std_srvs/Trigger).
+RECORD_SERVICE = "/rdja_bag_recorder/record"
+STOP_SERVICE = "/rdja_bag_recorder/stop"
 #: Controller input timeout in lockstep, s: a host stall is no lost sample there (the plant waits).
 LOCKSTEP_INPUT_TIMEOUT = 2.0
 #: The driver's lockstep_rate unless ``--rate`` says otherwise: 0, no cap; the run is as fast as the host
@@ -130,8 +135,9 @@ def run_rdja_demo(opts: RdjaDemoOptions, stream: TextIO = sys.stdout) -> dict[st
                   params={"can_motor_driver": {"lockstep": opts.lockstep,
                                                **({"lockstep_rate": opts.rate} if opts.lockstep else {})},
                           CONTROLLER: {"parameter_set": params.name, **controller}},
-                  echo=stream if opts.echo else None)
-    env = demo_environment(opts.domain_id)
+                  echo=stream if opts.echo else None,
+                  record=Recording(bag, topics=(*BAG_TOPICS, DIAGNOSTICS), params_from=(CONTROLLER,),
+                                   on_request=True))
     mode = "lockstep (simulated time)" if opts.lockstep else "wall-clock time"
     _say(stream, f"graph    can_motor_driver (simulated drives, {mode}), spring_deflection_estimator, "
                  f"impedance_controller{' composed in one process' if stack.composed else ''} on ROS_DOMAIN_ID "
@@ -141,7 +147,6 @@ def run_rdja_demo(opts: RdjaDemoOptions, stream: TextIO = sys.stdout) -> dict[st
         stack.start()
     except StackError as exc:
         raise DemoError(str(exc)) from None
-    recording: BagRecording | None = None
     demo: DemoNode | None = None
     limited: dict[str, str] | None = None
     try:
@@ -160,21 +165,15 @@ def run_rdja_demo(opts: RdjaDemoOptions, stream: TextIO = sys.stdout) -> dict[st
         sweep = TorqueSweep(demo, plan, stamp_with="sample" if opts.lockstep else "now",
                             ahead=SWEEP_AHEAD if opts.lockstep else 0.0, period=1e-3,
                             batch=SWEEP_BATCH if opts.lockstep else 1)
-        recording = BagRecording(bag, [*BAG_TOPICS, DIAGNOSTICS], env, params_from=(CONTROLLER,))
-        recording.wait_ready(["/" + t for t in BAG_TOPICS], timeout=60.0)
-        _say(stream, f"record   rdja-bag record -o {bag} {' '.join(BAG_TOPICS)} {DIAGNOSTICS} "
-                     f"--params-from {CONTROLLER}")
-        sweep_wall = _drive(sweep, demo, stack, recording, stream, realtime=not opts.lockstep)
+        _say(stream, "record   " + _start_recording(demo, stack))
+        sweep_wall = _drive(sweep, demo, stack, stream, realtime=not opts.lockstep)
         time.sleep(0.2)
         limited = demo.diagnostics(f"{CONTROLLER}: impedance")
-        rc = recording.stop()
-        if rc != 0:
-            raise DemoError(f"rdja-bag record exited with code {rc}:\n{recording.output_text()}")
-        _say(stream, "record   " + next((ln[len("rdja-bag: "):] for ln in recording.output_text().splitlines()
-                                         if ln.startswith("rdja-bag: wrote")), f"wrote {bag}"))
+        ok, written = demo.trigger(STOP_SERVICE, timeout=120.0)
+        if not ok:
+            raise DemoError(f"{STOP_SERVICE} failed: {written}")
+        _say(stream, f"record   {written}")
     finally:
-        if recording is not None and recording.popen.poll() is None:
-            recording.stop()
         if demo is not None:
             demo.close()
         codes = stack.stop()
@@ -222,8 +221,24 @@ def _set_kd(demo: DemoNode, stack: Stack, Kd: float, stream: TextIO) -> None:
     _say(stream, f"param    /{CONTROLLER} Kd := {Kd:g} N m/rad (set through the parameter service)")
 
 
-def _drive(sweep: TorqueSweep, demo: DemoNode, stack: Stack, recording: BagRecording, stream: TextIO,
-           realtime: bool = False) -> float:
+def _start_recording(demo: DemoNode, stack: Stack, timeout: float = 60.0) -> str:
+    """Start the graph's recorder and wait until it records every topic of the demo; what it says."""
+    deadline = time.monotonic() + timeout
+    while True:
+        ok, state = demo.trigger(RECORD_SERVICE)
+        if not ok:
+            raise DemoError(f"{RECORD_SERVICE} failed: {state}")
+        if "not yet published" not in state:
+            return state
+        died = stack.dead()
+        if died is not None:
+            raise DemoError(f"while starting the recording: {died}")
+        if time.monotonic() > deadline:
+            raise DemoError(f"the recorder did not find every topic within {timeout:g} s: {state}")
+        time.sleep(0.1)
+
+
+def _drive(sweep: TorqueSweep, demo: DemoNode, stack: Stack, stream: TextIO, realtime: bool = False) -> float:
     """Run the sweep to its end, reporting progress every 5 s; the wall-clock seconds it took."""
     plan = sweep.plan
     # The plant's subscription is volatile: nothing sent before it matched would reach it.
@@ -237,8 +252,6 @@ def _drive(sweep: TorqueSweep, demo: DemoNode, stack: Stack, recording: BagRecor
         died = stack.dead()
         if died is not None:
             raise DemoError(f"during the sweep: {died}")
-        if recording.popen.poll() is not None:
-            raise DemoError(f"rdja-bag record exited during the sweep:\n{recording.output_text()}")
         now = time.monotonic()
         if now >= next_report:
             done = max(0.0, sweep.progress())

@@ -5,6 +5,7 @@
     rdja-stack --sim -p impedance_controller:Kd:=200.0 --log-dir out/logs
     rdja-stack --sim --lockstep                          # simulated time: the plant waits for the graph
     rdja-stack --sim --separate                          # one process a node (to spread them over machines)
+    rdja-stack --sim --record out/bag                    # and a bag of every topic, written in the process
 
 Composed (default): one process, ``ros2 run rdja_control composed_stack`` (:mod:`rdja_control.composed.container`):
 the per-sample chain driver -> estimator -> controller -> driver runs in the driver's SYNC cycle thread, so
@@ -13,7 +14,10 @@ services and topics. Parameters are given node-scoped (``-p impedance_controller
 (``--separate``): each node is the executable ``ros2 run`` would start, one process a node; the same
 topics carry the loop. Executables are found through the ament index (``install/<pkg>/lib/<pkg>/<exe>``).
 ``--params FILE`` is passed as ``--params-file`` (ROS 2 format: ``node_name: {ros__parameters: {...}}``;
-each node reads its own section and ``/**``). SIGINT and SIGTERM are forwarded to the processes, which are
+each node reads its own section and ``/**``). ``--record BAG`` records the mechanism's topics (or
+``--record-topics``) into a new rosbag2 bag: composed, by ``rdja_bag_recorder`` in the container
+(:mod:`rdja_control.composed.recorder`: the 1 kHz topics never cross a process boundary); separate, by
+``rdja-bag record`` as a process of the stack. SIGINT and SIGTERM are forwarded to the processes, which are
 then waited for. If a process dies, the stack says which, with its exit code and the tail of its output,
 stops the others and exits with status 1. ROS_AUTOMATIC_DISCOVERY_RANGE is set to LOCALHOST unless the
 caller set it.
@@ -50,6 +54,7 @@ __all__ = [
     "MECHANISMS",
     "NodeDied",
     "NodeSpec",
+    "Recording",
     "Stack",
     "StackError",
     "executable",
@@ -91,6 +96,41 @@ class NodeSpec:
     package: str
     executable: str
     params: Mapping[str, Any] = field(default_factory=dict)
+
+
+@dataclass(frozen=True)
+class Recording:
+    """A bag the stack records: ``bag`` (a new rosbag2 directory), ``topics`` (default: every topic of the
+    mechanism), ``params_from`` (default: the controller), ``on_request`` (composed only: recording
+    starts when ``/rdja_bag_recorder/record`` is called)."""
+
+    bag: Path
+    topics: tuple[str, ...] = ()
+    params_from: tuple[str, ...] = ()
+    on_request: bool = False
+
+    def container_args(self) -> list[str]:
+        """The composed container's options for it."""
+        args = ["--record", str(self.bag)]
+        if self.topics:
+            args += ["--record-topics", *self.topics]
+        for node in self.params_from:
+            args += ["--record-params-from", node]
+        return args + (["--record-on-request"] if self.on_request else [])
+
+    def recorder_command(self, mechanism: str) -> list[str]:
+        """``rdja-bag record``'s command line for it (separate processes)."""
+        from rdja_control.composed.recorder import mechanism_topics
+
+        cmd = [sys.executable, "-m", "rdja_control.tools.bag_cli", "record", "-o", str(self.bag),
+               *(self.topics or mechanism_topics(mechanism))]
+        for node in self.params_from:
+            cmd += ["--params-from", node]
+        return cmd
+
+
+#: The name of the recorder's process in a stack.
+RECORDER = "rdja_bag_recorder"
 
 
 def graph_for(mechanism: str, sim: bool, lockstep: bool = False, composed: bool = False) -> list[NodeSpec]:
@@ -227,13 +267,19 @@ class Stack:
                  params: Mapping[str, Mapping[str, Any]] | None = None, domain_id: int | None = None,
                  log_dir: str | Path | None = None, echo: TextIO | None = None,
                  nodes: Sequence[NodeSpec] | None = None, env: Mapping[str, str] | None = None,
-                 composed: bool = True) -> None:
+                 composed: bool = True, record: Recording | None = None) -> None:
         """``params``: extra ``{node: {name: value}}`` given as ``-p`` after the file; ``nodes`` replaces the
         default graph of ``mechanism`` (separate processes); ``echo``: stream the output there, each line
         prefixed with its process's name (None: keep it, for :meth:`output` and the log files);
-        ``composed``: the whole graph in one process (the container), else one process a node."""
+        ``composed``: the whole graph in one process (the container), else one process a node;
+        ``record``: a bag to record (see :class:`Recording`)."""
         self.mechanism = mechanism
         self.composed = composed and nodes is None
+        if record is not None and record.on_request and not self.composed:
+            raise StackError("recording on request needs the composed mode (rdja_bag_recorder in the container)")
+        if record is not None and record.bag.exists():
+            raise StackError(f"{record.bag} exists already; rosbag2 bags are never overwritten")
+        self.record = record
         self.specs = list(nodes) if nodes is not None else graph_for(mechanism, sim, lockstep, self.composed)
         self.params_file = Path(params_file).resolve() if params_file is not None else None
         if self.params_file is not None:
@@ -269,7 +315,8 @@ class Stack:
 
     def container_command(self) -> list[str]:
         """The command line of the composed container: every node's parameters node-scoped."""
-        cmd = [str(executable(*CONTAINER)), "--mechanism", self.mechanism, "--ros-args"]
+        cmd = [str(executable(*CONTAINER)), "--mechanism", self.mechanism,
+               *(self.record.container_args() if self.record is not None else []), "--ros-args"]
         if self.params_file is not None:
             cmd += ["--params-file", str(self.params_file)]
         for spec in self.specs:
@@ -281,7 +328,10 @@ class Stack:
         """(spec, command line) of every process to start: the container, or one a node."""
         if self.composed:
             return [(NodeSpec(CONTAINER[1], *CONTAINER), self.container_command())]
-        return [(spec, self.command(spec)) for spec in self.specs]
+        nodes = [(spec, self.command(spec)) for spec in self.specs]
+        if self.record is not None:
+            nodes.append((NodeSpec(RECORDER, "rdja_control", "rdja-bag"), self.record.recorder_command(self.mechanism)))
+        return nodes
 
     def command(self, spec: NodeSpec) -> list[str]:
         """The command line of one node (separate processes)."""
@@ -404,13 +454,20 @@ def _parser() -> argparse.ArgumentParser:
                     help="one parameter of one node, after the file (repeatable)")
     ap.add_argument("--domain-id", type=int, help="ROS_DOMAIN_ID of the nodes (default: inherited)")
     ap.add_argument("--log-dir", type=Path, help="also write each node's output to DIR/<node>.log")
+    ap.add_argument("--record", type=Path, metavar="BAG",
+                    help="record into a new rosbag2 bag BAG (composed: inside the graph's process)")
+    ap.add_argument("--record-topics", nargs="+", default=[], metavar="TOPIC",
+                    help="with --record: these topics (default: every topic of the mechanism)")
     ap.add_argument("--quiet", action="store_true", help="do not echo the nodes' output")
     return ap
 
 
 def main(argv: Sequence[str] | None = None) -> int:
     """``rdja-stack``: run until SIGINT/SIGTERM (exit 0) or until a node dies (exit 1)."""
-    args = _parser().parse_args(argv)
+    ap = _parser()
+    args = ap.parse_args(argv)
+    if args.record_topics and args.record is None:
+        ap.error("--record-topics needs --record BAG")
     extra: dict[str, dict[str, Any]] = {}
     for node, name, value in args.param:
         extra.setdefault(node, {})[name] = value
@@ -418,7 +475,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     try:
         stack = Stack(args.mechanism, sim=args.sim, lockstep=args.lockstep, params_file=args.params, params=extra,
                       domain_id=args.domain_id, log_dir=args.log_dir, echo=None if args.quiet else out,
-                      composed=args.composed)
+                      composed=args.composed,
+                      record=None if args.record is None else Recording(args.record, tuple(args.record_topics)))
     except StackError as exc:
         print(f"rdja-stack: {exc}", file=sys.stderr)
         return 2

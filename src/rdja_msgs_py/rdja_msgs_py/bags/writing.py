@@ -12,6 +12,9 @@ the MCAP file) says ``ros_distro: jazzy``, the distribution whose message defini
 from __future__ import annotations
 
 import importlib
+import threading
+import time
+from collections import deque
 from collections.abc import Mapping, Sequence
 from pathlib import Path
 from types import TracebackType
@@ -31,7 +34,7 @@ from rosbags.rosbag2 import StoragePlugin, Writer, WriterError
 from rdja_msgs_py.bags.reading import BagError
 from rdja_msgs_py.typestore import jazzy_typestore
 
-__all__ = ["BagWriter", "message_class", "qos_from_rclpy", "qos_to_rclpy"]
+__all__ = ["BagWriter", "QueuedWriter", "message_class", "qos_from_rclpy", "qos_to_rclpy"]
 
 #: ``ros_distro`` of the bags written here (rosbags would write its own name).
 ROS_DISTRO = "jazzy"
@@ -157,6 +160,97 @@ class BagWriter:
             self._writer.close()
             meta = self.path / "metadata.yaml"
             meta.write_text(_retag(meta.read_text(encoding="utf8")), encoding="utf8")
+
+
+class QueuedWriter:
+    """The messages of a :class:`BagWriter` written by a thread of its own, so that a 1 kHz cycle that
+    records only appends to a queue (0.1 µs) and never waits for a chunk going to disk.
+
+    The thread wakes every ``period`` s and writes what has queued since, in order; :meth:`close` writes
+    the rest. A queue that reaches ``limit`` messages (the disk cannot keep up) drops what comes, counted
+    in :attr:`dropped`; an error of the writer (a full disk) stops the writing, kept in :attr:`error`.
+    """
+
+    #: ``pace``: messages written between two pauses (about 2.5 µs each).
+    SLICE = 8
+
+    def __init__(self, writer: BagWriter, period: float = 0.02, limit: int = 2_000_000, pace: float = 0.0) -> None:
+        """``pace`` > 0: pause that long (s) after every :data:`SLICE` messages, so that a thread with a
+        deadline that wakes while the queue is written gets the GIL within about 20 µs. (Python hands it
+        over only after a switch interval, and a thread that releases it and takes it again at once, as
+        ``time.sleep(0)`` does, keeps it: a writer without pauses made a 1 kHz cycle's period p99 0.2 ms
+        longer.) 0: no pauses, for a loop without deadlines."""
+        self.writer = writer
+        self.pace = pace
+        self.period = period
+        self.limit = limit
+        self.dropped = 0
+        self.error: BaseException | None = None
+        self._queue: deque[tuple[Connection, int, bytes]] = deque()
+        self._lock = threading.Lock()        # the writer's: the thread's writes, add_topic, close
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=self._run, name="bag-writer", daemon=True)
+        self._thread.start()
+
+    @property
+    def path(self) -> Path:
+        return self.writer.path
+
+    @property
+    def count(self) -> int:
+        """Messages written so far."""
+        return self.writer.count
+
+    def add_topic(self, topic: str, msgtype: str, offered_qos: Sequence[Any] = ()) -> Connection:
+        """:meth:`BagWriter.add_topic` (any thread)."""
+        with self._lock:
+            return self.writer.add_topic(topic, msgtype, offered_qos)
+
+    def set_custom_data(self, entries: Mapping[str, str]) -> None:
+        """:meth:`BagWriter.set_custom_data` (any thread)."""
+        with self._lock:
+            self.writer.set_custom_data(entries)
+
+    @property
+    def queued(self) -> int:
+        """Messages waiting to be written."""
+        return len(self._queue)
+
+    def write(self, connection: Connection, t_ns: int, data: bytes) -> None:
+        """Queue one message: receive time t_ns (ns) and its CDR bytes (any thread)."""
+        if len(self._queue) >= self.limit or self.error is not None:
+            self.dropped += 1
+            return
+        self._queue.append((connection, t_ns, data))
+
+    def _drain(self, pace: float = 0.0) -> None:
+        queue, write, left = self._queue, self.writer.write, self.SLICE
+        with self._lock:
+            while queue and self.error is None:
+                connection, t_ns, data = queue.popleft()
+                try:
+                    write(connection, t_ns, data)
+                except Exception as exc:     # (OSError of a full disk, among others)
+                    self.error = exc
+                left -= 1
+                if not left and pace > 0.0:  # the GIL to a cycle thread that woke meanwhile
+                    time.sleep(pace)
+                    left = self.SLICE
+
+    def _run(self) -> None:
+        while not self._stop.wait(self.period):
+            self._drain(self.pace)
+
+    def close(self) -> None:
+        """Write what is queued, then close the bag (idempotent)."""
+        self._stop.set()
+        if self._thread.is_alive():
+            self._thread.join()
+        self._drain()
+        self.dropped += len(self._queue)
+        self._queue.clear()
+        with self._lock:
+            self.writer.close()
 
 
 def _retag(metadata: str) -> str:

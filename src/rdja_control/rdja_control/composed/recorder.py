@@ -1,0 +1,259 @@
+"""``rdja_bag_recorder`` inside a composed process: the graph's bag written where its messages are made.
+
+rosbag2's composable recorder pattern: the recorder is a node of the container, so the 1 kHz topics need
+not cross a process boundary to reach a bag. A separate ``rdja-bag record`` costs the composed process a
+DDS write for each message of every recorded 1 kHz topic (about 100 µs a SYNC for five of them, 28 % of
+the time the process held the GIL in a lockstep demo) and takes half a core of its own.
+
+:class:`InProcessRecorder` is :class:`~rdja_control.tools.bag_record.BagRecorder` (same node name,
+topic discovery, offered QoS in the bag, parameters and their changes in the metadata, /diagnostics
+status) with three differences:
+
+* a topic whose publishers are all publishing helpers of this process (the driver's, estimator's and
+  controller's 1 kHz topics, the plant's ground truth) is *tapped*
+  (:meth:`rdja_msgs_py.inprocess.InProcessRouter.tap`): each message's CDR bytes reach the recorder in
+  the publisher's thread, stamped then with the wall clock (the receive time a DDS reader would give),
+  and the publisher makes no DDS write for it. Topics with a publisher elsewhere (``sim/external_wrench``
+  from a user, ``/diagnostics``, ``/parameter_events``) are subscribed over DDS as ``rdja-bag record``
+  does; a tapped topic that gains a publisher in another process moves to DDS at the next discovery (0.1 s;
+  the messages of the move are lost until the publishers here match the new reader, 46 ms of a 1 kHz
+  topic in the test, as a new topic's first messages are);
+* messages are queued and written to the MCAP file by a thread of their own
+  (:class:`~rdja_msgs_py.bags.writing.QueuedWriter`), every 20 ms: the cycle only appends. In wall clock
+  the writer pauses 20 µs after every 8 messages, so that the cycle thread waking meanwhile gets the GIL
+  at once (without the pauses the composed loop's period p99 was 1.21-1.26 ms against 1.10 ms with the
+  writer idle);
+* topic discovery (every 0.1 s) and the /diagnostics status (every 1 s) run in a thread of their own
+  (:class:`~rdja_msgs_py.hotpath.Ticker`), not as timers of the executor: each executor wake-up rebuilds
+  its wait set over every entity of the process's nodes, and a 10 Hz timer there cost 11 % of the time the
+  lockstep process held the GIL; a tapped topic's publishers are looked at again only when their count
+  changes;
+* parameters are read from the nodes of this process directly (their services are served by the
+  executor this node runs on); ``--params-from`` names a node of this process.
+
+Recording starts when the container has started its nodes, or, with ``on_request``, when
+``~/record`` (std_srvs/Trigger) is called; ``~/stop`` closes the bag (the process goes on). Both answer
+with the recording's state: ``recording N topics to BAG`` and, while some named topics have no publisher
+yet, ``; not yet published: ...``. At the container's shutdown the bag is closed after the drives are
+released, so it holds the last samples, and before the nodes are destroyed.
+"""
+
+from __future__ import annotations
+
+import sys
+import threading
+import time
+from collections.abc import Sequence
+from dataclasses import astuple
+from functools import partial
+from typing import Any
+
+from diagnostic_msgs.msg import DiagnosticArray
+from rcl_interfaces.msg import ParameterEvent
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+from rclpy.qos import qos_profile_parameter_events
+from std_srvs.srv import Trigger
+
+from rdja_control.tools.bag_record import BagRecorder, RecordOptions, parameter_json, qualified_node_name
+from rdja_msgs_py.bags.events import PARAMETER_EVENTS
+from rdja_msgs_py.bags.parameters import encode_parameters
+from rdja_msgs_py.bags.reading import BagError
+from rdja_msgs_py.bags.writing import BagWriter, QueuedWriter
+from rdja_msgs_py.conversions import diagnostic_array, diagnostic_status
+from rdja_msgs_py.hotpath import Ticker
+from rdja_msgs_py.inprocess import ROUTER
+from rdja_msgs_py.names import DIAGNOSTICS, topics_for
+from rdja_msgs_py.qos import DIAGNOSTICS as DIAGNOSTICS_QOS
+
+__all__ = ["InProcessRecorder", "mechanism_topics"]
+
+
+def mechanism_topics(mechanism: str) -> tuple[str, ...]:
+    """Every topic of ``mechanism`` (relative names): what the container records unless told."""
+    return tuple(t for t in astuple(topics_for(mechanism)) if t)
+
+
+class InProcessRecorder(BagRecorder):
+    """The bag recorder of a composed process (see the module)."""
+
+    #: Wall clock: the writer's pause after every few messages, s (:class:`QueuedWriter`'s ``pace``).
+    PACE = 2e-5
+
+    def __init__(self, options: RecordOptions, nodes: Sequence[Node], on_request: bool = False,
+                 realtime: bool = True) -> None:
+        """``realtime``: the process runs a loop with deadlines (wall clock): the writer paces itself."""
+        super().__init__(options)
+        self.nodes = {n.get_fully_qualified_name(): n for n in nodes}
+        self.on_request = on_request
+        self.realtime = realtime
+        self.tapped: dict[str, tuple[Any, Any, Sequence[Any]]] = {}   # topic -> (class, connection, offered)
+        self._tapped_count: dict[str, int] = {}    # topic -> publishers the graph showed when last looked at
+        self.summary = ""                 # what was written, once closed
+        self._closed = False
+        self._discovery = threading.Lock()          # the tickers' thread against ~/record's
+        self._tickers: list[Ticker] = []
+        self.create_service(Trigger, "~/record", self._srv_record)
+        self.create_service(Trigger, "~/stop", self._srv_stop)
+
+    # ------------------------------------------------------------------------------- life cycle
+
+    def compose_start(self) -> None:
+        """Begin recording now, unless only on request."""
+        if not self.on_request:
+            self.begin()
+
+    def release(self) -> None:
+        """Close the bag (the container calls this once the drives are released)."""
+        self.finish()
+
+    def begin(self) -> None:
+        """Create the bag, read the parameters and take the topics (idempotent; BagError if it cannot)."""
+        if self.writer is not None or self._closed:
+            return
+        bag = BagWriter(self.options.output)
+        bag.open()
+        self.read_local_parameters(self.options.params_from, required=self.options.params_explicit)
+        self.start(QueuedWriter(bag, pace=self.PACE if self.realtime else 0.0))
+        print(f"rdja-bag: recording to {self.options.output} in this process", file=sys.stderr)
+
+    def start(self, writer: Any) -> None:
+        """Begin recording into ``writer``: discover topics now and every 0.1 s, report every 1 s."""
+        self.writer = writer
+        self._diagnostics = self.create_publisher(DiagnosticArray, DIAGNOSTICS, DIAGNOSTICS_QOS)
+        self._discover()
+        self._tickers = [Ticker(self.hot, 0.1, self._discover, "recorder-discovery", locked=False),
+                         Ticker(self.hot, 1.0, self._publish_diagnostics, "recorder-status", locked=False)]
+        for ticker in self._tickers:
+            ticker.start()
+
+    def finish(self) -> str:
+        """Stop taking messages, write the queued ones and close the bag; what was written (idempotent)."""
+        if self._closed or self.writer is None:
+            return self.summary
+        with self._discovery:
+            self._closed = True
+        for ticker in self._tickers:
+            ticker.stop()
+        ROUTER.untap(self.hot)
+        self.tapped.clear()
+        self.hot.stop()
+        writer = self.writer
+        writer.set_custom_data(encode_parameters(
+            self.recorded.nodes, self.recorded.changes,
+            recorded_by="composed_stack --record " + ("--all" if self.options.all_topics
+                                                       else " ".join(self.options.topics))))
+        writer.close()
+        dropped = writer.dropped if isinstance(writer, QueuedWriter) else 0
+        counts = ", ".join(f"{t}: {n}" for t, n in sorted(self.counts.items())) or "no topics"
+        self.summary = (f"wrote {writer.path}: {writer.count} messages ({counts})"
+                        + (f"; {dropped} dropped" if dropped else ""))
+        print(f"rdja-bag: {self.summary}", file=sys.stderr)
+        for t in self.missing():
+            print(f"rdja-bag: {t} was never published: not in the bag", file=sys.stderr)
+        return self.summary
+
+    def state(self) -> str:
+        """``recording N topics to BAG[; not yet published: ...]``, or what was written."""
+        if self._closed:
+            return self.summary
+        if self.writer is None:
+            return f"not recording yet ({self.options.output} on ~/record)"
+        missing = self.missing()
+        return (f"recording {len(self._connections)} topics to {self.writer.path}"
+                + (f"; not yet published: {', '.join(missing)}" if missing else ""))
+
+    def _srv_record(self, request: Trigger.Request, response: Trigger.Response) -> Trigger.Response:
+        if self._closed:
+            response.success, response.message = False, f"the bag is closed ({self.summary})"
+            return response
+        try:
+            self.begin()
+            self._discover()
+        except BagError as exc:
+            response.success, response.message = False, str(exc)
+            return response
+        response.success, response.message = True, self.state()
+        return response
+
+    def _srv_stop(self, request: Trigger.Request, response: Trigger.Response) -> Trigger.Response:
+        if self.writer is None:
+            response.success, response.message = False, "not recording"
+            return response
+        response.success, response.message = True, self.finish()
+        return response
+
+    # ------------------------------------------------------------------------------- parameters
+
+    def read_local_parameters(self, nodes: Sequence[str], required: bool) -> None:
+        """Every parameter of ``nodes`` (nodes of this process), and their changes from now on. One that is
+        not in this process is an error if ``required``, else a warning."""
+        for name in nodes:
+            fqn = qualified_node_name(self.get_namespace(), name)
+            node = self.nodes.get(fqn)
+            if node is None:
+                why = f"node {fqn} is not in this process (its nodes: {', '.join(sorted(self.nodes))})"
+                if required:
+                    raise BagError(why)
+                print(f"rdja-bag: {why}: its parameters are not recorded", file=sys.stderr)
+                continue
+            self._watched.add(fqn)
+            if self._events is None:
+                self._events = self.create_subscription(ParameterEvent, PARAMETER_EVENTS,
+                                                        self._on_parameter_event, qos_profile_parameter_events)
+            self.recorded.nodes[fqn] = {n: parameter_json(p.value if isinstance(p, Parameter) else p)
+                                        for n, p in sorted(node.get_parameters_by_prefix("").items())}
+            print(f"rdja-bag: recorded the {len(self.recorded.nodes[fqn])} parameters of {fqn}", file=sys.stderr)
+
+    # ------------------------------------------------------------------------------- topics
+
+    def _publisher_nodes(self, name: str) -> list[tuple[str, str]]:
+        return [(i.node_namespace, i.node_name) for i in self.get_publishers_info_by_topic(name)]
+
+    def _take(self, name: str, cls: Any, conn: Any, offered: Sequence[Any]) -> str:
+        publishers = self._publisher_nodes(name)
+        if ROUTER.local_only(name, publishers):
+            self.tapped[name] = (cls, conn, offered)
+            self._tapped_count[name] = len(publishers)
+            ROUTER.tap(name, self.hot, partial(self._on_tapped, name, conn))
+            return ", in-process"
+        return super()._take(name, cls, conn, offered) + ", DDS"
+
+    def _discover(self) -> None:
+        with self._discovery:
+            if self._closed:
+                return
+            super()._discover()
+            for name, (cls, conn, offered) in list(self.tapped.items()):
+                if self.count_publishers(name) == self._tapped_count[name]:
+                    continue                        # (the count is cheap, the endpoints' info is not)
+                publishers = self._publisher_nodes(name)
+                self._tapped_count[name] = len(publishers)
+                if not ROUTER.local_only(name, publishers):
+                    print(f"rdja-bag: {name} has a publisher in another process: recorded over DDS from now on",
+                          file=sys.stderr)
+                    del self.tapped[name]
+                    super()._take(name, cls, conn, offered)
+                    ROUTER.untap(self.hot, name)
+
+    def _on_tapped(self, topic: str, conn: Any, data: bytes) -> None:
+        writer = self.writer
+        if writer is None:
+            return
+        t = self.get_clock().now().nanoseconds if self.options.use_sim_time else time.time_ns()
+        writer.write(conn, t, data)
+        self.counts[topic] += 1
+
+    def _publish_diagnostics(self) -> None:
+        writer = self.writer
+        if not isinstance(writer, QueuedWriter) or self._closed:
+            return
+        if writer.error is None and not writer.dropped:
+            super()._publish_diagnostics()
+            return
+        why = (f"writing the bag failed: {writer.error}" if writer.error is not None
+               else f"{writer.dropped} messages dropped: the bag's disk does not keep up")
+        status = diagnostic_status(self.get_fully_qualified_name(), str(writer.path), "error", why,
+                                   {"bag": writer.path, "messages": writer.count, "dropped": writer.dropped,
+                                    "queued": writer.queued, **self.counts})
+        self._diagnostics.publish(diagnostic_array(self.get_clock().now().to_msg(), [status]))
