@@ -1,9 +1,10 @@
 """The composed loop's wall-clock timing checks: the step response and the ``--realtime`` demo.
 
-They run the tests of ``tests/test_composed.py`` marked as timing checks (``RDJA_TIMING=1``), which
-``make test`` skips: on a loaded shared host the 1 kHz loop misses SYNCs, the loop delay grows and the
-fitted damping or the demo's validation leaves its band. Each prints what it measured; this bench reports
-pass or fail per check and exits non-zero only if pytest could not run.
+The two tests of ``tests/test_composed.py`` that judge the wall-clock loop, run with their output: on a
+loaded shared host the 1 kHz loop misses SYNCs, the loop delay grows and the fitted damping or the demo's
+validation leaves its band (the tests then skip, saying how many SYNCs were missed; ``make test`` runs them
+too). Each prints what it measured; this bench reports pass or fail per check and exits non-zero only if
+pytest could not run.
 """
 
 from __future__ import annotations
@@ -19,7 +20,7 @@ CHECKS = ("tests/test_composed.py::test_step_response_composed[wall-clock]",
 
 
 def main() -> int:
-    env = os.environ | {"RDJA_TIMING": "1"}
+    env = dict(os.environ)
     with open("/proc/loadavg") as f:
         print(f"host load average: {f.read().split()[:3]}")
     rc = subprocess.call([sys.executable, "-m", "pytest", "-q", "-s", "-p", "no:cacheprovider", *CHECKS],

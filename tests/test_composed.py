@@ -5,16 +5,14 @@ Numbers from eq. 42 with M_d = M (eq. 30): the static output stiffness is Kd (q 
 second-order system of natural frequency sqrt(Kd / M) and damping ratio zeta. Wall-clock runs use the
 simulation's ground truth (stamped with the wall clock) and bounds a shared two-core host allows.
 
-The wall-clock step response asserts its bounds where the loop kept its SYNCs (it says so and is skipped
-where the host made it miss more than 2 % of them). The ``--realtime`` demo depends on its recorder in
-another process keeping up with 1 kHz on the same two cores: it is a timing check, run by ``make bench``
-(``benchmarks/bench_composed_timing.py`` sets ``RDJA_TIMING=1``), and skipped in ``make test``.
+The wall-clock step response and the ``--realtime`` demo (its graph recording itself, in the process)
+assert their bounds where the loop kept its SYNCs (they say so and are skipped where the host made it miss
+more than 2 % of them). ``benchmarks/bench_composed_timing.py`` runs the two with their output.
 """
 
 from __future__ import annotations
 
 import math
-import os
 import time
 from pathlib import Path
 
@@ -51,9 +49,6 @@ pytestmark = pytest.mark.system
 
 CONTROLLER = "impedance_controller"
 NODES = {"can_motor_driver", "spring_deflection_estimator", CONTROLLER}
-#: Timing checks (the 1 kHz loop held on the wall clock) run only under ``make bench``.
-timing = pytest.mark.skipif(os.environ.get("RDJA_TIMING") != "1",
-                            reason="a wall-clock timing check: make bench runs it (RDJA_TIMING=1)")
 
 
 def start_composed(graph: Graph, probe: Probe, lockstep: bool, driver: dict[str, object] | None = None,
@@ -402,9 +397,29 @@ def test_a_halted_loaded_joint_is_taken_over_where_it_was_held(graph: Graph, pro
         assert float(np.mean(q_after[stamps > t_end - 0.3])) == pytest.approx(q_held, abs=0.1 * tau / Kd)
 
 
-@timing
+def _missed_in_bag(bag: Path) -> tuple[int, int]:
+    """(SYNCs sent, missed) over a bag, from the driver's cycle status on its /diagnostics."""
+    from rclpy.serialization import deserialize_message
+
+    from rdja_msgs_py.bags.reading import open_bag, raw_messages
+
+    seen: list[tuple[int, int]] = []
+    with open_bag(bag) as reader:
+        conns = [c for c in reader.connections if c.topic == DIAGNOSTICS]
+        for _, _, data in raw_messages(reader, conns, str(bag)):
+            for status in deserialize_message(data, DiagnosticArray).status:
+                if status.name == "can_motor_driver: cycle":
+                    kv = {v.key: v.value for v in status.values}
+                    seen.append((int(kv["cycles"]), int(kv["missed_cycles"])))
+    assert len(seen) >= 2, f"{bag}: fewer than two cycle statuses of the driver"
+    return seen[-1][0] - seen[0][0], seen[-1][1] - seen[0][1]
+
+
 def test_realtime_demo_validates_composed(tmp_path: Path, ros_domain: int) -> None:
-    """``make demo``'s graph (composed) against the wall clock, the quick sweep: its validation passes."""
+    """``make demo``'s graph (composed, recording itself) against the wall clock, the quick sweep: its
+    validation passes. Where the host did not keep the 1 kHz loop (more than 2 % of the SYNCs missed
+    during the recording, by the driver's counts in the bag) a failed validation is skipped with the
+    figures: the wall-clock plant moved on between commands, and the identified damping leaves its band."""
     import json
     import subprocess
 
@@ -416,5 +431,10 @@ def test_realtime_demo_validates_composed(tmp_path: Path, ros_domain: int) -> No
     report = out / "report.json"
     doc = json.loads(report.read_text()) if report.exists() else {}
     print(run.stdout[-3000:])
+    if doc.get("passed") is not True and (out / "bag" / "metadata.yaml").exists():
+        sent, missed = _missed_in_bag(out / "bag")
+        if missed > STEP_MISSED_MAX * (sent + missed):
+            pytest.skip(f"the host did not keep the 1 kHz loop during the sweep ({missed} of {sent + missed} SYNCs "
+                        f"missed): the validation ({run.returncode}) is not judged")
     assert run.returncode == 0, f"demo failed ({run.returncode}):\n{run.stdout[-6000:]}\n{run.stderr[-4000:]}"
     assert doc.get("passed") is True, doc

@@ -115,7 +115,7 @@ class Commands(BringUp):
         if breach:                            # the timing watchdog
             self._fault_stop(breach, reaction=self.safety.stop_reaction)
             return None
-        lost = sup.watchdog.take_over_lost
+        lost = sup.take_over_lost
         if lost:                              # a controller that fell behind in its take-over: hold again
             self._emit("warn", f"{lost}: holding position until a fresh command")
             self.counters.take_overs_lost += 1

@@ -148,6 +148,11 @@ class Supervisor:
         age = self.last_age = self._seq - seq
         return self.watchdog.observe(age, new, skipped)
 
+    @property
+    def take_over_lost(self) -> str:
+        """Why the take-over after a recovery was lost (the driver holds again until a fresh command), or ""."""
+        return self.watchdog.take_over_lost
+
     def releases_hold(self, stamp_ns: int | None, arrival: float) -> bool:
         """While holding after a recovery: whether this fresh command (stamp, arrival time s) ends the hold."""
         if not self.holding:
