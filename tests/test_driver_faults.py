@@ -109,9 +109,13 @@ def test_drive_fault_stops_the_others_and_recover_brings_them_back(graph: Graph,
                                                                     tmp_path: Path) -> None:
     """Lockstep (with no controller answering, the SYNCs run at most lockstep_wait apart): the fault stop and
     the recovery are logic, and the wall-clock simulation can fall behind the bus on a loaded host for
-    longer than the master gives a recovery (2 s)."""
+    longer than the master gives a recovery (2 s). At most real time (``lockstep_rate`` 1): the test waits
+    on the wall clock, and uncapped, on a quiet host, the limp actuator 1 coasted 2 pi rad in the 0.9 s
+    before the recovery (5 s of simulated time, the command timeout gone by too) into its URDF limit, whose
+    stop the recovery then could not clear."""
     log = tmp_path / "bus.log"
-    diag, pub = start(graph, probe, log, command_timeout=5.0, lockstep=True, lockstep_wait=0.001)
+    diag, pub = start(graph, probe, log, command_timeout=5.0, lockstep=True, lockstep_wait=0.001,
+                      lockstep_rate=1.0)
     pub.publish(joint_state(probe.now(), RDJA_ACTUATORS, effort=(0.1, 0.0)))
     probe.wait_for(lambda: commands_received(diag) >= 1, 10.0, "the command taken", graph)
     r = call(probe, "sim/actuator2/inject_fault")
