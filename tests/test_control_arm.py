@@ -173,6 +173,8 @@ def test_equilibrium_and_stiffness_are_set_independently(graph: Graph, probe: Pr
     np.testing.assert_allclose(K_diag.reshape(2, 2), np.linalg.inv(compliance(START, 60.0)), rtol=1e-3, atol=0.05)
 
     # Refused: out of reach and out of range; the last valid values stay.
+    held = list(commands.last().position)      # the set-points of the equilibrium held at 60 N
+    n_held = len(commands)
     target.publish(point_stamped(probe.now(), BASE_FRAME, (3.0, 0.0, 0.0)))
     for bad in (4.0, 120.0, float("nan")):
         result = probe.set_parameters(CONTROLLER, {"co_contraction": bad})[0]
@@ -190,7 +192,12 @@ def test_equilibrium_and_stiffness_are_set_independently(graph: Graph, probe: Pr
                    for m in diag.messages for s in m.status)
     probe.wait_for(near_singular_refused, 5.0, "the near-singular target refused in the diagnostics", graph)
     x_kept = end_effector(truth, 0.3)
-    assert np.linalg.norm(x_kept - START) < 2e-3, f"the refused target moved the arm to {x_kept}"
+    after = [list(m.position) for m in commands.messages[n_held:]]
+    assert len(after) > 100 and all(p == held for p in after), (
+        f"the refused targets changed the set-points: {held} -> {next(p for p in after if p != held)}")
+    # The arm stayed: the force just removed leaves it ringing by a few mm (modes near 3 and 9 rad/s, 2.2 mm
+    # once on a loaded host); a target acted on moves it by centimetres within 0.3 s (2 rad/s per motor).
+    assert np.linalg.norm(x_kept - START) < 5e-3, f"the refused target moved the arm to {x_kept}"
 
     # Moving the equilibrium moves the end effector there. The arm rings about its new rest for seconds
     # (modes near 3 and 9 rad/s, lightly damped), so where it comes to rest is fitted from 2.5 s of it.
