@@ -7,7 +7,7 @@ every topic can be remapped on its own.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import astuple, dataclass
 from typing import Literal
 
 __all__ = [
@@ -23,6 +23,7 @@ __all__ = [
     "RDJA_JOINTS",
     "Mechanism",
     "Topics",
+    "all_topics",
     "topics_for",
 ]
 
@@ -89,3 +90,8 @@ def topics_for(mechanism: str) -> Topics:
     if mechanism == "arm":
         return ARM
     raise ValueError(f"unknown mechanism {mechanism!r}: expected 'rdja' or 'arm'")
+
+
+def all_topics(mechanism: str) -> tuple[str, ...]:
+    """Every topic of ``rdja`` or ``arm`` (relative names, in :class:`Topics` order)."""
+    return tuple(t for t in astuple(topics_for(mechanism)) if t)

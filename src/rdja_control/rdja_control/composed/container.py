@@ -73,7 +73,7 @@ from rclpy.utilities import remove_ros_args
 from rdja_msgs_py.bags.reading import BagError
 from rdja_msgs_py.components import Component, ComponentError, find_component
 from rdja_msgs_py.inprocess import ROUTER
-from rdja_msgs_py.names import topics_for
+from rdja_msgs_py.names import all_topics, topics_for
 from rdja_msgs_py.node_support import StartupError, freeze_heap, raise_hot_path_error, spin
 
 __all__ = ["DRIVER", "FIFO_PRIORITY", "NICE", "NODES", "in_process_topics", "lockstep_requested", "main",
@@ -167,14 +167,14 @@ def _recorder(opts: argparse.Namespace, nodes: list[Node]) -> Any:
     """The in-process recorder the options ask for, or None."""
     if opts.record is None:
         return None
-    from rdja_control.composed.recorder import InProcessRecorder, mechanism_topics
+    from rdja_control.composed.recorder import InProcessRecorder
     from rdja_control.tools.bag_record import RecordOptions
 
     if opts.record.exists():
         raise BagError(f"{opts.record} exists already; rosbag2 bags are never overwritten")
     options = RecordOptions(
         output=opts.record, all_topics=opts.record_all,
-        topics=() if opts.record_all else tuple(opts.record_topics or mechanism_topics(opts.mechanism)),
+        topics=() if opts.record_all else tuple(opts.record_topics or all_topics(opts.mechanism)),
         params_from=tuple(opts.record_params_from or [NODES[opts.mechanism][-1]]),
         params_explicit=bool(opts.record_params_from))
     driver = nodes[0]

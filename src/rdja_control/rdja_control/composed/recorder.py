@@ -7,7 +7,7 @@ the time the process held the GIL in a lockstep demo) and takes half a core of i
 
 :class:`InProcessRecorder` is :class:`~rdja_control.tools.bag_record.BagRecorder` (same node name,
 topic discovery, offered QoS in the bag, parameters and their changes in the metadata, /diagnostics
-status) with three differences:
+status) with four differences:
 
 * a topic whose publishers are all publishing helpers of this process (the driver's, estimator's and
   controller's 1 kHz topics, the plant's ground truth) is *tapped*
@@ -29,7 +29,7 @@ status) with three differences:
   lockstep process held the GIL; a tapped topic's publishers are looked at again only when their count
   changes;
 * parameters are read from the nodes of this process directly (their services are served by the
-  executor this node runs on); ``--params-from`` names a node of this process.
+  executor this node runs on); ``--record-params-from`` names a node of this process.
 
 Recording starts when the container has started its nodes, or, with ``on_request``, when
 ``~/record`` (std_srvs/Trigger) is called; ``~/stop`` closes the bag (the process goes on). Both answer
@@ -44,7 +44,6 @@ import sys
 import threading
 import time
 from collections.abc import Sequence
-from dataclasses import astuple
 from functools import partial
 from typing import Any
 
@@ -63,15 +62,10 @@ from rdja_msgs_py.bags.writing import BagWriter, QueuedWriter
 from rdja_msgs_py.conversions import diagnostic_array, diagnostic_status
 from rdja_msgs_py.hotpath import Ticker
 from rdja_msgs_py.inprocess import ROUTER
-from rdja_msgs_py.names import DIAGNOSTICS, topics_for
+from rdja_msgs_py.names import DIAGNOSTICS
 from rdja_msgs_py.qos import DIAGNOSTICS as DIAGNOSTICS_QOS
 
-__all__ = ["InProcessRecorder", "mechanism_topics"]
-
-
-def mechanism_topics(mechanism: str) -> tuple[str, ...]:
-    """Every topic of ``mechanism`` (relative names): what the container records unless told."""
-    return tuple(t for t in astuple(topics_for(mechanism)) if t)
+__all__ = ["InProcessRecorder"]
 
 
 class InProcessRecorder(BagRecorder):

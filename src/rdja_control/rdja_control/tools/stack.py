@@ -50,6 +50,8 @@ from typing import Any, TextIO
 
 import yaml
 
+from rdja_control.tools.stack_recording import RECORDER, Recording
+
 __all__ = [
     "MECHANISMS",
     "NodeDied",
@@ -96,41 +98,6 @@ class NodeSpec:
     package: str
     executable: str
     params: Mapping[str, Any] = field(default_factory=dict)
-
-
-@dataclass(frozen=True)
-class Recording:
-    """A bag the stack records: ``bag`` (a new rosbag2 directory), ``topics`` (default: every topic of the
-    mechanism), ``params_from`` (default: the controller), ``on_request`` (composed only: recording
-    starts when ``/rdja_bag_recorder/record`` is called)."""
-
-    bag: Path
-    topics: tuple[str, ...] = ()
-    params_from: tuple[str, ...] = ()
-    on_request: bool = False
-
-    def container_args(self) -> list[str]:
-        """The composed container's options for it."""
-        args = ["--record", str(self.bag)]
-        if self.topics:
-            args += ["--record-topics", *self.topics]
-        for node in self.params_from:
-            args += ["--record-params-from", node]
-        return args + (["--record-on-request"] if self.on_request else [])
-
-    def recorder_command(self, mechanism: str) -> list[str]:
-        """``rdja-bag record``'s command line for it (separate processes)."""
-        from rdja_control.composed.recorder import mechanism_topics
-
-        cmd = [sys.executable, "-m", "rdja_control.tools.bag_cli", "record", "-o", str(self.bag),
-               *(self.topics or mechanism_topics(mechanism))]
-        for node in self.params_from:
-            cmd += ["--params-from", node]
-        return cmd
-
-
-#: The name of the recorder's process in a stack.
-RECORDER = "rdja_bag_recorder"
 
 
 def graph_for(mechanism: str, sim: bool, lockstep: bool = False, composed: bool = False) -> list[NodeSpec]:
