@@ -13,11 +13,13 @@ of a node take a whole number too (``ros2 param set /impedance_controller Kd 200
 
 from __future__ import annotations
 
+import contextlib
+import faulthandler
 import gc
 import math
 import sys
 import time
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Iterator, Sequence
 from typing import Any
 
 import rclpy
@@ -32,8 +34,8 @@ from rdja_msgs_py.hotpath import HotPath
 from rdja_msgs_py.parameter_names import check_parameter_names, params_file_error, params_files
 
 __all__ = ["STAMP_MAX_NS", "NodeClock", "StartupError", "accept_whole_numbers", "check_node_parameters", "descriptor",
-           "float_reason", "freeze_heap", "init_or_reason", "raise_hot_path_error", "refuse", "run_node", "spin",
-           "stamp_reason", "values_of"]
+           "float_reason", "freeze_heap", "init_or_reason", "raise_hot_path_error", "refuse", "run_node",
+           "shutdown_watch", "spin", "stamp_reason", "values_of"]
 
 #: First stamp that is absurd, ns: 2^31 - 1 s (2038-01-19), where a 32-bit seconds counter saturates or wraps.
 STAMP_MAX_NS = (2**31 - 1) * 1_000_000_000
@@ -224,10 +226,28 @@ def run_node(factory: Callable[[], Node], name: str, args: Sequence[str] | None 
         if rclpy.ok():            # not a wait or take that raced the shutdown of the context (SIGINT)
             raise
     finally:
-        node.destroy_node()
-        rclpy.try_shutdown()
+        with shutdown_watch():
+            node.destroy_node()
+            rclpy.try_shutdown()
     raise_hot_path_error(node)
     return 0
+
+
+#: Seconds a node's clean-up may take before :func:`shutdown_watch` prints its threads' stacks.
+SHUTDOWN_WATCH = 5.0
+
+
+@contextlib.contextmanager
+def shutdown_watch() -> Iterator[None]:
+    """Around a node's clean-up after SIGINT: should it take longer than ``SHUTDOWN_WATCH`` s, every thread's
+    Python stack goes to stderr (the node's log), once, from faulthandler's own thread (it needs no GIL),
+    so that a node that does not exit shows where it waits. (No watch where stderr is no file.)"""
+    with contextlib.suppress(ValueError, OSError, AttributeError):
+        faulthandler.dump_traceback_later(SHUTDOWN_WATCH, repeat=False, file=sys.stderr, exit=False)
+    try:
+        yield
+    finally:
+        faulthandler.cancel_dump_traceback_later()
 
 
 def spin(executor: Executor) -> None:

@@ -74,7 +74,7 @@ from rdja_msgs_py.bags.reading import BagError
 from rdja_msgs_py.components import Component, ComponentError, find_component
 from rdja_msgs_py.inprocess import ROUTER
 from rdja_msgs_py.names import all_topics, topics_for
-from rdja_msgs_py.node_support import StartupError, freeze_heap, raise_hot_path_error, spin
+from rdja_msgs_py.node_support import StartupError, freeze_heap, raise_hot_path_error, shutdown_watch, spin
 
 __all__ = ["DRIVER", "FIFO_PRIORITY", "NICE", "NODES", "in_process_topics", "lockstep_requested", "main",
            "mechanism_defaults", "realtime_threads"]
@@ -233,8 +233,9 @@ def main(args: Sequence[str] | None = None) -> int:
         print(f"[{PROG}] cannot record: {exc}", file=sys.stderr, flush=True)
         rc = 2
     finally:
-        executor.shutdown(timeout_sec=0.5)
-        _close(nodes, recorder)
+        with shutdown_watch():
+            executor.shutdown(timeout_sec=0.5)
+            _close(nodes, recorder)
     for node in nodes:
         raise_hot_path_error(node)
     return rc
