@@ -106,14 +106,21 @@ class InProcessRouter:
     def deliver(self, name: str, data: object) -> None:
         """Hand a message on ``name`` (serialized, or in an in-process form) to its in-process subscribers,
         in this thread."""
-        for owner, callback in self._subs.get(name, ()):
-            self.delivered += 1
+        subs = self._subs.get(name, ())
+        self.delivered += len(subs)
+        self.deliver_to(subs, data)
+
+    @staticmethod
+    def deliver_to(handlers: tuple[tuple[Subscriber, Callable[[Any], None]], ...], data: object) -> None:
+        """Hand ``data`` to each (owner, callback) of ``handlers`` (a topic's subscribers, or its taps as
+        ``self.taps[topic]``, which the publishers read), holding the owner's lock, in this thread; a callback
+        that raises fails its owner (:meth:`HotPath.fail`)."""
+        for owner, callback in handlers:
             try:
                 with owner.lock:
                     callback(data)
             except Exception as exc:
                 owner.fail(exc)
-
 
     # ------------------------------------------------------------------------------------ taps
 
@@ -141,15 +148,6 @@ class InProcessRouter:
         with self._lock:
             self.taps = {k: kept for k, v in self.taps.items()
                          if (kept := tuple(t for t in v if t[0] is not owner or (name is not None and k != name)))}
-
-    def deliver_tapped(self, taps: tuple[tuple[Subscriber, Callable[[bytes], None]], ...], data: bytes) -> None:
-        """Hand ``data`` to ``taps`` (``self.taps[topic]``, read by the publisher), in this thread."""
-        for owner, callback in taps:
-            try:
-                with owner.lock:
-                    callback(data)
-            except Exception as exc:
-                owner.fail(exc)
 
 
 #: The process's router: disabled (nothing in-process) unless a composed container enables it.

@@ -101,10 +101,13 @@ class RawOut:
     def publish_bytes(self, data: bytes) -> None:
         if self.local:
             ROUTER.deliver(self.topic, data)
-        taps = ROUTER.taps.get(self.topic)
+        self._send(data, ROUTER.taps.get(self.topic), self.dds_readers())
+
+    def _send(self, data: bytes, taps: Any, readers: int) -> None:
+        """The CDR of a message to this topic's taps (``ROUTER.taps[topic]``) and, with ``readers``, to DDS."""
         if taps:
-            ROUTER.deliver_tapped(taps, data)
-        if self.dds_readers():
+            ROUTER.deliver_to(taps, data)
+        if readers:
             self.pub.publish(data)
 
     def dds_readers(self) -> int:
@@ -180,11 +183,7 @@ class JointStateOut(RawOut):
             values = {k: v for k, v in (("position", position), ("velocity", velocity), ("effort", effort))
                       if v is not None}
             key = (position is not None, velocity is not None, effort is not None)
-            data = self._template(key).fill(sec, nanosec, values)
-            if taps:
-                ROUTER.deliver_tapped(taps, data)
-            if readers:
-                self.pub.publish(data)
+            self._send(self._template(key).fill(sec, nanosec, values), taps, readers)
 
 
 class TorqueOut(RawOut):
@@ -212,11 +211,7 @@ class TorqueOut(RawOut):
         taps = ROUTER.taps.get(self.topic)
         readers = self.dds_readers()
         if taps or readers:
-            data = self._template.fill(sec, nanosec, {"force": values[:3], "torque": values[3:]})
-            if taps:
-                ROUTER.deliver_tapped(taps, data)
-            if readers:
-                self.pub.publish(data)
+            self._send(self._template.fill(sec, nanosec, {"force": values[:3], "torque": values[3:]}), taps, readers)
 
 
 class ClockOut(RawOut):

@@ -74,7 +74,7 @@ def test_taps_get_each_message_and_a_failing_one_fails_its_owner_only() -> None:
 
     router.tap("/x", bad, boom)
     router.tap("/x", good, got.append)
-    router.deliver_tapped(router.taps["/x"], b"\x00\x01")
+    router.deliver_to(router.taps["/x"], b"\x00\x01")
     assert got == [b"\x00\x01"] and len(bad.failed) == 1 and not good.failed
     router.untap(bad)
     assert [o for o, _ in router.taps["/x"]] == [good]

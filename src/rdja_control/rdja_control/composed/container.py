@@ -163,22 +163,20 @@ def _parser() -> argparse.ArgumentParser:
     return ap
 
 
-def _recorder(opts: argparse.Namespace, nodes: list[Node]) -> Any:
-    """The in-process recorder the options ask for, or None."""
+def _recorder(opts: argparse.Namespace, nodes: list[Node], lockstep: bool) -> Any:
+    """The in-process recorder the options ask for, or None (``lockstep``: the driver's)."""
     if opts.record is None:
         return None
     from rdja_control.composed.recorder import InProcessRecorder
     from rdja_control.tools.bag_record import RecordOptions
+    from rdja_msgs_py.bags.writing import new_bag
 
-    if opts.record.exists():
-        raise BagError(f"{opts.record} exists already; rosbag2 bags are never overwritten")
+    new_bag(opts.record)             # refused before the drives start, also when recording starts on request
     options = RecordOptions(
         output=opts.record, all_topics=opts.record_all,
         topics=() if opts.record_all else tuple(opts.record_topics or all_topics(opts.mechanism)),
         params_from=tuple(opts.record_params_from or [NODES[opts.mechanism][-1]]),
         params_explicit=bool(opts.record_params_from))
-    driver = nodes[0]
-    lockstep = driver.has_parameter("lockstep") and bool(driver.get_parameter("lockstep").value)
     return InProcessRecorder(options, nodes, on_request=opts.record_on_request, realtime=not lockstep)
 
 
@@ -198,7 +196,9 @@ def main(args: Sequence[str] | None = None) -> int:
     try:
         for name in NODES[opts.mechanism]:
             nodes.append(find_component(name).load()())
-        recorder = _recorder(opts, nodes)
+        driver = nodes[0]
+        lockstep = driver.has_parameter("lockstep") and bool(driver.get_parameter("lockstep").value)
+        recorder = _recorder(opts, nodes, lockstep)
     except InvalidParameterTypeException as exc:
         return _cannot_start(nodes, f"{exc} (write floating-point values with a decimal point, e.g. Kd:=200.0)")
     except (StartupError, ComponentError, InvalidParameterValueException, ValueError, BagError) as exc:
@@ -213,8 +213,6 @@ def main(args: Sequence[str] | None = None) -> int:
     if recorder is not None:
         executor.add_node(recorder)
     try:
-        driver = nodes[0]
-        lockstep = driver.has_parameter("lockstep") and bool(driver.get_parameter("lockstep").value)
         driver.get_logger().info(
             f"composed: {', '.join(n.get_name() for n in nodes)} in one process; "
             + ("lockstep: normal scheduling" if lockstep else f"threads on {realtime_threads()}"))

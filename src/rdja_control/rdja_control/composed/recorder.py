@@ -43,27 +43,20 @@ from __future__ import annotations
 import sys
 import threading
 import time
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from functools import partial
 from typing import Any
 
-from diagnostic_msgs.msg import DiagnosticArray
-from rcl_interfaces.msg import ParameterEvent
 from rclpy.node import Node
 from rclpy.parameter import Parameter
-from rclpy.qos import qos_profile_parameter_events
 from std_srvs.srv import Trigger
 
 from rdja_control.tools.bag_record import BagRecorder, RecordOptions, parameter_json, qualified_node_name
-from rdja_msgs_py.bags.events import PARAMETER_EVENTS
-from rdja_msgs_py.bags.parameters import encode_parameters
 from rdja_msgs_py.bags.reading import BagError
 from rdja_msgs_py.bags.writing import BagWriter, QueuedWriter
 from rdja_msgs_py.conversions import diagnostic_array, diagnostic_status
 from rdja_msgs_py.hotpath import Ticker
 from rdja_msgs_py.inprocess import ROUTER
-from rdja_msgs_py.names import DIAGNOSTICS
-from rdja_msgs_py.qos import DIAGNOSTICS as DIAGNOSTICS_QOS
 
 __all__ = ["InProcessRecorder"]
 
@@ -111,15 +104,12 @@ class InProcessRecorder(BagRecorder):
         self.start(QueuedWriter(bag, pace=self.PACE if self.realtime else 0.0))
         print(f"rdja-bag: recording to {self.options.output} in this process", file=sys.stderr)
 
-    def start(self, writer: Any) -> None:
-        """Begin recording into ``writer``: discover topics now and every 0.1 s, report every 1 s."""
-        self.writer = writer
-        self._diagnostics = self.create_publisher(DiagnosticArray, DIAGNOSTICS, DIAGNOSTICS_QOS)
-        self._discover()
-        self._tickers = [Ticker(self.hot, 0.1, self._discover, "recorder-discovery", locked=False),
-                         Ticker(self.hot, 1.0, self._publish_diagnostics, "recorder-status", locked=False)]
-        for ticker in self._tickers:
-            ticker.start()
+    def _every(self, period: float, fn: Callable[[], None], locked: bool) -> None:
+        """``fn`` every ``period`` s on a :class:`Ticker` thread, not the executor (see the module), and never
+        under the hot path's lock: the queued writer has a lock of its own, and the taps wait on that one."""
+        ticker = Ticker(self.hot, period, fn, f"recorder{fn.__name__}", locked=False)
+        self._tickers.append(ticker)
+        ticker.start()
 
     def finish(self) -> str:
         """Stop taking messages, write the queued ones and close the bag; what was written (idempotent)."""
@@ -132,19 +122,7 @@ class InProcessRecorder(BagRecorder):
         ROUTER.untap(self.hot)
         self.tapped.clear()
         self.hot.stop()
-        writer = self.writer
-        writer.set_custom_data(encode_parameters(
-            self.recorded.nodes, self.recorded.changes,
-            recorded_by="composed_stack --record " + ("--all" if self.options.all_topics
-                                                       else " ".join(self.options.topics))))
-        writer.close()
-        dropped = writer.dropped if isinstance(writer, QueuedWriter) else 0
-        counts = ", ".join(f"{t}: {n}" for t, n in sorted(self.counts.items())) or "no topics"
-        self.summary = (f"wrote {writer.path}: {writer.count} messages ({counts})"
-                        + (f"; {dropped} dropped" if dropped else ""))
-        print(f"rdja-bag: {self.summary}", file=sys.stderr)
-        for t in self.missing():
-            print(f"rdja-bag: {t} was never published: not in the bag", file=sys.stderr)
+        self.summary = self.close_bag("composed_stack --record")
         return self.summary
 
     def state(self) -> str:
@@ -191,10 +169,7 @@ class InProcessRecorder(BagRecorder):
                     raise BagError(why)
                 print(f"rdja-bag: {why}: its parameters are not recorded", file=sys.stderr)
                 continue
-            self._watched.add(fqn)
-            if self._events is None:
-                self._events = self.create_subscription(ParameterEvent, PARAMETER_EVENTS,
-                                                        self._on_parameter_event, qos_profile_parameter_events)
+            self.watch_parameters(fqn)
             self.recorded.nodes[fqn] = {n: parameter_json(p.value if isinstance(p, Parameter) else p)
                                         for n, p in sorted(node.get_parameters_by_prefix("").items())}
             print(f"rdja-bag: recorded the {len(self.recorded.nodes[fqn])} parameters of {fqn}", file=sys.stderr)

@@ -28,7 +28,7 @@ import math
 import signal
 import sys
 import time
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from datetime import datetime
 from functools import partial
@@ -48,19 +48,17 @@ from rclpy.signals import SignalHandlerOptions
 from rdja_msgs_py.bags.events import PARAMETER_EVENTS
 from rdja_msgs_py.bags.parameters import ParameterChange, encode_parameters
 from rdja_msgs_py.bags.reading import BagError
-from rdja_msgs_py.bags.writing import BagWriter, QueuedWriter, message_class
+from rdja_msgs_py.bags.writing import BagWriter, QueuedWriter, message_class, new_bag
 from rdja_msgs_py.conversions import diagnostic_array, diagnostic_status
 from rdja_msgs_py.hotpath import HotPath
-from rdja_msgs_py.names import DIAGNOSTICS, RDJA
+from rdja_msgs_py.names import DIAGNOSTICS, all_topics
 from rdja_msgs_py.qos import DIAGNOSTICS as DIAGNOSTICS_QOS
 
 __all__ = ["DEFAULT_PARAMS_FROM", "DEFAULT_TOPICS", "BagRecorder", "RecordOptions", "parameter_json",
            "qualified_node_name", "record"]
 
 #: Topics recorded when none are named: every topic of the RDJ-DA joint (relative names).
-DEFAULT_TOPICS: tuple[str, ...] = tuple(
-    getattr(RDJA, f) for f in ("actuator_states", "actuator_commands", "joint_states", "external_wrench",
-                               "reference", "sim_external_wrench", "sim_ground_truth"))
+DEFAULT_TOPICS: tuple[str, ...] = all_topics("rdja")
 #: The node whose parameters are recorded when none is named (skipped with a warning if not running).
 DEFAULT_PARAMS_FROM = "impedance_controller"
 _IGNORED = ("/rosout", PARAMETER_EVENTS)
@@ -168,10 +166,7 @@ class BagRecorder(Node):
         timeout = self.options.params_timeout
         for name in nodes:
             fqn = qualified_node_name(self.get_namespace(), name)
-            self._watched.add(fqn)  # changes announced from now on are kept
-            if self._events is None:
-                self._events = self.create_subscription(ParameterEvent, PARAMETER_EVENTS,
-                                                        self._on_parameter_event, qos_profile_parameter_events)
+            self.watch_parameters(fqn)
             client = AsyncParameterClient(self, fqn)
             deadline = time.monotonic() + timeout
             if until is not None:
@@ -195,6 +190,13 @@ class BagRecorder(Node):
                                         for n, v in zip(names, values, strict=True)}
             print(f"rdja-bag: recorded the {len(names)} parameters of {fqn}", file=sys.stderr)
 
+    def watch_parameters(self, fqn: str) -> None:
+        """Keep the parameter changes node ``fqn`` announces on /parameter_events from now on."""
+        self._watched.add(fqn)
+        if self._events is None:
+            self._events = self.create_subscription(ParameterEvent, PARAMETER_EVENTS, self._on_parameter_event,
+                                                    qos_profile_parameter_events)
+
     def _on_parameter_event(self, event: ParameterEvent) -> None:
         if event.node not in self._watched:
             return
@@ -207,10 +209,34 @@ class BagRecorder(Node):
     def start(self, writer: BagWriter | QueuedWriter) -> None:
         """Begin recording into ``writer``: discover topics now and every 0.1 s; report on /diagnostics."""
         self.writer = writer
-        self._discover()
-        self.create_timer(0.1, self._discover)
         self._diagnostics = self.create_publisher(DiagnosticArray, DIAGNOSTICS, DIAGNOSTICS_QOS)
-        self.create_timer(1.0, self.hot.locked(self._publish_diagnostics))
+        self._discover()
+        self._every(0.1, self._discover, locked=False)
+        self._every(1.0, self._publish_diagnostics, locked=True)
+
+    def _every(self, period: float, fn: Callable[[], None], locked: bool) -> None:
+        """``fn`` every ``period`` s from now on: a timer of the node's executor (holding the hot path's lock,
+        under which the hot path writes, if ``locked``)."""
+        self.create_timer(period, self.hot.locked(fn) if locked else fn)
+
+    def close_bag(self, tool: str) -> str:
+        """The recorded parameters into the bag's metadata (``recorded_by``: ``tool`` and the topics asked
+        for), then the bag closed; what was written, also printed with the topics never published."""
+        writer = self.writer
+        if writer is None:
+            raise BagError("no bag is being recorded")
+        writer.set_custom_data(encode_parameters(
+            self.recorded.nodes, self.recorded.changes,
+            recorded_by=f"{tool} " + ("--all" if self.options.all_topics else " ".join(self.options.topics))))
+        writer.close()
+        dropped = writer.dropped if isinstance(writer, QueuedWriter) else 0
+        counts = ", ".join(f"{t}: {n}" for t, n in sorted(self.counts.items())) or "no topics"
+        summary = (f"wrote {writer.path}: {writer.count} messages ({counts})"
+                   + (f"; {dropped} dropped" if dropped else ""))
+        print(f"rdja-bag: {summary}", file=sys.stderr)
+        for t in self.missing():
+            print(f"rdja-bag: {t} was never published: not in the bag", file=sys.stderr)
+        return summary
 
     def _publish_diagnostics(self) -> None:
         if self.writer is None:
@@ -299,8 +325,7 @@ def record(options: RecordOptions, ros_args: Sequence[str] = ()) -> int:
         raise BagError(f"--duration must be finite and > 0 s, got {options.duration}")
     if not (math.isfinite(options.params_timeout) and options.params_timeout > 0.0):
         raise BagError(f"--params-timeout must be finite and > 0 s, got {options.params_timeout}")
-    if options.output.exists():
-        raise BagError(f"{options.output} exists already; rosbag2 bags are never overwritten")
+    new_bag(options.output)
 
     rclpy.init(args=["rdja-bag", *ros_args], signal_handler_options=SignalHandlerOptions.NO)
     node: BagRecorder | None = None
@@ -337,14 +362,7 @@ def record(options: RecordOptions, ros_args: Sequence[str] = ()) -> int:
         if writer is not None and node is not None and executor is not None:
             node.stopping = False
             _drain(executor, node, writer)
-            writer.set_custom_data(encode_parameters(
-                node.recorded.nodes, node.recorded.changes,
-                recorded_by="rdja-bag record " + ("--all" if options.all_topics else " ".join(options.topics))))
-            writer.close()
-            counts = ", ".join(f"{t}: {n}" for t, n in sorted(node.counts.items())) or "no topics"
-            print(f"rdja-bag: wrote {options.output}: {writer.count} messages ({counts})", file=sys.stderr)
-            for t in node.missing():
-                print(f"rdja-bag: {t} was never published: not in the bag", file=sys.stderr)
+            node.close_bag("rdja-bag record")
         if node is not None:
             node.destroy_node()
         rclpy.try_shutdown()

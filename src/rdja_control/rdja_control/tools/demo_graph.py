@@ -177,12 +177,7 @@ class DemoNode:
                 raise DemoError(f"the parameter services of {node_name} did not appear within {timeout:g} s")
             self._clients[node_name] = client
         future = client.set_parameters([Parameter(k, value=v) for k, v in values.items()])
-        deadline = time.monotonic() + timeout
-        while not future.done():
-            if time.monotonic() > deadline:
-                raise DemoError(f"{node_name} did not answer set_parameters within {timeout:g} s")
-            time.sleep(0.005)
-        return list(future.result().results)
+        return list(_answer(future, timeout, f"{node_name} did not answer set_parameters").results)
 
     def trigger(self, service: str, timeout: float = 20.0) -> tuple[bool, str]:
         """Call a std_srvs/Trigger service: (success, message)."""
@@ -191,13 +186,7 @@ class DemoNode:
             client = self._triggers[service] = self.node.create_client(Trigger, service)
         if not client.wait_for_service(timeout_sec=timeout):
             raise DemoError(f"the service {service} did not appear within {timeout:g} s")
-        future = client.call_async(Trigger.Request())
-        deadline = time.monotonic() + timeout
-        while not future.done():
-            if time.monotonic() > deadline:
-                raise DemoError(f"{service} did not answer within {timeout:g} s")
-            time.sleep(0.005)
-        result = future.result()
+        result = _answer(client.call_async(Trigger.Request()), timeout, f"{service} did not answer")
         return bool(result.success), str(result.message)
 
     def close(self) -> None:
@@ -215,6 +204,16 @@ class DemoNode:
 
     def __exit__(self, *exc: object) -> None:
         self.close()
+
+
+def _answer(future: Any, timeout: float, silent: str) -> Any:
+    """The result of a service call's ``future``; DemoError "``silent`` within ``timeout`` s" if none comes."""
+    deadline = time.monotonic() + timeout
+    while not future.done():
+        if time.monotonic() > deadline:
+            raise DemoError(f"{silent} within {timeout:g} s")
+        time.sleep(0.005)
+    return future.result()
 
 
 class TorqueSweep:

@@ -51,6 +51,8 @@ from typing import Any, TextIO
 import yaml
 
 from rdja_control.tools.stack_recording import RECORDER, Recording
+from rdja_msgs_py.bags.reading import BagError
+from rdja_msgs_py.bags.writing import new_bag
 
 __all__ = [
     "MECHANISMS",
@@ -244,8 +246,11 @@ class Stack:
         self.composed = composed and nodes is None
         if record is not None and record.on_request and not self.composed:
             raise StackError("recording on request needs the composed mode (rdja_bag_recorder in the container)")
-        if record is not None and record.bag.exists():
-            raise StackError(f"{record.bag} exists already; rosbag2 bags are never overwritten")
+        if record is not None:
+            try:
+                new_bag(record.bag)
+            except BagError as exc:
+                raise StackError(str(exc)) from None
         self.record = record
         self.specs = list(nodes) if nodes is not None else graph_for(mechanism, sim, lockstep, self.composed)
         self.params_file = Path(params_file).resolve() if params_file is not None else None

@@ -34,7 +34,7 @@ from rosbags.rosbag2 import StoragePlugin, Writer, WriterError
 from rdja_msgs_py.bags.reading import BagError
 from rdja_msgs_py.typestore import jazzy_typestore
 
-__all__ = ["BagWriter", "QueuedWriter", "message_class", "qos_from_rclpy", "qos_to_rclpy"]
+__all__ = ["BagWriter", "QueuedWriter", "message_class", "new_bag", "qos_from_rclpy", "qos_to_rclpy"]
 
 #: ``ros_distro`` of the bags written here (rosbags would write its own name).
 ROS_DISTRO = "jazzy"
@@ -96,6 +96,14 @@ def message_class(msgtype: str) -> Any:
                        f"{parts[2]})") from None
 
 
+def new_bag(path: str | Path) -> Path:
+    """``path`` as a Path, if nothing exists there yet; BagError if something does."""
+    p = Path(path)
+    if p.exists():
+        raise BagError(f"{p} exists already; rosbag2 bags are never overwritten")
+    return p
+
+
 class BagWriter:
     """A new rosbag2 bag (MCAP, metadata version 9) of CDR messages; use as a context manager.
 
@@ -104,9 +112,7 @@ class BagWriter:
     """
 
     def __init__(self, path: str | Path) -> None:
-        self.path = Path(path)
-        if self.path.exists():
-            raise BagError(f"{self.path} exists already; rosbag2 bags are never overwritten")
+        self.path = new_bag(path)
         self._writer = Writer(self.path, version=9, storage_plugin=StoragePlugin.MCAP)
         self._open = False
         self._topics: dict[str, Connection] = {}
