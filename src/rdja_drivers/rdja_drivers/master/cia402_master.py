@@ -12,6 +12,7 @@ from rdja_drivers.master.bus import MasterError
 from rdja_drivers.master.recovery import Recovery
 from rdja_drivers.master.status import MasterStatus, drive_status, period_percentiles
 from rdja_drivers.nmt import NMT_STOP
+from rdja_msgs_py.loop import ControlLoop
 
 __all__ = ["Cia402Master"]
 
@@ -56,6 +57,11 @@ class Cia402Master(Recovery):
                     self._logger.stop()
                 self._logger = None
             self.bus_state = "down"
+
+    def install_loop(self, loop: ControlLoop | None) -> None:
+        """Run ``loop`` at every SYNC, in the cycle thread: sample -> ``loop.update`` -> the command it returns
+        taken at once (it goes out with the next SYNC) -> ``on_sample`` -> ``loop.observe`` (None: no loop)."""
+        self.control_loop = loop
 
     def status(self) -> MasterStatus:
         """A snapshot for diagnostics."""

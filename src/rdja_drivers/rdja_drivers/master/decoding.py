@@ -19,6 +19,8 @@ from rdja_drivers.frame import FrameError
 from rdja_drivers.master.faults import FaultStop
 from rdja_drivers.master.runtime import DriveRuntime, extended
 from rdja_drivers.master.sample import Floats, Sample, make_sample
+from rdja_drivers.safety.supervisor import hold_text
+from rdja_msgs_py.loop import DriveHold
 
 __all__ = ["Decoding"]
 
@@ -163,7 +165,20 @@ class Decoding(FaultStop):
         return make_sample(
             float(self._sync_stamp[newest % self.SYNC_RING]), Floats(position), Floats(velocity),
             Floats(effort), Floats([jposition[i] for i in enc]) if enc else _NONE,
-            Floats([jvelocity[i] for i in enc]) if enc else _NONE, fresh)
+            Floats([jvelocity[i] for i in enc]) if enc else _NONE, fresh, self._drive_hold())
+
+    def _drive_hold(self) -> DriveHold:
+        """The driver's hold state for the loop (one object while it does not change)."""
+        sup = self.supervisor
+        key = (self.fault, self.halted, sup.holding, sup.startup)
+        if key != self._hold_key:
+            fault, halted, holding, startup = key
+            reason = (f"fault stop: {fault}" if fault else "halted (quick stop)" if halted
+                      else hold_text(startup) if holding else "")
+            self._hold = DriveHold(holding=bool(reason), reason=reason, startup=holding and startup and not fault
+                                   and not halted, stop_reaction=self.safety.stop_reaction, hardware_id=self.hw.name)
+            self._hold_key = key
+        return self._hold
 
     def _publish(self, sample: Sample) -> None:
         """Hand ``sample`` to ``on_sample``, remembering its stamp to tell on-time commands from late ones."""
@@ -180,10 +195,22 @@ class Decoding(FaultStop):
                                         self._sync_index * self.sync_period if self.lockstep else time.time())
         if why and self._want_enabled and not self.fault:
             self._fault_stop(why, reaction=self.safety.stop_reaction)     # a URDF limit
+        loop = self.control_loop
+        if loop is not None:                       # update: the composed loop's command answering the sample
+            try:
+                cmd = loop.update(sample)
+                if cmd is not None:
+                    self.set_command(cmd.values, cmd.stamp_ns)   # type: ignore[attr-defined]  # (Commands)
+            except Exception as exc:
+                self.last_error = f"the control loop failed: {type(exc).__name__}: {exc}"
         cb = self.on_sample
-        if cb is None:
-            return
-        try:
-            cb(sample)
-        except Exception as exc:
-            self.last_error = f"publishing a sample failed: {exc}"
+        if cb is not None:
+            try:
+                cb(sample)
+            except Exception as exc:
+                self.last_error = f"publishing a sample failed: {exc}"
+        if loop is not None:                       # observers of the loop's results, off the command's path
+            try:
+                loop.observe()
+            except Exception as exc:
+                self.last_error = f"observing the control loop failed: {type(exc).__name__}: {exc}"

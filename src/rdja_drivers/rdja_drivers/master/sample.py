@@ -1,13 +1,16 @@
-"""What the master hands on at each SYNC: one :class:`Sample` of every drive and joint encoder."""
+"""What the master hands on at each SYNC: one :class:`~rdja_msgs_py.loop.Sample` of every drive and joint encoder.
+
+The types are the composed loop's (:mod:`rdja_msgs_py.loop`); :func:`make_sample` builds one without the
+dataclass ``__init__`` (once a SYNC).
+"""
 
 from __future__ import annotations
-
-from dataclasses import dataclass
 
 import numpy as np
 import numpy.typing as npt
 
 from rdja_description.fast import frozen_instance
+from rdja_msgs_py.loop import FOLLOWING, DriveHold, Floats, Sample
 
 __all__ = ["Floats", "Sample", "Values", "Vec", "make_sample"]
 
@@ -16,34 +19,10 @@ Vec = npt.NDArray[np.float64]
 Values = tuple[float, ...]
 
 
-class Floats(tuple[float, ...]):
-    """The values of a :class:`Sample`: a tuple of Python floats with numpy's ``tolist`` (a new list), so
-    code written for the arrays a sample used to carry keeps working; a tuple costs less to build once a
-    SYNC than a small array, and its consumers (the safety checks, the publishers) read floats."""
-
-    __slots__ = ()
-
-    def tolist(self) -> list[float]:
-        return list(self)
-
-
-@dataclass(frozen=True)
-class Sample:
-    """One SYNC's state of every drive (actuator side) and of the joint encoders."""
-
-    stamp: float                  # s: wall clock (epoch) at the SYNC, or lockstep time
-    position: Floats              # rad, q_A
-    velocity: Floats              # rad/s
-    effort: Floats                # N m, actuator-side torque (motor torque x N)
-    joint_position: Floats        # rad, joint encoders (empty without)
-    joint_velocity: Floats        # rad/s
-    fresh: tuple[bool, ...]       # whether each drive's TPDO1 of this SYNC arrived
-
-
 def make_sample(stamp: float, position: Floats, velocity: Floats, effort: Floats, joint_position: Floats,
-                joint_velocity: Floats, fresh: tuple[bool, ...]) -> Sample:
+                joint_velocity: Floats, fresh: tuple[bool, ...], hold: DriveHold = FOLLOWING) -> Sample:
     """The same (equal, frozen) :class:`Sample` as its constructor gives, made without the generated
     ``__init__``'s ``object.__setattr__`` per field (once a SYNC)."""
     return frozen_instance(Sample, {"stamp": stamp, "position": position, "velocity": velocity, "effort": effort,
                                     "joint_position": joint_position, "joint_velocity": joint_velocity,
-                                    "fresh": fresh})
+                                    "fresh": fresh, "hold": hold})

@@ -26,6 +26,7 @@ from rdja_drivers.master.status import MasterCounters
 from rdja_drivers.pdo import SYNC_COB_ID
 from rdja_drivers.safety.joint_limits import LimitMonitor, limits_of
 from rdja_drivers.safety.supervisor import SafetyConfig, Supervisor
+from rdja_msgs_py.loop import FOLLOWING, ControlLoop
 
 __all__ = ["MasterState"]
 
@@ -141,6 +142,10 @@ class MasterState:
         self._fail_streak = 0
         self._cycle_failed = False
         self._send_failed = False
+        #: The composed loop (rdja_msgs_py.loop.ControlLoop) called at every SYNC, or None (install_loop).
+        self.control_loop: ControlLoop | None = None
+        self._hold = FOLLOWING
+        self._hold_key: tuple[str, bool, bool, bool] = ("", False, False, False)
 
     @property
     def now(self) -> float:
