@@ -24,6 +24,7 @@ import numpy as np
 import numpy.typing as npt
 from rosbags.typesys.store import Typestore
 
+from rdja_msgs_py.bags.messages import deserialize as deserialize_message
 from rdja_msgs_py.cdr import JOINT_FIELDS as _JOINT_FIELDS
 from rdja_msgs_py.cdr import LE_HEADER as _LE_HEADER
 from rdja_msgs_py.cdr import CdrError, Layout, joint_state_layout, wrench_layout
@@ -132,23 +133,9 @@ def _decode_lean(datas: Sequence[bytes], layout_of: Callable[[bytes], Layout], m
 
 
 def deserialize(typestore: Typestore, data: bytes, msgtype: str) -> object:
-    """rosbags' CDR deserialiser, tolerant of trailing bytes.
-
-    ``Typestore.deserialize_cdr`` refuses more than 3 bytes after the payload, but rmw_fastrtps pads the
-    buffer of a message with an empty float64 sequence (e.g. a JointState with efforts only) by 8 bytes:
-    this calls the same generated deserialiser and only requires the payload to fit in the bytes.
-    """
-    if len(data) < 4 or data[:2] not in (b"\x00\x00", b"\x00\x01"):
-        raise CdrError(f"cannot decode a {msgtype}: invalid or unsupported CDR encapsulation")
-    try:
-        msgdef = typestore.get_msgdef(msgtype)
-        func = msgdef.deserialize_cdr_le if data[1] else msgdef.deserialize_cdr_be
-        message, pos = func(data[4:], 0, msgdef.cls, typestore)
-    except Exception as exc:  # rosbags raises assorted errors on bad bytes
-        raise CdrError(f"cannot decode a {msgtype}: {type(exc).__name__}: {exc}") from None
-    if pos + 4 > len(data):
-        raise CdrError(f"cannot decode a {msgtype}: the payload needs {pos + 4} bytes, the message has {len(data)}")
-    return message
+    """rosbags' CDR deserialiser, tolerant of the bytes rclpy leaves after the fields
+    (:func:`rdja_msgs_py.bags.messages.deserialize`)."""
+    return deserialize_message(data, msgtype, typestore)
 
 
 def _stamp_ns(msg: object) -> int:

@@ -12,9 +12,9 @@ from typing import Any
 
 from rosbags.rosbag2 import Reader
 
+from rdja_msgs_py.bags.messages import deserialize
 from rdja_msgs_py.bags.parameters import ParameterChange
 from rdja_msgs_py.bags.reading import BagError, describe_error, raw_messages
-from rdja_msgs_py.typestore import jazzy_typestore
 
 __all__ = ["PARAMETER_EVENT", "PARAMETER_EVENTS", "parameter_value", "read_parameter_events"]
 
@@ -43,12 +43,11 @@ def read_parameter_events(reader: Reader, source: str) -> tuple[ParameterChange,
     for c in conns:
         if c.msgtype != PARAMETER_EVENT:
             raise BagError(f"{source}: topic {PARAMETER_EVENTS} has type {c.msgtype}, expected {PARAMETER_EVENT}")
-    store = jazzy_typestore()
     out: list[ParameterChange] = []
     for _conn, t_ns, data in raw_messages(reader, conns, source):
         try:
-            event: Any = store.deserialize_cdr(data, PARAMETER_EVENT)
-        except Exception as exc:  # rosbags raises several kinds on bad bytes
+            event: Any = deserialize(data, PARAMETER_EVENT)
+        except ValueError as exc:  # CdrError: bytes that do not decode
             raise BagError(f"{source}: {PARAMETER_EVENTS}: a message does not decode: {describe_error(exc)}") from None
         for p in [*event.new_parameters, *event.changed_parameters]:
             out.append(ParameterChange(int(t_ns), str(event.node), str(p.name), parameter_value(p.value)))
