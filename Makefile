@@ -25,15 +25,16 @@ RUN := set +u && source $(VENV)/bin/activate && source install/setup.bash && set
 UNIT_TESTS   := python -m pytest -n $(UNIT_WORKERS) src/*/test
 SYSTEM_TESTS := python -m pytest -n 2 --dist loadgroup tests
 
-.PHONY: help setup build test test-stress unit system lint demo demo-full demo-arm bench faults clean distclean
+.PHONY: help setup build test test-stress unit system lint demo demo-full demo-arm bench faults docs clean distclean
 
 help:
 	@echo "make setup   - .venv on Python 3.12, pinned dependencies, colcon build into install/ (idempotent)"
 	@echo "make test    - set up if needed, then lint (ruff, mypy) and the whole test suite"
 	@echo "make test-stress - make test 3 times, each in a fresh clone of HEAD, with one core hogged (STRESS_RUNS=n)"
 	@echo "make demo    - set up if needed, then the simulated RDJ-DA joint, sweep, bag and validation report in out/demo/"
-	@echo "make bench   - benchmarks (not part of make test)"
-	@echo "make faults  - the wall-clock fault campaign, its figures as one table (not part of make test)"
+	@echo "make bench   - benchmarks (not part of make test); a dated page of their figures in out/bench/"
+	@echo "make faults  - the wall-clock fault campaign, its figures as one table (not part of make test), in out/faults/"
+	@echo "make docs    - regenerate docs/reference/parameters.md and options.md from the code"
 
 $(VENV)/.installed: requirements.txt constraints.txt $(SETUPS)
 	@py312=$$(scripts/find-python312) || exit 1; \
@@ -87,16 +88,24 @@ demo-full: install/.built
 demo-arm: install/.built
 	@$(RUN) python -m rdja_control.tools.demo --out out/demo --mechanism arm
 
+# The figures also go to a dated page out/bench/bench-<date>.md (benchmarks/run.py).
 bench: install/.built
 	@$(RUN) python benchmarks/run.py
 
+# The generated reference pages (parameters, options) from the code; a unit test checks they are current.
+docs: install/.built
+	@$(RUN) python -m rdja_control.tools.reference
+
 # The wall-clock fault campaign: each fault's time to stop, peak |command| and peak |q| as one table.
+# The table also goes to a dated page out/faults/faults-<date>.md, with the host's C floor measured beside the
+# campaign (tests/rdja_measurements.py); docs/measurements/README.md says how to keep one.
 faults: install/.built
-	@rm -f out/faults/figures.jsonl
-	@$(RUN) RDJA_FAULTS=1 RDJA_FAULT_FIGURES=out/faults/figures.jsonl python -m pytest -q -p no:cacheprovider \
+	@rm -f out/faults/figures.jsonl out/faults/c_floor.json
+	@$(RUN) RDJA_FAULTS=1 RDJA_FAULT_FIGURES=out/faults/figures.jsonl python tests/rdja_measurements.py beside \
+	  out/faults/c_floor.json -- python -m pytest -q -p no:cacheprovider \
 	  tests/test_safety_faults.py tests/test_driver_faults.py \
 	  "tests/test_composed.py::test_a_halted_loaded_joint_is_taken_over_where_it_was_held" || true
-	@$(RUN) python tests/rdja_faults.py out/faults/figures.jsonl
+	@$(RUN) python tests/rdja_faults.py out/faults/figures.jsonl --c-floor out/faults/c_floor.json --out out/faults
 
 clean:
 	rm -rf build install log out .pytest_cache .mypy_cache .ruff_cache

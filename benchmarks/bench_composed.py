@@ -15,14 +15,14 @@ Each case runs a graph for ``--seconds`` of wall clock and reads the driver's ow
   bench times the loop and does not let the watchdog stop it (:data:`TIMING_ONLY`): at the defaults a
   stall of 20 SYNCs stops and holds the drives, and this column says whether one would have.
 
-The C floor is a 1 kHz loop sleeping to absolute deadlines with ``clock_nanosleep`` (compiled here with
-``cc``), with the scheduling the composed container asks for (SCHED_FIFO where permitted), run during
-each wall-clock case, so it sees the same load. Targets (issue): rdja composed >= 99.5 % on time and p99
-period <= 1.15 x the C loop's; arm composed >= 99 % on time; composed rdja CPU <= 60 % of a core; lockstep
-composed >= 3 x real time. "rdja composed + recorder" is the composed case with ``rdja-bag record`` taking
-every topic in another process (the figures are the composed process's: what observers on DDS cost the
-loop); "rdja lockstep + recorder" is the same in lockstep. The "+ own recorder" cases record the same
-topics inside the composed process instead (``composed_stack --record``, what ``make demo`` runs).
+The C floor is a 1 kHz loop sleeping to absolute deadlines with ``clock_nanosleep`` (``rdja_measurements``,
+compiled here with ``cc``), with the scheduling the composed container asks for (SCHED_FIFO where permitted),
+run during each wall-clock case, so it sees the same load. Targets (issue): rdja composed >= 99.5 % on time
+and p99 period <= 1.15 x the C loop's; arm composed >= 99 % on time; composed rdja CPU <= 60 % of a core;
+lockstep composed >= 3 x real time. "rdja composed + recorder" is the composed case with ``rdja-bag record``
+taking every topic in another process (the figures are the composed process's: what observers on DDS cost the
+loop); "rdja lockstep + recorder" is the same in lockstep. The "+ own recorder" cases record the same topics
+inside the composed process instead (``composed_stack --record``, what ``make demo`` runs).
 ``--short`` runs 8 s cases (a check that the bench works, not figures).
 """
 
@@ -30,8 +30,8 @@ from __future__ import annotations
 
 import argparse
 import contextlib
+import math
 import os
-import shutil
 import signal
 import subprocess
 import sys
@@ -50,32 +50,6 @@ TARGET_P99_RATIO = 1.15
 TARGET_CPU = 60.0
 TARGET_RTF = 3.0
 
-C_LOOP = r"""
-#include <sched.h>
-#include <stdio.h>
-#include <stdlib.h>
-#include <time.h>
-static int cmp(const void *a, const void *b) {
-    double x = *(const double *)a, y = *(const double *)b;
-    return (x > y) - (x < y);
-}
-int main(int argc, char **argv) {
-    int n = atoi(argv[1]), prio = argc > 2 ? atoi(argv[2]) : 0;
-    if (prio > 0) { struct sched_param p = {.sched_priority = prio}; sched_setscheduler(0, SCHED_FIFO, &p); }
-    double *d = malloc(sizeof(double) * n);
-    struct timespec t, now, prev;
-    clock_gettime(CLOCK_MONOTONIC, &t); prev = t;
-    for (int i = 0; i < n; i++) {
-        t.tv_nsec += 1000000; if (t.tv_nsec >= 1000000000) { t.tv_nsec -= 1000000000; t.tv_sec += 1; }
-        clock_nanosleep(CLOCK_MONOTONIC, TIMER_ABSTIME, &t, NULL);
-        clock_gettime(CLOCK_MONOTONIC, &now);
-        d[i] = (now.tv_sec - prev.tv_sec) * 1e3 + (now.tv_nsec - prev.tv_nsec) * 1e-6; prev = now;
-    }
-    qsort(d, n, sizeof(double), cmp);
-    printf("%f %f %f %f\n", d[n / 2], d[(int)(0.99 * n)], d[(int)(0.999 * n)], d[n - 1]);
-    return 0;
-}
-"""
 
 
 @dataclass
@@ -92,16 +66,6 @@ class Figures:
     cpu_per_sync_us: float = float("nan")
     c_p99_ms: float = float("nan")
     longest: int = 0          # the longest run of SYNCs without a fresh command (watchdog; a stall)
-
-
-def compile_c_loop(tmp: Path) -> Path | None:
-    cc = shutil.which("cc") or shutil.which("gcc")
-    if cc is None:
-        return None
-    src, exe = tmp / "loop.c", tmp / "loop"
-    src.write_text(C_LOOP)
-    subprocess.run([cc, "-O2", "-o", str(exe), str(src)], check=True)
-    return exe
 
 
 def _cpu_ticks(pids: list[int]) -> int:
@@ -156,6 +120,7 @@ def run_case(name: str, mechanism: str, composed: bool, lockstep: bool, seconds:
              domain: int, record: Path | None = None, own: bool = False) -> Figures:
     """One case; ``record``: a bag of every topic, by ``rdja-bag record`` (or in the process, ``own``)."""
     from diagnostic_msgs.msg import DiagnosticArray
+    from rdja_measurements import CLoop
     from rdja_testing import Probe
 
     fig = Figures(name)
@@ -170,10 +135,7 @@ def run_case(name: str, mechanism: str, composed: bool, lockstep: bool, seconds:
             time.sleep(2.0 if recorder is None else 5.0)   # (the recorder: its topics subscribed)
             cyc0, cmd0, sim0 = (_status(diag, f"can_motor_driver: {s}") for s in ("cycle", "commands", "simulation"))
             t0, ticks0 = time.monotonic(), _cpu_ticks(pids)
-            c_proc = None
-            if c_loop is not None and not lockstep:
-                c_proc = subprocess.Popen([str(c_loop), str(int(seconds * 1000)), "10"], stdout=subprocess.PIPE,
-                                          text=True)
+            c_proc = CLoop(c_loop, seconds) if c_loop is not None and not lockstep else None
             longest = 0
             t_end = time.monotonic() + seconds
             while time.monotonic() < t_end:       # the safety status's longest run, per diagnostics period
@@ -183,9 +145,8 @@ def run_case(name: str, mechanism: str, composed: bool, lockstep: bool, seconds:
             t1, ticks1 = time.monotonic(), _cpu_ticks(pids)
             time.sleep(0.7)                       # the next diagnostics (every 0.5 s)
             cyc1, cmd1, sim1 = (_status(diag, f"can_motor_driver: {s}") for s in ("cycle", "commands", "simulation"))
-            if c_proc is not None:
-                out, _ = c_proc.communicate(timeout=30.0)
-                fig.c_p99_ms = float(out.split()[1])
+            if c_proc is not None and (floor := c_proc.stop()) is not None:
+                fig.c_p99_ms = floor.p99_ms
             if recorder is not None:
                 recorder.send_signal(signal.SIGINT)
                 recorder.wait(30.0)
@@ -220,6 +181,10 @@ CASES = [("rdja composed", "rdja", True, False, ""), ("rdja separate", "rdja", F
          ("rdja lockstep + own recorder", "rdja", True, True, "own")]
 
 
+def _figure(x: float, fmt: str) -> str:
+    return "-" if math.isnan(x) else format(x, fmt)   # NaN: not measured in this case
+
+
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--seconds", type=float, default=30.0, help="wall-clock seconds per case")
@@ -229,6 +194,7 @@ def main() -> int:
     args = ap.parse_args()
     seconds = 8.0 if args.short else args.seconds
     os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
+    from rdja_measurements import compile_c_loop
     from rdja_testing import domain_lease
 
     cases = [c for c in CASES if args.case is None or c[0] in args.case]
@@ -238,12 +204,14 @@ def main() -> int:
         for name, mech, composed, lockstep, record in cases:
             bag = Path(tmp) / f"bag{len(results)}" if record else None
             results.append(run_case(name, mech, composed, lockstep, seconds, c_loop, domain, bag, own=record == "own"))
-    print(f"{'case':<28} {'on time':>8} {'missed':>7} {'p50 ms':>7} {'p99 ms':>7} {'C p99':>6} {'ratio':>6} "
-          f"{'CPU %':>6} {'us/SYNC':>8} {'RTF':>5} {'RTF/CPU':>7} {'stall':>5}")
+    print("| case | on time | missed SYNCs | period p50 / p99 (ms) | C loop p99 (ms) | p99 / C | CPU (% of a core) "
+          "| CPU per SYNC (µs) | real-time factor | RTF per CPU s | longest stall (SYNCs) |")
+    print("|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|")
     for f in results:
-        print(f"{f.name:<28} {100 * f.on_time:7.2f}% {f.missed:7d} {f.p50_ms:7.3f} {f.p99_ms:7.3f} "
-              f"{f.c_p99_ms:6.3f} {f.p99_ms / f.c_p99_ms:6.2f} {f.cpu:6.1f} {f.cpu_per_sync_us:8.0f} {f.rtf:5.2f} "
-              f"{f.rtf_cpu:7.2f} {f.longest:5d}")
+        print(f"| {f.name} | {100 * f.on_time:.2f} % | {f.missed} | {f.p50_ms:.3f} / {f.p99_ms:.3f} | "
+              f"{_figure(f.c_p99_ms, '.3f')} | {_figure(f.p99_ms / f.c_p99_ms, '.2f')} | {f.cpu:.1f} | "
+              f"{f.cpu_per_sync_us:.0f} | {_figure(f.rtf, '.2f')} | {_figure(f.rtf_cpu, '.2f')} | {f.longest} |")
+    print()
     by = {f.name: f for f in results}
     checks = []
     if (rdja := by.get("rdja composed")) is not None:

@@ -1,5 +1,7 @@
 """The fault campaign's figures: each system test of a fault records what it measured; ``make faults``
-prints them as one table (``python tests/rdja_faults.py``).
+prints them as one table and writes it as a dated page, with the host's C floor measured beside the
+campaign, to ``out/faults/faults-YYYY-MM-DD-HHMM.md`` (``python tests/rdja_faults.py FIGURES --c-floor
+FLOOR.json --out DIR``; copy a page worth keeping to ``docs/measurements/``).
 
 A record: the fault, the reaction seen, the time from the fault to the stop (s), the peak |command| the
 drives applied after the fault (N m, actuator side), the peak |q| (rad; the output of the RDJ-DA) and the
@@ -8,14 +10,18 @@ bound the test asserted. Figures go to ``$RDJA_FAULT_FIGURES`` (default ``out/fa
 
 from __future__ import annotations
 
+import argparse
 import itertools
 import json
 import math
 import os
 import sys
 from collections.abc import Sequence
+from datetime import datetime
 from pathlib import Path
 from typing import Any
+
+from rdja_measurements import CFloor, floor_text, page, write_page
 
 #: A host stall, in SYNC periods without a SYNC: the drives apply the last command open loop meanwhile.
 STALL_PERIODS = 10
@@ -77,8 +83,32 @@ def table(path: Path = FIGURES) -> str:
     return "\n".join(out)
 
 
+def faults_page(figures: Path, when: datetime, floor: CFloor | None, host: str | None = None) -> str:
+    """The dated page of a campaign: its table, with the date and the host's floor."""
+    body = ["Each fault's time from the fault to the stop on the bus, the peak |command| the drives applied "
+            "after it (N m, actuator side), the peak |q| of the output (rad), and the bound the test asserted.",
+            "", table(figures)]
+    return page("Fault campaign", when, floor_text(floor), body, "make faults", host)
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description="The fault campaign's figures as one table.")
+    ap.add_argument("figures", type=Path, nargs="?", default=FIGURES, help="the recorded figures (%(default)s)")
+    ap.add_argument("--c-floor", type=Path, default=None, metavar="FLOOR.json",
+                    help="the host's floor measured beside the campaign (rdja_measurements.py beside)")
+    ap.add_argument("--out", type=Path, default=None, metavar="DIR", help="also write the dated page into DIR")
+    args = ap.parse_args(argv)
+    if not args.figures.exists():
+        print(f"no fault figures at {args.figures}: run the fault tests first (make faults)", file=sys.stderr)
+        return 1
+    print(table(args.figures))
+    if args.out is not None:
+        when = datetime.fromtimestamp(args.figures.stat().st_mtime)   # the campaign's last figure
+        floor = CFloor.load(args.c_floor) if args.c_floor is not None else None
+        path = write_page(args.out, "faults", when, faults_page(args.figures, when, floor))
+        print(f"\nthe table as a dated page: {path} (copy it to docs/measurements/ to keep it)")
+    return 0
+
+
 if __name__ == "__main__":
-    target = Path(sys.argv[1]) if len(sys.argv) > 1 else FIGURES
-    if not target.exists():
-        raise SystemExit(f"no fault figures at {target}: run the fault tests first (make faults)")
-    print(table(target))
+    raise SystemExit(main())
