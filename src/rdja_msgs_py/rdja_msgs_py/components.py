@@ -21,7 +21,8 @@ import importlib
 from dataclasses import dataclass
 from typing import Any, Protocol, runtime_checkable
 
-__all__ = ["RESOURCE_TYPE", "Component", "ComponentEntry", "ComponentError", "find_component", "parse_resource"]
+__all__ = ["RESOURCE_TYPE", "Component", "ComponentEntry", "ComponentError", "find_component", "parse_resource",
+           "registered_components"]
 
 #: The ament index resource type under which packages list their components.
 RESOURCE_TYPE = "rdja_components"
@@ -74,16 +75,23 @@ def parse_resource(package: str, text: str) -> list[ComponentEntry]:
     return out
 
 
-def find_component(name: str) -> ComponentEntry:
-    """The component registered as ``name`` in the ament index (AMENT_PREFIX_PATH)."""
+def registered_components() -> list[ComponentEntry]:
+    """Every component registered in the ament index (AMENT_PREFIX_PATH), by package, in file order."""
     from ament_index_python.resources import get_resource, get_resources
 
-    known: list[str] = []
+    out: list[ComponentEntry] = []
     for package in sorted(get_resources(RESOURCE_TYPE)):
         text, _ = get_resource(RESOURCE_TYPE, package)
-        for entry in parse_resource(package, text):
-            if entry.name == name:
-                return entry
-            known.append(entry.name)
+        out.extend(parse_resource(package, text))
+    return out
+
+
+def find_component(name: str) -> ComponentEntry:
+    """The component registered as ``name`` in the ament index (AMENT_PREFIX_PATH)."""
+    entries = registered_components()
+    for entry in entries:
+        if entry.name == name:
+            return entry
+    known = [entry.name for entry in entries]
     raise ComponentError(f"no component {name!r} in the ament index (registered: {', '.join(known) or 'none'}); "
                          "build the workspace ('make build') and source install/setup.bash")
