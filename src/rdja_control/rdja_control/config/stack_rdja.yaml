@@ -4,7 +4,7 @@
 can_motor_driver:
   ros__parameters:
     hardware: nagai2011            # hardware file of rdja_drivers (drives, PDO mapping)
-    command_timeout: 0.1           # s without a fresh command before the drives get zero torque
+    command_timeout: 0.1           # s without a fresh command before the drives stop (stop_reaction: hold)
 
 spring_deflection_estimator:
   ros__parameters:
