@@ -16,7 +16,8 @@ adds what only the bus knows:
 * ``rpdo_timeout``: the drives' RPDO deadline monitoring (0x1400 sub 5), after which a drive stops by
   itself (EMCY 0x8250) when the master falls silent;
 * ``sim``: what the simulated plant needs beyond the paper (hard-stop contact, arm motor inertia and
-  servo gains), marked as assumptions in the files.
+  servo gains), marked as assumptions in the files, and, in ``sim.drives``, the vendor profile of each
+  emulated drive (:mod:`rdja_drivers.sim.profile`: dictionary, fault path, quick stop, modes, encoder).
 
 Errors name the file and the field (:class:`HardwareError`, a ``ParameterError``), like the parameter
 sets' loaders.
@@ -35,6 +36,7 @@ from rdja_description.params import ArmParams, RdjaParams, load_arm, load_rdja
 from rdja_drivers.eds import EdsError, resolve_eds
 from rdja_drivers.object_dictionary import OBJECTS, OdObject
 from rdja_drivers.pdo import PDO_MAX_BYTES
+from rdja_drivers.sim.profile import DriveProfile, read_profiles
 from rdja_msgs_py.names import ARM_ACTUATORS, ARM_JOINTS, RDJA_ACTUATORS, Mechanism
 
 __all__ = [
@@ -200,6 +202,8 @@ class HardwareSpec:
     joint_encoders: tuple[JointEncoderSpec, ...]
     params: RdjaParams | ArmParams
     sim: RdjaSimSpec | ArmSimSpec
+    #: The emulated drives' vendor profiles, one per drive (``sim.drives``; the default profile if absent).
+    profiles: tuple[DriveProfile, ...] = ()
 
     @property
     def mode_code(self) -> int:
@@ -219,6 +223,11 @@ class HardwareSpec:
             if d.name == name:
                 return d
         raise KeyError(f"{self.source}: no drive named {name!r}; drives: {', '.join(self.actuator_names)}")
+
+    def profile(self, name: str) -> DriveProfile:
+        """The vendor profile of the emulated drive ``name`` (the default one unless the file gives it)."""
+        self.drive(name)
+        return dict(zip(self.actuator_names, self.profiles, strict=False)).get(name, DriveProfile())
 
 
 def hardware_names() -> list[str]:
@@ -404,9 +413,10 @@ def _load(path: Path) -> HardwareSpec:
             joint_damping=r.number("sim.joint_damping", low=0.0),
             theta0=(float(theta0[0]), float(theta0[1])), f_cc0=f_cc0)
 
+    profiles = read_profiles(r, expected)
     name = r.text("name")
     r.reject_unknown_keys()
     return HardwareSpec(
         name=name, source=str(path), mechanism="rdja" if mechanism == "rdja" else "arm",
         parameter_set=parameter_set, mode="cst" if mode == "cst" else "csp", rpdo_timeout=rpdo_timeout,
-        drives=tuple(drives), joint_encoders=tuple(encoders), params=params, sim=sim)
+        drives=tuple(drives), joint_encoders=tuple(encoders), params=params, sim=sim, profiles=profiles)

@@ -48,7 +48,7 @@ def _obj(name: str, index: int, subindex: int, size: int, signed: bool) -> tuple
     return name, OdObject(name, index, subindex, size, signed)
 
 
-#: The objects the master reads or writes, by name.
+#: The objects the master reads or writes (and the homing objects of homing mode 6), by name.
 OBJECTS: dict[str, OdObject] = dict([
     _obj("device_type", 0x1000, 0, 4, False),
     _obj("error_register", 0x1001, 0, 1, False),
@@ -66,9 +66,14 @@ OBJECTS: dict[str, OdObject] = dict([
     _obj("rated_torque", 0x6076, 0, 4, False),            # mN m
     _obj("torque_actual", 0x6077, 0, 2, True),            # thousandths of rated torque
     _obj("target_position", 0x607A, 0, 4, True),          # counts
+    _obj("home_offset", 0x607C, 0, 4, True),              # counts: 0x6064 at the home position
     _obj("position_limit_min", 0x607D, 1, 4, True),       # counts: software position limits
     _obj("position_limit_max", 0x607D, 2, 4, True),       # counts (min = max: none)
     _obj("max_motor_speed", 0x6080, 0, 4, False),         # rpm
+    _obj("homing_method", 0x6098, 0, 1, True),            # CiA 402 homing method (35/37 current position ...)
+    _obj("homing_speed_switch", 0x6099, 1, 4, False),     # counts/s: speed during search for switch
+    _obj("homing_speed_zero", 0x6099, 2, 4, False),       # counts/s: speed during search for zero (index)
+    _obj("homing_acceleration", 0x609A, 0, 4, False),     # counts/s^2
     _obj("additional_position", 0x60E4, 1, 4, True),      # counts of the joint encoder
     _obj("supported_modes", 0x6502, 0, 4, False),
 ])
