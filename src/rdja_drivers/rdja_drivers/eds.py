@@ -30,10 +30,11 @@ from rdja_drivers.object_dictionary import OBJECTS, OdObject
 if TYPE_CHECKING:
     from rdja_drivers.hardware import DriveSpec, HardwareSpec
 
-__all__ = ["GENERIC_EDS", "EdsError", "EdsUse", "GenericDictionary", "check_drive", "check_hardware_eds",
-           "drive_uses", "generic_dictionary", "load_eds", "resolve_eds"]
+__all__ = ["GENERIC_EDS", "EdsError", "EdsUse", "check_drive", "check_hardware_eds", "drive_uses", "load_eds",
+           "resolve_eds"]
 
-#: The EDS of the generic CiA 402 servo drive shipped in ``config/`` (the simulated drives answer to it).
+#: The EDS of the generic CiA 402 servo drive shipped in ``config/`` (the simulated drives answer to it;
+#: :mod:`rdja_drivers.sim.dictionary` reads it, and the minimal drive's, for them).
 GENERIC_EDS = "cia402_generic.eds"
 
 #: CiA 301 data type codes of the (size, signed) the stack packs.
@@ -155,49 +156,3 @@ def check_hardware_eds(hw: HardwareSpec, error: type[Exception] = EdsError) -> N
             check_drive(load_eds(drive.eds), drive, f"EDS {drive.eds}")
         except EdsError as exc:
             raise error(f"{hw.source}: {exc}") from exc
-
-
-@dataclass(frozen=True)
-class GenericDictionary:
-    """What the generic EDS says of the stack's objects, as the simulated drives answer to it."""
-
-    read_only: frozenset[str]                # objects of OBJECTS no SDO may write
-    rpdo_mappable: frozenset[str]            # objects of OBJECTS an RPDO may carry
-    tpdo_mappable: frozenset[str]            # objects of OBJECTS a TPDO may carry
-    constants: dict[tuple[int, int], bytes]  # every other read-only entry (identity, sub-index counts): its bytes
-
-
-def _is_communication(index: int) -> bool:
-    """The PDO parameters and the heartbeat time, which the simulated drives keep as state of their own."""
-    return 0x1400 <= index <= 0x1403 or 0x1600 <= index <= 0x1603 or 0x1800 <= index <= 0x1803 \
-        or 0x1A00 <= index <= 0x1A03 or index == 0x1017
-
-
-@lru_cache(maxsize=1)
-def generic_dictionary() -> GenericDictionary:
-    """The generic CiA 402 EDS shipped in ``config/`` (:data:`GENERIC_EDS`) as the simulated drives use it."""
-    od = load_eds(resolve_eds(GENERIC_EDS))
-    read_only: set[str] = set()
-    rpdo: set[str] = set()
-    tpdo: set[str] = set()
-    for name, o in OBJECTS.items():
-        var = _entry(od, o.index, o.subindex)
-        if var is None:
-            raise EdsError(f"{GENERIC_EDS}: object 0x{o.index:04X}:{o.subindex} ({name}) is missing")
-        access = str(var.access_type).lower()
-        if access not in _WRITABLE:
-            read_only.add(name)
-        if var.pdo_mappable:
-            (rpdo if access in _WRITABLE else tpdo).add(name)
-    known = {(o.index, o.subindex) for o in OBJECTS.values()}
-    constants: dict[tuple[int, int], bytes] = {}
-    for index in od:
-        item = od[index]
-        entries = list(item.subindices.values()) if hasattr(item, "subindices") else [item]
-        for var in entries:
-            address = (int(index), int(var.subindex))
-            if address in known or _is_communication(address[0]):
-                continue
-            size_signed = next(k for k, v in _DATA_TYPES.items() if v == var.data_type)
-            constants[address] = int(var.default or 0).to_bytes(size_signed[0], "little", signed=size_signed[1])
-    return GenericDictionary(frozenset(read_only), frozenset(rpdo), frozenset(tpdo), constants)

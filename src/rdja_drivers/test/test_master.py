@@ -219,13 +219,14 @@ def test_the_first_enable_holds_a_loaded_joint_until_the_first_command(channel: 
         # The drives leave the hold with the command's torque already latched, not the zero of the hold.
         entered: list[int] = []
         for drive in sim.drives:
-            def controlword(cw: int, t: float, d: SimDrive = drive, f: Any = drive._controlword) -> Any:
+            assert isinstance(drive, SimDrive)
+            def controlword(cw: int, t: float, d: SimDrive = drive, f: Any = drive.pdo.on_controlword) -> Any:
                 before = d.state
                 out = f(cw, t)
                 if d.state is DriveState.OPERATION_ENABLED and before is DriveState.QUICK_STOP_ACTIVE:
                     entered.append(d.target_torque)
                 return out
-            drive._controlword = controlword                 # type: ignore[method-assign]
+            drive.pdo.on_controlword = controlword           # the controlwords of its RPDO2
         m.set_command([0.5, 0.2], stamp_ns=round(samples[-1].stamp * 1e9))   # answering the newest sample
         wait(lambda: all(d.state is DriveState.OPERATION_ENABLED for d in m._drives), 5.0, "the hold to end")
         assert len(entered) == 2 and all(v != 0 for v in entered), entered

@@ -101,13 +101,14 @@ def test_a_sample_made_without_its_init_is_the_frozen_sample_with_arrays_lists()
 def test_a_tpdo_filled_in_one_call_is_what_the_getters_give() -> None:
     spec = RDJA_HW.drives[0]
     d = SimDrive(spec, 0.001)
+    device = d.device
     layout_names = ("statusword", "position_actual", "torque_actual")
-    getters = [d._values[n] for n in layout_names]
+    getters = [device.values[n] for n in layout_names]
     for theta, torque in [(0.0, 0.0), (1.234, 0.3), (-7.5, -0.7), (2.0e6, 50.0), (-1e-9, -1e-9)]:
         d.theta, d.torque = theta, torque
-        assert d._status_position_torque() == tuple(get() for get in getters)
+        assert device.status_position_torque() == tuple(get() for get in getters)
         c = spec.zero_offset + math.floor(theta / (2.0 * math.pi) * spec.counts_per_rev)
-        assert d._position_actual() == ((c + 2**31) % 2**32) - 2**31
-        assert d._torque_actual() == d._permille(torque)
-    struct.pack("<Hih", *d._status_position_torque())       # fits the RDJ-DA drives' TPDO1
+        assert device.position_actual() == ((c + 2**31) % 2**32) - 2**31
+        assert device.torque_actual() == device.permille(torque)
+    struct.pack("<Hih", *device.status_position_torque())       # fits the RDJ-DA drives' TPDO1
     assert d.state is DriveState.SWITCH_ON_DISABLED

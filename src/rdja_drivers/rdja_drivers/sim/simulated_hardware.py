@@ -51,7 +51,8 @@ from rdja_drivers.frame import Frame
 from rdja_drivers.hardware import ArmSimSpec, HardwareSpec
 from rdja_drivers.master.bus import CAN_ERR_BUSOFF
 from rdja_drivers.pdo import SYNC_COB_ID
-from rdja_drivers.sim.drive import HoldGains, SimDrive
+from rdja_drivers.sim.drive import HoldGains
+from rdja_drivers.sim.emulators import make_drive
 from rdja_drivers.sim.plant import ArmPlant, RdjaPlant, make_plant
 
 __all__ = ["GroundTruthCallback", "SimulatedHardware"]
@@ -79,6 +80,11 @@ def rdja_hold_gains(plant: RdjaPlant) -> list[HoldGains]:
         kp = J * w * w
         out.append(HoldGains(kp=kp, ki=kp * w / 10.0, kd=2.0 * HOLD_DAMPING * J * w))
     return out
+
+
+def _to_all(can_id: int) -> bool:
+    """A frame every drive hears: NMT, or a node's heartbeat (the drives' heartbeat consumers)."""
+    return can_id == 0x000 or 0x700 < can_id < 0x780
 
 
 class SimulatedHardware:
@@ -119,7 +125,7 @@ class SimulatedHardware:
         encoders = {e.drive: e for e in hw.joint_encoders}
         servo = hw.sim if isinstance(hw.sim, ArmSimSpec) else None
         holds = rdja_hold_gains(self.plant) if isinstance(self.plant, RdjaPlant) else [None] * len(hw.drives)
-        self.drives = [SimDrive(d, sync_period, encoders.get(d.name), servo, hold)
+        self.drives = [make_drive(hw, d, sync_period, encoders.get(d.name), servo, hold)
                        for d, hold in zip(hw.drives, holds, strict=True)]
         self._by_id = {d.id: d for d in self.drives}
         joints = list(hw.joint_names)
@@ -250,7 +256,7 @@ class SimulatedHardware:
                 self._handle_sync(syncs * self.sync_period)      # (now())
                 return
             t = self.syncs * self.sync_period                  # (now())
-            if can_id != 0x000:                                 # (_handle of a frame to one drive)
+            if not _to_all(can_id):                             # (_handle of a frame to one drive)
                 drive = self._by_id.get(can_id & 0x7F)
                 if drive is not None:
                     frames = drive.receive(can_id, data, t)
@@ -355,7 +361,7 @@ class SimulatedHardware:
         if can_id == SYNC_COB_ID:
             self._handle_sync(t)
             return
-        if can_id == 0x000:
+        if _to_all(can_id):
             for d in self.drives:
                 self._send(d.receive(can_id, data, t))
             return
