@@ -123,3 +123,45 @@ def test_unknown_presets_and_missing_files() -> None:
         load_hardware("nagai2099")
     with pytest.raises(HardwareError, match="no such hardware file"):
         load_hardware("/nonexistent/hw.yaml")
+
+
+def _with_profiles(tmp_path: Path, profiles: Any) -> Path:
+    def change(data: dict[str, Any]) -> None:
+        data["sim"]["drives"] = profiles
+    return _variant(tmp_path, "nagai2011", change)
+
+
+def test_the_sim_section_gives_each_emulated_drive_a_vendor_profile(tmp_path: Path) -> None:
+    from rdja_drivers.sim.profile import MINIMAL_EDS, DriveProfile
+
+    hw = load_hardware(str(_with_profiles(tmp_path, {"actuator2": {
+        "implementation": "canopen", "dictionary": "minimal", "fault": "reaction", "fault_reaction_time": 0.03,
+        "emcy": False, "quick_stop": "zero_torque", "refused_modes": ["csp"], "encoder": "incremental",
+        "encoder_offset": 1000, "encoder_seed": 4, "index_pulse": 1.5}})))
+    assert hw.profile("actuator1") == DriveProfile() == load_hardware("nagai2011").profile("actuator2")
+    p = hw.profile("actuator2")
+    assert (p.implementation, p.dictionary, p.eds, p.fault, p.fault_reaction_time, p.emcy, p.quick_stop) == (
+        "canopen", "minimal", MINIMAL_EDS, "reaction", 0.03, False, "zero_torque")
+    assert (p.refused_modes, p.encoder, p.encoder_offset, p.encoder_seed, p.index_pulse) == (
+        (8,), "incremental", 1000, 4, 1.5)
+    with pytest.raises(KeyError, match="no drive named 'motor3'"):
+        hw.profile("motor3")
+
+
+@pytest.mark.parametrize(("profiles", "message"), [
+    ({"actuator3": {}}, r"sim.drives: must map drive names \(actuator1, actuator2\)"),
+    ({"actuator1": "minimal"}, "sim.drives.actuator1: must be a mapping of profile options"),
+    ({"actuator1": {"dictionary": "tiny"}}, "sim.drives.actuator1.dictionary: must be one of full, minimal"),
+    ({"actuator1": {"fault": "later"}}, "fault: must be one of direct, reaction"),
+    ({"actuator1": {"fault_reaction_time": 2.0}}, "fault_reaction_time: must be <= 1"),
+    ({"actuator1": {"emcy": "no"}}, "emcy: must be true or false"),
+    ({"actuator1": {"refused_modes": ["pp"]}}, "refused_modes: must be a list of modes of csp, cst, homing"),
+    ({"actuator1": {"index_pulse": 7.0}}, r"index_pulse: must be a shaft angle in \[0, 2 pi\)"),
+    ({"actuator1": {"encoder_offset": -1}}, "encoder_offset: must be an integer >= 0"),
+    ({"actuator1": {"quick_stopp": "hold"}}, "sim.drives.actuator1.quick_stopp: unknown key"),
+])
+def test_a_bad_profile_names_the_field(tmp_path: Path, profiles: Any, message: str) -> None:
+    bad = _with_profiles(tmp_path, profiles)
+    with pytest.raises(HardwareError, match=message) as info:
+        load_hardware(str(bad))
+    assert str(bad) in str(info.value)

@@ -1,11 +1,15 @@
 """The CiA 402 master against the simulated drives in one process (python-can virtual bus), without ROS:
-bring-up checks, bus loss and re-initialisation, command checks, lockstep time."""
+bring-up checks, bus loss and re-initialisation, command checks, lockstep time; and against emulated
+drives of other vendors' kinds: the independent LocalNode drive runs the RDJ-DA as the project's drive
+does; the minimal dictionary is a known failure of today's bring-up (it writes PDO sub-index 3), marked
+so that the master's change flips it."""
 
 from __future__ import annotations
 
 import itertools
 import time
 from collections.abc import Callable, Iterator
+from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
@@ -14,10 +18,12 @@ import pytest
 import yaml
 
 from rdja_drivers.cia402 import DriveState
-from rdja_drivers.hardware import hardware_path, load_hardware
+from rdja_drivers.hardware import HardwareSpec, hardware_path, load_hardware
 from rdja_drivers.master import BusConfig, Cia402Master, MasterError, Sample
 from rdja_drivers.safety.supervisor import SafetyConfig
+from rdja_drivers.sim.canopen_drive import CanopenDrive
 from rdja_drivers.sim.drive import SimDrive
+from rdja_drivers.sim.profile import DriveProfile
 from rdja_drivers.sim.simulated_hardware import SimulatedHardware
 
 _channels = itertools.count()
@@ -313,3 +319,60 @@ def test_a_take_over_that_falls_behind_holds_again_until_the_controller_keeps_up
         assert not m.fault or "never sent" in m.fault, m.fault    # (a stall of a loaded host may stop it)
     finally:
         m.shutdown()
+
+
+# ------------------------------------------------------------------- other kinds of drive
+
+def run(hw: HardwareSpec, syncs: int = 300, torque: float = 0.5) -> np.ndarray:
+    """Bring the drives of ``hw`` up with the master (lockstep), command ``torque`` N m on actuator 1 from
+    every sample for ``syncs`` SYNCs; the actuator positions of each sample."""
+    channel = f"test-master-kinds-{next(_channels)}"
+    sim = SimulatedHardware(hw, channel, 0.001, lockstep=True)
+    sim.start()
+    samples: list[Sample] = []
+    m: Cia402Master
+
+    def answer(s: Sample) -> None:
+        samples.append(s)
+        m.set_command([torque, 0.0], stamp_ns=round(s.stamp * 1e9))
+
+    m = Cia402Master(hw, BusConfig("virtual", channel), lockstep=True, lockstep_wait=0.001, on_sample=answer)
+    try:
+        m.configure()
+        m.enable()
+        wait(lambda: len(samples) > syncs, 20.0, f"{syncs} lockstep samples")
+        assert not m.fault, m.status().last_error
+    finally:
+        m.shutdown()
+        sim.stop()
+    assert sim.error is None, sim.error
+    return np.array([s.position for s in samples[:syncs]])
+
+
+def test_the_master_runs_the_localnode_drives_as_the_project_s_own() -> None:
+    """Both RDJ-DA drives on canopen's LocalNode: the master's bring-up (NMT, SDO checks, the CiA 301
+    mapping, 0x06 -> 0x07 -> 0x0F) and cycle work, and 0.5 N m on actuator 1 moves the joint as it moves
+    it on the project's drives: each sample within two SYNCs of the same one there (the master takes a
+    command that comes late in its cycle a SYNC later, and the two runs' threads differ in timing)."""
+    hw = load_hardware("nagai2011")
+    canopen_hw = replace(hw, profiles=(DriveProfile(implementation="canopen"),) * 2)
+    assert all(isinstance(d, CanopenDrive) for d in SimulatedHardware(canopen_hw, "kinds", 0.001).drives)
+    assert all(isinstance(d, SimDrive) for d in SimulatedHardware(hw, "kinds", 0.001).drives)
+    ours, theirs = run(hw), run(canopen_hw)
+    moved = ours[-1, 0] - ours[0, 0]
+    assert moved > 0.05                                   # 0.5 N m on M ~ 0.012 kg m^2: tenths of a rad
+    q, lo, hi = theirs[2:-2, 0], ours[:-4, 0], ours[4:, 0]       # (actuator 1 moves one way: monotonic)
+    assert np.all((lo - 1e-9 <= q) & (q <= hi + 1e-9)), np.max(np.abs(theirs - ours))
+    assert np.allclose(theirs[:, 1], ours[:, 1], atol=1e-3 * moved)   # actuator 2 on its spring, alike
+
+
+@pytest.mark.parametrize("implementation", ["emulator", "canopen"])
+@pytest.mark.xfail(strict=True, raises=MasterError,
+                   reason="the master writes sub-index 3 (inhibit time) and 5 (event timer) of every PDO "
+                          "communication record; a drive whose records end at sub-index 2 refuses them "
+                          "(SDO abort 0x06090011), so configure fails. The master's bring-up by dictionary "
+                          "makes this pass.")
+def test_the_master_brings_up_a_minimal_dictionary_drive(implementation: str) -> None:
+    profile = DriveProfile(implementation=implementation, dictionary="minimal")   # type: ignore[arg-type]
+    positions = run(replace(load_hardware("nagai2011"), profiles=(profile,) * 2))
+    assert positions[-1, 0] - positions[0, 0] > 0.05

@@ -4,8 +4,8 @@ PDO-mappable objects and the constant entries.
 An emulated drive answers to exactly the EDS of its profile's dictionary (the generic CiA 402 EDS for
 ``full``, :data:`~rdja_drivers.sim.profile.MINIMAL_EDS` for ``minimal``): an entry the EDS does not list
 does not exist (SDO abort 0x06020000 "object does not exist" or 0x06090011 "sub-index does not exist",
-CiA 301 7.2.4.3.17), a ``ro``/``const`` entry refuses writes (0x06010002), the PDO communication records
-have the sub-indices the EDS lists (CiA 301 7.5.2.35-36: sub-indices 3-6 are optional).
+the CiA 301 SDO abort codes), a ``ro``/``const`` entry refuses writes (0x06010002), the PDO communication records
+have the sub-indices the EDS lists (CiA 301: beyond the COB-ID and the transmission type they are optional).
 """
 
 from __future__ import annotations

@@ -85,7 +85,6 @@ class SimDrive(EmulatedDrive):
                                          self._write_object, self.pdo, self.heartbeat)
         self._sdo_rx = sdo_rx_cob_id(self.id)
         self._reset_communication()
-        device.reset_application()
         self.nmt = NmtState.PRE_OPERATIONAL
 
     def _reset_communication(self) -> None:

@@ -3,7 +3,7 @@
 Counts = offset + floor(theta / 2 pi * counts_per_rev), rolled over as the int32 object 0x6064. An
 absolute encoder's offset is the hardware file's ``zero_offset`` (the counts at the actuator's zero)
 from power-up on; an incremental one powers up off by a random amount (its zero unknown until homing
-sets it, CiA 402 12 "homing"). The index mark, once per revolution at ``index_pulse`` rad, is what the
+sets it: CiA 402 homing mode). The index mark, once per revolution at ``index_pulse`` rad, is what the
 index-pulse homing methods find. Angles in rad at the motor shaft.
 """
 

@@ -1,4 +1,4 @@
-"""Heartbeats of an emulated drive (CiA 301 7.2.8.3.2): its producer and its consumers.
+"""Heartbeats of an emulated drive (the CiA 301 heartbeat protocol): its producer and its consumers.
 
 Producer: with 0x1017 (producer heartbeat time, ms) non-zero, the drive sends its NMT state on COB-ID
 0x700 + node id every that many ms. Consumers: each entry of 0x1016 (UNSIGNED32: bits 16-23 a node id,

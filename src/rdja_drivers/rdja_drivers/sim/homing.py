@@ -1,4 +1,4 @@
-"""Homing mode (0x6060 = 6) of an emulated drive, CiA 402 12: the home position sets the encoder's zero.
+"""Homing mode (0x6060 = 6) of an emulated drive (CiA 402 homing mode): the home position sets the encoder's zero.
 
 Objects: 0x6098 homing method, 0x607C home offset (counts: 0x6064 reads it at the home position),
 0x6099 sub 1/2 speeds during search for switch / for zero (counts/s), 0x609A homing acceleration

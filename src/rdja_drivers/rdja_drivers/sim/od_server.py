@@ -1,4 +1,4 @@
-"""The SDO server of an emulated drive (CiA 301 7.2.4): its object dictionary as SDO sees it.
+"""The SDO server of an emulated drive (the CiA 301 SDO service): its object dictionary as SDO sees it.
 
 An expedited SDO server (a segmented or block transfer is refused with 0x05040001, as a drive without them
 does) over exactly the entries of the drive's EDS (:class:`~rdja_drivers.sim.dictionary.DriveDictionary`):

@@ -1,4 +1,4 @@
-"""The PDOs of an emulated drive (CiA 301 7.2.2): their parameters, mapping and transmission.
+"""The PDOs of an emulated drive (the CiA 301 PDO service): their parameters, mapping and transmission.
 
 Records: RPDO1-4 communication 0x1400-0x1403 and mapping 0x1600-0x1603, TPDO1-4 0x1800-0x1803 and
 0x1A00-0x1A03, with the CiA 301 rules (a mapping changes only while its PDO is invalid, sub 0 cleared

@@ -8,16 +8,17 @@ real drives differ in (the defaults are the project's own drive, the behaviour b
   library's ``LocalNode`` as an independent CANopen responder);
 * ``dictionary``: ``full`` (every optional entry: :data:`~rdja_drivers.eds.GENERIC_EDS`) or ``minimal``
   (:data:`MINIMAL_EDS`: PDO communication records end at sub-index 2, no 0x607D, 0x605A fixed at 6;
-  CiA 301 7.5.2.35-36 make sub-indices 3-6 of a PDO communication record optional);
+  in CiA 301 a PDO communication record needs only its COB-ID and transmission type: the inhibit
+  time, the event timer, the SYNC start value are optional, and an RPDO has no inhibit time);
 * ``fault``: ``direct`` (Fault at once) or ``reaction`` (Operation enabled -> Fault reaction active for
-  ``fault_reaction_time`` s, the motor braked, -> Fault; CiA 402 6.3.2 transitions 13, 14);
+  ``fault_reaction_time`` s, the motor braked, -> Fault; the CiA 402 state machine's transitions 13 and 14);
   ``emcy``: whether the drive sends an EMCY at all (CiA 402 does not oblige one: 0x603F still holds the
   error code);
 * ``quick_stop``: ``hold`` (quick stop active holds the position with the drive's own loop) or
   ``zero_torque`` (after the stop ramp, quick stop active applies zero torque: option code 6 of 0x605A
   says only "slow down on the quick stop ramp and stay in quick stop active");
 * ``refused_modes``: modes (``cst``, ``csp``, ``homing``) the drive acknowledges a 0x6060 write of but
-  does not switch to: 0x6061 keeps the old mode (CiA 402 6.5.2: 0x6061 shows the mode in effect);
+  does not switch to: 0x6061 keeps the old mode (CiA 402: 0x6061 shows the mode in effect);
 * ``encoder``: ``absolute`` (the counts' zero known at power-up: the hardware file's ``zero_offset``) or
   ``incremental`` (the counts at power-up off by a random amount in [-``encoder_offset``,
   ``encoder_offset``], drawn from ``encoder_seed`` when given); ``index_pulse``: the shaft angle (rad,

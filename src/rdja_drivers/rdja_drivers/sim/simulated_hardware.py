@@ -202,6 +202,10 @@ class SimulatedHardware:
             raise ValueError(f"an EMCY error code is 0x1000..0xFFFF, got 0x{code:X}")
         self._requests.put(("fault", drive, code))
 
+    def pull_off_bus(self, drive: str, off: bool = True) -> None:
+        """Take drive ``drive`` off the bus (it hears and sends nothing; its own monitoring goes on) or back."""
+        self.drives[self.hw.actuator_names.index(self.hw.drive(drive).name)].pull_off_bus(off)
+
     def inject_bus_off(self) -> None:
         """Put a bus-off error frame on the bus (SocketCAN's error class CAN_ERR_BUSOFF, as a controller that
         left the bus after too many errors reports it): the master's bus-off handling re-initialises the bus."""

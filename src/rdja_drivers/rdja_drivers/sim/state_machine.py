@@ -1,6 +1,6 @@
 """The CiA 402 state machine of an emulated drive: controlword -> state, the fault path, the statusword.
 
-The controlword steps the state by :func:`rdja_drivers.cia402.device_transition` (CiA 402 6.3.2,
+The controlword steps the state by :func:`rdja_drivers.cia402.device_transition` (CiA 402
 transitions 2-12, 15, 16). A fault takes the path of the drive's profile: ``direct`` puts the drive in
 Fault at once (the project's drive); ``reaction`` passes through Fault reaction active (transition 13,
 statusword x0xx 1111) for the profile's ``fault_reaction_time``, the motor braked if it was powered,
@@ -8,8 +8,8 @@ then Fault (transition 14). The error code (0x603F) and the error register (0x10
 until a fault reset (transition 15, a rising edge of controlword bit 7) clears it.
 
 The statusword: the state's bits, voltage enabled (4) and remote (9) always, bit 12 "drive follows the
-command value" in operation enabled in CST/CSP, and in homing mode the homing bits 10, 12, 13 (CiA 402
-12.2, the homing statusword).
+command value" in operation enabled in CST/CSP, and in homing mode the homing bits 10, 12, 13 (CiA 402's
+homing statusword).
 """
 
 from __future__ import annotations
