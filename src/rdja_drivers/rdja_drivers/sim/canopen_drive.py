@@ -280,6 +280,8 @@ class CanopenDrive(EmulatedDrive):
             self.node.data_store = {i: self.node.data_store[i] for i in keep}
             if data[0] == 0x81:
                 self.device.reset_application()
+                self.pending.clear()
+            self.device.cycle_period_us = round(self.sync_period * 1e6)     # 0x1006, a communication object
             self.heartbeat.reset()
             self.node.nmt.stop_heartbeat()
             self.node.nmt.send_command(0x81)              # boot-up frame

@@ -56,7 +56,7 @@ __all__ = ["DEVICE_TYPE", "Gains", "HoldGains", "NmtState", "SimDrive"]
 
 #: A TPDO mapping whose values one call gives (:meth:`Cia402Device.status_position_torque`).
 _STATUS_POSITION_TORQUE = ("statusword", "position_actual", "torque_actual")
-#: EMCY error codes: RPDO of the wrong length, RPDO deadline (CiA 301 Table 21).
+#: EMCY error codes: RPDO of the wrong length, RPDO deadline (CiA 301 emergency error codes).
 EMCY_PDO_LENGTH = 0x8210
 EMCY_RPDO_TIMEOUT = 0x8250
 

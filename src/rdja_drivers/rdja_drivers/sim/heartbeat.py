@@ -20,7 +20,7 @@ from rdja_drivers.sim.od_server import CanFrame, SdoAbortError, int_of
 
 __all__ = ["HEARTBEAT_EVENT", "Heartbeat"]
 
-#: EMCY error code of a heartbeat event (CiA 301 Table 21: life guard error or heartbeat error).
+#: EMCY error code of a heartbeat event (CiA 301 emergency error codes: life guard error or heartbeat error).
 HEARTBEAT_EVENT = 0x8130
 
 
