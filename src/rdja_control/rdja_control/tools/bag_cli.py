@@ -1,12 +1,16 @@
-"""``rdja-bag``: record, play and inspect rosbag2 bags of rdja topics.
+"""``rdja-bag``: record, play, inspect and salvage rosbag2 bags of rdja topics.
 
     rdja-bag record [-o BAG] [TOPIC ...] [--all] [--namespace NS] [--params-from NODE] [--duration S]
     rdja-bag play BAG [--rate R] [--topics T ...] [--remap FROM:=TO] [--loop] [--start-offset S] [--clock [HZ]]
     rdja-bag info BAG [--json]
+    rdja-bag reindex BAG [--json]
 
 Arguments after ``--ros-args`` go to rclpy (e.g. ``--ros-args -r __node:=my_recorder``). A bag that
 cannot be used (missing, truncated, unknown types, no such topic) ends with one line on stderr and
-exit code 2.
+exit code 2; ``record`` exits with 1 when the bag failed while recording (a full disk: the line says
+what is left and that ``reindex`` salvages it). ``reindex`` (:mod:`rdja_msgs_py.bags.reindex`) exits
+with 0 once the bag is readable (rebuilt, or complete already: nothing changed) and 2 when it cannot be
+made so (not a bag, damaged before its end, no room to write): then nothing is changed.
 """
 
 from __future__ import annotations
@@ -36,7 +40,7 @@ def _parser() -> argparse.ArgumentParser:
 
     parser = argparse.ArgumentParser(
         prog="rdja-bag", description="Record, play and inspect rosbag2 bags (MCAP) of rdja topics.")
-    sub = parser.add_subparsers(dest="command", required=True, metavar="{record,play,info}")
+    sub = parser.add_subparsers(dest="command", required=True, metavar="{record,play,info,reindex}")
 
     rec = sub.add_parser(
         "record", help="record topics into a new bag",
@@ -82,6 +86,17 @@ def _parser() -> argparse.ArgumentParser:
     info = sub.add_parser("info", help="topics, types, counts, duration and recorded parameters of a bag")
     info.add_argument("bag", type=Path, help="bag directory (or .mcap file)")
     info.add_argument("--json", action="store_true", help="print JSON")
+
+    reidx = sub.add_parser(
+        "reindex", help="make a bag whose recorder was killed readable again",
+        description="Rebuild what a killed or failed recorder never wrote: the MCAP summary, chunk indexes and "
+                    "footer (each MCAP file written anew beside it, then renamed over it) and metadata.yaml "
+                    "(message counts, topics with types and QoS, start time, duration, the recorded parameters). "
+                    "A chunk cut by the end of a file is dropped and counted; a file damaged elsewhere is an "
+                    "error and nothing is changed. A complete bag is left as it is.",
+        epilog="Exit 0: the bag is readable (reindexed, or complete already); 2: it cannot be made so.")
+    reidx.add_argument("bag", type=Path, help="bag directory (or a bare .mcap file)")
+    reidx.add_argument("--json", action="store_true", help="print the report as JSON")
     return parser
 
 
@@ -122,6 +137,14 @@ def _info(args: argparse.Namespace) -> int:
     return 0
 
 
+def _reindex(args: argparse.Namespace) -> int:
+    from rdja_msgs_py.bags.reindex import reindex
+
+    report = reindex(args.bag)
+    print(json.dumps(report.to_dict(), indent=2) if args.json else report.text())
+    return 0
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of ``rdja-bag``; returns the exit code (2 for a bag or usage that cannot work)."""
     args_in, ros_args = _split_ros_args(sys.argv[1:] if argv is None else argv)
@@ -131,6 +154,8 @@ def main(argv: Sequence[str] | None = None) -> int:
             return _record(args, ros_args)
         if args.command == "play":
             return _play(args, ros_args)
+        if args.command == "reindex":
+            return _reindex(args)
         return _info(args)
     except BagError as exc:
         print(f"rdja-bag: error: {exc}", file=sys.stderr)

@@ -16,7 +16,7 @@ from rdja_msgs_py.bags.parameters import ParameterChange
 from rdja_msgs_py.bags.reading import BagError, describe_error, raw_messages
 from rdja_msgs_py.typestore import jazzy_typestore
 
-__all__ = ["PARAMETER_EVENT", "PARAMETER_EVENTS", "parameter_value", "read_parameter_events"]
+__all__ = ["PARAMETER_EVENT", "PARAMETER_EVENTS", "decode_parameter_event", "parameter_value", "read_parameter_events"]
 
 PARAMETER_EVENTS = "/parameter_events"
 PARAMETER_EVENT = "rcl_interfaces/msg/ParameterEvent"
@@ -43,13 +43,20 @@ def read_parameter_events(reader: Reader, source: str) -> tuple[ParameterChange,
     for c in conns:
         if c.msgtype != PARAMETER_EVENT:
             raise BagError(f"{source}: topic {PARAMETER_EVENTS} has type {c.msgtype}, expected {PARAMETER_EVENT}")
-    store = jazzy_typestore()
     out: list[ParameterChange] = []
     for _conn, t_ns, data in raw_messages(reader, conns, source):
         try:
-            event: Any = store.deserialize_cdr(data, PARAMETER_EVENT)
-        except Exception as exc:  # rosbags raises several kinds on bad bytes
-            raise BagError(f"{source}: {PARAMETER_EVENTS}: a message does not decode: {describe_error(exc)}") from None
-        for p in [*event.new_parameters, *event.changed_parameters]:
-            out.append(ParameterChange(int(t_ns), str(event.node), str(p.name), parameter_value(p.value)))
+            out.extend(decode_parameter_event(t_ns, data))
+        except BagError as exc:
+            raise BagError(f"{source}: {exc}") from None
     return tuple(out)
+
+
+def decode_parameter_event(t_ns: int, data: bytes) -> list[ParameterChange]:
+    """The parameters one recorded ParameterEvent (CDR, received at ``t_ns``) declares or changes."""
+    try:
+        event: Any = jazzy_typestore().deserialize_cdr(data, PARAMETER_EVENT)
+    except Exception as exc:  # rosbags raises several kinds on bad bytes
+        raise BagError(f"{PARAMETER_EVENTS}: a message does not decode: {describe_error(exc)}") from None
+    return [ParameterChange(int(t_ns), str(event.node), str(p.name), parameter_value(p.value))
+            for p in [*event.new_parameters, *event.changed_parameters]]

@@ -32,7 +32,9 @@ def open_bag(path: str | Path) -> Iterator[Reader]:
     if not p.exists():
         raise BagError(f"{p}: no such bag")
     if p.is_dir() and not (p / "metadata.yaml").is_file():
-        raise BagError(f"{p}: not a rosbag2 bag (no metadata.yaml)")
+        hint = (f": a recording that was never closed? rdja-bag reindex {p} rebuilds it"
+                if any(p.glob("*.mcap")) else "")
+        raise BagError(f"{p}: not a rosbag2 bag (no metadata.yaml{hint})")
     try:
         reader = Reader(p)
         reader.open()
