@@ -36,6 +36,13 @@ Recording starts when the container has started its nodes, or, with ``on_request
 with the recording's state: ``recording N topics to BAG`` and, while some named topics have no publisher
 yet, ``; not yet published: ...``. At the container's shutdown the bag is closed after the drives are
 released, so it holds the last samples, and before the nodes are destroyed.
+
+No error of the recording takes the process down (a callback here that raised would shut the process's
+one context down, and with it the driver, estimator and controller): the writer thread keeps a full disk's
+error and stops writing; ``~/record`` and ``~/stop`` answer ``success: false`` with the error (``~/stop``:
+the bag could not be closed; its chunks are in the file for ``rdja-bag reindex``); closing at shutdown
+prints it; and /diagnostics shows the recorder ERROR with the error text, every second, also after a
+failed ``~/stop``.
 """
 
 from __future__ import annotations
@@ -54,7 +61,6 @@ from std_srvs.srv import Trigger
 from rdja_control.tools.bag_record import BagRecorder, RecordOptions, parameter_json, qualified_node_name
 from rdja_msgs_py.bags.reading import BagError
 from rdja_msgs_py.bags.writing import BagWriter, QueuedWriter
-from rdja_msgs_py.conversions import diagnostic_array, diagnostic_status
 from rdja_msgs_py.hotpath import Ticker
 from rdja_msgs_py.inprocess import ROUTER
 
@@ -66,6 +72,7 @@ class InProcessRecorder(BagRecorder):
 
     #: Wall clock: the writer's pause after every few messages, s (:class:`QueuedWriter`'s ``pace``).
     PACE = 2e-5
+    TOOL = "composed_stack --record"
 
     def __init__(self, options: RecordOptions, nodes: Sequence[Node], on_request: bool = False,
                  realtime: bool = True) -> None:
@@ -80,8 +87,8 @@ class InProcessRecorder(BagRecorder):
         self._closed = False
         self._discovery = threading.Lock()          # the tickers' thread against ~/record's
         self._tickers: list[Ticker] = []
-        self.create_service(Trigger, "~/record", self._srv_record)
-        self.create_service(Trigger, "~/stop", self._srv_stop)
+        self.create_service(Trigger, "~/record", self._answer(self._srv_record))
+        self.create_service(Trigger, "~/stop", self._answer(self._srv_stop))
 
     # ------------------------------------------------------------------------------- life cycle
 
@@ -102,6 +109,7 @@ class InProcessRecorder(BagRecorder):
         bag.open()
         self.read_local_parameters(self.options.params_from, required=self.options.params_explicit)
         self.start(QueuedWriter(bag, pace=self.PACE if self.realtime else 0.0))
+        self.keep_parameters(self.TOOL)
         print(f"rdja-bag: recording to {self.options.output} in this process", file=sys.stderr)
 
     def _every(self, period: float, fn: Callable[[], None], locked: bool) -> None:
@@ -122,20 +130,38 @@ class InProcessRecorder(BagRecorder):
         ROUTER.untap(self.hot)
         self.tapped.clear()
         self.hot.stop()
-        self.summary = self.close_bag("composed_stack --record")
+        try:
+            self.summary = self.close_bag(self.TOOL)
+        except BagError as exc:        # (printed by close_bag): reported from now on, the process goes on
+            self.summary = str(exc)
+            self._every(1.0, self.guarded("publishing diagnostics", self._publish_diagnostics), locked=True)
         return self.summary
 
     def state(self) -> str:
-        """``recording N topics to BAG[; not yet published: ...]``, or what was written."""
+        """``recording N topics to BAG[; not yet published: ...]``, or what was written, or what failed."""
         if self._closed:
             return self.summary
         if self.writer is None:
             return f"not recording yet ({self.options.output} on ~/record)"
+        if self.problem():
+            return f"{self.problem()} (recording to {self.writer.path} stopped; ~/stop closes what it can)"
         missing = self.missing()
         return (f"recording {len(self._connections)} topics to {self.writer.path}"
                 + (f"; not yet published: {', '.join(missing)}" if missing else ""))
 
-    def _srv_record(self, request: Trigger.Request, response: Trigger.Response) -> Trigger.Response:
+    def _answer(self, fn: Callable[[Trigger.Response], Trigger.Response]
+                ) -> Callable[[Trigger.Request, Trigger.Response], Trigger.Response]:
+        """A Trigger service of ``fn``: any error it raises is the answer (success false, the error)."""
+        def serve(request: Trigger.Request, response: Trigger.Response) -> Trigger.Response:
+            try:
+                return fn(response)
+            except Exception as exc:
+                self.fault(f"{fn.__name__.removeprefix('_srv_')}", exc)
+                response.success, response.message = False, str(exc) or type(exc).__name__
+                return response
+        return serve
+
+    def _srv_record(self, response: Trigger.Response) -> Trigger.Response:
         if self._closed:
             response.success, response.message = False, f"the bag is closed ({self.summary})"
             return response
@@ -145,14 +171,15 @@ class InProcessRecorder(BagRecorder):
         except BagError as exc:
             response.success, response.message = False, str(exc)
             return response
-        response.success, response.message = True, self.state()
+        response.success, response.message = not self.problem(), self.state()
         return response
 
-    def _srv_stop(self, request: Trigger.Request, response: Trigger.Response) -> Trigger.Response:
+    def _srv_stop(self, response: Trigger.Response) -> Trigger.Response:
         if self.writer is None:
             response.success, response.message = False, "not recording"
             return response
-        response.success, response.message = True, self.finish()
+        response.message = self.finish()
+        response.success = not self.problem()
         return response
 
     # ------------------------------------------------------------------------------- parameters
@@ -209,20 +236,14 @@ class InProcessRecorder(BagRecorder):
         writer = self.writer
         if writer is None:
             return
-        t = self.get_clock().now().nanoseconds if self.options.use_sim_time else time.time_ns()
-        writer.write(conn, t, data)
-        self.counts[topic] += 1
+        try:
+            t = self.get_clock().now().nanoseconds if self.options.use_sim_time else time.time_ns()
+            writer.write(conn, t, data)        # (only queues: never waits for the disk, never raises)
+            self.counts[topic] += 1
+        except Exception as exc:               # (nothing may reach the publisher's thread: the cycle)
+            self.fault(f"recording {topic}", exc)
 
     def _publish_diagnostics(self) -> None:
-        writer = self.writer
-        if not isinstance(writer, QueuedWriter) or self._closed:
-            return
-        if writer.error is None and not writer.dropped:
-            super()._publish_diagnostics()
-            return
-        why = (f"writing the bag failed: {writer.error}" if writer.error is not None
-               else f"{writer.dropped} messages dropped: the bag's disk does not keep up")
-        status = diagnostic_status(self.get_fully_qualified_name(), str(writer.path), "error", why,
-                                   {"bag": writer.path, "messages": writer.count, "dropped": writer.dropped,
-                                    "queued": writer.queued, **self.counts})
-        self._diagnostics.publish(diagnostic_array(self.get_clock().now().to_msg(), [status]))
+        if self._closed and not self.problem():
+            return                              # (the bag is closed: nothing more to report)
+        super()._publish_diagnostics()

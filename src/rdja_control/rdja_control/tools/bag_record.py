@@ -19,11 +19,22 @@ go into the bag's metadata (see :mod:`rdja_msgs_py.bags.parameters`). ``/paramet
 other tools read) is recorded as a topic too unless ``parameter_events`` is off. Recording stops on SIGINT or
 SIGTERM or after ``--duration`` seconds; the messages already received are written and the bag is
 always closed, so it stays readable.
+
+Crash safety and errors: the messages go to the file in chunks at least every
+:data:`~rdja_msgs_py.bags.writing.CHUNK_PERIOD` s (a timer flushes the open chunk while no message comes),
+and the parameters read at the start are written to the file as soon as they are read
+(:meth:`~rdja_msgs_py.bags.writing.BagWriter.keep_custom_data`), so ``rdja-bag reindex`` makes a bag of
+what a killed recorder leaves. An error of the bag (a full disk, a file that cannot be written or closed)
+never ends the process by itself: it is printed once, the recording stops (later messages are dropped,
+counted), /diagnostics shows it as ERROR every second, and ``rdja-bag record`` exits with 1 at the end.
+Every callback of the recorder keeps its errors (:meth:`BagRecorder.guarded`), so none reaches the
+executor or the hot path, which would shut the node's context (in a composed process: every node) down.
 """
 
 from __future__ import annotations
 
 import array
+import contextlib
 import math
 import signal
 import sys
@@ -31,7 +42,7 @@ import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from datetime import datetime
-from functools import partial
+from functools import partial, wraps
 from pathlib import Path
 from typing import Any
 
@@ -47,8 +58,8 @@ from rclpy.signals import SignalHandlerOptions
 
 from rdja_msgs_py.bags.events import PARAMETER_EVENTS
 from rdja_msgs_py.bags.parameters import ParameterChange, encode_parameters
-from rdja_msgs_py.bags.reading import BagError
-from rdja_msgs_py.bags.writing import BagWriter, QueuedWriter, message_class, new_bag
+from rdja_msgs_py.bags.reading import BagError, describe_error
+from rdja_msgs_py.bags.writing import CHUNK_PERIOD, BagWriter, QueuedWriter, message_class, new_bag
 from rdja_msgs_py.conversions import diagnostic_array, diagnostic_status
 from rdja_msgs_py.hotpath import HotPath
 from rdja_msgs_py.names import DIAGNOSTICS, all_topics
@@ -137,6 +148,8 @@ class BagRecorder(Node):
         self._watched: set[str] = set()
         self._events: Any = None
         self.counts: dict[str, int] = {}
+        self.dropped = 0       # messages not written because the bag had failed
+        self.failure = ""      # the first error of the recording (a writer's own error is also read there)
         self.stopping = False  # set by SIGINT / SIGTERM
         self._diagnostics: Any = None
         self.hot = HotPath(self, "recorder")  # takes the recorded topics (the writer under its lock)
@@ -194,8 +207,55 @@ class BagRecorder(Node):
         """Keep the parameter changes node ``fqn`` announces on /parameter_events from now on."""
         self._watched.add(fqn)
         if self._events is None:
-            self._events = self.create_subscription(ParameterEvent, PARAMETER_EVENTS, self._on_parameter_event,
-                                                    qos_profile_parameter_events)
+            self._events = self.create_subscription(
+                ParameterEvent, PARAMETER_EVENTS, self.guarded("keeping a parameter event", self._on_parameter_event),
+                qos_profile_parameter_events)
+
+    # --------------------------------------------------------------------------------------- errors
+    def fault(self, where: str, exc: BaseException) -> None:
+        """An error of the recording (``where``: what failed): the first is kept and printed; from now on
+        /diagnostics shows it as ERROR."""
+        if not self.failure:
+            writer = self.writer
+            if isinstance(exc, BagError) and writer is not None and writer.error is not None:
+                exc = writer.error        # (the file's own error, not the sentence about it)
+            self.failure = f"{where} failed: {describe_error(exc)}"
+            print(f"rdja-bag: error: {self.failure}", file=sys.stderr)
+
+    def problem(self) -> str:
+        """What went wrong with the recording ("" while nothing did): its own error or its writer's."""
+        writer = self.writer
+        if not self.failure and writer is not None and writer.error is not None:
+            self.fault(f"writing {writer.path}", writer.error)
+        return self.failure
+
+    def guarded(self, where: str, fn: Callable[..., None]) -> Callable[..., None]:
+        """``fn``, its errors kept by :meth:`fault` (a callback of the recorder never raises)."""
+        @wraps(fn)
+        def run(*args: Any) -> None:
+            try:
+                fn(*args)
+            except Exception as exc:
+                self.fault(where, exc)
+        return run
+
+    def keep_parameters(self, tool: str) -> None:
+        """The parameters read so far written into the bag now (``rdja-bag reindex`` restores them from a
+        bag whose recorder never closed it)."""
+        writer = self.writer
+        if writer is None or self.problem():
+            return
+        lock = self.hot.lock if isinstance(writer, BagWriter) else contextlib.nullcontext()  # (the hot path's)
+        try:
+            with lock:
+                writer.keep_custom_data(self._custom_data(tool))
+        except BagError as exc:
+            self.fault(f"writing {writer.path}", exc)
+
+    def _custom_data(self, tool: str) -> dict[str, str]:
+        return encode_parameters(
+            self.recorded.nodes, self.recorded.changes,
+            recorded_by=f"{tool} " + ("--all" if self.options.all_topics else " ".join(self.options.topics)))
 
     def _on_parameter_event(self, event: ParameterEvent) -> None:
         if event.node not in self._watched:
@@ -211,8 +271,15 @@ class BagRecorder(Node):
         self.writer = writer
         self._diagnostics = self.create_publisher(DiagnosticArray, DIAGNOSTICS, DIAGNOSTICS_QOS)
         self._discover()
-        self._every(0.1, self._discover, locked=False)
-        self._every(1.0, self._publish_diagnostics, locked=True)
+        self._every(0.1, self.guarded("discovering topics", self._discover), locked=False)
+        self._every(1.0, self.guarded("publishing diagnostics", self._publish_diagnostics), locked=True)
+        if isinstance(writer, BagWriter):  # (a QueuedWriter's thread flushes its chunks itself)
+            self._every(CHUNK_PERIOD / 2, self.guarded(f"writing {writer.path}", self._flush_due), locked=True)
+
+    def _flush_due(self) -> None:
+        writer = self.writer
+        if isinstance(writer, BagWriter) and writer.error is None:
+            writer.flush_due()
 
     def _every(self, period: float, fn: Callable[[], None], locked: bool) -> None:
         """``fn`` every ``period`` s from now on: a timer of the node's executor (holding the hot path's lock,
@@ -221,16 +288,25 @@ class BagRecorder(Node):
 
     def close_bag(self, tool: str) -> str:
         """The recorded parameters into the bag's metadata (``recorded_by``: ``tool`` and the topics asked
-        for), then the bag closed; what was written, also printed with the topics never published."""
+        for), then the bag closed; what was written, also printed with the topics never published.
+        BagError (printed too) if the bag failed: what it holds and how to salvage it."""
         writer = self.writer
         if writer is None:
             raise BagError("no bag is being recorded")
-        writer.set_custom_data(encode_parameters(
-            self.recorded.nodes, self.recorded.changes,
-            recorded_by=f"{tool} " + ("--all" if self.options.all_topics else " ".join(self.options.topics))))
-        writer.close()
-        dropped = writer.dropped if isinstance(writer, QueuedWriter) else 0
+        self.problem()                # (an earlier error of the writer's thread is a writing error)
+        try:
+            writer.set_custom_data(self._custom_data(tool))
+            writer.close()
+        except Exception as exc:  # (BagError of a full disk or a closed file, or any other)
+            self.fault(f"closing {writer.path}", exc)
+        dropped = self.dropped + (writer.dropped if isinstance(writer, QueuedWriter) else 0)
         counts = ", ".join(f"{t}: {n}" for t, n in sorted(self.counts.items())) or "no topics"
+        if self.problem():
+            text = (f"{self.failure}; the chunks written before are in {writer.path}: rdja-bag reindex "
+                    f"{writer.path} makes a readable bag of them"
+                    + (f"; {dropped} messages dropped" if dropped else ""))
+            print(f"rdja-bag: {text}", file=sys.stderr)
+            raise BagError(text)
         summary = (f"wrote {writer.path}: {writer.count} messages ({counts})"
                    + (f"; {dropped} dropped" if dropped else ""))
         print(f"rdja-bag: {summary}", file=sys.stderr)
@@ -239,14 +315,27 @@ class BagRecorder(Node):
         return summary
 
     def _publish_diagnostics(self) -> None:
-        if self.writer is None:
+        """The recording's state on /diagnostics: ERROR with the error of a failed bag or when messages are
+        dropped, WARN while named topics are not yet published, else OK."""
+        writer = self.writer
+        if writer is None:
             return
         missing = self.missing()
-        level = "warn" if missing else "ok"
-        message = f"recording {self.writer.count} messages on {len(self._connections)} topics" + (
-            f"; not yet published: {', '.join(missing)}" if missing else "")
-        status = diagnostic_status(self.get_fully_qualified_name(), str(self.writer.path), level, message,
-                                   {"bag": self.writer.path, "messages": self.writer.count, **self.counts})
+        problem = self.problem()
+        values: dict[str, object] = {"bag": writer.path, "messages": writer.count}
+        dropped = self.dropped
+        if isinstance(writer, QueuedWriter):
+            dropped += writer.dropped
+            values["queued"] = writer.queued
+        if dropped or problem:
+            values["dropped"] = dropped
+            level, message = "error", problem or f"{dropped} messages dropped: the bag's disk does not keep up"
+        else:
+            level = "warn" if missing else "ok"
+            message = f"recording {writer.count} messages on {len(self._connections)} topics" + (
+                f"; not yet published: {', '.join(missing)}" if missing else "")
+        status = diagnostic_status(self.get_fully_qualified_name(), str(writer.path), level, message,
+                                   {**values, **self.counts})
         self._diagnostics.publish(diagnostic_array(self.get_clock().now().to_msg(), [status]))
 
     def _discover(self) -> None:
@@ -279,18 +368,27 @@ class BagRecorder(Node):
 
     def _take(self, name: str, cls: Any, conn: Any, offered: Sequence[Any]) -> str:
         """Start taking ``name``'s messages into ``conn``; how, for the log ("" here: over DDS)."""
-        self.hot.subscribe(cls, name, partial(self._on_message, name, conn), _subscription_qos(offered),
-                           raw=True, info=True)
+        self.hot.subscribe(cls, name, self.guarded(f"recording {name}", partial(self._on_message, name, conn)),
+                           _subscription_qos(offered), raw=True, info=True)
         self.hot.start()
         return ""
 
     def _on_message(self, topic: str, conn: Any, data: bytes, info: dict[str, Any]) -> None:
-        if self.writer is None:
+        writer = self.writer
+        if writer is None:
+            return
+        if writer.error is not None or self.failure:
+            self.dropped += 1
             return
         t = 0 if self.options.use_sim_time else int(info.get("received_timestamp") or 0)
         if t <= 0:
             t = self.get_clock().now().nanoseconds
-        self.writer.write(conn, t, data)
+        try:
+            writer.write(conn, t, data)
+        except BagError as exc:       # (a full disk, as the chunk went to the file)
+            self.dropped += 1
+            self.fault(f"writing {writer.path}", exc)
+            return
         self.counts[topic] += 1
 
     def missing(self) -> list[str]:
@@ -317,7 +415,8 @@ def _drain(executor: SingleThreadedExecutor, node: BagRecorder, writer: BagWrite
 
 
 def record(options: RecordOptions, ros_args: Sequence[str] = ()) -> int:
-    """Record until SIGINT, SIGTERM or ``options.duration``; 0 on success.
+    """Record until SIGINT, SIGTERM or ``options.duration``; 0 on success, 1 if the bag failed (printed:
+    the error, and that ``rdja-bag reindex`` salvages what was written).
 
     The signals only set a flag (rclpy's own handlers are off), so no message is cut in half: the loop
     stops, the messages already received are written, and the bag is closed."""
@@ -350,6 +449,7 @@ def record(options: RecordOptions, ros_args: Sequence[str] = ()) -> int:
         deadline = None if options.duration is None else time.monotonic() + options.duration
         if not options.params_explicit:  # the default controller, if it runs: read while recording
             node.read_parameters(executor, options.params_from, required=False, until=deadline)
+        node.keep_parameters("rdja-bag record")
         while rclpy.ok() and not node.stopping:
             if deadline is not None and time.monotonic() >= deadline:
                 break
@@ -359,11 +459,15 @@ def record(options: RecordOptions, ros_args: Sequence[str] = ()) -> int:
     finally:
         for sig, handler in previous.items():
             signal.signal(sig, handler)
+        rc = 0
         if writer is not None and node is not None and executor is not None:
             node.stopping = False
             _drain(executor, node, writer)
-            node.close_bag("rdja-bag record")
+            try:
+                node.close_bag("rdja-bag record")
+            except BagError:
+                rc = 1                    # (printed by close_bag)
         if node is not None:
             node.destroy_node()
         rclpy.try_shutdown()
-    return 0
+    return rc
