@@ -53,9 +53,17 @@ def read_parameter_events(reader: Reader, source: str) -> tuple[ParameterChange,
 
 
 def decode_parameter_event(t_ns: int, data: bytes) -> list[ParameterChange]:
-    """The parameters one recorded ParameterEvent (CDR, received at ``t_ns``) declares or changes."""
+    """The parameters one recorded ParameterEvent (CDR, received at ``t_ns``) declares or changes.
+
+    Bytes after the message are ignored, as rclpy and the DDS readers ignore them: rclpy's serializer ends
+    a ParameterEvent with a dozen bytes more than its fields, which rosbags' ``deserialize_cdr`` refuses."""
+    store = jazzy_typestore()
     try:
-        event: Any = jazzy_typestore().deserialize_cdr(data, PARAMETER_EVENT)
+        if len(data) < 4 or data[0] != 0 or data[1] not in (0, 1):
+            raise ValueError("not CDR (no CDR encapsulation header)")
+        msgdef = store.get_msgdef(PARAMETER_EVENT)
+        decode = msgdef.deserialize_cdr_le if data[1] else msgdef.deserialize_cdr_be
+        event: Any = decode(data[4:], 0, msgdef.cls, store)[0]
     except Exception as exc:  # rosbags raises several kinds on bad bytes
         raise BagError(f"{PARAMETER_EVENTS}: a message does not decode: {describe_error(exc)}") from None
     return [ParameterChange(int(t_ns), str(event.node), str(p.name), parameter_value(p.value))

@@ -203,7 +203,7 @@ class McapScan:
             if size - pos < 9:
                 if first:
                     raise BagError(f"{self.path}: the file ends before its Header record: nothing to salvage")
-                self._cut(buf, pos, size, 0)
+                self._cut(buf, pos, size, buf[pos])
                 return
             op, length = struct.unpack_from("<BQ", buf, pos)
             end = pos + 9 + length
@@ -228,9 +228,13 @@ class McapScan:
                     self.profile, self.library = rec.string("profile"), rec.string("library")
                     first = False
                 elif op == FOOTER:
-                    if end + len(MAGIC) != size or buf[end:size] != MAGIC:
+                    rest = buf[end:size]
+                    if rest == MAGIC:
+                        self.complete = True
+                    elif len(rest) < len(MAGIC) and MAGIC.startswith(rest):
+                        self.cut = Cut(end, "closing magic", len(rest))
+                    else:
                         raise _DamageError("the Footer is not followed by the closing magic at the end of the file")
-                    self.complete = True
                     return
                 elif op == DATA_END:
                     self.data_end = True
@@ -322,7 +326,7 @@ class McapScan:
 
     def _cut(self, buf: _Buffer, pos: int, size: int, op: int) -> None:
         """The record at ``pos`` runs past the end of the file: a cut if what is there is consistent."""
-        kind = _NAMES.get(op, "record header") if size - pos >= 9 else "record header"
+        kind = _NAMES.get(op, "record")
         messages = 0
         if op == CHUNK and size - pos >= 9 + 32:
             _start, _end, raw_size, _crc, clen = struct.unpack_from("<QQQII", buf, pos + 9)

@@ -241,7 +241,7 @@ class BagWriter:
     def flush_due(self) -> None:
         """:meth:`flush` if the open chunk's first message is ``chunk_period`` s old (call it periodically
         while messages may stop coming)."""
-        if self._due is not None and time.monotonic() >= self._due:
+        if self._open and self._due is not None and time.monotonic() >= self._due:
             self.flush()
 
     def flush(self) -> None:
@@ -387,7 +387,7 @@ class QueuedWriter:
     def _keep(self, exc: BaseException) -> None:
         """The first error: the file's own (the writer keeps it), else ``exc``."""
         if self.error is None:
-            self.error = getattr(self.writer, "error", None) or exc
+            self.error = self.writer.error or exc
 
     def _drain(self, pace: float = 0.0) -> None:
         queue, write, left = self._queue, self.writer.write, self.SLICE
