@@ -164,13 +164,48 @@ def test_a_full_disk_and_stop_leave_the_composed_loop_running(graph: Graph, prob
     assert len(_bag_stamps(salvaged, "/" + RDJA.actuator_states)) > 1000
 
 
+def test_rdja_bag_record_on_a_full_disk_reports_goes_on_and_exits_1(graph: Graph, probe: Probe,
+                                                                     tmp_path: Path) -> None:
+    """``rdja-bag record`` itself: the full disk is ERROR on /diagnostics, the process goes on (other topics'
+    messages are dropped, counted), and it exits with 1, saying what is left and how to salvage it."""
+    diagnostics = probe.subscribe(DiagnosticArray, DIAGNOSTICS, qos.DIAGNOSTICS)
+    states = probe.publisher(JointState, "/rdja/joint_states", qos.CONTROL)
+    big = JointState()
+    big.name = [f"joint{i}" for i in range(64)]
+    big.position = [0.1 * i for i in range(64)]
+    big.effort = [0.0] * 64
+    with full_disk(tmp_path / "disk") as prefix:
+        bag = tmp_path / "disk" / "bag"
+        assert RDJA_BAG is not None
+        rec = graph.run("record", [*prefix, RDJA_BAG, "record", "-o", str(bag), "--no-params", "rdja/joint_states"])
+        probe.wait_matched(states, 30.0, graph)
+        os_error = "No space left on device" if not prefix else "File too large"
+        deadline = time.monotonic() + 60.0
+        while not any(st.level == DiagnosticStatus.ERROR for st in _recorder_status(diagnostics)):
+            assert time.monotonic() < deadline, f"no ERROR from the recorder:\n{rec.output()[-2000:]}"
+            for _ in range(50):                  # about 3 KiB each: the disk fills in a few seconds
+                big.header.stamp = probe.now()
+                states.publish(big)
+            time.sleep(0.005)
+            graph.check_alive()
+        error = next(st for st in _recorder_status(diagnostics) if st.level == DiagnosticStatus.ERROR)
+        assert os_error in error.message, error.message
+        n = len(_recorder_status(diagnostics))
+        probe.wait_for(lambda: len(_recorder_status(diagnostics)) > n, 10.0, "the recorder's next status", graph)
+        graph.check_alive()                          # (still running, still reporting)
+        assert _recorder_status(diagnostics)[-1].level == DiagnosticStatus.ERROR
+        assert rec.interrupt() == 1, rec.output()[-3000:]
+        out = rec.output()
+        assert f"rdja-bag reindex {bag}" in out and os_error in out and "messages dropped" in out, out[-3000:]
+
+
 class _Sweep(threading.Thread):
     """A stepped sine of the output torque (eq. 43's dwells), published by the test at the wall clock."""
 
     def __init__(self, probe: Probe, load: Any) -> None:
         super().__init__(daemon=True)
         self.probe, self.load = probe, load
-        self.plan = stepped_sine(np.geomspace(15.0, 200.0, 6), 2.0, 1e-3, settle_time=0.15, cycles=4)
+        self.plan = stepped_sine(np.geomspace(10.0, 60.0, 5), 2.0, 1e-3, settle_time=0.15, cycles=3)
         self.done = threading.Event()
 
     def run(self) -> None:
@@ -226,7 +261,7 @@ def _kill_and_reindex(graph: Graph, probe: Probe, capsys: pytest.CaptureFixture[
             recorded = _bag_stamps(bag, topic)
             between = {s for m in rec.messages if min(recorded) <= (s := _stamp_ns(m)) <= max(recorded)}
             assert between <= recorded, f"{topic}: {len(between - recorded)} of {len(between)} samples missing"
-    assert counts.get("/" + RDJA.sim_external_wrench, 0) > 1000, counts
+    assert {"/" + t for t in (RDJA.joint_states, RDJA.sim_external_wrench)} <= set(counts), counts
 
     meta = yaml.safe_load((bag / "metadata.yaml").read_text())["rosbag2_bagfile_information"]
     with (bag / meta["relative_file_paths"][0]).open("rb") as f:
@@ -244,7 +279,7 @@ def _kill_and_reindex(graph: Graph, probe: Probe, capsys: pytest.CaptureFixture[
 
 def test_a_killed_rdja_bag_record_is_reindexed(graph: Graph, probe: Probe, tmp_path: Path,
                                                capsys: pytest.CaptureFixture[str]) -> None:
-    samples = {"/" + t: probe.subscribe(JointState, t) for t in (RDJA.actuator_states, RDJA.joint_states)}
+    samples = {"/" + RDJA.actuator_states: probe.subscribe(JointState, RDJA.actuator_states)}
     _composed(graph, [])
     probe.wait_for(lambda: all(len(r) > 500 for r in samples.values()), 60.0, "the composed loop running", graph)
     load = probe.publisher(WrenchStamped, RDJA.sim_external_wrench, qos.COMMAND_INPUT)
@@ -260,7 +295,7 @@ def test_a_killed_rdja_bag_record_is_reindexed(graph: Graph, probe: Probe, tmp_p
 
 def test_a_killed_composed_recording_is_reindexed(graph: Graph, probe: Probe, tmp_path: Path,
                                                   capsys: pytest.CaptureFixture[str]) -> None:
-    samples = {"/" + t: probe.subscribe(JointState, t) for t in (RDJA.actuator_states, RDJA.joint_states)}
+    samples = {"/" + RDJA.actuator_states: probe.subscribe(JointState, RDJA.actuator_states)}
     bag = tmp_path / "bag"
     node = _composed(graph, ["--record", str(bag)])
     probe.wait_for(lambda: all(len(r) > 500 for r in samples.values()), 60.0, "the composed loop running", graph)

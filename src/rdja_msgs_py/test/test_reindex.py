@@ -316,3 +316,31 @@ def test_the_open_chunk_goes_to_the_file_within_the_chunk_period(tmp_path: Path,
     shutil.copy(mcap, copy / "idle.mcap")
     reindex(copy)
     assert len(_messages(copy)) == 1000
+
+
+def test_an_error_while_closing_is_kept_the_file_closed_and_what_was_flushed_salvaged(
+        tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    bag = BagWriter(tmp_path / "closing", chunk_period=3600.0)
+    bag.open()
+    queued = writing.QueuedWriter(bag, period=60.0)
+    conn = queued.add_topic(STATES, "sensor_msgs/msg/JointState")
+    for k in range(300):
+        queued.write(conn, T0 + k, _state(k))
+    queued._drain()                           # (what the thread does every period)
+    bag.flush()
+    for k in range(300, 400):
+        queued.write(conn, T0 + k, _state(k))
+    fds = len(os.listdir("/proc/self/fd"))
+
+    def full(fd: int, data: Any) -> int:
+        raise OSError(28, "No space left on device")
+
+    monkeypatch.setattr(writing.os, "write", full)
+    with pytest.raises(BagError, match=r"closing the bag failed: \[Errno 28\] No space left on device"):
+        queued.close()
+    monkeypatch.undo()
+    assert isinstance(queued.error, OSError) and bag.error is queued.error
+    assert len(os.listdir("/proc/self/fd")) == fds - 1          # the bag's file is closed
+    assert not (tmp_path / "closing" / "metadata.yaml").exists()
+    reindex(tmp_path / "closing")
+    assert [t for _, t, _ in _messages(tmp_path / "closing")] == [T0 + k for k in range(300)]
