@@ -1,2 +1,3 @@
-"""rosbag2 files: reading (``reading``), the recorded parameters (``parameters``), writing (``writing``)
-and summaries (``summary``), with rosbags and the Jazzy typestore."""
+"""rosbag2 files: reading (``reading``), the recorded parameters (``parameters``, ``events``), writing
+(``writing``), summaries (``summary``), MCAP records read strictly (``mcapfile``) and the salvage of a bag
+whose writer never closed it (``reindex``), with rosbags, the mcap library and the Jazzy typestore."""
