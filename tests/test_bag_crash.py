@@ -286,7 +286,9 @@ def test_a_killed_rdja_bag_record_is_reindexed(graph: Graph, probe: Probe, tmp_p
     probe.wait_matched(load, 20.0, graph)
     bag = tmp_path / "bag"
     assert RDJA_BAG is not None
-    recorder = graph.run("record", [RDJA_BAG, "record", "-o", str(bag)])
+    # (the topics rdja-validate reads: a separate recorder of every topic lags on a loaded host)
+    recorder = graph.run("record", [RDJA_BAG, "record", "-o", str(bag), RDJA.joint_states, RDJA.sim_external_wrench,
+                                    RDJA.actuator_states])
     probe.wait_for(lambda: "recorded the" in recorder.output() and "recording /rdja/sim/external_wrench"
                    in recorder.output(), 60.0, "the recorder's parameters and topics", graph)
     summary = _kill_and_reindex(graph, probe, capsys, recorder, bag, samples, load, gapless=False)
