@@ -9,10 +9,11 @@ from __future__ import annotations
 
 import math
 import xml.etree.ElementTree as ET
+from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
-__all__ = ["JointLimit", "read_joint_limits"]
+__all__ = ["JointLimit", "position_limits", "read_joint_limits"]
 
 
 @dataclass(frozen=True)
@@ -59,3 +60,17 @@ def read_joint_limits(urdf: Path) -> dict[str, JointLimit]:
                 raise ValueError(f"{where}: {key} must be > 0, got {v}")
         out[name] = JointLimit(name, lower, upper, velocity, effort, str(urdf))
     return out
+
+
+def position_limits(urdf: Path, names: Sequence[str]) -> tuple[list[float], list[float]]:
+    """(lower, upper) position limits (rad) of the joints ``names`` of ``urdf``, in that order; ValueError
+    naming the first joint without both."""
+    limits = read_joint_limits(urdf)
+    lower, upper = [], []
+    for name in names:
+        lim = limits.get(name)
+        if lim is None or lim.lower is None or lim.upper is None:
+            raise ValueError(f"{urdf.name}: joint {name!r} has no lower and upper position limits")
+        lower.append(lim.lower)
+        upper.append(lim.upper)
+    return lower, upper

@@ -22,7 +22,7 @@ from rdja_description.arm.springs import quadratic_elongation
 from rdja_description.arm.torque import spring_jacobian_1m2b, spring_jacobian_4m
 from rdja_description.params import ArmParams
 
-__all__ = ["equilibrium_setpoints", "motor_angles_1m2b", "motor_angles_4m"]
+__all__ = ["equilibrium_1m2b", "equilibrium_setpoints", "motor_angles_1m2b", "motor_angles_4m"]
 
 Vec = npt.NDArray[np.float64]
 
@@ -41,6 +41,20 @@ def motor_angles_1m2b(p: ArmParams, theta: npt.ArrayLike, f_cc: float) -> Vec:
     dl_cc = _cc_elongation(p, f_cc)
     dl = np.array([0.0, dl_cc, dl_cc])
     return (dl - spring_jacobian_1m2b(p) @ th) / p.r_m
+
+
+def equilibrium_1m2b(p: ArmParams, m: npt.ArrayLike) -> tuple[Vec, float]:
+    """(theta (2,) rad, dl_cc m): the equilibrium that motor angles m = (alpha1, phi12, epsilon12) rad hold, and
+    the elongation of both springs of the pair there (the inverse of :func:`motor_angles_1m2b`).
+
+    With the SEA relaxed and the pair at a common elongation (dl = r_m m + D theta = (0, dl_cc, dl_cc)):
+    theta1 = r_m alpha1 / r1, r12 theta1 + r2 theta2 = r_m (phi12 − epsilon12) / 2, dl_cc = r_m (phi12 +
+    epsilon12) / 2. ValueError for non-finite motor angles.
+    """
+    alpha1, phi12, epsilon12 = vector(m, 3, "motor angles (alpha1, phi12, epsilon12)").tolist()
+    theta1 = p.r_m * alpha1 / p.r1
+    theta2 = (0.5 * p.r_m * (phi12 - epsilon12) - p.r12 * theta1) / p.r2
+    return np.array([theta1, theta2]), 0.5 * p.r_m * (phi12 + epsilon12)
 
 
 def motor_angles_4m(p: ArmParams, theta: npt.ArrayLike, f_cc: float) -> Vec:
