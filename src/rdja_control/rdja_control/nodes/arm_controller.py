@@ -16,7 +16,14 @@ Samples that are not later than the last one are dropped (counted in the diagnos
 
 An unreachable or near-singular target is refused with a warning (and a WARN on /diagnostics) and the last
 valid one is kept: near-singular is |theta2| within ``singularity_margin`` (default 1 deg, the README's
-theta2 in [1, 179] deg) of 0 or 180 deg. Equilibria with absurd stamps (0, 2^31 s) or older than the last
+theta2 in [1, 179] deg) of 0 or 180 deg. So is one whose move could swing a joint beyond its URDF limits:
+the links hang on the springs and swing past a moving equilibrium, by up to the overshoot margin of
+:mod:`rdja_description.arm.overshoot` (eq. 4, from the joint states measured on ``arm/joint_states``, at
+the co-contraction and ``max_motor_speed``); a ``co_contraction`` or ``max_motor_speed`` whose move no
+longer fits is refused with the reason likewise (:class:`~rdja_control.arm.reach_guard.ReachGuard`).
+While the driver's ``safety`` status on /diagnostics says it holds the drives (a stop), the set-points
+follow the measured motors; after the recovery the arm moves back to its equilibrium from there, slowed
+until that move's reach fits. Equilibria with absurd stamps (0, 2^31 s) or older than the last
 one accepted are refused too. Until
 the first equilibrium arrives the controller holds the pose measured on ``arm/joint_states`` when it
 started (and sends nothing before it has one); the set-points start from the motor angles measured on
@@ -26,7 +33,8 @@ The node is parse -> step -> publish around :class:`rdja_control.arm.setpoint_st
 (targets are immutable and swapped in one assignment, so a change never holds a lock across a cycle).
 
 The diagnostics give the predicted joint and Cartesian stiffness at the target (eq. 22-28), its condition
-number (eq. 30) and |FSmin| at the current co-contraction (Appendix A).
+number (eq. 30), |FSmin| at the current co-contraction (Appendix A), and the accepted move's overshoot
+margin and reach.
 """
 
 from __future__ import annotations
@@ -37,6 +45,7 @@ from typing import Any, Literal
 
 import numpy as np
 import numpy.typing as npt
+from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import PointStamped
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.node import Node
@@ -44,23 +53,27 @@ from rclpy.parameter import Parameter
 from sensor_msgs.msg import JointState
 
 from rdja_control.arm.force import fsmin
+from rdja_control.arm.reach_guard import ReachGuard
 from rdja_control.arm.setpoint_step import SINGULARITY_MARGIN, ArmSetpointStep, MotorSample
+from rdja_control.nodes.impedance_controller import driver_hold_reason
 from rdja_control.step import Drop
 from rdja_description.arm.kinematics import UnreachableError, jacobian
+from rdja_description.arm.overshoot import OvershootModel
 from rdja_description.arm.stiffness import cartesian_stiffness, condition_number
 from rdja_description.arm.torque import joint_stiffness_1m2b
-from rdja_description.params import load_arm
+from rdja_description.arm.urdf import ArmModel
+from rdja_description.joint_limits import position_limits
+from rdja_description.params import ArmParams, load_arm
 from rdja_msgs_py import qos
 from rdja_msgs_py.conversions import (
     MessageError,
     diagnostic_status,
-    read_joint_state,
     read_joint_state_cdr,
     read_point,
 )
 from rdja_msgs_py.hotpath import HotPath
 from rdja_msgs_py.inputs import subscribe_input
-from rdja_msgs_py.names import ARM, ARM_ACTUATORS, ARM_JOINTS, BASE_FRAME
+from rdja_msgs_py.names import ARM, ARM_ACTUATORS, ARM_JOINTS, BASE_FRAME, DIAGNOSTICS
 from rdja_msgs_py.node_support import (
     StartupError,
     accept_whole_numbers,
@@ -110,7 +123,7 @@ class ArmController(Node):
             low=1e-3, high=math.pi / 4)).value)
         try:
             self.step = ArmSetpointStep(p, f_cc, elbow=branch, max_speed=max_speed, max_interval=max_interval,
-                                        singularity_margin=margin)
+                                        singularity_margin=margin, guard=_reach_guard(p))
         except ValueError as exc:
             raise StartupError(f"co_contraction: {exc}") from exc
         self.refused = 0
@@ -123,10 +136,10 @@ class ArmController(Node):
         # The drive samples are served by the hot path's thread; everything else by the executor, holding its lock.
         self.hot_path = hot = HotPath(self, "samples")
         subscribe_input(self, PointStamped, ARM.equilibrium, hot.locked(self._on_equilibrium), best_effort=True)
-        # Needed once, for the pose to hold until an equilibrium arrives; dropped after that.
-        self._joints_sub: Any = self.create_subscription(JointState, ARM.joint_states,
-                                                         hot.locked(self._on_joint_states), qos.CONTROL)
+        # The measured joints: the pose to hold until an equilibrium arrives, and the state a move starts from.
+        hot.subscribe(JointState, ARM.joint_states, self._on_joint_states, qos.CONTROL, raw=True)
         hot.subscribe(JointState, ARM.actuator_states, self._on_actuator_states, qos.CONTROL, raw=True)
+        self.create_subscription(DiagnosticArray, DIAGNOSTICS, hot.locked(self._on_diagnostics), 10)
         self.diagnostics = DiagnosticsPublisher(self)
         self.add_on_set_parameters_callback(hot.locked(self._check_parameters))
         self.add_post_set_parameters_callback(hot.locked(self._apply_parameters))
@@ -150,11 +163,15 @@ class ArmController(Node):
                 try:
                     self.step.check_co_contraction(float(prm.value))
                 except ValueError as exc:
-                    return refuse(str(exc))
+                    return refuse(f"co_contraction {float(prm.value):g} N: {exc}")
             elif prm.name == "max_motor_speed":
                 why = float_reason("max_motor_speed", prm.value, low=0.0, low_open=True, unit="rad/s")
                 if why:
                     return refuse(why)
+                try:
+                    self.step.check_speed(float(prm.value))
+                except ValueError as exc:
+                    return refuse(f"max_motor_speed {float(prm.value):g} rad/s: {exc}")
             elif prm.name == "singularity_margin":
                 why = float_reason("singularity_margin", prm.value, low=0.0, low_open=True, high=math.pi / 4,
                                    unit="rad")
@@ -193,29 +210,40 @@ class ArmController(Node):
             self.get_logger().warning(self.last_refusal)
             return
         theta = target.theta
+        reach = self.step.reach
         self.get_logger().info(f"equilibrium ({xyz[0]:.4f}, {xyz[1]:.4f}) m: theta = "
-                               f"({math.degrees(theta[0]):.2f}, {math.degrees(theta[1]):.2f}) deg")
+                               f"({math.degrees(theta[0]):.2f}, {math.degrees(theta[1]):.2f}) deg" + (
+                                   "" if reach is None else f"; the move may swing the joints over "
+                                   f"[{reach.low[0]:.3f}, {reach.high[0]:.3f}] and [{reach.low[1]:.3f}, "
+                                   f"{reach.high[1]:.3f}] rad (overshoot margins {reach.margin[0]:.3f}, "
+                                   f"{reach.margin[1]:.3f} rad)"))
 
-    def _on_joint_states(self, msg: JointState) -> None:
-        if self.step.target is not None:
-            self._stop_listening_to_joints()
-            return
+    def _on_joint_states(self, data: bytes) -> None:
+        """The measured joints (hot path): the state of the next move; the pose to hold before a target."""
         try:
-            s = read_joint_state(msg, ARM_JOINTS, require=("position",))
+            s = read_joint_state_cdr(data, ARM_JOINTS, require=("position", "velocity"))
         except MessageError as exc:
             self.dropped += 1
             self.get_logger().warning(f"dropped arm/joint_states: {exc}", throttle_duration_sec=2.0)
             return
-        assert s.position is not None
-        self.step.hold_pose(s.position)
-        self._stop_listening_to_joints()
-        self.get_logger().info(f"holding the measured pose theta = ({math.degrees(s.position[0]):.2f}, "
-                               f"{math.degrees(s.position[1]):.2f}) deg until an equilibrium arrives")
+        assert s.position is not None and s.velocity is not None
+        step = self.step
+        if step.guard is not None:
+            step.guard.measure(s.position, s.velocity)
+        if step.target is None:
+            step.hold_pose(s.position)
+            self.get_logger().info(f"holding the measured pose theta = ({math.degrees(s.position[0]):.2f}, "
+                                   f"{math.degrees(s.position[1]):.2f}) deg until an equilibrium arrives")
 
-    def _stop_listening_to_joints(self) -> None:
-        if self._joints_sub is not None:
-            self.destroy_subscription(self._joints_sub)
-            self._joints_sub = None
+    def _on_diagnostics(self, msg: DiagnosticArray) -> None:
+        """The driver's ``safety`` status: whether it holds the drives (the set-points follow the motors)."""
+        for status in msg.status:
+            why = driver_hold_reason(status)
+            if why is None or bool(why) == self.step.held:
+                continue
+            done = self.step.driver_holds(why)
+            self.get_logger().info(f"the driver holds the drives ({why}): the set-points follow the motors" if why
+                                   else f"the driver follows commands again; {done or 'holding the target'}")
 
     def _on_actuator_states(self, data: bytes) -> None:
         """One set-point step per drive sample: towards the target, rate limited over the sample interval."""
@@ -256,6 +284,12 @@ class ArmController(Node):
         else:
             th = st.target.theta
             values["equilibrium_xy_m"] = format_vector(st.target.xy)
+            reach = st.reach
+            if reach is not None:
+                values["overshoot_margin_rad"] = format_vector(reach.margin)
+                values["reach_low_rad"] = format_vector(reach.low)
+                values["reach_high_rad"] = format_vector(reach.high)
+            values["set_point_speed_rad_s"] = st.speed
             values["theta_target_rad"] = format_vector(th)
             values["motor_targets_rad"] = format_vector(target)
             if st.setpoint is not None:
@@ -276,6 +310,15 @@ class ArmController(Node):
             self.recent_refusal = False
         self.diagnostics.publish([diagnostic_status(
             f"{self.get_name()}: 1m2b", self.parameter_set, level, message, values)])
+
+
+def _reach_guard(p: ArmParams) -> ReachGuard:
+    """The guard of the arm's moves: its overshoot model and the joints' URDF position limits."""
+    try:
+        lower, upper = position_limits(p.urdf, ARM_JOINTS)
+    except ValueError as exc:
+        raise StartupError(str(exc)) from exc
+    return ReachGuard(OvershootModel(p, ArmModel(p.urdf)), ARM_JOINTS, lower, upper)
 
 
 def main(args: Sequence[str] | None = None) -> int:
