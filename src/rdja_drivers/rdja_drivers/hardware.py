@@ -174,7 +174,7 @@ class RdjaSimSpec:
 
 @dataclass(frozen=True)
 class ArmSimSpec:
-    """Simulated arm: motors (the paper gives no motor dynamics) and the joints' friction."""
+    """Simulated arm: motors (the paper gives no motor dynamics), the joints' friction and end stops."""
 
     motor_inertia: float    # kg m^2 at the pulley
     motor_damping: float    # N m s/rad
@@ -184,6 +184,9 @@ class ArmSimSpec:
     joint_damping: float    # N m s/rad, viscous friction of each joint
     theta0: tuple[float, float]  # rad, initial joint angles
     f_cc0: float            # N, co-contraction of the initial motor angles
+    end_stop_margin: float  # rad: each joint's mechanical end stops this far beyond its URDF limits
+    end_stop_stiffness: float  # N m/rad of the stops' contact
+    end_stop_damping: float  # N m s/rad while in contact
 
 
 @dataclass(frozen=True)
@@ -402,7 +405,10 @@ def _load(path: Path) -> HardwareSpec:
             motor_inertia=r.positive("sim.motor_inertia"), motor_damping=r.number("sim.motor_damping", low=0.0),
             kp=r.positive("sim.kp"), ki=r.number("sim.ki", low=0.0), kd=r.number("sim.kd", low=0.0),
             joint_damping=r.number("sim.joint_damping", low=0.0),
-            theta0=(float(theta0[0]), float(theta0[1])), f_cc0=f_cc0)
+            theta0=(float(theta0[0]), float(theta0[1])), f_cc0=f_cc0,
+            end_stop_margin=r.number("sim.end_stop_margin", low=0.0, high=0.5),
+            end_stop_stiffness=r.positive("sim.end_stop_stiffness"),
+            end_stop_damping=r.number("sim.end_stop_damping", low=0.0))
 
     name = r.text("name")
     r.reject_unknown_keys()

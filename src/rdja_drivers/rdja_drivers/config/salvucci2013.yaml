@@ -77,3 +77,10 @@ sim:
   joint_damping: 0.5         # N m s/rad
   theta0: [0.0, 1.5707963267948966]   # rad: upper arm along x, elbow at 90 deg
   f_cc0: 5.0                 # N: the initial motor angles hold the minimum co-contraction at theta0
+  # Mechanical end stops of both joints (assumption), a little beyond the URDF limits (joint1 +-3.1416,
+  # joint2 0...3.1416 rad): a stiff, damped contact that only pushes back, like the RDJ-DA's spring stroke.
+  # 20 N m, what a 20 N push at the end effector puts on joint 2, presses it in by 2 mrad; joint 2 hitting
+  # it at the URDF's 6 rad/s by at most 6 sqrt(M22 / k) = 31 mrad (M22 = 0.267 kg m^2, undamped).
+  end_stop_margin: 0.05      # rad beyond each URDF limit
+  end_stop_stiffness: 1.0e4  # N m/rad
+  end_stop_damping: 50.0     # N m s/rad (damping ratio 0.5 on link 2 alone)

@@ -31,6 +31,10 @@ actuator it drives.
   the drives' servo gains are assumptions of the hardware file.
   Ground truth (names joint1, joint2, mono, flexor, extensor): theta and the motor angles alpha1, phi12,
   epsilon12; velocities; efforts the spring joint torques T (N m) and the applied motor torques (N m).
+  Each joint has mechanical end stops ``sim.end_stop_margin`` beyond its URDF limits (a stiff, damped
+  contact, ``sim.end_stop_stiffness``, ``sim.end_stop_damping``, the law of the RDJ-DA's stroke stop:
+  :mod:`rdja_drivers.sim.end_stops`), so a push that folds the arm past a limit ends on the stop; each hit
+  and its end are :meth:`ArmPlant.events` (the simulation reports them as errors).
   A quadratic spring of eq. 17-18 is meant on its rising branch (dl >= -k1 / (2 k2)); below it the plant
   holds the least force (:meth:`ArmPlant.spring_forces`), as a spring that goes slack cannot pull harder
   the slacker it gets. The parabola's falling branch would: a negative rate, a pull growing as dl², and
@@ -54,10 +58,12 @@ from rdja_description.arm.torque import (
     spring_jacobian_1m2b,
 )
 from rdja_description.arm.urdf import ArmModel
+from rdja_description.joint_limits import position_limits
 from rdja_description.params import ArmParams, RdjaParams
 from rdja_description.rdja.dynamics import discretize, state_space
 from rdja_description.rdja.model import RdjaModel
 from rdja_drivers.hardware import ArmSimSpec, HardwareSpec, RdjaSimSpec
+from rdja_drivers.sim.end_stops import JointEndStops, contact_torque
 from rdja_msgs_py.names import ARM_ACTUATORS, ARM_JOINTS, RDJA_ACTUATORS
 
 __all__ = ["ARM_SPEED_BOUND", "ARM_SUBSTEP", "MAX_SUBSTEP", "ArmPlant", "Plant", "RdjaPlant", "SimulationError",
@@ -97,6 +103,7 @@ class Plant(Protocol):
     def set_external(self, force: Vec, torque: Vec) -> None: ...
     def step(self, h: float, tau_m: Torques, held: Sequence[bool] | None = None) -> None: ...
     def ground_truth(self) -> tuple[Sequence[float], Sequence[float], Sequence[float]]: ...
+    def events(self) -> list[str]: ...
 
 
 def _directions(directions: Sequence[int], n: int) -> Vec:
@@ -203,11 +210,11 @@ class RdjaPlant:
 
     def _stop(self, q2: float, v2: float) -> float:
         stroke = self._stroke
-        if q2 > stroke:
-            return min(0.0, -self.stop_stiffness * (q2 - stroke) - self.stop_damping * v2)
-        if q2 < -stroke:
-            return max(0.0, -self.stop_stiffness * (q2 + stroke) - self.stop_damping * v2)
-        return 0.0
+        return contact_torque(q2, v2, -stroke, stroke, self.stop_stiffness, self.stop_damping)
+
+    def events(self) -> list[str]:
+        """What the plant reports (the arm's end stops; the stroke stop is the spring's): nothing."""
+        return []
 
     def step(self, h: float, tau_m: Torques, held: Sequence[bool] | None = None) -> None:
         """Advance ``h`` s (<= MAX_SUBSTEP) under motor-shaft torques tau_m, N m (no brakes: ``held`` unused).
@@ -316,6 +323,11 @@ class ArmPlant:
         self._b = (float(sim.joint_damping), float(sim.motor_damping))
         self._dirl = [float(x) for x in self.dir]
         self._pin = arm._pin
+        lower, upper = position_limits(p.urdf, ARM_JOINTS)
+        self.end_stops = JointEndStops(ARM_JOINTS, lower, upper, sim.end_stop_margin, sim.end_stop_stiffness,
+                                       sim.end_stop_damping)
+        (lo1, hi1), (lo2, hi2) = self.end_stops.stops
+        self._free = (lo1, hi1, lo2, hi2)        # the joints' range without contact, rad
         self._q = np.zeros(2)                    # Pinocchio's inputs, filled in place each step
         self._v = np.zeros(2)
         self._joint = np.zeros(2)
@@ -436,6 +448,11 @@ class ArmPlant:
         q, v, joint = self._q, self._v, self._joint
         q[0], q[1], v[0], v[1] = z[0], z[1], zd[0], zd[1]
         joint[0], joint[1] = T1 - bj * zd[0], T2 - bj * zd[1]
+        lo1, hi1, lo2, hi2 = self._free
+        if not (lo1 <= z[0] <= hi1 and lo2 <= z[1] <= hi2):      # on an end stop
+            s1, s2 = self.end_stops.torques(self.t, z[:2], zd[:2])
+            joint[0] += s1
+            joint[1] += s2
         if self._forced:
             joint += jacobian(self.p, q).T @ self.force
         qdd1, qdd2 = self._pin.aba(self.arm.model, self.arm.data, q, v, joint).tolist()
@@ -465,6 +482,10 @@ class ArmPlant:
     def ground_truth(self) -> tuple[Sequence[float], Sequence[float], Sequence[float]]:
         """(position, velocity, effort) in the order of ``ground_truth_names`` (floats)."""
         return tuple(self._z), tuple(self._zd), (*self._T, *self._tau)
+
+    def events(self) -> list[str]:
+        """The end stops' hits and their ends since the last call (:meth:`JointEndStops.events`), once each."""
+        return self.end_stops.events(self.t)
 
 
 def ground_truth_names(hw: HardwareSpec) -> tuple[str, ...]:

@@ -409,6 +409,9 @@ class SimulatedHardware:
                 return
 
     def _publish_truth(self) -> None:
+        if self.on_error is not None:
+            for text in self.plant.events():       # (an end stop hit: reported as it happens)
+                self.on_error(text)
         if self.on_ground_truth is None:
             return
         stamp = self.now()
