@@ -141,6 +141,10 @@ class Commands(BringUp):
         (torque mode) and the drives' limits, and packed."""
         drives = self._drives
         counters = self.counters
+        links = self.link_hold
+        if values is None and self.fault and links is not None and links.engaged:     # the arm's stop reaction
+            enc = self._encoder_drives
+            values = links.setpoints([drives[k].jposition for k in enc], [drives[k].jvelocity for k in enc])
         if values is not None and not self.csp:
             cut = list(values)
             if self.supervisor.cut_torques(cut, [d.position for d in drives], [d.velocity for d in drives]):

@@ -44,15 +44,21 @@ class FaultStop(MasterState):
             self.fault = why
         target = stop_target(reaction or self.safety.fault_reaction)
         self.supervisor.holding = False
+        # the arm's hold: its drives stay enabled and the master sends them the set-points that hold the links
+        links = self.link_hold
+        held = (first and links is not None and source is None and target is DriveState.QUICK_STOP_ACTIVE
+                and all(d.state is DriveState.OPERATION_ENABLED for d in self._drives))
+        how = "" if links is None or not first else (
+            links.engage([self._drives[k].jposition for k in self._encoder_drives]) if held else links.release())
         for d in self._drives:
             if d.target not in (DriveState.OPERATION_ENABLED, DriveState.QUICK_STOP_ACTIVE):
                 continue
             if d is source or d.state is DriveState.FAULT:
                 d.target = DriveState.READY_TO_SWITCH_ON     # power off; only recover resets the fault
-            elif not (d.target is DriveState.QUICK_STOP_ACTIVE and target is DriveState.QUICK_STOP_ACTIVE):
+            elif not held and not (d.target is DriveState.QUICK_STOP_ACTIVE and target is DriveState.QUICK_STOP_ACTIVE):
                 d.target = target
         if first:
-            self._emit("error", f"fault stop: {why}")
+            self._emit("error", f"fault stop: {why}" + (f"; {how}" if how else ""))
 
     def _emcy_handler(self, d: DriveRuntime) -> Callable[[bytearray, float], None]:
         def handle(data: bytearray, timestamp: float) -> None:

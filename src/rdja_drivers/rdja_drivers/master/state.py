@@ -25,6 +25,7 @@ from rdja_drivers.master.sample import Sample, Values
 from rdja_drivers.master.status import MasterCounters
 from rdja_drivers.pdo import SYNC_COB_ID
 from rdja_drivers.safety.joint_limits import LimitMonitor, limits_of
+from rdja_drivers.safety.link_hold import link_hold_of
 from rdja_drivers.safety.supervisor import SafetyConfig, Supervisor
 from rdja_msgs_py.loop import FOLLOWING, ControlLoop
 
@@ -91,6 +92,8 @@ class MasterState:
         channels = limits_of(hw)
         monitor = LimitMonitor(channels, self.safety.soft_limit_margin, self.safety.brake_time)
         self.supervisor = Supervisor(self.safety, monitor, sync_period)
+        #: The arm's stop reaction, set-points that hold the links (:mod:`rdja_drivers.safety.link_hold`); None.
+        self.link_hold = link_hold_of(hw, monitor, sync_period)
         # the drives' software position limits (0x607D): the actuators' soft limits, so the drive's own loop
         # holds a joint before its hard URDF limit, however late the host is
         self._position_limits: dict[str, tuple[float, float]] = {
