@@ -66,9 +66,11 @@ from rdja_description.joint_limits import position_limits
 from rdja_description.params import ArmParams, load_arm
 from rdja_msgs_py import qos
 from rdja_msgs_py.conversions import (
+    LocalJointState,
     MessageError,
     diagnostic_status,
     read_joint_state_cdr,
+    read_joint_values,
     read_point,
 )
 from rdja_msgs_py.hotpath import HotPath
@@ -137,6 +139,7 @@ class ArmController(Node):
         self.hot_path = hot = HotPath(self, "samples")
         subscribe_input(self, PointStamped, ARM.equilibrium, hot.locked(self._on_equilibrium), best_effort=True)
         # The measured joints: the pose to hold until an equilibrium arrives, and the state a move starts from.
+        self._joints: bytes | LocalJointState | None = None
         hot.subscribe(JointState, ARM.joint_states, self._on_joint_states, qos.CONTROL, raw=True)
         hot.subscribe(JointState, ARM.actuator_states, self._on_actuator_states, qos.CONTROL, raw=True)
         self.create_subscription(DiagnosticArray, DIAGNOSTICS, hot.locked(self._on_diagnostics), 10)
@@ -160,6 +163,7 @@ class ArmController(Node):
                 why = float_reason("co_contraction", prm.value, low=self.p.f_cc_min, high=self.p.f_cc_max, unit="N")
                 if why:
                     return refuse(why)
+                self._measure()
                 try:
                     self.step.check_co_contraction(float(prm.value))
                 except ValueError as exc:
@@ -168,6 +172,7 @@ class ArmController(Node):
                 why = float_reason("max_motor_speed", prm.value, low=0.0, low_open=True, unit="rad/s")
                 if why:
                     return refuse(why)
+                self._measure()
                 try:
                     self.step.check_speed(float(prm.value))
                 except ValueError as exc:
@@ -201,6 +206,7 @@ class ArmController(Node):
             if why:
                 raise MessageError(why)
             xyz = read_point(msg, BASE_FRAME)
+            self._measure()
             target = self.step.set_equilibrium(xyz[:2])
             self.last_equilibrium_ns = ns
         except (MessageError, UnreachableError, ValueError) as exc:
@@ -218,22 +224,33 @@ class ArmController(Node):
                                    f"{reach.high[1]:.3f}] rad (overshoot margins {reach.margin[0]:.3f}, "
                                    f"{reach.margin[1]:.3f} rad)"))
 
-    def _on_joint_states(self, data: bytes) -> None:
-        """The measured joints (hot path): the state of the next move; the pose to hold before a target."""
+    def _on_joint_states(self, data: bytes | LocalJointState) -> None:
+        """The measured joints (hot path): kept, and read when a move is checked (:meth:`_measure`); the
+        first one is the pose to hold until a target arrives."""
+        self._joints = data
+        if self.step.target is None:
+            s = self._measure()
+            if s is not None:
+                self.step.hold_pose(s)
+                self.get_logger().info(f"holding the measured pose theta = ({math.degrees(s[0]):.2f}, "
+                                       f"{math.degrees(s[1]):.2f}) deg until an equilibrium arrives")
+
+    def _measure(self) -> tuple[float, float] | None:
+        """The latest arm/joint_states into the reach guard (a move is checked from it): its angles, rad."""
+        data = self._joints
+        if data is None:
+            return None
         try:
-            s = read_joint_state_cdr(data, ARM_JOINTS, require=("position", "velocity"))
+            s = read_joint_values(data, ARM_JOINTS, require=("position", "velocity"))
         except MessageError as exc:
             self.dropped += 1
             self.get_logger().warning(f"dropped arm/joint_states: {exc}", throttle_duration_sec=2.0)
-            return
-        assert s.position is not None and s.velocity is not None
-        step = self.step
-        if step.guard is not None:
-            step.guard.measure(s.position, s.velocity)
-        if step.target is None:
-            step.hold_pose(s.position)
-            self.get_logger().info(f"holding the measured pose theta = ({math.degrees(s.position[0]):.2f}, "
-                                   f"{math.degrees(s.position[1]):.2f}) deg until an equilibrium arrives")
+            return None
+        position, velocity = s.position, s.velocity
+        assert position is not None and velocity is not None         # (required)
+        if self.step.guard is not None:
+            self.step.guard.measure(position, velocity)
+        return position[0], position[1]
 
     def _on_diagnostics(self, msg: DiagnosticArray) -> None:
         """The driver's ``safety`` status: whether it holds the drives (the set-points follow the motors)."""
@@ -241,6 +258,7 @@ class ArmController(Node):
             why = driver_hold_reason(status)
             if why is None or bool(why) == self.step.held:
                 continue
+            self._measure()
             done = self.step.driver_holds(why)
             self.get_logger().info(f"the driver holds the drives ({why}): the set-points follow the motors" if why
                                    else f"the driver follows commands again; {done or 'holding the target'}")

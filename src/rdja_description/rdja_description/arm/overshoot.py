@@ -37,14 +37,14 @@ With the modes in their worst phases, the overshoot **margin** of joint j and th
 for all t >= 0. M changes with theta2 along the move and K with the co-contraction when it changes too, so
 mu is the largest of (4) with M and K at u0, the middle of the path and u1. The slow mode is the SEA's
 (about 2.9 rad/s with the URDF's links, whatever the co-contraction), the fast one the pair's (9-30 rad/s
-from 5 to 100 N): at the default 2 rad/s a long move swings its joints by up to ~1.3 rad.
+from 5 to 100 N): at the default 2 rad/s a long move's margin reaches 1.3-1.6 rad.
 
 How it compares with the simulated arm (its servo drives, the motors' torque limits, the Coriolis terms and
 the hardware file's joint friction) is checked in ``rdja_drivers/test/test_arm_links.py``: over long and
-short moves at 5 to 100 N the simulated swing stayed within 30-60 % of mu. Without any friction the
-servo's lag and the motors' torque limit (a spring pulled past what its motor holds drags the motor along)
-took frictionless runs up to a quarter beyond it: the bound counts on some friction in the joints to cover
-what the rigid linear model leaves out.
+short moves at 5 to 100 N the simulated swing stayed below three quarters of mu (23-72 %). Without any
+friction the servo's lag and the motors' torque limit (a spring pulled past what its motor holds drags
+the motor along) took frictionless runs up to a quarter beyond it: the bound counts on some friction in
+the joints to cover what the rigid linear model leaves out.
 """
 
 from __future__ import annotations
