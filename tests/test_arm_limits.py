@@ -90,9 +90,9 @@ def start_arm(graph: Graph, probe: Probe) -> tuple[NodeProcess, Recorder, Record
 def test_targets_near_the_fold_are_refused_and_a_far_one_swings_within_its_stated_margin(graph: Graph,
                                                                                          probe: Probe) -> None:
     """(0.3, 0), (0.1, 0), (0.02, 0) m, 17, 6 and 1 deg from the fold, from (0, 90 deg) at 5 N and 2 rad/s:
-    each refused with the joint, the angle and the margin (before, joint 2 swung to 3.45-3.80 rad against
-    its 3.1416 limit), the arm never moves, no limit stop, no end stop; (0.6, 0) m is refused at 2 rad/s
-    (3.93 rad) and taken at 0.5 rad/s, where it swings within the margin the controller states."""
+    each refused with the joint, the angle and the margin (taken, they swing joint 2 to 3.45-3.80 rad
+    against its 3.1416 limit), the arm never moves, no limit stop, no end stop; (0.6, 0) m is refused at
+    2 rad/s (3.93 rad) and taken at 0.5 rad/s, where it swings within the margin the controller states."""
     stack, truth, diag = start_arm(graph, probe)
     target = probe.publisher(PointStamped, ARM.equilibrium, qos.COMMAND_INPUT)
     probe.wait_matched(target, 20.0, graph)
@@ -132,12 +132,12 @@ def test_targets_near_the_fold_are_refused_and_a_far_one_swings_within_its_state
 
 def test_a_push_past_the_limit_ends_on_the_end_stop_reported_and_recover_brings_the_arm_back(graph: Graph,
                                                                                               probe: Probe) -> None:
-    """20 N at the end effector, 150 deg (folding joint 2 out through 0), at 5 N co-contraction: before, the
-    arm went to -0.54 rad (limit 0). Now the limit stop fires and the motors hold the links through the
-    springs, but the push is stronger than the motors: joint 2's fold ends on its end stop 0.05 rad beyond
-    the limit (pressed in by no more than its impact stores), which the driver reports naming the joint and
-    the angle; released, the hold pulls the arm back into its range; after ~/recover the controller takes it
-    back to its equilibrium (0, 90 deg)."""
+    """20 N at the end effector, 150 deg (folding joint 2 out through 0), at 5 N co-contraction: with the
+    motors held and no end stop the arm goes to -0.54 rad (limit 0). Here the limit stop fires and the
+    motors hold the links through the springs, but the push is stronger than the motors: joint 2's fold
+    ends on its end stop 0.05 rad beyond the limit (pressed in by no more than its impact stores), which the
+    driver reports naming the joint and the angle; released, the hold pulls the arm back into its range;
+    after ~/recover the controller takes it back to its equilibrium (0, 90 deg)."""
     stack, truth, _ = start_arm(graph, probe)
     force = probe.publisher(WrenchStamped, ARM.sim_external_wrench, qos.COMMAND_INPUT)
     probe.wait_matched(force, 20.0, graph)

@@ -96,6 +96,9 @@ def _set(path: str, value: Any) -> Callable[[dict[str, Any]], None]:
     ("salvucci2013", "motor.speed_max", None, "motor.speed_max: missing"),
     ("salvucci2013", "sim.theta0", [0.0], "sim.theta0: must be two finite joint angles"),
     ("salvucci2013", "sim.f_cc0", 500.0, "sim.f_cc0: must be <= 100"),
+    ("salvucci2013", "sim.end_stop_stiffness", 0.0, "sim.end_stop_stiffness: must be > 0"),
+    ("salvucci2013", "sim.end_stop_margin", 1.0, "sim.end_stop_margin: must be <= 0.5"),
+    ("salvucci2013", "sim.end_stop_damping", None, "sim.end_stop_damping: missing"),
     # Unknown keys (a misspelling, or a field of the other mechanism) are errors that name the key.
     ("nagai2011", "drives.actuator1.nodeid", 5, "drives.actuator1.nodeid: unknown key"),
     ("nagai2011", "sim.stop_stifness", 1e6, "sim.stop_stifness: unknown key"),
