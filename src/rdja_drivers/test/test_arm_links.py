@@ -29,7 +29,7 @@ from rdja_drivers.hardware import MODES, ArmSimSpec, load_hardware
 from rdja_drivers.limits import limit_setpoint
 from rdja_drivers.safety.joint_limits import LimitMonitor, limits_of
 from rdja_drivers.safety.link_hold import LinkHold, link_hold_of
-from rdja_drivers.sim.drive import NmtState
+from rdja_drivers.sim.drive import NmtState, SimDrive
 from rdja_drivers.sim.plant import ArmPlant
 from rdja_drivers.sim.simulated_hardware import SimulatedHardware
 
@@ -50,6 +50,7 @@ class ArmRig:
     def __init__(self) -> None:
         self.sim = SimulatedHardware(HW, "rig", T, lockstep=True)
         for d in self.sim.drives:
+            assert isinstance(d, SimDrive)
             d.nmt, d.state, d.mode = NmtState.OPERATIONAL, DriveState.OPERATION_ENABLED, MODES["csp"]
         plant = self.sim.plant
         assert isinstance(plant, ArmPlant)
@@ -69,7 +70,7 @@ class ArmRig:
         for i, (d, spec) in enumerate(zip(self.sim.drives, HW.drives, strict=True)):
             self.sent[i], self.sent_v[i], _ = limit_setpoint(spec, float(setpoints[i]), self.sent[i], T, 0.95,
                                                              self.sent_v[i])
-            d.target_position = spec.to_counts(self.sent[i])
+            d.device.motion.target_position = spec.to_counts(self.sent[i])
         self.sim._handle_sync(self.t)
         self.sim._advance_by(T)
         self.t += T
