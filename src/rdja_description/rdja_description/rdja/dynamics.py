@@ -3,7 +3,9 @@
     M_A q_A'' = tau_Am + tau_Ak + Jᵀ tau_E,    tau_Ak = [0, -K_r q_A2e]
 
 ``q_A2e`` is the spring deflection (q_A2 from the spring zero). The same dynamics as a linear
-state-space model, for prediction and analysis: x = [q_A1, q_A2e, q_A1', q_A2'], u = [tau_Am1, tau_Am2, tau_E].
+state-space model, for prediction and analysis: x = [q_A1, q_A2e, q_A1', q_A2'], u = [tau_Am1, tau_Am2, tau_E];
+with a viscous friction matrix D_v in q_A space (a simulated plant's, :mod:`rdja_description.rdja.plant_file`)
+M_A q_A'' = ... - D_v q_A', still linear.
 """
 
 from __future__ import annotations
@@ -26,12 +28,18 @@ def actuator_acceleration(model: RdjaModel, q_A2e: float, tau_Am: Vec, tau_E: fl
     return np.asarray(np.linalg.solve(model.M_A, tau))
 
 
-def state_space(model: RdjaModel) -> tuple[Vec, Vec]:
-    """Continuous-time (A, B) of eq. 40-41 with x = [q_A, q_A'], u = [tau_Am1, tau_Am2, tau_E]."""
+def state_space(model: RdjaModel, damping: Vec | None = None) -> tuple[Vec, Vec]:
+    """Continuous-time (A, B) of eq. 40-41 with x = [q_A, q_A'], u = [tau_Am1, tau_Am2, tau_E]; ``damping``:
+    a viscous friction matrix D_v (2 x 2, N m s/rad, q_A space) acting as -D_v q_A' (None: none)."""
     M_inv = np.linalg.inv(model.M_A)
     A = np.zeros((4, 4))
     A[0:2, 2:4] = np.eye(2)
     A[2:4, 1] = M_inv[:, 1] * (-model.K_r)
+    if damping is not None:
+        D = np.asarray(damping, dtype=float)
+        if D.shape != (2, 2) or not np.all(np.isfinite(D)):
+            raise ValueError(f"damping must be a finite 2 x 2 matrix, got {D.tolist()}")
+        A[2:4, 2:4] = -M_inv @ D
     B = np.zeros((4, 3))
     B[2:4, 0:2] = M_inv
     B[2:4, 2] = M_inv @ model.J
