@@ -166,10 +166,15 @@ class DriveSpec:
 
 @dataclass(frozen=True)
 class RdjaSimSpec:
-    """Simulated RDJ-DA plant: the hard stop at the spring stroke (a stiff, lightly damped contact)."""
+    """Simulated RDJ-DA plant: the hard stop at the spring stroke (a stiff, lightly damped contact) and the
+    output's mechanical end stops ``end_stop_margin`` beyond the URDF limits of the output joint (a stiff,
+    damped contact: defaults 0.05 rad, 2e4 N m/rad, 15 N m s/rad, contact damping ratio 0.5 on M = 1.2e-2)."""
 
     stop_stiffness: float   # N m/rad about pulley A2 beyond +-stroke
     stop_damping: float     # N m s/rad while in contact
+    end_stop_margin: float = 0.05       # rad beyond the output's URDF limits
+    end_stop_stiffness: float = 2.0e4   # N m/rad at the output beyond the end stops
+    end_stop_damping: float = 15.0      # N m s/rad while in contact
 
 
 @dataclass(frozen=True)
@@ -285,6 +290,19 @@ def _eds(r: YamlReader, key: str, path: Path) -> Path | None:
         raise r.fail(key, str(exc)) from None
 
 
+def _rdja_sim(r: YamlReader) -> RdjaSimSpec:
+    """The RDJ-DA's ``sim`` section; the end stops' keys are optional (the defaults of RdjaSimSpec)."""
+    d = RdjaSimSpec(0.0, 0.0)
+    return RdjaSimSpec(
+        stop_stiffness=r.positive("sim.stop_stiffness"), stop_damping=r.number("sim.stop_damping", low=0.0),
+        end_stop_margin=r.number("sim.end_stop_margin", low=0.0, high=1.0) if r.has("sim.end_stop_margin")
+        else d.end_stop_margin,
+        end_stop_stiffness=r.positive("sim.end_stop_stiffness") if r.has("sim.end_stop_stiffness")
+        else d.end_stop_stiffness,
+        end_stop_damping=r.number("sim.end_stop_damping", low=0.0) if r.has("sim.end_stop_damping")
+        else d.end_stop_damping)
+
+
 def load_hardware(name: str = "nagai2011") -> HardwareSpec:
     """Load and check a hardware file (preset name or YAML path) with the parameter set it names.
 
@@ -388,8 +406,7 @@ def _load(path: Path) -> HardwareSpec:
 
     sim: RdjaSimSpec | ArmSimSpec
     if mechanism == "rdja":
-        sim = RdjaSimSpec(stop_stiffness=r.positive("sim.stop_stiffness"),
-                          stop_damping=r.number("sim.stop_damping", low=0.0))
+        sim = _rdja_sim(r)
     else:
         theta0 = r.raw("sim.theta0")
         numeric = isinstance(theta0, list) and all(

@@ -44,3 +44,12 @@ sim:
   # Assumption: a stiff contact, 45 K_r, with light damping (contact damping ratio about 0.1).
   stop_stiffness: 2.0e4      # N m/rad
   stop_damping: 2.0          # N m s/rad
+  # The output's mechanical end stops, 0.05 rad beyond its URDF limits +-3.1416 rad (rdja_bench.urdf; of the
+  # plant's own URDF with sim_plant). Assumption: a steel stop with a polymer bumper, 2e4 N m/rad at the
+  # output, damping ratio 0.5 on the output inertia M = 1.2e-2 kg m^2 (eq. 15): 2 x 0.5 sqrt(2e4 M) = 15.
+  # At 1.3e3 rad/s its contact mode takes 50 of the plant's 0.1 ms substeps a period. A load the motors
+  # cannot hold (above 125 N m, actuator 1's 41.5 N m through J1 = 1/3) ends here: 500 N m compress it
+  # 25 mrad. These three keys are optional (these values are the defaults).
+  end_stop_margin: 0.05      # rad
+  end_stop_stiffness: 2.0e4  # N m/rad
+  end_stop_damping: 15.0     # N m s/rad

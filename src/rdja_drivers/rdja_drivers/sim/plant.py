@@ -7,20 +7,9 @@ RDJ-DA, :data:`ARM_SUBSTEP` = 0.2 ms for the arm), ``motor_angles()`` /
 angles (rad) and speeds (rad/s) the drives' encoders read. A shaft turns ``direction * N`` times the
 actuator it drives.
 
-* :class:`RdjaPlant`: eq. 40-41 (M_A, J, the springs K_r about pulley A2, the external torque tau_E at the
-  output through Jᵀ), stepped exactly over each 0.1 ms by the zero-order-hold discretisation of
-  :func:`rdja_description.rdja.dynamics.state_space` (the same equations as
-  :func:`~rdja_description.rdja.dynamics.actuator_acceleration`, which a test checks it against; exact for
-  inputs held over the step and a few µs per step), with motor torques saturated at tau_m_max (eq. 46)
-  and the hard stop at the spring stroke (eq. 44) as inputs held over the step: beyond
-  |q_A2| = stroke a stiff, lightly damped contact (``sim.stop_stiffness``, ``sim.stop_damping`` of the
-  hardware file) pushes back, so the energy the stop takes is its damping's, not a clamp's.
-  ``step_held`` takes a longer stretch in one exact step while the torques are held and the stop is out
-  of reach (a whole SYNC period, when the drives' torques do not depend on the state).
-  Ground truth (names actuator1, actuator2, output, spring): positions q_A1, q_A2, q = J q_A, the spring
-  deflection q_A2e (the spring zero is q_A2 = 0); velocities alike; efforts the applied motor torques on
-  the actuator side (N tau_m), the external torque tau_E at the output, and the torque the spring pack
-  puts on pulley A2 (-K_r q_A2e plus the hard-stop contact).
+* :class:`RdjaPlant` (:mod:`rdja_drivers.sim.rdja_plant`): eq. 40-41 stepped exactly by their ZOH map, the
+  hard stop at the spring stroke (eq. 44), the output's end stops beyond its URDF limits, motor saturation,
+  and a plant file's own mechanism and non-ideal effects (``make_plant(hw, plant)``).
 * :class:`ArmPlant`: the two links through Pinocchio (``ArmModel.forward_dynamics``) under the spring
   joint torques of [1m2b] eq. 19, Jᵀ F of the external end-effector force and viscous joint friction;
   each motor J_m m'' = tau_m - r_m f - b_m m' (the springs' pull on the motors). The spring forces f
@@ -40,7 +29,6 @@ actuator it drives.
 
 from __future__ import annotations
 
-import math
 from collections.abc import Sequence
 from typing import Protocol
 
@@ -54,21 +42,18 @@ from rdja_description.arm.torque import (
     spring_jacobian_1m2b,
 )
 from rdja_description.arm.urdf import ArmModel
-from rdja_description.params import ArmParams, RdjaParams
-from rdja_description.rdja.dynamics import discretize, state_space
+from rdja_description.params import ArmParams, ParameterError, RdjaParams
 from rdja_description.rdja.model import RdjaModel
+from rdja_description.rdja.plant_file import PlantFile
 from rdja_drivers.hardware import ArmSimSpec, HardwareSpec, RdjaSimSpec
-from rdja_msgs_py.names import ARM_ACTUATORS, ARM_JOINTS, RDJA_ACTUATORS
+from rdja_drivers.sim.rdja_plant import MAX_SUBSTEP, RdjaPlant
+from rdja_drivers.sim.shafts import Torques, Vec
+from rdja_drivers.sim.shafts import directions as _directions
+from rdja_msgs_py.names import ARM_ACTUATORS, ARM_JOINTS
 
 __all__ = ["ARM_SPEED_BOUND", "ARM_SUBSTEP", "MAX_SUBSTEP", "ArmPlant", "Plant", "RdjaPlant", "SimulationError",
-           "Torques", "make_plant"]
+           "Torques", "check_plant_file", "make_plant"]
 
-Vec = npt.NDArray[np.float64]
-#: Motor-shaft torques a plant steps under, N m: any indexable run of floats (a list, a tuple, a numpy vector).
-Torques = Sequence[float] | Vec
-
-#: Longest integration step of the RDJ-DA, s (its stiff springs and small inertias).
-MAX_SUBSTEP = 1e-4
 #: Longest integration step of the arm, s: the drives' position loop (kp = 200 N m/rad, kd = 0.9 N m s/rad on
 #: 2e-3 kg m^2: 316 rad/s, 450 1/s) and the spring modes (70-320 rad/s) take 100 steps or more a period
 #: (omega h <= 0.07, kd h / J <= 0.09), and 5 kHz is a drive's position-loop rate (2.5-10 kHz in
@@ -97,179 +82,6 @@ class Plant(Protocol):
     def set_external(self, force: Vec, torque: Vec) -> None: ...
     def step(self, h: float, tau_m: Torques, held: Sequence[bool] | None = None) -> None: ...
     def ground_truth(self) -> tuple[Sequence[float], Sequence[float], Sequence[float]]: ...
-
-
-def _directions(directions: Sequence[int], n: int) -> Vec:
-    d = np.asarray(directions, dtype=float)
-    if d.shape != (n,) or not np.all(np.abs(d) == 1.0):
-        raise ValueError(f"directions must be {n} values of +1 or -1, got {list(directions)}")
-    return d
-
-
-class RdjaPlant:
-    """The RDJ-DA joint (eq. 40-41) with the spring hard stop and motor saturation."""
-
-    ground_truth_names = (*RDJA_ACTUATORS, "output", "spring")
-    ZOH_CACHE = 4096          # ZOH steps kept (28 floats each)
-    substep = MAX_SUBSTEP     # s, the longest step
-
-    def __init__(self, model: RdjaModel, directions: Sequence[int], sim: RdjaSimSpec) -> None:
-        self.model = model
-        self.N = np.asarray(model.N, dtype=float)
-        self.dir = _directions(directions, 2)
-        self.gear = self.dir * self.N            # shaft angle per actuator angle
-        self.tau_m_max = np.asarray(model.tau_m_max, dtype=float)
-        self.stop_stiffness = sim.stop_stiffness
-        self.stop_damping = sim.stop_damping
-        self.t = 0.0
-        self.tau_E = 0.0                         # external torque at the output, N m
-        self._A, self._B = state_space(model)
-        self._zoh: dict[float, tuple[tuple[float, ...], ...]] = {}
-        self._g1, self._g2 = (float(g) for g in self.gear)
-        self._m1, self._m2 = (float(m) for m in self.tau_m_max)
-        self._stroke = float(model.stroke)
-        self._J1, self._J2, self._K_r = model.J1, model.J2, model.K_r    # (the model is frozen)
-        # The state and the applied torques as Python floats: at 10 kHz, scalar arithmetic beats small arrays.
-        self._s = [0.0, 0.0, 0.0, 0.0]          # [q_A1, q_A2e, q_A1', q_A2'] (the spring zero is q_A2 = 0)
-        self._tau = (0.0, 0.0)                   # applied actuator-side motor torques, N m
-
-    @property
-    def x(self) -> Vec:
-        """State [q_A1, q_A2e, q_A1', q_A2'] (rad, rad/s; a copy: assign to set it)."""
-        return np.array(self._s)
-
-    @x.setter
-    def x(self, value: npt.ArrayLike) -> None:
-        v = np.asarray(value, dtype=float).reshape(4)
-        if not np.all(np.isfinite(v)):
-            raise ValueError(f"the state must be finite, got {v.tolist()}")
-        self._s = v.tolist()
-
-    @property
-    def tau_Am(self) -> Vec:
-        """Applied actuator-side motor torques (N tau_m after saturation), N m."""
-        return np.array(self._tau)
-
-    @property
-    def q(self) -> Vec:
-        """q_A, rad."""
-        return np.array(self._s[:2])
-
-    @property
-    def v(self) -> Vec:
-        """q_A', rad/s."""
-        return np.array(self._s[2:])
-
-    def motor_angles(self) -> Vec:
-        return self.gear * self.q
-
-    def motor_velocities(self) -> Vec:
-        return self.gear * self.v
-
-    def at_rest(self) -> bool:
-        """Whether, without motor torque, the joint stays as it is (still, spring relaxed, no external torque)."""
-        _, q2, v1, v2 = self._s
-        return self.tau_E == 0.0 and abs(q2) < 1e-12 and abs(v1) < 1e-12 and abs(v2) < 1e-12
-
-    def shaft_state(self) -> tuple[list[float], list[float]]:
-        q1, q2, v1, v2 = self._s
-        return [self._g1 * q1, self._g2 * q2], [self._g1 * v1, self._g2 * v2]
-
-    def _discrete(self, h: float) -> tuple[tuple[float, ...], ...]:
-        """The rows of [Phi Gamma] of the ZOH step h (4 rows of 7), cached: in wall clock a SYNC interval is
-        a whole number of substeps up to ``MAX_CATCH_UP`` (a few thousand lengths, one matrix exponential
-        each; a cache of 64 cleared itself on a loaded host and cost 3 % of the cycle)."""
-        zoh = self._zoh.get(h)
-        if zoh is None:
-            if len(self._zoh) >= self.ZOH_CACHE:
-                self._zoh.clear()
-            Phi, Gamma = discretize(self._A, self._B, h)
-            zoh = self._zoh[h] = tuple(tuple(row) for row in np.hstack([Phi, Gamma]).tolist())
-        return zoh
-
-    def joint_angles(self) -> Vec:
-        return np.empty(0)
-
-    def set_external(self, force: Vec, torque: Vec) -> None:
-        """External wrench on the output link: its torque about z is tau_E, N m."""
-        tau = float(torque[2])
-        if not math.isfinite(tau):
-            raise ValueError(f"external torque must be finite, got {tau}")
-        self.tau_E = tau
-
-    def stop_torque(self) -> float:
-        """Torque of the hard stop on pulley A2, N m (zero inside the stroke; it only ever pushes back)."""
-        return self._stop(self._s[1], self._s[3])
-
-    def _stop(self, q2: float, v2: float) -> float:
-        stroke = self._stroke
-        if q2 > stroke:
-            return min(0.0, -self.stop_stiffness * (q2 - stroke) - self.stop_damping * v2)
-        if q2 < -stroke:
-            return max(0.0, -self.stop_stiffness * (q2 + stroke) - self.stop_damping * v2)
-        return 0.0
-
-    def step(self, h: float, tau_m: Torques, held: Sequence[bool] | None = None) -> None:
-        """Advance ``h`` s (<= MAX_SUBSTEP) under motor-shaft torques tau_m, N m (no brakes: ``held`` unused).
-
-        x <- Phi x + Gamma [tau_Am1, tau_Am2 + stop torque, tau_E], the ZOH step of eq. 40-41, in scalars.
-        """
-        if not 0.0 < h <= MAX_SUBSTEP * (1.0 + 1e-9):
-            raise ValueError(f"step must be in (0, {MAX_SUBSTEP}] s, got {h}")
-        m1, m2 = self._m1, self._m2
-        x1, x2 = float(tau_m[0]), float(tau_m[1])
-        x1 = -m1 if -m1 > x1 else x1                  # min(max(x, -m), m), as the builtins compare
-        x2 = -m2 if -m2 > x2 else x2
-        t1 = self._g1 * (m1 if m1 < x1 else x1)
-        t2 = self._g2 * (m2 if m2 < x2 else x2)
-        self._tau = (t1, t2)
-        s = self._s
-        self._s = self._zoh_step(h, s, t1, t2 + self._stop(s[1], s[3]))
-        self.t += h
-
-    def _zoh_step(self, h: float, s: list[float], u1: float, u2: float) -> list[float]:
-        """Phi s + Gamma [u1, u2, tau_E] over ``h``: the exact ZOH step of eq. 40-41, in scalars."""
-        q1, q2, v1, v2 = s
-        u3 = self.tau_E
-        a, b, c, d = self._zoh.get(h) or self._discrete(h)
-        return [a[0] * q1 + a[1] * q2 + a[2] * v1 + a[3] * v2 + a[4] * u1 + a[5] * u2 + a[6] * u3,
-                b[0] * q1 + b[1] * q2 + b[2] * v1 + b[3] * v2 + b[4] * u1 + b[5] * u2 + b[6] * u3,
-                c[0] * q1 + c[1] * q2 + c[2] * v1 + c[3] * v2 + c[4] * u1 + c[5] * u2 + c[6] * u3,
-                d[0] * q1 + d[1] * q2 + d[2] * v1 + d[3] * v2 + d[4] * u1 + d[5] * u2 + d[6] * u3]
-
-    def step_held(self, h: float, tau_m: tuple[float, float]) -> bool:
-        """Advance ``h`` s of any length in one exact ZOH step under motor-shaft torques tau_m held over
-        it (N m), if the hard stop stays out of it: ``|q_A2|`` below the stroke by the distance the spring
-        can travel at its speed, before and after. False (the state as it was) if not: then
-        :meth:`step` in substeps, with the stop's contact, must do it."""
-        stroke, s0, t0 = self._stroke, self._s, self.t
-        if abs(s0[1]) + abs(s0[3]) * h >= stroke:
-            return False
-        m1, m2 = self._m1, self._m2
-        t1 = self._g1 * min(max(tau_m[0], -m1), m1)
-        t2 = self._g2 * min(max(tau_m[1], -m2), m2)
-        s = self._zoh_step(h, s0, t1, t2)
-        if abs(s[1]) + abs(s[3]) * h >= stroke:
-            return False
-        self._s, self._tau, self.t = s, (t1, t2), t0 + h
-        return True
-
-    def restore(self, state: tuple[list[float], tuple[float, float], float]) -> None:
-        """Put back a state :meth:`saved` gave."""
-        self._s, self._tau, self.t = state
-
-    def saved(self) -> tuple[list[float], tuple[float, float], float]:
-        """The state (for :meth:`restore`; the lists are never changed in place)."""
-        return self._s, self._tau, self.t
-
-    def ground_truth(self) -> tuple[Sequence[float], Sequence[float], Sequence[float]]:
-        """(position, velocity, effort) in the order of ``ground_truth_names`` (floats)."""
-        q1, q2, v1, v2 = self._s
-        J1, J2, stroke = self._J1, self._J2, self._stroke
-        # model.spring_torque(q2) plus the stop's contact (:meth:`_stop`: none inside the stroke)
-        spring = float(-self._K_r * q2) + (self._stop(q2, v2) if q2 > stroke or q2 < -stroke else 0.0)
-        return ((q1, q2, J1 * q1 + J2 * q2, q2), (v1, v2, J1 * v1 + J2 * v2, v2),
-                (self._tau[0], self._tau[1], self.tau_E, spring))
 
 
 class ArmPlant:
@@ -472,11 +284,32 @@ def ground_truth_names(hw: HardwareSpec) -> tuple[str, ...]:
     return RdjaPlant.ground_truth_names if hw.mechanism == "rdja" else ArmPlant.ground_truth_names
 
 
-def make_plant(hw: HardwareSpec) -> RdjaPlant | ArmPlant:
-    """The plant a hardware file describes, at rest (the arm at ``sim.theta0`` with ``sim.f_cc0``)."""
+def check_plant_file(hw: HardwareSpec, plant: PlantFile) -> None:
+    """ParameterError unless ``plant`` can be the simulated plant of ``hw``: an RDJ-DA with the hardware's gear
+    ratios (the drives' encoders count motor turns through them; a plant file may differ in everything else)."""
+    if hw.mechanism != "rdja":
+        raise ParameterError(f"{plant.source}: a plant file of its own is for the RDJ-DA; the {hw.mechanism} plant "
+                             f"of {hw.source} is its parameter set {hw.parameter_set}")
+    params = hw.params
+    assert isinstance(params, RdjaParams)
+    for key, mine, theirs in (("N1", plant.params.N1, params.N1), ("N2", plant.params.N2, params.N2)):
+        if mine != theirs:
+            raise ParameterError(f"{plant.source}: design.{key}: {mine:g} differs from {theirs:g} of the hardware "
+                                 f"{hw.name} (parameter set {hw.parameter_set}): the drives' encoders count the "
+                                 "hardware's gear ratios")
+
+
+def make_plant(hw: HardwareSpec, plant: PlantFile | None = None) -> RdjaPlant | ArmPlant:
+    """The plant a hardware file describes, at rest (the arm at ``sim.theta0`` with ``sim.f_cc0``); ``plant``:
+    the RDJ-DA's own mechanism and non-ideal effects instead of the hardware's parameter set
+    (:func:`check_plant_file`)."""
     directions = [d.direction for d in hw.drives]
+    if plant is not None:
+        check_plant_file(hw, plant)
     if hw.mechanism == "rdja":
         assert isinstance(hw.params, RdjaParams) and isinstance(hw.sim, RdjaSimSpec)
-        return RdjaPlant(RdjaModel.from_params(hw.params), directions, hw.sim)
+        if plant is None:
+            return RdjaPlant(RdjaModel.from_params(hw.params), directions, hw.sim)
+        return RdjaPlant(RdjaModel.from_params(plant.params), directions, hw.sim, plant.nonideal)
     assert isinstance(hw.params, ArmParams) and isinstance(hw.sim, ArmSimSpec)
     return ArmPlant(hw.params, ArmModel(hw.params.urdf), directions, hw.sim)
