@@ -222,20 +222,20 @@ def test_a_held_torque_steps_the_rdja_plant_over_a_sync_at_once_as_its_substeps_
     for sim in (held, substeps):
         for d, permille in zip(sim.drives, (40, -30), strict=True):
             d.state, d.mode, d.target_torque = DriveState.OPERATION_ENABLED, MODES["cst"], permille
-    substeps._advance_held = lambda plant, dt: False   # type: ignore[method-assign]
-    one_step = held._advance_held
+    substeps.stepper.advance_held = lambda plant, dt: False   # type: ignore[method-assign]
+    one_step = held.stepper.advance_held
     used = []
 
     def counted(plant: object, dt: float) -> bool:
         used.append(one_step(plant, dt))  # type: ignore[arg-type]
         return used[-1]
-    held._advance_held = counted           # type: ignore[method-assign]
+    held.stepper.advance_held = counted    # type: ignore[method-assign]
     for k in range(400):
         if k == 200:                       # a larger torque: the motors come near their power limit
             for sim in (held, substeps):
                 sim.drives[1].target_torque = 900
-        held._advance_by(T)
-        substeps._advance_by(T)
+        held.advance(T)
+        substeps.advance(T)
         a, b = held.plant, substeps.plant
         assert isinstance(a, RdjaPlant) and isinstance(b, RdjaPlant)
         assert np.allclose(a.x, b.x, rtol=1e-9, atol=1e-12), k
@@ -264,7 +264,7 @@ def test_a_simulation_behind_the_master_skips_to_the_present_and_answers_no_past
             return [(0x180 + node, b"\x00")]
         d.sync = sync                                        # type: ignore[method-assign,assignment]
     sent = time.time() - 0.5
-    sim._t0 = sent                                           # the plant at the time of the first frame
+    sim.restart_clock(sent)                                  # the plant at the time of the first frame
     for k in range(3):                                       # a backlog of three SYNC periods
         sim.frame(SYNC_COB_ID, b"", sent + k * T)
     assert answers == [] and sim.unanswered == 3 and sim.late_frames == 3

@@ -260,3 +260,29 @@ def test_the_end_stops_keys_of_the_hardware_file_are_optional_and_checked(tmp_pa
         with pytest.raises(HardwareError, match=f"{key}.yaml: sim.{key}: {needle}"):
             load_hardware(str(bad))
         del data["sim"][key]
+
+
+def _sampled_counts(plant: PlantFile | None, syncs: int = 2000) -> np.ndarray:
+    """The motor encoder counts the simulated drives sample at SYNC, the plant at rest at zero."""
+    from rdja_drivers.sim.simulated_hardware import SimulatedHardware
+
+    sim = SimulatedHardware(HW, "noise", 1e-3, lockstep=True, plant=plant)
+    out = []
+    for k in range(syncs):
+        sim.frames.sync(k * 1e-3)
+        out.append([d._position_actual() for d in sim.drives])
+    return np.array(out, dtype=float)
+
+
+def test_encoder_noise_is_seeded_and_of_the_plant_files_rms() -> None:
+    """realistic: 0.5 counts RMS on each motor encoder beyond the count itself, the same for the same seed and
+    another for another; without a plant file the encoders read the shaft exactly (at rest: count 0)."""
+    real = load_plant("realistic")
+    counts = _sampled_counts(real)
+    assert np.array_equal(counts, _sampled_counts(real))                       # reproducible
+    other = PlantFile(real.params, NonIdeal(encoder_noise=(0.5, 0.5), seed=7), "seed7")
+    assert not np.array_equal(counts, _sampled_counts(other))
+    # floor(N(0, 0.5) counts): the quantisation adds 1/12 count^2 to the variance
+    assert np.std(counts, axis=0) == pytest.approx(math.sqrt(0.5**2 + 1.0 / 12.0), rel=0.1)
+    assert np.mean(counts, axis=0) == pytest.approx(-0.5, abs=0.05)           # (the floor's half count)
+    assert not _sampled_counts(None, 50).any()

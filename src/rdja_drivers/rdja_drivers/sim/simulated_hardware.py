@@ -11,8 +11,8 @@ samples the state at the SYNC and the set-points latched on it act from then on 
 Plant steps are a fixed 0.1 ms (the remainder carries over), so the plant's time trails the frames'
 by less than a step; while every drive is off and the plant is at rest, time passes without steps.
 While both RDJ-DA drives hold a torque that does not depend on the state (torque mode, no limit near:
-:meth:`~rdja_drivers.sim.drive.SimDrive.held_torque`) and the hard stop is out of reach, the stretch is
-one exact ZOH step instead, the same state the substeps give for a tenth of the work.
+:meth:`~rdja_drivers.sim.drive.SimDrive.held_torque`), no stop is within reach and the plant has no dry
+friction, the stretch is one exact ZOH step instead, the same state the substeps give for a tenth of the work.
 Without frames the plant is brought up to the present every 2 ms, so it keeps
 moving when the master falls silent; the drives' RPDO deadline monitoring runs on the same clock. If
 the simulation thread itself was not scheduled for more than ``STALL`` s (a loaded host), the plant
@@ -23,19 +23,27 @@ as fast as the master cycles, and its time is (number of SYNCs) x period from th
 external wrench stamped ahead of the simulation's time (at most ``SCHEDULE_HORIZON``) acts from its stamp
 exactly, so a test or a demo can schedule an excitation however late its messages go out.
 
+The object is a few collaborators, each owning its state: the clock (``clock``,
+:class:`~rdja_drivers.sim.sim_clock.SimClock`: time keeping and its counters), the drives and their frames
+(``frames``, :class:`~rdja_drivers.sim.drive_frames.DriveFrames`), the physics (``stepper``,
+:class:`~rdja_drivers.sim.plant_stepper.PlantStepper`), the wrench schedule (``wrenches``,
+:class:`~rdja_drivers.sim.wrench_schedule.WrenchSchedule`) and the ground truth (``truth``,
+:class:`GroundTruthOut`); this class runs the thread, the bus and the order of what a frame sets off.
+
 The arm's motors have holding brakes, engaged whenever their drive's power stage is off (the
 antagonistic springs are pre-tensioned and would otherwise unwind a free motor).
 
 Ground truth is handed to ``on_ground_truth(stamp, names, position, velocity, effort)`` after every
 SYNC (and every 2 ms while there is none), from the simulation thread; the names and fields are those
-of :mod:`rdja_drivers.sim.plant`. What a SYNC sets off besides the TPDOs (the drives' timers, the ground
-truth) waits until the bus has been quiet for ``AFTER_SYNC`` s or the next frame comes, whichever is
-first, with the plant still at the SYNC: the master's cycle, which shares the GIL, takes the TPDOs first.
+of :mod:`rdja_drivers.sim.plant`: the plant's own state, also where the plant is not the model (a plant
+file's mechanism and non-ideal effects, ``plant``; the encoders' noise is the drives', not the truth's).
+What a SYNC sets off besides the TPDOs (the drives' timers, the ground truth) waits until the bus has
+been quiet for ``AFTER_SYNC`` s or the next frame comes, whichever is first, with the plant still at the
+SYNC: the master's cycle, which shares the GIL, takes the TPDOs first.
 """
 
 from __future__ import annotations
 
-import bisect
 import contextlib
 import math
 import queue
@@ -47,38 +55,51 @@ import can
 import numpy as np
 import numpy.typing as npt
 
+from rdja_description.rdja.plant_file import PlantFile
 from rdja_drivers.frame import Frame
-from rdja_drivers.hardware import ArmSimSpec, HardwareSpec
+from rdja_drivers.hardware import HardwareSpec
 from rdja_drivers.master.bus import CAN_ERR_BUSOFF
 from rdja_drivers.pdo import SYNC_COB_ID
-from rdja_drivers.sim.drive import HoldGains, SimDrive
+from rdja_drivers.sim.drive import SimDrive
+from rdja_drivers.sim.drive_frames import DriveFrames, rdja_hold_gains
+from rdja_drivers.sim.encoder_noise import EncoderNoise
 from rdja_drivers.sim.plant import ArmPlant, RdjaPlant, make_plant
+from rdja_drivers.sim.plant_stepper import PlantStepper
+from rdja_drivers.sim.sim_clock import MAX_CATCH_UP, SimClock
+from rdja_drivers.sim.wrench_schedule import WrenchSchedule
 
-__all__ = ["GroundTruthCallback", "SimulatedHardware"]
+__all__ = ["MAX_CATCH_UP", "GroundTruthCallback", "GroundTruthOut", "SimulatedHardware", "rdja_hold_gains"]
 
 Vec = npt.NDArray[np.float64]
 GroundTruthCallback = Callable[[float, Sequence[str], Sequence[float], Sequence[float], Sequence[float]], None]
 
-#: Longest stretch integrated in one go after a stall, s; a longer gap is skipped (and counted).
-MAX_CATCH_UP = 0.25
+
+class GroundTruthOut:
+    """The plant's true state handed to a callback (``on_ground_truth``), stamped with the simulation's time."""
+
+    def __init__(self, callback: GroundTruthCallback | None, plant: RdjaPlant | ArmPlant,
+                 now: Callable[[], float]) -> None:
+        self.callback = callback
+        self.plant = plant
+        self.now = now
+        self.last = -math.inf          # wall clock of the last one, s
+
+    def publish(self) -> None:
+        callback = self.callback
+        if callback is None:
+            return
+        stamp = self.now()
+        self.last = time.time()
+        plant = self.plant
+        pos, vel, eff = plant.ground_truth()
+        callback(stamp, plant.ground_truth_names, pos, vel, eff)
 
 
-#: Bandwidth (Hz) and damping ratio of the simulated RDJ-DA drives' quick-stop position hold (assumption:
-#: a servo drive's position loop; 40 Hz holds a few N m at the output within a few mrad).
-HOLD_BANDWIDTH = 40.0
-HOLD_DAMPING = 0.7
-
-
-def rdja_hold_gains(plant: RdjaPlant) -> list[HoldGains]:
-    """Motor-shaft PID gains of each torque-mode drive's quick-stop hold, placed on the actuator inertia
-    reflected to its motor (M_A,ii / N_i^2): kp = J w^2, kd = 2 zeta J w, ki = kp w / 10."""
-    w = 2.0 * math.pi * HOLD_BANDWIDTH
-    out = []
-    for i, N in enumerate(plant.N):
-        J = float(plant.model.M_A[i, i]) / float(N) ** 2
-        kp = J * w * w
-        out.append(HoldGains(kp=kp, ki=kp * w / 10.0, kd=2.0 * HOLD_DAMPING * J * w))
-    return out
+def _encoder_noise(hw: HardwareSpec, plant: PlantFile | None) -> EncoderNoise | None:
+    """The motor encoders' noise of a plant file (None: none)."""
+    if plant is None or not any(plant.nonideal.encoder_noise):
+        return None
+    return EncoderNoise(plant.nonideal.encoder_noise, [d.counts_per_rev for d in hw.drives], plant.nonideal.seed)
 
 
 class SimulatedHardware:
@@ -102,52 +123,91 @@ class SimulatedHardware:
     MAX_LAG = 0.01
     #: Lockstep: an external wrench stamped at most this far ahead of the simulation's time acts from its
     #: stamp on (a schedule); any other stamp (the past, or another clock) acts from its arrival, s.
-    SCHEDULE_HORIZON = 1.0
+    SCHEDULE_HORIZON = WrenchSchedule.HORIZON
 
     def __init__(self, hw: HardwareSpec, channel: str, sync_period: float, *, lockstep: bool = False,
                  on_ground_truth: GroundTruthCallback | None = None,
-                 on_error: Callable[[str], None] | None = None) -> None:
+                 on_error: Callable[[str], None] | None = None, plant: PlantFile | None = None) -> None:
+        """``plant``: the simulated plant's own mechanism and non-ideal effects (a plant file, checked against
+        the hardware: :func:`~rdja_drivers.sim.plant.check_plant_file`); None: the hardware's parameter set."""
         if not (math.isfinite(sync_period) and sync_period > 0.0):
             raise ValueError(f"sync_period must be finite and > 0, got {sync_period}")
         self.hw = hw
         self.channel = channel
-        self.sync_period = sync_period
-        self.lockstep = lockstep
-        self.on_ground_truth = on_ground_truth
         self.on_error = on_error
-        self.plant: RdjaPlant | ArmPlant = make_plant(hw)
-        encoders = {e.drive: e for e in hw.joint_encoders}
-        servo = hw.sim if isinstance(hw.sim, ArmSimSpec) else None
-        holds = rdja_hold_gains(self.plant) if isinstance(self.plant, RdjaPlant) else [None] * len(hw.drives)
-        self.drives = [SimDrive(d, sync_period, encoders.get(d.name), servo, hold)
-                       for d, hold in zip(hw.drives, holds, strict=True)]
-        self._by_id = {d.id: d for d in self.drives}
-        joints = list(hw.joint_names)
-        self._joint_of = [joints.index(encoders[d.name].name) if d.name in encoders else -1 for d in hw.drives]
-        self._joints_read = any(j >= 0 for j in self._joint_of)     # a drive reads a joint encoder
+        #: The plant's mechanism: a plant file's name, or the hardware's parameter set's.
+        self.plant_name = plant.name if plant is not None else hw.parameter_set
+        model = make_plant(hw, plant)
+        self.clock = SimClock(model, sync_period, lockstep)
+        self.frames = DriveFrames(hw, sync_period, model, self._send, _encoder_noise(hw, plant))
+        self.stepper = PlantStepper(model, self.frames.drives)
+        self.wrenches = WrenchSchedule(model, lockstep)
+        self.truth = GroundTruthOut(on_ground_truth, model, self.clock.now)
         self._requests: queue.SimpleQueue[tuple[str, object, object]] = queue.SimpleQueue()
         self._stop = threading.Event()
         self._thread: threading.Thread | None = None
         self._bus: can.BusABC | None = None
-        self._t0 = 0.0
-        self._last_poll = -math.inf
-        self._last_truth = -math.inf
         self._after_sync: float | None = None   # the time of a SYNC answered whose timers and truth are due
-        self._scheduled: list[tuple[float, Vec, Vec]] = []   # lockstep: (stamp s, force, torque), by stamp
-        self.syncs = 0
+        self._tick = max(self.IDLE_TICK, sync_period)
         self.frames_in = 0
         self.frames_out = 0
-        self.skipped = 0.0          # s of plant time skipped after stalls longer than MAX_CATCH_UP
-        self.stalls = 0             # stalls of the simulation thread longer than STALL
-        self.late_frames = 0        # frames taken up more than MAX_LAG after they were sent
-        self.unanswered = 0         # SYNCs among them, not answered
-        self._tick = max(self.IDLE_TICK, sync_period)
-        self._carry = 0.0
         self.error: str | None = None
         #: Where the drives' answers go instead of the virtual bus (the synchronous bus sets it).
         self.deliver: Callable[[list[tuple[int, bytes]]], None] | None = None
         #: With ``deliver``: hands an error frame (its error-class id) to the master's end of the bus.
         self.deliver_error: Callable[[int], None] | None = None
+
+    # ------------------------------------------------------------------------------ the parts' figures
+
+    @property
+    def plant(self) -> RdjaPlant | ArmPlant:
+        return self.stepper.plant
+
+    @property
+    def drives(self) -> list[SimDrive]:
+        return self.frames.drives
+
+    @property
+    def sync_period(self) -> float:
+        return self.clock.sync_period
+
+    @property
+    def lockstep(self) -> bool:
+        return self.clock.lockstep
+
+    @property
+    def syncs(self) -> int:
+        return self.clock.syncs
+
+    @property
+    def skipped(self) -> float:
+        """s of plant time skipped after stalls longer than MAX_CATCH_UP and to catch up with late frames."""
+        return self.clock.skipped
+
+    @property
+    def stalls(self) -> int:
+        """Stalls of the simulation thread longer than STALL."""
+        return self.clock.stalls
+
+    @property
+    def late_frames(self) -> int:
+        """Frames taken up more than MAX_LAG after they were sent."""
+        return self.clock.late_frames
+
+    @property
+    def unanswered(self) -> int:
+        """SYNCs among the late frames, not answered."""
+        return self.clock.unanswered
+
+    @property
+    def sync_pending(self) -> bool:
+        """Whether what the last SYNC set off besides the TPDOs (timers, ground truth) is still due."""
+        return self._after_sync is not None
+
+    @property
+    def has_requests(self) -> bool:
+        """Whether wrenches, faults or bus-off requests from other threads wait to be served."""
+        return not self._requests.empty()
 
     # ---------------------------------------------------------------------------------- control
 
@@ -156,10 +216,14 @@ class SimulatedHardware:
         if self._thread is not None:
             return
         self._bus = can.Bus(interface="virtual", channel=self.channel, receive_own_messages=False)
-        self._t0 = time.time()
+        self.restart_clock()
         self._stop.clear()
         self._thread = threading.Thread(target=self._run, name="sim-drives", daemon=True)
         self._thread.start()
+
+    def restart_clock(self, t0: float | None = None) -> None:
+        """Wall clock: the plant's time 0 is now (or ``t0``, epoch s)."""
+        self.clock.t0 = time.time() if t0 is None else t0
 
     def stop(self) -> None:
         """Stop the thread and close the bus."""
@@ -203,9 +267,7 @@ class SimulatedHardware:
 
     def now(self) -> float:
         """The plant's time as a stamp, s (wall clock: epoch seconds; lockstep: from the start)."""
-        if self.lockstep:
-            return self.syncs * self.sync_period
-        return self._t0 + self.plant.t
+        return self.clock.now()
 
     # ------------------------------------------------------------------------------------ thread
 
@@ -215,7 +277,7 @@ class SimulatedHardware:
         last_run = time.time()
         try:
             while not self._stop.is_set():
-                self._serve_requests()
+                self.serve_requests()
                 if self._after_sync is not None:
                     msg = bus.recv(timeout=self.AFTER_SYNC)
                     self.after_sync()           # the plant is still at the SYNC: nothing has advanced it
@@ -224,7 +286,7 @@ class SimulatedHardware:
                 if not self.lockstep:
                     now = time.time()
                     if now - last_run > self.STALL:
-                        self._stalled(now - last_run - self._tick)
+                        self.stalled(now - last_run - self._tick)
                     last_run = now
                 if msg is None:
                     if not self.lockstep:
@@ -241,17 +303,18 @@ class SimulatedHardware:
         that time (lockstep: a SYNC advances it one period; a set-point that waits for the SYNC, it leaves to
         the next frame) and the drive it is addressed to answers."""
         self.frames_in += 1
-        if self.lockstep:
+        clock = self.clock
+        if clock.lockstep:
             if can_id == SYNC_COB_ID:
-                if self._scheduled:
-                    self._apply_scheduled()
-                self._advance_by(self.sync_period)
-                syncs = self.syncs = self.syncs + 1
-                self._handle_sync(syncs * self.sync_period)      # (now())
+                if self.wrenches:
+                    self.wrenches.apply_due(clock.syncs * clock.sync_period)     # (now())
+                self.advance(clock.sync_period)
+                syncs = clock.syncs = clock.syncs + 1
+                self._handle_sync(syncs * clock.sync_period)      # (now())
                 return
-            t = self.syncs * self.sync_period                  # (now())
-            if can_id != 0x000:                                 # (_handle of a frame to one drive)
-                drive = self._by_id.get(can_id & 0x7F)
+            t = clock.syncs * clock.sync_period                  # (now())
+            if can_id != 0x000:                                 # (DriveFrames.receive of a frame to one drive)
+                drive = self.frames.by_id.get(can_id & 0x7F)
                 if drive is not None:
                     frames = drive.receive(can_id, data, t)
                     if frames:
@@ -263,37 +326,37 @@ class SimulatedHardware:
             late = lag > self.MAX_LAG
             if late:
                 t = timestamp + (lag - self.MAX_LAG)
-                self.late_frames += 1
+                clock.late_frames += 1
                 self._skip_to(t)
-            drive = self._by_id.get(can_id & 0x7F)
+            drive = self.frames.by_id.get(can_id & 0x7F)
             if drive is None or not drive.latches(can_id, data):
                 self._advance_to(t)     # (a set-point acts from the next SYNC: the plant moves on then)
             if can_id == SYNC_COB_ID:
-                self.syncs += 1
+                clock.syncs += 1
                 if late:
                     self._handle_sync(t, answer=False)
                     return
-        self._handle(can_id, data, t)
+        if can_id == SYNC_COB_ID:
+            self._handle_sync(t)
+            return
+        self.frames.receive(can_id, data, t)
+        # The timers run on SYNC and when the bus is idle, never between the frames of one cycle: the
+        # RPDOs queued behind this frame were sent before it was handled.
 
     def after_sync(self) -> None:
         """What the last SYNC set off besides the TPDOs (the drives' timers, the ground truth), if due."""
         t_sync, self._after_sync = self._after_sync, None
         if t_sync is not None:
-            self._last_poll = t_sync                # self._poll(t_sync), written out
-            for d in self.drives:
-                frames = d.poll(t_sync)
-                if frames:
-                    self._send(frames)
-            if self.on_ground_truth is not None:
-                self._publish_truth()
+            self.frames.poll(t_sync)
+            self.truth.publish()
 
     def idle(self, now: float) -> None:
         """Wall clock, no frame for a while: the plant up to ``now``, the drives' timers, the ground truth."""
         self._advance_to(now)
-        if now - self._last_poll >= self.IDLE_TICK:
-            self._poll(now)
-        if now - self._last_truth >= self.IDLE_TICK:
-            self._publish_truth()
+        if now - self.frames.last_poll >= self.IDLE_TICK:
+            self.frames.poll(now)
+        if now - self.truth.last >= self.IDLE_TICK:
+            self.truth.publish()
 
     def fail(self, exc: Exception) -> None:
         """The simulation must not die silently: report, then stop the drives."""
@@ -303,15 +366,16 @@ class SimulatedHardware:
         if self.on_error is not None:
             self.on_error(self.error)
 
-    def _stalled(self, gap: float) -> None:
+    def stalled(self, gap: float) -> None:
         """The thread was not scheduled for ``gap`` s: the drives' timers move on by it."""
         if gap <= 0.0:
             return
-        self.stalls += 1
+        self.clock.stalls += 1
         for d in self.drives:
             d.shift_timers(gap)
 
-    def _serve_requests(self) -> None:
+    def serve_requests(self) -> None:
+        """Serve what other threads asked for (wrenches, injected faults, bus-off), in the simulation's thread."""
         while not self._requests.empty():
             try:
                 kind, a, b = self._requests.get_nowait()
@@ -320,13 +384,7 @@ class SimulatedHardware:
             if kind == "wrench":
                 assert isinstance(a, tuple)
                 force, torque = a
-                now = self.now()
-                if (self.lockstep and isinstance(b, float)
-                        and now + self._STAMP_TOLERANCE < b <= now + self.SCHEDULE_HORIZON):
-                    bisect.insort(self._scheduled, (b, force, torque), key=lambda item: item[0])
-                else:
-                    self._scheduled.clear()     # a wrench that acts on arrival replaces any schedule
-                    self.plant.set_external(force, torque)
+                self.wrenches.request(force, torque, b if isinstance(b, float) else None, self.now())
             elif kind == "fault":
                 drive = next(d for d in self.drives if d.spec.name == a)
                 assert isinstance(b, int)
@@ -339,58 +397,15 @@ class SimulatedHardware:
                         self._bus.send(can.Message(arbitration_id=CAN_ERR_BUSOFF, is_error_frame=True,
                                                    is_extended_id=False, data=bytes(8)))
 
-    #: Stamps are ns from a float time: a stamp this close to the simulation's time is that time, s.
-    _STAMP_TOLERANCE = 1e-7
-
-    def _apply_scheduled(self) -> None:
-        """Lockstep, before a SYNC period starts: the newest scheduled wrench due by now acts from here on."""
-        due = self.now() + self._STAMP_TOLERANCE
-        latest = None
-        while self._scheduled and self._scheduled[0][0] <= due:
-            latest = self._scheduled.pop(0)
-        if latest is not None:
-            self.plant.set_external(latest[1], latest[2])
-
-    def _handle(self, can_id: int, data: bytes, t: float) -> None:
-        if can_id == SYNC_COB_ID:
-            self._handle_sync(t)
-            return
-        if can_id == 0x000:
-            for d in self.drives:
-                self._send(d.receive(can_id, data, t))
-            return
-        drive = self._by_id.get(can_id & 0x7F)
-        if drive is not None:
-            frames = drive.receive(can_id, data, t)
-            if frames:                      # (a set-point has no answer)
-                self._send(frames)
-        # The timers run on SYNC and when the bus is idle, never between the frames of one cycle: the
-        # RPDOs queued behind this frame were sent before it was handled.
-
     def _handle_sync(self, t: float, answer: bool = True) -> None:
         """The drives take up SYNC at ``t`` (their set-points latch) and answer it, unless ``answer`` is
         False (a SYNC found too late: see MAX_LAG)."""
-        theta, omega = self.plant.shaft_state()
-        out = []
-        if self._joints_read:
-            joints = self.plant.joint_angles()
-            for d, j, th, om in zip(self.drives, self._joint_of, theta, omega, strict=True):
-                out += d.sync(t, th, om, float(joints[j]) if j >= 0 else 0.0)
-        else:
-            for d, th, om in zip(self.drives, theta, omega, strict=True):
-                out += d.sync(t, th, om, 0.0)
+        out = self.frames.sync(t)
         if answer:
             self._send(out)
         else:
-            self.unanswered += 1
+            self.clock.unanswered += 1
         self._after_sync = t                # timers and truth once the master has the TPDOs
-
-    def _poll(self, t: float) -> None:
-        self._last_poll = t
-        for d in self.drives:
-            frames = d.poll(t)
-            if frames:
-                self._send(frames)
 
     def _send(self, frames: list[tuple[int, bytes]]) -> None:
         if self.deliver is not None:
@@ -408,88 +423,23 @@ class SimulatedHardware:
             except can.CanError:
                 return
 
-    def _publish_truth(self) -> None:
-        if self.on_ground_truth is None:
-            return
-        stamp = self.now()
-        self._last_truth = time.time()
-        pos, vel, eff = self.plant.ground_truth()
-        self.on_ground_truth(stamp, self.plant.ground_truth_names, pos, vel, eff)
-
     # ----------------------------------------------------------------------------------- physics
 
     def _advance_to(self, t_wall: float) -> None:
-        dt = t_wall - (self._t0 + self.plant.t + self._carry)
-        if dt <= 0.0:
-            return
-        if dt > MAX_CATCH_UP:
-            skip = dt - MAX_CATCH_UP
-            self._t0 += skip
-            self.skipped += skip
-            dt = MAX_CATCH_UP
-        self._advance_by(dt)
+        dt = self.clock.behind(t_wall)
+        if dt > 0.0:
+            self.advance(dt)
 
     def _skip_to(self, t_wall: float) -> None:
         """The simulation's clock to ``t_wall`` with the plant standing still (see MAX_LAG)."""
-        gap = t_wall - (self._t0 + self.plant.t + self._carry)
-        if gap <= 0.0:
-            return
-        self._t0 += gap
-        self.skipped += gap
-        for d in self.drives:
-            d.shift_timers(gap)
+        gap = self.clock.skip_to(t_wall)
+        if gap > 0.0:
+            for d in self.drives:
+                d.shift_timers(gap)
 
-    def _advance_by(self, dt: float) -> None:
+    def advance(self, dt: float) -> None:
+        """The plant ``dt`` s on in whole substeps (the remainder carried over to the next)."""
         h = self.plant.substep
-        total = dt + self._carry
-        n = math.floor(total / h + 1e-6)
-        self._carry = max(0.0, total - n * h)
-        if n <= 0:
-            return
-        plant = self.plant
-        # (first: held torques need both drives powered, so the branch below would not have been taken)
-        if n > 1 and isinstance(plant, RdjaPlant) and self._advance_held(plant, n * h):
-            return
-        held = [not d.powered for d in self.drives]
-        if all(held) and plant.at_rest():
-            plant.t += n * h                    # nothing can move: no torque, nothing out of balance
-            return
-        step, shaft_state = plant.step, plant.shaft_state
-        torque = [d.motor_torque for d in self.drives]
-        if len(torque) == 2:                    # the RDJ-DA: 10 substeps a SYNC, unrolled
-            torque1, torque2 = torque
-            for _ in range(n):
-                (theta1, theta2), (omega1, omega2) = shaft_state()
-                step(h, (torque1(theta1, omega1, h), torque2(theta2, omega2, h)), held)
-            return
-        if len(torque) == 3:                    # the arm: alike, 5 substeps a SYNC
-            torque1, torque2, torque3 = torque
-            for _ in range(n):
-                (theta1, theta2, theta3), (omega1, omega2, omega3) = shaft_state()
-                step(h, (torque1(theta1, omega1, h), torque2(theta2, omega2, h), torque3(theta3, omega3, h)), held)
-            return
-        for _ in range(n):
-            theta, omega = shaft_state()
-            step(h, [f(theta[i], omega[i], h) for i, f in enumerate(torque)], held)
-
-    def _advance_held(self, plant: RdjaPlant, dt: float) -> bool:
-        """The RDJ-DA over ``dt`` in one exact step, if both drives hold a torque that does not depend on the
-        state at its start and at its end (:meth:`SimDrive.held_torque`) and the hard stop stays out of it:
-        what the substeps would give, for a tenth of the work. False (nothing changed) if not."""
-        d1, d2 = self.drives
-        (theta1, theta2), (omega1, omega2) = plant.shaft_state()
-        u1 = d1.held_torque(theta1, omega1)
-        if u1 is None:
-            return False
-        u2 = d2.held_torque(theta2, omega2)
-        if u2 is None:
-            return False
-        before = plant.saved()
-        if not plant.step_held(dt, (u1, u2)):
-            return False
-        (theta1, theta2), (omega1, omega2) = plant.shaft_state()
-        if d1.held_torque(theta1, omega1) != u1 or d2.held_torque(theta2, omega2) != u2:
-            plant.restore(before)
-            return False
-        d1.torque, d2.torque = u1, u2
-        return True
+        n = self.clock.substeps(dt, h)
+        if n > 0:
+            self.stepper.advance(n, h)

@@ -79,9 +79,9 @@ class SyncBus(can.BusABC):
                 return
             sync._last_frame = t
             try:
-                if not sim._requests.empty():
-                    sim._serve_requests()
-                if sim._after_sync is not None:
+                if sim.has_requests:
+                    sim.serve_requests()
+                if sim.sync_pending:
                     sim.after_sync()           # a frame before the master took the answers: due now
                 sim.frame(msg.arbitration_id, bytes(msg.data), t)
             except Exception as exc:
@@ -185,7 +185,7 @@ class SyncSimulation:
     def taken(self) -> None:
         """The master has taken every answer so far: run what the last SYNC set off."""
         sim = self.sim
-        if sim._after_sync is None:
+        if not sim.sync_pending:
             return
         with self._lock:
             try:
@@ -198,7 +198,7 @@ class SyncSimulation:
     def start(self) -> None:
         if self._thread is not None:
             return
-        self.sim._t0 = time.time()
+        self.sim.restart_clock()
         self._stop.clear()
         self._thread = threading.Thread(target=self._clock, name="sim-clock", daemon=True)
         self._thread.start()
@@ -227,11 +227,11 @@ class SyncSimulation:
                 if sim.error is not None:
                     return
                 try:
-                    sim._serve_requests()
+                    sim.serve_requests()
                     silent = now - self._last_frame >= tick
                     if not sim.lockstep:
                         if now - last_run - wait > self.STALL:
-                            sim._stalled(now - last_run - wait)
+                            sim.stalled(now - last_run - wait)
                         if silent:
                             sim.after_sync()
                             sim.idle(now)
