@@ -30,7 +30,7 @@ def test_the_realistic_plant_is_a_few_percent_off_the_model_with_friction_gains_
     real, nominal = RdjaModel.from_params(plant.params), RdjaModel.from_params(load_rdja("nagai2011"))
     assert plant.name == "realistic"
     assert (real.alpha, real.N.tolist()) == (nominal.alpha, nominal.N.tolist())     # the same design
-    assert real.K_r / nominal.K_r - 1.0 == pytest.approx(-0.0364, abs=1e-3)        # the springs softer
+    assert real.K_r / nominal.K_r - 1.0 == pytest.approx(0.0365, abs=1e-3)         # the springs stiffer
     assert pytest.approx(0.051, abs=1e-3) == real.params.M_A1 / nominal.params.M_A1 - 1.0
     assert pytest.approx(0.048, abs=1e-3) == real.params.M_A2 / nominal.params.M_A2 - 1.0
     assert pytest.approx(0.033, abs=1e-3) == real.M / nominal.M - 1.0               # eq. 15
@@ -39,7 +39,7 @@ def test_the_realistic_plant_is_a_few_percent_off_the_model_with_friction_gains_
     for f in n.motor_friction:                   # 1-3 % of the rated torque
         assert 0.01 <= f.coulomb / rated <= 0.03 and 0.01 <= f.static / rated <= 0.03
         assert f.static > f.coulomb and f.stribeck_velocity > 0.0 and f.viscous > 0.0
-    assert n.output_friction.coulomb == 0.3 and n.torque_gain == (1.03, 0.96)
+    assert n.output_friction.coulomb == 0.05 and n.torque_gain == (1.03, 0.97)
     assert n.encoder_noise == (0.5, 0.5) and n.seed == 2011 and n.dry_friction and not n.ideal
 
 
@@ -119,5 +119,5 @@ def test_every_effect_is_off_unless_given(tmp_path: Path) -> None:
     assert n.torque_gain == (1.0, 1.0) and n.encoder_noise == (0.0, 0.0) and not n.dry_friction
     with pytest.raises(ParameterError, match=r"absent\.yaml: no such plant file"):
         load_plant(str(tmp_path / "absent.yaml"))
-    with pytest.raises(ParameterError, match=r"unknown plant file 'nowhere'; presets: .*realistic"):
+    with pytest.raises(ParameterError, match=r"unknown plant 'nowhere'; presets: .*realistic"):
         load_plant("nowhere")

@@ -229,8 +229,8 @@ def test_a_torque_gain_scales_the_applied_torque_and_the_acceleration() -> None:
 def test_a_plant_file_gives_the_plant_its_own_mechanism() -> None:
     real = make_plant(HW, load_plant("realistic"))
     assert isinstance(real, RdjaPlant)
-    assert real.model.K_r == pytest.approx(427.72) and real.model.M_A[0, 0] > MODEL.M_A[0, 0] * 1.04
-    assert real.nonideal.torque_gain == (1.03, 0.96) and real.dry_friction
+    assert real.model.K_r == pytest.approx(460.088) and real.model.M_A[0, 0] > MODEL.M_A[0, 0] * 1.04
+    assert real.nonideal.torque_gain == (1.03, 0.97) and real.dry_friction
     default = make_plant(HW)
     assert isinstance(default, RdjaPlant) and default.model.K_r == MODEL.K_r and not default.dry_friction
     assert np.array_equal(default.model.M_A, MODEL.M_A) and default.nonideal.ideal

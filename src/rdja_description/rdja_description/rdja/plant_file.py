@@ -194,7 +194,7 @@ def read_nonideal(data: Mapping[str, Any] | None, source: str, params: RdjaParam
 
 def plant_path(name: str) -> Path:
     """Path of a plant file: a preset name of rdja_description (``realistic``, ``nagai2011``) or a YAML path."""
-    return find_config("rdja_description", name, "plant file")
+    return find_config("rdja_description", name, "plant")
 
 
 def load_plant(name: str) -> PlantFile:

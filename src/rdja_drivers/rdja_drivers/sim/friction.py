@@ -19,6 +19,7 @@ are coupled through M_A: a few projected Gauss-Seidel passes settle them togethe
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
 from dataclasses import dataclass
 
@@ -44,12 +45,19 @@ class FrictionPoint:
 class DryFriction:
     """The dry-friction correction of one ZOH substep (see the module)."""
 
-    #: Projected Gauss-Seidel passes over the coupled points (one is exact for a single point).
+    #: Most projected Gauss-Seidel passes over the coupled points (one is exact for a single point; the passes
+    #: end early once one changes nothing).
     PASSES = 4
 
     def __init__(self, points: Sequence[FrictionPoint]) -> None:
         self.points = tuple(p for p in points if p.friction.dry)
         self.passes = 1 if len(self.points) == 1 else self.PASSES
+        # Per point, as plain floats (this runs every 0.1 ms substep): the ZOH input column, the coordinate's
+        # coefficients, F_C, F_S - F_C and 1 / v_S (0: no Stribeck breakaway).
+        self._plain = tuple((4 + p.column, p.c1, p.c2, p.friction.coulomb,
+                             p.friction.static - p.friction.coulomb,
+                             1.0 / p.friction.stribeck_velocity if p.friction.stribeck_velocity > 0.0 else 0.0)
+                            for p in self.points)
 
     def __bool__(self) -> bool:
         return bool(self.points)
@@ -60,20 +68,28 @@ class DryFriction:
         a, b, c, d = rows
         q1, q2, v1, v2 = end
         w1, w2 = start[2], start[3]
-        caps = [p.friction.dry_torque(p.c1 * w1 + p.c2 * w2) for p in self.points]
-        applied = [0.0] * len(self.points)
+        exp = math.exp
+        caps = []
+        for _, c1, c2, coulomb, breakaway, inv_vs in self._plain:     # Friction.dry_torque, written out
+            x = (c1 * w1 + c2 * w2) * inv_vs
+            caps.append(coulomb + breakaway * exp(-x * x) if breakaway > 0.0 else coulomb)
+        applied = [0.0] * len(caps)
         for _ in range(self.passes):
-            for k, p in enumerate(self.points):
-                j = 4 + p.column
-                gain = p.c1 * c[j] + p.c2 * d[j]       # the coordinate's speed per N m held over the step
-                target = applied[k] - (p.c1 * v1 + p.c2 * v2) / gain
+            moved = False
+            for k, (j, c1, c2, _, _, _) in enumerate(self._plain):
+                gv1, gv2 = c[j], d[j]
+                before = applied[k]
+                target = before - (c1 * v1 + c2 * v2) / (c1 * gv1 + c2 * gv2)    # the torque that stops it
                 cap = caps[k]
                 new = target if -cap <= target <= cap else (cap if target > 0.0 else -cap)
-                change = new - applied[k]
+                change = new - before
                 if change != 0.0:
                     applied[k] = new
                     q1 += change * a[j]
                     q2 += change * b[j]
-                    v1 += change * c[j]
-                    v2 += change * d[j]
+                    v1 += change * gv1
+                    v2 += change * gv2
+                    moved = True
+            if not moved:
+                break
         return [q1, q2, v1, v2]
