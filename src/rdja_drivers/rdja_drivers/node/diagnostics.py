@@ -118,7 +118,8 @@ class DriverDiagnostics:
             out.append(diagnostic_status(
                 name + "simulation", hw_id, "error" if sim.error else "ok",
                 sim.error or ("lockstep" if node.p.lockstep else "wall clock"),
-                {"running": node.simulation is not None and node.simulation.running, "time": sim.now(),
+                {"running": node.simulation is not None and node.simulation.running, "plant": sim.plant_name,
+                 "time": sim.now(),
                  "syncs": sim.syncs, "frames_in": sim.frames_in,
                  "frames_out": sim.frames_out, "stalls_skipped": sim.stalls, "time_skipped": sim.skipped,
                  "late_frames": sim.late_frames, "syncs_unanswered_late": sim.unanswered}))

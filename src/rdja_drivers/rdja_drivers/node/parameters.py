@@ -31,6 +31,7 @@ class DriverParameters:
     channel: str
     bitrate: int                  # bit/s
     simulate: bool
+    sim_plant: str                # the simulated plant's own mechanism file; "": the hardware's parameter set
     sync_period: float            # s
     command_timeout: float        # s
     can_log: str
@@ -57,6 +58,11 @@ def declare_parameters(node: Node) -> DriverParameters:
             integer_range=[IntegerRange(from_value=10_000, to_value=1_000_000, step=0)])).value),
         simulate=bool(d("simulate", False, descriptor(
             "Host the simulated CiA 402 drives and plant in this process (on the virtual bus).",
+            read_only=True)).value),
+        sim_plant=str(d("sim_plant", "", descriptor(
+            "Simulation only: the simulated plant's own mechanism file, a preset of rdja_description (realistic) "
+            "or a YAML path in the parameter sets' format plus an optional nonideal section (friction, torque "
+            "gains, encoder noise); empty: the plant is the model, the hardware's parameter set.",
             read_only=True)).value),
         sync_period=float(d("sync_period", 0.001, descriptor(
             "SYNC period, s.", low=0.0005, high=0.1, read_only=True)).value),
@@ -92,6 +98,8 @@ def _check_startup(p: DriverParameters) -> None:
                            f"be 'virtual', got {p.interface!r}")
     if p.lockstep and not p.simulate:
         raise StartupError("lockstep:=true advances the simulated plant: it needs simulate:=true")
+    if p.sim_plant and not p.simulate:
+        raise StartupError(f"sim_plant:={p.sim_plant} is the simulated plant's mechanism: it needs simulate:=true")
     if p.can_log and not p.can_log.lower().endswith(LOG_SUFFIXES):
         raise StartupError(f"can_log: {p.can_log!r} has no log format python-can writes "
                            f"({', '.join(LOG_SUFFIXES)})")

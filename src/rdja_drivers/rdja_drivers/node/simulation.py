@@ -20,20 +20,36 @@ import numpy.typing as npt
 from geometry_msgs.msg import WrenchStamped
 from std_srvs.srv import Trigger
 
-from rdja_drivers.sim.plant import ground_truth_names
+from rdja_description.params import ParameterError
+from rdja_description.rdja.plant_file import PlantFile, load_plant
+from rdja_drivers.sim.plant import check_plant_file, ground_truth_names
 from rdja_drivers.sim.simulated_hardware import SimulatedHardware
 from rdja_drivers.sim.sync_bus import SyncBus, SyncSimulation
 from rdja_msgs_py import qos
 from rdja_msgs_py.conversions import LocalWrench, MessageError, read_wrench_cdr, stamp_seconds
 from rdja_msgs_py.names import BASE_FRAME, OUTPUT_FRAME
+from rdja_msgs_py.node_support import StartupError
 from rdja_msgs_py.publishing import JointStateOut
 
 if TYPE_CHECKING:
     from rdja_drivers.driver_node import CanMotorDriver
+    from rdja_drivers.hardware import HardwareSpec
 
 __all__ = ["SimulationHost"]
 
 Vec = npt.NDArray[np.float64]
+
+
+def _plant_file(name: str, hw: HardwareSpec) -> PlantFile | None:
+    """The ``sim_plant`` file, checked against the hardware (StartupError saying why not); None for ""."""
+    if not name:
+        return None
+    try:
+        plant = load_plant(name)
+        check_plant_file(hw, plant)
+    except ParameterError as exc:
+        raise StartupError(f"sim_plant: {exc}") from exc
+    return plant
 
 
 class SimulationHost:
@@ -41,6 +57,10 @@ class SimulationHost:
 
     def __init__(self, node: CanMotorDriver) -> None:
         self.node = node
+        self.plant = _plant_file(node.p.sim_plant, node.hw)
+        if self.plant is not None:
+            node.get_logger().info(f"simulated plant: {self.plant.name} ({self.plant.source}), not the model "
+                                   f"{node.hw.parameter_set}; non-ideal effects: {self.plant.nonideal.describe()}")
         self.sim: SimulatedHardware | None = None
         self.sync: SyncSimulation | None = None
         #: Serve the simulation in the master's cycle thread over the synchronous bus (a composed process:
@@ -62,7 +82,7 @@ class SimulationHost:
         """Start the simulated drives and plant on the node's channel."""
         p = self.node.p
         self.sim = SimulatedHardware(self.node.hw, p.channel, p.sync_period, lockstep=p.lockstep,
-                                     on_ground_truth=self._on_truth, on_error=self._on_sim_error)
+                                     on_ground_truth=self._on_truth, on_error=self._on_sim_error, plant=self.plant)
         if not self.synchronous:
             self.sim.start()
             return
