@@ -12,11 +12,11 @@ from rdja_control.tools.stack import (
     Recording,
     Stack,
     StackError,
-    _parse_param,
     executable,
     graph_for,
     read_params_file,
 )
+from rdja_control.tools.stack_cli import parse_param
 
 
 def test_graphs_of_both_mechanisms() -> None:
@@ -90,12 +90,12 @@ def test_bad_options_are_refused_before_anything_starts(tmp_path: Path) -> None:
 
 
 def test_parameter_option_syntax() -> None:
-    assert _parse_param("impedance_controller:Kd:=200.0") == ("impedance_controller", "Kd", 200.0)
-    assert _parse_param("can_motor_driver:simulate:=true") == ("can_motor_driver", "simulate", True)
-    assert _parse_param("spring_deflection_estimator:torque_sensor_topic:=/ft") == (
+    assert parse_param("impedance_controller:Kd:=200.0") == ("impedance_controller", "Kd", 200.0)
+    assert parse_param("can_motor_driver:simulate:=true") == ("can_motor_driver", "simulate", True)
+    assert parse_param("spring_deflection_estimator:torque_sensor_topic:=/ft") == (
         "spring_deflection_estimator", "torque_sensor_topic", "/ft")
     with pytest.raises(Exception, match="NODE:NAME:=VALUE"):
-        _parse_param("Kd=200")
+        parse_param("Kd=200")
 
 
 def test_example_parameter_files_are_valid() -> None:

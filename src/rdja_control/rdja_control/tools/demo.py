@@ -3,6 +3,7 @@
     python -m rdja_control.tools.demo --out out/demo                     # RDJ-DA, default sweep (29 s of it)
     python -m rdja_control.tools.demo --out out/demo --full              # all 53 eq. 43 frequencies (25 min of it)
     python -m rdja_control.tools.demo --out out/demo --kd 200            # Kd set live before the sweep
+    python -m rdja_control.tools.demo --out out/demo --plant realistic   # a simulated joint that is not the model
     python -m rdja_control.tools.demo --out out/demo --mechanism arm     # 1m2b arm: equilibrium, stiffness
 
 RDJ-DA (:mod:`rdja_control.tools.demo_rdja`): the design analysis, then ``can_motor_driver`` with simulated
@@ -70,6 +71,10 @@ def _parser() -> argparse.ArgumentParser:
                     help="RDJ-DA, lockstep: the largest real-time factor of the simulated joint, the driver's "
                          "lockstep_rate (default 0: no cap; a quiet two-core host runs the sweep at about 3.5x "
                          "with the recorder and the demo's own process beside the graph)")
+    ap.add_argument("--plant", metavar="FILE",
+                    help="RDJ-DA: the simulated joint's own mechanism file (a preset such as realistic, or a YAML "
+                         "path: a parameter set plus non-ideal effects), not the nagai2011 model the estimator and "
+                         "the controller use; the report says what that costs")
     ap.add_argument("--no-design", action="store_true", help="skip the design / arm-analysis figures")
     ap.add_argument("--echo", action="store_true", help="print the nodes' output as it comes")
     return ap
@@ -99,12 +104,14 @@ def _run(args: argparse.Namespace) -> int:
         doc = run_rdja_demo(RdjaDemoOptions(out=out, domain_id=args.domain_id, subset=subset, Kd=args.kd,
                                             min_dwell=min_dwell,
                                             rate=LOCKSTEP_RATE if args.rate is None else args.rate,
-                                            lockstep=not args.realtime, design=not args.no_design, echo=args.echo))
+                                            lockstep=not args.realtime, design=not args.no_design, echo=args.echo,
+                                            plant=args.plant))
         report = out / "report.json"
     else:
-        if args.kd is not None or args.full or args.quick or args.min_dwell is not None or args.rate is not None:
-            raise ValueError("--kd, --full, --quick, --min-dwell and --rate are options of the RDJ-DA demo, not of "
-                             "--mechanism arm")
+        if (args.kd is not None or args.full or args.quick or args.min_dwell is not None or args.rate is not None
+                or args.plant is not None):
+            raise ValueError("--kd, --full, --quick, --min-dwell, --rate and --plant are options of the RDJ-DA demo, "
+                             "not of --mechanism arm")
         from rdja_control.tools.demo_arm import ArmDemoOptions, run_arm_demo
 
         doc = run_arm_demo(ArmDemoOptions(out=out / "arm", domain_id=args.domain_id, lockstep=not args.realtime,

@@ -15,6 +15,10 @@
    ``/rdja_bag_recorder/stop`` closes the bag, SIGINT stops the graph.
 4. :func:`rdja_control.validation.report.validate_series` on the bag, read once with the plant's ground
    truth beside it (``validate_bag`` would read it again), its plots and a time-series plot.
+
+``plant`` (``--plant FILE``): the simulated joint's own mechanism file (the driver's ``sim_plant``); the
+estimator and the controller keep ``parameter_set``, and the report sets the plant against it
+(:mod:`rdja_control.tools.demo_plant`) and says what the identified Kd, zeta, M are against the targets.
 """
 
 from __future__ import annotations
@@ -33,6 +37,7 @@ from sensor_msgs.msg import JointState
 from rdja_control.rdja.design import evaluate_design
 from rdja_control.rdja.sweep import run_sweep
 from rdja_control.tools.demo_graph import DemoError, DemoNode, TorqueSweep, stamp_ns
+from rdja_control.tools.demo_plant import plant_document, plant_text
 from rdja_control.tools.demo_report import (
     design_text,
     excitation_check,
@@ -42,6 +47,7 @@ from rdja_control.tools.demo_report import (
     write_sweep_plot,
 )
 from rdja_control.tools.demo_sweep import MIN_DWELL, plan_sweep
+from rdja_control.tools.plant_option import PlantOptionError, plant_value
 from rdja_control.tools.stack import Recording, Stack, StackError
 from rdja_control.validation.report import ValidationError, ValidationOptions, validate_series
 from rdja_description.params import load_rdja
@@ -86,6 +92,7 @@ class RdjaDemoOptions:
     echo: bool = False
     min_dwell: float = MIN_DWELL
     rate: float = LOCKSTEP_RATE
+    plant: str | None = None          # the simulated plant's own mechanism file (None: the model)
 
 
 def _say(stream: TextIO, text: str = "") -> None:
@@ -109,6 +116,14 @@ def run_rdja_demo(opts: RdjaDemoOptions, stream: TextIO = sys.stdout) -> dict[st
         raise DemoError(f"--kd {Kd:g} N m/rad is outside [Kd_min, Kd_max] = [{params.Kd_min:g}, {params.Kd_max:g}] "
                         f"of {params.name}")
     plan = plan_sweep(params, opts.subset, min_dwell=opts.min_dwell)
+    sim_plant: dict[str, Any] = {}
+    plant = None
+    if opts.plant is not None:
+        try:
+            value, plant = plant_value(opts.plant)
+        except PlantOptionError as exc:
+            raise DemoError(str(exc)) from None
+        sim_plant["sim_plant"] = value
     out = opts.out
     out.mkdir(parents=True, exist_ok=True)
 
@@ -123,6 +138,8 @@ def run_rdja_demo(opts: RdjaDemoOptions, stream: TextIO = sys.stdout) -> dict[st
         bare = evaluate_design(design_params(params, springs="none"), Kd=Kd)
         design_plots = [str(p) for p in write_figures(_fresh(out / "design"), design, bare)]
     _say(stream, design_text(design, predicted, plan))
+    if plant is not None:
+        _say(stream, plant_text(plant, params))
 
     # 2. the graph
     bag = _fresh(out / "bag")
@@ -132,7 +149,7 @@ def run_rdja_demo(opts: RdjaDemoOptions, stream: TextIO = sys.stdout) -> dict[st
     if opts.lockstep:
         controller["input_timeout"] = LOCKSTEP_INPUT_TIMEOUT
     stack = Stack("rdja", sim=True, domain_id=opts.domain_id, log_dir=logs,
-                  params={"can_motor_driver": {"lockstep": opts.lockstep,
+                  params={"can_motor_driver": {"lockstep": opts.lockstep, **sim_plant,
                                                **({"lockstep_rate": opts.rate} if opts.lockstep else {})},
                           CONTROLLER: {"parameter_set": params.name, **controller}},
                   echo=stream if opts.echo else None,
@@ -197,12 +214,18 @@ def run_rdja_demo(opts: RdjaDemoOptions, stream: TextIO = sys.stdout) -> dict[st
     plots.append(str(write_sweep_plot(record, report, design, plots_dir / "sweep.png")))
     excitation = excitation_check(record) if opts.lockstep else None
     _say(stream, validation_text(report, predicted, plan, limited, excitation))
-    return rdja_document(report, plan, design, predicted, mode="lockstep" if opts.lockstep else "wall-clock",
+    if plant is not None:
+        e = report.errors
+        _say(stream, f"plant    on {plant.name}, the nominal parameters of {params.name} give Kd "
+                     f"{e['Kd'] * 100:+.2f} %, zeta {e['zeta'] * 100:+.2f} %, M {e['M'] * 100:+.2f} % of the targets")
+    doc = rdja_document(report, plan, design, predicted, mode="lockstep" if opts.lockstep else "wall-clock",
                          domain_id=opts.domain_id, bag=bag, logs=logs, plots=plots, design_plots=design_plots,
                          sweep_wall=sweep_wall, controller=limited,
                          kd_source="--kd, set through the parameter service" if opts.Kd is not None
                          else f"the controller's default (Kd_min of {params.name})", excitation=excitation,
                          overrides=controller)
+    doc["plant"] = plant_document(plant, params) if plant is not None else {"name": params.name, "model": params.name}
+    return doc
 
 
 def _set_kd(demo: DemoNode, stack: Stack, Kd: float, stream: TextIO) -> None:

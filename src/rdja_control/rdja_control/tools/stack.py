@@ -6,6 +6,7 @@
     rdja-stack --sim --lockstep                          # simulated time: the plant waits for the graph
     rdja-stack --sim --separate                          # one process a node (to spread them over machines)
     rdja-stack --sim --record out/bag                    # and a bag of every topic, written in the process
+    rdja-stack --sim --plant realistic                   # a simulated plant that is not the model
 
 Composed (default): one process, ``ros2 run rdja_control composed_stack`` (:mod:`rdja_control.composed.container`):
 the per-sample chain driver -> estimator -> controller -> driver runs in the driver's SYNC cycle thread, so
@@ -32,7 +33,6 @@ The same machinery is a Python API for the demo and the tests::
 
 from __future__ import annotations
 
-import argparse
 import contextlib
 import os
 import shutil
@@ -42,10 +42,10 @@ import sys
 import threading
 import time
 from collections import deque
-from collections.abc import Callable, Mapping, Sequence
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
-from types import FrameType, TracebackType
+from types import TracebackType
 from typing import Any, TextIO
 
 import yaml
@@ -394,110 +394,12 @@ class Stack:
 # ---------------------------------------------------------------------------------------------- CLI
 
 
-def _parse_param(text: str) -> tuple[str, str, Any]:
-    """``node:name:=value`` -> (node, name, value with YAML typing)."""
-    node, sep, rest = text.partition(":")
-    name, sep2, value = rest.partition(":=")
-    if not (node and sep and name and sep2):
-        raise argparse.ArgumentTypeError(f"expected NODE:NAME:=VALUE, got {text!r}")
-    try:
-        parsed = yaml.safe_load(value) if value else ""
-    except yaml.YAMLError:
-        parsed = value
-    return node, name, parsed
-
-
-def _parser() -> argparse.ArgumentParser:
-    ap = argparse.ArgumentParser(
-        prog="rdja-stack", description="Start the rdja node graph of one mechanism (one process by default).")
-    mode = ap.add_mutually_exclusive_group()
-    mode.add_argument("--composed", dest="composed", action="store_true", default=True,
-                      help="one process, the per-sample chain in the driver's cycle (default)")
-    mode.add_argument("--separate", dest="composed", action="store_false",
-                      help="one process a node (to spread the nodes over machines)")
-    ap.add_argument("--mechanism", choices=MECHANISMS, default="rdja",
-                    help="rdja: RDJ-DA joint (impedance_controller); arm: 1m2b arm (arm_1m2b_controller)")
-    ap.add_argument("--sim", action="store_true", help="simulated drives and plant inside the driver")
-    ap.add_argument("--lockstep", action="store_true",
-                    help="with --sim: advance the simulation one SYNC per command (simulated time on /clock)")
-    ap.add_argument("--params", type=Path, metavar="FILE.yaml",
-                    help="ROS 2 parameter file passed to every node (node_name: ros__parameters: ...)")
-    ap.add_argument("-p", "--param", action="append", default=[], type=_parse_param, metavar="NODE:NAME:=VALUE",
-                    help="one parameter of one node, after the file (repeatable)")
-    ap.add_argument("--domain-id", type=int, help="ROS_DOMAIN_ID of the nodes (default: inherited)")
-    ap.add_argument("--log-dir", type=Path, help="also write each node's output to DIR/<node>.log")
-    ap.add_argument("--record", type=Path, metavar="BAG",
-                    help="record into a new rosbag2 bag BAG (composed: inside the graph's process)")
-    ap.add_argument("--record-topics", nargs="+", default=[], metavar="TOPIC",
-                    help="with --record: these topics (default: every topic of the mechanism)")
-    ap.add_argument("--quiet", action="store_true", help="do not echo the nodes' output")
-    return ap
-
-
 def main(argv: Sequence[str] | None = None) -> int:
-    """``rdja-stack``: run until SIGINT/SIGTERM (exit 0) or until a node dies (exit 1)."""
-    ap = _parser()
-    args = ap.parse_args(argv)
-    if args.record_topics and args.record is None:
-        ap.error("--record-topics needs --record BAG")
-    extra: dict[str, dict[str, Any]] = {}
-    for node, name, value in args.param:
-        extra.setdefault(node, {})[name] = value
-    out = sys.stdout
-    try:
-        stack = Stack(args.mechanism, sim=args.sim, lockstep=args.lockstep, params_file=args.params, params=extra,
-                      domain_id=args.domain_id, log_dir=args.log_dir, echo=None if args.quiet else out,
-                      composed=args.composed,
-                      record=None if args.record is None else Recording(args.record, tuple(args.record_topics)))
-    except StackError as exc:
-        print(f"rdja-stack: {exc}", file=sys.stderr)
-        return 2
-    stop = threading.Event()
+    """``rdja-stack`` (:mod:`rdja_control.tools.stack_cli`): run until SIGINT/SIGTERM (exit 0) or until a node
+    dies (exit 1)."""
+    from rdja_control.tools.stack_cli import main as run
 
-    def _on_signal(signum: int, frame: FrameType | None) -> None:
-        del frame
-        if stop.is_set():  # a second Ctrl-C: stop waiting for the nodes
-            for child in stack.children:
-                with contextlib.suppress(ProcessLookupError):
-                    child.popen.kill()
-        stop.set()
-        print(f"rdja-stack: {signal.Signals(signum).name}: stopping the nodes", file=sys.stderr, flush=True)
-
-    previous: dict[signal.Signals, Callable[[int, FrameType | None], Any] | int | None] = {}
-    for sig in (signal.SIGINT, signal.SIGTERM):
-        previous[sig] = signal.signal(sig, _on_signal)
-    try:
-        try:
-            stack.start()
-        except StackError as exc:
-            print(f"rdja-stack: {exc}", file=sys.stderr)
-            return 2
-        print(f"rdja-stack: {args.mechanism}{' (simulated)' if args.sim else ''}"
-              f"{' composed' if stack.composed else ''}: "
-              + ", ".join(f"{c.spec.name} (pid {c.popen.pid})" for c in stack.children), file=sys.stderr,
-              flush=True)
-        died: NodeDied | None = None
-        while not stop.is_set():
-            died = stack.dead()
-            if died is not None:
-                break
-            stop.wait(0.1)
-        if died is not None:
-            print(f"rdja-stack: node {died.name} died with exit code {died.returncode}; its last output:\n"
-                  + "\n".join(f"  | {line}" for line in died.tail.splitlines()) + "\nrdja-stack: stopping the others",
-                  file=sys.stderr, flush=True)
-        codes = stack.stop()
-        if died is not None:
-            return 1
-        unclean = {n: rc for n, rc in codes.items() if rc not in _CLEAN_EXITS}
-        if unclean:
-            print("rdja-stack: nodes that did not exit cleanly: "
-                  + ", ".join(f"{n} ({rc})" for n, rc in unclean.items()), file=sys.stderr)
-            return 1
-        return 0
-    finally:
-        for signum, handler in previous.items():
-            signal.signal(signum, handler)
+    return run(argv)
 
 
 if __name__ == "__main__":
