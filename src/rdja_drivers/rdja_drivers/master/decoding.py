@@ -194,7 +194,10 @@ class Decoding(FaultStop):
                                         sample.joint_position, sample.joint_velocity,
                                         self._sync_index * self.sync_period if self.lockstep else time.time())
         if why and self._want_enabled and not self.fault:
-            self._fault_stop(why, reaction=self.safety.stop_reaction)     # a URDF limit
+            self._fault_stop(why, reaction=self.safety.stop_reaction)     # a URDF limit, or an overload
+        alarm = self.supervisor.take_alarm()      # an overload: an ERROR also under a stop latched before
+        if alarm and alarm != self.fault:
+            self._emit("error", alarm)
         loop = self.control_loop
         if loop is not None:                       # update: the composed loop's command answering the sample
             try:

@@ -134,6 +134,10 @@ def safety_status(name: str, hw_id: str, fault: str, halted: bool, enabled: bool
     """The ``safety`` status: a stop (ERROR, cause and figures), a hold after recovery, a watchdog warning."""
     if fault:
         level, msg = "error", f"fault stop: {fault}"
+        if s.overload and s.overload != fault:
+            msg += f"; {s.overload}"
+    elif s.overload:
+        level, msg = "error", s.overload
     elif halted:
         level, msg = "warn", "halted (quick stop)"
     elif s.holding and s.startup:
@@ -151,5 +155,5 @@ def safety_status(name: str, hw_id: str, fault: str, halted: bool, enabled: bool
         "watchdog_missing": s.missing, "watchdog_consecutive": s.consecutive, "watchdog_longest": s.longest,
         "watchdog_bursts": s.bursts, "watchdog_fresh_percent": 100.0 * s.fresh_share,
         "watchdog_last_age": s.last_age, "watchdog_stop_cycles": config.watchdog.stop_cycles,
-        "limit_cuts": s.limit_cuts, "limit_latency_ms": 1e3 * s.latency}
+        "limit_cuts": s.limit_cuts, "limit_latency_ms": 1e3 * s.latency, "overload": s.overload or "none"}
     return diagnostic_status(name, hw_id, level, msg, values)

@@ -5,6 +5,12 @@ re-initialise a lost or killed bus, reset faults), ``~/halt`` quick-stops every 
 ``~/recover``, ``~/recover`` restarts a stopped simulation, re-initialises a lost bus, or resets faults and
 re-enables every drive. Both answer with every drive's state, and fail unless all run (operation enabled,
 or holding until a fresh command after the recovery) with no fault stop latched and the simulation alive.
+
+Neither enables the drives while a joint is beyond its hard URDF position limits (after an overload the
+RDJ-DA's output rests on its end stop, actuator 1 far past its range): the answer says which and where, and
+the drives are powered off instead (limp, :meth:`~rdja_drivers.master.Cia402Master.disable`), so that the
+joint can be moved back inside by hand, without a motor driving it from where no limit check can guard
+the motion; a ``~/recover`` once every joint is inside enables them as usual (holding where they are).
 """
 
 from __future__ import annotations
@@ -109,6 +115,11 @@ class DriverServices:
         running = all(d.state in ("operation enabled", "quick stop active") for d in st.drives)
         if init and not st.fault and not st.halted and running:
             return ""
+        beyond = master.supervisor.beyond_limits()
+        if beyond:                       # never enabled out there: limp, to be moved back by hand
+            master.disable()
+            return (f"refused: {beyond}; the drives are powered off (limp): move the joint back inside its "
+                    "limits by hand, then call ~/recover again")
         master.recover(RECOVER_TIMEOUT)
         return "faults reset, drives re-enabled"
 

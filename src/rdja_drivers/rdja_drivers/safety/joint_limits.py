@@ -222,6 +222,24 @@ class LimitMonitor:
                 return why
         return ""
 
+    def beyond(self, position: Sequence[float], joint_position: Sequence[float] = ()) -> list[str]:
+        """The quantities beyond their hard position limits now (not predicted), as sentences with the
+        figures; empty when every one is inside."""
+        out = []
+        for _, ch, coeffs, joint, hi, lo, *_ in self._checks:
+            if joint >= 0:
+                if joint >= len(joint_position):
+                    continue
+                q = float(joint_position[joint])
+            else:
+                if len(coeffs) != len(position):
+                    continue
+                q = sum(map(mul, coeffs, position))
+            if q > hi or q < lo:
+                bound = hi if q > hi else lo
+                out.append(f"{ch.limit.name} at {q:+.4f} rad is beyond its limit {bound:+g} rad ({_src(ch.limit)})")
+        return out
+
     @staticmethod
     def _say(lim: JointLimit, what: str, q: float, bound: str, v: float) -> str:
         return f"limit: {lim.name} {what} {q:+.4f} rad at {v:+.3g} rad/s must stay {bound} ({_src(lim)})"

@@ -14,6 +14,14 @@
   stop; while the supervisor holds after a recovery it says whether this command releases the hold;
 * :meth:`Supervisor.cut_torques`, on the torques to pack (torque mode): the soft limits.
 
+**Overload**: every sample also feeds :class:`~rdja_drivers.safety.overload.OverloadMonitor` (a drive at its
+torque limit while its actuator runs the other way, no slower: a load no control holds). The first sample
+that completes one returns it from :meth:`Supervisor.on_sample` as a violation (the stop it latches names it)
+unless a limit violation comes first, and :meth:`Supervisor.take_alarm` hands it on once (an ERROR, also
+under a stop latched already); the report stays in the diagnostics until the next recovery.
+**Beyond the limits**: :meth:`Supervisor.beyond_limits` says which quantities of the last sample are beyond
+their hard position limits, so that a recovery can refuse to enable there.
+
 The watchdog judges the loop's timing, so it watches commands that answer a published sample (every
 controller of the stack copies the stamp of the sample it answers); a command stamped otherwise (an
 open-loop publisher) has no loop to time and is governed by ``command_timeout`` alone.
@@ -36,6 +44,7 @@ from collections.abc import Sequence
 from dataclasses import dataclass, field
 
 from rdja_drivers.safety.joint_limits import LimitMonitor
+from rdja_drivers.safety.overload import OverloadMonitor
 from rdja_drivers.safety.stop import stop_target
 from rdja_drivers.safety.watchdog import TimingWatchdog, WatchdogConfig
 
@@ -86,6 +95,12 @@ class Supervisor:
         self.latency = 2.0 * period       # s, the peak-held latency the limit check predicts over
         self.config = config
         self.monitor = monitor if config.limits else None
+        #: Loads the drives cannot balance (from the channels' torque limits; checked with or without limits).
+        self.overload = OverloadMonitor(monitor.channels) if monitor is not None else None
+        self._alarm = ""                  # a new overload, until taken
+        self._limits = monitor            # for beyond_limits, also with enforce_limits off
+        self._last_position: Sequence[float] = ()
+        self._last_joint_position: Sequence[float] = ()
         self.watchdog = TimingWatchdog(config.watchdog)
         self._seq = 0
         self._seq_of: dict[int, int] = {}
@@ -102,7 +117,7 @@ class Supervisor:
                   effort: Sequence[float], joint_position: Sequence[float] = (),
                   joint_velocity: Sequence[float] = (), now: float | None = None) -> str:
         """A sample was published with ``stamp_ns`` at the driver's time ``now`` (s; None: on time): remember
-        it; the hard-limit violation, or ""."""
+        it; the hard-limit violation, else an overload it completes (see the module), or ""."""
         seq = self._seq = self._seq + 1
         seq_of, order = self._seq_of, self._order
         seq_of[stamp_ns] = seq
@@ -122,10 +137,29 @@ class Supervisor:
             peak = max(peak, lag)
             self._lag_bucket = (peak, prev, start)
             self.latency = max(peak, prev)
+        self._last_position, self._last_joint_position = position, joint_position
         monitor = self.monitor
-        if monitor is None:
+        why = "" if monitor is None else monitor.check(position, velocity, effort, joint_position, joint_velocity,
+                                                       self.latency)
+        overload = self.overload
+        if overload is not None:
+            found = overload.observe(stamp, velocity, effort)
+            if found:
+                self._alarm = found
+                return why or found
+        return why
+
+    def take_alarm(self) -> str:
+        """A new overload (once), or "": the driver reports it as an ERROR even under a stop latched before."""
+        alarm, self._alarm = self._alarm, ""
+        return alarm
+
+    def beyond_limits(self) -> str:
+        """The quantities of the last sample beyond their hard position limits ("; "-joined), or "" (none, or
+        no sample yet)."""
+        if self._limits is None:
             return ""
-        return monitor.check(position, velocity, effort, joint_position, joint_velocity, self.latency)
+        return "; ".join(self._limits.beyond(self._last_position, self._last_joint_position))
 
     def age(self, stamp_ns: int | None) -> int | None:
         """Samples published since the one a command stamped ``stamp_ns`` answers (0: on time); None when
@@ -184,6 +218,9 @@ class Supervisor:
         self.watchdog.reset(armed=hold and not startup)
         if self.monitor is not None:
             self.monitor.rearm()
+        if self.overload is not None:
+            self.overload.reset()
+        self._alarm = ""
         self.last_age = -1
         self.holding = hold
         self._resume_seq = self._seq + 1
@@ -198,7 +235,8 @@ class Supervisor:
             late=w.late, missing=w.missing,
             consecutive=w.consecutive, longest=longest, bursts=w.bursts, fresh_share=w.fresh_share,
             warning=w.warning(longest), limit_cuts=self.monitor.cuts if self.monitor is not None else 0,
-            last_age=self.last_age, latency=self.latency)
+            last_age=self.last_age, latency=self.latency,
+            overload=self.overload.report if self.overload is not None else "")
 
 
 @dataclass(frozen=True)
@@ -219,3 +257,4 @@ class SafetySnapshot:
     last_age: int
     latency: float = 0.0        # s, the latency the limit check predicts over
     startup: bool = False       # the hold is the first enable's, until the first command
+    overload: str = ""          # the overload of this episode (until the next recovery), or ""
