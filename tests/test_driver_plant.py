@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from geometry_msgs.msg import WrenchStamped
-from rdja_testing import Graph, Probe, sim_time, wait_sim
+from rdja_testing import Graph, Probe, Recorder, sim_time, wait_sim
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 
@@ -41,6 +41,25 @@ def start_driver(graph: Graph, probe: Probe, pub: object, **params: object) -> N
     """The simulated driver, started once ``pub`` (the test's publisher to it) has matched it."""
     graph.start("rdja_drivers", "can_motor_driver", params={"simulate": True, **params})
     probe.wait_matched(pub, 30.0, graph)
+
+
+def eq_40_41_under(truth: Recorder, model: RdjaModel, tau_E: float) -> list[tuple[float, np.ndarray, np.ndarray]]:
+    """(dt s, measured q_A' rad/s, eq. 40-41's q_A') of the ground-truth samples 20-60 ms after the first one
+    under the external torque ``tau_E`` (N m), the plant propagated exactly from that one under u = [0, 0,
+    tau_E] by ``model`` (the drives limp)."""
+    samples = [read_joint_state(m, TRUTH_NAMES, require=("position", "velocity", "effort")) for m in truth.messages]
+    pushed = [s for s in samples if s.effort is not None and s.effort[2] == tau_E]
+    A, B = state_space(model)
+    first = pushed[0]
+    assert first.position is not None and first.velocity is not None
+    x0 = np.array([first.position[0], first.position[1], first.velocity[0], first.velocity[1]])
+    out = []
+    for s in pushed[1:]:
+        dt = s.stamp - first.stamp
+        if 0.02 < dt < 0.06 and s.velocity is not None:
+            Phi, Gamma = discretize(A, B, dt)
+            out.append((dt, s.velocity[:2], (Phi @ x0 + Gamma @ np.array([0.0, 0.0, tau_E]))[2:]))
+    return out
 
 
 def test_torque_command_accelerates_the_joint_by_M_A_inverse(graph: Graph, probe: Probe) -> None:
@@ -106,25 +125,12 @@ def test_external_torque_on_the_output_moves_the_joint_as_eq_40_41(graph: Graph,
     probe.wait_for(lambda: truth.last().effort[2] == tau_E, 10.0, "the external torque on the plant", graph)
     t0 = time.monotonic()
     probe.wait_for(lambda: len(truth.since(t0)) > 60, 10.0, "ground truth under the torque", graph)
-    samples = [read_joint_state(m, TRUTH_NAMES, require=("position", "velocity", "effort"))
-               for m in truth.messages]
-    pushed = [s for s in samples if s.effort is not None and s.effort[2] == tau_E]
     # The drives apply zero torque (no commands, limp): from the first pushed sample on, the plant is the linear
     # eq. 40-41 under u = [0, 0, tau_E]; propagate it exactly and compare 50 ms later.
-    A, B = state_space(MODEL)
-    first = pushed[0]
-    assert first.position is not None and first.velocity is not None
-    x0 = np.array([first.position[0], first.position[1], first.velocity[0], first.velocity[1]])
     checked = 0
-    for s in pushed[1:]:
-        dt = s.stamp - first.stamp
-        if not 0.02 < dt < 0.06:
-            continue
-        Phi, Gamma = discretize(A, B, dt)
-        x = Phi @ x0 + Gamma @ np.array([0.0, 0.0, tau_E])
-        assert s.velocity is not None and s.position is not None
-        scale = np.abs(x[2:]).max()
-        assert np.allclose(s.velocity[:2], x[2:], atol=0.02 * scale), (dt, s.velocity, x[2:])
+    for dt, measured, x in eq_40_41_under(truth, MODEL, tau_E):
+        scale = np.abs(x).max()
+        assert np.allclose(measured, x, atol=0.02 * scale), (dt, measured, x)
         checked += 1
     assert checked >= 5
     pub.publish(wrench_stamped(probe.now(), OUTPUT_FRAME))

@@ -5,6 +5,7 @@ from __future__ import annotations
 from pathlib import Path
 
 import pytest
+import yaml
 
 from rdja_control.tools.stack import (
     RECORDER,
@@ -16,7 +17,8 @@ from rdja_control.tools.stack import (
     graph_for,
     read_params_file,
 )
-from rdja_control.tools.stack_cli import parse_param
+from rdja_control.tools.stack_cli import parse_param, stack_of
+from rdja_description.params import config_path
 
 
 def test_graphs_of_both_mechanisms() -> None:
@@ -148,3 +150,25 @@ def test_a_recording_goes_to_the_container_or_to_an_rdja_bag_process(tmp_path: P
     bag.mkdir()
     with pytest.raises(StackError, match="never overwritten"):
         Stack("rdja", sim=True, record=Recording(bag))
+
+
+def test_plant_option_becomes_the_drivers_sim_plant(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    """``--plant``: a preset as it is, a file as its absolute path, both checked before anything starts; it
+    needs --sim and the RDJ-DA."""
+    cmd = stack_of(["--sim", "--plant", "realistic"]).container_command()
+    assert "can_motor_driver:sim_plant:=realistic" in cmd
+    separate = stack_of(["--sim", "--separate", "--plant", "realistic"])
+    assert "sim_plant:=realistic" in separate.command(separate.specs[0])
+    data = yaml.safe_load(config_path("realistic").read_text())
+    (tmp_path / "mine.yaml").write_text(yaml.safe_dump(data))
+    monkeypatch.chdir(tmp_path)
+    cmd = stack_of(["--sim", "--plant", "mine.yaml"]).container_command()
+    assert f"can_motor_driver:sim_plant:={tmp_path / 'mine.yaml'}" in cmd
+    data["nonideal"]["seed"] = -3
+    (tmp_path / "bad.yaml").write_text(yaml.safe_dump(data))
+    for argv, needle in ((["--sim", "--plant", "bad.yaml"], "bad.yaml: nonideal: seed: must be an integer >= 0"),
+                         (["--plant", "realistic"], "it needs --sim"),
+                         (["--sim", "--mechanism", "arm", "--plant", "realistic"], "not the arm's"),
+                         (["--sim", "--plant", "nowhere"], "unknown plant 'nowhere'")):
+        with pytest.raises(StackError, match=needle):
+            stack_of(argv)

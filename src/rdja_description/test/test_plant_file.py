@@ -3,20 +3,14 @@ as a plant file (ideal), and bad non-ideal sections refused naming the file and 
 
 from __future__ import annotations
 
-import copy
 import math
-from collections.abc import Callable
 from pathlib import Path
-from typing import Any
 
 import pytest
-import yaml
 
 from rdja_description.params import ParameterError, config_path, load_rdja
 from rdja_description.rdja.model import RdjaModel
 from rdja_description.rdja.plant_file import Friction, NonIdeal, load_plant
-
-REALISTIC = yaml.safe_load(config_path("realistic").read_text())
 
 
 def test_a_parameter_set_is_a_plant_file_without_flaws() -> None:
@@ -54,66 +48,53 @@ def test_the_stribeck_curve_falls_from_the_breakaway_to_the_coulomb_friction() -
     assert Friction(coulomb=0.2).dry_torque(0.0) == 0.2 and not Friction(viscous=1.0).dry
 
 
-def _write(tmp_path: Path, edit: Callable[[dict[str, Any]], None]) -> Path:
-    data = copy.deepcopy(REALISTIC)
-    edit(data)
-    path = tmp_path / "plant.yaml"
-    path.write_text(yaml.safe_dump(data))
-    return path
+TEXT = config_path("realistic").read_text()
 
 
-def _set(key: str, value: Any) -> Callable[[dict[str, Any]], None]:
-    def edit(data: dict[str, Any]) -> None:
-        *head, last = key.split(".")
-        node = data
-        for part in head:
-            node = node[part]
-        node[last] = value
-    return edit
-
-
-def _drop(key: str) -> Callable[[dict[str, Any]], None]:
-    def edit(data: dict[str, Any]) -> None:
-        *head, last = key.split(".")
-        node = data
-        for part in head:
-            node = node[part]
-        del node[last]
-    return edit
-
-
-@pytest.mark.parametrize(("edit", "needle"), [
-    (_set("nonideal.friction.motor1.coulom", 0.005), "nonideal: friction.motor1.coulom: unknown key"),
-    (_set("nonideal.friction.elbow", {"coulomb": 0.1}), "nonideal: friction.elbow: unknown key"),
-    (_set("nonideal.torque_gains", [1.0, 1.0]), "nonideal: torque_gains: unknown key"),
-    (_set("nonideal.friction.motor2.static", 0.001), "friction.motor2.static: the breakaway 0.001 N m must be "
-                                                     "at least the Coulomb friction 0.005 N m"),
-    (_drop("nonideal.friction.motor1.stribeck_velocity"), "friction.motor1.stribeck_velocity: missing"),
-    (_set("nonideal.friction.motor1.coulomb", -0.001), "friction.motor1.coulomb: must be >= 0"),
-    (_set("nonideal.friction.motor1.coulomb", 0.9), "friction.motor1.coulomb: must be <= 0.692"),
-    (_set("nonideal.friction.output.viscous", "much"), "friction.output.viscous: must be a number"),
-    (_set("nonideal.friction.output", 0.3), "friction.output: must map coulomb"),
-    (_set("nonideal.friction", [0.1]), "nonideal: friction: must map motor1, motor2, output"),
-    (_set("nonideal.torque_gain", [1.03]), "torque_gain: must be two numbers"),
-    (_set("nonideal.torque_gain", [1.03, 2.0]), "torque_gain: each must be in [0.5, 1.5]"),
-    (_set("nonideal.torque_gain", [1.03, float("nan")]), "torque_gain: each must be in [0.5, 1.5]"),
-    (_set("nonideal.encoder_noise", [-0.5, 0.5]), "encoder_noise: each must be in [0, 100] counts RMS"),
-    (_set("nonideal.seed", -1), "nonideal: seed: must be an integer >= 0"),
-    (_set("nonideal", [1, 2]), "nonideal: must be a mapping"),
-    (_set("springs.K", -1.0), "springs.K: must be > 0"),            # the parameter set's own checks
+@pytest.mark.parametrize(("old", "new", "needle"), [
+    ("motor1: {coulomb:", "motor1: {coulom:", "nonideal: friction.motor1.coulom: unknown key"),
+    ("    output: {", "    elbow: {coulomb: 0.1}\n    output: {", "nonideal: friction.elbow: unknown key"),
+    ("torque_gain:", "torque_gains:", "nonideal: torque_gains: unknown key"),
+    ("motor2: {coulomb: 0.005, static: 0.007", "motor2: {coulomb: 0.005, static: 0.001",
+     "friction.motor2.static: the breakaway 0.001 N m must be at least the Coulomb friction 0.005 N m"),
+    ("motor1: {coulomb: 0.005, static: 0.007, stribeck_velocity: 10.0,", "motor1: {coulomb: 0.005, static: 0.007,",
+     "friction.motor1.stribeck_velocity: missing"),
+    ("motor1: {coulomb: 0.005", "motor1: {coulomb: -0.001", "friction.motor1.coulomb: must be >= 0"),
+    ("motor1: {coulomb: 0.005", "motor1: {coulomb: 0.9", "friction.motor1.coulomb: must be <= 0.692"),
+    ("viscous: 2.0e-3}", "viscous: much}", "friction.output.viscous: must be a number"),
+    ("    output: {coulomb: 0.05, static: 0.07, stribeck_velocity: 0.05, viscous: 2.0e-3}", "    output: 0.3",
+     "friction.output: must map coulomb"),
+    ("torque_gain: [1.03, 0.97]", "torque_gain: [1.03]", "torque_gain: must be two numbers"),
+    ("torque_gain: [1.03, 0.97]", "torque_gain: [1.03, 2.0]", "torque_gain: each must be in [0.5, 1.5]"),
+    ("torque_gain: [1.03, 0.97]", "torque_gain: [1.03, .nan]", "torque_gain: each must be in [0.5, 1.5]"),
+    ("encoder_noise: [0.5, 0.5]", "encoder_noise: [-0.5, 0.5]", "encoder_noise: each must be in [0, 100] counts RMS"),
+    ("seed: 2011", "seed: -1", "nonideal: seed: must be an integer >= 0"),
+    ("  K: 1.99e5", "  K: -1.0", "springs.K: must be > 0"),                 # the parameter set's own checks
 ])
-def test_a_bad_plant_file_is_refused_naming_the_file_and_the_field(tmp_path: Path,
-                                                                   edit: Callable[[dict[str, Any]], None],
+def test_a_bad_plant_file_is_refused_naming_the_file_and_the_field(tmp_path: Path, old: str, new: str,
                                                                    needle: str) -> None:
-    path = _write(tmp_path, edit)
+    assert TEXT.count(old) == 1, old
+    path = tmp_path / "plant.yaml"
+    path.write_text(TEXT.replace(old, new))
     with pytest.raises(ParameterError) as err:
         load_plant(str(path))
     assert str(err.value).startswith(f"{path}: "), str(err.value)
     assert needle in str(err.value), str(err.value)
 
 
+def test_a_nonideal_section_that_is_not_a_mapping_is_refused(tmp_path: Path) -> None:
+    path = tmp_path / "plant.yaml"
+    path.write_text(TEXT[:TEXT.index("nonideal:")] + "nonideal: [1, 2]\n")
+    with pytest.raises(ParameterError, match=r"plant\.yaml: nonideal: must be a mapping"):
+        load_plant(str(path))
+    path.write_text(TEXT[:TEXT.index("nonideal:")] + "nonideal:\n  friction: [0.1]\n")
+    with pytest.raises(ParameterError, match="nonideal: friction: must map motor1, motor2, output"):
+        load_plant(str(path))
+
+
 def test_every_effect_is_off_unless_given(tmp_path: Path) -> None:
-    path = _write(tmp_path, _set("nonideal", {"friction": {"output": {"viscous": 0.01}}}))
+    path = tmp_path / "plant.yaml"
+    path.write_text(TEXT[:TEXT.index("nonideal:")] + "nonideal:\n  friction:\n    output: {viscous: 0.01}\n")
     n = load_plant(str(path)).nonideal
     assert n.output_friction == Friction(viscous=0.01) and n.motor_friction == (Friction(), Friction())
     assert n.torque_gain == (1.0, 1.0) and n.encoder_noise == (0.0, 0.0) and not n.dry_friction

@@ -17,7 +17,7 @@ import yaml
 from rdja_control.tools.plant_option import DRIVER, PlantOptionError, driver_plant_params
 from rdja_control.tools.stack import _CLEAN_EXITS, MECHANISMS, NodeDied, Recording, Stack, StackError
 
-__all__ = ["main", "parse_param"]
+__all__ = ["main", "parse_param", "stack_of"]
 
 
 def parse_param(text: str) -> tuple[str, str, Any]:
@@ -62,28 +62,41 @@ def _parser() -> argparse.ArgumentParser:
     return ap
 
 
-def main(argv: Sequence[str] | None = None) -> int:
-    """``rdja-stack``: run until SIGINT/SIGTERM (exit 0) or until a node dies (exit 1)."""
+def stack_of(argv: Sequence[str] | None) -> Stack:
+    """The stack an ``rdja-stack`` command line describes (not started); StackError (or the parser's exit)
+    for options that cannot run."""
+    return _stack(_arguments(argv))
+
+
+def _arguments(argv: Sequence[str] | None) -> argparse.Namespace:
     ap = _parser()
     args = ap.parse_args(argv)
     if args.record_topics and args.record is None:
         ap.error("--record-topics needs --record BAG")
+    return args
+
+
+def _stack(args: argparse.Namespace) -> Stack:
     extra: dict[str, dict[str, Any]] = {}
     for node, name, value in args.param:
         extra.setdefault(node, {})[name] = value
-    out = sys.stdout
     try:
         plant = driver_plant_params(args.plant, args.mechanism, args.sim)
     except PlantOptionError as exc:
-        print(f"rdja-stack: {exc}", file=sys.stderr)
-        return 2
+        raise StackError(str(exc)) from None
     if plant:
         extra.setdefault(DRIVER, {}).update(plant)
+    return Stack(args.mechanism, sim=args.sim, lockstep=args.lockstep, params_file=args.params, params=extra,
+                 domain_id=args.domain_id, log_dir=args.log_dir, echo=None if args.quiet else sys.stdout,
+                 composed=args.composed,
+                 record=None if args.record is None else Recording(args.record, tuple(args.record_topics)))
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """``rdja-stack``: run until SIGINT/SIGTERM (exit 0) or until a node dies (exit 1)."""
+    args = _arguments(argv)
     try:
-        stack = Stack(args.mechanism, sim=args.sim, lockstep=args.lockstep, params_file=args.params, params=extra,
-                      domain_id=args.domain_id, log_dir=args.log_dir, echo=None if args.quiet else out,
-                      composed=args.composed,
-                      record=None if args.record is None else Recording(args.record, tuple(args.record_topics)))
+        stack = _stack(args)
     except StackError as exc:
         print(f"rdja-stack: {exc}", file=sys.stderr)
         return 2
