@@ -32,5 +32,5 @@ def test_a_bad_plant_is_refused_before_the_graph_starts(tmp_path: Path, capsys: 
     assert main(["--out", str(tmp_path / "a"), "--plant", "nowhere", "--no-design"]) == 2
     assert "--plant nowhere: unknown plant 'nowhere'" in capsys.readouterr().err
     assert main(["--out", str(tmp_path / "b"), "--mechanism", "arm", "--plant", "realistic"]) == 2
-    assert "--plant are options of the RDJ-DA demo" in capsys.readouterr().err
+    assert "--plant, --min-dwell and --rate are options of the RDJ-DA demo" in capsys.readouterr().err
     assert not (tmp_path / "a" / "bag").exists()

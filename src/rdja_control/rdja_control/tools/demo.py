@@ -110,7 +110,7 @@ def _run(args: argparse.Namespace) -> int:
     else:
         if (args.kd is not None or args.full or args.quick or args.min_dwell is not None or args.rate is not None
                 or args.plant is not None):
-            raise ValueError("--kd, --full, --quick, --min-dwell, --rate and --plant are options of the RDJ-DA demo, "
+            raise ValueError("--kd, --full, --quick, --plant, --min-dwell and --rate are options of the RDJ-DA demo, "
                              "not of --mechanism arm")
         from rdja_control.tools.demo_arm import ArmDemoOptions, run_arm_demo
 
