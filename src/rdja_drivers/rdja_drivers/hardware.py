@@ -15,8 +15,8 @@ adds what only the bus knows:
   (0x60E4) is wired to a joint encoder, that encoder in ``joint_encoders``;
 * ``rpdo_timeout``: the drives' RPDO deadline monitoring (0x1400 sub 5), after which a drive stops by
   itself (EMCY 0x8250) when the master falls silent;
-* ``sim``: what the simulated plant needs beyond the paper (hard-stop contact, arm motor inertia and
-  servo gains), marked as assumptions in the files.
+* ``sim``: what the simulated plant needs beyond the paper (the spring's hard-stop contact, the RDJ-DA
+  output's mechanical end stops, arm motor inertia and servo gains), marked as assumptions in the files.
 
 Errors name the file and the field (:class:`HardwareError`, a ``ParameterError``), like the parameter
 sets' loaders.
