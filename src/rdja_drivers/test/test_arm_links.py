@@ -72,7 +72,7 @@ class ArmRig:
                                                              self.sent_v[i])
             d.device.motion.target_position = spec.to_counts(self.sent[i])
         self.sim._handle_sync(self.t)
-        self.sim._advance_by(T)
+        self.sim.advance(T)
         self.t += T
         before, self.joints = self.joints, self._encoders()
         self.speeds = [(b - a) / T for a, b in zip(before, self.joints, strict=True)]

@@ -42,7 +42,7 @@ MODES: dict[str, tuple[tuple[str, dict[str, Any]], ...]] = {
 }
 
 #: The tools whose options the options page lists: (command, module with a ``_parser()``).
-TOOLS = (("rdja-stack", "rdja_control.tools.stack"),
+TOOLS = (("rdja-stack", "rdja_control.tools.stack_cli"),
          ("composed_stack", "rdja_control.composed.container"),
          ("rdja-design", "rdja_control.tools.design_cli"),
          ("rdja-arm", "rdja_control.tools.arm_cli"),

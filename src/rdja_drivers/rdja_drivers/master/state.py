@@ -91,7 +91,7 @@ class MasterState:
         self.safety = safety or SafetyConfig()
         channels = limits_of(hw)
         monitor = LimitMonitor(channels, self.safety.soft_limit_margin, self.safety.brake_time)
-        self.supervisor = Supervisor(self.safety, monitor, sync_period)
+        self.supervisor = Supervisor(self.safety, monitor, sync_period, torque_mode=hw.mode != "csp")
         #: The arm's stop reaction, set-points that hold the links (:mod:`rdja_drivers.safety.link_hold`); None.
         self.link_hold = link_hold_of(hw, monitor, sync_period)
         # the drives' software position limits (0x607D): the actuators' soft limits, so the drive's own loop

@@ -1,6 +1,7 @@
 """Mechanical end stops of a simulated plant: a stiff, damped contact that only pushes back, and its reports.
 
-:func:`contact_torque` is the contact law of every stop of the simulation (the RDJ-DA's spring stroke, the
+:func:`~rdja_drivers.sim.contact.contact_torque` (from :mod:`rdja_drivers.sim.contact`) is the
+contact law of every stop of the simulation (the RDJ-DA's spring stroke, the
 arm's joints): beyond the range [low, high] a coordinate at x moving at v gets -k (x - high) - c v (above)
 or -k (x - low) - c v (below), never pulling it further out, so the energy the stop takes is its damping's.
 
@@ -16,20 +17,12 @@ from __future__ import annotations
 from collections.abc import Sequence
 from dataclasses import dataclass
 
+from rdja_drivers.sim.contact import contact_torque
+
 __all__ = ["LEAVE_TIME", "JointEndStops", "contact_torque"]
 
 #: s out of contact before a contact counts as over (a joint bouncing on its stop is one contact).
 LEAVE_TIME = 0.2
-
-
-def contact_torque(x: float, v: float, low: float, high: float, stiffness: float, damping: float) -> float:
-    """The stop's torque (N m) on a coordinate at x (rad) moving at v (rad/s): zero inside [low, high], a
-    stiff damped contact beyond, which only ever pushes back."""
-    if x > high:
-        return min(0.0, -stiffness * (x - high) - damping * v)
-    if x < low:
-        return max(0.0, -stiffness * (x - low) - damping * v)
-    return 0.0
 
 
 @dataclass
