@@ -16,8 +16,9 @@ Samples that are not later than the last one are dropped (counted in the diagnos
 
 An unreachable or near-singular target is refused with a warning (and a WARN on /diagnostics) and the last
 valid one is kept: near-singular is |theta2| within ``singularity_margin`` (default 1 deg, the README's
-theta2 in [1, 179] deg) of 0 or 180 deg. Equilibria with absurd stamps (0, 2^31 s) or older than the last
-one accepted are refused too. Until
+theta2 in [1, 179] deg) of 0 or 180 deg. The stamps follow :mod:`rdja_control.setpoint_gate`: 0 (an unset
+header, as ``ros2 topic pub`` sends it) is now; an equilibrium stamped more than 0.5 s ahead of the node's
+clock, or older than the last one accepted, is refused, and a refusal changes nothing. Until
 the first equilibrium arrives the controller holds the pose measured on ``arm/joint_states`` when it
 started (and sends nothing before it has one); the set-points start from the motor angles measured on
 ``arm/actuator_states``, so the first one does not jump.
@@ -45,6 +46,7 @@ from sensor_msgs.msg import JointState
 
 from rdja_control.arm.force import fsmin
 from rdja_control.arm.setpoint_step import SINGULARITY_MARGIN, ArmSetpointStep, MotorSample
+from rdja_control.setpoint_gate import SetpointGate
 from rdja_control.step import Drop
 from rdja_description.arm.kinematics import UnreachableError, jacobian
 from rdja_description.arm.stiffness import cartesian_stiffness, condition_number
@@ -114,7 +116,8 @@ class ArmController(Node):
         except ValueError as exc:
             raise StartupError(f"co_contraction: {exc}") from exc
         self.refused = 0
-        self.last_equilibrium_ns = -1
+        #: The stamp rules of arm/equilibrium (0 is now, none far ahead, none older than the last taken).
+        self.equilibrium_gate = SetpointGate("equilibrium")
         self.last_refusal = ""
         self.recent_refusal = False
         self.dropped = 0
@@ -178,14 +181,14 @@ class ArmController(Node):
 
     def _on_equilibrium(self, msg: PointStamped) -> None:
         try:
-            ns = msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
-            why = stamp_reason(ns) or (None if ns >= self.last_equilibrium_ns else f"stamp {ns * 1e-9:.6f} s is "
-                                       f"older than the last equilibrium's {self.last_equilibrium_ns * 1e-9:.6f} s")
-            if why:
-                raise MessageError(why)
+            now = self.get_clock().now().nanoseconds
+            admission = self.equilibrium_gate.judge(msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec,
+                                                    now)
+            if admission.reason:
+                raise MessageError(admission.reason)
             xyz = read_point(msg, BASE_FRAME)
             target = self.step.set_equilibrium(xyz[:2])
-            self.last_equilibrium_ns = ns
+            self.equilibrium_gate.take(admission, now)
         except (MessageError, UnreachableError, ValueError) as exc:
             self.refused += 1
             self.recent_refusal = True

@@ -31,8 +31,8 @@ that long without a break: one zero command, an ERROR with the figures, silence 
 std_srvs/Trigger, so the driver's command timeout stops and holds); bumpless resume after the input
 timeout, a stamp gap longer than ``input_timeout``, a saturation stop or ``~/resume`` (re-initialised at
 the balanced pose found, q_d = q - tau_E / Kd; the reference stays if one came during the stop or the
-output moved no more than ``resume_tolerance`` rad). Samples and references with absurd stamps (0, 2^31 s)
-and references older than the last one are refused with a log line.
+output moved no more than ``resume_tolerance`` rad). Samples with absurd stamps (0, 2^31 s) are dropped;
+references obey :mod:`rdja_control.setpoint_gate` (stamp 0 is now) and :mod:`~rdja_control.rdja.reference_limits`.
 
 The driver's hold: the node reads the driver's ``safety`` status on ``/diagnostics`` (its ``fault``,
 ``halted`` and ``holding`` values); while the driver holds the drives the step re-initialises at the
@@ -65,6 +65,8 @@ from rdja_control.rdja.controller_step import ImpedanceStep, Reference
 from rdja_control.rdja.estimator_step import JointEstimate
 from rdja_control.rdja.prediction import StatePredictor
 from rdja_control.rdja.ramp import SMOOTHSTEP_MAX_SLOPE, GainTargets
+from rdja_control.rdja.reference_limits import ReferenceLimits
+from rdja_control.setpoint_gate import SetpointGate
 from rdja_control.step import Drop
 from rdja_description.fast import frozen_instance
 from rdja_description.params import load_rdja
@@ -188,7 +190,8 @@ class ImpedanceController(Node):
         self.timed_out = False
         self.timeouts = 0
         self.driver_holds_on_loss = False   # a driver's safety status says it holds on a controller loss
-        self.last_reference_ns = -1
+        self.reference_gate = SetpointGate("reference")     # rdja/reference: its stamps and its range
+        self.reference_limits = ReferenceLimits.from_params(params)
         self.steps = 0
         self.limited: dict[str, int] = {"stroke": 0, "speed": 0, "torque/power": 0}
         self.recent_limited = 0
@@ -279,11 +282,14 @@ class ImpedanceController(Node):
 
     # ---------------------------------------------------------------------------------- input
 
-    def _drop(self, kind: str, topic: str, reason: str) -> None:
+    def _drop(self, kind: str, topic: str, reason: str, throttled: bool = True) -> None:
         self.dropped[kind] += 1
         self.recent_drops += 1
-        self.last_drop = f"{topic}: {reason}"
-        self.get_logger().warning(f"dropped {kind} sample on {topic}: {reason}", throttle_duration_sec=2.0)
+        self.last_drop = text = f"{topic}: {reason}"
+        if throttled:   # (two call sites: rclpy refuses a call site's filters to change between calls)
+            self.get_logger().warning(f"dropped {kind} sample on {text}", throttle_duration_sec=2.0)
+        else:
+            self.get_logger().warning(f"dropped {kind} sample on {text}")
 
     def _slot(self, ns: int, topic: str) -> list[Any] | None:
         why = stamp_reason(ns)
@@ -349,15 +355,14 @@ class ImpedanceController(Node):
         except MessageError as exc:
             self._drop("malformed", RDJA.reference, str(exc))
             return
-        ns = msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
-        why = stamp_reason(ns) or (None if ns >= self.last_reference_ns else f"stamp {ns * 1e-9:.6f} s is older "
-                                   f"than the last reference's {self.last_reference_ns * 1e-9:.6f} s")
-        if why:
-            self._drop("stale", RDJA.reference, f"reference refused, keeping the last one: {why}")
-            return
-        self.last_reference_ns = ns
         assert r.position is not None
         ref = Reference(float(r.position[0]), float(r.velocity[0]) if r.velocity is not None else 0.0, RDJA.reference)
+        bad = self.reference_limits.reason(ref.q_d, ref.q_d_dot)
+        why = self.reference_gate.offer(r.stamp_ns, self.clock.now_ns(), bad)
+        if why:
+            self._drop("malformed" if bad else "stale", RDJA.reference,
+                       f"reference refused, keeping the last one: {why}", throttled=False)
+            return
         self.step.set_reference(ref)
         self.get_logger().info(f"reference q_d = {ref.q_d:.6g} rad, q_d' = {ref.q_d_dot:.6g} rad/s")
 
@@ -397,6 +402,7 @@ class ImpedanceController(Node):
     def _on_resume(self, request: Trigger.Request, response: Trigger.Response) -> Trigger.Response:
         del request
         stopped = self.step.stopped
+        self.reference_gate.forget()
         self.step.request_resume("~/resume" + (f" (stopped: {stopped})" if stopped else ""))
         response.success = True
         response.message = ("will re-initialise from the output angle of the next sample"
