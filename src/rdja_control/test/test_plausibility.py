@@ -8,8 +8,10 @@ import math
 import numpy as np
 import pytest
 
+from rdja_control.rdja.estimator_step import ActuatorSample, RdjaEstimatorStep
 from rdja_control.rdja.observer import MomentumObserver, ObserverSample
 from rdja_control.rdja.plausibility import EstimateBounds, holding_torque
+from rdja_control.step import Drop
 from rdja_description.params import load_rdja
 from rdja_description.rdja.model import RdjaModel
 
@@ -59,3 +61,46 @@ def test_observer_mismatch_is_small_for_a_consistent_state_and_large_for_an_inco
     tau_E, mismatch = settle(tau_Am, 0.0)
     assert abs(tau_E) < 1e-6 and mismatch == pytest.approx(20.0, rel=1e-3)
     assert b.reason(tau_E, mismatch) is not None
+
+
+
+def test_a_sampling_jitter_at_speed_is_no_impossible_state() -> None:
+    """Actuator 1 coasting at 26 rad/s (no torque, spring relaxed: a state of eq. 40-41 at constant speed, as
+    after a 1.5 rad reference step), an interval of 0.37 ms after one of 0.97 ms, and the position of that
+    sample taken 40 us after its stamp; the velocity is the position difference over the stamps' interval
+    (what the master computes): 2.8 rad/s off for one interval, and the observer's residual orthogonal to
+    J^T reaches 18 N m for that sample (beyond 16.6 N m) before the next interval's opposite error cancels
+    it. The sustained mismatch stays below 4 N m: no sample is dropped."""
+    stamps = [k * 1e-3 for k in range(39)] + [0.03897] + [0.03934 + k * 1e-3 for k in range(40)]
+    step = RdjaEstimatorStep(MODEL)
+    bound = EstimateBounds.from_model(MODEL).mismatch_max
+    peak, sustained, q_prev = 0.0, 0.0, 0.0
+    for k, t in enumerate(stamps):
+        q = 26.0 * (t + (40e-6 if k == 40 else 0.0))
+        dq = 26.0 if k == 0 else (q - q_prev) / (t - stamps[k - 1])
+        q_prev = q
+        e = step.step(ActuatorSample(t=t, stamp_ns=round(t * 1e9), q_A=(q, 0.0), q_A_dot=(dq, 0.0), tau_Am=(0.0, 0.0)))
+        assert not isinstance(e, Drop), e
+        peak = max(peak, step.mismatch)
+        sustained = max(sustained, abs(step.sustained.value))
+    assert peak > bound                                        # what the per-sample bound dropped
+    assert sustained < 0.25 * bound
+
+
+def test_a_persistent_mismatch_is_still_an_impossible_state() -> None:
+    """At rest, the drives report 20 N m orthogonal to J^T (no output torque explains it: a torque not applied
+    as reported): the sustained mismatch passes 16.6 N m within 12 ms and every sample after is dropped."""
+    J = MODEL.J
+    tau = 20.0 * np.array([J[1], -J[0]]) / float(np.linalg.norm(J))
+    step = RdjaEstimatorStep(MODEL)
+    first = None
+    for k in range(60):
+        t = k * 1e-3
+        e = step.step(ActuatorSample(t=t, stamp_ns=round(t * 1e9), q_A=(0.0, 0.0), q_A_dot=(0.0, 0.0),
+                                     tau_Am=(float(tau[0]), float(tau[1]))))
+        if isinstance(e, Drop):
+            assert e.kind == "implausible" and "observer mismatch" in e.reason and "16.61 N m" in e.reason
+            first = t if first is None else first
+        else:
+            assert first is None, f"the sample at {t} s was published after the first impossible one ({first} s)"
+    assert first is not None and first <= 0.012

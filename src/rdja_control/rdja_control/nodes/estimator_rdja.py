@@ -82,8 +82,8 @@ class RdjaPart:
             "Samples with |tau_E| beyond this times what the motors balance through the gearing are dropped "
             "as impossible states.", low=1.0, high=100.0)).value),
             "mismatch_margin": float(d("mismatch_margin", DEFAULT_MISMATCH_MARGIN, descriptor(
-                "Samples with an observer mismatch beyond this times min(tau_A,max) are dropped as impossible "
-                "states.", low=0.01, high=100.0)).value)}
+                "Samples with an observer mismatch (sustained: low-passed over 5 ms) beyond this times "
+                "min(tau_A,max) are dropped as impossible states.", low=0.01, high=100.0)).value)}
         self.step = RdjaEstimatorStep(
             m, bandwidth=bandwidth, cutoff=cutoff, delay_fraction=0.5 if source == "difference" else 0.0,
             max_gap=max_gap, spring_zero=spring_zero, calibration_window=window,
@@ -213,6 +213,7 @@ class RdjaPart:
             "tau_E_Nm": st.last_tau_E, "q_A2e_rad": st.last_q_A2e, "peak_q_A2e_rad": st.peak_q_A2e,
             "spring_stroke_rad": m.stroke, "spring_zero_rad": st.spring_zero,
             "observer_bandwidth_rad_s": st.observer.bandwidth, "observer_mismatch_Nm": st.mismatch,
+            "observer_mismatch_sustained_Nm": st.sustained.value,
             "velocity_cutoff_Hz": st.filter.cutoff,
             "tau_E_source": self.sensor_topic or "momentum observer",
             "tau_E_bound_Nm": st.bounds.tau_E_max, "observer_mismatch_bound_Nm": st.bounds.mismatch_max,

@@ -9,7 +9,9 @@ From the drives' sample (stamp, q_A rad, q_A' rad/s, tau_Am N m on the actuator 
 * the spring deflection q_A2e = q_A2 - spring_zero and torque tau_A2k = -K_r q_A2e (eq. 39);
 * the external torque tau_E from the generalised-momentum observer
   (:class:`~rdja_control.rdja.observer.MomentumObserver`), or from a torque sensor's reading
-  (:meth:`RdjaEstimatorStep.sensor_reading`) when ``use_sensor``.
+  (:meth:`RdjaEstimatorStep.sensor_reading`) when ``use_sensor``;
+* the plausibility of the estimate (:mod:`~rdja_control.rdja.plausibility`): |tau_E| on every sample, the
+  observer mismatch once it persists (:class:`~rdja_control.rdja.plausibility.SustainedMismatch`).
 
 A gap longer than ``max_gap`` restarts the observer and the filter. Dropped: a wrong size or a non-finite
 value (malformed, nothing changes), a stamp not later than the last one (stale, nothing changes), and with
@@ -38,7 +40,7 @@ from rdja_control.rdja.observer import (
     VelocityState,
     VelocityTrack,
 )
-from rdja_control.rdja.plausibility import EstimateBounds
+from rdja_control.rdja.plausibility import EstimateBounds, SustainedMismatch
 from rdja_control.step import Drop
 from rdja_description.fast import all_finite, frozen_instance
 from rdja_description.rdja.model import RdjaModel
@@ -145,6 +147,8 @@ class RdjaEstimatorStep:
         self.last_tau_E = 0.0
         self.peak_q_A2e = 0.0
         self.mismatch = 0.0
+        #: The observer mismatch that persists (signed, N m), what the bound judges.
+        self.sustained = SustainedMismatch(model)
         self.restarts = 0
         self._J1, self._J2, self._K_r = model.J1, model.J2, float(model.K_r)
 
@@ -175,6 +179,7 @@ class RdjaEstimatorStep:
         """Forget the observer and filter states: the next sample starts them afresh."""
         self.obs_track = None
         self.vel_track = None
+        self.sustained.reset()
 
     def sensor_reading(self, t: float, tau_E: float) -> None:
         """The torque sensor's latest reading: stamp s, tau_E N m at the output."""
@@ -235,7 +240,7 @@ class RdjaEstimatorStep:
         oldest = t - self.calibration_window
         while window and window[0][0] < oldest:
             window.popleft()
-        why = self.bounds.reason(tau_E, 0.0 if self.use_sensor else self.mismatch)
+        why = self.bounds.reason(tau_E, 0.0 if self.use_sensor else self.sustained.update(t, obs.r1, obs.r2))
         if why:
             self.implausible = why
             return Drop("implausible", f"stamp {t:.6f} s: {why}")
