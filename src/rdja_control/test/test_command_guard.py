@@ -26,8 +26,9 @@ TAU_A_MAX = MODEL.tau_A_max                     # 41.52, 16.61 N m (eq. 46)
 MS = 1_000_000                                  # ns
 
 
-def make(max_gap: float = 0.1, saturation_timeout: float = 0.5) -> ImpedanceStep:
-    return ImpedanceStep(MODEL, GainTargets(50.0, 0.7, 0.7), predictor=StatePredictor(MODEL, 1e-3, 1.5),
+def make(max_gap: float = 0.1, saturation_timeout: float = 0.5, predict: bool = True) -> ImpedanceStep:
+    return ImpedanceStep(MODEL, GainTargets(50.0, 0.7, 0.7),
+                         predictor=StatePredictor(MODEL, 1e-3, 1.5) if predict else None,
                          max_gap=max_gap, saturation_timeout=saturation_timeout)
 
 
@@ -132,7 +133,11 @@ def test_the_input_timeout_resumes_and_a_reference_set_during_the_stop_or_a_stil
 
 
 def test_saturation_beyond_its_bound_zeroes_stops_and_a_resume_restarts_bumplessly() -> None:
-    st = make(saturation_timeout=0.05)
+    # A joint held fast while the estimates say "at rest, no load" is no motion of eq. 40-41 (under the
+    # saturated command the model has motor 1 at 460 rad/s within a period), so the step runs without the
+    # model's prediction here: the law meets the torque limit alone (the power over the period a command
+    # acts in is test_acting_power's).
+    st = make(saturation_timeout=0.05, predict=False)
     T0 = 7_000 * MS
     run(st, T0, 5, 0.0)
     st.set_reference(Reference(2.0))                    # Kd 2 rad = 100 N m at the output: saturated

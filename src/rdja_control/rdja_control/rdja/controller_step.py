@@ -162,7 +162,7 @@ class ImpedanceStep:
         self.predictor = predictor
         self.delay_compensation = predictor is not None
         self.limits = bool(limits)
-        self._limits = CommandLimits(model)
+        self._limits = CommandLimits(model, period=None if predictor is None else predictor.period)
         self._J1, self._J2, self._K_r = model.J1, model.J2, float(model.K_r)
         self.ramp_time = float(ramp_time)
         self.targets = targets          # what was asked for last
@@ -349,15 +349,17 @@ class ImpedanceStep:
         if self.ramp is not None or (self._request is not None and self._request is not self._taken):  # ramping
             self._advance_ramp(t)
         ref = self._reference_now(t)
+        u = self.inflight if inflight is None else inflight
+        # (the sample's state, in flight and tau_E: the power over the period the command acts in)
+        sample = (e.q_A2e, v1 / self._J1, e.q_A2_dot, float(u[0]), float(u[1]), tau_E)
         try:
             if self.delay_compensation and self.predictor is not None:
-                q1, q, v1, v, tau_A2k = self.predictor.predict_joint(
-                    q1, q, v1, v, tau_A2k, self.inflight if inflight is None else inflight, tau_E)
+                q1, q, v1, v, tau_A2k = self.predictor.predict_joint(q1, q, v1, v, tau_A2k, u, tau_E)
             raw1, raw2 = self.law.torques(q1, q, v1, v, tau_A2k, tau_E, ref.q_d, ref.q_d_dot)
             if self.limits:
                 J1, J2, K_r = self._J1, self._J2, self._K_r
                 q_A2e = -tau_A2k / K_r if K_r > 0.0 else (q - q1) / J2
-                tau1, tau2, hit = self._limits.apply(raw1, raw2, v1 / J1, (v - v1) / J2, q_A2e)
+                tau1, tau2, hit = self._limits.apply(raw1, raw2, v1 / J1, (v - v1) / J2, q_A2e, sample)
             else:
                 tau1, tau2, hit = raw1, raw2, ()
         except ValueError as exc:  # an overflow from values that are finite but absurd
