@@ -273,3 +273,43 @@ def test_a_simulation_behind_the_master_skips_to_the_present_and_answers_no_past
     assert sim.plant.t < 0.01 and sim.skipped == pytest.approx(0.49, abs=0.05)   # not integrated
     sim.frame(SYNC_COB_ID, b"", time.time())
     assert len(answers) == 1 and sim.unanswered == 3
+
+
+def test_wall_clock_a_wrench_stamped_ahead_acts_from_its_stamp_whenever_it_arrived() -> None:
+    """Wall clock: 2 N m at the output stamped 10.5 ms ahead of the simulation's time arrives at once (a
+    sweep sent ahead); the plant, brought up to the present by frames at uneven times (3.3 ms apart), moves
+    exactly as eq. 40-41 under no torque until the stamp and 2 N m from it (the ZOH solution). A wrench
+    stamped in the past acts from its arrival and replaces what was scheduled."""
+    import numpy as np
+
+    from rdja_description.rdja.dynamics import discretize, state_space
+    from rdja_drivers.sim.plant import RdjaPlant
+    from rdja_drivers.sim.simulated_hardware import SimulatedHardware
+
+    sim = SimulatedHardware(RDJA, "scheduled", T)
+    plant = sim.plant
+    assert isinstance(plant, RdjaPlant)
+    sim._t0 = 1.8e9                                         # the plant's time as a wall-clock stamp, s
+    start = sim.now()
+    sim.set_external((0.0, 0.0, 0.0), (0.0, 0.0, 2.0), stamp=start + 0.0105)
+    sim._serve_requests()
+    assert plant.tau_E == 0.0                               # not yet: scheduled
+    for k in range(1, 7):
+        sim._advance_to(start + k * 0.0033)
+    assert plant.tau_E == 2.0
+    elapsed = plant.t                                       # (less than a substep carried over)
+    assert elapsed == pytest.approx(6 * 0.0033, abs=1.1e-4)
+    A, B = state_space(plant.model)
+    x = np.zeros(4)
+    for u, h in ((0.0, 0.0105), (2.0, elapsed - 0.0105)):
+        Phi, Gamma = discretize(A, B, h)
+        x = Phi @ x + Gamma @ np.array([0.0, 0.0, u])
+    assert np.allclose(plant.x, x, rtol=1e-6, atol=1e-12), (plant.x, x)
+    # stamped in the past: acts on arrival, the schedule dropped
+    now = sim.now()
+    sim.set_external((0.0, 0.0, 0.0), (0.0, 0.0, -1.0), stamp=now + 0.5)
+    sim.set_external((0.0, 0.0, 0.0), (0.0, 0.0, 3.0), stamp=now - 0.1)
+    sim._serve_requests()
+    assert plant.tau_E == 3.0
+    sim._advance_to(now + 0.6)
+    assert plant.tau_E == 3.0

@@ -19,9 +19,14 @@ the simulation thread itself was not scheduled for more than ``STALL`` s (a load
 still integrates that time (at most ``MAX_CATCH_UP`` s; a longer gap is skipped and counted), but the
 drives' timers move on by it: a stall of the simulation is not a dead master. In lockstep mode
 each SYNC advances the plant by exactly one SYNC period and nothing else moves time: the simulation runs
-as fast as the master cycles, and its time is (number of SYNCs) x period from the start; there an
-external wrench stamped ahead of the simulation's time (at most ``SCHEDULE_HORIZON``) acts from its stamp
-exactly, so a test or a demo can schedule an excitation however late its messages go out.
+as fast as the master cycles, and its time is (number of SYNCs) x period from the start.
+
+In both modes an external wrench stamped ahead of the simulation's time (at most ``SCHEDULE_HORIZON``)
+acts from its stamp: in lockstep from the first SYNC period starting at or after it, in wall clock from
+the stamp itself (the plant is integrated up to it, the wrench set, the integration goes on), so a test or
+a demo can schedule an excitation however late its messages go out and however loaded the host is. A
+wrench stamped at or before the simulation's time (or unstamped) acts from its arrival and replaces the
+schedule.
 
 The arm's motors have holding brakes, engaged whenever their drive's power stage is off (the
 antagonistic springs are pre-tensioned and would otherwise unwind a free motor).
@@ -100,9 +105,12 @@ class SimulatedHardware:
     #: the master saw fresh commands); integrated up to the present under the torque in force, it ran the
     #: motors open loop for that long. So the loop's delay stays bounded; the SYNCs unanswered are counted.
     MAX_LAG = 0.01
-    #: Lockstep: an external wrench stamped at most this far ahead of the simulation's time acts from its
-    #: stamp on (a schedule); any other stamp (the past, or another clock) acts from its arrival, s.
+    #: An external wrench stamped at most this far ahead of the simulation's time acts from its stamp on (a
+    #: schedule); any other stamp (the past, or another clock) acts from its arrival, s.
     SCHEDULE_HORIZON = 1.0
+    #: Wall clock: a scheduled wrench starts within half of this of its stamp (the plant's step up to the
+    #: stamp is a whole number of these, so the ZOH steps of a few lengths are cached), s.
+    SCHEDULE_RESOLUTION = 1e-5
 
     def __init__(self, hw: HardwareSpec, channel: str, sync_period: float, *, lockstep: bool = False,
                  on_ground_truth: GroundTruthCallback | None = None,
@@ -133,7 +141,7 @@ class SimulatedHardware:
         self._last_poll = -math.inf
         self._last_truth = -math.inf
         self._after_sync: float | None = None   # the time of a SYNC answered whose timers and truth are due
-        self._scheduled: list[tuple[float, Vec, Vec]] = []   # lockstep: (stamp s, force, torque), by stamp
+        self._scheduled: list[tuple[float, Vec, Vec]] = []   # (stamp s, force, torque), by stamp
         self.syncs = 0
         self.frames_in = 0
         self.frames_out = 0
@@ -178,9 +186,10 @@ class SimulatedHardware:
     def set_external(self, force: npt.ArrayLike, torque: npt.ArrayLike, stamp: float | None = None) -> None:
         """External wrench on the plant (RDJ-DA: torque z at the output; arm: force x, y at the end effector).
 
-        In lockstep a ``stamp`` (s, the simulation's time) up to ``SCHEDULE_HORIZON`` ahead schedules it: it
-        acts from the first SYNC period starting at or after the stamp, exactly, however late the message
-        was sent. Otherwise it acts from its arrival and replaces what was scheduled."""
+        A ``stamp`` (s, the simulation's time: from the start in lockstep, epoch seconds in wall clock) up to
+        ``SCHEDULE_HORIZON`` ahead schedules it: it acts from the first SYNC period starting at or after the
+        stamp (lockstep) or from the stamp (wall clock), however late the message was sent. Otherwise it
+        acts from its arrival and replaces what was scheduled."""
         f = np.asarray(force, dtype=float).reshape(3)
         tq = np.asarray(torque, dtype=float).reshape(3)
         if not (np.all(np.isfinite(f)) and np.all(np.isfinite(tq))):
@@ -321,8 +330,7 @@ class SimulatedHardware:
                 assert isinstance(a, tuple)
                 force, torque = a
                 now = self.now()
-                if (self.lockstep and isinstance(b, float)
-                        and now + self._STAMP_TOLERANCE < b <= now + self.SCHEDULE_HORIZON):
+                if isinstance(b, float) and now + self._STAMP_TOLERANCE < b <= now + self.SCHEDULE_HORIZON:
                     bisect.insort(self._scheduled, (b, force, torque), key=lambda item: item[0])
                 else:
                     self._scheduled.clear()     # a wrench that acts on arrival replaces any schedule
@@ -419,6 +427,33 @@ class SimulatedHardware:
     # ----------------------------------------------------------------------------------- physics
 
     def _advance_to(self, t_wall: float) -> None:
+        """Wall clock: the plant up to ``t_wall``, each scheduled wrench due by then set at its stamp."""
+        scheduled = self._scheduled
+        while scheduled and scheduled[0][0] <= t_wall:
+            stamp, force, torque = scheduled.pop(0)
+            self._integrate_to(stamp)           # (nothing if the plant is past it: after a skip, at once)
+            self._close_carry()
+            self.plant.set_external(force, torque)
+        self._integrate_to(t_wall)
+
+    def _close_carry(self) -> None:
+        """Wall clock: the time carried over (less than a substep) integrated now, to SCHEDULE_RESOLUTION,
+        so that a scheduled wrench starts at its stamp and not up to a substep before it."""
+        res = self.SCHEDULE_RESOLUTION
+        n = round(self._carry / res)
+        if n <= 0:
+            return
+        plant = self.plant
+        h = min(n * res, plant.substep)
+        self._carry = max(0.0, self._carry - h)
+        held = [not d.powered for d in self.drives]
+        if all(held) and plant.at_rest():
+            plant.t += h
+            return
+        theta, omega = plant.shaft_state()
+        plant.step(h, [d.motor_torque(theta[i], omega[i], h) for i, d in enumerate(self.drives)], held)
+
+    def _integrate_to(self, t_wall: float) -> None:
         dt = t_wall - (self._t0 + self.plant.t + self._carry)
         if dt <= 0.0:
             return
