@@ -91,3 +91,18 @@ def test_the_demo_refuses_a_bad_dwell_or_rate_before_it_starts_a_node(
     err = capsys.readouterr().err
     assert message in err and err.count("\n") == 1, err
     assert not (tmp_path / "demo" / "logs").exists()           # no graph was started
+
+
+def test_wall_clock_excitation_is_judged_by_the_ground_truth_inside_each_period() -> None:
+    """Torques stamped every 1 ms; ground-truth samples at uneven SYNCs (0.01..0.9 ms into the periods): a torque
+    the plant shows inside its period is on time, one it shows only later is not, and a period with no
+    ground-truth sample 0.2 ms or more into it is unobserved (the sample 0.01 ms into it judges nothing)."""
+    from rdja_control.tools.demo_report import WALL_CLOCK_MARGIN, _wall_clock_on_time
+
+    assert WALL_CLOCK_MARGIN == 2e-4
+    t_u = 100.0 + 1e-3 * np.arange(6)
+    u = np.array([0.0, 1.0, 2.0, 3.0, 4.0, 5.0])
+    t_g = 100.0 + np.array([0.0003, 0.0015, 0.0026, 0.0033, 0.0049, 0.00501])
+    shown = np.array([0.0, 1.0, 1.0, 3.0, 4.0, 4.0])   # torque 2 came late; 5 not yet (0.01 ms into its period)
+    on_time, unobserved = _wall_clock_on_time(t_u, u, t_g, shown)
+    assert (on_time, unobserved) == (4, 1)               # 0, 1, 3, 4 on time; 2 late; 5 unobserved

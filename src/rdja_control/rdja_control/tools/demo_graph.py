@@ -3,11 +3,12 @@
 * :class:`DemoNode`: an rclpy node in a context of its own on the demo's domain, spun by a thread; it keeps
   the newest message of the topics it watches, sets parameters through ``/<node>/set_parameters`` and
   keeps the newest /diagnostics status of every node.
-* :class:`TorqueSweep`: publishes the planned external torque on ``rdja/sim/external_wrench`` once per
-  sample of ``rdja/actuator_states``, so the excitation follows the joint's own clock. In lockstep, on
-  sample k it publishes the torque of the period from k+1 to k+2 stamped t_(k+1): the simulated plant
-  applies a wrench stamped ahead from that SYNC exactly (a schedule), so the excitation is exact even when
-  this process answers late within the period; a zero-order hold.
+* :class:`TorqueSweep`: publishes the planned external torque on ``rdja/sim/external_wrench``, paced by
+  the samples of ``rdja/actuator_states``: it sends the torque of every period up to ``ahead`` s after the
+  joint's present (lockstep: the latest sample's stamp; wall clock: the node clock), each stamped with the
+  start of its period, and the simulated plant applies a wrench stamped ahead from its stamp (a schedule:
+  lockstep from that SYNC, wall clock from the stamp itself), so the excitation is exact even when this
+  process answers late or stalls for less than ``ahead``; a zero-order hold.
 * :class:`BagRecording`: ``rdja-bag record`` as a separate process, stopped with SIGINT (the regression
   recording's; the demo records in the graph's process, :class:`rdja_control.tools.stack.Recording`, and
   starts and stops it with :meth:`DemoNode.trigger` on ``/rdja_bag_recorder/record`` and ``stop``).
@@ -217,23 +218,25 @@ def _answer(future: Any, timeout: float, silent: str) -> Any:
 
 
 class TorqueSweep:
-    """Applies a :class:`SweepPlan` through ``rdja/sim/external_wrench``, paced by the joint's samples.
+    """Applies a :class:`SweepPlan` through ``rdja/sim/external_wrench``, woken by the joint's samples.
 
-    ``stamp_with``: ``"sample"`` (lockstep): the torque of every period of ``period`` s up to t_k + ``ahead``
-    after the sample at t_k, each stamped with the start of its period (when the plant starts to apply it),
-    so a stall of this process shorter than ``ahead`` loses nothing; they go out ``batch`` at a time (one
-    wake-up of the driver's input thread and of this process for that many periods, not one a period);
-    ``"now"`` (wall-clock simulation): one torque per sample, stamped with the node clock at publishing (it
-    acts from when it arrives)."""
+    The torque of every period of ``period`` s up to ``ahead`` s after the joint's present goes out stamped
+    with the start of its period (when the plant starts to apply it), ``batch`` periods at a time (one
+    wake-up of the driver's input thread and of this process for that many periods, not one a period), so
+    a stall of this process shorter than ``ahead`` loses nothing. The joint's present is, with
+    ``stamp_with``: ``"sample"`` (lockstep) the stamp of the latest sample (the simulation's time, which
+    waits for the graph); ``"clock"`` (wall clock) the node clock, which the plant's time follows: a sample
+    that reaches this process late (a busy host, a DDS backlog) does not make the torques late. The sweep
+    is finished once the joint's present is ``tail`` s past its end."""
 
     def __init__(self, demo: DemoNode, plan: SweepPlan, stamp_with: str = "sample", lead: float = 0.2,
-                 tail: float = 0.3, ahead: float = 0.0, period: float = 1e-3, batch: int = 1) -> None:
+                 tail: float = 0.3, ahead: float = 0.5, period: float = 1e-3, batch: int = 1) -> None:
         """``lead``: seconds of zero torque before the first dwell, ``tail`` after the last (the joint
         settles; the last torque published, zero, stays applied: the topic is latched); ``ahead``: how far
-        ahead of the sample torques are planned and stamped, s; ``period``: the SYNC period, s; ``batch``:
-        "sample" only, how many periods' torques go out together (at most ``ahead`` / ``period``)."""
-        if stamp_with not in ("sample", "now"):
-            raise ValueError(f"stamp_with must be 'sample' or 'now', got {stamp_with!r}")
+        ahead of the present torques are planned and stamped, s; ``period``: the SYNC period, s; ``batch``:
+        how many periods' torques go out together (at most ``ahead`` / ``period``)."""
+        if stamp_with not in ("sample", "clock"):
+            raise ValueError(f"stamp_with must be 'sample' or 'clock', got {stamp_with!r}")
         if not 1 <= batch <= max(1, round(ahead / period)):
             raise ValueError(f"batch must be in [1, ahead / period = {round(ahead / period)}], got {batch}")
         self.demo = demo
@@ -242,12 +245,13 @@ class TorqueSweep:
         self.ahead = ahead
         self.period = period
         self.batch = batch
-        self._next: int | None = None      # "sample": the index (stamp / period) of the next period to send
+        self._next: int | None = None      # the index (stamp / period) of the next period to send
         self.lead = lead
         self.tail = tail
         self.t0: float | None = None       # s in the stamps' time base: the start of the first dwell
-        self.t_last = math.nan
-        self.samples = 0
+        self.t_now = math.nan              # the joint's present at the latest wake-up, s
+        self.samples = 0                   # torques sent
+        self.received = 0                  # joint samples this process took during the sweep
         self.peak = 0.0
         self.started = threading.Event()
         self.finished = threading.Event()
@@ -261,7 +265,7 @@ class TorqueSweep:
         demo.hot_path.start()
 
     def start(self) -> None:
-        """Begin with the next sample: the first dwell starts ``lead`` s after it."""
+        """Begin with the next sample: the first dwell starts ``ahead`` + ``lead`` s after it."""
         with self._lock:
             self._armed = True
 
@@ -269,20 +273,23 @@ class TorqueSweep:
         with self._lock:
             if not self._armed or self.finished.is_set():
                 return
-            if self.stamp_with == "now":
-                self._send(self._clock.now().nanoseconds * 1e-9)
+            if self.stamp_with == "clock":
+                t = self._clock.now().nanoseconds * 1e-9
+            else:
+                try:
+                    t = read_stamp_ns_cdr(data) * 1e-9
+                except MessageError:
+                    return                  # (the driver's samples are never malformed; nothing to answer)
+            self.received += 1
+            self.t_now = t
+            if self.t0 is not None and t - self.t0 >= self.plan.duration + self.tail:
+                self.finished.set()         # the joint is past the sweep (the torques sent ahead are zero)
                 return
-            try:
-                t = read_stamp_ns_cdr(data) * 1e-9
-            except MessageError:
-                return                      # (the driver's samples are never malformed; nothing to answer)
             last = round((t + self.ahead) / self.period)
             first = last if self._next is None else self._next
             if last - first + 1 < self.batch and self._next is not None:
                 return                      # the torques sent still reach far enough ahead
             for j in range(first, last + 1):
-                if self.finished.is_set():
-                    return
                 self._send(j * self.period)
             self._next = max(first, last + 1)
 
@@ -291,20 +298,15 @@ class TorqueSweep:
         if self.t0 is None:
             self.t0 = t + self.lead
             self.started.set()
-        rel = t - self.t0
-        u = self.plan.torque(rel)
+        u = self.plan.torque(t - self.t0)
         self.out.publish(round(t * 1e9), u)
         self.samples += 1
-        self.t_last = rel
         self.peak = max(self.peak, abs(u))
-        if rel >= self.plan.duration + self.tail:
-            self.finished.set()
 
     def progress(self) -> float:
-        """Seconds of the sweep done so far (negative during the lead)."""
+        """Seconds of the sweep the joint has done so far (negative before the first dwell)."""
         with self._lock:
-            return self.t_last if self.t0 is not None else -self.lead
-
+            return self.t_now - self.t0 if self.t0 is not None and math.isfinite(self.t_now) else -self.lead
 
 
 class BagRecording:

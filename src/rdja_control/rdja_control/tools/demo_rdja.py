@@ -11,7 +11,8 @@
 3. Kd (if asked) through ``/impedance_controller/set_parameters``, then the recording: the bag is written
    inside the graph's process (``rdja_bag_recorder``, :mod:`rdja_control.composed.recorder`), started by
    ``/rdja_bag_recorder/record`` with the controller's parameters in it; the sweep on
-   ``rdja/sim/external_wrench`` (:class:`~rdja_control.tools.demo_graph.TorqueSweep`);
+   ``rdja/sim/external_wrench`` (:class:`~rdja_control.tools.demo_graph.TorqueSweep`, stamped ahead and
+   applied by the plant from its stamps, in lockstep and in wall clock);
    ``/rdja_bag_recorder/stop`` closes the bag, SIGINT stops the graph.
 4. :func:`rdja_control.validation.report.validate_series` on the bag, read once with the plant's ground
    truth beside it (``validate_bag`` would read it again), its plots and a time-series plot.
@@ -62,12 +63,13 @@ LOCKSTEP_INPUT_TIMEOUT = 2.0
 #: allows and loses nothing: the recorder takes every sample (on a hot path, with a history of 1000), and the
 #: sweep's torques go out ahead of time (SWEEP_AHEAD), stamped with the period they act in.
 LOCKSTEP_RATE = 0.0
-#: Lockstep: how far ahead of the latest sample the sweep's torques are sent, s of simulated time (the
-#: plant applies each from its stamp; below the simulation's one-second scheduling horizon). The demo's
-#: process may fall this far behind the joint, on a busy host, without a torque coming late (with 10 ms,
-#: 22 % came late at 0.35x and the identified zeta was 24 % off).
+#: How far ahead of the joint's present the sweep's torques are sent, s of the joint's time (the plant
+#: applies each from its stamp, in lockstep and in wall clock; below the simulation's one-second
+#: scheduling horizon). The demo's process may stall this long, on a busy host, without a torque coming
+#: late (lockstep with 10 ms: 22 % came late at 0.35x and the identified zeta was 24 % off; wall clock with
+#: each torque sent on its sample and acting on arrival: 8 % never reached the bag at a load average of 5).
 SWEEP_AHEAD = 0.5
-#: Lockstep: the sweep's torques go out this many periods at a time (25 ms of simulated time; the plant's
+#: The sweep's torques go out this many periods at a time (25 ms of the joint's time; the plant's
 #: scheduled input keeps 100).
 SWEEP_BATCH = 25
 
@@ -161,10 +163,10 @@ def run_rdja_demo(opts: RdjaDemoOptions, stream: TextIO = sys.stdout) -> dict[st
         demo.unwatch(RDJA.joint_states)
         demo.unwatch(RDJA.actuator_commands)
         # 3. the recording and the sweep
-        # Lockstep: torques planned SWEEP_AHEAD s ahead of the latest sample, scheduled by their stamps.
-        sweep = TorqueSweep(demo, plan, stamp_with="sample" if opts.lockstep else "now",
-                            ahead=SWEEP_AHEAD if opts.lockstep else 0.0, period=1e-3,
-                            batch=SWEEP_BATCH if opts.lockstep else 1)
+        # Torques planned SWEEP_AHEAD s ahead of the latest sample, scheduled by their stamps (lockstep and
+        # wall clock alike: the plant applies each from its stamp, however late this process sends it).
+        sweep = TorqueSweep(demo, plan, stamp_with="sample" if opts.lockstep else "clock", ahead=SWEEP_AHEAD,
+                            period=1e-3, batch=SWEEP_BATCH)
         _say(stream, "record   " + _start_recording(demo, stack))
         sweep_wall = _drive(sweep, demo, stack, stream, realtime=not opts.lockstep)
         time.sleep(0.2)
@@ -195,7 +197,7 @@ def run_rdja_demo(opts: RdjaDemoOptions, stream: TextIO = sys.stdout) -> dict[st
 
     plots = [str(p) for p in write_plots(report, plots_dir)]
     plots.append(str(write_sweep_plot(record, report, design, plots_dir / "sweep.png")))
-    excitation = excitation_check(record) if opts.lockstep else None
+    excitation = excitation_check(record, lockstep=opts.lockstep)
     _say(stream, validation_text(report, predicted, plan, limited, excitation))
     return rdja_document(report, plan, design, predicted, mode="lockstep" if opts.lockstep else "wall-clock",
                          domain_id=opts.domain_id, bag=bag, logs=logs, plots=plots, design_plots=design_plots,
@@ -264,11 +266,12 @@ def _drive(sweep: TorqueSweep, demo: DemoNode, stack: Stack, stream: TextIO, rea
             next_report = now + 5.0
     elapsed = time.monotonic() - t_wall
     _say(stream, f"sweep    done: {len(plan.dwells)} dwells, {plan.duration:.1f} s of excitation in {elapsed:.1f} s "
-                 f"({sweep.samples} torque samples, peak {sweep.peak:.3g} N m)")
-    rate = sweep.samples / elapsed if elapsed > 0.0 else 0.0
+                 f"({sweep.samples} torque samples sent ahead, peak {sweep.peak:.3g} N m)")
+    rate = sweep.received / elapsed if elapsed > 0.0 else 0.0
     if realtime and rate < 900.0:
-        _say(stream, f"warning  the joint sampled at {rate:.0f} Hz of wall-clock time, not 1 kHz: this host does not "
-                     "keep the real-time loop (the commands come late or not at all); lockstep, the default, does")
+        _say(stream, f"warning  the joint's samples reached the demo at {rate:.0f} Hz of wall-clock time, not 1 kHz: "
+                     "this host is too busy for the real-time loop (its commands may come late or not at all); "
+                     "lockstep, the default, is not")
     return elapsed
 
 

@@ -15,6 +15,7 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+import numpy.typing as npt
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 
@@ -26,7 +27,9 @@ from rdja_control.validation.report import ValidationOptions, ValidationReport, 
 from rdja_msgs_py.names import RDJA_ACTUATORS, RDJA_JOINTS
 
 __all__ = ["GROUND_TRUTH", "LIMIT_LABELS", "Excitation", "SweepRecord", "design_text", "excitation_check",
-           "rdja_document", "read_sweep", "validation_text", "write_sweep_plot"]
+           "rdja_document", "read_sweep", "unidentified", "validation_text", "write_sweep_plot"]
+
+Vec = npt.NDArray[np.float64]
 
 LIMIT_LABELS = {"tau_m1": "motor 1 torque", "tau_m2": "motor 2 torque", "speed_m1": "motor 1 speed",
                 "speed_m2": "motor 2 speed", "power_1": "motor 1 power", "power_2": "motor 2 power",
@@ -81,6 +84,10 @@ def validation_text(report: ValidationReport, predicted: SweepResult, plan: Swee
                      f"{pt['phase_model']:9.2f}{pt['phase'] - pt['phase_model']:+8.2f}{pt['coherence']:9.3f}")
     skipped = [n for n in report.warnings if "skipped" in n]
     lines.extend(f"  note: {n}" for n in skipped)
+    missing = unidentified(plan, report)
+    lines.append(f"  {len(plan.w) - len(missing)} of the {len(plan.w)} frequencies driven identified"
+                 + (":" if missing else ""))
+    lines.extend(f"    not identified: {n}" for n in missing)
     if excitation is not None:
         lines.append(f"  {excitation.text()}")
     lines += ["", f"{'identified':15s}{'measured':>12s}{'desired':>12s}{'error':>10s}",
@@ -121,6 +128,30 @@ def validation_text(report: ValidationReport, predicted: SweepResult, plan: Swee
     return "\n".join(lines)
 
 
+def unidentified(plan: SweepPlan, report: ValidationReport, tol: float = 0.03) -> list[str]:
+    """The frequencies of the plan with no measured point (within ``tol`` of w), each with the reason: the
+    validation's note where it skipped the dwell, else that no dwell of the input was found there."""
+    measured = np.array([pt["w"] for pt in report.frf_points()])
+    out = []
+    for i, w in zip(plan.indices, plan.w.tolist(), strict=True):
+        if measured.size and np.min(np.abs(measured - w)) <= tol * w:
+            continue
+        note = next((n for n in report.warnings if "skipped" in n and _note_w(n, w, tol)), None)
+        out.append(f"i = {i}, w = {w:.4g} rad/s: " + (note or "no dwell of the recorded input there (fewer than 3 "
+                                                    "periods of one frequency: torques lost or late, or below the "
+                                                    "encoders' resolution)"))
+    return out
+
+
+def _note_w(note: str, w: float, tol: float) -> bool:
+    """Whether a validation note "dwell at X rad/s skipped: ..." is about the frequency w."""
+    try:
+        x = float(note.split("dwell at ", 1)[1].split(" rad/s", 1)[0])
+    except (IndexError, ValueError):
+        return False
+    return abs(x - w) <= tol * w
+
+
 @dataclass(frozen=True)
 class SweepRecord:
     """The demo's bag read back: the validation's topics on its time axis (s from the earliest stamp of
@@ -142,11 +173,14 @@ def read_sweep(bag: Path, options: ValidationOptions | None = None) -> tuple[Swe
 
 @dataclass(frozen=True)
 class Excitation:
-    """How the torque the demo published reached the simulated plant, period by period (lockstep only).
+    """How the torque the demo published reached the simulated plant, period by period.
 
-    The plant's ground truth reports the external torque it applied over each period; the torque published
-    for the sample at t_k should act from t_k to t_k + h. Where the demo's own process did not answer some
-    samples (a stall of the host), the plant held the last torque and then met a step: ``gaps``."""
+    The plant's ground truth reports the external torque it applied; the torque stamped t_k should act
+    from t_k to t_k + h. In lockstep the ground truth at the end of each period shows the torque of that
+    period; in wall clock it comes at the SYNCs, which do not keep to the torques' grid: the torque of a
+    period is judged by the ground-truth samples inside it (at least ``WALL_CLOCK_MARGIN`` after its
+    start), and a period without one is ``unobserved``. Where the demo's own process did not send some
+    periods (a stall longer than it sends ahead), the plant held the last torque and then met a step: ``gaps``."""
 
     steps: int       # periods h from the first to the last torque sample
     on_time: int     # samples whose torque acted over the period they were stamped with
@@ -154,10 +188,11 @@ class Excitation:
     missing: int     # periods without a sample of their own: the previous torque held
     recorded: int    # joint_states samples the bag holds over the same periods
     gaps: tuple[tuple[float, float], ...] = ()   # (t, length) s of the stretches of 5 or more missing samples
+    unobserved: int = 0   # wall clock: samples whose period holds no ground-truth sample to judge them by
 
     def to_dict(self) -> dict[str, Any]:
         return {"steps": self.steps, "on_time": self.on_time, "late": self.late, "missing": self.missing,
-                "recorded_joint_states": self.recorded,
+                "unobserved": self.unobserved, "recorded_joint_states": self.recorded,
                 "on_time_fraction": self.on_time / self.steps if self.steps else 0.0,
                 "gaps": [{"t": t, "length": d} for t, d in self.gaps]}
 
@@ -172,28 +207,58 @@ class Excitation:
         f = 100.0 / self.steps
         text = (f"excitation: {self.on_time * f:.1f} % of the {self.steps} periods of 1 ms got their planned torque "
                 f"on time, {self.late * f:.1f} % later, {self.missing * f:.1f} % none (the previous one "
-                f"held); the bag holds {self.recorded * f:.1f} % of the joint's samples")
+                f"held)" + (f", {self.unobserved * f:.1f} % with no ground-truth sample to judge by"
+                            if self.unobserved else "")
+                + f"; the bag holds {self.recorded * f:.1f} % of the joint's samples")
         if self.gaps:
             longest = max(d for _, d in self.gaps)
             text += f"; {len(self.gaps)} stalls of 5 ms or more (the longest {longest * 1e3:.0f} ms)"
-        if self.on_time < 0.95 * self.steps or self.gaps:
+        if self.on_time < 0.95 * (self.steps - self.unobserved) or self.gaps:
             text += ("\n  warning: the host was too busy for the demo's own process to answer every sample in "
                      "time; the points of the disturbed dwells are less accurate")
         return text
 
 
-def excitation_check(rec: SweepRecord, h: float = 1e-3) -> Excitation:
-    """Compare the published torque (``sim/external_wrench``) with the applied one (``sim/ground_truth``)."""
+#: Wall clock: a ground-truth sample this soon after a torque's stamp does not judge it, s (the plant may
+#: still be integrating up to the stamp, or the torque before it acted in its sub-step).
+WALL_CLOCK_MARGIN = 2e-4
+
+
+def _wall_clock_on_time(t_u: Vec, u: Vec, t_g: Vec, applied: Vec) -> tuple[int, int]:
+    """(torques whose period's ground truth shows them, torques whose period has no ground-truth sample):
+    the period of torque i is [t_u[i], t_u[i + 1]), judged by the samples at least WALL_CLOCK_MARGIN into it."""
+    i = np.searchsorted(t_u, t_g, side="right") - 1                  # the period each sample lies in
+    inside = (i >= 0) & (t_g >= t_u[np.maximum(i, 0)] + WALL_CLOCK_MARGIN)
+    i, shown = i[inside], applied[inside]
+    seen = np.zeros(len(t_u), dtype=bool)
+    seen[i] = True
+    right = np.zeros(len(t_u), dtype=bool)
+    right[i[shown == u[i]]] = True
+    return int(np.count_nonzero(right)), int(np.count_nonzero(~seen))
+
+
+def excitation_check(rec: SweepRecord, h: float = 1e-3, lockstep: bool = True) -> Excitation:
+    """Compare the published torque (``sim/external_wrench``) with the applied one (``sim/ground_truth``),
+    over the periods the ground truth covers (torques sent ahead beyond the recording's end are not judged)."""
     w = rec.series.wrenches.get(rec.topics["sim_external_wrench"])
     g = rec.truth
     js = rec.series.joints.get(rec.topics["joint_states"])
-    if w is None or g is None or g.effort is None or len(w.t) < 2:
+    if w is None or g is None or g.effort is None or len(w.t) < 2 or not len(g.t):
         return Excitation(0, 0, 0, 0, 0)
-    k = np.round(w.t / h).astype(np.int64)
     kg = np.round(g.t / h).astype(np.int64)
-    applied = dict(zip(kg.tolist(), g.effort[:, GROUND_TRUTH.index("output")].tolist(), strict=True))
-    u = w.torque[:, 2]
-    on_time = sum(1 for ki, ui in zip(k.tolist(), u.tolist(), strict=True) if applied.get(ki + 1) == ui)
+    k_all = np.round(w.t / h).astype(np.int64)
+    covered = k_all + 1 <= kg.max() if lockstep else w.t <= g.t.max() - WALL_CLOCK_MARGIN
+    if np.count_nonzero(covered) < 2:
+        return Excitation(0, 0, 0, 0, 0)
+    k, t_u, u = k_all[covered], w.t[covered], w.torque[covered, 2]
+    shown = g.effort[:, GROUND_TRUTH.index("output")]
+    unobserved = 0
+    if lockstep:
+        applied = dict(zip(kg.tolist(), shown.tolist(), strict=True))
+        on_time = sum(1 for ki, ui in zip(k.tolist(), u.tolist(), strict=True) if applied.get(ki + 1) == ui)
+    else:
+        order = np.argsort(t_u, kind="stable")
+        on_time, unobserved = _wall_clock_on_time(t_u[order], u[order], g.t, shown)
     published = len(np.unique(k))
     steps = int(k[-1] - k[0] + 1)
     recorded = 0
@@ -202,8 +267,8 @@ def excitation_check(rec: SweepRecord, h: float = 1e-3) -> Excitation:
         recorded = int(np.count_nonzero((kj >= k[0]) & (kj <= k[-1])))
     jumps = np.flatnonzero(np.diff(k) >= 6)   # 5 or more periods without a sample
     gaps = tuple((float(k[i] * h), float((k[i + 1] - k[i] - 1) * h)) for i in jumps)
-    return Excitation(steps=steps, on_time=on_time, late=published - on_time, missing=steps - published,
-                      recorded=recorded, gaps=gaps)
+    return Excitation(steps=steps, on_time=on_time, late=published - on_time - unobserved,
+                      missing=steps - published, recorded=recorded, gaps=gaps, unobserved=unobserved)
 
 
 def _json_safe(value: Any) -> Any:
@@ -230,6 +295,7 @@ def rdja_document(report: ValidationReport, plan: SweepPlan, design: DesignEvalu
         "passed": report.passed,
         "validation": validation,
         "sweep": {**plan.to_dict(), "simulation": mode, "wall_time_s": sweep_wall,
+                  "not_identified": unidentified(plan, report),
                   "real_time_factor": plan.duration / sweep_wall if sweep_wall > 0.0 else None,
                   "excitation": excitation.to_dict() if excitation is not None else None},
         "controller": {"Kd": design.gains.Kd, "Kd_source": kd_source, "zeta": design.gains.zeta,
