@@ -100,7 +100,7 @@ def test_wall_clock_excitation_is_judged_by_the_ground_truth_inside_each_period(
     from rdja_control.tools.demo_report import WALL_CLOCK_MARGIN, _wall_clock_on_time
 
     assert WALL_CLOCK_MARGIN == 2e-4
-    t_u = 100.0 + 1e-3 * np.arange(6)
+    t_u = 100.0 + 1e-3 * np.arange(6, dtype=np.float64)
     u = np.array([0.0, 1.0, 2.0, 3.0, 4.0, 5.0])
     t_g = 100.0 + np.array([0.0003, 0.0015, 0.0026, 0.0033, 0.0049, 0.00501])
     shown = np.array([0.0, 1.0, 1.0, 3.0, 4.0, 4.0])   # torque 2 came late; 5 not yet (0.01 ms into its period)
