@@ -88,13 +88,24 @@ class ActingPower:
         The actuator-side command (tau1, tau2) N m for the sample with spring deflection q_A2e (rad) and
         actuator speeds v1, v2 (rad/s), with (u1, u2) N m in flight and tau_E (N m) at the output.
         """
-        (_, s1, s2), (c1, c2) = self.speeds(q_A2e, v1, v2, u1, u2, tau_E)
+        a, b, c = self._start               # (speeds(), written out: this runs once a sample)
+        e = a[0] * q_A2e + a[1] * v1 + a[2] * v2 + a[3] * u1 + a[4] * u2 + a[5] * tau_E
+        s1 = b[0] * q_A2e + b[1] * v1 + b[2] * v2 + b[3] * u1 + b[4] * u2 + b[5] * tau_E
+        s2 = c[0] * q_A2e + c[1] * v1 + c[2] * v2 + c[3] * u1 + c[4] * u2 + c[5] * tau_E
         r1, r2 = self._end
+        c1 = r1[0] * e + r1[1] * s1 + r1[2] * s2 + r1[5] * tau_E
+        c2 = r2[0] * e + r2[1] * s1 + r2[2] * s2 + r2[5] * tau_E
         g11, g12, g21, g22 = r1[3], r1[4], r2[3], r2[4]
+        p1, p2 = self.power_max1, self.power_max2
+        e1 = c1 + g11 * tau1 + g12 * tau2
+        e2 = c2 + g21 * tau1 + g22 * tau2
+        if (tau1 * v1 <= p1 and tau1 * s1 <= p1 and tau1 * e1 <= p1
+                and tau2 * v2 <= p2 and tau2 * s2 <= p2 and tau2 * e2 <= p2):
+            return tau1, tau2, False        # (the common case: within the limit at all three speeds)
         out1, out2 = tau1, tau2
         for _ in range(2):
-            new1 = _bound(out1, self.power_max1, v1, s1, c1 + g12 * out2, g11)
-            new2 = _bound(out2, self.power_max2, v2, s2, c2 + g21 * new1, g22)
+            new1 = _bound(out1, p1, v1, s1, c1 + g12 * out2, g11)
+            new2 = _bound(out2, p2, v2, s2, c2 + g21 * new1, g22)
             if new1 == out1 and new2 == out2:
                 break
             out1, out2 = new1, new2
