@@ -304,9 +304,11 @@ class TorqueSweep:
         self.peak = max(self.peak, abs(u))
 
     def progress(self) -> float:
-        """Seconds of the sweep the joint has done so far (negative before the first dwell)."""
+        """Seconds of the sweep the joint has done so far (negative before the first dwell, at most its end)."""
         with self._lock:
-            return self.t_now - self.t0 if self.t0 is not None and math.isfinite(self.t_now) else -self.lead
+            if self.t0 is None or not math.isfinite(self.t_now):
+                return -self.lead
+            return min(self.t_now - self.t0, self.plan.duration + self.tail)
 
 
 class BagRecording:
