@@ -96,13 +96,47 @@ def test_the_demo_refuses_a_bad_dwell_or_rate_before_it_starts_a_node(
 def test_wall_clock_excitation_is_judged_by_the_ground_truth_inside_each_period() -> None:
     """Torques stamped every 1 ms; ground-truth samples at uneven SYNCs (0.01..0.9 ms into the periods): a torque
     the plant shows inside its period is on time, one it shows only later is not, and a period with no
-    ground-truth sample 0.2 ms or more into it is unobserved (the sample 0.01 ms into it judges nothing)."""
+    ground-truth sample 0.02 ms or more into it is unobserved (the sample 0.01 ms into it judges nothing)."""
     from rdja_control.tools.demo_report import WALL_CLOCK_MARGIN, _wall_clock_on_time
 
-    assert WALL_CLOCK_MARGIN == 2e-4
+    assert WALL_CLOCK_MARGIN == 2e-5
     t_u = 100.0 + 1e-3 * np.arange(6, dtype=np.float64)
     u = np.array([0.0, 1.0, 2.0, 3.0, 4.0, 5.0])
     t_g = 100.0 + np.array([0.0003, 0.0015, 0.0026, 0.0033, 0.0049, 0.00501])
     shown = np.array([0.0, 1.0, 1.0, 3.0, 4.0, 4.0])   # torque 2 came late; 5 not yet (0.01 ms into its period)
     on_time, unobserved = _wall_clock_on_time(t_u, u, t_g, shown)
     assert (on_time, unobserved) == (4, 1)               # 0, 1, 3, 4 on time; 2 late; 5 unobserved
+
+
+def test_the_sender_sends_every_period_ahead_of_the_present_in_batches_and_ends_after_the_tail() -> None:
+    """Woken at uneven times (a busy process: 3 ms, then a 0.3 s stall), it has sent the torque of every 1 ms
+    period up to 0.5 s after the present, each stamped with its period, in batches of at least 25, and none
+    twice; the first dwell starts 0.2 s after the first period; it ends once the present is 0.3 s past the
+    plan's end, and the torques it sent are the plan's."""
+    from rdja_control.tools.demo_sweep import SweepSender
+
+    plan = plan_sweep(PARAMS, "quick", min_dwell=0.5)
+    sent: list[tuple[int, float]] = []
+    s = SweepSender(plan, lambda ns, u: sent.append((ns, u)), period=1e-3, ahead=0.5, batch=25, lead=0.2, tail=0.3)
+    now = 1.8e9                                           # a wall clock, s
+    assert not s.advance(now)
+    assert s.t0 == pytest.approx(now + 0.5 + 0.2, abs=1e-3) and len(sent) == 1
+    times = [now + k * 0.003 for k in range(1, 50)] + [now + 0.45 + k * 0.01 for k in range(1000)]
+    sizes = []
+    for t in times:
+        n = len(sent)
+        if s.advance(t):
+            break
+        sizes.append(len(sent) - n)
+        assert sent[-1][0] == pytest.approx((t + 0.5) * 1e9, abs=1e6) or len(sent) == n
+    assert s.finished and s.progress() == pytest.approx(plan.duration + 0.3)
+    assert all(k == 0 or k >= 25 for k in sizes)
+    ns = np.array([k for k, _ in sent], dtype=np.int64)
+    assert np.all(np.diff(ns) == 1_000_000)              # every period once, in order
+    assert s.t0 is not None
+    u = np.array([v for _, v in sent])
+    expected = np.array([plan.torque((k - ns[0]) * 1e-9 - 0.2) for k in ns.tolist()])
+    np.testing.assert_allclose(u, expected, atol=1e-9)
+    assert s.peak == pytest.approx(np.max(np.abs(expected)))
+    with pytest.raises(ValueError):
+        SweepSender(plan, lambda ns, u: None, ahead=0.01, batch=25)

@@ -37,6 +37,11 @@ publish them, with no DDS write and no recorder process (``--record-topics``, ``
 ``--record-on-request``: only from a call of ``/rdja_bag_recorder/record``). The bag is closed by
 ``/rdja_bag_recorder/stop`` or at shutdown, after the drives are released.
 
+Excitation. ``--sweep SUBSET`` (``--sweep-min-dwell S``) adds ``rdja_sweep``
+(:mod:`rdja_control.composed.excitation`, RDJ-DA, wall clock): the demo's eq. 43 sweep on
+``rdja/sim/external_wrench`` from this process once ``/rdja_sweep/start`` is called, stamped ahead and
+applied by the simulated plant from its stamps (the wall-clock demo uses it).
+
 ``--mechanism arm`` sets the defaults ``can_motor_driver:hardware:=salvucci2013`` and
 ``spring_deflection_estimator:mechanism:=arm``; any ``--ros-args`` given override them.
 
@@ -160,7 +165,29 @@ def _parser() -> argparse.ArgumentParser:
                      help="record the parameters of this node of the process (repeatable; default the controller)")
     rec.add_argument("--record-on-request", action="store_true",
                      help="create the bag and record only when /rdja_bag_recorder/record is called")
+    exc = ap.add_argument_group("excitation (rdja_sweep in this process, wall clock, simulated rdja)")
+    exc.add_argument("--sweep", choices=("default", "quick", "full"),
+                     help="the demo's eq. 43 sweep on rdja/sim/external_wrench once /rdja_sweep/start is called")
+    exc.add_argument("--sweep-min-dwell", type=float, default=1.0, metavar="SECONDS",
+                     help="shortest dwell of the sweep, s (default 1)")
     return ap
+
+
+def _sweep(opts: argparse.Namespace, nodes: list[Node], lockstep: bool) -> Any:
+    """The in-process sweep the options ask for, or None; ValueError when it cannot run here."""
+    if opts.sweep is None:
+        return None
+    if opts.mechanism != "rdja" or lockstep:
+        raise ValueError("--sweep sends the RDJ-DA sweep against the wall clock: it needs --mechanism rdja "
+                         "without can_motor_driver:lockstep (in lockstep the demo sends it, paced by the samples)")
+    from rdja_control.composed.excitation import InProcessSweep
+    from rdja_control.tools.demo_sweep import plan_sweep
+    from rdja_description.params import load_rdja
+
+    controller = nodes[-1]
+    plan = plan_sweep(load_rdja(str(controller.get_parameter("parameter_set").value)), opts.sweep,
+                      opts.sweep_min_dwell)
+    return InProcessSweep(plan, float(nodes[0].get_parameter("sync_period").value))
 
 
 def _recorder(opts: argparse.Namespace, nodes: list[Node], lockstep: bool) -> Any:
@@ -199,6 +226,9 @@ def main(args: Sequence[str] | None = None) -> int:
         driver = nodes[0]
         lockstep = driver.has_parameter("lockstep") and bool(driver.get_parameter("lockstep").value)
         recorder = _recorder(opts, nodes, lockstep)
+        sweep = _sweep(opts, nodes, lockstep)
+        if sweep is not None:
+            nodes.append(sweep)
     except InvalidParameterTypeException as exc:
         return _cannot_start(nodes, f"{exc} (write floating-point values with a decimal point, e.g. Kd:=200.0)")
     except (StartupError, ComponentError, InvalidParameterValueException, ValueError, BagError) as exc:

@@ -4,11 +4,10 @@
   the newest message of the topics it watches, sets parameters through ``/<node>/set_parameters`` and
   keeps the newest /diagnostics status of every node.
 * :class:`TorqueSweep`: publishes the planned external torque on ``rdja/sim/external_wrench``, paced by
-  the samples of ``rdja/actuator_states``: it sends the torque of every period up to ``ahead`` s after the
-  joint's present (lockstep: the latest sample's stamp; wall clock: the node clock), each stamped with the
-  start of its period, and the simulated plant applies a wrench stamped ahead from its stamp (a schedule:
-  lockstep from that SYNC, wall clock from the stamp itself), so the excitation is exact even when this
-  process answers late or stalls for less than ``ahead``; a zero-order hold.
+  the samples of ``rdja/actuator_states`` (lockstep): it sends the torque of every period up to ``ahead`` s
+  after the latest sample, each stamped with the start of its period, and the simulated plant applies a
+  wrench stamped ahead from its stamp (a schedule), so the excitation is exact even when this process
+  answers late or stalls for less than ``ahead``; a zero-order hold.
 * :class:`BagRecording`: ``rdja-bag record`` as a separate process, stopped with SIGINT (the regression
   recording's; the demo records in the graph's process, :class:`rdja_control.tools.stack.Recording`, and
   starts and stops it with :meth:`DemoNode.trigger` on ``/rdja_bag_recorder/record`` and ``stop``).
@@ -17,7 +16,6 @@
 from __future__ import annotations
 
 import contextlib
-import math
 import os
 import signal
 import subprocess
@@ -40,7 +38,7 @@ from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPo
 from sensor_msgs.msg import JointState
 from std_srvs.srv import Trigger
 
-from rdja_control.tools.demo_sweep import SweepPlan
+from rdja_control.tools.demo_sweep import SweepPlan, SweepSender
 from rdja_control.tools.stack import Stack, with_parent_death_signal
 from rdja_msgs_py import qos
 from rdja_msgs_py.conversions import MessageError, read_stamp_ns_cdr
@@ -218,51 +216,42 @@ def _answer(future: Any, timeout: float, silent: str) -> Any:
 
 
 class TorqueSweep:
-    """Applies a :class:`SweepPlan` through ``rdja/sim/external_wrench``, woken by the joint's samples.
+    """Applies a :class:`SweepPlan` through ``rdja/sim/external_wrench`` from the demo's process, woken by
+    the joint's samples (:class:`~rdja_control.tools.demo_sweep.SweepSender`: the torque of every period up
+    to ``ahead`` s after the joint's present, stamped with its period, ``batch`` at a time).
 
-    The torque of every period of ``period`` s up to ``ahead`` s after the joint's present goes out stamped
-    with the start of its period (when the plant starts to apply it), ``batch`` periods at a time (one
-    wake-up of the driver's input thread and of this process for that many periods, not one a period), so
-    a stall of this process shorter than ``ahead`` loses nothing. The joint's present is, with
-    ``stamp_with``: ``"sample"`` (lockstep) the stamp of the latest sample (the simulation's time, which
-    waits for the graph); ``"clock"`` (wall clock) the node clock, which the plant's time follows: a sample
-    that reaches this process late (a busy host, a DDS backlog) does not make the torques late. The sweep
-    is finished once the joint's present is ``tail`` s past its end."""
+    The joint's present is the stamp of the latest sample (lockstep: the simulation's time, which waits for
+    the graph). The wall-clock demo runs the same sender in the graph's own process instead
+    (:mod:`rdja_control.composed.excitation`): a process that is not the graph's may be starved of the CPU
+    on a busy host, and then cannot send 1000 torques a second however far ahead it stamps them."""
 
-    def __init__(self, demo: DemoNode, plan: SweepPlan, stamp_with: str = "sample", lead: float = 0.2,
-                 tail: float = 0.3, ahead: float = 0.5, period: float = 1e-3, batch: int = 1) -> None:
+    def __init__(self, demo: DemoNode, plan: SweepPlan, lead: float = 0.2, tail: float = 0.3, ahead: float = 0.5,
+                 period: float = 1e-3, batch: int = 1) -> None:
         """``lead``: seconds of zero torque before the first dwell, ``tail`` after the last (the joint
         settles; the last torque published, zero, stays applied: the topic is latched); ``ahead``: how far
         ahead of the present torques are planned and stamped, s; ``period``: the SYNC period, s; ``batch``:
         how many periods' torques go out together (at most ``ahead`` / ``period``)."""
-        if stamp_with not in ("sample", "clock"):
-            raise ValueError(f"stamp_with must be 'sample' or 'clock', got {stamp_with!r}")
-        if not 1 <= batch <= max(1, round(ahead / period)):
-            raise ValueError(f"batch must be in [1, ahead / period = {round(ahead / period)}], got {batch}")
         self.demo = demo
         self.plan = plan
-        self.stamp_with = stamp_with
-        self.ahead = ahead
-        self.period = period
-        self.batch = batch
-        self._next: int | None = None      # the index (stamp / period) of the next period to send
-        self.lead = lead
-        self.tail = tail
-        self.t0: float | None = None       # s in the stamps' time base: the start of the first dwell
-        self.t_now = math.nan              # the joint's present at the latest wake-up, s
-        self.samples = 0                   # torques sent
-        self.received = 0                  # joint samples this process took during the sweep
-        self.peak = 0.0
+        # COMMAND_INPUT (latched) as the plant expects it, with a history deep enough that the bag recorder,
+        # which may lag the joint by many samples, gets every one of them; the CDR written directly.
+        self.out = TorqueOut(demo.node, RDJA.sim_external_wrench, OUTPUT_FRAME, SWEEP_QOS)
+        self.sender = SweepSender(plan, self.out.publish, period=period, ahead=ahead, batch=batch, lead=lead,
+                                  tail=tail)
         self.started = threading.Event()
         self.finished = threading.Event()
         self._armed = False
         self._lock = threading.Lock()
-        # COMMAND_INPUT (latched) as the plant expects it, with a history deep enough that the bag recorder,
-        # which may lag the joint by many samples, gets every one of them; the CDR written directly.
-        self.out = TorqueOut(demo.node, RDJA.sim_external_wrench, OUTPUT_FRAME, SWEEP_QOS)
-        self._clock = demo.node.get_clock()
         demo.hot_path.subscribe(JointState, RDJA.actuator_states, self._on_sample, qos.CONTROL, raw=True)
         demo.hot_path.start()
+
+    @property
+    def samples(self) -> int:
+        return self.sender.samples
+
+    @property
+    def peak(self) -> float:
+        return self.sender.peak
 
     def start(self) -> None:
         """Begin with the next sample: the first dwell starts ``ahead`` + ``lead`` s after it."""
@@ -273,42 +262,19 @@ class TorqueSweep:
         with self._lock:
             if not self._armed or self.finished.is_set():
                 return
-            if self.stamp_with == "clock":
-                t = self._clock.now().nanoseconds * 1e-9
-            else:
-                try:
-                    t = read_stamp_ns_cdr(data) * 1e-9
-                except MessageError:
-                    return                  # (the driver's samples are never malformed; nothing to answer)
-            self.received += 1
-            self.t_now = t
-            if self.t0 is not None and t - self.t0 >= self.plan.duration + self.tail:
-                self.finished.set()         # the joint is past the sweep (the torques sent ahead are zero)
-                return
-            last = round((t + self.ahead) / self.period)
-            first = last if self._next is None else self._next
-            if last - first + 1 < self.batch and self._next is not None:
-                return                      # the torques sent still reach far enough ahead
-            for j in range(first, last + 1):
-                self._send(j * self.period)
-            self._next = max(first, last + 1)
-
-    def _send(self, t: float) -> None:
-        """Publish the planned torque of time ``t`` (s, the stamps' time base), stamped ``t``."""
-        if self.t0 is None:
-            self.t0 = t + self.lead
-            self.started.set()
-        u = self.plan.torque(t - self.t0)
-        self.out.publish(round(t * 1e9), u)
-        self.samples += 1
-        self.peak = max(self.peak, abs(u))
+            try:
+                t = read_stamp_ns_cdr(data) * 1e-9
+            except MessageError:
+                return                      # (the driver's samples are never malformed; nothing to answer)
+            if self.sender.advance(t):
+                self.finished.set()
+            elif self.sender.t0 is not None:
+                self.started.set()
 
     def progress(self) -> float:
         """Seconds of the sweep the joint has done so far (negative before the first dwell, at most its end)."""
         with self._lock:
-            if self.t0 is None or not math.isfinite(self.t_now):
-                return -self.lead
-            return min(self.t_now - self.t0, self.plan.duration + self.tail)
+            return self.sender.progress()
 
 
 class BagRecording:

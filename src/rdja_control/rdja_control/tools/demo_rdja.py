@@ -42,7 +42,7 @@ from rdja_control.tools.demo_report import (
     validation_text,
     write_sweep_plot,
 )
-from rdja_control.tools.demo_sweep import MIN_DWELL, plan_sweep
+from rdja_control.tools.demo_sweep import MIN_DWELL, SweepPlan, plan_sweep
 from rdja_control.tools.stack import Recording, Stack, StackError
 from rdja_control.validation.report import ValidationError, ValidationOptions, validate_series
 from rdja_description.params import load_rdja
@@ -133,7 +133,8 @@ def run_rdja_demo(opts: RdjaDemoOptions, stream: TextIO = sys.stdout) -> dict[st
     controller: dict[str, Any] = {}
     if opts.lockstep:
         controller["input_timeout"] = LOCKSTEP_INPUT_TIMEOUT
-    stack = Stack("rdja", sim=True, domain_id=opts.domain_id, log_dir=logs,
+    sweep_args = () if opts.lockstep else ("--sweep", opts.subset, "--sweep-min-dwell", repr(opts.min_dwell))
+    stack = Stack("rdja", sim=True, domain_id=opts.domain_id, log_dir=logs, container_args=sweep_args,
                   params={"can_motor_driver": {"lockstep": opts.lockstep,
                                                **({"lockstep_rate": opts.rate} if opts.lockstep else {})},
                           CONTROLLER: {"parameter_set": params.name, **controller}},
@@ -162,11 +163,10 @@ def run_rdja_demo(opts: RdjaDemoOptions, stream: TextIO = sys.stdout) -> dict[st
             _set_kd(demo, stack, Kd, stream)
         demo.unwatch(RDJA.joint_states)
         demo.unwatch(RDJA.actuator_commands)
-        # 3. the recording and the sweep
-        # Torques planned SWEEP_AHEAD s ahead of the latest sample, scheduled by their stamps (lockstep and
-        # wall clock alike: the plant applies each from its stamp, however late this process sends it).
-        sweep = TorqueSweep(demo, plan, stamp_with="sample" if opts.lockstep else "clock", ahead=SWEEP_AHEAD,
-                            period=1e-3, batch=SWEEP_BATCH)
+        # 3. the recording and the sweep: torques planned SWEEP_AHEAD s ahead, scheduled by their stamps;
+        # lockstep: from this process, ahead of the latest sample; wall clock: from the graph's process
+        sweep: TorqueSweep | GraphSweep = (TorqueSweep(demo, plan, ahead=SWEEP_AHEAD, period=1e-3, batch=SWEEP_BATCH)
+                                           if opts.lockstep else GraphSweep(demo, plan))
         _say(stream, "record   " + _start_recording(demo, stack))
         sweep_wall = _drive(sweep, demo, stack, stream, realtime=not opts.lockstep)
         time.sleep(0.2)
@@ -191,7 +191,7 @@ def run_rdja_demo(opts: RdjaDemoOptions, stream: TextIO = sys.stdout) -> dict[st
         report = validate_series(record.series, namespace, options, source=str(bag))
     except ValidationError as exc:
         hint = ("; in --realtime the joint ran on the wall clock and this host did not keep its 1 kHz loop "
-                "(see the sweep's sample rate above): run without --realtime") if not opts.lockstep else ""
+                "(see the SYNCs missed above): run without --realtime") if not opts.lockstep else ""
         raise DemoError(f"{exc}{hint}") from None
     from rdja_control.tools.validate_plots import write_plots
 
@@ -240,17 +240,71 @@ def _start_recording(demo: DemoNode, stack: Stack, timeout: float = 60.0) -> str
         time.sleep(0.1)
 
 
-def _drive(sweep: TorqueSweep, demo: DemoNode, stack: Stack, stream: TextIO, realtime: bool = False) -> float:
+class GraphSweep:
+    """The wall-clock sweep, sent by the graph's own process (``rdja_sweep``, :mod:`rdja_control.composed.
+    excitation`): started through ``/rdja_sweep/start``, followed on its /diagnostics status."""
+
+    START = "/rdja_sweep/start"
+    STATUS = "rdja_sweep: excitation"
+
+    def __init__(self, demo: DemoNode, plan: SweepPlan) -> None:
+        self.demo, self.plan = demo, plan
+
+    def _status(self) -> dict[str, str]:
+        return self.demo.diagnostics(self.STATUS) or {}
+
+    def ready(self) -> bool:
+        return self._status().get("state") == "waiting"
+
+    def start(self) -> None:
+        ok, text = self.demo.trigger(self.START)
+        if not ok:
+            raise DemoError(f"{self.START} failed: {text}")
+
+    def started(self) -> bool:
+        return self._status().get("state") in ("running", "finished")
+
+    def finished(self) -> bool:
+        return self._status().get("state") == "finished"
+
+    def progress(self) -> float:
+        return float(self._status().get("progress_s", "0"))
+
+    @property
+    def samples(self) -> int:
+        return int(self._status().get("torques_sent", "0"))
+
+    @property
+    def peak(self) -> float:
+        return float(self._status().get("peak_Nm", "0"))
+
+
+def _cycles(demo: DemoNode) -> tuple[int, int]:
+    """(SYNCs sent, SYNCs missed) of the driver's newest cycle status (0, 0 before one)."""
+    st = demo.diagnostics("can_motor_driver: cycle") or {}
+    return int(st.get("cycles", "0")), int(st.get("missed_cycles", "0"))
+
+
+def _drive(sweep: TorqueSweep | GraphSweep, demo: DemoNode, stack: Stack, stream: TextIO,
+           realtime: bool = False) -> float:
     """Run the sweep to its end, reporting progress every 5 s; the wall-clock seconds it took."""
     plan = sweep.plan
-    # The plant's subscription is volatile: nothing sent before it matched would reach it.
-    demo.wait_for(lambda: sweep.out.pub.get_subscription_count() >= 2, 30.0,
-                  "the simulated plant and the recorder on sim/external_wrench", stack)
-    sweep.start()
-    demo.wait_for(sweep.started.is_set, 30.0, "the first joint sample of the sweep", stack)
+    if isinstance(sweep, TorqueSweep):     # the plant's subscription is volatile: nothing before it matched
+        demo.wait_for(lambda: sweep.out.pub.get_subscription_count() >= 2, 30.0,
+                      "the simulated plant and the recorder on sim/external_wrench", stack)
+        sweep.start()
+        demo.wait_for(sweep.started.is_set, 30.0, "the first joint sample of the sweep", stack)
+        finished = sweep.finished.is_set
+    else:
+        demo.wait_for(sweep.ready, 30.0, "rdja_sweep in the graph's process", stack)
+        sweep.start()
+        demo.wait_for(sweep.started, 30.0, "rdja_sweep to start", stack)
+        finished = sweep.finished
+    before = _cycles(demo)
     t_wall = time.monotonic()
     next_report = t_wall + 5.0
-    while not sweep.finished.wait(0.2):
+    while not finished():
+        time.sleep(0.2)
         died = stack.dead()
         if died is not None:
             raise DemoError(f"during the sweep: {died}")
@@ -267,11 +321,9 @@ def _drive(sweep: TorqueSweep, demo: DemoNode, stack: Stack, stream: TextIO, rea
     elapsed = time.monotonic() - t_wall
     _say(stream, f"sweep    done: {len(plan.dwells)} dwells, {plan.duration:.1f} s of excitation in {elapsed:.1f} s "
                  f"({sweep.samples} torque samples sent ahead, peak {sweep.peak:.3g} N m)")
-    rate = sweep.received / elapsed if elapsed > 0.0 else 0.0
-    if realtime and rate < 900.0:
-        _say(stream, f"warning  the joint's samples reached the demo at {rate:.0f} Hz of wall-clock time, not 1 kHz: "
-                     "this host is too busy for the real-time loop (its commands may come late or not at all); "
-                     "lockstep, the default, is not")
+    after = _cycles(demo)
+    sent, missed = after[0] - before[0], after[1] - before[1]
+    if realtime and missed > 0.02 * max(1, sent + missed):
+        _say(stream, f"warning  the loop missed {missed} of its {sent + missed} SYNCs during the sweep: this host does "
+                     "not keep the real-time loop (the commands come late or not at all); lockstep, the default, does")
     return elapsed
-
-

@@ -219,9 +219,10 @@ class Excitation:
         return text
 
 
-#: Wall clock: a ground-truth sample this soon after a torque's stamp does not judge it, s (the plant may
-#: still be integrating up to the stamp, or the torque before it acted in its sub-step).
-WALL_CLOCK_MARGIN = 2e-4
+#: Wall clock: a ground-truth sample this soon after a torque's stamp does not judge it, s (the plant sets a
+#: scheduled torque at its stamp to 10 us, SCHEDULE_RESOLUTION of the simulation; the SYNCs, and with them
+#: the ground truth, often come 0.1-0.2 ms after the torques' grid).
+WALL_CLOCK_MARGIN = 2e-5
 
 
 def _wall_clock_on_time(t_u: Vec, u: Vec, t_g: Vec, applied: Vec) -> tuple[int, int]:

@@ -15,12 +15,18 @@ Each dwell holds ``a_i sin(w_i (t - t_i))`` for :data:`SETTLE_PERIODS` period of
 :data:`MEASURE_PERIODS` measured periods, and at least ``min_dwell`` seconds (whole periods), so it starts
 and ends at zero torque and the signal is continuous — the dwells :func:`rdja_control.validation.frf.
 detect_dwells` finds again in the recording.
+
+:class:`SweepSender` turns a plan into the torques of successive SYNC periods, each stamped with the start
+of its period and sent ahead of the joint's present (the simulated plant applies a wrench stamped ahead
+from its stamp), whoever calls it: the demo's process on the joint's samples, or the graph's own process
+on a ticker (:mod:`rdja_control.composed.excitation`).
 """
 
 from __future__ import annotations
 
 import bisect
 import math
+from collections.abc import Callable
 from dataclasses import dataclass
 from functools import cached_property
 
@@ -31,7 +37,7 @@ from rdja_control.rdja.sweep import sweep_excitation
 from rdja_control.validation.frf import Dwell
 from rdja_description.params import RdjaParams
 
-__all__ = ["MEASURE_PERIODS", "MIN_DWELL", "SETTLE_PERIODS", "SUBSETS", "SweepPlan", "plan_sweep"]
+__all__ = ["MEASURE_PERIODS", "MIN_DWELL", "SETTLE_PERIODS", "SUBSETS", "SweepPlan", "SweepSender", "plan_sweep"]
 
 Vec = npt.NDArray[np.float64]
 
@@ -108,3 +114,60 @@ def plan_sweep(params: RdjaParams, subset: str = "default", min_dwell: float = M
         dwells.append(Dwell(w=float(wi), t_start=t, t_end=t + n * period))
         t += n * period
     return SweepPlan(subset=subset, indices=indices, w=w, a=a, dwells=tuple(dwells))
+
+
+class SweepSender:
+    """The torques of a plan, period by period, sent ahead of the joint's present (ROS-free).
+
+    :meth:`advance` at the present ``now`` (s, the stamps' time base) sends the torque of every period of
+    ``period`` s up to ``now + ahead``, each through ``publish(stamp_ns, torque N m)`` stamped with the start
+    of its period, once at least ``batch`` periods are due; the first dwell starts ``lead`` s after the first
+    period sent, and the sweep is over once ``now`` is ``tail`` s past its end (the torques after it are
+    zero)."""
+
+    def __init__(self, plan: SweepPlan, publish: Callable[[int, float], None], *, period: float = 1e-3,
+                 ahead: float = 0.5, batch: int = 25, lead: float = 0.2, tail: float = 0.3) -> None:
+        if not (math.isfinite(period) and period > 0.0 and math.isfinite(ahead) and ahead >= 0.0):
+            raise ValueError(f"period must be > 0 s and ahead >= 0 s, got {period} and {ahead}")
+        if not 1 <= batch <= max(1, round(ahead / period)):
+            raise ValueError(f"batch must be in [1, ahead / period = {round(ahead / period)}], got {batch}")
+        self.plan = plan
+        self.publish = publish
+        self.period, self.ahead, self.batch, self.lead, self.tail = period, ahead, batch, lead, tail
+        self.t0: float | None = None       # s in the stamps' time base: the start of the first dwell
+        self.t_now = math.nan              # the present at the last call, s
+        self.samples = 0                   # torques sent
+        self.peak = 0.0                    # largest |torque| sent, N m
+        self.finished = False
+        self._next: int | None = None      # the index (stamp / period) of the next period to send
+        self._first = 0                    # ... and of the first one sent
+        self._period_ns = round(period * 1e9)
+
+    def advance(self, now: float) -> bool:
+        """Send what is due at the present ``now`` (s); whether the sweep is over."""
+        if self.finished:
+            return True
+        self.t_now = now
+        if self.t0 is not None and now - self.t0 >= self.plan.duration + self.tail:
+            self.finished = True
+            return True
+        last = round((now + self.ahead) / self.period)
+        first = last if self._next is None else self._next
+        if last - first + 1 < self.batch and self._next is not None:
+            return False                    # the torques sent still reach far enough ahead
+        if self.t0 is None:
+            self._first = first
+            self.t0 = first * self.period + self.lead
+        for j in range(first, last + 1):     # (stamps in whole ns, times from the first period: exact)
+            u = self.plan.torque((j - self._first) * self.period - self.lead)
+            self.publish(j * self._period_ns, u)
+            self.samples += 1
+            self.peak = max(self.peak, abs(u))
+        self._next = max(first, last + 1)
+        return False
+
+    def progress(self) -> float:
+        """Seconds of the sweep done at the last call (negative before the first dwell, at most its end)."""
+        if self.t0 is None or not math.isfinite(self.t_now):
+            return -self.lead
+        return min(self.t_now - self.t0, self.plan.duration + self.tail)

@@ -236,14 +236,19 @@ class Stack:
                  params: Mapping[str, Mapping[str, Any]] | None = None, domain_id: int | None = None,
                  log_dir: str | Path | None = None, echo: TextIO | None = None,
                  nodes: Sequence[NodeSpec] | None = None, env: Mapping[str, str] | None = None,
-                 composed: bool = True, record: Recording | None = None) -> None:
+                 composed: bool = True, record: Recording | None = None,
+                 container_args: Sequence[str] = ()) -> None:
         """``params``: extra ``{node: {name: value}}`` given as ``-p`` after the file; ``nodes`` replaces the
         default graph of ``mechanism`` (separate processes); ``echo``: stream the output there, each line
         prefixed with its process's name (None: keep it, for :meth:`output` and the log files);
         ``composed``: the whole graph in one process (the container), else one process a node;
-        ``record``: a bag to record (see :class:`Recording`)."""
+        ``record``: a bag to record (see :class:`Recording`); ``container_args``: more options of the
+        container (composed only, e.g. ``--sweep``)."""
         self.mechanism = mechanism
         self.composed = composed and nodes is None
+        if container_args and not self.composed:
+            raise StackError(f"container options {' '.join(container_args)} need the composed mode")
+        self.container_args = tuple(container_args)
         if record is not None and record.on_request and not self.composed:
             raise StackError("recording on request needs the composed mode (rdja_bag_recorder in the container)")
         if record is not None:
@@ -288,7 +293,8 @@ class Stack:
     def container_command(self) -> list[str]:
         """The command line of the composed container: every node's parameters node-scoped."""
         cmd = [str(executable(*CONTAINER)), "--mechanism", self.mechanism,
-               *(self.record.container_args() if self.record is not None else []), "--ros-args"]
+               *(self.record.container_args() if self.record is not None else []), *self.container_args,
+               "--ros-args"]
         if self.params_file is not None:
             cmd += ["--params-file", str(self.params_file)]
         for spec in self.specs:
