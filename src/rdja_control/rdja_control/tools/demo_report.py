@@ -227,9 +227,12 @@ WALL_CLOCK_MARGIN = 2e-5
 
 def _wall_clock_on_time(t_u: Vec, u: Vec, t_g: Vec, applied: Vec) -> tuple[int, int]:
     """(torques whose period's ground truth shows them, torques whose period has no ground-truth sample):
-    the period of torque i is [t_u[i], t_u[i + 1]), judged by the samples at least WALL_CLOCK_MARGIN into it."""
+    the period of torque i is [t_u[i], t_u[i + 1]), judged by the samples at least WALL_CLOCK_MARGIN inside
+    it at both ends (a sample taken as the plant switched is either's; its stamp is a float of the epoch)."""
     i = np.searchsorted(t_u, t_g, side="right") - 1                  # the period each sample lies in
+    end = np.append(t_u[1:], np.inf)
     inside = (i >= 0) & (t_g >= t_u[np.maximum(i, 0)] + WALL_CLOCK_MARGIN)
+    inside &= t_g <= end[np.maximum(i, 0)] - WALL_CLOCK_MARGIN
     i, shown = i[inside], applied[inside]
     seen = np.zeros(len(t_u), dtype=bool)
     seen[i] = True
