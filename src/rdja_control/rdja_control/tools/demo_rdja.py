@@ -11,7 +11,8 @@
 3. Kd (if asked) through ``/impedance_controller/set_parameters``, then the recording: the bag is written
    inside the graph's process (``rdja_bag_recorder``, :mod:`rdja_control.composed.recorder`), started by
    ``/rdja_bag_recorder/record`` with the controller's parameters in it; the sweep on
-   ``rdja/sim/external_wrench`` (:class:`~rdja_control.tools.demo_graph.TorqueSweep`);
+   ``rdja/sim/external_wrench`` (:class:`~rdja_control.tools.demo_graph.TorqueSweep`, stamped ahead and
+   applied by the plant from its stamps, in lockstep and in wall clock);
    ``/rdja_bag_recorder/stop`` closes the bag, SIGINT stops the graph.
 4. :func:`rdja_control.validation.report.validate_series` on the bag, read once with the plant's ground
    truth beside it (``validate_bag`` would read it again), its plots and a time-series plot.
@@ -46,7 +47,7 @@ from rdja_control.tools.demo_report import (
     validation_text,
     write_sweep_plot,
 )
-from rdja_control.tools.demo_sweep import MIN_DWELL, plan_sweep
+from rdja_control.tools.demo_sweep import MIN_DWELL, SweepPlan, plan_sweep
 from rdja_control.tools.plant_option import PlantOptionError, plant_value
 from rdja_control.tools.stack import Recording, Stack, StackError
 from rdja_control.validation.report import ValidationError, ValidationOptions, validate_series
@@ -68,12 +69,13 @@ LOCKSTEP_INPUT_TIMEOUT = 2.0
 #: allows and loses nothing: the recorder takes every sample (on a hot path, with a history of 1000), and the
 #: sweep's torques go out ahead of time (SWEEP_AHEAD), stamped with the period they act in.
 LOCKSTEP_RATE = 0.0
-#: Lockstep: how far ahead of the latest sample the sweep's torques are sent, s of simulated time (the
-#: plant applies each from its stamp; below the simulation's one-second scheduling horizon). The demo's
-#: process may fall this far behind the joint, on a busy host, without a torque coming late (with 10 ms,
-#: 22 % came late at 0.35x and the identified zeta was 24 % off).
+#: How far ahead of the joint's present the sweep's torques are sent, s of the joint's time (the plant
+#: applies each from its stamp, in lockstep and in wall clock; below the simulation's one-second
+#: scheduling horizon). The demo's process may stall this long, on a busy host, without a torque coming
+#: late (lockstep with 10 ms: 22 % came late at 0.35x and the identified zeta was 24 % off; wall clock with
+#: each torque sent on its sample and acting on arrival: 8 % never reached the bag at a load average of 5).
 SWEEP_AHEAD = 0.5
-#: Lockstep: the sweep's torques go out this many periods at a time (25 ms of simulated time; the plant's
+#: The sweep's torques go out this many periods at a time (25 ms of the joint's time; the plant's
 #: scheduled input keeps 100).
 SWEEP_BATCH = 25
 
@@ -148,7 +150,8 @@ def run_rdja_demo(opts: RdjaDemoOptions, stream: TextIO = sys.stdout) -> dict[st
     controller: dict[str, Any] = {}
     if opts.lockstep:
         controller["input_timeout"] = LOCKSTEP_INPUT_TIMEOUT
-    stack = Stack("rdja", sim=True, domain_id=opts.domain_id, log_dir=logs,
+    sweep_args = () if opts.lockstep else ("--sweep", opts.subset, "--sweep-min-dwell", repr(opts.min_dwell))
+    stack = Stack("rdja", sim=True, domain_id=opts.domain_id, log_dir=logs, container_args=sweep_args,
                   params={"can_motor_driver": {"lockstep": opts.lockstep, **sim_plant,
                                                **({"lockstep_rate": opts.rate} if opts.lockstep else {})},
                           CONTROLLER: {"parameter_set": params.name, **controller}},
@@ -177,11 +180,10 @@ def run_rdja_demo(opts: RdjaDemoOptions, stream: TextIO = sys.stdout) -> dict[st
             _set_kd(demo, stack, Kd, stream)
         demo.unwatch(RDJA.joint_states)
         demo.unwatch(RDJA.actuator_commands)
-        # 3. the recording and the sweep
-        # Lockstep: torques planned SWEEP_AHEAD s ahead of the latest sample, scheduled by their stamps.
-        sweep = TorqueSweep(demo, plan, stamp_with="sample" if opts.lockstep else "now",
-                            ahead=SWEEP_AHEAD if opts.lockstep else 0.0, period=1e-3,
-                            batch=SWEEP_BATCH if opts.lockstep else 1)
+        # 3. the recording and the sweep: torques planned SWEEP_AHEAD s ahead, scheduled by their stamps;
+        # lockstep: from this process, ahead of the latest sample; wall clock: from the graph's process
+        sweep: TorqueSweep | GraphSweep = (TorqueSweep(demo, plan, ahead=SWEEP_AHEAD, period=1e-3, batch=SWEEP_BATCH)
+                                           if opts.lockstep else GraphSweep(demo, plan))
         _say(stream, "record   " + _start_recording(demo, stack))
         sweep_wall = _drive(sweep, demo, stack, stream, realtime=not opts.lockstep)
         time.sleep(0.2)
@@ -206,13 +208,13 @@ def run_rdja_demo(opts: RdjaDemoOptions, stream: TextIO = sys.stdout) -> dict[st
         report = validate_series(record.series, namespace, options, source=str(bag))
     except ValidationError as exc:
         hint = ("; in --realtime the joint ran on the wall clock and this host did not keep its 1 kHz loop "
-                "(see the sweep's sample rate above): run without --realtime") if not opts.lockstep else ""
+                "(see the SYNCs missed above): run without --realtime") if not opts.lockstep else ""
         raise DemoError(f"{exc}{hint}") from None
     from rdja_control.tools.validate_plots import write_plots
 
     plots = [str(p) for p in write_plots(report, plots_dir)]
     plots.append(str(write_sweep_plot(record, report, design, plots_dir / "sweep.png")))
-    excitation = excitation_check(record) if opts.lockstep else None
+    excitation = excitation_check(record, lockstep=opts.lockstep)
     _say(stream, validation_text(report, predicted, plan, limited, excitation))
     if plant is not None:
         e = report.errors
@@ -261,17 +263,71 @@ def _start_recording(demo: DemoNode, stack: Stack, timeout: float = 60.0) -> str
         time.sleep(0.1)
 
 
-def _drive(sweep: TorqueSweep, demo: DemoNode, stack: Stack, stream: TextIO, realtime: bool = False) -> float:
+class GraphSweep:
+    """The wall-clock sweep, sent by the graph's own process (``rdja_sweep``, :mod:`rdja_control.composed.
+    excitation`): started through ``/rdja_sweep/start``, followed on its /diagnostics status."""
+
+    START = "/rdja_sweep/start"
+    STATUS = "rdja_sweep: excitation"
+
+    def __init__(self, demo: DemoNode, plan: SweepPlan) -> None:
+        self.demo, self.plan = demo, plan
+
+    def _status(self) -> dict[str, str]:
+        return self.demo.diagnostics(self.STATUS) or {}
+
+    def ready(self) -> bool:
+        return self._status().get("state") == "waiting"
+
+    def start(self) -> None:
+        ok, text = self.demo.trigger(self.START)
+        if not ok:
+            raise DemoError(f"{self.START} failed: {text}")
+
+    def started(self) -> bool:
+        return self._status().get("state") in ("running", "finished")
+
+    def finished(self) -> bool:
+        return self._status().get("state") == "finished"
+
+    def progress(self) -> float:
+        return float(self._status().get("progress_s", "0"))
+
+    @property
+    def samples(self) -> int:
+        return int(self._status().get("torques_sent", "0"))
+
+    @property
+    def peak(self) -> float:
+        return float(self._status().get("peak_Nm", "0"))
+
+
+def _cycles(demo: DemoNode) -> tuple[int, int]:
+    """(SYNCs sent, SYNCs missed) of the driver's newest cycle status (0, 0 before one)."""
+    st = demo.diagnostics("can_motor_driver: cycle") or {}
+    return int(st.get("cycles", "0")), int(st.get("missed_cycles", "0"))
+
+
+def _drive(sweep: TorqueSweep | GraphSweep, demo: DemoNode, stack: Stack, stream: TextIO,
+           realtime: bool = False) -> float:
     """Run the sweep to its end, reporting progress every 5 s; the wall-clock seconds it took."""
     plan = sweep.plan
-    # The plant's subscription is volatile: nothing sent before it matched would reach it.
-    demo.wait_for(lambda: sweep.out.pub.get_subscription_count() >= 2, 30.0,
-                  "the simulated plant and the recorder on sim/external_wrench", stack)
-    sweep.start()
-    demo.wait_for(sweep.started.is_set, 30.0, "the first joint sample of the sweep", stack)
+    if isinstance(sweep, TorqueSweep):     # the plant's subscription is volatile: nothing before it matched
+        demo.wait_for(lambda: sweep.out.pub.get_subscription_count() >= 2, 30.0,
+                      "the simulated plant and the recorder on sim/external_wrench", stack)
+        sweep.start()
+        demo.wait_for(sweep.started.is_set, 30.0, "the first joint sample of the sweep", stack)
+        finished = sweep.finished.is_set
+    else:
+        demo.wait_for(sweep.ready, 30.0, "rdja_sweep in the graph's process", stack)
+        sweep.start()
+        demo.wait_for(sweep.started, 30.0, "rdja_sweep to start", stack)
+        finished = sweep.finished
+    before = _cycles(demo)
     t_wall = time.monotonic()
     next_report = t_wall + 5.0
-    while not sweep.finished.wait(0.2):
+    while not finished():
+        time.sleep(0.2)
         died = stack.dead()
         if died is not None:
             raise DemoError(f"during the sweep: {died}")
@@ -287,11 +343,10 @@ def _drive(sweep: TorqueSweep, demo: DemoNode, stack: Stack, stream: TextIO, rea
             next_report = now + 5.0
     elapsed = time.monotonic() - t_wall
     _say(stream, f"sweep    done: {len(plan.dwells)} dwells, {plan.duration:.1f} s of excitation in {elapsed:.1f} s "
-                 f"({sweep.samples} torque samples, peak {sweep.peak:.3g} N m)")
-    rate = sweep.samples / elapsed if elapsed > 0.0 else 0.0
-    if realtime and rate < 900.0:
-        _say(stream, f"warning  the joint sampled at {rate:.0f} Hz of wall-clock time, not 1 kHz: this host does not "
-                     "keep the real-time loop (the commands come late or not at all); lockstep, the default, does")
+                 f"({sweep.samples} torque samples sent ahead, peak {sweep.peak:.3g} N m)")
+    after = _cycles(demo)
+    sent, missed = after[0] - before[0], after[1] - before[1]
+    if realtime and missed > 0.02 * max(1, sent + missed):
+        _say(stream, f"warning  the loop missed {missed} of its {sent + missed} SYNCs during the sweep: this host does "
+                     "not keep the real-time loop (the commands come late or not at all); lockstep, the default, does")
     return elapsed
-
-

@@ -19,9 +19,14 @@ the simulation thread itself was not scheduled for more than ``STALL`` s (a load
 still integrates that time (at most ``MAX_CATCH_UP`` s; a longer gap is skipped and counted), but the
 drives' timers move on by it: a stall of the simulation is not a dead master. In lockstep mode
 each SYNC advances the plant by exactly one SYNC period and nothing else moves time: the simulation runs
-as fast as the master cycles, and its time is (number of SYNCs) x period from the start; there an
-external wrench stamped ahead of the simulation's time (at most ``SCHEDULE_HORIZON``) acts from its stamp
-exactly, so a test or a demo can schedule an excitation however late its messages go out.
+as fast as the master cycles, and its time is (number of SYNCs) x period from the start.
+
+In both modes an external wrench stamped ahead of the simulation's time (at most ``SCHEDULE_HORIZON``)
+acts from its stamp: in lockstep from the first SYNC period starting at or after it, in wall clock from
+the stamp itself (the plant is integrated up to it, the wrench set, the integration goes on), so a test or
+a demo can schedule an excitation however late its messages go out and however loaded the host is. A
+wrench stamped at or before the simulation's time (or unstamped) acts from its arrival and replaces the
+schedule.
 
 The object is a few collaborators, each owning its state: the clock (``clock``,
 :class:`~rdja_drivers.sim.sim_clock.SimClock`: time keeping and its counters), the drives and their frames
@@ -125,9 +130,12 @@ class SimulatedHardware:
     #: the master saw fresh commands); integrated up to the present under the torque in force, it ran the
     #: motors open loop for that long. So the loop's delay stays bounded; the SYNCs unanswered are counted.
     MAX_LAG = 0.01
-    #: Lockstep: an external wrench stamped at most this far ahead of the simulation's time acts from its
-    #: stamp on (a schedule); any other stamp (the past, or another clock) acts from its arrival, s.
+    #: An external wrench stamped at most this far ahead of the simulation's time acts from its stamp on (a
+    #: schedule); any other stamp (the past, or another clock) acts from its arrival, s.
     SCHEDULE_HORIZON = WrenchSchedule.HORIZON
+    #: Wall clock: a scheduled wrench starts within half of this of its stamp (the plant's step up to the
+    #: stamp is a whole number of these, so the ZOH steps of a few lengths are cached), s.
+    SCHEDULE_RESOLUTION = 1e-5
 
     def __init__(self, hw: HardwareSpec, channel: str, sync_period: float, *, lockstep: bool = False,
                  on_ground_truth: GroundTruthCallback | None = None,
@@ -145,7 +153,7 @@ class SimulatedHardware:
         self.clock = SimClock(model, sync_period, lockstep)
         self.frames = DriveFrames(hw, sync_period, model, self._send, _encoder_noise(hw, plant))
         self.stepper = PlantStepper(model, self.frames.drives)
-        self.wrenches = WrenchSchedule(model, lockstep)
+        self.wrenches = WrenchSchedule(model)
         self.truth = GroundTruthOut(on_ground_truth, model, self.clock.now, on_error)
         self._requests: queue.SimpleQueue[tuple[str, object, object]] = queue.SimpleQueue()
         self._stop = threading.Event()
@@ -246,9 +254,10 @@ class SimulatedHardware:
     def set_external(self, force: npt.ArrayLike, torque: npt.ArrayLike, stamp: float | None = None) -> None:
         """External wrench on the plant (RDJ-DA: torque z at the output; arm: force x, y at the end effector).
 
-        In lockstep a ``stamp`` (s, the simulation's time) up to ``SCHEDULE_HORIZON`` ahead schedules it: it
-        acts from the first SYNC period starting at or after the stamp, exactly, however late the message
-        was sent. Otherwise it acts from its arrival and replaces what was scheduled."""
+        A ``stamp`` (s, the simulation's time: from the start in lockstep, epoch seconds in wall clock) up to
+        ``SCHEDULE_HORIZON`` ahead schedules it: it acts from the first SYNC period starting at or after the
+        stamp (lockstep) or from the stamp (wall clock), however late the message was sent. Otherwise it
+        acts from its arrival and replaces what was scheduled."""
         f = np.asarray(force, dtype=float).reshape(3)
         tq = np.asarray(torque, dtype=float).reshape(3)
         if not (np.all(np.isfinite(f)) and np.all(np.isfinite(tq))):
@@ -434,9 +443,28 @@ class SimulatedHardware:
     # ----------------------------------------------------------------------------------- physics
 
     def _advance_to(self, t_wall: float) -> None:
+        """Wall clock: the plant up to ``t_wall``, each scheduled wrench due by then set at its stamp."""
+        for stamp, force, torque in self.wrenches.due_by(t_wall):
+            self._integrate_to(stamp)           # (nothing if the plant is past it: after a skip, at once)
+            self._close_carry()
+            self.plant.set_external(force, torque)
+        self._integrate_to(t_wall)
+
+    def _integrate_to(self, t_wall: float) -> None:
         dt = self.clock.behind(t_wall)
         if dt > 0.0:
             self.advance(dt)
+
+    def _close_carry(self) -> None:
+        """Wall clock: the time carried over (less than a substep) integrated now, to SCHEDULE_RESOLUTION,
+        so that a scheduled wrench starts at its stamp and not up to a substep before it."""
+        clock, res = self.clock, self.SCHEDULE_RESOLUTION
+        n = round(clock.carry / res)
+        if n <= 0:
+            return
+        h = min(n * res, self.plant.substep)
+        clock.carry = max(0.0, clock.carry - h)
+        self.stepper.advance(1, h)
 
     def _skip_to(self, t_wall: float) -> None:
         """The simulation's clock to ``t_wall`` with the plant standing still (see MAX_LAG)."""

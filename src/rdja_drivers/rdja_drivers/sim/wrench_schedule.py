@@ -1,9 +1,10 @@
-"""The external wrench the simulated plant is given, at once or, in lockstep, from the stamp it carries.
+"""The external wrench the simulated plant is given, at once or from the stamp it carries.
 
-Lockstep: a wrench stamped ahead of the simulation's time (at most ``HORIZON`` s) acts from the first SYNC
-period starting at or after its stamp, exactly, however late the message was sent: a test or a demo can
-schedule an excitation however late its messages go out. Any other wrench (wall clock, a stamp in the past or
-of another clock) acts from its arrival and replaces what was scheduled.
+A wrench stamped ahead of the simulation's time (at most ``HORIZON`` s) acts from its stamp, however late the
+message was sent and however loaded the host: in lockstep from the first SYNC period starting at or after it
+(:meth:`WrenchSchedule.apply_due`), in wall clock from the stamp itself (the simulation integrates the plant up
+to it, :meth:`WrenchSchedule.due_by`). Any other wrench (a stamp in the past, none, or of another clock) acts
+from its arrival and replaces what was scheduled.
 """
 
 from __future__ import annotations
@@ -21,16 +22,15 @@ Vec = npt.NDArray[np.float64]
 
 
 class WrenchSchedule:
-    """The wrenches waiting for their stamps (lockstep), and the plant they act on."""
+    """The wrenches waiting for their stamps, and the plant they act on."""
 
-    #: Lockstep: a wrench stamped at most this far ahead of the simulation's time acts from its stamp, s.
+    #: A wrench stamped at most this far ahead of the simulation's time acts from its stamp, s.
     HORIZON = 1.0
     #: Stamps are ns from a float time: a stamp this close to the simulation's time is that time, s.
     TOLERANCE = 1e-7
 
-    def __init__(self, plant: RdjaPlant | ArmPlant, lockstep: bool) -> None:
+    def __init__(self, plant: RdjaPlant | ArmPlant) -> None:
         self.plant = plant
-        self.lockstep = lockstep
         self.scheduled: list[tuple[float, Vec, Vec]] = []     # (stamp s, force, torque), by stamp
 
     def __bool__(self) -> bool:
@@ -38,7 +38,7 @@ class WrenchSchedule:
 
     def request(self, force: Vec, torque: Vec, stamp: float | None, now: float) -> None:
         """A wrench stamped ``stamp`` (s, None: none) arriving at the simulation's time ``now``."""
-        if self.lockstep and stamp is not None and now + self.TOLERANCE < stamp <= now + self.HORIZON:
+        if stamp is not None and now + self.TOLERANCE < stamp <= now + self.HORIZON:
             bisect.insort(self.scheduled, (stamp, force, torque), key=lambda item: item[0])
         else:
             self.scheduled.clear()     # a wrench that acts on arrival replaces any schedule
@@ -53,3 +53,12 @@ class WrenchSchedule:
             latest = scheduled.pop(0)
         if latest is not None:
             self.plant.set_external(latest[1], latest[2])
+
+    def due_by(self, t_wall: float) -> list[tuple[float, Vec, Vec]]:
+        """Wall clock: the scheduled wrenches (stamp s, force, torque) due by ``t_wall`` s, in stamp order,
+        taken off the schedule (the caller sets each at its stamp)."""
+        scheduled = self.scheduled
+        due = []
+        while scheduled and scheduled[0][0] <= t_wall:
+            due.append(scheduled.pop(0))
+        return due
