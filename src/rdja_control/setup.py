@@ -38,6 +38,7 @@ setup(
             'rdja-arm = rdja_control.tools.arm_cli:main',
             'rdja-validate = rdja_control.tools.validate_cli:main',
             'rdja-bag = rdja_control.tools.bag_cli:main',
+            'rdja-calibrate = rdja_control.tools.calibrate:main',
         ],
     },
 )

@@ -37,11 +37,14 @@ def config_path(name: str) -> Path:
     return find_config("rdja_description", name, "parameter set")
 
 
-def urdf_path(name: str) -> Path:
-    """Path of a URDF shipped with rdja_description, or a file path."""
+def urdf_path(name: str, beside: Path | None = None) -> Path:
+    """Path of a URDF shipped with rdja_description, or a file path (relative: to the working directory, else to
+    ``beside``, the directory of the parameter set that names it, e.g. a calibrated set and its bench)."""
     p = Path(name)
     if p.is_absolute() or p.exists():
         return p
+    if beside is not None and (beside / p).is_file():
+        return beside / p
     return Path(str(resources.files("rdja_description") / "urdf" / name))
 
 
@@ -214,7 +217,7 @@ def load_rdja(name: str = "nagai2011") -> RdjaParams:
     r = YamlReader(read_yaml(path), str(path))
     if r.text("mechanism") != "rdja":
         raise r.fail("mechanism", f"expected 'rdja', got {r.raw('mechanism')!r}")
-    urdf = urdf_path(r.text("urdf"))
+    urdf = urdf_path(r.text("urdf"), beside=path.parent)
     try:
         bench = read_rdja_bench(urdf)
     except (OSError, ValueError, RuntimeError) as exc:

@@ -37,6 +37,9 @@ publish them, with no DDS write and no recorder process (``--record-topics``, ``
 ``--record-on-request``: only from a call of ``/rdja_bag_recorder/record``). The bag is closed by
 ``/rdja_bag_recorder/stop`` or at shutdown, after the drives are released.
 
+Calibration. ``--calibrate`` (RDJ-DA) hosts ``rdja_calibration`` (:mod:`rdja_control.composed.calibration`,
+the experiment of ``rdja-calibrate run``) in the controller's place.
+
 Excitation. ``--sweep SUBSET`` (``--sweep-min-dwell S``) adds ``rdja_sweep``
 (:mod:`rdja_control.composed.excitation`, RDJ-DA, wall clock): the demo's eq. 43 sweep on
 ``rdja/sim/external_wrench`` from this process once ``/rdja_sweep/start`` is called, stamped ahead and
@@ -87,6 +90,8 @@ __all__ = ["DRIVER", "FIFO_PRIORITY", "NICE", "NODES", "in_process_topics", "loc
 PROG = "composed_stack"
 DRIVER = "can_motor_driver"
 ESTIMATOR = "spring_deflection_estimator"
+#: The calibration experiment, in the controller's place with ``--calibrate`` (rdja_control.composed.calibration).
+CALIBRATION = "rdja_calibration"
 #: The nodes of each mechanism, in creation order.
 NODES: dict[str, tuple[str, ...]] = {
     "rdja": (DRIVER, ESTIMATOR, "impedance_controller"),
@@ -170,6 +175,9 @@ def _parser() -> argparse.ArgumentParser:
                      help="the demo's eq. 43 sweep on rdja/sim/external_wrench once /rdja_sweep/start is called")
     exc.add_argument("--sweep-min-dwell", type=float, default=1.0, metavar="SECONDS",
                      help="shortest dwell of the sweep, s (default 1)")
+    exc.add_argument("--calibrate", action="store_true",
+                     help="rdja: rdja_calibration (the calibration experiment, ~/start) commands the drives in "
+                          "impedance_controller's place (rdja-calibrate run)")
     return ap
 
 
@@ -221,7 +229,9 @@ def main(args: Sequence[str] | None = None) -> int:
     nodes: list[Node] = []
     recorder: Any = None
     try:
-        for name in NODES[opts.mechanism]:
+        if opts.calibrate and opts.mechanism != "rdja":
+            raise ValueError("--calibrate runs the RDJ-DA's calibration experiment: it needs --mechanism rdja")
+        for name in NODES[opts.mechanism] if not opts.calibrate else (DRIVER, ESTIMATOR, CALIBRATION):
             nodes.append(find_component(name).load()())
         driver = nodes[0]
         lockstep = driver.has_parameter("lockstep") and bool(driver.get_parameter("lockstep").value)

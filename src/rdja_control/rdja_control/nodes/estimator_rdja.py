@@ -16,6 +16,7 @@ from rclpy.parameter import Parameter
 from sensor_msgs.msg import JointState
 from std_srvs.srv import Trigger
 
+from rdja_control.rdja.compensation import compensation_of
 from rdja_control.rdja.estimator_step import ActuatorSample, RdjaEstimatorStep
 from rdja_control.rdja.observer import static_spring_zero
 from rdja_control.rdja.plausibility import DEFAULT_MISMATCH_MARGIN, DEFAULT_TAU_E_MARGIN, EstimateBounds
@@ -88,7 +89,9 @@ class RdjaPart:
             m, bandwidth=bandwidth, cutoff=cutoff, delay_fraction=0.5 if source == "difference" else 0.0,
             max_gap=max_gap, spring_zero=spring_zero, calibration_window=window,
             use_sensor=bool(self.sensor_topic), sensor_timeout=sensor_timeout,
-            bounds=EstimateBounds.from_model(m, **self.margins))
+            bounds=EstimateBounds.from_model(m, **self.margins), compensation=compensation_of(m))
+        if self.step.compensation is not None:
+            node.get_logger().info(f"compensating {self.step.compensation.compensation.describe()}")
         self.pub_wrench = TorqueOut(node, RDJA.external_wrench, OUTPUT_FRAME)
         self.pub_joints = JointStateOut(node, RDJA.joint_states, RDJA_JOINTS)
         node.hot_path.subscribe(JointState, RDJA.actuator_states, self.on_actuator_states, qos.CONTROL, raw=True)

@@ -61,6 +61,7 @@ from sensor_msgs.msg import JointState
 from std_srvs.srv import Trigger
 
 from rdja_control.rdja.command_guard import DEFAULT_SATURATION_TIMEOUT
+from rdja_control.rdja.compensation import compensation_of
 from rdja_control.rdja.controller_step import ImpedanceStep, Reference
 from rdja_control.rdja.estimator_step import JointEstimate
 from rdja_control.rdja.prediction import StatePredictor
@@ -175,7 +176,8 @@ class ImpedanceController(Node):
             self.step = ImpedanceStep(m, targets, predictor=StatePredictor(m, period, lead),
                                       M_d=M_d if M_d > 0.0 else None, M1d=M1d if M1d > 0.0 else None,
                                       ramp_time=ramp_time, max_gap=self.input_timeout,
-                                      saturation_timeout=saturation_timeout, resume_tolerance=resume_tolerance)
+                                      saturation_timeout=saturation_timeout, resume_tolerance=resume_tolerance,
+                                      compensation=compensation_of(m))
         except ValueError as exc:
             raise StartupError(str(exc)) from exc
         self.step.delay_compensation = delay_compensation
@@ -217,7 +219,8 @@ class ImpedanceController(Node):
         self.get_logger().info(
             f"{params.name}: Kd = {gains.Kd:g} N m/rad (K1d = {gains.K1d:.4g}), zeta = {gains.zeta:g}, "
             f"zeta1 = {gains.zeta1:g}, M_d = {gains.M_d:.4g} kg m^2, delay compensation "
-            f"{'on' if delay_compensation else 'off'}")
+            f"{'on' if delay_compensation else 'off'}"
+            + (f"; compensating {self.step.compensation.compensation.describe()}" if self.step.compensation else ""))
         hot.start()
         self.timeout_ticker.start()
 

@@ -10,7 +10,9 @@ stamp) the step
    (:mod:`rdja_control.rdja.ramp`, message time: the ramp is anchored at the first sample after it);
 4. predicts the state ``lead_cycles`` periods ahead under the command in flight (delay compensation,
    :class:`~rdja_control.rdja.prediction.StatePredictor`), applies eq. 42
-   (:class:`~rdja_control.rdja.impedance.ImpedanceLaw`) and passes the result through every limit
+   (:class:`~rdja_control.rdja.impedance.ImpedanceLaw`), for a calibrated joint adds the friction and divides
+   by the torque gains (``compensation``, :class:`~rdja_control.rdja.compensation.CompensationLaw`: the
+   prediction then takes the command in flight net of them), and passes the result through every limit
    (:class:`~rdja_control.rdja.command_limits.CommandLimits`: stroke, speed, torque, power).
 
 Safety (:mod:`rdja_control.rdja.command_guard`): a command limited without a break for longer than
@@ -66,6 +68,7 @@ import numpy.typing as npt
 
 from rdja_control.rdja.command_guard import DEFAULT_SATURATION_TIMEOUT, SaturationWatch, resume_reason
 from rdja_control.rdja.command_limits import CommandLimits
+from rdja_control.rdja.compensation import CompensationLaw
 from rdja_control.rdja.estimator_step import JointEstimate
 from rdja_control.rdja.impedance import ImpedanceGains, ImpedanceLaw
 from rdja_control.rdja.prediction import StatePredictor
@@ -155,8 +158,11 @@ class ImpedanceStep:
     def __init__(self, model: RdjaModel, targets: GainTargets, *, predictor: StatePredictor | None = None,
                  M_d: float | None = None, M1d: float | None = None, ramp_time: float = 0.25,
                  limits: bool = True, law: ImpedanceLaw | None = None, max_gap: float = 0.1,
-                 saturation_timeout: float = DEFAULT_SATURATION_TIMEOUT, resume_tolerance: float = 0.01) -> None:
+                 saturation_timeout: float = DEFAULT_SATURATION_TIMEOUT, resume_tolerance: float = 0.01,
+                 compensation: CompensationLaw | None = None) -> None:
         self.model = model
+        #: Torque gains and friction of a calibrated joint (None: eq. 42 alone, bit for bit as without it).
+        self.compensation = compensation
         self.M_d, self.M1d = M_d, M1d
         self.law = law if law is not None else ImpedanceLaw(model, self.gains_for(targets), springs=model.K_r > 0.0)
         self.predictor = predictor
@@ -349,13 +355,22 @@ class ImpedanceStep:
         if self.ramp is not None or (self._request is not None and self._request is not self._taken):  # ramping
             self._advance_ramp(t)
         ref = self._reference_now(t)
-        u = self.inflight if inflight is None else inflight
+        u: Vec | tuple[float, float] = self.inflight if inflight is None else inflight
         # (the sample's state, in flight and tau_E: the power over the period the command acts in)
         sample = (e.q_A2e, v1 / self._J1, e.q_A2_dot, float(u[0]), float(u[1]), tau_E)
+        comp = self.compensation
         try:
+            if comp is not None:          # the net torque of the command in flight, at the sample's speeds
+                w1, w2 = v1 / self._J1, (v - v1) / self._J2
+                u = comp.applied(float(u[0]), float(u[1]), w1, w2)
             if self.delay_compensation and self.predictor is not None:
                 q1, q, v1, v, tau_A2k = self.predictor.predict_joint(q1, q, v1, v, tau_A2k, u, tau_E)
             raw1, raw2 = self.law.torques(q1, q, v1, v, tau_A2k, tau_E, ref.q_d, ref.q_d_dot)
+            if comp is not None:          # the command that gives eq. 42's torque net over the period it acts in
+                p1, p2 = v1 / self._J1, (v - v1) / self._J2      # (predicted to its middle: the speed change
+                lead = self.predictor.lead_cycles if self.delay_compensation and self.predictor else 0.0
+                scale = 1.0 / lead if lead > 0.0 else 0.0        # over a period, from the prediction's)
+                raw1, raw2 = comp.command(raw1, raw2, p1, p2, (p1 - w1) * scale, (p2 - w2) * scale)
             if self.limits:
                 J1, J2, K_r = self._J1, self._J2, self._K_r
                 q_A2e = -tau_A2k / K_r if K_r > 0.0 else (q - q1) / J2

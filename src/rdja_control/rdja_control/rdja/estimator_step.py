@@ -10,6 +10,9 @@ From the drives' sample (stamp, q_A rad, q_A' rad/s, tau_Am N m on the actuator 
 * the external torque tau_E from the generalised-momentum observer
   (:class:`~rdja_control.rdja.observer.MomentumObserver`), or from a torque sensor's reading
   (:meth:`RdjaEstimatorStep.sensor_reading`) when ``use_sensor``;
+* for a calibrated joint (``compensation``, :class:`~rdja_control.rdja.compensation.CompensationLaw`) the
+  efforts taken net of the torque gains and the friction at the sample's speeds (the position difference:
+  the speeds over the interval the efforts acted in), so that the observer's residual is the external torque;
 * the plausibility of the estimate (:mod:`~rdja_control.rdja.plausibility`): |tau_E| on every sample, the
   observer mismatch once it persists (:class:`~rdja_control.rdja.plausibility.SustainedMismatch`).
 
@@ -32,6 +35,7 @@ from dataclasses import dataclass
 import numpy as np
 import numpy.typing as npt
 
+from rdja_control.rdja.compensation import CompensationLaw
 from rdja_control.rdja.observer import (
     MomentumObserver,
     ObserverState,
@@ -122,8 +126,11 @@ class RdjaEstimatorStep:
     def __init__(self, model: RdjaModel, *, bandwidth: float = 2000.0, cutoff: float = 250.0,
                  delay_fraction: float = 0.5, max_gap: float = 0.05, spring_zero: float = 0.0,
                  calibration_window: float = 0.5, use_sensor: bool = False, sensor_timeout: float = 0.01,
-                 bounds: EstimateBounds | None = None) -> None:
+                 bounds: EstimateBounds | None = None, compensation: CompensationLaw | None = None) -> None:
         self.model = model
+        #: Torque gains and friction of a calibrated joint: the efforts are taken net of them (None: as reported).
+        self.compensation = compensation
+        self.last_v = (0.0, 0.0)       # the last sample's speeds (the change between intervals, compensation)
         #: Impossible states (:mod:`rdja_control.rdja.plausibility`) are dropped as "implausible".
         self.bounds = bounds if bounds is not None else EstimateBounds.from_model(model)
         self.implausible = ""          # the last impossible state, until taken by the diagnostics
@@ -193,6 +200,10 @@ class RdjaEstimatorStep:
         if isinstance(values, str):
             return Drop("malformed", values)
         a1, a2, v1, v2, u1, u2 = values            # q_A rad, q_A' rad/s, tau_Am N m
+        if self.compensation is not None:          # the net torque over the interval the efforts acted in
+            l1, l2 = self.last_v
+            u1, u2 = self.compensation.applied(u1, u2, v1, v2, v1 - l1, v2 - l2)
+            self.last_v = (v1, v2)
         t, last_t = s.t, self.last_t
         if last_t is not None and t <= last_t:
             return Drop("stale", f"stamp {t:.6f} s is not later than the last sample's {last_t:.6f} s")

@@ -29,6 +29,7 @@ import math
 from collections.abc import Callable
 from dataclasses import dataclass
 from functools import cached_property
+from typing import Protocol
 
 import numpy as np
 import numpy.typing as npt
@@ -37,7 +38,8 @@ from rdja_control.rdja.sweep import sweep_excitation
 from rdja_control.validation.frf import Dwell
 from rdja_description.params import RdjaParams
 
-__all__ = ["MEASURE_PERIODS", "MIN_DWELL", "SETTLE_PERIODS", "SUBSETS", "SweepPlan", "SweepSender", "plan_sweep"]
+__all__ = ["MEASURE_PERIODS", "MIN_DWELL", "SETTLE_PERIODS", "SUBSETS", "SweepPlan", "SweepSender", "TorquePlan",
+           "plan_sweep"]
 
 Vec = npt.NDArray[np.float64]
 
@@ -116,6 +118,16 @@ def plan_sweep(params: RdjaParams, subset: str = "default", min_dwell: float = M
     return SweepPlan(subset=subset, indices=indices, w=w, a=a, dwells=tuple(dwells))
 
 
+class TorquePlan(Protocol):
+    """What :class:`SweepSender` sends: a torque at any time (N m, s from the start) over ``duration`` s
+    (a :class:`SweepPlan`, or the calibration experiment's known load)."""
+
+    @property
+    def duration(self) -> float: ...
+
+    def torque(self, t: float) -> float: ...
+
+
 class SweepSender:
     """The torques of a plan, period by period, sent ahead of the joint's present (ROS-free).
 
@@ -125,7 +137,7 @@ class SweepSender:
     period sent, and the sweep is over once ``now`` is ``tail`` s past its end (the torques after it are
     zero)."""
 
-    def __init__(self, plan: SweepPlan, publish: Callable[[int, float], None], *, period: float = 1e-3,
+    def __init__(self, plan: TorquePlan, publish: Callable[[int, float], None], *, period: float = 1e-3,
                  ahead: float = 0.5, batch: int = 25, lead: float = 0.2, tail: float = 0.3) -> None:
         if not (math.isfinite(period) and period > 0.0 and math.isfinite(ahead) and ahead >= 0.0):
             raise ValueError(f"period must be > 0 s and ahead >= 0 s, got {period} and {ahead}")

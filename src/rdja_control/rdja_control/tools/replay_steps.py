@@ -15,6 +15,7 @@ from collections.abc import Mapping
 from typing import Any
 
 from rdja_control.nodes.impedance_controller import joint_estimate
+from rdja_control.rdja.compensation import compensation_of
 from rdja_control.rdja.controller_step import Command, ImpedanceStep, Reference
 from rdja_control.rdja.prediction import StatePredictor
 from rdja_control.rdja.ramp import GainTargets
@@ -40,7 +41,7 @@ def step_from_parameters(params: Mapping[str, Any]) -> ImpedanceStep:
                     zeta1=float(params.get("zeta1", p.zeta1))),
         predictor=StatePredictor(model, float(params.get("period", 1e-3)), float(params.get("lead_cycles", 1.5))),
         M_d=M_d if M_d > 0.0 else None, M1d=M1d if M1d > 0.0 else None,
-        ramp_time=float(params.get("ramp_time", 0.25)))
+        ramp_time=float(params.get("ramp_time", 0.25)), compensation=compensation_of(model))
     step.delay_compensation = bool(params.get("delay_compensation", True))
     return step
 
