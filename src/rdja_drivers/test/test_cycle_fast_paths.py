@@ -128,7 +128,7 @@ def test_the_limit_check_and_cut_agree_with_the_channels_figures(hw: object) -> 
 def test_a_command_is_finite_however_large() -> None:
     m = Cia402Master(RDJA_HW, BusConfig("virtual", "test-fast-paths-unused"))
     m.set_command([1e308, 1e308])                          # their sum overflows; each value is finite
-    assert m._command is not None and tuple(m._command[0]) == (1e308, 1e308)
+    assert m.commands.latest is not None and tuple(m.commands.latest[0]) == (1e308, 1e308)
     for bad in ([math.inf, -math.inf], [math.nan, 0.0], [0.0, -math.inf]):
         with pytest.raises(ValueError, match="finite"):
             m.set_command(bad)

@@ -51,7 +51,7 @@ def test_bus_loss_is_counted_and_recovered_without_a_restart(sim: SimulatedHardw
     try:
         m.configure()
         m.enable()
-        bus = m._bus
+        bus = m.link.bus
         assert bus is not None
         bus.shutdown()                              # the interface goes away under the running cycle
         wait(lambda: m.bus_state == "recovering", 5.0, "the loss to be noticed")
@@ -62,7 +62,7 @@ def test_bus_loss_is_counted_and_recovered_without_a_restart(sim: SimulatedHardw
         assert st.cycle_running and st.safety.holding and all(d.state == "quick stop active" for d in st.drives)
         assert any("re-initialising" in text for _, text in events)
         m.set_command([0.0, 0.0])
-        wait(lambda: all(d.state is DriveState.OPERATION_ENABLED for d in m._drives), 5.0, "the hold to end")
+        wait(lambda: all(d.state is DriveState.OPERATION_ENABLED for d in m.drives), 5.0, "the hold to end")
         n = m.counters.cycles
         wait(lambda: m.counters.cycles > n + 50, 5.0, "cycles after the recovery")
     finally:
@@ -76,7 +76,7 @@ def test_commands_are_checked(sim: SimulatedHardware, channel: str) -> None:
                      ([np.inf, 0.0], "finite")):
         with pytest.raises(ValueError, match=why):
             m.set_command(bad)
-    assert m.counters.commands == 0 and m._command is None
+    assert m.counters.commands == 0 and m.commands.latest is None
 
 
 def test_a_drive_with_another_rated_torque_is_refused(sim: SimulatedHardware, channel: str, tmp_path: Path) -> None:
@@ -91,8 +91,7 @@ def test_a_drive_with_another_rated_torque_is_refused(sim: SimulatedHardware, ch
 
 
 def test_missing_drives_are_named(channel: str) -> None:
-    m = Cia402Master(load_hardware("nagai2011"), BusConfig("virtual", channel))
-    m.SDO_TIMEOUT, m.SDO_RETRIES = 0.05, 1
+    m = Cia402Master(load_hardware("nagai2011"), BusConfig("virtual", channel), sdo_timeout=0.05, sdo_retries=1)
     with pytest.raises(MasterError, match=r"actuator1 \(node 1\) does not answer SDO .*node id"):
         m.configure()
 
@@ -177,7 +176,7 @@ def test_a_failing_receive_path_is_a_lost_bus(sim: SimulatedHardware, channel: s
     try:
         m.configure()
         m.enable()
-        m._listeners.append(Failing())  # type: ignore[arg-type]  # a failing listener beside the master's own
+        m.link.add_listener(Failing())  # type: ignore[arg-type]  # a failing listener beside the master's own
         assert m.wait_recovered(10.0) or m.bus_state == "up", events
         wait(lambda: m.counters.reinitialisations >= 1 and m.bus_state == "up", 10.0, "the re-initialisation")
         assert any("handling a received frame failed" in text for _, text in events), events
@@ -227,7 +226,7 @@ def test_the_first_enable_holds_a_loaded_joint_until_the_first_command(channel: 
                 return out
             drive._controlword = controlword                 # type: ignore[method-assign]
         m.set_command([0.5, 0.2], stamp_ns=round(samples[-1].stamp * 1e9))   # answering the newest sample
-        wait(lambda: all(d.state is DriveState.OPERATION_ENABLED for d in m._drives), 5.0, "the hold to end")
+        wait(lambda: all(d.state is DriveState.OPERATION_ENABLED for d in m.drives), 5.0, "the hold to end")
         assert len(entered) == 2 and all(v != 0 for v in entered), entered
         st = m.status()
         assert not st.safety.holding and not st.safety.startup and not m.supervisor.watchdog.armed
@@ -265,7 +264,7 @@ def test_a_stall_of_the_cycle_longer_than_the_watchdog_stops_and_holds(sim: Simu
         assert stalled, f"stopped before the stall: {m.fault}"
         assert "timing watchdog" in m.fault and "never sent" in m.fault, m.fault
         assert m.counters.missed_cycles >= 20
-        wait(lambda: all(d.state is DriveState.QUICK_STOP_ACTIVE for d in m._drives), 2.0, "the hold")
+        wait(lambda: all(d.state is DriveState.QUICK_STOP_ACTIVE for d in m.drives), 2.0, "the hold")
         assert any("fault stop: timing watchdog" in text for _, text in events)
     finally:
         m.shutdown()
@@ -305,9 +304,9 @@ def test_a_take_over_that_falls_behind_holds_again_until_the_controller_keeps_up
         assert not m.fault, m.fault
         lost = [text for _, text in events if "take-over lost" in text]
         assert lost and "a command answering a sample 8 SYNCs old" in lost[0], events
-        wait(lambda: all(d.state is DriveState.QUICK_STOP_ACTIVE for d in m._drives), 2.0, "the hold")
+        wait(lambda: all(d.state is DriveState.QUICK_STOP_ACTIVE for d in m.drives), 2.0, "the hold")
         mode.update(lag=0)
-        wait(lambda: all(d.state is DriveState.OPERATION_ENABLED for d in m._drives) or m.fault, 5.0,
+        wait(lambda: all(d.state is DriveState.OPERATION_ENABLED for d in m.drives) or m.fault, 5.0,
              "following again")
         assert not m.fault or "never sent" in m.fault, m.fault    # (a stall of a loaded host may stop it)
     finally:

@@ -79,9 +79,10 @@ def test_a_frame_from_another_thread_wakes_a_waiting_receiver_and_a_stale_signal
 def test_a_command_of_plain_floats_is_what_numpy_makes_of_any_form(values: object) -> None:
     m = Cia402Master(RDJA_HW, BusConfig("virtual", "test-sync-fast-unused"))
     m.set_command(values)  # type: ignore[arg-type]  # every form a controller may hand
-    assert m._command is not None
+    latest = m.commands.latest
+    assert latest is not None
     ref = tuple(np.array(values, dtype=float).reshape(-1).tolist())
-    assert m._command[0] == ref and all(type(x) is float for x in m._command[0])
+    assert latest[0] == ref and all(type(x) is float for x in latest[0])
     with pytest.raises(ValueError, match="2 values, got 3"):
         m.set_command([0.0, 1.0, 2.0])
     with pytest.raises(ValueError, match=r"finite, got \[nan, 0.0\]"):

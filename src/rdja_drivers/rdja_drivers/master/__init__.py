@@ -1,43 +1,46 @@
 """A CiA 402 master over python-can: bring-up with canopen (NMT, SDO), then a lean SYNC-driven cycle.
 
-One concept per module, each a mixin over the shared state of :mod:`.state`, combined in order into
-:class:`Cia402Master` (:mod:`.cia402_master`):
+A few collaborating objects, each the only writer of its state (python-canopen's ``RemoteNode`` holds its
+``sdo``, ``pdo``, ``nmt`` and ``emcy`` the same way), made and wired by the facade :class:`Cia402Master`
+(:mod:`.cia402_master`), which keeps the driver's public API:
 
+* :mod:`.clock` – :class:`~.clock.SyncClock`: the SYNC index, the times and stamps of the SYNCs, the period
+  statistics and ``now`` (the wall clock, or in lockstep SYNCs x period), computed nowhere else;
+* :mod:`.link` – :class:`~.link.BusLink`: opening and closing the bus, the Notifier while no cycle runs,
+  the CAN log, the COB-ID dispatch table, ``send`` and ``receive_until``; a lost bus goes to the callback
+  it is given (the only call up);
+* :mod:`.drive` – one :class:`~.drive.Drive` per drive: its PDO mapping, what it reported (CiA 402 state,
+  statusword, EMCY), its TPDOs paired with their SYNCs and decoded into SI values, the controlword towards
+  the target it is given and its set-point packed after the limits; what it finds (a Fault, an EMCY, a
+  silent drive, a malformed frame) it returns as a :class:`~.drive.DriveEvent`;
+* :mod:`.commands` – :class:`~.commands.CommandSlot`: the latest command, its checks and freshness, the
+  memory of the samples published (on-time and late answers), the event lockstep waits on;
+* :mod:`.states` – :class:`~.states.DriveStates`: the only writer of each drive's target, the fault stop,
+  the halt and the holds, and the command each SYNC applies (with the safety supervisor,
+  :mod:`rdja_drivers.safety.supervisor`);
+* :mod:`.cycle` – :class:`~.cycle.Cycle`: the thread, deadlines, lockstep pacing and answer wait, and one
+  SYNC (write → read → update → observe);
+* :mod:`.steps` – :class:`~.steps.StateSteps`: enable, disable, halt and power down, waiting for the drives;
+* :mod:`.bringup` – :class:`~.bringup.BringUp`: the SDO configuration of the drives;
+* :mod:`.recovery` – :class:`~.recovery.Recovery`: the only writer of ``bus_state``; bring-up, a lost bus
+  and its re-initialisation, ``kill``, shutdown;
+* :mod:`.report` – :class:`~.report.Reporter`: the last error and the events for ``on_event``;
 * :mod:`.bus` – which bus to open (:class:`BusConfig`), :class:`MasterError`, the CAN log, thread priority;
-* :mod:`.runtime` – the run-time state of one drive; :mod:`.sample` – the :class:`Sample` of one SYNC;
-* :mod:`.faults` – statusword and EMCY handling, the fault stop;
-* :mod:`.decoding` – TPDOs paired with their SYNC, decoded into SI values and one :class:`Sample`;
-* :mod:`.link` – opening and closing the bus, sending, the receive path;
-* :mod:`.bringup` – bring-up by SDO (device checks, PDO mapping, limits) and the CiA 402 state steps
-  (``enable``, ``disable``, ``halt``, ``recover``);
-* :mod:`.commands` – ``set_command``, freshness, the limits, packing into RPDO1;
-* :mod:`.cycle` – the cycle thread (deadlines or lockstep) and one cycle;
-* :mod:`.recovery` – connect → configure → start (once), bus loss and re-initialisation, ``kill``;
-* :mod:`.status` – :class:`MasterCounters` and the :class:`MasterStatus` snapshot built from them.
+* :mod:`.sample` – the :class:`Sample` of one SYNC; :mod:`.status` – :class:`MasterCounters` and the
+  :class:`MasterStatus` snapshot.
 
-Each module's docstring says what its part does (bring-up steps, the cycle, lockstep, the safety rules).
 Safety, in short: every command is cut at the soft URDF limits and to the motor's limits and the spring
-stroke; the safety supervisor (:mod:`rdja_drivers.safety.supervisor`, ``self.supervisor``) stops the
-drives on a timing-watchdog breach, a URDF limit or a controller loss with the ``stop_reaction`` (hold:
-quick stop, the drives' own position loop); an EMCY, a Fault or a silent drive latches a fault stop with
-the ``fault_reaction`` (limp) until ``recover``, after which the drives hold until a fresh command; a lost
-bus is re-initialised from a recovery thread; ``shutdown`` disables the drives (0x06, 0x00) and sends NMT
-stop before the bus closes.
+stroke; the safety supervisor (``Cia402Master.supervisor``) stops the drives on a timing-watchdog breach (a
+stall of the cycle of ``watchdog_stop_cycles`` SYNCs included), a URDF limit or a controller loss with the
+``stop_reaction`` (hold: quick stop, the drives' own position loop); an EMCY, a Fault or a silent drive
+latches a fault stop with the ``fault_reaction`` (limp) until ``recover``, after which the drives hold until
+a fresh command; a lost bus is re-initialised from a recovery thread; ``shutdown`` disables the drives
+(0x06, 0x00) and sends NMT stop before the bus closes.
 
-The seams of the per-SYNC path (in the cycle thread, in this order at SYNC k):
-
-* :meth:`~.decoding.Decoding._sample_of_sync` – the TPDOs of SYNC k decoded into the :class:`Sample`
-  (or None), and :meth:`~.decoding.Decoding._publish` which hands it to ``on_sample``. A composed loop
-  (TPDOs → estimator → controller → RPDOs before SYNC k+1) computes its next command synchronously in
-  ``on_sample`` (or in an override of ``_publish``) and calls ``set_command`` there: the next cycle picks
-  it up, and in lockstep the cycle does not wait for it (``set_command`` sets the event it waits on).
-  The safety supervisor checks every sample against the URDF limits there (``Supervisor.on_sample``).
-* :meth:`~.commands.Commands._command_to_apply` – the values the SYNC k+1 applies (freshness and the
-  enable/fault/halt gate), or None for zero torque / hold; the supervisor's watchdog judges it there
-  (``Supervisor.on_command``) and the hold after a recovery ends there (``Supervisor.releases_hold``).
-* :meth:`~.commands.Commands._pack_setpoint` – one drive's set-point after the limits, packed into its
-  RPDO1; :meth:`~.commands.Commands._send_setpoints` sends them all, after the soft limits
-  (``Supervisor.cut_torques``).
+The composed loop's hook: :meth:`Cia402Master.install_loop` runs a :class:`~rdja_msgs_py.loop.ControlLoop`
+at every SYNC in the cycle thread, after the sample is decoded and the supervisor has checked it:
+``loop.update(sample)`` → the command it returns taken at once (it goes out with the next SYNC) →
+``on_sample`` → ``loop.observe()``; the sample carries the driver's :class:`~rdja_msgs_py.loop.DriveHold`.
 """
 
 from rdja_drivers.master.bus import BusConfig, MasterError

@@ -1,45 +1,66 @@
-"""Commands: the latest one, its freshness, the limits, and its packing into the RPDO1s of a SYNC.
+"""The command slot: the latest command, its checks and freshness, and the answers it counts.
 
-A command older than ``command_timeout`` is a controller loss: the drives stop with the ``stop_reaction``
-(default hold, :mod:`rdja_drivers.safety.stop`) until a fresh command comes (the bumpless hand-over of
-:mod:`rdja_drivers.safety.supervisor`), reported through ``on_event``; the timing watchdog
-(:mod:`rdja_drivers.safety.watchdog`) judges every applied command first, and its breach latches. None
-is applied unless every drive is operation enabled, no fault stop is latched and no halt is on; after a
-recovery (and, in torque mode with the hold reaction, after the first enable) the drives hold until a
-fresh command releases them. Every torque sent is cut at
-the soft URDF limits, then to the drive's torque, power and speed limits and to the spring stroke
-(:mod:`rdja_drivers.limits`); every position set-point moves at most at the motor's soft speed limit
-(``soft_limit_margin`` inside the hard one the supervisor checks).
+``set`` keeps the latest command (its values, arrival time on the master's clock, and the stamp of the
+sample it answers) after checking it (one finite value per drive); nothing else reaches the drives. At
+each SYNC :meth:`CommandSlot.take` says whether it is fresh (younger than ``command_timeout``), whether it
+just went stale (a timeout: counted) and whether it is new since the SYNC before. The slot remembers the
+stamps of the samples published (``PUBLISHED_MEMORY`` of them), so that a command applied is counted on
+time when it answers the sample published last and late when it answers an earlier one
+(:meth:`CommandSlot.count_answer`); and it has the event the lockstep cycle waits on for the answer to
+its newest sample. Which command the drives get is the drive states' decision
+(:meth:`~rdja_drivers.master.states.DriveStates.command_to_apply`).
 """
 
 from __future__ import annotations
 
-import time
+import threading
+from collections import deque
+from dataclasses import dataclass
 
 import numpy as np
 import numpy.typing as npt
 
 from rdja_description.fast import all_finite
-from rdja_drivers.cia402 import DriveState
-from rdja_drivers.limits import limit_setpoint, limit_torque
-from rdja_drivers.master.bringup import BringUp
-from rdja_drivers.master.runtime import DriveRuntime
+from rdja_drivers.master.clock import SyncClock
 from rdja_drivers.master.sample import Values
-from rdja_drivers.object_dictionary import wrap_int32
-from rdja_drivers.safety.stop import stop_target
 
-__all__ = ["Commands"]
+__all__ = ["CommandCounters", "CommandSlot", "Latest"]
+
+#: The latest command: (values, arrival s on the master's clock, stamp ns of the sample it answers or None).
+Latest = tuple[Values, float, int | None]
 
 
-class Commands(BringUp):
-    """The command path from ``set_command`` to the RPDO1 frames."""
+@dataclass
+class CommandCounters:
+    """What the command slot counts (never reset)."""
 
-    def set_command(self, values: npt.ArrayLike, stamp_ns: int | None = None) -> None:
-        """The latest command: actuator-side torques, N m (CST), or actuator-side positions, rad (CSP).
+    commands: int = 0
+    commands_on_time: int = 0     # SYNCs that applied the answer to the sample of the SYNC before
+    commands_late: int = 0        # SYNCs that applied an older command (the answer had not come yet)
+    command_timeouts: int = 0
 
-        ``stamp_ns``: the stamp of the sample it answers (a controller copies it): counted on time when it
-        is the sample published last at the SYNC that applies it (``counters.commands_on_time``), late when
-        it is an earlier one (``counters.commands_late``); a command stamped otherwise answers no sample."""
+
+class CommandSlot:
+    """The latest command of ``n`` values and what the master knows of its timing (see the module)."""
+
+    #: Samples remembered to tell a late command (one answering an older sample) from one stamped otherwise.
+    PUBLISHED_MEMORY = 1000
+
+    def __init__(self, n: int, clock: SyncClock, timeout: float) -> None:
+        self.n = n
+        self._now = clock.now
+        self.timeout = timeout                       # s, command_timeout
+        self.latest: Latest | None = None
+        self.last_applied: Latest | None = None      # the command of the SYNC before
+        self.state = "none"                          # none, fresh, stale: at the last SYNC
+        self.published_ns: int | None = None        # stamp of the last sample published, ns
+        self._before: deque[int] = deque()           # ... and of the PUBLISHED_MEMORY before it
+        self.published: set[int] = set()
+        self._event = threading.Event()
+        self.counters = CommandCounters()
+
+    def set(self, values: npt.ArrayLike, stamp_ns: int | None = None) -> None:
+        """The latest command: ``n`` finite values (N m or rad); ValueError (and nothing kept) otherwise."""
         floats: Values | None = None
         if (type(values) is list or type(values) is tuple) and len(values) == self.n:
             floats = tuple(values)            # n Python floats: what numpy would make of them, without the array
@@ -54,130 +75,67 @@ class Commands(BringUp):
             floats = tuple(v.tolist())
         if not all_finite(floats):
             raise ValueError(f"a command must be finite, got {list(floats)}")
-        now = self._sync_index * self.sync_period if self.lockstep else time.time()     # (self.now)
-        self._command = (floats, now, stamp_ns)
+        self.latest = (floats, self._now(), stamp_ns)
         self.counters.commands += 1
-        event = self._command_event
-        if not event.is_set():                # (set already: nobody waits, and the cycle reads _command first)
+        event = self._event
+        if not event.is_set():                # (set already: nobody waits, and the cycle reads latest first)
             event.set()
 
-    def _commands_allowed(self) -> bool:
-        """Whether the drives take commands: every one operation enabled, or leaving a hold for it (quick stop
-        active with operation enabled as its target: the command that released the hold, and those after
-        it, go out while the drive confirms; it holds until then), with no fault stop or halt."""
-        if not self._want_enabled or self.fault or self.halted:
-            return False
-        for d in self._drives:
-            if d.state is DriveState.OPERATION_ENABLED:
-                continue
-            if not (d.state is DriveState.QUICK_STOP_ACTIVE and d.target is DriveState.OPERATION_ENABLED
-                    and not self.supervisor.holding):
-                return False
-        return True
+    def clear(self) -> None:
+        """Forget the latest command (an enable or a disable: a controller's next command is the first)."""
+        self.latest = None
 
-    def _controller_present(self) -> bool:
-        """Lockstep: whether commands are coming (the last one is younger than command_timeout)."""
-        cmd = self._command
-        if cmd is None:
-            return False
-        now = self._sync_index * self.sync_period if self.lockstep else time.time()     # (self.now)
-        return now - cmd[1] <= self.command_timeout
+    def set_timeout(self, timeout: float) -> None:
+        """``command_timeout``, s (the driver node sets it live)."""
+        self.timeout = timeout
 
-    def _command_to_apply(self) -> Values | None:
-        """The command values this SYNC applies, or None (zero torque, or hold): the latest command if it is
-        fresh and commands are allowed. Reports a timeout or a resumption, counts on-time and late answers."""
-        now = self._sync_index * self.sync_period if self.lockstep else time.time()     # (self.now)
-        cmd = self._command
-        fresh = cmd is not None and now - cmd[1] <= self.command_timeout
-        allowed = self._commands_allowed()
+    def present(self, now: float) -> bool:
+        """Whether commands are coming: the latest is younger than ``command_timeout`` at ``now`` (s)."""
+        cmd = self.latest
+        return cmd is not None and now - cmd[1] <= self.timeout
+
+    def take(self, now: float) -> tuple[Latest | None, bool, bool, bool]:
+        """At a SYNC at ``now`` (s): (the latest command, whether it is fresh, whether it went stale since the
+        SYNC before (a timeout, counted), whether it is new since the SYNC before)."""
+        cmd = self.latest
+        fresh = cmd is not None and now - cmd[1] <= self.timeout
         state = "none" if cmd is None else ("fresh" if fresh else "stale")
-        sup = self.supervisor
-        if state == "stale" and self._fresh_state == "fresh":
+        timed_out = state == "stale" and self.state == "fresh"
+        if timed_out:
             self.counters.command_timeouts += 1
-            self._emit("warn", f"no command for {self.command_timeout:g} s")
-            if allowed:                       # controller lost: the stop reaction, until a fresh command
-                self._hold_until_fresh(now)
-                allowed = False
-        self._fresh_state = state
-        startup = sup.startup
-        if (fresh and cmd is not None and sup.holding and self._want_enabled and not self.fault
-                and not self.halted and sup.releases_hold(cmd[2], cmd[1])):
-            for d in self._drives:            # the hold ends with this command: enable operation, apply it
-                d.target = DriveState.OPERATION_ENABLED
-            allowed = self._commands_allowed()
-            self._emit("info", "the first command: the drives follow commands" if startup
-                       else "a fresh command after the recovery: the drives follow commands again")
-        new, self._last_applied = cmd is not self._last_applied, cmd
-        skipped, self._skipped = self._skipped, 0
-        if not (allowed and fresh) or cmd is None:
-            return None
-        breach = sup.on_command(cmd[2], new, skipped)
-        if breach:                            # the timing watchdog
-            self._fault_stop(breach, reaction=self.safety.stop_reaction)
-            return None
-        lost = sup.take_over_lost
-        if lost:                              # a controller that fell behind in its take-over: hold again
-            self._emit("warn", f"{lost}: holding position until a fresh command")
-            self.counters.take_overs_lost += 1
-            self._hold_until_fresh(now)
-            return None
-        if cmd[2] is not None:
-            if cmd[2] == self._published_ns:
+        self.state = state
+        new = cmd is not self.last_applied
+        self.last_applied = cmd
+        return cmd, fresh, timed_out, new
+
+    def count_answer(self, stamp_ns: int | None) -> None:
+        """A command stamped ``stamp_ns`` is applied: on time if it answers the sample published last, late
+        if an earlier one (a command stamped otherwise answers no sample)."""
+        if stamp_ns is not None:
+            if stamp_ns == self.published_ns:
                 self.counters.commands_on_time += 1
-            elif cmd[2] in self._published_set:       # (a command stamped otherwise answers no sample)
+            elif stamp_ns in self.published:
                 self.counters.commands_late += 1
-        return cmd[0]
 
-    def _hold_until_fresh(self, now: float) -> None:
-        """The stop reaction (hold) until a fresh command answering a sample after ``now`` (s) takes over:
-        a lost controller or take-over, not a fault."""
-        target = stop_target(self.safety.stop_reaction)
-        for d in self._drives:
-            d.target = target
-        self.supervisor.restart(True, now)
+    def publish(self, stamp: float) -> int:
+        """A sample stamped ``stamp`` (s) is published: remembered; its stamp in ns (as the states'
+        ``header.stamp`` carries it)."""
+        ns = self.published_ns
+        if ns is not None:
+            before, seen = self._before, self.published
+            before.append(ns)
+            seen.add(ns)
+            if len(before) > self.PUBLISHED_MEMORY:
+                seen.discard(before.popleft())
+        ns = self.published_ns = round(stamp * 1e9)
+        return ns
 
-    def _send_setpoints(self, values: Values | None) -> None:
-        """One RPDO1 per drive: ``values`` (or zero torque / hold for None) cut to the soft URDF limits
-        (torque mode) and the drives' limits, and packed."""
-        drives = self._drives
-        counters = self.counters
-        if values is not None and not self.csp:
-            cut = list(values)
-            if self.supervisor.cut_torques(cut, [d.position for d in drives], [d.velocity for d in drives]):
-                values = tuple(cut)
-                counters.limited += 1
-        enabled = DriveState.OPERATION_ENABLED
-        for i, d in enumerate(drives):
-            if self._pack_setpoint(d, None if values is None else values[i]) and values is not None:
-                counters.limited += 1
-            if self._send(d.msg_rpdo1) and values is not None and d.target is enabled:
-                d.armed = True                # latched at this SYNC: enable operation may follow
-            elif d.target is not enabled:
-                d.armed = False
+    def wait(self, timeout: float) -> None:
+        """Wait up to ``timeout`` s for a command (or :meth:`wake`)."""
+        event = self._event
+        event.wait(timeout)
+        event.clear()
 
-    def _pack_setpoint(self, d: DriveRuntime, value: float | None) -> bool:
-        """Pack a drive's set-point (``value``, or zero torque / hold for None) into its RPDO1 after the
-        limits; whether a limit cut it."""
-        s = d.spec
-        if self.csp:
-            if d.state is not DriveState.OPERATION_ENABLED or not d.sampled:
-                d.sent = d.hold = d.position          # follow the motor while it is not driven
-                d.sent_velocity = 0.0
-                target = d.position
-            elif value is not None:
-                target = value
-                d.hold = d.position
-            else:
-                target = d.hold
-            sent, d.sent_velocity, cut = limit_setpoint(s, target, d.sent, self.sync_period,
-                                                        1.0 - self.safety.soft_limit_margin, d.sent_velocity)
-            d.sent = sent
-            d.rpdo1.codec.pack_into(d.msg_rpdo1.data, 0, wrap_int32(s.to_counts(sent)))
-        else:
-            tau = value if value is not None else 0.0
-            sent, cut = limit_torque(s, tau, d.velocity, d.position)
-            d.sent = sent
-            v = round(s.direction * sent / s.torque_unit)       # s.to_permille(sent), written out
-            m = s.max_torque_permille
-            d.rpdo1.codec.pack_into(d.msg_rpdo1.data, 0, -m if v < -m else (m if v > m else v))
-        return cut
+    def wake(self) -> None:
+        """End a :meth:`wait` (the cycle stops)."""
+        self._event.set()

@@ -1,120 +1,248 @@
-"""The cycle: one thread that, at each deadline, sends controlwords, set-points and SYNC, then decodes.
+"""The cycle: one thread that runs one SYNC at each deadline (or, in lockstep, as fast as the loop answers).
 
-The cycle thread runs on absolute deadlines on ``time.perf_counter``, sleeping in between (receiving what
-comes: late TPDOs, EMCY), timer slack 1 µs and nice -10 where Linux permits, so that it wakes on time on a
-loaded host. One cycle (:meth:`Cycle._cycle`):
+One SYNC k (:meth:`Cycle.sync`, the read → update → write of ros2_control's loop, starting from its write):
 
-1. the command to apply is picked (:meth:`~rdja_drivers.master.commands.Commands._command_to_apply`);
-2. the controlwords that changed go out (event-driven RPDO2, :meth:`Cycle._send_controlwords`);
-3. one RPDO1 per drive with the command, limited and packed
-   (:meth:`~rdja_drivers.master.commands.Commands._send_setpoints`);
-4. SYNC (:meth:`Cycle._send_sync`): every drive applies the new set-point and samples its state on it;
-5. the TPDO1s of this SYNC are received and decoded into a Sample for ``on_sample``
-   (:meth:`~rdja_drivers.master.decoding.Decoding._decode`).
+1. **write** – the command to apply (:meth:`~rdja_drivers.master.states.DriveStates.command_to_apply`), the
+   controlwords that changed (event-driven RPDO2, :meth:`~rdja_drivers.master.drive.Drive.write_controlword`),
+   one RPDO1 per drive with its set-point after the limits
+   (:meth:`~rdja_drivers.master.drive.Drive.write_setpoint`), then SYNC: every drive applies its new
+   set-point and samples its state on it;
+2. **read** – this SYNC's TPDO1s, received here (no hand-off from another thread), decoded
+   (:meth:`~rdja_drivers.master.drive.Drive.decode`) into the :class:`Sample` of the newest SYNC every
+   drive has answered, with the driver's :class:`~rdja_msgs_py.loop.DriveHold`;
+3. **update** – the safety supervisor checks the sample against the URDF limits; the composed loop
+   (:meth:`Cycle.install_loop`) computes the command answering it, taken at once (it goes out with SYNC k+1);
+4. **observe** – ``on_sample`` (the driver node's publishing), then the loop's observers.
 
-So the state sampled at SYNC k → command computed → sent before SYNC k+1 → acts from k+1 to k+2. A
-deadline missed by more than a period is skipped and counted.
+So the state sampled at SYNC k → command computed → sent before SYNC k+1 → acts from k+1 to k+2.
 
-Lockstep (``lockstep=True``): no deadlines; after publishing a sample the cycle waits up to
-``lockstep_wait`` s (wall clock) for the command answering it and then runs the next cycle at once
-(:meth:`Cycle._await_answer`: an answer to an earlier sample does not end the wait at once). It waits only
-while commands are coming (the last one younger than ``command_timeout`` of simulated time): with no
-controller it simulates as fast as it can, with one it keeps step with it, and a controller that stalls
-costs a cycle per ``lockstep_wait``, not a run of cycles without commands. Time is (SYNCs sent) x
-``sync_period``, the clock of :class:`~rdja_drivers.sim.simulated_hardware.SimulatedHardware` in lockstep;
-stamps and the command timeout use it. ``lockstep_rate`` > 0 caps the pace at that real-time factor (the
-cycle sleeps when the simulated time runs ahead of ``lockstep_rate`` x the wall-clock time since the cycle
-started; a stall is not made up by a burst beyond ``PACE_SLACK`` s of simulated time), so that observers in
-other processes (a bag recorder) keep up with a composed graph that could otherwise outrun them.
+The thread runs on absolute deadlines on ``time.perf_counter``, sleeping in between (receiving what comes:
+late TPDOs, EMCY), timer slack 1 µs and nice -10 where Linux permits, so that it wakes on time on a loaded
+host. A deadline missed by more than a period is skipped and counted; the SYNCs skipped are a stall the
+drive states judge with the next SYNC.
+
+Lockstep (``lockstep=True``): no deadlines; after a sample the cycle waits up to ``lockstep_wait`` s (wall
+clock) for the command answering it and then runs the next SYNC at once (:meth:`Cycle._await_answer`: an
+answer to an earlier sample does not end the wait at once). It waits only while commands are coming (the
+last one younger than ``command_timeout`` of simulated time): with no controller it simulates as fast as
+it can, with one it keeps step with it, and a controller that stalls costs a cycle per ``lockstep_wait``,
+not a run of cycles without commands. Time is (SYNCs sent) x ``sync_period``
+(:class:`~rdja_drivers.master.clock.SyncClock`), the clock of
+:class:`~rdja_drivers.sim.simulated_hardware.SimulatedHardware` in lockstep. ``lockstep_rate`` > 0 caps the
+pace at that real-time factor (the cycle sleeps when the simulated time runs ahead of ``lockstep_rate`` x
+the wall-clock time since the cycle started; a stall is not made up by a burst beyond ``PACE_SLACK`` s of
+simulated time), so that observers in other processes (a bag recorder) keep up with a composed graph that
+could otherwise outrun them.
+
+The per-SYNC path is tuned (the figures of ``test_cycle_fast_paths.py`` and ``test_sync_fast_paths.py``):
+attributes bound to locals, no properties, one call per drive and step.
 """
 
 from __future__ import annotations
 
 import threading
 import time
+from collections.abc import Callable
+from dataclasses import dataclass
 
-from rdja_drivers.cia402 import CW_DISABLE_VOLTAGE, CW_ENABLE_OPERATION, CW_FAULT_RESET, DriveState, controlword_towards
+from rdja_drivers.cia402 import DriveState
+from rdja_drivers.emcy import emcy_cob_id
+from rdja_drivers.frame import Frame
 from rdja_drivers.master.bus import raise_priority, set_timer_slack
-from rdja_drivers.master.commands import Commands
+from rdja_drivers.master.clock import SyncClock
+from rdja_drivers.master.commands import CommandSlot
+from rdja_drivers.master.drive import HISTORY, MALFORMED, Drive, DriveEvent
+from rdja_drivers.master.link import BusLink, Handler
+from rdja_drivers.master.report import Reporter
+from rdja_drivers.master.sample import Floats, Sample, Values, make_sample
+from rdja_drivers.master.states import DriveStates
+from rdja_drivers.pdo import SYNC_COB_ID, tpdo_cob_id
+from rdja_drivers.safety.supervisor import Supervisor
+from rdja_msgs_py.loop import ControlLoop
 
-__all__ = ["Cycle"]
+__all__ = ["Cycle", "CycleCounters"]
+
+_NONE = Floats()        # the joint values of a mechanism without joint encoders
 
 
-class Cycle(Commands):
-    """The cycle thread and one cycle."""
+@dataclass
+class CycleCounters:
+    """What the cycle counts (never reset)."""
 
+    missed_cycles: int = 0
+    late_tpdo: int = 0
+    cycle_nice: int = 0           # scheduling priority of the cycle thread (not a count)
+    malformed_frames: int = 0
+    limited: int = 0
+
+
+class Cycle:
+    """The cycle thread and one SYNC (see the module)."""
+
+    #: Consecutive cycles with a failed send before the bus counts as lost.
+    BUS_FAIL_CYCLES = 3
+    #: Lockstep: wall-clock seconds to wait for a SYNC's TPDO1s while every drive answers (a host stall must
+    #: not drop a simulated sample), and once a drive has missed one (a dead drive costs little time).
+    LOCKSTEP_TPDO_WAIT = 2.0
+    LOCKSTEP_TPDO_WAIT_MISSING = 0.01
+    #: Lockstep: s more to wait for the answer to the newest sample once an answer to an earlier one came.
+    LOCKSTEP_LATE_PATIENCE = 0.02
     #: Lockstep pacing: simulated time, s, the cycle may catch up by in a burst after a stall.
     PACE_SLACK = 0.02
+    #: Scheduling priority (nice) the cycle thread asks for: it sleeps most of each period, and a late wake
+    #: on a loaded host is a late SYNC. Without the permission it keeps the process's priority.
+    CYCLE_NICE = -10
+    #: A TPDO1 more SYNCs behind than this means the drive skipped SYNCs: re-pair it with the latest.
+    MAX_LAG = SyncClock.RING // 2
 
-    def _start_cycle(self) -> None:
+    def __init__(self, clock: SyncClock, link: BusLink, drives: list[Drive], slot: CommandSlot, states: DriveStates,
+                 supervisor: Supervisor, reporter: Reporter, *, csp: bool, encoder_drives: tuple[int, ...],
+                 lockstep_wait: float = 0.1, lockstep_rate: float = 0.0,
+                 on_sample: Callable[[Sample], None] | None = None) -> None:
+        self._clock = clock
+        self._link = link
+        self._drives = drives
+        self._slot = slot
+        self._states = states
+        self._supervisor = supervisor
+        self._reporter = reporter
+        self._csp = csp
+        self._encoder_drives = encoder_drives   # for each joint encoder, the index of the drive reading it
+        self._lockstep_wait = lockstep_wait
+        self._lockstep_rate = lockstep_rate
+        self._on_sample = on_sample
+        self._loop: ControlLoop | None = None
+        self._sync_msg = Frame(arbitration_id=SYNC_COB_ID, data=b"", is_extended_id=False)
+        self._thread: threading.Thread | None = None
+        self._stop = threading.Event()
+        self._failed = False              # stopped for a lost bus or a kill: no SYNC more
+        self._fail_streak = 0             # cycles in a row with a failed send
+        self._skipped = 0                 # SYNCs never sent (a stall) since the last one, for the drive states
+        self._published = 0               # SYNC index of the last sample
+        self.counters = CycleCounters()
+
+    # ------------------------------------------------------------------------ routes, thread
+
+    def routes(self) -> dict[int, Handler]:
+        """The receive handlers of the drives' cyclic and event frames, by COB-ID (the link's dispatch)."""
+        out: dict[int, Handler] = {}
         for d in self._drives:
-            d.rx_count = 0
-            d.base = self._sync_index
-            d.data1_index = d.decoded_index = -1
-        self._published = self._sync_index
-        self._cycle_stop.clear()
-        self._cycle_failed = False
-        self._fail_streak = 0
-        self._t_last_sync = None
-        self._stop_notifier()              # the cycle thread receives from now on
-        self._cycle_thread = threading.Thread(target=self._loop, name="cia402-cycle", daemon=True)
-        self._cycle_thread.start()
+            nid = d.spec.node_id
+            out[tpdo_cob_id(1, nid)] = self._tpdo1_handler(d)
+            if d.map.tpdo2 is not None:
+                out[tpdo_cob_id(2, nid)] = self._event_handler(d, d.on_tpdo2)
+            out[emcy_cob_id(nid)] = self._event_handler(d, d.on_emcy)
+        return out
 
-    def _stop_cycle(self) -> None:
-        self._cycle_stop.set()
-        self._command_event.set()
-        t = self._cycle_thread
+    def _tpdo1_handler(self, d: Drive) -> Handler:
+        clock, drives, take, max_lag = self._clock, self._drives, d.on_tpdo1, self.MAX_LAG
+
+        def handle(data: bytearray, timestamp: float) -> bool:
+            current = clock.index
+            if take(data, current, max_lag):
+                for x in drives:          # (a loop, not all(): no generator per frame)  # noqa: SIM110
+                    if x.data1_index < current:
+                        return False
+                return True               # every drive's TPDO1 of this SYNC has come
+            return False
+        return handle
+
+    def _event_handler(self, d: Drive, decode: Callable[[bytearray], DriveEvent | None]) -> Handler:
+        def handle(data: bytearray, timestamp: float) -> bool:
+            event = decode(data)
+            if event is not None:
+                self._event(d, event)
+            return False
+        return handle
+
+    def _event(self, d: Drive, event: DriveEvent) -> None:
+        if event.kind == MALFORMED:
+            self.counters.malformed_frames += 1
+        self._states.on_drive_event(d, event)
+
+    def install_loop(self, loop: ControlLoop | None) -> None:
+        """Run ``loop`` at every SYNC (see the module; None: no loop)."""
+        self._loop = loop
+
+    @property
+    def running(self) -> bool:
+        return self._thread is not None and self._thread.is_alive()
+
+    def start(self) -> None:
+        """Start the cycle thread (it receives from now on: the link's Notifier stops)."""
+        index = self._clock.index
+        for d in self._drives:
+            d.start_pairing(index)
+        self._published = index
+        self._stop.clear()
+        self._failed = False
+        self._fail_streak = 0
+        self._skipped = 0
+        self._clock.restart()
+        self._link.stop_notifier()
+        self._thread = threading.Thread(target=self._run, name="cia402-cycle", daemon=True)
+        self._thread.start()
+
+    def abort(self) -> None:
+        """Stop at once, sending no SYNC more (a lost bus, a kill); from any thread, the cycle's own too."""
+        self._failed = True
+        self._stop.set()
+
+    def stop(self) -> bool:
+        """Stop the cycle thread and wait for it; whether it has ended."""
+        self._stop.set()
+        self._slot.wake()
+        t = self._thread
         if t is not None and t is not threading.current_thread():
             t.join(timeout=2.0)
-        self._cycle_thread = None
-        self._resume_notifier(t)
+        self._thread = None
+        return t is None or not t.is_alive()
 
-    def _resume_notifier(self, cycle: threading.Thread | None) -> None:
-        """Receive on a Notifier again once the cycle thread has ended (frames keep coming: EMCY, the log)."""
-        if (cycle is None or not cycle.is_alive()) and self.bus_state != "recovering":
-            self._start_notifier()     # (shutting down too: it logs the NMT stop that follows)
-
-    def _loop(self) -> None:
+    def _run(self) -> None:
         try:
             self._run_cycles()
         except Exception as exc:       # keep the drives safe: report, stop the cycle, re-initialise
-            self._emit("error", f"cycle failed: {type(exc).__name__}: {exc}")
-            self._bus_error(f"cycle failed: {exc}")
+            self._reporter.emit("error", f"cycle failed: {type(exc).__name__}: {exc}")
+            self._link.lost(f"cycle failed: {exc}")
 
     def _run_cycles(self) -> None:
         set_timer_slack(1000)
+        clock = self._clock
+        lockstep = clock.lockstep
         # Lockstep has no deadlines and runs flat out: a raised priority would only starve its observers
         # (a bag recorder) on a busy host.
-        self.counters.cycle_nice = raise_priority(0 if self.lockstep else self.CYCLE_NICE)
-        T = self.sync_period
+        self.counters.cycle_nice = raise_priority(0 if lockstep else self.CYCLE_NICE)
+        T = clock.period
         deadline = time.perf_counter()
-        pace = self.lockstep and self.lockstep_rate > 0.0
-        pace_wall, pace_index = deadline, self._sync_index
-        while not self._cycle_stop.is_set():
-            if not self.lockstep:
-                self._receive_until(deadline)      # late TPDOs, EMCY, heartbeats; else asleep until the deadline
-                if self._cycle_failed:
+        pace = lockstep and self._lockstep_rate > 0.0
+        pace_wall, pace_index = deadline, clock.index
+        stop = self._stop
+        receive_until = self._link.receive_until
+        while not stop.is_set():
+            if not lockstep:
+                receive_until(deadline)            # late TPDOs, EMCY, heartbeats; else asleep until the deadline
+                if self._failed:
                     return
                 late = time.perf_counter() - deadline
                 if late > T:
                     skipped = int(late // T)
                     self.counters.missed_cycles += skipped
-                    self._skipped += skipped       # missing SYNCs for the timing watchdog
+                    self._skipped += skipped       # SYNCs never sent: a stall, judged with the next SYNC
                     deadline += skipped * T
-                if self._cycle_stop.is_set():
+                if stop.is_set():
                     break
             try:
-                self._cycle()
+                self.sync()
             except Exception as exc:   # keep the drives safe: report, stop the cycle, re-initialise
-                self._emit("error", f"cycle failed: {type(exc).__name__}: {exc}")
-                self._bus_error(f"cycle failed: {exc}")
+                self._reporter.emit("error", f"cycle failed: {type(exc).__name__}: {exc}")
+                self._link.lost(f"cycle failed: {exc}")
                 return
-            if self._cycle_failed:
+            if self._failed:
                 return
             deadline += T
             if pace:
                 pace_wall, pace_index = self._pace(pace_wall, pace_index)
-            if self.lockstep and self._commands_allowed() and self._controller_present():
+            if lockstep and self._states.commands_allowed() and self._slot.present(clock.now()):
                 self._await_answer()
 
     def _await_answer(self) -> None:
@@ -125,12 +253,13 @@ class Cycle(Commands):
         the queue drains: the loop keeps step with the newest sample instead of staying a few SYNCs
         behind for good, which the delay compensation does not expect and which made the loop unstable. A
         controller that always answers late costs that much per cycle."""
-        end = time.perf_counter() + self.lockstep_wait
-        published, seen = self._published_ns, self._published_set
+        end = time.perf_counter() + self._lockstep_wait
+        slot = self._slot
+        published, seen = slot.published_ns, slot.published
         late = False
-        while not self._cycle_stop.is_set():
-            cmd = self._command
-            if cmd is not None and cmd is not self._last_applied:
+        while not self._stop.is_set():
+            cmd = slot.latest
+            if cmd is not None and cmd is not slot.last_applied:
                 stamp = cmd[2]
                 if stamp is None or stamp == published or stamp not in seen:
                     break
@@ -140,94 +269,139 @@ class Cycle(Commands):
             remaining = end - time.perf_counter()
             if remaining <= 0.0:
                 break
-            self._command_event.wait(remaining)
-            self._command_event.clear()
+            slot.wait(remaining)
 
     def _pace(self, wall0: float, index0: int) -> tuple[float, int]:
         """Lockstep at most ``lockstep_rate`` x real time: sleep while the simulated time since ``index0``
         runs ahead of the wall-clock time since ``wall0`` (perf_counter s); the origin, moved on after a
         stall longer than ``PACE_SLACK``."""
-        ahead = (self._sync_index - index0) * self.sync_period / self.lockstep_rate - (time.perf_counter() - wall0)
+        clock = self._clock
+        rate = self._lockstep_rate
+        ahead = (clock.index - index0) * clock.period / rate - (time.perf_counter() - wall0)
         if ahead > 0.0:
-            self._cycle_stop.wait(ahead)
-        elif -ahead * self.lockstep_rate > self.PACE_SLACK:
-            return time.perf_counter(), self._sync_index
+            self._stop.wait(ahead)
+        elif -ahead * rate > self.PACE_SLACK:
+            return time.perf_counter(), clock.index
         return wall0, index0
 
-    def _cycle(self) -> None:
-        """One SYNC: command, controlwords, set-points, SYNC, this SYNC's TPDO1s decoded and published."""
-        T = self.sync_period
-        self._send_failed = False
-        values = self._command_to_apply()
-        self._send_controlwords()
-        self._send_setpoints(values)
-        t_sync = self._send_sync()
-        if self._send_failed:
+    # ------------------------------------------------------------------------------ one SYNC
+
+    def sync(self) -> None:
+        """One SYNC: write (command → controlwords → set-points → SYNC), read (this SYNC's TPDOs → decode
+        → Sample), update (limits, the control loop's command), observe (``on_sample``, the loop's
+        observers)."""
+        clock, link, drives, states = self._clock, self._link, self._drives, self._states
+        send = link.send
+        failures = link.counters.send_failures
+        # ---- write
+        skipped, self._skipped = self._skipped, 0
+        values = states.command_to_apply(clock.now(), skipped)
+        targets = states.targets
+        for i, d in enumerate(drives):
+            d.write_controlword(targets[i], send)
+        self._write_setpoints(values, targets)
+        clock.advance()
+        t_sync = clock.after_send(send(self._sync_msg))
+        if link.counters.send_failures != failures:
             self._fail_streak += 1
             if self._fail_streak >= self.BUS_FAIL_CYCLES:
-                self._bus_error(f"sends failed in {self._fail_streak} consecutive cycles: {self.last_error}")
+                link.lost(f"sends failed in {self._fail_streak} consecutive cycles: {self._reporter.last_error}")
                 return
         else:
             self._fail_streak = 0
-        # this SYNC's TPDO1s, received here (no hand-off from another thread)
-        if self.lockstep:
+        # ---- read
+        if clock.lockstep:
             wait = self.LOCKSTEP_TPDO_WAIT          # while every drive answers; else LOCKSTEP_TPDO_WAIT_MISSING
-            for d in self._drives:
+            for d in drives:
                 if d.missing:
                     wait = self.LOCKSTEP_TPDO_WAIT_MISSING
                     break
         else:
-            wait = 0.8 * T
-        if not self._receive_until(t_sync + wait, complete=True):
-            if self._cycle_failed:
+            wait = 0.8 * clock.period
+        if not link.receive_until(t_sync + wait, complete=True):
+            if self._failed:
                 return
             self.counters.late_tpdo += 1
-        self._decode()
+        sample = self._read()
+        if sample is None:
+            return
+        # ---- update
+        slot = self._slot
+        ns = slot.publish(sample.stamp)
+        why = self._supervisor.on_sample(ns, sample.position, sample.velocity, sample.effort,
+                                         sample.joint_position, sample.joint_velocity, clock.now())
+        if why:
+            states.on_limit(why)                   # a URDF limit
+        loop = self._loop
+        if loop is not None:                       # the composed loop's command answering the sample
+            try:
+                cmd = loop.update(sample)
+                if cmd is not None:
+                    slot.set(cmd.values, cmd.stamp_ns)
+            except Exception as exc:
+                self._reporter.note(f"the control loop failed: {type(exc).__name__}: {exc}")
+        # ---- observe
+        cb = self._on_sample
+        if cb is not None:
+            try:
+                cb(sample)
+            except Exception as exc:
+                self._reporter.note(f"publishing a sample failed: {exc}")
+        if loop is not None:                       # observers of the loop's results, off the command's path
+            try:
+                loop.observe()
+            except Exception as exc:
+                self._reporter.note(f"observing the control loop failed: {type(exc).__name__}: {exc}")
 
-    def _send_controlwords(self) -> None:
-        """The controlwords that step each drive towards its target (event-driven RPDO2), repeated when
-        unanswered for ``CW_REPEAT`` cycles. A held drive (quick stop active) is told to enable operation only
-        once a command's set-point has gone out with a SYNC before (``armed``): enable operation acts on
-        receipt, and the drive then applies the target it latched last, which during the hold was zero
-        torque (in the composed loop on a loaded host, zero torque for the 10 ms to the next SYNC let a held
-        1 N m sag the output 4 mrad at the take-over)."""
-        for d in self._drives:
-            if (d.state is DriveState.OPERATION_ENABLED and d.target is DriveState.OPERATION_ENABLED
-                    and d.last_cw == CW_ENABLE_OPERATION):
-                d.cw_age += 1                 # enabled and told so: what the general case below does
-                continue
-            if (d.state is DriveState.QUICK_STOP_ACTIVE and d.target is DriveState.OPERATION_ENABLED
-                    and not d.armed):
-                continue                      # this cycle's set-point first (see above)
-            cw = None if d.state is None else controlword_towards(d.state, d.target)
-            if cw is None or (d.last_cw is None and self._reached(d)):
-                continue                      # nothing to ask (a drive already where it should be)
-            repeat = d.cw_age >= self.CW_REPEAT and not self._reached(d)
-            if repeat and cw == CW_FAULT_RESET == d.last_cw:
-                cw = CW_DISABLE_VOLTAGE       # the fault reset acts on a rising edge of bit 7: drop it first
-            if cw != d.last_cw or repeat:
-                d.msg_rpdo2.data[0] = cw & 0xFF
-                d.msg_rpdo2.data[1] = (cw >> 8) & 0xFF
-                self._send(d.msg_rpdo2)
-                d.last_cw = cw
-                d.cw_age = 0
-            else:
-                d.cw_age += 1
+    def _write_setpoints(self, values: Values | None, targets: list[DriveState]) -> None:
+        """One RPDO1 per drive: ``values`` (or zero torque / hold for None) cut to the soft URDF limits
+        (torque mode) and to each drive's limits."""
+        drives = self._drives
+        counters = self.counters
+        send = self._link.send
+        if values is None:
+            for i, d in enumerate(drives):
+                d.write_setpoint(None, targets[i], send)
+            return
+        if not self._csp:
+            cut = list(values)
+            if self._supervisor.cut_torques(cut, [d.position for d in drives], [d.velocity for d in drives]):
+                values = tuple(cut)
+                counters.limited += 1
+        for i, d in enumerate(drives):
+            if d.write_setpoint(values[i], targets[i], send):
+                counters.limited += 1
 
-    def _send_sync(self) -> float:
-        """Send SYNC k (recording its time and stamp, counting the period); the perf_counter after it, s."""
-        self._tpdo_complete = False
-        index = self._sync_index = self._sync_index + 1
-        k = index % self.SYNC_RING
-        self._sync_perf[k] = time.perf_counter()
-        self._sync_stamp[k] = index * self.sync_period if self.lockstep else time.time()    # (self.now)
-        if not self._send(self._sync_msg):
-            self._sync_index -= 1
-        t_sync = time.perf_counter()
-        last = self._t_last_sync
-        if last is not None:
-            c = self.counters
-            self._periods[c.cycles % self.PERIOD_WINDOW] = t_sync - last
-            c.cycles += 1
-        self._t_last_sync = t_sync
-        return t_sync
+    def _read(self) -> Sample | None:
+        """Decode every drive's latest TPDO1; the Sample of the newest SYNC every drive has answered, each
+        drive's values of that very SYNC, or None when a drive has not answered yet or that SYNC was the
+        last sample (built without a listener too: the safety supervisor checks every sample)."""
+        clock = self._clock
+        drives = self._drives
+        newest = None
+        for d in drives:
+            event = d.decode(clock)
+            if event is not None:
+                self._event(d, event)
+        for d in drives:
+            if not d.sampled:
+                return None
+            j = d.decoded_index
+            if newest is None or j < newest:
+                newest = j
+        if newest is None or newest <= self._published:
+            return None
+        self._published = newest
+        k = newest % HISTORY
+        rows = []
+        for d in drives:
+            e = d.history[k]
+            rows.append(e if e is not None and e[0] == newest else d.row(newest))
+        # every row is of SYNC ``newest``: each drive's TPDO1 of it is fresh if it is the latest SYNC
+        fresh = (newest == clock.index,) * len(rows)
+        _, position, velocity, effort, jposition, jvelocity = zip(*rows, strict=True)
+        enc = self._encoder_drives
+        return make_sample(
+            float(clock.stamp[newest % clock.RING]), Floats(position), Floats(velocity), Floats(effort),
+            Floats([jposition[i] for i in enc]) if enc else _NONE,
+            Floats([jvelocity[i] for i in enc]) if enc else _NONE, fresh, self._states.drive_hold())

@@ -1,74 +1,113 @@
-"""Bus recovery: bring the bus up (connect → configure → start, written once here), lose it, bring it back.
+"""The bus's life: bring-up (open → configure → start, written once here), loss, re-initialisation, shutdown.
 
-A failed send is counted; failures in ``BUS_FAIL_CYCLES`` consecutive cycles, a failed receive or a bus-off
-error frame stop the cycle and re-initialise the bus (close, reopen, bring-up, re-enable if it was enabled)
-from a recovery thread, retrying every ``RECOVERY_BACKOFF`` s, without restarting the process.
-``reinitialise`` does the same at once (``~/init``); ``kill`` stops the cycle abruptly (a master that died).
+:class:`Recovery` is the only writer of ``bus_state`` (``down``, ``up``, ``recovering``, ``killed``). A
+failed send is counted; failures in ``BUS_FAIL_CYCLES`` consecutive cycles, a failed receive or a bus-off
+error frame are a lost bus (:class:`~rdja_drivers.master.link.BusLink` reports it to
+:meth:`Recovery.bus_lost`): the cycle stops and a recovery thread re-initialises the bus (close, reopen,
+bring-up, re-enable if it was enabled), retrying every ``RECOVERY_BACKOFF`` s, without restarting the
+process. ``reinitialise`` does the same at once (``~/init``); ``kill`` stops the cycle abruptly (a master
+that died); ``shutdown`` disables the drives (0x06, 0x00) and sends NMT stop before the bus closes.
 """
 
 from __future__ import annotations
 
+import contextlib
 import threading
 import time
 
+from rdja_drivers.master.bringup import BringUp
 from rdja_drivers.master.cycle import Cycle
+from rdja_drivers.master.drive import Drive
+from rdja_drivers.master.link import BusLink
+from rdja_drivers.master.report import Reporter
+from rdja_drivers.master.states import DriveStates
+from rdja_drivers.master.steps import StateSteps
+from rdja_drivers.nmt import NMT_STOP
 
 __all__ = ["Recovery"]
 
 
-class Recovery(Cycle):
-    """Bring-up of the bus, its loss and its re-initialisation."""
+class Recovery:
+    """Bring-up of the bus, its loss, its re-initialisation and its shutdown (see the module)."""
+
+    #: Seconds between re-initialisation attempts.
+    RECOVERY_BACKOFF = 0.5
+
+    def __init__(self, link: BusLink, cycle: Cycle, drives: list[Drive], bringup: BringUp, states: DriveStates,
+                 steps: StateSteps, reporter: Reporter, lock: threading.RLock) -> None:
+        self._link = link
+        self._cycle = cycle
+        self._drives = drives
+        self._bringup = bringup
+        self._states = states
+        self._steps = steps
+        self._reporter = reporter
+        self._lock = lock
+        self._thread: threading.Thread | None = None
+        self._closing = threading.Event()
+        self.bus_state = "down"
+        self.reinitialisations = 0
+
+    def configure(self) -> None:
+        """Open the bus, configure every drive by SDO, NMT start, start the cycle (drives disabled)."""
+        with self._lock:
+            self._closing.clear()
+            self._bring_up()
+            self.bus_state = "up"
 
     def _bring_up(self) -> None:
         """Open the bus, configure every drive by SDO, NMT start, start the cycle (drives disabled); closed
         again if the drives cannot be configured."""
-        self._connect()
+        link = self._link
+        link.open(self._cycle.routes())
+        for d in self._drives:
+            d.attach(link.node(d.spec.node_id, self._bringup.sdo_timeout))
+        self._states.reset()
         try:
-            self._configure_drives()
+            self._bringup.configure(self._drives)
         except Exception:
             self._disconnect()
             raise
-        self._start_cycle()
+        self._cycle.start()
 
-    def _bus_error(self, why: str) -> None:
-        """Stop the cycle and re-initialise the bus from a recovery thread."""
+    def bus_lost(self, why: str) -> None:
+        """Stop the cycle and re-initialise the bus from a recovery thread (the link's ``on_lost``)."""
         if self._closing.is_set() or self.bus_state in ("recovering", "killed", "down"):
             return
         self.bus_state = "recovering"
-        self._cycle_failed = True
-        self._cycle_stop.set()
-        self._emit("error", f"bus lost ({why}); re-initialising")
+        self._cycle.abort()
+        self._reporter.emit("error", f"bus lost ({why}); re-initialising")
         thread = threading.Thread(target=self._recover_bus, name="cia402-recovery", daemon=True)
         thread.start()
-        self._recovery_thread = thread
+        self._thread = thread
 
     def _recover_bus(self) -> None:
         while not self._closing.is_set():
             with self._lock:
                 if self._closing.is_set() or self.bus_state != "recovering":
                     return                 # closed, or brought up meanwhile (~/init)
-                enable = self._want_enabled    # as wanted now (a deactivation during the backoff counts)
+                enable = self._states.want_enabled   # as wanted now (a deactivation during the backoff counts)
                 self._stop_cycle()
                 self._disconnect()
                 try:
                     self._bring_up()
                     if enable:
-                        self.enable()
+                        self._steps.enable()
                 except Exception as exc:
-                    self._emit("error", f"re-initialisation failed: {exc}")
+                    self._reporter.emit("error", f"re-initialisation failed: {exc}")
                     self._stop_cycle()
                     self._disconnect()
                 else:
-                    self.counters.reinitialisations += 1
+                    self.reinitialisations += 1
                     self.bus_state = "up"
-                    self._emit("info", "bus re-initialised")
+                    self._reporter.emit("info", "bus re-initialised")
                     return
             self._closing.wait(self.RECOVERY_BACKOFF)
 
     def reinitialise(self, timeout: float = 5.0) -> None:
         """Close and bring the bus up again now (``~/init`` after a killed or lost cycle)."""
         with self._lock:
-            enabled = self._want_enabled
+            enabled = self._states.want_enabled
             self._stop_cycle()
             self._disconnect()
             self._closing.clear()
@@ -78,9 +117,9 @@ class Recovery(Cycle):
                 self.bus_state = "down"
                 raise
             self.bus_state = "up"
-            self.counters.reinitialisations += 1
+            self.reinitialisations += 1
             if enabled:
-                self.enable(timeout)
+                self._steps.enable(timeout)
 
     def wait_recovered(self, timeout: float) -> bool:
         """Wait for a running recovery to finish; whether the bus is up."""
@@ -89,7 +128,7 @@ class Recovery(Cycle):
             remaining = deadline - time.monotonic()
             if remaining <= 0.0:
                 break
-            t = self._recovery_thread
+            t = self._thread
             if t is not None and t.is_alive():
                 t.join(min(remaining, 0.05))
             else:
@@ -99,10 +138,36 @@ class Recovery(Cycle):
     def kill(self) -> None:
         """Debug: stop the cycle abruptly, sending nothing more (a master that died)."""
         self.bus_state = "killed"
-        self._cycle_failed = True
-        self._cycle_stop.set()
-        self._command_event.set()
-        t = self._cycle_thread
-        if t is not None:
-            t.join(timeout=2.0)
-        self._resume_notifier(t)
+        self._cycle.abort()
+        if self._cycle.stop():
+            self._link.start_notifier()    # (frames keep coming: EMCY, the log)
+
+    def shutdown(self, timeout: float = 1.0) -> None:
+        """Disable the drives (0x06 shutdown, then 0x00 disable voltage), NMT stop, close the bus."""
+        self._closing.set()
+        rt = self._thread
+        if rt is not None and rt is not threading.current_thread():
+            rt.join(timeout=5.0)
+        with self._lock:
+            self._steps.power_down(timeout)
+            self._stop_cycle()
+            if self._link.bus is not None:
+                for d in self._drives:
+                    if d.node is not None:
+                        with contextlib.suppress(Exception):
+                            d.node.nmt.send_command(NMT_STOP)
+                time.sleep(0.01)       # let the notifier log the last frames
+            self._disconnect()
+            self._link.close_log()
+            self.bus_state = "down"
+
+    def _stop_cycle(self) -> None:
+        """Stop the cycle; once it has ended, receive on a Notifier again (shutting down too: it logs the NMT
+        stop that follows), unless a recovery is under way."""
+        if self._cycle.stop() and self.bus_state != "recovering":
+            self._link.start_notifier()
+
+    def _disconnect(self) -> None:
+        self._link.close()
+        if self.bus_state not in ("killed", "recovering"):   # a recovery stays one until it succeeds
+            self.bus_state = "down"

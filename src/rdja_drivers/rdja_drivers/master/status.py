@@ -1,4 +1,11 @@
-"""What the master counts and shows: the counters, a drive's and the master's status snapshot."""
+"""What the master counts and shows: all its counters, a drive's and the master's status snapshot.
+
+Each part of the master counts what it does in counters of its own (the link's
+:class:`~rdja_drivers.master.link.LinkCounters`, the cycle's :class:`~rdja_drivers.master.cycle.CycleCounters`,
+the command slot's :class:`~rdja_drivers.master.commands.CommandCounters`, the clock's ``cycles``, the drive
+states' ``take_overs_lost``, the recovery's ``reinitialisations``); :class:`MasterCounters` is the snapshot of
+all of them, with the same fields as before they were split.
+"""
 
 from __future__ import annotations
 
@@ -8,35 +15,24 @@ from dataclasses import asdict, dataclass
 import numpy as np
 import numpy.typing as npt
 
-from rdja_drivers.master.runtime import DriveRuntime
+from rdja_drivers.cia402 import DriveState
+from rdja_drivers.master.commands import CommandCounters
+from rdja_drivers.master.cycle import CycleCounters
+from rdja_drivers.master.drive import Drive
+from rdja_drivers.master.link import LinkCounters
 from rdja_drivers.safety.supervisor import SafetySnapshot
 
 __all__ = ["DriveStatus", "MasterCounters", "MasterStatus", "drive_status", "period_percentiles"]
 
 
 @dataclass
-class MasterCounters:
-    """The master's running counts since it was made (never reset; the diagnostics take differences)."""
+class MasterCounters(CommandCounters, CycleCounters, LinkCounters):
+    """The master's running counts since it was made (never reset; the diagnostics take differences): a
+    snapshot of the counters of its parts."""
 
     cycles: int = 0
-    missed_cycles: int = 0
-    late_tpdo: int = 0
-    cycle_nice: int = 0           # scheduling priority of the cycle thread (not a count)
-    tx_frames: int = 0
-    rx_frames: int = 0
-    tx_bits: int = 0
-    rx_bits: int = 0
-    send_failures: int = 0
-    receive_errors: int = 0
-    bus_off: int = 0
     reinitialisations: int = 0
-    malformed_frames: int = 0
-    commands: int = 0
-    commands_on_time: int = 0     # SYNCs that applied the answer to the sample of the SYNC before
-    commands_late: int = 0        # SYNCs that applied an older command (the answer had not come yet)
-    command_timeouts: int = 0
     take_overs_lost: int = 0      # take-overs after a recovery lost to a controller that fell behind
-    limited: int = 0
 
 
 @dataclass(frozen=True)
@@ -103,10 +99,10 @@ class MasterStatus:
                    drives=drives, last_error=last_error, safety=safety, **asdict(counters))
 
 
-def drive_status(d: DriveRuntime) -> DriveStatus:
-    """The diagnostics' view of one drive."""
+def drive_status(d: Drive, target: DriveState) -> DriveStatus:
+    """The diagnostics' view of one drive on its way to ``target``."""
     return DriveStatus(name=d.spec.name, node_id=d.spec.node_id, state=str(d.state or "silent"),
-                       statusword=d.statusword, target=str(d.target), emcy=str(d.emcy or ""),
+                       statusword=d.statusword, target=str(target), emcy=str(d.emcy or ""),
                        emcy_count=d.emcy_count, missing_tpdo=d.missing_total, position=d.position,
                        velocity=d.velocity, effort=d.effort)
 

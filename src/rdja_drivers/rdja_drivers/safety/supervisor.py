@@ -175,6 +175,10 @@ class Supervisor:
             return False
         return self.monitor.cut_torques(tau, position, velocity)
 
+    def cancel_hold(self) -> None:
+        """A stop or a new enable: the hold until a fresh command ends (the drives stop, or start afresh)."""
+        self.holding = False
+
     def restart(self, hold: bool, now: float, startup: bool = False) -> None:
         """Drives enabled (at time ``now``, s): the watchdog starts afresh; with ``hold`` the drives hold
         until a fresh command (:meth:`releases_hold`). ``startup``: the first enable, whose hold waits for
