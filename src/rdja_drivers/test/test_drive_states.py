@@ -152,3 +152,45 @@ def test_a_command_timeout_holds_and_a_fresh_command_releases_the_hold_by_itself
     assert rig.states.targets == [HOLD, HOLD] and not rig.states.fault
     rig.answer(rig.report())                                 # a fresh one: the hold ends (no fault latched)
     assert rig.states.targets == [ENABLED, ENABLED] and rig.answer(rig.report()) == (0.5, -0.25)
+
+
+@pytest.mark.parametrize("fresh_after", [False, True], ids=["stale-after", "fresh-after"])
+@pytest.mark.parametrize("stall", [0.3, 2.0])
+def test_a_stall_of_the_cycle_latches_the_watchdog_stop_whatever_the_command_after_it(
+        stall: float, fresh_after: bool) -> None:
+    """The cycle stalled ``stall`` s (its SYNCs never sent) while the drives followed commands (the watchdog
+    still in its start-up grace): the drives applied the last command open loop that long. The SYNC after
+    it latches the watchdog's stop (hold), whether the command it finds is the stale one from before the
+    stall or a fresh one; fresh commands do not release it, only a recovery does."""
+    rig = Rig()
+    rig.follow()
+    assert not rig.supervisor.watchdog.armed
+    ns = rig.report()
+    skipped = round(stall / T)
+    if fresh_after:                                          # the controller answered right after the stall
+        assert rig.answer(ns, skipped) is None
+    else:                                                    # the command from before the stall, now stale
+        rig.slot.set([0.5, -0.25], ns)
+        assert rig.states.command_to_apply(time.time() + stall, skipped) is None
+    fault = rig.states.fault
+    assert fault.startswith("timing watchdog:") and f"the last {skipped} never sent" in fault
+    assert f"stalled {skipped} SYNCs, {skipped * T:.3f} s" in fault
+    assert ("error", f"fault stop: {fault}") in rig.events
+    assert rig.states.targets == [HOLD, HOLD]
+    for _ in range(1000):                                    # a second of fresh commands: still held, latched
+        assert rig.answer(rig.report()) is None
+    assert rig.states.targets == [HOLD, HOLD] and rig.states.fault == fault
+    rig.enable()                                             # ~/recover
+    assert not rig.states.fault
+    rig.answer(rig.report())
+    assert rig.states.targets == [ENABLED, ENABLED]
+
+
+def test_a_short_stall_or_one_while_the_drives_hold_latches_nothing() -> None:
+    rig = Rig()
+    rig.follow()
+    assert rig.answer(rig.report(), skipped=10) == (0.5, -0.25)     # 10 SYNCs: below the 20 of the stop
+    assert not rig.states.fault and rig.supervisor.watchdog.bursts == 1
+    rig.states.halt()
+    rig.answer(rig.report(), skipped=500)                    # halted: the drives hold by themselves
+    assert not rig.states.fault

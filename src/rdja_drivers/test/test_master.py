@@ -4,6 +4,7 @@ bring-up checks, bus loss and re-initialisation, command checks, lockstep time."
 from __future__ import annotations
 
 import itertools
+import re
 import time
 from collections.abc import Callable, Iterator
 from pathlib import Path
@@ -236,23 +237,32 @@ def test_the_first_enable_holds_a_loaded_joint_until_the_first_command(channel: 
         sim.stop()
 
 
-def test_a_stall_of_the_cycle_longer_than_the_watchdog_stops_and_holds(sim: SimulatedHardware, channel: str) -> None:
+@pytest.mark.parametrize("stall", [0.04, 0.15])
+def test_a_stall_of_the_cycle_longer_than_the_watchdog_stops_and_holds(sim: SimulatedHardware, channel: str,
+                                                                       stall: float) -> None:
     """Wall clock, the chain in the cycle (as composed): every sample answered at once, on time. Once the
-    loop is established, one answer takes 40 ms (a stalled step): the cycle skips the SYNCs it could not
+    loop is established, the cycle stalls ``stall`` s after one answer: it skips the SYNCs it could not
     send, the drives ran open loop that long, and the watchdog counts them as missing: a fault stop that
-    holds, though the command after the stall is on time."""
+    holds, though the command the SYNC after the stall finds answers the sample before it (40 ms) or has
+    gone stale (0.15 s, beyond the 0.1 s command timeout and within the drives' 0.25 s RPDO timeout, past
+    which they fault by themselves); the fresh commands after it do not release it, only recover does."""
     events: list[tuple[str, str]] = []
-    stalled: list[int] = []
+    stalled: list[float] = []
     m: Cia402Master
 
     def answer(s: Sample) -> None:
-        if m.supervisor.watchdog.armed and not stalled and not m.fault:
-            stalled.append(m.counters.cycles)
-            time.sleep(0.04)
         m.set_command([0.0, 0.0], stamp_ns=round(s.stamp * 1e9))
+        if m.supervisor.watchdog.armed and not m.supervisor.holding and not stalled and not m.fault:
+            time.sleep(stall)       # after the answer: the command the SYNC after the stall finds is as old
+            stalled.append(time.monotonic())
 
-    m = Cia402Master(load_hardware("nagai2011"), BusConfig("virtual", channel), on_sample=answer,
-                     on_event=lambda *e: events.append(e))
+    def event(level: str, text: str) -> None:
+        events.append((level, text))
+        if text.startswith("fault stop") and stalled and not stopped:
+            stopped.append(time.monotonic())
+
+    stopped: list[float] = []
+    m = Cia402Master(load_hardware("nagai2011"), BusConfig("virtual", channel), on_sample=answer, on_event=event)
     try:
         m.configure()
         m.enable()
@@ -263,9 +273,18 @@ def test_a_stall_of_the_cycle_longer_than_the_watchdog_stops_and_holds(sim: Simu
             m.recover()                 # a loaded host's own stall stopped it before the injected one
         assert stalled, f"stopped before the stall: {m.fault}"
         assert "timing watchdog" in m.fault and "never sent" in m.fault, m.fault
+        # the stop is the injected stall's, at the SYNC after it (not a later stall of a loaded host)
+        never_sent = re.search(r"the last (\d+) never sent", m.fault)
+        assert never_sent is not None and int(never_sent[1]) >= 0.9 * stall / 1e-3, m.fault
+        assert stopped and stopped[0] - stalled[0] < 0.05, (stopped, stalled, m.fault)
         assert m.counters.missed_cycles >= 20
         wait(lambda: all(d.state is DriveState.QUICK_STOP_ACTIVE for d in m.drives), 2.0, "the hold")
         assert any("fault stop: timing watchdog" in text for _, text in events)
+        fault, n = m.fault, m.counters.commands
+        wait(lambda: m.counters.commands > n + 300, 10.0, "fresh commands after the stop")
+        assert m.fault == fault and all(d.state is DriveState.QUICK_STOP_ACTIVE for d in m.drives)
+        m.recover()
+        assert not m.fault
     finally:
         m.shutdown()
 
@@ -295,7 +314,12 @@ def test_a_take_over_that_falls_behind_holds_again_until_the_controller_keeps_up
     try:
         m.configure()
         m.enable()
-        wait(lambda: m.supervisor.watchdog.armed, 10.0, "the loop established")
+        for _ in range(5):
+            wait(lambda: (m.supervisor.watchdog.armed and not m.supervisor.holding) or m.fault, 10.0,
+                 "the loop established")
+            if not m.fault:
+                break
+            m.recover()                 # a loaded host's own stall stopped it before the loop was established
         mode["lag"] = -1
         wait(lambda: m.fault, 5.0, "the watchdog's stop")
         mode.update(lag=8, answered=0)

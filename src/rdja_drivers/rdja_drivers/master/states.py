@@ -16,8 +16,11 @@ re-enable). The supervisor's stops (timing watchdog, URDF limits) latch the same
 **Commands.** A command older than ``command_timeout`` is a controller loss: the drives stop with the
 ``stop_reaction`` (default hold) until a fresh command comes (the bumpless hand-over of
 :mod:`rdja_drivers.safety.supervisor`), reported as an event; the timing watchdog
-(:mod:`rdja_drivers.safety.watchdog`) judges every applied command first, and its breach latches. None
-is applied unless every drive is operation enabled, no
+(:mod:`rdja_drivers.safety.watchdog`) judges every applied command first, and its breach latches. A
+stall of the cycle (SYNCs it never sent) of at least ``watchdog_stop_cycles`` SYNCs while the drives
+follow a controller's commands (answering published samples) latches the watchdog's stop whatever the
+freshness of the command after it, and whether the watchdog is armed yet: the drives applied the last
+command open loop that long. None is applied unless every drive is operation enabled, no
 fault stop is latched and no halt is on; after a recovery (and, in torque mode with the hold reaction,
 after the first enable) the drives hold until a fresh command releases them.
 """
@@ -187,12 +190,18 @@ class DriveStates:
     def command_to_apply(self, now: float, skipped: int) -> Values | None:
         """The command values this SYNC (at ``now``, s) applies, or None (zero torque, or hold): the latest
         command if it is fresh and commands are allowed, after ``skipped`` SYNCs the cycle never sent (a
-        stall). Reports a timeout or a resumption; counts on-time and late answers."""
+        stall). Reports a stall, a timeout or a resumption; counts on-time and late answers."""
         slot = self._slot
         cmd, fresh, timed_out, new = slot.take(now)
         allowed = self.commands_allowed()
         sup = self._supervisor
         reporter = self._reporter
+        if skipped and allowed and cmd is not None:   # a stall while the drives followed commands: the watchdog
+            stall = sup.on_stall(skipped, cmd[2])
+            if stall:
+                self.fault_stop(stall, reaction=self._safety.stop_reaction)
+                allowed = False
+                skipped = 0
         if timed_out:
             reporter.emit("warn", f"no command for {slot.timeout:g} s")
             if allowed:                       # controller lost: the stop reaction, until a fresh command

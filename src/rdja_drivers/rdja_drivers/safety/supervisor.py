@@ -12,6 +12,9 @@
   timing watchdog (:class:`~rdja_drivers.safety.watchdog.TimingWatchdog`), with the SYNCs the cycle
   skipped since the one before (a stall of the host: missing ones); a breach is returned for a
   stop; while the supervisor holds after a recovery it says whether this command releases the hold;
+* :meth:`Supervisor.on_stall`, after a stall of the cycle while the drives follow commands (SYNCs it never
+  sent: the drives applied the last command open loop meanwhile): a stall of at least the watchdog's
+  ``stop_cycles`` SYNCs is a breach, whatever the freshness of the command after it;
 * :meth:`Supervisor.cut_torques`, on the torques to pack (torque mode): the soft limits.
 
 The watchdog judges the loop's timing, so it watches commands that answer a published sample (every
@@ -147,6 +150,16 @@ class Supervisor:
             return ""
         age = self.last_age = self._seq - seq
         return self.watchdog.observe(age, new, skipped)
+
+    def on_stall(self, skipped: int, stamp_ns: int | None) -> str:
+        """The driver's cycle stalled while the drives followed commands: ``skipped`` SYNCs were never sent
+        and the drives applied the last command (stamped ``stamp_ns``) open loop that long. At least the
+        watchdog's ``stop_cycles`` of them: the breach, whatever the freshness of the command after the
+        stall ("" for a shorter stall, judged with the next command by :meth:`on_command`, and for a
+        command that answers no sample: an open-loop publisher has no loop to time)."""
+        if stamp_ns is None or stamp_ns not in self._seq_of:
+            return ""
+        return self.watchdog.stall(skipped, self.period)
 
     @property
     def take_over_lost(self) -> str:

@@ -17,8 +17,10 @@ What they mean for safety, and so what the thresholds are:
 * **Skipped** (a SYNC the driver never sent: its cycle thread woke more than a period late, a stall of
   the host): the drives re-apply the old torque open loop as for a missing command, so each skipped SYNC
   counts as missing, in the run and in the window, before the SYNC that follows the stall is judged. A
-  stall of the driver longer than ``stop_cycles`` periods is a breach even when the command after it
-  is on time.
+  stall of the driver of at least ``stop_cycles`` periods while the drives follow commands is a breach
+  whatever the command after it, on time, late or stale, and armed or not (:meth:`TimingWatchdog.stall`):
+  a long stall ends the freshness of the last command too, and judged only as a stale command it would
+  give a hold that the next fresh command releases by itself.
 * Before that, a warning: ``warn_cycles`` missing SYNCs in a row is a **burst** (a stall of the
   controller or of the host, reported with its length); a fresh share below ``warn_fresh`` over the
   window is **degraded running**.
@@ -140,6 +142,21 @@ class TimingWatchdog:
             self._fresh_in_window += bit
         ring[k] = bit
         self._k = (k + 1) % window
+
+    def stall(self, skipped: int, period: float) -> str:
+        """The driver's cycle stalled: ``skipped`` SYNCs of ``period`` s were never sent while the drives
+        followed commands. At least ``stop_cycles`` of them are counted as missing and are a breach, armed
+        or not and whatever the command after the stall (the drives applied the last one open loop that
+        long); "" for a shorter stall, which :meth:`observe` counts with the next command."""
+        c = self.config
+        if skipped < c.stop_cycles:
+            return ""
+        self._skip(skipped)
+        if not self.breach:
+            self.breach = (f"timing watchdog: {self.consecutive} consecutive SYNCs without a fresh command "
+                           f"(limit {c.stop_cycles}; the last {skipped} never sent: the driver's cycle stalled "
+                           f"{skipped} SYNCs, {skipped * period:.3f} s)")
+        return self.breach
 
     def observe(self, age: int, new: bool = True, skipped: int = 0) -> str:
         """One SYNC applied a command ``age`` samples old, ``new`` since the SYNC before or not, after
