@@ -95,6 +95,20 @@ def test_a_stall_of_the_drivers_cycle_counts_its_skipped_syncs_as_missing() -> N
     assert w.missing == 24 and w.observed == 224 and w.consecutive == 24   # (the stop: not applied)
 
 
+def test_a_stall_of_stop_cycles_is_a_breach_armed_or_not_and_a_shorter_one_is_left_to_the_next_command() -> None:
+    """The SYNC after a stall of the driver's cycle: 300 SYNCs (0.3 s) never sent are a breach at once,
+    before the loop is armed too, named in SYNCs and seconds; 19 are left to :meth:`observe`."""
+    w = TimingWatchdog()
+    for _ in range(10):
+        w.observe(0)
+    assert not w.armed
+    assert w.stall(19, 0.001) == "" and w.missing == 0 and w.consecutive == 0     # not counted here
+    breach = w.stall(300, 0.001)
+    assert breach == w.breach and "300 consecutive SYNCs" in breach and "the last 300 never sent" in breach
+    assert "stalled 300 SYNCs, 0.300 s" in breach and w.missing == 300 and w.longest == 300
+    assert w.stall(2000, 0.001) == breach                   # latched once: the first breach stays
+
+
 def test_short_stalls_of_the_cycle_warn_and_a_host_that_skips_half_its_syncs_stops() -> None:
     w = TimingWatchdog(WatchdogConfig(window=100, grace_cycles=100))
     for _ in range(200):
