@@ -49,14 +49,13 @@ thread that publishes every ``diagnostic_period`` and at once on a fault or a ti
 
 from __future__ import annotations
 
-import math
 import sys
-import time
 from collections.abc import Sequence
 
 import numpy as np
 import numpy.typing as npt
 import rclpy
+from diagnostic_msgs.msg import DiagnosticArray
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.exceptions import InvalidParameterTypeException, InvalidParameterValueException
 from rclpy.executors import SingleThreadedExecutor
@@ -71,7 +70,9 @@ from rdja_drivers.node.diagnostics import DriverDiagnostics
 from rdja_drivers.node.parameters import NODE_NAME, declare_parameters, timeout_reason
 from rdja_drivers.node.safety import command_stamp_reason, declare_safety
 from rdja_drivers.node.services import DriverServices
+from rdja_drivers.node.shared import Publishing, Refusals
 from rdja_drivers.node.simulation import SimulationHost
+from rdja_drivers.sim.plant import ground_truth_names
 from rdja_drivers.sim.simulated_hardware import SimulatedHardware
 from rdja_msgs_py import qos
 from rdja_msgs_py.conversions import (
@@ -79,7 +80,7 @@ from rdja_msgs_py.conversions import (
     read_joint_values,
 )
 from rdja_msgs_py.hotpath import HotPath
-from rdja_msgs_py.names import CLOCK, topics_for
+from rdja_msgs_py.names import CLOCK, DIAGNOSTICS, topics_for
 from rdja_msgs_py.node_support import (
     StartupError,
     accept_whole_numbers,
@@ -127,14 +128,23 @@ class CanMotorDriver(LifecycleNode):
         self.master: Cia402Master | None = None
         self.lifecycle = "unconfigured"
         self._active = False
-        self.publishing = True
+        self.publishing = Publishing()
         self._released = False
-        self.refused = 0
-        self.last_refusal = ""
-        self._last_refusal_log = -math.inf
-        self.trigger_services = DriverServices(self)
-        self.simulation = SimulationHost(self) if self.p.simulate else None
-        self.diagnostics = DriverDiagnostics(self)
+        self.refusals = Refusals(self.get_logger())
+        self.simulation = SimulationHost(
+            self.hw, self.p, topics,
+            truth=JointStateOut(self, topics.sim_ground_truth, ground_truth_names(self.hw)),
+            subscribe=self.hot_path.subscribe, create_service=self.create_service, master=self._master,
+            refuse=self.refusals.refuse, wake=self._wake, logger=self.get_logger(),
+            publishing=self.publishing) if self.p.simulate else None
+        self.diagnostics = DriverDiagnostics(
+            self.create_publisher(DiagnosticArray, DIAGNOSTICS, qos.DIAGNOSTICS), p=self.p, hw=self.hw,
+            safety=self.safety, master=self._master, lifecycle=self._lifecycle,
+            command_timeout=self._command_timeout, refusals=self.refusals, publishing=self.publishing,
+            simulation=self.simulation)
+        self.trigger_services = DriverServices(self.create_service, master=self._master, lifecycle=self._lifecycle,
+                                               start=self.start, wake=self._wake, logger=self.get_logger(),
+                                               simulation=self.simulation)
         self.get_logger().info(
             f"hardware {self.hw.name} ({self.hw.mechanism}, {len(self.hw.drives)} drives, {self.hw.mode}) on "
             f"{self.p.interface}:{self.p.channel}" + (" with simulated drives" if self.p.simulate else "")
@@ -145,6 +155,21 @@ class CanMotorDriver(LifecycleNode):
     def sim(self) -> SimulatedHardware | None:
         """The simulated hardware while it runs (simulate:=true, configured)."""
         return self.simulation.sim if self.simulation is not None else None
+
+    # What the helpers are given (callables: the values change while the node runs).
+
+    def _master(self) -> Cia402Master | None:
+        return self.master
+
+    def _lifecycle(self) -> str:
+        return self.lifecycle
+
+    def _command_timeout(self) -> float:
+        return self.command_timeout
+
+    def _wake(self) -> None:
+        """Publish the diagnostics now (an event worth showing at once)."""
+        self.diagnostics.wake()
 
     def destroy_node(self) -> None:
         self.hot_path.stop()
@@ -262,14 +287,6 @@ class CanMotorDriver(LifecycleNode):
 
     # ----------------------------------------------------------------------------------- data in
 
-    def _refuse(self, what: str, why: str) -> None:
-        self.refused += 1
-        self.last_refusal = f"{what}: {why}"
-        now = time.monotonic()
-        if now - self._last_refusal_log >= 1.0:
-            self._last_refusal_log = now
-            self.get_logger().warning(f"refused {what} (nothing sent; {self.refused} refused so far): {why}")
-
     def _on_command(self, data: bytes) -> None:
         master = self.master
         try:
@@ -278,19 +295,19 @@ class CanMotorDriver(LifecycleNode):
             values = arrays.position if self.csp else arrays.effort
             assert values is not None
         except MessageError as exc:
-            self._refuse(f"command on {self.topics.actuator_commands}", str(exc))
+            self.refusals.refuse(f"command on {self.topics.actuator_commands}", str(exc))
             return
         if master is None or not self._active:
             return
         if arrays.stamp_ns is not None:
             why = command_stamp_reason(arrays.stamp_ns, master.now, self.command_timeout, self.p.lockstep)
             if why:
-                self._refuse(f"command on {self.topics.actuator_commands}", why)
+                self.refusals.refuse(f"command on {self.topics.actuator_commands}", why)
                 return
         try:
             master.set_command(values, arrays.stamp_ns)
         except ValueError as exc:
-            self._refuse(f"command on {self.topics.actuator_commands}", str(exc))
+            self.refusals.refuse(f"command on {self.topics.actuator_commands}", str(exc))
 
     # ---------------------------------------------------------------------------------- data out
 
@@ -300,7 +317,8 @@ class CanMotorDriver(LifecycleNode):
         Published from the cycle's own thread: rclpy holds the GIL while it publishes, so a thread of its
         own would not keep a slow DDS writer from holding up the cycle, only add a hand-off per sample.
         """
-        if not self.publishing:
+        publishing = self.publishing
+        if not publishing.on:
             return
         try:
             ns = round(s.stamp * 1e9)
@@ -311,7 +329,7 @@ class CanMotorDriver(LifecycleNode):
                 if self._joints is not None:
                     self._joints.publish(ns, s.joint_position, s.joint_velocity)
         except Exception:   # the context is shutting down
-            self.publishing = False
+            publishing.stop()
 
     def _on_event(self, level: str, text: str) -> None:
         log = self.get_logger()
@@ -321,7 +339,7 @@ class CanMotorDriver(LifecycleNode):
             log.warning(text)
         else:
             log.info(text)
-        self.diagnostics.wake()     # every event at once (a stop, a hold's end: a controller re-initialises on it)
+        self._wake()                # every event at once (a stop, a hold's end: a controller re-initialises on it)
 
 
 

@@ -10,19 +10,22 @@ from __future__ import annotations
 import math
 import threading
 import time
-from typing import TYPE_CHECKING
+from collections.abc import Callable
+from typing import TYPE_CHECKING, Any
 
-from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
+from builtin_interfaces.msg import Time
+from diagnostic_msgs.msg import DiagnosticStatus
 
-from rdja_drivers.master import MasterStatus
-from rdja_drivers.node.parameters import NODE_NAME
+from rdja_drivers.hardware import HardwareSpec
+from rdja_drivers.master import Cia402Master, MasterStatus
+from rdja_drivers.node.parameters import NODE_NAME, DriverParameters
 from rdja_drivers.node.safety import safety_status
-from rdja_msgs_py import qos
+from rdja_drivers.node.shared import Publishing, Refusals
+from rdja_drivers.safety.supervisor import SafetyConfig
 from rdja_msgs_py.conversions import diagnostic_array, diagnostic_status
-from rdja_msgs_py.names import DIAGNOSTICS
 
 if TYPE_CHECKING:
-    from rdja_drivers.driver_node import CanMotorDriver
+    from rdja_drivers.node.simulation import SimulationHost
 
 __all__ = ["DriverDiagnostics"]
 
@@ -34,10 +37,23 @@ class DriverDiagnostics:
     #: assumes by default (impedance_controller lead_cycles 1.5): warn.
     ON_TIME_WARN = 0.9
 
-    def __init__(self, node: CanMotorDriver) -> None:
-        self.node = node
+    def __init__(self, publisher: Any, *, p: DriverParameters, hw: HardwareSpec, safety: SafetyConfig,
+                 master: Callable[[], Cia402Master | None], lifecycle: Callable[[], str],
+                 command_timeout: Callable[[], float], refusals: Refusals, publishing: Publishing,
+                 simulation: SimulationHost | None) -> None:
+        """``publisher``: of /diagnostics; ``master``, ``lifecycle`` and ``command_timeout``: the driver's
+        master (None while unconfigured), its lifecycle state and its command timeout (s), now."""
         self.name = NODE_NAME
-        self._pub = node.create_publisher(DiagnosticArray, DIAGNOSTICS, qos.DIAGNOSTICS)
+        self._pub = publisher
+        self._p = p
+        self._hw = hw
+        self._safety = safety
+        self._master = master
+        self._lifecycle = lifecycle
+        self._command_timeout = command_timeout
+        self._refusals = refusals
+        self._publishing = publishing
+        self._simulation = simulation
         self._lock = threading.Lock()
         self._last = (time.monotonic(), time.process_time(), 0, 0)
         self._load = 0.0
@@ -62,45 +78,43 @@ class DriverDiagnostics:
 
     def _loop(self) -> None:
         while not self._stop.is_set():
-            self._wake.wait(self.node.p.diagnostic_period)
+            self._wake.wait(self._p.diagnostic_period)
             self._wake.clear()
             if self._stop.is_set():
                 return
             self.publish()
 
     def publish(self) -> None:
-        node = self.node
-        if not node.publishing:
+        publishing = self._publishing
+        if not publishing.on:
             return
         with self._lock:
             try:
                 statuses = self.statuses()
-                master = node.master
-                stamp = master.now if (master is not None and node.p.lockstep) else time.time()
+                master = self._master()
+                stamp = master.now if (master is not None and self._p.lockstep) else time.time()
                 ns = round(stamp * 1e9)
-                msg = diagnostic_array(node.get_clock().now().to_msg(), statuses)
-                msg.header.stamp.sec = ns // 1_000_000_000
-                msg.header.stamp.nanosec = ns % 1_000_000_000
-                self._pub.publish(msg)
+                self._pub.publish(diagnostic_array(Time(sec=ns // 1_000_000_000, nanosec=ns % 1_000_000_000),
+                                                   statuses))
             except Exception:
-                node.publishing = False
+                publishing.stop()
 
     def statuses(self) -> list[DiagnosticStatus]:
-        node = self.node
-        hw_id = node.hw.name
-        master = node.master
+        hw_id = self._hw.name
+        master = self._master()
         name = f"{self.name}: "
         if master is None:
-            return [diagnostic_status(name + "bus", hw_id, "warn" if node.lifecycle != "finalized" else "stale",
-                                      f"bus down ({node.lifecycle})",
-                                      {"interface": node.p.interface, "channel": node.p.channel,
-                                       "lifecycle": node.lifecycle})]
+            lifecycle = self._lifecycle()
+            return [diagnostic_status(name + "bus", hw_id, "warn" if lifecycle != "finalized" else "stale",
+                                      f"bus down ({lifecycle})",
+                                      {"interface": self._p.interface, "channel": self._p.channel,
+                                       "lifecycle": lifecycle})]
         st = master.status()
         now, cpu = time.monotonic(), time.process_time()
         t0, c0, bits0, _ = self._last
         bits = st.tx_bits + st.rx_bits
         if now - t0 > 0.05:
-            self._load = (bits - bits0) / (now - t0) / node.p.bitrate
+            self._load = (bits - bits0) / (now - t0) / self._p.bitrate
             self._cpu = (cpu - c0) / (now - t0)
             self._last = (now, cpu, bits, 0)
         out = [self._bus_status(st, hw_id), self._cycle_status(st, hw_id), self._command_status(st, hw_id),
@@ -113,19 +127,20 @@ class DriverDiagnostics:
                 {"node_id": d.node_id, "state": d.state, "statusword": f"0x{d.statusword:04X}", "target": d.target,
                  "last_emcy": d.emcy or "none", "emcy_count": d.emcy_count, "missing_tpdo": d.missing_tpdo,
                  "position": d.position, "velocity": d.velocity, "effort": d.effort}))
-        sim = node.sim
-        if sim is not None:
+        simulation = self._simulation
+        sim = simulation.sim if simulation is not None else None
+        if simulation is not None and sim is not None:
             out.append(diagnostic_status(
                 name + "simulation", hw_id, "error" if sim.error else "ok",
-                sim.error or ("lockstep" if node.p.lockstep else "wall clock"),
-                {"running": node.simulation is not None and node.simulation.running, "time": sim.now(),
+                sim.error or ("lockstep" if self._p.lockstep else "wall clock"),
+                {"running": simulation.running, "time": sim.now(),
                  "syncs": sim.syncs, "frames_in": sim.frames_in,
                  "frames_out": sim.frames_out, "stalls_skipped": sim.stalls, "time_skipped": sim.skipped,
                  "late_frames": sim.late_frames, "syncs_unanswered_late": sim.unanswered}))
         return out
 
     def _bus_status(self, st: MasterStatus, hw_id: str) -> DiagnosticStatus:
-        p = self.node.p
+        p = self._p
         level = "ok" if st.bus_state == "up" and st.cycle_running else "error"
         msg = {"up": "bus up", "recovering": "bus lost: re-initialising", "killed": "master cycle killed (debug)",
                "down": "bus down"}.get(st.bus_state, st.bus_state)
@@ -140,20 +155,19 @@ class DriverDiagnostics:
             "last_error": st.last_error or "none", "can_log": p.can_log or "none"})
 
     def _cycle_status(self, st: MasterStatus, hw_id: str) -> DiagnosticStatus:
-        T = self.node.p.sync_period
+        T = self._p.sync_period
         level = "ok" if st.cycle_running else "error"
         if level == "ok" and st.cycles and st.period_p99 > T + 0.2e-3:
             level = "warn"
         return diagnostic_status(f"{self.name}: cycle", hw_id, level,
                                  f"SYNC every {T * 1e3:g} ms" + ("" if st.cycle_running else " (stopped)"), {
-            "sync_period": T, "lockstep": self.node.p.lockstep, "cycles": st.cycles,
+            "sync_period": T, "lockstep": self._p.lockstep, "cycles": st.cycles,
             "missed_cycles": st.missed_cycles,
             "late_tpdo": st.late_tpdo, "period_p50_ms": 1e3 * st.period_p50, "period_p99_ms": 1e3 * st.period_p99,
             "period_max_ms": 1e3 * st.period_max, "cpu_percent": 100.0 * self._cpu, "cycle_nice": st.cycle_nice})
 
     def _command_status(self, st: MasterStatus, hw_id: str) -> DiagnosticStatus:
-        node = self.node
-        stop = {"hold": "drives holding position", "limp": "drives powered off"}[node.safety.stop_reaction]
+        stop = {"hold": "drives holding position", "limp": "drives powered off"}[self._safety.stop_reaction]
         on0, late0 = self._on_time_seen
         on, late = st.commands_on_time - on0, st.commands_late - late0
         if on < 0 or late < 0:              # a new master (configured again) counts from zero
@@ -171,15 +185,15 @@ class DriverDiagnostics:
         elif st.command_state == "stale":
             level, msg = "warn", f"command timeout: {stop}"
         else:   # before the first command: what the drives do then (the stop reaction acts on a lost one)
-            level, msg = "ok", ("no command yet: drives holding position" if node.hw.mode == "csp"
+            level, msg = "ok", ("no command yet: drives holding position" if self._hw.mode == "csp"
                                 or st.safety.startup else "no command yet: zero torque until the first command")
         return diagnostic_status(f"{self.name}: commands", hw_id, level, msg, {
             "state": st.command_state, "commands": st.commands, "on_time": st.commands_on_time,
             "late": st.commands_late,
-            "on_time_percent": 100.0 * self._on_time, "refused": node.refused,
-            "last_refused": node.last_refusal or "none", "timeouts": st.command_timeouts,
-            "take_overs_lost": st.take_overs_lost, "command_timeout": node.command_timeout, "limited": st.limited})
+            "on_time_percent": 100.0 * self._on_time, "refused": self._refusals.count,
+            "last_refused": self._refusals.last or "none", "timeouts": st.command_timeouts,
+            "take_overs_lost": st.take_overs_lost, "command_timeout": self._command_timeout(), "limited": st.limited})
 
     def _safety_status(self, st: MasterStatus, hw_id: str) -> DiagnosticStatus:
-        return safety_status(f"{self.name}: safety", hw_id, st.fault, st.halted, st.enabled, self.node.lifecycle,
-                             st.safety, self.node.safety)
+        return safety_status(f"{self.name}: safety", hw_id, st.fault, st.halted, st.enabled, self._lifecycle(),
+                             st.safety, self._safety)

@@ -9,7 +9,8 @@ or holding until a fresh command after the recovery) with no fault stop latched 
 
 from __future__ import annotations
 
-from typing import TYPE_CHECKING
+from collections.abc import Callable
+from typing import TYPE_CHECKING, Any
 
 from std_srvs.srv import Trigger
 
@@ -17,7 +18,7 @@ from rdja_drivers.master import Cia402Master, MasterError
 from rdja_drivers.safety.supervisor import hold_text
 
 if TYPE_CHECKING:
-    from rdja_drivers.driver_node import CanMotorDriver
+    from rdja_drivers.node.simulation import SimulationHost
 
 __all__ = ["DriverServices"]
 
@@ -28,39 +29,50 @@ RECOVER_TIMEOUT = 5.0
 class DriverServices:
     """``~/init``, ``~/halt`` and ``~/recover`` of one driver node."""
 
-    def __init__(self, node: CanMotorDriver) -> None:
-        self.node = node
-        node.create_service(Trigger, "~/init", self._srv_init)
-        node.create_service(Trigger, "~/halt", self._srv_halt)
-        node.create_service(Trigger, "~/recover", self._srv_recover)
+    def __init__(self, create_service: Callable[..., Any], *, master: Callable[[], Cia402Master | None],
+                 lifecycle: Callable[[], str], start: Callable[[], bool], wake: Callable[[], None], logger: Any,
+                 simulation: SimulationHost | None) -> None:
+        """``create_service``: the node's (the services are its); ``master``, ``lifecycle``: the driver's
+        master (None while unconfigured) and lifecycle state, now; ``start``: configure and activate, whether
+        the drives are enabled; ``wake``: publish the diagnostics now."""
+        self._master = master
+        self._lifecycle = lifecycle
+        self._start = start
+        self._wake = wake
+        self._logger = logger
+        self._simulation = simulation
+        create_service(Trigger, "~/init", self._srv_init)
+        create_service(Trigger, "~/halt", self._srv_halt)
+        create_service(Trigger, "~/recover", self._srv_recover)
 
     def _srv_init(self, request: Trigger.Request, response: Trigger.Response) -> Trigger.Response:
-        node = self.node
-        master = node.master
+        master = self._master()
+        lifecycle = self._lifecycle()
         try:
-            if node.lifecycle in ("unconfigured", "inactive"):
-                response.success = node.start()
-                response.message = (node.master.enabled_text() if response.success and node.master is not None
+            if lifecycle in ("unconfigured", "inactive"):
+                response.success = self._start()
+                started = self._master()
+                response.message = (started.enabled_text() if response.success and started is not None
                                     else "bring-up failed: see the log and /diagnostics")
-            elif node.lifecycle == "active" and master is not None:
+            elif lifecycle == "active" and master is not None:
                 done = self._bring_back(master, init=True)
                 response.success, states = self._chain_state(master)
                 response.message = f"{done or 'already running'}: {states}"
             else:
                 response.success = False
-                response.message = f"the node is {node.lifecycle}"
+                response.message = f"the node is {lifecycle}"
         except MasterError as exc:
             response.success = False
             response.message = str(exc)
-        node.diagnostics.wake()
+        self._wake()
         return response
 
     def _srv_halt(self, request: Trigger.Request, response: Trigger.Response) -> Trigger.Response:
-        node = self.node
-        master = node.master
-        if master is None or node.lifecycle != "active":
+        master = self._master()
+        lifecycle = self._lifecycle()
+        if master is None or lifecycle != "active":
             response.success = False
-            response.message = f"the node is {node.lifecycle}: nothing to halt"
+            response.message = f"the node is {lifecycle}: nothing to halt"
             return response
         try:
             master.halt()
@@ -69,35 +81,34 @@ class DriverServices:
         except MasterError as exc:
             response.success = False
             response.message = str(exc)
-        node.diagnostics.wake()
+        self._wake()
         return response
 
     def _srv_recover(self, request: Trigger.Request, response: Trigger.Response) -> Trigger.Response:
-        node = self.node
-        master = node.master
-        if master is None or node.lifecycle != "active":
+        master = self._master()
+        lifecycle = self._lifecycle()
+        if master is None or lifecycle != "active":
             response.success = False
-            response.message = f"the node is {node.lifecycle}: use ~/init"
+            response.message = f"the node is {lifecycle}: use ~/init"
             return response
         try:
             done = self._bring_back(master, init=False)
             response.success, states = self._chain_state(master)
             response.message = f"{done}: {states}"
-            log = node.get_logger()          # (rclpy: one severity per call site)
-            if response.success:
-                log.info(f"recover: {response.message}")
+            if response.success:                 # (rclpy: one severity per call site)
+                self._logger.info(f"recover: {response.message}")
             else:
-                log.error(f"recover: {response.message}")
+                self._logger.error(f"recover: {response.message}")
         except MasterError as exc:
             response.success = False
             response.message = str(exc)
-        node.diagnostics.wake()
+        self._wake()
         return response
 
     def _bring_back(self, master: Cia402Master, init: bool) -> str:
         """~/init, ~/recover: restart a stopped simulation, re-initialise a lost bus, or reset faults and
         re-enable; what was done ("" when ~/init found everything running)."""
-        sim = self.node.simulation
+        sim = self._simulation
         if sim is not None and sim.failed:
             why = sim.restart()
             master.reinitialise()
@@ -124,7 +135,7 @@ class DriverServices:
             text += f"; {hold_text(st.safety.startup)}"
         if st.fault:
             text += f"; fault stop: {st.fault}"
-        sim = self.node.simulation
+        sim = self._simulation
         if sim is not None and sim.failed:
             ok = False
             text += f"; simulation: {sim.sim.error if sim.sim is not None and sim.sim.error else 'not running'}"

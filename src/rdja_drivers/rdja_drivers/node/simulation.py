@@ -13,23 +13,23 @@ the master's cycle abruptly, sending nothing more, ``~/sim/bus_off`` puts a bus-
 from __future__ import annotations
 
 from collections.abc import Callable, Sequence
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
 import numpy as np
 import numpy.typing as npt
 from geometry_msgs.msg import WrenchStamped
 from std_srvs.srv import Trigger
 
-from rdja_drivers.sim.plant import ground_truth_names
+from rdja_drivers.hardware import HardwareSpec
+from rdja_drivers.master import Cia402Master
+from rdja_drivers.node.parameters import DriverParameters
+from rdja_drivers.node.shared import Publishing
 from rdja_drivers.sim.simulated_hardware import SimulatedHardware
 from rdja_drivers.sim.sync_bus import SyncBus, SyncSimulation
 from rdja_msgs_py import qos
 from rdja_msgs_py.conversions import LocalWrench, MessageError, read_wrench_cdr, stamp_seconds
-from rdja_msgs_py.names import BASE_FRAME, OUTPUT_FRAME
+from rdja_msgs_py.names import BASE_FRAME, OUTPUT_FRAME, Topics
 from rdja_msgs_py.publishing import JointStateOut
-
-if TYPE_CHECKING:
-    from rdja_drivers.driver_node import CanMotorDriver
 
 __all__ = ["SimulationHost"]
 
@@ -39,29 +39,41 @@ Vec = npt.NDArray[np.float64]
 class SimulationHost:
     """The simulated hardware of one driver node (made at configure, stopped at cleanup)."""
 
-    def __init__(self, node: CanMotorDriver) -> None:
-        self.node = node
+    def __init__(self, hw: HardwareSpec, p: DriverParameters, topics: Topics, *, truth: JointStateOut,
+                 subscribe: Callable[..., Any], create_service: Callable[..., Any],
+                 master: Callable[[], Cia402Master | None], refuse: Callable[[str, str], None],
+                 wake: Callable[[], None], logger: Any, publishing: Publishing) -> None:
+        """``truth``: the publisher of the ground truth; ``subscribe`` and ``create_service``: the driver's
+        hot path's and the node's (the wrench subscription and the debug services are theirs); ``master``:
+        the driver's master now (None while unconfigured); ``refuse``: a refused input (what, why);
+        ``wake``: publish the diagnostics now."""
+        self._hw = hw
+        self._p = p
+        self._topics = topics
+        self._truth = truth
+        self._master = master
+        self._refuse = refuse
+        self._wake = wake
+        self._logger = logger
+        self._publishing = publishing
         self.sim: SimulatedHardware | None = None
         self.sync: SyncSimulation | None = None
         #: Serve the simulation in the master's cycle thread over the synchronous bus (a composed process:
         #: the whole chain in one thread); False: its own thread on python-can's ``virtual`` bus (a driver
         #: process of its own, whose cycle thread then carries no plant, so a loaded host stalls it less).
         self.synchronous = True
-        topics = node.topics
         # On the driver's hot path, not its executor: a 1 kHz excitation (the demo's sweep) through the
         # executor cost about half a millisecond of Python a message, holding the GIL against the cycle.
-        node.hot_path.subscribe(WrenchStamped, topics.sim_external_wrench, self._on_wrench, qos.SCHEDULED_INPUT,
-                                raw=True)
-        self._truth = JointStateOut(node, topics.sim_ground_truth, ground_truth_names(node.hw))
-        for drive in node.hw.actuator_names:
-            node.create_service(Trigger, f"~/sim/{drive}/inject_fault", self._fault_service(drive))
-        node.create_service(Trigger, "~/sim/kill_master", self._srv_kill)
-        node.create_service(Trigger, "~/sim/bus_off", self._srv_bus_off)
+        subscribe(WrenchStamped, topics.sim_external_wrench, self._on_wrench, qos.SCHEDULED_INPUT, raw=True)
+        for drive in hw.actuator_names:
+            create_service(Trigger, f"~/sim/{drive}/inject_fault", self._fault_service(drive))
+        create_service(Trigger, "~/sim/kill_master", self._srv_kill)
+        create_service(Trigger, "~/sim/bus_off", self._srv_bus_off)
 
     def start(self) -> None:
         """Start the simulated drives and plant on the node's channel."""
-        p = self.node.p
-        self.sim = SimulatedHardware(self.node.hw, p.channel, p.sync_period, lockstep=p.lockstep,
+        p = self._p
+        self.sim = SimulatedHardware(self._hw, p.channel, p.sync_period, lockstep=p.lockstep,
                                      on_ground_truth=self._on_truth, on_error=self._on_sim_error)
         if not self.synchronous:
             self.sim.start()
@@ -106,12 +118,11 @@ class SimulationHost:
             self.sim = None
 
     def _on_wrench(self, data: bytes | LocalWrench) -> None:
-        node = self.node
-        frame = OUTPUT_FRAME if node.hw.mechanism == "rdja" else BASE_FRAME
+        frame = OUTPUT_FRAME if self._hw.mechanism == "rdja" else BASE_FRAME
         try:
             stamp_ns, force, torque = read_wrench_cdr(data, frame)
         except MessageError as exc:
-            node._refuse(f"wrench on {node.topics.sim_external_wrench}", str(exc))
+            self._refuse(f"wrench on {self._topics.sim_external_wrench}", str(exc))
             return
         if self.sim is not None:
             self.sim.set_external(force, torque, stamp_seconds(*divmod(stamp_ns, 1_000_000_000)))
@@ -119,18 +130,16 @@ class SimulationHost:
     def _on_truth(self, stamp: float, names: Sequence[str], position: Sequence[float], velocity: Sequence[float],
                   effort: Sequence[float]) -> None:
         """From the simulation's thread: its ground truth."""
-        node = self.node
-        out = self._truth
-        if out is None or not node.publishing:
+        publishing = self._publishing
+        if not publishing.on:
             return
         try:
-            out.publish(round(stamp * 1e9), position, velocity, effort)
+            self._truth.publish(round(stamp * 1e9), position, velocity, effort)
         except Exception:   # the context is shutting down
-            node.publishing = False
+            publishing.stop()
 
     def _on_sim_error(self, text: str) -> None:
-        node = self.node
-        node.get_logger().error(text)
+        self._logger.error(text)
 
     def _fault_service(self, drive: str) -> Any:
         def serve(request: Trigger.Request, response: Trigger.Response) -> Trigger.Response:
@@ -138,7 +147,6 @@ class SimulationHost:
         return serve
 
     def _srv_fault(self, drive: str, response: Trigger.Response) -> Trigger.Response:
-        node = self.node
         if self.sim is None or not self.running:
             response.success = False
             response.message = "the simulation is not running"
@@ -146,24 +154,23 @@ class SimulationHost:
         self.sim.inject_fault(drive)
         response.success = True
         response.message = f"simulated drive {drive} faulted (EMCY 0x2310)"
-        node.get_logger().warning(f"debug: {response.message}")
+        self._logger.warning(f"debug: {response.message}")
         return response
 
     def _srv_kill(self, request: Trigger.Request, response: Trigger.Response) -> Trigger.Response:
-        node = self.node
-        if node.master is None or not node.master.cycle_running:
+        master = self._master()
+        if master is None or not master.cycle_running:
             response.success = False
             response.message = "no cycle is running"
             return response
-        node.master.kill()
+        master.kill()
         response.success = True
         response.message = "master cycle stopped without a frame more; ~/init re-initialises"
-        node.get_logger().warning(f"debug: {response.message}")
-        node.diagnostics.wake()
+        self._logger.warning(f"debug: {response.message}")
+        self._wake()
         return response
 
     def _srv_bus_off(self, request: Trigger.Request, response: Trigger.Response) -> Trigger.Response:
-        node = self.node
         if self.sim is None or not self.running:
             response.success = False
             response.message = "the simulation is not running"
@@ -171,5 +178,5 @@ class SimulationHost:
         self.sim.inject_bus_off()
         response.success = True
         response.message = "bus-off error frame sent; the master re-initialises the bus"
-        node.get_logger().warning(f"debug: {response.message}")
+        self._logger.warning(f"debug: {response.message}")
         return response
