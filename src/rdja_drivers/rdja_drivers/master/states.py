@@ -62,7 +62,7 @@ class DriveStates:
         self.enabled_once = False         # enabled before: a later enable holds until a fresh command
         self.take_overs_lost = 0          # take-overs after a recovery lost to a controller that fell behind
         self._hold = FOLLOWING
-        self._hold_key: tuple[str, bool, bool, bool] = ("", False, False, False)
+        self._hold_key: tuple[str, bool, bool, bool] | None = None      # (the first call makes the hold)
 
     # ------------------------------------------------------------------------------ bring-up
 
