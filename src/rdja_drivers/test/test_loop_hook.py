@@ -20,9 +20,9 @@ HW = load_hardware("nagai2011")
 class Loop:
     """A PD loop on actuator 1 that records what it is called with, in order."""
 
-    def __init__(self, calls: list[tuple[str, object]], fail_at: int = -1) -> None:
+    def __init__(self, calls: list[tuple[str, object]]) -> None:
         self.calls = calls
-        self.fail_at = fail_at
+        self.fail_at = -1
         self.updates = 0
 
     def update(self, sample: Sample) -> Command | None:
@@ -44,13 +44,18 @@ def test_each_sync_runs_update_then_takes_its_command_then_on_sample_then_observ
 
     def on_sample(s: Sample) -> None:
         calls.append(("on_sample", s))
-        if len(calls) > 3000 and not done.is_set():
+        # From the first command the drives applied (how many SYNCs the bring-up takes depends on the host's
+        # speed: enable() waits in wall-clock time while the lockstep cycle runs free), 1000 SYNCs, with one
+        # failing update among them.
+        if not seen and m.counters.commands_on_time > 0:
+            seen.append((m.counters, loop.updates))
+            loop.fail_at = loop.updates + 300
+        elif len(seen) == 1 and loop.updates == seen[0][1] + 1000:
             seen.append((m.counters, loop.updates))
             done.set()
 
     seen: list[tuple[MasterCounters, int]] = []
-
-    loop = Loop(calls, fail_at=700)
+    loop = Loop(calls)
     m: Cia402Master
     m = Cia402Master(HW, BusConfig("virtual", "test-loop-hook"), lockstep=True, on_sample=on_sample,
                      bus_factory=sync.open_bus)
@@ -62,18 +67,18 @@ def test_each_sync_runs_update_then_takes_its_command_then_on_sample_then_observ
     finally:
         m.shutdown()
         sync.stop()
-    kinds = [k for k, _ in calls[:2400]]
-    assert kinds[:3] == ["update", "on_sample", "observe"] and kinds == kinds[:3] * 800     # the order, each SYNC
+    (c0, u0), (c1, u1) = seen
+    kinds = [k for k, _ in calls[:3 * u1]]
+    assert kinds[:3] == ["update", "on_sample", "observe"] and kinds == kinds[:3] * u1      # the order, each SYNC
     samples = [s for k, s in calls if k == "update"]
     assert all(s is o for (k, s), (_, o) in itertools.pairwise(calls) if k == "update")     # the same sample
     holds = [s.hold for s in samples if isinstance(s, Sample)]
     assert all(isinstance(h, DriveHold) and h.hardware_id == "nagai2011" and h.stop_reaction == "hold" for h in holds)
-    assert any(h.holding and h.startup and h.reason == "holding position until the first command" for h in holds)
+    assert all(h.reason == "holding position until the first command" for h in holds if h.holding)   # (start-up)
     assert not holds[-1].holding and holds[-1].reason == ""                              # following the loop
-    c, updates = seen[0]
-    assert c.commands == updates - 1                       # every update's command taken (the failed one none)
+    assert c1.commands - c0.commands == u1 - u0 - 1        # every update's command taken (the failed one none)
     # on time: each answers the sample just published (but the SYNC after the failed update: the one before)
-    assert c.commands_on_time >= updates - 50 and c.commands_late <= 1 and not m.fault
+    assert c1.commands_on_time - c0.commands_on_time == u1 - u0 - 1 and c1.commands_late == 1 and not m.fault
     assert m.reporter.last_error == "the control loop failed: RuntimeError: a step that failed"
     position = [s.position[0] for s in samples if isinstance(s, Sample)]
-    assert position[-1] > 0.0                               # the loop's torque moved actuator 1
+    assert max(abs(q) for q in position) > 1e-3             # the loop's torque moved actuator 1
