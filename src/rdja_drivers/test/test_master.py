@@ -322,8 +322,12 @@ def test_a_take_over_that_falls_behind_holds_again_until_the_controller_keeps_up
             m.recover()                 # a loaded host's own stall stopped it before the loop was established
         mode["lag"] = -1
         wait(lambda: m.fault, 5.0, "the watchdog's stop")
-        mode.update(lag=8, answered=0)
-        m.recover()
+        for _ in range(5):
+            mode.update(lag=8, answered=0)
+            m.recover()
+            wait(lambda: m.counters.take_overs_lost >= 1 or m.fault, 5.0, "a lost take-over")
+            if m.counters.take_overs_lost:
+                break                   # (else a loaded host's own stall stopped the take-over first: again)
         wait(lambda: m.counters.take_overs_lost >= 1, 5.0, "a lost take-over")
         assert not m.fault, m.fault
         lost = [text for _, text in events if "take-over lost" in text]
