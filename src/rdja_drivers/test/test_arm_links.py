@@ -300,23 +300,23 @@ def test_a_limit_stop_of_the_arm_holds_its_links_through_the_master_until_recove
         assert "limit: joint2" in m.fault
         stop = next(text for level, text in events if level == "error" and text.startswith("fault stop"))
         assert "the motors hold the links at theta" in stop and "co-contraction 50 N" in stop
-        assert m.link_hold is not None and m.link_hold.engaged
+        assert m.states.link_hold is not None and m.states.link_hold.engaged
         t_stop = m.now
         sim.set_external(np.zeros(3), np.zeros(3))
         wait_for(lambda: m.now > t_stop + 2.5, "2.5 s of the hold")
-        assert all(d.state is DriveState.OPERATION_ENABLED for d in m._drives)
-        theta_h = m.link_hold.theta_h
+        assert all(d.state is DriveState.OPERATION_ENABLED for d in m.drives)
+        theta_h = m.states.link_hold.theta_h
         assert LOWER[1] + 0.05 * math.pi <= theta_h[1] + 1e-4 and plant.theta[1] >= LOWER[1]
         np.testing.assert_allclose(plant.theta, theta_h, atol=0.02)
         np.testing.assert_allclose(plant.m, motor_angles_1m2b(P, theta_h, 50.0), atol=0.02)
         m.recover()
-        assert not m.fault and all(d.state is DriveState.QUICK_STOP_ACTIVE for d in m._drives)
+        assert not m.fault and all(d.state is DriveState.QUICK_STOP_ACTIVE for d in m.drives)
         m.set_command(plant.m.tolist())                 # a fresh command where the motors are takes over
-        wait_for(lambda: all(d.state is DriveState.OPERATION_ENABLED for d in m._drives), "the take-over")
+        wait_for(lambda: all(d.state is DriveState.OPERATION_ENABLED for d in m.drives), "the take-over")
         sim.inject_fault("flexor")
         wait_for(lambda: bool(m.fault), "the drive fault stop")
-        assert not m.link_hold.engaged                  # a drive fault: the fault reaction (limp), no link hold
-        wait_for(lambda: all(d.state is not DriveState.OPERATION_ENABLED for d in m._drives), "the drives off")
+        assert not m.states.link_hold.engaged                  # a drive fault: the fault reaction (limp), no link hold
+        wait_for(lambda: all(d.state is not DriveState.OPERATION_ENABLED for d in m.drives), "the drives off")
     finally:
         m.shutdown()
         sim.stop()
