@@ -17,6 +17,9 @@ Two rules of message time (the samples' stamps, so a replay behaves identically)
   command in flight (the drives applied none of it) and finishes any gain ramp at its target, so its first
   command is the law at rest where the joint is: -D_d q' damping plus the load's feed-forward, never
   K_d times an old error.
+
+:class:`ResumeGuard` is the impedance step's part that keeps these rules' state: the saturation watch, a
+stop and why, the input timeout, a resume asked for, the resumes so far, and the driver's hold.
 """
 
 from __future__ import annotations
@@ -24,7 +27,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-__all__ = ["DEFAULT_SATURATION_TIMEOUT", "SaturationWatch", "resume_reason"]
+__all__ = ["DEFAULT_SATURATION_TIMEOUT", "ResumeGuard", "SaturationWatch", "resume_reason"]
 
 #: Default longest unbroken time the command may stay limited, s.
 DEFAULT_SATURATION_TIMEOUT = 0.5
@@ -78,3 +81,44 @@ def resume_reason(last_t: float | None, t: float, max_gap: float, timed_out: boo
     if t - last_t > max_gap:
         return f"a gap of {t - last_t:.3f} s in the sample stamps (more than {max_gap:g} s)"
     return None
+
+
+class ResumeGuard:
+    """When the impedance step stops and when it re-initialises (see the module): ``max_gap`` s, the
+    ``saturation_timeout`` s of :class:`SaturationWatch`, ``resume_tolerance`` rad."""
+
+    def __init__(self, max_gap: float, saturation_timeout: float, resume_tolerance: float) -> None:
+        self.max_gap = float(max_gap)
+        self.saturation = SaturationWatch(float(saturation_timeout))
+        self.resume_tolerance = float(resume_tolerance)
+        self.timed_out = False         # zero_command() since the last step
+        self.stopped = ""              # why a saturation stop holds the step, empty if none
+        self.resume_request = ""
+        self.resumes = 0
+        self.last_resume = ""
+        self.driver_hold = ""           # why the driver holds the drives (its safety status), empty if not
+        self.driver_holds_seen = 0      # holds of the driver the step re-initialised for
+
+    def reason(self, last_ns: int | None, t: float) -> str | None:
+        """Why the step re-initialises at the sample at t s (the last one stepped on at ``last_ns``)."""
+        return resume_reason(None if last_ns is None else last_ns * 1e-9, t, self.max_gap, self.timed_out,
+                             self.resume_request)
+
+    def driver_holds(self, why: str) -> bool:
+        """The driver holds the drives (``why``) or, with "", follows commands again; whether a hold began."""
+        began = bool(why) and not self.driver_hold
+        if began:
+            self.driver_holds_seen += 1
+        self.driver_hold = why
+        return began
+
+    @property
+    def interrupted(self) -> bool:
+        """Whether a resume now ends an interruption (a gap or the input timeout), not a stop or a request."""
+        return not self.stopped and not self.resume_request
+
+    def resumed(self, text: str) -> None:
+        """The step re-initialised (``text``: how, for the log)."""
+        self.timed_out, self.stopped, self.resume_request = False, "", ""
+        self.resumes += 1
+        self.last_resume = text
