@@ -17,7 +17,11 @@ Topics (relative names, mechanism from the hardware file; :mod:`rdja_msgs_py.nam
   active, stamped with the SYNC time;
 * subscribes ``rdja/actuator_commands`` (effort tau_Ami, N m actuator side) or ``arm/actuator_commands``
   (position: motor angle set-points, rad). A command with wrong names or lengths, a missing field or a
-  NaN is refused with a log line and changes nothing on the bus;
+  NaN is refused with a log line and changes nothing on the bus; so is, while a controller answers the
+  samples, a command that answers none of them (another publisher's, :mod:`rdja_drivers.node.command_source`).
+  Composed (built with ``composed=True``) it subscribes nothing there: the container's control loop
+  (:meth:`CanMotorDriver.set_control_loop`) runs at every SYNC of the master and hands it its commands.
+  Either way a publisher on the command topic that is not the driver's controller is named in a WARN;
 * with ``simulate:=true``: subscribes ``<mech>/sim/external_wrench`` (WrenchStamped, QoS SCHEDULED_INPUT;
   RDJ-DA torque.z at the output joint in frame ``output``, arm force x, y at the end effector in frame
   ``base_link``) and publishes ``<mech>/sim/ground_truth`` (names and fields in
@@ -38,8 +42,9 @@ services of the simulation (only with ``simulate:=true``):
 Fault), ``~/sim/kill_master`` stops the master's cycle abruptly, sending nothing more (the drives' own
 RPDO deadline monitoring then stops them).
 
-SIGINT disables the drives (controlword 0x06 shutdown, then 0x00 disable voltage), sends NMT stop and
-exits with status 0.
+A driver whose name (and namespace) the graph shows already, within a second of its start, refuses to
+start (exit 2): a second stack on the same domain would mix both joints' topics. SIGINT disables the drives
+(controlword 0x06 shutdown, then 0x00 disable voltage), sends NMT stop and exits with status 0.
 
 Threads: the executor (subscriptions, services, parameters) runs in the main thread; the CAN cycle, the
 simulation and the CAN receive path run in threads of their own and hand their samples to a publishing
@@ -67,6 +72,7 @@ from sensor_msgs.msg import JointState
 from rdja_description.params import ParameterError
 from rdja_drivers.hardware import HardwareSpec, load_hardware
 from rdja_drivers.master import BusConfig, Cia402Master, MasterError, Sample
+from rdja_drivers.node.command_source import CommandSource
 from rdja_drivers.node.diagnostics import DriverDiagnostics
 from rdja_drivers.node.parameters import NODE_NAME, declare_parameters, timeout_reason
 from rdja_drivers.node.safety import command_stamp_reason, declare_safety
@@ -79,6 +85,7 @@ from rdja_msgs_py.conversions import (
     read_joint_values,
 )
 from rdja_msgs_py.hotpath import HotPath
+from rdja_msgs_py.loop import ControlLoop
 from rdja_msgs_py.names import CLOCK, topics_for
 from rdja_msgs_py.node_support import (
     StartupError,
@@ -88,6 +95,7 @@ from rdja_msgs_py.node_support import (
     init_or_reason,
     raise_hot_path_error,
     refuse,
+    refuse_duplicate,
     spin,
 )
 from rdja_msgs_py.publishing import ClockOut, JointStateOut
@@ -101,8 +109,9 @@ Vec = npt.NDArray[np.float64]
 class CanMotorDriver(LifecycleNode):
     """The CiA 402 CAN master node (and, with simulate, the simulated drives and plant it hosts)."""
 
-    def __init__(self) -> None:
+    def __init__(self, *, composed: bool = False) -> None:
         super().__init__(NODE_NAME)
+        self.created = time.monotonic()
         accept_whole_numbers(self)
         self.p = declare_parameters(self)
         self.safety = declare_safety(self)
@@ -121,9 +130,14 @@ class CanMotorDriver(LifecycleNode):
         self._joints = (JointStateOut(self, topics.joint_states, self.hw.joint_names)
                         if self.hw.joint_encoders else None)
         self._clock_pub = ClockOut(self, CLOCK, 10) if self.p.lockstep else None
-        # The commands are served by a hot path of their own (the executor keeps the ~20 services).
+        # The commands are served by a hot path of their own (the executor keeps the ~20 services); composed,
+        # the control loop hands them to the master.
         self.hot_path = HotPath(self, "commands")
-        self.hot_path.subscribe(JointState, topics.actuator_commands, self._on_command, qos.CONTROL, raw=True)
+        self.composed = composed
+        self.command_source = CommandSource(self.command_timeout)
+        if not composed:
+            self.hot_path.subscribe(JointState, topics.actuator_commands, self._on_command, qos.CONTROL, raw=True)
+        self.control_loop: ControlLoop | None = None
         self.master: Cia402Master | None = None
         self.lifecycle = "unconfigured"
         self._active = False
@@ -163,7 +177,7 @@ class CanMotorDriver(LifecycleNode):
     def _apply_parameters(self, params: Sequence[Parameter]) -> None:
         for p in params:
             if p.name == "command_timeout":
-                self.command_timeout = float(p.value)
+                self.command_timeout = self.command_source.command_timeout = float(p.value)
                 if self.master is not None:
                     self.master.command_timeout = self.command_timeout
                 self.get_logger().info(f"command_timeout = {self.command_timeout:g} s")
@@ -200,6 +214,7 @@ class CanMotorDriver(LifecycleNode):
             return TransitionCallbackReturn.FAILURE
         self._active = True
         self.lifecycle = "active"
+        self.master.install_loop(self.control_loop)
         self.get_logger().info(self.master.enabled_text())
         return super().on_activate(state)
 
@@ -207,6 +222,7 @@ class CanMotorDriver(LifecycleNode):
         self._active = False
         self.lifecycle = "inactive"
         if self.master is not None:
+            self.master.install_loop(None)
             try:
                 self.master.disable()
             except MasterError as exc:
@@ -240,9 +256,17 @@ class CanMotorDriver(LifecycleNode):
         if self.p.autostart and not self.start():
             self.get_logger().error("autostart failed: the node stays up; call ~/init to retry")
 
+    def set_control_loop(self, loop: ControlLoop | None) -> None:
+        """Run ``loop`` at every SYNC while the drives are active, on every master from now on (the master is
+        made at configure, again after ``~/init``): the composed container's (:class:`rdja_msgs_py.loop.LoopHost`)."""
+        self.control_loop = loop
+        if self.master is not None and self._active:
+            self.master.install_loop(loop)
+
     def _close_hardware(self) -> None:
         self._active = False
         if self.master is not None:
+            self.master.install_loop(None)
             try:
                 self.master.shutdown()
             except Exception as exc:
@@ -287,6 +311,10 @@ class CanMotorDriver(LifecycleNode):
             if why:
                 self._refuse(f"command on {self.topics.actuator_commands}", why)
                 return
+        why = self.command_source.refusal(arrays.stamp_ns, time.monotonic())
+        if why:
+            self._refuse(f"command on {self.topics.actuator_commands}", why)
+            return
         try:
             master.set_command(values, arrays.stamp_ns)
         except ValueError as exc:
@@ -307,6 +335,8 @@ class CanMotorDriver(LifecycleNode):
             if self._clock_pub is not None:
                 self._clock_pub.publish(ns)
             if self._active:
+                if not self.composed:
+                    self.command_source.published(ns)
                 self._states.publish(ns, s.position, s.velocity, s.effort)
                 if self._joints is not None:
                     self._joints.publish(ns, s.joint_position, s.joint_velocity)
@@ -336,6 +366,7 @@ def main(args: list[str] | None = None) -> int:
     try:
         node = CanMotorDriver()
         check_node_parameters(node, args)
+        refuse_duplicate(node, node.created)
     except (StartupError, ParameterError, InvalidParameterValueException, InvalidParameterTypeException,
             ValueError) as exc:
         print(f"[{NODE_NAME}] cannot start: {exc}", file=sys.stderr, flush=True)

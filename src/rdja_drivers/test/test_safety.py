@@ -341,6 +341,23 @@ def test_only_an_old_answer_loses_a_take_over_and_after_it_the_steady_rules_appl
     assert w.observe(9) == "" and not w.take_over_lost         # steady state: up to max_age
 
 
+def test_once_a_controller_answered_the_samples_an_open_loop_command_releases_no_hold() -> None:
+    """An outside stream that answers no sample: before any controller it may release a hold (an open-loop
+    user's), after a controller answered the samples it may not, whatever it commands; the controller's
+    own answer still does."""
+    sup, newest = _recovered_supervisor()
+    assert sup.releases_hold(None, arrival=1.0) and not sup.holding       # open loop, no controller yet
+    sup, newest = _recovered_supervisor()
+    sup.holding = False
+    assert sup.on_command(newest, True) == "" and sup.closed_loop          # a controller answered SYNC 20
+    sup.restart(True, 0.02)                                                # a stop and ~/recover
+    for k in range(21, 31):
+        sup.on_sample(k * 1_000_000, (0.0, 0.0), (0.0, 0.0), (0.0, 0.0))
+    assert not sup.releases_hold(None, arrival=5.0) and sup.holding       # the outside stream: still held
+    assert not sup.releases_hold(1_798_000_000_000_000_000, arrival=5.0) and sup.holding
+    assert sup.releases_hold(30 * 1_000_000, arrival=5.0) and not sup.holding   # the controller's answer
+
+
 def test_take_over_thresholds_are_checked() -> None:
     with pytest.raises(ValueError, match="take_over_max_age"):
         TimingWatchdog(WatchdogConfig(max_age=4, take_over_max_age=5))

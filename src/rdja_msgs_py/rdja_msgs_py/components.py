@@ -6,13 +6,15 @@ installed by its setup.py), one ``name = module:Class`` a line; a container look
 (:func:`find_component`) and imports the class at run time, so it needs no import of the package that
 holds it (rdja_control's container loads rdja_drivers' driver this way, as the layering requires).
 
-A component class is an rclpy ``Node`` built with no arguments (its name, parameters and remappings come
-from the process's ``--ros-args``, node-scoped ones included). :class:`Component` is what a container
-calls beyond that, when the class has it: :meth:`~Component.compose_start` once every node of the
-process exists (the driver configures and activates its drives there, as its ``main()`` does), and
-:meth:`~Component.release` before the nodes are destroyed (the driver disables the drives). The nodes
-talk over their topics as in separate processes; in a composed process the 1 kHz ones are delivered
-in-process (:mod:`rdja_msgs_py.inprocess`).
+A component class is an rclpy ``Node`` built with no arguments by its own ``main()``, and with
+``composed=True`` by a composed container (its name, parameters and remappings come from the process's
+``--ros-args``, node-scoped ones included). Composed, a node subscribes none of the per-sample topics: the
+container builds the control loop (``rdja_control.composed.loop``) from what the nodes hand it and installs
+it on the driver (:class:`rdja_msgs_py.loop.LoopHost`), whose master runs it at every SYNC; the nodes keep
+their parameters, services, diagnostics and publishers. :class:`Component` is what a container calls
+beyond that, when the class has it: :meth:`~Component.compose_start` once every node of the process exists
+(the driver configures and activates its drives there, as its ``main()`` does), and
+:meth:`~Component.release` before the nodes are destroyed (the driver disables the drives).
 """
 
 from __future__ import annotations

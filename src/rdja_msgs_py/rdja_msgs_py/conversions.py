@@ -10,10 +10,6 @@ objects costs more than the rest of a sample's work. :func:`read_joint_state_cdr
 write (their places from :mod:`rdja_msgs_py.cdr`, parsed once per layout), with the checks and results
 of :func:`read_joint_state` and :func:`read_wrench`; any other encoding (big-endian, XCDR2) and any
 malformed bytes go to rclpy's deserialiser, so the result never depends on the path.
-
-In a composed process the same readers take the in-process forms :class:`LocalJointState` and
-:class:`LocalWrench`: the publisher's values handed over unserialized (:mod:`rdja_msgs_py.inprocess`), with
-the same checks and results, so the subscriber's code does not know which it got.
 """
 
 from __future__ import annotations
@@ -32,12 +28,11 @@ from geometry_msgs.msg import PointStamped, WrenchStamped
 from sensor_msgs.msg import JointState
 
 from rdja_msgs_py.cdr import JOINT_FIELDS, LE_HEADER, CdrError, LayoutCache, joint_state_layout, wrench_layout
+from rdja_msgs_py.stamps import stamp_seconds
 
 __all__ = [
     "JointArrays",
     "JointValues",
-    "LocalJointState",
-    "LocalWrench",
     "MessageError",
     "diagnostic_array",
     "diagnostic_status",
@@ -87,35 +82,6 @@ class JointValues:
     position: Sequence[float] | None
     velocity: Sequence[float] | None
     effort: Sequence[float] | None
-
-
-@dataclass(slots=True)
-class LocalJointState:
-    """A JointState handed over in-process unserialized: stamp (sec, nanosec), names, fields (an absent
-    field is empty). Not frozen (a frozen dataclass costs 3 µs more to build here); nobody changes one."""
-
-    sec: int
-    nanosec: int
-    names: list[str]
-    position: Sequence[float]
-    velocity: Sequence[float]
-    effort: Sequence[float]
-
-
-@dataclass(slots=True)
-class LocalWrench:
-    """A WrenchStamped handed over in-process unserialized: stamp (sec, nanosec), frame id, and
-    (force x, y, z N, torque x, y, z N m)."""
-
-    sec: int
-    nanosec: int
-    frame_id: str
-    values: tuple[float, float, float, float, float, float]
-
-
-def stamp_seconds(sec: int, nanosec: int) -> float:
-    """A stamp's ``sec`` and ``nanosec`` fields as seconds (one sum everywhere, so stamps compare equal)."""
-    return float(sec) + 1e-9 * float(nanosec)
 
 
 def stamp_to_seconds(stamp: Time) -> float:
@@ -223,11 +189,9 @@ def _deserialize(data: bytes, msg_type: Any, why: CdrError) -> Any:
         raise MessageError(f"not a serialized {msg_type.__name__} ({len(data)} bytes): {exc}") from None
 
 
-def _joint_source(data: bytes | LocalJointState) -> tuple[list[str], tuple[Sequence[float], ...], int, int]:
-    """(names, (position, velocity, effort), sec, nanosec) of a serialized JointState or of its in-process
-    form: little-endian CDR read in place, any other encoding through rclpy's deserialiser."""
-    if type(data) is LocalJointState:
-        return data.names, (data.position, data.velocity, data.effort), data.sec, data.nanosec
+def _joint_source(data: bytes) -> tuple[list[str], tuple[Sequence[float], ...], int, int]:
+    """(names, (position, velocity, effort), sec, nanosec) of a serialized JointState: little-endian CDR read
+    in place, any other encoding through rclpy's deserialiser."""
     assert isinstance(data, bytes | bytearray | memoryview)
     try:
         layout = _JOINT_LAYOUTS.layout(data)
@@ -249,15 +213,14 @@ def read_stamp_ns_cdr(data: bytes) -> int:
     return sec * 1_000_000_000 + nanosec
 
 
-def read_joint_state_cdr(data: bytes | LocalJointState, names: Sequence[str],
+def read_joint_state_cdr(data: bytes, names: Sequence[str],
                          require: Sequence[str] = ("position",)) -> JointArrays:
-    """:func:`read_joint_state` of a serialized JointState (rclpy ``raw=True``), or of its in-process form:
-    the same checks and arrays."""
+    """:func:`read_joint_state` of a serialized JointState (rclpy ``raw=True``): the same checks and arrays."""
     got, fields, sec, nanosec = _joint_source(data)
     return _joint_arrays(got, names, fields, require, sec, nanosec)
 
 
-def read_joint_values(data: bytes | LocalJointState, names: Sequence[str],
+def read_joint_values(data: bytes, names: Sequence[str],
                       require: Sequence[str] = ("position",)) -> JointValues:
     """:func:`read_joint_state_cdr` with the fields as float sequences (:class:`JointValues`): the same checks."""
     got, fields, sec, nanosec = _joint_source(data)
@@ -310,25 +273,21 @@ def _wrench_arrays(frame: str, values: Sequence[float], frame_id: str | None) ->
     return force, torque
 
 
-def read_wrench_cdr(data: bytes | LocalWrench, frame_id: str | None = None) -> tuple[int, Vec, Vec]:
-    """(stamp in ns, force, torque) of a serialized WrenchStamped, or of its in-process form, with the
-    checks of :func:`read_wrench`."""
+def read_wrench_cdr(data: bytes, frame_id: str | None = None) -> tuple[int, Vec, Vec]:
+    """(stamp in ns, force, torque) of a serialized WrenchStamped, with the checks of :func:`read_wrench`."""
     values: Sequence[float]
-    if type(data) is LocalWrench:
-        frame, values, sec, nanosec = data.frame_id, data.values, data.sec, data.nanosec
+    assert isinstance(data, bytes | bytearray | memoryview)
+    try:
+        layout = _WRENCH_LAYOUTS.layout(data)
+    except CdrError as exc:
+        msg = _deserialize(data, WrenchStamped, exc)
+        f, t = msg.wrench.force, msg.wrench.torque
+        frame, values = msg.header.frame_id, (f.x, f.y, f.z, t.x, t.y, t.z)
+        sec, nanosec = int(msg.header.stamp.sec), int(msg.header.stamp.nanosec)
     else:
-        assert isinstance(data, bytes | bytearray | memoryview)
-        try:
-            layout = _WRENCH_LAYOUTS.layout(data)
-        except CdrError as exc:
-            msg = _deserialize(data, WrenchStamped, exc)
-            f, t = msg.wrench.force, msg.wrench.torque
-            frame, values = msg.header.frame_id, (f.x, f.y, f.z, t.x, t.y, t.z)
-            sec, nanosec = int(msg.header.stamp.sec), int(msg.header.stamp.nanosec)
-        else:
-            frame = layout.strings[0]
-            sec, nanosec = _STAMP.unpack_from(data, 4)
-            values = struct.unpack_from("<6d", data, layout.arrays["force"][0])
+        frame = layout.strings[0]
+        sec, nanosec = _STAMP.unpack_from(data, 4)
+        values = struct.unpack_from("<6d", data, layout.arrays["force"][0])
     _check_stamp(sec, nanosec)
     force, torque = _wrench_arrays(frame, values, frame_id)
     return sec * 1_000_000_000 + nanosec, force, torque

@@ -17,9 +17,10 @@ executor and waits on them alone:
 * a callback that raises stops the loop, logs the traceback and shuts the node's context down, so the
   node's ``spin`` ends and ``main()`` re-raises it (:attr:`HotPath.error`): a node never goes deaf quietly.
 
-In a composed process (:mod:`rdja_msgs_py.inprocess`) a raw subscription on a topic the router carries
-is registered with the router instead: its callback runs in the publisher's thread, holding the same
-lock, and no DDS reader exists for it.
+In a composed process the nodes create no hot-path subscription on the per-sample topics: the composed
+loop (``rdja_control.composed.loop``) calls their steps in the driver's cycle thread, holding the same
+:attr:`HotPath.lock` while each node's step runs, and a step that raises fails its node's hot path
+(:meth:`HotPath.fail`) as a callback here does.
 
 The loop is the one rclpy's own ``wait_for_message`` uses (``WaitSet`` and ``take_message`` of the rclpy
 implementation module, which rclpy 7.1 exposes no other way), kept alive across messages.
@@ -40,8 +41,6 @@ from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
 from rclpy.node import Node
 from rclpy.qos import QoSProfile
 from rclpy.subscription import Subscription
-
-from rdja_msgs_py.inprocess import ROUTER
 
 __all__ = ["HotPath", "HotPathGroup", "Ticker"]
 
@@ -80,7 +79,6 @@ class HotPath:
         self.error: BaseException | None = None
         self.taken = 0
         self._subs: list[tuple[Subscription, bool]] = []   # and whether its callback takes the message info
-        self.in_process: list[str] = []     # topics delivered in-process (composed), not by DDS
         self._stop = threading.Event()      # of the running thread (each start makes its own)
         self._guard: GuardCondition | None = None
         self._thread: threading.Thread | None = None
@@ -88,19 +86,12 @@ class HotPath:
     # ---------------------------------------------------------------------------------- set-up
 
     def subscribe(self, msg_type: Any, topic: str, callback: Callable[..., None],
-                  qos_profile: QoSProfile, *, raw: bool = False, info: bool = False) -> Subscription | None:
+                  qos_profile: QoSProfile, *, raw: bool = False, info: bool = False) -> Subscription:
         """A subscription of the node served by this hot path; ``raw``: the callback gets the serialized
         message (bytes); ``info``: it gets the message info too, as a second argument (rclpy's dict:
         ``source_timestamp``, ``received_timestamp``, ns). A running hot path is stopped and started again
         around it (the wait set is built once per start; messages that come meanwhile wait in their
-        queues). A raw subscription without info on a topic the in-process router carries is registered
-        there (None returned: no DDS subscription)."""
-        if raw and not info:
-            name = self.node.resolve_topic_name(topic)
-            if ROUTER.carries(name):
-                ROUTER.subscribe(name, self, callback)
-                self.in_process.append(name)
-                return None
+        queues)."""
         running = self._thread is not None
         if running:
             self.stop()
@@ -136,10 +127,7 @@ class HotPath:
         self._thread.start()
 
     def stop(self, timeout: float = 2.0) -> None:
-        """Stop the thread (before the node is destroyed) and the in-process deliveries; idempotent."""
-        if self.in_process:
-            ROUTER.unsubscribe(self)
-            self.in_process = []
+        """Stop the thread (before the node is destroyed); idempotent."""
         self._stop.set()
         thread, guard = self._thread, self._guard
         if thread is None or guard is None:

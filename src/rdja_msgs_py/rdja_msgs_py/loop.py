@@ -17,9 +17,9 @@ packages never import each other.
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Protocol
+from typing import Protocol, runtime_checkable
 
-__all__ = ["FOLLOWING", "Command", "ControlLoop", "DriveHold", "Floats", "Sample"]
+__all__ = ["FOLLOWING", "Command", "ControlLoop", "DriveHold", "Floats", "LoopHost", "Sample"]
 
 
 class Floats(tuple[float, ...]):
@@ -91,4 +91,14 @@ class ControlLoop(Protocol):
 
     def observe(self) -> None:
         """After the command was taken: hand this SYNC's results to the observers (publishing, recording)."""
+        ...
+
+
+@runtime_checkable
+class LoopHost(Protocol):
+    """A driver that runs a :class:`ControlLoop` at every SYNC of whichever master it has (the master is made
+    at configure and again after a re-initialisation): what a composed container installs the loop on."""
+
+    def set_control_loop(self, loop: ControlLoop | None) -> None:
+        """Run ``loop`` from the next SYNC on (None: no loop), and on every master made from now on."""
         ...

@@ -24,6 +24,7 @@ __all__ = [
     "Mechanism",
     "Topics",
     "all_topics",
+    "qualified_node_name",
     "topics_for",
 ]
 
@@ -95,3 +96,11 @@ def topics_for(mechanism: str) -> Topics:
 def all_topics(mechanism: str) -> tuple[str, ...]:
     """Every topic of ``rdja`` or ``arm`` (relative names, in :class:`Topics` order)."""
     return tuple(t for t in astuple(topics_for(mechanism)) if t)
+
+
+def qualified_node_name(namespace: str, node: str) -> str:
+    """The fully qualified name of ``node`` (absolute, or relative to ``namespace``): ``/ns/name``."""
+    if node.startswith("/"):
+        return node
+    ns = "/" + namespace.strip("/")
+    return f"{ns.rstrip('/')}/{node}"

@@ -33,9 +33,10 @@ from rclpy.parameter import Parameter
 from rdja_msgs_py.hotpath import HotPath
 from rdja_msgs_py.parameter_names import check_parameter_names, params_file_error, params_files
 
-__all__ = ["STAMP_MAX_NS", "NodeClock", "StartupError", "accept_whole_numbers", "check_node_parameters", "descriptor",
-           "float_reason", "freeze_heap", "init_or_reason", "raise_hot_path_error", "refuse", "run_node",
-           "shutdown_watch", "spin", "stamp_reason", "values_of"]
+__all__ = ["DISCOVERY_WAIT", "STAMP_MAX_NS", "NodeClock", "StartupError", "accept_whole_numbers",
+           "check_node_parameters", "descriptor", "float_reason", "freeze_heap", "init_or_reason",
+           "raise_hot_path_error", "refuse", "refuse_duplicate", "run_node", "shutdown_watch", "spin", "stamp_reason",
+           "values_of"]
 
 #: First stamp that is absurd, ns: 2^31 - 1 s (2038-01-19), where a 32-bit seconds counter saturates or wraps.
 STAMP_MAX_NS = (2**31 - 1) * 1_000_000_000
@@ -149,6 +150,27 @@ def accept_whole_numbers(node: Node) -> None:
 
     node.declare_parameters = declare_parameters  # type: ignore[method-assign]
     node.add_pre_set_parameters_callback(whole_to_float)
+
+
+#: Seconds from a node's creation in which it looks for another node of its name in the graph (the other
+#: processes of the domain, discovered meanwhile: 0.004-0.94 s on a loaded two-core host).
+DISCOVERY_WAIT = 1.0
+
+
+def refuse_duplicate(node: Node, since: float, wait: float = DISCOVERY_WAIT) -> None:
+    """StartupError when the graph shows another node of ``node``'s name and namespace before ``since +
+    wait`` (time.monotonic() s; ``since``: when the node was made): a second one of it on this domain."""
+    key = (node.get_name(), node.get_namespace())
+    deadline = since + wait
+    while True:
+        if node.get_node_names_and_namespaces().count(key) > 1:
+            raise StartupError(
+                f"another node named {node.get_fully_qualified_name()} is in the graph (ROS_DOMAIN_ID "
+                f"{node.context.get_domain_id()}): a second stack on this domain; stop the other, or start this one "
+                "in a namespace of its own (--ros-args -r __ns:=/name) or on another ROS_DOMAIN_ID")
+        if time.monotonic() >= deadline:
+            return
+        time.sleep(0.02)
 
 
 def refuse(reason: str) -> SetParametersResult:

@@ -6,13 +6,12 @@ JointState with four names here, more than the whole estimator step). The messag
 share their structure (frame id, names, which fields are set and how long), so :class:`CdrTemplate` has
 rclpy serialize one message of that structure once and then writes only the stamp and the float64 values
 of each message into a copy of those bytes, at the places :mod:`rdja_msgs_py.cdr` finds for them, and
-publishes the bytes (rclpy's serialized publish). The bytes are rclpy's own but for padding. On a topic
-the in-process router carries (:mod:`rdja_msgs_py.inprocess`, composed mode) the in-process subscribers
-get the message first, unserialized (:class:`~rdja_msgs_py.conversions.LocalJointState`,
-:class:`~rdja_msgs_py.conversions.LocalWrench`: the readers of :mod:`rdja_msgs_py.conversions` take either
-form with the same checks), then DDS gets the bytes; the bytes are written only while a DDS reader
-matches or an in-process recorder taps the topic (:meth:`~rdja_msgs_py.inprocess.InProcessRouter.tap`;
-writing and parsing them cost 40 µs a message here)."""
+publishes the bytes (rclpy's serialized publish). The bytes are rclpy's own but for padding. They are
+written only while a DDS reader matches or an in-process recorder taps the topic
+(:meth:`~rdja_msgs_py.taps.TapRegistry.tap`; writing and parsing them cost 40 µs a message here); each
+publisher registers with :data:`~rdja_msgs_py.taps.TAPS` as a source of this process. Publishing delivers
+to nobody else in the process: in a composed process the loop hands the values over
+(``rdja_control.composed.loop``) and the publishers are its observers."""
 
 from __future__ import annotations
 
@@ -33,10 +32,10 @@ from sensor_msgs.msg import JointState
 
 from rdja_msgs_py import qos
 from rdja_msgs_py.cdr import JOINT_FIELDS, joint_state_layout, wrench_layout
-from rdja_msgs_py.conversions import LocalJointState, LocalWrench, diagnostic_array
+from rdja_msgs_py.conversions import diagnostic_array
 from rdja_msgs_py.hotpath import HotPathGroup
-from rdja_msgs_py.inprocess import ROUTER
 from rdja_msgs_py.names import DIAGNOSTICS
+from rdja_msgs_py.taps import TAPS
 
 __all__ = ["ClockOut", "DiagnosticsPublisher", "JointStateOut", "RawOut", "StepTimes", "TorqueOut",
            "format_vector", "set_stamp"]
@@ -80,8 +79,8 @@ def set_stamp(header: Any, stamp: Time | int) -> None:
 
 
 class RawOut:
-    """A publisher of serialized messages: to the in-process subscribers of its topic (composed mode) and
-    its taps (an in-process recorder), then to DDS when a DDS subscription matches it (a publish no reader
+    """A publisher of serialized messages: to its topic's taps (an in-process recorder), then to DDS when a
+    DDS subscription matches it (a publish no reader
     takes costs 25-100 µs of the 1 kHz cycle for nothing). The match count is looked up every ``RECOUNT``
     messages, so a subscriber that appears gets the messages from at most that many after its match on."""
 
@@ -93,20 +92,17 @@ class RawOut:
         self.pub: Publisher = node.create_publisher(msg_type, topic, qos_profile, callback_group=HotPathGroup())
         self.topic = self.pub.topic_name
         self.node_key = (node.get_namespace(), node.get_name())
-        self.local = ROUTER.carries(self.topic)
         self._matched = 0
         self._until_recount = 0
-        ROUTER.add_source(self)
+        TAPS.add_source(self)
 
     def publish_bytes(self, data: bytes) -> None:
-        if self.local:
-            ROUTER.deliver(self.topic, data)
-        self._send(data, ROUTER.taps.get(self.topic), self.dds_readers())
+        self._send(data, TAPS.taps.get(self.topic), self.dds_readers())
 
     def _send(self, data: bytes, taps: Any, readers: int) -> None:
-        """The CDR of a message to this topic's taps (``ROUTER.taps[topic]``) and, with ``readers``, to DDS."""
+        """The CDR of a message to this topic's taps (``TAPS.taps[topic]``) and, with ``readers``, to DDS."""
         if taps:
-            ROUTER.deliver_to(taps, data)
+            TAPS.deliver_to(taps, data)
         if readers:
             self.pub.publish(data)
 
@@ -172,14 +168,10 @@ class JointStateOut(RawOut):
             name, vals = next((k, v) for k, v in (("position", position), ("velocity", velocity), ("effort", effort))
                               if v is not None and len(v) != n)
             raise ValueError(f"{name} has {len(vals)} values for {n} names")
-        sec, nanosec = _sec_nanosec(stamp)
-        if self.local:
-            ROUTER.deliver(self.topic, LocalJointState(sec, nanosec, self.names, () if position is None else position,
-                                                       () if velocity is None else velocity,
-                                                       () if effort is None else effort))
-        taps = ROUTER.taps.get(self.topic)
+        taps = TAPS.taps.get(self.topic)
         readers = self.dds_readers()
         if taps or readers:
+            sec, nanosec = _sec_nanosec(stamp)
             values = {k: v for k, v in (("position", position), ("velocity", velocity), ("effort", effort))
                       if v is not None}
             key = (position is not None, velocity is not None, effort is not None)
@@ -205,12 +197,10 @@ class TorqueOut(RawOut):
         self._publish(stamp, (float(fx), float(fy), float(fz), 0.0, 0.0, 0.0))
 
     def _publish(self, stamp: Time | int, values: tuple[float, float, float, float, float, float]) -> None:
-        sec, nanosec = _sec_nanosec(stamp)
-        if self.local:
-            ROUTER.deliver(self.topic, LocalWrench(sec, nanosec, self.frame_id, values))
-        taps = ROUTER.taps.get(self.topic)
+        taps = TAPS.taps.get(self.topic)
         readers = self.dds_readers()
         if taps or readers:
+            sec, nanosec = _sec_nanosec(stamp)
             self._send(self._template.fill(sec, nanosec, {"force": values[:3], "torque": values[3:]}), taps, readers)
 
 

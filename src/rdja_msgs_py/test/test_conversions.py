@@ -14,8 +14,6 @@ from sensor_msgs.msg import JointState
 from rdja_msgs_py.cdr import CdrError, LayoutCache, joint_state_layout, wrench_layout
 from rdja_msgs_py.conversions import (
     JointArrays,
-    LocalJointState,
-    LocalWrench,
     MessageError,
     joint_state,
     read_joint_state,
@@ -109,42 +107,11 @@ def test_cdr_reader_refuses_what_the_message_reader_refuses(msg: JointState, nee
         read_joint_state_cdr(serialize_message(msg), NAMES)
 
 
-def _local(msg: JointState) -> LocalJointState:
-    return LocalJointState(msg.header.stamp.sec, msg.header.stamp.nanosec, list(msg.name), list(msg.position),
-                           list(msg.velocity), list(msg.effort))
-
-
-@pytest.mark.parametrize("fields", CASES)
-def test_the_in_process_form_reads_as_the_bytes(fields: Fields) -> None:
-    msg = _js(**fields)
-    _same(read_joint_state_cdr(_local(msg), NAMES, require=()), read_joint_state_cdr(serialize_message(msg), NAMES,
-                                                                                    require=()))
-    shuffled = _js(("q2", "output", "spring", "q1"), **fields)
-    _same(read_joint_state_cdr(_local(shuffled), NAMES, require=()),
-          read_joint_state_cdr(serialize_message(shuffled), NAMES, require=()))
-
-
-@pytest.mark.parametrize(("msg", "needle"), [
-    (_js(position=[1.0, math.nan, 0.0, 0.0]), "NaN or infinite"),
-    (_js(("output", "q1", "q2", "wrong"), position=[0.0] * 4), "do not match"),
-    (_js(velocity=[0.0] * 4), "position is empty"),
-])
-def test_the_in_process_form_is_refused_as_the_bytes(msg: JointState, needle: str) -> None:
-    with pytest.raises(MessageError, match=needle):
-        read_joint_state_cdr(_local(msg), NAMES)
-    short = _local(_js(position=[0.0] * 4))
-    short.effort = [1.0, 2.0]
-    with pytest.raises(MessageError, match="effort has 2 values for 4 names"):
-        read_joint_state_cdr(short, NAMES)
-    with pytest.raises(MessageError, match="nanosec"):
-        read_joint_state_cdr(LocalJointState(1, 2_000_000_000, list(NAMES), [0.0] * 4, [], []), NAMES)
-
-
 @pytest.mark.parametrize("fields", CASES)
 def test_the_float_reader_gives_the_arrays_values(fields: Fields) -> None:
     for msg in (_js(**fields), _js(("q2", "output", "spring", "q1"), **fields)):
         arrays = read_joint_state_cdr(serialize_message(msg), NAMES, require=())
-        for data in (serialize_message(msg), _local(msg)):
+        for data in (serialize_message(msg),):
             values = read_joint_values(data, NAMES, require=())
             assert values.stamp_ns == arrays.stamp_ns and values.stamp == arrays.stamp
             for f in ("position", "velocity", "effort"):
@@ -160,25 +127,10 @@ def test_the_float_reader_gives_the_arrays_values(fields: Fields) -> None:
     (_js(velocity=[0.0] * 4), "position is empty"),
 ])
 def test_the_float_reader_refuses_what_the_array_reader_refuses(msg: JointState, needle: str) -> None:
-    for data in (serialize_message(msg), _local(msg)):
-        with pytest.raises(MessageError, match=needle):
-            read_joint_values(data, NAMES)
+    with pytest.raises(MessageError, match=needle):
+        read_joint_values(serialize_message(msg), NAMES)
     with pytest.raises(MessageError, match="not a serialized JointState"):
         read_joint_values(serialize_message(msg)[:20], NAMES)
-
-
-def test_the_in_process_wrench_reads_as_the_bytes() -> None:
-    msg = wrench_stamped(seconds_to_stamp(3.25), "output", (1.0, -2.0, 0.5), (0.0, 0.25, -7.0))
-    f, t = msg.wrench.force, msg.wrench.torque
-    local = LocalWrench(msg.header.stamp.sec, msg.header.stamp.nanosec, "output", (f.x, f.y, f.z, t.x, t.y, t.z))
-    a, b = read_wrench_cdr(local, "output"), read_wrench_cdr(serialize_message(msg), "output")
-    assert a[0] == b[0]
-    np.testing.assert_array_equal(a[1], b[1])
-    np.testing.assert_array_equal(a[2], b[2])
-    with pytest.raises(MessageError, match="frame"):
-        read_wrench_cdr(local, "elsewhere")
-    with pytest.raises(MessageError, match="NaN or infinite"):
-        read_wrench_cdr(LocalWrench(1, 0, "output", (0.0, 0.0, 0.0, 0.0, 0.0, math.inf)), "output")
 
 
 def test_wrong_field_length_is_refused() -> None:

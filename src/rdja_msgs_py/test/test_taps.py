@@ -1,4 +1,4 @@
-"""In-process recording's parts: the router's taps on the publishing helpers, and the queued bag writer."""
+"""In-process recording's parts: the registry's taps on the publishing helpers, and the queued bag writer."""
 
 from __future__ import annotations
 
@@ -15,8 +15,8 @@ from sensor_msgs.msg import JointState
 
 from rdja_msgs_py.bags.reading import open_bag, raw_messages
 from rdja_msgs_py.bags.writing import BagWriter, QueuedWriter
-from rdja_msgs_py.inprocess import ROUTER, InProcessRouter
 from rdja_msgs_py.publishing import JointStateOut, TorqueOut
+from rdja_msgs_py.taps import TAPS, TapRegistry
 
 
 class _Owner:
@@ -42,7 +42,7 @@ def node() -> Iterator[Node]:
     rclpy.init(context=ctx)
     n = Node("tapped", namespace="/t", context=ctx)
     yield n
-    ROUTER.untap(_OWNER)
+    TAPS.untap(_OWNER)
     n.destroy_node()
     rclpy.try_shutdown(context=ctx)
 
@@ -51,48 +51,53 @@ _OWNER = _Owner()
 
 
 def test_a_topic_is_local_only_while_every_publisher_the_graph_shows_is_a_source_of_this_process() -> None:
-    router = InProcessRouter()
+    registry = TapRegistry()
     a = _Source("/rdja/actuator_states", ("/", "can_motor_driver"))
-    router.add_source(a)
-    assert router.local_only("/rdja/actuator_states", [("/", "can_motor_driver")])
+    registry.add_source(a)
+    assert registry.local_only("/rdja/actuator_states", [("/", "can_motor_driver")])
     # a publisher of another process (or one this process does not know) on the topic: not local
-    assert not router.local_only("/rdja/actuator_states", [("/", "can_motor_driver"), ("/", "user")])
-    assert not router.local_only("/rdja/actuator_states", [("/", "can_motor_driver")] * 2)
-    assert not router.local_only("/rdja/joint_states", [("/", "can_motor_driver")])   # no source on it
-    assert not router.local_only("/rdja/actuator_states", [])                          # no publisher yet
+    assert not registry.local_only("/rdja/actuator_states", [("/", "can_motor_driver"), ("/", "user")])
+    assert not registry.local_only("/rdja/actuator_states", [("/", "can_motor_driver")] * 2)
+    assert not registry.local_only("/rdja/joint_states", [("/", "can_motor_driver")])   # no source on it
+    assert not registry.local_only("/rdja/actuator_states", [])                          # no publisher yet
+    # the foreign publishers by name: another node, and a second publisher of a node name this process has once
+    assert registry.foreign("/rdja/actuator_states", [("/", "can_motor_driver"), ("/", "user")]) == [("/", "user")]
+    assert registry.foreign("/rdja/actuator_states", [("/", "can_motor_driver")] * 2) == [("/", "can_motor_driver")]
+    assert registry.foreign("/rdja/actuator_states", [("/", "can_motor_driver")]) == []
+    assert registry.has_source("/rdja/actuator_states") and not registry.has_source("/rdja/joint_states")
     del a                                                           # a source that is gone counts no more
-    assert not router.local_only("/rdja/actuator_states", [("/", "can_motor_driver")])
+    assert not registry.local_only("/rdja/actuator_states", [("/", "can_motor_driver")])
 
 
 def test_taps_get_each_message_and_a_failing_one_fails_its_owner_only() -> None:
-    router = InProcessRouter()
+    registry = TapRegistry()
     good, bad = _Owner(), _Owner()
     got: list[bytes] = []
 
     def boom(data: bytes) -> None:
         raise RuntimeError("disk on fire")
 
-    router.tap("/x", bad, boom)
-    router.tap("/x", good, got.append)
-    router.deliver_to(router.taps["/x"], b"\x00\x01")
+    registry.tap("/x", bad, boom)
+    registry.tap("/x", good, got.append)
+    registry.deliver_to(registry.taps["/x"], b"\x00\x01")
     assert got == [b"\x00\x01"] and len(bad.failed) == 1 and not good.failed
-    router.untap(bad)
-    assert [o for o, _ in router.taps["/x"]] == [good]
-    router.tap("/y", good, got.append)
-    router.untap(good, "/x")
-    assert "/x" not in router.taps and "/y" in router.taps
-    router.disable()
-    assert router.taps == {}
+    registry.untap(bad)
+    assert [o for o, _ in registry.taps["/x"]] == [good]
+    registry.tap("/y", good, got.append)
+    registry.untap(good, "/x")
+    assert "/x" not in registry.taps and "/y" in registry.taps
+    registry.clear()
+    assert registry.taps == {}
 
 
 def test_a_tapped_publisher_hands_over_the_cdr_rclpy_reads_and_writes_nothing_without_a_tap(node: Node) -> None:
     out = JointStateOut(node, "joints", ["a", "b"])
     wrench = TorqueOut(node, "wrench", "output")
-    assert ROUTER.local_only("/t/joints", [("/t", "tapped")])      # a source of this process
+    assert TAPS.local_only("/t/joints", [("/t", "tapped")])      # a source of this process
     got: list[bytes] = []
     out.publish(5_000_000_001, position=[0.1, 0.2])                  # no tap, no reader: nothing made
-    ROUTER.tap("/t/joints", _OWNER, got.append)
-    ROUTER.tap("/t/wrench", _OWNER, got.append)
+    TAPS.tap("/t/joints", _OWNER, got.append)
+    TAPS.tap("/t/wrench", _OWNER, got.append)
     out.publish(1_500_000_000, position=[1.0, -2.0], velocity=[3.0, 4.0], effort=[0.5, 0.25])
     wrench.publish(7, 2.5)
     assert len(got) == 2 and not _OWNER.failed
@@ -103,7 +108,7 @@ def test_a_tapped_publisher_hands_over_the_cdr_rclpy_reads_and_writes_nothing_wi
 
     w = deserialize_message(got[1], WrenchStamped)
     assert w.header.frame_id == "output" and w.header.stamp.nanosec == 7 and w.wrench.torque.z == 2.5
-    ROUTER.untap(_OWNER)
+    TAPS.untap(_OWNER)
     out.publish(2_000_000_000, position=[0.0, 0.0])
     assert len(got) == 2
 

@@ -1,4 +1,4 @@
-"""composed_stack: the node graph of one mechanism in one process, the per-sample chain in the driver's cycle.
+"""composed_stack: the node graph of one mechanism in one process, the control loop in the driver's cycle.
 
     ros2 run rdja_control composed_stack --ros-args -p can_motor_driver:simulate:=true
     ros2 run rdja_control composed_stack --mechanism arm --ros-args -p can_motor_driver:simulate:=true
@@ -11,14 +11,19 @@ context. Each keeps its own name, parameters (node-scoped: ``-p impedance_contro
 ``--params-file`` with a section per node), services, /diagnostics and topics; an observer in another
 process sees the graph of the separate processes.
 
-The per-sample topics (actuator_states, joint_states, external_wrench, actuator_commands) are delivered
-in-process (:mod:`rdja_msgs_py.inprocess`): the driver's publishing of SYNC k's states, in its CAN cycle
-thread, runs the estimator, whose publishing runs the controller, whose command reaches the master before
-any of those messages goes out on DDS; the command answering SYNC k goes out with SYNC k+1. They are
-still published on DDS with the same names, types and content, for bags, ``rdja-validate`` and plots.
-The driver takes commands only from the controller in this process (no DDS subscription on
-actuator_commands). With ``can_motor_driver:simulate:=true`` the simulated drives answer in the cycle
-thread too (:mod:`rdja_drivers.sim.sync_bus`).
+The nodes are built with ``composed=True``: none of them subscribes a per-sample topic (actuator_states,
+joint_states, external_wrench, actuator_commands). Each hands the container its side of the control loop
+(its step object, its observer, its hot path) and the container builds the loop of the mechanism
+(:mod:`rdja_control.composed.loop`: :class:`~rdja_control.composed.loop.RdjaLoop` or
+:class:`~rdja_control.composed.loop.ArmLoop`) and installs it on the driver
+(:meth:`~rdja_msgs_py.loop.LoopHost.set_control_loop`), whose master runs it at every SYNC in its cycle
+thread: SYNC k's sample -> the estimator's step -> the controller's step -> the command, taken at once and
+out with SYNC k+1; then the observers publish the results (DDS, the recorder's taps). The topics are
+published on DDS with the same names, types and content as by separate processes, for bags,
+``rdja-validate`` and plots. The driver takes commands only from the loop (no DDS subscription on
+actuator_commands); it warns on /diagnostics when the graph shows another publisher there. With
+``can_motor_driver:simulate:=true`` the simulated drives answer in the cycle thread too
+(:mod:`rdja_drivers.sim.sync_bus`).
 
 In wall clock the DDS writes leave the cycle thread: unless ``RMW_FASTRTPS_PUBLICATION_MODE`` is set,
 the process sets it to ``ASYNCHRONOUS``, so that a message for a reader in another process (a bag
@@ -32,7 +37,8 @@ history of asynchronous writes a demo's bag lost 0.5 % of its samples on a busy 
 
 Recording. ``--record BAG`` adds ``rdja_bag_recorder`` to the process (:mod:`rdja_control.composed.recorder`,
 rosbag2's composable recorder pattern): the per-sample topics go into the bag from the threads that
-publish them, with no DDS write and no recorder process (``--record-topics``, ``--record-all``,
+publish them, with no DDS write and no recorder process (the loop's topics only as the loop publishes them:
+another process's publisher on one of them is warned about, not recorded) (``--record-topics``, ``--record-all``,
 ``--record-params-from`` as ``rdja-bag record``'s topics, ``--all`` and ``--params-from``;
 ``--record-on-request``: only from a call of ``/rdja_bag_recorder/record``). The bag is closed by
 ``/rdja_bag_recorder/stop`` or at shutdown, after the drives are released.
@@ -50,7 +56,7 @@ every second to everyone else. In lockstep (no deadlines; the cycle runs flat ou
 normal scheduling. Once the nodes exist, every object so far is moved out of the garbage collector's
 generations (``gc.freeze``): a full collection no longer walks the process's modules and models.
 SIGINT disables the drives, destroys the nodes and exits 0; a node that cannot start exits 2 with the
-reason.
+reason (a driver whose name the graph shows already, another stack's on this domain, among them).
 """
 
 from __future__ import annotations
@@ -60,6 +66,7 @@ import contextlib
 import itertools
 import os
 import sys
+import time
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
@@ -70,14 +77,22 @@ from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.utilities import remove_ros_args
 
+from rdja_control.composed.loop import ArmLoop, RdjaLoop
 from rdja_msgs_py.bags.reading import BagError
 from rdja_msgs_py.components import Component, ComponentError, find_component
-from rdja_msgs_py.inprocess import ROUTER
+from rdja_msgs_py.loop import ControlLoop, LoopHost
 from rdja_msgs_py.names import all_topics, topics_for
-from rdja_msgs_py.node_support import StartupError, freeze_heap, raise_hot_path_error, shutdown_watch, spin
+from rdja_msgs_py.node_support import (
+    StartupError,
+    freeze_heap,
+    raise_hot_path_error,
+    refuse_duplicate,
+    shutdown_watch,
+    spin,
+)
 
-__all__ = ["DRIVER", "FIFO_PRIORITY", "NICE", "NODES", "in_process_topics", "lockstep_requested", "main",
-           "mechanism_defaults", "realtime_threads"]
+__all__ = ["DRIVER", "FIFO_PRIORITY", "NICE", "NODES", "control_loop", "in_process_topics", "lockstep_requested",
+           "main", "mechanism_defaults", "realtime_threads"]
 
 PROG = "composed_stack"
 DRIVER = "can_motor_driver"
@@ -112,23 +127,22 @@ def lockstep_requested(argv: Sequence[str]) -> bool:
     return on
 
 
-def _namespace(argv: Sequence[str]) -> str:
-    """The namespace a global ``-r __ns:=/x`` (or ``--remap``) gives every node ("/" without one)."""
-    ns = "/"
-    for flag, value in itertools.pairwise(argv):
-        if flag in ("-r", "--remap") and value.startswith("__ns:="):
-            ns = value.removeprefix("__ns:=")
-    return ns if ns.startswith("/") else "/" + ns
-
-
 def in_process_topics(mechanism: str, namespace: str = "/") -> list[str]:
-    """The fully resolved names of the per-sample topics of ``mechanism`` carried in-process."""
+    """The fully resolved names of the per-sample topics of ``mechanism`` the control loop carries (the
+    loop's nodes publish them; nobody in the process subscribes them)."""
     t = topics_for(mechanism)
     names = [t.actuator_states, t.actuator_commands, t.joint_states]
     if t.external_wrench:
         names.append(t.external_wrench)
     base = namespace.rstrip("/")
     return [f"{base}/{n}" for n in names]
+
+
+def control_loop(mechanism: str, estimator: Any, controller: Any) -> ControlLoop:
+    """The control loop of ``mechanism`` from the sides its estimator and controller nodes hand over."""
+    if mechanism == "arm":
+        return ArmLoop(estimator.loop_side(), controller.loop_side())
+    return RdjaLoop(estimator.loop_side(), controller.loop_side())
 
 
 def realtime_threads(priority: int = FIFO_PRIORITY, nice: int = NICE) -> str:
@@ -177,7 +191,8 @@ def _recorder(opts: argparse.Namespace, nodes: list[Node], lockstep: bool) -> An
         topics=() if opts.record_all else tuple(opts.record_topics or all_topics(opts.mechanism)),
         params_from=tuple(opts.record_params_from or [NODES[opts.mechanism][-1]]),
         params_explicit=bool(opts.record_params_from))
-    return InProcessRecorder(options, nodes, on_request=opts.record_on_request, realtime=not lockstep)
+    return InProcessRecorder(options, nodes, on_request=opts.record_on_request, realtime=not lockstep,
+                             loop_topics=in_process_topics(opts.mechanism, nodes[0].get_namespace()))
 
 
 def main(args: Sequence[str] | None = None) -> int:
@@ -189,16 +204,20 @@ def main(args: Sequence[str] | None = None) -> int:
         os.environ.setdefault("RMW_FASTRTPS_PUBLICATION_MODE", "ASYNCHRONOUS")   # DDS sends off the cycle (module)
     defaults = mechanism_defaults(opts.mechanism)
     full = [argv[0], *(["--ros-args", *defaults, "--"] if defaults else []), *argv[1:]]
-    ROUTER.enable(in_process_topics(opts.mechanism, _namespace(argv)))
     rclpy.init(args=full)
     nodes: list[Node] = []
     recorder: Any = None
+    made = time.monotonic()
     try:
         for name in NODES[opts.mechanism]:
-            nodes.append(find_component(name).load()())
-        driver = nodes[0]
+            nodes.append(find_component(name).load()(composed=True))
+        driver, estimator, controller = nodes
+        if not isinstance(driver, LoopHost):
+            raise ComponentError(f"component {DRIVER!r} runs no control loop (no set_control_loop)")
+        driver.set_control_loop(control_loop(opts.mechanism, estimator, controller))
         lockstep = driver.has_parameter("lockstep") and bool(driver.get_parameter("lockstep").value)
         recorder = _recorder(opts, nodes, lockstep)
+        refuse_duplicate(driver, made)      # another stack's driver on this domain: before the bag and the bus
     except InvalidParameterTypeException as exc:
         return _cannot_start(nodes, f"{exc} (write floating-point values with a decimal point, e.g. Kd:=200.0)")
     except (StartupError, ComponentError, InvalidParameterValueException, ValueError, BagError) as exc:
@@ -256,7 +275,6 @@ def _close(nodes: list[Any], recorder: Any = None) -> None:
     for node in reversed(nodes):
         with contextlib.suppress(Exception):
             node.destroy_node()
-    ROUTER.disable()
     rclpy.try_shutdown()
 
 

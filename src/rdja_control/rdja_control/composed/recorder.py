@@ -10,14 +10,18 @@ topic discovery, offered QoS in the bag, parameters and their changes in the met
 status) with four differences:
 
 * a topic whose publishers are all publishing helpers of this process (the driver's, estimator's and
-  controller's 1 kHz topics, the plant's ground truth) is *tapped*
-  (:meth:`rdja_msgs_py.inprocess.InProcessRouter.tap`): each message's CDR bytes reach the recorder in
-  the publisher's thread, stamped then with the wall clock (the receive time a DDS reader would give),
-  and the publisher makes no DDS write for it. Topics with a publisher elsewhere (``sim/external_wrench``
-  from a user, ``/diagnostics``, ``/parameter_events``) are subscribed over DDS as ``rdja-bag record``
-  does; a tapped topic that gains a publisher in another process moves to DDS at the next discovery (0.1 s;
-  the messages of the move are lost until the publishers here match the new reader, 46 ms of a 1 kHz
-  topic in the test, as a new topic's first messages are);
+  controller's 1 kHz topics, the plant's ground truth) is *tapped* (:meth:`rdja_msgs_py.taps.TapRegistry.tap`):
+  each message's CDR bytes reach the recorder in the publisher's thread, stamped then with the wall clock
+  (the receive time a DDS reader would give), and the publisher makes no DDS write for it. Topics with a
+  publisher elsewhere (``sim/external_wrench`` from a user, ``/diagnostics``, ``/parameter_events``) are
+  subscribed over DDS as ``rdja-bag record`` does; a tapped topic that gains a publisher in another process
+  moves to DDS at the next discovery (0.1 s; the messages of the move are lost until the publishers here
+  match the new reader, 46 ms of a 1 kHz topic in the test, as a new topic's first messages are). The
+  control loop's own topics (``loop_topics``: actuator_states, joint_states, the estimator's wrench,
+  actuator_commands) stay tapped whatever else publishes on them: the bag holds the loop's messages and no
+  other's. A publisher of another process on one of them (an outside command stream, a second stack's
+  node) is named in a WARN on the recorder's /diagnostics status and on stderr, and its messages are not
+  recorded;
 * messages are queued and written to the MCAP file by a thread of their own
   (:class:`~rdja_msgs_py.bags.writing.QueuedWriter`), every 20 ms: the cycle only appends. In wall clock
   the writer pauses 20 µs after every 8 messages, so that the cycle thread waking meanwhile gets the GIL
@@ -51,12 +55,13 @@ from rclpy.node import Node
 from rclpy.parameter import Parameter
 from std_srvs.srv import Trigger
 
-from rdja_control.tools.bag_record import BagRecorder, RecordOptions, parameter_json, qualified_node_name
+from rdja_control.tools.bag_record import BagRecorder, RecordOptions, parameter_json
 from rdja_msgs_py.bags.reading import BagError
 from rdja_msgs_py.bags.writing import BagWriter, QueuedWriter
 from rdja_msgs_py.conversions import diagnostic_array, diagnostic_status
 from rdja_msgs_py.hotpath import Ticker
-from rdja_msgs_py.inprocess import ROUTER
+from rdja_msgs_py.names import qualified_node_name
+from rdja_msgs_py.taps import TAPS
 
 __all__ = ["InProcessRecorder"]
 
@@ -68,9 +73,12 @@ class InProcessRecorder(BagRecorder):
     PACE = 2e-5
 
     def __init__(self, options: RecordOptions, nodes: Sequence[Node], on_request: bool = False,
-                 realtime: bool = True) -> None:
-        """``realtime``: the process runs a loop with deadlines (wall clock): the writer paces itself."""
+                 realtime: bool = True, loop_topics: Sequence[str] = ()) -> None:
+        """``realtime``: the process runs a loop with deadlines (wall clock): the writer paces itself;
+        ``loop_topics``: the control loop's topics (fully resolved names), recorded from this process only."""
         super().__init__(options)
+        self.loop_topics = frozenset(loop_topics)
+        self.foreign: dict[str, str] = {}      # loop topic -> its publishers in no node of this process
         self.nodes = {n.get_fully_qualified_name(): n for n in nodes}
         self.on_request = on_request
         self.realtime = realtime
@@ -119,7 +127,7 @@ class InProcessRecorder(BagRecorder):
             self._closed = True
         for ticker in self._tickers:
             ticker.stop()
-        ROUTER.untap(self.hot)
+        TAPS.untap(self.hot)
         self.tapped.clear()
         self.hot.stop()
         self.summary = self.close_bag("composed_stack --record")
@@ -181,12 +189,27 @@ class InProcessRecorder(BagRecorder):
 
     def _take(self, name: str, cls: Any, conn: Any, offered: Sequence[Any]) -> str:
         publishers = self._publisher_nodes(name)
-        if ROUTER.local_only(name, publishers):
+        loop = name in self.loop_topics and TAPS.has_source(name)
+        if loop or TAPS.local_only(name, publishers):
             self.tapped[name] = (cls, conn, offered)
             self._tapped_count[name] = len(publishers)
-            ROUTER.tap(name, self.hot, partial(self._on_tapped, name, conn))
+            TAPS.tap(name, self.hot, partial(self._on_tapped, name, conn))
+            if loop:
+                self._note_foreign(name, publishers)
             return ", in-process"
         return super()._take(name, cls, conn, offered) + ", DDS"
+
+    def _note_foreign(self, name: str, publishers: Sequence[tuple[str, str]]) -> None:
+        """The publishers of the loop's topic ``name`` in no node of this process: warned about, not recorded."""
+        foreign = ", ".join(qualified_node_name(ns, n) for ns, n in TAPS.foreign(name, publishers))
+        if foreign == self.foreign.get(name, ""):
+            return
+        if foreign:
+            self.foreign[name] = foreign
+            print(f"rdja-bag: {name} has a publisher that is not the control loop's: {foreign}: its messages are "
+                  "not recorded (the bag holds the loop's)", file=sys.stderr)
+        else:
+            self.foreign.pop(name, None)
 
     def _discover(self) -> None:
         with self._discovery:
@@ -198,12 +221,14 @@ class InProcessRecorder(BagRecorder):
                     continue                        # (the count is cheap, the endpoints' info is not)
                 publishers = self._publisher_nodes(name)
                 self._tapped_count[name] = len(publishers)
-                if not ROUTER.local_only(name, publishers):
+                if name in self.loop_topics:
+                    self._note_foreign(name, publishers)
+                elif not TAPS.local_only(name, publishers):
                     print(f"rdja-bag: {name} has a publisher in another process: recorded over DDS from now on",
                           file=sys.stderr)
                     del self.tapped[name]
                     super()._take(name, cls, conn, offered)
-                    ROUTER.untap(self.hot, name)
+                    TAPS.untap(self.hot, name)
 
     def _on_tapped(self, topic: str, conn: Any, data: bytes) -> None:
         writer = self.writer
@@ -217,12 +242,16 @@ class InProcessRecorder(BagRecorder):
         writer = self.writer
         if not isinstance(writer, QueuedWriter) or self._closed:
             return
-        if writer.error is None and not writer.dropped:
+        foreign = "; ".join(f"{t}: {names}" for t, names in sorted(self.foreign.items()))
+        if writer.error is None and not writer.dropped and not foreign:
             super()._publish_diagnostics()
             return
-        why = (f"writing the bag failed: {writer.error}" if writer.error is not None
-               else f"{writer.dropped} messages dropped: the bag's disk does not keep up")
-        status = diagnostic_status(self.get_fully_qualified_name(), str(writer.path), "error", why,
+        level, why = "error", (f"writing the bag failed: {writer.error}" if writer.error is not None
+                               else f"{writer.dropped} messages dropped: the bag's disk does not keep up")
+        if writer.error is None and not writer.dropped:
+            level, why = "warn", (f"recording {writer.count} messages on {len(self._connections)} topics; a publisher "
+                                  f"that is not the control loop's, not recorded: {foreign}")
+        status = diagnostic_status(self.get_fully_qualified_name(), str(writer.path), level, why,
                                    {"bag": writer.path, "messages": writer.count, "dropped": writer.dropped,
-                                    "queued": writer.queued, **self.counts})
+                                    "queued": writer.queued, "foreign_publishers": foreign or "none", **self.counts})
         self._diagnostics.publish(diagnostic_array(self.get_clock().now().to_msg(), [status]))

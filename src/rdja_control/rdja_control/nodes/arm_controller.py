@@ -23,7 +23,12 @@ started (and sends nothing before it has one); the set-points start from the mot
 ``arm/actuator_states``, so the first one does not jump.
 
 The node is parse -> step -> publish around :class:`rdja_control.arm.setpoint_step.ArmSetpointStep`
-(targets are immutable and swapped in one assignment, so a change never holds a lock across a cycle).
+(targets are immutable and swapped in one assignment, so a change never holds a lock across a cycle);
+:class:`SetpointPart` publishes and counts its results and gets only what it uses (the publisher, the
+logger). Built with ``composed=True`` (the composed container) the node subscribes neither
+``arm/actuator_states`` nor ``arm/joint_states``: :meth:`ArmController.loop_side` hands the container's loop
+(:mod:`rdja_control.composed.loop`) the step, the part as its observer and the node's hot path, and the
+loop takes the pose to hold from the first sample's joint angles.
 
 The diagnostics give the predicted joint and Cartesian stiffness at the target (eq. 22-28), its condition
 number (eq. 30) and |FSmin| at the current co-contraction (Appendix A).
@@ -44,7 +49,8 @@ from rclpy.parameter import Parameter
 from sensor_msgs.msg import JointState
 
 from rdja_control.arm.force import fsmin
-from rdja_control.arm.setpoint_step import SINGULARITY_MARGIN, ArmSetpointStep, MotorSample
+from rdja_control.arm.setpoint_step import SINGULARITY_MARGIN, ArmSetpointStep, MotorSample, Setpoints
+from rdja_control.composed.loop import Side
 from rdja_control.step import Drop
 from rdja_description.arm.kinematics import UnreachableError, jacobian
 from rdja_description.arm.stiffness import cartesian_stiffness, condition_number
@@ -72,17 +78,40 @@ from rdja_msgs_py.node_support import (
 )
 from rdja_msgs_py.publishing import DiagnosticsPublisher, JointStateOut, format_vector
 
-__all__ = ["NODE_NAME", "ArmController", "main"]
+__all__ = ["NODE_NAME", "ArmController", "SetpointPart", "main"]
 
 NODE_NAME = "arm_1m2b_controller"
 
 Vec = npt.NDArray[np.float64]
 
 
+class SetpointPart:
+    """The results of the set-point step: published on ``arm/actuator_commands``, or counted and logged as a
+    dropped ``arm/actuator_states`` sample; ``pub``: the command publisher, ``logger``: the node's."""
+
+    def __init__(self, pub: JointStateOut, logger: Any) -> None:
+        self.pub, self.logger = pub, logger
+        self.dropped = 0
+
+    def drop(self, what: str, why: object) -> None:
+        self.dropped += 1
+        self.logger.warning(f"dropped {what}: {why}", throttle_duration_sec=2.0)
+
+    def controlled(self, out: Setpoints | Drop) -> None:
+        if isinstance(out, Drop):
+            self.drop(ARM.actuator_states, out.reason)
+            return
+        self.pub.publish(out.stamp_ns, position=out.position.tolist())
+
+    def pose_held(self, theta: Sequence[float]) -> None:
+        self.logger.info(f"holding the measured pose theta = ({math.degrees(theta[0]):.2f}, "
+                         f"{math.degrees(theta[1]):.2f}) deg until an equilibrium arrives")
+
+
 class ArmController(Node):
     """Motor set-points of the 1m2b arm for a desired end-effector equilibrium and co-contraction."""
 
-    def __init__(self, **kwargs: Any) -> None:
+    def __init__(self, *, composed: bool = False, **kwargs: Any) -> None:
         super().__init__(NODE_NAME, **kwargs)
         accept_whole_numbers(self)
         d = self.declare_parameter
@@ -117,16 +146,17 @@ class ArmController(Node):
         self.last_equilibrium_ns = -1
         self.last_refusal = ""
         self.recent_refusal = False
-        self.dropped = 0
 
-        self.pub = JointStateOut(self, ARM.actuator_commands, ARM_ACTUATORS)
+        self.part = SetpointPart(JointStateOut(self, ARM.actuator_commands, ARM_ACTUATORS), self.get_logger())
         # The drive samples are served by the hot path's thread; everything else by the executor, holding its lock.
         self.hot_path = hot = HotPath(self, "samples")
         subscribe_input(self, PointStamped, ARM.equilibrium, hot.locked(self._on_equilibrium), best_effort=True)
-        # Needed once, for the pose to hold until an equilibrium arrives; dropped after that.
-        self._joints_sub: Any = self.create_subscription(JointState, ARM.joint_states,
-                                                         hot.locked(self._on_joint_states), qos.CONTROL)
-        hot.subscribe(JointState, ARM.actuator_states, self._on_actuator_states, qos.CONTROL, raw=True)
+        self._joints_sub: Any = None
+        if not composed:
+            # Needed once, for the pose to hold until an equilibrium arrives; dropped after that.
+            self._joints_sub = self.create_subscription(JointState, ARM.joint_states, hot.locked(self._on_joint_states),
+                                                        qos.CONTROL)
+            hot.subscribe(JointState, ARM.actuator_states, self._on_actuator_states, qos.CONTROL, raw=True)
         self.diagnostics = DiagnosticsPublisher(self)
         self.add_on_set_parameters_callback(hot.locked(self._check_parameters))
         self.add_post_set_parameters_callback(hot.locked(self._apply_parameters))
@@ -138,6 +168,10 @@ class ArmController(Node):
     def destroy_node(self) -> None:
         self.hot_path.stop()
         super().destroy_node()
+
+    def loop_side(self) -> Side[ArmSetpointStep, SetpointPart]:
+        """For the composed loop: the step, the part as its observer, the node's hot path."""
+        return Side(self.step, self.part, self.hot_path)
 
     # ---------------------------------------------------------------------------------- parameters
 
@@ -203,14 +237,12 @@ class ArmController(Node):
         try:
             s = read_joint_state(msg, ARM_JOINTS, require=("position",))
         except MessageError as exc:
-            self.dropped += 1
-            self.get_logger().warning(f"dropped arm/joint_states: {exc}", throttle_duration_sec=2.0)
+            self.part.drop(ARM.joint_states, exc)
             return
         assert s.position is not None
         self.step.hold_pose(s.position)
         self._stop_listening_to_joints()
-        self.get_logger().info(f"holding the measured pose theta = ({math.degrees(s.position[0]):.2f}, "
-                               f"{math.degrees(s.position[1]):.2f}) deg until an equilibrium arrives")
+        self.part.pose_held(s.position.tolist())
 
     def _stop_listening_to_joints(self) -> None:
         if self._joints_sub is not None:
@@ -222,22 +254,16 @@ class ArmController(Node):
         try:
             s = read_joint_state_cdr(data, ARM_ACTUATORS, require=("position",))
         except MessageError as exc:
-            self.dropped += 1
-            self.get_logger().warning(f"dropped arm/actuator_states: {exc}", throttle_duration_sec=2.0)
+            self.part.drop(ARM.actuator_states, exc)
             return
         assert s.position is not None
         why = stamp_reason(s.stamp_ns)
         if why:
-            self.dropped += 1
-            self.get_logger().warning(f"dropped arm/actuator_states: {why}", throttle_duration_sec=2.0)
+            self.part.drop(ARM.actuator_states, why)
             return
         out = self.step.step(MotorSample(s.stamp, s.stamp_ns, s.position))
-        if isinstance(out, Drop):
-            self.dropped += 1
-            self.get_logger().warning(f"dropped arm/actuator_states: {out.reason}", throttle_duration_sec=2.0)
-            return
         if out is not None:
-            self.pub.publish(out.stamp_ns, position=out.position.tolist())
+            self.part.controlled(out)
 
     # ---------------------------------------------------------------------------------- output
 
@@ -247,7 +273,7 @@ class ArmController(Node):
         values: dict[str, object] = {"co_contraction_N": st.f_cc,
                                      "target_source": "waiting for arm/joint_states" if st.target is None
                                      else st.target.source,
-                                     "refused_targets": self.refused, "dropped_inputs": self.dropped,
+                                     "refused_targets": self.refused, "dropped_inputs": self.part.dropped,
                                      "max_motor_speed_rad_s": st.max_speed}
         level, message = "ok", "holding the equilibrium"
         target = st.target_motors()

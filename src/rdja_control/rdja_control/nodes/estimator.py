@@ -34,7 +34,11 @@ accepted) are dropped, counted, logged and reported on /diagnostics.
 The node is parse -> step -> publish: the per-sample work is
 :class:`rdja_control.rdja.estimator_step.RdjaEstimatorStep` and
 :class:`rdja_control.arm.estimator_step.ArmEstimatorStep`, driven by the node parts
-:mod:`rdja_control.nodes.estimator_rdja` and :mod:`rdja_control.nodes.estimator_arm`.
+:mod:`rdja_control.nodes.estimator_rdja` and :mod:`rdja_control.nodes.estimator_arm`, which get what they use
+(the parameter declaration, their publishers, the drop/count book, the logger), not the node. Built with
+``composed=True`` (the composed container) the node subscribes no per-sample topic: :meth:`loop_side` hands
+the container's loop (:mod:`rdja_control.composed.loop`) the part's step, the part as the step's observer
+and the node's hot path.
 """
 
 from __future__ import annotations
@@ -43,55 +47,41 @@ import time
 from collections.abc import Sequence
 from typing import Any
 
+from geometry_msgs.msg import WrenchStamped
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.node import Node
 from rclpy.parameter import Parameter
+from sensor_msgs.msg import JointState
+from std_srvs.srv import Trigger
 
+from rdja_control.composed.loop import Side
 from rdja_control.nodes.estimator_arm import ArmPart
 from rdja_control.nodes.estimator_rdja import RdjaPart
+from rdja_control.nodes.input_book import Accepted, InputBook
+from rdja_msgs_py import qos
 from rdja_msgs_py.conversions import diagnostic_status
 from rdja_msgs_py.hotpath import HotPath
-from rdja_msgs_py.node_support import StartupError, accept_whole_numbers, descriptor, float_reason, refuse, run_node
-from rdja_msgs_py.publishing import DiagnosticsPublisher, StepTimes
+from rdja_msgs_py.names import ARM, BASE_FRAME, OUTPUT_FRAME, RDJA, RDJA_JOINTS
+from rdja_msgs_py.node_support import (
+    NodeClock,
+    StartupError,
+    accept_whole_numbers,
+    descriptor,
+    float_reason,
+    refuse,
+    run_node,
+)
+from rdja_msgs_py.publishing import DiagnosticsPublisher, JointStateOut, TorqueOut
 
 __all__ = ["NODE_NAME", "SpringDeflectionEstimator", "main"]
 
 NODE_NAME = "spring_deflection_estimator"
 PRESETS = {"rdja": "nagai2011", "arm": "salvucci2013"}
 
-class _Counters:
-    """What happened to the input since start and since the last diagnostics."""
-
-    def __init__(self) -> None:
-        self.accepted = 0
-        self.malformed = 0
-        self.stale = 0
-        self.implausible = 0
-        self.restarts = 0
-        self.recent_drops = 0
-        self.last_reason = ""
-        self.last_arrival: float | None = None   # time.monotonic() of the last accepted sample
-
-    def drop(self, kind: str, reason: str) -> None:
-        if kind == "stale":
-            self.stale += 1
-        elif kind == "implausible":
-            self.implausible += 1
-        else:
-            self.malformed += 1
-        self.recent_drops += 1
-        self.last_reason = reason
-
-    def values(self) -> dict[str, object]:
-        return {"accepted": self.accepted, "dropped_malformed": self.malformed, "dropped_stale": self.stale,
-                "dropped_implausible": self.implausible, "restarts": self.restarts,
-                "last_drop": self.last_reason or "none"}
-
-
 class SpringDeflectionEstimator(Node):
     """The estimator node for one RDJ-DA joint or one 1m2b arm (parameter ``mechanism``)."""
 
-    def __init__(self, **kwargs: Any) -> None:
+    def __init__(self, *, composed: bool = False, **kwargs: Any) -> None:
         super().__init__(NODE_NAME, **kwargs)
         accept_whole_numbers(self)
         mech = self.declare_parameter(
@@ -110,16 +100,28 @@ class SpringDeflectionEstimator(Node):
             high=60.0)).value)
         self.declare_parameter("diagnostic_period", 1.0, descriptor(
             "Seconds between /diagnostics messages.", low=0.05, high=60.0, read_only=True))
-        self.counters = _Counters()
-        self.step_times = StepTimes()
+        self.book = InputBook(self.get_logger())
+        self.accepted = Accepted()
         self.diagnostics = DiagnosticsPublisher(self)
         # The samples are served by the hot path's thread; everything else by the executor, holding its lock.
         self.hot_path = hot = HotPath(self, "samples")
         self._part: RdjaPart | ArmPart
         if mech == "rdja":
-            self._part = RdjaPart(self)
+            rdja = self._part = RdjaPart(self.declare_parameter, self.parameter_set, self.book, self.accepted,
+                                         TorqueOut(self, RDJA.external_wrench, OUTPUT_FRAME),
+                                         JointStateOut(self, RDJA.joint_states, RDJA_JOINTS),
+                                         NodeClock(self).now_ns, self.set_parameters, self.get_logger())
+            if not composed:
+                hot.subscribe(JointState, RDJA.actuator_states, rdja.on_actuator_states, qos.CONTROL, raw=True)
+            if rdja.sensor_topic:       # (a sensor of its own: subscribed over DDS, composed too)
+                hot.subscribe(WrenchStamped, rdja.sensor_topic, rdja.on_sensor, qos.CONTROL, raw=True)
+            self.create_service(Trigger, "~/calibrate_spring_zero", hot.locked(rdja.on_calibrate))
         else:
-            self._part = ArmPart(self)
+            arm = self._part = ArmPart(self.declare_parameter, self.parameter_set, self.book, self.accepted,
+                                       TorqueOut(self, ARM.end_effector_wrench, BASE_FRAME))
+            if not composed:
+                hot.subscribe(JointState, ARM.actuator_states, arm.on_actuators, qos.CONTROL, raw=True)
+                hot.subscribe(JointState, ARM.joint_states, arm.on_joints, qos.CONTROL, raw=True)
         self.add_on_set_parameters_callback(hot.locked(self._check_parameters))
         self.add_post_set_parameters_callback(hot.locked(self._apply_parameters))
         self.create_timer(float(self.get_parameter("diagnostic_period").value), hot.locked(self._publish_diagnostics))
@@ -129,6 +131,10 @@ class SpringDeflectionEstimator(Node):
     def destroy_node(self) -> None:
         self.hot_path.stop()
         super().destroy_node()
+
+    def loop_side(self) -> Side[Any, Any]:
+        """For the composed loop: the part's step, the part as its observer, the node's hot path."""
+        return Side(self._part.step, self._part, self.hot_path)
 
     # ---------------------------------------------------------------------------------- parameters
 
@@ -151,37 +157,30 @@ class SpringDeflectionEstimator(Node):
             else:
                 self._part.apply(p)
 
-    # ---------------------------------------------------------------------------------- input checks
-
-    def drop(self, kind: str, topic: str, reason: str) -> None:
-        """Count, log and report a sample that is not used."""
-        text = f"dropped {kind} sample on {topic}: {reason}"
-        self.counters.drop(kind, text)
-        if kind == "implausible":           # (rclpy: one severity per call site, else a ValueError)
-            self.get_logger().error(text, throttle_duration_sec=2.0)
-        else:
-            self.get_logger().warning(text, throttle_duration_sec=2.0)
-
     # ---------------------------------------------------------------------------------- diagnostics
 
     def _publish_diagnostics(self) -> None:
-        c = self.counters
+        book, accepted = self.book, self.accepted
+        last = "" if book.last is None else "dropped {} sample on {}: {}".format(*book.last)
         level, message = "ok", "estimating"
-        values = c.values()
-        age = None if c.last_arrival is None else time.monotonic() - c.last_arrival
+        values: dict[str, object] = {
+            "accepted": accepted.count, "dropped_malformed": book.dropped["malformed"],
+            "dropped_stale": book.dropped["stale"], "dropped_implausible": book.dropped["implausible"],
+            "restarts": accepted.restarts, "last_drop": last or "none"}
+        age = None if accepted.last_arrival is None else time.monotonic() - accepted.last_arrival
         values["input_age_s"] = "never" if age is None else age
+        recent = book.take_recent()
         if age is None or age > self.input_timeout:
             level, message = "stale", "no valid input" if age is None else f"no valid input for {age:.2f} s"
-            if c.recent_drops:
-                message += f"; {c.recent_drops} samples dropped: {c.last_reason}"
-        elif c.recent_drops:
-            level, message = "warn", f"{c.recent_drops} samples dropped: {c.last_reason}"
+            if recent:
+                message += f"; {recent} samples dropped: {last}"
+        elif recent:
+            level, message = "warn", f"{recent} samples dropped: {last}"
         part_level, part_message, part_values = self._part.diagnostics()
         values.update(part_values)
-        values.update(self.step_times.summary())
+        values.update(book.step_times.summary())
         if part_level == "error" or (part_level == "warn" and level == "ok"):
             level, message = part_level, part_message
-        c.recent_drops = 0
         self.diagnostics.publish([diagnostic_status(
             f"{self.get_name()}: {self.mechanism}", self.parameter_set, level, message, values)])
 

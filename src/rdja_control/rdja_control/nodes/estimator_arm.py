@@ -1,20 +1,21 @@
 """The 1m2b half of ``spring_deflection_estimator``: parse -> :class:`ArmEstimatorStep` -> publish.
 
 The pairing and the end-effector force are :mod:`rdja_control.arm.estimator_step`; here the parameters,
-the subscriptions and the diagnostics (spring elongations, forces, joint torques and stiffness, eq. 22-28).
+the readings and the diagnostics (spring elongations, forces, joint torques and stiffness, eq. 22-28). The
+part gets what it uses from its node (the parameter declaration, its publisher, the drop/count book).
+Separate: :meth:`ArmPart.on_actuators` and :meth:`ArmPart.on_joints` parse a reading, step and observe its
+result; composed, the loop steps both readings of a sample and hands the results to :meth:`ArmPart.estimated`.
 """
 
 from __future__ import annotations
 
-import time
-from collections.abc import Sequence
-from typing import TYPE_CHECKING
+from collections.abc import Callable, Sequence
 
 import numpy as np
 from rclpy.parameter import Parameter
-from sensor_msgs.msg import JointState
 
-from rdja_control.arm.estimator_step import ArmEstimatorStep, ArmReading
+from rdja_control.arm.estimator_step import ArmEstimate, ArmEstimatorStep, ArmReading
+from rdja_control.nodes.input_book import Accepted, InputBook
 from rdja_control.step import Drop
 from rdja_description.arm.kinematics import jacobian
 from rdja_description.arm.springs import quadratic_least_force
@@ -26,14 +27,10 @@ from rdja_description.arm.torque import (
     spring_forces_1m2b,
 )
 from rdja_description.params import load_arm
-from rdja_msgs_py import qos
 from rdja_msgs_py.conversions import MessageError, read_joint_state_cdr
-from rdja_msgs_py.names import ARM, ARM_ACTUATORS, ARM_JOINTS, BASE_FRAME
+from rdja_msgs_py.names import ARM, ARM_ACTUATORS, ARM_JOINTS
 from rdja_msgs_py.node_support import descriptor, float_reason, stamp_reason
 from rdja_msgs_py.publishing import TorqueOut, format_vector
-
-if TYPE_CHECKING:
-    from rdja_control.nodes.estimator import SpringDeflectionEstimator
 
 __all__ = ["ArmPart"]
 
@@ -41,16 +38,17 @@ __all__ = ["ArmPart"]
 class ArmPart:
     """The 1m2b arm: spring elongations, forces, joint torques, end-effector force and stiffness."""
 
-    def __init__(self, node: SpringDeflectionEstimator) -> None:
-        self.node = node
-        self.p = load_arm(node.parameter_set)
-        tolerance = float(node.declare_parameter("pair_tolerance", 2e-4, descriptor(
+    def __init__(self, declare: Callable[..., Parameter], parameter_set: str, book: InputBook, accepted: Accepted,
+                 force: TorqueOut) -> None:
+        """``declare``: the node's ``declare_parameter``; ``force``: the publisher of arm/end_effector_wrench
+        (its CDR written only to readers)."""
+        self.book, self.accepted = book, accepted
+        self.p = load_arm(parameter_set)
+        tolerance = float(declare("pair_tolerance", 2e-4, descriptor(
             "Largest stamp difference (s) between arm/actuator_states and arm/joint_states that still "
             "pairs them as one sample.", low=0.0, high=0.1)).value)
         self.step = ArmEstimatorStep(self.p, tolerance)
-        self.pub = TorqueOut(node, ARM.end_effector_wrench, BASE_FRAME)   # CDR written here, only to readers
-        node.hot_path.subscribe(JointState, ARM.actuator_states, self.on_actuators, qos.CONTROL, raw=True)
-        node.hot_path.subscribe(JointState, ARM.joint_states, self.on_joints, qos.CONTROL, raw=True)
+        self.pub = force
 
     def check(self, p: Parameter) -> str | None:
         if p.name == "pair_tolerance":
@@ -68,25 +66,30 @@ class ArmPart:
         self._on(data, ARM_JOINTS, ARM.joint_states, motors=False)
 
     def _on(self, data: bytes, names: Sequence[str], topic: str, motors: bool) -> None:
+        """Separate processes: parse -> step -> :meth:`estimated`."""
         try:
             s = read_joint_state_cdr(data, names, require=("position",))
         except MessageError as exc:
-            self.node.drop("malformed", topic, str(exc))
+            self.book.drop("malformed", topic, str(exc))
             return
         assert s.position is not None
         why = stamp_reason(s.stamp_ns)
         if why:
-            self.node.drop("stale", topic, why)
+            self.book.drop("stale", topic, why)
             return
         out = self.step.step(ArmReading(s.stamp, s.stamp_ns, s.position, motors))
-        if out is None:
-            return
+        if out is not None:
+            self.estimated(out, motors)
+
+    def estimated(self, out: ArmEstimate | Drop, motors: bool) -> None:
+        """The step's result for a reading (either path; ``motors``: of arm/actuator_states, else of
+        arm/joint_states): counted and logged if dropped, else the force published."""
         if isinstance(out, Drop):
-            self.node.drop(out.kind, ARM.joint_states if out.source == "joints" else topic, out.reason)
+            topic = ARM.actuator_states if motors else ARM.joint_states
+            self.book.drop(out.kind, ARM.joint_states if out.source == "joints" else topic, out.reason)
             return
         self.pub.publish_force(out.stamp_ns, float(out.F[0]), float(out.F[1]))
-        self.node.counters.accepted += 1
-        self.node.counters.last_arrival = time.monotonic()
+        self.accepted.accept()
 
     def diagnostics(self) -> tuple[str, str, dict[str, object]]:
         st = self.step

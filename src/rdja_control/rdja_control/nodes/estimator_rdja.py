@@ -1,37 +1,37 @@
 """The RDJ-DA half of ``spring_deflection_estimator``: parse -> :class:`RdjaEstimatorStep` -> publish.
 
-Parameters, the torque-sensor subscription, ``~/calibrate_spring_zero`` and the diagnostics of the joint;
-the per-sample estimation is :mod:`rdja_control.rdja.estimator_step`.
+Parameters, the torque-sensor reading, ``~/calibrate_spring_zero`` and the diagnostics of the joint; the
+per-sample estimation is :mod:`rdja_control.rdja.estimator_step`. The part gets what it uses from its node
+(the parameter declaration, its two publishers, the drop/count book, the clock, the parameter setter, the
+logger). Separate: :meth:`RdjaPart.on_actuator_states` parses a sample, steps and observes its result;
+composed, the loop steps and hands the result to :meth:`RdjaPart.estimated`, the same observer.
 """
 
 from __future__ import annotations
 
 import math
 import time
-from typing import TYPE_CHECKING
+from collections.abc import Callable
+from typing import Any
 
 import numpy as np
-from geometry_msgs.msg import WrenchStamped
+from rcl_interfaces.msg import SetParametersResult
 from rclpy.parameter import Parameter
-from sensor_msgs.msg import JointState
 from std_srvs.srv import Trigger
 
-from rdja_control.rdja.estimator_step import ActuatorSample, RdjaEstimatorStep
+from rdja_control.nodes.input_book import Accepted, InputBook
+from rdja_control.rdja.estimator_step import ActuatorSample, JointEstimate, RdjaEstimatorStep
 from rdja_control.rdja.observer import static_spring_zero
 from rdja_control.rdja.plausibility import DEFAULT_MISMATCH_MARGIN, DEFAULT_TAU_E_MARGIN, EstimateBounds
 from rdja_control.step import Drop
 from rdja_description.fast import frozen_instance
 from rdja_description.params import load_rdja
 from rdja_description.rdja.model import RdjaModel
-from rdja_msgs_py import qos
 from rdja_msgs_py.backlog import BacklogGuard
 from rdja_msgs_py.conversions import MessageError, read_joint_values, read_wrench_cdr
-from rdja_msgs_py.names import OUTPUT_FRAME, RDJA, RDJA_ACTUATORS, RDJA_JOINTS
-from rdja_msgs_py.node_support import NodeClock, StartupError, descriptor, float_reason, stamp_reason
+from rdja_msgs_py.names import OUTPUT_FRAME, RDJA, RDJA_ACTUATORS
+from rdja_msgs_py.node_support import StartupError, descriptor, float_reason, stamp_reason
 from rdja_msgs_py.publishing import JointStateOut, TorqueOut
-
-if TYPE_CHECKING:
-    from rdja_control.nodes.estimator import SpringDeflectionEstimator
 
 __all__ = ["RdjaPart"]
 
@@ -42,14 +42,19 @@ _FLOATS = ("spring_zero", "observer_bandwidth", "velocity_cutoff", "max_gap", "c
 class RdjaPart:
     """The RDJ-DA estimation node part: kinematics, springs, momentum observer, velocity filter."""
 
-    def __init__(self, node: SpringDeflectionEstimator) -> None:
-        self.node = node
-        self.clock = NodeClock(node)
+    def __init__(self, declare: Callable[..., Parameter], parameter_set: str, book: InputBook, accepted: Accepted,
+                 wrench: TorqueOut, joints: JointStateOut, now_ns: Callable[[], int],
+                 set_parameters: Callable[[list[Parameter]], list[SetParametersResult]], logger: Any) -> None:
+        """``declare``: the node's ``declare_parameter``; ``wrench``, ``joints``: the publishers of
+        rdja/external_wrench and rdja/joint_states; ``now_ns``: the node's clock; ``set_parameters``: the
+        node's (the calibration sets spring_zero through it)."""
+        self.book, self.accepted, self.logger = book, accepted, logger
+        self.now_ns, self.set_parameters = now_ns, set_parameters
         #: Actuator samples over DDS that waited in a transport backlog are dropped (rdja_msgs_py.backlog).
         self.backlog = BacklogGuard()
-        self.model = m = RdjaModel.from_params(load_rdja(node.parameter_set))
+        self.model = m = RdjaModel.from_params(load_rdja(parameter_set))
         stroke = m.stroke if math.isfinite(m.stroke) else math.pi
-        d = node.declare_parameter
+        d = declare
         spring_zero = float(d("spring_zero", 0.0, descriptor(
             "q_A2 at which the springs are relaxed, rad (set by ~/calibrate_spring_zero).",
             low=-stroke, high=stroke)).value)
@@ -89,12 +94,8 @@ class RdjaPart:
             max_gap=max_gap, spring_zero=spring_zero, calibration_window=window,
             use_sensor=bool(self.sensor_topic), sensor_timeout=sensor_timeout,
             bounds=EstimateBounds.from_model(m, **self.margins))
-        self.pub_wrench = TorqueOut(node, RDJA.external_wrench, OUTPUT_FRAME)
-        self.pub_joints = JointStateOut(node, RDJA.joint_states, RDJA_JOINTS)
-        node.hot_path.subscribe(JointState, RDJA.actuator_states, self.on_actuator_states, qos.CONTROL, raw=True)
-        if self.sensor_topic:
-            node.hot_path.subscribe(WrenchStamped, self.sensor_topic, self.on_sensor, qos.CONTROL, raw=True)
-        node.create_service(Trigger, "~/calibrate_spring_zero", node.hot_path.locked(self.on_calibrate))
+        self._restarts = 0               # the step's restarts counted so far
+        self.pub_wrench, self.pub_joints = wrench, joints
 
     # ------------------------------------------------------------------------------ parameters
 
@@ -129,34 +130,38 @@ class RdjaPart:
         try:
             ns, _, torque = read_wrench_cdr(data, OUTPUT_FRAME)
         except MessageError as exc:
-            self.node.drop("malformed", self.sensor_topic, str(exc))
+            self.book.drop("malformed", self.sensor_topic, str(exc))
             return
         self.step.sensor_reading(ns * 1e-9, float(torque[2]))
 
     def on_actuator_states(self, data: bytes) -> None:
+        """Separate processes: parse -> step -> :meth:`estimated`."""
         t0 = time.perf_counter()
-        self._estimate(data)
-        self.node.step_times.add(time.perf_counter() - t0)
-
-    def _estimate(self, data: bytes) -> None:
-        node = self.node
         topic = RDJA.actuator_states
         try:
             s = read_joint_values(data, RDJA_ACTUATORS, require=("position", "velocity", "effort"))
         except MessageError as exc:
-            node.drop("malformed", topic, str(exc))
+            self.book.drop("malformed", topic, str(exc))
             return
         assert s.position is not None and s.velocity is not None and s.effort is not None
-        restarts = self.step.restarts
-        why = stamp_reason(s.stamp_ns) or self.backlog.reason_for(data, s.stamp_ns, self.clock.now_ns)
+        why = stamp_reason(s.stamp_ns) or self.backlog.reason_for(data, s.stamp_ns, self.now_ns)
         if why:
-            node.drop("stale", topic, why)
+            self.book.drop("stale", topic, why)
             return
         out = self.step.step(frozen_instance(ActuatorSample, {
             "t": s.stamp, "stamp_ns": s.stamp_ns, "q_A": s.position, "q_A_dot": s.velocity, "tau_Am": s.effort}))
-        node.counters.restarts += self.step.restarts - restarts
+        self.estimated(out, time.perf_counter() - t0)
+
+    def estimated(self, out: JointEstimate | Drop, seconds: float) -> None:
+        """The step's result (either path): counted, logged if dropped, else published (external_wrench, then
+        joint_states, stamped with the sample's stamp)."""
+        restarts = self.step.restarts
+        self.accepted.restarts += restarts - self._restarts
+        self._restarts = restarts
+        self.book.step_times.add(seconds)
         if isinstance(out, Drop):
-            node.drop(out.kind, self.sensor_topic if out.source == "sensor" else topic, out.reason)
+            self.book.drop(out.kind, self.sensor_topic if out.source == "sensor" else RDJA.actuator_states,
+                           out.reason)
             return
         self.pub_wrench.publish(out.stamp_ns, out.tau_E)
         self.pub_joints.publish(
@@ -164,8 +169,7 @@ class RdjaPart:
             position=(out.q, out.q1, out.q2, out.q_A2e),
             velocity=(out.q_dot, out.q1_dot, out.q2_dot, out.q_A2_dot),
             effort=(out.tau_E, out.tau_1, out.tau_2, out.tau_A2k))
-        node.counters.accepted += 1
-        node.counters.last_arrival = time.monotonic()
+        self.accepted.accept()
 
     # ------------------------------------------------------------------------------ calibration
 
@@ -196,13 +200,13 @@ class RdjaPart:
                                 f"{m.stroke:.4f} rad: check the encoder offset")
             return response
         old = st.spring_zero
-        results = self.node.set_parameters([Parameter("spring_zero", value=zero)])
+        results = self.set_parameters([Parameter("spring_zero", value=zero)])
         if not results[0].successful:
             response.success, response.message = False, results[0].reason
             return response
         response.success = True
         response.message = f"spring_zero = {zero:.6f} rad (was {old:.6f} rad), from {len(w)} samples at rest"
-        self.node.get_logger().info(response.message)
+        self.logger.info(response.message)
         return response
 
     # ------------------------------------------------------------------------------ diagnostics

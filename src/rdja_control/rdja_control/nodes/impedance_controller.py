@@ -34,15 +34,21 @@ the balanced pose found, q_d = q - tau_E / Kd; the reference stays if one came d
 output moved no more than ``resume_tolerance`` rad). Samples and references with absurd stamps (0, 2^31 s)
 and references older than the last one are refused with a log line.
 
-The driver's hold: the node reads the driver's ``safety`` status on ``/diagnostics`` (its ``fault``,
-``halted`` and ``holding`` values); while the driver holds the drives the step re-initialises at the
-balanced held pose at every sample (:meth:`~rdja_control.rdja.controller_step.ImpedanceStep.driver_holds`), so
-the controller resumes from it when the driver follows commands again.
+The driver's hold: while the driver holds the drives the step re-initialises at the balanced held pose at
+every sample (:meth:`~rdja_control.rdja.controller_step.ImpedanceStep.driver_holds`), so the controller
+resumes from it when the driver follows commands again. Composed, the hold comes with every sample
+(:attr:`rdja_msgs_py.loop.Sample.hold`); in separate processes the node reads it from its own driver's
+``safety`` status on ``/diagnostics`` (:mod:`rdja_msgs_py.drive_status`; the driver that subscribes this
+node's command topic, :mod:`rdja_control.nodes.driver_watch`).
 
 The node is parse -> step -> publish: it pairs the two topics by stamp and hands each pair to
 :class:`rdja_control.rdja.controller_step.ImpedanceStep`, which depends only on the messages (stamps,
 values) and the parameters, never on the wall clock, so a replayed stream gives the same commands bit for
-bit. A gain change is an immutable retarget the step takes up at its next sample.
+bit; :class:`rdja_control.nodes.impedance_part.ImpedancePart` publishes and counts its results. A gain
+change is an immutable retarget the step takes up at its next sample. Built with ``composed=True`` (the
+composed container) the node subscribes neither the per-sample topics nor /diagnostics: :meth:`loop_side`
+hands the container's loop (:mod:`rdja_control.composed.loop`) the step, the part as its observer and the
+node's hot path.
 """
 
 from __future__ import annotations
@@ -52,7 +58,7 @@ import time
 from collections.abc import Sequence
 from typing import Any
 
-from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
+from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import WrenchStamped
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.node import Node
@@ -60,28 +66,23 @@ from rclpy.parameter import Parameter
 from sensor_msgs.msg import JointState
 from std_srvs.srv import Trigger
 
+from rdja_control.composed.loop import Side
+from rdja_control.nodes.driver_watch import DriverWatch
+from rdja_control.nodes.impedance_part import ImpedancePart, StampPairing, joint_estimate
+from rdja_control.nodes.input_book import InputBook
 from rdja_control.rdja.command_guard import DEFAULT_SATURATION_TIMEOUT
 from rdja_control.rdja.controller_step import ImpedanceStep, Reference
 from rdja_control.rdja.estimator_step import JointEstimate
 from rdja_control.rdja.prediction import StatePredictor
 from rdja_control.rdja.ramp import SMOOTHSTEP_MAX_SLOPE, GainTargets
-from rdja_control.step import Drop
-from rdja_description.fast import frozen_instance
 from rdja_description.params import load_rdja
 from rdja_description.rdja.model import RdjaModel
 from rdja_msgs_py import qos
-from rdja_msgs_py.backlog import BacklogGuard
-from rdja_msgs_py.conversions import (
-    JointValues,
-    MessageError,
-    diagnostic_status,
-    read_joint_state,
-    read_joint_values,
-    read_wrench_cdr,
-)
+from rdja_msgs_py.conversions import MessageError, diagnostic_status, read_joint_state
 from rdja_msgs_py.hotpath import HotPath, Ticker
 from rdja_msgs_py.inputs import subscribe_input
-from rdja_msgs_py.names import DIAGNOSTICS, OUTPUT_FRAME, RDJA, RDJA_ACTUATORS, RDJA_JOINTS
+from rdja_msgs_py.loop import DriveHold
+from rdja_msgs_py.names import DIAGNOSTICS, RDJA, RDJA_ACTUATORS, qualified_node_name
 from rdja_msgs_py.node_support import (
     NodeClock,
     StartupError,
@@ -92,7 +93,7 @@ from rdja_msgs_py.node_support import (
     run_node,
     stamp_reason,
 )
-from rdja_msgs_py.publishing import DiagnosticsPublisher, JointStateOut, StepTimes
+from rdja_msgs_py.publishing import DiagnosticsPublisher, JointStateOut
 
 __all__ = ["NODE_NAME", "ZETA_MAX", "ImpedanceController", "joint_estimate", "main"]
 
@@ -102,21 +103,10 @@ ZETA_MAX = 2.0
 _GAIN_NAMES = ("Kd", "zeta", "zeta1")
 
 
-def joint_estimate(s: JointValues, tau_E: float, stamp_ns: int) -> JointEstimate:
-    """The controller's input from the estimator's ``rdja/joint_states`` (names output, q1, q2, spring) and
-    the ``rdja/external_wrench`` torque tau_E (N m) of the same stamp."""
-    assert s.position is not None and s.velocity is not None and s.effort is not None
-    (q, q1, q2, q_A2e), (q_dot, q1_dot, q2_dot, q_A2_dot), (_, tau_1, tau_2, tau_A2k) = s.position, s.velocity, s.effort
-    return frozen_instance(JointEstimate, {
-        "stamp_ns": stamp_ns, "q": float(q), "q1": float(q1), "q2": float(q2), "q_A2e": float(q_A2e),
-        "q_dot": float(q_dot), "q1_dot": float(q1_dot), "q2_dot": float(q2_dot), "q_A2_dot": float(q_A2_dot),
-        "tau_E": float(tau_E), "tau_1": float(tau_1), "tau_2": float(tau_2), "tau_A2k": float(tau_A2k)})
-
-
 class ImpedanceController(Node):
     """eq. 42 stepping on the estimator's samples, with bumpless live gains and every limit enforced."""
 
-    def __init__(self, **kwargs: Any) -> None:
+    def __init__(self, *, composed: bool = False, **kwargs: Any) -> None:
         super().__init__(NODE_NAME, **kwargs)
         accept_whole_numbers(self)
         d = self.declare_parameter
@@ -149,7 +139,7 @@ class ImpedanceController(Node):
         ramp_time = float(d("ramp_time", 0.25, descriptor(
             "Seconds of message time over which a live gain change takes effect (smoothstep).",
             low=0.01, high=10.0)).value)
-        self.input_timeout = float(d("input_timeout", 0.1, descriptor(
+        input_timeout = float(d("input_timeout", 0.1, descriptor(
             "Seconds without a complete sample before the command is zeroed.", low=0.002, high=10.0)).value)
         saturation_timeout = float(d("saturation_timeout", DEFAULT_SATURATION_TIMEOUT, descriptor(
             "Longest unbroken time (s, message time) the command may stay limited before the controller "
@@ -172,7 +162,7 @@ class ImpedanceController(Node):
         try:
             self.step = ImpedanceStep(m, targets, predictor=StatePredictor(m, period, lead),
                                       M_d=M_d if M_d > 0.0 else None, M1d=M1d if M1d > 0.0 else None,
-                                      ramp_time=ramp_time, max_gap=self.input_timeout,
+                                      ramp_time=ramp_time, max_gap=input_timeout,
                                       saturation_timeout=saturation_timeout, resume_tolerance=resume_tolerance)
         except ValueError as exc:
             raise StartupError(str(exc)) from exc
@@ -180,36 +170,29 @@ class ImpedanceController(Node):
         gains = self.step.law.gains
         self.period = period
 
-        self.pending: dict[int, list[Any]] = {}   # stamp ns -> [JointValues | None, tau_E | None, stamp ns]
-        self.last_arrival: float | None = None     # node-clock time of the last complete sample, s
-        self.clock = NodeClock(self)
-        #: Estimates over DDS that waited in a transport backlog are dropped (rdja_msgs_py.backlog).
-        self.backlog = BacklogGuard()
-        self.timed_out = False
-        self.timeouts = 0
-        self.driver_holds_on_loss = False   # a driver's safety status says it holds on a controller loss
         self.last_reference_ns = -1
-        self.steps = 0
-        self.limited: dict[str, int] = {"stroke": 0, "speed": 0, "torque/power": 0}
-        self.recent_limited = 0
-        self.dropped = {"malformed": 0, "stale": 0}
-        self.recent_drops = 0
-        self.last_drop = ""
-        self.step_times = StepTimes()
-
-        self.pub = JointStateOut(self, RDJA.actuator_commands, RDJA_ACTUATORS)
+        clock = NodeClock(self)
+        book = InputBook(self.get_logger(), ("malformed", "stale"))
+        self.part = part = ImpedancePart(self.step, JointStateOut(self, RDJA.actuator_commands, RDJA_ACTUATORS), book,
+                                         clock.now_ns, self.get_logger(), self._publish_diagnostics, input_timeout,
+                                         composed=composed)
         # The sample pair is served by the hot path's thread; everything else by the executor, holding its lock.
         self.hot_path = hot = HotPath(self, "samples")
-        hot.subscribe(JointState, RDJA.joint_states, self._on_joint_states, qos.CONTROL, raw=True)
-        hot.subscribe(WrenchStamped, RDJA.external_wrench, self._on_wrench, qos.CONTROL, raw=True)
+        if not composed:
+            pairing = StampPairing(book, lambda: self.step.last_ns, clock.now_ns, self._step)
+            hot.subscribe(JointState, RDJA.joint_states, pairing.on_joint_states, qos.CONTROL, raw=True)
+            hot.subscribe(WrenchStamped, RDJA.external_wrench, pairing.on_wrench, qos.CONTROL, raw=True)
+            commands = self.resolve_topic_name(RDJA.actuator_commands)
+            watch = DriverWatch(lambda: [qualified_node_name(i.node_namespace, i.node_name)
+                                         for i in self.get_subscriptions_info_by_topic(commands)], self._on_hold)
+            self.create_subscription(DiagnosticArray, DIAGNOSTICS, hot.locked(watch.on_diagnostics), 10)
         subscribe_input(self, JointState, RDJA.reference, hot.locked(self._on_reference), best_effort=True)
         self.create_service(Trigger, "~/resume", hot.locked(self._on_resume))
-        self.create_subscription(DiagnosticArray, DIAGNOSTICS, hot.locked(self._on_diagnostics), 10)
         self.diagnostics = DiagnosticsPublisher(self)
         self.add_on_set_parameters_callback(hot.locked(self._check_parameters))
         self.add_post_set_parameters_callback(hot.locked(self._apply_parameters))
         # The input timeout is checked from a thread of its own: a 50 Hz executor timer costs a quarter of a core.
-        self.timeout_ticker = Ticker(hot, min(0.02, self.input_timeout / 4.0), self._check_timeout, "input-timeout")
+        self.timeout_ticker = Ticker(hot, min(0.02, input_timeout / 4.0), part.check_timeout, "input-timeout")
         self.create_timer(diag_period, hot.locked(self._publish_diagnostics))
         self.get_logger().info(
             f"{params.name}: Kd = {gains.Kd:g} N m/rad (K1d = {gains.K1d:.4g}), zeta = {gains.zeta:g}, "
@@ -222,6 +205,10 @@ class ImpedanceController(Node):
         self.timeout_ticker.stop()
         self.hot_path.stop()
         super().destroy_node()
+
+    def loop_side(self) -> Side[ImpedanceStep, ImpedancePart]:
+        """For the composed loop: the step, the part as its observer, the node's hot path."""
+        return Side(self.step, self.part, self.hot_path)
 
     # ---------------------------------------------------------------------------------- gains
 
@@ -264,7 +251,7 @@ class ImpedanceController(Node):
         if "ramp_time" in new:
             st.ramp_time = float(new["ramp_time"])
         if "input_timeout" in new:
-            self.input_timeout = st.max_gap = float(new["input_timeout"])
+            self.part.input_timeout = st.max_gap = float(new["input_timeout"])
         if "saturation_timeout" in new:
             st.saturation.limit = float(new["saturation_timeout"])
         if "resume_tolerance" in new:
@@ -279,81 +266,17 @@ class ImpedanceController(Node):
 
     # ---------------------------------------------------------------------------------- input
 
-    def _drop(self, kind: str, topic: str, reason: str) -> None:
-        self.dropped[kind] += 1
-        self.recent_drops += 1
-        self.last_drop = f"{topic}: {reason}"
-        self.get_logger().warning(f"dropped {kind} sample on {topic}: {reason}", throttle_duration_sec=2.0)
-
-    def _slot(self, ns: int, topic: str) -> list[Any] | None:
-        why = stamp_reason(ns)
-        if why:
-            self._drop("stale", topic, why)
-            return None
-        last = self.step.last_ns
-        if last is not None and ns <= last:
-            self._drop("stale", topic, f"stamp {ns * 1e-9:.6f} s is not later than the last step's "
-                       f"{last * 1e-9:.6f} s")
-            return None
-        slot = self.pending.get(ns)
-        if slot is None:
-            if len(self.pending) >= 8:  # a partner that never came: forget the oldest halves
-                for old in sorted(self.pending)[:4]:
-                    del self.pending[old]
-            slot = self.pending[ns] = [None, None, ns]
-        return slot
-
-    def _on_joint_states(self, data: bytes) -> None:
-        t0 = time.perf_counter()
-        self._on_joint_states_timed(data)
-        self.step_times.add(time.perf_counter() - t0)
-
-    def _on_joint_states_timed(self, data: bytes) -> None:
-        try:
-            s = read_joint_values(data, RDJA_JOINTS, require=("position", "velocity", "effort"))
-        except MessageError as exc:
-            self._drop("malformed", RDJA.joint_states, str(exc))
-            return
-        why = self.backlog.reason_for(data, s.stamp_ns, self.clock.now_ns)
-        if why:
-            self._drop("stale", RDJA.joint_states, why)
-            return
-        slot = self._slot(s.stamp_ns, RDJA.joint_states)
-        if slot is None:
-            return
-        slot[0] = s
-        if slot[1] is not None:
-            self._step(slot)
-
-    def _on_wrench(self, data: bytes) -> None:
-        t0 = time.perf_counter()
-        self._on_wrench_timed(data)
-        self.step_times.add(time.perf_counter() - t0)
-
-    def _on_wrench_timed(self, data: bytes) -> None:
-        try:
-            ns, _, torque = read_wrench_cdr(data, OUTPUT_FRAME)
-        except MessageError as exc:
-            self._drop("malformed", RDJA.external_wrench, str(exc))
-            return
-        slot = self._slot(ns, RDJA.external_wrench)
-        if slot is None:
-            return
-        slot[1] = float(torque[2])
-        if slot[0] is not None:
-            self._step(slot)
-
     def _on_reference(self, msg: JointState) -> None:
         try:
             r = read_joint_state(msg, ("output",), require=("position",))
         except MessageError as exc:
-            self._drop("malformed", RDJA.reference, str(exc))
+            self.part.book.drop("malformed", RDJA.reference, str(exc))
             return
         ns = msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
         why = stamp_reason(ns) or (None if ns >= self.last_reference_ns else f"stamp {ns * 1e-9:.6f} s is older "
                                    f"than the last reference's {self.last_reference_ns * 1e-9:.6f} s")
         if why:
-            self._drop("stale", RDJA.reference, f"reference refused, keeping the last one: {why}")
+            self.part.book.drop("stale", RDJA.reference, f"reference refused, keeping the last one: {why}")
             return
         self.last_reference_ns = ns
         assert r.position is not None
@@ -363,36 +286,11 @@ class ImpedanceController(Node):
 
     # ---------------------------------------------------------------------------------- control step
 
-    def _step(self, slot: list[Any]) -> None:
-        s: JointValues = slot[0]
-        ns: int = slot[2]
-        for old in [k for k in self.pending if k <= ns]:
-            del self.pending[old]
-        assert s.position is not None and s.velocity is not None and s.effort is not None
-        estimate = joint_estimate(s, float(slot[1]), ns)
-        held, resumes, stopped = self.step.hold, self.step.resumes, self.step.stopped
-        cmd = self.step.step(estimate)
-        self.last_arrival = self._now()
-        if self.step.resumes != resumes:
-            self.timed_out = False
-            self.get_logger().info(f"controlling again {self.step.last_resume}")
-        if isinstance(cmd, Drop):
-            if not self.step.stopped:     # a stopped step answers nothing: no drop to count
-                self._drop(cmd.kind, RDJA.joint_states, cmd.reason)
-            return
-        if cmd.stopped and not stopped:
-            self.pub.publish(ns, effort=(0.0, 0.0))
-            self.get_logger().error(cmd.stopped)
-            self._publish_diagnostics()
-            return
-        if self.step.hold is not held and self.step.hold is not None:
-            self.get_logger().info(f"no reference yet: holding the output at q_d = {self.step.hold.q_d:.6g} rad")
-        for what in cmd.hit:
-            self.limited[what] += 1
-        if cmd.hit:
-            self.recent_limited += 1
-        self.pub.publish(ns, effort=(float(cmd.tau_Am[0]), float(cmd.tau_Am[1])))
-        self.steps += 1
+    def _step(self, estimate: JointEstimate) -> None:
+        """Separate processes: a sample pair -> the step -> its part."""
+        t0 = time.perf_counter()
+        out = self.step.step(estimate)
+        self.part.controlled(out, time.perf_counter() - t0)
 
     def _on_resume(self, request: Trigger.Request, response: Trigger.Response) -> Trigger.Response:
         del request
@@ -403,48 +301,18 @@ class ImpedanceController(Node):
                             + (" and command again" if stopped else ""))
         return response
 
-    def _on_diagnostics(self, msg: DiagnosticArray) -> None:
-        for status in msg.status:
-            why = driver_hold_reason(status)
-            if why is None:
-                continue
-            self.driver_holds_on_loss = any(kv.key == "stop_reaction" and kv.value == "hold" for kv in status.values)
-            if why != self.step.driver_hold:
-                self.get_logger().info(f"the driver holds the drives ({why}): re-initialising at the balanced held pose"
-                                       if why else "the driver follows commands again")
-            self.step.driver_holds(why)
-
-    # ---------------------------------------------------------------------------------- timeout
-
-    def _now(self) -> float:
-        """The node clock, s: wall time, or the simulation's /clock with use_sim_time:=true."""
-        return self.clock.now_ns() * 1e-9
-
-    def _check_timeout(self) -> None:
-        if self.last_arrival is None or self.timed_out:
-            return
-        age = self._now() - self.last_arrival
-        if age <= self.input_timeout:
-            return
-        self.timed_out = True
-        self.step.zero_command()
-        self.timeouts += 1
-        if self.driver_holds_on_loss:   # zero torque would free a loaded joint the driver's watchdog holds
-            self.get_logger().error(f"no complete estimator sample for {age:.3f} s (input_timeout "
-                                    f"{self.input_timeout:g} s): no command; the driver holds the drives on a "
-                                    f"controller loss (timeout {self.timeouts})", throttle_duration_sec=2.0)
-            return
-        self.pub.publish(self.get_clock().now().to_msg(), effort=(0.0, 0.0))
-        self.get_logger().error(f"no complete estimator sample for {age:.3f} s (input_timeout "
-                                f"{self.input_timeout:g} s): commanded zero torque (timeout {self.timeouts})",
-                                throttle_duration_sec=2.0)
-        self._publish_diagnostics()
+    def _on_hold(self, hold: DriveHold) -> None:
+        """Separate processes: the hold of this controller's own driver, from its safety status."""
+        self.part.hold(hold)
+        self.step.driver_holds(hold.reason if hold.holding else "")
+        self.part.log_hold()
 
     # ---------------------------------------------------------------------------------- diagnostics
 
     def _publish_diagnostics(self) -> None:
         st = self.step
         g, targets, ref = st.law.gains, st.targets, st.reference
+        level, message, part_values = self.part.status()
         values: dict[str, object] = {
             "Kd_Nm_rad": g.Kd, "K1d_Nm_rad": g.K1d, "zeta": g.zeta, "zeta1": g.zeta1, "M_d_kgm2": g.M_d,
             "D_d_Nms_rad": g.D_d, "D1d_Nms_rad": g.D1d, "wn_rad_s": g.wn, "wn1_rad_s": g.wn1,
@@ -453,48 +321,9 @@ class ImpedanceController(Node):
             "max_torque_step_fraction": SMOOTHSTEP_MAX_SLOPE * self.period / st.ramp_time,
             "q_d_rad": 0.0 if ref is None else ref.q_d,
             "q_d_source": "none yet: will hold the first sample's output angle" if ref is None else ref.source,
-            "steps": self.steps,
-            "tau_Am1_Nm": float(st.inflight[0]), "tau_Am2_Nm": float(st.inflight[1]),
-            "limited_stroke": self.limited["stroke"], "limited_speed": self.limited["speed"],
-            "limited_torque_power": self.limited["torque/power"],
-            "dropped_malformed": self.dropped["malformed"], "dropped_stale": self.dropped["stale"],
-            "delay_compensation": st.delay_compensation, "input_timeouts": self.timeouts,
-            **self.step_times.summary(),
-        }
-        age = None if self.last_arrival is None else self._now() - self.last_arrival
-        values["input_age_s"] = "never" if age is None else age
-        values["stopped"] = st.stopped or "no"
-        values["resumes"] = st.resumes
-        if st.stopped:
-            level, message = "error", st.stopped
-        elif self.timed_out:
-            level, message = "error", f"no estimator samples for {age:.2f} s: " + (
-                "no command (the driver holds)" if self.driver_holds_on_loss else "zero torque commanded")
-        elif age is None:
-            level, message = "stale", "waiting for rdja/joint_states and rdja/external_wrench"
-        elif self.recent_limited:
-            level, message = "warn", f"{self.recent_limited} commands limited (stroke, speed, torque or power)"
-        elif self.recent_drops:
-            level, message = "warn", f"{self.recent_drops} samples dropped: {self.last_drop}"
-        else:
-            level, message = "ok", "controlling" + (" (gains ramping)" if st.ramping else "")
-        self.recent_limited = 0
-        self.recent_drops = 0
+            **part_values}
         self.diagnostics.publish([diagnostic_status(
             f"{self.get_name()}: impedance", self.parameter_set, level, message, values)])
-
-
-def driver_hold_reason(status: DiagnosticStatus) -> str | None:
-    """Why the driver's drives hold, from its ``safety`` status ("" when they follow commands); None for
-    another status."""
-    if not status.name.endswith(": safety"):
-        return None
-    values = {kv.key: kv.value for kv in status.values}
-    if "stop_reaction" not in values:
-        return None
-    if values.get("fault", "none") != "none" or values.get("halted") == "True" or values.get("holding") == "True":
-        return status.message
-    return ""
 
 
 def main(args: Sequence[str] | None = None) -> int:

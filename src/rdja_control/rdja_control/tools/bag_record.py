@@ -51,7 +51,7 @@ from rdja_msgs_py.bags.reading import BagError
 from rdja_msgs_py.bags.writing import BagWriter, QueuedWriter, message_class, new_bag
 from rdja_msgs_py.conversions import diagnostic_array, diagnostic_status
 from rdja_msgs_py.hotpath import HotPath
-from rdja_msgs_py.names import DIAGNOSTICS, all_topics
+from rdja_msgs_py.names import DIAGNOSTICS, all_topics, qualified_node_name
 from rdja_msgs_py.qos import DIAGNOSTICS as DIAGNOSTICS_QOS
 
 __all__ = ["DEFAULT_PARAMS_FROM", "DEFAULT_TOPICS", "BagRecorder", "RecordOptions", "parameter_json",
@@ -98,14 +98,6 @@ def parameter_json(value: Any) -> Any:
     if isinstance(value, float) and not math.isfinite(value):
         return repr(value)
     return value
-
-
-def qualified_node_name(namespace: str, node: str) -> str:
-    """The fully qualified name of ``node`` (absolute, or relative to ``namespace``)."""
-    if node.startswith("/"):
-        return node
-    ns = "/" + namespace.strip("/")
-    return f"{ns.rstrip('/')}/{node}"
 
 
 def _subscription_qos(offered: Sequence[Any]) -> QoSProfile:

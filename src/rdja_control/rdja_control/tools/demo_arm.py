@@ -46,6 +46,7 @@ from rdja_description.arm.stiffness import condition_number
 from rdja_description.params import ArmParams, load_arm
 from rdja_msgs_py import qos
 from rdja_msgs_py.conversions import MessageError, point_stamped, read_joint_state, wrench_stamped
+from rdja_msgs_py.drive_status import FAULT, NO_FAULT, safety_status_name
 from rdja_msgs_py.names import ARM, ARM_JOINTS, BASE_FRAME
 
 __all__ = ["ArmDemoOptions", "StiffnessMeasurement", "run_arm_demo"]
@@ -178,9 +179,9 @@ class _Arm:
         died = self.stack.dead()
         if died is not None:
             raise DemoError(str(died))
-        safety = self.demo.diagnostics(f"{DRIVER}: safety")
-        if safety is not None and safety.get("fault", "none") != "none":
-            self.recover(safety["fault"])
+        safety = self.demo.diagnostics(safety_status_name(DRIVER))
+        if safety is not None and safety.get(FAULT, NO_FAULT) != NO_FAULT:
+            self.recover(safety[FAULT])
 
     def recover(self, fault: str) -> None:
         if not self.recover_client.wait_for_service(timeout_sec=10.0):
@@ -195,7 +196,7 @@ class _Arm:
         if not result.success:
             raise DemoError(f"the drives report a fault stop ({fault}) and recovering failed: {result.message}")
         self.recoveries.append(fault)
-        self.demo.forget_diagnostics(f"{DRIVER}: safety")
+        self.demo.forget_diagnostics(safety_status_name(DRIVER))
         _say(self.stream, f"drives   fault stop ({fault}): recovered through /{DRIVER}/recover")
         self.mark("drives recovered")
 

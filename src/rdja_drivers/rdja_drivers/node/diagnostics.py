@@ -2,7 +2,10 @@
 
 Published from a thread of its own: every ``diagnostic_period``, and at once on an event (a fault, a
 timeout, a service call: :meth:`DriverDiagnostics.wake`), without holding up the CAN cycle or the receive
-path that reported it.
+path that reported it. Each time the commands status looks at the graph for the command topic's
+publishers: one that is not the driver's controller (:func:`rdja_drivers.node.command_source.foreign_publishers`)
+makes it a WARN that names them (values ``publishers``, ``foreign_publishers``), and a log line when they
+change.
 """
 
 from __future__ import annotations
@@ -15,6 +18,7 @@ from typing import TYPE_CHECKING
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 
 from rdja_drivers.master import MasterStatus
+from rdja_drivers.node.command_source import foreign_publishers
 from rdja_drivers.node.parameters import NODE_NAME
 from rdja_drivers.node.safety import safety_status
 from rdja_msgs_py import qos
@@ -44,6 +48,8 @@ class DriverDiagnostics:
         self._cpu = 0.0
         self._on_time_seen = (0, 0)     # (on time, late) at the last diagnostics
         self._on_time = math.nan        # fraction of the commands applied on time since then
+        self._command_topic = node.resolve_topic_name(node.topics.actuator_commands)
+        self._foreign: list[str] = []   # the command topic's publishers that are not the controller, last seen
         self._wake = threading.Event()
         self._stop = threading.Event()
         self._thread = threading.Thread(target=self._loop, name="diagnostics", daemon=True)
@@ -173,13 +179,39 @@ class DriverDiagnostics:
         else:   # before the first command: what the drives do then (the stop reaction acts on a lost one)
             level, msg = "ok", ("no command yet: drives holding position" if node.hw.mode == "csp"
                                 or st.safety.startup else "no command yet: zero torque until the first command")
+        publishers, foreign = self._command_publishers()
+        if foreign and level == "ok":
+            level, msg = "warn", self._foreign_text(foreign)
         return diagnostic_status(f"{self.name}: commands", hw_id, level, msg, {
             "state": st.command_state, "commands": st.commands, "on_time": st.commands_on_time,
             "late": st.commands_late,
             "on_time_percent": 100.0 * self._on_time, "refused": node.refused,
             "last_refused": node.last_refusal or "none", "timeouts": st.command_timeouts,
-            "take_overs_lost": st.take_overs_lost, "command_timeout": node.command_timeout, "limited": st.limited})
+            "take_overs_lost": st.take_overs_lost, "command_timeout": node.command_timeout, "limited": st.limited,
+            "publishers": publishers, "foreign_publishers": ", ".join(foreign) or "none"})
+
+    def _command_publishers(self) -> tuple[int, list[str]]:
+        """(publishers the graph shows on the command topic, those that are not the controller); a change of
+        the latter logged."""
+        node = self.node
+        topic = self._command_topic
+        pubs = [(i.node_namespace, i.node_name) for i in node.get_publishers_info_by_topic(topic)]
+        foreign = foreign_publishers(topic, pubs, node.composed)
+        if foreign != self._foreign:
+            self._foreign = foreign
+            if foreign:
+                node.get_logger().warning(self._foreign_text(foreign))
+            else:
+                node.get_logger().info(f"{topic}: no publisher but the driver's controller any more")
+        return len(pubs), foreign
+
+    def _foreign_text(self, foreign: list[str]) -> str:
+        if self.node.composed:
+            return (f"a publisher on {self._command_topic} that is not the driver's controller: {', '.join(foreign)} "
+                    "(its commands are not taken: the driver's come from the control loop)")
+        return (f"{len(foreign)} publishers on {self._command_topic}: {', '.join(foreign)} (one controller "
+                "expected; while a controller answers the samples, commands that answer none are refused)")
 
     def _safety_status(self, st: MasterStatus, hw_id: str) -> DiagnosticStatus:
-        return safety_status(f"{self.name}: safety", hw_id, st.fault, st.halted, st.enabled, self.node.lifecycle,
-                             st.safety, self.node.safety)
+        return safety_status(self.name, self.node.get_fully_qualified_name(), hw_id, st.fault, st.halted, st.enabled,
+                             self.node.lifecycle, st.safety, self.node.safety)

@@ -38,6 +38,7 @@ from rdja_drivers.safety.stop import REACTIONS, stamp_reason
 from rdja_drivers.safety.supervisor import SafetyConfig, SafetySnapshot, hold_text
 from rdja_drivers.safety.watchdog import WatchdogConfig
 from rdja_msgs_py.conversions import diagnostic_status
+from rdja_msgs_py.drive_status import hold_values, safety_status_name
 from rdja_msgs_py.node_support import StartupError, descriptor
 
 __all__ = ["STAMP_MAX_AGE", "STAMP_MAX_AHEAD", "command_stamp_reason", "declare_safety", "safety_status"]
@@ -129,9 +130,11 @@ def declare_safety(node: Node) -> SafetyConfig:
     return config
 
 
-def safety_status(name: str, hw_id: str, fault: str, halted: bool, enabled: bool, lifecycle: str,
+def safety_status(driver: str, node: str, hw_id: str, fault: str, halted: bool, enabled: bool, lifecycle: str,
                   s: SafetySnapshot, config: SafetyConfig) -> DiagnosticStatus:
-    """The ``safety`` status: a stop (ERROR, cause and figures), a hold after recovery, a watchdog warning."""
+    """The ``<driver>: safety`` status: a stop (ERROR, cause and figures), a hold after recovery, a watchdog
+    warning; the hold's values as :mod:`rdja_msgs_py.drive_status` defines them (``node``: the driver's fully
+    qualified node name)."""
     if fault:
         level, msg = "error", f"fault stop: {fault}"
     elif halted:
@@ -145,11 +148,11 @@ def safety_status(name: str, hw_id: str, fault: str, halted: bool, enabled: bool
     else:
         level, msg = "ok", "no fault"
     values: dict[str, Any] = {
-        "fault": fault or "none", "halted": halted, "enabled": enabled, "lifecycle": lifecycle,
-        "holding": s.holding, "stop_reaction": config.stop_reaction, "fault_reaction": config.fault_reaction,
+        **hold_values(fault, halted, s.holding, config.stop_reaction, node), "enabled": enabled,
+        "lifecycle": lifecycle, "fault_reaction": config.fault_reaction,
         "watchdog_observed": s.observed, "watchdog_on_time": s.on_time, "watchdog_late": s.late,
         "watchdog_missing": s.missing, "watchdog_consecutive": s.consecutive, "watchdog_longest": s.longest,
         "watchdog_bursts": s.bursts, "watchdog_fresh_percent": 100.0 * s.fresh_share,
         "watchdog_last_age": s.last_age, "watchdog_stop_cycles": config.watchdog.stop_cycles,
         "limit_cuts": s.limit_cuts, "limit_latency_ms": 1e3 * s.latency}
-    return diagnostic_status(name, hw_id, level, msg, values)
+    return diagnostic_status(safety_status_name(driver), hw_id, level, msg, values)

@@ -24,7 +24,7 @@ from rdja_drivers.sim.plant import ground_truth_names
 from rdja_drivers.sim.simulated_hardware import SimulatedHardware
 from rdja_drivers.sim.sync_bus import SyncBus, SyncSimulation
 from rdja_msgs_py import qos
-from rdja_msgs_py.conversions import LocalWrench, MessageError, read_wrench_cdr, stamp_seconds
+from rdja_msgs_py.conversions import MessageError, read_wrench_cdr, stamp_seconds
 from rdja_msgs_py.names import BASE_FRAME, OUTPUT_FRAME
 from rdja_msgs_py.publishing import JointStateOut
 
@@ -105,7 +105,7 @@ class SimulationHost:
             self.sim.stop()
             self.sim = None
 
-    def _on_wrench(self, data: bytes | LocalWrench) -> None:
+    def _on_wrench(self, data: bytes) -> None:
         node = self.node
         frame = OUTPUT_FRAME if node.hw.mechanism == "rdja" else BASE_FRAME
         try:

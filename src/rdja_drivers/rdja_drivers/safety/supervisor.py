@@ -19,9 +19,12 @@ controller of the stack copies the stamp of the sample it answers); a command st
 open-loop publisher) has no loop to time and is governed by ``command_timeout`` alone.
 
 **Bumpless resume**: after a stop, :meth:`restart` with ``hold=True`` (``~/recover``) keeps the drives
-holding position until a fresh command comes that answers a sample published after the recovery (or,
-from an open-loop publisher, that arrived after it): the controller starts from the held pose it has
-just measured, never from what it computed before the stop. The state is in the driver's diagnostics
+holding position until a fresh command comes that answers a sample published after the recovery: the
+controller starts from the held pose it has just measured, never from what it computed before the stop.
+A command that answers no sample (an open-loop publisher) releases the hold by arriving after the
+recovery only while no controller has answered a sample of this master (:attr:`Supervisor.closed_loop`):
+once one has, the driver expects that controller, and an outside stream cannot take the drives over from
+its hold. The state is in the driver's diagnostics
 (``safety`` status: ``holding: waiting for a fresh command``) so a controller can re-initialise on it.
 The first enable of a torque-mode driver with the ``hold`` stop reaction holds the same way until the
 first command (``restart(..., startup=True)``): a loaded joint is not free while no controller runs yet;
@@ -95,6 +98,7 @@ class Supervisor:
         self._resume_seq = 0              # ... answering a sample at least this new
         self._resume_time = 0.0           # ... or (open loop) arriving after this
         self.last_age = -1                # age of the last command the watchdog saw, SYNCs
+        self.closed_loop = False          # a command answering a published sample came (a controller)
 
     # ------------------------------------------------------------------------------ samples
 
@@ -145,6 +149,7 @@ class Supervisor:
         seq = self._seq_of.get(stamp_ns)
         if seq is None:
             return ""
+        self.closed_loop = True
         age = self.last_age = self._seq - seq
         return self.watchdog.observe(age, new, skipped)
 
@@ -154,15 +159,17 @@ class Supervisor:
         return self.watchdog.take_over_lost
 
     def releases_hold(self, stamp_ns: int | None, arrival: float) -> bool:
-        """While holding after a recovery: whether this fresh command (stamp, arrival time s) ends the hold."""
+        """While holding after a recovery: whether this fresh command (stamp, arrival time s) ends the hold
+        (see the module: open loop, only while no controller has answered a sample)."""
         if not self.holding:
             return True
         seq = self._seq_of.get(stamp_ns) if stamp_ns is not None else None
         if seq is not None:         # a take-over needs a command as young as its stricter bound
+            self.closed_loop = True
             c = self.config.watchdog
             ok = seq >= self._resume_seq and self._seq - seq <= (c.max_age if self.startup else c.take_over_max_age)
         else:
-            ok = arrival > self._resume_time
+            ok = arrival > self._resume_time and not self.closed_loop
         if ok:
             self.holding = False
             self.watchdog.reset(armed=not self.startup, take_over=not self.startup and seq is not None)
