@@ -3,7 +3,9 @@ threads that publish them, the others over DDS, into a rosbag2 bag another proce
 
 What must hold: every sample of the chain is in the bag (stamps one SYNC apart, none missing), each as the
 same CDR a DDS reader in another process gets, with the controller's parameters and their live change;
-a load from another process is recorded over DDS; a recorded topic that gains a publisher in another
+a load from another process is recorded over DDS; a publisher in another process on the loop's command
+topic is warned about by the driver and the recorder, by name, and its messages are not recorded (the bag
+holds the loop's commands only); a recorded topic that is not the loop's and gains a publisher in another
 process is recorded over DDS from then on; and under the load the bag's ground truth shows the static
 stiffness of eq. 42, q = tau / Kd.
 """
@@ -17,6 +19,7 @@ from pathlib import Path
 from typing import Any
 
 import pytest
+from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import WrenchStamped
 from rclpy.serialization import deserialize_message
 from rdja_testing import Graph, Probe
@@ -27,7 +30,7 @@ from test_control_impedance import ramp_load, wait_sim
 from rdja_msgs_py import qos
 from rdja_msgs_py.bags.reading import custom_data, open_bag, raw_messages
 from rdja_msgs_py.conversions import stamp_to_seconds
-from rdja_msgs_py.names import DIAGNOSTICS, RDJA
+from rdja_msgs_py.names import DIAGNOSTICS, RDJA, RDJA_ACTUATORS
 
 pytestmark = pytest.mark.system
 
@@ -55,11 +58,28 @@ def _call(probe: Probe, service: str) -> Trigger.Response:
     return probe.call(Trigger, service, Trigger.Request(), timeout=30.0)
 
 
+def _foreign(diag: Any, name: str) -> str:
+    """The ``foreign_publishers`` value of the newest status ``name`` on /diagnostics ("" before one)."""
+    for msg in reversed(diag.messages):
+        for status in msg.status:
+            if status.name == name:
+                return next((kv.value for kv in status.values if kv.key == "foreign_publishers"), "")
+    return ""
+
+
+def _marked(names: Any) -> JointState:
+    msg = JointState()
+    msg.name = list(names)
+    msg.effort = [123.0 + k for k in range(len(msg.name))]
+    return msg
+
+
 def test_the_composed_recorder_takes_every_sample_in_process_and_the_rest_over_dds(
         graph: Graph, probe: Probe, tmp_path: Path) -> None:
     bag = tmp_path / "bag"
     seen = probe.subscribe(JointState, RDJA.actuator_states)       # a DDS reader in another process
     truth_dds = probe.subscribe(JointState, RDJA.sim_ground_truth)
+    diag = probe.subscribe(DiagnosticArray, DIAGNOSTICS)
     node = graph.start("rdja_control", "composed_stack",
                        args=["--record", str(bag), "--record-topics", *TOPICS, "--record-on-request"],
                        params={"can_motor_driver:simulate": True, "can_motor_driver:lockstep": True,
@@ -78,16 +98,28 @@ def test_the_composed_recorder_takes_every_sample_in_process_and_the_rest_over_d
     ramp_load(probe, load, truth_dds, 0.0, tau, 0.3)
     wait_sim(truth_dds, 1.5, graph)
 
-    # A publisher in another process on a tapped topic: from the next discovery on, over DDS.
+    # A publisher in another process on the loop's command topic: the driver and the recorder name it on
+    # /diagnostics; its messages are not the loop's and stay out of the bag.
     intruder = probe.publisher(JointState, RDJA.actuator_commands)
-    probe.wait_for(lambda: "recorded over DDS from now on" in node.output(), 20.0,
-                   "the recorder moving actuator_commands to DDS", graph)
-    marked = JointState()
-    marked.name = ["actuator1", "actuator2"]
-    marked.effort = [123.0, 456.0]
-    probe.wait_matched(intruder, graph=graph, subscribers=1)
+    commands_topic = "/" + RDJA.actuator_commands
+    probe.wait_for(lambda: _foreign(diag, "can_motor_driver: commands") == "/test_probe"
+                   and _foreign(diag, "/rdja_bag_recorder") == f"{commands_topic}: /test_probe", 20.0,
+                   "the driver's and the recorder's warnings naming the intruder", graph,
+                   lambda: (_foreign(diag, "can_motor_driver: commands"), _foreign(diag, "/rdja_bag_recorder")))
+    assert f"{commands_topic} has a publisher that is not the control loop's: /test_probe" in node.output()
     for _ in range(3):
-        intruder.publish(marked)
+        intruder.publish(_marked(RDJA_ACTUATORS))
+        time.sleep(0.05)
+    # One on a tapped topic that is not the loop's (the plant's ground truth): from the next discovery on,
+    # over DDS.
+    truth_intruder = probe.publisher(JointState, RDJA.sim_ground_truth)
+    probe.wait_for(lambda: "recorded over DDS from now on" in node.output(), 20.0,
+                   "the recorder moving sim/ground_truth to DDS", graph)
+    probe.wait_matched(truth_intruder, graph=graph, subscribers=2)       # (this process's reader, the recorder)
+    for _ in range(3):
+        mark = _marked(("output",))
+        mark.header.stamp = truth_dds.last().header.stamp      # (the probe's own reader reads the plant's time)
+        truth_intruder.publish(mark)
         time.sleep(0.05)
     wait_sim(truth_dds, 0.3, graph)
 
@@ -97,23 +129,27 @@ def test_the_composed_recorder_takes_every_sample_in_process_and_the_rest_over_d
     assert not again.success and "closed" in again.message
     messages, custom = _bag(bag)
 
-    # The intruder's messages came over DDS, the controller's kept coming after the move (below).
-    commands = messages["/" + RDJA.actuator_commands]
-    marks = [i for i, (_, d) in enumerate(commands)
-             if list(deserialize_message(d, JointState).effort) == [123.0, 456.0]]
-    assert len(marks) == 3, "the intruder's messages, over DDS"
-    messages["/" + RDJA.actuator_commands] = [c for i, c in enumerate(commands) if i not in marks]
-    # Every SYNC's sample, one period apart, none missing, on each in-process topic; on actuator_commands
-    # one gap, the move to DDS (until the controller's publisher writes to the recorder's new reader).
+    # The command intruder's messages are not in the bag; the ground-truth intruder's came over DDS, and the
+    # plant's kept coming after the move (below).
+    def marks(topic: str) -> list[int]:
+        return [i for i, (_, d) in enumerate(messages["/" + topic])
+                if list(deserialize_message(d, JointState).effort)[:1] == [123.0]]
+    assert marks(RDJA.actuator_commands) == [], "the intruder's commands recorded as the loop's"
+    truth_marks = marks(RDJA.sim_ground_truth)
+    assert len(truth_marks) == 3, "the ground-truth intruder's messages, over DDS"
+    messages["/" + RDJA.sim_ground_truth] = [c for i, c in enumerate(messages["/" + RDJA.sim_ground_truth])
+                                             if i not in truth_marks]
+    # Every SYNC's sample, one period apart, none missing, on each in-process topic; on sim/ground_truth
+    # one gap, the move to DDS (until the plant's publisher writes to the recorder's new reader).
     for topic in CHAIN:
         stamps = _stamps_ns(messages["/" + topic], WrenchStamped if topic == RDJA.external_wrench else JointState)
         steps = [b - a for a, b in itertools.pairwise(stamps)]
         gaps = [g for g in steps if g != 1_000_000]
         assert len(stamps) > 1500 and min(steps) == 1_000_000, (topic, len(stamps), sorted(set(steps))[:5])
-        if topic == RDJA.actuator_commands:
+        if topic == RDJA.sim_ground_truth:
             assert len(gaps) <= 1 and sum(gaps) <= 200_000_000, gaps
             last_state = _stamps_ns(messages["/" + RDJA.actuator_states])[-1]
-            assert stamps[-1] > last_state - 50_000_000, "the controller's commands kept coming after the move"
+            assert stamps[-1] > last_state - 50_000_000, "the plant's ground truth kept coming after the move"
         else:
             assert not gaps, (topic, gaps[:5])
 

@@ -17,8 +17,9 @@ Topics (relative names, mechanism from the hardware file; :mod:`rdja_msgs_py.nam
   active, stamped with the SYNC time;
 * subscribes ``rdja/actuator_commands`` (effort tau_Ami, N m actuator side) or ``arm/actuator_commands``
   (position: motor angle set-points, rad). A command with wrong names or lengths, a missing field or a
-  NaN is refused with a log line and changes nothing on the bus; so is, while a controller answers the
-  samples, a command that answers none of them (another publisher's, :mod:`rdja_drivers.node.command_source`).
+  NaN is refused with a log line and changes nothing on the bus; so is, once a controller has answered the
+  samples, a command that answers none of them (another publisher's; until ``~/init``,
+  :mod:`rdja_drivers.node.command_source`).
   Composed (built with ``composed=True``) it subscribes nothing there: the container's control loop
   (:meth:`CanMotorDriver.set_control_loop`) runs at every SYNC of the master and hands it its commands.
   Either way a publisher on the command topic that is not the driver's controller is named in a WARN;
@@ -42,9 +43,12 @@ services of the simulation (only with ``simulate:=true``):
 Fault), ``~/sim/kill_master`` stops the master's cycle abruptly, sending nothing more (the drives' own
 RPDO deadline monitoring then stops them).
 
-A driver whose name (and namespace) the graph shows already, within a second of its start, refuses to
-start (exit 2): a second stack on the same domain would mix both joints' topics. SIGINT disables the drives
-(controlword 0x06 shutdown, then 0x00 disable voltage), sends NMT stop and exits with status 0.
+A driver whose name (and namespace) the graph shows already, within 2 s of rclpy's init, refuses to start
+(exit 2): a second stack on the same domain would mix both joints' topics; one the graph shows later (a
+discovery slower than that) is an ERROR on /diagnostics (the ``commands`` status) and in the log.
+
+SIGINT disables the drives (controlword 0x06 shutdown, then 0x00 disable voltage), sends NMT stop and exits
+with status 0.
 
 Threads: the executor (subscriptions, services, parameters) runs in the main thread; the CAN cycle, the
 simulation and the CAN receive path run in threads of their own and hand their samples to a publishing
@@ -111,7 +115,6 @@ class CanMotorDriver(LifecycleNode):
 
     def __init__(self, *, composed: bool = False) -> None:
         super().__init__(NODE_NAME)
-        self.created = time.monotonic()
         accept_whole_numbers(self)
         self.p = declare_parameters(self)
         self.safety = declare_safety(self)
@@ -134,7 +137,7 @@ class CanMotorDriver(LifecycleNode):
         # the control loop hands them to the master.
         self.hot_path = HotPath(self, "commands")
         self.composed = composed
-        self.command_source = CommandSource(self.command_timeout)
+        self.command_source = CommandSource()
         if not composed:
             self.hot_path.subscribe(JointState, topics.actuator_commands, self._on_command, qos.CONTROL, raw=True)
         self.control_loop: ControlLoop | None = None
@@ -177,7 +180,7 @@ class CanMotorDriver(LifecycleNode):
     def _apply_parameters(self, params: Sequence[Parameter]) -> None:
         for p in params:
             if p.name == "command_timeout":
-                self.command_timeout = self.command_source.command_timeout = float(p.value)
+                self.command_timeout = float(p.value)
                 if self.master is not None:
                     self.master.command_timeout = self.command_timeout
                 self.get_logger().info(f"command_timeout = {self.command_timeout:g} s")
@@ -188,6 +191,7 @@ class CanMotorDriver(LifecycleNode):
         try:
             if self.simulation is not None:
                 self.simulation.start()
+            self.command_source.reset()
             self.master = Cia402Master(
                 self.hw, BusConfig(self.p.interface, self.p.channel, self.p.bitrate, self.p.can_log),
                 self.p.sync_period,
@@ -311,7 +315,7 @@ class CanMotorDriver(LifecycleNode):
             if why:
                 self._refuse(f"command on {self.topics.actuator_commands}", why)
                 return
-        why = self.command_source.refusal(arrays.stamp_ns, time.monotonic())
+        why = self.command_source.refusal(arrays.stamp_ns)
         if why:
             self._refuse(f"command on {self.topics.actuator_commands}", why)
             return
@@ -356,24 +360,34 @@ class CanMotorDriver(LifecycleNode):
 
 
 
+def _discard(node: CanMotorDriver | None) -> None:
+    """A node that does not start: its threads stopped, destroyed; rclpy shut down."""
+    if node is not None:
+        node.release()
+        node.destroy_node()
+    rclpy.try_shutdown()
+
+
 def main(args: list[str] | None = None) -> int:
     """Entry point of ``ros2 run rdja_drivers can_motor_driver``."""
     sys.setswitchinterval(2e-4)       # let the cycle thread in within 0.2 ms of its deadline
+    since = time.monotonic()          # discovery of the domain begins with rclpy's init
     why = init_or_reason(args)
     if why:
         print(f"[{NODE_NAME}] cannot start: {why}", file=sys.stderr, flush=True)
         return 2
+    made: CanMotorDriver | None = None
     try:
-        node = CanMotorDriver()
+        node = made = CanMotorDriver()
         check_node_parameters(node, args)
-        refuse_duplicate(node, node.created)
+        refuse_duplicate(node, since)
     except (StartupError, ParameterError, InvalidParameterValueException, InvalidParameterTypeException,
             ValueError) as exc:
         print(f"[{NODE_NAME}] cannot start: {exc}", file=sys.stderr, flush=True)
-        rclpy.try_shutdown()
+        _discard(made)
         return 2
     except KeyboardInterrupt:
-        rclpy.try_shutdown()
+        _discard(made)
         return 0
     if node.simulation is not None:
         node.simulation.synchronous = False    # a process of its own: the simulation in its own thread

@@ -9,24 +9,26 @@ from rdja_msgs_py.taps import TAPS
 MS = 1_000_000
 
 
-def test_while_a_controller_answers_the_samples_a_command_answering_none_is_refused() -> None:
-    """Samples every ms; the controller answers them; an outside stream (stamped with its own clock) is
-    refused while the controller's commands keep coming (command_timeout 0.1 s) and taken once it is gone:
-    an open-loop user of the driver keeps its commands."""
-    src = CommandSource(command_timeout=0.1)
-    assert src.refusal(777, now=0.0) == ""                       # no controller yet: open loop is taken
+def test_once_a_controller_answered_the_samples_a_command_answering_none_is_refused() -> None:
+    """Samples every ms: an open-loop user's commands are taken until a controller answers a sample; from
+    then on an outside stream (stamped with its own clock, or not at all) is refused, with the controller's
+    commands going on or gone, until the driver is configured anew."""
+    src = CommandSource()
+    assert src.refusal(777) == ""                                # no controller yet: open loop is taken
     for k in range(1, 11):
         src.published(k * MS)
-    assert src.refusal(10 * MS, now=1.0) == ""                   # the controller, answering SYNC 10
-    why = src.refusal(1_798_000_000_000_000_000, now=1.05)
-    assert "answers no sample" in why and src.refused == 1
-    assert src.refusal(None, now=1.09) != ""                     # an unstamped command likewise
-    assert src.refusal(9 * MS, now=1.095) == ""                  # a late answer is still the controller's
-    assert src.refusal(555, now=1.2) == ""                       # the controller gone for 0.1 s: open loop again
+    assert src.refusal(10 * MS) == "" and src.controller         # the controller, answering SYNC 10
+    why = src.refusal(1_798_000_000_000_000_000)
+    assert "answers no sample" in why and "~/init" in why and src.refused == 1
+    assert src.refusal(None) != ""                               # an unstamped command likewise
+    assert src.refusal(9 * MS) == ""                             # a late answer is still the controller's
+    assert src.refusal(555) != ""                                # the controller gone: still refused
+    src.reset()                                                  # ~/init: a new master
+    assert src.refusal(555) == "" and not src.answers(10 * MS)
 
 
 def test_only_the_last_samples_are_remembered() -> None:
-    src = CommandSource(command_timeout=0.1)
+    src = CommandSource()
     for k in range(1, CommandSource.MEMORY + 101):
         src.published(k * MS)
     assert not src.answers(50 * MS) and src.answers(150 * MS) and src.answers((CommandSource.MEMORY + 100) * MS)

@@ -152,14 +152,16 @@ def accept_whole_numbers(node: Node) -> None:
     node.add_pre_set_parameters_callback(whole_to_float)
 
 
-#: Seconds from a node's creation in which it looks for another node of its name in the graph (the other
-#: processes of the domain, discovered meanwhile: 0.004-0.94 s on a loaded two-core host).
-DISCOVERY_WAIT = 1.0
+#: Seconds from rclpy's init in which a node looks for another node of its name in the graph (the other
+#: processes of the domain, discovered meanwhile: 0.004-0.94 s after a node's creation on a two-core host
+#: with a load average of 5, more than 1 s with one of 20).
+DISCOVERY_WAIT = 2.0
 
 
 def refuse_duplicate(node: Node, since: float, wait: float = DISCOVERY_WAIT) -> None:
     """StartupError when the graph shows another node of ``node``'s name and namespace before ``since +
-    wait`` (time.monotonic() s; ``since``: when the node was made): a second one of it on this domain."""
+    wait`` (time.monotonic() s; ``since``: before rclpy's init, when discovery began): a second one of it on
+    this domain."""
     key = (node.get_name(), node.get_namespace())
     deadline = since + wait
     while True:

@@ -204,10 +204,10 @@ def main(args: Sequence[str] | None = None) -> int:
         os.environ.setdefault("RMW_FASTRTPS_PUBLICATION_MODE", "ASYNCHRONOUS")   # DDS sends off the cycle (module)
     defaults = mechanism_defaults(opts.mechanism)
     full = [argv[0], *(["--ros-args", *defaults, "--"] if defaults else []), *argv[1:]]
+    since = time.monotonic()          # discovery of the domain begins with rclpy's init
     rclpy.init(args=full)
     nodes: list[Node] = []
     recorder: Any = None
-    made = time.monotonic()
     try:
         for name in NODES[opts.mechanism]:
             nodes.append(find_component(name).load()(composed=True))
@@ -217,7 +217,7 @@ def main(args: Sequence[str] | None = None) -> int:
         driver.set_control_loop(control_loop(opts.mechanism, estimator, controller))
         lockstep = driver.has_parameter("lockstep") and bool(driver.get_parameter("lockstep").value)
         recorder = _recorder(opts, nodes, lockstep)
-        refuse_duplicate(driver, made)      # another stack's driver on this domain: before the bag and the bus
+        refuse_duplicate(driver, since)     # another stack's driver on this domain: before the bag and the bus
     except InvalidParameterTypeException as exc:
         return _cannot_start(nodes, f"{exc} (write floating-point values with a decimal point, e.g. Kd:=200.0)")
     except (StartupError, ComponentError, InvalidParameterValueException, ValueError, BagError) as exc:

@@ -227,8 +227,8 @@ class InProcessRecorder(BagRecorder):
                     print(f"rdja-bag: {name} has a publisher in another process: recorded over DDS from now on",
                           file=sys.stderr)
                     del self.tapped[name]
+                    TAPS.untap(self.hot, name)           # (first: a message of the move is lost, never doubled)
                     super()._take(name, cls, conn, offered)
-                    TAPS.untap(self.hot, name)
 
     def _on_tapped(self, topic: str, conn: Any, data: bytes) -> None:
         writer = self.writer

@@ -6,14 +6,17 @@ second publisher there (an outside command stream, another stack's controller) i
 must see and must not obey in its controller's place. :class:`CommandSource` decides, ROS-free:
 
 * **Which commands are taken** (separate processes; composed, the commands come from the loop and the
-  driver subscribes nothing). While a controller answers the samples (a command answering one of the last
-  :attr:`CommandSource.MEMORY` samples published came within ``command_timeout``), a command that answers
-  none of them is refused (counted, logged, on /diagnostics): it is not the controller's, and mixed into
-  its stream it would drive the joint open loop between two of its commands. With no controller answering
-  (an open-loop user: a test stand, ``ros2 topic pub``, a command stream of one's own), such commands are
-  taken as before. The hold after a recovery is released only by a command answering a sample published
-  after the recovery once a controller has answered samples
-  (:meth:`rdja_drivers.safety.supervisor.Supervisor.releases_hold`).
+  driver subscribes nothing). Once a controller has answered the samples (a command answering one of the
+  last :attr:`CommandSource.MEMORY` samples published), the driver expects that controller: a command that
+  answers none of them is refused (counted, logged with the reason, on /diagnostics) until the driver is
+  configured anew (``~/init``). It is not the controller's: mixed into its stream it would drive the joint
+  open loop between two of its commands, and with the controller gone it would take the drives over (the
+  command timeout's hold included: the driver would follow it seamlessly, or it would release the hold). A
+  driver that has had no controller since its configure (an open-loop user: a test stand, ``ros2 topic
+  pub``, a command stream of one's own) takes such commands as before; an open-loop user of a driver that
+  had a controller calls ``~/init`` first. The hold after a recovery is released only by a command answering
+  a sample published after the recovery once a controller has answered samples
+  (:meth:`rdja_drivers.safety.supervisor.Supervisor.releases_hold`), the same rule on the master's side.
 * **Who else publishes** (both modes): :func:`foreign_publishers` names the publishers the graph shows on
   the command topic that are not the driver's controller: composed, every one that is not a publisher of
   this process (the loop's controller is one, :data:`rdja_msgs_py.taps.TAPS`); separate, all of them as soon
@@ -23,7 +26,6 @@ must see and must not obey in its controller's place. :class:`CommandSource` dec
 
 from __future__ import annotations
 
-import math
 from collections import deque
 from collections.abc import Sequence
 
@@ -34,17 +36,22 @@ __all__ = ["CommandSource", "foreign_publishers"]
 
 
 class CommandSource:
-    """The driver's judgement of where its commands come from (see the module); ``command_timeout`` s."""
+    """The driver's judgement of where its commands come from (see the module)."""
 
     #: Published sample stamps remembered (2 s at 1 kHz): a command answering an older one answers none.
     MEMORY = 2000
 
-    def __init__(self, command_timeout: float) -> None:
-        self.command_timeout = float(command_timeout)
+    def __init__(self) -> None:
         self._order: deque[int] = deque()
         self._stamps: set[int] = set()
-        self._controller_until = -math.inf      # monotonic s: a controller answered the samples until then
+        self.controller = False         # a command answering a published sample came since the configure
         self.refused = 0
+
+    def reset(self) -> None:
+        """The driver is configured anew (a new master): no sample published, no controller expected."""
+        self._order.clear()
+        self._stamps.clear()
+        self.controller = False
 
     def published(self, stamp_ns: int) -> None:
         """A sample was published with ``stamp_ns`` (the cycle's thread)."""
@@ -58,15 +65,15 @@ class CommandSource:
         """Whether a command stamped ``stamp_ns`` answers one of the samples remembered."""
         return stamp_ns is not None and stamp_ns in self._stamps
 
-    def refusal(self, stamp_ns: int | None, now: float) -> str:
-        """Why a command stamped ``stamp_ns`` arriving at ``now`` (monotonic s) is not taken ("": it is)."""
+    def refusal(self, stamp_ns: int | None) -> str:
+        """Why a command stamped ``stamp_ns`` is not taken ("": it is)."""
         if self.answers(stamp_ns):
-            self._controller_until = now + self.command_timeout
+            self.controller = True
             return ""
-        if now <= self._controller_until:
+        if self.controller:
             self.refused += 1
-            return ("it answers no sample of this driver while a controller answers them: a second publisher "
-                    "on the topic (its commands would drive the joint between the controller's)")
+            return ("it answers no sample of this driver, whose commands come from the controller that answers "
+                    "them: another publisher on the topic (~/init to command the drives open loop)")
         return ""
 
 

@@ -5,7 +5,8 @@ timeout, a service call: :meth:`DriverDiagnostics.wake`), without holding up the
 path that reported it. Each time the commands status looks at the graph for the command topic's
 publishers: one that is not the driver's controller (:func:`rdja_drivers.node.command_source.foreign_publishers`)
 makes it a WARN that names them (values ``publishers``, ``foreign_publishers``), and a log line when they
-change.
+change; a second node of the driver's name in the graph (another stack on this domain that neither driver
+saw at its start) makes it an ERROR (value ``nodes_of_this_name``), logged once.
 """
 
 from __future__ import annotations
@@ -50,6 +51,7 @@ class DriverDiagnostics:
         self._on_time = math.nan        # fraction of the commands applied on time since then
         self._command_topic = node.resolve_topic_name(node.topics.actuator_commands)
         self._foreign: list[str] = []   # the command topic's publishers that are not the controller, last seen
+        self._namesakes = 1             # nodes of the driver's name in the graph, last seen
         self._wake = threading.Event()
         self._stop = threading.Event()
         self._thread = threading.Thread(target=self._loop, name="diagnostics", daemon=True)
@@ -182,13 +184,30 @@ class DriverDiagnostics:
         publishers, foreign = self._command_publishers()
         if foreign and level == "ok":
             level, msg = "warn", self._foreign_text(foreign)
+        namesakes = self._namesakes_now()
+        if namesakes > 1:
+            level, msg = "error", self._namesake_text(namesakes)
         return diagnostic_status(f"{self.name}: commands", hw_id, level, msg, {
             "state": st.command_state, "commands": st.commands, "on_time": st.commands_on_time,
             "late": st.commands_late,
             "on_time_percent": 100.0 * self._on_time, "refused": node.refused,
             "last_refused": node.last_refusal or "none", "timeouts": st.command_timeouts,
             "take_overs_lost": st.take_overs_lost, "command_timeout": node.command_timeout, "limited": st.limited,
-            "publishers": publishers, "foreign_publishers": ", ".join(foreign) or "none"})
+            "publishers": publishers, "foreign_publishers": ", ".join(foreign) or "none",
+            "nodes_of_this_name": namesakes})
+
+    def _namesakes_now(self) -> int:
+        """The nodes of the driver's name and namespace in the graph (1: itself only); a second one logged."""
+        node = self.node
+        n = node.get_node_names_and_namespaces().count((node.get_name(), node.get_namespace()))
+        if n > 1 and self._namesakes <= 1:
+            node.get_logger().error(self._namesake_text(n))
+        self._namesakes = n
+        return n
+
+    def _namesake_text(self, n: int) -> str:
+        return (f"{n} nodes named {self.node.get_fully_qualified_name()} in the graph: a second stack on this "
+                "domain, whose states and commands mix with this one's; stop one of them")
 
     def _command_publishers(self) -> tuple[int, list[str]]:
         """(publishers the graph shows on the command topic, those that are not the controller); a change of
