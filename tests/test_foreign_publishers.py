@@ -33,6 +33,8 @@ pytestmark = pytest.mark.system
 
 #: What a controller logs when it follows its driver's halt.
 HALT_FOLLOWED = "the driver holds the drives (halted (quick stop))"
+#: A driver in lockstep at most real time (no deadline a loaded host can make it miss).
+LOCKSTEP = {"lockstep": True, "lockstep_rate": 1.0}
 
 
 def _running(probe: Probe, graph: Graph, truth: Recorder, what: str, n: int = 300) -> None:
@@ -66,21 +68,25 @@ def test_a_second_driver_of_the_same_name_is_refused_at_start(graph: Graph, prob
 
 
 def _stack_b(graph: Graph) -> dict[str, NodeProcess]:
-    """The RDJ-DA stack in /b as separate processes (the same hardware as /a's)."""
+    """The RDJ-DA stack in /b as separate processes (the same hardware as /a's), in lockstep at most real time
+    (its nodes on the wall clock: /a publishes a /clock too)."""
     ns = ["--ros-args", "-r", "__ns:=/b"]
-    return {"driver": graph.start("rdja_drivers", "can_motor_driver", args=ns, params={"simulate": True}),
+    return {"driver": graph.start("rdja_drivers", "can_motor_driver", args=ns, params=LOCKSTEP | {"simulate": True}),
             "estimator": graph.start("rdja_control", "spring_deflection_estimator", args=ns),
-            "controller": graph.start("rdja_control", "impedance_controller", args=ns)}
+            "controller": graph.start("rdja_control", "impedance_controller", args=ns, params={"input_timeout": 2.0})}
 
 
 def test_a_halt_of_another_stack_on_the_domain_holds_only_its_own_controller(graph: Graph, probe: Probe,
                                                                             tmp_path: Path) -> None:
-    """/a composed and /b in separate processes, both nagai2011 on one domain: /a's halt is followed by /a's
+    """/a composed and /b in separate processes, both nagai2011 on one domain, each in lockstep at most real
+    time (a fault stop a loaded host could cause would mask the halt): /a's halt is followed by /a's
     controller only, /b's halt by /b's only."""
     truth_a = probe.subscribe(JointState, "/a/" + RDJA.sim_ground_truth)
     truth_b = probe.subscribe(JointState, "/b/" + RDJA.sim_ground_truth)
     stack_a = tmp_path / "a.yaml"        # (a node-scoped -p names a node without its namespace)
-    stack_a.write_text("/a/can_motor_driver:\n  ros__parameters:\n    simulate: true\n")
+    stack_a.write_text("/a/can_motor_driver:\n  ros__parameters:\n    simulate: true\n    lockstep: true\n"
+                       "    lockstep_rate: 1.0\n/a/impedance_controller:\n  ros__parameters:\n"
+                       "    input_timeout: 2.0\n")
     a = graph.start("rdja_control", "composed_stack", args=["--ros-args", "-r", "__ns:=/a"], params_file=stack_a)
     b = _stack_b(graph)
     _running(probe, graph, truth_a, "stack /a running")

@@ -43,7 +43,7 @@ services of the simulation (only with ``simulate:=true``):
 Fault), ``~/sim/kill_master`` stops the master's cycle abruptly, sending nothing more (the drives' own
 RPDO deadline monitoring then stops them).
 
-A driver whose name (and namespace) the graph shows already, within 2 s of rclpy's init, refuses to start
+A driver whose name (and namespace) the graph shows already, within 4 s of rclpy's init, refuses to start
 (exit 2): a second stack on the same domain would mix both joints' topics; one the graph shows later (a
 discovery slower than that) is an ERROR on /diagnostics (the ``commands`` status) and in the log.
 

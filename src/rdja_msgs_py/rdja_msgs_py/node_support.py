@@ -152,10 +152,11 @@ def accept_whole_numbers(node: Node) -> None:
     node.add_pre_set_parameters_callback(whole_to_float)
 
 
-#: Seconds from rclpy's init in which a node looks for another node of its name in the graph (the other
-#: processes of the domain, discovered meanwhile: 0.004-0.94 s after a node's creation on a two-core host
-#: with a load average of 5, more than 1 s with one of 20).
-DISCOVERY_WAIT = 2.0
+#: Seconds from rclpy's init in which a node looks for another node of its name in the graph. A new process
+#: saw a running composed stack's nodes 0.7-3.1 s after its init on a two-core host with a load average of
+#: 7-10, both sides at once: Fast DDS announces a participant every 3 s, and the two may find each other
+#: only at the next announcement. Four seconds cover one announcement period and the host's delays.
+DISCOVERY_WAIT = 4.0
 
 
 def refuse_duplicate(node: Node, since: float, wait: float = DISCOVERY_WAIT) -> None:
