@@ -18,7 +18,7 @@ Topics (relative names, mechanism from the hardware file; :mod:`rdja_msgs_py.nam
 * subscribes ``rdja/actuator_commands`` (effort tau_Ami, N m actuator side) or ``arm/actuator_commands``
   (position: motor angle set-points, rad). A command with wrong names or lengths, a missing field or a
   NaN is refused with a log line and changes nothing on the bus; so is, once a controller has answered the
-  samples, a command that answers none of them (another publisher's; until ``~/init``,
+  samples, a command that answers none of them (another publisher's; until the driver is configured anew,
   :mod:`rdja_drivers.node.command_source`).
   Composed (built with ``composed=True``) it subscribes nothing there: the container's control loop
   (:meth:`CanMotorDriver.set_control_loop`) runs at every SYNC of the master and hands it its commands.

@@ -19,11 +19,11 @@ def test_once_a_controller_answered_the_samples_a_command_answering_none_is_refu
         src.published(k * MS)
     assert src.refusal(10 * MS) == "" and src.controller         # the controller, answering SYNC 10
     why = src.refusal(1_798_000_000_000_000_000)
-    assert "answers no sample" in why and "~/init" in why and src.refused == 1
+    assert "answers no sample" in why and "configure the driver anew" in why and src.refused == 1
     assert src.refusal(None) != ""                               # an unstamped command likewise
     assert src.refusal(9 * MS) == ""                             # a late answer is still the controller's
     assert src.refusal(555) != ""                                # the controller gone: still refused
-    src.reset()                                                  # ~/init: a new master
+    src.reset()                                                  # configured anew: a new master
     assert src.refusal(555) == "" and not src.answers(10 * MS)
 
 

@@ -9,14 +9,15 @@ must see and must not obey in its controller's place. :class:`CommandSource` dec
   driver subscribes nothing). Once a controller has answered the samples (a command answering one of the
   last :attr:`CommandSource.MEMORY` samples published), the driver expects that controller: a command that
   answers none of them is refused (counted, logged with the reason, on /diagnostics) until the driver is
-  configured anew (``~/init``). It is not the controller's: mixed into its stream it would drive the joint
-  open loop between two of its commands, and with the controller gone it would take the drives over (the
-  command timeout's hold included: the driver would follow it seamlessly, or it would release the hold). A
-  driver that has had no controller since its configure (an open-loop user: a test stand, ``ros2 topic
-  pub``, a command stream of one's own) takes such commands as before; an open-loop user of a driver that
-  had a controller calls ``~/init`` first. The hold after a recovery is released only by a command answering
-  a sample published after the recovery once a controller has answered samples
-  (:meth:`rdja_drivers.safety.supervisor.Supervisor.releases_hold`), the same rule on the master's side.
+  configured anew (lifecycle deactivate and cleanup, then ``~/init``; or a restart). It is not the
+  controller's: mixed into its stream it would drive the joint open loop between two of its commands, and
+  with the controller gone it would take the drives over (the driver would follow it seamlessly, or it would
+  end the hold after a recovery). A driver that has had no controller since its configure (an open-loop
+  user: a test stand, ``ros2 topic pub``, a command stream of one's own) takes such commands as before; an
+  open-loop user of a driver that had a controller configures it anew first. The hold after a recovery is
+  released only by a command answering a sample published after the recovery once a controller has
+  answered samples (:meth:`rdja_drivers.safety.supervisor.Supervisor.releases_hold`), the same rule on the
+  master's side.
 * **Who else publishes** (both modes): :func:`foreign_publishers` names the publishers the graph shows on
   the command topic that are not the driver's controller: composed, every one that is not a publisher of
   this process (the loop's controller is one, :data:`rdja_msgs_py.taps.TAPS`); separate, all of them as soon
@@ -48,7 +49,7 @@ class CommandSource:
         self.refused = 0
 
     def reset(self) -> None:
-        """The driver is configured anew (a new master): no sample published, no controller expected."""
+        """The driver is configured (a new master): no sample published, no controller expected."""
         self._order.clear()
         self._stamps.clear()
         self.controller = False
@@ -73,7 +74,7 @@ class CommandSource:
         if self.controller:
             self.refused += 1
             return ("it answers no sample of this driver, whose commands come from the controller that answers "
-                    "them: another publisher on the topic (~/init to command the drives open loop)")
+                    "them: another publisher on the topic (configure the driver anew to command it open loop)")
         return ""
 
 
