@@ -132,8 +132,7 @@ def in_process_topics(mechanism: str, namespace: str = "/") -> list[str]:
     loop's nodes publish them; nobody in the process subscribes them)."""
     t = topics_for(mechanism)
     names = [t.actuator_states, t.actuator_commands, t.joint_states]
-    if t.external_wrench:
-        names.append(t.external_wrench)
+    names += [w for w in (t.external_wrench, t.end_effector_wrench) if w]
     base = namespace.rstrip("/")
     return [f"{base}/{n}" for n in names]
 
