@@ -17,7 +17,12 @@ Topics (relative names, mechanism from the hardware file; :mod:`rdja_msgs_py.nam
   active, stamped with the SYNC time;
 * subscribes ``rdja/actuator_commands`` (effort tau_Ami, N m actuator side) or ``arm/actuator_commands``
   (position: motor angle set-points, rad). A command with wrong names or lengths, a missing field or a
-  NaN is refused with a log line and changes nothing on the bus;
+  NaN is refused with a log line and changes nothing on the bus; so is, once a controller has answered the
+  samples, a command that answers none of them (another publisher's; until the driver is configured anew,
+  :mod:`rdja_drivers.node.command_source`).
+  Composed (built with ``composed=True``) it subscribes nothing there: the container's control loop
+  (:meth:`CanMotorDriver.set_control_loop`) runs at every SYNC of the master and hands it its commands.
+  Either way a publisher on the command topic that is not the driver's controller is named in a WARN;
 * with ``simulate:=true``: subscribes ``<mech>/sim/external_wrench`` (WrenchStamped, QoS SCHEDULED_INPUT;
   RDJ-DA torque.z at the output joint in frame ``output``, arm force x, y at the end effector in frame
   ``base_link``) and publishes ``<mech>/sim/ground_truth`` (names and fields in
@@ -38,8 +43,12 @@ services of the simulation (only with ``simulate:=true``):
 Fault), ``~/sim/kill_master`` stops the master's cycle abruptly, sending nothing more (the drives' own
 RPDO deadline monitoring then stops them).
 
-SIGINT disables the drives (controlword 0x06 shutdown, then 0x00 disable voltage), sends NMT stop and
-exits with status 0.
+A driver whose name (and namespace) the graph shows already, within 4 s of rclpy's init, refuses to start
+(exit 2): a second stack on the same domain would mix both joints' topics; one the graph shows later (a
+discovery slower than that) is an ERROR on /diagnostics (the ``commands`` status) and in the log.
+
+SIGINT disables the drives (controlword 0x06 shutdown, then 0x00 disable voltage), sends NMT stop and exits
+with status 0.
 
 Threads: the executor (subscriptions, services, parameters) runs in the main thread; the CAN cycle, the
 simulation and the CAN receive path run in threads of their own and hand their samples to a publishing
@@ -50,6 +59,7 @@ thread that publishes every ``diagnostic_period`` and at once on a fault or a ti
 from __future__ import annotations
 
 import sys
+import time
 from collections.abc import Sequence
 
 import numpy as np
@@ -66,7 +76,9 @@ from sensor_msgs.msg import JointState
 from rdja_description.params import ParameterError
 from rdja_drivers.hardware import HardwareSpec, load_hardware
 from rdja_drivers.master import BusConfig, Cia402Master, MasterError, Sample
+from rdja_drivers.node.command_source import CommandSource
 from rdja_drivers.node.diagnostics import DriverDiagnostics
+from rdja_drivers.node.graph_watch import GraphWatch
 from rdja_drivers.node.parameters import NODE_NAME, declare_parameters, timeout_reason
 from rdja_drivers.node.safety import command_stamp_reason, declare_safety
 from rdja_drivers.node.services import DriverServices
@@ -80,6 +92,7 @@ from rdja_msgs_py.conversions import (
     read_joint_values,
 )
 from rdja_msgs_py.hotpath import HotPath
+from rdja_msgs_py.loop import ControlLoop
 from rdja_msgs_py.names import CLOCK, DIAGNOSTICS, topics_for
 from rdja_msgs_py.node_support import (
     StartupError,
@@ -89,6 +102,7 @@ from rdja_msgs_py.node_support import (
     init_or_reason,
     raise_hot_path_error,
     refuse,
+    refuse_duplicate,
     spin,
 )
 from rdja_msgs_py.publishing import ClockOut, JointStateOut
@@ -102,7 +116,7 @@ Vec = npt.NDArray[np.float64]
 class CanMotorDriver(LifecycleNode):
     """The CiA 402 CAN master node (and, with simulate, the simulated drives and plant it hosts)."""
 
-    def __init__(self) -> None:
+    def __init__(self, *, composed: bool = False) -> None:
         super().__init__(NODE_NAME)
         accept_whole_numbers(self)
         self.p = declare_parameters(self)
@@ -122,9 +136,14 @@ class CanMotorDriver(LifecycleNode):
         self._joints = (JointStateOut(self, topics.joint_states, self.hw.joint_names)
                         if self.hw.joint_encoders else None)
         self._clock_pub = ClockOut(self, CLOCK, 10) if self.p.lockstep else None
-        # The commands are served by a hot path of their own (the executor keeps the ~20 services).
+        # The commands are served by a hot path of their own (the executor keeps the ~20 services); composed,
+        # the control loop hands them to the master.
         self.hot_path = HotPath(self, "commands")
-        self.hot_path.subscribe(JointState, topics.actuator_commands, self._on_command, qos.CONTROL, raw=True)
+        self.composed = composed
+        self.command_source = CommandSource()
+        if not composed:
+            self.hot_path.subscribe(JointState, topics.actuator_commands, self._on_command, qos.CONTROL, raw=True)
+        self.control_loop: ControlLoop | None = None
         self.master: Cia402Master | None = None
         self.lifecycle = "unconfigured"
         self._active = False
@@ -141,7 +160,11 @@ class CanMotorDriver(LifecycleNode):
             self.create_publisher(DiagnosticArray, DIAGNOSTICS, qos.DIAGNOSTICS), p=self.p, hw=self.hw,
             safety=self.safety, master=self._master, lifecycle=self._lifecycle,
             command_timeout=self._command_timeout, refusals=self.refusals, publishing=self.publishing,
-            simulation=self.simulation)
+            simulation=self.simulation, qualified_name=self.get_fully_qualified_name(),
+            graph=GraphWatch(self.resolve_topic_name(topics.actuator_commands), (self.get_name(), self.get_namespace()),
+                             self.get_fully_qualified_name(), composed=composed,
+                             publishers=self.get_publishers_info_by_topic, nodes=self.get_node_names_and_namespaces,
+                             logger=self.get_logger()))
         self.trigger_services = DriverServices(self.create_service, master=self._master, lifecycle=self._lifecycle,
                                                start=self.start, wake=self._wake, logger=self.get_logger(),
                                                simulation=self.simulation)
@@ -199,6 +222,7 @@ class CanMotorDriver(LifecycleNode):
         try:
             if self.simulation is not None:
                 self.simulation.start()
+            self.command_source.reset()
             self.master = Cia402Master(
                 self.hw, BusConfig(self.p.interface, self.p.channel, self.p.bitrate, self.p.can_log),
                 self.p.sync_period,
@@ -225,6 +249,7 @@ class CanMotorDriver(LifecycleNode):
             return TransitionCallbackReturn.FAILURE
         self._active = True
         self.lifecycle = "active"
+        self.master.install_loop(self.control_loop)
         self.get_logger().info(self.master.enabled_text())
         return super().on_activate(state)
 
@@ -232,6 +257,7 @@ class CanMotorDriver(LifecycleNode):
         self._active = False
         self.lifecycle = "inactive"
         if self.master is not None:
+            self.master.install_loop(None)
             try:
                 self.master.disable()
             except MasterError as exc:
@@ -265,9 +291,17 @@ class CanMotorDriver(LifecycleNode):
         if self.p.autostart and not self.start():
             self.get_logger().error("autostart failed: the node stays up; call ~/init to retry")
 
+    def set_control_loop(self, loop: ControlLoop | None) -> None:
+        """Run ``loop`` at every SYNC while the drives are active, on every master from now on (the master is
+        made at configure, again after ``~/init``): the composed container's (:class:`rdja_msgs_py.loop.LoopHost`)."""
+        self.control_loop = loop
+        if self.master is not None and self._active:
+            self.master.install_loop(loop)
+
     def _close_hardware(self) -> None:
         self._active = False
         if self.master is not None:
+            self.master.install_loop(None)
             try:
                 self.master.shutdown()
             except Exception as exc:
@@ -304,6 +338,10 @@ class CanMotorDriver(LifecycleNode):
             if why:
                 self.refusals.refuse(f"command on {self.topics.actuator_commands}", why)
                 return
+        why = self.command_source.refusal(arrays.stamp_ns)
+        if why:
+            self.refusals.refuse(f"command on {self.topics.actuator_commands}", why)
+            return
         try:
             master.set_command(values, arrays.stamp_ns)
         except ValueError as exc:
@@ -325,6 +363,8 @@ class CanMotorDriver(LifecycleNode):
             if self._clock_pub is not None:
                 self._clock_pub.publish(ns)
             if self._active:
+                if not self.composed:
+                    self.command_source.published(ns)
                 self._states.publish(ns, s.position, s.velocity, s.effort)
                 if self._joints is not None:
                     self._joints.publish(ns, s.joint_position, s.joint_velocity)
@@ -344,23 +384,34 @@ class CanMotorDriver(LifecycleNode):
 
 
 
+def _discard(node: CanMotorDriver | None) -> None:
+    """A node that does not start: its threads stopped, destroyed; rclpy shut down."""
+    if node is not None:
+        node.release()
+        node.destroy_node()
+    rclpy.try_shutdown()
+
+
 def main(args: list[str] | None = None) -> int:
     """Entry point of ``ros2 run rdja_drivers can_motor_driver``."""
     sys.setswitchinterval(2e-4)       # let the cycle thread in within 0.2 ms of its deadline
+    since = time.monotonic()          # discovery of the domain begins with rclpy's init
     why = init_or_reason(args)
     if why:
         print(f"[{NODE_NAME}] cannot start: {why}", file=sys.stderr, flush=True)
         return 2
+    made: CanMotorDriver | None = None
     try:
-        node = CanMotorDriver()
+        node = made = CanMotorDriver()
         check_node_parameters(node, args)
+        refuse_duplicate(node, since)
     except (StartupError, ParameterError, InvalidParameterValueException, InvalidParameterTypeException,
             ValueError) as exc:
         print(f"[{NODE_NAME}] cannot start: {exc}", file=sys.stderr, flush=True)
-        rclpy.try_shutdown()
+        _discard(made)
         return 2
     except KeyboardInterrupt:
-        rclpy.try_shutdown()
+        _discard(made)
         return 0
     if node.simulation is not None:
         node.simulation.synchronous = False    # a process of its own: the simulation in its own thread

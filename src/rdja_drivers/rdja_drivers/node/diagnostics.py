@@ -2,7 +2,11 @@
 
 Published from a thread of its own: every ``diagnostic_period``, and at once on an event (a fault, a
 timeout, a service call: :meth:`DriverDiagnostics.wake`), without holding up the CAN cycle or the receive
-path that reported it.
+path that reported it. Each time the commands status looks at the graph for the command topic's
+publishers: one that is not the driver's controller (:func:`rdja_drivers.node.command_source.foreign_publishers`)
+makes it a WARN that names them (values ``publishers``, ``foreign_publishers``), and a log line when they
+change; a second node of the driver's name in the graph (another stack on this domain that neither driver
+saw at its start) makes it an ERROR (value ``nodes_of_this_name``), logged once.
 """
 
 from __future__ import annotations
@@ -18,6 +22,7 @@ from diagnostic_msgs.msg import DiagnosticStatus
 
 from rdja_drivers.hardware import HardwareSpec
 from rdja_drivers.master import Cia402Master, MasterStatus
+from rdja_drivers.node.graph_watch import GraphWatch
 from rdja_drivers.node.parameters import NODE_NAME, DriverParameters
 from rdja_drivers.node.safety import safety_status
 from rdja_drivers.node.shared import Publishing, Refusals
@@ -40,9 +45,10 @@ class DriverDiagnostics:
     def __init__(self, publisher: Any, *, p: DriverParameters, hw: HardwareSpec, safety: SafetyConfig,
                  master: Callable[[], Cia402Master | None], lifecycle: Callable[[], str],
                  command_timeout: Callable[[], float], refusals: Refusals, publishing: Publishing,
-                 simulation: SimulationHost | None) -> None:
+                 simulation: SimulationHost | None, graph: GraphWatch, qualified_name: str) -> None:
         """``publisher``: of /diagnostics; ``master``, ``lifecycle`` and ``command_timeout``: the driver's
-        master (None while unconfigured), its lifecycle state and its command timeout (s), now."""
+        master (None while unconfigured), its lifecycle state and its command timeout (s), now; ``graph``:
+        what the graph shows around the driver; ``qualified_name``: the driver's fully qualified node name."""
         self.name = NODE_NAME
         self._pub = publisher
         self._p = p
@@ -60,6 +66,8 @@ class DriverDiagnostics:
         self._cpu = 0.0
         self._on_time_seen = (0, 0)     # (on time, late) at the last diagnostics
         self._on_time = math.nan        # fraction of the commands applied on time since then
+        self._graph = graph
+        self._qualified_name = qualified_name
         self._wake = threading.Event()
         self._stop = threading.Event()
         self._thread = threading.Thread(target=self._loop, name="diagnostics", daemon=True)
@@ -187,13 +195,22 @@ class DriverDiagnostics:
         else:   # before the first command: what the drives do then (the stop reaction acts on a lost one)
             level, msg = "ok", ("no command yet: drives holding position" if self._hw.mode == "csp"
                                 or st.safety.startup else "no command yet: zero torque until the first command")
+        graph = self._graph
+        publishers, foreign = graph.command_publishers()
+        if foreign and level == "ok":
+            level, msg = "warn", graph.foreign_text(foreign)
+        namesakes = graph.namesakes()
+        if namesakes > 1:
+            level, msg = "error", graph.namesake_text(namesakes)
         return diagnostic_status(f"{self.name}: commands", hw_id, level, msg, {
             "state": st.command_state, "commands": st.commands, "on_time": st.commands_on_time,
             "late": st.commands_late,
             "on_time_percent": 100.0 * self._on_time, "refused": self._refusals.count,
             "last_refused": self._refusals.last or "none", "timeouts": st.command_timeouts,
-            "take_overs_lost": st.take_overs_lost, "command_timeout": self._command_timeout(), "limited": st.limited})
+            "take_overs_lost": st.take_overs_lost, "command_timeout": self._command_timeout(), "limited": st.limited,
+            "publishers": publishers, "foreign_publishers": ", ".join(foreign) or "none",
+            "nodes_of_this_name": namesakes})
 
     def _safety_status(self, st: MasterStatus, hw_id: str) -> DiagnosticStatus:
-        return safety_status(f"{self.name}: safety", hw_id, st.fault, st.halted, st.enabled, self._lifecycle(),
-                             st.safety, self._safety)
+        return safety_status(self.name, self._qualified_name, hw_id, st.fault, st.halted, st.enabled,
+                             self._lifecycle(), st.safety, self._safety)
