@@ -89,8 +89,11 @@ demo-arm: install/.built
 	@$(RUN) python -m rdja_control.tools.demo --out out/demo --mechanism arm
 
 # The figures also go to a dated page out/bench/bench-<date>.md (benchmarks/run.py).
+# BASE=<rev>: also the composed loop of that commit beside this one, in one run (benchmarks/compare.py).
+BASE ?=
 bench: install/.built
 	@$(RUN) python benchmarks/run.py
+	@if [ -n "$(BASE)" ]; then $(RUN) python benchmarks/compare.py --base "$(BASE)"; fi
 
 # The generated reference pages (parameters, options) from the code; a unit test checks they are current.
 docs: install/.built

@@ -30,6 +30,7 @@ from __future__ import annotations
 
 import argparse
 import contextlib
+import json
 import math
 import os
 import signal
@@ -38,7 +39,7 @@ import sys
 import tempfile
 import time
 from collections.abc import Iterator
-from dataclasses import dataclass
+from dataclasses import asdict, dataclass
 from pathlib import Path
 
 HERE = Path(__file__).resolve().parent
@@ -191,6 +192,8 @@ def main() -> int:
     ap.add_argument("--short", action="store_true", help="8 s cases: check that the bench runs")
     ap.add_argument("--case", action="append", choices=[c[0] for c in CASES], default=None,
                     help="run only this case (repeatable); the targets are checked for the cases run")
+    ap.add_argument("--json", type=Path, default=None, metavar="FILE",
+                    help="also write every case's figures to FILE (benchmarks/compare.py reads it)")
     args = ap.parse_args()
     seconds = 8.0 if args.short else args.seconds
     os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
@@ -204,6 +207,8 @@ def main() -> int:
         for name, mech, composed, lockstep, record in cases:
             bag = Path(tmp) / f"bag{len(results)}" if record else None
             results.append(run_case(name, mech, composed, lockstep, seconds, c_loop, domain, bag, own=record == "own"))
+    if args.json is not None:
+        args.json.write_text(json.dumps([asdict(f) for f in results], indent=1, allow_nan=True))
     print("| case | on time | missed SYNCs | period p50 / p99 (ms) | C loop p99 (ms) | p99 / C | CPU (% of a core) "
           "| CPU per SYNC (µs) | real-time factor | RTF per CPU s | longest stall (SYNCs) |")
     print("|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|")
