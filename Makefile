@@ -34,7 +34,7 @@ help:
 	@echo "make demo    - set up if needed, then the simulated RDJ-DA joint, sweep, bag and validation report in out/demo/"
 	@echo "make bench   - benchmarks (not part of make test); a dated page of their figures in out/bench/"
 	@echo "make faults  - the wall-clock fault campaign, its figures as one table (not part of make test), in out/faults/"
-	@echo "make docs    - regenerate docs/reference/parameters.md and options.md from the code"
+	@echo "make docs    - regenerate docs/reference/parameters.md, options.md and the generated blocks of diagnostics.md from the code"
 
 $(VENV)/.installed: requirements.txt constraints.txt $(SETUPS)
 	@py312=$$(scripts/find-python312) || exit 1; \
@@ -95,7 +95,7 @@ bench: install/.built
 	@$(RUN) python benchmarks/run.py
 	@if [ -n "$(BASE)" ]; then $(RUN) python benchmarks/compare.py --base "$(BASE)"; fi
 
-# The generated reference pages (parameters, options) from the code; a unit test checks they are current.
+# The generated reference pages (parameters, options, the driver's diagnostics) from the code; a unit test checks they are current.
 docs: install/.built
 	@$(RUN) python -m rdja_control.tools.reference
 

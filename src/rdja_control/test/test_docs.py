@@ -1,5 +1,6 @@
 """The documentation: every relative link resolves, the README is a front page, and the generated reference
-pages (``python -m rdja_control.tools.reference``) are what the code declares."""
+pages (``python -m rdja_control.tools.reference``) are what the code declares; the diagnostics page
+describes every key the driver publishes."""
 
 from __future__ import annotations
 
@@ -12,7 +13,7 @@ from pathlib import Path
 
 import pytest
 
-from rdja_control.tools.reference import PAGES, check_page
+from rdja_control.tools.reference import PAGES, check_page, fill_blocks, undescribed_keys
 
 ROOT = Path(__file__).resolve().parents[3]
 README = ROOT / "README.md"
@@ -157,7 +158,8 @@ def test_the_generated_reference_pages_are_what_the_code_declares(tmp_path: Path
     """Regenerates the pages from the nodes and the tools (in a process of its own: it builds the nodes) and
     compares them with docs/reference; the failure shows the difference and how to regenerate."""
     env = dict(os.environ, ROS_AUTOMATIC_DISCOVERY_RANGE="OFF")
-    got = subprocess.run([sys.executable, "-m", "rdja_control.tools.reference", "--docs", str(tmp_path)],
+    got = subprocess.run([sys.executable, "-m", "rdja_control.tools.reference", "--docs", str(tmp_path),
+                          "--source", str(DOCS / "reference")],
                          capture_output=True, text=True, env=env, timeout=300, check=False)
     assert got.returncode == 0, got.stderr[-4000:]
     assert sorted(p.name for p in tmp_path.iterdir()) == sorted(PAGES)
@@ -177,3 +179,46 @@ def test_a_stale_page_is_reported_with_its_difference_and_how_to_regenerate(tmp_
     assert "-" + line.replace("| 50 | [50, 500] |", "| 60 | [50, 500] |") in problems and "+" + line in problems
     assert check_page(DOCS / "reference" / "parameters.md", current) == []
     assert check_page(tmp_path / "missing.md", current)[0].startswith(f"{tmp_path / 'missing.md'} is not")
+
+
+_PAGE = """# Diagnostics
+
+<!-- generated: driver-statuses (make docs) -->
+| status | keys, in the order the driver publishes them |
+|---|---|
+| `can_motor_driver: bus` | `interface`, `bus_state` |
+| `can_motor_driver: cycle` | `cycles` |
+<!-- end of the generated block -->
+
+### `can_motor_driver: bus`
+
+| `interface` | the python-can interface |
+
+### `can_motor_driver: cycle`
+
+`cycles`: SYNCs sent.
+"""
+
+
+def test_a_generated_block_is_filled_in_place_and_the_rest_of_the_page_kept() -> None:
+    filled = fill_blocks(_PAGE, {"driver-statuses": "| new | table |\n"})
+    head, _, tail = _PAGE.partition("<!-- generated: driver-statuses (make docs) -->\n")
+    assert filled == (head + "<!-- generated: driver-statuses (make docs) -->\n\n| new | table |\n\n"
+                      + tail[tail.index("<!-- end of the generated block -->"):])
+    assert fill_blocks(filled, {"driver-statuses": "| new | table |"}) == filled       # idempotent
+    with pytest.raises(ValueError, match="expected \\['driver-statuses', 'hold-keys'\\]"):
+        fill_blocks(_PAGE, {"driver-statuses": "", "hold-keys": ""})
+
+
+def test_a_key_the_driver_publishes_that_its_section_does_not_name_is_reported() -> None:
+    assert undescribed_keys(_PAGE) == ["diagnostics.md: `can_motor_driver: bus` has the key `bus_state`, which its "
+                                       "section does not describe"]
+    unheaded = _PAGE.replace("### `can_motor_driver: cycle`", "### the cycle")
+    assert "diagnostics.md: the driver publishes `can_motor_driver: cycle`, which no section is headed by" in \
+        undescribed_keys(unheaded)
+
+
+def test_the_diagnostics_page_describes_every_key_the_driver_publishes() -> None:
+    text = (DOCS / "reference" / "diagnostics.md").read_text()
+    assert "| `can_motor_driver: safety` | `fault`, `halted`, `holding`, `stop_reaction`, `node`," in text
+    assert undescribed_keys(text) == []

@@ -4,15 +4,7 @@ In a composed process a controller gets the driver's hold with every sample (:at
 In separate processes it travels on /diagnostics: the driver writes it into its ``<node>: safety`` status
 with :func:`hold_values` (``rdja_drivers.node.safety.safety_status``), and a controller reads it back into a
 :class:`~rdja_msgs_py.loop.DriveHold` with :func:`read_hold`. Both sides use the names below and nothing
-else:
-
-=====================  ===========================================================================
-``fault``              the latched fault stop's cause, ``none`` without one
-``halted``             ``True`` during a halt (``~/halt`` until ``~/recover``)
-``holding``            ``True`` while the drives hold after a recovery or at the first enable
-``stop_reaction``      ``hold`` or ``limp``: what the drives do on a lost controller
-``node``               the driver's fully qualified node name (``/can_motor_driver``, ``/left/...``)
-=====================  ===========================================================================
+else; :data:`KEYS` says what each value means (``make docs`` writes it into the diagnostics reference).
 
 The status's ``hardware_id`` is the driver's hardware file and its message says why the drives hold. A
 controller follows only its own driver's status: the one whose ``node`` is the driver it commands
@@ -26,7 +18,7 @@ from typing import Any
 
 from rdja_msgs_py.loop import DriveHold
 
-__all__ = ["FAULT", "HALTED", "HOLDING", "NODE", "NO_FAULT", "SAFETY", "STOP_REACTION", "DriverHold",
+__all__ = ["FAULT", "HALTED", "HOLDING", "KEYS", "NODE", "NO_FAULT", "SAFETY", "STOP_REACTION", "DriverHold",
            "hold_values", "read_hold", "safety_status_name"]
 
 #: The suffix of the driver's safety status name: ``<driver name>: safety``.
@@ -38,6 +30,17 @@ STOP_REACTION = "stop_reaction"
 NODE = "node"
 #: The value of :data:`FAULT` without a fault stop.
 NO_FAULT = "none"
+
+#: The hold's values of the safety status, in the order the driver writes them, and what each means.
+KEYS: dict[str, str] = {
+    FAULT: f"the latched fault stop's cause, `{NO_FAULT}` without one",
+    HALTED: "`True` during a halt (`~/halt` until `~/recover`)",
+    HOLDING: "`True` while the drives hold by themselves after a recovery (until a fresh command answers a "
+             "sample taken after it) or from the first enable until the first command",
+    STOP_REACTION: "`hold` or `limp`: what the drives do on a stop of timing, limits or a lost controller",
+    NODE: "the driver's fully qualified node name (`/can_motor_driver`, `/left/can_motor_driver`): a controller "
+          "follows only the status of the driver it commands",
+}
 
 _SUFFIX = f": {SAFETY}"
 

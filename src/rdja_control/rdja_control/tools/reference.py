@@ -1,32 +1,42 @@
-"""The generated reference pages: every node's parameters and every tool's options, from the nodes' own
-declarations and the tools' own argument parsers.
+"""The generated reference pages: every node's parameters, every tool's options and the diagnostics the
+driver publishes, from the nodes' own declarations, the tools' own argument parsers and the driver's own
+statuses.
 
-    python -m rdja_control.tools.reference            # write docs/reference/{parameters,options}.md (make docs)
+    python -m rdja_control.tools.reference            # write docs/reference/{parameters,options,diagnostics}.md
     python -m rdja_control.tools.reference --check    # exit 1, with a diff, when a page is not what it gives
 
 The nodes are the components registered in the ament index (:mod:`rdja_msgs_py.components`: the driver is
 loaded by name, not imported), each built once per mode of :data:`MODES` in a context of its own with the
 mode's parameters, and asked for its parameters (name, type, value, descriptor) as ``ros2 param describe``
 would; nothing is spun, and DDS discovery is off (``ROS_AUTOMATIC_DISCOVERY_RANGE=OFF``).
-"""
 
+``parameters.md`` and ``options.md`` are generated whole. ``diagnostics.md`` is written by hand except its
+generated blocks (between ``<!-- generated: NAME ... -->`` and ``<!-- end of the generated block -->``),
+which are rewritten in place: the driver's hold keys with their meanings (:data:`rdja_msgs_py.drive_status.KEYS`)
+and the statuses a configured driver publishes with their keys, in order, taken from a simulated driver of
+each mechanism (:data:`STATUS_MODES`, configured: its master up, the drives not enabled). A key of those
+statuses that its section of the page does not name is reported (:func:`undescribed_keys`).
+"""
 from __future__ import annotations
 
 import argparse
+import contextlib
 import difflib
 import importlib
 import os
+import re
 import sys
-from collections.abc import Callable, Sequence
-from dataclasses import dataclass, replace
+from collections.abc import Callable, Iterator, Sequence
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 if TYPE_CHECKING:
     from rdja_msgs_py.components import ComponentEntry
 
-__all__ = ["MODES", "PAGES", "TOOLS", "ParameterDoc", "check_page", "main", "node_parameters", "options_page",
-           "parameters_page"]
+__all__ = ["MODES", "PAGES", "STATUS_MODES", "TOOLS", "Page", "ParameterDoc", "built_component", "check_page",
+           "diagnostics_page", "driver_statuses", "fill_blocks", "main", "node_parameters", "options_page",
+           "parameters_page", "undescribed_keys"]
 
 PROG = "python -m rdja_control.tools.reference"
 REGENERATE = "make docs"
@@ -101,34 +111,42 @@ def _ros_arg(value: Any) -> str:
     return ("true" if value else "false") if isinstance(value, bool) else str(value)
 
 
-def node_parameters(component: str, overrides: dict[str, Any]) -> tuple[list[ParameterDoc], list[str]]:
-    """The parameters the component ``component`` declares when started with ``overrides``, in declaration
-    order, and the names of ROS's own parameters every node has (a plain rclpy Node's), left out."""
+@contextlib.contextmanager
+def built_component(component: str, overrides: dict[str, Any]) -> Iterator[Any]:
+    """The component ``component`` built with ``overrides`` in the default context of its own (a component
+    takes its parameters from the process's --ros-args: the context is made for it), destroyed after."""
     import rclpy
-    from rclpy.node import Node
 
     from rdja_msgs_py.components import find_component
 
     cls = find_component(component).load()
     args = ["--ros-args"] + [x for k, v in overrides.items() for x in ("-p", f"{k}:={_ros_arg(v)}")]
-    # A component takes its parameters from the process's --ros-args: the default context, once per mode.
     rclpy.init(args=args)
     try:
-        plain = Node("reference_plain")
-        builtin = list(plain.list_parameters([], 0).names)
-        plain.destroy_node()
         node = cls()
         try:
-            names = [n for n in node.list_parameters([], 0).names if n not in builtin]
-            descriptors = node.describe_parameters(names)
-            values = node.get_parameters(names)
-            docs = [ParameterDoc(name=n, type=_TYPES.get(d.type, str(d.type)), default=_value(p.value),
-                                 range=_range(d), read_only=bool(d.read_only), description=d.description)
-                    for n, d, p in zip(names, descriptors, values, strict=True)]
+            yield node
         finally:
             node.destroy_node()
     finally:
         rclpy.try_shutdown()
+
+
+def node_parameters(component: str, overrides: dict[str, Any]) -> tuple[list[ParameterDoc], list[str]]:
+    """The parameters the component ``component`` declares when started with ``overrides``, in declaration
+    order, and the names of ROS's own parameters every node has (a plain rclpy Node's), left out."""
+    from rclpy.node import Node
+
+    with built_component(component, overrides) as node:
+        plain = Node("reference_plain")
+        builtin = list(plain.list_parameters([], 0).names)
+        plain.destroy_node()
+        names = [n for n in node.list_parameters([], 0).names if n not in builtin]
+        descriptors = node.describe_parameters(names)
+        values = node.get_parameters(names)
+        docs = [ParameterDoc(name=n, type=_TYPES.get(d.type, str(d.type)), default=_value(p.value),
+                             range=_range(d), read_only=bool(d.read_only), description=d.description)
+                for n, d, p in zip(names, descriptors, values, strict=True)]
     return docs, builtin
 
 
@@ -232,8 +250,128 @@ def options_page() -> str:
     return "\n".join(out).rstrip() + "\n"
 
 
+# ------------------------------------------------------------------------------------------ diagnostics
+
+#: The driver whose statuses the diagnostics page lists, and the modes it is configured in for them: a
+#: configured driver publishes every status, and only simulated drives answer here.
+DRIVER = "can_motor_driver"
+STATUS_MODES: tuple[tuple[str, dict[str, Any]], ...] = (
+    ("simulate:=true", {"simulate": True}),
+    ("simulate:=true hardware:=salvucci2013", {"simulate": True, "hardware": "salvucci2013"}))
+
+_BLOCK = re.compile(r"(?P<head><!-- generated: (?P<name>[\w-]+)\b[^\n]*-->\n)(?P<body>.*?)"
+                    r"(?P<tail><!-- end of the generated block -->)", re.S)
+_TICKED = re.compile(r"`([^`\n]+)`")
+
+
+def fill_blocks(text: str, blocks: dict[str, str]) -> str:
+    """``text`` with the body of each generated block named in ``blocks`` replaced by its text (the rest of
+    the page as it is); ValueError naming a block the page lacks, or one it has that ``blocks`` does not."""
+    found = [m.group("name") for m in _BLOCK.finditer(text)]
+    if sorted(found) != sorted(blocks):
+        raise ValueError(f"the page's generated blocks are {found or 'none'}, expected {sorted(blocks)} (each "
+                         "between '<!-- generated: NAME ... -->' and '<!-- end of the generated block -->')")
+    return _BLOCK.sub(lambda m: m.group("head") + "\n" + blocks[m.group("name")].strip("\n") + "\n\n" + m.group("tail"),
+                      text)
+
+
+def driver_statuses(overrides: dict[str, Any]) -> tuple[list[tuple[str, list[str]]], list[str]]:
+    """(name, keys in order) of every status the driver publishes once configured with ``overrides``, and its
+    drive names; the driver is built, configured (its master made; nothing enabled) and released."""
+    with built_component(DRIVER, overrides) as node:
+        try:
+            node.trigger_configure()
+            statuses = [(st.name, [kv.key for kv in st.values]) for st in node.diagnostics.statuses()]
+            drives = list(node.hw.actuator_names)
+        finally:
+            node.release()
+    return statuses, drives
+
+
+def _driver_status_block() -> str:
+    """The table of the driver's statuses and their keys over :data:`STATUS_MODES` (a drive's status once, as
+    ``drive <drive>``), and the drive names of each mode."""
+    rows: dict[str, list[str]] = {}
+    drives: list[str] = []
+    for label, overrides in STATUS_MODES:
+        statuses, names = driver_statuses(overrides)
+        drives.append(", ".join(f"`{d}`" for d in names) + f" ({label})")
+        for name, keys in statuses:
+            generic = next((f"{DRIVER}: drive <drive>" for d in names if name == f"{DRIVER}: drive {d}"), name)
+            if rows.setdefault(generic, keys) != keys:
+                raise ValueError(f"{generic}: the keys differ between the modes: {rows[generic]} and {keys}")
+    out = ["| status | keys, in the order the driver publishes them |", "|---|---|"]
+    out += [f"| `{name}` | " + ", ".join(f"`{k}`" for k in keys) + " |" for name, keys in rows.items()]
+    return "\n".join([*out, "", "`<drive>`: " + "; ".join(drives) + "."]) + "\n"
+
+
+def _hold_block() -> str:
+    from rdja_msgs_py.drive_status import KEYS
+
+    return "\n".join(["| key | meaning |", "|---|---|", *(f"| `{k}` | {_cell(v)} |" for k, v in KEYS.items())]) + "\n"
+
+
+def diagnostics_page(current: str) -> str:
+    """The diagnostics reference: ``current`` (the page as written by hand) with its generated blocks rewritten."""
+    if not current:
+        raise ValueError("diagnostics.md: the page written by hand is missing (its generated blocks are filled in "
+                         "place; --source names the directory that has it)")
+    return fill_blocks(current, {"hold-keys": _hold_block(), "driver-statuses": _driver_status_block()})
+
+
+def _sections(text: str) -> dict[str, str]:
+    """Heading text -> the text under it up to the next heading (fenced code included), of a Markdown page."""
+    out: dict[str, str] = {}
+    heading, fenced = "", False
+    lines: list[str] = []
+    for line in text.splitlines():
+        fenced ^= line.lstrip().startswith(("```", "~~~"))
+        m = None if fenced else re.match(r"^#{1,6}\s+(.*?)\s*$", line)
+        if m:
+            out[heading] = "\n".join(lines)
+            heading, lines = m.group(1), []
+        else:
+            lines.append(line)
+    out[heading] = "\n".join(lines)
+    return out
+
+
+def undescribed_keys(text: str) -> list[str]:
+    """What the diagnostics page does not describe: each key of the generated driver statuses that the
+    section headed by its status's name (`` ### `can_motor_driver: bus` ``) does not name in backticks."""
+    block = next((m.group("body") for m in _BLOCK.finditer(text) if m.group("name") == "driver-statuses"), "")
+    sections = {h.strip("`"): body for h, body in _sections(_BLOCK.sub(
+        lambda m: m.group(0) if m.group("name") != "driver-statuses" else "", text)).items()}
+    out = []
+    for row in block.splitlines()[2:]:
+        if not row.startswith("| `"):
+            continue
+        cells = row.strip("|").split("|")
+        status = cells[0].strip().strip("`")
+        keys = _TICKED.findall(cells[1])
+        section = sections.get(status)
+        if section is None:
+            out.append(f"diagnostics.md: the driver publishes `{status}`, which no section is headed by")
+            continue
+        named = set(_TICKED.findall(section))
+        out += [f"diagnostics.md: `{status}` has the key `{k}`, which its section does not describe"
+                for k in keys if k not in named]
+    return out
+
+
+@dataclass(frozen=True)
+class Page:
+    """A generated page: ``make`` turns the page's current text ("" if none) into the page; ``lint`` says what
+    else is wrong with a page's text."""
+
+    make: Callable[[str], str]
+    lint: Callable[[str], list[str]] = field(default=lambda text: [])
+
+
 #: The generated pages: file name -> generator.
-PAGES: dict[str, Callable[[], str]] = {"parameters.md": parameters_page, "options.md": options_page}
+PAGES: dict[str, Page] = {"parameters.md": Page(lambda current: parameters_page()),
+                          "options.md": Page(lambda current: options_page()),
+                          "diagnostics.md": Page(diagnostics_page, undescribed_keys)}
 
 
 def check_page(path: Path, text: str) -> list[str]:
@@ -250,13 +388,22 @@ def main(argv: Sequence[str] | None = None) -> int:
     ap = argparse.ArgumentParser(prog=PROG, description="Write (or --check) the generated reference pages.")
     ap.add_argument("--docs", type=Path, default=Path("docs/reference"), metavar="DIR",
                     help="the directory of the pages (default: %(default)s)")
+    ap.add_argument("--source", type=Path, metavar="DIR",
+                    help="where the pages written by hand around their generated blocks are read from "
+                         "(default: --docs)")
     ap.add_argument("--check", action="store_true", help="compare instead of writing: exit 1 if a page differs")
     args = ap.parse_args(argv)
     os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "OFF"   # the nodes are only asked for their declarations
+    source = args.source or args.docs
     problems: list[str] = []
-    for name, make in PAGES.items():
+    for name, page in PAGES.items():
         path = args.docs / name
-        text = make()
+        try:
+            text = page.make((source / name).read_text() if (source / name).exists() else "")
+        except ValueError as exc:
+            problems.append(f"{source / name}: {exc}")
+            continue
+        problems += page.lint(text)
         if args.check:
             problems += check_page(path, text)
         else:
