@@ -7,6 +7,7 @@ so that the master's change flips it."""
 from __future__ import annotations
 
 import itertools
+import re
 import time
 from collections.abc import Callable, Iterator
 from dataclasses import replace
@@ -57,7 +58,7 @@ def test_bus_loss_is_counted_and_recovered_without_a_restart(sim: SimulatedHardw
     try:
         m.configure()
         m.enable()
-        bus = m._bus
+        bus = m.link.bus
         assert bus is not None
         bus.shutdown()                              # the interface goes away under the running cycle
         wait(lambda: m.bus_state == "recovering", 5.0, "the loss to be noticed")
@@ -68,7 +69,7 @@ def test_bus_loss_is_counted_and_recovered_without_a_restart(sim: SimulatedHardw
         assert st.cycle_running and st.safety.holding and all(d.state == "quick stop active" for d in st.drives)
         assert any("re-initialising" in text for _, text in events)
         m.set_command([0.0, 0.0])
-        wait(lambda: all(d.state is DriveState.OPERATION_ENABLED for d in m._drives), 5.0, "the hold to end")
+        wait(lambda: all(d.state is DriveState.OPERATION_ENABLED for d in m.drives), 5.0, "the hold to end")
         n = m.counters.cycles
         wait(lambda: m.counters.cycles > n + 50, 5.0, "cycles after the recovery")
     finally:
@@ -82,7 +83,7 @@ def test_commands_are_checked(sim: SimulatedHardware, channel: str) -> None:
                      ([np.inf, 0.0], "finite")):
         with pytest.raises(ValueError, match=why):
             m.set_command(bad)
-    assert m.counters.commands == 0 and m._command is None
+    assert m.counters.commands == 0 and m.commands.latest is None
 
 
 def test_a_drive_with_another_rated_torque_is_refused(sim: SimulatedHardware, channel: str, tmp_path: Path) -> None:
@@ -97,8 +98,7 @@ def test_a_drive_with_another_rated_torque_is_refused(sim: SimulatedHardware, ch
 
 
 def test_missing_drives_are_named(channel: str) -> None:
-    m = Cia402Master(load_hardware("nagai2011"), BusConfig("virtual", channel))
-    m.SDO_TIMEOUT, m.SDO_RETRIES = 0.05, 1
+    m = Cia402Master(load_hardware("nagai2011"), BusConfig("virtual", channel), sdo_timeout=0.05, sdo_retries=1)
     with pytest.raises(MasterError, match=r"actuator1 \(node 1\) does not answer SDO .*node id"):
         m.configure()
 
@@ -183,7 +183,7 @@ def test_a_failing_receive_path_is_a_lost_bus(sim: SimulatedHardware, channel: s
     try:
         m.configure()
         m.enable()
-        m._listeners.append(Failing())  # type: ignore[arg-type]  # a failing listener beside the master's own
+        m.link.add_listener(Failing())  # type: ignore[arg-type]  # a failing listener beside the master's own
         assert m.wait_recovered(10.0) or m.bus_state == "up", events
         wait(lambda: m.counters.reinitialisations >= 1 and m.bus_state == "up", 10.0, "the re-initialisation")
         assert any("handling a received frame failed" in text for _, text in events), events
@@ -234,7 +234,7 @@ def test_the_first_enable_holds_a_loaded_joint_until_the_first_command(channel: 
                 return out
             drive.pdo.on_controlword = controlword           # the controlwords of its RPDO2
         m.set_command([0.5, 0.2], stamp_ns=round(samples[-1].stamp * 1e9))   # answering the newest sample
-        wait(lambda: all(d.state is DriveState.OPERATION_ENABLED for d in m._drives), 5.0, "the hold to end")
+        wait(lambda: all(d.state is DriveState.OPERATION_ENABLED for d in m.drives), 5.0, "the hold to end")
         assert len(entered) == 2 and all(v != 0 for v in entered), entered
         st = m.status()
         assert not st.safety.holding and not st.safety.startup and not m.supervisor.watchdog.armed
@@ -244,23 +244,32 @@ def test_the_first_enable_holds_a_loaded_joint_until_the_first_command(channel: 
         sim.stop()
 
 
-def test_a_stall_of_the_cycle_longer_than_the_watchdog_stops_and_holds(sim: SimulatedHardware, channel: str) -> None:
+@pytest.mark.parametrize("stall", [0.04, 0.15])
+def test_a_stall_of_the_cycle_longer_than_the_watchdog_stops_and_holds(sim: SimulatedHardware, channel: str,
+                                                                       stall: float) -> None:
     """Wall clock, the chain in the cycle (as composed): every sample answered at once, on time. Once the
-    loop is established, one answer takes 40 ms (a stalled step): the cycle skips the SYNCs it could not
+    loop is established, the cycle stalls ``stall`` s after one answer: it skips the SYNCs it could not
     send, the drives ran open loop that long, and the watchdog counts them as missing: a fault stop that
-    holds, though the command after the stall is on time."""
+    holds, though the command the SYNC after the stall finds answers the sample before it (40 ms) or has
+    gone stale (0.15 s, beyond the 0.1 s command timeout and within the drives' 0.25 s RPDO timeout, past
+    which they fault by themselves); the fresh commands after it do not release it, only recover does."""
     events: list[tuple[str, str]] = []
-    stalled: list[int] = []
+    stalled: list[float] = []
     m: Cia402Master
 
     def answer(s: Sample) -> None:
-        if m.supervisor.watchdog.armed and not stalled and not m.fault:
-            stalled.append(m.counters.cycles)
-            time.sleep(0.04)
         m.set_command([0.0, 0.0], stamp_ns=round(s.stamp * 1e9))
+        if m.supervisor.watchdog.armed and not m.supervisor.holding and not stalled and not m.fault:
+            time.sleep(stall)       # after the answer: the command the SYNC after the stall finds is as old
+            stalled.append(time.monotonic())
 
-    m = Cia402Master(load_hardware("nagai2011"), BusConfig("virtual", channel), on_sample=answer,
-                     on_event=lambda *e: events.append(e))
+    def event(level: str, text: str) -> None:
+        events.append((level, text))
+        if text.startswith("fault stop") and stalled and not stopped:
+            stopped.append(time.monotonic())
+
+    stopped: list[float] = []
+    m = Cia402Master(load_hardware("nagai2011"), BusConfig("virtual", channel), on_sample=answer, on_event=event)
     try:
         m.configure()
         m.enable()
@@ -271,9 +280,18 @@ def test_a_stall_of_the_cycle_longer_than_the_watchdog_stops_and_holds(sim: Simu
             m.recover()                 # a loaded host's own stall stopped it before the injected one
         assert stalled, f"stopped before the stall: {m.fault}"
         assert "timing watchdog" in m.fault and "never sent" in m.fault, m.fault
+        # the stop is the injected stall's, at the SYNC after it (not a later stall of a loaded host)
+        never_sent = re.search(r"the last (\d+) never sent", m.fault)
+        assert never_sent is not None and int(never_sent[1]) >= 0.9 * stall / 1e-3, m.fault
+        assert stopped and stopped[0] - stalled[0] < 0.05, (stopped, stalled, m.fault)
         assert m.counters.missed_cycles >= 20
-        wait(lambda: all(d.state is DriveState.QUICK_STOP_ACTIVE for d in m._drives), 2.0, "the hold")
+        wait(lambda: all(d.state is DriveState.QUICK_STOP_ACTIVE for d in m.drives), 2.0, "the hold")
         assert any("fault stop: timing watchdog" in text for _, text in events)
+        fault, n = m.fault, m.counters.commands
+        wait(lambda: m.counters.commands > n + 300, 10.0, "fresh commands after the stop")
+        assert m.fault == fault and all(d.state is DriveState.QUICK_STOP_ACTIVE for d in m.drives)
+        m.recover()
+        assert not m.fault
     finally:
         m.shutdown()
 
@@ -303,18 +321,27 @@ def test_a_take_over_that_falls_behind_holds_again_until_the_controller_keeps_up
     try:
         m.configure()
         m.enable()
-        wait(lambda: m.supervisor.watchdog.armed, 10.0, "the loop established")
+        for _ in range(5):
+            wait(lambda: (m.supervisor.watchdog.armed and not m.supervisor.holding) or m.fault, 10.0,
+                 "the loop established")
+            if not m.fault:
+                break
+            m.recover()                 # a loaded host's own stall stopped it before the loop was established
         mode["lag"] = -1
         wait(lambda: m.fault, 5.0, "the watchdog's stop")
-        mode.update(lag=8, answered=0)
-        m.recover()
+        for _ in range(5):
+            mode.update(lag=8, answered=0)
+            m.recover()
+            wait(lambda: m.counters.take_overs_lost >= 1 or m.fault, 5.0, "a lost take-over")
+            if m.counters.take_overs_lost:
+                break                   # (else a loaded host's own stall stopped the take-over first: again)
         wait(lambda: m.counters.take_overs_lost >= 1, 5.0, "a lost take-over")
         assert not m.fault, m.fault
         lost = [text for _, text in events if "take-over lost" in text]
         assert lost and "a command answering a sample 8 SYNCs old" in lost[0], events
-        wait(lambda: all(d.state is DriveState.QUICK_STOP_ACTIVE for d in m._drives), 2.0, "the hold")
+        wait(lambda: all(d.state is DriveState.QUICK_STOP_ACTIVE for d in m.drives), 2.0, "the hold")
         mode.update(lag=0)
-        wait(lambda: all(d.state is DriveState.OPERATION_ENABLED for d in m._drives) or m.fault, 5.0,
+        wait(lambda: all(d.state is DriveState.OPERATION_ENABLED for d in m.drives) or m.fault, 5.0,
              "following again")
         assert not m.fault or "never sent" in m.fault, m.fault    # (a stall of a loaded host may stop it)
     finally:

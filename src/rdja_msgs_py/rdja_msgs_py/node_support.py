@@ -33,9 +33,10 @@ from rclpy.parameter import Parameter
 from rdja_msgs_py.hotpath import HotPath
 from rdja_msgs_py.parameter_names import check_parameter_names, params_file_error, params_files
 
-__all__ = ["STAMP_MAX_NS", "NodeClock", "StartupError", "accept_whole_numbers", "check_node_parameters", "descriptor",
-           "float_reason", "freeze_heap", "init_or_reason", "raise_hot_path_error", "refuse", "run_node",
-           "shutdown_watch", "spin", "stamp_reason", "values_of"]
+__all__ = ["DISCOVERY_WAIT", "STAMP_MAX_NS", "NodeClock", "StartupError", "accept_whole_numbers",
+           "check_node_parameters", "descriptor", "float_reason", "freeze_heap", "init_or_reason",
+           "raise_hot_path_error", "refuse", "refuse_duplicate", "run_node", "shutdown_watch", "spin", "stamp_reason",
+           "values_of"]
 
 #: First stamp that is absurd, ns: 2^31 - 1 s (2038-01-19), where a 32-bit seconds counter saturates or wraps.
 STAMP_MAX_NS = (2**31 - 1) * 1_000_000_000
@@ -149,6 +150,30 @@ def accept_whole_numbers(node: Node) -> None:
 
     node.declare_parameters = declare_parameters  # type: ignore[method-assign]
     node.add_pre_set_parameters_callback(whole_to_float)
+
+
+#: Seconds from rclpy's init in which a node looks for another node of its name in the graph. A new process
+#: saw a running composed stack's nodes 0.7-3.1 s after its init on a two-core host with a load average of
+#: 7-10, both sides at once: Fast DDS announces a participant every 3 s, and the two may find each other
+#: only at the next announcement. Four seconds cover one announcement period and the host's delays.
+DISCOVERY_WAIT = 4.0
+
+
+def refuse_duplicate(node: Node, since: float, wait: float = DISCOVERY_WAIT) -> None:
+    """StartupError when the graph shows another node of ``node``'s name and namespace before ``since +
+    wait`` (time.monotonic() s; ``since``: before rclpy's init, when discovery began): a second one of it on
+    this domain."""
+    key = (node.get_name(), node.get_namespace())
+    deadline = since + wait
+    while True:
+        if node.get_node_names_and_namespaces().count(key) > 1:
+            raise StartupError(
+                f"another node named {node.get_fully_qualified_name()} is in the graph (ROS_DOMAIN_ID "
+                f"{node.context.get_domain_id()}): a second stack on this domain; stop the other, or start this one "
+                "in a namespace of its own (--ros-args -r __ns:=/name) or on another ROS_DOMAIN_ID")
+        if time.monotonic() >= deadline:
+            return
+        time.sleep(0.02)
 
 
 def refuse(reason: str) -> SetParametersResult:

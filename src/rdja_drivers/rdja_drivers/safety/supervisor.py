@@ -12,6 +12,9 @@
   timing watchdog (:class:`~rdja_drivers.safety.watchdog.TimingWatchdog`), with the SYNCs the cycle
   skipped since the one before (a stall of the host: missing ones); a breach is returned for a
   stop; while the supervisor holds after a recovery it says whether this command releases the hold;
+* :meth:`Supervisor.on_stall`, after a stall of the cycle while the drives follow commands (SYNCs it never
+  sent: the drives applied the last command open loop meanwhile): a stall of at least the watchdog's
+  ``stop_cycles`` SYNCs is a breach, whatever the freshness of the command after it;
 * :meth:`Supervisor.cut_torques`, on the torques to pack (torque mode): the soft limits.
 
 **Overload**: every sample also feeds :class:`~rdja_drivers.safety.overload.OverloadMonitor` (a drive at its
@@ -27,9 +30,12 @@ controller of the stack copies the stamp of the sample it answers); a command st
 open-loop publisher) has no loop to time and is governed by ``command_timeout`` alone.
 
 **Bumpless resume**: after a stop, :meth:`restart` with ``hold=True`` (``~/recover``) keeps the drives
-holding position until a fresh command comes that answers a sample published after the recovery (or,
-from an open-loop publisher, that arrived after it): the controller starts from the held pose it has
-just measured, never from what it computed before the stop. The state is in the driver's diagnostics
+holding position until a fresh command comes that answers a sample published after the recovery: the
+controller starts from the held pose it has just measured, never from what it computed before the stop.
+A command that answers no sample (an open-loop publisher) releases the hold by arriving after the
+recovery only while no controller has answered a sample of this master (:attr:`Supervisor.closed_loop`):
+once one has, the driver expects that controller, and an outside stream cannot take the drives over from
+its hold. The state is in the driver's diagnostics
 (``safety`` status: ``holding: waiting for a fresh command``) so a controller can re-initialise on it.
 The first enable of a torque-mode driver with the ``hold`` stop reaction holds the same way until the
 first command (``restart(..., startup=True)``): a loaded joint is not free while no controller runs yet;
@@ -113,6 +119,7 @@ class Supervisor:
         self._resume_seq = 0              # ... answering a sample at least this new
         self._resume_time = 0.0           # ... or (open loop) arriving after this
         self.last_age = -1                # age of the last command the watchdog saw, SYNCs
+        self.closed_loop = False          # a command answering a published sample came (a controller)
 
     # ------------------------------------------------------------------------------ samples
 
@@ -182,8 +189,19 @@ class Supervisor:
         seq = self._seq_of.get(stamp_ns)
         if seq is None:
             return ""
+        self.closed_loop = True
         age = self.last_age = self._seq - seq
         return self.watchdog.observe(age, new, skipped)
+
+    def on_stall(self, skipped: int, stamp_ns: int | None) -> str:
+        """The driver's cycle stalled while the drives followed commands: ``skipped`` SYNCs were never sent
+        and the drives applied the last command (stamped ``stamp_ns``) open loop that long. At least the
+        watchdog's ``stop_cycles`` of them: the breach, whatever the freshness of the command after the
+        stall ("" for a shorter stall, judged with the next command by :meth:`on_command`, and for a
+        command that answers no sample: an open-loop publisher has no loop to time)."""
+        if stamp_ns is None or stamp_ns not in self._seq_of:
+            return ""
+        return self.watchdog.stall(skipped, self.period)
 
     @property
     def take_over_lost(self) -> str:
@@ -191,15 +209,17 @@ class Supervisor:
         return self.watchdog.take_over_lost
 
     def releases_hold(self, stamp_ns: int | None, arrival: float) -> bool:
-        """While holding after a recovery: whether this fresh command (stamp, arrival time s) ends the hold."""
+        """While holding after a recovery: whether this fresh command (stamp, arrival time s) ends the hold
+        (see the module: open loop, only while no controller has answered a sample)."""
         if not self.holding:
             return True
         seq = self._seq_of.get(stamp_ns) if stamp_ns is not None else None
         if seq is not None:         # a take-over needs a command as young as its stricter bound
+            self.closed_loop = True
             c = self.config.watchdog
             ok = seq >= self._resume_seq and self._seq - seq <= (c.max_age if self.startup else c.take_over_max_age)
         else:
-            ok = arrival > self._resume_time
+            ok = arrival > self._resume_time and not self.closed_loop
         if ok:
             self.holding = False
             self.watchdog.reset(armed=not self.startup, take_over=not self.startup and seq is not None)
@@ -211,6 +231,10 @@ class Supervisor:
         if self.monitor is None:
             return False
         return self.monitor.cut_torques(tau, position, velocity)
+
+    def cancel_hold(self) -> None:
+        """A stop or a new enable: the hold until a fresh command ends (the drives stop, or start afresh)."""
+        self.holding = False
 
     def restart(self, hold: bool, now: float, startup: bool = False) -> None:
         """Drives enabled (at time ``now``, s): the watchdog starts afresh; with ``hold`` the drives hold
