@@ -7,7 +7,6 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
-import numpy as np
 import pytest
 from rdja_calibration_bench import write_calibration_bag
 
@@ -64,6 +63,7 @@ def test_fit_recovers_every_spring_inertia_gain_and_friction_of_the_realistic_pl
         assert e.value == pytest.approx(truth[name], rel=0.01), name      # the Done-when asks 3 %
         assert e.ci < 0.01 * abs(e.value), name
         # the nominal values are 3-5 % off: the fit is not the nominal set's
+        assert e.nominal is not None
         assert abs(e.nominal / truth[name] - 1.0) > 0.025 if name not in ("M_J0",) else True
     for name in ("motor1.coulomb", "motor1.static", "motor2.coulomb", "motor2.static", "output.coulomb",
                  "motor1.viscous", "motor1.stribeck_velocity", "motor2.stribeck_velocity"):
@@ -105,8 +105,8 @@ def test_fit_writes_a_parameter_set_the_nodes_load(realistic_bag: Path, tmp_path
     assert doc["written"]["parameter_set"] == str(out) and (tmp_path / "cal" / "calibrated_bench.urdf").is_file()
     params = load_rdja(str(out))
     p = doc["parameters"]
-    assert params.M_A1 == pytest.approx(p["M_A1"]["value"], rel=1e-9)
-    assert params.M_J0 == pytest.approx(p["M_J0"]["value"], rel=1e-9)
+    assert p["M_A1"]["value"] == pytest.approx(params.M_A1, rel=1e-9)
+    assert p["M_J0"]["value"] == pytest.approx(params.M_J0, rel=1e-9)
     assert RdjaModel.from_params(params).K_r == pytest.approx(p["K_r"]["value"], rel=1e-9)
     comp = load_compensation(str(out))
     assert comp.active and comp.torque_gain == pytest.approx((p["g1"]["value"], p["g2"]["value"]))

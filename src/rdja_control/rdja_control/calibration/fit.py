@@ -11,10 +11,10 @@ a spring tester, a force reference) or ``"gains"`` (g1 = g2 = 1: the torque cons
 reference parameter is then not identified; the others are relative to it.
 
 **Weights and intervals.** Each row is weighted by the reciprocal of its row type's error from the encoders'
-quantisation (:func:`_weights`). Parameter covariances are sigma² (Aᵀ A)⁻¹ of the weighted rows with the Stribeck velocities' own
-columns (dA / d log v_S) appended, inflated by the residuals' autocorrelation (neighbouring windows share
-samples: their errors correlate, and the rows hold fewer independent errors than they number). Intervals
-are ±1.96 standard deviations (95 %).
+quantisation (:func:`_weights`). Parameter covariances are sigma² (Aᵀ A)⁻¹ of the weighted rows with the
+Stribeck velocities' own columns (dA / d log v_S) appended, inflated by the residuals' autocorrelation
+(neighbouring windows share samples: their errors correlate, and the rows hold fewer independent errors
+than they number). Intervals are ±1.96 standard deviations (95 %).
 
 **Checks** (:class:`ExcitationError`, naming each parameter and why): a column with too few rows (no window
 where its point slips, no load), a column the others explain almost wholly (its variance inflation factor,

@@ -6,10 +6,11 @@ commands the drives in the controller's place.
 SYNC, :class:`CalibrationLoop`; in lockstep the plant waits for its command); ``rdja-calibrate run`` on a
 running stack creates it in its own process, on DDS. It answers every ``rdja/actuator_states`` sample with
 ``rdja/actuator_commands`` (effort tau_Am, actuator side, stamped with the sample's stamp; composed: the
-loop's command, published for the record) once ``~/start`` (std_srvs/Trigger) is called, and sends the experiment's known output
-load on ``rdja/sim/external_wrench`` ahead of the joint's present (:class:`~rdja_control.tools.demo_sweep.
-SweepSender`, the demo's sweep sender: the simulated plant applies each from its stamp; on a bench without a
-simulated plant nobody applies it, and the load is the bench's own, recorded as its own topic).
+loop's command, published for the record) once ``~/start`` (std_srvs/Trigger) is called, and sends the
+experiment's known output load on ``rdja/sim/external_wrench`` ahead of the joint's present
+(:class:`~rdja_control.tools.demo_sweep.SweepSender`, the demo's sweep sender: the simulated plant applies
+each from its stamp; on a bench without a simulated plant nobody applies it, and the load is the bench's
+own, recorded as its own topic).
 
 Before ``~/start`` it commands nothing (the driver keeps the joint in its hold after start-up, which the
 first command releases). After the experiment it keeps the joint at the plan's last reference. When the
@@ -37,12 +38,12 @@ from std_srvs.srv import Trigger
 from rdja_control.calibration.experiment import ExcitationPlan, plan_experiment
 from rdja_control.tools.demo_graph import SWEEP_QOS
 from rdja_control.tools.demo_sweep import SweepSender
-from rdja_msgs_py.loop import Command, Sample
 from rdja_description.params import ParameterError, load_rdja
 from rdja_description.rdja.model import RdjaModel
 from rdja_msgs_py import qos
 from rdja_msgs_py.conversions import MessageError, diagnostic_status, read_joint_values
 from rdja_msgs_py.hotpath import HotPath, Ticker
+from rdja_msgs_py.loop import Command, Sample
 from rdja_msgs_py.names import OUTPUT_FRAME, RDJA, RDJA_ACTUATORS
 from rdja_msgs_py.node_support import StartupError, descriptor
 from rdja_msgs_py.publishing import DiagnosticsPublisher, JointStateOut, TorqueOut

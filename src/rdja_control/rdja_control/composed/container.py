@@ -252,6 +252,10 @@ def main(args: Sequence[str] | None = None) -> int:
         if not isinstance(driver, LoopHost):
             raise ComponentError(f"component {DRIVER!r} runs no control loop (no set_control_loop)")
         if opts.calibrate:
+            from rdja_control.composed.calibration import CalibrationExcitation
+
+            if not isinstance(nodes[1], CalibrationExcitation):
+                raise ComponentError(f"component {CALIBRATION!r} is no calibration experiment")
             driver.set_control_loop(nodes[1].control_loop())
         else:
             driver.set_control_loop(control_loop(opts.mechanism, nodes[1], nodes[2]))

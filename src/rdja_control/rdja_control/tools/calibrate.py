@@ -88,6 +88,10 @@ def _parser() -> argparse.ArgumentParser:
                      help="WrenchStamped topic of the known output load (torque.z, N m; default "
                           "<ns>/rdja/sim/external_wrench)")
     fit.add_argument("--namespace", default="/", help="namespace of the joint's topics (default /)")
+    fit.add_argument("--compare", metavar="PLANT",
+                     help="simulation only: compare the result with the plant file the bag was recorded on (a "
+                          "preset such as realistic, or a YAML path): plant, nominal, identified, error per "
+                          "parameter (never used by the fit)")
     fit.add_argument("--no-check", action="store_true",
                      help="report poorly determined parameters instead of refusing (never with --write)")
     return ap
@@ -114,6 +118,14 @@ def _fit(args: argparse.Namespace) -> int:
     if args.write is not None:
         yaml_path, urdf = write_mechanism_file(ident, args.write)
         doc["written"] = written = {"parameter_set": str(yaml_path), "urdf": str(urdf)}
+    comparison = None
+    if args.compare is not None:
+        from rdja_control.calibration.compare import compare
+        from rdja_description.rdja.plant_file import load_plant
+
+        comparison = compare(ident, load_plant(args.compare))
+        doc["comparison"] = {"plant": args.compare, "parameters": {c.name: c.to_dict() for c in comparison},
+                             "met": all(c.met for c in comparison)}
     if args.json:
         print(json.dumps(doc, indent=2, allow_nan=True))
     else:
@@ -122,6 +134,10 @@ def _fit(args: argparse.Namespace) -> int:
         print(ident.table())
         for name, why in result.problems.items():
             print(f"poorly determined: {name}: {why}")
+        if comparison is not None:
+            from rdja_control.calibration.compare import comparison_table
+
+            print(comparison_table(comparison, args.compare))
         if args.write is not None:
             print(f"written  {written['parameter_set']} (and {written['urdf']})")
     return 0

@@ -137,8 +137,8 @@ def _run_sim(opts: RunOptions, demo: DemoNode, bag: Path, stream: TextIO) -> dic
                   container_args=("--calibrate",), echo=stream if opts.echo else None,
                   record=Recording(bag, topics=(*BAG_TOPICS, DIAGNOSTICS), params_from=(NODE_NAME, "can_motor_driver"),
                                    on_request=True))
-    _say(stream, f"graph    can_motor_driver (simulated, lockstep, plant {plant_doc['name']}), "
-                 f"spring_deflection_estimator and {NODE_NAME} composed in one process; logs in {logs}")
+    _say(stream, f"graph    can_motor_driver (simulated, lockstep, plant {plant_doc['name']}) and {NODE_NAME} "
+                 f"composed in one process (its loop commands the drives); logs in {logs}")
     try:
         stack.start()
     except StackError as exc:

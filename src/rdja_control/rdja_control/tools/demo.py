@@ -75,6 +75,9 @@ def _parser() -> argparse.ArgumentParser:
                     help="RDJ-DA: the simulated joint's own mechanism file (a preset such as realistic, or a YAML "
                          "path: a parameter set plus non-ideal effects), not the nagai2011 model the estimator and "
                          "the controller use; the report says what that costs")
+    ap.add_argument("--params", metavar="FILE", default="nagai2011",
+                    help="RDJ-DA: the parameter set of the estimator and the controller (a preset, or a YAML path such "
+                         "as the calibrated file of rdja-calibrate fit --write; default nagai2011)")
     ap.add_argument("--no-design", action="store_true", help="skip the design / arm-analysis figures")
     ap.add_argument("--echo", action="store_true", help="print the nodes' output as it comes")
     return ap
@@ -105,13 +108,13 @@ def _run(args: argparse.Namespace) -> int:
                                             min_dwell=min_dwell,
                                             rate=LOCKSTEP_RATE if args.rate is None else args.rate,
                                             lockstep=not args.realtime, design=not args.no_design, echo=args.echo,
-                                            plant=args.plant))
+                                            plant=args.plant, parameter_set=args.params))
         report = out / "report.json"
     else:
         if (args.kd is not None or args.full or args.quick or args.min_dwell is not None or args.rate is not None
-                or args.plant is not None):
-            raise ValueError("--kd, --full, --quick, --plant, --min-dwell and --rate are options of the RDJ-DA demo, "
-                             "not of --mechanism arm")
+                or args.plant is not None or args.params != "nagai2011"):
+            raise ValueError("--kd, --full, --quick, --plant, --params, --min-dwell, --rate: options of the RDJ-DA "
+                             "demo, not of --mechanism arm")
         from rdja_control.tools.demo_arm import ArmDemoOptions, run_arm_demo
 
         doc = run_arm_demo(ArmDemoOptions(out=out / "arm", domain_id=args.domain_id, lockstep=not args.realtime,

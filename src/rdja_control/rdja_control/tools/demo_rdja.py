@@ -60,6 +60,7 @@ __all__ = ["BAG_TOPICS", "RdjaDemoOptions", "run_rdja_demo"]
 BAG_TOPICS = (RDJA.joint_states, RDJA.external_wrench, RDJA.sim_external_wrench, RDJA.sim_ground_truth,
               RDJA.actuator_states, RDJA.actuator_commands)
 CONTROLLER = "impedance_controller"
+ESTIMATOR = "spring_deflection_estimator"
 #: The services of the graph's bag recorder (std_srvs/Trigger).
 RECORD_SERVICE = "/rdja_bag_recorder/record"
 STOP_SERVICE = "/rdja_bag_recorder/stop"
@@ -154,7 +155,8 @@ def run_rdja_demo(opts: RdjaDemoOptions, stream: TextIO = sys.stdout) -> dict[st
     stack = Stack("rdja", sim=True, domain_id=opts.domain_id, log_dir=logs, container_args=sweep_args,
                   params={"can_motor_driver": {"lockstep": opts.lockstep, **sim_plant,
                                                **({"lockstep_rate": opts.rate} if opts.lockstep else {})},
-                          CONTROLLER: {"parameter_set": params.name, **controller}},
+                          ESTIMATOR: {"parameter_set": opts.parameter_set},
+                          CONTROLLER: {"parameter_set": opts.parameter_set, **controller}},
                   echo=stream if opts.echo else None,
                   record=Recording(bag, topics=(*BAG_TOPICS, DIAGNOSTICS), params_from=(CONTROLLER,),
                                    on_request=True))
@@ -218,7 +220,8 @@ def run_rdja_demo(opts: RdjaDemoOptions, stream: TextIO = sys.stdout) -> dict[st
     _say(stream, validation_text(report, predicted, plan, limited, excitation))
     if plant is not None:
         e = report.errors
-        _say(stream, f"plant    on {plant.name}, the nominal parameters of {params.name} give Kd "
+        which = "nominal parameters" if opts.parameter_set == params.name else "parameters"
+        _say(stream, f"plant    on {plant.name}, the {which} of {params.name} give Kd "
                      f"{e['Kd'] * 100:+.2f} %, zeta {e['zeta'] * 100:+.2f} %, M {e['M'] * 100:+.2f} % of the targets")
     doc = rdja_document(report, plan, design, predicted, mode="lockstep" if opts.lockstep else "wall-clock",
                          domain_id=opts.domain_id, bag=bag, logs=logs, plots=plots, design_plots=design_plots,
