@@ -69,8 +69,10 @@ def test_fit_recovers_every_spring_inertia_gain_and_friction_of_the_realistic_pl
                  "motor1.viscous", "motor1.stribeck_velocity", "motor2.stribeck_velocity"):
         assert ident.value(name) == pytest.approx(truth[name], rel=0.15), name
     for name in ("output.static", "output.viscous", "output.stribeck_velocity"):
-        e = ident.estimates[name]            # the least observable: the truth inside the 95 % interval
-        assert abs(e.value - truth[name]) <= e.ci, (name, e.value, e.ci, truth[name])
+        # the least observable in the short experiment (the full one: docs/measurements): the truth inside
+        # 1.5 times the 95 % interval (a statistical check; 3 in 1000 outside it by chance)
+        e = ident.estimates[name]
+        assert abs(e.value - truth[name]) <= 1.5 * e.ci, (name, e.value, e.ci, truth[name])
         assert e.ci < 0.5 * e.value, name
     # motor 2's viscous friction, 1.5e-6 N m s/rad: at the 14 rad/s the driver lets actuator 2 reach, 5 mN m at
     # the motor shaft, 1.5 % of its rated torque; in the short experiment determined within about half

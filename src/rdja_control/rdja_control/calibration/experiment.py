@@ -14,7 +14,11 @@ is clipped at ``torque_share`` of the actuator limits N tau_m,max (eq. 46) and, 
 ``power_share`` of P_max (eq. 47: the drive's own power limit would cut the torque within a period, and
 its one reported effort per period would then not be the torque that acted), and the experiment stops
 commanding (the driver's command timeout then stops and holds the joint) when actuator 2 comes within
-``stroke_share`` of the spring stroke (eq. 44) or actuator 1 beyond ``q1_max`` rad.
+``stroke_share`` of the spring stroke (eq. 44) or actuator 1 beyond ``q1_max`` rad. Near its spring mode
+actuator 2's tracking error is amplified by the mode's light damping whenever the joint is not the nominal
+one (its mode shifted by the unknown spring and inertia), so a speed governor brakes actuator 2 beyond
+``speed2_max`` rad/s, -``governor_gain`` (|q_A2'| - speed2_max) sign(q_A2'): the driver's stop check (the
+spring-held actuator's braking distance within the stroke) would otherwise stop the drives at about 20 rad/s.
 
 The phases and what each makes observable (section "identifiability" of :mod:`rdja_control.calibration`):
 
@@ -111,7 +115,7 @@ class ExcitationPlan:
 
     def __init__(self, model: RdjaModel, phases: Sequence[Phase], gains: TrackingGains | None = None,
                  torque_share: float = 0.8, stroke_share: float = 0.85, q1_max: float = 5.5,
-                 power_share: float = 0.6) -> None:
+                 power_share: float = 0.6, speed2_max: float = 14.5, governor_gain: float = 1.5) -> None:
         if not phases:
             raise ValueError("an experiment needs at least one phase")
         self.model = model
@@ -127,6 +131,7 @@ class ExcitationPlan:
         self.power = tuple(float(p) * power_share for p in model.power_max)
         self.stroke_limit = stroke_share * float(model.stroke)
         self.q1_max = float(q1_max)
+        self.speed2_max, self.governor_gain = float(speed2_max), float(governor_gain)
         M = model.M_A
         self._M = (float(M[0, 0]), float(M[0, 1]), float(M[1, 1]))
         self._J1, self._J2, self._K_r = model.J1, model.J2, float(model.K_r)
@@ -178,15 +183,21 @@ class ExcitationPlan:
             a2 = 0.0
             tau2 = -g.kd2_free * v2
         tau2 += p.torque2.at(u)[0]
+        excess = abs(v2) - self.speed2_max
+        if excess > 0.0:                                # the speed governor (module)
+            tau2 -= math.copysign(self.governor_gain * excess, v2)
         tau1 = M11 * a1 + M12 * a2 - self._J1 * tau_E + g.kp1 * (r1 - q1) + g.kd1 * (w1 - v1)
         c1, c2 = self.cap
-        return (self._powered(min(max(tau1, -c1), c1), max(abs(v1), abs(w1)), 0),
-                self._powered(min(max(tau2, -c2), c2), max(abs(v2), abs(w2)), 1))
+        return (self._powered(min(max(tau1, -c1), c1), v1, max(abs(v1), abs(w1)), 0),
+                self._powered(min(max(tau2, -c2), c2), v2, max(abs(v2), abs(w2)), 1))
 
-    def _powered(self, tau: float, speed: float, i: int) -> float:
-        """``tau`` (N m) at most ``power_share`` of P_max / ``speed`` (eq. 47; the larger of the measured and the
-        planned speed, rad/s): the drive's own power limit would otherwise cut the torque within the period, and
-        the effort it reports (one value per period) would not be the torque that acted."""
+    def _powered(self, tau: float, v: float, speed: float, i: int) -> float:
+        """``tau`` (N m) while motoring (tau v >= 0 at the measured speed ``v``) at most ``power_share`` of P_max /
+        ``speed`` (eq. 47; the larger of the measured and the planned speed, rad/s): the drive's own power limit
+        would otherwise cut the torque within the period, and the effort it reports (one value per period) would
+        not be the torque that acted. A braking torque is not limited by power (neither is the drive's)."""
+        if tau * v < 0.0:
+            return tau
         cap = self.power[i] / speed if speed > 0.0 else math.inf
         return min(max(tau, -cap), cap)
 

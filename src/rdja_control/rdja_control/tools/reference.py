@@ -58,6 +58,7 @@ TOOLS = (("rdja-stack", "rdja_control.tools.stack_cli"),
          ("rdja-arm", "rdja_control.tools.arm_cli"),
          ("rdja-validate", "rdja_control.tools.validate_cli"),
          ("rdja-bag", "rdja_control.tools.bag_cli"),
+         ("rdja-calibrate", "rdja_control.tools.calibrate"),
          ("python -m rdja_control.tools.demo", "rdja_control.tools.demo"))
 
 _TYPES = {1: "bool", 2: "integer", 3: "double", 4: "string", 5: "byte array", 6: "bool array",
