@@ -103,8 +103,13 @@ def run_experiment(opts: RunOptions, stream: TextIO) -> dict[str, Any]:
         doc = _run_sim(opts, demo, bag, stream) if where == "sim" else _run_running(opts, demo, bag, stream)
     finally:
         demo.close()
+    from rdja_control.calibration.experiment import plan_experiment
+    from rdja_description.params import load_rdja
+    from rdja_description.rdja.model import RdjaModel
+
+    plan = plan_experiment(RdjaModel.from_params(load_rdja(opts.parameter_set)), opts.scale)
     doc.update({"where": where, "bag": str(bag), "parameter_set": opts.parameter_set, "scale": opts.scale,
-                "domain_id": opts.domain_id})
+                "domain_id": opts.domain_id, "phases": plan.describe()})
     (out / "run.json").write_text(json.dumps(doc, indent=2) + "\n")
     _say(stream, f"next     rdja-calibrate fit {bag} --write {out / 'calibrated.yaml'}")
     return doc
