@@ -7,10 +7,11 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
+import numpy as np
 import pytest
 from rdja_calibration_bench import write_calibration_bag
 
-from rdja_control.calibration.data import DataError, read_calibration_bag
+from rdja_control.calibration.data import CalibrationData, DataError, read_calibration_bag
 from rdja_control.calibration.experiment import ExcitationPlan, plan_experiment
 from rdja_control.calibration.fit import ExcitationError, FitOptions, fit_record
 from rdja_control.calibration.identified import Identification
@@ -29,15 +30,6 @@ SCALE = 0.3
 def realistic_bag(tmp_path_factory: pytest.TempPathFactory) -> Path:
     bag = tmp_path_factory.mktemp("calibration") / "realistic"
     write_calibration_bag(bag, plan_experiment(NOMINAL, SCALE), "realistic")
-    return bag
-
-
-@pytest.fixture(scope="module")
-def unloaded_bag(tmp_path_factory: pytest.TempPathFactory) -> Path:
-    """The experiment without its loaded phase: nothing gives the scale."""
-    bag = tmp_path_factory.mktemp("calibration") / "unloaded"
-    plan = plan_experiment(NOMINAL, SCALE)
-    write_calibration_bag(bag, ExcitationPlan(NOMINAL, plan.phases[:-1]), "realistic", load=False)
     return bag
 
 
@@ -83,10 +75,19 @@ def test_fit_recovers_every_spring_inertia_gain_and_friction_of_the_realistic_pl
     assert ident.value("spring_zero") == pytest.approx(0.0, abs=2e-5)   # the floor of the counts: -0.5 count
 
 
-def test_without_a_load_the_spring_is_the_reference_and_the_ratios_stay(unloaded_bag: Path) -> None:
+def _unloaded(bag: Path) -> CalibrationData:
+    """The record of ``bag`` up to its loaded phase, without the load topic: nothing gives the scale."""
+    data = read_calibration_bag(bag)
+    keep = data.t - data.t[0] < plan_experiment(NOMINAL, SCALE).starts[-1]
+    return CalibrationData(t=data.t[keep], q_A=data.q_A[keep], effort=data.effort[keep],
+                           load=np.zeros(int(np.count_nonzero(keep))), period=data.period, source="unloaded",
+                           commands=data.commands, followed=None if data.followed is None else data.followed[keep])
+
+
+def test_without_a_load_the_spring_is_the_reference_and_the_ratios_stay(realistic_bag: Path) -> None:
     """Scaled together, M_A, K_r, G and F give the same motion: with K_r taken as known, the gains and inertias
     come out relative to it (g2 / K_r is the plant's), and K_r is not identified."""
-    data = read_calibration_bag(unloaded_bag)
+    data = _unloaded(realistic_bag)
     assert not data.has_load
     fit = fit_record(data, NOMINAL)           # auto: no load, the spring
     assert fit.reference == "spring"
