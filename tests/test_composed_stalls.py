@@ -6,8 +6,9 @@ runs in the cycle's thread): when the process runs again, the SYNC after the sta
 stale (0.3 s and 2 s are beyond the 0.1 s command timeout) and the drives ran it open loop for the whole
 stall. Such a stall of at least ``watchdog_stop_cycles`` (20) SYNCs latches the timing watchdog's stop
 with the hold reaction (quick stop: the drives' own position loops), whatever the freshness of the next
-command; the joint stays where the stall found it (5 N m on the output at Kd = 50 N m/rad, q = tau / Kd
-= 0.1 rad), and only ``~/recover`` hands it back to the controller. (The command timeout's hold alone
+command; the joint stays where the stop found it (5 N m on the output at Kd = 50 N m/rad, q = tau / Kd
+= 0.1 rad, plus what the stall's open loop moved it), and only ``~/recover`` hands it back to the
+controller. (The command timeout's hold alone
 ended by itself with the next fresh command, and the equilibrium moved to 0.211 rad and stayed.)
 """
 
@@ -36,11 +37,17 @@ pytestmark = pytest.mark.system
 TAU = 5.0                 # N m on the output
 KD = 50.0                 # N m/rad: q = tau / Kd = 0.1 rad
 T = 1e-3                  # s, SYNC period
-#: How far the held joint may be from where the stall found it, rad, once the hold has settled: the drives'
-#: 40 Hz quick-stop hold (sim/simulated_hardware.py HOLD_BANDWIDTH) keeps the motors where the stop found
-#: them, and the output settles on its springs where the 5 N m leaves it; a joint released to the controller
-#: again moved by 111 mrad (0.100 rad to 0.211 rad).
+#: How far the held joint may move once the hold has settled, rad: the drives' 40 Hz quick-stop hold
+#: (sim/simulated_hardware.py HOLD_BANDWIDTH) keeps the motors where the stop found them, and the output
+#: settles on its springs where the 5 N m leaves it; a joint released to the controller again moved by
+#: 111 mrad (0.100 rad to 0.211 rad).
 HELD = 0.005
+#: How far the stall's open loop may have moved the joint before the stop, rad. Through the stall the plant
+#: integrates up to 0.25 s (sim.sim_clock.MAX_CATCH_UP) of the last command, a torque balanced against the
+#: load up to the controller's damping of the moment: an imbalance of d tau on the output's inertia
+#: (M = 1.2e-2 kg m^2, eq. 15) moves it 0.5 d tau / M t^2 = 2.6 rad per N m in 0.25 s (a few mN m: 10 mrad), and
+#: drives gone limp under the 5 N m would let it run 13 rad.
+OPEN_LOOP = 0.05
 #: s of simulated time after the stall before the hold is judged: through the stall the drives applied the
 #: last command open loop (what no driver can help; the plant integrates up to 0.25 s of it), and the output
 #: rings on its springs (about 146 rad/s) until the hold has damped it.
@@ -114,7 +121,8 @@ def test_a_stall_of_the_composed_process_latches_the_watchdog_stop_and_holds_the
     q_open = np.array([q for t, q in after_stall if t < t_first + SETTLE])
     q_held = np.array([q for t, q in after_stall if t >= t_first + SETTLE])
     assert len(q_held) > 100, f"{len(q_held)} ground-truth samples of the hold"
-    moved = float(np.max(np.abs(q_held - q0)))
+    q_stop = float(np.mean(q_held))                    # where the stop left it, its springs settled
+    moved = float(np.max(np.abs(q_held - q_stop)))
     lurch = float(np.max(np.abs(q_open - q0))) if len(q_open) else 0.0
     statuses = [m for m in diag.messages if any(x.name == "can_motor_driver: safety" for x in m.status)]
     after = [x for m in statuses for x in m.status if x.name == "can_motor_driver: safety"
@@ -124,12 +132,15 @@ def test_a_stall_of_the_composed_process_latches_the_watchdog_stop_and_holds_the
     drives = [status(diag, f"drive {name}") for name in ("actuator1", "actuator2")]
     assert all(d is not None and d.message == "quick stop active" for d in drives), [d and d.message for d in drives]
     print(f"composed stall {stall} s under {TAU} N m: q {1e3 * q0:.2f} mrad before; {1e3 * lurch:.2f} mrad away "
-          f"after the stall's open loop, held within {1e3 * moved:.2f} mrad from {1e3 * SETTLE:.0f} ms on; {fault}; "
-          f"{driver_figures(diag)}")
+          f"after the stall's open loop, held at {1e3 * q_stop:.2f} mrad within {1e3 * moved:.2f} mrad from "
+          f"{1e3 * SETTLE:.0f} ms on; {fault}; {driver_figures(diag)}")
     record(f"composed process stalled (SIGSTOP {stall} s; {TAU} N m)", "hold", float("nan"), float("nan"),
-           float(np.max(np.abs(q_held))), f"watchdog stop latched; held within {1e3 * HELD:.0f} mrad of the pose "
-           f"before ({1e3 * moved:.2f}; {1e3 * lurch:.1f} through the open loop); no release until ~/recover")
-    assert moved < HELD, f"the held joint moved {1e3 * moved:.2f} mrad from {1e3 * q0:.2f} mrad ({fault})"
+           float(np.max(np.abs(q_held))), f"watchdog stop latched; held within {1e3 * HELD:.0f} mrad of where the "
+           f"stop left it ({1e3 * moved:.2f}; {1e3 * abs(q_stop - q0):.1f} from the pose before, through the "
+           f"open loop); no release until ~/recover")
+    assert moved < HELD, f"the held joint moved {1e3 * moved:.2f} mrad about {1e3 * q_stop:.2f} mrad ({fault})"
+    assert abs(q_stop - q0) < OPEN_LOOP, (f"held at {1e3 * q_stop:.2f} mrad, {1e3 * abs(q_stop - q0):.1f} mrad from "
+                                          f"{1e3 * q0:.2f} before the stall ({fault})")
     # only ~/recover releases it
     r = probe.call(Trigger, "/can_motor_driver/recover", Trigger.Request(), timeout=20.0)
     assert r.success, r.message
