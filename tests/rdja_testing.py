@@ -121,6 +121,10 @@ def ros_args(params: dict[str, Any] | None = None, remaps: dict[str, str] | None
     return out
 
 
+#: The driver's discovery_wait parameter, by the executable that runs the driver.
+_DRIVER_WAIT = {"can_motor_driver": "discovery_wait", "composed_stack": "can_motor_driver:discovery_wait"}
+
+
 @dataclass
 class NodeProcess:
     """One started node process and its log file."""
@@ -162,8 +166,12 @@ class Graph:
               remaps: dict[str, str] | None = None, params_file: Path | None = None,
               args: Sequence[str] = (), name: str | None = None,
               env: dict[str, str] | None = None) -> NodeProcess:
-        """Start ``ros2 run <package> <exe>`` with parameters and remappings."""
+        """Start ``ros2 run <package> <exe>`` with parameters and remappings. A driver (alone or composed)
+        looks for a second one of its name for 0 s unless ``params`` say otherwise: each test graph has a
+        domain of its own, and the tests of that refusal give the default wait."""
         label = name or exe
+        if exe in _DRIVER_WAIT:
+            params = {_DRIVER_WAIT[exe]: 0.0} | (params or {})
         cmd = [str(executable(package, exe)), *args,
                *ros_args(params, remaps, params_file, node_name=name)]
         return self.run(label, cmd, env)

@@ -28,6 +28,7 @@ from std_srvs.srv import Trigger
 
 from rdja_msgs_py.conversions import joint_state
 from rdja_msgs_py.names import DIAGNOSTICS, RDJA, RDJA_ACTUATORS
+from rdja_msgs_py.node_support import DISCOVERY_WAIT
 
 pytestmark = pytest.mark.system
 
@@ -52,8 +53,10 @@ def test_a_second_driver_of_the_same_name_is_refused_at_start(graph: Graph, prob
     truth = probe.subscribe(JointState, RDJA.sim_ground_truth)
     first = graph.start("rdja_control", "composed_stack", params={"can_motor_driver:simulate": True})
     _running(probe, graph, truth, "the first stack running")
-    for package, exe, params in (("rdja_drivers", "can_motor_driver", {"simulate": True}),
-                                 ("rdja_control", "composed_stack", {"can_motor_driver:simulate": True})):
+    alone = {"simulate": True, "discovery_wait": DISCOVERY_WAIT}          # the default wait, as users get it
+    composed = {"can_motor_driver:simulate": True, "can_motor_driver:discovery_wait": DISCOVERY_WAIT}
+    for package, exe, params in (("rdja_drivers", "can_motor_driver", alone),
+                                 ("rdja_control", "composed_stack", composed)):
         second = graph.start(package, exe, params=params)
         try:
             assert second.popen.wait(60.0) == 2, second.output()[-3000:]

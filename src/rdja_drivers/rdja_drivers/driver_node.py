@@ -404,7 +404,7 @@ def main(args: list[str] | None = None) -> int:
     try:
         node = made = CanMotorDriver()
         check_node_parameters(node, args)
-        refuse_duplicate(node, since)
+        refuse_duplicate(node, since, node.p.discovery_wait)
     except (StartupError, ParameterError, InvalidParameterValueException, InvalidParameterTypeException,
             ValueError) as exc:
         print(f"[{NODE_NAME}] cannot start: {exc}", file=sys.stderr, flush=True)

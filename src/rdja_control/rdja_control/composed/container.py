@@ -246,7 +246,8 @@ def main(args: Sequence[str] | None = None) -> int:
         sweep = _sweep(opts, nodes, lockstep)
         if sweep is not None:
             nodes.append(sweep)
-        refuse_duplicate(driver, since)     # another stack's driver on this domain: before the bag and the bus
+        # another stack's driver on this domain: before the bag and the bus
+        refuse_duplicate(driver, since, float(driver.get_parameter("discovery_wait").value))
     except InvalidParameterTypeException as exc:
         return _cannot_start(nodes, f"{exc} (write floating-point values with a decimal point, e.g. Kd:=200.0)")
     except (StartupError, ComponentError, InvalidParameterValueException, ValueError, BagError) as exc:

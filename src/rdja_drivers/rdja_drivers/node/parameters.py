@@ -8,7 +8,7 @@ from typing import Any
 from rcl_interfaces.msg import IntegerRange, ParameterDescriptor
 from rclpy.node import Node
 
-from rdja_msgs_py.node_support import StartupError, descriptor, float_reason
+from rdja_msgs_py.node_support import DISCOVERY_WAIT, StartupError, descriptor, float_reason
 
 __all__ = ["LOG_SUFFIXES", "NODE_NAME", "DriverParameters", "declare_parameters", "timeout_reason"]
 
@@ -40,6 +40,7 @@ class DriverParameters:
     lockstep_wait: float          # s, wall clock
     lockstep_rate: float          # maximum real-time factor in lockstep (0: none)
     diagnostic_period: float      # s
+    discovery_wait: float         # s from rclpy's init spent looking for another driver of this name
 
 
 def declare_parameters(node: Node) -> DriverParameters:
@@ -87,7 +88,11 @@ def declare_parameters(node: Node) -> DriverParameters:
             "observers in other processes (a bag recorder) keep up; 0: as fast as the graph answers.",
             low=0.0, high=100.0, read_only=True)).value),
         diagnostic_period=float(d("diagnostic_period", 0.5, descriptor(
-            "Seconds between /diagnostics messages.", low=0.05, high=60.0, read_only=True)).value))
+            "Seconds between /diagnostics messages.", low=0.05, high=60.0, read_only=True)).value),
+        discovery_wait=float(d("discovery_wait", DISCOVERY_WAIT, descriptor(
+            "Seconds from the start in which the driver looks for another node of its name on the domain and "
+            "refuses to start beside it (a second stack); the default covers one Fast DDS announcement period "
+            "(3 s) and a loaded host's delays; 0: one look only.", low=0.0, high=60.0, read_only=True)).value))
     _check_startup(p)
     return p
 
