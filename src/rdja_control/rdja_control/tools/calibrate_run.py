@@ -24,7 +24,6 @@ from __future__ import annotations
 
 import json
 import math
-import signal
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -33,7 +32,7 @@ from typing import Any, TextIO
 import yaml
 
 from rdja_control.composed.calibration import NODE_NAME, STATUS
-from rdja_control.tools.demo_graph import BagRecording, DemoError, DemoNode, demo_environment
+from rdja_control.tools.demo_graph import BagRecording, DemoError, DemoNode, demo_environment, unclean_exits
 from rdja_control.tools.plant_option import PlantOptionError, plant_value
 from rdja_control.tools.stack import Recording, Stack, StackError
 from rdja_msgs_py.names import DIAGNOSTICS, RDJA
@@ -162,10 +161,9 @@ def _run_sim(opts: RunOptions, demo: DemoNode, bag: Path, stream: TextIO) -> dic
         _say(stream, f"record   {written}")
     finally:
         codes = stack.stop()
-    clean = (0, -signal.SIGINT, -signal.SIGTERM, 128 + signal.SIGINT, 128 + signal.SIGTERM)
-    unclean = {n: c for n, c in codes.items() if c not in clean}
-    if unclean:
-        _say(stream, "warning  nodes that did not exit cleanly: " + ", ".join(f"{n} ({c})" for n, c in unclean.items()))
+    warning = unclean_exits(codes)
+    if warning:
+        _say(stream, warning)
     return {**result, "plant": plant_doc, "logs": str(logs)}
 
 

@@ -46,7 +46,8 @@ from rdja_msgs_py.hotpath import HotPath
 from rdja_msgs_py.names import DIAGNOSTICS, OUTPUT_FRAME, RDJA
 from rdja_msgs_py.publishing import TorqueOut
 
-__all__ = ["SWEEP_QOS", "BagRecording", "DemoError", "DemoNode", "TorqueSweep", "demo_environment", "stamp_ns"]
+__all__ = ["SWEEP_QOS", "BagRecording", "DemoError", "DemoNode", "TorqueSweep", "demo_environment", "stamp_ns",
+           "unclean_exits"]
 
 #: QoS of the sweep's torque: reliable and transient-local like :data:`rdja_msgs_py.qos.COMMAND_INPUT`, depth 1000.
 SWEEP_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1000, reliability=ReliabilityPolicy.RELIABLE,
@@ -55,6 +56,15 @@ SWEEP_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1000, reliability=
 
 class DemoError(RuntimeError):
     """The demo cannot go on; the message says why (and what to look at)."""
+
+
+def unclean_exits(codes: dict[str, int]) -> str:
+    """The nodes of a stopped stack that did not exit cleanly (exit 0 or by SIGINT / SIGTERM), as a warning line,
+    or "" when all did."""
+    clean = (0, -signal.SIGINT, -signal.SIGTERM, 128 + signal.SIGINT, 128 + signal.SIGTERM)
+    unclean = {n: c for n, c in codes.items() if c not in clean}
+    return ("warning  nodes that did not exit cleanly: " + ", ".join(f"{n} ({c})" for n, c in unclean.items())
+            if unclean else "")
 
 
 def stamp_ns(stamp: Time) -> int:

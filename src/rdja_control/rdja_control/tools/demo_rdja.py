@@ -26,7 +26,6 @@ from __future__ import annotations
 
 import math
 import shutil
-import signal
 import sys
 import time
 from dataclasses import dataclass
@@ -37,7 +36,7 @@ from sensor_msgs.msg import JointState
 
 from rdja_control.rdja.design import evaluate_design
 from rdja_control.rdja.sweep import run_sweep
-from rdja_control.tools.demo_graph import DemoError, DemoNode, TorqueSweep, stamp_ns
+from rdja_control.tools.demo_graph import DemoError, DemoNode, TorqueSweep, stamp_ns, unclean_exits
 from rdja_control.tools.demo_plant import plant_document, plant_text
 from rdja_control.tools.demo_report import (
     design_text,
@@ -198,10 +197,9 @@ def run_rdja_demo(opts: RdjaDemoOptions, stream: TextIO = sys.stdout) -> dict[st
         if demo is not None:
             demo.close()
         codes = stack.stop()
-    clean = (0, -signal.SIGINT, -signal.SIGTERM, 128 + signal.SIGINT, 128 + signal.SIGTERM)
-    unclean = {n: c for n, c in codes.items() if c not in clean}
-    if unclean:
-        _say(stream, "warning  nodes that did not exit cleanly: " + ", ".join(f"{n} ({c})" for n, c in unclean.items()))
+    warning = unclean_exits(codes)
+    if warning:
+        _say(stream, warning)
 
     # 4. validation (one pass over the bag, the plant's ground truth read beside the validation's topics)
     try:
