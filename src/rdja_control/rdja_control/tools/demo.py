@@ -113,8 +113,8 @@ def _run(args: argparse.Namespace) -> int:
     else:
         if (args.kd is not None or args.full or args.quick or args.min_dwell is not None or args.rate is not None
                 or args.plant is not None or args.params != "nagai2011"):
-            raise ValueError("--kd, --full, --quick, --plant, --params, --min-dwell, --rate: options of the RDJ-DA "
-                             "demo, not of --mechanism arm")
+            raise ValueError("--kd, --full, --quick, --params, --plant, --min-dwell and --rate are options of the "
+                             "RDJ-DA demo, not of --mechanism arm")
         from rdja_control.tools.demo_arm import ArmDemoOptions, run_arm_demo
 
         doc = run_arm_demo(ArmDemoOptions(out=out / "arm", domain_id=args.domain_id, lockstep=not args.realtime,
