@@ -34,8 +34,10 @@ Topics (relative names, mechanism from the hardware file; :mod:`rdja_msgs_py.nam
   message; other nodes follow it with ``use_sim_time:=true``.
 
 Services (std_srvs/Trigger, as ros2_canopen names them; :mod:`rdja_drivers.node.services`): ``~/init``
-brings the chain up from whatever state, ``~/halt`` quick-stops every drive (holding position) until
-``~/recover``, ``~/recover`` resets faults and re-enables every drive; both say every drive's state.
+brings the chain up from whatever state (homing the drives whose hardware entry gives a homing method
+first: until then the driver refuses to enable them, autostart included), ``~/halt`` quick-stops every
+drive (holding position) until ``~/recover``, ``~/recover`` resets faults and re-enables every drive; both
+say every drive's state.
 Safety (:mod:`rdja_drivers.safety`, parameters in :mod:`rdja_drivers.node.safety`): the timing
 watchdog, the URDF limits and the stop reactions; commands with absurd stamps are refused. Debug
 services of the simulation (only with ``simulate:=true``):
@@ -229,7 +231,8 @@ class CanMotorDriver(LifecycleNode):
                 command_timeout=self.command_timeout, lockstep=self.p.lockstep, lockstep_wait=self.p.lockstep_wait,
                 lockstep_rate=self.p.lockstep_rate,
                 on_sample=self._on_sample, on_event=self._on_event, safety=self.safety,
-                bus_factory=self.simulation.bus_factory if self.simulation is not None else None)
+                bus_factory=self.simulation.bus_factory if self.simulation is not None else None,
+                timing=self.p.timing)
             self.master.configure()
         except (MasterError, ValueError, OSError) as exc:
             self.get_logger().error(f"configure failed: {exc}")
@@ -278,10 +281,19 @@ class CanMotorDriver(LifecycleNode):
         self.lifecycle = "unconfigured"
         return TransitionCallbackReturn.SUCCESS
 
-    def start(self) -> bool:
-        """Configure and activate (autostart and ``~/init``); whether the drives are enabled."""
+    def start(self, home: bool = False) -> bool:
+        """Configure and activate (autostart and ``~/init``; ``home``: ``~/init`` homes the drives that need it
+        before they are enabled); whether the drives are enabled."""
         if self.lifecycle == "unconfigured" and self.trigger_configure() != TransitionCallbackReturn.SUCCESS:
             return False
+        if home and self.lifecycle == "inactive" and self.master is not None:
+            try:
+                done = self.master.home()
+            except MasterError as exc:
+                self.get_logger().error(f"homing failed: {exc}")
+                return False
+            if done:
+                self.get_logger().info(done)
         if self.lifecycle == "inactive" and self.trigger_activate() != TransitionCallbackReturn.SUCCESS:
             return False
         return self.lifecycle == "active"

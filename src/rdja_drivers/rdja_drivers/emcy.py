@@ -7,7 +7,7 @@ from dataclasses import dataclass
 
 from rdja_drivers.frame import FrameError
 
-__all__ = ["EMCY_DESCRIPTIONS", "EmcyRecord", "decode_emcy", "emcy_cob_id", "encode_emcy"]
+__all__ = ["EMCY_DESCRIPTIONS", "EmcyRecord", "decode_emcy", "describe_error", "emcy_cob_id", "encode_emcy"]
 
 
 def emcy_cob_id(node_id: int) -> int:
@@ -44,15 +44,19 @@ class EmcyRecord:
         return f"EMCY 0x{self.code:04X} ({self.description}), error register 0x{self.register:02X}"
 
 
-def decode_emcy(data: bytes | bytearray) -> EmcyRecord:
-    """The error code, error register and description of an EMCY frame (8 bytes)."""
+def describe_error(code: int) -> str:
+    """What an error code (an EMCY's, 0x603F's) means: this stack's name for it, else its CiA 301 class."""
     from canopen.emcy import EmcyError
 
+    return (EMCY_DESCRIPTIONS.get(code) or EmcyError(code, 0, b"", 0.0).get_desc() or "unknown").lower()
+
+
+def decode_emcy(data: bytes | bytearray) -> EmcyRecord:
+    """The error code, error register and description of an EMCY frame (8 bytes)."""
     if len(data) != 8:
         raise FrameError(f"EMCY frame has {len(data)} bytes, expected 8")
     code, register = struct.unpack_from("<HB", data)
-    desc = EMCY_DESCRIPTIONS.get(code) or EmcyError(code, register, bytes(data[3:]), 0.0).get_desc() or "unknown"
-    return EmcyRecord(code, register, bytes(data[3:]), desc.lower())
+    return EmcyRecord(code, register, bytes(data[3:]), describe_error(code))
 
 
 def encode_emcy(code: int, register: int, vendor: bytes = b"") -> bytes:

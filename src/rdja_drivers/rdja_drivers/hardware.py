@@ -11,8 +11,11 @@ adds what only the bus knows:
   ``rated_torque`` (N m at the motor shaft, object 0x6076; 0x6071/0x6077 are in thousandths of it; at
   most the motor's torque limit), ``direction`` (+1/-1: motor positive = actuator positive or not),
   ``zero_offset`` (counts at the actuator's zero), the PDO mapping (``rpdo1``, ``tpdo1``, optional
-  event-driven ``tpdo2`` with ``tpdo2_event_timer`` s) and, on a drive whose additional position input
-  (0x60E4) is wired to a joint encoder, that encoder in ``joint_encoders``;
+  event-driven ``tpdo2`` with ``tpdo2_event_timer`` s), how it holds in a stop (``hold``: ``csp``, the
+  default in torque mode, or ``quick_stop``) and how it finds its zero (``homing``: ``absolute``, the
+  default, or a CiA 402 homing method; :mod:`rdja_drivers.drive_options`) and, on a drive whose additional
+  position input (0x60E4) is wired to a joint encoder, that encoder in ``joint_encoders`` (absolute: their
+  zero is the ``zero_offset`` there);
 * ``rpdo_timeout``: the drives' RPDO deadline monitoring (0x1400 sub 5), after which a drive stops by
   itself (EMCY 0x8250) when the master falls silent;
 * ``sim``: what the simulated plant needs beyond the paper (the spring's hard-stop contact, the RDJ-DA
@@ -34,6 +37,7 @@ from typing import Literal
 
 from rdja_description.config_reader import ParameterError, YamlReader, config_names, find_config, read_yaml
 from rdja_description.params import ArmParams, RdjaParams, load_arm, load_rdja
+from rdja_drivers.drive_options import HoldKind, HomingSpec, read_hold, read_homing
 from rdja_drivers.eds import EdsError, resolve_eds
 from rdja_drivers.object_dictionary import OBJECTS, OdObject
 from rdja_drivers.pdo import PDO_MAX_BYTES
@@ -117,6 +121,8 @@ class DriveSpec:
     tpdo2: tuple[OdObject, ...]
     tpdo2_event_timer: float   # s, 0: only on a change of the statusword
     eds: Path | None = None    # the drive's EDS/DCF file (checked at configure), None: not described
+    hold: HoldKind = "quick_stop"   # how it holds in a stop (:mod:`rdja_drivers.drive_options`)
+    homing: HomingSpec | None = None   # its CiA 402 homing; None: an absolute encoder (zero_offset)
 
     @cached_property
     def rad_per_count(self) -> float:
@@ -415,7 +421,8 @@ def _load(path: Path) -> HardwareSpec:
             counts_per_rev=_int(r, f"{k}.counts_per_rev", 4, 2**30),
             rated_torque=rated, direction=_direction(r, f"{k}.direction"), zero_offset=_offset(r, f"{k}.zero_offset"),
             tau_max=tau_max, speed_max=speed_max, power_max=power_max, stroke=stroke,
-            rpdo1=rpdo1, tpdo1=tpdo1, tpdo2=tpdo2, tpdo2_event_timer=timer, eds=eds))
+            rpdo1=rpdo1, tpdo1=tpdo1, tpdo2=tpdo2, tpdo2_event_timer=timer, eds=eds,
+            hold=read_hold(r, f"{k}.hold", mode), homing=read_homing(r, f"{k}.homing")))
 
     sim: RdjaSimSpec | ArmSimSpec
     if mechanism == "rdja":

@@ -53,6 +53,8 @@ OBJECTS: dict[str, OdObject] = dict([
     _obj("device_type", 0x1000, 0, 4, False),
     _obj("error_register", 0x1001, 0, 1, False),
     _obj("cycle_period", 0x1006, 0, 4, False),            # µs
+    _obj("heartbeat_consumer", 0x1016, 1, 4, False),      # node id << 16 | consumer heartbeat time, ms
+    _obj("heartbeat_producer", 0x1017, 0, 2, False),      # producer heartbeat time, ms (0: off)
     _obj("error_code", 0x603F, 0, 2, False),
     _obj("controlword", 0x6040, 0, 2, False),
     _obj("statusword", 0x6041, 0, 2, False),

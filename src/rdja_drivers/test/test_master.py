@@ -1,8 +1,8 @@
 """The CiA 402 master against the simulated drives in one process (python-can virtual bus), without ROS:
 bring-up checks, bus loss and re-initialisation, command checks, lockstep time; and against emulated
 drives of other vendors' kinds: the independent LocalNode drive runs the RDJ-DA as the project's drive
-does; the minimal dictionary is a known failure of today's bring-up (it writes PDO sub-index 3), marked
-so that the master's change flips it."""
+does, and the minimal dictionary's drives (PDO records to sub-index 2, no 0x607D, 0x605A fixed) are
+brought up by what they have."""
 
 from __future__ import annotations
 
@@ -394,11 +394,6 @@ def test_the_master_runs_the_localnode_drives_as_the_project_s_own() -> None:
 
 
 @pytest.mark.parametrize("implementation", ["emulator", "canopen"])
-@pytest.mark.xfail(strict=True, raises=MasterError,
-                   reason="the master writes sub-index 3 (inhibit time) and 5 (event timer) of every PDO "
-                          "communication record; a drive whose records end at sub-index 2 refuses them "
-                          "(SDO abort 0x06090011), so configure fails. The master's bring-up by dictionary "
-                          "makes this pass.")
 def test_the_master_brings_up_a_minimal_dictionary_drive(implementation: str) -> None:
     profile = DriveProfile(implementation=implementation, dictionary="minimal")   # type: ignore[arg-type]
     positions = run(replace(load_hardware("nagai2011"), profiles=(profile,) * 2))

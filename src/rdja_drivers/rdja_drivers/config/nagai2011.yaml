@@ -29,6 +29,11 @@ drives:
     rpdo1: [target_torque]
     eds: cia402_generic.eds  # the generic CiA 402 drive (a vendor's EDS/DCF on hardware)
     tpdo1: [statusword, position_actual, torque_actual]
+    # How the drive holds in a stop. The project's drives hold in Quick stop active with their own
+    # position loop (their "manual": rdja_drivers.sim); a drive whose Quick stop active applies zero
+    # torque once stopped needs csp (the default: the master holds it in cyclic synchronous position).
+    hold: quick_stop
+    homing: absolute         # the encoder's zero is known at power-up (zero_offset); else a homing method
   actuator2:
     node_id: 2
     counts_per_rev: 16384
@@ -38,6 +43,8 @@ drives:
     rpdo1: [target_torque]
     eds: cia402_generic.eds  # the generic CiA 402 drive (a vendor's EDS/DCF on hardware)
     tpdo1: [statusword, position_actual, torque_actual]
+    hold: quick_stop
+    homing: absolute
 
 sim:
   # The hard stop at the spring stroke |q_A2| = L_s / (2 R_k) = 0.331 rad (eq. 44), about pulley A2.

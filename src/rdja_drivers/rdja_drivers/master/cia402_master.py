@@ -3,8 +3,10 @@
 :class:`Cia402Master` owns no run-time state of its own: it makes the parts (see :mod:`rdja_drivers.master`)
 and hands each the others it uses, and its methods and properties are those of the parts that own them.
 The parts are public attributes, as python-canopen's ``RemoteNode`` shows its ``sdo``, ``pdo``, ``nmt``
-and ``emcy``: ``clock``, ``link``, ``drives``, ``commands``, ``states``, ``cycle``, ``recovery`` and the
-safety ``supervisor``.
+and ``emcy``: ``clock``, ``link``, ``drives``, ``commands``, ``states``, ``cycle``, ``recovery``, the safety
+``supervisor``, and those of the drives' CiA 402 life: ``sdo`` (:mod:`.sdo_client`), ``worker`` (the SDO
+jobs off the cycle), ``heartbeats``, ``hold`` (the CSP hold), ``faults`` (0x603F of a fault without an
+EMCY), ``homing``. Its timeouts and heartbeats are one :class:`~rdja_drivers.master.timing.MasterTiming`.
 """
 
 from __future__ import annotations
@@ -12,26 +14,33 @@ from __future__ import annotations
 import math
 import threading
 from collections.abc import Callable
-from dataclasses import asdict
+from dataclasses import asdict, replace
 
 import can
 import numpy.typing as npt
 
 from rdja_drivers.eds import check_hardware_eds
 from rdja_drivers.hardware import HardwareSpec
-from rdja_drivers.master.bringup import SDO_RETRIES, SDO_TIMEOUT, BringUp
+from rdja_drivers.master.bringup import BringUp
 from rdja_drivers.master.bus import BusConfig, MasterError
 from rdja_drivers.master.clock import SyncClock
 from rdja_drivers.master.commands import CommandSlot
 from rdja_drivers.master.cycle import Cycle
 from rdja_drivers.master.drive import Drive
+from rdja_drivers.master.fault_query import FaultQuery
+from rdja_drivers.master.heartbeat import MASTER_NODE_ID, Heartbeats
+from rdja_drivers.master.hold import PositionHold
+from rdja_drivers.master.homing import Homing
 from rdja_drivers.master.link import BusLink
 from rdja_drivers.master.recovery import Recovery
 from rdja_drivers.master.report import Reporter
 from rdja_drivers.master.sample import Sample
+from rdja_drivers.master.sdo_client import SdoClient
 from rdja_drivers.master.states import DriveStates
-from rdja_drivers.master.status import MasterCounters, MasterStatus, drive_status, period_percentiles
+from rdja_drivers.master.status import DriveStatus, MasterCounters, MasterStatus, drive_status, period_percentiles
 from rdja_drivers.master.steps import StateSteps
+from rdja_drivers.master.timing import MasterTiming
+from rdja_drivers.master.worker import SdoWorker
 from rdja_drivers.safety.joint_limits import LimitMonitor, limits_of
 from rdja_drivers.safety.link_hold import link_hold_of
 from rdja_drivers.safety.supervisor import SafetyConfig, Supervisor
@@ -52,14 +61,26 @@ class Cia402Master:
                  on_sample: Callable[[Sample], None] | None = None,
                  on_event: Callable[[str, str], None] | None = None, safety: SafetyConfig | None = None,
                  bus_factory: Callable[[bool], can.BusABC] | None = None,
-                 sdo_timeout: float = SDO_TIMEOUT, sdo_retries: int = SDO_RETRIES) -> None:
+                 sdo_timeout: float | None = None, sdo_retries: int | None = None,
+                 timing: MasterTiming | None = None) -> None:
         """``bus_factory(receive_own_messages)``: opens the bus instead of ``can.Bus`` of ``bus`` (the
-        simulation's synchronous bus, :mod:`rdja_drivers.sim.sync_bus`); ``sdo_timeout`` (s) and
-        ``sdo_retries``: each SDO request of the bring-up."""
+        simulation's synchronous bus, :mod:`rdja_drivers.sim.sync_bus`); ``timing``: the timeouts and
+        heartbeats (default :class:`~rdja_drivers.master.timing.MasterTiming`), ``sdo_timeout`` (s) and
+        ``sdo_retries`` in place of its own."""
         if not (math.isfinite(sync_period) and 0.0 < sync_period <= 0.1):
             raise ValueError(f"sync_period must be in (0, 0.1] s, got {sync_period}")
         if not (math.isfinite(lockstep_rate) and lockstep_rate >= 0.0):
             raise ValueError(f"lockstep_rate must be a finite real-time factor >= 0, got {lockstep_rate}")
+        timing = timing or MasterTiming()
+        if sdo_timeout is not None:
+            timing = replace(timing, sdo_timeout=sdo_timeout)
+        if sdo_retries is not None:
+            timing = replace(timing, sdo_retries=sdo_retries)
+        timing.check()
+        if any(d.node_id == MASTER_NODE_ID for d in hw.drives):
+            raise ValueError(f"{hw.source}: node id {MASTER_NODE_ID} is the master's own (its heartbeat): give the "
+                             "drive another")
+        self.timing = timing
         self.hw = hw
         self.sync_period = sync_period
         self.lockstep = lockstep
@@ -74,26 +95,37 @@ class Cia402Master:
         self.drives = [Drive(hw, spec, lost_cycles=lost, speed_fraction=1.0 - safety.soft_limit_margin,
                              period=sync_period) for spec in hw.drives]
         self.commands = CommandSlot(self.n, self.clock, command_timeout)
+        self.sdo = SdoClient(timing.sdo_timeout, timing.sdo_retries)
+        self.worker = SdoWorker(self.reporter)
+        self.heartbeats = Heartbeats(self.drives, self.clock, timing.heartbeat_period, timing.heartbeat_factor)
+        self.hold = PositionHold(self.drives, self.sdo, self.worker, self.reporter, torque_mode=not self.csp,
+                                 state_timeout=timing.state_timeout)
+        self.faults = FaultQuery(self.sdo, self.worker, self.reporter)
         names = [d.name for d in hw.drives]
         encoder_drives = tuple(names.index(e.drive) for e in hw.joint_encoders)
         self.states = DriveStates(self.drives, self.supervisor, safety, self.commands, self.reporter, csp=self.csp,
                                   hardware_id=hw.name, link_hold=link_hold_of(hw, monitor, sync_period),
-                                  encoder_drives=encoder_drives)
+                                  encoder_drives=encoder_drives, hold=self.hold, query=self.faults.request)
         self.link = BusLink(bus, self.reporter, self._bus_lost, bus_factory)
         self.cycle = Cycle(self.clock, self.link, self.drives, self.commands, self.states, self.supervisor,
-                           self.reporter, csp=self.csp, encoder_drives=encoder_drives, lockstep_wait=lockstep_wait,
-                           lockstep_rate=lockstep_rate, on_sample=on_sample)
+                           self.reporter, csp=self.csp, encoder_drives=encoder_drives, hold=self.hold,
+                           heartbeats=self.heartbeats, worker=self.worker, job_wait=timing.state_timeout,
+                           lockstep_wait=lockstep_wait, lockstep_rate=lockstep_rate, on_sample=on_sample)
         self._lock = threading.RLock()
         self.steps = StateSteps(self.drives, self.states, self.commands, self.cycle, self.clock, self.supervisor,
-                                self.reporter, self._lock)
+                                self.reporter, self._lock, self.hold, timing.state_timeout)
         # the drives' software position limits (0x607D): the actuators' soft limits, so the drive's own loop
         # holds a joint before its hard URDF limit, however late the host is
         position_limits = {ch.limit.name: (lo, hi)
                            for ch, (lo, hi, _) in zip(monitor.channels, monitor.soft, strict=True)
                            if ch.actuator >= 0 and lo is not None and hi is not None}
-        bringup = BringUp(hw, sync_period, position_limits, sdo_timeout=sdo_timeout, sdo_retries=sdo_retries)
+        bringup = BringUp(hw, sync_period, position_limits, self.sdo, timing, self.heartbeats, self.clock,
+                          self.reporter)
+        self.homing = Homing(self.drives, self.states, self.cycle, self.sdo, bringup, self.heartbeats, self.reporter,
+                             self._lock, mode_code=hw.mode_code, state_timeout=timing.state_timeout)
         self.recovery = Recovery(self.link, self.cycle, self.drives, bringup, self.states, self.steps,
-                                 self.reporter, self._lock)
+                                 self.reporter, self._lock, hold=self.hold, refusal=self.homing.refusal,
+                                 bringup_retries=timing.bringup_retries)
 
     def _bus_lost(self, why: str) -> None:
         """The link's ``on_lost``: the recovery takes it (made after the link)."""
@@ -110,6 +142,7 @@ class Cia402Master:
     def shutdown(self, timeout: float = 1.0) -> None:
         """Disable the drives (0x06 shutdown, then 0x00 disable voltage), NMT stop, close the bus."""
         self.recovery.shutdown(timeout)
+        self.worker.stop()
 
     def reinitialise(self, timeout: float = 5.0) -> None:
         """Close and bring the bus up again now (``~/init`` after a killed or lost cycle)."""
@@ -125,21 +158,43 @@ class Cia402Master:
 
     # ---------------------------------------------------------------------------- the drives
 
-    def enable(self, timeout: float = 2.0) -> None:
-        """Bring every drive to operation enabled (:meth:`~rdja_drivers.master.steps.StateSteps.enable`)."""
+    def enable(self, timeout: float | None = None) -> None:
+        """Bring every drive to operation enabled (:meth:`~rdja_drivers.master.steps.StateSteps.enable`; each
+        step at most ``timeout`` s, default ``state_timeout``); MasterError (and nothing enabled) while a
+        drive that needs homing has not homed: it would run closed loop on angles off by an unknown amount."""
         with self._lock:
             self._require_cycle()
+            why = self.homing.refusal()
+            if why:
+                raise MasterError(why)
+            self.faults.clear()
             self.steps.enable(timeout)
 
-    def recover(self, timeout: float = 2.0) -> None:
+    def recover(self, timeout: float | None = None) -> None:
         """Clear a fault stop or a halt: fault reset where needed, then every drive to operation enabled."""
         self.enable(timeout)
 
-    def disable(self, timeout: float = 1.0) -> None:
+    def disable(self, timeout: float | None = None) -> None:
         """Power the drives off: shutdown (0x06) to ready to switch on; commands are no longer applied."""
         self.steps.disable(timeout)
 
-    def halt(self, timeout: float = 1.0) -> None:
+    def home(self) -> str:
+        """Home the drives that need it (:mod:`rdja_drivers.master.homing`; the drives powered off first);
+        what was done ("" if none needed it)."""
+        with self._lock:
+            self._require_cycle()
+            if not self.homing.needed():
+                return ""
+            if self.states.want_enabled:
+                self.steps.disable()
+            return self.homing.run()
+
+    @property
+    def reinit_needed(self) -> bool:
+        """Whether a drive rebooted since the bring-up (its settings are gone: the bus must be brought up again)."""
+        return self.heartbeats.rebooted
+
+    def halt(self, timeout: float | None = None) -> None:
         """Quick stop every drive (the drives hold position); ``recover`` or ``enable`` resumes."""
         with self._lock:
             self._require_cycle()
@@ -220,5 +275,14 @@ class Cia402Master:
             counters, bus_state=self.bus_state, cycle_running=self.cycle.running,
             periods=period_percentiles(self.clock.periods, counters.cycles), command_state=self.commands.state,
             fault=self.states.fault, halted=self.states.halted, enabled=self.states.want_enabled,
-            drives=tuple(drive_status(d, t) for d, t in zip(self.drives, self.states.targets, strict=True)),
+            drives=self._drive_statuses(),
             last_error=self.reporter.last_error, safety=self.supervisor.snapshot())
+
+    def _drive_statuses(self) -> tuple[DriveStatus, ...]:
+        now = self.clock.now()
+        hold, beats = self.hold, self.heartbeats
+        return tuple(
+            drive_status(d, t, at_target=hold.reached(i, d, t), hold=hold.text(i), homing=self.homing.status(i),
+                         error_code=self.faults.code_of(d.spec.name),
+                         heartbeat_age=beats.age(i, now) if beats.watched[i] else math.nan)
+            for i, (d, t) in enumerate(zip(self.drives, self.states.targets, strict=True)))

@@ -14,6 +14,13 @@ One SYNC k (:meth:`Cycle.sync`, the read → update → write of ros2_control's 
    (:meth:`Cycle.install_loop`) computes the command answering it, taken at once (it goes out with SYNC k+1);
 4. **observe** – ``on_sample`` (the driver node's publishing), then the loop's observers.
 
+After the read, the heartbeats (:class:`~rdja_drivers.master.heartbeat.Heartbeats`: the master's own sent,
+the drives' judged) and, with drives held in CSP, the hold (:class:`~rdja_drivers.master.hold.PositionHold`,
+whose controlword targets the write uses) take their turn: one call each. In lockstep the cycle waits
+for the master's SDO jobs (:class:`~rdja_drivers.master.worker.SdoWorker`: the hold's mode switches, a
+fault's 0x603F) before the next SYNC, receiving their answers: the simulated time does not run on while
+the master talks to a drive.
+
 So the state sampled at SYNC k → command computed → sent before SYNC k+1 → acts from k+1 to k+2.
 
 The thread runs on absolute deadlines on ``time.perf_counter``, sleeping in between (receiving what comes:
@@ -51,11 +58,14 @@ from rdja_drivers.frame import Frame
 from rdja_drivers.master.bus import raise_priority, set_timer_slack
 from rdja_drivers.master.clock import SyncClock
 from rdja_drivers.master.commands import CommandSlot
-from rdja_drivers.master.drive import HISTORY, MALFORMED, Drive, DriveEvent
+from rdja_drivers.master.drive import HISTORY, LOST, MALFORMED, Drive, DriveEvent
+from rdja_drivers.master.heartbeat import Heartbeats
+from rdja_drivers.master.hold import PositionHold
 from rdja_drivers.master.link import BusLink, Handler
 from rdja_drivers.master.report import Reporter
 from rdja_drivers.master.sample import Floats, Sample, Values, make_sample
 from rdja_drivers.master.states import DriveStates
+from rdja_drivers.master.worker import SdoWorker
 from rdja_drivers.pdo import SYNC_COB_ID, tpdo_cob_id
 from rdja_drivers.safety.supervisor import Supervisor
 from rdja_msgs_py.loop import ControlLoop
@@ -97,8 +107,16 @@ class Cycle:
 
     def __init__(self, clock: SyncClock, link: BusLink, drives: list[Drive], slot: CommandSlot, states: DriveStates,
                  supervisor: Supervisor, reporter: Reporter, *, csp: bool, encoder_drives: tuple[int, ...],
+                 hold: PositionHold, heartbeats: Heartbeats, worker: SdoWorker, job_wait: float = 5.0,
                  lockstep_wait: float = 0.1, lockstep_rate: float = 0.0,
                  on_sample: Callable[[Sample], None] | None = None) -> None:
+        """``hold``, ``heartbeats``: the CSP hold and the heartbeats, their turn once a SYNC; ``worker``: the
+        SDO jobs lockstep waits for, at most ``job_wait`` s."""
+        self._hold = hold
+        self._holding = bool(hold.indices)      # drives held in CSP: the hold takes its turn
+        self._heartbeats = heartbeats
+        self._worker = worker
+        self._job_wait = job_wait
         self._clock = clock
         self._link = link
         self._drives = drives
@@ -132,6 +150,7 @@ class Cycle:
             if d.map.tpdo2 is not None:
                 out[tpdo_cob_id(2, nid)] = self._event_handler(d, d.on_tpdo2)
             out[emcy_cob_id(nid)] = self._event_handler(d, d.on_emcy)
+        out.update(self._heartbeats.routes())
         return out
 
     def _tpdo1_handler(self, d: Drive) -> Handler:
@@ -179,6 +198,7 @@ class Cycle:
         self._fail_streak = 0
         self._skipped = 0
         self._clock.restart()
+        self._heartbeats.start(self._clock.now())
         self._link.stop_notifier()
         self._thread = threading.Thread(target=self._run, name="cia402-cycle", daemon=True)
         self._thread.start()
@@ -187,10 +207,12 @@ class Cycle:
         """Stop at once, sending no SYNC more (a lost bus, a kill); from any thread, the cycle's own too."""
         self._failed = True
         self._stop.set()
+        self._heartbeats.stop()
 
     def stop(self) -> bool:
         """Stop the cycle thread and wait for it; whether it has ended."""
         self._stop.set()
+        self._heartbeats.stop()
         self._slot.wake()
         t = self._thread
         if t is not None and t is not threading.current_thread():
@@ -244,6 +266,18 @@ class Cycle:
                 pace_wall, pace_index = self._pace(pace_wall, pace_index)
             if lockstep and self._states.commands_allowed() and self._slot.present(clock.now()):
                 self._await_answer()
+            if lockstep and self._worker.busy:
+                self._await_jobs()
+
+    def _await_jobs(self) -> None:
+        """Lockstep: receive (the SDO answers) until the master's SDO jobs are done, at most ``job_wait`` s."""
+        end = time.perf_counter() + self._job_wait
+        worker, receive_until, stop = self._worker, self._link.receive_until, self._stop
+        while worker.busy and not stop.is_set():
+            now = time.perf_counter()
+            if now >= end:
+                return
+            receive_until(min(end, now + 0.001))
 
     def _await_answer(self) -> None:
         """Lockstep: wait up to ``lockstep_wait`` s for the answer to the sample just published, a new
@@ -297,9 +331,10 @@ class Cycle:
         skipped, self._skipped = self._skipped, 0
         values = states.command_to_apply(clock.now(), skipped)
         targets = states.targets
+        steer = self._hold.steer(targets) if self._holding else targets    # (drives held in CSP: enabled)
         for i, d in enumerate(drives):
-            d.write_controlword(targets[i], send)
-        self._write_setpoints(values, targets)
+            d.write_controlword(steer[i], send)
+        self._write_setpoints(values, steer)
         clock.advance()
         t_sync = clock.after_send(send(self._sync_msg))
         if link.counters.send_failures != failures:
@@ -323,6 +358,15 @@ class Cycle:
                 return
             self.counters.late_tpdo += 1
         sample = self._read()
+        now = clock.now()
+        beats = self._heartbeats.tick(now, skipped, send)
+        if beats is not None:                      # a drive's heartbeat lost, a drive rebooted or not operational
+            for i, text in beats:
+                states.on_drive_event(drives[i], DriveEvent(LOST, text))
+        if self._holding:
+            failed = self._hold.observe(targets, now)
+            if failed:
+                states.on_hold_failure(failed)
         if sample is None:
             return
         # ---- update

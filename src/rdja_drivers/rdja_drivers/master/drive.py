@@ -46,6 +46,9 @@ from rdja_drivers.master.clock import SyncClock
 from rdja_drivers.object_dictionary import wrap_int32
 from rdja_drivers.pdo import PdoLayout, rpdo_cob_id
 
+_FAULT = DriveState.FAULT
+_REACTION = DriveState.FAULT_REACTION_ACTIVE
+
 __all__ = ["EMCY", "FAULT", "HISTORY", "LOST", "MALFORMED", "NOTICE", "Drive", "DriveEvent", "DriveMapping",
            "JointTrack", "extended"]
 
@@ -55,7 +58,7 @@ HISTORY = 64
 CW_REPEAT = 10
 
 #: The kinds of :class:`DriveEvent`.
-FAULT = "fault"            # the drive entered Fault: a fault stop, the drive powered off
+FAULT = "fault"            # the drive entered Fault reaction active or Fault: a fault stop, the drive powered off
 EMCY = "emcy"              # the drive sent an emergency: a fault stop, the drive powered off
 LOST = "lost"              # no TPDO1 for the drive's lost cycles: a fault stop
 MALFORMED = "malformed"    # a frame of the drive could not be decoded (counted, the last error)
@@ -72,7 +75,8 @@ class DriveEvent:
 
     kind: str                       # FAULT, EMCY, LOST, MALFORMED or NOTICE
     text: str
-    emcy: EmcyRecord | None = None  # the emergency of an EMCY event
+    emcy: EmcyRecord | None = None  # the emergency of an EMCY event (of a FAULT: the one that came with it)
+    detail: str = ""                # FAULT: the state and statusword it was found by
 
 
 def extended(counts: int, last_raw: int | None, raw: int) -> int:
@@ -129,6 +133,10 @@ class JointTrack:
 
     def __init__(self, encoder: JointEncoderSpec) -> None:
         self.encoder = encoder
+        self.reset()
+
+    def reset(self) -> None:
+        """A new bring-up: no reading yet."""
         self.counts = 0
         self.raw: int | None = None
         self.position = 0.0          # rad
@@ -152,18 +160,21 @@ class Drive:
         self.spec = spec
         self.map = mapping_of(hw, spec, lost_cycles, speed_fraction, period)
         self.node: canopen.RemoteNode | None = None
-        self._encoder = next((e for e in hw.joint_encoders if e.drive == spec.name), None)
+        encoder = next((e for e in hw.joint_encoders if e.drive == spec.name), None)
+        self.joint = JointTrack(encoder) if encoder is not None else None
         self.attach(None)
 
     def attach(self, node: canopen.RemoteNode | None) -> None:
         """A new bring-up (a new canopen node on the bus): everything the drive reported is forgotten."""
         self.node = node
-        self.joint = JointTrack(self._encoder) if self._encoder is not None else None
+        if self.joint is not None:
+            self.joint.reset()
         # reported
         self.state: DriveState | None = None
         self.statusword = 0
         self.emcy: EmcyRecord | None = None
         self.emcy_count = 0
+        self.fault_emcy: EmcyRecord | None = None   # an EMCY since the drive last left its fault states
         # the TPDO1s paired with their SYNCs
         self.data1 = b""
         self.data1_index = -1        # SYNC index the last TPDO1 sampled
@@ -183,6 +194,8 @@ class Drive:
         # sent
         self.last_cw: int | None = None
         self.cw_age = 0
+        #: The operation mode specific bits (4-6) of enable operation (homing: bit 4 starts it); 0: none.
+        self.op_bits = 0
         #: A held drive told to enable: a command's set-point has gone out with a SYNC (latched), so enable
         #: operation may follow (it acts at once, and the drive then applies its latched target torque).
         self.armed = False
@@ -233,19 +246,25 @@ class Drive:
             return DriveEvent(MALFORMED, f"{self.spec.name}: {exc}")
         if rec.code == 0:
             return DriveEvent(NOTICE, f"drive {self.spec.name}: {rec}")
-        self.emcy = rec
+        self.emcy = self.fault_emcy = rec
         self.emcy_count += 1
         return DriveEvent(EMCY, f"{self.map.label} sent {rec}", rec)
 
     def _status(self, sw: int) -> DriveEvent | None:
-        """A statusword: the drive's state; entering Fault is an event."""
+        """A statusword: the drive's state; entering its fault path (Fault reaction active or Fault, from any
+        other state it was seen in, with or without an EMCY) is an event."""
         state = decode_statusword(sw)
         before = self.state
         self.statusword = sw
         self.state = state
-        if state is DriveState.FAULT and before not in (None, DriveState.FAULT, DriveState.FAULT_REACTION_ACTIVE):
-            why = f": {self.emcy}" if self.emcy is not None else ""
-            return DriveEvent(FAULT, f"{self.map.label} faulted{why}")
+        if state is _FAULT or state is _REACTION:
+            if before is not None and before is not _FAULT and before is not _REACTION:
+                emcy = self.fault_emcy
+                why = f": {self.emcy}" if self.emcy is not None else ""
+                return DriveEvent(FAULT, f"{self.map.label} faulted{why}", emcy,
+                                  f"{state} (statusword 0x{sw:04X})")
+        elif before is _FAULT or before is _REACTION:
+            self.fault_emcy = None                # the fault is over (reset): a next one comes with its own
         return None
 
     def decode(self, clock: SyncClock) -> DriveEvent | None:
@@ -339,7 +358,8 @@ class Drive:
         1 N m sag the output 4 mrad at the take-over)."""
         state = self.state
         last = self.last_cw
-        if state is DriveState.OPERATION_ENABLED and target is state and last == CW_ENABLE_OPERATION:
+        bits = self.op_bits
+        if state is DriveState.OPERATION_ENABLED and target is state and last == CW_ENABLE_OPERATION | bits:
             self.cw_age += 1                  # enabled and told so: what the general case below does
             return
         if state is DriveState.QUICK_STOP_ACTIVE and target is DriveState.OPERATION_ENABLED and not self.armed:
@@ -347,6 +367,8 @@ class Drive:
         cw = None if state is None else controlword_towards(state, target)
         if cw is None:
             return
+        if bits and cw == CW_ENABLE_OPERATION:
+            cw |= bits
         reached = self.reached(target)
         if last is None and reached:
             return                            # nothing to ask (a drive already where it should be)
@@ -362,6 +384,15 @@ class Drive:
             self.cw_age = 0
         else:
             self.cw_age += 1
+
+    def set_op_bits(self, bits: int) -> None:
+        """The operation mode specific bits (4-6) enable operation carries from now on (homing: 0x10 starts it)."""
+        self.op_bits = bits & 0x70
+
+    def arm(self, on: bool = True) -> None:
+        """The drive's target is set already (the CSP hold's 0x607A, by SDO): enable operation may follow at once
+        (``on``); or (False) not before a command's set-point has gone out with a SYNC."""
+        self.armed = on
 
     def write_setpoint(self, value: float | None, target: DriveState, send: Callable[[can.Message], bool]) -> bool:
         """Pack the set-point ``value`` (N m or rad; None: zero torque, or hold) into the RPDO1 after the

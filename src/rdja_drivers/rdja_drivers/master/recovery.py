@@ -1,12 +1,16 @@
 """The bus's life: bring-up (open → configure → start, written once here), loss, re-initialisation, shutdown.
 
-:class:`Recovery` is the only writer of ``bus_state`` (``down``, ``up``, ``recovering``, ``killed``). A
+:class:`Recovery` is the only writer of ``bus_state`` (``down``, ``configuring``, ``up``, ``recovering``,
+``killed``; ``configuring`` while ``configure`` or ``reinitialise`` brings the bus up: no error yet). A
 failed send is counted; failures in ``BUS_FAIL_CYCLES`` consecutive cycles, a failed receive or a bus-off
 error frame are a lost bus (:class:`~rdja_drivers.master.link.BusLink` reports it to
 :meth:`Recovery.bus_lost`): the cycle stops and a recovery thread re-initialises the bus (close, reopen,
 bring-up, re-enable if it was enabled), retrying every ``RECOVERY_BACKOFF`` s, without restarting the
 process. ``reinitialise`` does the same at once (``~/init``); ``kill`` stops the cycle abruptly (a master
-that died); ``shutdown`` disables the drives (0x06, 0x00) and sends NMT stop before the bus closes.
+that died); ``shutdown`` disables the drives (0x06, 0x00), tells them to stop watching the master's
+heartbeat and sends NMT stop before the bus closes. ``configure`` tries the bring-up ``bringup_retries``
+times more after a failed one. A re-initialisation enables the drives again only if every one that needs
+homing still has its zero (a drive that rebooted has lost it: ``~/init`` homes it).
 """
 
 from __future__ import annotations
@@ -14,10 +18,12 @@ from __future__ import annotations
 import contextlib
 import threading
 import time
+from collections.abc import Callable
 
 from rdja_drivers.master.bringup import BringUp
 from rdja_drivers.master.cycle import Cycle
 from rdja_drivers.master.drive import Drive
+from rdja_drivers.master.hold import PositionHold
 from rdja_drivers.master.link import BusLink
 from rdja_drivers.master.report import Reporter
 from rdja_drivers.master.states import DriveStates
@@ -34,7 +40,12 @@ class Recovery:
     RECOVERY_BACKOFF = 0.5
 
     def __init__(self, link: BusLink, cycle: Cycle, drives: list[Drive], bringup: BringUp, states: DriveStates,
-                 steps: StateSteps, reporter: Reporter, lock: threading.RLock) -> None:
+                 steps: StateSteps, reporter: Reporter, lock: threading.RLock, *, hold: PositionHold,
+                 refusal: Callable[[], str], bringup_retries: int = 0) -> None:
+        """``refusal``: why the drives may not be enabled now ("" if they may: every one has its zero)."""
+        self._hold = hold
+        self._refusal = refusal
+        self._retries = bringup_retries
         self._link = link
         self._cycle = cycle
         self._drives = drives
@@ -52,7 +63,19 @@ class Recovery:
         """Open the bus, configure every drive by SDO, NMT start, start the cycle (drives disabled)."""
         with self._lock:
             self._closing.clear()
-            self._bring_up()
+            self.bus_state = "configuring"
+            for attempt in range(self._retries + 1):
+                try:
+                    self._bring_up()
+                    break
+                except Exception as exc:
+                    if attempt == self._retries or self._closing.is_set():
+                        self.bus_state = "down"
+                        raise
+                    self._reporter.emit("warn", f"bring-up {attempt + 1} of {self._retries + 1} failed: {exc}; "
+                                                f"again in {self.RECOVERY_BACKOFF:g} s")
+                    self.bus_state = "configuring"
+                    self._closing.wait(self.RECOVERY_BACKOFF)
             self.bus_state = "up"
 
     def _bring_up(self) -> None:
@@ -63,6 +86,7 @@ class Recovery:
         for d in self._drives:
             d.attach(link.node(d.spec.node_id, self._bringup.sdo_timeout))
         self._states.reset()
+        self._hold.reset()
         try:
             self._bringup.configure(self._drives)
         except Exception:
@@ -72,7 +96,7 @@ class Recovery:
 
     def bus_lost(self, why: str) -> None:
         """Stop the cycle and re-initialise the bus from a recovery thread (the link's ``on_lost``)."""
-        if self._closing.is_set() or self.bus_state in ("recovering", "killed", "down"):
+        if self._closing.is_set() or self.bus_state in ("recovering", "killed", "down", "configuring"):
             return
         self.bus_state = "recovering"
         self._cycle.abort()
@@ -91,8 +115,7 @@ class Recovery:
                 self._disconnect()
                 try:
                     self._bring_up()
-                    if enable:
-                        self._steps.enable()
+                    self._enable_if(enable)
                 except Exception as exc:
                     self._reporter.emit("error", f"re-initialisation failed: {exc}")
                     self._stop_cycle()
@@ -111,6 +134,7 @@ class Recovery:
             self._stop_cycle()
             self._disconnect()
             self._closing.clear()
+            self.bus_state = "configuring"
             try:
                 self._bring_up()
             except Exception:
@@ -118,8 +142,17 @@ class Recovery:
                 raise
             self.bus_state = "up"
             self.reinitialisations += 1
-            if enabled:
-                self._steps.enable(timeout)
+            self._enable_if(enabled, timeout)
+
+    def _enable_if(self, enable: bool, timeout: float | None = None) -> None:
+        """After a bring-up: enable the drives again if they were (and every one has its zero; else say why)."""
+        if not enable:
+            return
+        why = self._refusal()
+        if why:
+            self._reporter.emit("error", f"the drives stay off after the re-initialisation: {why}")
+            return
+        self._steps.enable(timeout)
 
     def wait_recovered(self, timeout: float) -> bool:
         """Wait for a running recovery to finish; whether the bus is up."""
@@ -150,6 +183,8 @@ class Recovery:
             rt.join(timeout=5.0)
         with self._lock:
             self._steps.power_down(timeout)
+            if self._cycle.running:
+                self._bringup.release(self._drives)     # a master stopping on purpose does not fault them
             self._stop_cycle()
             if self._link.bus is not None:
                 for d in self._drives:

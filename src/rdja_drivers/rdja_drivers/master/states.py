@@ -6,12 +6,16 @@ safety :class:`~rdja_drivers.safety.supervisor.Supervisor` is an object it consu
 hold after a recovery); the events a drive's frames produce (:class:`~rdja_drivers.master.drive.DriveEvent`)
 come here.
 
-**Fault stop.** An EMCY, a drive entering Fault or a drive with no TPDO1 for ``rpdo_timeout`` (and at
-least ``DRIVE_LOST_CYCLES`` SYNCs) latches a fault stop: the other drives get the ``fault_reaction``
-(default limp: disable voltage; hold: quick stop, holding position; :mod:`rdja_drivers.safety.stop`), the
-faulted one is powered off (never reset here), and commands are ignored until ``recover`` (fault reset,
-re-enable). The supervisor's stops (timing watchdog, URDF limits) latch the same way with the
-``stop_reaction``.
+**Fault stop.** An EMCY, a drive entering its fault path (Fault reaction active or Fault, however it got
+there: with an EMCY or by its statusword alone), a drive with no TPDO1 for ``rpdo_timeout`` (and at least
+``DRIVE_LOST_CYCLES`` SYNCs) or one whose heartbeat stopped latches a fault stop: the other drives get the
+``fault_reaction`` (default limp: disable voltage; hold: quick stop, holding position;
+:mod:`rdja_drivers.safety.stop`), the faulted one is powered off (never reset here), and commands are
+ignored until ``recover`` (fault reset, re-enable). A drive whose fault came without an EMCY has its error
+code 0x603F read by SDO off the cycle (:mod:`rdja_drivers.master.fault_query`), reported when it answers.
+The supervisor's stops (timing watchdog, URDF limits) latch the same way with the ``stop_reaction``. A
+drive held in CSP (:mod:`rdja_drivers.master.hold`) is in operation enabled while its target is quick stop
+active: it holds.
 
 **Commands.** A command older than ``command_timeout`` is a controller loss: the drives stop with the
 ``stop_reaction`` (default hold) until a fresh command comes (the bumpless hand-over of
@@ -27,9 +31,12 @@ after the first enable) the drives hold until a fresh command releases them.
 
 from __future__ import annotations
 
+from collections.abc import Callable, Collection
+
 from rdja_drivers.cia402 import DriveState
 from rdja_drivers.master.commands import CommandSlot
 from rdja_drivers.master.drive import EMCY, FAULT, LOST, MALFORMED, NOTICE, Drive, DriveEvent
+from rdja_drivers.master.hold import PositionHold
 from rdja_drivers.master.report import Reporter
 from rdja_drivers.master.sample import Values
 from rdja_drivers.safety.link_hold import LinkHold
@@ -48,8 +55,13 @@ class DriveStates:
 
     def __init__(self, drives: list[Drive], supervisor: Supervisor, safety: SafetyConfig, slot: CommandSlot,
                  reporter: Reporter, *, csp: bool, hardware_id: str, link_hold: LinkHold | None = None,
-                 encoder_drives: tuple[int, ...] = ()) -> None:
+                 encoder_drives: tuple[int, ...] = (), hold: PositionHold | None = None,
+                 query: Callable[[Drive], None] | None = None) -> None:
+        """``hold``: the CSP hold (consulted: a drive held in CSP counts as holding); ``query``: asks for the
+        error code of a drive whose fault came without an EMCY (off the cycle)."""
         self._drives = drives
+        self._position_hold = hold
+        self._query = query
         self._supervisor = supervisor
         self._safety = safety
         self._slot = slot
@@ -91,6 +103,10 @@ class DriveStates:
 
     # ----------------------------------------------------------------------------- the steps
 
+    def will_hold(self) -> bool:
+        """Whether the next enable holds until a (the first) command."""
+        return self.enabled_once or self.startup_hold()
+
     def begin_enable(self) -> tuple[bool, bool]:
         """Enable: faults and the halt cleared, every drive to operation enabled (one already holding keeps
         holding: no moment of operation enabled at zero torque in between); (whether it then holds until a
@@ -101,7 +117,9 @@ class DriveStates:
         self.fault = ""
         self.halted = False
         self.want_enabled = True
-        self.targets[:] = [_QUICK_STOP if hold and d.state is _QUICK_STOP else _ENABLED for d in self._drives]
+        held = self._position_hold
+        self.targets[:] = [_QUICK_STOP if hold and (d.state is _QUICK_STOP or (held is not None and held.held(i)))
+                           else _ENABLED for i, d in enumerate(self._drives)]
         for d in self._drives:
             d.retarget()
         return hold, startup
@@ -126,6 +144,12 @@ class DriveStates:
     def power_off(self, target: DriveState = DriveState.READY_TO_SWITCH_ON) -> None:
         """Every drive to ``target`` (shutdown 0x06: ready to switch on; or switch on disabled)."""
         self.targets[:] = [target] * len(self._drives)
+
+    def homing(self, indices: Collection[int], target: DriveState) -> None:
+        """Homing (no user's enable: no command applies): the drives at ``indices`` to ``target`` (operation
+        enabled, to home; switch on disabled, done)."""
+        for i in indices:
+            self.targets[i] = target
 
     def halt(self) -> None:
         """Quick stop every drive not in Fault (the drives hold position); ``recover`` or ``enable`` resumes."""
@@ -180,6 +204,11 @@ class DriveStates:
         kind = event.kind
         if kind == FAULT:
             self.fault_stop(event.text, source=d)
+            emcy = event.emcy
+            self._reporter.emit("error", f"{d.map.label}: {event.detail}, " + (
+                f"with {emcy}" if emcy is not None else "no EMCY: error code 0x603F requested by SDO"))
+            if emcy is None and self._query is not None:
+                self._query(d)
         elif kind == EMCY:
             self.fault_stop(event.text, source=d)
             self._reporter.emit("error", f"{d.map.label}: {event.emcy}")
@@ -189,6 +218,11 @@ class DriveStates:
             self._reporter.emit("info", event.text)
         elif kind == MALFORMED:
             self._reporter.note(event.text)
+
+    def on_hold_failure(self, why: str) -> None:
+        """A drive could not be held in (or released from) cyclic synchronous position: a stop with the stop
+        reaction, naming it."""
+        self.fault_stop(why, reaction=self._safety.stop_reaction)
 
     def on_limit(self, why: str) -> None:
         """The supervisor found a sample beyond a URDF limit: a stop with the stop reaction, if enabled."""
@@ -207,6 +241,8 @@ class DriveStates:
         for i, d in enumerate(self._drives):
             state = d.state
             if state is _ENABLED:
+                if targets[i] is _QUICK_STOP:     # held (in CSP), or about to be
+                    return False
                 continue
             if not (state is _QUICK_STOP and targets[i] is _ENABLED and not self._supervisor.holding):
                 return False

@@ -9,6 +9,7 @@ all of them, with the same fields as before they were split.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
 from dataclasses import asdict, dataclass
 
@@ -50,13 +51,18 @@ class DriveStatus:
     position: float
     velocity: float
     effort: float
+    at_target: bool = False       # where its target says (a drive held in CSP counts as quick stop active)
+    hold: str = ""                # its CSP hold ("" for a drive that holds by its quick stop)
+    homing: str = "absolute"      # absolute, homed or not homed
+    error_code: str = ""          # 0x603F of a fault that came without an EMCY, as read ("" none asked for)
+    heartbeat_age: float = math.nan   # s since its last heartbeat (nan: none watched)
 
 
 @dataclass(frozen=True)
 class MasterStatus:
     """A snapshot of the master for diagnostics: the counters of :class:`MasterCounters` and these."""
 
-    bus_state: str                # down, up, recovering, killed
+    bus_state: str                # down, configuring, up, recovering, killed
     cycle_running: bool
     period_p50: float             # s, over the last PERIOD_WINDOW cycles
     period_p99: float
@@ -99,12 +105,16 @@ class MasterStatus:
                    drives=drives, last_error=last_error, safety=safety, **asdict(counters))
 
 
-def drive_status(d: Drive, target: DriveState) -> DriveStatus:
-    """The diagnostics' view of one drive on its way to ``target``."""
+def drive_status(d: Drive, target: DriveState, *, at_target: bool | None = None, hold: str = "",
+                 homing: str = "absolute", error_code: str = "", heartbeat_age: float = math.nan) -> DriveStatus:
+    """The diagnostics' view of one drive on its way to ``target`` (``at_target``: whether it is there, by
+    default its state is the target)."""
     return DriveStatus(name=d.spec.name, node_id=d.spec.node_id, state=str(d.state or "silent"),
                        statusword=d.statusword, target=str(target), emcy=str(d.emcy or ""),
                        emcy_count=d.emcy_count, missing_tpdo=d.missing_total, position=d.position,
-                       velocity=d.velocity, effort=d.effort)
+                       velocity=d.velocity, effort=d.effort,
+                       at_target=d.state is target if at_target is None else at_target, hold=hold, homing=homing,
+                       error_code=error_code, heartbeat_age=heartbeat_age)
 
 
 def period_percentiles(periods: Sequence[float] | npt.NDArray[np.float64], cycles: int) -> tuple[float, float, float]:

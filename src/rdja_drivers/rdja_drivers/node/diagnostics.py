@@ -129,11 +129,13 @@ class DriverDiagnostics:
                self._safety_status(st, hw_id)]
         for d in st.drives:
             level = "error" if d.state in ("fault", "fault reaction active") else (
-                "ok" if d.state == d.target or not st.enabled else "warn")
+                "ok" if d.at_target or not st.enabled else "warn")
             out.append(diagnostic_status(
                 name + f"drive {d.name}", hw_id, level, d.state,
                 {"node_id": d.node_id, "state": d.state, "statusword": f"0x{d.statusword:04X}", "target": d.target,
                  "last_emcy": d.emcy or "none", "emcy_count": d.emcy_count, "missing_tpdo": d.missing_tpdo,
+                 "error_code": d.error_code or "none", "hold": d.hold or "quick stop", "homing": d.homing,
+                 "heartbeat_age": d.heartbeat_age,
                  "position": d.position, "velocity": d.velocity, "effort": d.effort}))
         simulation = self._simulation
         sim = simulation.sim if simulation is not None else None
@@ -149,9 +151,10 @@ class DriverDiagnostics:
 
     def _bus_status(self, st: MasterStatus, hw_id: str) -> DiagnosticStatus:
         p = self._p
-        level = "ok" if st.bus_state == "up" and st.cycle_running else "error"
+        level = "ok" if st.bus_state == "up" and st.cycle_running else (
+            "warn" if st.bus_state == "configuring" else "error")       # (a bring-up under way is no error)
         msg = {"up": "bus up", "recovering": "bus lost: re-initialising", "killed": "master cycle killed (debug)",
-               "down": "bus down"}.get(st.bus_state, st.bus_state)
+               "down": "bus down", "configuring": "configuring: bringing the bus up"}.get(st.bus_state, st.bus_state)
         if level == "ok" and st.send_failures:
             msg += f" ({st.send_failures} send failures)"
         return diagnostic_status(f"{self.name}: bus", hw_id, level, msg, {
@@ -164,11 +167,12 @@ class DriverDiagnostics:
 
     def _cycle_status(self, st: MasterStatus, hw_id: str) -> DiagnosticStatus:
         T = self._p.sync_period
-        level = "ok" if st.cycle_running else "error"
+        level = "ok" if st.cycle_running else ("warn" if st.bus_state == "configuring" else "error")
         if level == "ok" and st.cycles and st.period_p99 > T + 0.2e-3:
             level = "warn"
+        stopped = " (not started yet: configuring)" if st.bus_state == "configuring" else " (stopped)"
         return diagnostic_status(f"{self.name}: cycle", hw_id, level,
-                                 f"SYNC every {T * 1e3:g} ms" + ("" if st.cycle_running else " (stopped)"), {
+                                 f"SYNC every {T * 1e3:g} ms" + ("" if st.cycle_running else stopped), {
             "sync_period": T, "lockstep": self._p.lockstep, "cycles": st.cycles,
             "missed_cycles": st.missed_cycles,
             "late_tpdo": st.late_tpdo, "period_p50_ms": 1e3 * st.period_p50, "period_p99_ms": 1e3 * st.period_p99,
@@ -212,5 +216,12 @@ class DriverDiagnostics:
             "nodes_of_this_name": namesakes})
 
     def _safety_status(self, st: MasterStatus, hw_id: str) -> DiagnosticStatus:
-        return safety_status(self.name, self._qualified_name, hw_id, st.fault, st.halted, st.enabled,
+        fault = st.fault
+        if fault:                     # the faulted drives' statuswords and error codes beside the cause
+            faulted = [f"{d.name}: {d.state}, statusword 0x{d.statusword:04X}, "
+                       + (f"error code {d.error_code}" if d.error_code else f"last {d.emcy}" if d.emcy else "no EMCY")
+                       for d in st.drives if d.state in ("fault", "fault reaction active")]
+            if faulted:
+                fault += f" ({'; '.join(faulted)})"
+        return safety_status(self.name, self._qualified_name, hw_id, fault, st.halted, st.enabled,
                              self._lifecycle(), st.safety, self._safety)

@@ -8,6 +8,7 @@ from typing import Any
 from rcl_interfaces.msg import IntegerRange, ParameterDescriptor
 from rclpy.node import Node
 
+from rdja_drivers.master.timing import MasterTiming
 from rdja_msgs_py.node_support import StartupError, descriptor, float_reason
 
 __all__ = ["LOG_SUFFIXES", "NODE_NAME", "DriverParameters", "declare_parameters", "timeout_reason"]
@@ -40,6 +41,7 @@ class DriverParameters:
     lockstep_wait: float          # s, wall clock
     lockstep_rate: float          # maximum real-time factor in lockstep (0: none)
     diagnostic_period: float      # s
+    timing: MasterTiming          # the master's timeouts and heartbeats
 
 
 def declare_parameters(node: Node) -> DriverParameters:
@@ -87,9 +89,48 @@ def declare_parameters(node: Node) -> DriverParameters:
             "observers in other processes (a bag recorder) keep up; 0: as fast as the graph answers.",
             low=0.0, high=100.0, read_only=True)).value),
         diagnostic_period=float(d("diagnostic_period", 0.5, descriptor(
-            "Seconds between /diagnostics messages.", low=0.05, high=60.0, read_only=True)).value))
+            "Seconds between /diagnostics messages.", low=0.05, high=60.0, read_only=True)).value),
+        timing=_declare_timing(node))
     _check_startup(p)
     return p
+
+
+def _declare_timing(node: Node) -> MasterTiming:
+    """The master's timeouts and heartbeats (StartupError if they do not fit together)."""
+    d = node.declare_parameter
+    t = MasterTiming()
+
+    def integer(name: str, default: int, low: int, high: int, text: str) -> int:
+        return int(d(name, default, ParameterDescriptor(
+            description=text, read_only=True,
+            integer_range=[IntegerRange(from_value=low, to_value=high, step=0)])).value)
+
+    timing = MasterTiming(
+        sdo_timeout=float(d("sdo_timeout", t.sdo_timeout, descriptor(
+            "Seconds each SDO request (bring-up, holds, homing) waits for the drive's answer.", low=0.001,
+            high=60.0, read_only=True)).value),
+        sdo_retries=integer("sdo_retries", t.sdo_retries, 1, 100,
+                            "Tries of each SDO request before the step fails, naming the drive, the object and the "
+                            "time it waited."),
+        state_timeout=float(d("state_timeout", t.state_timeout, descriptor(
+            "Seconds every drive is given to reach a CiA 402 state (enable, halt, disable, ~/recover) or a mode "
+            "of operation (0x6061 read back) before the step fails, naming the drives and their statuswords.",
+            low=0.01, high=600.0, read_only=True)).value),
+        bringup_retries=integer("bringup_retries", t.bringup_retries, 0, 100,
+                                "Bring-ups tried again (0.5 s apart) after a failed one at configure (drives still "
+                                "booting)."),
+        heartbeat_period=float(d("heartbeat_period", t.heartbeat_period, descriptor(
+            "Drives' heartbeat producer time, s (0x1017), monitored by the master, and the master's own heartbeat "
+            "the drives watch (0x1016: heartbeat_factor x this), so that they stop by themselves when the master "
+            "dies; 0: off.", low=0.0, high=65.535, read_only=True)).value),
+        heartbeat_factor=float(d("heartbeat_factor", t.heartbeat_factor, descriptor(
+            "A heartbeat overdue by this many heartbeat periods is lost: the drive's, a fault stop naming it; the "
+            "master's, each drive's own heartbeat event.", low=1.5, high=100.0, read_only=True)).value))
+    try:
+        timing.check()
+    except ValueError as exc:
+        raise StartupError(str(exc)) from exc
+    return timing
 
 
 def _check_startup(p: DriverParameters) -> None:

@@ -1,7 +1,8 @@
 """The services of ``can_motor_driver`` (std_srvs/Trigger, as ros2_canopen names them).
 
-``~/init`` brings the chain up from whatever state (configure, activate, restart a stopped simulation,
-re-initialise a lost or killed bus, reset faults), ``~/halt`` quick-stops every drive (hold position) until
+``~/init`` brings the chain up from whatever state (configure, home the drives that need it, activate,
+restart a stopped simulation, re-initialise a lost or killed bus or one with a drive that rebooted, reset
+faults), ``~/halt`` quick-stops every drive (hold position) until
 ``~/recover``, ``~/recover`` restarts a stopped simulation, re-initialises a lost bus, or resets faults and
 re-enables every drive. Both answer with every drive's state, and fail unless all run (operation enabled,
 or holding until a fresh command after the recovery) with no fault stop latched and the simulation alive.
@@ -28,19 +29,17 @@ if TYPE_CHECKING:
 
 __all__ = ["DriverServices"]
 
-#: Seconds ~/init and ~/recover give the drives to reach operation enabled (fault reset, re-enable, hold).
-RECOVER_TIMEOUT = 5.0
 
 
 class DriverServices:
     """``~/init``, ``~/halt`` and ``~/recover`` of one driver node."""
 
     def __init__(self, create_service: Callable[..., Any], *, master: Callable[[], Cia402Master | None],
-                 lifecycle: Callable[[], str], start: Callable[[], bool], wake: Callable[[], None], logger: Any,
+                 lifecycle: Callable[[], str], start: Callable[[bool], bool], wake: Callable[[], None], logger: Any,
                  simulation: SimulationHost | None) -> None:
         """``create_service``: the node's (the services are its); ``master``, ``lifecycle``: the driver's
-        master (None while unconfigured) and lifecycle state, now; ``start``: configure and activate, whether
-        the drives are enabled; ``wake``: publish the diagnostics now."""
+        master (None while unconfigured) and lifecycle state, now; ``start(home)``: configure (home the drives
+        that need it) and activate, whether the drives are enabled; ``wake``: publish the diagnostics now."""
         self._master = master
         self._lifecycle = lifecycle
         self._start = start
@@ -56,7 +55,7 @@ class DriverServices:
         lifecycle = self._lifecycle()
         try:
             if lifecycle in ("unconfigured", "inactive"):
-                response.success = self._start()
+                response.success = self._start(True)
                 started = self._master()
                 response.message = (started.enabled_text() if response.success and started is not None
                                     else "bring-up failed: see the log and /diagnostics")
@@ -112,16 +111,25 @@ class DriverServices:
         return response
 
     def _bring_back(self, master: Cia402Master, init: bool) -> str:
-        """~/init, ~/recover: restart a stopped simulation, re-initialise a lost bus, or reset faults and
-        re-enable; what was done ("" when ~/init found everything running)."""
+        """~/init, ~/recover: restart a stopped simulation, re-initialise a lost bus (or one with a drive that
+        rebooted), home the drives that need it (~/init), or reset faults and re-enable; what was done (""
+        when ~/init found everything running)."""
         sim = self._simulation
+        done = ""
         if sim is not None and sim.failed:
             why = sim.restart()
             master.reinitialise()
-            return f"simulation restarted ({why}), bus re-initialised"
-        if master.bus_state != "up" or not master.cycle_running:
+            done = f"simulation restarted ({why}), bus re-initialised"
+        elif master.bus_state != "up" or not master.cycle_running or master.reinit_needed:
             master.reinitialise()
-            return "bus re-initialised"
+            done = "bus re-initialised"
+        if not (init and master.homing.needed()):
+            if done:
+                return done
+        else:
+            homed = master.home()
+            done = ", ".join(x for x in (done, homed) if x)
+            init = False                 # then enabled as by ~/recover
         st = master.status()
         running = all(d.state in ("operation enabled", "quick stop active") for d in st.drives)
         if init and not st.fault and not st.halted and running:
@@ -129,10 +137,10 @@ class DriverServices:
         beyond = master.supervisor.beyond_limits()
         if beyond:                       # never enabled out there: limp, to be moved back by hand
             master.disable()
-            return (f"refused: {beyond}; the drives are powered off (limp): move the joint back inside its "
-                    "limits by hand, then call ~/recover again")
-        master.recover(RECOVER_TIMEOUT)
-        return "faults reset, drives re-enabled"
+            return ", ".join(x for x in (done, f"refused: {beyond}; the drives are powered off (limp): move the joint "
+                                               "back inside its limits by hand, then call ~/recover again") if x)
+        master.recover()                 # (each step: the driver's state_timeout)
+        return ", ".join(x for x in (done, "faults reset, drives re-enabled") if x)
 
     def _chain_state(self, master: Cia402Master) -> tuple[bool, str]:
         """Whether the simulation, the bus and every drive run, and the drives' states."""
@@ -141,7 +149,8 @@ class DriverServices:
         ok = (st.bus_state == "up" and st.cycle_running and not st.fault and not st.halted
               and all(d.state in ("operation enabled", "quick stop active") for d in st.drives))
         text = ", ".join(f"{d.name} {d.state}" + (f" ({d.emcy})" if d.emcy and d.state == "fault" else "")
-                         for d in st.drives)
+                         + (f" ({d.hold})" if d.hold.startswith("csp: held") else "")
+                         + (" (not homed)" if d.homing == "not homed" else "") for d in st.drives)
         if st.safety.holding and ok:
             text += f"; {hold_text(st.safety.startup)}"
         if st.fault:
