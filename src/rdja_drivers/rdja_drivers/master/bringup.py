@@ -94,8 +94,8 @@ class BringUp:
 
     def _configure(self, i: int, d: Drive) -> None:
         s, sdo = d.spec, self.sdo
-        self._optional(d, "heartbeat consumer", 0x1016, 1, 0, "I", "")   # no stale watch of a master while configured
         self._check_device(d)
+        self._optional(d, "heartbeat consumer", 0x1016, 1, 0, "I", "")   # no stale watch of a master while configured
         self._map_pdos(d)
         sdo.switch_mode(d, self.hw.mode_code, self.timing.state_timeout)
         sdo.write(d, "max_torque", s.max_torque_permille)

@@ -109,7 +109,8 @@ class Cia402Master:
         self.link = BusLink(bus, self.reporter, self._bus_lost, bus_factory)
         self.cycle = Cycle(self.clock, self.link, self.drives, self.commands, self.states, self.supervisor,
                            self.reporter, csp=self.csp, encoder_drives=encoder_drives, hold=self.hold,
-                           heartbeats=self.heartbeats, worker=self.worker, job_wait=timing.state_timeout,
+                           heartbeats=self.heartbeats, worker=self.worker, sdo=self.sdo,
+                           job_wait=timing.state_timeout,
                            lockstep_wait=lockstep_wait, lockstep_rate=lockstep_rate, on_sample=on_sample)
         self._lock = threading.RLock()
         self.steps = StateSteps(self.drives, self.states, self.commands, self.cycle, self.clock, self.supervisor,

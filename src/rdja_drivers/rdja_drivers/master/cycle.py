@@ -17,9 +17,9 @@ One SYNC k (:meth:`Cycle.sync`, the read → update → write of ros2_control's 
 After the read, the heartbeats (:class:`~rdja_drivers.master.heartbeat.Heartbeats`: the master's own sent,
 the drives' judged) and, with drives held in CSP, the hold (:class:`~rdja_drivers.master.hold.PositionHold`,
 whose controlword targets the write uses) take their turn: one call each. In lockstep the cycle waits
-for the master's SDO jobs (:class:`~rdja_drivers.master.worker.SdoWorker`: the hold's mode switches, a
-fault's 0x603F) before the next SYNC, receiving their answers: the simulated time does not run on while
-the master talks to a drive.
+for the master's SDO (its jobs on :class:`~rdja_drivers.master.worker.SdoWorker`: the hold's mode switches,
+a fault's 0x603F; and the transfers of the steps and of homing) before the next SYNC, receiving their
+answers: the simulated time does not run on while the master talks to a drive by SDO.
 
 So the state sampled at SYNC k → command computed → sent before SYNC k+1 → acts from k+1 to k+2.
 
@@ -64,6 +64,7 @@ from rdja_drivers.master.hold import PositionHold
 from rdja_drivers.master.link import BusLink, Handler
 from rdja_drivers.master.report import Reporter
 from rdja_drivers.master.sample import Floats, Sample, Values, make_sample
+from rdja_drivers.master.sdo_client import SdoClient
 from rdja_drivers.master.states import DriveStates
 from rdja_drivers.master.worker import SdoWorker
 from rdja_drivers.pdo import SYNC_COB_ID, tpdo_cob_id
@@ -107,11 +108,13 @@ class Cycle:
 
     def __init__(self, clock: SyncClock, link: BusLink, drives: list[Drive], slot: CommandSlot, states: DriveStates,
                  supervisor: Supervisor, reporter: Reporter, *, csp: bool, encoder_drives: tuple[int, ...],
-                 hold: PositionHold, heartbeats: Heartbeats, worker: SdoWorker, job_wait: float = 5.0,
+                 hold: PositionHold, heartbeats: Heartbeats, worker: SdoWorker, sdo: SdoClient,
+                 job_wait: float = 5.0,
                  lockstep_wait: float = 0.1, lockstep_rate: float = 0.0,
                  on_sample: Callable[[Sample], None] | None = None) -> None:
-        """``hold``, ``heartbeats``: the CSP hold and the heartbeats, their turn once a SYNC; ``worker``: the
-        SDO jobs lockstep waits for, at most ``job_wait`` s."""
+        """``hold``, ``heartbeats``: the CSP hold and the heartbeats, their turn once a SYNC; ``worker``,
+        ``sdo``: the SDO jobs and transfers lockstep waits for, at most ``job_wait`` s."""
+        self._sdo = sdo
         self._hold = hold
         self._holding = bool(hold.indices)      # drives held in CSP: the hold takes its turn
         self._heartbeats = heartbeats
@@ -266,14 +269,15 @@ class Cycle:
                 pace_wall, pace_index = self._pace(pace_wall, pace_index)
             if lockstep and self._states.commands_allowed() and self._slot.present(clock.now()):
                 self._await_answer()
-            if lockstep and self._worker.busy:
+            if lockstep and (self._worker.busy or self._sdo.busy):
                 self._await_jobs()
 
     def _await_jobs(self) -> None:
-        """Lockstep: receive (the SDO answers) until the master's SDO jobs are done, at most ``job_wait`` s."""
+        """Lockstep: receive (the SDO answers) until the master's SDO jobs and transfers are done, at most
+        ``job_wait`` s."""
         end = time.perf_counter() + self._job_wait
-        worker, receive_until, stop = self._worker, self._link.receive_until, self._stop
-        while worker.busy and not stop.is_set():
+        worker, sdo, receive_until, stop = self._worker, self._sdo, self._link.receive_until, self._stop
+        while (worker.busy or sdo.busy) and not stop.is_set():
             now = time.perf_counter()
             if now >= end:
                 return

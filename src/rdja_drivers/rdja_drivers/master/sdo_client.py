@@ -11,6 +11,7 @@ acknowledge the write and stay where it was).
 from __future__ import annotations
 
 import struct
+import threading
 import time
 from collections.abc import Callable
 from typing import TypeVar
@@ -54,6 +55,13 @@ class SdoClient:
     def __init__(self, timeout: float = SDO_TIMEOUT, retries: int = SDO_RETRIES) -> None:
         self.timeout = timeout
         self.retries = retries
+        self._lock = threading.Lock()
+        self._in_flight = 0
+
+    @property
+    def busy(self) -> bool:
+        """Whether a transfer is under way (in lockstep the cycle waits for it)."""
+        return self._in_flight > 0
 
     def write_entry(self, d: Drive, what: str, index: int, sub: int, value: int, fmt: str) -> None:
         """Write ``value`` (struct format ``fmt``) to entry (index, sub); :class:`DriveRefusedError` if the drive
@@ -80,6 +88,8 @@ class SdoClient:
     def _transfer(self, d: Drive, transfer: Callable[[], T_], silent: str, refused: str) -> T_:
         """``transfer`` tried ``retries`` times; the errors name the drive, the object and the time waited."""
         label = d.map.label
+        with self._lock:
+            self._in_flight += 1
         try:
             return self._retry(transfer)
         except SdoCommunicationError as exc:
@@ -91,6 +101,9 @@ class SdoClient:
             raise DriveRefusedError(f"{label} refused {refused}: {exc}", exc.code) from exc
         except can.CanError as exc:
             raise MasterError(f"{label}: sending an SDO failed ({refused}): {exc}") from exc
+        finally:
+            with self._lock:
+                self._in_flight -= 1
 
     def switch_mode(self, d: Drive, mode: int, timeout: float) -> None:
         """0x6060 = ``mode``, then 0x6061 read back until it shows ``mode``, for at most ``timeout`` s;

@@ -1,0 +1,68 @@
+"""Heartbeats: the master sets each drive's producer (0x1017) and its consumer of the master's heartbeat
+(0x1016), sends its own, and a drive whose heartbeat stops, that leaves NMT operational or that reboots is
+a fault stop naming it, whatever its PDOs do. Lockstep: the heartbeats run on the simulated time."""
+
+from __future__ import annotations
+
+import can
+from rdja_master_rig import RDJA, Rig
+
+from rdja_drivers.master.heartbeat import MASTER_NODE_ID
+from rdja_drivers.master.timing import MasterTiming
+from rdja_drivers.nmt import NMT_ENTER_PREOPERATIONAL
+from rdja_drivers.sim.drive import SimDrive
+
+TIMING = MasterTiming(heartbeat_period=0.02, heartbeat_factor=3.0)      # lost after 60 ms
+
+
+def test_the_bring_up_sets_the_drives_heartbeats_and_the_master_sends_its_own() -> None:
+    with Rig(RDJA, timing=TIMING) as r:
+        r.m.configure()
+        r.run(0.2)
+        for d in r.sim.drives:
+            assert isinstance(d, SimDrive)
+            assert d.heartbeat.producer_ms == 20
+            assert d.heartbeat.entries[0] == (MASTER_NODE_ID << 16) | 60     # the master's, 3 x 20 ms
+        st = r.m.status()
+        assert all(0.0 <= d.heartbeat_age <= 0.02 + 1e-9 for d in st.drives), [d.heartbeat_age for d in st.drives]
+        assert not r.m.fault and not r.texts("error")
+    for d in r.sim.drives:              # shut down on purpose: the drives no longer watch the master
+        assert isinstance(d, SimDrive) and d.heartbeat.entries[0] == 0
+
+
+def test_a_drive_pulled_off_the_bus_is_a_fault_stop_naming_it_within_the_heartbeat_bound() -> None:
+    """The drives enabled and holding (the start-up hold: no controller, so no timing watchdog, which would
+    see the samples stop within 20 SYNCs). Pulled off the bus, actuator 2 sends nothing: its missing TPDOs
+    would take rpdo_timeout (250 SYNCs) to count, its heartbeat is lost heartbeat_factor x heartbeat_period
+    after the last one, 60 ms."""
+    with Rig(RDJA, timing=TIMING) as r:
+        r.m.configure()
+        r.m.enable()
+        r.run(0.2)
+        t0 = r.m.now
+        r.sim.pull_off_bus("actuator2")
+        r.wait(lambda: r.m.fault, 30.0, "the fault stop")
+        assert r.m.fault.startswith("heartbeat of drive actuator2 (node 2) lost: none for "), r.m.fault
+        t_stop = next(t for t, (lv, text) in zip(r.event_times, r.events, strict=True)
+                      if text.startswith("fault stop"))
+        assert t_stop - t0 <= TIMING.heartbeat_timeout + 2e-3, (t_stop - t0)    # the bound, a SYNC to see it
+        assert t_stop - t0 >= TIMING.heartbeat_timeout - TIMING.heartbeat_period
+        r.sim.pull_off_bus("actuator2", off=False)
+
+
+def test_a_drive_that_leaves_operational_is_a_fault_stop_naming_it() -> None:
+    """An NMT enter pre-operational for actuator 2 (another master, a drive's own reset of communication):
+    its PDOs fall silent, its heartbeat says pre-operational: a fault stop naming it at once."""
+    with Rig(RDJA, timing=TIMING, controller=lambda s: (0.0, 0.0)) as r:
+        r.m.configure()
+        r.m.enable()
+        r.run(0.2)
+        t0 = r.m.now
+        with can.Bus(interface="virtual", channel=r.channel, receive_own_messages=False) as bus:
+            bus.send(can.Message(arbitration_id=0x000, data=bytes([NMT_ENTER_PREOPERATIONAL, 2]),
+                                 is_extended_id=False))
+            r.wait(lambda: r.m.fault, 30.0, "the fault stop")
+        assert r.m.fault == "drive actuator2 (node 2) left NMT operational: its heartbeat says pre-operational"
+        t_stop = next(t for t, (lv, text) in zip(r.event_times, r.events, strict=True)
+                      if text.startswith("fault stop"))
+        assert t_stop - t0 <= TIMING.heartbeat_period + 2e-3
