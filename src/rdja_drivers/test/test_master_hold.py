@@ -15,11 +15,13 @@ from rdja_master_rig import RDJA, Rig, T, rdja_with
 from rdja_description.params import load_rdja
 from rdja_description.rdja.model import RdjaModel
 from rdja_drivers.cia402 import DriveState
+from rdja_drivers.eds import resolve_eds
 from rdja_drivers.master import Sample
 from rdja_drivers.master.hold import Phase
+from rdja_drivers.safety.joint_limits import limits_of
 from rdja_drivers.sim.drive_frames import HOLD_BANDWIDTH, rdja_hold_gains
 from rdja_drivers.sim.plant import RdjaPlant, make_plant
-from rdja_drivers.sim.profile import DriveProfile
+from rdja_drivers.sim.profile import MINIMAL_EDS, DriveProfile
 
 TAU = 5.0                                        # N m on the output
 ZERO_TORQUE = DriveProfile(quick_stop="zero_torque")
@@ -148,3 +150,26 @@ def test_halt_the_stop_reaction_and_the_take_over_hold_a_loaded_joint_and_the_ta
         assert "timing watchdog" in r.m.fault
         assert deviation(r, t2, q2) < BOUND, deviation(r, t2, q2)
         assert r.m.hold.phase == [Phase.HELD, Phase.HELD]
+
+
+def test_a_drive_without_software_position_limits_is_kept_inside_its_limits_by_the_master() -> None:
+    """Torque mode on drives without 0x607D (the minimal dictionary; CiA 402 defines it for the position
+    modes only) and with the zero-torque quick stop: 2 N m open loop drives actuator 1 towards its URDF limit
+    (2 pi rad); the master cuts the torque at the soft limit, predicts the hard one and stops with the hold
+    reaction (CSP at the measured position), which keeps it there, inside the hard limit."""
+    minimal = DriveProfile(dictionary="minimal", quick_stop="zero_torque")
+    hw = rdja_with((minimal, minimal), hold="csp", eds=resolve_eds(MINIMAL_EDS))
+    upper = next(ch.limit.upper for ch in limits_of(hw) if ch.limit.name == "actuator1")
+    assert upper is not None
+    with Rig(hw, controller=lambda s: (2.0, 0.0)) as r:
+        r.m.configure()
+        r.m.enable()
+        assert any("no software position limits" in w for w in r.texts("warn"))
+        r.wait(lambda: r.m.fault, 30.0, "the limit's stop")
+        r.run(1.0)
+        assert r.m.fault.startswith("limit: actuator1 position"), r.m.fault
+        q1 = [pos[0] for _, pos, _, _ in list(r.truth.rows)]
+        assert max(q1) < upper, (max(q1), upper)
+        assert r.m.hold.phase == [Phase.HELD, Phase.HELD]
+        assert max(q1[-300:]) - min(q1[-300:]) < 1e-3                 # held there
+        print(f"actuator 1 stopped at {max(q1):.3f} rad, inside its limit {upper:g} rad, held in CSP")
