@@ -21,7 +21,16 @@ A few collaborating objects, each the only writer of its state (python-canopen's
 * :mod:`.cycle` – :class:`~.cycle.Cycle`: the thread, deadlines, lockstep pacing and answer wait, and one
   SYNC (write → read → update → observe);
 * :mod:`.steps` – :class:`~.steps.StateSteps`: enable, disable, halt and power down, waiting for the drives;
-* :mod:`.bringup` – :class:`~.bringup.BringUp`: the SDO configuration of the drives;
+* :mod:`.bringup` – :class:`~.bringup.BringUp`: the SDO configuration of the drives, following each drive's
+  dictionary (the optional entries only where it has them; 0x6061 read back after 0x6060);
+* :mod:`.sdo_client` – :class:`~.sdo_client.SdoClient`: every SDO request, retried, its failures naming the
+  drive, the object and the time waited; :mod:`.worker` – :class:`~.worker.SdoWorker`: the SDO jobs off the
+  cycle thread;
+* :mod:`.hold` – :class:`~.hold.PositionHold`: the CSP hold of torque-mode drives (``hold: csp``);
+* :mod:`.fault_query` – :class:`~.fault_query.FaultQuery`: 0x603F of a fault that came without an EMCY;
+* :mod:`.heartbeat` – :class:`~.heartbeat.Heartbeats`: the drives' heartbeats watched, the master's sent;
+* :mod:`.homing` – :class:`~.homing.Homing`: CiA 402 homing mode of the drives that need it;
+* :mod:`.timing` – :class:`~.timing.MasterTiming`: the timeouts and heartbeats;
 * :mod:`.recovery` – :class:`~.recovery.Recovery`: the only writer of ``bus_state``; bring-up, a lost bus
   and its re-initialisation, ``kill``, shutdown;
 * :mod:`.report` – :class:`~.report.Reporter`: the last error and the events for ``on_event``;
@@ -32,10 +41,12 @@ A few collaborating objects, each the only writer of its state (python-canopen's
 Safety, in short: every command is cut at the soft URDF limits and to the motor's limits and the spring
 stroke; the safety supervisor (``Cia402Master.supervisor``) stops the drives on a timing-watchdog breach (a
 stall of the cycle of ``watchdog_stop_cycles`` SYNCs included), a URDF limit or a controller loss with the
-``stop_reaction`` (hold: quick stop, the drives' own position loop); an EMCY, a Fault or a silent drive
-latches a fault stop with the ``fault_reaction`` (limp) until ``recover``, after which the drives hold until
-a fresh command; a lost bus is re-initialised from a recovery thread; ``shutdown`` disables the drives
-(0x06, 0x00) and sends NMT stop before the bus closes.
+``stop_reaction`` (hold: quick stop, the drives' own position loop, in CSP for ``hold: csp``); an EMCY, a
+drive entering Fault reaction active or Fault, a silent drive or one whose heartbeat stopped latches a
+fault stop with the ``fault_reaction`` (limp) until ``recover``, after which the drives hold until a fresh
+command; a drive that needs homing is not enabled until it has homed; a lost bus is re-initialised from
+a recovery thread; ``shutdown`` disables the drives (0x06, 0x00), releases their heartbeat consumers and
+sends NMT stop before the bus closes.
 
 The composed loop's hook: :meth:`Cia402Master.install_loop` runs a :class:`~rdja_msgs_py.loop.ControlLoop`
 at every SYNC in the cycle thread, after the sample is decoded and the supervisor has checked it:

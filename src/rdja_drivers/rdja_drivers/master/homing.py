@@ -118,14 +118,10 @@ class Homing:
                     d.set_op_bits(_START)
                 timeout = max(d.spec.homing.timeout for d in drives if d.spec.homing is not None)
                 self._wait(drives, self._homed_now, timeout, "homing attained (statusword bits 12 and 10)")
-            finally:
-                for d in drives:
-                    d.set_op_bits(0)
-                self._states.homing(todo, DriveState.SWITCH_ON_DISABLED)
-                self._wait(drives, lambda d: d.reached(DriveState.SWITCH_ON_DISABLED), self.state_timeout,
-                           "switch on disabled after homing", raise_=False)
-                for d in drives:
-                    self._sdo.switch_mode(d, self._mode, self.state_timeout)
+            except MasterError:
+                self._leave(todo, drives, failed=True)
+                raise
+            self._leave(todo, drives, failed=False)
             for i, d in zip(todo, drives, strict=True):
                 self._bringup.write_position_limits(d)
                 self._homed[i] = True
@@ -134,6 +130,22 @@ class Homing:
                              for d in drives if d.spec.homing is not None)
             self._reporter.emit("info", f"homed {done}")
             return f"homed {done}"
+
+    def _leave(self, todo: list[int], drives: list[Drive], failed: bool) -> None:
+        """Homing over: bit 4 cleared, the drives off, back in the hardware's mode (after a failure, a drive
+        that does not switch back is reported, the failure raised stays the error)."""
+        for d in drives:
+            d.set_op_bits(0)
+        self._states.homing(todo, DriveState.SWITCH_ON_DISABLED)
+        self._wait(drives, lambda d: d.reached(DriveState.SWITCH_ON_DISABLED), self.state_timeout,
+                   "switch on disabled after homing", raise_=False)
+        for d in drives:
+            try:
+                self._sdo.switch_mode(d, self._mode, self.state_timeout)
+            except MasterError as exc:
+                if not failed:
+                    raise
+                self._reporter.emit("warn", f"after the failed homing: {exc}")
 
     def _write_objects(self, d: Drive) -> None:
         h = d.spec.homing

@@ -241,12 +241,16 @@ class DriveStates:
         for i, d in enumerate(self._drives):
             state = d.state
             if state is _ENABLED:
-                if targets[i] is _QUICK_STOP:     # held (in CSP), or about to be
+                if targets[i] is _QUICK_STOP and self._held_in_csp(i):     # (enabled, holding in CSP)
                     return False
                 continue
             if not (state is _QUICK_STOP and targets[i] is _ENABLED and not self._supervisor.holding):
                 return False
         return True
+
+    def _held_in_csp(self, i: int) -> bool:
+        held = self._position_hold
+        return held is not None and held.overrides[i] is not None
 
     def command_to_apply(self, now: float, skipped: int) -> Values | None:
         """The command values this SYNC (at ``now``, s) applies, or None (zero torque, or hold): the latest

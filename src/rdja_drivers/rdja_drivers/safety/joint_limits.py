@@ -23,10 +23,12 @@ most (:meth:`Channel.quarter_period`, 5.5 ms: K_r = 444 N m/rad on M_A2 = 5.4e-3
 extrapolation over the reaction time would carry a spring oscillation of a few mrad past the stroke.
 **Soft** limits lie a ``margin`` (a fraction of each range) inside the hard ones: in torque mode a
 torque that would push a quantity already at its soft limit further out is cut to zero (both actuators
-move the output, so each actuator torque whose share pushes the output out is cut); the actuators' soft
-position limits are also the drives' software position limits (0x607D), where the drive's own loop holds
-the motor however late the host is. In position mode the set-points are motor angles, not joint angles;
-the drives' speed limit applies and the joints have the hard check only.
+move the output, so each actuator torque whose share pushes the output out is cut). The actuators' soft
+position limits are also written as the drives' software position limits (0x607D) where a drive has
+them, but the master does not rely on those in torque mode (CiA 402 defines 0x607D for the position
+modes): this cut and the hard limits' predictive stop are what keep a torque-mode joint inside. In
+position mode the set-points are motor angles, not joint angles; the drives' speed limit applies and the
+joints have the hard check only.
 ROS-free; :meth:`LimitMonitor.check` and :meth:`LimitMonitor.cut_torques` run once per SYNC.
 """
 

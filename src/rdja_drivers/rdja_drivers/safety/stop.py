@@ -3,11 +3,14 @@
 Two reactions, one a parameter of the driver for each kind of fault:
 
 * ``hold`` (category 2, controlled stop with power kept): every drive goes to CiA 402 *quick stop
-  active* (controlword 0x02) with quick stop option 6 (0x605A: stay in quick stop active). The drive
-  holds the position where the stop began with its own position loop, needing no host; a loaded joint
-  stays where it is. The default for timing-watchdog, limit and controller-loss (command timeout) faults;
-  in torque mode it is also how the drives start: the first enable holds until the first command, for a
-  controller not there yet is a controller lost (with ``limp`` they apply zero torque until then).
+  active* (controlword 0x02) with quick stop option 6 (0x605A: stay in quick stop active) and holds the
+  position where the stop began with its own position loop, needing no host; a loaded joint stays where
+  it is. A torque-mode drive whose hardware entry says ``hold: csp`` (the default) is then switched to
+  cyclic synchronous position at its measured position and enabled again (:mod:`rdja_drivers.master.hold`),
+  as CiA 402 does not say that quick stop active holds. The default for timing-watchdog, limit and
+  controller-loss (command timeout) faults; in torque mode it is also how the drives start: the first
+  enable holds until the first command, for a controller not there yet is a controller lost (with ``limp``
+  they apply zero torque until then).
 * ``limp`` (category 0, power removed): every drive goes to *switch on disabled* (controlword 0x00,
   disable voltage): the power stage is off and the joint is free. For a person who must be released from
   the joint, and the default for drive faults (EMCY, a drive in Fault, a drive that stopped answering),

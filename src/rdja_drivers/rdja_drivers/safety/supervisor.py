@@ -57,7 +57,7 @@ from rdja_drivers.safety.watchdog import TimingWatchdog, WatchdogConfig
 __all__ = ["LATENCY_BOUND", "LATENCY_MEMORY", "SafetyConfig", "SafetySnapshot", "Supervisor", "hold_text"]
 
 #: The most latency the limit check predicts over, s (a stall of the driver's thread longer than this is
-#: not covered by the prediction; the drives' software position limits, 0x607D, remain).
+#: not covered by the prediction; in position mode the drives' software position limits, 0x607D, remain).
 LATENCY_BOUND = 0.03
 #: The measured latency is the largest of the last this many seconds (of sample stamps).
 LATENCY_MEMORY = 2.0
