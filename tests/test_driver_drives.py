@@ -21,7 +21,8 @@ from std_srvs.srv import Trigger
 
 from rdja_drivers.canlog import read_frames
 from rdja_drivers.hardware import hardware_path, load_hardware
-from rdja_msgs_py.names import DIAGNOSTICS, RDJA
+from rdja_msgs_py.conversions import joint_state
+from rdja_msgs_py.names import DIAGNOSTICS, RDJA, RDJA_ACTUATORS
 
 pytestmark = pytest.mark.system
 
@@ -76,6 +77,36 @@ def test_a_healthy_bring_up_reports_no_error_on_diagnostics(graph: Graph, probe:
                    and st.level == DiagnosticStatus.WARN]
     print(f"{len(messages)} /diagnostics messages from the start on, none with an ERROR; the bus's WARNs: "
           f"{sorted(set(configuring))}")
+
+
+def test_minimal_dictionary_drives_are_brought_up_in_wall_clock(graph: Graph, probe: Probe, tmp_path: Path) -> None:
+    """Both drives with the minimal dictionary (PDO records to sub-index 2, no 0x607D, 0x605A fixed), one on
+    the project's CANopen layer, one on canopen's LocalNode, no EDS named: the driver brings them up by what
+    they answer, warns once per entry they lack, naming it and what is lost, reports no ERROR, and holds
+    them enabled; a command moves the joint."""
+    hw = hardware_file(tmp_path, {"actuator1": {"dictionary": "minimal"},
+                                  "actuator2": {"dictionary": "minimal", "implementation": "canopen"}},
+                       actuator1={"eds": None}, actuator2={"eds": None})
+    diag = start_driver(graph, probe, hardware=str(hw), diagnostic_period=0.1)
+    probe.wait_for(lambda: holding(diag), 60.0, "the drives enabled and holding", graph)
+    driver = graph.processes[0]
+    for drive in ("actuator1 (node 1)", "actuator2 (node 2)"):
+        for entry in ("0x1400:5 (PDO 0x1400 event timer) (SDO abort 0x06090011: sub-index does not exist): no "
+                      "RPDO deadline monitoring", "0x607D:1 (software position limit min) (SDO abort 0x06020000: "
+                      "object does not exist): the drive has no software position limits"):
+            assert driver.output().count(f"drive {drive}: it has no {entry}") == 1, (drive, entry)
+    errors = [(st.name, st.message) for m in diag.messages for st in m.status if st.level == DiagnosticStatus.ERROR]
+    assert not errors, errors
+    pub = probe.publisher(JointState, RDJA.actuator_commands)
+    probe.wait_matched(pub, 30.0, graph)
+    states = probe.subscribe(JointState, RDJA.actuator_states)
+    probe.wait_for(lambda: len(states) > 10, 20.0, "actuator states", graph)
+    q0 = states.last().position[0]
+    for _ in range(30):
+        pub.publish(joint_state(probe.now(), RDJA_ACTUATORS, effort=(0.5, 0.0)))
+        time.sleep(0.005)
+    probe.wait_for(lambda: abs(states.last().position[0] - q0) > 0.01, 20.0, "the joint moved by the command",
+                   graph)
 
 
 def test_a_fault_shown_by_the_statusword_alone_latches_the_stop_in_wall_clock(graph: Graph, probe: Probe,

@@ -4,13 +4,15 @@ a fault stop naming it, whatever its PDOs do. Lockstep: the heartbeats run on th
 
 from __future__ import annotations
 
+from dataclasses import replace
+
 import can
 from rdja_master_rig import RDJA, Rig
 
 from rdja_drivers.master.heartbeat import MASTER_NODE_ID
 from rdja_drivers.master.timing import MasterTiming
 from rdja_drivers.nmt import NMT_ENTER_PREOPERATIONAL
-from rdja_drivers.sim.drive import SimDrive
+from rdja_drivers.sim.drive import NmtState, SimDrive
 
 TIMING = MasterTiming(heartbeat_period=0.02, heartbeat_factor=3.0)      # lost after 60 ms
 
@@ -62,7 +64,32 @@ def test_a_drive_that_leaves_operational_is_a_fault_stop_naming_it() -> None:
             bus.send(can.Message(arbitration_id=0x000, data=bytes([NMT_ENTER_PREOPERATIONAL, 2]),
                                  is_extended_id=False))
             r.wait(lambda: r.m.fault, 30.0, "the fault stop")
-        assert r.m.fault == "drive actuator2 (node 2) left NMT operational: its heartbeat says pre-operational"
+        assert r.m.fault == "drive actuator2 (node 2) is not in NMT operational: its heartbeat says pre-operational"
         t_stop = next(t for t, (lv, text) in zip(r.event_times, r.events, strict=True)
                       if text.startswith("fault stop"))
         assert t_stop - t0 <= TIMING.heartbeat_period + 2e-3
+
+
+def test_a_drive_silent_in_pre_operational_is_a_fault_stop_naming_it_by_its_heartbeat() -> None:
+    """Right after the bring-up, actuator 2 goes pre-operational (its PDOs fall silent) and then off the bus,
+    before the master expects its heartbeat to say operational: no TPDO names it (its RPDO deadline, and so
+    the count of missing TPDOs, is 1 s here), no state does; its heartbeat is lost heartbeat_factor x
+    heartbeat_period after the last one, and that is the fault stop."""
+    timing = MasterTiming(heartbeat_period=0.1, heartbeat_factor=3.0)
+    with Rig(replace(RDJA, rpdo_timeout=1.0), timing=timing) as r:
+        r.m.configure()
+        drive = r.sim.drives[1]
+        assert isinstance(drive, SimDrive)
+        with can.Bus(interface="virtual", channel=r.channel, receive_own_messages=False) as bus:
+            bus.send(can.Message(arbitration_id=0x000, data=bytes([NMT_ENTER_PREOPERATIONAL, 2]),
+                                 is_extended_id=False))
+            r.wait(lambda: drive.nmt is NmtState.PRE_OPERATIONAL, 10.0, "actuator2 pre-operational")
+        t0 = r.m.now
+        r.sim.pull_off_bus("actuator2")
+        assert t0 < timing.heartbeat_timeout, t0           # (before its state is judged)
+        r.wait(lambda: r.m.fault, 30.0, "the fault stop")
+        assert r.m.fault.startswith("heartbeat of drive actuator2 (node 2) lost: none for "), r.m.fault
+        t_stop = next(t for t, (lv, text) in zip(r.event_times, r.events, strict=True)
+                      if text.startswith("fault stop"))
+        assert t_stop - t0 <= timing.heartbeat_timeout + 2e-3, (t_stop - t0)
+        r.sim.pull_off_bus("actuator2", off=False)

@@ -12,7 +12,9 @@ and, once a SYNC in the cycle (:meth:`Heartbeats.tick`):
   again after a stall of the master's own cycle (its queue of frames is taken first: a host that did not
   run the master is not a drive that stopped);
 * finds a drive that rebooted (its boot-up message, NMT state 0x00: its settings and its home are lost)
-  or that left NMT operational while the cycle runs (its heartbeat says pre-operational or stopped).
+  or that is not in NMT operational while the cycle runs (a heartbeat that comes more than a heartbeat
+  timeout after the cycle started and says pre-operational or stopped: a drive that left operational, or
+  never got there).
 
 Each is returned once, as text naming the drive and the figures, for a fault stop. The drives'
 heartbeat frames come in by their COB-ID (:meth:`Heartbeats.routes`) with the frame's timestamp (wall
@@ -57,9 +59,9 @@ class Heartbeats:
         self._state: list[int | None] = [None] * n
         self._boots = [0] * n                # boot-up messages received
         self._boots_seen = [0] * n           # ... of them judged
-        self._operational = [False] * n      # operational seen since the cycle started
+        self._at: list[float] = [-math.inf] * n   # s: when the last heartbeat came (its state: _state)
         self._lost = [False] * n             # reported lost (once until it comes back)
-        self._left = [False] * n             # reported out of operational (once)
+        self._left = [False] * n             # reported not operational (once)
         self._msg = Frame(arbitration_id=0x700 + MASTER_NODE_ID, data=bytes([_OPERATIONAL]), is_extended_id=False)
         self._next_tx = -math.inf
         self._next_check = math.inf
@@ -67,6 +69,7 @@ class Heartbeats:
         #: A drive rebooted since the cycle started (its settings are gone: the bus must be brought up again).
         self.rebooted = False
         self.running = False                 # the cycle runs: operational is expected, losses judged
+        self._expect = math.inf              # s: from then on a heartbeat must say operational
 
     # ---------------------------------------------------------------------------- receive
 
@@ -84,14 +87,12 @@ class Heartbeats:
             state = data[0] & 0x7F
             self._last[i] = max(self._last[i], t)
             self._state[i] = state
+            self._at[i] = t
             self._lost[i] = False
             if state == _OPERATIONAL:
-                if self.running:
-                    self._operational[i] = True
                 return False
             if state == _BOOT_UP:
                 self._boots[i] += 1
-                self._operational[i] = False
             self._news = True
             return False
         return handle
@@ -116,8 +117,8 @@ class Heartbeats:
     def start(self, now: float) -> None:
         """The cycle starts (at ``now``): the watch restarts, operational is expected from the next heartbeat."""
         self._since = [now] * len(self._drives)
-        self._operational = [False] * len(self._drives)
         self._left = [False] * len(self._drives)
+        self._expect = now + self.timeout if self.period > 0.0 else now + 1.0
         self._boots_seen = list(self._boots)
         self.rebooted = False
         self._next_tx = -math.inf
@@ -128,8 +129,10 @@ class Heartbeats:
         """The cycle stops: nothing more is judged (a shutdown's NMT stop is no fault)."""
         self.running = False
 
-    def _news_of_states(self) -> list[tuple[int, str]] | None:
-        """The boot-ups and the drives out of operational since the last look."""
+    def _news_of_states(self, now: float) -> list[tuple[int, str]] | None:
+        """The boot-ups and the drives not in operational since the last look (at ``now``, s)."""
+        if now < self._expect:               # (the drives' states just after the NMT start: not yet)
+            return None
         self._news = False
         out: list[tuple[int, str]] = []
         boots, seen = self._boots, self._boots_seen
@@ -140,10 +143,10 @@ class Heartbeats:
                 out.append((i, f"{d.map.label} rebooted (boot-up message): its settings and its home are lost; "
                                "~/init brings it up again"))
             state = self._state[i]
-            if (self._operational[i] and state is not None and state not in (_OPERATIONAL, _BOOT_UP)
+            if (state is not None and state not in (_OPERATIONAL, _BOOT_UP) and self._at[i] >= self._expect
                     and not self._left[i] and self.running):
                 self._left[i] = True
-                out.append((i, f"{d.map.label} left NMT operational: its heartbeat says "
+                out.append((i, f"{d.map.label} is not in NMT operational: its heartbeat says "
                                f"{_NMT_NAMES.get(state, hex(state))}"))
         return out or None
 
@@ -158,7 +161,7 @@ class Heartbeats:
         if skipped:                                    # the master did not run: its watch starts again
             self._since = [max(s, now) for s in self._since]
             self._next_check = now + self.timeout
-        out = self._news_of_states() if self._news else None
+        out = self._news_of_states(now) if self._news else None
         if now < self._next_check:
             return out
         nxt = math.inf
