@@ -135,3 +135,34 @@ def test_a_missing_or_unreadable_file_is_named(tmp_path: Path) -> None:
     bad.write_text("[1000]\nParameterName=Device type\nObjectType=0x7\nDataType=zzz\n")
     with pytest.raises(EdsError, match=r"broken.eds: not a readable EDS/DCF file"):
         check_hardware_eds(load_hardware(str(_hardware_with(tmp_path, str(bad)))))
+
+
+def test_the_optional_entries_a_file_lacks_are_notes_and_one_it_lists_wrongly_is_refused(tmp_path: Path) -> None:
+    """0x607D and the RPDO deadline (0x1400 sub 5) are optional: a file without them passes the check with a
+    note naming each (the bring-up then does not write them); but one the file lists with another type or
+    access is refused, and so is a file without 0x6061 (read back after every 0x6060) or, for a drive that
+    homes, without its homing objects."""
+    hw = load_hardware(str(_hardware_with(tmp_path, _vendor_eds(tmp_path, {"607D": None, "607Dsub0": None,
+                                                                         "607Dsub1": None, "607Dsub2": None,
+                                                                         "1400sub5": None}).name)))
+    notes = check_hardware_eds(hw)
+    assert any(n.startswith("drive actuator2 (node 2), EDS ") and n.endswith("has no 0x607D:1 (position_limit_min)")
+               for n in notes), notes
+    assert any(n.endswith("has no 0x1400:5 (RPDO1 event timer (deadline monitoring))") for n in notes), notes
+    assert not [n for n in notes if "actuator1" in n]                    # the generic EDS has both
+    cases: tuple[tuple[dict[str, dict[str, str] | None], str], ...] = (
+            ({"607Dsub1": {"DataType": "0x0007"}}, r"0x607D:1 \(position_limit_min\) is UNSIGNED32, the master uses "
+                                                    r"it as INTEGER32"),
+            ({"1400sub5": {"AccessType": "ro"}}, r"PDO parameter 0x1400:5 \(RPDO1 event timer "
+                                                 r"\(deadline monitoring\)\) is not a writable UNSIGNED16"),
+            ({"6061": None}, r"0x6061:0 \(modes_of_operation_display\) is not in the object dictionary"))
+    for change, message in cases:
+        path = _vendor_eds(tmp_path, change)
+        with pytest.raises(EdsError, match=message):
+            check_hardware_eds(load_hardware(str(_hardware_with(tmp_path, path.name))))
+    homing = yaml.safe_load(_hardware_with(tmp_path, _vendor_eds(tmp_path, {"6098": None}).name).read_text())
+    homing["drives"]["actuator2"]["homing"] = {"method": 35}
+    path = tmp_path / "homing.yaml"
+    path.write_text(yaml.safe_dump(homing, sort_keys=False))
+    with pytest.raises(EdsError, match=r"0x6098:0 \(homing_method\) is not in the object dictionary"):
+        check_hardware_eds(load_hardware(str(path)))
