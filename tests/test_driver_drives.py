@@ -6,6 +6,7 @@ healthy bring-up that never reports an ERROR on /diagnostics. The test reads the
 from __future__ import annotations
 
 import math
+import re
 import struct
 import time
 from pathlib import Path
@@ -122,16 +123,14 @@ def test_a_fault_shown_by_the_statusword_alone_latches_the_stop_in_wall_clock(gr
     r = call(probe, "sim/actuator2/inject_fault")
     assert r.success, r.message
 
-    def stopped() -> bool:
-        st = status(diag, "safety")
-        return st is not None and st.level == DiagnosticStatus.ERROR and "0x603F" not in st.message
-
     probe.wait_for(lambda: "error code 0x2310 (continuous over-current)" in safety_message(diag), 20.0,
                    "the fault stop with the error code read by SDO", graph, lambda: safety_message(diag))
     message = safety_message(diag)
-    assert message.startswith("fault stop: drive actuator2 (node 2) faulted (actuator2: fault, statusword 0x"), message
+    # (the drive's state when that /diagnostics was sent: the code may answer within its 20 ms fault reaction)
+    assert re.match(r"fault stop: drive actuator2 \(node 2\) faulted \(actuator2: fault( reaction active)?, "
+                    r"statusword 0x[0-9A-F]{4}, error code 0x2310 \(continuous over-current\)\)", message), message
     drive = status(diag, "drive actuator2")
-    assert drive.level == DiagnosticStatus.ERROR and drive.message == "fault"
+    assert drive.level == DiagnosticStatus.ERROR and drive.message in ("fault reaction active", "fault")
     assert value(drive, "error_code") == "0x2310 (continuous over-current)" and value(drive, "last_emcy") == "none"
     time.sleep(1.0)                                      # 50 fault reactions: still in Fault, the stop latched
     assert status(diag, "drive actuator2").message == "fault" and status(diag, "safety").level == DiagnosticStatus.ERROR
