@@ -252,6 +252,8 @@ def test_malformed_commands_change_nothing_on_the_bus(graph: Graph, probe: Probe
     ({"simulate": True, "can_interface": "socketcan"}, "can_interface must be 'virtual'"),
     ({"lockstep": True}, "needs simulate:=true"),
     ({"simulate": True, "sync_period": 5.0}, "sync_period out of range"),
+    ({"simulate": True, "heartbeat_period": 20.0, "heartbeat_factor": 5.0},
+     "heartbeat_period x heartbeat_factor = 100 s does not fit the drives' consumer heartbeat time"),
 ])
 def test_bad_start_parameters_say_why(graph: Graph, params: dict[str, object], message: str) -> None:
     node = graph.start("rdja_drivers", "can_motor_driver", params=params)

@@ -109,3 +109,20 @@ def test_a_silent_drive_is_named_with_the_object_and_the_time_waited() -> None:
         m.configure()
     assert [t for lv, t in events if lv == "warn" and t.startswith("bring-up 1 of 2 failed")], events
     assert m.bus_state == "down"
+
+
+@pytest.mark.parametrize(("timing", "message"), [
+    (MasterTiming(sdo_timeout=0.0), r"sdo_timeout must be in \[0\.001, 60\], got 0\.0"),
+    (MasterTiming(state_timeout=float("nan")), r"state_timeout must be in \[0\.01, 600\], got nan"),
+    (MasterTiming(heartbeat_factor=1.0), r"heartbeat_factor must be in \[1\.5, 100\], got 1\.0"),
+    (MasterTiming(sdo_retries=0), r"sdo_retries must be in \[1, 100\], got 0"),
+    (MasterTiming(bringup_retries=-1), r"bringup_retries must be in \[0, 100\], got -1"),
+    (MasterTiming(heartbeat_period=0.0005), r"heartbeat_period must be 0 \(off\) or in \[0\.001, 65\.535\] s"),
+    (MasterTiming(heartbeat_period=20.0, heartbeat_factor=5.0),
+     r"heartbeat_period x heartbeat_factor = 100 s does not fit the drives' consumer heartbeat time \(0x1016"),
+])
+def test_timings_out_of_range_are_refused_naming_the_figure(timing: MasterTiming, message: str) -> None:
+    """A timeout, a try count or a heartbeat out of its range (or a consumer time 0x1016 cannot hold) is refused
+    when the master is made, naming the figure; nothing is opened."""
+    with pytest.raises(ValueError, match=message):
+        Cia402Master(RDJA, BusConfig("virtual", "test-master-drives-timing"), timing=timing)
