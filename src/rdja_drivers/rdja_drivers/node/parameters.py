@@ -9,7 +9,7 @@ from rcl_interfaces.msg import IntegerRange, ParameterDescriptor
 from rclpy.node import Node
 
 from rdja_drivers.master.timing import MasterTiming
-from rdja_msgs_py.node_support import StartupError, descriptor, float_reason
+from rdja_msgs_py.node_support import DISCOVERY_WAIT, StartupError, descriptor, float_reason
 
 __all__ = ["LOG_SUFFIXES", "NODE_NAME", "DriverParameters", "declare_parameters", "timeout_reason"]
 
@@ -41,6 +41,7 @@ class DriverParameters:
     lockstep_wait: float          # s, wall clock
     lockstep_rate: float          # maximum real-time factor in lockstep (0: none)
     diagnostic_period: float      # s
+    discovery_wait: float         # s from rclpy's init spent looking for another driver of this name
     timing: MasterTiming          # the master's timeouts and heartbeats
 
 
@@ -90,6 +91,10 @@ def declare_parameters(node: Node) -> DriverParameters:
             low=0.0, high=100.0, read_only=True)).value),
         diagnostic_period=float(d("diagnostic_period", 0.5, descriptor(
             "Seconds between /diagnostics messages.", low=0.05, high=60.0, read_only=True)).value),
+        discovery_wait=float(d("discovery_wait", DISCOVERY_WAIT, descriptor(
+            "Seconds from the start in which the driver looks for another node of its name on the domain and "
+            "refuses to start beside it (a second stack); the default covers one Fast DDS announcement period "
+            "(3 s) and a loaded host's delays; 0: one look only.", low=0.0, high=60.0, read_only=True)).value),
         timing=_declare_timing(node))
     _check_startup(p)
     return p
