@@ -9,6 +9,7 @@ from dataclasses import replace
 import can
 from rdja_master_rig import RDJA, Rig
 
+from rdja_drivers.master.bus import MasterError
 from rdja_drivers.master.heartbeat import MASTER_NODE_ID
 from rdja_drivers.master.timing import MasterTiming
 from rdja_drivers.nmt import NMT_ENTER_PREOPERATIONAL
@@ -92,4 +93,24 @@ def test_a_drive_silent_in_pre_operational_is_a_fault_stop_naming_it_by_its_hear
         t_stop = next(t for t, (lv, text) in zip(r.event_times, r.events, strict=True)
                       if text.startswith("fault stop"))
         assert t_stop - t0 <= timing.heartbeat_timeout + 2e-3, (t_stop - t0)
+        r.sim.pull_off_bus("actuator2", off=False)
+
+
+def test_an_enable_that_a_fault_stop_interrupts_fails_at_once_naming_the_stop() -> None:
+    """Actuator 2 off the bus before the enable: it never reaches operation enabled, and its lost heartbeat
+    (60 ms) latches a fault stop while the enable waits; the enable fails then, naming that stop, not after
+    its 5 s timeout with the drives' states alone."""
+    with Rig(RDJA, timing=TIMING) as r:
+        r.m.configure()
+        r.run(0.1)
+        r.sim.pull_off_bus("actuator2")
+        t0 = r.m.now
+        try:
+            r.m.enable(timeout=5.0)
+        except MasterError as exc:
+            text = str(exc)
+        else:
+            raise AssertionError("enabled with a drive off the bus")
+        assert "a fault stop latched after" in text and "heartbeat of drive actuator2 (node 2) lost" in text, text
+        assert r.m.now - t0 < 1.0, (r.m.now - t0)          # simulated s: the heartbeat bound, not the timeout
         r.sim.pull_off_bus("actuator2", off=False)

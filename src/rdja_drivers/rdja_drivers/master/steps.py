@@ -67,7 +67,8 @@ class StateSteps:
             self._slot.clear()               # nothing from before: a controller's next command is the first
             targets = states.targets         # (one list, changed in place)
             try:
-                self._wait(lambda i, d: held.reached(i, d, targets[i]), timeout, "operation enabled")
+                self._wait(lambda i, d: held.reached(i, d, targets[i]), timeout, "operation enabled",
+                           stopped=lambda: states.fault)
             except MasterError:
                 states.enable_failed()       # a failed bring-up leaves the power stages off
                 raise
@@ -113,14 +114,22 @@ class StateSteps:
                 except MasterError as exc:
                     self._reporter.emit("warn", f"shutting down: {exc}")
 
-    def _wait(self, ok: Callable[[int, Drive], bool], timeout: float, what: str) -> None:
+    def _wait(self, ok: Callable[[int, Drive], bool], timeout: float, what: str,
+              stopped: Callable[[], str] = lambda: "") -> None:
+        """Until every drive is ``ok``; MasterError naming the ones that are not after ``timeout`` s, or at
+        once, naming it, when ``stopped`` gives a fault stop latched meanwhile (the enable cannot finish)."""
         drives = self._drives
         deadline = time.monotonic() + timeout
+        t0 = time.monotonic()
         while time.monotonic() < deadline:
             if all(d.state is not None and ok(i, d) for i, d in enumerate(drives)):
                 return
             if not self._cycle.running:
                 break
+            why = stopped()
+            if why:
+                raise MasterError(f"drives did not reach {what}: a fault stop latched after "
+                                  f"{time.monotonic() - t0:.3f} s of the {timeout:g} s: {why}")
             time.sleep(0.002)
         bad = [f"{d.spec.name} is {d.state or 'silent'}" + (f" ({d.emcy})" if d.emcy else "")
                + (f" (statusword 0x6041 = 0x{d.statusword:04X}, controlword 0x6040 = "
