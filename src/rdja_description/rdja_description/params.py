@@ -18,11 +18,13 @@ import numpy.typing as npt
 from rdja_description.config_reader import ParameterError, YamlReader, config_names, find_config, read_yaml
 
 __all__ = [
+    "ARM_MECHANISMS",
     "ArmParams",
     "MotorModel",
     "ParameterError",
     "RdjaParams",
     "SpringPack",
+    "Structure",
     "SweepSpec",
     "config_path",
     "load_arm",
@@ -252,12 +254,23 @@ def load_rdja(name: str = "nagai2011") -> RdjaParams:
     return params
 
 
-# ------------------------------------------------------------------------------------------ 1m2b arm
+# ---------------------------------------------------------------------------------- 1m2b and 4m arms
+
+#: The actuation structures of [1m2b] Fig. 1: "1m2b" (a mono-articular SEA on joint 1 and a bi-articular
+#: antagonistic pair) and "4m" (an antagonistic pair on each joint).
+Structure = Literal["1m2b", "4m"]
+#: The ``mechanism`` of a parameter-set file for each structure.
+ARM_MECHANISMS: dict[str, Structure] = {"arm_1m2b": "1m2b", "arm_4m": "4m"}
 
 
 @dataclass(frozen=True)
 class ArmParams:
-    """The two-link arm of [1m2b]: geometry, springs, motors and co-contraction bounds (Table I)."""
+    """The two-link arm of [1m2b]: geometry, springs, motors and co-contraction bounds (Table I).
+
+    ``structure`` is the arm the set describes. A 1m2b set holds everything both structures of the paper
+    need (Table I is one table for both, so the analysis compares them on it); a 4m set (``arm_4m``) has
+    no SEA and no free pulley: its ``r12`` and ``k3`` are 0 (absent).
+    """
 
     name: str
     source: str          # the parameter-set YAML
@@ -281,6 +294,7 @@ class ArmParams:
     I1: float = 0.0
     I2: float = 0.0
     reported: dict[str, float] = field(default_factory=dict, compare=False)
+    structure: Structure = "1m2b"
 
     @property
     def k3_net(self) -> float:
@@ -290,9 +304,15 @@ class ArmParams:
     def validate(self) -> None:
         """Raise ParameterError on a value that cannot describe a working arm."""
         _check_physical(self, self.source)
-        for name in ("L1", "L2", "r_m", "r1", "r2", "r12", "k2", "k3", "tau_motor_max", "f_cc_min", "f_cc_max"):
+        if self.structure not in ("1m2b", "4m"):
+            raise ParameterError(f"{self.source}: structure: must be '1m2b' or '4m', got {self.structure!r}")
+        sea = ("r12", "k3") if self.structure == "1m2b" else ()
+        for name in ("L1", "L2", "r_m", "r1", "r2", *sea, "k2", "tau_motor_max", "f_cc_min", "f_cc_max"):
             if getattr(self, name) <= 0.0:
                 raise ParameterError(f"{self.source}: {name}: must be > 0, got {getattr(self, name)}")
+        if self.structure == "4m" and (self.r12 != 0.0 or self.k3 != 0.0):
+            raise ParameterError(f"{self.source}: a 4m arm has no free pulley r12 and no SEA spring k3 "
+                                 f"(got r12 = {self.r12}, k3 = {self.k3})")
         for name in ("m1", "m2", "I1", "I2"):
             if getattr(self, name) < 0.0:
                 raise ParameterError(f"{self.source}: {name}: must be >= 0, got {getattr(self, name)}")
@@ -306,32 +326,43 @@ class ArmParams:
                 f"{f_vertex:.3g} N")
 
 
-def load_arm(name: str = "salvucci2013") -> ArmParams:
-    """Load a two-link arm parameter set (a preset name or a YAML path) with its URDF."""
+def load_arm(name: str = "salvucci2013", structure: Structure | None = None) -> ArmParams:
+    """Load a two-link arm parameter set (a preset name or a YAML path) with its URDF.
+
+    The file's ``mechanism`` says the structure: ``arm_1m2b`` or ``arm_4m`` (a 4m set has no ``pulleys.r12``
+    and no SEA ``springs.k3``/``sea_arrangement``). ``structure``, if given, is the one the caller needs: a
+    set of the other structure is refused (a 1m2b set also describes the paper's 4m arm: Table I).
+    """
     from rdja_description.arm.urdf import read_arm
 
     path = config_path(name)
     r = YamlReader(read_yaml(path), str(path))
-    if r.text("mechanism") != "arm_1m2b":
-        raise r.fail("mechanism", f"expected 'arm_1m2b', got {r.raw('mechanism')!r}")
+    mechanism = r.text("mechanism")
+    if mechanism not in ARM_MECHANISMS:
+        raise r.fail("mechanism", f"expected one of {', '.join(ARM_MECHANISMS)}, got {r.raw('mechanism')!r}")
+    kind = ARM_MECHANISMS[mechanism]
+    if structure is not None and kind != structure and not (kind == "1m2b" and structure == "4m"):
+        raise r.fail("mechanism", f"{mechanism} describes a {kind} arm; a {structure} arm's parameter set is needed")
     urdf = urdf_path(r.text("urdf"))
     try:
         links = read_arm(urdf)
     except (OSError, ValueError, RuntimeError) as exc:
         raise ParameterError(f"{path}: urdf: {urdf}: {exc}") from exc
-    arrangement = r.text("springs.sea_arrangement", ("pair", "resultant"))
+    sea = kind == "1m2b"
+    arrangement = r.text("springs.sea_arrangement", ("pair", "resultant")) if sea else "pair"
     params = ArmParams(
         name=r.text("name"), source=str(path), urdf=urdf,
         L1=r.positive("links.L1"), L2=r.positive("links.L2"),
         r_m=r.positive("pulleys.r_m"), r1=r.positive("pulleys.r1"), r2=r.positive("pulleys.r2"),
-        r12=r.positive("pulleys.r12"),
+        r12=r.positive("pulleys.r12") if sea else 0.0,
         k0=r.number("springs.k0"), k1=r.number("springs.k1"), k2=r.positive("springs.k2"),
-        k3=r.positive("springs.k3"),
+        k3=r.positive("springs.k3") if sea else 0.0,
         sea_arrangement="pair" if arrangement == "pair" else "resultant",
         tau_motor_max=r.positive("motors.tau_max"),
         f_cc_min=r.positive("co_contraction.min"), f_cc_max=r.positive("co_contraction.max"),
         m1=links.m1, m2=links.m2, I1=links.I1, I2=links.I2,
         reported=r.numbers("reported") if r.has("reported") else {},
+        structure=kind,
     )
     params.validate()
     for what, yaml_value, urdf_value in (("links.L1", params.L1, links.L1), ("links.L2", params.L2, links.L2)):

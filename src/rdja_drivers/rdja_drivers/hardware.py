@@ -15,6 +15,10 @@ adds what only the bus knows:
   (0x60E4) is wired to a joint encoder, that encoder in ``joint_encoders``;
 * ``rpdo_timeout``: the drives' RPDO deadline monitoring (0x1400 sub 5), after which a drive stops by
   itself (EMCY 0x8250) when the master falls silent;
+* ``sync_period`` (optional, s, default 1 ms): the SYNC period the PDO mapping is sized for, the driver's
+  default ``sync_period`` on this hardware (the 4m arm's four drives need 2 ms on 1 Mbit/s);
+* ``mechanism``: ``rdja`` (2 drives, CST), ``arm`` (the 1m2b arm: mono, flexor, extensor) or ``arm4m``
+  (the 4m arm: flexor1, extensor1, flexor2, extensor2), both arms CSP with two joint encoders;
 * ``sim``: what the simulated plant needs beyond the paper (hard-stop contact, arm motor inertia and
   servo gains), marked as assumptions in the files.
 
@@ -35,9 +39,10 @@ from rdja_description.params import ArmParams, RdjaParams, load_arm, load_rdja
 from rdja_drivers.eds import EdsError, resolve_eds
 from rdja_drivers.object_dictionary import OBJECTS, OdObject
 from rdja_drivers.pdo import PDO_MAX_BYTES
-from rdja_msgs_py.names import ARM_ACTUATORS, ARM_JOINTS, RDJA_ACTUATORS, Mechanism
+from rdja_msgs_py.names import ARM_JOINTS, MECHANISMS, Mechanism, actuators_of
 
 __all__ = [
+    "DEFAULT_SYNC_PERIOD",
     "MODES",
     "ArmSimSpec",
     "DriveSpec",
@@ -47,10 +52,14 @@ __all__ = [
     "RdjaSimSpec",
     "hardware_names",
     "hardware_path",
+    "hardware_sync_period",
     "load_hardware",
 ]
 
 TWO_PI = 2.0 * math.pi
+
+#: SYNC period of a hardware file that does not give one, s.
+DEFAULT_SYNC_PERIOD = 1e-3
 
 #: Modes of operation (0x6060) by name.
 MODES: dict[str, int] = {"csp": 8, "cst": 10}
@@ -200,6 +209,7 @@ class HardwareSpec:
     joint_encoders: tuple[JointEncoderSpec, ...]
     params: RdjaParams | ArmParams
     sim: RdjaSimSpec | ArmSimSpec
+    sync_period: float = 1e-3   # s, the SYNC period the PDO mapping is sized for (the driver's default)
 
     @property
     def mode_code(self) -> int:
@@ -300,18 +310,21 @@ def load_hardware(name: str = "nagai2011") -> HardwareSpec:
 
 def _load(path: Path) -> HardwareSpec:
     r = YamlReader(read_yaml(path, HardwareError), str(path), HardwareError)
-    mechanism = r.text("mechanism", ("rdja", "arm"))
+    mechanism = r.text("mechanism", MECHANISMS)
     parameter_set = r.text("parameter_set")
     try:
-        params: RdjaParams | ArmParams = load_rdja(parameter_set) if mechanism == "rdja" else load_arm(parameter_set)
+        params: RdjaParams | ArmParams = (load_rdja(parameter_set) if mechanism == "rdja" else
+                                          load_arm(parameter_set, structure="4m" if mechanism == "arm4m" else "1m2b"))
     except ParameterError as exc:
         raise HardwareError(f"{path}: parameter_set: {exc}") from exc
     mode = r.text("mode", tuple(MODES))
     rpdo_timeout = r.number("rpdo_timeout", low=0.002, high=65.535)
-    expected = RDJA_ACTUATORS if mechanism == "rdja" else ARM_ACTUATORS
+    sync_period = r.number("sync_period", low=0.0005, high=0.1) if r.has("sync_period") else DEFAULT_SYNC_PERIOD
+    expected = actuators_of(mechanism)
+    arm = mechanism != "rdja"
     if mechanism == "rdja" and mode != "cst":
         raise r.fail("mode", "the RDJ-DA impedance controller commands torques: must be 'cst'")
-    if mechanism == "arm" and mode != "csp":
+    if arm and mode != "csp":
         raise r.fail("mode", "the arm controller commands motor angles: must be 'csp'")
     drives_raw = r.raw("drives", whole=False)
     if not isinstance(drives_raw, dict) or list(drives_raw) != list(expected):
@@ -319,7 +332,7 @@ def _load(path: Path) -> HardwareSpec:
         raise r.fail("drives", f"must name exactly {', '.join(expected)} in this order, got {got!r}")
 
     encoders: list[JointEncoderSpec] = []
-    if mechanism == "arm":
+    if arm:
         enc_raw = r.raw("joint_encoders", whole=False)
         if not isinstance(enc_raw, dict) or list(enc_raw) != list(ARM_JOINTS):
             raise r.fail("joint_encoders", f"must name exactly {', '.join(ARM_JOINTS)}, got {enc_raw!r}")
@@ -407,6 +420,17 @@ def _load(path: Path) -> HardwareSpec:
     name = r.text("name")
     r.reject_unknown_keys()
     return HardwareSpec(
-        name=name, source=str(path), mechanism="rdja" if mechanism == "rdja" else "arm",
+        name=name, source=str(path), mechanism=_MECHANISM[mechanism],
         parameter_set=parameter_set, mode="cst" if mode == "cst" else "csp", rpdo_timeout=rpdo_timeout,
-        drives=tuple(drives), joint_encoders=tuple(encoders), params=params, sim=sim)
+        drives=tuple(drives), joint_encoders=tuple(encoders), params=params, sim=sim, sync_period=sync_period)
+
+
+_MECHANISM: dict[str, Mechanism] = {m: m for m in MECHANISMS}
+
+
+def hardware_sync_period(name: str) -> float:
+    """The SYNC period (s) a hardware file's PDO mapping is sized for (``sync_period``, default 1 ms), read
+    without loading the rest; HardwareError for a file that cannot be read or a value out of range."""
+    path = hardware_path(name)
+    r = YamlReader(read_yaml(path, HardwareError), str(path), HardwareError)
+    return r.number("sync_period", low=0.0005, high=0.1) if r.has("sync_period") else DEFAULT_SYNC_PERIOD

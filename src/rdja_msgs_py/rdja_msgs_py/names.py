@@ -12,22 +12,28 @@ from typing import Literal
 
 __all__ = [
     "ARM",
+    "ARM4M",
+    "ARM4M_ACTUATORS",
     "ARM_ACTUATORS",
     "ARM_JOINTS",
     "BASE_FRAME",
     "CLOCK",
     "DIAGNOSTICS",
+    "MECHANISMS",
     "OUTPUT_FRAME",
     "RDJA",
     "RDJA_ACTUATORS",
     "RDJA_JOINTS",
     "Mechanism",
     "Topics",
+    "actuators_of",
     "all_topics",
     "topics_for",
 ]
 
-Mechanism = Literal["rdja", "arm"]
+#: The mechanisms: the RDJ-DA joint, the 1m2b arm, the 4m arm (two antagonistic pairs, for comparison).
+Mechanism = Literal["rdja", "arm", "arm4m"]
+MECHANISMS: tuple[Mechanism, ...] = ("rdja", "arm", "arm4m")
 
 #: RDJ-DA actuator names on ``actuator_states`` / ``actuator_commands``.
 RDJA_ACTUATORS: tuple[str, str] = ("actuator1", "actuator2")
@@ -35,7 +41,10 @@ RDJA_ACTUATORS: tuple[str, str] = ("actuator1", "actuator2")
 RDJA_JOINTS: tuple[str, str, str, str] = ("output", "q1", "q2", "spring")
 #: 1m2b arm motor names (motor angles alpha1, phi12, epsilon12 as position).
 ARM_ACTUATORS: tuple[str, str, str] = ("mono", "flexor", "extensor")
-#: 1m2b arm joint names (measured theta).
+#: 4m arm motor names (motor angles phi1, epsilon1, phi2, epsilon2 as position): a flexor and an extensor
+#: on each joint.
+ARM4M_ACTUATORS: tuple[str, str, str, str] = ("flexor1", "extensor1", "flexor2", "extensor2")
+#: Arm joint names (measured theta), both structures.
 ARM_JOINTS: tuple[str, str] = ("joint1", "joint2")
 
 #: Frame of the RDJ-DA external wrench (torque about z of the output joint).
@@ -60,6 +69,7 @@ class Topics:
     reference: str = ""             # RDJ-DA: user -> controller
     end_effector_wrench: str = ""   # arm: estimator -> anyone
     equilibrium: str = ""           # arm: user -> controller
+    equilibrium_load: str = ""      # arm: user -> controller (the end-effector force the equilibrium holds)
 
 
 RDJA = Topics(
@@ -72,26 +82,41 @@ RDJA = Topics(
     reference="rdja/reference",
 )
 
-ARM = Topics(
-    actuator_states="arm/actuator_states",
-    actuator_commands="arm/actuator_commands",
-    joint_states="arm/joint_states",
-    sim_external_wrench="arm/sim/external_wrench",
-    sim_ground_truth="arm/sim/ground_truth",
-    end_effector_wrench="arm/end_effector_wrench",
-    equilibrium="arm/equilibrium",
-)
+def _arm_topics(ns: str) -> Topics:
+    return Topics(
+        actuator_states=f"{ns}/actuator_states",
+        actuator_commands=f"{ns}/actuator_commands",
+        joint_states=f"{ns}/joint_states",
+        sim_external_wrench=f"{ns}/sim/external_wrench",
+        sim_ground_truth=f"{ns}/sim/ground_truth",
+        end_effector_wrench=f"{ns}/end_effector_wrench",
+        equilibrium=f"{ns}/equilibrium",
+        equilibrium_load=f"{ns}/equilibrium_load",
+    )
+
+
+#: The 1m2b arm's topics (namespace ``arm``).
+ARM = _arm_topics("arm")
+#: The 4m arm's topics (namespace ``arm4m``): the same topics as the 1m2b arm's.
+ARM4M = _arm_topics("arm4m")
+_TOPICS: dict[str, Topics] = {"rdja": RDJA, "arm": ARM, "arm4m": ARM4M}
+_ACTUATORS: dict[str, tuple[str, ...]] = {"rdja": RDJA_ACTUATORS, "arm": ARM_ACTUATORS, "arm4m": ARM4M_ACTUATORS}
 
 
 def topics_for(mechanism: str) -> Topics:
-    """The default topics of ``rdja`` or ``arm``."""
-    if mechanism == "rdja":
-        return RDJA
-    if mechanism == "arm":
-        return ARM
-    raise ValueError(f"unknown mechanism {mechanism!r}: expected 'rdja' or 'arm'")
+    """The default topics of ``rdja``, ``arm`` or ``arm4m``."""
+    try:
+        return _TOPICS[mechanism]
+    except KeyError:
+        raise ValueError(f"unknown mechanism {mechanism!r}: expected one of {', '.join(MECHANISMS)}") from None
+
+
+def actuators_of(mechanism: str) -> tuple[str, ...]:
+    """The actuator names of ``rdja``, ``arm`` or ``arm4m`` on actuator_states / actuator_commands."""
+    topics_for(mechanism)
+    return _ACTUATORS[mechanism]
 
 
 def all_topics(mechanism: str) -> tuple[str, ...]:
-    """Every topic of ``rdja`` or ``arm`` (relative names, in :class:`Topics` order)."""
+    """Every topic of ``rdja``, ``arm`` or ``arm4m`` (relative names, in :class:`Topics` order)."""
     return tuple(t for t in astuple(topics_for(mechanism)) if t)

@@ -52,7 +52,7 @@ THETA2_DEG: Vec = np.arange(1.0, 180.0)
 
 def equilibrium_joint_stiffness(p: ArmParams, theta: npt.ArrayLike, structure: Structure, f_cc: float) -> Vec:
     """Joint stiffness Kj, N m/rad, of a structure holding its equilibrium at theta with co-contraction f_cc."""
-    if inputs.structure(structure) == "1m2b":
+    if inputs.structure_of(p, structure) == "1m2b":
         return joint_stiffness_1m2b(p, theta, motor_angles_1m2b(p, theta, f_cc))
     return joint_stiffness_4m(p, theta, motor_angles_4m(p, theta, f_cc))
 

@@ -1,16 +1,18 @@
-"""The 1m2b arm estimator step: paired motor and joint readings -> the end-effector force.
+"""The arm estimator step: paired motor and joint readings -> the end-effector force.
 
-A reading is one message of either topic: the motor angles (alpha1, phi12, epsilon12, rad) or the joint
-angles theta (rad), with its stamp. The step pairs a reading with the first one of the other kind within
-``pair_tolerance`` s and computes, for the later stamp of the two, the joint torques T of the springs
-([1m2b] eq. 13-19) and the end-effector force F = J⁻ᵀ T (the force the springs exert through the end
-effector). It returns the estimate, ``None`` while the reading waits for its partner, or a
-:class:`~rdja_control.step.Drop`: a stamp not later than the last estimate's (stale), a non-finite or
-wrongly sized reading, or a pose where F is undefined (malformed).
+A reading is one message of either topic: the motor angles (rad; 1m2b: alpha1, phi12, epsilon12; 4m: phi1,
+epsilon1, phi2, epsilon2, the ``structure``'s motors) or the joint angles theta (rad), with its stamp. The
+step pairs a reading with the first one of the other kind within ``pair_tolerance`` s and computes, for the
+later stamp of the two, the joint torques T of the springs ([1m2b] eq. 13-19, or eq. 1-9 for the 4m arm)
+and the end-effector force F = J⁻ᵀ T (the force the springs exert through the end effector). It returns
+the estimate, ``None`` while the reading waits for its partner, or a :class:`~rdja_control.step.Drop`: a
+stamp not later than the last estimate's (stale), a non-finite or wrongly sized reading, or a pose where F
+is undefined (malformed).
 
 At 1 kHz the step works on Python floats: each reading's values are read once into floats and checked
-there, the torque and the force come from the scalar model (:func:`joint_torque_1m2b_scalar`,
-:func:`end_effector_force_scalar`, the same arithmetic as the public array functions) on the arm's
+there, the torque and the force come from the scalar model (:func:`joint_torque_1m2b_scalar` or
+``joint_torque_4m_scalar``, :func:`end_effector_force_scalar`, the same arithmetic as the public array
+functions) on the arm's
 :class:`~rdja_description.arm.constants.ArmConstants` gathered at construction, and the estimate is
 built without the frozen dataclass's per-field ``object.__setattr__`` (:func:`frozen_instance`).
 """
@@ -27,7 +29,7 @@ import numpy.typing as npt
 from rdja_control.step import Drop
 from rdja_description.arm.constants import ArmConstants
 from rdja_description.arm.kinematics import end_effector_force_scalar
-from rdja_description.arm.torque import joint_torque_1m2b_scalar
+from rdja_description.arm.structure import ArmStructure, arm_structure
 from rdja_description.fast import all_finite, frozen_instance
 from rdja_description.params import ArmParams
 
@@ -43,7 +45,7 @@ class ArmReading:
     t: float
     stamp_ns: int
     values: Vec
-    motors: bool   # True: motor angles (3,); False: joint angles theta (2,)
+    motors: bool   # True: motor angles (n,); False: joint angles theta (2,)
 
 
 @dataclass(frozen=True)
@@ -59,16 +61,19 @@ class ArmEstimate:
 
 
 class ArmEstimatorStep:
-    """Pairing and the end-effector force of the 1m2b arm (see the module)."""
+    """Pairing and the end-effector force of the arm of ``structure`` (see the module)."""
 
-    def __init__(self, params: ArmParams, pair_tolerance: float = 2e-4) -> None:
-        self.p = params
+    def __init__(self, params: ArmParams, pair_tolerance: float = 2e-4, structure: str = "1m2b") -> None:
+        self.structure: ArmStructure = arm_structure(structure)
+        self.p = self.structure.check(params)
+        self._torque = self.structure.joint_torque_scalar
+        self._n = self.structure.n_motors
         self.pair_tolerance = float(pair_tolerance)
         self.motors: deque[ArmReading] = deque(maxlen=20)
         self.joints: deque[ArmReading] = deque(maxlen=20)
         self.last_t: float | None = None
         self.theta = np.zeros(2)
-        self.m = np.zeros(3)
+        self.m = np.zeros(self._n)
 
     @property
     def p(self) -> ArmParams:
@@ -83,7 +88,7 @@ class ArmEstimatorStep:
     def step(self, r: ArmReading) -> ArmEstimate | Drop | None:
         """The estimate this reading completes, None while it waits for its partner, or why it is dropped."""
         motors = r.motors
-        size = 3 if motors else 2
+        size = self._n if motors else 2
         values = r.values
         if values.shape != (size,):
             return Drop("malformed", f"expected {size} positions, got shape {values.shape}")
@@ -110,14 +115,13 @@ class ArmEstimatorStep:
 
     def _compute(self, reading: ArmReading, theta: Vec, m: Vec,
                  theta_floats: list[float], m_floats: list[float]) -> ArmEstimate | Drop:
-        """The estimate of a checked pair (theta (2,), m (3,) rad, as arrays and as floats): T of the springs
-        (eq. 19) and F = J⁻ᵀ T, or the Drop of a pose without an end-effector force (singular, or an
+        """The estimate of a checked pair (theta (2,), m (n,) rad, as arrays and as floats): T of the springs
+        (eq. 9 / 19) and F = J⁻ᵀ T, or the Drop of a pose without an end-effector force (singular, or an
         overflowed elongation or torque)."""
         c = self._constants
         theta1, theta2 = theta_floats
-        alpha1, phi12, epsilon12 = m_floats
         try:
-            T1, T2 = joint_torque_1m2b_scalar(c, theta1, theta2, alpha1, phi12, epsilon12)
+            T1, T2 = self._torque(c, theta1, theta2, *m_floats)
             Fx, Fy = end_effector_force_scalar(c, theta1, theta2, T1, T2)
         except ValueError as exc:
             return Drop("malformed", f"no end-effector force at theta = {np.round(theta, 4).tolist()} rad: {exc}",

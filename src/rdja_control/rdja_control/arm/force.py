@@ -42,7 +42,7 @@ def actuator_torque_limits(p: ArmParams, structure: Structure = "1m2b", f_cc: fl
     ``f_cc`` is the co-contraction force of the antagonistic pairs, N, in [f_cc_min, f_cc_max] (default: the
     minimum, the paper's condition for the maximum force); outside it a ValueError names the range.
     """
-    s = inputs.structure(structure)
+    s = inputs.structure_of(p, structure)
     f = co_contraction(p, f_cc)
     f_motor = p.tau_motor_max / p.r_m  # N, the largest cable force a motor holds
     pair = f_motor - f
@@ -53,7 +53,7 @@ def actuator_torque_limits(p: ArmParams, structure: Structure = "1m2b", f_cc: fl
 
 def torque_map(p: ArmParams, structure: Structure = "1m2b") -> Vec:
     """S with joint torques T = S tau of the joint-actuator torques tau (see the module)."""
-    if inputs.structure(structure) == "1m2b":
+    if inputs.structure_of(p, structure) == "1m2b":
         return np.array([[1.0, p.r12 / p.r2], [0.0, 1.0]])
     return np.eye(2)
 

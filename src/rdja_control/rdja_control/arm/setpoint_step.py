@@ -1,25 +1,48 @@
-"""The 1m2b arm set-point step: one drive sample -> motor set-points towards the equilibrium (rate limited).
+"""The arm set-point step: one drive sample -> motor set-points towards the equilibrium (rate limited).
 
-The target is an immutable :class:`ArmTarget` (equilibrium joint angles theta and end-effector point,
-rad and m), swapped in one assignment by :meth:`ArmSetpointStep.set_equilibrium` (inverse kinematics, elbow
-branch ``elbow``) or :meth:`ArmSetpointStep.hold_pose` (the measured pose until an equilibrium arrives);
-the co-contraction force ``f_cc`` (N) is a float likewise. The target's motor angles alpha1, phi12,
-epsilon12 make that pose the arm's equilibrium with both bi-articular springs at f_cc and the SEA relaxed
-(:func:`rdja_description.arm.inverse.motor_angles_1m2b`).
+One step serves either structure of [1m2b] (``structure``: the 1m2b arm's SEA and bi-articular pair, three
+motors alpha1, phi12, epsilon12; the 4m arm's two pairs, four motors phi1, epsilon1, phi2, epsilon2; see
+:class:`~rdja_description.arm.structure.ArmStructure`). The target is an immutable :class:`ArmTarget`
+(equilibrium joint angles theta and end-effector point, rad and m), swapped in one assignment by
+:meth:`ArmSetpointStep.set_equilibrium` (inverse kinematics, elbow branch ``elbow``) or
+:meth:`ArmSetpointStep.hold_pose` (the measured pose until an equilibrium arrives); the co-contraction
+force ``f_cc`` (N) is a float likewise. The target's motor angles make that pose the arm's equilibrium with
+every antagonistic spring at f_cc and the SEA relaxed (:func:`rdja_description.arm.inverse.motor_angles_1m2b`,
+``motor_angles_4m``).
 
-Per sample (stamp, measured motor angles (3,) rad) the set-points move towards the target's motor angles
-by at most ``max_speed`` rad/s times the sample interval (capped at ``max_interval`` s), all three along
+The equilibrium load (:meth:`ArmSetpointStep.set_load`, N, base frame) is an external end-effector force
+the equilibrium is to be held against: the target's motor angles then give the springs the joint torques
+T = −Jᵀ F at the target pose with each pair's slacker spring at f_cc
+(:func:`rdja_description.arm.inverse.loaded_motor_angles`; zero by default). A load whose holding needs a
+motor beyond its torque limit, and an equilibrium or co-contraction that would need one with the load in
+force, are refused (:class:`~rdja_description.arm.inverse.LoadError`) and change nothing. A load stamped
+ahead of the samples (at most ``LOAD_HORIZON`` s) waits for the first sample at or after its stamp, so that
+a load scheduled with a force on the simulated plant (whose stamped wrenches act from their stamps alike)
+acts in the same SYNC; any other stamp acts at once and drops what was scheduled.
+
+Damping (``damping_time`` tau_d, s; 0, the default, is off). The springs of either structure are lightly
+damped (the simulated arm's slowest mode, near 3 rad/s at the minimum co-contraction, rings at ζ ≈ 0.05).
+With tau_d > 0 the equilibrium leads the arm's motion: theta_eq = theta_target − tau_d theta', theta' the
+joint speed from the joint angles given to :meth:`ArmSetpointStep.observe_joints` (differences low-passed
+over ``VELOCITY_FILTER`` s). The springs' torque about it, −Kj (theta − theta_eq), is then the pose's
+restoring torque plus −tau_d Kj theta': stiffness-proportional damping, each mode damped at ζ = tau_d ω / 2,
+the statics (theta' = 0) unchanged. The motor angles are affine in the equilibrium (m = (dl − D theta) / r_m,
+the elongations dl fixed by f_cc and the load), so the shift is m + D tau_d theta' / r_m, exactly.
+
+Per sample (stamp, measured motor angles (n,) rad) the set-points move towards the target's motor angles
+by at most ``max_speed`` rad/s times the sample interval (capped at ``max_interval`` s), all motors along
 the straight line between the old and new angles (:func:`rate_limited`); the first set-points start from
 the measured angles. Returns the set-points, ``None`` while there is no target, or a
 :class:`~rdja_control.step.Drop` for a stale stamp or a malformed sample.
 
 At 1 kHz the step works on Python floats: the sample's values are read and checked once, the rate limit
-is scalar arithmetic on the three motors, and the set-points are built without the frozen dataclass's
+is scalar arithmetic on the motors, and the set-points are built without the frozen dataclass's
 per-field ``object.__setattr__`` (:func:`frozen_instance`).
 """
 
 from __future__ import annotations
 
+import bisect
 import math
 from dataclasses import dataclass
 from typing import Literal
@@ -28,18 +51,28 @@ import numpy as np
 import numpy.typing as npt
 
 from rdja_control.step import Drop
-from rdja_description.arm.inverse import equilibrium_setpoints, motor_angles_1m2b
-from rdja_description.arm.kinematics import forward_kinematics
+from rdja_description.arm.inputs import vector
+from rdja_description.arm.inverse import holding_torque
+from rdja_description.arm.kinematics import forward_kinematics, inverse_kinematics
+from rdja_description.arm.structure import ArmStructure, arm_structure
 from rdja_description.fast import all_finite, frozen_instance
 from rdja_description.params import ArmParams
 
-__all__ = ["SINGULARITY_MARGIN", "ArmSetpointStep", "ArmTarget", "MotorSample", "Setpoints", "rate_limited"]
+__all__ = ["LOAD_HORIZON", "SINGULARITY_MARGIN", "VELOCITY_FILTER", "ArmSetpointStep", "ArmTarget", "MotorSample",
+           "Setpoints", "rate_limited"]
 
 Vec = npt.NDArray[np.float64]
 
 
 #: Default closest approach of theta2 to a singularity (0 or 180 deg), rad: theta2 in [1, 179] deg.
 SINGULARITY_MARGIN = math.radians(1.0)
+#: Longest a stamped load may wait for its sample, s (the simulated plant's schedule horizon).
+LOAD_HORIZON = 1.0
+#: Time constant of the low-pass on the joint speed of the damping, s.
+VELOCITY_FILTER = 0.01
+#: A joint reading further apart than this from the previous one restarts the speed estimate, s.
+VELOCITY_GAP = 0.05
+_NO_LOAD = (0.0, 0.0)
 
 
 def rate_limited(current: Vec, target: Vec, max_step: float) -> Vec:
@@ -75,7 +108,7 @@ class ArmTarget:
 
 @dataclass(frozen=True)
 class MotorSample:
-    """One sample of the arm's drives: stamp (s and exactly in ns), motor angles (3,) rad."""
+    """One sample of the arm's drives: stamp (s and exactly in ns), motor angles (n,) rad."""
 
     t: float
     stamp_ns: int
@@ -84,7 +117,7 @@ class MotorSample:
 
 @dataclass(frozen=True)
 class Setpoints:
-    """The motor position set-points (alpha1, phi12, epsilon12) rad of one sample."""
+    """The motor position set-points (rad, the structure's motor order) of one sample."""
 
     stamp_ns: int
     position: Vec
@@ -95,36 +128,60 @@ class ArmSetpointStep:
 
     def __init__(self, params: ArmParams, f_cc: float, *, elbow: Literal["positive", "negative"] = "positive",
                  max_speed: float = 2.0, max_interval: float = 0.01,
-                 singularity_margin: float = SINGULARITY_MARGIN) -> None:
-        self.p = params
+                 singularity_margin: float = SINGULARITY_MARGIN, structure: str = "1m2b",
+                 source: str = "arm/equilibrium", damping_time: float = 0.0) -> None:
+        self.structure: ArmStructure = arm_structure(structure)
+        self.p = self.structure.check(params)
+        self.damping_time = float(damping_time)   # s, tau_d of the damping (0: off)
+        self._lead = self.structure.spring_jacobian(params) / params.r_m   # d(motors)/d(theta_eq) · −1
+        self._joints: tuple[float, float, float] | None = None   # (t, theta1, theta2) of the last joint reading
+        self.joint_speed: tuple[float, float] = (0.0, 0.0)       # rad/s, low-passed
         #: Closest |theta2| (rad) to a singularity (0 or pi) of an accepted equilibrium: the README's [1, 179] deg.
         self.singularity_margin = float(singularity_margin)
         self.elbow: Literal["positive", "negative"] = elbow
+        self.source = source                      # where equilibria come from (a topic name, for the target)
+        self.load: tuple[float, float] = _NO_LOAD   # N, the external end-effector force held
+        self._scheduled: list[tuple[int, tuple[float, float]]] = []   # (stamp ns, load), by stamp
+        self.load_skipped = 0      # scheduled loads skipped when due: the target could not hold them
+        self.f_cc = 0.0
+        self.target: ArmTarget | None = None
         self.check_co_contraction(f_cc)
         self.f_cc = float(f_cc)
         self.max_speed = float(max_speed)
         self.max_interval = float(max_interval)
-        self.target: ArmTarget | None = None
         self.setpoint: Vec | None = None          # motor angles sent last
         self.measured_motors: Vec | None = None
         self.last_t: float | None = None
-        self._cache: tuple[tuple[float, float, float], Vec] | None = None
+        self.last_ns: int | None = None
+        self._cache: tuple[tuple[float, float, float, tuple[float, float]], Vec] | None = None
 
     # ------------------------------------------------------------------------------ settings
 
+    def _motors(self, theta: npt.ArrayLike, f_cc: float, load: tuple[float, float]) -> Vec:
+        """Motor angles (rad) of the equilibrium theta at f_cc holding ``load`` (N); LoadError or ValueError."""
+        s = self.structure
+        if load == _NO_LOAD:
+            return s.motor_angles(self.p, theta, f_cc)
+        return s.loaded_motor_angles(self.p, theta, f_cc, holding_torque(self.p, theta, load))
+
     def check_co_contraction(self, f_cc: float) -> None:
-        """Raises ValueError when no equilibrium exists at co-contraction f_cc (N)."""
-        motor_angles_1m2b(self.p, (0.0, math.pi / 2), float(f_cc))
+        """Raises ValueError when no equilibrium exists at co-contraction f_cc (N), or (LoadError) when the
+        current target cannot hold the current load with it."""
+        self.structure.motor_angles(self.p, (0.0, math.pi / 2), float(f_cc))
+        if self.target is not None and self.load != _NO_LOAD:
+            self._motors(self.target.theta, float(f_cc), self.load)
 
     def set_co_contraction(self, f_cc: float) -> None:
         self.check_co_contraction(f_cc)
         self.f_cc = float(f_cc)
 
     def set_equilibrium(self, xy: npt.ArrayLike) -> ArmTarget:
-        """Aim at end-effector point xy (m); raises UnreachableError or ValueError and keeps the old target."""
+        """Aim at end-effector point xy (m); raises UnreachableError, LoadError (the load in force cannot be held
+        there) or ValueError and keeps the old target."""
         point = np.array(xy, dtype=float)[:2]
-        theta, _ = equilibrium_setpoints(self.p, point, self.f_cc, elbow=self.elbow, margin=self.singularity_margin)
-        self.target = ArmTarget(theta=theta, xy=point, source="arm/equilibrium")
+        theta = inverse_kinematics(self.p, point, elbow=self.elbow, margin=self.singularity_margin)
+        self._motors(theta, self.f_cc, self.load)
+        self.target = ArmTarget(theta=theta, xy=point, source=self.source)
         return self.target
 
     def hold_pose(self, theta: npt.ArrayLike) -> ArmTarget:
@@ -134,15 +191,83 @@ class ArmSetpointStep:
                                 source="holding the pose measured at start-up")
         return self.target
 
+    def check_load(self, force: npt.ArrayLike) -> tuple[float, float]:
+        """``force`` (N, x and y) as a load the current target can hold at f_cc; LoadError or ValueError."""
+        fx, fy = (float(v) for v in vector(force, 2, "load"))
+        load = (fx + 0.0, fy + 0.0)
+        if self.target is not None:
+            self._motors(self.target.theta, self.f_cc, load)
+        return load
+
+    def set_load(self, force: npt.ArrayLike, stamp_ns: int | None = None) -> bool:
+        """Hold the equilibrium against the external end-effector force ``force`` (N, base frame) from now, or,
+        stamped ahead of the last sample (at most LOAD_HORIZON), from the first sample at or after
+        ``stamp_ns``. Returns whether it was scheduled. Raises LoadError (a motor beyond its limit) or
+        ValueError (not two finite numbers) and changes nothing."""
+        load = self.check_load(force)
+        last = self.last_ns
+        if stamp_ns is not None and last is not None and last < stamp_ns <= last + int(LOAD_HORIZON * 1e9):
+            bisect.insort(self._scheduled, (int(stamp_ns), load), key=lambda item: item[0])
+            return True
+        self._scheduled.clear()
+        self.load = load
+        return False
+
+    def _apply_scheduled(self, stamp_ns: int) -> None:
+        """The newest scheduled load due by ``stamp_ns`` takes effect, if the target can hold it (else it is
+        skipped: refused as it would have been at once)."""
+        due = None
+        while self._scheduled and self._scheduled[0][0] <= stamp_ns:
+            due = self._scheduled.pop(0)[1]
+        if due is None:
+            return
+        try:
+            if self.target is not None:
+                self._motors(self.target.theta, self.f_cc, due)
+        except ValueError:
+            self.load_skipped += 1
+            return
+        self.load = due
+
+    def observe_joints(self, t: float, theta: npt.ArrayLike) -> None:
+        """A joint reading (stamp t s, theta rad) for the damping's joint speed (finite, later than the last;
+        others are ignored)."""
+        t1, t2 = (float(x) for x in np.asarray(theta, dtype=float).reshape(2))
+        if not (math.isfinite(t) and math.isfinite(t1) and math.isfinite(t2)):
+            return
+        last = self._joints
+        if last is not None and t <= last[0]:
+            return
+        self._joints = (t, t1, t2)
+        if last is None or t - last[0] > VELOCITY_GAP:
+            self.joint_speed = (0.0, 0.0)         # (a first reading, or after a gap: start again)
+            return
+        dt = t - last[0]
+        a = dt / (dt + VELOCITY_FILTER)
+        v1, v2 = self.joint_speed
+        self.joint_speed = (v1 + a * ((t1 - last[1]) / dt - v1), v2 + a * ((t2 - last[2]) / dt - v2))
+
+    def _damped(self, motors: Vec) -> Vec:
+        """The target's motor angles with the equilibrium moved by −tau_d theta' (see the module)."""
+        tau = self.damping_time
+        if tau <= 0.0 or self._joints is None:
+            return motors
+        v1, v2 = self.joint_speed
+        return motors + self._lead @ np.array([tau * v1, tau * v2])
+
     def target_motors(self) -> Vec | None:
-        """Motor angles (alpha1, phi12, epsilon12) of the current target, rad (cached per target)."""
+        """Motor angles of the current target, rad, with its load (cached per target, f_cc and load)."""
         target = self.target
         if target is None:
             return None
         theta1, theta2 = target.theta.tolist()
-        key = (theta1, theta2, self.f_cc)
+        key = (theta1, theta2, self.f_cc, self.load)
         if self._cache is None or self._cache[0] != key:
-            self._cache = (key, motor_angles_1m2b(self.p, target.theta, self.f_cc))
+            try:
+                motors = self._motors(target.theta, self.f_cc, self.load)
+            except ValueError:           # (a pose held from start-up that cannot carry the load: hold unloaded)
+                motors = self.structure.motor_angles(self.p, target.theta, self.f_cc)
+            self._cache = (key, motors)
         return self._cache[1]
 
     # ------------------------------------------------------------------------------ the step
@@ -150,18 +275,23 @@ class ArmSetpointStep:
     def step(self, s: MotorSample) -> Setpoints | Drop | None:
         """The set-points of one drive sample, None without a target, or why the sample is dropped."""
         motors, t = s.motors, s.t
-        if motors.shape != (3,) or not (all_finite(motors.tolist()) and math.isfinite(t)):
-            return Drop("malformed", f"expected 3 finite motor angles, got {motors.tolist()} at {t}")
+        n = self.structure.n_motors
+        if motors.shape != (n,) or not (all_finite(motors.tolist()) and math.isfinite(t)):
+            return Drop("malformed", f"expected {n} finite motor angles, got {motors.tolist()} at {t}")
         last_t = self.last_t
         if last_t is not None and t <= last_t:
             return Drop("stale", f"stamp {t:.6f} s is not later than the last sample's {last_t:.6f} s")
         dt = 0.0 if last_t is None else min(t - last_t, self.max_interval)
         self.last_t = t
+        self.last_ns = s.stamp_ns
+        if self._scheduled:
+            self._apply_scheduled(s.stamp_ns)
         if self.setpoint is None:
             self.measured_motors = motors.copy()
         target = self.target_motors()
         if target is None:
             return None
+        target = self._damped(target)
         if self.setpoint is None:
             self.setpoint = self.measured_motors if self.measured_motors is not None else target
         self.setpoint = rate_limited(self.setpoint, target, self.max_speed * dt)

@@ -7,5 +7,6 @@
 - ``springs``: quadratic and SEA spring laws (eq. 5-8, 16-18)
 - ``torque``: elongations, spring forces, joint torque, joint stiffness, motor loads (eq. 1-27, corrected)
 - ``stiffness``: Cartesian stiffness and its condition number (eq. 28, 30)
-- ``inverse``: motor set-points for an equilibrium and a co-contraction force
+- ``inverse``: motor set-points for an equilibrium and a co-contraction force, also under a load
+- ``structure``: the 1m2b and 4m structures behind one interface (motors, springs, model functions)
 """

@@ -8,19 +8,17 @@ Python floats (:func:`floats`): on two or three values scalar arithmetic is seve
 from __future__ import annotations
 
 import math
-from typing import Literal
 
 import numpy as np
 import numpy.typing as npt
 
 from rdja_description.fast import all_finite
-from rdja_description.params import ArmParams
+from rdja_description.params import ArmParams, Structure
 
-__all__ = ["STRUCTURES", "Structure", "co_contraction", "finite", "floats", "structure", "vector"]
+__all__ = ["STRUCTURES", "Structure", "co_contraction", "finite", "floats", "structure", "structure_of", "vector"]
 
 Vec = npt.NDArray[np.float64]
 
-Structure = Literal["1m2b", "4m"]
 STRUCTURES: tuple[Structure, ...] = ("1m2b", "4m")
 
 
@@ -66,6 +64,16 @@ def structure(name: str) -> Structure:
     if name == "4m":
         return "4m"
     raise ValueError(f"structure: must be one of {', '.join(STRUCTURES)}, got {name!r}")
+
+
+def structure_of(p: ArmParams, name: str) -> Structure:
+    """:func:`structure` ``name``, which the parameter set ``p`` must describe: a 1m2b set describes both
+    structures of the paper (Table I), a 4m set only the 4m arm (no SEA, no free pulley r12)."""
+    s = structure(name)
+    if s == "1m2b" and p.structure == "4m":
+        raise ValueError(f"structure: parameter set {p.name} describes a 4m arm (no SEA, no free pulley r12); "
+                         "the 1m2b needs a 1m2b set")
+    return s
 
 
 def co_contraction(p: ArmParams, f_cc: float | None) -> float:

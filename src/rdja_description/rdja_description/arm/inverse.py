@@ -7,6 +7,13 @@ follow from dl = r_m m + D theta (:mod:`rdja_description.arm.torque`): m = (dl �
 
 Equilibrium and stiffness level are set independently: theta moves the motors together, f_cc pulls
 both springs of each pair equally and leaves the equilibrium where it is ([1m2b] section V).
+
+Under a load. An external end-effector force F is held at theta by the joint torques T = −Jᵀ F of the
+springs (statics, eq. 29). Each antagonistic pair gives its torque tau = r (f_flexor − f_extensor) with its
+slacker spring kept at the co-contraction force and the other at f_cc + |tau| / r (the paper's condition of
+the maximum force, section III: the pair's torque is r (f − f_cc) with f at most tau_motor_max / r_m), the
+SEA its share f_alpha = tau_alpha / r1 (1m2b: tau_beta = T2, tau_alpha = T1 − (r12 / r2) T2, eq. 19). A load
+whose holding needs a motor beyond tau_motor_max (|r_m f|) is refused: :class:`LoadError`.
 """
 
 from __future__ import annotations
@@ -16,13 +23,18 @@ from typing import Literal
 import numpy as np
 import numpy.typing as npt
 
-from rdja_description.arm.inputs import co_contraction, vector
-from rdja_description.arm.kinematics import DEFAULT_SINGULARITY_MARGIN, inverse_kinematics
+from rdja_description.arm.inputs import Structure, co_contraction, structure_of, vector
+from rdja_description.arm.kinematics import DEFAULT_SINGULARITY_MARGIN, inverse_kinematics, jacobian
 from rdja_description.arm.springs import quadratic_elongation
-from rdja_description.arm.torque import spring_jacobian_1m2b, spring_jacobian_4m
+from rdja_description.arm.torque import MOTORS_1M2B, MOTORS_4M, spring_jacobian_1m2b, spring_jacobian_4m
 from rdja_description.params import ArmParams
 
-__all__ = ["equilibrium_setpoints", "motor_angles_1m2b", "motor_angles_4m"]
+__all__ = ["LoadError", "equilibrium_setpoints", "holding_torque", "loaded_motor_angles", "loaded_spring_forces",
+           "motor_angles_1m2b", "motor_angles_4m"]
+
+
+class LoadError(ValueError):
+    """A load the arm cannot hold at a pose: a motor would need more than its torque limit."""
 
 Vec = npt.NDArray[np.float64]
 
@@ -64,3 +76,59 @@ def equilibrium_setpoints(p: ArmParams, xy: npt.ArrayLike, f_cc: float,
     co_contraction(p, f_cc)
     theta = inverse_kinematics(p, xy, elbow=elbow, margin=margin)
     return theta, motor_angles_1m2b(p, theta, f_cc)
+
+
+def holding_torque(p: ArmParams, theta: npt.ArrayLike, force: npt.ArrayLike) -> Vec:
+    """Joint torques T (N m) the springs must give at theta (rad) to hold the external end-effector force
+    ``force`` (N, base frame) still: T = −Jᵀ F (eq. 29)."""
+    th = vector(theta, 2, "theta")
+    F = vector(force, 2, "force")
+    return -(jacobian(p, th).T @ F)
+
+
+def _pair(f_cc: float, torque: float, r: float) -> tuple[float, float]:
+    """(f_flexor, f_extensor), N, of a pair giving ``torque`` N m on pulley r m, its slacker spring at f_cc."""
+    d = torque / r
+    return (f_cc + d, f_cc) if d >= 0.0 else (f_cc, f_cc - d)
+
+
+def loaded_spring_forces(p: ArmParams, structure: Structure, torque: npt.ArrayLike, f_cc: float) -> Vec:
+    """Spring forces (N, the structure's spring order) giving the joint torques ``torque`` (N m) at the
+    co-contraction f_cc (N): each pair's slacker spring at f_cc (see the module).
+
+    Raises :class:`LoadError` naming the motor when holding them needs more than tau_motor_max, and ValueError
+    for a non-finite torque or f_cc outside [f_cc_min, f_cc_max].
+    """
+    s = structure_of(p, structure)
+    T1, T2 = (float(x) for x in vector(torque, 2, "torque"))
+    f = co_contraction(p, f_cc)
+    names: tuple[str, ...] = MOTORS_1M2B
+    if s == "1m2b":
+        tau_alpha = T1 - p.r12 / p.r2 * T2
+        forces = np.array([tau_alpha / p.r1, *_pair(f, T2, p.r2)])
+    else:
+        forces = np.array([*_pair(f, T1, p.r1), *_pair(f, T2, p.r2)])
+        names = MOTORS_4M
+    loads = np.abs(p.r_m * forces)
+    worst = int(np.argmax(loads - p.tau_motor_max))
+    if loads[worst] > p.tau_motor_max * (1.0 + 1e-12):
+        raise LoadError(f"holding joint torques ({T1:.4g}, {T2:.4g}) N m at co-contraction {f:g} N needs motor "
+                        f"{names[worst]} to hold {loads[worst]:.4g} N m, above its limit {p.tau_motor_max:g} N m")
+    return forces
+
+
+def loaded_motor_angles(p: ArmParams, structure: Structure, theta: npt.ArrayLike, f_cc: float,
+                        torque: npt.ArrayLike = (0.0, 0.0)) -> Vec:
+    """Motor angles (rad, the structure's motor order) at which the springs give the joint torques ``torque``
+    (N m) at theta (rad) with co-contraction f_cc (N); with zero torque those of :func:`motor_angles_1m2b` /
+    :func:`motor_angles_4m`. Raises :class:`LoadError` or ValueError as :func:`loaded_spring_forces`."""
+    th = vector(theta, 2, "theta")
+    s = structure_of(p, structure)
+    forces = loaded_spring_forces(p, s, torque, f_cc)
+    if s == "1m2b":
+        dl = np.array([forces[0] / p.k3_net, *quadratic_elongation(p, forces[1:])])
+        D = spring_jacobian_1m2b(p)
+    else:
+        dl = np.asarray(quadratic_elongation(p, forces))
+        D = spring_jacobian_4m(p)
+    return (dl - D @ th) / p.r_m

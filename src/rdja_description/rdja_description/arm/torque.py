@@ -23,6 +23,7 @@ The torque is the full nonlinear model, not the linearisation of eq. 20-21.
 The 1m2b model is written once on Python floats (the ``*_scalar`` functions, unchecked: the caller has
 checked its floats) and the public array functions check their input and call it: on two joints and three
 springs scalar arithmetic is several times cheaper than numpy, and the 1 kHz estimator uses it directly.
+The 4m estimator's scalar form (``joint_torque_4m_scalar``) is the same arithmetic as the array functions.
 The products and sums are those of the matrix form r_m m + D theta and −Dᵀ f, each written out (numpy's
 matrix product may fuse or reorder them: the two agree to rounding, ~1e-16 of the terms).
 """
@@ -46,11 +47,13 @@ __all__ = [
     "elongations_1m2b",
     "elongations_1m2b_scalar",
     "elongations_4m",
+    "elongations_4m_scalar",
     "joint_stiffness_1m2b",
     "joint_stiffness_4m",
     "joint_torque_1m2b",
     "joint_torque_1m2b_scalar",
     "joint_torque_4m",
+    "joint_torque_4m_scalar",
     "motor_loads_1m2b",
     "motor_loads_4m",
     "spring_forces_1m2b",
@@ -65,6 +68,7 @@ __all__ = [
 Vec = npt.NDArray[np.float64]
 Pair = tuple[float, float]
 Triple = tuple[float, float, float]
+Quad = tuple[float, float, float, float]
 #: (theta1, theta2, alpha1, phi12, epsilon12), rad: a 1m2b pose and its motor angles as floats.
 Pose1m2b = tuple[float, float, float, float, float]
 
@@ -176,6 +180,30 @@ def elongations_4m(p: ArmParams, theta: npt.ArrayLike, m: npt.ArrayLike) -> Vec:
     th = vector(theta, 2, "theta")
     motors = vector(m, 4, "motor angles (phi1, epsilon1, phi2, epsilon2)")
     return p.r_m * motors + spring_jacobian_4m(p) @ th
+
+
+def elongations_4m_scalar(p: ArmLike, theta1: float, theta2: float,
+                          phi1: float, epsilon1: float, phi2: float, epsilon2: float) -> Quad:
+    """(dl_phi1, dl_eps1, dl_phi2, dl_eps2), m, of finite floats theta and motors m, rad (eq. 1-4).
+
+    dl = r_m m + D theta with D of :func:`spring_jacobian_4m`: the flexor of joint i shortens by r_i theta_i,
+    the extensor lengthens by it.
+    """
+    r_m = p.r_m
+    j1, j2 = p.r1 * theta1, p.r2 * theta2
+    return r_m * phi1 - j1, r_m * epsilon1 + j1, r_m * phi2 - j2, r_m * epsilon2 + j2
+
+
+def joint_torque_4m_scalar(p: ArmLike, theta1: float, theta2: float,
+                           phi1: float, epsilon1: float, phi2: float, epsilon2: float) -> Pair:
+    """(T1, T2), N m, of finite floats theta and m, rad: T = −Dᵀ f = (r1 (f_phi1 − f_eps1), r2 (f_phi2 − f_eps2))
+    (eq. 5-9). ValueError for an elongation that overflowed to infinity."""
+    dl = elongations_4m_scalar(p, theta1, theta2, phi1, epsilon1, phi2, epsilon2)
+    if not all_finite(dl):
+        raise ValueError(f"elongation: must be finite, got {list(dl)}")
+    f1, f2, f3, f4 = (quadratic_law(p, x) for x in dl)
+    r1, r2 = p.r1, p.r2
+    return r1 * f1 - r1 * f2, r2 * f3 - r2 * f4
 
 
 def spring_forces_4m(p: ArmParams, theta: npt.ArrayLike, m: npt.ArrayLike) -> Vec:

@@ -8,6 +8,8 @@ from typing import Any
 from rcl_interfaces.msg import IntegerRange, ParameterDescriptor
 from rclpy.node import Node
 
+from rdja_description.params import ParameterError
+from rdja_drivers.hardware import DEFAULT_SYNC_PERIOD, hardware_sync_period
 from rdja_msgs_py.node_support import StartupError, descriptor, float_reason
 
 __all__ = ["LOG_SUFFIXES", "NODE_NAME", "DriverParameters", "declare_parameters", "timeout_reason"]
@@ -44,10 +46,15 @@ class DriverParameters:
 def declare_parameters(node: Node) -> DriverParameters:
     """Declare the node's parameters; StartupError if their combination cannot run."""
     d = node.declare_parameter
+    hardware_name = str(d("hardware", "nagai2011", descriptor(
+        "Hardware file: a preset of rdja_drivers (nagai2011: RDJ-DA, 2 drives, CST; salvucci2013: 1m2b arm, "
+        "3 drives, CSP; salvucci2013_4m: 4m arm, 4 drives, CSP) or a YAML path.", read_only=True)).value)
+    try:
+        sync_default = hardware_sync_period(hardware_name)
+    except ParameterError:           # (the driver names the file's error when it loads it)
+        sync_default = DEFAULT_SYNC_PERIOD
     p = DriverParameters(
-        hardware_name=str(d("hardware", "nagai2011", descriptor(
-            "Hardware file: a preset of rdja_drivers (nagai2011: RDJ-DA, 2 drives, CST; salvucci2013: 1m2b arm, "
-            "3 drives, CSP) or a YAML path.", read_only=True)).value),
+        hardware_name=hardware_name,
         interface=str(d("can_interface", "virtual", descriptor(
             "python-can interface: socketcan on hardware, virtual in simulation.", read_only=True)).value),
         channel=str(d("can_channel", "can0", descriptor(
@@ -58,8 +65,9 @@ def declare_parameters(node: Node) -> DriverParameters:
         simulate=bool(d("simulate", False, descriptor(
             "Host the simulated CiA 402 drives and plant in this process (on the virtual bus).",
             read_only=True)).value),
-        sync_period=float(d("sync_period", 0.001, descriptor(
-            "SYNC period, s.", low=0.0005, high=0.1, read_only=True)).value),
+        sync_period=float(d("sync_period", sync_default, descriptor(
+            "SYNC period, s (default: the hardware file's, 1 ms unless it says).", low=0.0005, high=0.1,
+            read_only=True)).value),
         command_timeout=float(d("command_timeout", 0.1, descriptor(
             "Seconds without a fresh command before the drives are stopped (stop_reaction: hold position, or "
             f"limp); at least {MIN_TIMEOUT_SYNCS} SYNC periods.", low=0.01, high=10.0)).value),

@@ -22,15 +22,17 @@ actuator it drives.
   the actuator side (N tau_m), the external torque tau_E at the output, and the torque the spring pack
   puts on pulley A2 (-K_r q_A2e plus the hard-stop contact).
 * :class:`ArmPlant`: the two links through Pinocchio (``ArmModel.forward_dynamics``) under the spring
-  joint torques of [1m2b] eq. 19, Jᵀ F of the external end-effector force and viscous joint friction;
+  joint torques of [1m2b] eq. 19 (1m2b) or eq. 9 (4m: the structure is a collaborator, the springs of
+  :mod:`rdja_drivers.sim.arm_springs`), Jᵀ F of the external end-effector force and viscous joint friction;
   each motor J_m m'' = tau_m - r_m f - b_m m' (the springs' pull on the motors). The spring forces f
   give both the joint torques T = -Dᵀ f (``joint_torque_1m2b``) and the motor loads r_m f
   (``motor_loads_1m2b``), with D of ``spring_jacobian_1m2b`` (a test checks both against those
   functions); a motor whose
   drive is off is held by its brake (``held``). The paper gives no motor dynamics: inertia, friction and
   the drives' servo gains are assumptions of the hardware file.
-  Ground truth (names joint1, joint2, mono, flexor, extensor): theta and the motor angles alpha1, phi12,
-  epsilon12; velocities; efforts the spring joint torques T (N m) and the applied motor torques (N m).
+  Ground truth (names joint1, joint2 and the drives' names: mono, flexor, extensor, or flexor1, extensor1,
+  flexor2, extensor2): theta and the motor angles (alpha1, phi12, epsilon12 or phi1, epsilon1, phi2,
+  epsilon2); velocities; efforts the spring joint torques T (N m) and the applied motor torques (N m).
   A quadratic spring of eq. 17-18 is meant on its rising branch (dl >= -k1 / (2 k2)); below it the plant
   holds the least force (:meth:`ArmPlant.spring_forces`), as a spring that goes slack cannot pull harder
   the slacker it gets. The parabola's falling branch would: a negative rate, a pull growing as dl², and
@@ -47,17 +49,14 @@ from typing import Protocol
 import numpy as np
 import numpy.typing as npt
 
-from rdja_description.arm.inverse import motor_angles_1m2b
 from rdja_description.arm.kinematics import jacobian
-from rdja_description.arm.torque import (
-    joint_torque_1m2b,
-    spring_jacobian_1m2b,
-)
+from rdja_description.arm.structure import STRUCTURE_1M2B, STRUCTURE_4M, ArmStructure
 from rdja_description.arm.urdf import ArmModel
 from rdja_description.params import ArmParams, RdjaParams
 from rdja_description.rdja.dynamics import discretize, state_space
 from rdja_description.rdja.model import RdjaModel
 from rdja_drivers.hardware import ArmSimSpec, HardwareSpec, RdjaSimSpec
+from rdja_drivers.sim.arm_springs import PlantSprings
 from rdja_msgs_py.names import ARM_ACTUATORS, ARM_JOINTS, RDJA_ACTUATORS
 
 __all__ = ["ARM_SPEED_BOUND", "ARM_SUBSTEP", "MAX_SUBSTEP", "ArmPlant", "Plant", "RdjaPlant", "SimulationError",
@@ -273,46 +272,47 @@ class RdjaPlant:
 
 
 class ArmPlant:
-    """The 1m2b two-link arm: Pinocchio link dynamics, [1m2b] eq. 19 springs, three servo-driven motors.
+    """A two-link arm of [1m2b]: Pinocchio link dynamics, the structure's springs, one servo-driven motor each.
 
-    State z = (theta1, theta2, alpha1, phi12, epsilon12) with velocities z'. The springs act on z through
-    their elongations dl = Dz z (Dz = [D | r_m I], eq. 13-15) as the generalised forces -Dzᵀ f: the joint
-    torques T = -Dᵀ f of eq. 19 and the reactions -r_m f on the motors. The forces f are eq. 16-18 at
-    every step (the same laws as :func:`~rdja_description.arm.torque.spring_forces_1m2b`, which a unit
-    test checks them against), written out in Python floats: at 5 kHz the checks and small arrays of the
-    library functions cost ten times the arithmetic. Pinocchio's ABA is called once a step.
+    The structure (the 1m2b arm's SEA and bi-articular pair, or the 4m arm's two pairs) is a collaborator,
+    :class:`~rdja_drivers.sim.arm_springs.PlantSprings`, not a subclass: the dynamics are the same for both.
+    State z = (theta1, theta2, m_1 .. m_n) (1m2b: alpha1, phi12, epsilon12; 4m: phi1, epsilon1, phi2,
+    epsilon2) with velocities z'. The springs act on z through their elongations dl = Dz z (Dz = [D | r_m I],
+    eq. 1-4 or 13-15) as the generalised forces -Dzᵀ f: the joint torques T = -Dᵀ f of eq. 9 / 19 and the
+    reactions -r_m f on the motors. The forces f are eq. 5-8 / 16-18 at every step (the same laws as
+    :func:`~rdja_description.arm.torque.spring_forces_1m2b` and ``spring_forces_4m``, which unit tests check
+    them against), in Python floats: at 5 kHz the checks and small arrays of the library functions cost ten
+    times the arithmetic. Pinocchio's ABA is called once a step.
     """
 
-    ground_truth_names = (*ARM_JOINTS, *ARM_ACTUATORS)
     substep = ARM_SUBSTEP     # s, the longest step
 
-    def __init__(self, p: ArmParams, arm: ArmModel, directions: Sequence[int], sim: ArmSimSpec) -> None:
+    def __init__(self, p: ArmParams, arm: ArmModel, directions: Sequence[int], sim: ArmSimSpec,
+                 structure: ArmStructure = STRUCTURE_1M2B, actuator_names: Sequence[str] = ARM_ACTUATORS) -> None:
         self.p = p
         self.arm = arm
-        self.dir = _directions(directions, 3)
+        self.springs = springs = PlantSprings(p, structure)
+        n = springs.n
+        if len(actuator_names) != n:
+            raise ValueError(f"the {structure.name} arm has {n} motors, got names {list(actuator_names)}")
+        self.ground_truth_names: tuple[str, ...] = (*ARM_JOINTS, *actuator_names)
+        self.dir = _directions(directions, n)
         self.tau_max = p.tau_motor_max
         self.J_m = sim.motor_inertia
         self.b_m = sim.motor_damping
         self.b_j = sim.joint_damping
         theta0 = np.array(sim.theta0, dtype=float)
-        z0 = np.concatenate([theta0, np.asarray(motor_angles_1m2b(p, theta0, sim.f_cc0), dtype=float)])
+        z0 = np.concatenate([theta0, np.asarray(structure.motor_angles(p, theta0, sim.f_cc0), dtype=float)])
         # The state as Python floats (the 5 kHz step's own form); ``z``, ``zd`` give arrays.
         self._z: list[float] = z0.tolist()
-        self._zd: list[float] = [0.0] * 5
+        self._zd: list[float] = [0.0] * (2 + n)
         self.t = 0.0
-        self._tau = (0.0, 0.0, 0.0)              # applied motor torques in the paper's motor directions
+        self._tau: tuple[float, ...] = (0.0,) * n   # applied motor torques in the paper's motor directions
         self.force = np.zeros(2)                 # external end-effector force (x, y), N
         self._forced = False
-        self.Dz = np.hstack([spring_jacobian_1m2b(p), p.r_m * np.eye(3)])   # d(dl)/dz
-        self._T = tuple(float(x) for x in joint_torque_1m2b(p, theta0, z0[2:]))
+        self.Dz = np.hstack([structure.spring_jacobian(p), p.r_m * np.eye(n)])   # d(dl)/dz
+        self._T = tuple(float(x) for x in structure.joint_torque(p, theta0, z0[2:]))
         self._inv_J_m = 1.0 / sim.motor_inertia
-        # The 5 kHz step in Python floats: the rows of D (3 x 2), r_m, the spring constants, the damping.
-        self._D = [(float(a), float(b)) for a, b in spring_jacobian_1m2b(p).tolist()]
-        self._r_m = float(p.r_m)
-        self._k = (float(p.k3_net), float(p.k2), float(p.k1), float(p.k0))
-        # The quadratic springs below their rising branch hold the least force (see the module).
-        self._dl_min = -p.k1 / (2.0 * p.k2)
-        self._f_min = p.k0 - p.k1 * p.k1 / (4.0 * p.k2)
         self._b = (float(sim.joint_damping), float(sim.motor_damping))
         self._dirl = [float(x) for x in self.dir]
         self._pin = arm._pin
@@ -322,7 +322,7 @@ class ArmPlant:
 
     @property
     def z(self) -> Vec:
-        """State (theta1, theta2, alpha1, phi12, epsilon12), rad (a copy: assign to set it)."""
+        """State (theta1, theta2, motor angles), rad (a copy: assign to set it)."""
         return np.array(self._z)
 
     @z.setter
@@ -338,9 +338,8 @@ class ArmPlant:
     def zd(self, value: npt.ArrayLike) -> None:
         self._zd = self._state(value, "z'")
 
-    @staticmethod
-    def _state(value: npt.ArrayLike, name: str) -> list[float]:
-        v = np.asarray(value, dtype=float).reshape(5)
+    def _state(self, value: npt.ArrayLike, name: str) -> list[float]:
+        v = np.asarray(value, dtype=float).reshape(2 + self.springs.n)
         if not np.all(np.isfinite(v)):
             raise ValueError(f"{name} must be finite, got {v.tolist()}")
         return v.tolist()
@@ -355,7 +354,7 @@ class ArmPlant:
 
     @property
     def T(self) -> Vec:
-        """The springs' joint torques (T1, T2) of the last step, N m (eq. 19)."""
+        """The springs' joint torques (T1, T2) of the last step, N m (eq. 9 / 19)."""
         return np.array(self._T)
 
     @property
@@ -370,9 +369,9 @@ class ArmPlant:
         return self.dir * np.array(self._zd[2:])
 
     def shaft_state(self) -> tuple[list[float], list[float]]:
-        d1, d2, d3 = self._dirl
         z, zd = self._z, self._zd
-        return [d1 * z[2], d2 * z[3], d3 * z[4]], [d1 * zd[2], d2 * zd[3], d3 * zd[4]]
+        return ([d * x for d, x in zip(self._dirl, z[2:], strict=True)],
+                [d * w for d, w in zip(self._dirl, zd[2:], strict=True)])
 
     def at_rest(self) -> bool:
         """Whether, with the motors braked, the arm stays as it is (still, springs balanced, no force)."""
@@ -391,47 +390,31 @@ class ArmPlant:
         self._forced = bool(f.any())
 
     def spring_forces(self) -> Vec:
-        """Spring forces (f_alpha, f_phi12, f_eps12) at the current state, N.
+        """Spring forces at the current state, N, in the structure's spring order.
 
-        eq. 16-18, except that a quadratic spring below its rising branch (dl < -k1 / (2 k2)) holds its
+        eq. 5-8 / 16-18, except that a quadratic spring below its rising branch (dl < -k1 / (2 k2)) holds its
         least force k0 - k1² / (4 k2) (rate 0: the force stays continuous and never grows with slack)."""
-        return np.array(self._spring_forces(self._z))
-
-    def _spring_forces(self, z: list[float]) -> list[float]:
-        """:meth:`spring_forces` at ``z`` = [theta1, theta2, alpha1, phi12, epsilon12], in floats."""
-        t1, t2 = z[0], z[1]
-        r = self._r_m
-        (a1, b1), (a2, b2), (a3, b3) = self._D
-        k3, k2, k1, k0 = self._k
-        dl_min, f_min = self._dl_min, self._f_min
-        dl_phi = r * z[3] + a2 * t1 + b2 * t2           # eq. 13-15: dl = r_m m + D theta
-        dl_eps = r * z[4] + a3 * t1 + b3 * t2
-        return [k3 * (r * z[2] + a1 * t1 + b1 * t2),     # eq. 16: the SEA, linear
-                f_min if dl_phi < dl_min else (k2 * dl_phi + k1) * dl_phi + k0,   # eq. 17-18
-                f_min if dl_eps < dl_min else (k2 * dl_eps + k1) * dl_eps + k0]
+        return np.array(self.springs.forces(self._z))
 
     def step(self, h: float, tau_m: Torques, held: Sequence[bool] | None = None) -> None:
         """Advance ``h`` s (<= ARM_SUBSTEP) under motor-shaft torques tau_m, N m; ``held`` motors are braked.
 
         Semi-implicit Euler on the joints (ABA through Pinocchio) and the motors: the springs act on the
-        joints with T = −Dᵀ f (eq. 19) and load the motors with r_m f; viscous friction on both."""
+        joints with T = −Dᵀ f (eq. 9 / 19) and load the motors with r_m f; viscous friction on both."""
         if not 0.0 < h <= ARM_SUBSTEP * (1.0 + 1e-9):
             raise ValueError(f"step must be in (0, {ARM_SUBSTEP}] s, got {h}")
         lim = self.tau_max
-        x1, x2, x3 = tau_m
-        d1, d2, d3 = self._dirl
-        # min(max(x, -lim), lim), comparison for comparison as the builtins make them (NaN stays NaN)
         low = -lim
-        x1, x2, x3 = float(x1), float(x2), float(x3)
-        x1 = low if low > x1 else x1
-        x2 = low if low > x2 else x2
-        x3 = low if low > x3 else x3
-        tau = [d1 * (lim if lim < x1 else x1), d2 * (lim if lim < x2 else x2), d3 * (lim if lim < x3 else x3)]
+        tau = []
+        for d, x in zip(self._dirl, tau_m, strict=True):
+            # min(max(x, -lim), lim), comparison for comparison as the builtins make them (NaN stays NaN)
+            x = float(x)
+            x = low if low > x else x
+            tau.append(d * (lim if lim < x else x))
         z, zd = self._z, self._zd
-        f1, f2, f3 = self._spring_forces(z)
-        (a1, b1), (a2, b2), (a3, b3) = self._D
-        T1 = -(a1 * f1 + a2 * f2 + a3 * f3)             # -Q[:2], Q = Dzᵀ f
-        T2 = -(b1 * f1 + b2 * f2 + b3 * f3)
+        springs = self.springs
+        f = springs.forces(z)
+        T1, T2 = springs.joint_torque(f)
         bj, bm = self._b
         q, v, joint = self._q, self._v, self._joint
         q[0], q[1], v[0], v[1] = z[0], z[1], zd[0], zd[1]
@@ -439,27 +422,24 @@ class ArmPlant:
         if self._forced:
             joint += jacobian(self.p, q).T @ self.force
         qdd1, qdd2 = self._pin.aba(self.arm.model, self.arm.data, q, v, joint).tolist()
-        r, k = self._r_m, self._inv_J_m * h
-        w1, w2, w3 = zd[2], zd[3], zd[4]
-        new = [zd[0] + qdd1 * h, zd[1] + qdd2 * h, w1 + (tau[0] - r * f1 - bm * w1) * k,
-               w2 + (tau[1] - r * f2 - bm * w2) * k, w3 + (tau[2] - r * f3 - bm * w3) * k]
+        r, k = springs.r_m, self._inv_J_m * h
+        new = [zd[0] + qdd1 * h, zd[1] + qdd2 * h]
+        new += [w + (ti - r * fi - bm * w) * k for w, ti, fi in zip(zd[2:], tau, f, strict=True)]
         if held is not None and any(held):
             for i, brake in enumerate(held):
                 if brake:
                     new[2 + i] = 0.0          # holding brake: the motor stands, the brake takes the spring load
                     tau[i] = 0.0
         bound = ARM_SPEED_BOUND
-        n0, n1, n2, n3, n4 = new                      # (every one inside, written out; false for NaN too:)
-        if not (-bound < n0 < bound and -bound < n1 < bound and -bound < n2 < bound and -bound < n3 < bound
-                and -bound < n4 < bound):             # the state stays as it was
+        if not all(-bound < w < bound for w in new):      # (false for NaN too:) the state stays as it was
             raise SimulationError(
                 f"arm simulation diverged at t = {self.t:.4f} s: velocities {[float(f'{w:.4g}') for w in new]} "
                 f"rad/s beyond {bound:g} rad/s at theta = {[round(x, 4) for x in z[:2]]} rad, motors "
                 f"{[round(x, 4) for x in z[2:]]} rad; the state is kept from before this step")
         self._T = (T1, T2)
-        self._tau = (tau[0], tau[1], tau[2])
+        self._tau = tuple(tau)
         self._zd = new
-        self._z = [z[0] + new[0] * h, z[1] + new[1] * h, z[2] + new[2] * h, z[3] + new[3] * h, z[4] + new[4] * h]
+        self._z = [x + w * h for x, w in zip(z, new, strict=True)]
         self.t += h
 
     def ground_truth(self) -> tuple[Sequence[float], Sequence[float], Sequence[float]]:
@@ -469,7 +449,7 @@ class ArmPlant:
 
 def ground_truth_names(hw: HardwareSpec) -> tuple[str, ...]:
     """The names of the ground truth of the plant ``hw`` describes, in :meth:`ground_truth` order."""
-    return RdjaPlant.ground_truth_names if hw.mechanism == "rdja" else ArmPlant.ground_truth_names
+    return RdjaPlant.ground_truth_names if hw.mechanism == "rdja" else (*ARM_JOINTS, *hw.actuator_names)
 
 
 def make_plant(hw: HardwareSpec) -> RdjaPlant | ArmPlant:
@@ -479,4 +459,5 @@ def make_plant(hw: HardwareSpec) -> RdjaPlant | ArmPlant:
         assert isinstance(hw.params, RdjaParams) and isinstance(hw.sim, RdjaSimSpec)
         return RdjaPlant(RdjaModel.from_params(hw.params), directions, hw.sim)
     assert isinstance(hw.params, ArmParams) and isinstance(hw.sim, ArmSimSpec)
-    return ArmPlant(hw.params, ArmModel(hw.params.urdf), directions, hw.sim)
+    structure = STRUCTURE_4M if hw.mechanism == "arm4m" else STRUCTURE_1M2B
+    return ArmPlant(hw.params, ArmModel(hw.params.urdf), directions, hw.sim, structure, hw.actuator_names)

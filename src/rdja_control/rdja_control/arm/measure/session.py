@@ -1,0 +1,220 @@
+"""One structure measured over the poses and both stiffness levels ([1m2b] section IV, through the arm).
+
+At every pose theta = (theta1, theta2) the arm is sent to its equilibrium and, once at rest:
+
+1. the Cartesian stiffness at the minimum co-contraction (:mod:`~rdja_control.arm.measure.stiffness`);
+2. the maximum force along ``directions`` evenly spread directions at it (the paper's condition of the
+   maximum force: the minimum stiffness), each from where the arm yields
+   (:mod:`~rdja_control.arm.measure.yielding`), the measured polygon, and |FSmin| measured along the normal
+   of its edge nearest the origin (:mod:`~rdja_control.arm.measure.polygon`);
+3. the co-contraction raised to the high level, the rest position before and after (the equilibrium is
+   kept: section V), and the stiffness there.
+
+The high level is f_cc_max less ``high_reserve`` (10 N): at f_cc_max = 100 N every motor already holds its
+limit (r_m f_cc = tau_motor_max, Table I), so a push of any size makes one slip; 10 N left gives the pushes
+room (:mod:`~rdja_control.arm.measure.planning`). The analysis is evaluated at the levels measured (and the
+paper's 100 N beside it in the report). Progress is reported as the planned share of the arm's time.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+from dataclasses import dataclass, field
+
+import numpy as np
+import numpy.typing as npt
+
+from rdja_control.arm.measure.planning import plan_stiffness, yield_plan
+from rdja_control.arm.measure.polygon import MeasuredPolygon, directions
+from rdja_control.arm.measure.profiles import smootherstep
+from rdja_control.arm.measure.rig import ArmError, Rig, settle
+from rdja_control.arm.measure.stiffness import StiffnessResult, measure_stiffness
+from rdja_control.arm.measure.yielding import YieldCriterion, YieldResult, measure_max_force
+from rdja_description.arm.inputs import Structure
+from rdja_description.arm.kinematics import forward_kinematics
+from rdja_description.arm.structure import arm_structure
+from rdja_description.params import ArmParams
+
+__all__ = ["DEFAULT_POSES_DEG", "MeasurementPlan", "PoseMeasurement", "StructureMeasurement", "measure_structure"]
+
+Vec = npt.NDArray[np.float64]
+Progress = Callable[[float, str], None]
+
+#: theta2 of the measured poses, deg: 1…179 deg in 13 steps, the paper's 30 and 150 among them.
+DEFAULT_POSES_DEG: tuple[float, ...] = (10.0, 20.0, 30.0, 45.0, 60.0, 75.0, 90.0, 105.0, 120.0, 135.0, 150.0,
+                                        160.0, 170.0)
+
+
+@dataclass(frozen=True)
+class MeasurementPlan:
+    """What is measured: the poses (theta2, deg, at theta1 rad), the number of force directions, the levels."""
+
+    poses_deg: tuple[float, ...] = DEFAULT_POSES_DEG
+    theta1: float = 0.0
+    directions: int = 16
+    high_reserve: float = 10.0          # N below f_cc_max: the high level
+    deflection: float = 0.01            # m, what a stiffness push aims at
+    push_cap: float = 1.0               # N, the largest push
+    stiff_push: tuple[float, float, float] = (2.0, 1.0, 0.8)   # s: transition, hold, average of the stiff push
+    soft_push: tuple[float, float, float] = (3.5, 1.6, 1.3)    # s: the same of the soft push
+    approach_time: float = 3.0          # s, the yield ramp's approach
+    rate: float = 0.08                  # the yield ramp's slow part, share of the plan per s
+    fsmin_rate: float = 0.03            # the same along the FSmin direction
+    release: float = 1.0                # s, the force back to zero after a yield
+    move_time: float = 4.0              # s, from one pose to the next
+    damping_time: float = 0.2           # s, the controllers' damping the measurement runs with
+    criterion: YieldCriterion = field(default_factory=YieldCriterion)
+
+    def __post_init__(self) -> None:
+        if not self.poses_deg or not all(0.0 < d < 180.0 for d in self.poses_deg):
+            raise ValueError(f"poses: theta2 must lie in (0, 180) deg, got {list(self.poses_deg)}")
+        if self.directions < 4:
+            raise ValueError(f"directions: need at least 4, got {self.directions}")
+
+    def theta(self, deg: float) -> Vec:
+        return np.array([self.theta1, math.radians(deg)])
+
+    def levels(self, p: ArmParams) -> dict[str, float]:
+        """The co-contraction (N) of the "min" and "max" levels measured."""
+        return {"min": p.f_cc_min, "max": max(p.f_cc_min, p.f_cc_max - self.high_reserve)}
+
+    def pose_time(self) -> float:
+        """About how long one pose takes, s of the arm's time (for progress)."""
+        stiffness = 2.0 * sum(3.0 * push[0] + 2.0 * push[1] for push in (self.stiff_push, self.soft_push))
+        one_yield = self.approach_time + 0.25 / self.rate + self.release + 1.0
+        return stiffness + self.directions * one_yield + 0.25 / self.fsmin_rate + self.move_time + 8.0
+
+
+@dataclass
+class PoseMeasurement:
+    """What was measured at one pose."""
+
+    theta: Vec
+    xy: Vec
+    stiffness: dict[str, tuple[float, StiffnessResult]] = field(default_factory=dict)   # level: (f_cc, K)
+    yields: list[YieldResult] = field(default_factory=list)
+    polygon: MeasuredPolygon | None = None
+    fsmin: YieldResult | None = None
+    rest_shift: float = math.nan        # m, the rest position moved by the change to the high level
+    recoveries: list[str] = field(default_factory=list)
+
+
+@dataclass
+class StructureMeasurement:
+    """One structure's measurement: the parameters, the plan, a record per pose."""
+
+    structure: Structure
+    params: ArmParams
+    plan: MeasurementPlan
+    poses: list[PoseMeasurement] = field(default_factory=list)
+
+
+def move_along(rig: Rig, p: ArmParams, theta_from: Vec, theta_to: Vec, duration: float, step: float = 0.02) -> None:
+    """Move the equilibrium from theta_from to theta_to (rad) along a smootherstep in joint space over
+    ``duration`` s, ``step`` s apart: the arm follows quasi-statically, where one jump of the equilibrium
+    would set it ringing for tens of seconds (its slowest mode, near 3 rad/s, is damped at ζ ≈ 0.05)."""
+    t0 = rig.now()
+    k = 1
+    while True:
+        u = min(1.0, k * step / duration)
+        th = theta_from + smootherstep(u) * (theta_to - theta_from)
+        xy = forward_kinematics(p, th)
+        rig.move_to((float(xy[0]), float(xy[1])))
+        if u >= 1.0:
+            return
+        rig.advance(t0 + k * step)
+        k += 1
+
+
+def _back_at_rest(rig: Rig, pose: PoseMeasurement, tolerance: float = 5e-3) -> None:
+    """After a yield: wait for the arm to come back to rest at the pose; a stop is recovered and the
+    equilibrium sent again (ArmError if the arm does not come back)."""
+    rest = settle(rig, window=0.5, motion=5e-4, timeout=8.0)
+    if float(np.linalg.norm(rest - pose.xy)) <= tolerance:
+        return
+    why = rig.recover()
+    if why:
+        pose.recoveries.append(why)
+    rig.move_to((float(pose.xy[0]), float(pose.xy[1])))
+    rest = settle(rig, window=1.0, motion=5e-4, timeout=20.0)
+    if float(np.linalg.norm(rest - pose.xy)) > tolerance:
+        raise ArmError(f"the arm did not come back to {pose.xy.tolist()} m after a yield (rests at "
+                       f"{rest.tolist()} m)")
+
+
+def _tension_side(n: Vec, xy: Vec) -> Vec:
+    """±n, the sign that pulls the end effector away from the base (a pull stiffens the arm)."""
+    return n if float(n @ xy) >= 0.0 else -n
+
+
+def measure_pose(rig: Rig, p: ArmParams, structure: Structure, plan: MeasurementPlan, deg: float,
+                 progress: Callable[[str], None] | None = None, came_from: Vec | None = None) -> PoseMeasurement:
+    """The measurements of the module at theta2 = ``deg`` (the arm is moved there first, from ``came_from``
+    (rad) along :func:`move_along`, or sent there at once)."""
+    theta = plan.theta(deg)
+    xy = forward_kinematics(p, theta)
+    pose = PoseMeasurement(theta=theta, xy=xy)
+    levels = plan.levels(p)
+    say = progress or (lambda text: None)
+    rig.set_co_contraction(levels["min"])
+    if came_from is not None:
+        move_along(rig, p, came_from, theta, plan.move_time)
+    else:
+        rig.move_to((float(xy[0]), float(xy[1])))
+    settle(rig, window=1.0, motion=2e-4, timeout=20.0)
+
+    def stiffness(level: str) -> None:
+        f_cc = levels[level]
+        sp = plan_stiffness(p, structure, theta, f_cc, deflection=plan.deflection, cap=plan.push_cap,
+                            stiff=plan.stiff_push, soft=plan.soft_push)
+        pose.stiffness[level] = (f_cc, measure_stiffness(rig, sp))
+        say(f"stiffness at {f_cc:g} N")
+
+    stiffness("min")
+    settle(rig, window=1.0, motion=2e-4, timeout=10.0)
+    dirs = directions(plan.directions)
+    for k, d in enumerate(dirs):
+        result = measure_max_force(rig, d, yield_plan(p, structure, theta, d), criterion=plan.criterion,
+                                   approach_time=plan.approach_time, rate=plan.rate, release=plan.release,
+                                   held_at=xy)
+        pose.yields.append(result)
+        _back_at_rest(rig, pose)
+        say(f"force {k + 1}/{len(dirs)} along {result.angle_deg:.1f} deg: {result.force:.3f} N")
+    pose.polygon = MeasuredPolygon.of(dirs, [y.force for y in pose.yields])
+    _, normal = pose.polygon.nearest_edge()
+    n = _tension_side(normal, xy)
+    d_min = (float(n[0]), float(n[1]))
+    pose.fsmin = measure_max_force(rig, d_min, yield_plan(p, structure, theta, d_min), criterion=plan.criterion,
+                                   approach_time=plan.approach_time, rate=plan.fsmin_rate, release=plan.release,
+                                   held_at=xy)
+    _back_at_rest(rig, pose)
+    say(f"|FSmin| along {pose.fsmin.angle_deg:.1f} deg: {pose.fsmin.force:.3f} N")
+    before = settle(rig, window=1.0, motion=2e-4, timeout=10.0)
+    rig.set_co_contraction(levels["max"])
+    after = settle(rig, window=1.0, motion=2e-4, timeout=15.0)
+    pose.rest_shift = float(np.linalg.norm(after - before))
+    stiffness("max")
+    rig.set_co_contraction(levels["min"])
+    return pose
+
+
+def measure_structure(rig: Rig, p: ArmParams, structure: str, plan: MeasurementPlan,
+                      progress: Progress | None = None, start: Vec | None = None) -> StructureMeasurement:
+    """Every pose of ``plan`` on the arm of ``structure`` (see the module), from the arm's pose ``start``
+    (rad, at rest; None: the first pose is sent at once); ``progress(share done, text)``."""
+    s = arm_structure(structure)
+    s.check(p)
+    out = StructureMeasurement(structure=s.name, params=p, plan=plan)
+    n = len(plan.poses_deg)
+    came_from: Vec | None = start
+    for i, deg in enumerate(plan.poses_deg):
+        def say(text: str, i: int = i, deg: float = deg) -> None:
+            if progress is not None:
+                progress(i / n, f"{s.name} pose {i + 1}/{n} (theta2 {deg:g} deg): {text}")
+        say("moving there")
+        out.poses.append(measure_pose(rig, p, s.name, plan, deg, say, came_from))
+        came_from = out.poses[-1].theta
+    if progress is not None:
+        progress(1.0, f"{s.name}: {n} poses measured")
+    return out

@@ -1,0 +1,239 @@
+"""The measurement algorithms on a synthetic arm (ROS-free): the force-polygon search finds a known polygon,
+the ± pushes a known stiffness, Table II its rows; profiles and the yield criterion on their own."""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import numpy as np
+import numpy.typing as npt
+import pytest
+
+from rdja_control.arm.measure.polygon import MeasuredPolygon, convex_hull, directions
+from rdja_control.arm.measure.profiles import Constant, Piecewise, Profile, Transition, YieldRamp, smootherstep
+from rdja_control.arm.measure.rig import settle
+from rdja_control.arm.measure.stiffness import Push, StiffnessPlan, StiffnessResult, measure_stiffness
+from rdja_control.arm.measure.table2 import PAPER_TABLE2, table2, table2_text
+from rdja_control.arm.measure.yielding import YieldCriterion, detect_yield, measure_max_force
+
+Vec = npt.NDArray[np.float64]
+
+
+class SyntheticArm:
+    """A known arm as a :class:`~rdja_control.arm.measure.rig.Rig`, sampled at 1 kHz.
+
+    Statics: the end effector rests at x_eq + C (F − L) + Q(F − L), C = K⁻¹ (m/N), Q an even (quadratic)
+    nonlinearity, F the external force, L the controller's equilibrium load (the force itself when applied
+    with ``load``); it follows that rest with a first-order lag ``tau``. The forces it can hold are the
+    polygon n_i · F <= h_i (facets ``normals``, ``distances``): with F beyond it the end effector runs away at
+    ``runaway`` m/s per N of the excess (the distance of F outside the polygon).
+    """
+
+    def __init__(self, K: Vec, normals: Vec, distances: Vec, *, tau: float = 0.05, runaway: float = 0.5,
+                 quadratic: float = 0.0, lead: float = 0.02) -> None:
+        self.C = np.linalg.inv(K)
+        self.normals, self.distances = normals, distances
+        self.tau, self.runaway, self.quadratic, self.lead = tau, runaway, quadratic, lead
+        self.t = 0.0
+        self.x = np.zeros(2)
+        self.drift = np.zeros(2)
+        self.profile: Profile = Constant((0.0, 0.0))
+        self.load = False
+        self.ts: list[float] = []
+        self.xs: list[Vec] = []
+        self.co_contraction = 5.0
+        self.advance(0.3)                       # at rest, with samples to start from
+
+    def excess(self, F: Vec) -> Vec:
+        """F less its nearest point of the polygon (zero inside), N (a few projections onto the facets)."""
+        G = F.copy()
+        for _ in range(20):
+            out = self.normals @ G - self.distances
+            i = int(np.argmax(out))
+            if out[i] <= 1e-12:
+                break
+            G = G - out[i] * self.normals[i]
+        return F - G
+
+    def now(self) -> float:
+        return self.ts[-1] if self.ts else 0.0
+
+    def positions(self, since: float, until: float = math.inf) -> tuple[Vec, Vec]:
+        t = np.array(self.ts)
+        sel = (t > since) & (t <= until)
+        return t[sel], np.array(self.xs).reshape(-1, 2)[sel]
+
+    def free_from(self) -> float:
+        return self.t + self.lead
+
+    def apply(self, profile: Profile, load: bool = False) -> None:
+        self.profile, self.load = profile, load
+
+    def advance(self, until: float) -> None:
+        h = 1e-3
+        while self.t < until - 1e-12:
+            self.t += h
+            F = self.profile.force(self.t)
+            rel = F - (F if self.load else np.zeros(2))
+            q = self.quadratic * float(rel @ rel) * np.array([1.0, 1.0])
+            rest = self.C @ rel + q + self.drift
+            self.drift = self.drift + self.runaway * self.excess(F) * h
+            self.x = self.x + (rest - self.x) * (h / self.tau)
+            self.ts.append(self.t)
+            self.xs.append(self.x.copy())
+
+    def move_to(self, xy: tuple[float, float]) -> None:
+        self.drift = np.zeros(2)
+
+    def set_co_contraction(self, f_cc: float) -> None:
+        self.co_contraction = f_cc
+
+    def recover(self) -> str:
+        return ""
+
+
+def parallelogram(A: Vec) -> tuple[Vec, Vec]:
+    """Facets (unit normals, distances) of {A u : |u|_inf <= 1}: n_i = row_i(A⁻¹)/|row_i|, h_i = 1/|row_i|."""
+    G = np.linalg.inv(A)
+    rows = np.vstack([G, -G])
+    norms = np.linalg.norm(rows, axis=1)
+    return rows / norms[:, None], 1.0 / norms
+
+
+def true_max(normals: Vec, distances: Vec, d: Vec) -> float:
+    """The largest force along the unit d inside the polygon: min over facets facing d of h_i / (n_i · d)."""
+    c = normals @ d
+    return float(np.min(np.where(c > 1e-12, distances / np.where(c > 1e-12, c, 1.0), np.inf)))
+
+
+K_TRUE = np.array([[40.0, 25.0], [25.0, 300.0]])       # N/m, cn ~ 8.5
+A_TRUE = np.array([[9.0, -4.0], [3.0, 6.0]])           # N: a skewed parallelogram of forces
+
+
+def test_profiles_are_smooth_and_join_without_a_kink() -> None:
+    assert smootherstep(-1.0) == 0.0 and smootherstep(2.0) == 1.0 and smootherstep(0.5) == 0.5
+    tr = Transition((0.0, 0.0), (2.0, -1.0), 1.0, 2.0)
+    np.testing.assert_allclose(tr.force(2.0), [1.0, -0.5])
+    np.testing.assert_allclose(tr.force(9.0), [2.0, -1.0])
+    pw = Piecewise((tr, Transition((2.0, -1.0), (0.0, 0.0), 3.5, 1.0)))
+    np.testing.assert_allclose(pw.force(3.2), [2.0, -1.0])
+    np.testing.assert_allclose(pw.force(0.0), [0.0, 0.0])
+    with pytest.raises(ValueError, match="follow one another"):
+        Piecewise((tr, Transition((0.0, 0.0), (1.0, 1.0), 2.0, 1.0)))
+    ramp = YieldRamp((0.6, 0.8), 10.0, 0.0, approach=0.8, approach_time=3.0, rate=0.05)
+    t = np.linspace(0.0, 12.0, 24001)
+    mag = np.array([ramp.magnitude(x) for x in t])
+    rate = np.diff(mag) / np.diff(t)
+    assert np.all(rate >= -1e-9) and float(np.max(np.abs(np.diff(rate)))) < 0.01     # monotone, no rate jump
+    assert mag[-1] == pytest.approx(min(15.0, 8.0 + 0.5 * (12.0 - 1.8 - 1.2)), rel=1e-6)
+    assert ramp.magnitude(ramp.end() + 1.0) == pytest.approx(15.0)
+    with pytest.raises(ValueError, match="unit"):
+        YieldRamp((1.0, 1.0), 10.0, 0.0)
+
+
+def test_the_yield_criterion_takes_the_last_slow_moment_and_ignores_creep_and_ringing() -> None:
+    c = YieldCriterion()
+    t = np.arange(0.0, 4.0, 1e-3)
+    creep = np.stack([4e-3 * np.sin(0.8 * t), 1e-3 * np.sin(2.0 * t)], axis=1)          # <= 3.2 mm/s
+    assert detect_yield(t, creep, c) is None
+    ringing = np.stack([3e-3 * np.sin(9.0 * t), np.zeros_like(t)], axis=1)             # 27 mm/s, 6 mm apart
+    assert detect_yield(t, ringing, c) is None
+    onset = 2.5
+    run = np.where(t > onset, 0.5 * 0.4 * (t - onset) ** 2, 0.0)                       # accelerates away
+    found = detect_yield(t, creep + np.stack([run, run], axis=1), c)
+    assert found is not None
+    i, k = found
+    assert onset <= t[i] < onset + 0.06 and t[k] > t[i]
+
+
+def test_the_polygon_search_finds_a_known_polygon() -> None:
+    """16 yields of the synthetic arm, planned 10 % off the truth: each within 1 % of the polygon's boundary;
+    the hull's nearest edge is the weakest facet, and the yield along its normal |FSmin| within 1 %."""
+    normals, dist = parallelogram(A_TRUE)
+    arm = SyntheticArm(K_TRUE, normals, dist)
+    dirs = directions(16)
+    forces = []
+    for d in dirs:
+        plan = 1.1 * true_max(normals, dist, np.array(d))
+        r = measure_max_force(arm, d, plan, approach_time=2.0, rate=0.05)
+        assert r.yielded and r.held_within < 1e-3          # m: held until the onset (its own drift as it starts)
+        forces.append(r.force)
+        settle(arm, window=0.5, motion=1e-4)
+    truth = np.array([true_max(normals, dist, np.array(d)) for d in dirs])
+    np.testing.assert_allclose(forces, truth, rtol=0.01)
+    poly = MeasuredPolygon.of(dirs, forces)
+    h, n = poly.nearest_edge()
+    i = int(np.argmin(dist))
+    assert min(abs(float(n @ normals[i])), 1.0) == pytest.approx(1.0, abs=1e-3)      # the weakest facet's line
+    assert h == pytest.approx(dist[i], rel=0.01)
+    r = measure_max_force(arm, (float(n[0]), float(n[1])), 1.2 * h, approach_time=2.0, rate=0.03)
+    assert r.force == pytest.approx(float(dist.min()), rel=0.01)
+
+
+def test_a_limit_below_the_plan_is_still_found_and_none_is_reported_as_none() -> None:
+    normals, dist = parallelogram(A_TRUE)
+    arm = SyntheticArm(K_TRUE, normals, dist)
+    d = (1.0, 0.0)
+    r = measure_max_force(arm, d, 3.0 * true_max(normals, dist, np.array(d)), approach_time=2.0)
+    assert r.yielded and r.force == pytest.approx(true_max(normals, dist, np.array(d)), rel=0.05)
+    settle(arm, window=0.5, motion=1e-4)
+    strong = SyntheticArm(K_TRUE, normals, 100.0 * dist)
+    r = measure_max_force(strong, d, 1.0, approach_time=1.0, rate=0.2, ceiling=1.2)
+    assert not r.yielded and r.force == pytest.approx(1.2)
+
+
+def test_the_pushes_give_a_known_stiffness_and_cancel_the_even_nonlinearity() -> None:
+    normals, dist = parallelogram(100.0 * A_TRUE)
+    arm = SyntheticArm(K_TRUE, normals, dist, quadratic=2e-3)          # 2 mm at 1 N: 10 % of a 20 mm deflection
+    lam, V = np.linalg.eigh(K_TRUE)
+    plan = StiffnessPlan((Push(tuple(V[:, 1]), 2.0, 1.0, 0.5, 0.4), Push(tuple(V[:, 0]), 0.3, 1.0, 0.5, 0.4)))
+    m = measure_stiffness(arm, plan)
+    np.testing.assert_allclose(m.K, K_TRUE, rtol=1e-3)
+    np.testing.assert_allclose(m.eigenvalues, lam, rtol=1e-3)
+    assert m.condition_number == pytest.approx(lam[1] / lam[0], rel=1e-3) and m.asymmetry < 1e-3
+    # Along x and y it is the same stiffness (any two independent directions give it).
+    xy = measure_stiffness(arm, StiffnessPlan((Push((1.0, 0.0), 0.5, 1.0, 0.5, 0.4),
+                                               Push((0.0, 1.0), 0.5, 1.0, 0.5, 0.4))))
+    np.testing.assert_allclose(xy.K, K_TRUE, rtol=1e-3)
+    with pytest.raises(ValueError, match="parallel"):
+        StiffnessPlan((Push((1.0, 0.0), 1.0), Push((-1.0, 0.0), 1.0)))
+    with pytest.raises(ValueError, match="positive definite"):
+        StiffnessResult.of([[1.0, 0.0], [0.0, -1.0]])
+
+
+def test_the_hull_drops_inner_points() -> None:
+    pts = np.array([[1.0, 0.0], [0.0, 1.0], [-1.0, 0.0], [0.0, -1.0], [0.1, 0.1], [0.5, 0.5]])
+    hull = convex_hull(pts)
+    assert len(hull) == 4 and [0.1, 0.1] not in hull.tolist()
+
+
+def _report(structure: str, actuators: int, fsmin: list[float], cn_min: list[float], cn_max: list[float],
+            shift: float = 1e-4) -> dict[str, Any]:
+    theta2 = [30.0, 60.0, 90.0, 120.0, 150.0]
+    poses = []
+    for k, deg in enumerate(theta2):
+        poses.append({"theta2_deg": deg, "equilibrium_shift_m": shift,
+                      "stiffness": {"min": {"measured": {"condition_number": cn_min[k], "eigenvalues": [5.0, 50.0]}},
+                                    "max": {"measured": {"condition_number": cn_max[k], "eigenvalues": [9.0, 90.0]}}},
+                      "force": {"fsmin": {"measured": fsmin[k]}}})
+    return {"structure": structure, "actuators": actuators, "poses": poses}
+
+
+def test_table_ii_from_measurements_agrees_with_the_paper_and_says_so() -> None:
+    r1 = _report("1m2b", 3, [9.5, 9.52, 9.49, 9.5, 9.51], [16.0, 4.0, 2.2, 4.0, 16.0], [55.0, 17.0, 12.0, 17.0, 55.0])
+    r4 = _report("4m", 4, [4.9, 5.5, 6.7, 9.5, 9.5], [87.0, 19.0, 6.8, 3.0, 4.2], [87.0, 19.0, 6.8, 3.0, 4.2])
+    t = table2(r1, r4)
+    rows = {r["row"]: r for r in t["rows"]}
+    assert [r["row"] for r in t["rows"]] == [r[0] for r in PAPER_TABLE2]
+    assert t["agrees"], table2_text(t)
+    assert rows["Number of actuators"]["wins"] == "1m2b"
+    assert rows["Maximum force isotropy"]["1m2b"] == "higher"
+    crossing = rows["Minimum end effector stiffness isotropy"]["crossings_deg"]
+    assert len(crossing) == 1 and 90.0 < crossing[0] < 120.0
+    # Data that disagree say so: a 4m arm stronger everywhere, a 1m2b that moves with its stiffness.
+    bad = table2(_report("1m2b", 3, [4.0] * 5, [16.0] * 5, [55.0] * 5, shift=5e-3), r4)
+    bad_rows = {r["row"]: r for r in bad["rows"]}
+    assert not bad["agrees"] and not bad_rows["Maximum force isotropy"]["agrees"]
+    assert bad_rows["Independent position-stiffness control of end effector"]["1m2b"] == "not possible"
+    assert "DOES NOT agree" in table2_text(bad)
