@@ -19,8 +19,10 @@ adds what only the bus knows:
   default ``sync_period`` on this hardware (the 4m arm's four drives need 2 ms on 1 Mbit/s);
 * ``mechanism``: ``rdja`` (2 drives, CST), ``arm`` (the 1m2b arm: mono, flexor, extensor) or ``arm4m``
   (the 4m arm: flexor1, extensor1, flexor2, extensor2), both arms CSP with two joint encoders;
-* ``sim``: what the simulated plant needs beyond the paper (hard-stop contact, arm motor inertia and
-  servo gains), marked as assumptions in the files.
+* ``sim``: what the simulated plant needs beyond the paper (the spring's hard-stop contact, the RDJ-DA
+  output's and the arm's mechanical end stops, arm motor inertia and servo gains), marked as assumptions in
+  the files, and, in ``sim.drives``, the vendor profile of each emulated drive (:mod:`rdja_drivers.sim.profile`:
+  dictionary, fault path, quick stop, modes, encoder).
 
 Errors name the file and the field (:class:`HardwareError`, a ``ParameterError``), like the parameter
 sets' loaders.
@@ -39,6 +41,7 @@ from rdja_description.params import ArmParams, RdjaParams, load_arm, load_rdja
 from rdja_drivers.eds import EdsError, resolve_eds
 from rdja_drivers.object_dictionary import OBJECTS, OdObject
 from rdja_drivers.pdo import PDO_MAX_BYTES
+from rdja_drivers.sim.profile import DriveProfile, read_profiles
 from rdja_msgs_py.names import ARM_JOINTS, MECHANISMS, Mechanism, actuators_of
 
 __all__ = [
@@ -175,15 +178,20 @@ class DriveSpec:
 
 @dataclass(frozen=True)
 class RdjaSimSpec:
-    """Simulated RDJ-DA plant: the hard stop at the spring stroke (a stiff, lightly damped contact)."""
+    """Simulated RDJ-DA plant: the hard stop at the spring stroke (a stiff, lightly damped contact) and the
+    output's mechanical end stops ``end_stop_margin`` beyond the URDF limits of the output joint (a stiff,
+    damped contact: defaults 0.05 rad, 2e4 N m/rad, 15 N m s/rad, contact damping ratio 0.5 on M = 1.2e-2)."""
 
     stop_stiffness: float   # N m/rad about pulley A2 beyond +-stroke
     stop_damping: float     # N m s/rad while in contact
+    end_stop_margin: float = 0.05       # rad beyond the output's URDF limits
+    end_stop_stiffness: float = 2.0e4   # N m/rad at the output beyond the end stops
+    end_stop_damping: float = 15.0      # N m s/rad while in contact
 
 
 @dataclass(frozen=True)
 class ArmSimSpec:
-    """Simulated arm: motors (the paper gives no motor dynamics) and the joints' friction."""
+    """Simulated arm: motors (the paper gives no motor dynamics), the joints' friction and end stops."""
 
     motor_inertia: float    # kg m^2 at the pulley
     motor_damping: float    # N m s/rad
@@ -193,6 +201,9 @@ class ArmSimSpec:
     joint_damping: float    # N m s/rad, viscous friction of each joint
     theta0: tuple[float, float]  # rad, initial joint angles
     f_cc0: float            # N, co-contraction of the initial motor angles
+    end_stop_margin: float  # rad: each joint's mechanical end stops this far beyond its URDF limits
+    end_stop_stiffness: float  # N m/rad of the stops' contact
+    end_stop_damping: float  # N m s/rad while in contact
 
 
 @dataclass(frozen=True)
@@ -209,6 +220,8 @@ class HardwareSpec:
     joint_encoders: tuple[JointEncoderSpec, ...]
     params: RdjaParams | ArmParams
     sim: RdjaSimSpec | ArmSimSpec
+    #: The emulated drives' vendor profiles, one per drive (``sim.drives``; the default profile if absent).
+    profiles: tuple[DriveProfile, ...] = ()
     sync_period: float = 1e-3   # s, the SYNC period the PDO mapping is sized for (the driver's default)
 
     @property
@@ -229,6 +242,11 @@ class HardwareSpec:
             if d.name == name:
                 return d
         raise KeyError(f"{self.source}: no drive named {name!r}; drives: {', '.join(self.actuator_names)}")
+
+    def profile(self, name: str) -> DriveProfile:
+        """The vendor profile of the emulated drive ``name`` (the default one unless the file gives it)."""
+        self.drive(name)
+        return dict(zip(self.actuator_names, self.profiles, strict=False)).get(name, DriveProfile())
 
 
 def hardware_names() -> list[str]:
@@ -293,6 +311,19 @@ def _eds(r: YamlReader, key: str, path: Path) -> Path | None:
         return resolve_eds(raw, path.parent)
     except EdsError as exc:
         raise r.fail(key, str(exc)) from None
+
+
+def _rdja_sim(r: YamlReader) -> RdjaSimSpec:
+    """The RDJ-DA's ``sim`` section; the end stops' keys are optional (the defaults of RdjaSimSpec)."""
+    d = RdjaSimSpec(0.0, 0.0)
+    return RdjaSimSpec(
+        stop_stiffness=r.positive("sim.stop_stiffness"), stop_damping=r.number("sim.stop_damping", low=0.0),
+        end_stop_margin=r.number("sim.end_stop_margin", low=0.0, high=1.0) if r.has("sim.end_stop_margin")
+        else d.end_stop_margin,
+        end_stop_stiffness=r.positive("sim.end_stop_stiffness") if r.has("sim.end_stop_stiffness")
+        else d.end_stop_stiffness,
+        end_stop_damping=r.number("sim.end_stop_damping", low=0.0) if r.has("sim.end_stop_damping")
+        else d.end_stop_damping)
 
 
 def load_hardware(name: str = "nagai2011") -> HardwareSpec:
@@ -401,8 +432,7 @@ def _load(path: Path) -> HardwareSpec:
 
     sim: RdjaSimSpec | ArmSimSpec
     if mechanism == "rdja":
-        sim = RdjaSimSpec(stop_stiffness=r.positive("sim.stop_stiffness"),
-                          stop_damping=r.number("sim.stop_damping", low=0.0))
+        sim = _rdja_sim(r)
     else:
         theta0 = r.raw("sim.theta0")
         numeric = isinstance(theta0, list) and all(
@@ -415,14 +445,19 @@ def _load(path: Path) -> HardwareSpec:
             motor_inertia=r.positive("sim.motor_inertia"), motor_damping=r.number("sim.motor_damping", low=0.0),
             kp=r.positive("sim.kp"), ki=r.number("sim.ki", low=0.0), kd=r.number("sim.kd", low=0.0),
             joint_damping=r.number("sim.joint_damping", low=0.0),
-            theta0=(float(theta0[0]), float(theta0[1])), f_cc0=f_cc0)
+            theta0=(float(theta0[0]), float(theta0[1])), f_cc0=f_cc0,
+            end_stop_margin=r.number("sim.end_stop_margin", low=0.0, high=0.5),
+            end_stop_stiffness=r.positive("sim.end_stop_stiffness"),
+            end_stop_damping=r.number("sim.end_stop_damping", low=0.0))
 
+    profiles = read_profiles(r, expected)
     name = r.text("name")
     r.reject_unknown_keys()
     return HardwareSpec(
         name=name, source=str(path), mechanism=_MECHANISM[mechanism],
         parameter_set=parameter_set, mode="cst" if mode == "cst" else "csp", rpdo_timeout=rpdo_timeout,
-        drives=tuple(drives), joint_encoders=tuple(encoders), params=params, sim=sim, sync_period=sync_period)
+        drives=tuple(drives), joint_encoders=tuple(encoders), params=params, sim=sim, profiles=profiles,
+        sync_period=sync_period)
 
 
 _MECHANISM: dict[str, Mechanism] = {m: m for m in MECHANISMS}

@@ -1,11 +1,16 @@
 """The CiA 402 master against the simulated drives in one process (python-can virtual bus), without ROS:
-bring-up checks, bus loss and re-initialisation, command checks, lockstep time."""
+bring-up checks, bus loss and re-initialisation, command checks, lockstep time; and against emulated
+drives of other vendors' kinds: the independent LocalNode drive runs the RDJ-DA as the project's drive
+does; the minimal dictionary is a known failure of today's bring-up (it writes PDO sub-index 3), marked
+so that the master's change flips it."""
 
 from __future__ import annotations
 
 import itertools
+import re
 import time
 from collections.abc import Callable, Iterator
+from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
@@ -14,10 +19,12 @@ import pytest
 import yaml
 
 from rdja_drivers.cia402 import DriveState
-from rdja_drivers.hardware import hardware_path, load_hardware
+from rdja_drivers.hardware import HardwareSpec, hardware_path, load_hardware
 from rdja_drivers.master import BusConfig, Cia402Master, MasterError, Sample
 from rdja_drivers.safety.supervisor import SafetyConfig
+from rdja_drivers.sim.canopen_drive import CanopenDrive
 from rdja_drivers.sim.drive import SimDrive
+from rdja_drivers.sim.profile import DriveProfile
 from rdja_drivers.sim.simulated_hardware import SimulatedHardware
 
 _channels = itertools.count()
@@ -51,7 +58,7 @@ def test_bus_loss_is_counted_and_recovered_without_a_restart(sim: SimulatedHardw
     try:
         m.configure()
         m.enable()
-        bus = m._bus
+        bus = m.link.bus
         assert bus is not None
         bus.shutdown()                              # the interface goes away under the running cycle
         wait(lambda: m.bus_state == "recovering", 5.0, "the loss to be noticed")
@@ -62,7 +69,7 @@ def test_bus_loss_is_counted_and_recovered_without_a_restart(sim: SimulatedHardw
         assert st.cycle_running and st.safety.holding and all(d.state == "quick stop active" for d in st.drives)
         assert any("re-initialising" in text for _, text in events)
         m.set_command([0.0, 0.0])
-        wait(lambda: all(d.state is DriveState.OPERATION_ENABLED for d in m._drives), 5.0, "the hold to end")
+        wait(lambda: all(d.state is DriveState.OPERATION_ENABLED for d in m.drives), 5.0, "the hold to end")
         n = m.counters.cycles
         wait(lambda: m.counters.cycles > n + 50, 5.0, "cycles after the recovery")
     finally:
@@ -76,7 +83,7 @@ def test_commands_are_checked(sim: SimulatedHardware, channel: str) -> None:
                      ([np.inf, 0.0], "finite")):
         with pytest.raises(ValueError, match=why):
             m.set_command(bad)
-    assert m.counters.commands == 0 and m._command is None
+    assert m.counters.commands == 0 and m.commands.latest is None
 
 
 def test_a_drive_with_another_rated_torque_is_refused(sim: SimulatedHardware, channel: str, tmp_path: Path) -> None:
@@ -91,8 +98,7 @@ def test_a_drive_with_another_rated_torque_is_refused(sim: SimulatedHardware, ch
 
 
 def test_missing_drives_are_named(channel: str) -> None:
-    m = Cia402Master(load_hardware("nagai2011"), BusConfig("virtual", channel))
-    m.SDO_TIMEOUT, m.SDO_RETRIES = 0.05, 1
+    m = Cia402Master(load_hardware("nagai2011"), BusConfig("virtual", channel), sdo_timeout=0.05, sdo_retries=1)
     with pytest.raises(MasterError, match=r"actuator1 \(node 1\) does not answer SDO .*node id"):
         m.configure()
 
@@ -177,7 +183,7 @@ def test_a_failing_receive_path_is_a_lost_bus(sim: SimulatedHardware, channel: s
     try:
         m.configure()
         m.enable()
-        m._listeners.append(Failing())  # type: ignore[arg-type]  # a failing listener beside the master's own
+        m.link.add_listener(Failing())  # type: ignore[arg-type]  # a failing listener beside the master's own
         assert m.wait_recovered(10.0) or m.bus_state == "up", events
         wait(lambda: m.counters.reinitialisations >= 1 and m.bus_state == "up", 10.0, "the re-initialisation")
         assert any("handling a received frame failed" in text for _, text in events), events
@@ -219,15 +225,16 @@ def test_the_first_enable_holds_a_loaded_joint_until_the_first_command(channel: 
         # The drives leave the hold with the command's torque already latched, not the zero of the hold.
         entered: list[int] = []
         for drive in sim.drives:
-            def controlword(cw: int, t: float, d: SimDrive = drive, f: Any = drive._controlword) -> Any:
+            assert isinstance(drive, SimDrive)
+            def controlword(cw: int, t: float, d: SimDrive = drive, f: Any = drive.pdo.on_controlword) -> Any:
                 before = d.state
                 out = f(cw, t)
                 if d.state is DriveState.OPERATION_ENABLED and before is DriveState.QUICK_STOP_ACTIVE:
                     entered.append(d.target_torque)
                 return out
-            drive._controlword = controlword                 # type: ignore[method-assign]
+            drive.pdo.on_controlword = controlword           # the controlwords of its RPDO2
         m.set_command([0.5, 0.2], stamp_ns=round(samples[-1].stamp * 1e9))   # answering the newest sample
-        wait(lambda: all(d.state is DriveState.OPERATION_ENABLED for d in m._drives), 5.0, "the hold to end")
+        wait(lambda: all(d.state is DriveState.OPERATION_ENABLED for d in m.drives), 5.0, "the hold to end")
         assert len(entered) == 2 and all(v != 0 for v in entered), entered
         st = m.status()
         assert not st.safety.holding and not st.safety.startup and not m.supervisor.watchdog.armed
@@ -237,23 +244,32 @@ def test_the_first_enable_holds_a_loaded_joint_until_the_first_command(channel: 
         sim.stop()
 
 
-def test_a_stall_of_the_cycle_longer_than_the_watchdog_stops_and_holds(sim: SimulatedHardware, channel: str) -> None:
+@pytest.mark.parametrize("stall", [0.04, 0.15])
+def test_a_stall_of_the_cycle_longer_than_the_watchdog_stops_and_holds(sim: SimulatedHardware, channel: str,
+                                                                       stall: float) -> None:
     """Wall clock, the chain in the cycle (as composed): every sample answered at once, on time. Once the
-    loop is established, one answer takes 40 ms (a stalled step): the cycle skips the SYNCs it could not
+    loop is established, the cycle stalls ``stall`` s after one answer: it skips the SYNCs it could not
     send, the drives ran open loop that long, and the watchdog counts them as missing: a fault stop that
-    holds, though the command after the stall is on time."""
+    holds, though the command the SYNC after the stall finds answers the sample before it (40 ms) or has
+    gone stale (0.15 s, beyond the 0.1 s command timeout and within the drives' 0.25 s RPDO timeout, past
+    which they fault by themselves); the fresh commands after it do not release it, only recover does."""
     events: list[tuple[str, str]] = []
-    stalled: list[int] = []
+    stalled: list[float] = []
     m: Cia402Master
 
     def answer(s: Sample) -> None:
-        if m.supervisor.watchdog.armed and not stalled and not m.fault:
-            stalled.append(m.counters.cycles)
-            time.sleep(0.04)
         m.set_command([0.0, 0.0], stamp_ns=round(s.stamp * 1e9))
+        if m.supervisor.watchdog.armed and not m.supervisor.holding and not stalled and not m.fault:
+            time.sleep(stall)       # after the answer: the command the SYNC after the stall finds is as old
+            stalled.append(time.monotonic())
 
-    m = Cia402Master(load_hardware("nagai2011"), BusConfig("virtual", channel), on_sample=answer,
-                     on_event=lambda *e: events.append(e))
+    def event(level: str, text: str) -> None:
+        events.append((level, text))
+        if text.startswith("fault stop") and stalled and not stopped:
+            stopped.append(time.monotonic())
+
+    stopped: list[float] = []
+    m = Cia402Master(load_hardware("nagai2011"), BusConfig("virtual", channel), on_sample=answer, on_event=event)
     try:
         m.configure()
         m.enable()
@@ -264,9 +280,18 @@ def test_a_stall_of_the_cycle_longer_than_the_watchdog_stops_and_holds(sim: Simu
             m.recover()                 # a loaded host's own stall stopped it before the injected one
         assert stalled, f"stopped before the stall: {m.fault}"
         assert "timing watchdog" in m.fault and "never sent" in m.fault, m.fault
+        # the stop is the injected stall's, at the SYNC after it (not a later stall of a loaded host)
+        never_sent = re.search(r"the last (\d+) never sent", m.fault)
+        assert never_sent is not None and int(never_sent[1]) >= 0.9 * stall / 1e-3, m.fault
+        assert stopped and stopped[0] - stalled[0] < 0.05, (stopped, stalled, m.fault)
         assert m.counters.missed_cycles >= 20
-        wait(lambda: all(d.state is DriveState.QUICK_STOP_ACTIVE for d in m._drives), 2.0, "the hold")
+        wait(lambda: all(d.state is DriveState.QUICK_STOP_ACTIVE for d in m.drives), 2.0, "the hold")
         assert any("fault stop: timing watchdog" in text for _, text in events)
+        fault, n = m.fault, m.counters.commands
+        wait(lambda: m.counters.commands > n + 300, 10.0, "fresh commands after the stop")
+        assert m.fault == fault and all(d.state is DriveState.QUICK_STOP_ACTIVE for d in m.drives)
+        m.recover()
+        assert not m.fault
     finally:
         m.shutdown()
 
@@ -296,19 +321,85 @@ def test_a_take_over_that_falls_behind_holds_again_until_the_controller_keeps_up
     try:
         m.configure()
         m.enable()
-        wait(lambda: m.supervisor.watchdog.armed, 10.0, "the loop established")
+        for _ in range(5):
+            wait(lambda: (m.supervisor.watchdog.armed and not m.supervisor.holding) or m.fault, 10.0,
+                 "the loop established")
+            if not m.fault:
+                break
+            m.recover()                 # a loaded host's own stall stopped it before the loop was established
         mode["lag"] = -1
         wait(lambda: m.fault, 5.0, "the watchdog's stop")
-        mode.update(lag=8, answered=0)
-        m.recover()
+        for _ in range(5):
+            mode.update(lag=8, answered=0)
+            m.recover()
+            wait(lambda: m.counters.take_overs_lost >= 1 or m.fault, 5.0, "a lost take-over")
+            if m.counters.take_overs_lost:
+                break                   # (else a loaded host's own stall stopped the take-over first: again)
         wait(lambda: m.counters.take_overs_lost >= 1, 5.0, "a lost take-over")
         assert not m.fault, m.fault
         lost = [text for _, text in events if "take-over lost" in text]
         assert lost and "a command answering a sample 8 SYNCs old" in lost[0], events
-        wait(lambda: all(d.state is DriveState.QUICK_STOP_ACTIVE for d in m._drives), 2.0, "the hold")
+        wait(lambda: all(d.state is DriveState.QUICK_STOP_ACTIVE for d in m.drives), 2.0, "the hold")
         mode.update(lag=0)
-        wait(lambda: all(d.state is DriveState.OPERATION_ENABLED for d in m._drives) or m.fault, 5.0,
+        wait(lambda: all(d.state is DriveState.OPERATION_ENABLED for d in m.drives) or m.fault, 5.0,
              "following again")
         assert not m.fault or "never sent" in m.fault, m.fault    # (a stall of a loaded host may stop it)
     finally:
         m.shutdown()
+
+
+# ------------------------------------------------------------------- other kinds of drive
+
+def run(hw: HardwareSpec, syncs: int = 300, torque: float = 0.5) -> np.ndarray:
+    """Bring the drives of ``hw`` up with the master (lockstep), command ``torque`` N m on actuator 1 from
+    every sample for ``syncs`` SYNCs; the actuator positions of each sample."""
+    channel = f"test-master-kinds-{next(_channels)}"
+    sim = SimulatedHardware(hw, channel, 0.001, lockstep=True)
+    sim.start()
+    samples: list[Sample] = []
+    m: Cia402Master
+
+    def answer(s: Sample) -> None:
+        samples.append(s)
+        m.set_command([torque, 0.0], stamp_ns=round(s.stamp * 1e9))
+
+    m = Cia402Master(hw, BusConfig("virtual", channel), lockstep=True, lockstep_wait=0.001, on_sample=answer)
+    try:
+        m.configure()
+        m.enable()
+        wait(lambda: len(samples) > syncs, 20.0, f"{syncs} lockstep samples")
+        assert not m.fault, m.status().last_error
+    finally:
+        m.shutdown()
+        sim.stop()
+    assert sim.error is None, sim.error
+    return np.array([s.position for s in samples[:syncs]])
+
+
+def test_the_master_runs_the_localnode_drives_as_the_project_s_own() -> None:
+    """Both RDJ-DA drives on canopen's LocalNode: the master's bring-up (NMT, SDO checks, the CiA 301
+    mapping, 0x06 -> 0x07 -> 0x0F) and cycle work, and 0.5 N m on actuator 1 moves the joint as it moves
+    it on the project's drives: each sample within two SYNCs of the same one there (the master takes a
+    command that comes late in its cycle a SYNC later, and the two runs' threads differ in timing)."""
+    hw = load_hardware("nagai2011")
+    canopen_hw = replace(hw, profiles=(DriveProfile(implementation="canopen"),) * 2)
+    assert all(isinstance(d, CanopenDrive) for d in SimulatedHardware(canopen_hw, "kinds", 0.001).drives)
+    assert all(isinstance(d, SimDrive) for d in SimulatedHardware(hw, "kinds", 0.001).drives)
+    ours, theirs = run(hw), run(canopen_hw)
+    moved = ours[-1, 0] - ours[0, 0]
+    assert moved > 0.05                                   # 0.5 N m on M ~ 0.012 kg m^2: tenths of a rad
+    q, lo, hi = theirs[2:-2, 0], ours[:-4, 0], ours[4:, 0]       # (actuator 1 moves one way: monotonic)
+    assert np.all((lo - 1e-9 <= q) & (q <= hi + 1e-9)), np.max(np.abs(theirs - ours))
+    assert np.allclose(theirs[:, 1], ours[:, 1], atol=1e-3 * moved)   # actuator 2 on its spring, alike
+
+
+@pytest.mark.parametrize("implementation", ["emulator", "canopen"])
+@pytest.mark.xfail(strict=True, raises=MasterError,
+                   reason="the master writes sub-index 3 (inhibit time) and 5 (event timer) of every PDO "
+                          "communication record; a drive whose records end at sub-index 2 refuses them "
+                          "(SDO abort 0x06090011), so configure fails. The master's bring-up by dictionary "
+                          "makes this pass.")
+def test_the_master_brings_up_a_minimal_dictionary_drive(implementation: str) -> None:
+    profile = DriveProfile(implementation=implementation, dictionary="minimal")   # type: ignore[arg-type]
+    positions = run(replace(load_hardware("nagai2011"), profiles=(profile,) * 2))
+    assert positions[-1, 0] - positions[0, 0] > 0.05

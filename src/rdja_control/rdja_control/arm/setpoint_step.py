@@ -29,6 +29,16 @@ restoring torque plus −tau_d Kj theta': stiffness-proportional damping, each m
 the statics (theta' = 0) unchanged. The motor angles are affine in the equilibrium (m = (dl − D theta) / r_m,
 the elongations dl fixed by f_cc and the load), so the shift is m + D tau_d theta' / r_m, exactly.
 
+With a :class:`~rdja_control.arm.reach_guard.ReachGuard` the step refuses (:class:`UnsafeMoveError`,
+nothing changes) an equilibrium, a co-contraction, a rate limit or a load whose move from the set-points
+sent last to the target's could swing a joint beyond its URDF range (the overshoot model of
+:mod:`rdja_description.arm.overshoot`, from the joints' measured state; a loaded target's motors are
+checked for where they rest without the force, should it go); :attr:`ArmSetpointStep.reach` is
+the accepted move's. While the driver holds the drives (a stop: :meth:`ArmSetpointStep.driver_holds`) the
+set-points follow the measured motor angles, so the first one applied after the recovery is where the
+motors are; then the move back to the target starts from there, slowed (:attr:`ArmSetpointStep.slowed`)
+until its reach fits, or, when none does, the step holds the measured pose (clamped into the URDF range).
+
 Per sample (stamp, measured motor angles (n,) rad) the set-points move towards the target's motor angles
 by at most ``max_speed`` rad/s times the sample interval (capped at ``max_interval`` s), all motors along
 the straight line between the old and new angles (:func:`rate_limited`); the first set-points start from
@@ -50,16 +60,18 @@ from typing import Literal
 import numpy as np
 import numpy.typing as npt
 
+from rdja_control.arm.reach_guard import ReachGuard, UnsafeMoveError
 from rdja_control.step import Drop
 from rdja_description.arm.inputs import vector
 from rdja_description.arm.inverse import holding_torque
 from rdja_description.arm.kinematics import forward_kinematics, inverse_kinematics
+from rdja_description.arm.overshoot import MoveReach
 from rdja_description.arm.structure import ArmStructure, arm_structure
 from rdja_description.fast import all_finite, frozen_instance
 from rdja_description.params import ArmParams
 
 __all__ = ["LOAD_HORIZON", "SINGULARITY_MARGIN", "VELOCITY_FILTER", "ArmSetpointStep", "ArmTarget", "MotorSample",
-           "Setpoints", "rate_limited"]
+           "Setpoints", "UnsafeMoveError", "rate_limited"]
 
 Vec = npt.NDArray[np.float64]
 
@@ -129,9 +141,17 @@ class ArmSetpointStep:
     def __init__(self, params: ArmParams, f_cc: float, *, elbow: Literal["positive", "negative"] = "positive",
                  max_speed: float = 2.0, max_interval: float = 0.01,
                  singularity_margin: float = SINGULARITY_MARGIN, structure: str = "1m2b",
-                 source: str = "arm/equilibrium", damping_time: float = 0.0) -> None:
+                 source: str = "arm/equilibrium", damping_time: float = 0.0, guard: ReachGuard | None = None) -> None:
         self.structure: ArmStructure = arm_structure(structure)
         self.p = self.structure.check(params)
+        #: Checks every move against the URDF ranges (None: no check).
+        self.guard = guard
+        #: The reach of the move accepted last (None: none checked).
+        self.reach: MoveReach | None = None
+        #: The rate limit of the move back after a stop, rad/s, while it is below ``max_speed`` (None: not slowed).
+        self.slowed: float | None = None
+        #: Whether the driver holds the drives (the set-points follow the measured motors).
+        self.held = False
         self.damping_time = float(damping_time)   # s, tau_d of the damping (0: off)
         self._lead = self.structure.spring_jacobian(params) / params.r_m   # d(motors)/d(theta_eq) · −1
         self._joints: tuple[float, float, float] | None = None   # (t, theta1, theta2) of the last joint reading
@@ -164,39 +184,108 @@ class ArmSetpointStep:
             return s.motor_angles(self.p, theta, f_cc)
         return s.loaded_motor_angles(self.p, theta, f_cc, holding_torque(self.p, theta, load))
 
-    def check_co_contraction(self, f_cc: float) -> None:
-        """Raises ValueError when no equilibrium exists at co-contraction f_cc (N), or (LoadError) when the
-        current target cannot hold the current load with it."""
+    @property
+    def speed(self) -> float:
+        """The rate limit the set-points move at now, rad/s: ``max_speed``, or less on a slowed move back."""
+        slowed = self.slowed
+        return self.max_speed if slowed is None else min(slowed, self.max_speed)
+
+    def _move(self, theta: Vec, f_cc: float, load: tuple[float, float], speed: float,
+              check: bool = True) -> MoveReach | None:
+        """The reach of the move from the set-points to the motor angles of (theta, f_cc, load) at ``speed``;
+        with ``check``, UnsafeMoveError when it leaves the URDF range (None without a guard, or unchecked
+        before the first drive sample). LoadError when the load cannot be held there."""
+        end = self._motors(theta, f_cc, load)
+        guard = self.guard
+        if guard is None:
+            return None
+        start = self.setpoint if self.setpoint is not None else self.measured_motors
+        if not check:
+            return None if start is None else guard.reach(start, end, speed)
+        if start is None:
+            raise UnsafeMoveError("no actuator_states sample yet: the move cannot be checked")
+        return guard.check(start, end, speed)
+
+    def check_co_contraction(self, f_cc: float) -> MoveReach | None:
+        """Raises ValueError when no equilibrium exists at co-contraction f_cc (N), LoadError when the current
+        target cannot hold the current load with it, UnsafeMoveError when the move to the target at f_cc would
+        swing a joint beyond its range; the move's reach."""
         self.structure.motor_angles(self.p, (0.0, math.pi / 2), float(f_cc))
-        if self.target is not None and self.load != _NO_LOAD:
-            self._motors(self.target.theta, float(f_cc), self.load)
+        target = self.target
+        return None if target is None else self._move(target.theta, float(f_cc), self.load, self.speed)
 
     def set_co_contraction(self, f_cc: float) -> None:
-        self.check_co_contraction(f_cc)
+        """Co-contraction f_cc (N) from now on (its move checked by :meth:`check_co_contraction` before); a
+        co-contraction with no equilibrium, or one the current target cannot hold the load with, raises
+        (ValueError, LoadError) and changes nothing."""
+        self.structure.motor_angles(self.p, (0.0, math.pi / 2), float(f_cc))
+        target = self.target
+        if target is not None:
+            self._motors(target.theta, float(f_cc), self.load)
         self.f_cc = float(f_cc)
+        if target is not None:
+            self.reach = self._move(target.theta, self.f_cc, self.load, self.speed, check=False)
+
+    def check_speed(self, max_speed: float) -> MoveReach | None:
+        """UnsafeMoveError when the move to the target at the rate limit ``max_speed`` (rad/s) would swing a
+        joint beyond its range; the move's reach."""
+        target = self.target
+        slowed = self.slowed
+        speed = float(max_speed) if slowed is None else min(slowed, float(max_speed))
+        return None if target is None else self._move(target.theta, self.f_cc, self.load, speed)
 
     def set_equilibrium(self, xy: npt.ArrayLike) -> ArmTarget:
-        """Aim at end-effector point xy (m); raises UnreachableError, LoadError (the load in force cannot be held
-        there) or ValueError and keeps the old target."""
+        """Aim at end-effector point xy (m); raises UnreachableError, UnsafeMoveError, LoadError (the load in
+        force cannot be held there) or ValueError and keeps the old target."""
         point = np.array(xy, dtype=float)[:2]
         theta = inverse_kinematics(self.p, point, elbow=self.elbow, margin=self.singularity_margin)
-        self._motors(theta, self.f_cc, self.load)
+        reach = self._move(theta, self.f_cc, self.load, self.max_speed)
         self.target = ArmTarget(theta=theta, xy=point, source=self.source)
+        self.reach, self.slowed = reach, None
         return self.target
 
-    def hold_pose(self, theta: npt.ArrayLike) -> ArmTarget:
+    def driver_holds(self, reason: str) -> str:
+        """The driver's drives hold by themselves (``reason``, a stop) or follow commands again (""). While
+        they hold, the set-points follow the measured motors; when the hold ends the move back to the target
+        starts there, slowed until its reach fits (or the measured pose is held). What it did, for the log."""
+        if reason:
+            self.held = True
+            return ""
+        if not self.held:
+            return ""
+        self.held = False
+        guard, target, start = self.guard, self.target, self.setpoint
+        if guard is None or target is None or start is None:
+            return ""
+        end = self.target_motors()
+        assert end is not None
+        speed = guard.fitting_speed(start, end, self.max_speed)
+        if speed is None and guard.measured is not None:
+            theta = guard.clamped(guard.measured[:2])
+            self.set_load((0.0, 0.0))
+            self.hold_pose(theta, "holding the pose measured after a stop (the move back does not fit)")
+            return (f"after the stop: the move back to theta = {target.theta.round(4).tolist()} rad does not fit "
+                    f"at any speed; holding the measured pose theta = {[round(x, 4) for x in theta]} rad "
+                    f"(inside the URDF range)")
+        self.slowed = None if speed is None or speed >= self.max_speed else speed
+        self.reach = guard.reach(start, end, self.speed)
+        return (f"after the stop: back to theta = {target.theta.round(4).tolist()} rad at {self.speed:.3g} rad/s "
+                f"per motor" + ("" if self.slowed is None else f" (slowed from {self.max_speed:g}: its reach fits)"))
+
+    def hold_pose(self, theta: npt.ArrayLike, source: str = "holding the pose measured at start-up") -> ArmTarget:
         """Hold the measured joint angles theta (rad) as the equilibrium."""
         th = np.array(theta, dtype=float)
-        self.target = ArmTarget(theta=th, xy=forward_kinematics(self.p, th),
-                                source="holding the pose measured at start-up")
+        self.target = ArmTarget(theta=th, xy=forward_kinematics(self.p, th), source=source)
+        self.slowed = None
         return self.target
 
     def check_load(self, force: npt.ArrayLike) -> tuple[float, float]:
-        """``force`` (N, x and y) as a load the current target can hold at f_cc; LoadError or ValueError."""
+        """``force`` (N, x and y) as a load the current target can hold at f_cc: LoadError (a motor beyond its
+        limit), UnsafeMoveError (its motors' rest without the force is out of reach), or ValueError."""
         fx, fy = (float(v) for v in vector(force, 2, "load"))
         load = (fx + 0.0, fy + 0.0)
         if self.target is not None:
-            self._motors(self.target.theta, self.f_cc, load)
+            self._move(self.target.theta, self.f_cc, load, self.speed)
         return load
 
     def set_load(self, force: npt.ArrayLike, stamp_ns: int | None = None) -> bool:
@@ -286,13 +375,19 @@ class ArmSetpointStep:
         self.last_ns = s.stamp_ns
         if self._scheduled:
             self._apply_scheduled(s.stamp_ns)
-        if self.setpoint is None:
+        if self.setpoint is None or self.held:
             self.measured_motors = motors.copy()
         target = self.target_motors()
         if target is None:
             return None
-        target = self._damped(target)
-        if self.setpoint is None:
-            self.setpoint = self.measured_motors if self.measured_motors is not None else target
-        self.setpoint = rate_limited(self.setpoint, target, self.max_speed * dt)
+        if self.held:                            # the drives hold: where the motors are
+            self.setpoint = self.measured_motors
+        else:
+            if self.setpoint is None:
+                self.setpoint = self.measured_motors if self.measured_motors is not None else target
+            slowed = self.slowed
+            speed = self.max_speed if slowed is None else min(slowed, self.max_speed)
+            self.setpoint = rate_limited(self.setpoint, self._damped(target), speed * dt)
+            if slowed is not None and float(np.max(np.abs(self.setpoint - target))) <= 1e-12:
+                self.slowed = None               # arrived: the next move goes at max_speed again
         return frozen_instance(Setpoints, {"stamp_ns": s.stamp_ns, "position": self.setpoint})

@@ -29,8 +29,8 @@ from rdja_description.arm.springs import quadratic_elongation
 from rdja_description.arm.torque import MOTORS_1M2B, MOTORS_4M, spring_jacobian_1m2b, spring_jacobian_4m
 from rdja_description.params import ArmParams
 
-__all__ = ["LoadError", "equilibrium_setpoints", "holding_torque", "loaded_motor_angles", "loaded_spring_forces",
-           "motor_angles_1m2b", "motor_angles_4m"]
+__all__ = ["LoadError", "equilibrium_1m2b", "equilibrium_4m", "equilibrium_setpoints", "holding_torque",
+           "loaded_motor_angles", "loaded_spring_forces", "motor_angles_1m2b", "motor_angles_4m"]
 
 
 class LoadError(ValueError):
@@ -53,6 +53,33 @@ def motor_angles_1m2b(p: ArmParams, theta: npt.ArrayLike, f_cc: float) -> Vec:
     dl_cc = _cc_elongation(p, f_cc)
     dl = np.array([0.0, dl_cc, dl_cc])
     return (dl - spring_jacobian_1m2b(p) @ th) / p.r_m
+
+
+def equilibrium_1m2b(p: ArmParams, m: npt.ArrayLike) -> tuple[Vec, float]:
+    """(theta (2,) rad, dl_cc m): the equilibrium that motor angles m = (alpha1, phi12, epsilon12) rad hold, and
+    the elongation of both springs of the pair there (the inverse of :func:`motor_angles_1m2b`).
+
+    With the SEA relaxed and the pair at a common elongation (dl = r_m m + D theta = (0, dl_cc, dl_cc)):
+    theta1 = r_m alpha1 / r1, r12 theta1 + r2 theta2 = r_m (phi12 − epsilon12) / 2, dl_cc = r_m (phi12 +
+    epsilon12) / 2. ValueError for non-finite motor angles.
+    """
+    alpha1, phi12, epsilon12 = vector(m, 3, "motor angles (alpha1, phi12, epsilon12)").tolist()
+    theta1 = p.r_m * alpha1 / p.r1
+    theta2 = (0.5 * p.r_m * (phi12 - epsilon12) - p.r12 * theta1) / p.r2
+    return np.array([theta1, theta2]), 0.5 * p.r_m * (phi12 + epsilon12)
+
+
+def equilibrium_4m(p: ArmParams, m: npt.ArrayLike) -> tuple[Vec, float]:
+    """(theta (2,) rad, dl_cc m): the equilibrium that motor angles m = (phi1, epsilon1, phi2, epsilon2) rad
+    hold, and the elongation of the springs there, the mean of both pairs' (the inverse of
+    :func:`motor_angles_4m`; each pair's own common elongation is r_m (phi_i + epsilon_i) / 2).
+
+    With each pair at a common elongation (dl = r_m m + D theta): theta_i = r_m (phi_i − epsilon_i) / (2 r_i).
+    ValueError for non-finite motor angles.
+    """
+    phi1, epsilon1, phi2, epsilon2 = vector(m, 4, "motor angles (phi1, epsilon1, phi2, epsilon2)").tolist()
+    theta = np.array([0.5 * p.r_m * (phi1 - epsilon1) / p.r1, 0.5 * p.r_m * (phi2 - epsilon2) / p.r2])
+    return theta, 0.25 * p.r_m * (phi1 + epsilon1 + phi2 + epsilon2)
 
 
 def motor_angles_4m(p: ArmParams, theta: npt.ArrayLike, f_cc: float) -> Vec:

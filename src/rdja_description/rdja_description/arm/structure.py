@@ -8,7 +8,7 @@ that the plant, the estimator and the controller are written once and handed the
 * ``linear``: which springs are the SEA's linear ones (the rest follow the quadratic law);
 * the model functions of :mod:`rdja_description.arm.torque` and :mod:`rdja_description.arm.inverse` of
   that structure (spring Jacobian D, elongations, forces, joint torque and stiffness, motor loads, the
-  motor angles of an equilibrium, the scalar joint torque of the per-sample estimator).
+  motor angles of an equilibrium and its inverse, the scalar joint torque of the per-sample estimator).
 """
 
 from __future__ import annotations
@@ -21,7 +21,13 @@ import numpy.typing as npt
 
 from rdja_description.arm import torque
 from rdja_description.arm.inputs import Structure, structure, structure_of
-from rdja_description.arm.inverse import loaded_motor_angles, motor_angles_1m2b, motor_angles_4m
+from rdja_description.arm.inverse import (
+    equilibrium_1m2b,
+    equilibrium_4m,
+    loaded_motor_angles,
+    motor_angles_1m2b,
+    motor_angles_4m,
+)
 from rdja_description.params import ArmParams
 
 __all__ = ["STRUCTURE_1M2B", "STRUCTURE_4M", "ArmStructure", "arm_structure"]
@@ -48,6 +54,8 @@ class ArmStructure:
     joint_torque_scalar: Callable[..., tuple[float, float]]
     #: (p, theta, f_cc) -> motor angles (rad) with zero joint torque at theta and f_cc in every pair.
     motor_angles: Callable[[ArmParams, npt.ArrayLike, float], Vec]
+    #: (p, motor angles) -> (theta, dl_cc): where those motors hold the links at rest, the inverse of the above.
+    equilibrium: Callable[[ArmParams, npt.ArrayLike], tuple[Vec, float]]
 
     @property
     def n_motors(self) -> int:
@@ -71,14 +79,16 @@ STRUCTURE_1M2B = ArmStructure(
     spring_jacobian=torque.spring_jacobian_1m2b, elongations=torque.elongations_1m2b,
     spring_forces=torque.spring_forces_1m2b, joint_torque=torque.joint_torque_1m2b,
     joint_stiffness=torque.joint_stiffness_1m2b, motor_loads=torque.motor_loads_1m2b,
-    joint_torque_scalar=torque.joint_torque_1m2b_scalar, motor_angles=motor_angles_1m2b)
+    joint_torque_scalar=torque.joint_torque_1m2b_scalar, motor_angles=motor_angles_1m2b,
+    equilibrium=equilibrium_1m2b)
 
 STRUCTURE_4M = ArmStructure(
     name="4m", motors=torque.MOTORS_4M, linear=(False, False, False, False),
     spring_jacobian=torque.spring_jacobian_4m, elongations=torque.elongations_4m,
     spring_forces=torque.spring_forces_4m, joint_torque=torque.joint_torque_4m,
     joint_stiffness=torque.joint_stiffness_4m, motor_loads=torque.motor_loads_4m,
-    joint_torque_scalar=torque.joint_torque_4m_scalar, motor_angles=motor_angles_4m)
+    joint_torque_scalar=torque.joint_torque_4m_scalar, motor_angles=motor_angles_4m,
+    equilibrium=equilibrium_4m)
 
 
 def arm_structure(name: str) -> ArmStructure:

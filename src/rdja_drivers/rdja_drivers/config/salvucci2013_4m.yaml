@@ -93,3 +93,8 @@ sim:
   joint_damping: 0.5         # N m s/rad
   theta0: [0.0, 1.5707963267948966]   # rad: upper arm along x, elbow at 90 deg
   f_cc0: 5.0                 # N: the initial motor angles hold the minimum co-contraction at theta0
+  # Mechanical end stops of both joints (assumption, as salvucci2013), a little beyond the URDF limits
+  # (joint1 +-3.1416, joint2 0...3.1416 rad): a stiff, damped contact that only pushes back.
+  end_stop_margin: 0.05      # rad beyond each URDF limit
+  end_stop_stiffness: 1.0e4  # N m/rad
+  end_stop_damping: 50.0     # N m s/rad

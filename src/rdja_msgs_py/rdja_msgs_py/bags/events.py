@@ -16,7 +16,7 @@ from rdja_msgs_py.bags.messages import deserialize
 from rdja_msgs_py.bags.parameters import ParameterChange
 from rdja_msgs_py.bags.reading import BagError, describe_error, raw_messages
 
-__all__ = ["PARAMETER_EVENT", "PARAMETER_EVENTS", "parameter_value", "read_parameter_events"]
+__all__ = ["PARAMETER_EVENT", "PARAMETER_EVENTS", "decode_parameter_event", "parameter_value", "read_parameter_events"]
 
 PARAMETER_EVENTS = "/parameter_events"
 PARAMETER_EVENT = "rcl_interfaces/msg/ParameterEvent"
@@ -46,9 +46,20 @@ def read_parameter_events(reader: Reader, source: str) -> tuple[ParameterChange,
     out: list[ParameterChange] = []
     for _conn, t_ns, data in raw_messages(reader, conns, source):
         try:
-            event: Any = deserialize(data, PARAMETER_EVENT)
-        except ValueError as exc:  # CdrError: bytes that do not decode
-            raise BagError(f"{source}: {PARAMETER_EVENTS}: a message does not decode: {describe_error(exc)}") from None
-        for p in [*event.new_parameters, *event.changed_parameters]:
-            out.append(ParameterChange(int(t_ns), str(event.node), str(p.name), parameter_value(p.value)))
+            out.extend(decode_parameter_event(t_ns, data))
+        except BagError as exc:
+            raise BagError(f"{source}: {exc}") from None
     return tuple(out)
+
+
+def decode_parameter_event(t_ns: int, data: bytes) -> list[ParameterChange]:
+    """The parameters one recorded ParameterEvent (CDR, received at ``t_ns``) declares or changes.
+
+    Bytes after the message are ignored, as rclpy and the DDS readers ignore them (rclpy's padding,
+    :mod:`rdja_msgs_py.bags.messages`), which rosbags' ``deserialize_cdr`` refuses."""
+    try:
+        event: Any = deserialize(data, PARAMETER_EVENT)
+    except ValueError as exc:  # CdrError: bytes that do not decode
+        raise BagError(f"{PARAMETER_EVENTS}: a message does not decode: {describe_error(exc)}") from None
+    return [ParameterChange(int(t_ns), str(event.node), str(p.name), parameter_value(p.value))
+            for p in [*event.new_parameters, *event.changed_parameters]]
