@@ -30,10 +30,11 @@ the statics (theta' = 0) unchanged. The motor angles are affine in the equilibri
 the elongations dl fixed by f_cc and the load), so the shift is m + D tau_d theta' / r_m, exactly.
 
 With a :class:`~rdja_control.arm.reach_guard.ReachGuard` the step refuses (:class:`UnsafeMoveError`,
-nothing changes) an equilibrium, a co-contraction, a rate limit or a load whose move from the set-points
+nothing changes) an equilibrium, a co-contraction or a rate limit whose move from the set-points
 sent last to the target's could swing a joint beyond its URDF range (the overshoot model of
-:mod:`rdja_description.arm.overshoot`, from the joints' measured state; a loaded target's motors are
-checked for where they rest without the force, should it go); :attr:`ArmSetpointStep.reach` is
+:mod:`rdja_description.arm.overshoot`, from the joints' measured state; the move of the equilibrium, its
+load aside: a load is held where the equilibrium is, against the force it declares, and were that force to
+go the arm would move as under a push, which the driver's limits, its link hold and the end stops take); :attr:`ArmSetpointStep.reach` is
 the accepted move's. While the driver holds the drives (a stop: :meth:`ArmSetpointStep.driver_holds`) the
 set-points follow the measured motor angles, so the first one applied after the recovery is where the
 motors are; then the move back to the target starts from there, slowed (:attr:`ArmSetpointStep.slowed`)
@@ -192,10 +193,13 @@ class ArmSetpointStep:
 
     def _move(self, theta: Vec, f_cc: float, load: tuple[float, float], speed: float,
               check: bool = True) -> MoveReach | None:
-        """The reach of the move from the set-points to the motor angles of (theta, f_cc, load) at ``speed``;
-        with ``check``, UnsafeMoveError when it leaves the URDF range (None without a guard, or unchecked
-        before the first drive sample). LoadError when the load cannot be held there."""
-        end = self._motors(theta, f_cc, load)
+        """The reach of the move of the equilibrium from the set-points to (theta, f_cc) at ``speed``; with
+        ``check``, UnsafeMoveError when it leaves the URDF range (None without a guard, or unchecked before
+        the first drive sample). LoadError when ``load`` cannot be held there. (The reach is the unloaded
+        move's: a load is held where the equilibrium is, against the force it declares.)"""
+        if load != _NO_LOAD:
+            self._motors(theta, f_cc, load)
+        end = self._motors(theta, f_cc, _NO_LOAD)
         guard = self.guard
         if guard is None:
             return None
@@ -257,8 +261,7 @@ class ArmSetpointStep:
         guard, target, start = self.guard, self.target, self.setpoint
         if guard is None or target is None or start is None:
             return ""
-        end = self.target_motors()
-        assert end is not None
+        end = self._motors(target.theta, self.f_cc, _NO_LOAD)
         speed = guard.fitting_speed(start, end, self.max_speed)
         if speed is None and guard.measured is not None:
             theta = guard.clamped(guard.measured[:2])
@@ -281,11 +284,11 @@ class ArmSetpointStep:
 
     def check_load(self, force: npt.ArrayLike) -> tuple[float, float]:
         """``force`` (N, x and y) as a load the current target can hold at f_cc: LoadError (a motor beyond its
-        limit), UnsafeMoveError (its motors' rest without the force is out of reach), or ValueError."""
+        limit) or ValueError."""
         fx, fy = (float(v) for v in vector(force, 2, "load"))
         load = (fx + 0.0, fy + 0.0)
         if self.target is not None:
-            self._move(self.target.theta, self.f_cc, load, self.speed)
+            self._motors(self.target.theta, self.f_cc, load)
         return load
 
     def set_load(self, force: npt.ArrayLike, stamp_ns: int | None = None) -> bool:
