@@ -28,6 +28,7 @@ __all__ = [
     "Topics",
     "actuators_of",
     "all_topics",
+    "qualified_node_name",
     "topics_for",
 ]
 
@@ -120,3 +121,11 @@ def actuators_of(mechanism: str) -> tuple[str, ...]:
 def all_topics(mechanism: str) -> tuple[str, ...]:
     """Every topic of ``rdja``, ``arm`` or ``arm4m`` (relative names, in :class:`Topics` order)."""
     return tuple(t for t in astuple(topics_for(mechanism)) if t)
+
+
+def qualified_node_name(namespace: str, node: str) -> str:
+    """The fully qualified name of ``node`` (absolute, or relative to ``namespace``): ``/ns/name``."""
+    if node.startswith("/"):
+        return node
+    ns = "/" + namespace.strip("/")
+    return f"{ns.rstrip('/')}/{node}"

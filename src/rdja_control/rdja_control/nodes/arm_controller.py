@@ -31,7 +31,12 @@ started (and sends nothing before it has one); the set-points start from the mot
 ``arm/actuator_states``, so the first one does not jump.
 
 The node is parse -> step -> publish around :class:`rdja_control.arm.setpoint_step.ArmSetpointStep`
-(targets are immutable and swapped in one assignment, so a change never holds a lock across a cycle).
+(targets are immutable and swapped in one assignment, so a change never holds a lock across a cycle);
+:class:`SetpointPart` publishes and counts its results and gets only what it uses (the publisher, the
+logger). Built with ``composed=True`` (the composed container) the node subscribes neither
+``arm/actuator_states`` nor ``arm/joint_states``: :meth:`ArmController.loop_side` hands the container's loop
+(:mod:`rdja_control.composed.loop`) the step, the part as its observer and the node's hot path, and the
+loop takes the pose to hold from the first sample's joint angles.
 
 The diagnostics give the predicted joint and Cartesian stiffness at the target (eq. 22-28), its condition
 number (eq. 30), |FSmin| at the current co-contraction (Appendix A), and the accepted move's overshoot
@@ -55,8 +60,9 @@ from sensor_msgs.msg import JointState
 
 from rdja_control.arm.force import fsmin
 from rdja_control.arm.reach_guard import ReachGuard
-from rdja_control.arm.setpoint_step import SINGULARITY_MARGIN, ArmSetpointStep, MotorSample
-from rdja_control.nodes.impedance_controller import driver_hold_reason
+from rdja_control.arm.setpoint_step import SINGULARITY_MARGIN, ArmSetpointStep, MotorSample, Setpoints
+from rdja_control.composed.loop import Side
+from rdja_control.nodes.driver_watch import DriverWatch
 from rdja_control.setpoint_gate import SetpointGate
 from rdja_control.step import Drop
 from rdja_description.arm.kinematics import UnreachableError, jacobian
@@ -68,7 +74,6 @@ from rdja_description.joint_limits import position_limits
 from rdja_description.params import ArmParams, load_arm
 from rdja_msgs_py import qos
 from rdja_msgs_py.conversions import (
-    LocalJointState,
     MessageError,
     diagnostic_status,
     read_joint_state_cdr,
@@ -77,7 +82,8 @@ from rdja_msgs_py.conversions import (
 )
 from rdja_msgs_py.hotpath import HotPath
 from rdja_msgs_py.inputs import subscribe_input
-from rdja_msgs_py.names import ARM, ARM_ACTUATORS, ARM_JOINTS, BASE_FRAME, DIAGNOSTICS
+from rdja_msgs_py.loop import DriveHold
+from rdja_msgs_py.names import ARM, ARM_ACTUATORS, ARM_JOINTS, BASE_FRAME, DIAGNOSTICS, qualified_node_name
 from rdja_msgs_py.node_support import (
     StartupError,
     accept_whole_numbers,
@@ -89,17 +95,45 @@ from rdja_msgs_py.node_support import (
 )
 from rdja_msgs_py.publishing import DiagnosticsPublisher, JointStateOut, format_vector
 
-__all__ = ["NODE_NAME", "ArmController", "main"]
+__all__ = ["NODE_NAME", "ArmController", "SetpointPart", "main"]
 
 NODE_NAME = "arm_1m2b_controller"
 
 Vec = npt.NDArray[np.float64]
 
 
+class SetpointPart:
+    """The results of the set-point step: published on ``arm/actuator_commands``, or counted and logged as a
+    dropped ``arm/actuator_states`` sample; ``pub``: the command publisher, ``logger``: the node's."""
+
+    def __init__(self, pub: JointStateOut, logger: Any) -> None:
+        self.pub, self.logger = pub, logger
+        self.dropped = 0
+
+    def drop(self, what: str, why: object) -> None:
+        self.dropped += 1
+        self.logger.warning(f"dropped {what}: {why}", throttle_duration_sec=2.0)
+
+    def controlled(self, out: Setpoints | Drop) -> None:
+        if isinstance(out, Drop):
+            self.drop(ARM.actuator_states, out.reason)
+            return
+        self.pub.publish(out.stamp_ns, position=out.position.tolist())
+
+    def driver_hold(self, why: str, done: str) -> None:
+        """The driver's hold began (``why``) or ended (``done``: what the step did then), for the log."""
+        self.logger.info(f"the driver holds the drives ({why}): the set-points follow the motors" if why
+                         else f"the driver follows commands again; {done or 'holding the target'}")
+
+    def pose_held(self, theta: Sequence[float]) -> None:
+        self.logger.info(f"holding the measured pose theta = ({math.degrees(theta[0]):.2f}, "
+                         f"{math.degrees(theta[1]):.2f}) deg until an equilibrium arrives")
+
+
 class ArmController(Node):
     """Motor set-points of the 1m2b arm for a desired end-effector equilibrium and co-contraction."""
 
-    def __init__(self, **kwargs: Any) -> None:
+    def __init__(self, *, composed: bool = False, **kwargs: Any) -> None:
         super().__init__(NODE_NAME, **kwargs)
         accept_whole_numbers(self)
         d = self.declare_parameter
@@ -135,17 +169,22 @@ class ArmController(Node):
         self.equilibrium_gate = SetpointGate("equilibrium")
         self.last_refusal = ""
         self.recent_refusal = False
-        self.dropped = 0
 
-        self.pub = JointStateOut(self, ARM.actuator_commands, ARM_ACTUATORS)
+        self.part = SetpointPart(JointStateOut(self, ARM.actuator_commands, ARM_ACTUATORS), self.get_logger())
         # The drive samples are served by the hot path's thread; everything else by the executor, holding its lock.
         self.hot_path = hot = HotPath(self, "samples")
         subscribe_input(self, PointStamped, ARM.equilibrium, hot.locked(self._on_equilibrium), best_effort=True)
-        # The measured joints: the pose to hold until an equilibrium arrives, and the state a move starts from.
-        self._joints: bytes | LocalJointState | None = None
-        hot.subscribe(JointState, ARM.joint_states, self._on_joint_states, qos.CONTROL, raw=True)
-        hot.subscribe(JointState, ARM.actuator_states, self._on_actuator_states, qos.CONTROL, raw=True)
-        self.create_subscription(DiagnosticArray, DIAGNOSTICS, hot.locked(self._on_diagnostics), 10)
+        # Separate processes: the measured joints (the pose to hold until an equilibrium arrives, and the state a
+        # move starts from), the drive samples and this controller's own driver's hold; composed, the loop hands
+        # them over with every sample (rdja_control.composed.loop.ArmLoop).
+        self._joints: bytes | None = None
+        if not composed:
+            hot.subscribe(JointState, ARM.joint_states, self._on_joint_states, qos.CONTROL, raw=True)
+            hot.subscribe(JointState, ARM.actuator_states, self._on_actuator_states, qos.CONTROL, raw=True)
+            commands = self.resolve_topic_name(ARM.actuator_commands)
+            watch = DriverWatch(lambda: [qualified_node_name(i.node_namespace, i.node_name)
+                                         for i in self.get_subscriptions_info_by_topic(commands)], self._on_hold)
+            self.create_subscription(DiagnosticArray, DIAGNOSTICS, hot.locked(watch.on_diagnostics), 10)
         self.diagnostics = DiagnosticsPublisher(self)
         self.add_on_set_parameters_callback(hot.locked(self._check_parameters))
         self.add_post_set_parameters_callback(hot.locked(self._apply_parameters))
@@ -157,6 +196,10 @@ class ArmController(Node):
     def destroy_node(self) -> None:
         self.hot_path.stop()
         super().destroy_node()
+
+    def loop_side(self) -> Side[ArmSetpointStep, SetpointPart]:
+        """For the composed loop: the step, the part as its observer, the node's hot path."""
+        return Side(self.step, self.part, self.hot_path)
 
     # ---------------------------------------------------------------------------------- parameters
 
@@ -227,7 +270,7 @@ class ArmController(Node):
                                    f"{reach.high[1]:.3f}] rad (overshoot margins {reach.margin[0]:.3f}, "
                                    f"{reach.margin[1]:.3f} rad)"))
 
-    def _on_joint_states(self, data: bytes | LocalJointState) -> None:
+    def _on_joint_states(self, data: bytes) -> None:
         """The measured joints (hot path): kept, and read when a move is checked (:meth:`_measure`); the
         first one is the pose to hold until a target arrives."""
         self._joints = data
@@ -235,8 +278,7 @@ class ArmController(Node):
             s = self._measure()
             if s is not None:
                 self.step.hold_pose(s)
-                self.get_logger().info(f"holding the measured pose theta = ({math.degrees(s[0]):.2f}, "
-                                       f"{math.degrees(s[1]):.2f}) deg until an equilibrium arrives")
+                self.part.pose_held(s)
 
     def _measure(self) -> tuple[float, float] | None:
         """The latest arm/joint_states into the reach guard (a move is checked from it): its angles, rad."""
@@ -246,8 +288,7 @@ class ArmController(Node):
         try:
             s = read_joint_values(data, ARM_JOINTS, require=("position", "velocity"))
         except MessageError as exc:
-            self.dropped += 1
-            self.get_logger().warning(f"dropped arm/joint_states: {exc}", throttle_duration_sec=2.0)
+            self.part.drop(ARM.joint_states, exc)
             return None
         position, velocity = s.position, s.velocity
         assert position is not None and velocity is not None         # (required)
@@ -255,38 +296,29 @@ class ArmController(Node):
             self.step.guard.measure(position, velocity)
         return position[0], position[1]
 
-    def _on_diagnostics(self, msg: DiagnosticArray) -> None:
-        """The driver's ``safety`` status: whether it holds the drives (the set-points follow the motors)."""
-        for status in msg.status:
-            why = driver_hold_reason(status)
-            if why is None or bool(why) == self.step.held:
-                continue
-            self._measure()
-            done = self.step.driver_holds(why)
-            self.get_logger().info(f"the driver holds the drives ({why}): the set-points follow the motors" if why
-                                   else f"the driver follows commands again; {done or 'holding the target'}")
+    def _on_hold(self, hold: DriveHold) -> None:
+        """Separate processes: the hold of this controller's own driver, from its safety status (while it holds
+        the drives, the set-points follow the motors)."""
+        if hold.holding == self.step.held:
+            return
+        self._measure()
+        self.part.driver_hold(hold.reason, self.step.driver_holds(hold.reason))
 
     def _on_actuator_states(self, data: bytes) -> None:
         """One set-point step per drive sample: towards the target, rate limited over the sample interval."""
         try:
             s = read_joint_state_cdr(data, ARM_ACTUATORS, require=("position",))
         except MessageError as exc:
-            self.dropped += 1
-            self.get_logger().warning(f"dropped arm/actuator_states: {exc}", throttle_duration_sec=2.0)
+            self.part.drop(ARM.actuator_states, exc)
             return
         assert s.position is not None
         why = stamp_reason(s.stamp_ns)
         if why:
-            self.dropped += 1
-            self.get_logger().warning(f"dropped arm/actuator_states: {why}", throttle_duration_sec=2.0)
+            self.part.drop(ARM.actuator_states, why)
             return
         out = self.step.step(MotorSample(s.stamp, s.stamp_ns, s.position))
-        if isinstance(out, Drop):
-            self.dropped += 1
-            self.get_logger().warning(f"dropped arm/actuator_states: {out.reason}", throttle_duration_sec=2.0)
-            return
         if out is not None:
-            self.pub.publish(out.stamp_ns, position=out.position.tolist())
+            self.part.controlled(out)
 
     # ---------------------------------------------------------------------------------- output
 
@@ -296,7 +328,7 @@ class ArmController(Node):
         values: dict[str, object] = {"co_contraction_N": st.f_cc,
                                      "target_source": "waiting for arm/joint_states" if st.target is None
                                      else st.target.source,
-                                     "refused_targets": self.refused, "dropped_inputs": self.dropped,
+                                     "refused_targets": self.refused, "dropped_inputs": self.part.dropped,
                                      "max_motor_speed_rad_s": st.max_speed}
         level, message = "ok", "holding the equilibrium"
         target = st.target_motors()

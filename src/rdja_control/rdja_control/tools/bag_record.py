@@ -62,7 +62,7 @@ from rdja_msgs_py.bags.reading import BagError, describe_error
 from rdja_msgs_py.bags.writing import CHUNK_PERIOD, BagWriter, QueuedWriter, message_class, new_bag
 from rdja_msgs_py.conversions import diagnostic_array, diagnostic_status
 from rdja_msgs_py.hotpath import HotPath
-from rdja_msgs_py.names import DIAGNOSTICS, all_topics
+from rdja_msgs_py.names import DIAGNOSTICS, all_topics, qualified_node_name
 from rdja_msgs_py.qos import DIAGNOSTICS as DIAGNOSTICS_QOS
 
 __all__ = ["DEFAULT_PARAMS_FROM", "DEFAULT_TOPICS", "BagRecorder", "RecordOptions", "parameter_json",
@@ -109,14 +109,6 @@ def parameter_json(value: Any) -> Any:
     if isinstance(value, float) and not math.isfinite(value):
         return repr(value)
     return value
-
-
-def qualified_node_name(namespace: str, node: str) -> str:
-    """The fully qualified name of ``node`` (absolute, or relative to ``namespace``)."""
-    if node.startswith("/"):
-        return node
-    ns = "/" + namespace.strip("/")
-    return f"{ns.rstrip('/')}/{node}"
 
 
 def _subscription_qos(offered: Sequence[Any]) -> QoSProfile:
@@ -320,9 +312,8 @@ class BagRecorder(Node):
         writer = self.writer
         if writer is None:
             return
-        missing = self.missing()
         problem = self.problem()
-        values: dict[str, object] = {"bag": writer.path, "messages": writer.count}
+        values: dict[str, object] = {"bag": writer.path, "messages": writer.count, **self.extra_values()}
         dropped = self.dropped
         if isinstance(writer, QueuedWriter):
             dropped += writer.dropped
@@ -331,12 +322,22 @@ class BagRecorder(Node):
             values["dropped"] = dropped
             level, message = "error", problem or f"{dropped} messages dropped: the bag's disk does not keep up"
         else:
-            level = "warn" if missing else "ok"
-            message = f"recording {writer.count} messages on {len(self._connections)} topics" + (
-                f"; not yet published: {', '.join(missing)}" if missing else "")
+            notes = self.notes()
+            level = "warn" if notes else "ok"
+            message = f"recording {writer.count} messages on {len(self._connections)} topics" + "".join(
+                f"; {note}" for note in notes)
         status = diagnostic_status(self.get_fully_qualified_name(), str(writer.path), level, message,
                                    {**values, **self.counts})
         self._diagnostics.publish(diagnostic_array(self.get_clock().now().to_msg(), [status]))
+
+    def notes(self) -> list[str]:
+        """What the status warns of while the recording goes well: the named topics not yet published."""
+        missing = self.missing()
+        return [f"not yet published: {', '.join(missing)}"] if missing else []
+
+    def extra_values(self) -> dict[str, object]:
+        """More values of the status (none here)."""
+        return {}
 
     def _discover(self) -> None:
         if self.writer is None:

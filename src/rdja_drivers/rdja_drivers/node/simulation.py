@@ -30,7 +30,7 @@ from rdja_drivers.sim.plant import check_plant_file
 from rdja_drivers.sim.simulated_hardware import SimulatedHardware
 from rdja_drivers.sim.sync_bus import SyncBus, SyncSimulation
 from rdja_msgs_py import qos
-from rdja_msgs_py.conversions import LocalWrench, MessageError, read_wrench_cdr, stamp_seconds
+from rdja_msgs_py.conversions import MessageError, read_wrench_cdr, stamp_seconds
 from rdja_msgs_py.names import BASE_FRAME, OUTPUT_FRAME, Topics
 from rdja_msgs_py.node_support import StartupError
 from rdja_msgs_py.publishing import JointStateOut
@@ -138,7 +138,7 @@ class SimulationHost:
             self.sim.stop()
             self.sim = None
 
-    def _on_wrench(self, data: bytes | LocalWrench) -> None:
+    def _on_wrench(self, data: bytes) -> None:
         frame = OUTPUT_FRAME if self._hw.mechanism == "rdja" else BASE_FRAME
         try:
             stamp_ns, force, torque = read_wrench_cdr(data, frame)
