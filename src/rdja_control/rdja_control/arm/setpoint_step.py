@@ -30,15 +30,16 @@ the statics (theta' = 0) unchanged. The motor angles are affine in the equilibri
 the elongations dl fixed by f_cc and the load), so the shift is m + D tau_d theta' / r_m, exactly.
 
 With a :class:`~rdja_control.arm.reach_guard.ReachGuard` the step refuses (:class:`UnsafeMoveError`,
-nothing changes) an equilibrium, a co-contraction or a rate limit whose move from the set-points
-sent last to the target's could swing a joint beyond its URDF range (the overshoot model of
+nothing changes) an equilibrium, a co-contraction or a rate limit whose move from the set-points sent last
+to the target's could swing a joint beyond its URDF range (the overshoot model of
 :mod:`rdja_description.arm.overshoot`, from the joints' measured state; the move of the equilibrium, its
 load aside: a load is held where the equilibrium is, against the force it declares, and were that force to
 go the arm would move as under a push, which the driver's limits, its link hold and the end stops take);
-:attr:`ArmSetpointStep.reach` is the accepted move's. While the driver holds the drives (a stop: :meth:`ArmSetpointStep.driver_holds`) the
-set-points follow the measured motor angles, so the first one applied after the recovery is where the
-motors are; then the move back to the target starts from there, slowed (:attr:`ArmSetpointStep.slowed`)
-until its reach fits, or, when none does, the step holds the measured pose (clamped into the URDF range).
+:attr:`ArmSetpointStep.reach` is the accepted move's. While the driver holds the drives (a stop:
+:meth:`ArmSetpointStep.driver_holds`) the set-points follow the measured motor angles, so the first one
+applied after the recovery is where the motors are; then the move back to the target starts from there,
+slowed (:attr:`ArmSetpointStep.slowed`) until its reach fits, or, when none does, the step holds the
+measured pose (clamped into the URDF range).
 
 Per sample (stamp, measured motor angles (n,) rad) the set-points move towards the target's motor angles
 by at most ``max_speed`` rad/s times the sample interval (capped at ``max_interval`` s), all motors along
