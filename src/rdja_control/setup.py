@@ -21,9 +21,9 @@ setup(
     maintainer='rdja maintainers',
     maintainer_email='maintainers@rdja-robotics.org',
     description=(
-        'The RDJ-DA and 1m2b models as a ROS-free library; the spring-deflection estimator, '
-        'impedance controller and 1m2b arm controller nodes; the design, arm-analysis, validation '
-        'and stack tools.'
+        'The RDJ-DA and arm models as a ROS-free library; the spring-deflection estimator, '
+        'impedance controller and 1m2b and 4m arm controller nodes; the design, arm-analysis and '
+        'measurement, validation and stack tools.'
     ),
     license='Apache-2.0',
     entry_points={
@@ -31,6 +31,7 @@ setup(
             'spring_deflection_estimator = rdja_control.nodes.estimator:main',
             'impedance_controller = rdja_control.nodes.impedance_controller:main',
             'arm_1m2b_controller = rdja_control.nodes.arm_controller:main',
+            'arm_4m_controller = rdja_control.nodes.arm_controller:main_4m',
             'composed_stack = rdja_control.composed.container:main',
             'stack = rdja_control.tools.stack:main',
             'rdja-stack = rdja_control.tools.stack:main',

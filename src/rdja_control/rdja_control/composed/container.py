@@ -2,11 +2,13 @@
 
     ros2 run rdja_control composed_stack --ros-args -p can_motor_driver:simulate:=true
     ros2 run rdja_control composed_stack --mechanism arm --ros-args -p can_motor_driver:simulate:=true
+    ros2 run rdja_control composed_stack --mechanism arm4m --ros-args -p can_motor_driver:simulate:=true
     composed_stack --ros-args -p impedance_controller:Kd:=200.0 --params-file stack.yaml
 
 It hosts ``can_motor_driver`` (loaded by name from the ament index, :mod:`rdja_msgs_py.components`: this
 package does not import rdja_drivers), ``spring_deflection_estimator`` and the mechanism's controller
-(``impedance_controller`` for rdja, ``arm_1m2b_controller`` for the arm) as separate rclpy Nodes in one
+(``impedance_controller`` for rdja, ``arm_1m2b_controller`` for the arm, ``arm_4m_controller`` for the 4m
+arm) as separate rclpy Nodes in one
 context. Each keeps its own name, parameters (node-scoped: ``-p impedance_controller:Kd:=200.0``, a
 ``--params-file`` with a section per node), services, /diagnostics and topics; an observer in another
 process sees the graph of the separate processes.
@@ -49,7 +51,9 @@ Excitation. ``--sweep SUBSET`` (``--sweep-min-dwell S``) adds ``rdja_sweep``
 applied by the simulated plant from its stamps (the wall-clock demo uses it).
 
 ``--mechanism arm`` sets the defaults ``can_motor_driver:hardware:=salvucci2013`` and
-``spring_deflection_estimator:mechanism:=arm``; any ``--ros-args`` given override them.
+``spring_deflection_estimator:mechanism:=arm``, ``--mechanism arm4m`` ``hardware:=salvucci2013_4m`` and
+``mechanism:=arm4m`` (the 4m arm's drives on a 2 ms SYNC, its hardware file's); any ``--ros-args`` given
+override them.
 
 Scheduling. In wall clock, once the nodes exist and before the drives start, every thread of the process
 is put on ``SCHED_FIFO`` priority ``FIFO_PRIORITY`` where permitted (root or CAP_SYS_NICE; threads started
@@ -106,7 +110,10 @@ ESTIMATOR = "spring_deflection_estimator"
 NODES: dict[str, tuple[str, ...]] = {
     "rdja": (DRIVER, ESTIMATOR, "impedance_controller"),
     "arm": (DRIVER, ESTIMATOR, "arm_1m2b_controller"),
+    "arm4m": (DRIVER, ESTIMATOR, "arm_4m_controller"),
 }
+#: The driver's hardware file of each arm.
+ARM_HARDWARE = {"arm": "salvucci2013", "arm4m": "salvucci2013_4m"}
 #: Real-time priority the process's threads ask for in wall clock (SCHED_FIFO, 1..99).
 FIFO_PRIORITY = 10
 #: Scheduling priority (Linux nice) asked for where SCHED_FIFO is not permitted.
@@ -115,8 +122,8 @@ NICE = -10
 
 def mechanism_defaults(mechanism: str) -> list[str]:
     """The node-scoped ``-p`` arguments that make the default nodes those of ``mechanism``."""
-    if mechanism == "arm":
-        return ["-p", f"{DRIVER}:hardware:=salvucci2013", "-p", f"{ESTIMATOR}:mechanism:=arm"]
+    if mechanism in ARM_HARDWARE:
+        return ["-p", f"{DRIVER}:hardware:={ARM_HARDWARE[mechanism]}", "-p", f"{ESTIMATOR}:mechanism:={mechanism}"]
     return []
 
 
@@ -144,7 +151,7 @@ def in_process_topics(mechanism: str, namespace: str = "/") -> list[str]:
 
 def control_loop(mechanism: str, estimator: Any, controller: Any) -> ControlLoop:
     """The control loop of ``mechanism`` from the sides its estimator and controller nodes hand over."""
-    if mechanism == "arm":
+    if mechanism in ARM_HARDWARE:
         return ArmLoop(estimator.loop_side(), controller.loop_side())
     return RdjaLoop(estimator.loop_side(), controller.loop_side())
 
@@ -168,7 +175,8 @@ def realtime_threads(priority: int = FIFO_PRIORITY, nice: int = NICE) -> str:
 def _parser() -> argparse.ArgumentParser:
     ap = argparse.ArgumentParser(prog=PROG, description="The rdja node graph of one mechanism in one process.")
     ap.add_argument("--mechanism", choices=tuple(NODES), default="rdja",
-                    help="rdja: RDJ-DA joint (impedance_controller); arm: 1m2b arm (arm_1m2b_controller)")
+                    help="rdja: RDJ-DA joint (impedance_controller); arm: 1m2b arm (arm_1m2b_controller); "
+                         "arm4m: 4m arm (arm_4m_controller)")
     rec = ap.add_argument_group("recording (rdja_bag_recorder in this process)")
     rec.add_argument("--record", type=Path, metavar="BAG", help="record into a new rosbag2 bag BAG (MCAP)")
     rec.add_argument("--record-topics", nargs="+", metavar="TOPIC", default=[],

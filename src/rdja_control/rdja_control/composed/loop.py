@@ -184,7 +184,7 @@ class RdjaLoop:
 
 
 class ArmLoop:
-    """The 1m2b arm's loop (see the module): ArmEstimatorStep (the force) and ArmSetpointStep -> Command."""
+    """An arm's loop, 1m2b or 4m (see the module): ArmEstimatorStep (the force) and ArmSetpointStep -> Command."""
 
     def __init__(self, estimator: Side[ArmEstimatorStep, ArmEstimatorObserver],
                  controller: Side[ArmSetpointStep, ArmControllerObserver]) -> None:
@@ -225,6 +225,8 @@ class ArmLoop:
         guard = step.guard
         if guard is not None and joints:
             guard.measure(joints, sample.joint_velocity)
+        if joints and step.damping_time > 0.0:
+            step.observe_joints(t, joints)
         hold = sample.hold
         if hold.holding != step.held:
             self._hold_change = (hold.reason, step.driver_holds(hold.reason))

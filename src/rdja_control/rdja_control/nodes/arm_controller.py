@@ -1,4 +1,9 @@
-"""arm_1m2b_controller: equilibrium and stiffness level of the 1m2b arm as motor position set-points.
+"""arm_1m2b_controller and arm_4m_controller: equilibrium and stiffness level of an arm as motor set-points.
+
+One node class serves both arms of [1m2b] Fig. 1 (:mod:`rdja_control.nodes.arm_kind`): ``arm_1m2b_controller``
+under ``arm/`` (motors mono, flexor, extensor) and ``arm_4m_controller`` under ``arm4m/`` (flexor1,
+extensor1, flexor2, extensor2: a pair on each joint, [1m2b] eq. 1-12), with the same parameters, inputs,
+refusals and limits. What follows is said of the 1m2b arm; the 4m arm's pairs stand in for its SEA and pair.
 
 ``arm/equilibrium`` (PointStamped, base frame, x and y in m) is turned into joint angles (inverse
 kinematics, elbow ``elbow``) and then into the motor angles alpha1, phi12, epsilon12 (rad) that make that
@@ -38,9 +43,21 @@ logger). Built with ``composed=True`` (the composed container) the node subscrib
 (:mod:`rdja_control.composed.loop`) the step, the part as its observer and the node's hot path, and the
 loop takes the pose to hold from the first sample's joint angles.
 
+The equilibrium load (``arm/equilibrium_load``, WrenchStamped, base frame, force x and y in N): the
+external end-effector force the equilibrium is held against (a payload, a push the arm is to resist
+without giving way: :mod:`rdja_control.arm.setpoint_step`): the springs then hold the target pose against
+it with each pair's slacker spring at the co-contraction force. Stamp 0 acts at once; a stamp ahead of the
+drive samples (at most 1 s) acts from the first sample at or after it, as a stamped ``sim/external_wrench``
+acts on the simulated plant; any other acts at once. A load that needs a motor beyond its torque limit at
+the target is refused with the reason (as a target or a co-contraction that cannot hold the load in force).
+
+``damping_time`` (s, live, default 0: off) damps the arm through its equilibrium: theta_eq = theta_target −
+damping_time theta', theta' from ``arm/joint_states`` (composed: the sample's joints), so the springs add
+−damping_time Kj theta' (each mode damped at ζ = damping_time ω / 2; the statics unchanged).
+
 The diagnostics give the predicted joint and Cartesian stiffness at the target (eq. 22-28), its condition
-number (eq. 30), |FSmin| at the current co-contraction (Appendix A), and the accepted move's overshoot
-margin and reach.
+number (eq. 30), |FSmin| at the current co-contraction (Appendix A), the accepted move's overshoot margin
+and reach, and the load held.
 """
 
 from __future__ import annotations
@@ -52,7 +69,7 @@ from typing import Any, Literal
 import numpy as np
 import numpy.typing as npt
 from diagnostic_msgs.msg import DiagnosticArray
-from geometry_msgs.msg import PointStamped
+from geometry_msgs.msg import PointStamped, WrenchStamped
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.node import Node
 from rclpy.parameter import Parameter
@@ -62,13 +79,14 @@ from rdja_control.arm.force import fsmin
 from rdja_control.arm.reach_guard import ReachGuard
 from rdja_control.arm.setpoint_step import SINGULARITY_MARGIN, ArmSetpointStep, MotorSample, Setpoints
 from rdja_control.composed.loop import Side
+from rdja_control.nodes.arm_kind import ARM_1M2B, ARM_4M, ArmKind
 from rdja_control.nodes.driver_watch import DriverWatch
 from rdja_control.setpoint_gate import SetpointGate
 from rdja_control.step import Drop
 from rdja_description.arm.kinematics import UnreachableError, jacobian
 from rdja_description.arm.overshoot import OvershootModel
 from rdja_description.arm.stiffness import cartesian_stiffness, condition_number
-from rdja_description.arm.torque import joint_stiffness_1m2b
+from rdja_description.arm.structure import ArmStructure
 from rdja_description.arm.urdf import ArmModel
 from rdja_description.joint_limits import position_limits
 from rdja_description.params import ArmParams, load_arm
@@ -79,11 +97,12 @@ from rdja_msgs_py.conversions import (
     read_joint_state_cdr,
     read_joint_values,
     read_point,
+    read_wrench,
 )
 from rdja_msgs_py.hotpath import HotPath
 from rdja_msgs_py.inputs import subscribe_input
 from rdja_msgs_py.loop import DriveHold
-from rdja_msgs_py.names import ARM, ARM_ACTUATORS, ARM_JOINTS, BASE_FRAME, DIAGNOSTICS, qualified_node_name
+from rdja_msgs_py.names import ARM_JOINTS, BASE_FRAME, DIAGNOSTICS, Topics, qualified_node_name
 from rdja_msgs_py.node_support import (
     StartupError,
     accept_whole_numbers,
@@ -95,19 +114,20 @@ from rdja_msgs_py.node_support import (
 )
 from rdja_msgs_py.publishing import DiagnosticsPublisher, JointStateOut, format_vector
 
-__all__ = ["NODE_NAME", "ArmController", "SetpointPart", "main"]
+__all__ = ["NODE_NAME", "NODE_NAME_4M", "Arm4mController", "ArmController", "SetpointPart", "main", "main_4m"]
 
-NODE_NAME = "arm_1m2b_controller"
+NODE_NAME = ARM_1M2B.controller
+NODE_NAME_4M = ARM_4M.controller
 
 Vec = npt.NDArray[np.float64]
 
 
 class SetpointPart:
-    """The results of the set-point step: published on ``arm/actuator_commands``, or counted and logged as a
-    dropped ``arm/actuator_states`` sample; ``pub``: the command publisher, ``logger``: the node's."""
+    """The results of the set-point step: published on ``<arm>/actuator_commands``, or counted and logged as a
+    dropped ``<arm>/actuator_states`` sample; ``pub``: the command publisher, ``logger``: the node's."""
 
-    def __init__(self, pub: JointStateOut, logger: Any) -> None:
-        self.pub, self.logger = pub, logger
+    def __init__(self, pub: JointStateOut, logger: Any, topics: Topics) -> None:
+        self.pub, self.logger, self.topics = pub, logger, topics
         self.dropped = 0
 
     def drop(self, what: str, why: object) -> None:
@@ -116,7 +136,7 @@ class SetpointPart:
 
     def controlled(self, out: Setpoints | Drop) -> None:
         if isinstance(out, Drop):
-            self.drop(ARM.actuator_states, out.reason)
+            self.drop(self.topics.actuator_states, out.reason)
             return
         self.pub.publish(out.stamp_ns, position=out.position.tolist())
 
@@ -131,17 +151,23 @@ class SetpointPart:
 
 
 class ArmController(Node):
-    """Motor set-points of the 1m2b arm for a desired end-effector equilibrium and co-contraction."""
+    """Motor set-points of an arm (``kind``, the 1m2b arm by default) for a desired end-effector equilibrium
+    and co-contraction."""
 
-    def __init__(self, *, composed: bool = False, **kwargs: Any) -> None:
-        super().__init__(NODE_NAME, **kwargs)
+    def __init__(self, *, composed: bool = False, kind: ArmKind = ARM_1M2B, **kwargs: Any) -> None:
+        super().__init__(kind.controller, **kwargs)
         accept_whole_numbers(self)
+        self.kind = kind
+        topics = kind.topics
         d = self.declare_parameter
-        self.parameter_set: str = d("parameter_set", "salvucci2013", descriptor(
+        self.parameter_set: str = d("parameter_set", kind.parameter_set, descriptor(
             "Parameter set of the arm (a preset name of rdja_description or a YAML path).", read_only=True)).value
-        self.p = p = load_arm(self.parameter_set)
+        try:
+            self.p = p = load_arm(self.parameter_set, structure=kind.label)
+        except ValueError as exc:
+            raise StartupError(f"parameter_set: {exc}") from exc
         f_cc = float(d("co_contraction", p.f_cc_min, descriptor(
-            "Co-contraction force of the bi-articular pair, N: the end-effector stiffness level.",
+            "Co-contraction force of the antagonistic pairs, N: the end-effector stiffness level.",
             low=p.f_cc_min, high=p.f_cc_max)).value)
         elbow = d("elbow", "positive", descriptor(
             "Elbow branch of the inverse kinematics: 'positive' (theta2 > 0) or 'negative'.", read_only=True,
@@ -159,29 +185,38 @@ class ArmController(Node):
         margin = float(d("singularity_margin", SINGULARITY_MARGIN, descriptor(
             "Closest |theta2| to a singularity (0 or pi) of an accepted equilibrium, rad (default 1 deg).",
             low=1e-3, high=math.pi / 4)).value)
+        damping = float(d("damping_time", 0.0, descriptor(
+            "Damping through the equilibrium, s: theta_eq = theta_target - damping_time theta' (0: off).",
+            low=0.0, high=1.0)).value)
         try:
             self.step = ArmSetpointStep(p, f_cc, elbow=branch, max_speed=max_speed, max_interval=max_interval,
-                                        singularity_margin=margin, guard=_reach_guard(p))
+                                        singularity_margin=margin, guard=_reach_guard(p, kind.structure),
+                                        structure=kind.label, source=topics.equilibrium, damping_time=damping)
         except ValueError as exc:
             raise StartupError(f"co_contraction: {exc}") from exc
+        self.load_refused = 0
         self.refused = 0
         #: The stamp rules of arm/equilibrium (0 is now, none far ahead, none older than the last taken).
         self.equilibrium_gate = SetpointGate("equilibrium")
         self.last_refusal = ""
         self.recent_refusal = False
 
-        self.part = SetpointPart(JointStateOut(self, ARM.actuator_commands, ARM_ACTUATORS), self.get_logger())
+        self.part = SetpointPart(JointStateOut(self, topics.actuator_commands, kind.actuators), self.get_logger(),
+                                 topics)
         # The drive samples are served by the hot path's thread; everything else by the executor, holding its lock.
         self.hot_path = hot = HotPath(self, "samples")
-        subscribe_input(self, PointStamped, ARM.equilibrium, hot.locked(self._on_equilibrium), best_effort=True)
+        subscribe_input(self, PointStamped, topics.equilibrium, hot.locked(self._on_equilibrium), best_effort=True)
+        # (a load is a schedule, stamped ahead: every message of a burst must arrive, as sim/external_wrench's)
+        subscribe_input(self, WrenchStamped, topics.equilibrium_load, hot.locked(self._on_load),
+                        profile=qos.SCHEDULED_INPUT)
         # Separate processes: the measured joints (the pose to hold until an equilibrium arrives, and the state a
         # move starts from), the drive samples and this controller's own driver's hold; composed, the loop hands
         # them over with every sample (rdja_control.composed.loop.ArmLoop).
         self._joints: bytes | None = None
         if not composed:
-            hot.subscribe(JointState, ARM.joint_states, self._on_joint_states, qos.CONTROL, raw=True)
-            hot.subscribe(JointState, ARM.actuator_states, self._on_actuator_states, qos.CONTROL, raw=True)
-            commands = self.resolve_topic_name(ARM.actuator_commands)
+            hot.subscribe(JointState, topics.joint_states, self._on_joint_states, qos.CONTROL, raw=True)
+            hot.subscribe(JointState, topics.actuator_states, self._on_actuator_states, qos.CONTROL, raw=True)
+            commands = self.resolve_topic_name(topics.actuator_commands)
             watch = DriverWatch(lambda: [qualified_node_name(i.node_namespace, i.node_name)
                                          for i in self.get_subscriptions_info_by_topic(commands)], self._on_hold)
             self.create_subscription(DiagnosticArray, DIAGNOSTICS, hot.locked(watch.on_diagnostics), 10)
@@ -189,8 +224,8 @@ class ArmController(Node):
         self.add_on_set_parameters_callback(hot.locked(self._check_parameters))
         self.add_post_set_parameters_callback(hot.locked(self._apply_parameters))
         self.create_timer(diag_period, hot.locked(self._publish_diagnostics))
-        self.get_logger().info(f"{p.name}: co-contraction {f_cc:g} N, set-points at most "
-                               f"{max_speed:g} rad/s per motor, one per arm/actuator_states sample")
+        self.get_logger().info(f"{p.name} ({kind.label}): co-contraction {f_cc:g} N, set-points at most "
+                               f"{max_speed:g} rad/s per motor, one per {topics.actuator_states} sample")
         hot.start()
 
     def destroy_node(self) -> None:
@@ -228,6 +263,10 @@ class ArmController(Node):
                                    unit="rad")
                 if why:
                     return refuse(why)
+            elif prm.name == "damping_time":
+                why = float_reason("damping_time", prm.value, low=0.0, high=1.0, unit="s")
+                if why:
+                    return refuse(why)
         return SetParametersResult(successful=True)
 
     def _apply_parameters(self, params: Sequence[Parameter]) -> None:
@@ -241,6 +280,8 @@ class ArmController(Node):
                 self.step.max_interval = float(prm.value)
             elif prm.name == "singularity_margin":
                 self.step.singularity_margin = float(prm.value)
+            elif prm.name == "damping_time":
+                self.step.damping_time = float(prm.value)
 
     # ---------------------------------------------------------------------------------- inputs
 
@@ -270,10 +311,30 @@ class ArmController(Node):
                                    f"{reach.high[1]:.3f}] rad (overshoot margins {reach.margin[0]:.3f}, "
                                    f"{reach.margin[1]:.3f} rad)"))
 
+    def _on_load(self, msg: WrenchStamped) -> None:
+        """The equilibrium load: held from its stamp (ahead of the samples) or at once; a refusal changes nothing."""
+        try:
+            ns = msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
+            _, force, _ = read_wrench(msg, BASE_FRAME)
+            self.step.set_load(force[:2], ns or None)
+        except (MessageError, ValueError) as exc:
+            self.load_refused += 1
+            self.recent_refusal = True
+            self.last_refusal = f"equilibrium load refused, keeping the last valid one: {exc}"
+            self.get_logger().warning(self.last_refusal, throttle_duration_sec=2.0)
+
     def _on_joint_states(self, data: bytes) -> None:
         """The measured joints (hot path): kept, and read when a move is checked (:meth:`_measure`); the
-        first one is the pose to hold until a target arrives."""
+        first one is the pose to hold until a target arrives; with damping, every one gives the joint speed."""
         self._joints = data
+        if self.step.damping_time > 0.0:
+            try:
+                joints = read_joint_state_cdr(data, ARM_JOINTS, require=("position",))
+            except MessageError:
+                pass                       # (counted when the reach guard reads it)
+            else:
+                assert joints.position is not None
+                self.step.observe_joints(joints.stamp, joints.position)
         if self.step.target is None:
             s = self._measure()
             if s is not None:
@@ -281,14 +342,14 @@ class ArmController(Node):
                 self.part.pose_held(s)
 
     def _measure(self) -> tuple[float, float] | None:
-        """The latest arm/joint_states into the reach guard (a move is checked from it): its angles, rad."""
+        """The latest <arm>/joint_states into the reach guard (a move is checked from it): its angles, rad."""
         data = self._joints
         if data is None:
             return None
         try:
             s = read_joint_values(data, ARM_JOINTS, require=("position", "velocity"))
         except MessageError as exc:
-            self.part.drop(ARM.joint_states, exc)
+            self.part.drop(self.kind.topics.joint_states, exc)
             return None
         position, velocity = s.position, s.velocity
         assert position is not None and velocity is not None         # (required)
@@ -307,14 +368,14 @@ class ArmController(Node):
     def _on_actuator_states(self, data: bytes) -> None:
         """One set-point step per drive sample: towards the target, rate limited over the sample interval."""
         try:
-            s = read_joint_state_cdr(data, ARM_ACTUATORS, require=("position",))
+            s = read_joint_state_cdr(data, self.kind.actuators, require=("position",))
         except MessageError as exc:
-            self.part.drop(ARM.actuator_states, exc)
+            self.part.drop(self.kind.topics.actuator_states, exc)
             return
         assert s.position is not None
         why = stamp_reason(s.stamp_ns)
         if why:
-            self.part.drop(ARM.actuator_states, why)
+            self.part.drop(self.kind.topics.actuator_states, why)
             return
         out = self.step.step(MotorSample(s.stamp, s.stamp_ns, s.position))
         if out is not None:
@@ -325,15 +386,18 @@ class ArmController(Node):
     def _publish_diagnostics(self) -> None:
         p = self.p
         st = self.step
+        joints = self.kind.topics.joint_states
         values: dict[str, object] = {"co_contraction_N": st.f_cc,
-                                     "target_source": "waiting for arm/joint_states" if st.target is None
+                                     "target_source": f"waiting for {joints}" if st.target is None
                                      else st.target.source,
                                      "refused_targets": self.refused, "dropped_inputs": self.part.dropped,
-                                     "max_motor_speed_rad_s": st.max_speed}
+                                     "max_motor_speed_rad_s": st.max_speed, "equilibrium_load_N": format_vector(
+                                         st.load), "refused_loads": self.load_refused + st.load_skipped,
+                                     "damping_time_s": st.damping_time}
         level, message = "ok", "holding the equilibrium"
         target = st.target_motors()
         if st.target is None or target is None:
-            level, message = "stale", "waiting for arm/joint_states to hold the current pose"
+            level, message = "stale", f"waiting for {joints} to hold the current pose"
         else:
             th = st.target.theta
             values["equilibrium_xy_m"] = format_vector(st.target.xy)
@@ -349,34 +413,46 @@ class ArmController(Node):
                 values["motor_setpoints_rad"] = format_vector(st.setpoint)
                 if float(np.max(np.abs(st.setpoint - target))) > 1e-9:
                     message = "moving to the equilibrium"
-            Kj = joint_stiffness_1m2b(p, th, target)
+            Kj = self.kind.structure.joint_stiffness(p, th, st.structure.motor_angles(p, th, st.f_cc))
             values["joint_stiffness_Nm_rad"] = format_vector(Kj.ravel())
             try:
                 K = cartesian_stiffness(Kj, jacobian(p, th))
                 values["cartesian_stiffness_N_m"] = format_vector(K.ravel())
                 values["stiffness_condition_number"] = condition_number(K)
-                values["fsmin_N"] = fsmin(p, th, "1m2b", st.f_cc)[0]
+                values["fsmin_N"] = fsmin(p, th, self.kind.label, st.f_cc)[0]
             except ValueError as exc:
                 level, message = "warn", f"at a singular pose: {exc}"
         if self.recent_refusal:
             level, message = "warn", self.last_refusal
             self.recent_refusal = False
         self.diagnostics.publish([diagnostic_status(
-            f"{self.get_name()}: 1m2b", self.parameter_set, level, message, values)])
+            f"{self.get_name()}: {self.kind.label}", self.parameter_set, level, message, values)])
 
 
-def _reach_guard(p: ArmParams) -> ReachGuard:
+class Arm4mController(ArmController):
+    """``arm_4m_controller``: the controller of the 4m arm (:data:`~rdja_control.nodes.arm_kind.ARM_4M`)."""
+
+    def __init__(self, *, composed: bool = False, **kwargs: Any) -> None:
+        super().__init__(composed=composed, kind=ARM_4M, **kwargs)
+
+
+def _reach_guard(p: ArmParams, structure: ArmStructure) -> ReachGuard:
     """The guard of the arm's moves: its overshoot model and the joints' URDF position limits."""
     try:
         lower, upper = position_limits(p.urdf, ARM_JOINTS)
     except ValueError as exc:
         raise StartupError(str(exc)) from exc
-    return ReachGuard(OvershootModel(p, ArmModel(p.urdf)), ARM_JOINTS, lower, upper)
+    return ReachGuard(OvershootModel(p, ArmModel(p.urdf), structure), ARM_JOINTS, lower, upper)
 
 
 def main(args: Sequence[str] | None = None) -> int:
     """``ros2 run rdja_control arm_1m2b_controller``."""
     return run_node(ArmController, NODE_NAME, args)
+
+
+def main_4m(args: Sequence[str] | None = None) -> int:
+    """``ros2 run rdja_control arm_4m_controller``."""
+    return run_node(Arm4mController, NODE_NAME_4M, args)
 
 
 if __name__ == "__main__":

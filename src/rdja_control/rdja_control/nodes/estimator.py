@@ -27,6 +27,8 @@ extensor: motor angles alpha1, phi12, epsilon12) and ``arm/joint_states`` (joint
 theta) of the same stamp, the spring elongations, forces and joint torques T ([1m2b] eq. 13-19), and the
 end-effector force F = J⁻ᵀ T on ``arm/end_effector_wrench`` (the force the springs exert through the end
 effector, frame ``base_link``); joint and Cartesian stiffness (eq. 22-28) in the diagnostics.
+``mechanism:=arm4m`` (parameter set ``salvucci2013_4m``): the 4m arm alike, under ``arm4m/`` (flexor1,
+extensor1, flexor2, extensor2: motor angles phi1, epsilon1, phi2, epsilon2; [1m2b] eq. 1-12).
 
 Malformed samples (NaN, wrong names or lengths) and stale ones (a stamp not later than the last one
 accepted) are dropped, counted, logged and reported on /diagnostics.
@@ -55,13 +57,14 @@ from sensor_msgs.msg import JointState
 from std_srvs.srv import Trigger
 
 from rdja_control.composed.loop import Side
+from rdja_control.nodes.arm_kind import arm_kind
 from rdja_control.nodes.estimator_arm import ArmPart
 from rdja_control.nodes.estimator_rdja import RdjaPart
 from rdja_control.nodes.input_book import Accepted, InputBook
 from rdja_msgs_py import qos
 from rdja_msgs_py.conversions import diagnostic_status
 from rdja_msgs_py.hotpath import HotPath
-from rdja_msgs_py.names import ARM, BASE_FRAME, OUTPUT_FRAME, RDJA, RDJA_JOINTS
+from rdja_msgs_py.names import BASE_FRAME, OUTPUT_FRAME, RDJA, RDJA_JOINTS
 from rdja_msgs_py.node_support import (
     NodeClock,
     StartupError,
@@ -76,20 +79,20 @@ from rdja_msgs_py.publishing import DiagnosticsPublisher, JointStateOut, TorqueO
 __all__ = ["NODE_NAME", "SpringDeflectionEstimator", "main"]
 
 NODE_NAME = "spring_deflection_estimator"
-PRESETS = {"rdja": "nagai2011", "arm": "salvucci2013"}
+PRESETS = {"rdja": "nagai2011", "arm": "salvucci2013", "arm4m": "salvucci2013_4m"}
 
 class SpringDeflectionEstimator(Node):
-    """The estimator node for one RDJ-DA joint or one 1m2b arm (parameter ``mechanism``)."""
+    """The estimator node for one RDJ-DA joint, one 1m2b arm or one 4m arm (parameter ``mechanism``)."""
 
     def __init__(self, *, composed: bool = False, **kwargs: Any) -> None:
         super().__init__(NODE_NAME, **kwargs)
         accept_whole_numbers(self)
         mech = self.declare_parameter(
             "mechanism", "rdja",
-            descriptor("Mechanism to estimate: 'rdja' (RDJ-DA joint) or 'arm' (1m2b two-link arm).",
-                       read_only=True, constraints="rdja | arm")).value
+            descriptor("Mechanism to estimate: 'rdja' (RDJ-DA joint), 'arm' (1m2b two-link arm) or 'arm4m' (4m "
+                       "two-link arm).", read_only=True, constraints="rdja | arm | arm4m")).value
         if mech not in PRESETS:
-            raise StartupError(f"mechanism must be 'rdja' or 'arm', got {mech!r}")
+            raise StartupError(f"mechanism must be 'rdja', 'arm' or 'arm4m', got {mech!r}")
         self.mechanism: str = mech
         self.parameter_set: str = self.declare_parameter(
             "parameter_set", PRESETS[mech],
@@ -117,11 +120,12 @@ class SpringDeflectionEstimator(Node):
                 hot.subscribe(WrenchStamped, rdja.sensor_topic, rdja.on_sensor, qos.CONTROL, raw=True)
             self.create_service(Trigger, "~/calibrate_spring_zero", hot.locked(rdja.on_calibrate))
         else:
+            kind = arm_kind(mech)
             arm = self._part = ArmPart(self.declare_parameter, self.parameter_set, self.book, self.accepted,
-                                       TorqueOut(self, ARM.end_effector_wrench, BASE_FRAME))
+                                       TorqueOut(self, kind.topics.end_effector_wrench, BASE_FRAME), kind)
             if not composed:
-                hot.subscribe(JointState, ARM.actuator_states, arm.on_actuators, qos.CONTROL, raw=True)
-                hot.subscribe(JointState, ARM.joint_states, arm.on_joints, qos.CONTROL, raw=True)
+                hot.subscribe(JointState, kind.topics.actuator_states, arm.on_actuators, qos.CONTROL, raw=True)
+                hot.subscribe(JointState, kind.topics.joint_states, arm.on_joints, qos.CONTROL, raw=True)
         self.add_on_set_parameters_callback(hot.locked(self._check_parameters))
         self.add_post_set_parameters_callback(hot.locked(self._apply_parameters))
         self.create_timer(float(self.get_parameter("diagnostic_period").value), hot.locked(self._publish_diagnostics))

@@ -1,7 +1,8 @@
-"""The 1m2b half of ``spring_deflection_estimator``: parse -> :class:`ArmEstimatorStep` -> publish.
+"""The arm half of ``spring_deflection_estimator`` (1m2b or 4m): parse -> :class:`ArmEstimatorStep` -> publish.
 
 The pairing and the end-effector force are :mod:`rdja_control.arm.estimator_step`; here the parameters,
-the readings and the diagnostics (spring elongations, forces, joint torques and stiffness, eq. 22-28). The
+the readings and the diagnostics (spring elongations, forces, joint torques and stiffness, eq. 22-28, or
+eq. 1-12 for the 4m arm: the part serves the arm of its :class:`~rdja_control.nodes.arm_kind.ArmKind`). The
 part gets what it uses from its node (the parameter declaration, its publisher, the drop/count book).
 Separate: :meth:`ArmPart.on_actuators` and :meth:`ArmPart.on_joints` parse a reading, step and observe its
 result; composed, the loop steps both readings of a sample and hands the results to :meth:`ArmPart.estimated`.
@@ -15,20 +16,15 @@ import numpy as np
 from rclpy.parameter import Parameter
 
 from rdja_control.arm.estimator_step import ArmEstimate, ArmEstimatorStep, ArmReading
+from rdja_control.nodes.arm_kind import ARM_1M2B, ArmKind
 from rdja_control.nodes.input_book import Accepted, InputBook
 from rdja_control.step import Drop
 from rdja_description.arm.kinematics import jacobian
 from rdja_description.arm.springs import quadratic_least_force
 from rdja_description.arm.stiffness import cartesian_stiffness, condition_number
-from rdja_description.arm.torque import (
-    elongations_1m2b,
-    joint_stiffness_1m2b,
-    joint_torque_1m2b,
-    spring_forces_1m2b,
-)
 from rdja_description.params import load_arm
 from rdja_msgs_py.conversions import MessageError, read_joint_state_cdr
-from rdja_msgs_py.names import ARM, ARM_ACTUATORS, ARM_JOINTS
+from rdja_msgs_py.names import ARM_JOINTS
 from rdja_msgs_py.node_support import descriptor, float_reason, stamp_reason
 from rdja_msgs_py.publishing import TorqueOut, format_vector
 
@@ -36,18 +32,19 @@ __all__ = ["ArmPart"]
 
 
 class ArmPart:
-    """The 1m2b arm: spring elongations, forces, joint torques, end-effector force and stiffness."""
+    """An arm: spring elongations, forces, joint torques, end-effector force and stiffness."""
 
     def __init__(self, declare: Callable[..., Parameter], parameter_set: str, book: InputBook, accepted: Accepted,
-                 force: TorqueOut) -> None:
-        """``declare``: the node's ``declare_parameter``; ``force``: the publisher of arm/end_effector_wrench
-        (its CDR written only to readers)."""
+                 force: TorqueOut, kind: ArmKind = ARM_1M2B) -> None:
+        """``declare``: the node's ``declare_parameter``; ``force``: the publisher of <arm>/end_effector_wrench
+        (its CDR written only to readers); ``kind``: which arm."""
         self.book, self.accepted = book, accepted
-        self.p = load_arm(parameter_set)
+        self.kind = kind
+        self.p = load_arm(parameter_set, structure=kind.label)
         tolerance = float(declare("pair_tolerance", 2e-4, descriptor(
-            "Largest stamp difference (s) between arm/actuator_states and arm/joint_states that still "
+            "Largest stamp difference (s) between <arm>/actuator_states and <arm>/joint_states that still "
             "pairs them as one sample.", low=0.0, high=0.1)).value)
-        self.step = ArmEstimatorStep(self.p, tolerance)
+        self.step = ArmEstimatorStep(self.p, tolerance, structure=kind.label)
         self.pub = force
 
     def check(self, p: Parameter) -> str | None:
@@ -60,10 +57,10 @@ class ArmPart:
             self.step.pair_tolerance = float(p.value)
 
     def on_actuators(self, data: bytes) -> None:
-        self._on(data, ARM_ACTUATORS, ARM.actuator_states, motors=True)
+        self._on(data, self.kind.actuators, self.kind.topics.actuator_states, motors=True)
 
     def on_joints(self, data: bytes) -> None:
-        self._on(data, ARM_JOINTS, ARM.joint_states, motors=False)
+        self._on(data, ARM_JOINTS, self.kind.topics.joint_states, motors=False)
 
     def _on(self, data: bytes, names: Sequence[str], topic: str, motors: bool) -> None:
         """Separate processes: parse -> step -> :meth:`estimated`."""
@@ -82,11 +79,12 @@ class ArmPart:
             self.estimated(out, motors)
 
     def estimated(self, out: ArmEstimate | Drop, motors: bool) -> None:
-        """The step's result for a reading (either path; ``motors``: of arm/actuator_states, else of
-        arm/joint_states): counted and logged if dropped, else the force published."""
+        """The step's result for a reading (either path; ``motors``: of <arm>/actuator_states, else of
+        <arm>/joint_states): counted and logged if dropped, else the force published."""
         if isinstance(out, Drop):
-            topic = ARM.actuator_states if motors else ARM.joint_states
-            self.book.drop(out.kind, ARM.joint_states if out.source == "joints" else topic, out.reason)
+            topics = self.kind.topics
+            topic = topics.actuator_states if motors else topics.joint_states
+            self.book.drop(out.kind, topics.joint_states if out.source == "joints" else topic, out.reason)
             return
         self.pub.publish_force(out.stamp_ns, float(out.F[0]), float(out.F[1]))
         self.accepted.accept()
@@ -95,11 +93,11 @@ class ArmPart:
         st = self.step
         if st.last_t is None:
             return "ok", "", {}
-        p, theta, m = self.p, st.theta, st.m
-        dl = elongations_1m2b(p, theta, m)
-        f = spring_forces_1m2b(p, theta, m)
-        T = joint_torque_1m2b(p, theta, m)
-        Kj = joint_stiffness_1m2b(p, theta, m)
+        p, theta, m, s = self.p, st.theta, st.m, self.kind.structure
+        dl = s.elongations(p, theta, m)
+        f = s.spring_forces(p, theta, m)
+        T = s.joint_torque(p, theta, m)
+        Kj = s.joint_stiffness(p, theta, m)
         values: dict[str, object] = {
             "theta_rad": format_vector(theta), "motor_angles_rad": format_vector(m),
             "elongations_m": format_vector(dl), "spring_forces_N": format_vector(f),
@@ -112,6 +110,7 @@ class ArmPart:
             values["stiffness_condition_number"] = condition_number(K)
         except ValueError as exc:
             level, message = "warn", f"Cartesian stiffness undefined: {exc}"
-        if np.any(f[1:] < quadratic_least_force(p) + 1e-9) or np.any(dl[1:] < -p.k1 / (2.0 * p.k2)):
-            level, message = "warn", "a bi-articular spring is slack (below the rising branch of its law)"
+        quadratic = ~np.array(s.linear)
+        if np.any(f[quadratic] < quadratic_least_force(p) + 1e-9) or np.any(dl[quadratic] < -p.k1 / (2.0 * p.k2)):
+            level, message = "warn", "an antagonistic spring is slack (below the rising branch of its law)"
         return level, message, values

@@ -2,6 +2,7 @@
 
     rdja-stack --mechanism rdja --sim                    # driver (simulated), estimator, impedance_controller
     rdja-stack --mechanism arm --sim --params my.yaml    # driver, estimator (arm), arm_1m2b_controller
+    rdja-stack --mechanism arm4m --sim                   # the 4m arm: driver, estimator (arm4m), arm_4m_controller
     rdja-stack --sim -p impedance_controller:Kd:=200.0 --log-dir out/logs
     rdja-stack --sim --lockstep                          # simulated time: the plant waits for the graph
     rdja-stack --sim --separate                          # one process a node (to spread them over machines)
@@ -69,7 +70,9 @@ __all__ = [
     "with_parent_death_signal",
 ]
 
-MECHANISMS = ("rdja", "arm")
+MECHANISMS = ("rdja", "arm", "arm4m")
+#: The hardware file and the controller of each arm.
+ARM_GRAPHS = {"arm": ("salvucci2013", "arm_1m2b_controller"), "arm4m": ("salvucci2013_4m", "arm_4m_controller")}
 
 #: The composed container: one process hosting a mechanism's whole graph.
 CONTAINER = ("rdja_control", "composed_stack")
@@ -122,11 +125,12 @@ def graph_for(mechanism: str, sim: bool, lockstep: bool = False, composed: bool 
         return [NodeSpec("can_motor_driver", "rdja_drivers", "can_motor_driver", driver),
                 NodeSpec("spring_deflection_estimator", "rdja_control", "spring_deflection_estimator", clock),
                 NodeSpec("impedance_controller", "rdja_control", "impedance_controller", clock)]
-    driver["hardware"] = "salvucci2013"
+    hardware, controller = ARM_GRAPHS[mechanism]
+    driver["hardware"] = hardware
     return [NodeSpec("can_motor_driver", "rdja_drivers", "can_motor_driver", driver),
             NodeSpec("spring_deflection_estimator", "rdja_control", "spring_deflection_estimator",
-                     {"mechanism": "arm", **clock}),
-            NodeSpec("arm_1m2b_controller", "rdja_control", "arm_1m2b_controller", clock)]
+                     {"mechanism": mechanism, **clock}),
+            NodeSpec(controller, "rdja_control", controller, clock)]
 
 
 def executable(package: str, name: str) -> Path:

@@ -42,7 +42,8 @@ def _parser() -> argparse.ArgumentParser:
     mode.add_argument("--separate", dest="composed", action="store_false",
                       help="one process a node (to spread the nodes over machines)")
     ap.add_argument("--mechanism", choices=MECHANISMS, default="rdja",
-                    help="rdja: RDJ-DA joint (impedance_controller); arm: 1m2b arm (arm_1m2b_controller)")
+                    help="rdja: RDJ-DA joint (impedance_controller); arm: 1m2b arm (arm_1m2b_controller); "
+                         "arm4m: 4m arm (arm_4m_controller)")
     ap.add_argument("--sim", action="store_true", help="simulated drives and plant inside the driver")
     ap.add_argument("--lockstep", action="store_true",
                     help="with --sim: advance the simulation one SYNC per command (simulated time on /clock)")
