@@ -5,6 +5,7 @@
     rdja-arm --plots out/arm          PNGs like Fig. 2-5 as well
     rdja-arm --params my_arm.yaml     another parameter set (preset name or YAML file)
     rdja-arm --sea-arrangement resultant   read k3 as one resultant spring instead of the preset's choice
+    rdja-arm measure ...              the claims measured on the simulated arms (rdja_control.tools.arm_measure)
 """
 
 from __future__ import annotations
@@ -133,7 +134,13 @@ def _run(args: argparse.Namespace) -> int:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    """Entry point of ``rdja-arm``; returns the exit status (2 on any error, with one line on stderr)."""
+    """Entry point of ``rdja-arm``; returns the exit status (2 on any error, with one line on stderr).
+    ``rdja-arm measure ...``: :mod:`rdja_control.tools.arm_measure`."""
+    argv = list(sys.argv[1:] if argv is None else argv)
+    if argv[:1] == ["measure"]:
+        from rdja_control.tools.arm_measure import run
+
+        return run(argv[1:])
     args = _parser().parse_args(argv)
     try:
         return _run(args)

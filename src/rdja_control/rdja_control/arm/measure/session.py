@@ -64,6 +64,9 @@ class MeasurementPlan:
     release: float = 1.0                # s, the force back to zero after a yield
     move_time: float = 4.0              # s, from one pose to the next
     damping_time: float = 0.2           # s, the controllers' damping the measurement runs with
+    settle_window: float = 1.0          # s: at rest when the end effector moved less than settle_motion over it
+    settle_motion: float = 2e-4         # m
+    settle_timeout: float = 15.0        # s, the longest wait for rest
     criterion: YieldCriterion = field(default_factory=YieldCriterion)
 
     def __post_init__(self) -> None:
@@ -71,6 +74,14 @@ class MeasurementPlan:
             raise ValueError(f"poses: theta2 must lie in (0, 180) deg, got {list(self.poses_deg)}")
         if self.directions < 4:
             raise ValueError(f"directions: need at least 4, got {self.directions}")
+
+    @classmethod
+    def quick(cls, poses_deg: tuple[float, ...], directions: int) -> MeasurementPlan:
+        """A short run for the report's shape (a test, a look): pushes and ramps several times faster than the
+        arm's slow modes allow for the tolerances, rest taken at a millimetre."""
+        return cls(poses_deg=poses_deg, directions=directions, stiff_push=(0.6, 0.3, 0.2),
+                   soft_push=(1.0, 0.4, 0.3), approach_time=1.0, rate=0.3, fsmin_rate=0.3, release=0.5,
+                   move_time=1.0, settle_window=0.3, settle_motion=1e-3, settle_timeout=3.0)
 
     def theta(self, deg: float) -> Vec:
         return np.array([self.theta1, math.radians(deg)])
@@ -127,17 +138,34 @@ def move_along(rig: Rig, p: ArmParams, theta_from: Vec, theta_to: Vec, duration:
         k += 1
 
 
-def _back_at_rest(rig: Rig, pose: PoseMeasurement, tolerance: float = 5e-3) -> None:
-    """After a yield: wait for the arm to come back to rest at the pose; a stop is recovered and the
-    equilibrium sent again (ArmError if the arm does not come back)."""
-    rest = settle(rig, window=0.5, motion=5e-4, timeout=8.0)
+def _settle(rig: Rig, plan: MeasurementPlan, scale: float = 1.0) -> Vec:
+    """:func:`settle` with the plan's window and motion (``scale`` times its timeout)."""
+    return settle(rig, window=plan.settle_window, motion=plan.settle_motion, timeout=scale * plan.settle_timeout)
+
+
+def _back(rig: Rig, xy: Vec, tolerance: float, window: float, timeout: float) -> Vec:
+    """Wait until the end effector has stayed within ``tolerance`` m of xy for ``window`` s (or ``timeout`` s
+    passed, of the arm's time); its mean position over the last window."""
+    start = rig.now()
+    while True:
+        rig.advance(rig.now() + 0.5 * window)
+        now = rig.now()
+        _, path = rig.positions(now - window, now)
+        if len(path) and (float(np.max(np.linalg.norm(path - xy, axis=1))) <= tolerance or now - start >= timeout):
+            return np.asarray(path.mean(axis=0))
+
+
+def _back_at_rest(rig: Rig, pose: PoseMeasurement, plan: MeasurementPlan, tolerance: float = 5e-3) -> None:
+    """After a yield: wait for the arm to come back to the pose; if it does not, a stop is recovered and the
+    equilibrium sent again (ArmError if the arm does not come back then either)."""
+    rest = _back(rig, pose.xy, 0.5 * tolerance, plan.settle_window, plan.settle_timeout)
     if float(np.linalg.norm(rest - pose.xy)) <= tolerance:
         return
     why = rig.recover()
     if why:
         pose.recoveries.append(why)
     rig.move_to((float(pose.xy[0]), float(pose.xy[1])))
-    rest = settle(rig, window=1.0, motion=5e-4, timeout=20.0)
+    rest = _back(rig, pose.xy, 0.5 * tolerance, plan.settle_window, 2.0 * plan.settle_timeout)
     if float(np.linalg.norm(rest - pose.xy)) > tolerance:
         raise ArmError(f"the arm did not come back to {pose.xy.tolist()} m after a yield (rests at "
                        f"{rest.tolist()} m)")
@@ -162,7 +190,12 @@ def measure_pose(rig: Rig, p: ArmParams, structure: Structure, plan: Measurement
         move_along(rig, p, came_from, theta, plan.move_time)
     else:
         rig.move_to((float(xy[0]), float(xy[1])))
-    settle(rig, window=1.0, motion=2e-4, timeout=20.0)
+    rest = _settle(rig, plan, 1.5)
+    if float(np.linalg.norm(rest - xy)) > 5e-3:
+        why = rig.recover()
+        raise ArmError(f"the arm did not come to its equilibrium {xy.round(4).tolist()} m (rests at "
+                       f"{rest.round(4).tolist()} m)" + (f"; the drives had stopped: {why}" if why else
+                                                         "; was the equilibrium refused? see the controller's log"))
 
     def stiffness(level: str) -> None:
         f_cc = levels[level]
@@ -172,14 +205,14 @@ def measure_pose(rig: Rig, p: ArmParams, structure: Structure, plan: Measurement
         say(f"stiffness at {f_cc:g} N")
 
     stiffness("min")
-    settle(rig, window=1.0, motion=2e-4, timeout=10.0)
+    _settle(rig, plan)
     dirs = directions(plan.directions)
     for k, d in enumerate(dirs):
         result = measure_max_force(rig, d, yield_plan(p, structure, theta, d), criterion=plan.criterion,
                                    approach_time=plan.approach_time, rate=plan.rate, release=plan.release,
                                    held_at=xy)
         pose.yields.append(result)
-        _back_at_rest(rig, pose)
+        _back_at_rest(rig, pose, plan)
         say(f"force {k + 1}/{len(dirs)} along {result.angle_deg:.1f} deg: {result.force:.3f} N")
     pose.polygon = MeasuredPolygon.of(dirs, [y.force for y in pose.yields])
     _, normal = pose.polygon.nearest_edge()
@@ -188,11 +221,11 @@ def measure_pose(rig: Rig, p: ArmParams, structure: Structure, plan: Measurement
     pose.fsmin = measure_max_force(rig, d_min, yield_plan(p, structure, theta, d_min), criterion=plan.criterion,
                                    approach_time=plan.approach_time, rate=plan.fsmin_rate, release=plan.release,
                                    held_at=xy)
-    _back_at_rest(rig, pose)
+    _back_at_rest(rig, pose, plan)
     say(f"|FSmin| along {pose.fsmin.angle_deg:.1f} deg: {pose.fsmin.force:.3f} N")
-    before = settle(rig, window=1.0, motion=2e-4, timeout=10.0)
+    before = _settle(rig, plan)
     rig.set_co_contraction(levels["max"])
-    after = settle(rig, window=1.0, motion=2e-4, timeout=15.0)
+    after = _settle(rig, plan)
     pose.rest_shift = float(np.linalg.norm(after - before))
     stiffness("max")
     rig.set_co_contraction(levels["min"])
