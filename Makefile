@@ -25,7 +25,7 @@ RUN := set +u && source $(VENV)/bin/activate && source install/setup.bash && set
 UNIT_TESTS   := python -m pytest -n $(UNIT_WORKERS) src/*/test
 SYSTEM_TESTS := python -m pytest -n 2 --dist loadgroup tests
 
-.PHONY: help setup build test test-stress unit system lint demo demo-full demo-arm bench faults docs clean distclean
+.PHONY: help setup build test test-stress unit system lint demo demo-full demo-arm measure-arm bench faults docs clean distclean
 
 help:
 	@echo "make setup   - .venv on Python 3.12, pinned dependencies, colcon build into install/ (idempotent)"
@@ -35,6 +35,8 @@ help:
 	@echo "make bench   - benchmarks (not part of make test); a dated page of their figures in out/bench/"
 	@echo "make faults  - the wall-clock fault campaign, its figures as one table (not part of make test), in out/faults/"
 	@echo "make docs    - regenerate docs/reference/parameters.md and options.md from the code"
+	@echo "make demo-arm    - the 1m2b arm demo, then the paper's claims measured on both arms at two poses"
+	@echo "make measure-arm - the paper's claims measured on the 1m2b and 4m arms: 13 poses, Fig. 2-5, Table II"
 
 $(VENV)/.installed: requirements.txt constraints.txt $(SETUPS)
 	@py312=$$(scripts/find-python312) || exit 1; \
@@ -85,8 +87,16 @@ demo: install/.built
 demo-full: install/.built
 	@$(RUN) python -m rdja_control.tools.demo --out out/demo --full
 
+# The 1m2b arm's demo, then the short version of the paper's claims measured on both simulated arms (the poses of
+# the paper's Fig. 2 and 4, 8 force directions; make measure-arm is the full one).
 demo-arm: install/.built
 	@$(RUN) python -m rdja_control.tools.demo --out out/demo --mechanism arm
+	@$(RUN) rdja-arm measure --poses 30 150 --directions 8 --out out/demo/arm/measure
+
+# The 1m2b paper's claims measured on the simulated 1m2b and 4m arms through the node graph: 13 poses, both
+# stiffness levels, 16 force directions, Fig. 2-5 and Table II from the data, in out/measure (an hour or more).
+measure-arm: install/.built
+	@$(RUN) rdja-arm measure --out out/measure
 
 # The figures also go to a dated page out/bench/bench-<date>.md (benchmarks/run.py).
 # BASE=<rev>: also the composed loop of that commit beside this one, in one run (benchmarks/compare.py).

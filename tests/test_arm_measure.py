@@ -24,7 +24,7 @@ def test_measure_writes_the_measured_values_beside_the_analysis(ros_domain: int,
     out = tmp_path / "measure"
     cmd = [str(executable("rdja_control", "rdja-arm")), "measure", "--structure", "4m", "--poses", "90",
            "--directions", "4", "--quick", "--json", "--out", str(out), "--domain-id", str(ros_domain)]
-    proc = subprocess.run(cmd, env=ros_env(ros_domain), capture_output=True, text=True, timeout=300)
+    proc = subprocess.run(cmd, check=False, env=ros_env(ros_domain), capture_output=True, text=True, timeout=300)
     assert proc.returncode in (0, 1), proc.stderr[-3000:]
     doc = json.loads(proc.stdout)
     assert "ETA" in proc.stderr and "arm time" in proc.stderr                       # the progress line
@@ -62,8 +62,8 @@ def test_measure_writes_the_measured_values_beside_the_analysis(ros_domain: int,
         assert (out / f"{name}.png").stat().st_size > 10_000
 
     again = subprocess.run([str(executable("rdja_control", "rdja-arm")), "measure", "--from", str(out / "measure.json"),
-                            "--out", str(tmp_path / "again")], env=ros_env(ros_domain), capture_output=True,
-                           text=True, timeout=120)
+                            "--out", str(tmp_path / "again")], check=False, env=ros_env(ros_domain),
+                           capture_output=True, text=True, timeout=120)
     assert again.returncode == proc.returncode, again.stderr
     assert "4m (salvucci2013_4m): measured / analysis / error" in again.stdout
     assert (tmp_path / "again" / "fig3_fsmin_measured.png").exists()

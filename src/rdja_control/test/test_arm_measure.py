@@ -67,6 +67,9 @@ class SyntheticArm:
     def free_from(self) -> float:
         return self.t + self.lead
 
+    def profile_force(self) -> Vec:
+        return np.asarray(self.profile.force(self.free_from()))
+
     def apply(self, profile: Profile, load: bool = False) -> None:
         self.profile, self.load = profile, load
 

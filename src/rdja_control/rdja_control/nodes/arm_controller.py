@@ -151,8 +151,9 @@ class SetpointPart:
 
 
 class ArmController(Node):
-    """Motor set-points of an arm (``kind``, the 1m2b arm by default) for a desired end-effector equilibrium
-    and co-contraction."""
+    """Motor set-points of the 1m2b arm (with ``kind``, the 4m arm's) for an end-effector equilibrium and stiffness.
+
+    The arm is its :class:`~rdja_control.nodes.arm_kind.ArmKind` (see the module)."""
 
     def __init__(self, *, composed: bool = False, kind: ArmKind = ARM_1M2B, **kwargs: Any) -> None:
         super().__init__(kind.controller, **kwargs)
@@ -430,7 +431,7 @@ class ArmController(Node):
 
 
 class Arm4mController(ArmController):
-    """``arm_4m_controller``: the controller of the 4m arm (:data:`~rdja_control.nodes.arm_kind.ARM_4M`)."""
+    """Motor set-points of the 4m arm for an end-effector equilibrium and stiffness (kind ARM_4M)."""
 
     def __init__(self, *, composed: bool = False, **kwargs: Any) -> None:
         super().__init__(composed=composed, kind=ARM_4M, **kwargs)

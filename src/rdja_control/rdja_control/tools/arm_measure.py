@@ -109,7 +109,12 @@ def _measure_one(structure: str, opts: MeasureOptions, progress: _Progress, stre
         t0 = rig.now()
         _, xy = rig.positions(t0 - 0.2, t0)
         start = inverse_kinematics(p, xy.mean(axis=0))
-        m = measure_structure(rig, p, kind.label, plan, start=start,
+        def partial(so_far: Any) -> None:           # what was measured so far, should the run stop
+            if opts.out is not None:
+                opts.out.mkdir(parents=True, exist_ok=True)
+                (opts.out / f"partial_{structure}.json").write_text(json.dumps(structure_json(so_far), indent=1))
+
+        m = measure_structure(rig, p, kind.label, plan, start=start, on_pose=partial,
                               progress=lambda share, text: progress(text, rig.now() - t0, planned))
         report = structure_json(m)
         report["mechanism"] = kind.mechanism
@@ -241,8 +246,8 @@ def main(args: argparse.Namespace, out: TextIO = sys.stdout, err: TextIO = sys.s
     return 0 if passed(doc) else 1
 
 
-def parser() -> argparse.ArgumentParser:
-    """The ``rdja-arm measure`` parser (for the reference pages)."""
+def _parser() -> argparse.ArgumentParser:
+    """The ``rdja-arm measure`` parser (also the reference pages')."""
     ap = argparse.ArgumentParser(prog="rdja-arm measure", description="The 1m2b paper's claims measured on the "
                                  "simulated 1m2b and 4m arms through the node graph in lockstep.")
     add_arguments(ap)
@@ -251,4 +256,4 @@ def parser() -> argparse.ArgumentParser:
 
 def run(argv: Sequence[str]) -> int:
     """``rdja-arm measure ARGS``."""
-    return main(parser().parse_args(list(argv)))
+    return main(_parser().parse_args(list(argv)))

@@ -122,6 +122,9 @@ class GraphRig:
         now = self.now()
         return max(self._sent, now) + self.STEP
 
+    def profile_force(self) -> Vec:
+        return np.asarray(self.profile.force(self.free_from()))
+
     def apply(self, profile: Profile, load: bool = False) -> None:
         if not load and self._loaded:            # the controller still holds a load: none from the same stamp
             stamp = self.free_from()

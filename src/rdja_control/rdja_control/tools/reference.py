@@ -36,9 +36,11 @@ REGENERATE = "make docs"
 MODES: dict[str, tuple[tuple[str, dict[str, Any]], ...]] = {
     "can_motor_driver": (("on drives (the default)", {}),
                          ("simulate:=true", {"simulate": True}),
-                         ("hardware:=salvucci2013 (the arm)", {"hardware": "salvucci2013"})),
+                         ("hardware:=salvucci2013 (the arm)", {"hardware": "salvucci2013"}),
+                         ("hardware:=salvucci2013_4m (the 4m arm)", {"hardware": "salvucci2013_4m"})),
     "spring_deflection_estimator": (("mechanism:=rdja (the default)", {}),
-                                    ("mechanism:=arm", {"mechanism": "arm"})),
+                                    ("mechanism:=arm", {"mechanism": "arm"}),
+                                    ("mechanism:=arm4m", {"mechanism": "arm4m"})),
 }
 
 #: The tools whose options the options page lists: (command, module with a ``_parser()``).
@@ -46,6 +48,7 @@ TOOLS = (("rdja-stack", "rdja_control.tools.stack_cli"),
          ("composed_stack", "rdja_control.composed.container"),
          ("rdja-design", "rdja_control.tools.design_cli"),
          ("rdja-arm", "rdja_control.tools.arm_cli"),
+         ("rdja-arm measure", "rdja_control.tools.arm_measure"),
          ("rdja-validate", "rdja_control.tools.validate_cli"),
          ("rdja-bag", "rdja_control.tools.bag_cli"),
          ("python -m rdja_control.tools.demo", "rdja_control.tools.demo"))

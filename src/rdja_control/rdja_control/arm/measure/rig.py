@@ -45,6 +45,10 @@ class Rig(Protocol):
         """The first moment (s) whose force is not yet given to the arm: a profile applied now acts from it."""
         ...
 
+    def profile_force(self) -> Vec:
+        """The force (N) the current profile gives at :meth:`free_from`: where a new profile starts from."""
+        ...
+
     def apply(self, profile: Profile, load: bool = False) -> None:
         """The end-effector force follows ``profile`` (N, base frame) from :meth:`free_from` on; with ``load``
         the controller holds the equilibrium against it (the equilibrium load), else against none."""

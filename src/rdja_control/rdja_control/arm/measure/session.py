@@ -27,7 +27,7 @@ import numpy.typing as npt
 
 from rdja_control.arm.measure.planning import plan_stiffness, yield_plan
 from rdja_control.arm.measure.polygon import MeasuredPolygon, directions
-from rdja_control.arm.measure.profiles import smootherstep
+from rdja_control.arm.measure.profiles import Transition, smootherstep
 from rdja_control.arm.measure.rig import ArmError, Rig, settle
 from rdja_control.arm.measure.stiffness import StiffnessResult, measure_stiffness
 from rdja_control.arm.measure.yielding import YieldCriterion, YieldResult, measure_max_force
@@ -109,6 +109,7 @@ class PoseMeasurement:
     fsmin: YieldResult | None = None
     rest_shift: float = math.nan        # m, the rest position moved by the change to the high level
     recoveries: list[str] = field(default_factory=list)
+    error: str = ""                     # why the pose's measurement stopped short ("" when it did not)
 
 
 @dataclass
@@ -179,12 +180,30 @@ def _tension_side(n: Vec, xy: Vec) -> Vec:
 def measure_pose(rig: Rig, p: ArmParams, structure: Structure, plan: MeasurementPlan, deg: float,
                  progress: Callable[[str], None] | None = None, came_from: Vec | None = None) -> PoseMeasurement:
     """The measurements of the module at theta2 = ``deg`` (the arm is moved there first, from ``came_from``
-    (rad) along :func:`move_along`, or sent there at once)."""
+    (rad) along :func:`move_along`, or sent there at once). A measurement the arm cannot go on with (ArmError,
+    a refused setting) ends the pose's short, with the reason in :attr:`PoseMeasurement.error` and the force
+    and the co-contraction back where they were."""
     theta = plan.theta(deg)
-    xy = forward_kinematics(p, theta)
-    pose = PoseMeasurement(theta=theta, xy=xy)
+    pose = PoseMeasurement(theta=theta, xy=forward_kinematics(p, theta))
+    try:
+        _measure(rig, p, structure, plan, pose, progress or (lambda text: None), came_from)
+    except (ArmError, ValueError) as exc:
+        pose.error = str(exc)
+        rig.apply(Transition(tuple(rig.profile_force().tolist()), (0.0, 0.0), rig.free_from(), plan.release),
+                  load=True)
+        rig.advance(rig.free_from() + plan.release)
+        why = rig.recover()
+        if why:
+            pose.recoveries.append(why)
+        rig.set_co_contraction(plan.levels(p)["min"])
+    return pose
+
+
+def _measure(rig: Rig, p: ArmParams, structure: Structure, plan: MeasurementPlan, pose: PoseMeasurement,
+             say: Callable[[str], None], came_from: Vec | None) -> None:
+    """:func:`measure_pose`'s measurements, into ``pose``."""
+    theta, xy = pose.theta, pose.xy
     levels = plan.levels(p)
-    say = progress or (lambda text: None)
     rig.set_co_contraction(levels["min"])
     if came_from is not None:
         move_along(rig, p, came_from, theta, plan.move_time)
@@ -229,13 +248,14 @@ def measure_pose(rig: Rig, p: ArmParams, structure: Structure, plan: Measurement
     pose.rest_shift = float(np.linalg.norm(after - before))
     stiffness("max")
     rig.set_co_contraction(levels["min"])
-    return pose
 
 
 def measure_structure(rig: Rig, p: ArmParams, structure: str, plan: MeasurementPlan,
-                      progress: Progress | None = None, start: Vec | None = None) -> StructureMeasurement:
+                      progress: Progress | None = None, start: Vec | None = None,
+                      on_pose: Callable[[StructureMeasurement], None] | None = None) -> StructureMeasurement:
     """Every pose of ``plan`` on the arm of ``structure`` (see the module), from the arm's pose ``start``
-    (rad, at rest; None: the first pose is sent at once); ``progress(share done, text)``."""
+    (rad, at rest; None: the first pose is sent at once); ``progress(share done, text)``, ``on_pose(so far)``
+    after each pose."""
     s = arm_structure(structure)
     s.check(p)
     out = StructureMeasurement(structure=s.name, params=p, plan=plan)
@@ -246,8 +266,13 @@ def measure_structure(rig: Rig, p: ArmParams, structure: str, plan: MeasurementP
             if progress is not None:
                 progress(i / n, f"{s.name} pose {i + 1}/{n} (theta2 {deg:g} deg): {text}")
         say("moving there")
-        out.poses.append(measure_pose(rig, p, s.name, plan, deg, say, came_from))
-        came_from = out.poses[-1].theta
+        pose = measure_pose(rig, p, s.name, plan, deg, say, came_from)
+        out.poses.append(pose)
+        if pose.error:
+            say(f"stopped short: {pose.error}")
+        if on_pose is not None:
+            on_pose(out)
+        came_from = pose.theta if not pose.error else None
     if progress is not None:
         progress(1.0, f"{s.name}: {n} poses measured")
     return out
