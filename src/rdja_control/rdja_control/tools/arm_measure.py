@@ -14,7 +14,8 @@ maximum force in ``--directions`` directions and |FSmin|, each beside the analys
 structure, per pose and level) ends with Table II from the measurements when both structures were measured;
 the figures (Fig. 2-5 from the data) go to ``--out``. A progress line with the arm's time, the real-time
 factor and an ETA goes to stderr. Exit 0 when every error is within the tolerances (|FSmin| 3 %,
-condition numbers and eigenvalues 5 %) and Table II agrees with the paper's, 1 when not, 2 on an error.
+condition numbers and eigenvalues 5 %) and Table II agrees with the paper's, 1 when not, 2 on an error,
+130 when interrupted.
 """
 
 from __future__ import annotations
@@ -236,6 +237,10 @@ def main(args: argparse.Namespace, out: TextIO = sys.stdout, err: TextIO = sys.s
     except (DemoError, ArmError, ParameterError, ValueError, OSError, KeyError) as exc:
         print(f"rdja-arm measure: error: {exc}", file=err)
         return 2
+    except KeyboardInterrupt:
+        print("rdja-arm measure: interrupted; the graph was stopped (partial_<structure>.json in --out has the poses "
+              "measured)", file=err)
+        return 130
     if args.json:
         json.dump(doc, out)
         out.write("\n")
