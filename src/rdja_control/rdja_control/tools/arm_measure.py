@@ -195,6 +195,58 @@ def summary_text(doc: dict[str, Any]) -> str:
     return "\n".join(out)
 
 
+def _pct(x: float | None) -> str:
+    return "-" if x is None or not math.isfinite(x) else f"{100.0 * x:+.2f} %"
+
+
+def markdown_page(doc: dict[str, Any], when: str) -> str:
+    """A dated page of the measurement (docs/measurements): per structure and pose |FSmin|, the stiffness
+    eigenvalues and condition numbers at both levels, measured beside the analysis with the error; Table II."""
+    out = [f"# {when}: the 1m2b paper's claims measured (`rdja-arm measure`)", "",
+           f"Both arms simulated, through the composed node graph in lockstep (uncapped): "
+           f"{doc['wall_time_s'] / 60.0:.0f} min of wall clock for "
+           f"{sum(r.get('arm_time_s', 0.0) for r in doc['structures'].values()):.0f} s of the arms' time. "
+           f"Tolerances: |FSmin| {100 * doc['tolerances']['fsmin']:g} %, condition numbers and eigenvalues "
+           f"{100 * doc['tolerances']['eigenvalues']:g} %. How it measures: "
+           "[the 4m arm](../usage/arm4m.md#rdja-arm-measure).", ""]
+    for s, rep in doc["structures"].items():
+        lv = rep["levels"]
+        worst = rep["summary"]["worst_error"]
+        out += [f"## {s} ({rep['parameter_set']})", "",
+                f"Levels {lv['min']:g} N and {lv['max']:g} N. Worst errors: |FSmin| {_pct(worst['fsmin'])}, "
+                f"condition number {_pct(worst['condition_number'])}, eigenvalue {_pct(worst['eigenvalues'])}.",
+                "",
+                r"| θ2 (deg) | \|FSmin\| measured / analysis (N) | error | level | λ_min measured / analysis (N/m) | "
+                "error | λ_max measured / analysis (N/m) | error | cn measured / analysis | error |",
+                "|---|---|---|---|---|---|---|---|---|---|"]
+        for e in rep["poses"]:
+            f = e.get("force", {}).get("fsmin", {})
+            first = True
+            for level in ("min", "max"):
+                st = e["stiffness"].get(level)
+                fs = f"{f.get('measured', math.nan):.3f} / {f.get('analysis', math.nan):.3f}"
+                head = f"| {e['theta2_deg']:g} | {fs} | {_pct(f.get('error'))} " if first else "| | | "
+                first = False
+                if st is None:
+                    out.append(head + f"| {level} | - | - | - | - | - | - |")
+                    continue
+                m, a, err = st["measured"], st["analysis"], st["error"]
+                out.append(head + f"| {st['f_cc']:g} N | {m['eigenvalues'][0]:.4g} / {a['eigenvalues'][0]:.4g} | "
+                           f"{_pct(err['eigenvalues'][0])} | {m['eigenvalues'][1]:.4g} / {a['eigenvalues'][1]:.4g} | "
+                           f"{_pct(err['eigenvalues'][1])} | {m['condition_number']:.4g} / {a['condition_number']:.4g} "
+                           f"| {_pct(err['condition_number'])} |")
+            if e.get("error"):
+                out.append(f"| | stopped short: {e['error']} | | | | | | | | |")
+        out.append("")
+    if "table2" in doc:
+        out += ["## Table II from the measurements", "",
+                "| row | 4m | 1m2b | paper 4m | paper 1m2b | wins | agrees |", "|---|---|---|---|---|---|---|"]
+        out += [f"| {r['row']} | {r['4m']} | {r['1m2b']} | {r['paper_4m']} | {r['paper_1m2b']} | {r['wins']} | "
+                f"{'yes' if r['agrees'] else 'NO'} |" for r in doc["table2"]["rows"]]
+        out.append("")
+    return "\n".join(out)
+
+
 def add_arguments(ap: argparse.ArgumentParser) -> None:
     """The options of ``rdja-arm measure``."""
     ap.add_argument("--structure", nargs="+", choices=tuple(KINDS), default=list(KINDS),
@@ -211,6 +263,8 @@ def add_arguments(ap: argparse.ArgumentParser) -> None:
     ap.add_argument("--no-plots", action="store_true", help="no figures")
     ap.add_argument("--from", dest="from_json", type=Path, metavar="JSON",
                     help="no measurement: the text, Table II and the figures of an earlier measure.json")
+    ap.add_argument("--markdown", type=Path, metavar="PAGE",
+                    help="also write the tables as a dated Markdown page (docs/measurements)")
     ap.add_argument("--domain-id", type=int, default=DEFAULT_DOMAIN_ID,
                     help=f"ROS_DOMAIN_ID of the graphs (default {DEFAULT_DOMAIN_ID})")
     ap.add_argument("--echo", action="store_true", help="print the nodes' output as it comes")
@@ -229,6 +283,9 @@ def main(args: argparse.Namespace, out: TextIO = sys.stdout, err: TextIO = sys.s
             doc = run_measure(opts, err)
             args.out.mkdir(parents=True, exist_ok=True)
             (args.out / "measure.json").write_text(json.dumps(doc, indent=1))
+        if args.markdown is not None:
+            args.markdown.parent.mkdir(parents=True, exist_ok=True)
+            args.markdown.write_text(markdown_page(doc, time.strftime("%Y-%m-%d")))
         figures: list[str] = []
         if not args.no_plots and args.out is not None:
             from rdja_control.tools.arm_measure_plots import write_measured_figures
