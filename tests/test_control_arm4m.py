@@ -86,24 +86,25 @@ def _exercise(probe: Probe, graph: Graph, truth: Recorder) -> str:
     # The stiffness at 5 N: the deflection under F is K⁻¹ F (eq. 28).
     theta = inverse_kinematics(P, goal)
     F = np.array([0.3, 0.0])
-    ramp(truth, probe, [force], F, 1.5)
-    wait_sim(truth, 1.0)
-    soft = end_effector(truth, 0.5) - rest
-    predicted = np.linalg.solve(equilibrium_stiffness(P, theta, "4m", 5.0), F)
-    assert np.linalg.norm(soft - predicted) < 0.05 * np.linalg.norm(predicted), f"{soft} m, model {predicted} m"
-    ramp(truth, probe, [force], np.zeros(2), 1.0)
+
+    def deflection(at: np.ndarray, f_cc: float) -> tuple[np.ndarray, np.ndarray]:
+        """The deflection from ``at`` under F (m), and eq. 28's at f_cc; the force taken away again."""
+        ramp(truth, probe, [force], F, 1.5)
+        wait_sim(truth, 1.0)
+        moved = end_effector(truth, 0.5) - at
+        model = np.linalg.solve(equilibrium_stiffness(P, theta, "4m", f_cc), F)
+        assert np.linalg.norm(moved - model) < 0.05 * np.linalg.norm(model), f"{moved} m, model {model} m"
+        ramp(truth, probe, [force], np.zeros(2), 1.0)
+        return moved, model
+
+    soft, predicted = deflection(rest, 5.0)
 
     # A stiffer co-contraction keeps the equilibrium (section V) and shrinks the deflection as eq. 28 says.
     assert probe.set_parameters(CONTROLLER, {"co_contraction": 60.0})[0].successful
     wait_sim(truth, 2.0)
     rest60 = end_effector(truth, 0.5)
     assert np.linalg.norm(rest60 - rest) < 1e-3, f"the equilibrium moved by {rest60 - rest} m"
-    ramp(truth, probe, [force], F, 1.5)
-    wait_sim(truth, 1.0)
-    stiff = end_effector(truth, 0.5) - rest60
-    predicted60 = np.linalg.solve(equilibrium_stiffness(P, theta, "4m", 60.0), F)
-    assert np.linalg.norm(stiff - predicted60) < 0.05 * np.linalg.norm(predicted60), f"{stiff} m, model {predicted60}"
-    ramp(truth, probe, [force], np.zeros(2), 1.0)
+    stiff, predicted60 = deflection(rest60, 60.0)
     for bad in (4.0, 120.0, float("nan")):
         assert not probe.set_parameters(CONTROLLER, {"co_contraction": bad})[0].successful
 

@@ -14,11 +14,10 @@ from typing import Any
 
 import numpy as np
 import numpy.typing as npt
-from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 
 from rdja_control.arm.analysis import equilibrium_stiffness, sweep_theta2
-from rdja_control.tools.arm_plots import COLORS
+from rdja_control.tools.arm_plots import COLORS, save_figure
 from rdja_description.arm.structure import arm_structure
 from rdja_description.params import ArmParams, load_arm
 
@@ -28,13 +27,6 @@ Vec = npt.NDArray[np.float64]
 Report = Mapping[str, Any]
 
 PAPER_THETA2 = (30.0, 150.0)
-
-
-def _save(fig: Figure, path: Path) -> Path:
-    FigureCanvasAgg(fig)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=120)
-    return path
 
 
 def _nearest(report: Report, deg: float) -> Report:
@@ -79,7 +71,7 @@ def fig2(reports: Mapping[str, Report], path: Path) -> Path:
         ax.set_title(f"theta = [0, {shown:g}] deg, minimum stiffness", fontsize=10)
         ax.legend(fontsize=7, loc="best")
     fig.suptitle("Maximum end-effector force, measured through the node graph (Fig. 2)")
-    return _save(fig, path)
+    return save_figure(fig, path)
 
 
 def fig3(reports: Mapping[str, Report], p: ArmParams, path: Path) -> Path:
@@ -103,7 +95,7 @@ def fig3(reports: Mapping[str, Report], p: ArmParams, path: Path) -> Path:
     ax.grid(True, alpha=0.3)
     ax.legend(fontsize=8)
     ax.set_title("|FSmin| vs theta2, theta1 = 0 (Fig. 3)")
-    return _save(fig, path)
+    return save_figure(fig, path)
 
 
 def fig4(reports: Mapping[str, Report], path: Path) -> Path:
@@ -133,7 +125,7 @@ def fig4(reports: Mapping[str, Report], path: Path) -> Path:
                          f"{shown:g}] deg", fontsize=9)
             ax.legend(fontsize=7)
     fig.suptitle("End-effector stiffness ellipses, K d for |d| = 1 m, measured through the node graph (Fig. 4)")
-    return _save(fig, path)
+    return save_figure(fig, path)
 
 
 def fig5(reports: Mapping[str, Report], path: Path) -> Path:
@@ -166,7 +158,7 @@ def fig5(reports: Mapping[str, Report], path: Path) -> Path:
         ax.set_title(f"({'a' if level == 'min' else 'b'}) {'minimum' if level == 'min' else 'high'} stiffness, "
                      f"f_cc = {f_cc:g} N", fontsize=10)
     fig.suptitle("Condition numbers of the Cartesian stiffness, measured through the node graph (Fig. 5)")
-    return _save(fig, path)
+    return save_figure(fig, path)
 
 
 def write_measured_figures(reports: Mapping[str, Report], p: ArmParams, out_dir: Path) -> list[Path]:

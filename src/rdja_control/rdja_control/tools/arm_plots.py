@@ -18,8 +18,15 @@ from rdja_description.arm.inputs import STRUCTURES
 from rdja_description.arm.kinematics import forward_kinematics
 from rdja_description.params import ArmParams
 
-__all__ = ["PAPER_POSES_DEG", "plot_condition_numbers", "plot_fsmin", "plot_max_force", "plot_stiffness",
-           "write_all"]
+__all__ = [
+    "PAPER_POSES_DEG",
+    "plot_condition_numbers",
+    "plot_fsmin",
+    "plot_max_force",
+    "plot_stiffness",
+    "save_figure",
+    "write_all",
+]
 
 Vec = npt.NDArray[np.float64]
 
@@ -29,7 +36,8 @@ PAPER_POSES_DEG: tuple[tuple[float, float], ...] = ((0.0, 30.0), (0.0, 150.0))
 COLORS = {"1m2b": "tab:blue", "4m": "tab:orange"}
 
 
-def _save(fig: Figure, path: Path) -> Path:
+def save_figure(fig: Figure, path: Path) -> Path:
+    """``fig`` as a PNG at ``path`` (its folder made), 120 dpi; the path."""
     FigureCanvasAgg(fig)
     path.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(path, dpi=120)
@@ -78,7 +86,7 @@ def plot_max_force(p: ArmParams, path: Path, poses_deg: Sequence[Sequence[float]
         ax.set_title(f"{_pose_title(pose)}, f_cc = {p.f_cc_min:g} N")
         ax.legend(fontsize=8, loc="best")
     fig.suptitle("Maximum end-effector force (Fig. 2)")
-    return _save(fig, path)
+    return save_figure(fig, path)
 
 
 def plot_fsmin(sweep: ArmSweep, path: Path) -> Path:
@@ -94,7 +102,7 @@ def plot_fsmin(sweep: ArmSweep, path: Path) -> Path:
     ax.grid(True, alpha=0.3)
     ax.legend()
     ax.set_title(f"|FSmin| vs theta2, theta1 = {math.degrees(sweep.theta1):g} deg (Fig. 3)")
-    return _save(fig, path)
+    return save_figure(fig, path)
 
 
 def _ellipse(K: Vec, n: int = 200) -> Vec:
@@ -121,7 +129,7 @@ def plot_stiffness(p: ArmParams, path: Path, poses_deg: Sequence[Sequence[float]
             ax.set_title(f"{level} stiffness (f_cc = {f_cc:g} N), {_pose_title(pose)}", fontsize=10)
             ax.legend(fontsize=8)
     fig.suptitle("End-effector stiffness ellipses, K d for |d| = 1 m (Fig. 4)")
-    return _save(fig, path)
+    return save_figure(fig, path)
 
 
 def plot_condition_numbers(p: ArmParams, sweep: ArmSweep, path: Path) -> Path:
@@ -142,7 +150,7 @@ def plot_condition_numbers(p: ArmParams, sweep: ArmSweep, path: Path) -> Path:
         ax.legend()
         ax.set_title(f"({'a' if level == 'min' else 'b'}) {level}imum stiffness, f_cc = {cmp.f_cc:g} N")
     fig.suptitle("Condition numbers of the Cartesian stiffness (Fig. 5)")
-    return _save(fig, path)
+    return save_figure(fig, path)
 
 
 def write_all(p: ArmParams, sweep: ArmSweep, out_dir: Path) -> list[Path]:
