@@ -36,7 +36,7 @@ help:
 	@echo "make faults  - the wall-clock fault campaign, its figures as one table (not part of make test), in out/faults/"
 	@echo "make docs    - regenerate docs/reference/parameters.md and options.md from the code"
 	@echo "make demo-arm    - the 1m2b arm demo, then the paper's claims measured on both arms at two poses"
-	@echo "make measure-arm - the paper's claims measured on the 1m2b and 4m arms: 13 poses, Fig. 2-5, Table II"
+	@echo "make measure-arm - the paper's claims measured on the 1m2b and 4m arms: 12 poses, Fig. 2-5, Table II"
 
 $(VENV)/.installed: requirements.txt constraints.txt $(SETUPS)
 	@py312=$$(scripts/find-python312) || exit 1; \
@@ -93,7 +93,7 @@ demo-arm: install/.built
 	@$(RUN) python -m rdja_control.tools.demo --out out/demo --mechanism arm
 	@$(RUN) rdja-arm measure --poses 30 150 --directions 8 --out out/demo/arm/measure
 
-# The 1m2b paper's claims measured on the simulated 1m2b and 4m arms through the node graph: 13 poses, both
+# The 1m2b paper's claims measured on the simulated 1m2b and 4m arms through the node graph: 12 poses, both
 # stiffness levels, 16 force directions, Fig. 2-5 and Table II from the data, in out/measure (an hour or more).
 measure-arm: install/.built
 	@$(RUN) rdja-arm measure --out out/measure

@@ -10,12 +10,18 @@ import numpy as np
 import numpy.typing as npt
 import pytest
 
+from rdja_control.arm.measure.planning import loaded_stiffness, measured_directions, stability_margin, yield_plan
 from rdja_control.arm.measure.polygon import MeasuredPolygon, convex_hull, directions
 from rdja_control.arm.measure.profiles import Constant, Piecewise, Profile, Transition, YieldRamp, smootherstep
 from rdja_control.arm.measure.rig import settle
 from rdja_control.arm.measure.stiffness import Push, StiffnessPlan, StiffnessResult, measure_stiffness
 from rdja_control.arm.measure.table2 import PAPER_TABLE2, table2, table2_text
 from rdja_control.arm.measure.yielding import YieldCriterion, detect_yield, measure_max_force
+from rdja_description.arm.inputs import Structure
+from rdja_description.arm.inverse import holding_torque
+from rdja_description.arm.kinematics import jacobian
+from rdja_description.arm.structure import arm_structure
+from rdja_description.params import load_arm
 
 Vec = npt.NDArray[np.float64]
 
@@ -174,6 +180,27 @@ def test_the_polygon_search_finds_a_known_polygon() -> None:
     assert r.force == pytest.approx(float(dist.min()), rel=0.01)
 
 
+def test_half_the_circle_mirrored_is_the_symmetric_polygon() -> None:
+    """The boundary points over half the circle and their mirror images: the whole polygon's hull, its nearest
+    edge the weakest facet (the session measures a symmetric set so)."""
+    normals, dist = parallelogram(A_TRUE)
+    for offset in (0.0, 0.3, 2.0):
+        half = [(math.cos(offset + k * math.pi / 16), math.sin(offset + k * math.pi / 16)) for k in range(16)]
+        poly = MeasuredPolygon.of(half, [true_max(normals, dist, np.array(d)) for d in half], mirrored=True)
+        assert poly.mirrored and len(poly.points) == 16
+        assert np.all(normals @ poly.hull.T <= dist[:, None] + 1e-9)                 # inside the true polygon
+        x, y = poly.hull[:, 0], poly.hull[:, 1]
+        area = 0.5 * abs(float(x @ np.roll(y, -1) - y @ np.roll(x, -1)))
+        assert area == pytest.approx(4.0 * abs(float(np.linalg.det(A_TRUE))), rel=0.05)
+        assert {tuple(v) for v in poly.hull.round(9)} == {tuple(-v) for v in poly.hull.round(9)}   # symmetric
+        h, n = poly.nearest_edge()
+        assert h == pytest.approx(float(dist.min()), rel=0.01)
+        assert abs(float(n @ normals[int(np.argmin(dist))])) == pytest.approx(1.0, abs=1e-3)
+    with pytest.raises(ValueError, match="at least 3"):
+        MeasuredPolygon.of(half[:2], [1.0, 1.0])
+    assert len(MeasuredPolygon.of(half[:2], [1.0, 1.0], mirrored=True).hull) == 4
+
+
 def test_a_limit_below_the_plan_is_still_found_and_none_is_reported_as_none() -> None:
     normals, dist = parallelogram(A_TRUE)
     arm = SyntheticArm(K_TRUE, normals, dist)
@@ -240,3 +267,33 @@ def test_table_ii_from_measurements_agrees_with_the_paper_and_says_so() -> None:
     assert not bad["agrees"] and not bad_rows["Maximum force isotropy"]["agrees"]
     assert bad_rows["Independent position-stiffness control of end effector"]["1m2b"] == "not possible"
     assert "DOES NOT agree" in table2_text(bad)
+
+
+@pytest.mark.parametrize(("structure", "name"), [("1m2b", "salvucci2013"), ("4m", "salvucci2013_4m")])
+def test_the_loaded_stiffness_is_the_arms_and_the_half_circle_keeps_it_stable(structure: Structure, name: str
+                                                                                ) -> None:
+    """The stiffness of the arm holding F (loaded springs and the geometric term) is −d(T + Jᵀ F)/dtheta at the
+    loaded motors; a push along the nearly extended arm buckles it before the actuators' limit, and the
+    measured half circle leaves that out."""
+    p = load_arm(name)
+    s = arm_structure(structure)
+    theta = np.array([0.2, math.radians(60.0)])
+    F = np.array([-3.0, 2.0])
+    m = s.loaded_motor_angles(p, theta, 5.0, holding_torque(p, theta, F))
+    K = np.zeros((2, 2))
+    for j in range(2):
+        e = np.zeros(2)
+        e[j] = 1e-6
+        gen = [np.asarray(s.joint_torque(p, theta + sg * e, m)) + jacobian(p, theta + sg * e).T @ F
+               for sg in (1.0, -1.0)]
+        K[:, j] = -(gen[0] - gen[1]) / 2e-6
+    np.testing.assert_allclose(loaded_stiffness(p, structure, theta, 5.0, F), K, rtol=1e-6, atol=1e-6)
+    extended = np.array([0.0, math.radians(10.0)])
+    push = (-1.0, 0.0)                      # towards the base, along the arm
+    assert stability_margin(p, structure, extended, 5.0, push) < 0.0
+    assert yield_plan(p, structure, extended, push) > 50.0                         # N: the actuators' limit
+    dirs, margins = measured_directions(p, structure, extended, 16)
+    angles = np.degrees(np.arctan2([d[1] for d in dirs], [d[0] for d in dirs]))
+    assert len(dirs) == 16 and min(margins) >= 0.2
+    assert np.allclose(np.diff(np.unwrap(np.radians(angles))), math.pi / 16)          # 11.25 deg apart
+    assert all(180.0 - abs(a) > 10.0 for a in angles)                               # the push along the arm left out

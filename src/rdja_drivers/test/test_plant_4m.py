@@ -9,6 +9,7 @@ import numpy as np
 import pytest
 
 from rdja_control.arm.analysis import equilibrium_stiffness
+from rdja_control.arm.measure.planning import loaded_stiffness
 from rdja_description.arm.inverse import holding_torque, loaded_motor_angles, motor_angles_4m
 from rdja_description.arm.kinematics import jacobian
 from rdja_description.arm.stiffness import cartesian_stiffness
@@ -103,3 +104,31 @@ def test_the_4m_plant_statics_match_the_analysis(theta: tuple[float, float]) -> 
         np.testing.assert_allclose(Kj, joint_stiffness_4m(P, theta, m0), rtol=1e-6, atol=1e-6)
         K = cartesian_stiffness(Kj, jacobian(P, theta))
         np.testing.assert_allclose(K, equilibrium_stiffness(P, theta, "4m", f_cc), rtol=1e-6)
+
+
+@pytest.mark.parametrize(("hardware", "force", "stable"), [("salvucci2013", 8.0, True), ("salvucci2013", 20.0, False),
+                                                           ("salvucci2013_4m", 15.0, True),
+                                                           ("salvucci2013_4m", 30.0, False)])
+def test_a_push_along_the_extended_arm_buckles_the_plant_where_the_loaded_stiffness_says(
+        hardware: str, force: float, stable: bool) -> None:
+    """Motors braked at the loaded set-points for F along −x at theta2 = 10 deg: the plant holds it where the
+    loaded stiffness (springs and the force's geometric term) is positive definite and runs away where it
+    is not (why ``rdja-arm measure`` ramps forces over the stable half circle only)."""
+    hw = load_hardware(hardware)
+    p_arm = hw.params
+    assert isinstance(p_arm, ArmParams)
+    plant_ = make_plant(hw)
+    assert isinstance(plant_, ArmPlant)
+    structure = p_arm.structure
+    theta = np.array([0.0, math.radians(10.0)])
+    F = np.array([-force, 0.0])
+    assert (np.linalg.eigvalsh(loaded_stiffness(p_arm, structure, theta, 5.0, F))[0] > 0.0) == stable
+    m = loaded_motor_angles(p_arm, structure, theta, 5.0, holding_torque(p_arm, theta, F))
+    n = len(m)
+    plant_.z = np.concatenate([theta + np.array([0.0, 1e-3]), m])        # a milliradian off
+    plant_.zd = np.zeros(2 + n)
+    plant_.set_external(np.array([*F, 0.0]), np.zeros(3))
+    for _ in range(int(2.5 / H)):
+        plant_.step(H, np.zeros(n), [True] * n)
+    off = float(np.max(np.abs(plant_.theta - theta)))
+    assert (off < 5e-3) == stable, off

@@ -1,6 +1,6 @@
 """``rdja-arm measure``: the 1m2b paper's claims measured on the simulated arms through the node graph.
 
-    rdja-arm measure                                  both structures, 13 poses, 16 directions (long)
+    rdja-arm measure                                  both structures, 12 poses, 16 directions (long)
     rdja-arm measure --structure 4m --poses 30 150    one structure, two poses
     rdja-arm measure --json > out.json                the report as JSON on stdout (progress on stderr)
     rdja-arm measure --from out/measure/measure.json  the text, Table II and the figures of a measurement
@@ -252,7 +252,7 @@ def add_arguments(ap: argparse.ArgumentParser) -> None:
     ap.add_argument("--structure", nargs="+", choices=tuple(KINDS), default=list(KINDS),
                     help="the structures to measure (default both: Table II needs both)")
     ap.add_argument("--poses", nargs="+", type=float, metavar="THETA2_DEG", default=list(DEFAULT_POSES_DEG),
-                    help="theta2 of the poses, deg, at theta1 = 0 (default: 13 poses over 10…170 deg, 30 and 150 "
+                    help="theta2 of the poses, deg, at theta1 = 0 (default: 12 poses over 10…160 deg, 30 and 150 "
                          "among them)")
     ap.add_argument("--directions", type=int, default=16, help="force directions at each pose (default 16)")
     ap.add_argument("--quick", action="store_true",

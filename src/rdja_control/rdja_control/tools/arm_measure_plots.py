@@ -56,6 +56,9 @@ def fig2(reports: Mapping[str, Report], path: Path) -> Path:
             ax.plot(closed[:, 0], closed[:, 1], color=COLORS[s], lw=1.5, label=f"{s} analysis")
             pts = np.array(force["measured_polygon"]["points"])
             ax.plot(pts[:, 0], pts[:, 1], "o", color=COLORS[s], ms=5, label=f"{s} measured")
+            if force["measured_polygon"].get("mirrored"):
+                ax.plot(-pts[:, 0], -pts[:, 1], "o", color=COLORS[s], ms=5, mfc="none",
+                        label=f"{s} mirrored (the set is symmetric)")
             f = force["fsmin"]
             if "measured" in f:
                 a = math.radians(f["direction_deg"])

@@ -13,6 +13,19 @@ K (eq. 28) sized for ``deflection`` metres is capped three ways, each from the m
   k_i (D Kj⁻¹ Jᵀ F)_i, and a motor at its limit would slip (at f_cc_max every motor is at it already).
 
 The yield plan along a direction is the analysis's maximum force there ([1m2b] section III).
+
+Where the force may be ramped (:func:`measured_directions`). The analysis is first order: it holds a
+force at the pose with the springs alone. A force at the tip also has a second-order, geometric term: the
+arm's stiffness under a held force F is that of its loaded springs plus −∂²(F·p)/∂θ² (:func:`loaded_stiffness`),
+which softens the arm under a push towards its base and stiffens it under a pull. At the minimum
+co-contraction (5 N: a joint stiffness of 4.45 N m/rad for the 1m2b arm) a push of about 10 N along the
+nearly extended or folded arm leaves it unstable, the loaded springs notwithstanding: the arm buckles, long
+before a motor reaches its limit (55 N along the extended 1m2b arm), and runs into its joint limit. Such a
+yield measures the buckling, not the actuators the polygon is about. The actuator limits are symmetric
+(|tau| <= tau_motor_max either way, a pair's r (f − f_cc) for either spring), so the polygon is: the
+force the actuators allow along −d is that along d. Of each opposite pair of directions the one where the
+loaded arm stays stable up to the plan is measured: the ``n`` directions 180/n deg apart over the half circle
+whose least :func:`stability_margin` is the largest, those below ``threshold`` skipped.
 """
 
 from __future__ import annotations
@@ -26,11 +39,13 @@ from rdja_control.arm.analysis import equilibrium_stiffness
 from rdja_control.arm.force import max_force_along
 from rdja_control.arm.measure.stiffness import Push, StiffnessPlan
 from rdja_description.arm.inputs import Structure
+from rdja_description.arm.inverse import LoadError, holding_torque
 from rdja_description.arm.kinematics import forward_kinematics, jacobian
 from rdja_description.arm.structure import arm_structure
 from rdja_description.params import ArmParams
 
-__all__ = ["largest_push", "plan_stiffness", "yield_plan"]
+__all__ = ["largest_push", "loaded_stiffness", "measured_directions", "plan_stiffness", "stability_margin",
+           "yield_plan"]
 
 Vec = npt.NDArray[np.float64]
 
@@ -78,3 +93,57 @@ def yield_plan(p: ArmParams, structure: Structure, theta: npt.ArrayLike, directi
     """The analysis's maximum force (N) along the unit ``direction`` at theta (section III, f_cc default the
     minimum)."""
     return float(max_force_along(p, theta, [math.atan2(direction[1], direction[0])], structure, f_cc)[0])
+
+
+def loaded_stiffness(p: ArmParams, structure: Structure, theta: npt.ArrayLike, f_cc: float,
+                     force: npt.ArrayLike) -> Vec:
+    """The joint stiffness (N m/rad) of the arm holding the end-effector force ``force`` (N) still at theta
+    with the controller's load feed-forward at f_cc: its springs' at the loaded motor angles plus the
+    geometric term −∂²(F·p)/∂θ² = [[F·p, F·p₂], [F·p₂, F·p₂]], p₂ the second link. Not positive definite:
+    the arm holding F there is unstable. LoadError beyond the motors' limits."""
+    s = arm_structure(structure)
+    th = np.asarray(theta, dtype=float)
+    F = np.asarray(force, dtype=float)
+    m = s.loaded_motor_angles(p, th, f_cc, holding_torque(p, th, F))
+    a = float(F @ forward_kinematics(p, th))
+    b = float(F @ (p.L2 * np.array([math.cos(th[0] + th[1]), math.sin(th[0] + th[1])])))
+    return np.asarray(s.joint_stiffness(p, th, m)) + np.array([[a, b], [b, b]])
+
+
+def stability_margin(p: ArmParams, structure: Structure, theta: npt.ArrayLike, f_cc: float,
+                     direction: tuple[float, float], samples: int = 24) -> float:
+    """The least ratio of the loaded arm's smallest joint stiffness (:func:`loaded_stiffness`) to the unloaded
+    one's over forces along the unit ``direction`` from 0 to the plan (:func:`yield_plan`): 1 when the force
+    only stiffens the arm, below 0 when the arm buckles before the plan."""
+    lowest = float(np.linalg.eigvalsh(loaded_stiffness(p, structure, theta, f_cc, (0.0, 0.0)))[0])
+    top = (1.0 - 1e-6) * yield_plan(p, structure, theta, direction, f_cc)
+    d = np.asarray(direction, dtype=float)
+    ratio = 1.0
+    for f in np.linspace(0.0, top, samples + 1)[1:]:
+        try:
+            K = loaded_stiffness(p, structure, theta, f_cc, f * d)
+        except LoadError:
+            break
+        ratio = min(ratio, float(np.linalg.eigvalsh(K)[0]) / lowest)
+    return ratio
+
+
+def measured_directions(p: ArmParams, structure: Structure, theta: npt.ArrayLike, n: int, f_cc: float | None = None
+                        ) -> tuple[list[tuple[float, float]], list[float]]:
+    """(the unit directions, their stability margins) of the ``n`` directions 180/n deg apart over the half
+    circle with the largest least :func:`stability_margin`, then mean (offsets of a quarter spacing tried,
+    ties to the 180/n grid; see the module). f_cc: default the minimum, the level of the maximum force."""
+    if n < 2:
+        raise ValueError(f"directions: need at least 2, got {n}")
+    f = p.f_cc_min if f_cc is None else f_cc
+    step = math.pi / n / 4.0
+    angles = [k * step for k in range(8 * n)]
+    margins = [stability_margin(p, structure, theta, f, (math.cos(a), math.sin(a))) for a in angles]
+
+    def rank(o: int) -> tuple[float, float, bool]:
+        half = [margins[(o + 4 * j) % (8 * n)] for j in range(n)]
+        return round(min(half), 9), round(sum(half) / n, 9), o % 4 == 0     # ties: on the 180/n grid
+
+    best = max(range(8 * n), key=rank)
+    chosen = [(best + 4 * j) % (8 * n) for j in range(n)]
+    return [(math.cos(angles[k]), math.sin(angles[k])) for k in chosen], [margins[k] for k in chosen]

@@ -1,13 +1,14 @@
 """The measured force polygon and its |FSmin| ([1m2b] Fig. 2-3).
 
 The maximum forces measured along directions d_k (:mod:`rdja_control.arm.measure.yielding`) are points
-F_k = f_k d_k of the boundary of the set of forces the arm can hold. Their convex hull is the measured
-polygon; its edge nearest the origin lies on the facet of the weakest joint actuator (the analysis's
-polygon is a parallelogram, one pair of facets per joint actuator), and that edge's normal is the
-direction of FSmin. |FSmin| is then measured along it (a yield measured in that direction, on the side
-where the force pulls the arm out, away from its base: a pull stiffens the arm, a push of the same size
-softens it towards buckling, and the set is symmetric). The hull's distance is reported beside it: it is
-the measurement's own |FSmin| when two measured points lie on the weakest facet.
+F_k = f_k d_k of the boundary of the set of forces the arm's actuators can hold. That set is symmetric (the
+actuator limits are: :mod:`rdja_control.arm.measure.planning`), and the directions are measured over the
+half circle where the loaded arm stays stable, so the polygon is the convex hull of the points and their
+mirror images −F_k. Its edge nearest the origin lies on the facet of the weakest joint actuator (the
+analysis's polygon is a parallelogram, one pair of facets per joint actuator), and that edge's normal is the
+direction of FSmin. |FSmin| is then measured along it (a yield measured in that direction, on the stable
+side of the normal). The hull's distance is reported beside it: it is the measurement's own |FSmin| when two
+measured points lie on the weakest facet.
 """
 
 from __future__ import annotations
@@ -59,21 +60,24 @@ def convex_hull(points: Vec) -> Vec:
 
 @dataclass(frozen=True)
 class MeasuredPolygon:
-    """The points F_k (N) of the measured boundary, and the hull's edge nearest the origin."""
+    """The points F_k (N) of the measured boundary, and the hull (of them and, ``mirrored``, of −F_k too)."""
 
     points: Vec                  # (n, 2), in the order measured
     hull: Vec                    # (m, 2), counter-clockwise
+    mirrored: bool = False
 
     @classmethod
-    def of(cls, dirs: list[tuple[float, float]], forces: list[float]) -> MeasuredPolygon:
-        """The polygon of forces ``forces`` (N) measured along the unit ``dirs``."""
-        if len(dirs) != len(forces) or len(dirs) < 3:
-            raise ValueError(f"a polygon needs at least 3 directions with one force each, got {len(dirs)}, "
+    def of(cls, dirs: list[tuple[float, float]], forces: list[float], mirrored: bool = False) -> MeasuredPolygon:
+        """The polygon of forces ``forces`` (N) measured along the unit ``dirs``, ``mirrored`` through the
+        origin (a symmetric set measured over half the circle)."""
+        least = 2 if mirrored else 3
+        if len(dirs) != len(forces) or len(dirs) < least:
+            raise ValueError(f"a polygon needs at least {least} directions with one force each, got {len(dirs)}, "
                              f"{len(forces)}")
         pts = np.array([[f * d[0], f * d[1]] for d, f in zip(dirs, forces, strict=True)])
         if not np.all(np.isfinite(pts)):
             raise ValueError(f"forces must be finite, got {forces}")
-        return cls(points=pts, hull=convex_hull(pts))
+        return cls(points=pts, hull=convex_hull(np.vstack([pts, -pts]) if mirrored else pts), mirrored=mirrored)
 
     def nearest_edge(self) -> tuple[float, Vec]:
         """(distance N, unit outward normal) of the hull's edge (its line) nearest the origin."""
@@ -92,5 +96,6 @@ class MeasuredPolygon:
 
     def as_json(self) -> dict[str, Any]:
         dist, n = self.nearest_edge()
-        return {"points": self.points.tolist(), "hull": self.hull.tolist(), "nearest_edge_distance": dist,
+        return {"points": self.points.tolist(), "mirrored": self.mirrored, "hull": self.hull.tolist(),
+                "nearest_edge_distance": dist,
                 "nearest_edge_normal_deg": math.degrees(math.atan2(n[1], n[0]))}

@@ -64,6 +64,7 @@ def force_entry(p: ArmParams, structure: Structure, pose: PoseMeasurement) -> di
         "measured": measured.tolist(), "analysis": analysis.tolist(),
         "error": (measured / analysis - 1.0).tolist(),
         "yields": [y.as_json() for y in pose.yields],
+        "skipped": [{"direction_deg": deg, "stability_margin": m} for deg, m in pose.skipped],
         "analysis_polygon": max_force_polygon(p, theta, structure).tolist()}
     if pose.polygon is not None:
         out["measured_polygon"] = pose.polygon.as_json()

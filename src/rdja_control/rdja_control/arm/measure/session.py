@@ -3,10 +3,12 @@
 At every pose theta = (theta1, theta2) the arm is sent to its equilibrium and, once at rest:
 
 1. the Cartesian stiffness at the minimum co-contraction (:mod:`~rdja_control.arm.measure.stiffness`);
-2. the maximum force along ``directions`` evenly spread directions at it (the paper's condition of the
-   maximum force: the minimum stiffness), each from where the arm yields
-   (:mod:`~rdja_control.arm.measure.yielding`), the measured polygon, and |FSmin| measured along the normal
-   of its edge nearest the origin (:mod:`~rdja_control.arm.measure.polygon`);
+2. the maximum force along ``directions`` directions evenly spread over the half circle where the loaded arm
+   stays stable (:func:`~rdja_control.arm.measure.planning.measured_directions`) at it (the paper's condition
+   of the maximum force: the minimum stiffness), each from where the arm yields
+   (:mod:`~rdja_control.arm.measure.yielding`), the measured polygon (mirrored: the set is symmetric), and
+   |FSmin| measured along the normal of its edge nearest the origin, on its stable side
+   (:mod:`~rdja_control.arm.measure.polygon`);
 3. the co-contraction raised to the high level, the rest position before and after (the equilibrium is
    kept: section V), and the stiffness there.
 
@@ -25,8 +27,8 @@ from dataclasses import dataclass, field
 import numpy as np
 import numpy.typing as npt
 
-from rdja_control.arm.measure.planning import plan_stiffness, yield_plan
-from rdja_control.arm.measure.polygon import MeasuredPolygon, directions
+from rdja_control.arm.measure.planning import measured_directions, plan_stiffness, stability_margin, yield_plan
+from rdja_control.arm.measure.polygon import MeasuredPolygon
 from rdja_control.arm.measure.profiles import Transition, smootherstep
 from rdja_control.arm.measure.rig import ArmError, Rig, settle
 from rdja_control.arm.measure.stiffness import StiffnessResult, measure_stiffness
@@ -41,9 +43,10 @@ __all__ = ["DEFAULT_POSES_DEG", "MeasurementPlan", "PoseMeasurement", "Structure
 Vec = npt.NDArray[np.float64]
 Progress = Callable[[float, str], None]
 
-#: theta2 of the measured poses, deg: 1…179 deg in 13 steps, the paper's 30 and 150 among them.
+#: theta2 of the measured poses, deg: 12 over 1…179 deg, the paper's 30 and 150 among them. Not beyond 160:
+#: the 1m2b arm folded further buckles both ways along a pair of directions (planning.measured_directions).
 DEFAULT_POSES_DEG: tuple[float, ...] = (10.0, 20.0, 30.0, 45.0, 60.0, 75.0, 90.0, 105.0, 120.0, 135.0, 150.0,
-                                        160.0, 170.0)
+                                        160.0)
 
 
 @dataclass(frozen=True)
@@ -52,7 +55,8 @@ class MeasurementPlan:
 
     poses_deg: tuple[float, ...] = DEFAULT_POSES_DEG
     theta1: float = 0.0
-    directions: int = 16
+    directions: int = 16                # over the half circle (the polygon mirrored)
+    stability_threshold: float = 0.2    # a direction's least stability margin to be measured
     high_reserve: float = 10.0          # N below f_cc_max: the high level
     deflection: float = 0.01            # m, what a stiffness push aims at
     push_cap: float = 1.0               # N, the largest push
@@ -106,6 +110,7 @@ class PoseMeasurement:
     stiffness: dict[str, tuple[float, StiffnessResult]] = field(default_factory=dict)   # level: (f_cc, K)
     yields: list[YieldResult] = field(default_factory=list)
     polygon: MeasuredPolygon | None = None
+    skipped: list[tuple[float, float]] = field(default_factory=list)   # (direction deg, stability margin)
     fsmin: YieldResult | None = None
     rest_shift: float = math.nan        # m, the rest position moved by the change to the high level
     recoveries: list[str] = field(default_factory=list)
@@ -172,9 +177,13 @@ def _back_at_rest(rig: Rig, pose: PoseMeasurement, plan: MeasurementPlan, tolera
                        f"{rest.tolist()} m)")
 
 
-def _tension_side(n: Vec, xy: Vec) -> Vec:
-    """±n, the sign that pulls the end effector away from the base (a pull stiffens the arm)."""
-    return n if float(n @ xy) >= 0.0 else -n
+def _stable_side(p: ArmParams, structure: Structure, theta: Vec, n: Vec, middle: Vec) -> tuple[float, float]:
+    """±n, the sign with the larger stability margin (a tie: the one nearer ``middle``, the measured half's)."""
+    def rank(u: Vec) -> tuple[float, float]:
+        margin = stability_margin(p, structure, theta, p.f_cc_min, (float(u[0]), float(u[1])))
+        return round(margin, 9), float(u @ middle)
+    u = max((n, -n), key=rank)
+    return float(u[0]), float(u[1])
 
 
 def measure_pose(rig: Rig, p: ArmParams, structure: Structure, plan: MeasurementPlan, deg: float,
@@ -225,7 +234,12 @@ def _measure(rig: Rig, p: ArmParams, structure: Structure, plan: MeasurementPlan
 
     stiffness("min")
     _settle(rig, plan)
-    dirs = directions(plan.directions)
+    planned, margins = measured_directions(p, structure, theta, plan.directions)
+    dirs = [d for d, m in zip(planned, margins, strict=True) if m >= plan.stability_threshold]
+    pose.skipped = [(math.degrees(math.atan2(d[1], d[0])), m) for d, m in zip(planned, margins, strict=True)
+                    if m < plan.stability_threshold]
+    if len(dirs) < 2:
+        raise ArmError(f"only {len(dirs)} of {len(planned)} directions keep the loaded arm stable")
     for k, d in enumerate(dirs):
         result = measure_max_force(rig, d, yield_plan(p, structure, theta, d), criterion=plan.criterion,
                                    approach_time=plan.approach_time, rate=plan.rate, release=plan.release,
@@ -233,10 +247,9 @@ def _measure(rig: Rig, p: ArmParams, structure: Structure, plan: MeasurementPlan
         pose.yields.append(result)
         _back_at_rest(rig, pose, plan)
         say(f"force {k + 1}/{len(dirs)} along {result.angle_deg:.1f} deg: {result.force:.3f} N")
-    pose.polygon = MeasuredPolygon.of(dirs, [y.force for y in pose.yields])
+    pose.polygon = MeasuredPolygon.of(dirs, [y.force for y in pose.yields], mirrored=True)
     _, normal = pose.polygon.nearest_edge()
-    n = _tension_side(normal, xy)
-    d_min = (float(n[0]), float(n[1]))
+    d_min = _stable_side(p, structure, theta, normal, np.mean(np.array(planned), axis=0))
     pose.fsmin = measure_max_force(rig, d_min, yield_plan(p, structure, theta, d_min), criterion=plan.criterion,
                                    approach_time=plan.approach_time, rate=plan.fsmin_rate, release=plan.release,
                                    held_at=xy)
