@@ -297,3 +297,19 @@ def test_the_loaded_stiffness_is_the_arms_and_the_half_circle_keeps_it_stable(st
     assert len(dirs) == 16 and min(margins) >= 0.2
     assert np.allclose(np.diff(np.unwrap(np.radians(angles))), math.pi / 16)          # 11.25 deg apart
     assert all(180.0 - abs(a) > 10.0 for a in angles)                               # the push along the arm left out
+
+
+def test_the_end_effector_row_asks_the_stiffness_to_grow_not_every_eigenvalue() -> None:
+    """The 1m2b's smaller eigenvalue at theta2 = 90 deg is its SEA's, the same at both levels (the analysis's
+    ratio is 1.000): the row still reads "possible" when the rest is kept and the stiffness (its trace) grew,
+    and "not possible" when the stiffness did not grow at a pose."""
+    r1 = _report("1m2b", 3, [9.5] * 5, [16.0, 4.0, 2.2, 4.0, 16.0], [55.0, 17.0, 12.0, 17.0, 55.0])
+    r4 = _report("4m", 4, [4.9, 5.5, 6.7, 9.5, 9.5], [87.0, 19.0, 6.8, 3.0, 4.2], [87.0, 19.0, 6.8, 3.0, 4.2])
+    mid = r1["poses"][2]["stiffness"]
+    mid["min"]["measured"]["eigenvalues"] = [9.94, 22.4]
+    mid["max"]["measured"]["eigenvalues"] = [9.93, 119.2]          # the smaller one 0.1 % lower: noise
+    row = {r["row"]: r for r in table2(r1, r4)["rows"]}["Independent position-stiffness control of end effector"]
+    assert row["1m2b"] == "possible" and row["agrees"]
+    mid["max"]["measured"]["eigenvalues"] = [9.93, 22.3]           # nothing grew
+    row = {r["row"]: r for r in table2(r1, r4)["rows"]}["Independent position-stiffness control of end effector"]
+    assert row["1m2b"] == "not possible"

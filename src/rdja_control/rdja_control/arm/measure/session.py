@@ -67,7 +67,10 @@ class MeasurementPlan:
     fsmin_rate: float = 0.03            # the same along the FSmin direction
     release: float = 1.0                # s, the force back to zero after a yield
     move_time: float = 4.0              # s, from one pose to the next
-    damping_time: float = 0.2           # s, the controllers' damping the measurement runs with
+    # s, the controllers' damping the measurement runs with. Not 0.2: its lead reaches the motors a SYNC late
+    # and its gain grows with the mode's stiffness; the 4m arm at theta2 = 10 deg and 90 N (radial stiffness
+    # 19.5 kN/m) limit-cycles with 0.2 s, its motors at their torque limit, and holds with 0.1 s.
+    damping_time: float = 0.1
     settle_window: float = 1.0          # s: at rest when the end effector moved less than settle_motion over it
     settle_motion: float = 2e-4         # m
     settle_timeout: float = 15.0        # s, the longest wait for rest

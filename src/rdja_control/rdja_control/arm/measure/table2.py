@@ -6,7 +6,8 @@ Each row from what was measured (the reports of :mod:`rdja_control.arm.measure.r
 * independent position-stiffness control of every joint: possible when the motors are at least two per
   joint (two joint angles and two joint stiffnesses to set: 4m's 4, 1m2b's 3 are not);
 * of the end effector: the equilibrium kept (the rest position moved less than ``shift_tolerance``) when the
-  co-contraction went from the low to the high level while the measured stiffness grew;
+  co-contraction went from the low to the high level while the measured stiffness grew (its trace: the
+  1m2b's smaller eigenvalue at theta2 = 90 deg is its SEA's, the same at both levels);
 * maximum force isotropy: the measured |FSmin| of 1m2b at least that of 4m (within the 3 % tolerance of
   the measurement) at every pose: "higher" for 1m2b, "lower" for 4m;
 * minimum and maximum end-effector stiffness isotropy: where each structure's measured condition number is
@@ -38,9 +39,11 @@ def _by_theta2(report: dict[str, Any]) -> dict[float, dict[str, Any]]:
     return {round(float(e["theta2_deg"]), 6): e for e in report["poses"]}
 
 
-def _eig(entry: dict[str, Any], level: str) -> float:
-    """The smaller measured stiffness eigenvalue (N/m) of a pose's entry at a level."""
-    return float(entry["stiffness"][level]["measured"]["eigenvalues"][0])
+def _trace(entry: dict[str, Any], level: str) -> float:
+    """The trace (N/m, the sum of the eigenvalues) of the measured stiffness of a pose's entry at a level: it
+    grows with the co-contraction at every pose, where the smaller eigenvalue need not (the 1m2b's at
+    theta2 = 90 deg is its SEA's alone, the same at both levels)."""
+    return float(sum(entry["stiffness"][level]["measured"]["eigenvalues"]))
 
 
 def _isotropy(r1: dict[str, Any], r4: dict[str, Any], level: str) -> tuple[str, str, dict[str, Any]]:
@@ -82,7 +85,7 @@ def table2(r1: dict[str, Any], r4: dict[str, Any], shift_tolerance: float = 1e-3
     ee = {}
     for key, rep in (("1m2b", r1), ("4m", r4)):
         shifts = [e["equilibrium_shift_m"] for e in rep["poses"]]
-        ratios = [_eig(e, "max") / _eig(e, "min") for e in rep["poses"] if {"min", "max"} <= set(e["stiffness"])]
+        ratios = [_trace(e, "max") / _trace(e, "min") for e in rep["poses"] if {"min", "max"} <= set(e["stiffness"])]
         ok = bool(shifts) and max(shifts) <= shift_tolerance and bool(ratios) and min(ratios) > 1.0
         ee[key] = ("possible" if ok else "not possible", max(shifts) if shifts else math.nan,
                    min(ratios) if ratios else math.nan)
