@@ -88,7 +88,8 @@ class MeasurementPlan:
         arm's slow modes allow for the tolerances, rest taken at a millimetre."""
         return cls(poses_deg=poses_deg, directions=directions, stiff_push=(0.6, 0.3, 0.2),
                    soft_push=(1.0, 0.4, 0.3), approach_time=1.0, rate=0.3, fsmin_rate=0.3, release=0.5,
-                   move_time=1.0, settle_window=0.3, settle_motion=1e-3, settle_timeout=3.0)
+                   move_time=1.0, settle_window=0.3, settle_motion=1e-3, settle_timeout=3.0,
+                   damping_time=0.2)   # its short waits need the stronger damping (not nearly extended: see above)
 
     def theta(self, deg: float) -> Vec:
         return np.array([self.theta1, math.radians(deg)])
