@@ -20,6 +20,7 @@ from rclpy.parameter import Parameter
 from std_srvs.srv import Trigger
 
 from rdja_control.nodes.input_book import Accepted, InputBook
+from rdja_control.rdja.compensation import compensation_of
 from rdja_control.rdja.estimator_step import ActuatorSample, JointEstimate, RdjaEstimatorStep
 from rdja_control.rdja.observer import static_spring_zero
 from rdja_control.rdja.plausibility import DEFAULT_MISMATCH_MARGIN, DEFAULT_TAU_E_MARGIN, EstimateBounds
@@ -93,7 +94,9 @@ class RdjaPart:
             m, bandwidth=bandwidth, cutoff=cutoff, delay_fraction=0.5 if source == "difference" else 0.0,
             max_gap=max_gap, spring_zero=spring_zero, calibration_window=window,
             use_sensor=bool(self.sensor_topic), sensor_timeout=sensor_timeout,
-            bounds=EstimateBounds.from_model(m, **self.margins))
+            bounds=EstimateBounds.from_model(m, **self.margins), compensation=compensation_of(m))
+        if self.step.compensation is not None:
+            logger.info(f"compensating {self.step.compensation.compensation.describe()}")
         self._restarts = 0               # the step's restarts counted so far
         self.pub_wrench, self.pub_joints = wrench, joints
 

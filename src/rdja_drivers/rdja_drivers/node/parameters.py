@@ -10,6 +10,7 @@ from rclpy.node import Node
 
 from rdja_description.params import ParameterError
 from rdja_drivers.hardware import DEFAULT_SYNC_PERIOD, hardware_sync_period
+from rdja_drivers.master.timing import MasterTiming
 from rdja_msgs_py.node_support import DISCOVERY_WAIT, StartupError, descriptor, float_reason
 
 __all__ = ["LOG_SUFFIXES", "NODE_NAME", "DriverParameters", "declare_parameters", "timeout_reason"]
@@ -43,6 +44,7 @@ class DriverParameters:
     lockstep_rate: float          # maximum real-time factor in lockstep (0: none)
     diagnostic_period: float      # s
     discovery_wait: float         # s from rclpy's init spent looking for another driver of this name
+    timing: MasterTiming          # the master's timeouts and heartbeats
 
 
 def declare_parameters(node: Node) -> DriverParameters:
@@ -100,9 +102,48 @@ def declare_parameters(node: Node) -> DriverParameters:
         discovery_wait=float(d("discovery_wait", DISCOVERY_WAIT, descriptor(
             "Seconds from the start in which the driver looks for another node of its name on the domain and "
             "refuses to start beside it (a second stack); the default covers one Fast DDS announcement period "
-            "(3 s) and a loaded host's delays; 0: one look only.", low=0.0, high=60.0, read_only=True)).value))
+            "(3 s) and a loaded host's delays; 0: one look only.", low=0.0, high=60.0, read_only=True)).value),
+        timing=_declare_timing(node))
     _check_startup(p)
     return p
+
+
+def _declare_timing(node: Node) -> MasterTiming:
+    """The master's timeouts and heartbeats (StartupError if they do not fit together)."""
+    d = node.declare_parameter
+    t = MasterTiming()
+
+    def integer(name: str, default: int, low: int, high: int, text: str) -> int:
+        return int(d(name, default, ParameterDescriptor(
+            description=text, read_only=True,
+            integer_range=[IntegerRange(from_value=low, to_value=high, step=0)])).value)
+
+    timing = MasterTiming(
+        sdo_timeout=float(d("sdo_timeout", t.sdo_timeout, descriptor(
+            "Seconds each SDO request (bring-up, holds, homing) waits for the drive's answer.", low=0.001,
+            high=60.0, read_only=True)).value),
+        sdo_retries=integer("sdo_retries", t.sdo_retries, 1, 100,
+                            "Tries of each SDO request before the step fails, naming the drive, the object and the "
+                            "time it waited."),
+        state_timeout=float(d("state_timeout", t.state_timeout, descriptor(
+            "Seconds every drive is given to reach a CiA 402 state (enable, halt, disable, ~/recover) or a mode "
+            "of operation (0x6061 read back) before the step fails, naming the drives and their statuswords.",
+            low=0.01, high=600.0, read_only=True)).value),
+        bringup_retries=integer("bringup_retries", t.bringup_retries, 0, 100,
+                                "Bring-ups tried again (0.5 s apart) after a failed one at configure (drives still "
+                                "booting)."),
+        heartbeat_period=float(d("heartbeat_period", t.heartbeat_period, descriptor(
+            "Drives' heartbeat producer time, s (0x1017), monitored by the master, and the master's own heartbeat "
+            "the drives watch (0x1016: heartbeat_factor x this), so that they stop by themselves when the master "
+            "dies; 0: off.", low=0.0, high=65.535, read_only=True)).value),
+        heartbeat_factor=float(d("heartbeat_factor", t.heartbeat_factor, descriptor(
+            "A heartbeat overdue by this many heartbeat periods is lost: the drive's, a fault stop naming it; the "
+            "master's, each drive's own heartbeat event.", low=1.5, high=100.0, read_only=True)).value))
+    try:
+        timing.check()
+    except ValueError as exc:
+        raise StartupError(str(exc)) from exc
+    return timing
 
 
 def _check_startup(p: DriverParameters) -> None:
