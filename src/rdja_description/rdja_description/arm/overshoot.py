@@ -1,4 +1,4 @@
-"""How far the 1m2b arm's links swing past a rate-limited move of the motor set-points (linear, undamped).
+"""How far an arm's links swing past a rate-limited move of the motor set-points (linear, undamped).
 
 The springs hang the links on the motors: moving the set-points moves the links' equilibrium u, and the
 links follow it through the springs, lagging while it moves and swinging past it when it stops. This
@@ -9,7 +9,8 @@ module bounds that swing, so a controller can refuse a move that would take a jo
     M e'' + K e = -M u'',    e = theta - u                                                  (1)
 
 with M the links' mass matrix (Pinocchio, :class:`~rdja_description.arm.urdf.ArmModel`), K = Kj the joint
-stiffness of the springs (eq. 22-27; at an equilibrium both springs of the pair sit at the co-contraction
+stiffness of the springs (eq. 22-27, or eq. 10 for the 4m arm: the model serves either structure of
+:mod:`rdja_description.arm.structure`; at an equilibrium both springs of a pair sit at the co-contraction
 elongation dl_cc and the SEA is relaxed, so K is the same at every pose of one co-contraction) and the
 joints' friction left out: it only takes energy out, so the bound holds with it. The set-points move on the
 straight line from m0 to m1 at the rate limit v (every motor at most v, all arriving together), so u moves
@@ -57,8 +58,7 @@ import numpy as np
 import numpy.typing as npt
 
 from rdja_description.arm.inputs import vector
-from rdja_description.arm.inverse import equilibrium_1m2b
-from rdja_description.arm.torque import joint_stiffness_1m2b
+from rdja_description.arm.structure import STRUCTURE_1M2B, ArmStructure
 from rdja_description.arm.urdf import ArmModel
 from rdja_description.params import ArmParams
 
@@ -100,10 +100,11 @@ class MoveReach:
 
 
 class OvershootModel:
-    """The linear, undamped link dynamics (1) of a 1m2b arm about its equilibria (see the module)."""
+    """The linear, undamped link dynamics (1) of an arm of ``structure`` about its equilibria (see the module)."""
 
-    def __init__(self, params: ArmParams, arm: ArmModel) -> None:
-        self.p = params
+    def __init__(self, params: ArmParams, arm: ArmModel, structure: ArmStructure = STRUCTURE_1M2B) -> None:
+        self.structure = structure
+        self.p = structure.check(params)
         self.arm = arm
 
     def modes(self, theta: npt.ArrayLike, m: npt.ArrayLike) -> Modes:
@@ -113,7 +114,7 @@ class OvershootModel:
         Phi = L^-T V. ValueError unless K is positive definite (a slack pair holds nothing)."""
         th = vector(theta, 2, "theta")
         M = self.arm.mass_matrix(th)
-        K = joint_stiffness_1m2b(self.p, th, m)
+        K = self.structure.joint_stiffness(self.p, th, m)
         L = np.linalg.cholesky(M)
         L_inv = np.linalg.inv(L)
         w2, V = np.linalg.eigh(L_inv @ K @ L_inv.T)
@@ -128,12 +129,13 @@ class OvershootModel:
         measured joint angles theta (rad) and speeds theta_dot (rad/s); None: at rest at u0.
 
         ValueError for non-finite input, a speed that is not > 0, or set-points that hold the pair slack."""
-        a0 = vector(m0, 3, "m0")
-        a1 = vector(m1, 3, "m1")
+        n = self.structure.n_motors
+        a0 = vector(m0, n, "m0")
+        a1 = vector(m1, n, "m1")
         if not (math.isfinite(max_speed) and max_speed > 0.0):
             raise ValueError(f"max_speed: must be finite and > 0 rad/s, got {max_speed}")
-        u0, _ = equilibrium_1m2b(self.p, a0)
-        u1, _ = equilibrium_1m2b(self.p, a1)
+        u0, _ = self.structure.equilibrium(self.p, a0)
+        u1, _ = self.structure.equilibrium(self.p, a1)
         e0 = np.zeros(2) if theta is None else vector(theta, 2, "theta") - u0
         v0 = np.zeros(2) if theta_dot is None else vector(theta_dot, 2, "theta_dot")
         travel = float(np.max(np.abs(a1 - a0)))

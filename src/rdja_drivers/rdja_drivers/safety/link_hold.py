@@ -1,4 +1,4 @@
-"""The 1m2b arm's stop reaction: the motors hold the links, not only themselves (ROS-free).
+"""The arm's stop reaction: the motors hold the links, not only themselves (ROS-free; 1m2b and 4m alike).
 
 The arm's links hang on springs. A drive holding its motor (the quick stop of the other mechanisms) leaves
 them swinging about the equilibrium of the held motor angles, lightly damped, for seconds. So a latched
@@ -6,7 +6,9 @@ stop with the ``hold`` reaction (a URDF limit, the timing watchdog) keeps the ar
 cyclic synchronous position and the master sends them, at every SYNC until ``~/recover``, the set-points
 of :meth:`LinkHold.setpoints`:
 
-    theta_eq = clamp(theta_h - G theta_f',  [lower, upper])        m = motor_angles_1m2b(theta_eq, f_h)
+    theta_eq = clamp(theta_h - G theta_f',  [lower, upper])        m = motor_angles(theta_eq, f_h)
+
+(``motor_angles_1m2b`` or ``motor_angles_4m``: the structure's, :mod:`rdja_description.arm.structure`)
 
 * the **hold pose** theta_h is the joints' measured pose at the stop, clamped into the soft limits (a joint
   found beyond them is pulled back inside), held at the co-contraction f_h = min(f_cc_max, tau_max / (2
@@ -39,8 +41,8 @@ from collections.abc import Sequence
 
 import numpy as np
 
-from rdja_description.arm.inverse import motor_angles_1m2b
 from rdja_description.arm.overshoot import OvershootModel
+from rdja_description.arm.structure import STRUCTURE_1M2B, STRUCTURE_4M
 from rdja_description.arm.urdf import ArmModel
 from rdja_description.params import ArmParams
 from rdja_drivers.hardware import HardwareSpec
@@ -57,7 +59,7 @@ FILTER_TIME = 0.01
 
 
 class LinkHold:
-    """Motor set-points that hold and damp the 1m2b arm's links at their pose at a stop (see the module)."""
+    """Motor set-points that hold and damp an arm's links at their pose at a stop (see the module)."""
 
     def __init__(self, model: OvershootModel, lower: Sequence[float], upper: Sequence[float],
                  soft_lower: Sequence[float], soft_upper: Sequence[float], *, zeta: float = HOLD_DAMPING,
@@ -83,7 +85,7 @@ class LinkHold:
     def engage(self, theta: Sequence[float]) -> str:
         """Start holding at the measured joint angles theta (rad), clamped into the soft limits; what it holds."""
         t = [min(max(float(theta[j]), self.soft_lower[j]), self.soft_upper[j]) for j in range(2)]
-        m = motor_angles_1m2b(self.p, t, self.f_hold)
+        m = self.model.structure.motor_angles(self.p, t, self.f_hold)
         md = self.model.modes(t, m)
         G = md.Phi @ np.diag(2.0 * self.zeta / md.omega) @ md.Phi.T @ md.M
         self._G = ((float(G[0, 0]), float(G[0, 1])), (float(G[1, 0]), float(G[1, 1])))
@@ -99,7 +101,7 @@ class LinkHold:
         return ""
 
     def setpoints(self, theta: Sequence[float], theta_dot: Sequence[float]) -> tuple[float, ...]:
-        """The motor set-points (alpha1, phi12, epsilon12), rad, of one SYNC from the joints' measured angles
+        """The motor set-points (the structure's motors), rad, of one SYNC from the joints' measured angles
         (rad, unused but for their check) and speeds (rad/s)."""
         v, a = self._v, self._alpha
         for j in range(2):
@@ -110,11 +112,11 @@ class LinkHold:
         lo, hi, (h1, h2) = self.lower, self.upper, self.theta_h
         e1 = min(max(h1 - g11 * v[0] - g12 * v[1], lo[0]), hi[0])
         e2 = min(max(h2 - g21 * v[0] - g22 * v[1], lo[1]), hi[1])
-        return tuple(motor_angles_1m2b(self.p, (e1, e2), self.f_hold).tolist())
+        return tuple(self.model.structure.motor_angles(self.p, (e1, e2), self.f_hold).tolist())
 
 
 def link_hold_of(hw: HardwareSpec, monitor: LimitMonitor, period: float) -> LinkHold | None:
-    """The link hold of a 1m2b arm in position mode with both joint encoders (its URDF limits and the
+    """The link hold of an arm (1m2b or 4m) in position mode with both joint encoders (its URDF limits and the
     monitor's soft limits of the joints), or None for any other mechanism."""
     p = hw.params
     if not isinstance(p, ArmParams) or hw.mode != "csp" or len(hw.joint_encoders) != 2:
@@ -130,5 +132,6 @@ def link_hold_of(hw: HardwareSpec, monitor: LimitMonitor, period: float) -> Link
                 soft.append((lo, hi))
     if len(hard) != 2:
         return None
-    return LinkHold(OvershootModel(p, ArmModel(p.urdf)), [h[0] for h in hard], [h[1] for h in hard],
+    structure = STRUCTURE_4M if hw.mechanism == "arm4m" else STRUCTURE_1M2B
+    return LinkHold(OvershootModel(p, ArmModel(p.urdf), structure), [h[0] for h in hard], [h[1] for h in hard],
                     [s[0] for s in soft], [s[1] for s in soft], period=period)
