@@ -13,6 +13,7 @@ loaded host changes (a late SYNC, a watchdog stop) is not what these assert: the
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 
 import numpy as np
 import pytest
@@ -165,12 +166,25 @@ def test_a_push_past_the_limit_ends_on_the_end_stop_reported_and_recover_brings_
     assert "joint2 left its end stop: deepest" in stack.output()
 
     t_recover = sim_time(truth)
-    reply = probe.call(Trigger, "/can_motor_driver/recover", Trigger.Request(), timeout=30.0)
-    assert reply.success, reply.message
 
     def home() -> bool:
         return bool(np.max(np.abs(joints(truth, sim_time(truth) - 0.2)[1] - START)) < 0.02)
-    probe.wait_for(home, 600.0, "the arm back at (0, 90 deg)", graph, lambda: joints(truth)[1][-1])
+
+    def back_or_stopped(stops: int) -> Callable[[], bool]:
+        return lambda: home() or stack.output().count("fault stop: ") > stops
+    for _ in range(3):      # a host that stalls the loop on the way back stops it (the watchdog): recover again
+        stops = stack.output().count("fault stop: ")
+        reply = probe.call(Trigger, "/can_motor_driver/recover", Trigger.Request(), timeout=30.0)
+        assert reply.success, reply.message
+        probe.wait_for(back_or_stopped(stops), 120.0, "the arm back at (0, 90 deg)", graph,
+                       lambda: joints(truth)[1][-1])
+        if home():
+            break
+        cause = stack.output().split("fault stop: ")[-1].splitlines()[0]
+        assert cause.startswith("timing watchdog"), f"stopped on the way back: {cause}"
+        print(f"the host stalled the loop on the way back ({cause}): ~/recover again")
+    else:
+        raise AssertionError("the host stopped the way back three times")
     t, th = joints(truth, t_recover)
     assert np.all(th >= LOWER) and np.all(th <= UPPER), "the move back left the range"
     print(f"push: joint 2 down to {joints(truth, t_push)[1][:, 1].min():.4f} rad (stop {stop} rad); back at "
