@@ -68,7 +68,6 @@ from typing import Any, Literal
 
 import numpy as np
 import numpy.typing as npt
-from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import PointStamped, WrenchStamped
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.node import Node
@@ -80,7 +79,7 @@ from rdja_control.arm.reach_guard import ReachGuard
 from rdja_control.arm.setpoint_step import SINGULARITY_MARGIN, ArmSetpointStep, MotorSample, Setpoints
 from rdja_control.composed.loop import Side
 from rdja_control.nodes.arm_kind import ARM_1M2B, ARM_4M, ArmKind
-from rdja_control.nodes.driver_watch import DriverWatch
+from rdja_control.nodes.driver_watch import watch_own_driver
 from rdja_control.setpoint_gate import SetpointGate
 from rdja_control.step import Drop
 from rdja_description.arm.kinematics import UnreachableError, jacobian
@@ -102,7 +101,7 @@ from rdja_msgs_py.conversions import (
 from rdja_msgs_py.hotpath import HotPath
 from rdja_msgs_py.inputs import subscribe_input
 from rdja_msgs_py.loop import DriveHold
-from rdja_msgs_py.names import ARM_JOINTS, BASE_FRAME, DIAGNOSTICS, Topics, qualified_node_name
+from rdja_msgs_py.names import ARM_JOINTS, BASE_FRAME, Topics
 from rdja_msgs_py.node_support import (
     StartupError,
     accept_whole_numbers,
@@ -217,10 +216,7 @@ class ArmController(Node):
         if not composed:
             hot.subscribe(JointState, topics.joint_states, self._on_joint_states, qos.CONTROL, raw=True)
             hot.subscribe(JointState, topics.actuator_states, self._on_actuator_states, qos.CONTROL, raw=True)
-            commands = self.resolve_topic_name(topics.actuator_commands)
-            watch = DriverWatch(lambda: [qualified_node_name(i.node_namespace, i.node_name)
-                                         for i in self.get_subscriptions_info_by_topic(commands)], self._on_hold)
-            self.create_subscription(DiagnosticArray, DIAGNOSTICS, hot.locked(watch.on_diagnostics), 10)
+            watch_own_driver(self, topics.actuator_commands, self._on_hold, hot.locked)
         self.diagnostics = DiagnosticsPublisher(self)
         self.add_on_set_parameters_callback(hot.locked(self._check_parameters))
         self.add_post_set_parameters_callback(hot.locked(self._apply_parameters))

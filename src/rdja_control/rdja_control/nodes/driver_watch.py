@@ -18,10 +18,14 @@ import time
 from collections.abc import Callable, Iterable
 from typing import Any
 
+from diagnostic_msgs.msg import DiagnosticArray
+from rclpy.node import Node
+
 from rdja_msgs_py.drive_status import read_hold
 from rdja_msgs_py.loop import DriveHold
+from rdja_msgs_py.names import DIAGNOSTICS, qualified_node_name
 
-__all__ = ["DriverWatch"]
+__all__ = ["DriverWatch", "watch_own_driver"]
 
 
 class DriverWatch:
@@ -59,3 +63,15 @@ class DriverWatch:
                 self._on_hold(got.hold)
             else:
                 self.ignored += 1
+
+
+def watch_own_driver(node: Node, commands: str, on_hold: Callable[[DriveHold], None],
+                     locked: Callable[[Callable[[Any], None]], Callable[[Any], None]]) -> DriverWatch:
+    """A :class:`DriverWatch` for ``node``'s controller, whose commands go to ``commands`` (resolved in the
+    node's namespace), fed by a /diagnostics subscription whose callback ``locked`` wraps (the hot path's
+    lock)."""
+    topic = node.resolve_topic_name(commands)
+    watch = DriverWatch(lambda: [qualified_node_name(i.node_namespace, i.node_name)
+                                 for i in node.get_subscriptions_info_by_topic(topic)], on_hold)
+    node.create_subscription(DiagnosticArray, DIAGNOSTICS, locked(watch.on_diagnostics), 10)
+    return watch

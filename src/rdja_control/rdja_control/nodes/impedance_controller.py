@@ -58,7 +58,6 @@ import time
 from collections.abc import Sequence
 from typing import Any
 
-from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import WrenchStamped
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.node import Node
@@ -67,7 +66,7 @@ from sensor_msgs.msg import JointState
 from std_srvs.srv import Trigger
 
 from rdja_control.composed.loop import Side
-from rdja_control.nodes.driver_watch import DriverWatch
+from rdja_control.nodes.driver_watch import watch_own_driver
 from rdja_control.nodes.impedance_part import ImpedancePart, StampPairing, joint_estimate
 from rdja_control.nodes.input_book import InputBook
 from rdja_control.rdja.command_guard import DEFAULT_SATURATION_TIMEOUT
@@ -85,7 +84,7 @@ from rdja_msgs_py.conversions import MessageError, diagnostic_status, read_joint
 from rdja_msgs_py.hotpath import HotPath, Ticker
 from rdja_msgs_py.inputs import subscribe_input
 from rdja_msgs_py.loop import DriveHold
-from rdja_msgs_py.names import DIAGNOSTICS, RDJA, RDJA_ACTUATORS, qualified_node_name
+from rdja_msgs_py.names import RDJA, RDJA_ACTUATORS
 from rdja_msgs_py.node_support import (
     NodeClock,
     StartupError,
@@ -187,10 +186,7 @@ class ImpedanceController(Node):
             pairing = StampPairing(book, lambda: self.step.last_ns, clock.now_ns, self._step)
             hot.subscribe(JointState, RDJA.joint_states, pairing.on_joint_states, qos.CONTROL, raw=True)
             hot.subscribe(WrenchStamped, RDJA.external_wrench, pairing.on_wrench, qos.CONTROL, raw=True)
-            commands = self.resolve_topic_name(RDJA.actuator_commands)
-            watch = DriverWatch(lambda: [qualified_node_name(i.node_namespace, i.node_name)
-                                         for i in self.get_subscriptions_info_by_topic(commands)], self._on_hold)
-            self.create_subscription(DiagnosticArray, DIAGNOSTICS, hot.locked(watch.on_diagnostics), 10)
+            watch_own_driver(self, RDJA.actuator_commands, self._on_hold, hot.locked)
         subscribe_input(self, JointState, RDJA.reference, hot.locked(self._on_reference), best_effort=True)
         self.create_service(Trigger, "~/resume", hot.locked(self._on_resume))
         self.diagnostics = DiagnosticsPublisher(self)
