@@ -24,6 +24,7 @@ from rdja_drivers.canlog import read_frames
 from rdja_drivers.hardware import hardware_path, load_hardware
 from rdja_msgs_py.conversions import joint_state
 from rdja_msgs_py.names import DIAGNOSTICS, RDJA, RDJA_ACTUATORS
+from rdja_msgs_py.node_support import DISCOVERY_WAIT
 
 pytestmark = pytest.mark.system
 
@@ -67,7 +68,8 @@ def test_a_healthy_bring_up_reports_no_error_on_diagnostics(graph: Graph, probe:
     """From the driver's first /diagnostics to the drives enabled and holding, every status is OK or WARN:
     while configure brings the bus up, the bus and the cycle say "configuring", not "bus down" (before, both
     were ERRORs for as long as the bring-up took)."""
-    diag = start_driver(graph, probe, diagnostic_period=0.05)
+    # the default look for a second driver: the probe sees the driver before its bring-up begins
+    diag = start_driver(graph, probe, diagnostic_period=0.05, discovery_wait=DISCOVERY_WAIT)
     probe.wait_for(lambda: holding(diag), 60.0, "the drives enabled and holding", graph)
     time.sleep(0.2)
     messages = diag.messages

@@ -46,6 +46,9 @@ _NMT_NAMES = {0x00: "boot-up", 0x04: "stopped", 0x05: "operational", 0x7F: "pre-
 class Heartbeats:
     """The drives' heartbeats the master watches and the one it sends (see the module)."""
 
+    #: Ticks this many SYNC periods apart mean the master itself did not run in between.
+    STALL_TICKS = 20
+
     def __init__(self, drives: list[Drive], clock: SyncClock, period: float, factor: float) -> None:
         self._drives = drives
         self._clock = clock
@@ -65,6 +68,7 @@ class Heartbeats:
         self._msg = Frame(arbitration_id=0x700 + MASTER_NODE_ID, data=bytes([_OPERATIONAL]), is_extended_id=False)
         self._next_tx = -math.inf
         self._next_check = math.inf
+        self._last_tick = -math.inf          # s: the tick before (a gap of STALL_TICKS periods: the master stalled)
         self._news = False                   # a boot-up or a state other than operational came
         #: A drive rebooted since the cycle started (its settings are gone: the bus must be brought up again).
         self.rebooted = False
@@ -123,6 +127,7 @@ class Heartbeats:
         self.rebooted = False
         self._next_tx = -math.inf
         self._next_check = now + self.timeout if self.period > 0.0 else math.inf
+        self._last_tick = now
         self.running = True
 
     def stop(self) -> None:
@@ -158,7 +163,11 @@ class Heartbeats:
             send(self._msg)
             nxt = self._next_tx + period
             self._next_tx = nxt if nxt > now else now + period
-        if skipped:                                    # the master did not run: its watch starts again
+        # The master did not run (SYNCs it skipped, or a stall inside the SYNC before, between its send and
+        # this tick, which only the next SYNC counts): its watch starts again.
+        gap = now - self._last_tick
+        self._last_tick = now
+        if skipped or gap > self.STALL_TICKS * self._clock.period:
             self._since = [max(s, now) for s in self._since]
             self._next_check = now + self.timeout
         out = self._news_of_states(now) if self._news else None
