@@ -52,7 +52,7 @@ from rdja_control.tools.validate_cli import main as validate_main
 from rdja_control.validation.excitation import stepped_sine
 from rdja_msgs_py import qos
 from rdja_msgs_py.bags.reading import open_bag, raw_messages
-from rdja_msgs_py.conversions import wrench_stamped
+from rdja_msgs_py.conversions import seconds_to_stamp, stamp_to_seconds, wrench_stamped
 from rdja_msgs_py.names import DIAGNOSTICS, OUTPUT_FRAME, RDJA
 
 pytestmark = pytest.mark.system
@@ -200,7 +200,12 @@ def test_rdja_bag_record_on_a_full_disk_reports_goes_on_and_exits_1(graph: Graph
 
 
 class _Sweep(threading.Thread):
-    """A stepped sine of the output torque (eq. 43's dwells), published by the test at the wall clock."""
+    """A stepped sine of the output torque (eq. 43's dwells) in wall clock: each 1 ms sample stamped with the
+    time it is to act at, published up to :attr:`AHEAD` s before it (the plant applies a wrench from its stamp,
+    so a test process the host does not run for a while does not thin the excitation)."""
+
+    #: s: how far ahead of the clock the samples go out.
+    AHEAD = 0.2
 
     def __init__(self, probe: Probe, load: Any) -> None:
         super().__init__(daemon=True)
@@ -208,12 +213,21 @@ class _Sweep(threading.Thread):
         self.plan = stepped_sine(np.geomspace(10.0, 60.0, 5), 2.0, 1e-3, settle_time=0.15, cycles=3)
         self.done = threading.Event()
 
+    def _now(self) -> float:
+        return stamp_to_seconds(self.probe.now())
+
     def run(self) -> None:
-        t0 = time.monotonic()
         u = self.plan.u
-        while (k := int((time.monotonic() - t0) / 1e-3)) < len(u):
-            self.load.publish(wrench_stamped(self.probe.now(), OUTPUT_FRAME, torque=(0.0, 0.0, float(u[k]))))
-            time.sleep(5e-4)
+        t0 = self._now() + 0.1                     # s: the first sample's stamp
+        k = 0
+        while k < len(u):
+            horizon = self._now() + self.AHEAD
+            while k < len(u) and t0 + k * 1e-3 < horizon:
+                self.load.publish(wrench_stamped(seconds_to_stamp(t0 + k * 1e-3), OUTPUT_FRAME,
+                                                 torque=(0.0, 0.0, float(u[k]))))
+                k += 1
+            time.sleep(0.01)
+        time.sleep(max(0.0, t0 + len(u) * 1e-3 - self._now() + 0.01))    # the last one acted: then zero
         apply_load(self.probe, self.load, 0.0)
         self.done.set()
 
