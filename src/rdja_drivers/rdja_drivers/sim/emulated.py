@@ -9,6 +9,8 @@ SYNC with the shaft's sample), ``poll`` (timers), ``inject_fault``.
 
 from __future__ import annotations
 
+from abc import ABC, abstractmethod
+
 from rdja_drivers.cia402 import DriveState
 from rdja_drivers.hardware import ArmSimSpec, DriveSpec, JointEncoderSpec
 from rdja_drivers.sim.device import ERR_REG_CURRENT, Cia402Device
@@ -19,7 +21,7 @@ from rdja_drivers.sim.profile import DriveProfile
 __all__ = ["EmulatedDrive"]
 
 
-class EmulatedDrive:
+class EmulatedDrive(ABC):
     """One emulated CiA 402 drive (motor shaft side) on node ``spec.node_id``, with the vendor choices of
     ``profile`` (:mod:`rdja_drivers.sim.profile`; the default: the project's drive)."""
 
@@ -38,30 +40,30 @@ class EmulatedDrive:
 
     # ------------------------------------------------------------------------ frames (subclass)
 
+    @abstractmethod
     def receive(self, can_id: int, data: bytes, t: float) -> list[CanFrame]:
         """Handle one frame addressed to this drive or to all at ``t``; the frames it answers with."""
-        raise NotImplementedError
 
+    @abstractmethod
     def latches(self, can_id: int, data: bytes) -> bool:
         """Whether this frame only queues set-points for the next SYNC (a well-formed synchronous RPDO
         without the controlword): nothing acts on its receipt."""
-        raise NotImplementedError
 
+    @abstractmethod
     def sync(self, t: float, theta: float, omega: float, joint_theta: float = 0.0) -> list[CanFrame]:
         """SYNC at time t with the shaft sampled at (theta, omega): latch set-points, sample, send TPDOs."""
-        raise NotImplementedError
 
+    @abstractmethod
     def poll(self, t: float) -> list[CanFrame]:
         """The drive's timers at ``t`` (heartbeats, the fault reaction, RPDO deadlines, TPDO event timers)."""
-        raise NotImplementedError
 
+    @abstractmethod
     def shift_timers(self, gap: float) -> None:
         """Move every timer on by ``gap`` s (the simulation skipped that much time)."""
-        raise NotImplementedError
 
+    @abstractmethod
     def fault(self, code: int, register: int, t: float) -> list[CanFrame]:
         """A fault the drive detected at ``t``: into Fault (or the fault reaction first), with its EMCY."""
-        raise NotImplementedError
 
     def inject_fault(self, code: int, t: float) -> list[CanFrame]:
         """Raise a fault as the drive's own monitoring would (e.g. 0x2310 over-current)."""
