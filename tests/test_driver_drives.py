@@ -213,14 +213,21 @@ def test_init_homes_incremental_drives_and_then_the_estimate_is_the_true_one(gra
     n = len(joints)
     probe.wait_for(lambda: len(joints) > n + 300, 30.0, "the estimator's joint states", graph)
     names = list(joints.last().name)
+    t_names = list(truth.last().name)
+    count2 = 2.0 * math.pi / (cpr * 24.0)                       # one count of actuator 2's encoder, rad
+
+    def at_rest() -> bool:
+        """The held joint still over the last 0.2 s (the spring done recoiling from the index search): the
+        two windows below, taken by arrival, then show the same pose."""
+        window = [m.position[t_names.index("spring")] for m in truth.since(time.monotonic() - 0.2)]
+        return len(window) > 20 and max(window) - min(window) < count2
+    probe.wait_for(at_rest, 30.0, "the held joint at rest", graph)
     est = joints.since(time.monotonic() - 0.2)
     tru = truth.since(time.monotonic() - 0.2)
-    t_names = list(tru[-1].name)
     spring_est = sorted(m.position[names.index("spring")] for m in est)[len(est) // 2]
     spring_true = sorted(m.position[t_names.index("spring")] for m in tru)[len(tru) // 2]
     out_est = sorted(m.position[names.index("output")] for m in est)[len(est) // 2]
     out_true = sorted(m.position[t_names.index("output")] for m in tru)[len(tru) // 2]
-    count2 = 2.0 * math.pi / (cpr * 24.0)                       # one count of actuator 2's encoder, rad
     count_out = 2.0 * math.pi / cpr * (1.0 / 3.0 / 60.0 + 2.0 / 3.0 / 24.0)    # J1 / N1 + J2 / N2 counts
     print(f"after homing: spring deflection {spring_est:+.6f} rad estimated, {spring_true:+.6f} rad true "
           f"(a count: {count2:.2e}); output {out_est:+.6f} / {out_true:+.6f} rad")
