@@ -170,17 +170,21 @@ def test_a_push_past_the_limit_ends_on_the_end_stop_reported_and_recover_brings_
     def home() -> bool:
         return bool(np.max(np.abs(joints(truth, sim_time(truth) - 0.2)[1] - START)) < 0.02)
 
+    def driver_stops() -> list[str]:       # the driver's own lines (the controller's quote them in parentheses)
+        return [line.split("]: fault stop: ")[1] for line in stack.output().splitlines() if "]: fault stop: " in line]
+
     def back_or_stopped(stops: int) -> Callable[[], bool]:
-        return lambda: home() or stack.output().count("fault stop: ") > stops
+        return lambda: home() or len(driver_stops()) > stops
+
     for _ in range(3):      # a host that stalls the loop on the way back stops it (the watchdog): recover again
-        stops = stack.output().count("fault stop: ")
+        stops = len(driver_stops())
         reply = probe.call(Trigger, "/can_motor_driver/recover", Trigger.Request(), timeout=30.0)
         assert reply.success, reply.message
-        probe.wait_for(back_or_stopped(stops), 120.0, "the arm back at (0, 90 deg)", graph,
-                       lambda: joints(truth)[1][-1])
-        if home():
+        probe.wait_for(back_or_stopped(stops), 120.0, "the arm back at (0, 90 deg)",
+                       graph, lambda: joints(truth)[1][-1])
+        if len(driver_stops()) == stops:
             break
-        cause = stack.output().split("fault stop: ")[-1].splitlines()[0]
+        cause = driver_stops()[-1]
         assert cause.startswith("timing watchdog"), f"stopped on the way back: {cause}"
         print(f"the host stalled the loop on the way back ({cause}): ~/recover again")
     else:
