@@ -14,8 +14,8 @@ export ROS_AUTOMATIC_DISCOVERY_RANGE ?= LOCALHOST
 export RMW_IMPLEMENTATION ?= rmw_fastrtps_cpp
 export PYTHONUNBUFFERED := 1
 # The unit tests (no ROS graph, no wall-clock timing) run on this many pytest-xdist workers; the system
-# tests, which run real-time graphs, one at a time, with the light ones marked ``background`` (the demo's
-# rate-capped lockstep run) beside them on a second worker (tests/conftest.py).
+# tests, which run real-time graphs, one at a time, with the ones marked ``background`` (lockstep graphs and
+# offline fits, no deadline) beside them on a second worker at nice 10 (tests/conftest.py).
 UNIT_WORKERS ?= 2
 
 # Activate the venv and the colcon overlay (ament index, PYTHONPATH) for a recipe line (colcon's setup.bash

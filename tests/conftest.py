@@ -1,8 +1,10 @@
 """Fixtures of the system tests: each test's ROS graph on a domain of its own, DDS on loopback.
 
 ``make test`` runs them on two pytest-xdist workers with ``--dist loadgroup``: the tests marked
-``background`` (light ones: a lockstep graph capped at a low real-time factor) on one, every other test
-on the other, one at a time, so that a wall-clock test never shares the host with another heavy one.
+``background`` (lockstep graphs, which have no deadline, and offline fits of bags) on one, every other test
+on the other, one at a time, so that a wall-clock test never shares the host with another one. The
+background worker runs at nice ``BACKGROUND_NICE`` (its node processes inherit it): whatever it computes
+gives way to the wall-clock graph beside it.
 """
 
 from __future__ import annotations
@@ -17,6 +19,18 @@ os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
 os.environ.setdefault("RMW_IMPLEMENTATION", "rmw_fastrtps_cpp")
 
 from rdja_testing import Graph, Probe, domain_lease
+
+#: Linux nice of the worker that runs the background tests (and of every process it starts).
+BACKGROUND_NICE = 10
+
+
+@pytest.fixture(autouse=True)
+def background_priority(request: pytest.FixtureRequest) -> None:
+    """A background test on a worker of its own (xdist, two or more workers) lowers that worker's priority
+    to BACKGROUND_NICE, once: the worker runs only that group."""
+    if (request.node.get_closest_marker("background") and int(os.environ.get("PYTEST_XDIST_WORKER_COUNT", "1")) > 1
+            and os.getpriority(os.PRIO_PROCESS, 0) < BACKGROUND_NICE):
+        os.setpriority(os.PRIO_PROCESS, 0, BACKGROUND_NICE)
 
 
 @pytest.fixture

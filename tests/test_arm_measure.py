@@ -17,7 +17,8 @@ from pathlib import Path
 import pytest
 from rdja_testing import executable, ros_env
 
-pytestmark = pytest.mark.system
+# Light (lockstep arm graphs, no wall-clock deadline): make test runs it beside the other system tests.
+pytestmark = [pytest.mark.system, pytest.mark.background]
 
 
 def test_measure_writes_the_measured_values_beside_the_analysis(ros_domain: int, tmp_path: Path) -> None:

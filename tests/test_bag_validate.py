@@ -31,6 +31,9 @@ from rdja_msgs_py.names import OUTPUT_FRAME, RDJA, RDJA_ACTUATORS, RDJA_JOINTS
 from rdja_msgs_py.qos import COMMAND_INPUT, CONTROL
 from rdja_msgs_py.typestore import MSG_TYPES
 
+# Light (offline bags, no ROS graph, no clock): make test runs it beside the other system tests.
+pytestmark = [pytest.mark.system, pytest.mark.background]
+
 RDJA_VALIDATE = shutil.which("rdja-validate")
 H = 1e-3
 T0_S = 1_700_000_000

@@ -21,6 +21,9 @@ from rdja_description.rdja.compensation import load_compensation
 from rdja_description.rdja.model import RdjaModel
 from rdja_description.rdja.plant_file import load_plant
 
+# Light (ROS-free fits of bags, no ROS graph, no clock): make test runs it beside the other system tests.
+pytestmark = [pytest.mark.system, pytest.mark.background]
+
 NOMINAL = RdjaModel.from_params(load_rdja("nagai2011"))
 #: The short experiment of the tests (27 s of the joint's time).
 SCALE = 0.3

@@ -19,7 +19,8 @@ from rdja_control.calibration.compare import plant_values
 from rdja_description.params import load_rdja
 from rdja_description.rdja.plant_file import load_plant
 
-pytestmark = [pytest.mark.system]
+# Light (a lockstep graph, no wall-clock deadline): make test runs it beside the other system tests.
+pytestmark = [pytest.mark.system, pytest.mark.background]
 
 
 def test_run_and_fit_through_the_graph_recover_the_realistic_plant(tmp_path: Path, ros_domain: int) -> None:

@@ -33,7 +33,8 @@ from rdja_msgs_py import qos
 from rdja_msgs_py.conversions import point_stamped, stamp_to_seconds, wrench_stamped
 from rdja_msgs_py.names import ARM, ARM_JOINTS, BASE_FRAME, DIAGNOSTICS
 
-pytestmark = pytest.mark.system
+# Light (a lockstep graph, no wall-clock deadline): make test runs it beside the other system tests.
+pytestmark = [pytest.mark.system, pytest.mark.background]
 
 P = load_arm("salvucci2013")
 CONTROLLER = "arm_1m2b_controller"

@@ -28,7 +28,8 @@ from rdja_msgs_py import qos
 from rdja_msgs_py.conversions import point_stamped, stamp_from_ns, stamp_to_seconds, wrench_stamped
 from rdja_msgs_py.names import ARM4M, ARM4M_ACTUATORS, ARM_JOINTS, BASE_FRAME
 
-pytestmark = pytest.mark.system
+# Light (lockstep graphs, no wall-clock deadline): make test runs it beside the other system tests.
+pytestmark = [pytest.mark.system, pytest.mark.background]
 
 P = load_arm("salvucci2013_4m")
 CONTROLLER = "arm_4m_controller"

@@ -53,7 +53,12 @@ def start_loop(graph: Graph, probe: Probe, **controller: object) -> tuple[Record
     graph.start("rdja_control", "spring_deflection_estimator")
     graph.start("rdja_control", CONTROLLER, params={"input_timeout": 2.0, **controller})
     commands = probe.subscribe(JointState, RDJA.actuator_commands)
+    diag = probe.subscribe(DiagnosticArray, DIAGNOSTICS)
     probe.wait_for(lambda: len(commands) > 200 and len(truth) > 200, 40.0, "the closed loop running", graph)
+    # The controller's commands reach the driver once DDS has matched them (later on a loaded host): until
+    # then the drives hold the start-up pose, and the loop is not closed.
+    probe.wait_for(lambda: driver_follows(diag), 40.0, "the driver following the controller's commands", graph,
+                   lambda: driver_figures(diag))
     load = probe.publisher(WrenchStamped, RDJA.sim_external_wrench, qos.COMMAND_INPUT)
     probe.wait_matched(load, 20.0, graph)
     wait_sim(truth, 0.1, graph)
@@ -127,6 +132,7 @@ def settled_angle(truth: Recorder, graph: Graph, probe: Probe, settle: float = 0
     return float(np.mean(q))
 
 
+@pytest.mark.background          # lockstep (start_loop): beside the wall-clock tests
 def test_static_stiffness_live_Kd_and_refused_values(graph: Graph, probe: Probe) -> None:
     truth, load = start_loop(graph, probe)
     measured = {}
@@ -164,6 +170,7 @@ def step_response(t: np.ndarray, t0: float, q0: float, qf: float, wn: float, zet
     return qf + (q0 - qf) * np.exp(-zeta * wn * tau) * np.sin(wd * tau + phi) / math.sqrt(1.0 - zeta * zeta)
 
 
+@pytest.mark.background          # lockstep (start_loop): beside the wall-clock tests
 def test_step_response_frequency_and_damping(graph: Graph, probe: Probe) -> None:
     """A 0.04 Kd N m load step (small enough for no motor to saturate), fitted with the step response of
     M q'' + D q' + Kd q = tau: its natural frequency and damping ratio, and the overshoot. Every SYNC applies
@@ -221,6 +228,14 @@ def driver_commands(diag: Recorder, part: str = "commands") -> dict[str, str]:
     raise AssertionError(f"no {part} diagnostic from can_motor_driver")
 
 
+def driver_follows(diag: Recorder) -> bool:
+    """Whether the driver's newest safety status says it applies commands (not holding by itself)."""
+    try:
+        return driver_commands(diag, "safety").get("holding") == "False"
+    except AssertionError:
+        return False
+
+
 def driver_figures(diag: Recorder) -> str:
     """The driver's timing as its newest diagnostics give it (for a failure message)."""
     out = []
@@ -249,6 +264,7 @@ def switch_step(tau: float) -> np.ndarray:
     return np.abs(law.torque(q1, q, 0.0, 0.0, tau_A2k, tau, 0.0) - before)
 
 
+@pytest.mark.background          # lockstep (start_loop): beside the wall-clock tests
 def test_live_Kd_change_is_bumpless(graph: Graph, probe: Probe) -> None:
     """Kd 50 -> 500 under a 2.5 N m load. Switching at once would step tau_Am by ~(21, 14) N m; over the
     0.25 s smoothstep each 1 ms step moves the gains by at most 1.5 x 1 ms / 0.25 s = 0.6 % of the change.

@@ -1,6 +1,6 @@
 """``make demo`` end to end, shortened: the whole simulated RDJ-DA graph, a sweep, a real bag, its validation.
 
-``python -m rdja_control.tools.demo --quick --kd 100 --min-dwell 0.5 --rate 0.1`` runs can_motor_driver
+``python -m rdja_control.tools.demo --quick --kd 100 --min-dwell 0.5 --rate 1.0`` runs can_motor_driver
 (simulated CiA 402 drives and plant, lockstep), spring_deflection_estimator and impedance_controller composed in one
 process on this test's domain, sets Kd = 100 N m/rad through the parameter service, drives six eq. 43
 dwells (19 .. 256 rad/s, around wn = sqrt(Kd / M) = 91 rad/s; 4.3 s of excitation, each dwell its 1 + 3
@@ -20,7 +20,7 @@ from pathlib import Path
 import pytest
 from rdja_testing import ros_env
 
-# Light (lockstep capped at 0.1 x real time, --rate): make test runs it beside the other system tests.
+# Light (lockstep, capped at real time by --rate): make test runs it beside the other system tests.
 pytestmark = [pytest.mark.system, pytest.mark.background]
 
 KD = 100.0
@@ -31,7 +31,7 @@ def test_demo_validates_the_commanded_kd_within_5_percent(tmp_path: Path, ros_do
     out = tmp_path / "demo"
     run = subprocess.run(
         [sys.executable, "-m", "rdja_control.tools.demo", "--out", str(out), "--quick", "--kd", str(KD),
-         "--min-dwell", str(MIN_DWELL), "--rate", "0.1", "--no-design", "--domain-id", str(ros_domain)],
+         "--min-dwell", str(MIN_DWELL), "--rate", "1.0", "--no-design", "--domain-id", str(ros_domain)],
         capture_output=True, text=True, timeout=280, env=ros_env(ros_domain), check=False)
     assert run.returncode == 0, f"demo failed ({run.returncode}):\n{run.stdout[-6000:]}\n{run.stderr[-4000:]}"
     assert "PASSED" in run.stdout

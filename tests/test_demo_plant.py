@@ -1,5 +1,5 @@
 """The demo on a plant that is not the model: ``--plant realistic`` in lockstep, the quick sweep, capped at
-0.1 x real time as tests/test_demo.py runs it. The simulated joint is the plant file's (the bag's ground truth
+real time as tests/test_demo.py runs it. The simulated joint is the plant file's (the bag's ground truth
 has its spring, K_r = 460 N m/rad, not the model's 444), the estimator and the controller keep nagai2011, and
 the report sets the plant against the model and states the identified Kd, zeta, M against the targets. The
 realistic gearmotor friction (a breakaway of 0.42 N m on actuator 1) is not broken away by the sweep's torques
@@ -28,7 +28,7 @@ def test_the_demo_runs_on_the_realistic_plant_and_reports_what_the_nominal_param
     out = tmp_path / "demo"
     run = subprocess.run(
         [sys.executable, "-m", "rdja_control.tools.demo", "--out", str(out), "--quick", "--min-dwell", "0.5",
-         "--rate", "0.1", "--no-design", "--plant", "realistic", "--domain-id", str(ros_domain)],
+         "--rate", "1.0", "--no-design", "--plant", "realistic", "--domain-id", str(ros_domain)],
         capture_output=True, text=True, timeout=400, env=ros_env(ros_domain), check=False)
     assert run.returncode in (0, 1), f"demo failed ({run.returncode}):\n{run.stdout[-6000:]}\n{run.stderr[-4000:]}"
     assert "plant    realistic (" in run.stdout and "not the model nagai2011" in run.stdout

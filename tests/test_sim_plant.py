@@ -31,7 +31,8 @@ from rdja_msgs_py.conversions import wrench_stamped
 from rdja_msgs_py.names import DIAGNOSTICS, OUTPUT_FRAME, RDJA
 from rdja_msgs_py.qos import COMMAND_INPUT
 
-pytestmark = pytest.mark.system
+# Light (lockstep graphs and start-up errors, no wall-clock deadline): make test runs it beside the other system tests.
+pytestmark = [pytest.mark.system, pytest.mark.background]
 
 def other_plant(tmp_path: Path) -> Path:
     """nagai2011 with a spring twice as stiff and a rotor twice as heavy: a plant that is not the model."""
