@@ -311,8 +311,9 @@ def test_a_take_over_that_falls_behind_holds_again_until_the_controller_keeps_up
         stamps.append(round(s.stamp * 1e9))
         if mode["lag"] < 0:                                    # no controller: the watchdog stops
             return
-        mode["answered"] += 1
-        lag = mode["lag"] if mode["answered"] > 20 else 0      # on time for 20 SYNCs, then behind
+        if not m.supervisor.holding:                           # the take-over's SYNCs (the hold has ended)
+            mode["answered"] += 1
+        lag = mode["lag"] if mode["answered"] > 20 else 0      # on time into the take-over for 20 SYNCs, then behind
         if len(stamps) > lag:
             m.set_command([0.0, 0.0], stamp_ns=stamps[-1 - lag])
 
