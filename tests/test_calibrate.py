@@ -75,6 +75,23 @@ def test_fit_recovers_every_spring_inertia_gain_and_friction_of_the_realistic_pl
     assert ident.value("spring_zero") == pytest.approx(0.0, abs=2e-5)   # the floor of the counts: -0.5 count
 
 
+def test_motor2_viscous_friction_within_its_bound_and_the_strides_windows(realistic_bag: Path) -> None:
+    """Motor 2's viscous friction, the weakest friction term (N2² b2 q_A2' = 12 mN m on actuator 2 at 14 rad/s
+    beside its Coulomb friction's 120 mN m), within the 15 % the calibration promises even in the short
+    experiment: the breakaway's share taken over each window's intervals (not at its mean speed) and a window at
+    every sample (not every m-th) took it from -38 % (± 59 %) to within a few %."""
+    data = read_calibration_bag(realistic_bag)
+    truth = _truth("realistic")
+    ident = Identification(fit_record(data, NOMINAL), NOMINAL, str(realistic_bag))
+    b2 = ident.estimates["motor2.viscous"]
+    assert b2.value == pytest.approx(truth["motor2.viscous"], rel=0.15)
+    assert b2.ci < 0.3 * b2.value
+    assert ident.value("output.viscous") == pytest.approx(truth["output.viscous"], rel=0.1)
+    # every m-th window alone (the windows of the stride m = 4) is the poorer estimate of it
+    sparse = Identification(fit_record(data, NOMINAL, FitOptions(stride=4)), NOMINAL, "sparse").estimates
+    assert sparse["motor2.viscous"].ci > 1.3 * b2.ci
+
+
 def _unloaded(bag: Path) -> CalibrationData:
     """The record of ``bag`` up to its loaded phase, without the load topic: nothing gives the scale."""
     data = read_calibration_bag(bag)

@@ -75,13 +75,19 @@ class ExcitationError(ValueError):
 class FitOptions:
     """``reference``: what fixes the scale (module); ``reference_value``: its value (None: nominal);
     ``slip_counts``: the least interval travel of a slipping point, in encoder steps; ``check``: raise
-    ExcitationError for poorly determined parameters (False: report them only)."""
+    ExcitationError for poorly determined parameters (False: report them only); ``half_width``: the windows'
+    half-width m, samples; ``stride``: samples from one window's centre to the next (1: a window at every
+    sample, overlapping: where a point slips one way only over a few windows' length, as actuator 2 near its
+    spring mode does for 10 ms of each half-period, every position of the window in that stretch counts;
+    a stride of m gave motor 2's viscous friction by a few windows a half-period, at the positions the stride
+    happened to fall on, 5-18 % off on two plants)."""
 
     reference: str = "auto"
     reference_value: float | None = None
     slip_counts: float = 2.5
     check: bool = True
     half_width: int = 4
+    stride: int = 1
 
     def __post_init__(self) -> None:
         if self.reference not in REFERENCES:
@@ -90,6 +96,9 @@ class FitOptions:
             raise ValueError(f"the reference value must be finite and > 0, got {self.reference_value}")
         if not (math.isfinite(self.slip_counts) and self.slip_counts >= 1.0):
             raise ValueError(f"slip_counts must be >= 1, got {self.slip_counts}")
+        if not (1 <= self.half_width <= 50 and 1 <= self.stride <= 2 * self.half_width):
+            raise ValueError(f"half_width must be in [1, 50] samples and stride in [1, 2 half_width], got "
+                             f"{self.half_width} and {self.stride}")
 
 
 @dataclass(frozen=True)
@@ -214,7 +223,7 @@ def fit_record(data: CalibrationData, model: RdjaModel, options: FitOptions | No
     J1, J2 = model.J1, model.J2
     slip = (opts.slip_counts * res[0] / T, opts.slip_counts * res[1] / T,
             opts.slip_counts * (J1 * res[0] + J2 * res[1]) / T)
-    windows = Windows.of(data, model, slip, opts.half_width)
+    windows = Windows.of(data, model, slip, opts.half_width, opts.stride)
     reg = Regression(windows, model)
     if reg.n1 < MIN_ROWS or reg.n2 < MIN_ROWS:
         raise ExcitationError(data.source, {
@@ -278,7 +287,8 @@ def _result(data: CalibrationData, model: RdjaModel, problem: _Problem, v_S: Seq
     Jfull = np.hstack([Aw, extra])
     r = bw - Aw @ x
     n1 = reg.n1
-    inflation = (_autocorrelation_factor(r[:n1], 3), _autocorrelation_factor(r[n1:], 3))
+    lags = max(3, -(-2 * opts.half_width // opts.stride))   # windows sharing samples: 2m / stride apart at most
+    inflation = (_autocorrelation_factor(r[:n1], lags), _autocorrelation_factor(r[n1:], lags))
     dof = max(1, len(bw) - Jfull.shape[1])
     sigma2 = float(r @ r) / dof * max(inflation)
     scale = np.linalg.norm(Jfull, axis=0)

@@ -27,7 +27,13 @@ c a torque offset per row (row 2's is -K_r times the spring zero), and the dry f
 
     F = N_i (F_C + (F_S - F_C) exp(-(v_m / v_S)²)) sign(v_m)                            (plant_file's law)
 
-which is linear in F_C and F_S - F_C for given Stribeck velocities v_S. A row holds only while its
+which is linear in F_C and F_S - F_C for given Stribeck velocities v_S. The breakaway's share is the window's
+weighted mean over its intervals, sum_j w_j exp(-(v_j / v_S)²) with the interval speeds v_j and the effort
+term's weights w_j (:data:`STRIBECK_BLOCK` intervals at a time at the output), not the curve at the window's
+mean speed: over a window whose speed changes (a multisine, the resonance phase's sinusoids) the curve's
+mean differs from its value at the mean speed, by as much as the breakaway itself where the window spans
+v_S, and the viscous column, the one that rises with the speed there, took up the difference (motor 2's b
+came out 18 % low on two plants). A row holds only while its
 friction points slip without a reversal over the window (every interval speed beyond ``slip`` of each
 point, one sign): a point at rest holds any torque up to its breakaway, which no equation gives; and
 while the motoring power stays below ``POWER_SHARE`` of P_max (eq. 47): beyond it the drive's power limit
@@ -67,6 +73,9 @@ POWER_SHARE = 0.9
 OUTPUT_BLOCK = 2
 #: The friction points: motor 1, motor 2 (at their shafts), the output.
 POINTS = ("motor1", "motor2", "output")
+#: Intervals per block over which the output's Stribeck term takes its speed (its speed quantisation, a sum
+#: of both encoders' steps, is a fifth of its Stribeck velocity per interval); the motors' take each interval.
+STRIBECK_BLOCK = (1, 1, 2)
 
 
 @dataclass(frozen=True)
@@ -84,6 +93,8 @@ class Windows:
     t: Vec
     unclipped: tuple[Mask, Mask]          # actuator 1, 2: the motoring power below POWER_SHARE of P_max, and
                                           # the drives applying the commands (CalibrationData.followed)
+    interval_speeds: Vec                  # (n, 2m, 2) rad/s: each actuator's speed over each interval
+    interval_weights: Vec                 # (2m,) the triangle's weight of each interval (the effort term's)
 
     @classmethod
     def of(cls, data: CalibrationData, model: RdjaModel, slip: tuple[float, float, float], half_width: int = 4,
@@ -140,7 +151,23 @@ class Windows:
             followed = np.all(data.followed[idx[:, 1:]], axis=1)
             unclipped = (unclipped[0] & followed, unclipped[1] & followed)
         return cls(a=a, v=v, v_out=J1 * v[:, 0] + J2 * v[:, 1], s2=s2, u=u, E=E, slipping=masks, t=t[k],
-                   unclipped=(unclipped[0], unclipped[1]))
+                   unclipped=(unclipped[0], unclipped[1]), interval_speeds=speeds, interval_weights=weights)
+
+    def stribeck_share(self, index: npt.NDArray[np.intp], point: int, c: tuple[float, float], v_S: float
+                       ) -> tuple[Vec, Vec]:
+        """For the windows ``index``: the weighted mean over their intervals of friction point ``point``'s
+        breakaway share exp(-(v / v_S)²) and of its derivative by log v_S, 2 (v / v_S)² exp(-(v / v_S)²), with
+        v = c1 q_A1' + c2 q_A2' the point's speed (a motor's at its shaft: c = N_i e_i; the output's: c = J).
+        See the module."""
+        s = self.interval_speeds[index]
+        x = c[0] * s[:, :, 0] + c[1] * s[:, :, 1]
+        block = STRIBECK_BLOCK[point]
+        if block > 1 and x.shape[1] % block == 0:     # each block's mean speed over its intervals
+            x = np.repeat(x.reshape(len(x), -1, block).mean(axis=2), block, axis=1)
+        z = (x / v_S) ** 2
+        e = np.exp(-z)
+        w = self.interval_weights
+        return e @ w, (2.0 * z * e) @ w
 
     @property
     def rows(self) -> tuple[Mask, Mask]:
@@ -193,15 +220,15 @@ class Regression:
         A[:n1, 6] = N1 * N1 * w.v[i1, 0]
         A[:n1, 8] = J1 * vo1
         s1 = np.sign(vm1)
-        e1 = np.exp(-(vm1 / v_S[0]) ** 2)
+        e1, d1 = w.stribeck_share(i1, 0, (N1, 0.0), v_S[0])
         A[:n1, 9] = N1 * s1
         A[:n1, 10] = N1 * s1 * e1
-        dA[:n1, 0] = N1 * s1 * e1 * 2.0 * (vm1 / v_S[0]) ** 2
+        dA[:n1, 0] = N1 * s1 * d1
         so1 = np.sign(vo1)
-        eo1 = np.exp(-(vo1 / v_S[2]) ** 2)
+        eo1, do1 = w.stribeck_share(i1, 2, self.J, v_S[2])
         A[:n1, 13] = J1 * so1
         A[:n1, 14] = J1 * so1 * eo1
-        dA[:n1, 2] = J1 * so1 * eo1 * 2.0 * (vo1 / v_S[2]) ** 2
+        dA[:n1, 2] = J1 * so1 * do1
         A[:n1, 15] = 1.0
         b[:n1] = J1 * w.E[i1]
         # row 2: actuator 2
@@ -212,15 +239,15 @@ class Regression:
         A[n1:, 7] = N2 * N2 * w.v[i2, 1]
         A[n1:, 8] = J2 * vo2
         s2 = np.sign(vm2)
-        e2 = np.exp(-(vm2 / v_S[1]) ** 2)
+        e2, d2 = w.stribeck_share(i2, 1, (0.0, N2), v_S[1])
         A[n1:, 11] = N2 * s2
         A[n1:, 12] = N2 * s2 * e2
-        dA[n1:, 1] = N2 * s2 * e2 * 2.0 * (vm2 / v_S[1]) ** 2
+        dA[n1:, 1] = N2 * s2 * d2
         so2 = np.sign(vo2)
-        eo2 = np.exp(-(vo2 / v_S[2]) ** 2)
+        eo2, do2 = w.stribeck_share(i2, 2, self.J, v_S[2])
         A[n1:, 13] = J2 * so2
         A[n1:, 14] = J2 * so2 * eo2
-        dA[n1:, 2] = J2 * so2 * eo2 * 2.0 * (vo2 / v_S[2]) ** 2
+        dA[n1:, 2] = J2 * so2 * do2
         A[n1:, 16] = 1.0
         b[n1:] = J2 * w.E[i2]
         return A, b, dA
