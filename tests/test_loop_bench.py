@@ -8,6 +8,9 @@ from __future__ import annotations
 import pytest
 from rdja_loop_bench import identify, sweep_loop
 
+# Light (ROS-free, no clock): make test runs it beside the other system tests.
+pytestmark = [pytest.mark.system, pytest.mark.background]
+
 
 def test_the_plant_objects_loop_identifies_what_the_demo_through_the_graph_does() -> None:
     fit, frf, _ = identify(sweep_loop("nagai2011"))
