@@ -304,14 +304,16 @@ def test_a_take_over_that_falls_behind_holds_again_until_the_controller_keeps_up
     from collections import deque
     events: list[tuple[str, str]] = []
     stamps: deque[int] = deque(maxlen=9)
-    mode = {"lag": 0, "answered": 0}
+    mode = {"lag": 0, "answered": 0, "held": 0}
     m: Cia402Master
 
     def answer(s: Sample) -> None:
         stamps.append(round(s.stamp * 1e9))
         if mode["lag"] < 0:                                    # no controller: the watchdog stops
             return
-        if not m.supervisor.holding:                           # the take-over's SYNCs (the hold has ended)
+        if m.supervisor.holding:                               # the recovery's hold
+            mode["held"] = 1
+        elif mode["held"]:                                     # the take-over's SYNCs: the hold has ended
             mode["answered"] += 1
         lag = mode["lag"] if mode["answered"] > 20 else 0      # on time into the take-over for 20 SYNCs, then behind
         if len(stamps) > lag:
@@ -331,9 +333,9 @@ def test_a_take_over_that_falls_behind_holds_again_until_the_controller_keeps_up
         mode["lag"] = -1
         wait(lambda: m.fault, 5.0, "the watchdog's stop")
         for _ in range(5):
-            mode.update(lag=8, answered=0)
+            mode.update(lag=8, answered=0, held=0)
             m.recover()
-            wait(lambda: m.counters.take_overs_lost >= 1 or m.fault, 5.0, "a lost take-over")
+            wait(lambda: m.counters.take_overs_lost >= 1 or m.fault, 5.0, "a lost take-over or a stop")
             if m.counters.take_overs_lost:
                 break                   # (else a loaded host's own stall stopped the take-over first: again)
         wait(lambda: m.counters.take_overs_lost >= 1, 5.0, "a lost take-over")
