@@ -202,14 +202,10 @@ def test_rdja_bag_record_on_a_full_disk_reports_goes_on_and_exits_1(graph: Graph
 class _Sweep(threading.Thread):
     """A stepped sine of the output torque (eq. 43's dwells) in wall clock: each 1 ms sample stamped with the
     time it is to act at, published up to :attr:`AHEAD` s before it (the plant applies a wrench from its stamp,
-    so a test process the host does not run for a while does not thin the excitation), at most :attr:`BURST`
-    at a time (the publisher's history, qos.SCHEDULED_INPUT, keeps 100 unacknowledged)."""
+    so a test process the host does not run for a while does not thin the excitation)."""
 
-    #: s: how far ahead of the clock the samples go out (the plant schedules up to 1 s ahead: a stall of this
-    #: process shorter than this leaves the excitation as planned).
-    AHEAD = 0.5
-    #: Samples sent at most every 10 ms: five times the clock's pace, within the publisher's history.
-    BURST = 50
+    #: s: how far ahead of the clock the samples go out.
+    AHEAD = 0.2
 
     def __init__(self, probe: Probe, load: Any) -> None:
         super().__init__(daemon=True)
@@ -226,8 +222,7 @@ class _Sweep(threading.Thread):
         k = 0
         while k < len(u):
             horizon = self._now() + self.AHEAD
-            burst = k + self.BURST
-            while k < min(len(u), burst) and t0 + k * 1e-3 < horizon:
+            while k < len(u) and t0 + k * 1e-3 < horizon:
                 self.load.publish(wrench_stamped(seconds_to_stamp(t0 + k * 1e-3), OUTPUT_FRAME,
                                                  torque=(0.0, 0.0, float(u[k]))))
                 k += 1
@@ -301,7 +296,7 @@ def test_a_killed_rdja_bag_record_is_reindexed(graph: Graph, probe: Probe, tmp_p
     samples = {"/" + RDJA.actuator_states: probe.subscribe(JointState, RDJA.actuator_states)}
     _composed(graph, [])
     probe.wait_for(lambda: all(len(r) > 500 for r in samples.values()), 60.0, "the composed loop running", graph)
-    load = probe.publisher(WrenchStamped, RDJA.sim_external_wrench, qos.SCHEDULED_INPUT)   # a schedule
+    load = probe.publisher(WrenchStamped, RDJA.sim_external_wrench, qos.COMMAND_INPUT)
     probe.wait_matched(load, 20.0, graph)
     bag = tmp_path / "bag"
     assert RDJA_BAG is not None
@@ -320,7 +315,7 @@ def test_a_killed_composed_recording_is_reindexed(graph: Graph, probe: Probe, tm
     bag = tmp_path / "bag"
     node = _composed(graph, ["--record", str(bag)])
     probe.wait_for(lambda: all(len(r) > 500 for r in samples.values()), 60.0, "the composed loop running", graph)
-    load = probe.publisher(WrenchStamped, RDJA.sim_external_wrench, qos.SCHEDULED_INPUT)   # a schedule
+    load = probe.publisher(WrenchStamped, RDJA.sim_external_wrench, qos.COMMAND_INPUT)
     probe.wait_matched(load, 20.0, graph)
     probe.wait_for(lambda: "recording /rdja/sim/external_wrench" in node.output(), 30.0,
                    "the recorder taking the load over DDS", graph)
