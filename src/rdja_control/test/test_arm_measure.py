@@ -49,6 +49,7 @@ class SyntheticArm:
         self.ts: list[float] = []
         self.xs: list[Vec] = []
         self.co_contraction = 5.0
+        self.move_speed = 2.0
         self.advance(0.3)                       # at rest, with samples to start from
 
     def excess(self, F: Vec) -> Vec:
@@ -97,6 +98,9 @@ class SyntheticArm:
 
     def set_co_contraction(self, f_cc: float) -> None:
         self.co_contraction = f_cc
+
+    def set_move_speed(self, speed: float) -> None:
+        self.move_speed = speed
 
     def recover(self) -> str:
         return ""

@@ -12,8 +12,9 @@ the plant advances as fast as the graph answers. The rig is a node of the measur
   same on ``<arm>/equilibrium_load`` (the controller holds the equilibrium against it from the same stamp). If this
   process falls behind, the arm holds the last force given on both; a new profile takes over from the first
   stamp not yet sent (:meth:`GraphRig.free_from`);
-* **equilibrium**: ``<arm>/equilibrium`` stamped 0 (now on the controller's clock); the co-contraction through
-  the controller's parameter service; a stop of the drives is cleared through ``/can_motor_driver/recover``.
+* **equilibrium**: ``<arm>/equilibrium`` stamped 0 (now on the controller's clock); the co-contraction and the
+  set-points' rate limit (``max_motor_speed``) through the controller's parameter service; a stop of the drives
+  is cleared through ``/can_motor_driver/recover``.
 """
 
 from __future__ import annotations
@@ -174,6 +175,11 @@ class GraphRig:
         result = self.demo.set_parameters(self.controller, {"co_contraction": float(f_cc)})[0]
         if not result.successful:
             raise ValueError(f"{self.controller} refused co_contraction {f_cc:g} N: {result.reason}")
+
+    def set_move_speed(self, speed: float) -> None:
+        result = self.demo.set_parameters(self.controller, {"max_motor_speed": float(speed)})[0]
+        if not result.successful:
+            raise ValueError(f"{self.controller} refused max_motor_speed {speed:g} rad/s: {result.reason}")
 
     def recover(self) -> str:
         safety = self.demo.diagnostics(f"{DRIVER}: safety")

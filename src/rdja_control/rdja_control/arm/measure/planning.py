@@ -26,6 +26,19 @@ yield measures the buckling, not the actuators the polygon is about. The actuato
 force the actuators allow along −d is that along d. Of each opposite pair of directions the one where the
 loaded arm stays stable up to the plan is measured: the ``n`` directions 180/n deg apart over the half circle
 whose least :func:`stability_margin` is the largest, those below ``threshold`` skipped.
+
+How the arm is moved from pose to pose (:func:`move_speed`). The controller's reach guard refuses an
+equilibrium whose move could swing a joint beyond its URDF range (:mod:`rdja_control.arm.reach_guard`, the
+overshoot model's eq. 4: the swing of a long move grows with the rate limit, 2 |c_i| / omega_i, eq. 3). At
+the controller's default 2 rad/s per motor the move of the 1m2b arm from theta2 = 90 deg to 10 deg at 5 N
+may swing joint 2 to -0.60 rad (margin 0.78 rad), below its limit 0; it fits at 0.44 rad/s. A chain of
+small equilibrium steps is no way round it: they reach the controller as its executor takes them, and in
+lockstep the arm's time does not wait for that, so a loaded host turned the steps of a 4 s path into jumps
+of 20-36 deg, each moved at 2 rad/s while the arm still swung from the one before (refused: "joint2 may
+swing down to -0.198 rad ... (overshoot margin 0.638 rad)"). The move between poses is one equilibrium,
+sent with the controller's rate limit lowered to ``share`` of the fastest its guard accepts for that move
+from rest (the same model and URDF range), ``limit`` at most: what the guard checks is then the move the
+controller makes, whatever the timing.
 """
 
 from __future__ import annotations
@@ -38,14 +51,21 @@ import numpy.typing as npt
 from rdja_control.arm.analysis import equilibrium_stiffness
 from rdja_control.arm.force import max_force_along
 from rdja_control.arm.measure.stiffness import Push, StiffnessPlan
+from rdja_control.arm.reach_guard import ReachGuard
 from rdja_description.arm.inputs import Structure
 from rdja_description.arm.inverse import LoadError, holding_torque
 from rdja_description.arm.kinematics import forward_kinematics, jacobian
+from rdja_description.arm.overshoot import OvershootModel
 from rdja_description.arm.structure import arm_structure
+from rdja_description.arm.urdf import ArmModel
+from rdja_description.joint_limits import position_limits
 from rdja_description.params import ArmParams
 
-__all__ = ["largest_push", "loaded_stiffness", "measured_directions", "plan_stiffness", "stability_margin",
-           "yield_plan"]
+__all__ = ["JOINTS", "largest_push", "loaded_stiffness", "measured_directions", "move_guard", "move_speed",
+           "plan_stiffness", "stability_margin", "yield_plan"]
+
+#: The arm's joints, as the URDF names them (the reach guard's names).
+JOINTS = ("joint1", "joint2")
 
 Vec = npt.NDArray[np.float64]
 
@@ -147,3 +167,28 @@ def measured_directions(p: ArmParams, structure: Structure, theta: npt.ArrayLike
     best = max(range(8 * n), key=rank)
     chosen = [(best + 4 * j) % (8 * n) for j in range(n)]
     return [(math.cos(angles[k]), math.sin(angles[k])) for k in chosen], [margins[k] for k in chosen]
+
+
+def move_guard(p: ArmParams, structure: Structure) -> ReachGuard:
+    """The reach guard the arm's controller builds: the structure's overshoot model and the URDF's ranges."""
+    lower, upper = position_limits(p.urdf, JOINTS)
+    return ReachGuard(OvershootModel(p, ArmModel(p.urdf), arm_structure(structure)), JOINTS, lower, upper)
+
+
+def move_speed(p: ArmParams, structure: Structure, theta_from: npt.ArrayLike, theta_to: npt.ArrayLike, f_cc: float,
+               *, limit: float, share: float = 0.7, guard: ReachGuard | None = None) -> float:
+    """The rate limit (rad/s per motor) to move the equilibrium from theta_from to theta_to (rad, the arm at
+    rest there) at f_cc: ``share`` of the fastest the reach guard accepts for that move, ``limit`` at most
+    (see the module). ValueError when the move fits at no speed (its equilibria leave the range)."""
+    if not (math.isfinite(limit) and limit > 0.0 and 0.0 < share <= 1.0):
+        raise ValueError(f"move speed: need limit > 0 rad/s and share in (0, 1], got {limit}, {share}")
+    s = arm_structure(structure)
+    g = guard if guard is not None else move_guard(p, structure)
+    a, b = np.asarray(theta_from, dtype=float), np.asarray(theta_to, dtype=float)
+    m0, m1 = s.motor_angles(p, a, f_cc), s.motor_angles(p, b, f_cc)
+    g.measured = (float(a[0]), float(a[1]), 0.0, 0.0)
+    fits = g.fitting_speed(m0, m1, limit / share)
+    if fits is None:
+        raise ValueError(f"the move from theta = {a.round(4).tolist()} to {b.round(4).tolist()} rad fits the joints' "
+                         f"range at no rate limit")
+    return min(limit, share * fits)

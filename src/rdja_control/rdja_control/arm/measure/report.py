@@ -93,7 +93,7 @@ def pose_json(p: ArmParams, structure: Structure, pose: PoseMeasurement) -> dict
         "stiffness": {level: stiffness_entry(p, structure, pose.theta, f_cc, K,
                                              paper_f_cc=p.f_cc_max if level == "max" else None)
                       for level, (f_cc, K) in pose.stiffness.items()},
-        "equilibrium_shift_m": pose.rest_shift,
+        "equilibrium_shift_m": pose.rest_shift, "move_speed_rad_s": pose.move_speed,
         "recoveries": list(pose.recoveries), "error": pose.error}
     if pose.yields:
         out["force"] = force_entry(p, structure, pose)

@@ -63,6 +63,11 @@ class Rig(Protocol):
         """Set the stiffness level (co-contraction, N); ValueError with the reason if it is refused."""
         ...
 
+    def set_move_speed(self, speed: float) -> None:
+        """Set the rate limit of the controller's set-points (rad/s per motor, its ``max_motor_speed``);
+        ValueError with the reason if it is refused."""
+        ...
+
     def recover(self) -> str:
         """Clear a stop of the drives if one latched (the reason, empty when there was none)."""
         ...

@@ -1,6 +1,8 @@
 """One structure measured over the poses and both stiffness levels ([1m2b] section IV, through the arm).
 
-At every pose theta = (theta1, theta2) the arm is sent to its equilibrium and, once at rest:
+At every pose theta = (theta1, theta2) the arm is sent to its equilibrium (:func:`move_to_pose`: one
+equilibrium, at the rate limit the controller's reach guard accepts for the move from the pose before,
+:func:`~rdja_control.arm.measure.planning.move_speed`) and, once at rest:
 
 1. the Cartesian stiffness at the minimum co-contraction (:mod:`~rdja_control.arm.measure.stiffness`);
 2. the maximum force along ``directions`` directions evenly spread over the half circle where the loaded arm
@@ -27,14 +29,20 @@ from dataclasses import dataclass, field
 import numpy as np
 import numpy.typing as npt
 
-from rdja_control.arm.measure.planning import measured_directions, plan_stiffness, stability_margin, yield_plan
+from rdja_control.arm.measure.planning import (
+    measured_directions,
+    move_speed,
+    plan_stiffness,
+    stability_margin,
+    yield_plan,
+)
 from rdja_control.arm.measure.polygon import MeasuredPolygon
-from rdja_control.arm.measure.profiles import Transition, smootherstep
+from rdja_control.arm.measure.profiles import Transition
 from rdja_control.arm.measure.rig import ArmError, Rig, settle
 from rdja_control.arm.measure.stiffness import StiffnessResult, measure_stiffness
 from rdja_control.arm.measure.yielding import YieldCriterion, YieldResult, measure_max_force
 from rdja_description.arm.inputs import Structure
-from rdja_description.arm.kinematics import forward_kinematics
+from rdja_description.arm.kinematics import forward_kinematics, inverse_kinematics
 from rdja_description.arm.structure import arm_structure
 from rdja_description.params import ArmParams
 
@@ -66,7 +74,10 @@ class MeasurementPlan:
     rate: float = 0.08                  # the yield ramp's slow part, share of the plan per s
     fsmin_rate: float = 0.03            # the same along the FSmin direction
     release: float = 1.0                # s, the force back to zero after a yield
-    move_time: float = 4.0              # s, from one pose to the next
+    move_speed: float = 0.5             # rad/s per motor, the controller's rate limit from pose to pose at most
+    move_share: float = 0.7             # of the fastest rate limit the controller's reach guard accepts for it
+    hold_speed: float = 2.0             # rad/s, the rate limit while measuring (the controller's default)
+    move_time: float = 8.0              # s, about how long a move and its settling take (for the progress)
     # s, the controllers' damping the measurement runs with. Not 0.2: its lead reaches the motors a SYNC late
     # and its gain grows with the mode's stiffness; the 4m arm at theta2 = 10 deg and 90 N (radial stiffness
     # 19.5 kN/m) limit-cycles with 0.2 s, its motors at their torque limit, and holds with 0.1 s.
@@ -88,7 +99,7 @@ class MeasurementPlan:
         arm's slow modes allow for the tolerances, rest taken at a millimetre."""
         return cls(poses_deg=poses_deg, directions=directions, stiff_push=(0.6, 0.3, 0.2),
                    soft_push=(1.0, 0.4, 0.3), approach_time=1.0, rate=0.3, fsmin_rate=0.3, release=0.5,
-                   move_time=1.0, settle_window=0.3, settle_motion=1e-3, settle_timeout=3.0,
+                   move_time=4.0, settle_window=0.3, settle_motion=1e-3, settle_timeout=3.0,
                    damping_time=0.2)   # its short waits need the stronger damping (not nearly extended: see above)
 
     def theta(self, deg: float) -> Vec:
@@ -102,7 +113,7 @@ class MeasurementPlan:
         """About how long one pose takes, s of the arm's time (for progress)."""
         stiffness = 2.0 * sum(3.0 * push[0] + 2.0 * push[1] for push in (self.stiff_push, self.soft_push))
         one_yield = self.approach_time + 0.25 / self.rate + self.release + 1.0
-        return stiffness + self.directions * one_yield + 0.25 / self.fsmin_rate + self.move_time + 8.0
+        return stiffness + self.directions * one_yield + 0.25 / self.fsmin_rate + self.move_time + 4.0
 
 
 @dataclass
@@ -117,6 +128,7 @@ class PoseMeasurement:
     skipped: list[tuple[float, float]] = field(default_factory=list)   # (direction deg, stability margin)
     fsmin: YieldResult | None = None
     rest_shift: float = math.nan        # m, the rest position moved by the change to the high level
+    move_speed: float = math.nan        # rad/s per motor, the rate limit of the move to the pose
     recoveries: list[str] = field(default_factory=list)
     error: str = ""                     # why the pose's measurement stopped short ("" when it did not)
 
@@ -131,21 +143,30 @@ class StructureMeasurement:
     poses: list[PoseMeasurement] = field(default_factory=list)
 
 
-def move_along(rig: Rig, p: ArmParams, theta_from: Vec, theta_to: Vec, duration: float, step: float = 0.02) -> None:
-    """Move the equilibrium from theta_from to theta_to (rad) along a smootherstep in joint space over
-    ``duration`` s, ``step`` s apart: the arm follows quasi-statically, where one jump of the equilibrium
-    would set it ringing for tens of seconds (its slowest mode, near 3 rad/s, is damped at ζ ≈ 0.05)."""
-    t0 = rig.now()
-    k = 1
-    while True:
-        u = min(1.0, k * step / duration)
-        th = theta_from + smootherstep(u) * (theta_to - theta_from)
-        xy = forward_kinematics(p, th)
-        rig.move_to((float(xy[0]), float(xy[1])))
-        if u >= 1.0:
-            return
-        rig.advance(t0 + k * step)
-        k += 1
+def move_to_pose(rig: Rig, p: ArmParams, structure: Structure, plan: MeasurementPlan, theta_from: Vec,
+                 theta_to: Vec) -> float:
+    """Move the arm, at rest at theta_from (rad), to its equilibrium theta_to at the minimum co-contraction:
+    one equilibrium, sent with the controller's rate limit lowered to what its reach guard accepts for the
+    move (:func:`~rdja_control.arm.measure.planning.move_speed`), the rate limit of the measurements set
+    again once the arm rests there. The rate limit of the move, rad/s per motor; ArmError when the move fits
+    at no speed or the arm does not come to rest at its equilibrium."""
+    try:
+        speed = move_speed(p, structure, theta_from, theta_to, plan.levels(p)["min"], limit=plan.move_speed,
+                           share=plan.move_share)
+    except ValueError as exc:
+        raise ArmError(str(exc)) from None
+    xy = forward_kinematics(p, theta_to)
+    rig.set_move_speed(speed)
+    rig.move_to((float(xy[0]), float(xy[1])))
+    rest = _settle(rig, plan, 1.5)
+    if float(np.linalg.norm(rest - xy)) > 5e-3:
+        why = rig.recover()
+        raise ArmError(f"the arm did not come to its equilibrium {xy.round(4).tolist()} m (rests at "
+                       f"{rest.round(4).tolist()} m, moved at {speed:.3g} rad/s per motor)" +
+                       (f"; the drives had stopped: {why}" if why else
+                        "; was the equilibrium refused? see the controller's log"))
+    rig.set_move_speed(plan.hold_speed)
+    return speed
 
 
 def _settle(rig: Rig, plan: MeasurementPlan, scale: float = 1.0) -> Vec:
@@ -192,10 +213,10 @@ def _stable_side(p: ArmParams, structure: Structure, theta: Vec, n: Vec, middle:
 
 def measure_pose(rig: Rig, p: ArmParams, structure: Structure, plan: MeasurementPlan, deg: float,
                  progress: Callable[[str], None] | None = None, came_from: Vec | None = None) -> PoseMeasurement:
-    """The measurements of the module at theta2 = ``deg`` (the arm is moved there first, from ``came_from``
-    (rad) along :func:`move_along`, or sent there at once). A measurement the arm cannot go on with (ArmError,
-    a refused setting) ends the pose's short, with the reason in :attr:`PoseMeasurement.error` and the force
-    and the co-contraction back where they were."""
+    """The measurements of the module at theta2 = ``deg`` (the arm is moved there first by :func:`move_to_pose`,
+    from ``came_from`` (rad, where it rests; None: the pose of its measured position)). A measurement the arm
+    cannot go on with (ArmError, a refused setting) ends the pose's short, with the reason in
+    :attr:`PoseMeasurement.error` and the force, the co-contraction and the rate limit back where they were."""
     theta = plan.theta(deg)
     pose = PoseMeasurement(theta=theta, xy=forward_kinematics(p, theta))
     try:
@@ -209,6 +230,7 @@ def measure_pose(rig: Rig, p: ArmParams, structure: Structure, plan: Measurement
         if why:
             pose.recoveries.append(why)
         rig.set_co_contraction(plan.levels(p)["min"])
+        rig.set_move_speed(plan.hold_speed)
     return pose
 
 
@@ -218,16 +240,9 @@ def _measure(rig: Rig, p: ArmParams, structure: Structure, plan: MeasurementPlan
     theta, xy = pose.theta, pose.xy
     levels = plan.levels(p)
     rig.set_co_contraction(levels["min"])
-    if came_from is not None:
-        move_along(rig, p, came_from, theta, plan.move_time)
-    else:
-        rig.move_to((float(xy[0]), float(xy[1])))
     rest = _settle(rig, plan, 1.5)
-    if float(np.linalg.norm(rest - xy)) > 5e-3:
-        why = rig.recover()
-        raise ArmError(f"the arm did not come to its equilibrium {xy.round(4).tolist()} m (rests at "
-                       f"{rest.round(4).tolist()} m)" + (f"; the drives had stopped: {why}" if why else
-                                                         "; was the equilibrium refused? see the controller's log"))
+    start = came_from if came_from is not None else inverse_kinematics(p, rest)
+    pose.move_speed = move_to_pose(rig, p, structure, plan, np.asarray(start, dtype=float), theta)
 
     def stiffness(level: str) -> None:
         f_cc = levels[level]
