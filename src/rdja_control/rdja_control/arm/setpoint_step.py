@@ -27,7 +27,12 @@ joint speed from the joint angles given to :meth:`ArmSetpointStep.observe_joints
 over ``VELOCITY_FILTER`` s). The springs' torque about it, −Kj (theta − theta_eq), is then the pose's
 restoring torque plus −tau_d Kj theta': stiffness-proportional damping, each mode damped at ζ = tau_d ω / 2,
 the statics (theta' = 0) unchanged. The motor angles are affine in the equilibrium (m = (dl − D theta) / r_m,
-the elongations dl fixed by f_cc and the load), so the shift is m + D tau_d theta' / r_m, exactly.
+the elongations dl fixed by f_cc and the load), so the shift is m + D tau_d theta' / r_m, exactly. The lead
+reaches the motors a SYNC after the joint angles it comes from, and its loop gain grows with the mode's
+stiffness (tau_d ω²): each mode's tau_d is bounded by that sampled loop's stability
+(:mod:`rdja_control.arm.damping`, eq. 4: a gain margin of 2 with the delay of two sample intervals and the
+speed's low-pass), so no damping_time makes a stiff mode limit-cycle; :attr:`ArmSetpointStep.damping_taus`
+are the tau_i in use (slowest mode first).
 
 With a :class:`~rdja_control.arm.reach_guard.ReachGuard` the step refuses (:class:`UnsafeMoveError`,
 nothing changes) an equilibrium, a co-contraction or a rate limit whose move from the set-points sent last
@@ -62,6 +67,7 @@ from typing import Literal
 import numpy as np
 import numpy.typing as npt
 
+from rdja_control.arm.damping import DampingLead
 from rdja_control.arm.reach_guard import ReachGuard, UnsafeMoveError
 from rdja_control.step import Drop
 from rdja_description.arm.inputs import vector
@@ -84,6 +90,8 @@ SINGULARITY_MARGIN = math.radians(1.0)
 LOAD_HORIZON = 1.0
 #: Time constant of the low-pass on the joint speed of the damping, s.
 VELOCITY_FILTER = 0.01
+#: The damping's bound is recomputed when the load moves by this much, N (the springs' stiffness barely moves).
+LEAD_LOAD_STEP = 0.5
 #: A joint reading further apart than this from the previous one restarts the speed estimate, s.
 VELOCITY_GAP = 0.05
 _NO_LOAD = (0.0, 0.0)
@@ -155,7 +163,10 @@ class ArmSetpointStep:
         #: Whether the driver holds the drives (the set-points follow the measured motors).
         self.held = False
         self.damping_time = float(damping_time)   # s, tau_d of the damping (0: off)
-        self._lead = self.structure.spring_jacobian(params) / params.r_m   # d(motors)/d(theta_eq) · −1
+        self._lead = DampingLead(self.p, self.structure, VELOCITY_FILTER)
+        #: (key, lead matrix) of the damping at the current target, tau_d and sample interval.
+        self._lead_cache: tuple[tuple[object, ...], Vec] | None = None
+        self._period = 0.0                        # s, the joint readings' interval the damping is bounded for
         self._joints: tuple[float, float, float] | None = None   # (t, theta1, theta2) of the last joint reading
         self.joint_speed: tuple[float, float] = (0.0, 0.0)       # rad/s, low-passed
         #: Closest |theta2| (rad) to a singularity (0 or pi) of an accepted equilibrium: the README's [1, 179] deg.
@@ -336,17 +347,39 @@ class ArmSetpointStep:
             self.joint_speed = (0.0, 0.0)         # (a first reading, or after a gap: start again)
             return
         dt = t - last[0]
+        self._note_period(dt)
         a = dt / (dt + VELOCITY_FILTER)
         v1, v2 = self.joint_speed
         self.joint_speed = (v1 + a * ((t1 - last[1]) / dt - v1), v2 + a * ((t2 - last[2]) / dt - v2))
 
+    @property
+    def damping_taus(self) -> tuple[float, float]:
+        """The damping's tau_i per mode (s, slowest mode first) at the current target: damping_time, or less
+        where the sampled loop's stability bounds it (:mod:`rdja_control.arm.damping`)."""
+        return self._lead.taus if self._lead_cache is not None else (self.damping_time, self.damping_time)
+
+    def _note_period(self, dt: float) -> None:
+        """The interval of the joint readings (the drive samples') the damping is bounded for: the longest
+        lately (a peak decaying at 1 % a reading; :meth:`_damped` takes it in steps of 0.1 ms up, so the lead
+        is recomputed only when it moves by one)."""
+        if dt > 0.0:
+            self._period = max(dt, self._period - 0.01 * (self._period - dt))
+
     def _damped(self, motors: Vec) -> Vec:
-        """The target's motor angles with the equilibrium moved by −tau_d theta' (see the module)."""
+        """The target's motor angles with the equilibrium moved by −tau_i theta' per mode (see the module)."""
         tau = self.damping_time
-        if tau <= 0.0 or self._joints is None:
+        target = self.target
+        if tau <= 0.0 or self._joints is None or target is None or self._period <= 0.0:
             return motors
+        period = math.ceil(self._period / 1e-4 - 1e-9) * 1e-4
+        fx, fy = self.load
+        theta1, theta2 = target.theta.tolist()
+        key = (theta1, theta2, self.f_cc, round(fx / LEAD_LOAD_STEP), round(fy / LEAD_LOAD_STEP), tau, period)
+        cached = self._lead_cache
+        if cached is None or cached[0] != key:
+            cached = self._lead_cache = (key, self._lead.matrix(target.theta, motors, tau, period))
         v1, v2 = self.joint_speed
-        return motors + self._lead @ np.array([tau * v1, tau * v2])
+        return motors + cached[1] @ np.array([v1, v2])
 
     def target_motors(self) -> Vec | None:
         """Motor angles of the current target, rad, with its load (cached per target, f_cc and load)."""

@@ -53,7 +53,9 @@ the target is refused with the reason (as a target or a co-contraction that cann
 
 ``damping_time`` (s, live, default 0: off) damps the arm through its equilibrium: theta_eq = theta_target −
 damping_time theta', theta' from ``arm/joint_states`` (composed: the sample's joints), so the springs add
-−damping_time Kj theta' (each mode damped at ζ = damping_time ω / 2; the statics unchanged).
+−damping_time Kj theta' (each mode damped at ζ = damping_time ω / 2; the statics unchanged), bounded on a
+stiff mode by the sampled loop's stability with its one-SYNC delay (:mod:`rdja_control.arm.damping`; the
+diagnostics give the damping time per mode in use).
 
 The diagnostics give the predicted joint and Cartesian stiffness at the target (eq. 22-28), its condition
 number (eq. 30), |FSmin| at the current co-contraction (Appendix A), the accepted move's overshoot margin
@@ -390,7 +392,8 @@ class ArmController(Node):
                                      "refused_targets": self.refused, "dropped_inputs": self.part.dropped,
                                      "max_motor_speed_rad_s": st.max_speed, "equilibrium_load_N": format_vector(
                                          st.load), "refused_loads": self.load_refused + st.load_skipped,
-                                     "damping_time_s": st.damping_time}
+                                     "damping_time_s": st.damping_time,
+                                     "damping_time_per_mode_s": format_vector(st.damping_taus)}
         level, message = "ok", "holding the equilibrium"
         target = st.target_motors()
         if st.target is None or target is None:
