@@ -75,6 +75,8 @@ class LoopRig:
         self.profile: Profile = Constant((0.0, 0.0))
         self.load = False
         self.refusals: list[str] = []
+        self.loads_refused = 0
+        self._refused_load: tuple[float, float] | None = None
         self.ts: list[float] = []
         self.xys: list[tuple[float, float]] = []
         self.theta_log: list[tuple[float, float]] = []
@@ -97,8 +99,12 @@ class LoopRig:
             self.step.observe_joints(self.t, self.joints)
         force = np.asarray(self.profile.force(self.t), dtype=float)
         load = (float(force[0]), float(force[1])) if self.load else (0.0, 0.0)
-        if load != self.step.load:
-            self.step.set_load(load)
+        if load != self.step.load and load != self._refused_load:
+            try:
+                self.step.set_load(load)
+            except ValueError:              # (the node refuses it likewise and keeps the last valid load)
+                self._refused_load = load
+                self.loads_refused += 1
         out = self.step.step(MotorSample(self.t, round(self.t * 1e9), np.array(self.plant.m)))
         if isinstance(out, Setpoints):
             self.command = out.position.tolist()

@@ -78,9 +78,9 @@ class MeasurementPlan:
     move_share: float = 0.7             # of the fastest rate limit the controller's reach guard accepts for it
     hold_speed: float = 2.0             # rad/s, the rate limit while measuring (the controller's default)
     move_time: float = 8.0              # s, about how long a move and its settling take (for the progress)
-    # s, the controllers' damping the measurement runs with. Not 0.2: its lead reaches the motors a SYNC late
-    # and its gain grows with the mode's stiffness; the 4m arm at theta2 = 10 deg and 90 N (radial stiffness
-    # 19.5 kN/m) limit-cycles with 0.2 s, its motors at their torque limit, and holds with 0.1 s.
+    # s, the controllers' damping the measurement runs with (the controller bounds it on a stiff mode by the
+    # sampled loop's stability: rdja_control.arm.damping; with 0.2 s, before that bound, the 4m arm at
+    # theta2 = 10 deg and 90 N limit-cycled). 0.1 s: the damping the figures of 2026-12-25 were measured with.
     damping_time: float = 0.1
     settle_window: float = 1.0          # s: at rest when the end effector moved less than settle_motion over it
     settle_motion: float = 2e-4         # m
