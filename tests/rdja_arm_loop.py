@@ -99,7 +99,7 @@ class LoopRig:
             self.step.observe_joints(self.t, self.joints)
         force = np.asarray(self.profile.force(self.t), dtype=float)
         load = (float(force[0]), float(force[1])) if self.load else (0.0, 0.0)
-        if load != self.step.load and load != self._refused_load:
+        if load not in (self.step.load, self._refused_load):
             try:
                 self.step.set_load(load)
             except ValueError:              # (the node refuses it likewise and keeps the last valid load)

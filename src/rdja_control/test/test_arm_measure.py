@@ -14,6 +14,7 @@ from rdja_control.arm.measure.planning import loaded_stiffness, measured_directi
 from rdja_control.arm.measure.polygon import MeasuredPolygon, convex_hull, directions
 from rdja_control.arm.measure.profiles import Constant, Piecewise, Profile, Transition, YieldRamp, smootherstep
 from rdja_control.arm.measure.rig import settle
+from rdja_control.arm.measure.session import MeasurementPlan, PoseMeasurement, measure_yield
 from rdja_control.arm.measure.stiffness import Push, StiffnessPlan, StiffnessResult, measure_stiffness
 from rdja_control.arm.measure.table2 import PAPER_TABLE2, table2, table2_text
 from rdja_control.arm.measure.yielding import YieldCriterion, detect_yield, measure_max_force
@@ -203,6 +204,51 @@ def test_half_the_circle_mirrored_is_the_symmetric_polygon() -> None:
     with pytest.raises(ValueError, match="at least 3"):
         MeasuredPolygon.of(half[:2], [1.0, 1.0])
     assert len(MeasuredPolygon.of(half[:2], [1.0, 1.0], mirrored=True).hull) == 4
+
+
+class RunsOffOnce(SyntheticArm):
+    """The synthetic arm whose first yield ramp it runs off at the start of (0.3-0.8 s in, at 0.1 m/s, with
+    the force still a few percent of the plan), as the 4m arm did on a loaded host in a few of its ramps."""
+
+    def __init__(self, *args: Any, **kwargs: Any) -> None:
+        self.ramps: list[float] = []
+        super().__init__(*args, **kwargs)
+
+    def apply(self, profile: Profile, load: bool = False) -> None:
+        if isinstance(profile, YieldRamp):
+            self.ramps.append(profile.start)
+        super().apply(profile, load)
+
+    def advance(self, until: float) -> None:
+        while self.t < until - 1e-12:
+            super().advance(self.t + 1e-3)
+            if len(self.ramps) == 1 and 0.3 < self.t - self.ramps[0] < 0.8:
+                self.drift = self.drift + np.array([0.0, 0.1e-3])
+
+
+def test_a_yield_far_below_the_analysis_is_measured_again_and_a_run_off_does_not_stand() -> None:
+    """measure_yield: a run-off at the start of the ramp (a yield at a few percent of the plan) is measured
+    again and the repeat, at the true limit, stands, both kept; a limit truly below half the plan is found
+    twice and stands; a yield near the plan is measured once."""
+    normals, dist = parallelogram(A_TRUE)
+    d = (1.0, 0.0)
+    truth = true_max(normals, dist, np.array(d))
+    plan = MeasurementPlan(approach_time=2.0, rate=0.05, settle_window=0.5, settle_timeout=5.0)
+    pose = PoseMeasurement(theta=np.zeros(2), xy=np.zeros(2))
+    arm = RunsOffOnce(K_TRUE, normals, dist)
+    r = measure_yield(arm, plan, pose, d, 1.1 * truth, plan.rate)
+    assert len(pose.repeated) == 1
+    first, again = pose.repeated[0]
+    assert first.yielded and first.force < 0.1 * truth and again is r
+    assert r.force == pytest.approx(truth, rel=0.01)
+    pose = PoseMeasurement(theta=np.zeros(2), xy=np.zeros(2))
+    arm = SyntheticArm(K_TRUE, normals, dist)
+    r = measure_yield(arm, plan, pose, d, 3.0 * truth, plan.rate)                  # the limit at a third of it
+    assert len(pose.repeated) == 1 and r.force == pytest.approx(truth, rel=0.05)
+    assert pose.repeated[0][0].force == pytest.approx(truth, rel=0.05)
+    pose = PoseMeasurement(theta=np.zeros(2), xy=np.zeros(2))
+    r = measure_yield(arm, plan, pose, d, 1.1 * truth, plan.rate)
+    assert pose.repeated == [] and r.force == pytest.approx(truth, rel=0.01)
 
 
 def test_a_limit_below_the_plan_is_still_found_and_none_is_reported_as_none() -> None:

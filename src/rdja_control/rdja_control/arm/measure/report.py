@@ -94,6 +94,7 @@ def pose_json(p: ArmParams, structure: Structure, pose: PoseMeasurement) -> dict
                                              paper_f_cc=p.f_cc_max if level == "max" else None)
                       for level, (f_cc, K) in pose.stiffness.items()},
         "equilibrium_shift_m": pose.rest_shift, "move_speed_rad_s": pose.move_speed,
+        "repeated_yields": [{"first": a.as_json(), "again": b.as_json()} for a, b in pose.repeated],
         "recoveries": list(pose.recoveries), "error": pose.error}
     if pose.yields:
         out["force"] = force_entry(p, structure, pose)

@@ -46,7 +46,8 @@ from rdja_description.arm.kinematics import forward_kinematics, inverse_kinemati
 from rdja_description.arm.structure import arm_structure
 from rdja_description.params import ArmParams
 
-__all__ = ["DEFAULT_POSES_DEG", "MeasurementPlan", "PoseMeasurement", "StructureMeasurement", "measure_structure"]
+__all__ = ["DEFAULT_POSES_DEG", "MeasurementPlan", "PoseMeasurement", "StructureMeasurement", "measure_structure",
+           "measure_yield", "move_to_pose"]
 
 Vec = npt.NDArray[np.float64]
 Progress = Callable[[float, str], None]
@@ -82,6 +83,7 @@ class MeasurementPlan:
     # sampled loop's stability: rdja_control.arm.damping; with 0.2 s, before that bound, the 4m arm at
     # theta2 = 10 deg and 90 N limit-cycled). 0.1 s: the damping the figures of 2026-12-25 were measured with.
     damping_time: float = 0.1
+    confirm_share: float = 0.5          # a yield below this share of the analysis's force is measured again
     settle_window: float = 1.0          # s: at rest when the end effector moved less than settle_motion over it
     settle_motion: float = 2e-4         # m
     settle_timeout: float = 15.0        # s, the longest wait for rest
@@ -129,6 +131,7 @@ class PoseMeasurement:
     fsmin: YieldResult | None = None
     rest_shift: float = math.nan        # m, the rest position moved by the change to the high level
     move_speed: float = math.nan        # rad/s per motor, the rate limit of the move to the pose
+    repeated: list[tuple[YieldResult, YieldResult]] = field(default_factory=list)   # (first, again): see measure_yield
     recoveries: list[str] = field(default_factory=list)
     error: str = ""                     # why the pose's measurement stopped short ("" when it did not)
 
@@ -202,6 +205,28 @@ def _back_at_rest(rig: Rig, pose: PoseMeasurement, plan: MeasurementPlan, tolera
                        f"{rest.tolist()} m)")
 
 
+def measure_yield(rig: Rig, plan: MeasurementPlan, pose: PoseMeasurement, d: tuple[float, float], plan_force: float,
+                  rate: float) -> YieldResult:
+    """The maximum force along ``d`` (:func:`measure_max_force` at ``rate``, the slow part about the analysis's
+    ``plan_force`` N), the arm back at rest after it. A yield below ``confirm_share`` of it is measured again
+    and the second measurement stands, both kept in :attr:`PoseMeasurement.repeated`: an actuator's limit that
+    low shows again, while a run-off at the start of a ramp (seen on a loaded host, a few in a hundred ramps,
+    never twice in a row) does not, and would otherwise stand for the polygon's point or for |FSmin| itself."""
+
+    def once() -> YieldResult:
+        result = measure_max_force(rig, d, plan_force, criterion=plan.criterion, approach_time=plan.approach_time,
+                                   rate=rate, release=plan.release, held_at=pose.xy)
+        _back_at_rest(rig, pose, plan)
+        return result
+
+    first = once()
+    if not (first.yielded and first.force < plan.confirm_share * plan_force):
+        return first
+    again = once()
+    pose.repeated.append((first, again))
+    return again
+
+
 def _stable_side(p: ArmParams, structure: Structure, theta: Vec, n: Vec, middle: Vec) -> tuple[float, float]:
     """±n, the sign with the larger stability margin (a tie: the one nearer ``middle``, the measured half's)."""
     def rank(u: Vec) -> tuple[float, float]:
@@ -237,7 +262,7 @@ def measure_pose(rig: Rig, p: ArmParams, structure: Structure, plan: Measurement
 def _measure(rig: Rig, p: ArmParams, structure: Structure, plan: MeasurementPlan, pose: PoseMeasurement,
              say: Callable[[str], None], came_from: Vec | None) -> None:
     """:func:`measure_pose`'s measurements, into ``pose``."""
-    theta, xy = pose.theta, pose.xy
+    theta = pose.theta
     levels = plan.levels(p)
     rig.set_co_contraction(levels["min"])
     rest = _settle(rig, plan, 1.5)
@@ -260,19 +285,13 @@ def _measure(rig: Rig, p: ArmParams, structure: Structure, plan: MeasurementPlan
     if len(dirs) < 2:
         raise ArmError(f"only {len(dirs)} of {len(planned)} directions keep the loaded arm stable")
     for k, d in enumerate(dirs):
-        result = measure_max_force(rig, d, yield_plan(p, structure, theta, d), criterion=plan.criterion,
-                                   approach_time=plan.approach_time, rate=plan.rate, release=plan.release,
-                                   held_at=xy)
+        result = measure_yield(rig, plan, pose, d, yield_plan(p, structure, theta, d), plan.rate)
         pose.yields.append(result)
-        _back_at_rest(rig, pose, plan)
         say(f"force {k + 1}/{len(dirs)} along {result.angle_deg:.1f} deg: {result.force:.3f} N")
     pose.polygon = MeasuredPolygon.of(dirs, [y.force for y in pose.yields], mirrored=True)
     _, normal = pose.polygon.nearest_edge()
     d_min = _stable_side(p, structure, theta, normal, np.mean(np.array(planned), axis=0))
-    pose.fsmin = measure_max_force(rig, d_min, yield_plan(p, structure, theta, d_min), criterion=plan.criterion,
-                                   approach_time=plan.approach_time, rate=plan.fsmin_rate, release=plan.release,
-                                   held_at=xy)
-    _back_at_rest(rig, pose, plan)
+    pose.fsmin = measure_yield(rig, plan, pose, d_min, yield_plan(p, structure, theta, d_min), plan.fsmin_rate)
     say(f"|FSmin| along {pose.fsmin.angle_deg:.1f} deg: {pose.fsmin.force:.3f} N")
     before = _settle(rig, plan)
     rig.set_co_contraction(levels["max"])
