@@ -235,8 +235,8 @@ def test_a_yield_far_below_the_analysis_is_measured_again_and_a_run_off_does_not
     truth = true_max(normals, dist, np.array(d))
     plan = MeasurementPlan(approach_time=2.0, rate=0.05, settle_window=0.5, settle_timeout=5.0)
     pose = PoseMeasurement(theta=np.zeros(2), xy=np.zeros(2))
-    arm = RunsOffOnce(K_TRUE, normals, dist)
-    r = measure_yield(arm, plan, pose, d, 1.1 * truth, plan.rate)
+    runs_off = RunsOffOnce(K_TRUE, normals, dist)
+    r = measure_yield(runs_off, plan, pose, d, 1.1 * truth, plan.rate)
     assert len(pose.repeated) == 1
     first, again = pose.repeated[0]
     assert first.yielded and first.force < 0.1 * truth and again is r
