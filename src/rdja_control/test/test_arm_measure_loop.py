@@ -8,11 +8,14 @@ import itertools
 import math
 
 import numpy as np
+import numpy.typing as npt
 import pytest
 from rdja_arm_loop import LoopRig
 
-from rdja_control.arm.measure.planning import move_guard, move_speed
+from rdja_control.arm.measure.planning import move_guard, move_speed, yield_plan
+from rdja_control.arm.measure.profiles import Profile
 from rdja_control.arm.measure.session import DEFAULT_POSES_DEG, MeasurementPlan, move_to_pose
+from rdja_control.arm.measure.yielding import measure_max_force
 from rdja_control.arm.reach_guard import UnsafeMoveError
 from rdja_description.arm.inputs import Structure
 from rdja_description.arm.kinematics import forward_kinematics
@@ -41,6 +44,40 @@ class LateEquilibria(LoopRig):
         if self.pending is not None and self.t - self.taken >= self.period:
             super().move_to(self.pending)
             self.pending, self.taken = None, self.t
+
+
+class Delayed:
+    """``profile`` ``lag`` s late."""
+
+    def __init__(self, profile: Profile, lag: float) -> None:
+        self.profile, self.lag = profile, lag
+
+    def force(self, t: float) -> npt.NDArray[np.float64]:
+        return np.asarray(self.profile.force(t - self.lag))
+
+    def end(self) -> float:
+        return self.profile.end() + self.lag
+
+
+class LateLoads(LoopRig):
+    """The loop whose controller holds each equilibrium load ``lag`` s after its stamp, while the plant feels the
+    force at its stamp: a controller that took its loads through a lagging executor (the plant takes its
+    forces on the driver's hot path)."""
+
+    lag = 0.3
+
+    def _sample(self) -> None:
+        profile = self.profile
+        if self.load:
+            force = np.asarray(profile.force(self.t), dtype=float)
+            self.profile = Delayed(profile, self.lag)     # (the load of the sample from the lagging profile)
+            try:
+                super()._sample()
+            finally:
+                self.profile = profile
+            self.plant.set_external(force, np.zeros(3))      # the force acts at its stamp
+        else:
+            super()._sample()
 
 
 @pytest.mark.parametrize(("parameter_set", "structure"), [("salvucci2013", "1m2b"), ("salvucci2013_4m", "4m")])
@@ -112,3 +149,27 @@ def test_the_plan_reaches_the_nearly_extended_poses_through_the_guard_with_late_
         rig.advance(t0 + 0.02 * k)
     rig.advance(rig.now() + 2.0)
     assert rig.refusals and "joint2 may swing down" in rig.refusals[0]
+
+
+def test_a_load_held_after_its_stamp_makes_the_soft_arm_run_off_at_the_start_of_the_ramp() -> None:
+    """The 4m arm at theta2 = 120 deg, 5 N, along 135 deg (damping_time 0.2 s), one of the ramps that ran off in
+    the graph on a loaded host (0.131 N of 9.84 N, detected at 1.39 N 0.55 s later): with the load at its
+    stamps the yield is the analysis's within 2 %; with the load held 0.3 s late the arm, as soft as 15 N/m,
+    runs off within the ramp's first half second, at a force and a detection as the graph's."""
+    plan = MeasurementPlan()
+    theta = plan.theta(120.0)
+    d = (math.cos(math.radians(135.0)), math.sin(math.radians(135.0)))
+    results = []
+    for rig in (LoopRig("salvucci2013_4m", damping_time=0.2), LateLoads("salvucci2013_4m", damping_time=0.2)):
+        rig.advance(0.3)
+        move_to_pose(rig, rig.p, "4m", plan, plan.theta(START_DEG), theta)
+        want = yield_plan(rig.p, "4m", theta, d)
+        start = rig.free_from()
+        r = measure_max_force(rig, d, want, criterion=plan.criterion, approach_time=plan.approach_time,
+                              rate=plan.rate, release=plan.release, held_at=forward_kinematics(rig.p, theta))
+        results.append((r, want, start))
+    (on_time, want, _), (late, _, start) = results
+    assert want == pytest.approx(9.835, abs=1e-3)
+    assert on_time.force == pytest.approx(want, rel=0.02)
+    assert late.yielded and late.force < 0.03 * want and late.t_onset - start < 0.5
+    assert late.force == pytest.approx(0.131, abs=0.02) and late.force_detected < 2.5

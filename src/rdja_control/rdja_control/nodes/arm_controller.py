@@ -48,7 +48,9 @@ external end-effector force the equilibrium is held against (a payload, a push t
 without giving way: :mod:`rdja_control.arm.setpoint_step`): the springs then hold the target pose against
 it with each pair's slacker spring at the co-contraction force. Stamp 0 acts at once; a stamp ahead of the
 drive samples (at most 1 s) acts from the first sample at or after it, as a stamped ``sim/external_wrench``
-acts on the simulated plant; any other acts at once. A load that needs a motor beyond its torque limit at
+acts on the simulated plant; any other acts at once. It is taken on the node's hot path (as the simulated
+plant takes ``sim/external_wrench``), not by its executor, whose latency on a loaded host would hold a load
+after its stamp while the force it declares already acts. A load that needs a motor beyond its torque limit at
 the target is refused with the reason (as a target or a co-contraction that cannot hold the load in force).
 
 ``damping_time`` (s, live, default 0: off) damps the arm through its equilibrium: theta_eq = theta_target −
@@ -98,7 +100,7 @@ from rdja_msgs_py.conversions import (
     read_joint_state_cdr,
     read_joint_values,
     read_point,
-    read_wrench,
+    read_wrench_cdr,
 )
 from rdja_msgs_py.hotpath import HotPath
 from rdja_msgs_py.inputs import subscribe_input
@@ -205,12 +207,14 @@ class ArmController(Node):
 
         self.part = SetpointPart(JointStateOut(self, topics.actuator_commands, kind.actuators), self.get_logger(),
                                  topics)
-        # The drive samples are served by the hot path's thread; everything else by the executor, holding its lock.
+        # The drive samples and the loads are served by the hot path's thread; everything else by the executor,
+        # holding its lock.
         self.hot_path = hot = HotPath(self, "samples")
         subscribe_input(self, PointStamped, topics.equilibrium, hot.locked(self._on_equilibrium), best_effort=True)
-        # (a load is a schedule, stamped ahead: every message of a burst must arrive, as sim/external_wrench's)
-        subscribe_input(self, WrenchStamped, topics.equilibrium_load, hot.locked(self._on_load),
-                        profile=qos.SCHEDULED_INPUT)
+        # A load is a schedule, stamped ahead: every message of a burst must arrive, as sim/external_wrench's, and
+        # on the hot path as the simulated plant takes sim/external_wrench: through the executor a loaded host
+        # delivered a load after its stamp while the plant's force acted on time (the arm, unheld, ran off).
+        hot.subscribe(WrenchStamped, topics.equilibrium_load, self._on_load, qos.SCHEDULED_INPUT, raw=True)
         # Separate processes: the measured joints (the pose to hold until an equilibrium arrives, and the state a
         # move starts from), the drive samples and this controller's own driver's hold; composed, the loop hands
         # them over with every sample (rdja_control.composed.loop.ArmLoop).
@@ -310,11 +314,11 @@ class ArmController(Node):
                                    f"{reach.high[1]:.3f}] rad (overshoot margins {reach.margin[0]:.3f}, "
                                    f"{reach.margin[1]:.3f} rad)"))
 
-    def _on_load(self, msg: WrenchStamped) -> None:
-        """The equilibrium load: held from its stamp (ahead of the samples) or at once; a refusal changes nothing."""
+    def _on_load(self, data: bytes) -> None:
+        """The equilibrium load (hot path): held from its stamp (ahead of the samples) or at once; a refusal
+        changes nothing."""
         try:
-            ns = msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
-            _, force, _ = read_wrench(msg, BASE_FRAME)
+            ns, force, _ = read_wrench_cdr(data, BASE_FRAME)
             self.step.set_load(force[:2], ns or None)
         except (MessageError, ValueError) as exc:
             self.load_refused += 1
