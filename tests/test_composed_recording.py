@@ -211,3 +211,60 @@ def test_a_bag_that_exists_is_refused_before_the_drives_start(graph: Graph, tmp_
     out = node.output()
     assert "cannot start" in out and "never overwritten" in out, out[-2000:]
     assert "bus up" not in out and "drives enabled" not in out and not any(bag.iterdir())
+
+
+def test_the_message_of_a_move_to_dds_is_recorded_once(ros_domain: int, tmp_path: Path) -> None:
+    """The in-process recorder moves a tapped topic to DDS when a publisher of another node appears on it. A
+    publisher that handed a message to the tap just before the move writes it to DDS after (its thread
+    preempted between the two, as on a loaded host): should the recorder's new reader have matched by then,
+    that message reaches it a second time. The bag holds it once, and the next one over DDS."""
+    import threading
+
+    import rclpy
+    from builtin_interfaces.msg import Time
+    from rclpy.executors import SingleThreadedExecutor
+    from rclpy.serialization import serialize_message
+
+    from rdja_control.composed.recorder import InProcessRecorder
+    from rdja_control.tools.bag_record import RecordOptions
+    from rdja_msgs_py.conversions import joint_state
+    from rdja_msgs_py.publishing import RawOut
+    from rdja_msgs_py.taps import TAPS
+
+    topic = "/rdja_test/moved"
+    rclpy.init(domain_id=ros_domain)
+    executor = SingleThreadedExecutor()
+    try:
+        plant = rclpy.create_node("plant_side")
+        out = RawOut(plant, JointState, topic)
+        recorder = InProcessRecorder(RecordOptions(output=tmp_path / "bag", topics=(topic,), parameter_events=False),
+                                     [plant], realtime=False)
+        for node in (plant, recorder):
+            executor.add_node(node)
+        threading.Thread(target=executor.spin, daemon=True).start()
+        recorder.begin()
+        deadline = time.monotonic() + 20.0
+        while topic not in recorder.tapped:
+            assert time.monotonic() < deadline, "the topic never tapped"
+            time.sleep(0.01)
+        k, k1 = (serialize_message(joint_state(Time(sec=1, nanosec=ns), ("output",), position=(0.0,)))
+                 for ns in (0, 1_000_000))
+        taps = TAPS.taps.get(topic)          # what the publisher's thread read before the move ...
+        TAPS.deliver_to(taps or (), k)       # ... and handed to the tap
+        other = rclpy.create_node("another_process")
+        other.create_publisher(JointState, topic, 10)
+        while topic in recorder.tapped or out.pub.get_subscription_count() < 1:
+            assert time.monotonic() < deadline, "the topic never moved to DDS"
+            time.sleep(0.01)
+        out.pub.publish(k)                   # its DDS write, once the recorder's new reader has matched
+        out.pub.publish(k1)
+        while recorder.counts[topic] < 2:
+            assert time.monotonic() < deadline, f"{recorder.counts[topic]} messages recorded"
+            time.sleep(0.01)
+        time.sleep(0.2)                      # (a doubled one would have come by now)
+        recorder.finish()
+    finally:
+        executor.shutdown()
+        rclpy.shutdown()
+    messages, _ = _bag(tmp_path / "bag")
+    assert _stamps_ns(messages[topic]) == [1_000_000_000, 1_001_000_000]

@@ -16,7 +16,7 @@ status) with four differences:
   publisher elsewhere (``sim/external_wrench`` from a user, ``/diagnostics``, ``/parameter_events``) are
   subscribed over DDS as ``rdja-bag record`` does; a tapped topic that gains a publisher in another process
   moves to DDS at the next discovery (0.1 s; the messages of the move are lost until the publishers here
-  match the new reader, 46 ms of a 1 kHz topic in the test, as a new topic's first messages are). The
+  match the new reader, 46 ms of a 1 kHz topic in the test, as a new topic's first messages are; none twice). The
   control loop's own topics (``loop_topics``: actuator_states, joint_states, the estimator's wrench,
   actuator_commands) stay tapped whatever else publishes on them: the bag holds the loop's messages and no
   other's. A publisher of another process on one of them (an outside command stream, a second stack's
@@ -91,6 +91,8 @@ class InProcessRecorder(BagRecorder):
         self.realtime = realtime
         self.tapped: dict[str, tuple[Any, Any, Sequence[Any]]] = {}   # topic -> (class, connection, offered)
         self._tapped_count: dict[str, int] = {}    # topic -> publishers the graph showed when last looked at
+        self._last_tapped: dict[str, bytes] = {}   # topic -> the CDR of its newest tapped message
+        self._moved: set[str] = set()              # topics moved to DDS, their first DDS message not yet seen
         self.summary = ""                 # what was written, once closed
         self._closed = False
         self._discovery = threading.Lock()          # the tickers' thread against ~/record's
@@ -254,8 +256,19 @@ class InProcessRecorder(BagRecorder):
                     print(f"rdja-bag: {name} has a publisher in another process: recorded over DDS from now on",
                           file=sys.stderr)
                     del self.tapped[name]
-                    TAPS.untap(self.hot, name)           # (first: a message of the move is lost, never doubled)
+                    self._moved.add(name)
+                    TAPS.untap(self.hot, name)           # (first: the messages of the move are lost, ...
                     super()._take(name, cls, conn, offered)
+
+    def _on_message(self, topic: str, conn: Any, data: bytes, info: dict[str, Any]) -> None:
+        """A DDS message into the bag (the base's); the first one of a topic moved to DDS is dropped if it is
+        its last tapped message (... and none doubled: a publisher that handed it to the tap before the move
+        can write it to DDS after the new reader has matched)."""
+        if topic in self._moved:
+            self._moved.discard(topic)
+            if data == self._last_tapped.pop(topic, None):
+                return
+        super()._on_message(topic, conn, data, info)
 
     def _on_tapped(self, topic: str, conn: Any, data: bytes) -> None:
         writer = self.writer
@@ -265,6 +278,7 @@ class InProcessRecorder(BagRecorder):
             t = self.get_clock().now().nanoseconds if self.options.use_sim_time else time.time_ns()
             writer.write(conn, t, data)        # (only queues: never waits for the disk, never raises)
             self.counts[topic] += 1
+            self._last_tapped[topic] = data
         except Exception as exc:               # (nothing may reach the publisher's thread: the cycle)
             self.fault(f"recording {topic}", exc)
 
