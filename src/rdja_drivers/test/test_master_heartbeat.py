@@ -27,7 +27,9 @@ def test_the_bring_up_sets_the_drives_heartbeats_and_the_master_sends_its_own() 
             assert d.heartbeat.producer_ms == 20
             assert d.heartbeat.entries[0] == (MASTER_NODE_ID << 16) | 60     # the master's, 3 x 20 ms
         st = r.m.status()
-        assert all(0.0 <= d.heartbeat_age <= 0.02 + 1e-9 for d in st.drives), [d.heartbeat_age for d in st.drives]
+        # at most one producer period, and the SYNC in which the master sees the heartbeat frame arrive
+        ages = [d.heartbeat_age for d in st.drives]
+        assert all(0.0 <= age <= 0.02 + 1e-3 + 1e-9 for age in ages), ages
         assert not r.m.fault and not r.texts("error")
     for d in r.sim.drives:              # shut down on purpose: the drives no longer watch the master
         assert isinstance(d, SimDrive) and d.heartbeat.entries[0] == 0
