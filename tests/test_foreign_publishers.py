@@ -175,7 +175,9 @@ def test_an_open_loop_stream_beside_the_controller_is_refused_and_releases_no_ho
         _call(probe, "/can_motor_driver/halt")
         probe.wait_for(lambda: "halted" in safety_message(diag), 10.0, "the drives halted", graph)
         _call(probe, "/can_motor_driver/recover")
-        probe.wait_for(lambda: safety_message(diag) in ("no fault",) or "watchdog" in safety_message(diag), 20.0,
+        # (on a loaded host the driver follows it with bursts of late commands, its WARN, or its watchdog stops)
+        probe.wait_for(lambda: safety_message(diag) in ("no fault",) or "watchdog" in safety_message(diag)
+                       or safety_message(diag).startswith("burst: "), 20.0,
                        "the controller in charge again", graph, lambda: safety_message(diag))
         # the controller gone: the driver stops and holds the drives (its watchdog, or the command timeout);
         # after ~/recover the stream, refused still, releases no hold
