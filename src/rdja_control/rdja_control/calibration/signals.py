@@ -18,6 +18,7 @@ at both ends (the phases of the experiment join without a jump). ROS-free.
 from __future__ import annotations
 
 import math
+from abc import ABC, abstractmethod
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 
@@ -29,13 +30,14 @@ __all__ = ["Multisine", "Signal", "Sinusoid", "SpeedSweep", "Zero"]
 Vec = npt.NDArray[np.float64]
 
 
-class Signal:
+class Signal(ABC):
     """x(t), x'(t), x''(t) over [0, duration], zero outside."""
 
     duration: float
 
+    @abstractmethod
     def at(self, t: float) -> tuple[float, float, float]:
-        raise NotImplementedError
+        """(x, x', x'') at ``t`` s from the start."""
 
 
 @dataclass(frozen=True)
