@@ -25,10 +25,7 @@ from rdja_control.arm.measure.profiles import Constant, Profile
 from rdja_control.arm.reach_guard import ReachGuard
 from rdja_control.arm.setpoint_step import ArmSetpointStep, MotorSample, Setpoints
 from rdja_description.arm.kinematics import forward_kinematics
-from rdja_description.arm.overshoot import OvershootModel
 from rdja_description.arm.structure import arm_structure
-from rdja_description.arm.urdf import ArmModel
-from rdja_description.joint_limits import position_limits
 from rdja_description.params import ArmParams
 from rdja_drivers.cia402 import DriveState
 from rdja_drivers.hardware import MODES, HardwareSpec, load_hardware
@@ -41,7 +38,6 @@ __all__ = ["LoopRig"]
 
 Vec = npt.NDArray[np.float64]
 
-JOINTS = ("joint1", "joint2")
 #: The master's set-point speed limit, a share of the drives' (1 - the safety's soft-limit margin).
 SPEED_FRACTION = 0.95
 
@@ -63,8 +59,7 @@ class LoopRig:
         assert isinstance(plant, ArmPlant)
         self.plant = plant
         structure = arm_structure(p.structure)
-        lower, upper = position_limits(p.urdf, JOINTS)
-        self.guard = ReachGuard(OvershootModel(p, ArmModel(p.urdf), structure), JOINTS, lower, upper) if guard else None
+        self.guard = ReachGuard.of_arm(p, structure) if guard else None
         self.step = ArmSetpointStep(p, f_cc, structure=structure.name, damping_time=damping_time, guard=self.guard)
         self.t = 0.0
         self.sent = plant.m.tolist()                 # the master's set-points sent last, rad

@@ -20,6 +20,10 @@ import numpy as np
 import numpy.typing as npt
 
 from rdja_description.arm.overshoot import MoveReach, OvershootModel
+from rdja_description.arm.structure import ArmStructure
+from rdja_description.arm.urdf import JOINTS, ArmModel
+from rdja_description.joint_limits import position_limits
+from rdja_description.params import ArmParams
 
 __all__ = ["ReachGuard", "UnsafeMoveError"]
 
@@ -47,6 +51,13 @@ class ReachGuard:
         #: The joints' latest measured angles and speeds (theta1, theta2, theta1', theta2'), rad and rad/s;
         #: None before the first measurement (the links are then taken at rest at the set-points' equilibrium).
         self.measured: tuple[float, float, float, float] | None = None
+
+    @classmethod
+    def of_arm(cls, params: ArmParams, structure: ArmStructure) -> ReachGuard:
+        """The guard of an arm's moves: its structure's overshoot model and the URDF ranges of its joints
+        (ValueError when the URDF gives none)."""
+        lower, upper = position_limits(params.urdf, JOINTS)
+        return cls(OvershootModel(params, ArmModel(params.urdf), structure), JOINTS, lower, upper)
 
     def measure(self, theta: Sequence[float] | Vec, theta_dot: Sequence[float] | Vec) -> None:
         """The joints' measured angles (rad) and speeds (rad/s); a non-finite one is ignored."""

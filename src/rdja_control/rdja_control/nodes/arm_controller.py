@@ -87,11 +87,8 @@ from rdja_control.nodes.driver_watch import watch_own_driver
 from rdja_control.setpoint_gate import SetpointGate
 from rdja_control.step import Drop
 from rdja_description.arm.kinematics import UnreachableError, jacobian
-from rdja_description.arm.overshoot import OvershootModel
 from rdja_description.arm.stiffness import cartesian_stiffness, condition_number
 from rdja_description.arm.structure import ArmStructure
-from rdja_description.arm.urdf import ArmModel
-from rdja_description.joint_limits import position_limits
 from rdja_description.params import ArmParams, load_arm
 from rdja_msgs_py import qos
 from rdja_msgs_py.conversions import (
@@ -443,10 +440,9 @@ class Arm4mController(ArmController):
 def _reach_guard(p: ArmParams, structure: ArmStructure) -> ReachGuard:
     """The guard of the arm's moves: its overshoot model and the joints' URDF position limits."""
     try:
-        lower, upper = position_limits(p.urdf, ARM_JOINTS)
+        return ReachGuard.of_arm(p, structure)
     except ValueError as exc:
         raise StartupError(str(exc)) from exc
-    return ReachGuard(OvershootModel(p, ArmModel(p.urdf), structure), ARM_JOINTS, lower, upper)
 
 
 def main(args: Sequence[str] | None = None) -> int:

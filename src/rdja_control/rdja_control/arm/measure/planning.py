@@ -55,17 +55,11 @@ from rdja_control.arm.reach_guard import ReachGuard
 from rdja_description.arm.inputs import Structure
 from rdja_description.arm.inverse import LoadError, holding_torque
 from rdja_description.arm.kinematics import forward_kinematics, jacobian
-from rdja_description.arm.overshoot import OvershootModel
 from rdja_description.arm.structure import arm_structure
-from rdja_description.arm.urdf import ArmModel
-from rdja_description.joint_limits import position_limits
 from rdja_description.params import ArmParams
 
-__all__ = ["JOINTS", "largest_push", "loaded_stiffness", "measured_directions", "move_guard", "move_speed",
+__all__ = ["largest_push", "loaded_stiffness", "measured_directions", "move_guard", "move_speed",
            "plan_stiffness", "stability_margin", "yield_plan"]
-
-#: The arm's joints, as the URDF names them (the reach guard's names).
-JOINTS = ("joint1", "joint2")
 
 Vec = npt.NDArray[np.float64]
 
@@ -171,8 +165,7 @@ def measured_directions(p: ArmParams, structure: Structure, theta: npt.ArrayLike
 
 def move_guard(p: ArmParams, structure: Structure) -> ReachGuard:
     """The reach guard the arm's controller builds: the structure's overshoot model and the URDF's ranges."""
-    lower, upper = position_limits(p.urdf, JOINTS)
-    return ReachGuard(OvershootModel(p, ArmModel(p.urdf), arm_structure(structure)), JOINTS, lower, upper)
+    return ReachGuard.of_arm(p, arm_structure(structure))
 
 
 def move_speed(p: ArmParams, structure: Structure, theta_from: npt.ArrayLike, theta_to: npt.ArrayLike, f_cc: float,
