@@ -17,8 +17,10 @@ from pathlib import Path
 import pytest
 from rdja_testing import executable, ros_env
 
-# Light (lockstep arm graphs, no wall-clock deadline): make test runs it beside the other system tests.
-pytestmark = [pytest.mark.system, pytest.mark.background]
+# Not beside the wall-clock tests: in lockstep the arm's time runs as fast as the graph answers, and the
+# measuring process (its pushes stamped ahead) must keep ahead of it, which a worker at nice 10 did not
+# always (a quick push's stiffness 20.2 % off, its bound 20 %).
+pytestmark = pytest.mark.system
 
 
 def test_measure_writes_the_measured_values_beside_the_analysis(ros_domain: int, tmp_path: Path) -> None:
