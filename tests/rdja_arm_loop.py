@@ -20,6 +20,7 @@ import math
 
 import numpy as np
 import numpy.typing as npt
+from rdja_sim_arm import arm_in_csp
 
 from rdja_control.arm.measure.profiles import Constant, Profile
 from rdja_control.arm.reach_guard import ReachGuard
@@ -27,12 +28,9 @@ from rdja_control.arm.setpoint_step import ArmSetpointStep, MotorSample, Setpoin
 from rdja_description.arm.kinematics import forward_kinematics
 from rdja_description.arm.structure import arm_structure
 from rdja_description.params import ArmParams
-from rdja_drivers.cia402 import DriveState
-from rdja_drivers.hardware import MODES, HardwareSpec, load_hardware
+from rdja_drivers.hardware import HardwareSpec, load_hardware
 from rdja_drivers.limits import limit_setpoint
-from rdja_drivers.sim.drive import NmtState, SimDrive
-from rdja_drivers.sim.plant import ArmPlant
-from rdja_drivers.sim.simulated_hardware import SimulatedHardware
+from rdja_drivers.sim.drive import SimDrive
 
 __all__ = ["LoopRig"]
 
@@ -51,18 +49,12 @@ class LoopRig:
         assert isinstance(p, ArmParams)
         self.p: ArmParams = p
         self.T = self.hw.sync_period if self.hw.sync_period is not None else 1e-3
-        self.sim = SimulatedHardware(self.hw, "loop-rig", self.T, lockstep=True)
-        for d in self.sim.drives:
-            assert isinstance(d, SimDrive)
-            d.nmt, d.state, d.mode = NmtState.OPERATIONAL, DriveState.OPERATION_ENABLED, MODES["csp"]
-        plant = self.sim.plant
-        assert isinstance(plant, ArmPlant)
-        self.plant = plant
+        self.sim, self.plant = arm_in_csp(self.hw, "loop-rig", self.T)
         structure = arm_structure(p.structure)
         self.guard = ReachGuard.of_arm(p, structure) if guard else None
         self.step = ArmSetpointStep(p, f_cc, structure=structure.name, damping_time=damping_time, guard=self.guard)
         self.t = 0.0
-        self.sent = plant.m.tolist()                 # the master's set-points sent last, rad
+        self.sent = self.plant.m.tolist()                 # the master's set-points sent last, rad
         self.sent_v = [0.0] * len(self.sent)
         self.command: list[float] | None = None     # the controller's set-points of the last sample
         self.joints = self._encoders()

@@ -18,6 +18,7 @@ from collections.abc import Callable
 import numpy as np
 import numpy.typing as npt
 import pytest
+from rdja_sim_arm import arm_in_csp
 
 from rdja_description.arm.inverse import motor_angles_1m2b
 from rdja_description.arm.kinematics import inverse_kinematics
@@ -25,11 +26,10 @@ from rdja_description.arm.overshoot import OvershootModel
 from rdja_description.arm.urdf import ArmModel
 from rdja_description.params import ArmParams
 from rdja_drivers.cia402 import DriveState
-from rdja_drivers.hardware import MODES, ArmSimSpec, load_hardware
+from rdja_drivers.hardware import ArmSimSpec, load_hardware
 from rdja_drivers.limits import limit_setpoint
 from rdja_drivers.safety.joint_limits import LimitMonitor, limits_of
 from rdja_drivers.safety.link_hold import LinkHold, link_hold_of
-from rdja_drivers.sim.drive import NmtState, SimDrive
 from rdja_drivers.sim.plant import ArmPlant
 from rdja_drivers.sim.simulated_hardware import SimulatedHardware
 
@@ -48,14 +48,8 @@ class ArmRig:
     """The simulated arm stepped one SYNC at a time under motor position set-points (see the module)."""
 
     def __init__(self) -> None:
-        self.sim = SimulatedHardware(HW, "rig", T, lockstep=True)
-        for d in self.sim.drives:
-            assert isinstance(d, SimDrive)
-            d.nmt, d.state, d.mode = NmtState.OPERATIONAL, DriveState.OPERATION_ENABLED, MODES["csp"]
-        plant = self.sim.plant
-        assert isinstance(plant, ArmPlant)
-        self.plant = plant
-        self.sent = plant.m.tolist()
+        self.sim, self.plant = arm_in_csp(HW, "rig", T)
+        self.sent = self.plant.m.tolist()
         self.sent_v = [0.0, 0.0, 0.0]
         self.t = 0.0
         self.joints = self._encoders()
