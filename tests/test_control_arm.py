@@ -97,6 +97,19 @@ def rest_position(truth: Recorder, t0: float, t1: float) -> np.ndarray:
     return np.array(rest)
 
 
+def left_at(truth: Recorder, t0: float, origin: np.ndarray, distance: float) -> float | None:
+    """The first ground-truth stamp after t0 (s, simulated time) with the end effector more than ``distance``
+    m from ``origin`` (None: not yet)."""
+    for m in truth.messages:
+        ts = stamp_to_seconds(m.header.stamp)
+        if ts > t0:
+            names = list(m.name)
+            xy = forward_kinematics(P, [m.position[names.index(j)] for j in ARM_JOINTS])
+            if np.linalg.norm(xy - origin) > distance:
+                return ts
+    return None
+
+
 def compliance(xy: np.ndarray, f_cc: float) -> np.ndarray:
     """K⁻¹ (m/N) of the 1m2b arm at the equilibrium xy with co-contraction f_cc (eq. 22-28)."""
     theta, motors = equilibrium_setpoints(P, xy, f_cc)
@@ -206,8 +219,14 @@ def test_equilibrium_and_stiffness_are_set_independently(graph: Graph, probe: Pr
     goal = np.array([1.1, 1.0])
     assert probe.set_parameters(CONTROLLER, {"co_contraction": 5.0})[0].successful
     target.publish(point_stamped(probe.now(), BASE_FRAME, (goal[0], goal[1], 0.0)))
-    t_goal = sim_time(truth)
-    t_end = wait_sim(truth, 3.0)
+    t_sent = sim_time(truth)
+    # The window starts from the move itself, not from the publish: the equilibrium reaches the controller some
+    # wall-clock time later, in which the lockstep arm's time goes on (longer on a loaded host).
+    probe.wait_for(lambda: left_at(truth, t_sent, x_kept, 0.01) is not None, 20.0,
+                   "the end effector on its way to the goal", graph)
+    t_goal = left_at(truth, t_sent, x_kept, 0.01) or t_sent
+    print(f"the end effector left the pose {t_goal - t_sent:.3f} s of the arm's time after the goal was sent")
+    t_end = wait_sim(truth, t_goal + 3.0 - sim_time(truth))
     xy = rest_position(truth, t_goal + 0.5, t_end)
     assert np.linalg.norm(xy - goal) < 2e-3, f"end effector comes to rest at {xy}, not within 2 mm of {goal}"
     print(f"deflection under {F_SOFT} N at 5 N co-contraction {x_soft - x0} m (model {predicted_soft}), under "
