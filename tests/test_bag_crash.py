@@ -15,7 +15,9 @@ second subscriber received within the bag's span must be in it too (a separate `
 lose samples to a loaded host before it takes them: the middleware's history drops those, not the bag).
 Each topic of the recording must be there, ``rdja-validate`` must identify the joint's admittance from the
 stepped sine the test applied (eq. 1: Kd = 50 N m/rad of the default controller) and the MCAP project's
-reader must decode every message.
+reader must decode every message. A host that made the loop miss more than ``STEP_MISSED_MAX`` of its SYNCs
+during the sweep has no admittance to identify: there the bag's checks stand and the identification, if it
+fails, is not judged (the test says so and is skipped, as test_composed's wall-clock sweep is).
 """
 
 from __future__ import annotations
@@ -44,6 +46,7 @@ from rclpy.serialization import deserialize_message
 from rdja_testing import Graph, NodeProcess, Probe, Recorder, ros_args
 from sensor_msgs.msg import JointState
 from std_srvs.srv import Trigger
+from test_composed import STEP_MISSED_MAX, driver_cycles
 from test_control_impedance import apply_load, output_load, send_until_applied
 
 from rdja_control.tools.bag_cli import main as bag_main
@@ -246,9 +249,12 @@ def _kill_and_reindex(graph: Graph, probe: Probe, capsys: pytest.CaptureFixture[
     against the messages that status counted and (``gapless``: a recorder that takes every message in the
     publishing process) those ``samples`` received."""
     diagnostics = probe.subscribe(DiagnosticArray, DIAGNOSTICS, qos.DIAGNOSTICS)
+    before = driver_cycles(probe, graph, diagnostics)
     sweep = _Sweep(probe, load)
     sweep.start()
     probe.wait_for(sweep.done.is_set, 60.0, "the stepped sine", graph)
+    after = driver_cycles(probe, graph, diagnostics)
+    sent, missed = after[0] - before[0], after[1] - before[1]
     n = len(_recorder_status(diagnostics))
     probe.wait_for(lambda: len(_recorder_status(diagnostics)) > n, 10.0, "a status of the recorder", graph)
     t_status, status = next((t, st) for t, m in reversed(diagnostics.items) for st in m.status
@@ -282,12 +288,16 @@ def _kill_and_reindex(graph: Graph, probe: Probe, capsys: pytest.CaptureFixture[
         decoded = sum(1 for _ in make_reader(f, decoder_factories=[DecoderFactory()]).iter_decoded_messages())
     assert decoded == meta["message_count"] == summary["messages"]
 
+    rc, out, _ = _cli(capsys, bag_main, "reindex", str(bag))
+    assert rc == 0 and "nothing to do" in out, out
+
     rc, out, err = _cli(capsys, validate_main, str(bag), "--json", "--no-progress")
+    if rc not in (0, 1) and missed > STEP_MISSED_MAX * sent:
+        pytest.skip(f"the bag is whole, but the host did not keep the 1 kHz loop during the sweep ({missed} of "
+                    f"{sent} SYNCs missed): its identification ({err.strip()[:200]}) is not judged")
     assert rc in (0, 1), err               # (1: identified, beyond the tolerance of the recorded Kd)
     report = json.loads(out)
     assert report["Kd"] == pytest.approx(KD, rel=0.15), report
-    rc, out, _ = _cli(capsys, bag_main, "reindex", str(bag))
-    assert rc == 0 and "nothing to do" in out, out
     return summary
 
 

@@ -229,7 +229,7 @@ def _fit_step(truth: Recorder, graph: Graph, probe: Probe, load: object, Kd: flo
 STEP_MISSED_MAX = 0.02
 
 
-def _cycles(probe: Probe, graph: Graph, diag: Recorder) -> tuple[int, int]:
+def driver_cycles(probe: Probe, graph: Graph, diag: Recorder) -> tuple[int, int]:
     """(SYNCs sent, SYNCs missed) of the driver's next cycle status."""
     n = len(diag)
     probe.wait_for(lambda: len(diag) > n + 1, 10.0, "the driver's next diagnostics", graph)
@@ -246,12 +246,12 @@ def test_step_response_composed(graph: Graph, probe: Probe, lockstep: bool) -> N
     diag = probe.subscribe(DiagnosticArray, DIAGNOSTICS)
     truth, load = start_composed(graph, probe, lockstep=lockstep, Kd=200.0)
     Kd = 200.0
-    before = None if lockstep else _cycles(probe, graph, diag)
+    before = None if lockstep else driver_cycles(probe, graph, diag)
     try:
         wn, zeta, overshoot = _fit_step(truth, graph, probe, load, Kd)
     except (RuntimeError, ValueError, AssertionError) as exc:   # no fit: say whether the host missed SYNCs
         if before is not None:
-            after = _cycles(probe, graph, diag)
+            after = driver_cycles(probe, graph, diag)
             sent, missed = after[0] - before[0], after[1] - before[1]
             if missed > STEP_MISSED_MAX * (sent + missed):
                 pytest.skip(f"the host did not keep the 1 kHz loop during the step ({missed} of {sent + missed} "
@@ -261,7 +261,7 @@ def test_step_response_composed(graph: Graph, probe: Probe, lockstep: bool) -> N
     print(f"composed {'lockstep' if lockstep else 'wall clock'}: wn = {wn:.2f} rad/s (model {wn_model:.2f}), "
           f"zeta = {zeta:.3f}, overshoot = {overshoot:.2%} (ideal {ideal_overshoot(0.7):.2%})")
     if before is not None:
-        after = _cycles(probe, graph, diag)
+        after = driver_cycles(probe, graph, diag)
         sent, missed = after[0] - before[0], after[1] - before[1]
         print(f"composed wall clock: {missed} of {sent + missed} SYNCs missed around the step; {driver_figures(diag)}")
         if missed > STEP_MISSED_MAX * (sent + missed):
