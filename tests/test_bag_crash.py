@@ -17,7 +17,7 @@ Each topic of the recording must be there, ``rdja-validate`` must identify the j
 stepped sine the test applied (eq. 1: Kd = 50 N m/rad of the default controller) and the MCAP project's
 reader must decode every message. A host that made the loop miss more than ``STEP_MISSED_MAX`` of its SYNCs
 during the sweep has no admittance to identify: there the bag's checks stand and the identification, if it
-fails, is not judged (the test says so and is skipped, as test_composed's wall-clock sweep is).
+fails or misses Kd, is not judged (the test says so and is skipped, as test_composed's wall-clock sweep is).
 """
 
 from __future__ import annotations
@@ -292,12 +292,14 @@ def _kill_and_reindex(graph: Graph, probe: Probe, capsys: pytest.CaptureFixture[
     assert rc == 0 and "nothing to do" in out, out
 
     rc, out, err = _cli(capsys, validate_main, str(bag), "--json", "--no-progress")
-    if rc not in (0, 1) and missed > STEP_MISSED_MAX * sent:
-        pytest.skip(f"the bag is whole, but the host did not keep the 1 kHz loop during the sweep ({missed} of "
-                    f"{sent} SYNCs missed): its identification ({err.strip()[:200]}) is not judged")
-    assert rc in (0, 1), err               # (1: identified, beyond the tolerance of the recorded Kd)
-    report = json.loads(out)
-    assert report["Kd"] == pytest.approx(KD, rel=0.15), report
+    report = json.loads(out) if rc in (0, 1) else {}   # (1: identified, beyond the tolerance of the recorded Kd)
+    identified = rc in (0, 1) and report["Kd"] == pytest.approx(KD, rel=0.15)
+    loop = f"{missed} of {sent} SYNCs missed during the sweep"
+    if not identified and missed > STEP_MISSED_MAX * sent:
+        pytest.skip(f"the bag is whole, but the host did not keep the 1 kHz loop ({loop}): its identification "
+                    f"({report.get('Kd', err.strip()[:200])}) is not judged")
+    assert rc in (0, 1), f"{err} ({loop})"
+    assert report["Kd"] == pytest.approx(KD, rel=0.15), (report, loop)
     return summary
 
 

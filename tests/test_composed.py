@@ -230,9 +230,12 @@ STEP_MISSED_MAX = 0.02
 
 
 def driver_cycles(probe: Probe, graph: Graph, diag: Recorder) -> tuple[int, int]:
-    """(SYNCs sent, SYNCs missed) of the driver's next cycle status."""
+    """(SYNCs sent, SYNCs missed) of the driver's next cycle status (/diagnostics carries other nodes' too)."""
     n = len(diag)
-    probe.wait_for(lambda: len(diag) > n + 1, 10.0, "the driver's next diagnostics", graph)
+
+    def fresh() -> bool:
+        return any(st.name == "can_motor_driver: cycle" for m in diag.messages[n:] for st in m.status)
+    probe.wait_for(fresh, 10.0, "the driver's next cycle status", graph)
     cycle = driver_commands(diag, "cycle")
     return int(cycle["cycles"]), int(cycle["missed_cycles"])
 
