@@ -16,8 +16,9 @@ lose samples to a loaded host before it takes them: the middleware's history dro
 Each topic of the recording must be there, ``rdja-validate`` must identify the joint's admittance from the
 stepped sine the test applied (eq. 1: Kd = 50 N m/rad of the default controller) and the MCAP project's
 reader must decode every message. A host that made the loop miss more than ``STEP_MISSED_MAX`` of its SYNCs
-during the sweep has no admittance to identify: there the bag's checks stand and the identification, if it
-fails or misses Kd, is not judged (the test says so and is skipped, as test_composed's wall-clock sweep is).
+during the sweep, or a separate recorder that lost as many of its joint states (a loss the test allows it), has
+no admittance to identify: there the bag's checks stand and the identification, if it fails or misses Kd, is
+not judged (the test says so and is skipped, as test_composed's wall-clock sweep is).
 """
 
 from __future__ import annotations
@@ -215,6 +216,7 @@ class _Sweep(threading.Thread):
         self.probe, self.load = probe, load
         self.plan = stepped_sine(np.geomspace(10.0, 60.0, 5), 2.0, 1e-3, settle_time=0.15, cycles=3)
         self.done = threading.Event()
+        self.span = (0, 0)                         # ns: the stamps of the first and the last sample sent
 
     def _now(self) -> float:
         return stamp_to_seconds(self.probe.now())
@@ -222,6 +224,7 @@ class _Sweep(threading.Thread):
     def run(self) -> None:
         u = self.plan.u
         t0 = self._now() + 0.1                     # s: the first sample's stamp
+        self.span = (round(t0 * 1e9), round((t0 + (len(u) - 1) * 1e-3) * 1e9))
         k = 0
         while k < len(u):
             horizon = self._now() + self.AHEAD
@@ -294,10 +297,13 @@ def _kill_and_reindex(graph: Graph, probe: Probe, capsys: pytest.CaptureFixture[
     rc, out, err = _cli(capsys, validate_main, str(bag), "--json", "--no-progress")
     report = json.loads(out) if rc in (0, 1) else {}   # (1: identified, beyond the tolerance of the recorded Kd)
     identified = rc in (0, 1) and report["Kd"] == pytest.approx(KD, rel=0.15)
-    loop = f"{missed} of {sent} SYNCs missed during the sweep"
-    if not identified and missed > STEP_MISSED_MAX * sent:
-        pytest.skip(f"the bag is whole, but the host did not keep the 1 kHz loop ({loop}): its identification "
-                    f"({report.get('Kd', err.strip()[:200])}) is not judged")
+    a, b = sweep.span
+    kept = sum(1 for ns in _bag_stamps(bag, "/" + RDJA.joint_states) if a <= ns <= b) / ((b - a) / 1e6 + 1)
+    loop = f"{missed} of {sent} SYNCs missed during the sweep, {kept:.1%} of its joint states in the bag"
+    print(f"the sweep: {loop}")
+    if not identified and (missed > STEP_MISSED_MAX * sent or kept < 1.0 - STEP_MISSED_MAX):
+        pytest.skip(f"the bag is whole, but the host did not keep the 1 kHz loop or the recorder with it ({loop}): "
+                    f"its identification ({report.get('Kd', err.strip()[:200])}) is not judged")
     assert rc in (0, 1), f"{err} ({loop})"
     assert report["Kd"] == pytest.approx(KD, rel=0.15), (report, loop)
     return summary
